@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>surveillance_msgs_py</name>
+  <version>0.1.0</version>
+  <description>Message conventions of the surveillance suite over common_interfaces: topic names, QoS profiles and converters.</description>
+  <maintainer email="maintainers@users.noreply.surveillancestrategy.example">Surveillance synthesis maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>

@@ -1,0 +1,25 @@
+"""ament_python package: the headless surveillance simulator."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "surveillance_sim"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    description="Headless surveillance simulator with line-of-sight sensing.",
+    license="Apache-2.0",
+    extras_require={"test": ["pytest"]},
+    entry_points={
+        "console_scripts": [
+            "sim_node = surveillance_sim.sim_node:main",
+        ],
+    },
+)

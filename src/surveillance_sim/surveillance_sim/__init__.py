@@ -1,0 +1,1 @@
+"""Headless simulator of the surveillance suite (stands in for Gazebo)."""

@@ -1,0 +1,26 @@
+"""ament_python package: surveillance strategy synthesis and its nodes."""
+
+from setuptools import find_packages, setup
+
+PACKAGE = "surveillance_synth"
+
+setup(
+    name=PACKAGE,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
+        (f"share/{PACKAGE}", ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    description="Surveillance strategy synthesis via belief abstraction (Bharadwaj et al.).",
+    license="Apache-2.0",
+    extras_require={"test": ["pytest"]},
+    entry_points={
+        "console_scripts": [
+            "surveillance-synth = surveillance_synth.cli:main",
+            "executor_node = surveillance_synth.nodes.executor_node:main",
+        ],
+    },
+)

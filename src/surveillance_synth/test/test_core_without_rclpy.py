@@ -1,0 +1,61 @@
+"""The synthesis core imports with rclpy made unimportable (only the nodes need it)."""
+
+import subprocess
+import sys
+import textwrap
+
+BLOCK_AND_IMPORT = textwrap.dedent(
+    """
+    import importlib, importlib.abc, pkgutil, sys
+
+    class NoRos(importlib.abc.MetaPathFinder):
+        def find_spec(self, name, path=None, target=None):
+            if name.split(".")[0] in {"rclpy", "rcl_interfaces", "ament_index_python"}:
+                raise ImportError(f"{name} is blocked for this test")
+            return None
+
+    sys.meta_path.insert(0, NoRos())
+    try:
+        import rclpy  # noqa: F401
+    except ImportError:
+        pass
+    else:
+        raise SystemExit("the blocker let rclpy through")
+
+    import surveillance_synth
+    imported = []
+    for info in pkgutil.walk_packages(surveillance_synth.__path__, "surveillance_synth."):
+        if info.name.startswith("surveillance_synth.nodes") or info.name.endswith("__main__"):
+            continue
+        importlib.import_module(info.name)
+        imported.append(info.name)
+    assert "surveillance_synth.cli" in imported, imported
+    leaked = sorted(m for m in sys.modules if m.split(".")[0] == "rclpy")
+    assert not leaked, leaked
+    print(len(imported))
+    """
+)
+
+
+def test_core_imports_without_rclpy() -> None:
+    out = subprocess.run(
+        [sys.executable, "-c", BLOCK_AND_IMPORT],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert int(out.stdout.strip()) >= 1
+
+
+def test_the_nodes_do_need_rclpy() -> None:
+    """The blocker is real: importing a node module under it fails."""
+    code = BLOCK_AND_IMPORT.split("import surveillance_synth")[0] + (
+        "\nimport surveillance_synth.nodes.executor_node\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
+    )
+    assert out.returncode != 0
+    assert "blocked for this test" in out.stderr
