@@ -1,0 +1,300 @@
+"""GR(1) games on explicit graphs: attractors, winning regions and strategies.
+
+The agent wins a play iff ``(∧_i GF A_i) -> (∧_j GF G_j)``; safety guarantees are folded
+in by making violating states absorbing, outside every G_j and inside every A_i (see
+:func:`surveillance_synth.synthesis.solve_abstract_game`). The agent's winning region
+is the fixpoint of Piterman, Pnueli and Sa'ar (as in slugs):
+
+    Z = νZ. ∧_j μY. ∨_i νX. (G_j ∧ CPre_a(Z)) ∨ CPre_a(Y) ∨ (¬A_i ∧ CPre_a(X))
+
+and the target's is its negation,
+
+    Z' = μZ'. ∨_j νY'. ∧_i μX'. (¬G_j ∨ CPre_t(Z')) ∧ CPre_t(Y') ∧ (A_i ∨ CPre_t(X')),
+
+computed independently so that each is a check on the other. Every μ-step that is an
+attractor runs in time linear in the edges (frontier propagation with successor
+counters); sets are numpy boolean arrays over the nodes.
+
+Strategies: the agent's uses one counter of memory (the guarantee it pursues), the
+target's one counter (the assumption it pursues).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
+
+log = logging.getLogger(__name__)
+
+Mask = npt.NDArray[np.bool_]
+Ints = npt.NDArray[np.int64]
+
+NONE = -1
+
+
+class GameGraph:
+    """A two-player game graph in CSR form; every node has at least one successor."""
+
+    def __init__(self, agent_owned: Mask, succ_ptr: Ints, succ_idx: Ints) -> None:
+        self.n = int(agent_owned.shape[0])
+        self.agent_owned = agent_owned
+        self.succ_ptr = succ_ptr
+        self.succ_idx = succ_idx
+        self.outdeg = np.diff(succ_ptr)
+        if self.n and int(self.outdeg.min()) < 1:
+            raise ValueError("every node of a game graph needs a successor")
+        src = np.repeat(np.arange(self.n, dtype=np.int64), self.outdeg)
+        order = np.argsort(succ_idx, kind="stable")
+        self.pred_idx: Ints = src[order]
+        counts = np.bincount(succ_idx, minlength=self.n)
+        self.pred_ptr: Ints = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+        self._edge_pos = np.arange(succ_idx.shape[0], dtype=np.int64)
+
+    @property
+    def n_edges(self) -> int:
+        """Number of edges."""
+        return int(self.succ_idx.shape[0])
+
+    def successors(self, v: int) -> Ints:
+        """The successors of node ``v``."""
+        return self.succ_idx[self.succ_ptr[v] : self.succ_ptr[v + 1]]
+
+    def _gather(self, ptr: Ints, idx: Ints, nodes: Ints) -> tuple[Ints, Ints]:
+        starts = ptr[nodes]
+        lens = ptr[nodes + 1] - starts
+        total = int(lens.sum())
+        offs = np.repeat(starts - (np.cumsum(lens) - lens), lens)
+        return idx[np.arange(total, dtype=np.int64) + offs], np.repeat(nodes, lens)
+
+    def cpre(self, agent: bool, s: Mask) -> Mask:
+        """CPre of player ``agent`` (True) or target (False): the nodes it forces into ``s``."""
+        if self.n == 0:
+            return s.copy()
+        vals = s[self.succ_idx]
+        some = np.logical_or.reduceat(vals, self.succ_ptr[:-1])
+        every = np.logical_and.reduceat(vals, self.succ_ptr[:-1])
+        if agent:
+            return np.where(self.agent_owned, some, every)
+        return np.where(self.agent_owned, every, some)
+
+    def first_successor_in(self, s: Mask) -> Ints:
+        """Per node, its first successor in ``s`` (in successor order), or -1."""
+        if self.n == 0:
+            return np.zeros(0, dtype=np.int64)
+        big = self.n_edges
+        key = np.where(s[self.succ_idx], self._edge_pos, big)
+        first = np.minimum.reduceat(key, self.succ_ptr[:-1])
+        out = np.full(self.n, NONE, dtype=np.int64)
+        ok = first < big
+        out[ok] = self.succ_idx[first[ok]]
+        return out
+
+    def attractor(
+        self, agent: bool, target: Mask, within: Mask | None = None
+    ) -> tuple[Mask, Ints, Ints]:
+        """μX. target ∨ (within ∧ CPre_player(X)), with ranks and the player's choices.
+
+        Returns ``(set, rank, choice)``: ``rank`` is 0 on ``target``, the step at which a
+        node joined otherwise (-1 outside); ``choice[v]`` for a node of the player that
+        joined is a successor of smaller rank. Linear in the edges.
+        """
+        inset = target.copy()
+        rank = np.where(target, 0, NONE).astype(np.int64)
+        choice = np.full(self.n, NONE, dtype=np.int64)
+        allowed = np.ones(self.n, dtype=bool) if within is None else within
+        mine = self.agent_owned if agent else ~self.agent_owned
+        count = self.outdeg.copy()
+        frontier = np.flatnonzero(target)
+        r = 0
+        while frontier.size:
+            r += 1
+            preds, via = self._gather(self.pred_ptr, self.pred_idx, frontier)
+            keep = ~inset[preds] & allowed[preds]
+            preds, via = preds[keep], via[keep]
+            own = mine[preds]
+            p_nodes, first = np.unique(preds[own], return_index=True)
+            choice[p_nodes] = via[own][first]
+            o_nodes = preds[~own]
+            if o_nodes.size:
+                np.subtract.at(count, o_nodes, 1)
+                o_new = np.unique(o_nodes[count[o_nodes] == 0])
+            else:
+                o_new = o_nodes
+            new = np.union1d(p_nodes, o_new)
+            inset[new] = True
+            rank[new] = r
+            frontier = new
+        return inset, rank, choice
+
+
+@dataclass
+class AgentSolution:
+    """The agent's winning region Z and a strategy with memory ``j`` (guarantee index).
+
+    In mode ``j`` at a target node in ``base[j]`` (G_j holds and the agent can keep the
+    play in Z) the mode advances to ``j+1``; at an agent node ``v`` the agent moves to
+    ``choice[j][v]``.
+    """
+
+    winning: Mask
+    base: list[Mask]
+    choice: list[Ints]
+
+
+@dataclass
+class TargetSolution:
+    """The target's winning region and a strategy with memory ``i`` (assumption index).
+
+    For a target node ``u``: ``attr_choice[u]`` if it was won by attraction; otherwise
+    ``down_choice[u]`` into an earlier-won region if there is one, else pursue
+    assumption ``i`` with ``pursue[i][u]`` (advancing ``i`` past satisfied assumptions).
+    """
+
+    winning: Mask
+    attr_choice: Ints
+    down_choice: Ints
+    pursue: list[Ints]
+    assumptions: list[Mask]
+    level: Ints = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def move(self, u: int, i: int) -> tuple[int, int]:
+        """The target's move at target node ``u`` with memory ``i``: (successor, new i)."""
+        if self.attr_choice[u] != NONE:
+            return int(self.attr_choice[u]), i
+        if self.down_choice[u] != NONE:
+            return int(self.down_choice[u]), i
+        n_a = len(self.assumptions)
+        if self.assumptions[i][u]:
+            for step in range(1, n_a + 1):
+                cand = (i + step) % n_a
+                if not self.assumptions[cand][u] or step == n_a:
+                    i = cand
+                    break
+        succ = int(self.pursue[i][u])
+        if succ == NONE:
+            raise RuntimeError(f"target strategy undefined at node {u}")
+        return succ, i
+
+
+def solve_agent(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -> AgentSolution:
+    """The agent's GR(1) winning region and strategy (ν Z, μ Y, ν X fixpoint)."""
+    if not guarantees or not assumptions:
+        raise ValueError("pass [all nodes] for an empty list of guarantees or assumptions")
+    trivial = len(assumptions) == 1 and bool(assumptions[0].all())
+    z = np.ones(g.n, dtype=bool)
+    iterations = 0
+    while True:
+        iterations += 1
+        cz = g.cpre(True, z)
+        z_new = z.copy()
+        bases: list[Mask] = []
+        choices: list[Ints] = []
+        for gj in guarantees:
+            base = gj & cz
+            if trivial:
+                y, _, choice = g.attractor(True, base)
+            else:
+                y, choice = _agent_y(g, base, assumptions)
+            bases.append(base)
+            choices.append(choice)
+            z_new &= y
+        if np.array_equal(z_new, z):
+            break
+        z = z_new
+    log.debug("agent fixpoint: %d outer iterations, %d winning nodes", iterations, int(z.sum()))
+    return AgentSolution(winning=z, base=bases, choice=choices)
+
+
+def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, Ints]:
+    """μY. ∨_i νX. base ∨ CPre_a(Y) ∨ (¬A_i ∧ CPre_a(X)), with the agent's choices."""
+    y = np.zeros(g.n, dtype=bool)
+    choice = np.full(g.n, NONE, dtype=np.int64)
+    while True:
+        t = base | g.cpre(True, y)
+        xs = []
+        for a_i in assumptions:
+            # νX. T ∨ (¬A_i ∧ CPre_a(X)) is the complement of the target's attractor to
+            # A_i avoiding T.
+            w, _, _ = g.attractor(False, ~t & a_i, within=~t)
+            xs.append(~w)
+        y_new = np.logical_or.reduce(xs)
+        new = y_new & ~y
+        if not new.any():
+            return y, choice
+        agent_new = new & g.agent_owned
+        toward_y = g.first_successor_in(y)
+        progress = agent_new & (toward_y != NONE)
+        choice[progress] = toward_y[progress]
+        rest = agent_new & ~progress
+        for x in xs:
+            if not rest.any():
+                break
+            stay = rest & x
+            if stay.any():
+                inside = g.first_successor_in(x)
+                choice[stay] = inside[stay]
+                rest &= ~stay
+        y = y_new
+
+
+def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -> TargetSolution:
+    """The target's winning region and strategy (μ Z', ν Y', μ X' fixpoint).
+
+    Regions are won in order (level k, guarantee j), each one's region Y' computed with
+    every earlier region counted in Z' (a Gauss-Seidel sweep of the μ-iteration, same
+    least fixpoint). Along a play the region never increases, so it settles; in its
+    last region ``(k, j)`` the target avoids G_j and visits every A_i in turn.
+    """
+    n = g.n
+    won = np.zeros(n, dtype=bool)
+    attr_choice = np.full(n, NONE, dtype=np.int64)
+    down_choice = np.full(n, NONE, dtype=np.int64)
+    pursue = [np.full(n, NONE, dtype=np.int64) for _ in assumptions]
+    level = np.full(n, NONE, dtype=np.int64)
+    k = 0
+    while True:
+        k += 1
+        before = int(won.sum())
+        for gj in guarantees:
+            h = ~gj | g.cpre(False, won)
+            y = np.ones(n, dtype=bool)
+            while True:
+                r = h & g.cpre(False, y)
+                attrs = [g.attractor(False, r & a_i, within=r) for a_i in assumptions]
+                y_new = np.logical_and.reduce([a[0] for a in attrs])
+                if np.array_equal(y_new, y):
+                    break
+                y = y_new
+            fresh = y & ~won
+            if not fresh.any():
+                continue
+            level[fresh] = k
+            into_won = g.first_successor_in(won)
+            down = fresh & (into_won != NONE)
+            down_choice[down] = into_won[down]
+            in_y = g.first_successor_in(y)
+            for i, (_, rank, choice) in enumerate(attrs):
+                at_goal = fresh & (rank == 0)
+                pursue[i][at_goal] = in_y[at_goal]
+                moving = fresh & (rank > 0)
+                pursue[i][moving] = choice[moving]
+            won |= fresh
+        attracted, _, choice = g.attractor(False, won)
+        fresh = attracted & ~won
+        attr_choice[fresh] = choice[fresh]
+        level[fresh] = k
+        won = attracted
+        if int(won.sum()) == before:
+            break
+    log.debug("target fixpoint: %d outer iterations, %d winning nodes", k, int(won.sum()))
+    return TargetSolution(
+        winning=won,
+        attr_choice=attr_choice,
+        down_choice=down_choice,
+        pursue=pursue,
+        assumptions=assumptions,
+        level=level,
+    )

@@ -1,0 +1,109 @@
+"""Belief refinement for safety (Section IV): spurious leaves and Algorithm 2.
+
+A leaf of the counterexample tree violates a safety guarantee abstractly; when its
+concrete annotation (Algorithm 1, :mod:`.propagation`) satisfies every safety
+guarantee, the path from the root to it is not concretizable. Backward partition
+splitting (Algorithm 2) then confines the abstract belief at the leaf to its concrete
+one, ``C_n = {Q ∩ B_n}``, and walks back to the last state where the target was seen,
+splitting at each step ``j`` the blocks of ``A_j`` by
+
+    B := {t ∈ γ(A_j) : (post(t) \\ vis(a_j)) ⊆ γ(C_{j+1})}
+
+(the observation-aware reading of the paper's ``post(t) ∩ γ(A_{j+1}) ⊆ γ(C_{j+1})``).
+:func:`split_backward` is that procedure for any path of D, a lasso included: there the
+sets are iterated around the cycle until stable, so every traversal stays confined.
+"""
+
+from __future__ import annotations
+
+import logging
+
+from surveillance_synth import bitset
+from surveillance_synth.abstraction import Partition, is_at
+from surveillance_synth.belief import UNSEEN, BeliefModel
+from surveillance_synth.refinement.propagation import PropagationGraph, Witness
+from surveillance_synth.spec import Spec
+
+log = logging.getLogger(__name__)
+
+
+def spurious_leaf(d_graph: PropagationGraph, model: BeliefModel, spec: Spec) -> Witness | None:
+    """Algorithm 1's verdict: the first leaf whose concrete belief is safe, as a path."""
+    cex = d_graph.cex
+    for d, c in enumerate(d_graph.cnode):
+        if not cex.leaf[c]:
+            continue
+        a = d_graph.agent(d)
+        b = d_graph.belief[d]
+        if all(model.holds(atom, a, b) for atom in spec.safety):
+            path = d_graph.path_to(d)
+            return Witness(kind="safety", positions=path, constraints={len(path) - 1: b})
+    return None
+
+
+def refine_by(partition: Partition, splits: list[tuple[int, int]]) -> Partition:
+    """Split every block ``q`` of each abstract belief ``A`` in ``splits`` by its set ``S``.
+
+    ``splits`` holds pairs ``(A, S)``: each block of ``A`` becomes ``Q ∩ S`` and ``Q \\ S``.
+    """
+    by_block: dict[int, list[int]] = {}
+    for abstract, s in splits:
+        for q in bitset.members(abstract):
+            by_block.setdefault(q, []).append(s)
+    blocks: list[int] = []
+    for q, block in enumerate(partition.blocks):
+        parts = [block]
+        for s in by_block.get(q, ()):
+            parts = [p for part in parts for p in (part & s, part & ~s) if p]
+        blocks.extend(parts)
+    return Partition(blocks, partition.n)
+
+
+def split_backward(
+    partition: Partition, model: BeliefModel, d_graph: PropagationGraph, witness: Witness
+) -> Partition:
+    """Algorithm 2 along ``witness``: the refined partition confining every position."""
+    cex = d_graph.cex
+    abstract = cex.solved.abstract
+    states = abstract.target_states
+    post_mask = model.post_mask
+    n = len(witness.positions)
+    agents, codes, obs, regions = [], [], [], []
+    for d in witness.positions:
+        c = d_graph.cnode[d]
+        a, code = states[cex.state[c]]
+        agents.append(a)
+        codes.append(code)
+        obs.append(cex.observation[c])
+        regions.append(abstract.gamma_of_code(code))
+    for x, s in witness.constraints.items():
+        regions[x] &= s
+
+    def successor(x: int) -> int | None:
+        if x + 1 < n:
+            return x + 1
+        return witness.loop_to
+
+    changed = True
+    while changed:
+        changed = False
+        for x in range(n - 1, -1, -1):
+            y = successor(x)
+            if y is None or is_at(codes[x]) or obs[x] != UNSEEN:
+                continue
+            escape = model.hidden[agents[x]] & ~regions[y]
+            keep = 0
+            for t in bitset.members(regions[x]):
+                if not post_mask[t] & escape:
+                    keep |= 1 << t
+            if keep != regions[x]:
+                regions[x] = keep
+                changed = True
+    for x, d in enumerate(witness.positions):
+        b = d_graph.belief[d]
+        if b & ~regions[x]:
+            raise RuntimeError(f"backward splitting lost the concrete belief at position {x}")
+    splits = [(codes[x] >> 1, regions[x]) for x in range(n) if not is_at(codes[x])]
+    refined = refine_by(partition, splits)
+    log.debug("backward splitting: %d -> %d blocks", len(partition), len(refined))
+    return refined

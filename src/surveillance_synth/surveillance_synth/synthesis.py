@@ -1,0 +1,124 @@
+"""Solving an abstract belief game α_Q(G) for a spec (Sections III and V-C).
+
+The abstract game is turned into a :class:`~surveillance_synth.gr1.GameGraph`: target
+states ``(a, A)`` are the nodes where the target moves, agent states ``(a, A')`` the
+nodes where the agent moves. Atoms are evaluated on abstract states as Section III
+defines (p_K on γ(A) minus what is in sight; agent labels exactly; an assumption
+``GF NAME`` holds when γ(A) meets the label). A state violating a safety guarantee is
+made absorbing, outside every Büchi set and inside every assumption set, so that the
+GR(1) fixpoints decide safety and liveness together (CONTRACT §3: assumptions never
+excuse a safety violation).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass
+
+import numpy as np
+
+from surveillance_synth.abstraction import AbstractGame
+from surveillance_synth.belief import BeliefModel
+from surveillance_synth.gr1 import (
+    AgentSolution,
+    GameGraph,
+    Mask,
+    TargetSolution,
+    solve_agent,
+    solve_target,
+)
+from surveillance_synth.spec import Spec
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class SolvedGame:
+    """An abstract game with its GR(1) encoding and the solution of whoever wins."""
+
+    abstract: AbstractGame
+    spec: Spec
+    graph: GameGraph
+    unsafe: Mask
+    guarantees: list[Mask]
+    assumptions: list[Mask]
+    agent: AgentSolution | None
+    target: TargetSolution | None
+
+    @property
+    def n_target_states(self) -> int:
+        """Number of target states (belief states) of the abstract game."""
+        return len(self.abstract.target_states)
+
+    @property
+    def realizable(self) -> bool:
+        """Whether the agent wins from the initial state (node 0)."""
+        return self.agent is not None
+
+
+def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Mask], list[Mask]]:
+    """The game graph and the unsafe, guarantee and assumption masks of ``abstract``."""
+    model = BeliefModel(abstract.game)
+    nt = len(abstract.target_states)
+    na = len(abstract.agent_states)
+    n = nt + na
+    unsafe = np.zeros(n, dtype=bool)
+    buchi = [np.zeros(n, dtype=bool) for _ in spec.buchi]
+    assume = [np.zeros(n, dtype=bool) for _ in spec.assumptions]
+    for u, (a, _code) in enumerate(abstract.target_states):
+        conc = abstract.concretization[u]
+        if not all(model.holds(atom, a, conc) for atom in spec.safety):
+            unsafe[u] = True
+            continue
+        for j, atom in enumerate(spec.buchi):
+            buchi[j][u] = model.holds(atom, a, conc)
+        for i, label in enumerate(spec.assumptions):
+            assume[i][u] = model.assumption_holds(label, conc)
+    degrees = np.empty(n, dtype=np.int64)
+    flat: list[int] = []
+    for u, succ in enumerate(abstract.target_succ):
+        if unsafe[u]:
+            flat.append(u)
+            degrees[u] = 1
+        else:
+            flat.extend(nt + v for _, v in succ)
+            degrees[u] = len(succ)
+    for v, agent_succ in enumerate(abstract.agent_succ):
+        flat.extend(agent_succ)
+        degrees[nt + v] = len(agent_succ)
+    ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
+    owner = np.zeros(n, dtype=bool)
+    owner[nt:] = True
+    graph = GameGraph(owner, ptr, np.asarray(flat, dtype=np.int64))
+    target_nodes = ~owner
+    guarantees = [b & ~unsafe for b in buchi] or [target_nodes & ~unsafe]
+    assumptions = [a | unsafe for a in assume] or [np.ones(n, dtype=bool)]
+    return graph, unsafe, guarantees, assumptions
+
+
+def solve_abstract_game(abstract: AbstractGame, spec: Spec) -> SolvedGame:
+    """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target)."""
+    graph, unsafe, guarantees, assumptions = encode(abstract, spec)
+    agent = solve_agent(graph, guarantees, assumptions)
+    agent_wins = bool(agent.winning[0])
+    target = None
+    if not agent_wins:
+        target = solve_target(graph, guarantees, assumptions)
+        if not np.array_equal(target.winning, ~agent.winning):
+            raise RuntimeError("GR(1) fixpoints disagree: agent and target regions overlap or gap")
+    log.debug(
+        "solved: %d nodes, %d edges, agent wins %s",
+        graph.n,
+        graph.n_edges,
+        agent_wins,
+    )
+    return SolvedGame(
+        abstract=abstract,
+        spec=spec,
+        graph=graph,
+        unsafe=unsafe,
+        guarantees=guarantees,
+        assumptions=assumptions,
+        agent=agent if agent_wins else None,
+        target=target,
+    )
