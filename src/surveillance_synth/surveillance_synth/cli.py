@@ -1,25 +1,50 @@
 """The command line of CONTRACT §5: ``python -m surveillance_synth VERB ...``.
 
+- ``solve GAME --spec SPEC [--partition FILE] [--strategy-out FILE] [--json]``
+- ``verify GAME STRATEGY --spec SPEC [--json]``
+
 User mistakes (bad files, bad specs) end with one line on standard error naming the
-problem and exit status 2; they never show a traceback.
+problem and exit status 2; they never show a traceback. ``verify`` exits 1 when the
+strategy is not winning.
 """
 
+from __future__ import annotations
+
 import argparse
+import json
 import logging
 import sys
 from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, NoReturn
 
 from surveillance_synth import __version__
+from surveillance_synth.abstraction import Partition
+from surveillance_synth.cegar import RoundLimitError, synthesize
+from surveillance_synth.errors import InputError
+from surveillance_synth.game import SurveillanceGame, load_game, load_json_file
+from surveillance_synth.spec import parse_spec
+from surveillance_synth.strategy import load_strategy
+from surveillance_synth.verify import verify_strategy
 
 log = logging.getLogger(__name__)
 
 EXIT_OK = 0
+EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
+EXIT_LIMIT = 3
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse with one-line errors (exit status 2)."""
+
+    def error(self, message: str) -> NoReturn:
+        self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of ``surveillance_synth`` and its verbs."""
-    parser = argparse.ArgumentParser(
+    parser = _Parser(
         prog="surveillance_synth",
         description=(
             "Synthesize surveillance strategies by belief abstraction and "
@@ -28,8 +53,91 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="log more (-vv: debug)")
-    parser.add_subparsers(dest="verb", metavar="VERB")
+    verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
+
+    solve = verbs.add_parser("solve", help="synthesize a strategy or prove there is none")
+    solve.add_argument("game", type=Path, help="surveillance-game/1 file")
+    solve.add_argument("--spec", required=True, help="specification, e.g. 'G p5 & GF goal'")
+    solve.add_argument("--partition", type=Path, help="initial partition: JSON list of blocks")
+    solve.add_argument("--strategy-out", type=Path, help="write the strategy file here")
+    solve.add_argument("--json", action="store_true", help="print one JSON object")
+    solve.add_argument("--max-rounds", type=int, help="give up after this many refinements")
+    solve.add_argument("--time-limit", type=float, help="give up after this many seconds")
+
+    verify = verbs.add_parser("verify", help="check a strategy against the exact belief game")
+    verify.add_argument("game", type=Path, help="surveillance-game/1 file")
+    verify.add_argument("strategy", type=Path, help="surveillance-strategy/1 file")
+    verify.add_argument("--spec", required=True, help="specification to check")
+    verify.add_argument("--json", action="store_true", help="print one JSON object")
     return parser
+
+
+def _load_partition(path: Path, game: SurveillanceGame) -> Partition:
+    data = load_json_file(path, "partition file")
+    try:
+        return Partition.from_lists(data, game.n_target)
+    except InputError as exc:
+        raise InputError(f"{path}: {exc}") from None
+
+
+def _solve(args: argparse.Namespace) -> int:
+    game = load_game(args.game)
+    spec = parse_spec(args.spec)
+    spec.check_labels(game)
+    partition = _load_partition(args.partition, game) if args.partition else None
+    try:
+        result = synthesize(
+            game, spec, partition, max_rounds=args.max_rounds, time_limit=args.time_limit
+        )
+    except RoundLimitError as exc:
+        print(f"surveillance_synth: {exc}", file=sys.stderr)
+        return EXIT_LIMIT
+    if args.strategy_out and result.strategy is not None:
+        try:
+            result.strategy.write(args.strategy_out)
+        except OSError as exc:
+            raise InputError(
+                f"{args.strategy_out}: cannot write strategy: {exc.strerror}"
+            ) from None
+    if args.json:
+        out: dict[str, Any] = {"spec": spec.text, **result.to_json()}
+        print(json.dumps(out))
+    else:
+        verdict = "realizable" if result.realizable else "unrealizable"
+        last = result.rounds[-1]
+        print(
+            f"{spec.text}: {verdict} after {result.iterations} refinement rounds; "
+            f"{len(result.partition)} blocks, {last.target_states} abstract states, "
+            f"{last.edges} edges, {result.seconds:.3f} s"
+        )
+        if result.strategy is not None and args.strategy_out:
+            print(f"strategy: {len(result.strategy)} nodes -> {args.strategy_out}")
+    return EXIT_OK
+
+
+def _verify(args: argparse.Namespace) -> int:
+    game = load_game(args.game)
+    strategy = load_strategy(args.strategy)
+    spec = parse_spec(args.spec)
+    spec.check_labels(game)
+
+    def shape(g: SurveillanceGame) -> dict[str, Any]:
+        data = g.to_json()
+        data.pop("names", None)
+        data.pop("name", None)
+        return data
+
+    if shape(strategy.game) != shape(game):
+        raise InputError(f"{args.strategy}: game: the embedded game is not {args.game}")
+    verdict = verify_strategy(game, strategy, spec)
+    if args.json:
+        print(json.dumps(verdict.to_json()))
+    else:
+        status = "OK" if verdict.ok else f"FAILED ({verdict.kind})"
+        print(f"{status}: {verdict.message}; {verdict.states} product states")
+        for step in verdict.play[-10:]:
+            print(f"  {step}")
+    return EXIT_OK if verdict.ok else EXIT_FAILED
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -42,6 +150,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     if args.verb is None:
-        parser.print_help()
+        parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
-    return EXIT_OK
+    try:
+        if args.verb == "solve":
+            return _solve(args)
+        return _verify(args)
+    except InputError as exc:
+        print(f"surveillance_synth: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
