@@ -38,7 +38,7 @@ class RoundLimitError(RuntimeError):
 class Round:
     """Statistics of one round of the loop."""
 
-    blocks: int
+    partition: Partition
     target_states: int
     agent_states: int
     edges: int
@@ -49,7 +49,7 @@ class Round:
     def to_json(self) -> dict[str, Any]:
         """The round as a JSON object."""
         out: dict[str, Any] = {
-            "blocks": self.blocks,
+            "blocks": len(self.partition),
             "abstract_states": self.target_states,
             "agent_states": self.agent_states,
             "edges": self.edges,
@@ -151,7 +151,7 @@ def synthesize(
         solved = solve_abstract_game(abstract, spec)
         t2 = time.perf_counter()
         rnd = Round(
-            blocks=len(q),
+            partition=q,
             target_states=len(abstract.target_states),
             agent_states=len(abstract.agent_states),
             edges=abstract.n_edges,

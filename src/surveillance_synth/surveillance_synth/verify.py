@@ -12,14 +12,16 @@ or a Büchi violation with its cycle.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.spec import Atom, Spec
 from surveillance_synth.strategy import Strategy
 
 State = tuple[int, frozenset[int]]
+Node = TypeVar("Node", bound=Hashable)
 
 
 @dataclass
@@ -186,11 +188,11 @@ def verify_strategy(game: SurveillanceGame, strategy: Strategy, spec: Spec) -> V
     return Verdict(True, states=len(order))
 
 
-def _components(edges: dict[State, list[State]], nodes: list[State]) -> list[list[State]]:
+def _components(edges: Mapping[Node, list[Node]], nodes: list[Node]) -> list[list[Node]]:
     """Kosaraju: SCCs of the subgraph induced by ``nodes``."""
     member = set(nodes)
-    seen: set[State] = set()
-    finish: list[State] = []
+    seen: set[Node] = set()
+    finish: list[Node] = []
     for root in nodes:
         if root in seen:
             continue
@@ -206,12 +208,12 @@ def _components(edges: dict[State, list[State]], nodes: list[State]) -> list[lis
             else:
                 stack.pop()
                 finish.append(v)
-    reverse: dict[State, list[State]] = {v: [] for v in nodes}
+    reverse: dict[Node, list[Node]] = {v: [] for v in nodes}
     for v in nodes:
         for w in edges[v]:
             if w in member:
                 reverse[w].append(v)
-    assigned: set[State] = set()
+    assigned: set[Node] = set()
     comps = []
     for root in reversed(finish):
         if root in assigned:
@@ -248,3 +250,80 @@ def _cycle_in(edges: dict[State, list[State]], members: set[State], start: State
                 back[w] = v
                 queue.append(w)
     return [start]
+
+
+def verify_counterexample(game: SurveillanceGame, spec: Spec, cex: dict[str, Any]) -> Verdict:
+    """Check that a counterexample (``solve --json``) is a target win in G_belief.
+
+    Every node's belief must be the true belief after the recorded play, every target
+    observation possible, every agent move answered, every leaf a safety violation,
+    and no cycle of the graph one the agent wins (all Büchi guarantees met, or some
+    assumption missed).
+    """
+    spec.check_labels(game)
+    nodes = cex["nodes"]
+    visible = [_set(v) for v in game.visible]
+    moves = [frozenset(m) for m in game.target_moves]
+    labels = {k: _set(v) for k, v in game.target_labels.items()}
+
+    def holds(atom: Atom, a: int, belief: frozenset[int]) -> bool:
+        if atom.k is not None:
+            return len(belief - visible[a]) <= atom.k
+        assert atom.label is not None
+        return (a in game.agent_labels[atom.label]) != atom.negated
+
+    root = nodes[cex["initial"]]
+    if root["agent"] != game.agent_initial or root["belief"] != [game.target_initial]:
+        return Verdict(False, "initial", "counterexample does not start at the initial state")
+    edges: dict[int, list[int]] = {}
+    for k, node in enumerate(nodes):
+        a, belief = node["agent"], frozenset(node["belief"])
+        if node.get("violates"):
+            if all(holds(atom, a, belief) for atom in spec.safety):
+                return Verdict(False, "leaf", f"leaf {k} satisfies every safety guarantee")
+            edges[k] = []
+            continue
+        reach = frozenset().union(*(moves[t] for t in belief))
+        obs = node["observation"]
+        if obs == "unseen":
+            after = reach - visible[a]
+        else:
+            t = int(obs.split(":")[1])
+            after = frozenset([t]) if t in reach and t in visible[a] else frozenset()
+        if not after:
+            return Verdict(False, "observation", f"node {k}: the target cannot make {obs!r}")
+        nxt = node["next"]
+        if sorted(map(int, nxt)) != sorted(game.agent_moves[a]):
+            return Verdict(
+                False,
+                "move",
+                f"node {k}: agent moves {sorted(map(int, nxt))} "
+                f"are not {sorted(game.agent_moves[a])}",
+            )
+        edges[k] = []
+        for a2, m in nxt.items():
+            succ = nodes[m]
+            if succ["agent"] != int(a2) or frozenset(succ["belief"]) != after:
+                return Verdict(
+                    False,
+                    "belief",
+                    f"node {k} -> {m}: expected agent {a2} with "
+                    f"belief {sorted(after)}, got {succ['agent']} {succ['belief']}",
+                )
+            edges[k].append(m)
+    states: dict[int, State] = {
+        k: (nodes[k]["agent"], frozenset(nodes[k]["belief"])) for k in edges
+    }
+    graph = {states[k]: [states[m] for m in edges[k]] for k in edges}
+    inner = [s for s in graph if graph[s]]
+    for comp in _components(graph, inner):
+        if len(comp) == 1 and comp[0] not in graph[comp[0]]:
+            continue
+        if all(any(holds(atom, s[0], s[1]) for s in comp) for atom in spec.buchi):
+            return Verdict(False, "cycle", "a cycle of the counterexample meets every guarantee")
+        for name in spec.assumptions:
+            quiet = [s for s in comp if not s[1] & labels[name]]
+            for sub in _components(graph, quiet):
+                if len(sub) > 1 or sub[0] in graph[sub[0]]:
+                    return Verdict(False, "cycle", f"a cycle of the counterexample misses {name}")
+    return Verdict(True, message="counterexample is a target win", states=len(nodes))

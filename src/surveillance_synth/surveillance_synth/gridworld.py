@@ -1,0 +1,151 @@
+"""Grid worlds: a map of free and obstacle cells turned into a surveillance game.
+
+Cells are numbered row-major (``cell = row * cols + col``, row 0 at the top). Each side
+moves to any free cell within its speed in 4-connected path distance through free cells
+(its own cell too if it may stay; a cell with no move at all keeps its occupant in
+place, so that T is total). The sensor sees a cell when the closed segment
+between the two cell centres touches no obstacle cell (a closed unit square, so a
+segment through an obstacle's corner is blocked), and, with a range, when the centres
+are at most that far apart (Euclidean). The game lists only free cells, and names each
+location by its cell number (CONTRACT §1).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+
+from surveillance_synth import bitset
+from surveillance_synth.game import SurveillanceGame, check_label_names
+
+
+@dataclass(frozen=True)
+class GridWorld:
+    """A rectangular grid with obstacles, start cells, speeds, sensor and labels."""
+
+    rows: int
+    cols: int
+    obstacles: frozenset[int]
+    agent_start: int
+    target_start: int
+    agent_speed: int = 1
+    target_speed: int = 1
+    agent_may_stay: bool = False
+    target_may_stay: bool = False
+    target_forbidden: frozenset[int] = frozenset()
+    sensor_range: float | None = None
+    agent_labels: dict[str, frozenset[int]] = field(default_factory=dict)
+    target_labels: dict[str, frozenset[int]] = field(default_factory=dict)
+    name: str = "grid"
+
+    @property
+    def free(self) -> list[int]:
+        """The free cells in increasing order."""
+        return [c for c in range(self.rows * self.cols) if c not in self.obstacles]
+
+    def neighbours(self, cell: int) -> Iterator[int]:
+        """The free 4-neighbours of ``cell``."""
+        r, c = divmod(cell, self.cols)
+        for dr, dc in ((-1, 0), (0, -1), (0, 1), (1, 0)):
+            rr, cc = r + dr, c + dc
+            if 0 <= rr < self.rows and 0 <= cc < self.cols:
+                n = rr * self.cols + cc
+                if n not in self.obstacles:
+                    yield n
+
+    def reachable(
+        self, cell: int, speed: int, may_stay: bool, blocked: Iterable[int] = ()
+    ) -> list[int]:
+        """Free cells within ``speed`` steps (BFS through free cells not in ``blocked``)."""
+        avoid = set(blocked)
+        dist = {cell: 0}
+        queue = deque([cell])
+        while queue:
+            v = queue.popleft()
+            if dist[v] == speed:
+                continue
+            for w in self.neighbours(v):
+                if w not in dist and w not in avoid:
+                    dist[w] = dist[v] + 1
+                    queue.append(w)
+        return sorted(c for c in dist if may_stay or c != cell)
+
+    def line_of_sight(self, a: int, b: int) -> bool:
+        """Whether the closed segment between the centres of ``a`` and ``b`` avoids obstacles."""
+        if self.sensor_range is not None:
+            (ra, ca), (rb, cb) = divmod(a, self.cols), divmod(b, self.cols)
+            if (ra - rb) ** 2 + (ca - cb) ** 2 > self.sensor_range**2:
+                return False
+        return not any(c in self.obstacles for c in touched_cells(a, b, self.cols))
+
+    def to_game(self) -> SurveillanceGame:
+        """The ``surveillance-game/1`` game of this world (free cells only)."""
+        free = self.free
+        index = {c: i for i, c in enumerate(free)}
+        agent_moves = tuple(
+            tuple(index[c] for c in self.reachable(cell, self.agent_speed, self.agent_may_stay))
+            or (index[cell],)
+            for cell in free
+        )
+        target_moves = tuple(
+            tuple(
+                index[c]
+                for c in self.reachable(cell, self.target_speed, self.target_may_stay)
+                if c not in self.target_forbidden
+            )
+            or (index[cell],)
+            for cell in free
+        )
+        visible = tuple(
+            bitset.from_iter(index[t] for t in free if self.line_of_sight(a, t)) for a in free
+        )
+        names = tuple(str(c) for c in free)
+        game = SurveillanceGame(
+            name=self.name,
+            agent_initial=index[self.agent_start],
+            target_initial=index[self.target_start],
+            agent_moves=agent_moves,
+            target_moves=target_moves,
+            visible=visible,
+            agent_labels={k: frozenset(index[c] for c in v) for k, v in self.agent_labels.items()},
+            target_labels={
+                k: bitset.from_iter(index[c] for c in v) for k, v in self.target_labels.items()
+            },
+            agent_names=names,
+            target_names=names,
+        )
+        check_label_names(game)
+        return game
+
+
+def touched_cells(a: int, b: int, cols: int) -> Iterator[int]:
+    """Every cell whose closed square meets the closed segment between two cell centres.
+
+    Exact integer arithmetic in doubled coordinates: centres at odd numbers, cell
+    ``(r, c)`` the square ``[2c, 2c+2] x [2r, 2r+2]``; for each column strip the
+    segment spans, the rows whose closed interval meets the segment's y-range there.
+    """
+    ra, ca = divmod(a, cols)
+    rb, cb = divmod(b, cols)
+    ax, ay, bx, by = 2 * ca + 1, 2 * ra + 1, 2 * cb + 1, 2 * rb + 1
+    if ax > bx:
+        ax, ay, bx, by = bx, by, ax, ay
+    dx, dy = bx - ax, by - ay
+    if dx == 0:
+        lo, hi = min(ay, by), max(ay, by)
+        for r in range(-((2 - lo) // 2), hi // 2 + 1):  # 2r <= hi and 2r + 2 >= lo
+            yield r * cols + ca
+        return
+    for c in range(min(ca, cb), max(ca, cb) + 1):
+        x_lo = max(ax, 2 * c)
+        x_hi = min(bx, 2 * c + 2)
+        # y * dx at both ends of the clipped piece
+        n1 = ay * dx + (x_lo - ax) * dy
+        n2 = ay * dx + (x_hi - ax) * dy
+        n_lo, n_hi = min(n1, n2), max(n1, n2)
+        # rows r with 2r*dx <= n_hi and (2r+2)*dx >= n_lo
+        r_min = -((-(n_lo - 2 * dx)) // (2 * dx))
+        r_max = n_hi // (2 * dx)
+        for r in range(r_min, r_max + 1):
+            yield r * cols + c

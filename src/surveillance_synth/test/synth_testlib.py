@@ -1,0 +1,132 @@
+"""Helpers of the synthesis tests: the paper's 5x5 game (Figure 1) and its partitions."""
+
+from __future__ import annotations
+
+import os
+import random
+from pathlib import Path
+
+from surveillance_synth import bitset
+from surveillance_synth.abstraction import Partition
+from surveillance_synth.game import SurveillanceGame
+from surveillance_synth.gridworld import GridWorld
+
+SHARED = Path(
+    os.environ.get("SURVEILLANCE_SHARED", Path(__file__).resolve().parents[3] / ".." / "shared")
+)
+PAPER5X5 = SHARED / "examples" / "paper5x5.json"
+
+
+class Cells:
+    """Translate the paper's cell numbers to location indices and back."""
+
+    def __init__(self, game: SurveillanceGame) -> None:
+        assert game.target_names is not None
+        self.index = {int(n): i for i, n in enumerate(game.target_names)}
+        self.cell = {i: c for c, i in self.index.items()}
+
+    def __call__(self, *cells: int) -> list[int]:
+        return [self.index[c] for c in cells]
+
+    def mask(self, *cells: int) -> int:
+        out = 0
+        for i in self(*cells):
+            out |= 1 << i
+        return out
+
+    def cells(self, mask: int) -> set[int]:
+        return {self.cell[i] for i in range(mask.bit_length()) if mask >> i & 1}
+
+
+def rows_partition(game: SurveillanceGame, cells: Cells) -> Partition:
+    """Example 5: Q_i is the i-th row of the grid."""
+    rows: dict[int, list[int]] = {}
+    for c, i in cells.index.items():
+        rows.setdefault(c // 5, []).append(i)
+    return Partition.from_lists([rows[r] for r in sorted(rows)], game.n_target)
+
+
+def columns_partition(game: SurveillanceGame, cells: Cells) -> Partition:
+    """Example 7: Q_1 the first two columns, Q_2 the other three."""
+    left = [i for c, i in cells.index.items() if c % 5 < 2]
+    right = [i for c, i in cells.index.items() if c % 5 >= 2]
+    return Partition.from_lists([left, right], game.n_target)
+
+
+# Seeded random games and specs for the property tests.
+
+
+def random_grid_game(rng: random.Random) -> SurveillanceGame:
+    """A small grid world: random obstacles, speeds, staying, range and labels."""
+    while True:
+        rows, cols = rng.randint(2, 4), rng.randint(2, 4)
+        cells = list(range(rows * cols))
+        obstacles = frozenset(c for c in cells if rng.random() < 0.2)
+        free = [c for c in cells if c not in obstacles]
+        if len(free) >= 3:
+            break
+    agent, target = rng.sample(free, 2)
+    world = GridWorld(
+        rows=rows,
+        cols=cols,
+        obstacles=obstacles,
+        agent_start=agent,
+        target_start=target,
+        agent_speed=rng.choice([1, 1, 2]),
+        target_speed=1,
+        agent_may_stay=rng.random() < 0.5,
+        target_may_stay=rng.random() < 0.5,
+        sensor_range=rng.choice([None, None, 1.5, 2.5]),
+        agent_labels={"goal": frozenset(rng.sample(free, rng.randint(1, 2)))},
+        target_labels={"den": frozenset(rng.sample(free, rng.randint(1, 3)))},
+    )
+    return world.to_game()
+
+
+def random_graph_game(rng: random.Random) -> SurveillanceGame:
+    """A general surveillance game: random move relations and areas of sight."""
+    na, nt = rng.randint(2, 6), rng.randint(2, 7)
+    agent_moves = tuple(
+        tuple(sorted(rng.sample(range(na), rng.randint(1, min(3, na))))) for _ in range(na)
+    )
+    target_moves = tuple(
+        tuple(sorted(rng.sample(range(nt), rng.randint(1, min(3, nt))))) for _ in range(nt)
+    )
+    visible = tuple(bitset.from_iter(t for t in range(nt) if rng.random() < 0.4) for _ in range(na))
+    return SurveillanceGame(
+        name="random",
+        agent_initial=rng.randrange(na),
+        target_initial=rng.randrange(nt),
+        agent_moves=agent_moves,
+        target_moves=target_moves,
+        visible=visible,
+        agent_labels={"goal": frozenset(rng.sample(range(na), rng.randint(1, 2)))},
+        target_labels={"den": bitset.from_iter(rng.sample(range(nt), rng.randint(1, 2)))},
+    )
+
+
+SPEC_TEMPLATES = [
+    "G p{k}",
+    "GF p{k}",
+    "G p{k} & GF goal",
+    "GF p{k} & GF goal",
+    "G p{j} & GF p{k}",
+    "GF den -> GF p{k}",
+    "GF den -> G p{k} & GF goal",
+    "GF den -> GF p{k} & GF !goal",
+    "G !goal & GF p{k}",
+]
+
+
+def random_spec(rng: random.Random) -> str:
+    """A spec over p_K, the agent label ``goal`` and the target label ``den``."""
+    j, k = sorted((rng.randint(1, 4), rng.randint(1, 3)), reverse=True)
+    return rng.choice(SPEC_TEMPLATES).format(j=j, k=k)
+
+
+def random_partition(rng: random.Random, n: int) -> Partition:
+    """A random partition of ``n`` locations into at most 3 blocks."""
+    groups = [rng.randrange(min(3, n)) for _ in range(n)]
+    return Partition(
+        [bitset.from_iter(t for t in range(n) if groups[t] == g) for g in set(groups)], n
+    )
