@@ -19,7 +19,7 @@ from typing import Any
 from surveillance_synth import bitset
 from surveillance_synth.abstraction import Partition, build_abstract_game
 from surveillance_synth.belief import BeliefModel, observation_key
-from surveillance_synth.counterexample import extract_counterexample
+from surveillance_synth.counterexample import AbstractCounterexample
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.refinement import general
 from surveillance_synth.refinement.propagation import PropagationGraph
@@ -110,19 +110,18 @@ def concrete_counterexample(d_graph: PropagationGraph) -> dict[str, Any]:
     ``observation`` (``seen:<t>`` or ``unseen``) and ``next`` maps each agent move to
     the next node; ``violates`` marks states that break a safety guarantee.
     """
-    cex = d_graph.cex
-    abstract = cex.solved.abstract
+    abstract = d_graph.cex.solved.abstract
     game = abstract.game
     nodes = []
     for d in range(len(d_graph)):
-        c = d_graph.cnode[d]
         a = d_graph.agent(d)
         node: dict[str, Any] = {"agent": a, "belief": bitset.to_list(d_graph.belief[d])}
-        if cex.leaf[c]:
+        move = d_graph.move[d]
+        if move is None:
             node["violates"] = True
         else:
-            node["observation"] = observation_key(cex.observation[c])
-            v = cex.agent_state[c]
+            node["observation"] = observation_key(move.observation)
+            v = move.agent_state
             moves = [abstract.target_states[w][0] for w in abstract.agent_succ[v]]
             node["next"] = {str(m): s for m, s in zip(moves, d_graph.succ[d], strict=True)}
         nodes.append(node)
@@ -182,14 +181,13 @@ def synthesize(
                 seconds=time.perf_counter() - start,
                 phases=phases,
             )
-        cex = extract_counterexample(solved)
+        cex = AbstractCounterexample(solved)
         analysis = general.analyse(cex, model)
         t3 = time.perf_counter()
         phases["analyse"] += t3 - t2
         rnd.seconds["analyse"] = t3 - t2
         witness = analysis.witness
         rnd.counterexample = {
-            "nodes": len(cex),
             "propagated": len(analysis.d_graph),
             "kind": "concrete" if witness is None else witness.kind,
         }

@@ -1,84 +1,57 @@
 """Abstract counterexamples: the target's winning strategy in α_Q(G) (Sections IV-A, V-A).
 
 For a safety objective the counterexample is a tree (Section IV-A): the target's move
-at each state and every agent reply, down to states violating the objective. For
-general objectives it is a graph that may contain cycles (Section V-A). Both are
-built here as the same finite graph: nodes are target states paired with the target's
-memory (the assumption it pursues), each with the target's chosen observation and one
-successor per agent move; leaves are abstract states that violate a safety guarantee.
+at each state and every agent reply, down to states that violate the objective; for
+general objectives a graph that may contain cycles (Section V-A). Here it is the
+target's winning strategy of :mod:`.gr1` seen in the terms of the abstract game: at a
+target state ``u`` with memory ``i``, the moves the strategy allows, each an
+observation with the agent state it leads to. Forward propagation
+(:mod:`.refinement.propagation`) unfolds it from the initial state, taking at each
+node the first allowed move the concrete target can make, so the unfolded graph is
+both the abstract counterexample and its annotation D.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
+from surveillance_synth.gr1 import TargetSolution
 from surveillance_synth.synthesis import SolvedGame
 
 
-@dataclass
-class CounterexampleGraph:
-    """C_abstract, the target's strategy unfolded from the initial state.
+@dataclass(frozen=True)
+class Move:
+    """A target move of the counterexample: observation, agent state, new memory."""
 
-    ``state[c]`` is a target state of α_Q(G) and ``leaf[c]`` whether it violates safety;
-    inner nodes have the chosen ``observation[c]``, the ``agent_state[c]`` it leads to and
-    ``children[c]``, one per agent move in the order of ``agent.moves``.
-    """
-
-    solved: SolvedGame
-    state: list[int]
-    memory: list[int]
-    leaf: list[bool]
-    observation: list[int]
-    agent_state: list[int]
-    children: list[list[int]]
-
-    def __len__(self) -> int:
-        return len(self.state)
+    observation: int
+    agent_state: int
+    memory: int
 
 
-def extract_counterexample(solved: SolvedGame) -> CounterexampleGraph:
-    """The target's winning strategy from the initial state, unfolded into C_abstract."""
-    target = solved.target
-    if target is None:
-        raise ValueError("the target does not win this abstract game")
-    abstract = solved.abstract
-    nt = len(abstract.target_states)
-    index = {(0, 0): 0}
-    order = [(0, 0)]
-    leaf: list[bool] = []
-    observation: list[int] = []
-    agent_state: list[int] = []
-    children: list[list[int]] = []
-    k = 0
-    while k < len(order):
-        u, i = order[k]
-        k += 1
-        if solved.unsafe[u]:
-            leaf.append(True)
-            observation.append(0)
-            agent_state.append(-1)
-            children.append([])
-            continue
-        v_node, i_next = target.move(u, i)
-        v = v_node - nt
-        obs = next(o for o, w in abstract.target_succ[u] if w == v)
-        kids = []
-        for w in abstract.agent_succ[v]:
-            key = (w, i_next)
-            if key not in index:
-                index[key] = len(order)
-                order.append(key)
-            kids.append(index[key])
-        leaf.append(False)
-        observation.append(obs)
-        agent_state.append(v)
-        children.append(kids)
-    return CounterexampleGraph(
-        solved=solved,
-        state=[u for u, _ in order],
-        memory=[i for _, i in order],
-        leaf=leaf,
-        observation=observation,
-        agent_state=agent_state,
-        children=children,
-    )
+class AbstractCounterexample:
+    """The target's winning strategy in a solved abstract game that the agent loses."""
+
+    def __init__(self, solved: SolvedGame) -> None:
+        if solved.target is None:
+            raise ValueError("the target does not win this abstract game")
+        self.solved = solved
+        self.target: TargetSolution = solved.target
+        abstract = solved.abstract
+        self._nt = len(abstract.target_states)
+        self._observation = [{v: obs for obs, v in succ} for succ in abstract.target_succ]
+
+    def is_leaf(self, u: int) -> bool:
+        """Whether target state ``u`` violates a safety guarantee (a leaf, Section IV-A)."""
+        return bool(self.solved.unsafe[u])
+
+    def moves(self, u: int, memory: int) -> list[Move]:
+        """The moves the strategy allows at target state ``u``, best first."""
+        out = []
+        for node, m in self.target.moves(u, memory):
+            v = node - self._nt
+            out.append(Move(self._observation[u][v], v, m))
+        return out
+
+    def replies(self, agent_state: int) -> list[int]:
+        """The target states the agent can move to from ``agent_state``."""
+        return self.solved.abstract.agent_succ[agent_state]

@@ -16,13 +16,14 @@ attractor runs in time linear in the edges (frontier propagation with successor
 counters); sets are numpy boolean arrays over the nodes.
 
 Strategies: the agent's uses one counter of memory (the guarantee it pursues), the
-target's one counter (the assumption it pursues).
+target's one counter (the assumption it pursues); for the target every winning move is
+kept, so that a counterexample can pick, among them, one a concrete target can make.
 """
 
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 import numpy.typing as npt
@@ -144,39 +145,71 @@ class AgentSolution:
     choice: list[Ints]
 
 
+UNWON = np.iinfo(np.int64).max
+
+
 @dataclass
 class TargetSolution:
-    """The target's winning region and a strategy with memory ``i`` (assumption index).
+    """The target's winning region and every move its winning strategy may make.
 
-    For a target node ``u``: ``attr_choice[u]`` if it was won by attraction; otherwise
-    ``down_choice[u]`` into an earlier-won region if there is one, else pursue
-    assumption ``i`` with ``pursue[i][u]`` (advancing ``i`` past satisfied assumptions).
+    Nodes are won region by region: ``region[v]`` numbers them in the order they were
+    won (UNWON outside). A region is either an attractor step (``attr_rank`` orders it)
+    or a set Y' for guarantee ``region_j`` in which the target keeps away from G_j and
+    visits every A_i in turn (``pursue_rank[i]`` orders the approach to A_i). Along any
+    play where the target takes one of :meth:`moves`, the region never increases and
+    finally settles in some Y' region, where the target wins. Memory ``i`` is the
+    assumption the target pursues.
     """
 
+    graph: GameGraph
     winning: Mask
-    attr_choice: Ints
-    down_choice: Ints
-    pursue: list[Ints]
+    region: Ints
+    attracted: Mask
+    attr_rank: Ints
+    region_j: Ints
+    pursue_rank: list[Ints]
+    guarantees: list[Mask]
     assumptions: list[Mask]
-    level: Ints = field(default_factory=lambda: np.zeros(0, dtype=np.int64))
+
+    def _advance(self, u: int, i: int) -> int:
+        """Memory after target node ``u``: move past the assumptions ``u`` satisfies."""
+        n_a = len(self.assumptions)
+        for _ in range(n_a):
+            if not self.assumptions[i][u]:
+                break
+            i = (i + 1) % n_a
+        return i
+
+    def moves(self, u: int, i: int) -> list[tuple[int, int]]:
+        """The target's winning moves at target node ``u`` with memory ``i``, best first.
+
+        Each is ``(successor, new memory)``: moves into an earlier region first, then
+        moves that progress inside ``u``'s own region.
+        """
+        if not self.winning[u]:
+            raise ValueError(f"node {u} is not won by the target")
+        succ = self.graph.successors(u)
+        here = self.region[u]
+        down = [(int(w), i) for w in succ if self.region[w] < here]
+        if self.attracted[u]:
+            rank = self.attr_rank
+            return down + [
+                (int(w), i) for w in succ if self.region[w] == here and rank[w] < rank[u]
+            ]
+        if self.guarantees[int(self.region_j[u])][u]:
+            return down
+        i2 = self._advance(u, i)
+        rank = self.pursue_rank[i2]
+        same = [
+            (int(w), i2)
+            for w in succ
+            if self.region[w] == here and (rank[u] == 0 or rank[w] < rank[u])
+        ]
+        return down + same
 
     def move(self, u: int, i: int) -> tuple[int, int]:
-        """The target's move at target node ``u`` with memory ``i``: (successor, new i)."""
-        if self.attr_choice[u] != NONE:
-            return int(self.attr_choice[u]), i
-        if self.down_choice[u] != NONE:
-            return int(self.down_choice[u]), i
-        n_a = len(self.assumptions)
-        if self.assumptions[i][u]:
-            for step in range(1, n_a + 1):
-                cand = (i + step) % n_a
-                if not self.assumptions[cand][u] or step == n_a:
-                    i = cand
-                    break
-        succ = int(self.pursue[i][u])
-        if succ == NONE:
-            raise RuntimeError(f"target strategy undefined at node {u}")
-        return succ, i
+        """The first of :meth:`moves`."""
+        return self.moves(u, i)[0]
 
 
 def solve_agent(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -> AgentSolution:
@@ -243,22 +276,23 @@ def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, I
 def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -> TargetSolution:
     """The target's winning region and strategy (μ Z', ν Y', μ X' fixpoint).
 
-    Regions are won in order (level k, guarantee j), each one's region Y' computed with
-    every earlier region counted in Z' (a Gauss-Seidel sweep of the μ-iteration, same
-    least fixpoint). Along a play the region never increases, so it settles; in its
-    last region ``(k, j)`` the target avoids G_j and visits every A_i in turn.
+    Regions are won in order (level k, guarantee j), each one's Y' computed with every
+    earlier region counted in Z' (a Gauss-Seidel sweep of the μ-iteration, same least
+    fixpoint), and after each level the target's attractor of all that is won.
     """
     n = g.n
     won = np.zeros(n, dtype=bool)
-    attr_choice = np.full(n, NONE, dtype=np.int64)
-    down_choice = np.full(n, NONE, dtype=np.int64)
-    pursue = [np.full(n, NONE, dtype=np.int64) for _ in assumptions]
-    level = np.full(n, NONE, dtype=np.int64)
+    region = np.full(n, UNWON, dtype=np.int64)
+    attracted = np.zeros(n, dtype=bool)
+    attr_rank = np.full(n, NONE, dtype=np.int64)
+    region_j = np.full(n, NONE, dtype=np.int64)
+    pursue_rank = [np.full(n, NONE, dtype=np.int64) for _ in assumptions]
+    count = 0
     k = 0
     while True:
         k += 1
         before = int(won.sum())
-        for gj in guarantees:
+        for j, gj in enumerate(guarantees):
             h = ~gj | g.cpre(False, won)
             y = np.ones(n, dtype=bool)
             while True:
@@ -271,30 +305,31 @@ def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) 
             fresh = y & ~won
             if not fresh.any():
                 continue
-            level[fresh] = k
-            into_won = g.first_successor_in(won)
-            down = fresh & (into_won != NONE)
-            down_choice[down] = into_won[down]
-            in_y = g.first_successor_in(y)
-            for i, (_, rank, choice) in enumerate(attrs):
-                at_goal = fresh & (rank == 0)
-                pursue[i][at_goal] = in_y[at_goal]
-                moving = fresh & (rank > 0)
-                pursue[i][moving] = choice[moving]
+            region[fresh] = count
+            count += 1
+            region_j[fresh] = j
+            for i, (_, rank, _) in enumerate(attrs):
+                pursue_rank[i][fresh] = rank[fresh]
             won |= fresh
-        attracted, _, choice = g.attractor(False, won)
-        fresh = attracted & ~won
-        attr_choice[fresh] = choice[fresh]
-        level[fresh] = k
-        won = attracted
+        closure, rank, _ = g.attractor(False, won)
+        fresh = closure & ~won
+        if fresh.any():
+            region[fresh] = count
+            count += 1
+            attracted |= fresh
+            attr_rank[fresh] = rank[fresh]
+            won = closure
         if int(won.sum()) == before:
             break
-    log.debug("target fixpoint: %d outer iterations, %d winning nodes", k, int(won.sum()))
+    log.debug("target fixpoint: %d levels, %d regions, %d winning nodes", k, count, int(won.sum()))
     return TargetSolution(
+        graph=g,
         winning=won,
-        attr_choice=attr_choice,
-        down_choice=down_choice,
-        pursue=pursue,
+        region=region,
+        attracted=attracted,
+        attr_rank=attr_rank,
+        region_j=region_j,
+        pursue_rank=pursue_rank,
+        guarantees=guarantees,
         assumptions=assumptions,
-        level=level,
     )

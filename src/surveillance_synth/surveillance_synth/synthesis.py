@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from surveillance_synth.abstraction import AbstractGame
-from surveillance_synth.belief import BeliefModel
+from surveillance_synth.belief import UNSEEN, BeliefModel
 from surveillance_synth.gr1 import (
     AgentSolution,
     GameGraph,
@@ -81,7 +81,10 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
             flat.append(u)
             degrees[u] = 1
         else:
-            flat.extend(nt + v for _, v in succ)
+            # the hidden move first: among equally good moves the target's strategy
+            # takes the first, and hiding is the one a concrete target can most often make
+            flat.extend(nt + v for obs, v in succ if obs == UNSEEN)
+            flat.extend(nt + v for obs, v in succ if obs != UNSEEN)
             degrees[u] = len(succ)
     for v, agent_succ in enumerate(abstract.agent_succ):
         flat.extend(agent_succ)

@@ -122,7 +122,7 @@ def find_lasso(d_graph: PropagationGraph, model: BeliefModel, spec: Spec) -> Wit
         return model.holds(spec.buchi[j], d_graph.agent(d), d_graph.belief[d])
 
     def abstract_g(j: int, d: int) -> bool:
-        return bool(solved.guarantees[j][cex.state[d_graph.cnode[d]]])
+        return bool(solved.guarantees[j][d_graph.state[d]])
 
     def concrete_a(i: int, d: int) -> bool:
         return model.assumption_holds(spec.assumptions[i], d_graph.belief[d])

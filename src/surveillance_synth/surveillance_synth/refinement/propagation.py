@@ -1,44 +1,94 @@
 """Forward belief-set propagation over an abstract counterexample (Algorithms 1 and 3).
 
-Each node of C_abstract is annotated with the concrete belief the agent really has when
-the target follows the counterexample: the graph D has nodes ``(c, B)``, ``B ⊆ γ(A_c)``.
+Each node of the abstract counterexample is annotated with the concrete belief the
+agent really has when the target follows it: the graph D has nodes ``(u, i, B)`` (an
+abstract target state, the target's memory, a concrete belief ``B ⊆ γ(A_u)``).
 Following the belief-set game (CONTRACT §3, DESIGN): a seen move to ``t`` gives ``{t}``
-if ``t ∈ post(B)``, an unseen move gives ``post(B) \\ vis(a)``; an empty result means the
-concrete target cannot make the counterexample's move at all. On a tree this is
-Algorithm 1's annotation; on a graph, nodes ``(c, B)`` met again are merged, which is
-Algorithm 3's construction of D.
+if ``t ∈ post(B)``, an unseen move gives ``post(B) \\ vis(a)``; if that is empty, the
+concrete target cannot make the move. Where the abstract strategy allows several
+moves, the first one the concrete target can make is taken; when it can make none, the
+node is recorded as impossible. On a tree this is Algorithm 1's annotation; on a graph,
+nodes met again are merged, which is Algorithm 3's construction of D.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 from surveillance_synth.belief import UNSEEN, BeliefModel
-from surveillance_synth.counterexample import CounterexampleGraph
+from surveillance_synth.counterexample import AbstractCounterexample, Move
 
 
-class PropagationLimitError(RuntimeError):
-    """D grew past the node limit."""
-
-
-@dataclass
 class PropagationGraph:
-    """The graph D: ``cnode[d]`` (a node of C_abstract), ``belief[d]`` (a concrete B).
+    """The graph D, built breadth-first and on demand (:meth:`expand`).
 
-    ``parent[d]`` is the BFS tree (so root paths are shortest); ``succ[d]`` lists D
-    nodes per agent move; ``impossible`` lists nodes whose counterexample move the
-    concrete target cannot make.
+    Per node ``d``: ``state[d]`` (abstract target state), ``memory[d]``, ``belief[d]``;
+    once expanded, ``move[d]`` (the target's move, None for a leaf or an impossible
+    node) and ``succ[d]`` (one node per agent move). ``parent[d]`` is the BFS tree, so
+    root paths are shortest; ``impossible`` lists nodes where no allowed move is
+    concretely possible.
     """
 
-    cex: CounterexampleGraph
-    cnode: list[int] = field(default_factory=list)
-    belief: list[int] = field(default_factory=list)
-    parent: list[int] = field(default_factory=list)
-    succ: list[list[int]] = field(default_factory=list)
-    impossible: list[int] = field(default_factory=list)
+    def __init__(self, cex: AbstractCounterexample, model: BeliefModel) -> None:
+        self.cex = cex
+        self.model = model
+        self.state: list[int] = []
+        self.memory: list[int] = []
+        self.belief: list[int] = []
+        self.parent: list[int] = []
+        self.move: list[Move | None] = []
+        self.succ: list[list[int]] = []
+        self.impossible: list[int] = []
+        self.expanded = 0
+        self._index: dict[tuple[int, int, int], int] = {}
+        abstract = cex.solved.abstract
+        self._states = abstract.target_states
+        self._abstract = abstract
+        self._node(0, 0, 1 << model.game.target_initial, -1)
 
     def __len__(self) -> int:
-        return len(self.cnode)
+        return len(self.state)
+
+    @property
+    def complete(self) -> bool:
+        """Whether every node of D has been expanded."""
+        return self.expanded == len(self.state)
+
+    def _node(self, u: int, i: int, b: int, parent: int) -> int:
+        key = (u, i, b)
+        d = self._index.get(key)
+        if d is None:
+            d = self._index[key] = len(self.state)
+            self.state.append(u)
+            self.memory.append(i)
+            self.belief.append(b)
+            self.parent.append(parent)
+            self.move.append(None)
+            self.succ.append([])
+        return d
+
+    def expand(self, until: int) -> None:
+        """Expand nodes in BFS order until ``until`` are expanded or D is complete."""
+        cex, model = self.cex, self.model
+        while self.expanded < min(until, len(self.state)):
+            k = self.expanded
+            self.expanded += 1
+            u, b = self.state[k], self.belief[k]
+            if cex.is_leaf(u):
+                continue
+            a = self._states[u][0]
+            post = model.post(b)
+            hidden = post & model.hidden[a]
+            for mv in cex.moves(u, self.memory[k]):
+                b_next = hidden if mv.observation == UNSEEN else post & (1 << mv.observation)
+                if b_next:
+                    self.move[k] = mv
+                    self.succ[k] = [
+                        self._node(w, mv.memory, b_next, k) for w in cex.replies(mv.agent_state)
+                    ]
+                    break
+            else:
+                self.impossible.append(k)
 
     def path_to(self, d: int) -> list[int]:
         """The BFS path from the root to ``d``."""
@@ -49,46 +99,22 @@ class PropagationGraph:
 
     def agent(self, d: int) -> int:
         """The agent's location at D node ``d``."""
-        return self.cex.solved.abstract.target_states[self.cex.state[self.cnode[d]]][0]
+        return self._states[self.state[d]][0]
 
+    def code(self, d: int) -> int:
+        """The abstract belief code at D node ``d``."""
+        return self._states[self.state[d]][1]
 
-def propagate(
-    cex: CounterexampleGraph, model: BeliefModel, limit: int = 2_000_000
-) -> PropagationGraph:
-    """Build D from the root ``(c_0, {t_init})``."""
-    game = model.game
-    d_graph = PropagationGraph(cex=cex)
-    index: dict[tuple[int, int], int] = {}
+    def abstract_region(self, d: int) -> int:
+        """γ of the abstract belief at D node ``d``."""
+        return self._abstract.gamma_of_code(self.code(d))
 
-    def node(c: int, b: int, parent: int) -> int:
-        key = (c, b)
-        d = index.get(key)
-        if d is None:
-            d = index[key] = len(d_graph.cnode)
-            if d >= limit:
-                raise PropagationLimitError(f"forward propagation exceeded {limit} nodes")
-            d_graph.cnode.append(c)
-            d_graph.belief.append(b)
-            d_graph.parent.append(parent)
-            d_graph.succ.append([])
-        return d
-
-    node(0, 1 << game.target_initial, -1)
-    states = cex.solved.abstract.target_states
-    k = 0
-    while k < len(d_graph.cnode):
-        c, b = d_graph.cnode[k], d_graph.belief[k]
-        if not cex.leaf[c]:
-            a = states[cex.state[c]][0]
-            obs = cex.observation[c]
-            post = model.post(b)
-            b_next = post & (model.hidden[a] if obs == UNSEEN else 1 << obs)
-            if b_next == 0:
-                d_graph.impossible.append(k)
-            else:
-                d_graph.succ[k] = [node(child, b_next, k) for child in cex.children[c]]
-        k += 1
-    return d_graph
+    def observation(self, d: int) -> int:
+        """The target's observation at expanded inner node ``d``."""
+        mv = self.move[d]
+        if mv is None:
+            raise ValueError(f"D node {d} has no move")
+        return mv.observation
 
 
 @dataclass

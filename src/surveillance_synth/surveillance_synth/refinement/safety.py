@@ -30,8 +30,8 @@ log = logging.getLogger(__name__)
 def spurious_leaf(d_graph: PropagationGraph, model: BeliefModel, spec: Spec) -> Witness | None:
     """Algorithm 1's verdict: the first leaf whose concrete belief is safe, as a path."""
     cex = d_graph.cex
-    for d, c in enumerate(d_graph.cnode):
-        if not cex.leaf[c]:
+    for d, u in enumerate(d_graph.state):
+        if not cex.is_leaf(u):
             continue
         a = d_graph.agent(d)
         b = d_graph.belief[d]
@@ -63,18 +63,16 @@ def split_backward(
     partition: Partition, model: BeliefModel, d_graph: PropagationGraph, witness: Witness
 ) -> Partition:
     """Algorithm 2 along ``witness``: the refined partition confining every position."""
-    cex = d_graph.cex
-    abstract = cex.solved.abstract
-    states = abstract.target_states
+    abstract = d_graph.cex.solved.abstract
     post_mask = model.post_mask
     n = len(witness.positions)
     agents, codes, obs, regions = [], [], [], []
     for d in witness.positions:
-        c = d_graph.cnode[d]
-        a, code = states[cex.state[c]]
-        agents.append(a)
+        code = d_graph.code(d)
+        move = d_graph.move[d]
+        agents.append(d_graph.agent(d))
         codes.append(code)
-        obs.append(cex.observation[c])
+        obs.append(UNSEEN if move is None else move.observation)
         regions.append(abstract.gamma_of_code(code))
     for x, s in witness.constraints.items():
         regions[x] &= s

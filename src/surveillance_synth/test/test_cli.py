@@ -1,0 +1,275 @@
+"""The command line (CONTRACT §5): answers, files, and one-line errors with exit 2."""
+
+from __future__ import annotations
+
+import copy
+import json
+import subprocess
+import sys
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from synth_testlib import PAPER5X5
+
+
+def run(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "surveillance_synth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def reference() -> dict[str, Any]:
+    data: dict[str, Any] = json.loads(PAPER5X5.read_text())
+    return data
+
+
+def write(tmp_path: Path, name: str, data: Any) -> Path:
+    path = tmp_path / name
+    path.write_text(data if isinstance(data, str) else json.dumps(data))
+    return path
+
+
+@pytest.mark.parametrize(("spec", "realizable"), [("G p5", True), ("G p2", False), ("GF p2", True)])
+def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Path) -> None:
+    out_file = tmp_path / "strategy.json"
+    proc = run("solve", PAPER5X5, "--spec", spec, "--json", "--strategy-out", out_file)
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1
+    answer = json.loads(lines[0])
+    assert answer["realizable"] is realizable
+    assert isinstance(answer["iterations"], int)
+    assert answer["partition_size"] == len(answer["partition"])
+    assert answer["seconds"] >= 0
+    assert set(answer["time"]) == {"build", "solve", "analyse", "refine"}
+    assert answer["abstract_game"]["edges"] > 0
+    assert len(answer["rounds"]) == answer["iterations"] + 1
+    assert out_file.exists() is realizable
+    if realizable:
+        verify = run("verify", PAPER5X5, out_file, "--spec", spec)
+        assert verify.returncode == 0, verify.stdout + verify.stderr
+        assert verify.stdout.startswith("OK")
+    else:
+        cex = answer["counterexample"]
+        assert cex["nodes"][cex["initial"]]["agent"] == reference()["agent"]["initial"]
+
+
+def test_solve_with_a_partition_file(tmp_path: Path) -> None:
+    n = len(reference()["target"]["moves"])
+    part = write(tmp_path, "p.json", [list(range(0, 10)), list(range(10, n))])
+    proc = run("solve", PAPER5X5, "--spec", "G p5", "--partition", part, "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["rounds"][0]["blocks"] == 2
+
+
+def game_with(change: Any) -> dict[str, Any]:
+    data = copy.deepcopy(reference())
+    change(data)
+    return data
+
+
+BAD_GAMES = {
+    "malformed": ('{"format": "surveillance-game/1", "agent": ', "malformed JSON"),
+    "missing": ({"format": "surveillance-game/1", "agent": {}}, "target: missing field"),
+    "format": (game_with(lambda d: d.update(format="surveillance-game/9")), "format: expected"),
+    "empty_moves": (
+        game_with(lambda d: d["agent"]["moves"].__setitem__(1, [])),
+        "agent.moves[1]: empty move list",
+    ),
+    "range": (
+        game_with(lambda d: d["target"]["moves"].__setitem__(0, [99])),
+        "target.moves[0][0]: location 99 out of range",
+    ),
+    "visible_length": (
+        game_with(lambda d: d["visible"].pop()),
+        "visible: expected 22 entries",
+    ),
+    "initial": (
+        game_with(lambda d: d["agent"].__setitem__("initial", "four")),
+        "agent.initial: expected an int",
+    ),
+    "label_range": (
+        game_with(lambda d: d["agent"]["labels"].__setitem__("goal", [22])),
+        "agent.labels.goal[0]: location 22 out of range",
+    ),
+    "label_name": (
+        game_with(lambda d: d["agent"]["labels"].__setitem__("p5", [1])),
+        "agent.labels.p5: a label must be a NAME",
+    ),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_GAMES))
+def test_bad_game_files_exit_2_with_one_line(case: str, tmp_path: Path) -> None:
+    data, expected = BAD_GAMES[case]
+    path = write(tmp_path, "game.json", data)
+    proc = run("solve", path, "--spec", "G p1", "--json")
+    assert proc.returncode == 2
+    assert proc.stdout == ""
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert expected in lines[0]
+    assert str(path) in lines[0]
+
+
+def test_missing_game_file(tmp_path: Path) -> None:
+    proc = run("solve", tmp_path / "nope.json", "--spec", "G p1")
+    assert proc.returncode == 2
+    assert "cannot read game file" in proc.stderr
+
+
+BAD_SPECS = {
+    "Gp5": "unexpected token 'Gp5'",
+    "G p5 &": "unexpected end",
+    "G p0": "'p0': a surveillance predicate needs K >= 1",
+    "GF p2 -> G p5": "assumption 'GF p2' is not allowed",
+    "G p5 )": "unexpected character ')'",
+    "GF goal": "unknown agent label 'goal'",
+    "GF den -> G p5": "unknown target label 'den'",
+    "G !p5": "cannot be negated",
+    "": "empty specification",
+    "G p5 GF p2": "unexpected token 'GF', expected '&'",
+}
+
+
+@pytest.mark.parametrize("spec", list(BAD_SPECS))
+def test_bad_specs_exit_2_naming_the_token(spec: str) -> None:
+    proc = run("solve", PAPER5X5, "--spec", spec)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert BAD_SPECS[spec] in lines[0]
+
+
+BAD_PARTITIONS = {
+    "overlap": ([[0, 1, 2], [2, *range(3, 22)]], "location 2 is also in block 0 (blocks overlap)"),
+    "cover": ([list(range(0, 10)), list(range(10, 21))], "does not cover target locations 21"),
+    "range": ([list(range(22)), [22]], "22 is not a target location"),
+    "empty": ([list(range(22)), []], "expected a non-empty list"),
+    "json": ("[[0, 1", "malformed JSON"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_PARTITIONS))
+def test_bad_partitions_exit_2(case: str, tmp_path: Path) -> None:
+    data, expected = BAD_PARTITIONS[case]
+    path = write(tmp_path, "part.json", data)
+    proc = run("solve", PAPER5X5, "--spec", "G p5", "--partition", path)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert expected in lines[0]
+
+
+def test_bad_arguments_exit_2_in_one_line() -> None:
+    proc = run("solve", PAPER5X5)
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert "--spec" in proc.stderr
+
+
+@pytest.fixture(scope="module")
+def g_p5_strategy(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
+    out = tmp_path_factory.mktemp("strategy") / "s.json"
+    proc = run("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
+    assert proc.returncode == 0, proc.stderr
+    data: dict[str, Any] = json.loads(out.read_text())
+    return data
+
+
+def verify(
+    tmp_path: Path, strategy: dict[str, Any], spec: str, game: Path = PAPER5X5
+) -> dict[str, Any]:
+    path = write(tmp_path, "broken.json", strategy)
+    proc = run("verify", game, path, "--spec", spec, "--json")
+    assert proc.returncode in (0, 1), proc.stderr
+    verdict: dict[str, Any] = json.loads(proc.stdout)
+    assert (proc.returncode == 0) is verdict["ok"]
+    return verdict
+
+
+def test_verify_accepts_the_strategy(g_p5_strategy: dict[str, Any], tmp_path: Path) -> None:
+    assert verify(tmp_path, g_p5_strategy, "G p5")["ok"]
+
+
+def test_verify_rejects_a_missing_observation(
+    g_p5_strategy: dict[str, Any], tmp_path: Path
+) -> None:
+    broken = copy.deepcopy(g_p5_strategy)
+    row = broken["next"][broken["initial"]]
+    row.pop(sorted(row)[0])
+    verdict = verify(tmp_path, broken, "G p5")
+    assert verdict["kind"] == "observation"
+    assert verdict["play"][0]["node"] == broken["initial"]
+
+
+def test_verify_rejects_an_illegal_move(g_p5_strategy: dict[str, Any], tmp_path: Path) -> None:
+    broken = copy.deepcopy(g_p5_strategy)
+    moves = broken["game"]["agent"]["moves"]
+    a0 = broken["nodes"][broken["initial"]]["agent"]
+    far = next(n for n, node in enumerate(broken["nodes"]) if node["agent"] not in moves[a0])
+    row = broken["next"][broken["initial"]]
+    row[sorted(row)[0]] = far
+    verdict = verify(tmp_path, broken, "G p5")
+    assert verdict["kind"] == "move"
+
+
+def test_verify_rejects_a_belief_that_is_too_small(
+    g_p5_strategy: dict[str, Any], tmp_path: Path
+) -> None:
+    broken = copy.deepcopy(g_p5_strategy)
+    first = broken["next"][broken["initial"]]["unseen"]
+    broken["nodes"][first]["belief"] = {"blocks": []}
+    verdict = verify(tmp_path, broken, "G p5")
+    assert verdict["kind"] == "belief"
+    assert verdict["play"][-1]["node"] == first
+
+
+def test_verify_rejects_a_safety_violation(g_p5_strategy: dict[str, Any], tmp_path: Path) -> None:
+    verdict = verify(tmp_path, g_p5_strategy, "G p2")
+    assert verdict["kind"] == "safety"
+    assert "G p2" in verdict["message"]
+    assert len(verdict["play"]) >= 2
+
+
+def test_verify_rejects_a_buchi_violation(g_p5_strategy: dict[str, Any], tmp_path: Path) -> None:
+    visited = {node["agent"] for node in g_p5_strategy["nodes"]}
+    never = next(a for a in range(len(reference()["agent"]["moves"])) if a not in visited)
+    game = reference()
+    game["agent"]["labels"] = {"goal": [never]}
+    game_path = write(tmp_path, "goal.json", game)
+    strategy = copy.deepcopy(g_p5_strategy)
+    strategy["game"] = game
+    verdict = verify(tmp_path, strategy, "G p5 & GF goal", game_path)
+    assert verdict["kind"] == "buchi"
+    assert verdict["cycle"]
+
+
+def test_verify_rejects_a_strategy_for_another_game(
+    g_p5_strategy: dict[str, Any], tmp_path: Path
+) -> None:
+    other = game_with(lambda d: d["target"]["moves"].__setitem__(0, [0]))
+    game_path = write(tmp_path, "other.json", other)
+    path = write(tmp_path, "s.json", g_p5_strategy)
+    proc = run("verify", game_path, path, "--spec", "G p5")
+    assert proc.returncode == 2
+    assert "the embedded game is not" in proc.stderr
+
+
+def test_verify_rejects_a_malformed_strategy_file(
+    g_p5_strategy: dict[str, Any], tmp_path: Path
+) -> None:
+    broken = copy.deepcopy(g_p5_strategy)
+    broken["nodes"][0]["agent"] = 99
+    path = write(tmp_path, "s.json", broken)
+    proc = run("verify", PAPER5X5, path, "--spec", "G p5")
+    assert proc.returncode == 2
+    assert "nodes[0].agent: expected an agent location" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
