@@ -120,6 +120,14 @@ class Partition:
             for block in self.blocks
         )
 
+    def meet(self, other: Partition) -> Partition:
+        """The coarsest common refinement of two partitions of the same locations."""
+        groups: dict[tuple[int, int], int] = {}
+        for t in range(self.n):
+            key = (self.block_of[t], other.block_of[t])
+            groups[key] = groups.get(key, 0) | 1 << t
+        return Partition(groups.values(), self.n)
+
     def respects(self, mask: int) -> bool:
         """Whether every block lies inside ``mask`` or outside it."""
         return all(block & mask in (0, block) for block in self.blocks)

@@ -186,12 +186,8 @@ def synthesize(
         t3 = time.perf_counter()
         phases["analyse"] += t3 - t2
         rnd.seconds["analyse"] = t3 - t2
-        witness = analysis.witness
-        rnd.counterexample = {
-            "propagated": len(analysis.d_graph),
-            "kind": "concrete" if witness is None else witness.kind,
-        }
-        if witness is None:
+        rnd.counterexample = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
+        if analysis.concretizable:
             return Result(
                 False,
                 q,
@@ -200,7 +196,8 @@ def synthesize(
                 seconds=time.perf_counter() - start,
                 phases=phases,
             )
-        rnd.counterexample["path"] = witness.size
+        rnd.counterexample["witnesses"] = len(analysis.witnesses)
+        rnd.counterexample["path"] = max(w.size for w in analysis.witnesses)
         if max_rounds is not None and len(rounds) > max_rounds:
             raise RoundLimitError(f"no answer after {max_rounds} refinement rounds")
         if time_limit is not None and time.perf_counter() - start > time_limit:
@@ -210,5 +207,5 @@ def synthesize(
         phases["refine"] += t4 - t3
         rnd.seconds["refine"] = t4 - t3
         rnd.counterexample["split"] = how
-        log.info("refined (%s, %s): %d -> %d blocks", witness.kind, how, len(q), len(q_next))
+        log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
         q = q_next

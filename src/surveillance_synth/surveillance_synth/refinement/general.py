@@ -26,41 +26,46 @@ log = logging.getLogger(__name__)
 
 @dataclass
 class Analysis:
-    """The outcome of analysing one abstract counterexample."""
+    """The outcome of analysing one abstract counterexample: D and its witnesses."""
 
     d_graph: PropagationGraph
-    witness: Witness | None
+    witnesses: list[Witness]
 
     @property
     def concretizable(self) -> bool:
         """Whether D is a concrete counterexample (no witness of spuriousness)."""
-        return self.witness is None
+        return not self.witnesses
+
+    @property
+    def kind(self) -> str:
+        """The case that found the witnesses, or ``concrete``."""
+        return self.witnesses[0].kind if self.witnesses else "concrete"
 
 
-def impossible_move(d_graph: PropagationGraph, model: BeliefModel) -> Witness | None:
-    """The first node of D where the concrete target can make none of the allowed moves.
+def impossible_moves(d_graph: PropagationGraph, model: BeliefModel, most: int) -> list[Witness]:
+    """Up to ``most`` nodes of D where the concrete target can make no allowed move.
 
     The abstract belief there must be confined to the locations from which the target
     can make none of them: for "seen at t", those without ``t`` among their successors;
     for "unseen", those whose successors are all in sight.
     """
-    if not d_graph.impossible:
-        return None
-    d = d_graph.impossible[0]
-    u, a = d_graph.state[d], d_graph.agent(d)
-    moves = d_graph.cex.moves(u, d_graph.memory[d])
-    keep = 0
-    for t in bitset.members(d_graph.abstract_region(d)):
-        post = model.post_mask[t]
-        if all(
-            not post & model.hidden[a]
-            if mv.observation == UNSEEN
-            else not post >> mv.observation & 1
-            for mv in moves
-        ):
-            keep |= 1 << t
-    path = d_graph.path_to(d)
-    return Witness(kind="move", positions=path, constraints={len(path) - 1: keep})
+    found = []
+    for d in d_graph.impossible[:most]:
+        u, a = d_graph.state[d], d_graph.agent(d)
+        moves = d_graph.cex.moves(u, d_graph.memory[d])
+        keep = 0
+        for t in bitset.members(d_graph.abstract_region(d)):
+            post = model.post_mask[t]
+            if all(
+                not post & model.hidden[a]
+                if mv.observation == UNSEEN
+                else not post >> mv.observation & 1
+                for mv in moves
+            ):
+                keep |= 1 << t
+        path = d_graph.path_to(d)
+        found.append(Witness(kind="move", positions=path, constraints={len(path) - 1: keep}))
+    return found
 
 
 def strictly_smaller(d_graph: PropagationGraph) -> Witness | None:
@@ -72,7 +77,11 @@ def strictly_smaller(d_graph: PropagationGraph) -> Witness | None:
 
 
 def analyse(
-    cex: AbstractCounterexample, model: BeliefModel, limit: int = 200_000, first: int = 1024
+    cex: AbstractCounterexample,
+    model: BeliefModel,
+    limit: int = 200_000,
+    first: int = 1024,
+    most: int = 8,
 ) -> Analysis:
     """Forward propagation and the case analysis of Sections IV, V and V-C.
 
@@ -85,18 +94,19 @@ def analyse(
     step = first
     while True:
         d_graph.expand(step)
-        witness = (
-            safety.spurious_leaf(d_graph, model, spec)
-            or impossible_move(d_graph, model)
-            or liveness.find_lasso(d_graph, model, spec)
+        witnesses = safety.spurious_leaves(d_graph, model, spec, most) or impossible_moves(
+            d_graph, model, most
         )
-        if witness is not None or d_graph.complete:
-            return Analysis(d_graph=d_graph, witness=witness)
+        if not witnesses:
+            lasso = liveness.find_lasso(d_graph, model, spec)
+            witnesses = [lasso] if lasso is not None else []
+        if witnesses or d_graph.complete:
+            return Analysis(d_graph=d_graph, witnesses=witnesses)
         if len(d_graph) >= limit:
             general_case = strictly_smaller(d_graph)
             if general_case is not None:
                 log.info("D exceeded %d nodes without a witness: general case", limit)
-                return Analysis(d_graph=d_graph, witness=general_case)
+                return Analysis(d_graph=d_graph, witnesses=[general_case])
             # every belief equals its abstract one: D is no larger than C, go on
         step *= 2
 
@@ -112,17 +122,25 @@ def exact_split(partition: Partition, d_graph: PropagationGraph, witness: Witnes
 
 
 def refine(partition: Partition, model: BeliefModel, analysis: Analysis) -> tuple[Partition, str]:
-    """A strictly finer partition eliminating the analysed counterexample, and how."""
-    witness = analysis.witness
-    if witness is None:
+    """A strictly finer partition eliminating the analysed counterexample, and how.
+
+    Each witness is split backward (Algorithm 2), falling back to the exact split of
+    its path where that would not refine; the result is the meet of them all.
+    """
+    if analysis.concretizable:
         raise ValueError("a concretizable counterexample cannot be refined away")
     refined = partition
-    how = "backward"
-    if witness.kind != "general":
-        refined = safety.split_backward(partition, model, analysis.d_graph, witness)
-    if len(refined) == len(partition):
-        refined = exact_split(partition, analysis.d_graph, witness)
-        how = "exact"
-        if len(refined) == len(partition):
-            raise RuntimeError("refinement made no progress on a spurious counterexample")
-    return refined, how
+    how = set()
+    for witness in analysis.witnesses:
+        mine = partition
+        if witness.kind != "general":
+            mine = safety.split_backward(partition, model, analysis.d_graph, witness)
+            how.add("backward")
+        if len(mine) == len(partition):
+            mine = exact_split(partition, analysis.d_graph, witness)
+            how.discard("backward")
+            how.add("exact")
+            if len(mine) == len(partition):
+                raise RuntimeError("refinement made no progress on a spurious counterexample")
+        refined = refined.meet(mine)
+    return refined, "+".join(sorted(how))

@@ -27,18 +27,23 @@ from surveillance_synth.spec import Spec
 log = logging.getLogger(__name__)
 
 
-def spurious_leaf(d_graph: PropagationGraph, model: BeliefModel, spec: Spec) -> Witness | None:
-    """Algorithm 1's verdict: the first leaf whose concrete belief is safe, as a path."""
+def spurious_leaves(
+    d_graph: PropagationGraph, model: BeliefModel, spec: Spec, most: int
+) -> list[Witness]:
+    """Algorithm 1's verdict: up to ``most`` leaves whose concrete belief is safe, as paths."""
     cex = d_graph.cex
+    found: list[Witness] = []
     for d, u in enumerate(d_graph.state):
+        if len(found) >= most:
+            break
         if not cex.is_leaf(u):
             continue
         a = d_graph.agent(d)
         b = d_graph.belief[d]
         if all(model.holds(atom, a, b) for atom in spec.safety):
             path = d_graph.path_to(d)
-            return Witness(kind="safety", positions=path, constraints={len(path) - 1: b})
-    return None
+            found.append(Witness(kind="safety", positions=path, constraints={len(path) - 1: b}))
+    return found
 
 
 def refine_by(partition: Partition, splits: list[tuple[int, int]]) -> Partition:
