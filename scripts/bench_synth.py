@@ -5,7 +5,9 @@
 Rows: the paper's 5x5 specs from the default and the two-column partition (with the
 paper's rounds and blocks beside), then seeded random square grids of growing side
 (15 % obstacles, agent speed 2, target speed 1, both may stay, sensor range 4,
-``G p5`` and ``GF p1 & GF goal``) by CEGAR from the default partition.
+``G p5`` and ``GF p2 & GF goal``) by CEGAR from the default partition; the paper's case 1
+(Section VI-A, from ``shared/examples/case1_10x15.json``) with its 7- and 12-block
+partitions and from the default partition. Instances past the time limit say so.
 """
 
 from __future__ import annotations
@@ -16,11 +18,10 @@ import platform
 import random
 import resource
 import sys
-import time
 from pathlib import Path
 
 from surveillance_synth.abstraction import Partition
-from surveillance_synth.cegar import synthesize
+from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.game import SurveillanceGame, load_game
 from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.spec import parse_spec
@@ -31,6 +32,7 @@ PAPER = {"G p5": "6 rounds, 11 blocks", "G p2": "1 round, 4 blocks", "GF p2": "1
 
 
 def columns(game: SurveillanceGame) -> Partition:
+    """Example 7's partition: the first two columns, and the other three."""
     names = game.target_names or ()
     left = [i for i, n in enumerate(names) if int(n) % 5 < 2]
     right = [i for i, n in enumerate(names) if int(n) % 5 >= 2]
@@ -38,6 +40,7 @@ def columns(game: SurveillanceGame) -> Partition:
 
 
 def random_grid(side: int, seed: int) -> GridWorld:
+    """A seeded square grid world of the scaling series."""
     rng = random.Random(seed)
     cells = side * side
     obstacles = {c for c in range(cells) if rng.random() < 0.15}
@@ -59,7 +62,44 @@ def random_grid(side: int, seed: int) -> GridWorld:
     )
 
 
-def row(name: str, q: int, spec: str, start: str, result_json: dict, paper: str = "") -> str:
+def case1() -> tuple[SurveillanceGame, dict[str, Partition]]:
+    """The paper's case 1 (Section VI-A) from the shared description, as a grid world."""
+    data = json.loads((ROOT.parent / "shared" / "examples" / "case1_10x15.json").read_text())
+    rows, cols = data["rows"], data["cols"]
+    obstacles = frozenset(
+        r * cols + c for r, line in enumerate(data["map"]) for c, ch in enumerate(line) if ch == "#"
+    )
+    target_start = next(
+        r * cols + c for r, line in enumerate(data["map"]) for c, ch in enumerate(line) if ch == "T"
+    )
+    world = GridWorld(
+        rows=rows,
+        cols=cols,
+        obstacles=obstacles,
+        agent_start=data["agent"]["start_cell"],
+        target_start=target_start,
+        agent_speed=data["agent"]["speed"],
+        target_speed=data["target"]["speed"],
+        agent_may_stay=data["agent"]["may_stay"],
+        target_may_stay=data["target"]["may_stay"],
+        target_forbidden=frozenset(data["target"]["may_not_enter"]),
+        sensor_range=data["sensor"]["range"],
+        agent_labels={"goal": frozenset({0})},
+        name="case1-10x15",
+    )
+    game = world.to_game()
+    cells = [int(n) for n in game.target_names or ()]
+    partitions = {}
+    for key, art in data["partitions"].items():
+        groups: dict[str, list[int]] = {}
+        for i, c in enumerate(cells):
+            groups.setdefault(art[c // cols][c % cols], []).append(i)
+        partitions[key] = Partition.from_lists(list(groups.values()), game.n_target)
+    return game, partitions
+
+
+def row(name: str, q: int, spec: str, start: str, result_json: dict, *, paper: str = "") -> str:
+    """One table row from a ``solve --json`` object."""
     t = result_json["time"]
     g = result_json["abstract_game"]
     return (
@@ -75,11 +115,13 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--max-side", type=int, default=12)
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
+    parser.add_argument("--time-limit", type=float, default=120.0, help="seconds per instance")
     args = parser.parse_args()
     lines = [
         "# Synthesis core benchmark",
         "",
-        f"Command: `.venv/bin/python scripts/bench_synth.py --max-side {args.max_side}`; "
+        f"Command: `.venv/bin/python scripts/bench_synth.py --max-side {args.max_side} "
+        f"--time-limit {args.time_limit:g}`; "
         f"{platform.processor() or platform.machine()}, Python {platform.python_version()}.",
         "Seconds are wall-clock per phase summed over rounds; states are belief states of the",
         "final abstract game (target to move), edges both players' moves.",
@@ -89,23 +131,52 @@ def main() -> int:
         "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     paper = load_game(PAPER5X5)
-    for spec in PAPER:
+    for spec, figures in PAPER.items():
         for start, part in (("default", None), ("2 columns", columns(paper))):
             result = synthesize(paper, parse_spec(spec), part)
-            lines.append(row("paper 5x5", paper.n_target, spec, start, result.to_json(), PAPER[spec]))
+            lines.append(
+                row("paper 5x5", paper.n_target, spec, start, result.to_json(), paper=figures)
+            )
             print(lines[-1], flush=True)
+    game, partitions = case1()
+    paper_case1 = {"p7": "278 states, 237 s", "p12": "4346 states, 810 s", "default": ""}
+    for key in ("p7", "p12", "default"):
+        part = partitions.get(key)
+        try:
+            result = synthesize(
+                game, parse_spec("GF p1 & GF goal"), part, time_limit=args.time_limit
+            )
+            lines.append(
+                row(
+                    game.name,
+                    game.n_target,
+                    "GF p1 & GF goal",
+                    key,
+                    result.to_json(),
+                    paper=paper_case1[key],
+                )
+            )
+        except RoundLimitError as exc:
+            lines.append(
+                f"| {game.name} | {game.n_target} | `GF p1 & GF goal` | {key} | {exc} |" + " |" * 10
+            )
+        print(lines[-1], flush=True)
     for side in range(6, args.max_side + 1, 2):
         world = random_grid(side, seed=side)
         game = world.to_game()
-        for spec in ("G p5", "GF p1 & GF goal"):
-            result = synthesize(game, parse_spec(spec), time_limit=300)
-            lines.append(row(world.name, game.n_target, spec, "default", result.to_json()))
+        for spec in ("G p5", "GF p2 & GF goal"):
+            try:
+                result = synthesize(game, parse_spec(spec), time_limit=args.time_limit)
+                lines.append(row(world.name, game.n_target, spec, "default", result.to_json()))
+            except RoundLimitError as exc:
+                lines.append(
+                    f"| {world.name} | {game.n_target} | `{spec}` | default | {exc} |" + " |" * 10
+                )
             print(lines[-1], flush=True)
     peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     lines += ["", f"Peak resident memory of the whole run: {peak:.0f} MB.", ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text("\n".join(lines))
-    json.dumps({})
     return 0
 
 
