@@ -1,15 +1,18 @@
 """``make demo``: what the project can demonstrate so far, headless, exit 0 on success.
 
 Run through ``scripts/with_ros_env`` (loopback DDS, own domain, logs in the run folder).
-Starts the simulator and the executor as separate node processes from their installed
-executables, follows the executor's status over DDS for a number of steps, stops both
-with SIGINT and prints a summary.
+Solves the paper's 5x5 specs (``G p5``, ``G p2``, ``GF p2``) and verifies the
+strategies; then starts the simulator and the executor as separate node processes from
+their installed executables, follows the executor's status over DDS for a number of
+steps, stops both with SIGINT and prints a summary.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,6 +25,63 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.processes import NodeProcess
 
+PAPER5X5 = Path(__file__).resolve().parents[2] / "shared" / "examples" / "paper5x5.json"
+PAPER_CLAIMS = {"G p5": True, "G p2": False, "GF p2": True}
+
+
+def synthesis_demo(run_dir: Path) -> bool:
+    """Solve the paper's 5x5 specs with the command line and verify each strategy."""
+    ok = True
+    for spec, claim in PAPER_CLAIMS.items():
+        out = run_dir / f"strategy-{spec.replace(' ', '_')}.json"
+        solve = subprocess.run(
+            [
+                sys.executable,
+                "-m",
+                "surveillance_synth",
+                "solve",
+                str(PAPER5X5),
+                "--spec",
+                spec,
+                "--json",
+                "--strategy-out",
+                str(out),
+            ],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if solve.returncode != 0:
+            print(f"solve {spec!r} failed: {solve.stderr.strip()}")
+            return False
+        answer = json.loads(solve.stdout)
+        verdict = "-"
+        if answer["realizable"]:
+            check = subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "surveillance_synth",
+                    "verify",
+                    str(PAPER5X5),
+                    str(out),
+                    "--spec",
+                    spec,
+                ],
+                capture_output=True,
+                text=True,
+                check=False,
+            )
+            verdict = "verified" if check.returncode == 0 else "NOT VERIFIED"
+            ok &= check.returncode == 0
+        ok &= answer["realizable"] is claim
+        print(
+            f"paper 5x5 {spec:6}: realizable={answer['realizable']} (paper: {claim}), "
+            f"{answer['iterations']} refinements, {answer['partition_size']} blocks, "
+            f"{answer['seconds']:.3f} s, strategy {verdict}"
+        )
+    return ok
+
 
 def main() -> int:
     """Run the demonstration; return the exit status."""
@@ -32,6 +92,9 @@ def main() -> int:
     run_dir = Path(os.environ.get("SURVEILLANCE_RUN_DIR", "."))
     env = dict(os.environ)
     print(f"run folder {run_dir}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}, loopback only")
+    if not synthesis_demo(run_dir):
+        print("demo FAILED (synthesis)", file=sys.stderr)
+        return 1
 
     rclpy.init()
     node = rclpy.create_node("demo_observer")

@@ -1,7 +1,8 @@
 """The Jazzy ``main()`` every node of the suite shares.
 
 SIGINT raises ``KeyboardInterrupt`` and SIGTERM ``ExternalShutdownException`` inside
-``rclpy.spin``; both end the node cleanly with exit status 0.
+``rclpy.spin``; both end the node cleanly with exit status 0, also when the signal
+arrives while the node is still being constructed.
 """
 
 from collections.abc import Callable, Sequence
@@ -20,6 +21,10 @@ def run_node(factory: Callable[[], Node], args: Sequence[str] | None = None) -> 
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except Exception:
+        if rclpy.ok():
+            raise
+        # a signal shut the context down while the node or its executor was being built
     finally:
         if node is not None:
             node.destroy_node()
