@@ -27,7 +27,9 @@ from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.spec import parse_spec
 
 ROOT = Path(__file__).resolve().parents[1]
-PAPER5X5 = ROOT.parent / "shared" / "examples" / "paper5x5.json"
+_SHARED = ROOT.parent / "shared" / "examples"
+EXAMPLES = _SHARED if _SHARED.is_dir() else ROOT / "test" / "data"
+PAPER5X5 = EXAMPLES / "paper5x5.json"
 PAPER = {"G p5": "6 rounds, 11 blocks", "G p2": "1 round, 4 blocks", "GF p2": "10 blocks"}
 
 
@@ -64,7 +66,7 @@ def random_grid(side: int, seed: int) -> GridWorld:
 
 def case1() -> tuple[SurveillanceGame, dict[str, Partition]]:
     """The paper's case 1 (Section VI-A) from the shared description, as a grid world."""
-    data = json.loads((ROOT.parent / "shared" / "examples" / "case1_10x15.json").read_text())
+    data = json.loads((EXAMPLES / "case1_10x15.json").read_text())
     rows, cols = data["rows"], data["cols"]
     obstacles = frozenset(
         r * cols + c for r, line in enumerate(data["map"]) for c, ch in enumerate(line) if ch == "#"

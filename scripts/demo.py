@@ -25,7 +25,9 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.processes import NodeProcess
 
-PAPER5X5 = Path(__file__).resolve().parents[2] / "shared" / "examples" / "paper5x5.json"
+_SHARED = Path(__file__).resolve().parents[2] / "shared" / "examples"
+EXAMPLES = _SHARED if _SHARED.is_dir() else Path(__file__).resolve().parents[1] / "test" / "data"
+PAPER5X5 = EXAMPLES / "paper5x5.json"
 PAPER_CLAIMS = {"G p5": True, "G p2": False, "GF p2": True}
 
 

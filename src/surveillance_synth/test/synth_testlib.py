@@ -11,10 +11,14 @@ from surveillance_synth.abstraction import Partition
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.gridworld import GridWorld
 
-SHARED = Path(
-    os.environ.get("SURVEILLANCE_SHARED", Path(__file__).resolve().parents[3] / ".." / "shared")
-)
-PAPER5X5 = SHARED / "examples" / "paper5x5.json"
+_REPO = Path(__file__).resolve().parents[3]
+# The reference games live in ../shared/examples beside the clone; test/data holds
+# copies for clones without it (test_reference_copies checks they agree).
+SHARED = Path(os.environ.get("SURVEILLANCE_SHARED", _REPO.parent / "shared"))
+EXAMPLES = SHARED / "examples" if (SHARED / "examples").is_dir() else _REPO / "test" / "data"
+PAPER5X5 = EXAMPLES / "paper5x5.json"
+CASE1 = EXAMPLES / "case1_10x15.json"
+COPIES = _REPO / "test" / "data"
 
 
 class Cells:

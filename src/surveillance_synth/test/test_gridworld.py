@@ -99,3 +99,10 @@ def test_an_obstacle_on_the_segment_always_blocks() -> None:
                         target_start=b,
                     )
                     assert not world.line_of_sight(a, b)
+
+
+def test_reference_copies_match_the_shared_examples() -> None:
+    from synth_testlib import COPIES, EXAMPLES
+
+    for name in ("paper5x5.json", "case1_10x15.json"):
+        assert json.loads((COPIES / name).read_text()) == json.loads((EXAMPLES / name).read_text())
