@@ -126,3 +126,15 @@ def test_beliefs_only_hold_target_locations() -> None:
             assert conc >> game.n_target == 0
             if is_at(code):
                 assert conc == 1 << code_value(code)
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_default_partition_is_the_coarsest_that_respects_the_target_labels(seed: int) -> None:
+    game = make_game(seed)
+    part = Partition.respecting_labels(game)
+    assert all(part.respects(mask) for mask in game.target_labels.values())
+    signatures = {
+        tuple(bool(mask >> t & 1) for mask in game.target_labels.values())
+        for t in range(game.n_target)
+    }
+    assert len(part) == len(signatures)
