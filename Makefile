@@ -14,12 +14,14 @@ VENV_STAMP  := $(VENV)/.stamp-$(ROS_MODE)
 BUILD_STAMP := $(ROOT)/install/.stamp
 SOURCES := $(shell find $(ROOT)/src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 PYTEST_ARGS ?=
+BENCH_ARGS ?= --max-side 40 --time-limit 60
 
-.PHONY: help venv build test lint typecheck pytest demo clean distclean
+.PHONY: help venv build test lint typecheck pytest demo bench clean distclean
 
 help:
 	@echo "make demo   set up, build and run the demonstration"
 	@echo "make test   set up, build, then ruff, mypy and the whole pytest suite"
+	@echo "make bench  the synthesis benchmark (writes bench/synth.md)"
 	@echo "make build  set up and colcon build only;  make clean / distclean"
 
 venv: $(VENV_STAMP)
@@ -54,6 +56,10 @@ test: lint typecheck pytest
 demo: $(BUILD_STAMP)
 	@echo "== demo"
 	cd $(ROOT) && $(RUN) $(PY) $(ROOT)/scripts/demo.py
+
+bench: $(BUILD_STAMP)
+	@echo "== bench (writes bench/synth.md)"
+	cd $(ROOT) && $(PY) $(ROOT)/scripts/bench_synth.py $(BENCH_ARGS)
 
 clean:
 	rm -rf $(ROOT)/build $(ROOT)/install $(ROOT)/log $(ROOT)/.run

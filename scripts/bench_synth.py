@@ -1,13 +1,15 @@
-"""Benchmark of the synthesis core (not a test): sizes, rounds and seconds per phase.
+"""Benchmark of the synthesis core (``make bench``; not a test).
 
-    .venv/bin/python scripts/bench_synth.py [--max-side N] [--out bench/synth.md]
+    .venv/bin/python scripts/bench_synth.py [--max-side 40] [--time-limit 120]
 
-Rows: the paper's 5x5 specs from the default and the two-column partition (with the
-paper's rounds and blocks beside), then seeded random square grids of growing side
-(15 % obstacles, agent speed 2, target speed 1, both may stay, sensor range 4,
-``G p5`` and ``GF p2 & GF goal``) by CEGAR from the default partition; the paper's case 1
-(Section VI-A, from ``shared/examples/case1_10x15.json``) with its 7- and 12-block
-partitions and from the default partition. Instances past the time limit say so.
+Each instance runs in its own process (so peak memory is its own) and reports: grid,
+|Q| (target locations), the final abstract game's size, refinement rounds, blocks,
+seconds per phase and peak resident memory; the paper's figure where there is one.
+Instances: the paper's 5x5 specs from the default and the two-column partition; the
+case studies (world files in surveillance_synth/worlds) from their partitions and
+from the default one; a scaling series of seeded square grids with 15 % obstacles,
+agent speed 3, target speed 1, both may stay, sensor range 5, with k x k district
+partitions of growing size and with CEGAR from the default partition.
 """
 
 from __future__ import annotations
@@ -17,28 +19,21 @@ import json
 import platform
 import random
 import resource
+import subprocess
 import sys
+import time
 from pathlib import Path
+from typing import Any
 
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
-from surveillance_synth.game import SurveillanceGame, load_game
+from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.spec import parse_spec
+from surveillance_synth.world import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
-_SHARED = ROOT.parent / "shared" / "examples"
-EXAMPLES = _SHARED if _SHARED.is_dir() else ROOT / "test" / "data"
-PAPER5X5 = EXAMPLES / "paper5x5.json"
-PAPER = {"G p5": "6 rounds, 11 blocks", "G p2": "1 round, 4 blocks", "GF p2": "10 blocks"}
-
-
-def columns(game: SurveillanceGame) -> Partition:
-    """Example 7's partition: the first two columns, and the other three."""
-    names = game.target_names or ()
-    left = [i for i, n in enumerate(names) if int(n) % 5 < 2]
-    right = [i for i, n in enumerate(names) if int(n) % 5 >= 2]
-    return Partition.from_lists([left, right], game.n_target)
+WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
 
 
 def random_grid(side: int, seed: int) -> GridWorld:
@@ -54,131 +49,182 @@ def random_grid(side: int, seed: int) -> GridWorld:
         obstacles=frozenset(obstacles),
         agent_start=agent,
         target_start=target,
-        agent_speed=2,
+        agent_speed=3,
         target_speed=1,
         agent_may_stay=True,
         target_may_stay=True,
-        sensor_range=4.0,
+        sensor_range=5.0,
         agent_labels={"goal": frozenset({goal})},
-        name=f"random-{side}x{side}-{seed}",
+        name=f"random {side}x{side}",
     )
 
 
-def case1() -> tuple[SurveillanceGame, dict[str, Partition]]:
-    """The paper's case 1 (Section VI-A) from the shared description, as a grid world."""
-    data = json.loads((EXAMPLES / "case1_10x15.json").read_text())
-    rows, cols = data["rows"], data["cols"]
-    obstacles = frozenset(
-        r * cols + c for r, line in enumerate(data["map"]) for c, ch in enumerate(line) if ch == "#"
-    )
-    target_start = next(
-        r * cols + c for r, line in enumerate(data["map"]) for c, ch in enumerate(line) if ch == "T"
-    )
-    world = GridWorld(
-        rows=rows,
-        cols=cols,
-        obstacles=obstacles,
-        agent_start=data["agent"]["start_cell"],
-        target_start=target_start,
-        agent_speed=data["agent"]["speed"],
-        target_speed=data["target"]["speed"],
-        agent_may_stay=data["agent"]["may_stay"],
-        target_may_stay=data["target"]["may_stay"],
-        target_forbidden=frozenset(data["target"]["may_not_enter"]),
-        sensor_range=data["sensor"]["range"],
-        agent_labels={"goal": frozenset({0})},
-        name="case1-10x15",
-    )
-    game = world.to_game()
+def districts(world: GridWorld, game: SurveillanceGame, k: int) -> Partition:
+    """K x k rectangular districts of the grid (empty ones dropped)."""
     cells = [int(n) for n in game.target_names or ()]
-    partitions = {}
-    for key, art in data["partitions"].items():
-        groups: dict[str, list[int]] = {}
-        for i, c in enumerate(cells):
-            groups.setdefault(art[c // cols][c % cols], []).append(i)
-        partitions[key] = Partition.from_lists(list(groups.values()), game.n_target)
-    return game, partitions
+    groups: dict[tuple[int, int], int] = {}
+    for i, c in enumerate(cells):
+        r, col = divmod(c, world.cols)
+        key = (r * k // world.rows, col * k // world.cols)
+        groups[key] = groups.get(key, 0) | 1 << i
+    return Partition(groups.values(), game.n_target)
 
 
-def row(name: str, q: int, spec: str, start: str, result_json: dict, *, paper: str = "") -> str:
-    """One table row from a ``solve --json`` object."""
-    t = result_json["time"]
-    g = result_json["abstract_game"]
-    return (
-        f"| {name} | {q} | `{spec}` | {start} | {result_json['realizable']} | "
-        f"{result_json['iterations']} | {result_json['partition_size']} | {g['belief_states']} | "
-        f"{g['edges']} | {t['build']:.3f} | {t['solve']:.3f} | {t['analyse']:.3f} | "
-        f"{t['refine']:.3f} | {result_json['seconds']:.3f} | {paper} |"
+def instance(desc: dict[str, Any]) -> tuple[str, SurveillanceGame, Partition | None, str]:
+    """Build the game, start partition and spec an instance descriptor names."""
+    if desc["kind"] == "world":
+        world = load_world(WORLDS / desc["world"])
+        game = world.to_game()
+        part = world.partitions.get(desc["partition"]) if desc["partition"] else None
+        return world.grid.name, game, part, desc["spec"] or world.spec or ""
+    grid = random_grid(desc["side"], desc["side"])
+    game = grid.to_game()
+    part = districts(grid, game, desc["k"]) if desc["k"] else None
+    return grid.name, game, part, desc["spec"]
+
+
+def run_one(desc: dict[str, Any], time_limit: float) -> dict[str, Any]:
+    """Run one instance in this process; the result row as a dict."""
+    t0 = time.perf_counter()
+    name, game, part, spec = instance(desc)
+    setup = time.perf_counter() - t0
+    out: dict[str, Any] = {"name": name, "q": game.n_target, "spec": spec, "setup": setup}
+    try:
+        result = synthesize(game, parse_spec(spec), part, time_limit=time_limit)
+        out.update(result.to_json())
+        out.pop("rounds"), out.pop("partition"), out.pop("counterexample", None)
+        out["start_blocks"] = result.rounds[0].to_json()["blocks"]
+    except RoundLimitError as exc:
+        out["limit"] = str(exc)
+    out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    return out
+
+
+def row(desc: dict[str, Any], r: dict[str, Any]) -> str:
+    """One markdown row."""
+    start = desc.get("partition") or (
+        f"{desc['k']}x{desc['k']} districts" if desc.get("k") else "default"
     )
+    head = f"| {r['name']} | {r['q']} | `{r['spec']}` | {start} |"
+    if "limit" in r or "error" in r:
+        note = r.get("limit") or r.get("error")
+        return (
+            head
+            + f" {note} |"
+            + " |" * 9
+            + f" {r.get('peak_mb', 0):.0f} | {desc.get('paper', '')} |"
+        )
+    t, g = r["time"], r["abstract_game"]
+    return (
+        head
+        + f" {r['realizable']} | {r['iterations']} | {r['start_blocks']}->{r['partition_size']} | "
+        f"{g['belief_states']} | {g['edges']} | {t['build']:.3f} | {t['solve']:.3f} | "
+        f"{t['analyse']:.3f} | {t['refine']:.3f} | {r['seconds']:.3f} | {r['peak_mb']:.0f} | "
+        f"{desc.get('paper', '')} |"
+    )
+
+
+def instances(max_side: int) -> list[dict[str, Any]]:
+    """The benchmark's instance descriptors."""
+    out: list[dict[str, Any]] = []
+    paper = {"G p5": "6 rounds, 11 blocks", "G p2": "1 round, 4 blocks", "GF p2": "10 blocks"}
+    for spec, figure in paper.items():
+        for part in (None, "columns"):
+            out.append(
+                {
+                    "kind": "world",
+                    "world": "paper5x5.yaml",
+                    "partition": part,
+                    "spec": spec,
+                    "paper": figure,
+                }
+            )
+    out += [
+        {
+            "kind": "world",
+            "world": "case1.yaml",
+            "partition": "p7",
+            "spec": None,
+            "paper": "278 states, 237 s (their pipeline here: 273 s)",
+        },
+        {
+            "kind": "world",
+            "world": "case1.yaml",
+            "partition": "p12",
+            "spec": None,
+            "paper": "4346 states, 810 s (here: stopped after 62 min)",
+        },
+        {"kind": "world", "world": "case1.yaml", "partition": None, "spec": None, "paper": ""},
+        {
+            "kind": "world",
+            "world": "case2.yaml",
+            "partition": "p6",
+            "spec": None,
+            "paper": "6 blocks, 210 s",
+        },
+    ]
+    for side in range(10, max_side + 1, 10):
+        for k in (1, 2, 3):
+            out.append({"kind": "grid", "side": side, "k": k, "spec": "G p10"})
+        out.append({"kind": "grid", "side": side, "k": 0, "spec": "G p10"})
+        out.append({"kind": "grid", "side": side, "k": 2, "spec": "GF p1 & GF goal"})
+    return out
 
 
 def main() -> int:
-    """Run the benchmark and write the table."""
+    """Run the benchmark (or, with --one, one instance) and write the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max-side", type=int, default=12)
-    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
+    parser.add_argument("--max-side", type=int, default=40)
     parser.add_argument("--time-limit", type=float, default=120.0, help="seconds per instance")
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
+    parser.add_argument("--one", help=argparse.SUPPRESS)
     args = parser.parse_args()
+    if args.one:
+        print(json.dumps(run_one(json.loads(args.one), args.time_limit)))
+        return 0
     lines = [
-        "# Synthesis core benchmark",
+        "# Synthesis benchmark",
         "",
-        f"Command: `.venv/bin/python scripts/bench_synth.py --max-side {args.max_side} "
-        f"--time-limit {args.time_limit:g}`; "
-        f"{platform.processor() or platform.machine()}, Python {platform.python_version()}.",
-        "Seconds are wall-clock per phase summed over rounds; states are belief states of the",
-        "final abstract game (target to move), edges both players' moves.",
+        f"Command: `make bench` (`.venv/bin/python scripts/bench_synth.py --max-side "
+        f"{args.max_side} --time-limit {args.time_limit:g}`); {platform.machine()}, "
+        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
         "",
-        "| instance | \\|Q\\| | spec | start | realizable | rounds | blocks | abstract states | "
-        "edges | build s | solve s | analyse s | refine s | total s | paper |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "States are belief states (target to move) of the final abstract game; edges count",
+        "both players' moves; seconds per phase are summed over rounds; peak memory is the",
+        "instance process's. A time limit is checked between rounds, so a round can overrun.",
+        "",
+        "| instance | \\|Q\\| | spec | start | realizable | rounds | blocks | states | edges | "
+        "build s | solve s | analyse s | refine s | total s | peak MB | paper |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    paper = load_game(PAPER5X5)
-    for spec, figures in PAPER.items():
-        for start, part in (("default", None), ("2 columns", columns(paper))):
-            result = synthesize(paper, parse_spec(spec), part)
-            lines.append(
-                row("paper 5x5", paper.n_target, spec, start, result.to_json(), paper=figures)
-            )
-            print(lines[-1], flush=True)
-    game, partitions = case1()
-    paper_case1 = {"p7": "278 states, 237 s", "p12": "4346 states, 810 s", "default": ""}
-    for key in ("p7", "p12", "default"):
-        part = partitions.get(key)
+    for desc in instances(args.max_side):
+        proc = subprocess.run(
+            [
+                sys.executable,
+                __file__,
+                "--one",
+                json.dumps(desc),
+                "--time-limit",
+                str(args.time_limit),
+            ],
+            capture_output=True,
+            text=True,
+            timeout=args.time_limit * 4 + 60,
+            check=False,
+        )
         try:
-            result = synthesize(
-                game, parse_spec("GF p1 & GF goal"), part, time_limit=args.time_limit
-            )
-            lines.append(
-                row(
-                    game.name,
-                    game.n_target,
-                    "GF p1 & GF goal",
-                    key,
-                    result.to_json(),
-                    paper=paper_case1[key],
-                )
-            )
-        except RoundLimitError as exc:
-            lines.append(
-                f"| {game.name} | {game.n_target} | `GF p1 & GF goal` | {key} | {exc} |" + " |" * 10
-            )
+            result = json.loads(proc.stdout.strip().splitlines()[-1])
+        except (IndexError, json.JSONDecodeError):
+            result = {
+                "name": desc.get("world") or desc.get("side"),
+                "q": "?",
+                "spec": desc["spec"],
+                "error": f"failed: {proc.stderr.strip().splitlines()[-1:]}",
+            }
+        lines.append(row(desc, result))
         print(lines[-1], flush=True)
-    for side in range(6, args.max_side + 1, 2):
-        world = random_grid(side, seed=side)
-        game = world.to_game()
-        for spec in ("G p5", "GF p2 & GF goal"):
-            try:
-                result = synthesize(game, parse_spec(spec), time_limit=args.time_limit)
-                lines.append(row(world.name, game.n_target, spec, "default", result.to_json()))
-            except RoundLimitError as exc:
-                lines.append(
-                    f"| {world.name} | {game.n_target} | `{spec}` | default | {exc} |" + " |" * 10
-                )
-            print(lines[-1], flush=True)
-    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    lines += ["", f"Peak resident memory of the whole run: {peak:.0f} MB.", ""]
     args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines))
+    args.out.write_text("\n".join(lines) + "\n")
     return 0
 
 

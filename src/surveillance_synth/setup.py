@@ -1,5 +1,7 @@
 """ament_python package: surveillance strategy synthesis and its nodes."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 PACKAGE = "surveillance_synth"
@@ -11,7 +13,9 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
+        (f"share/{PACKAGE}/worlds", sorted(glob(f"{PACKAGE}/worlds/*.yaml"))),
     ],
+    package_data={PACKAGE: ["worlds/*.yaml"]},
     install_requires=["setuptools"],
     zip_safe=True,
     description="Surveillance strategy synthesis via belief abstraction (Bharadwaj et al.).",

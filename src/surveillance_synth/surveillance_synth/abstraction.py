@@ -190,8 +190,17 @@ class AbstractGame:
         return 1 << code_value(code) if is_at(code) else self.partition.gamma(code_value(code))
 
 
-def build_abstract_game(game: SurveillanceGame, partition: Partition) -> AbstractGame:
-    """Explore α_Q(G) from its initial state ``(a_init, t_init)`` (Section III)."""
+class GameTooLargeError(RuntimeError):
+    """The abstract game has more target states than the exploration budget allows."""
+
+
+def build_abstract_game(
+    game: SurveillanceGame, partition: Partition, limit: int | None = None
+) -> AbstractGame:
+    """Explore α_Q(G) from its initial state ``(a_init, t_init)`` (Section III).
+
+    With ``limit``, stop with :class:`GameTooLargeError` past that many target states.
+    """
     model = BeliefModel(game)
     post_mask = model.post_mask
     block_post = [0] * len(partition)
@@ -232,6 +241,8 @@ def build_abstract_game(game: SurveillanceGame, partition: Partition) -> Abstrac
     ut = va = 0
     while ut < len(target_states) or va < len(agent_states):
         while ut < len(target_states):
+            if limit is not None and ut >= limit:
+                raise GameTooLargeError(f"more than {limit} target states")
             a, code = target_states[ut]
             if is_at(code):
                 t = code_value(code)

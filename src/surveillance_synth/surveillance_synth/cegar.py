@@ -17,7 +17,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from surveillance_synth import bitset
-from surveillance_synth.abstraction import Partition, build_abstract_game
+from surveillance_synth.abstraction import GameTooLargeError, Partition, build_abstract_game
 from surveillance_synth.belief import BeliefModel, observation_key
 from surveillance_synth.counterexample import AbstractCounterexample
 from surveillance_synth.game import SurveillanceGame
@@ -135,17 +135,35 @@ def synthesize(
     *,
     max_rounds: int | None = None,
     time_limit: float | None = None,
+    exact_budget: int | None = 50_000,
 ) -> Result:
-    """Run CEGAR until a strategy or a concrete counterexample is found."""
+    """Run CEGAR until a strategy or a concrete counterexample is found.
+
+    The partition of singletons is the finest refinement there is, and its abstract
+    game is the exact belief-set game; an abstract game can nonetheless outgrow it.
+    So whenever the abstract game grows past ``exact_budget`` target states, the exact
+    game is explored with that budget first, and solved directly if it fits (the
+    answer is the same, Theorem 1 with the identity abstraction). The budget doubles
+    each time the exact game does not fit.
+    """
     spec.check_labels(game)
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
+    finest = Partition.singletons(game.n_target)
+    budget = exact_budget
     start = time.perf_counter()
     phases = {"build": 0.0, "solve": 0.0, "analyse": 0.0, "refine": 0.0}
     rounds: list[Round] = []
     while True:
         t0 = time.perf_counter()
         abstract = build_abstract_game(game, q)
+        if budget is not None and q != finest and len(abstract.target_states) > budget:
+            try:
+                abstract = build_abstract_game(game, finest, limit=budget)
+                log.info("the exact game fits in %d states: solving it directly", budget)
+                q = finest
+            except GameTooLargeError:
+                budget *= 2
         t1 = time.perf_counter()
         solved = solve_abstract_game(abstract, spec)
         t2 = time.perf_counter()

@@ -2,6 +2,10 @@
 
 - ``solve GAME --spec SPEC [--partition FILE] [--strategy-out FILE] [--json]``
 - ``verify GAME STRATEGY --spec SPEC [--json]``
+- ``export WORLD``
+
+GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world file;
+for a world, ``--partition`` may also name one of the world's partitions.
 
 User mistakes (bad files, bad specs) end with one line on standard error naming the
 problem and exit status 2; they never show a traceback. ``verify`` exits 1 when the
@@ -26,6 +30,7 @@ from surveillance_synth.game import SurveillanceGame, load_game, load_json_file
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.strategy import load_strategy
 from surveillance_synth.verify import verify_strategy
+from surveillance_synth.world import World, is_world_file, load_world
 
 log = logging.getLogger(__name__)
 
@@ -56,23 +61,45 @@ def build_parser() -> argparse.ArgumentParser:
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
 
     solve = verbs.add_parser("solve", help="synthesize a strategy or prove there is none")
-    solve.add_argument("game", type=Path, help="surveillance-game/1 file")
+    solve.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
     solve.add_argument("--spec", required=True, help="specification, e.g. 'G p5 & GF goal'")
-    solve.add_argument("--partition", type=Path, help="initial partition: JSON list of blocks")
+    solve.add_argument(
+        "--partition",
+        help="initial partition: a JSON file listing blocks, or a partition of the world file",
+    )
     solve.add_argument("--strategy-out", type=Path, help="write the strategy file here")
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.add_argument("--max-rounds", type=int, help="give up after this many refinements")
     solve.add_argument("--time-limit", type=float, help="give up after this many seconds")
 
     verify = verbs.add_parser("verify", help="check a strategy against the exact belief game")
-    verify.add_argument("game", type=Path, help="surveillance-game/1 file")
+    verify.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
     verify.add_argument("strategy", type=Path, help="surveillance-strategy/1 file")
     verify.add_argument("--spec", required=True, help="specification to check")
     verify.add_argument("--json", action="store_true", help="print one JSON object")
+
+    export = verbs.add_parser("export", help="print the surveillance-game/1 form of a world")
+    export.add_argument("world", type=Path, help="surveillance-world/1 grid-world file")
     return parser
 
 
-def _load_partition(path: Path, game: SurveillanceGame) -> Partition:
+def load_any(path: Path) -> tuple[SurveillanceGame, World | None]:
+    """A game file or a world file (and the world, for its partitions)."""
+    if is_world_file(path):
+        world = load_world(path)
+        return world.to_game(), world
+    return load_game(path), None
+
+
+def _load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Partition:
+    path = Path(arg)
+    if world is not None and arg in world.partitions and not path.exists():
+        return world.partitions[arg]
+    if world is not None and not path.exists():
+        known = ", ".join(sorted(world.partitions)) or "none"
+        raise InputError(
+            f"--partition: {arg!r} is neither a file nor a partition of the world ({known})"
+        )
     data = load_json_file(path, "partition file")
     try:
         return Partition.from_lists(data, game.n_target)
@@ -81,10 +108,10 @@ def _load_partition(path: Path, game: SurveillanceGame) -> Partition:
 
 
 def _solve(args: argparse.Namespace) -> int:
-    game = load_game(args.game)
+    game, world = load_any(args.game)
     spec = parse_spec(args.spec)
     spec.check_labels(game)
-    partition = _load_partition(args.partition, game) if args.partition else None
+    partition = _load_partition(args.partition, game, world) if args.partition else None
     try:
         result = synthesize(
             game, spec, partition, max_rounds=args.max_rounds, time_limit=args.time_limit
@@ -115,8 +142,15 @@ def _solve(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _export(args: argparse.Namespace) -> int:
+    world = load_world(args.world)
+    sys.stdout.write(json.dumps(world.to_game().to_json(), separators=(",", ":")))
+    sys.stdout.flush()
+    return EXIT_OK
+
+
 def _verify(args: argparse.Namespace) -> int:
-    game = load_game(args.game)
+    game, _ = load_any(args.game)
     strategy = load_strategy(args.strategy)
     spec = parse_spec(args.spec)
     spec.check_labels(game)
@@ -155,6 +189,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if args.verb == "solve":
             return _solve(args)
+        if args.verb == "export":
+            return _export(args)
         return _verify(args)
     except InputError as exc:
         print(f"surveillance_synth: error: {exc}", file=sys.stderr)

@@ -1,0 +1,407 @@
+"""Grid-world files (``surveillance-world/1``, YAML) that a person writes by hand.
+
+::
+
+    format: surveillance-world/1
+    name: paper-5x5
+    map: |              # one character per cell, row 0 at the top
+      ....A             #   '#' obstacle, '.' free, 'A' agent start, 'T' target start,
+      .....             #   any other character: a free cell described in the legend
+      .###.
+      ...T.
+      .....
+    legend:             # optional
+      G: {agent: [goal], target_may_not_enter: true}
+      D: {target: [den]}
+    agent:  {speed: 1, may_stay: false}          # cells per step (4-connected path)
+    target: {speed: 1, may_stay: false}
+    sensor: {range: null}                        # cells, Euclidean; null: unlimited
+    partitions:                                  # optional, one letter per free cell
+      rows: |
+        aaaaa
+        ...
+
+The map may also be a list of strings. Cells are numbered row-major. ``start: [row,
+col]`` under ``agent`` or ``target`` replaces the ``A`` or ``T`` of the map (for a
+start on a labelled cell). Every mistake is reported with the file, line and column.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from surveillance_synth.abstraction import Partition
+from surveillance_synth.errors import InputError
+from surveillance_synth.game import SurveillanceGame
+from surveillance_synth.gridworld import GridWorld
+
+FORMAT = "surveillance-world/1"
+RESERVED = "#.AT"
+NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
+PREDICATE = re.compile(r"p_?[0-9]+\Z")
+
+
+class WorldError(InputError):
+    """A malformed world file; the message starts with ``file:line:column:``."""
+
+
+@dataclass
+class World:
+    """A parsed world file: the grid world, its named partitions and default spec."""
+
+    grid: GridWorld
+    partitions: dict[str, Partition] = field(default_factory=dict)
+    spec: str | None = None
+    description: str = ""
+
+    def to_game(self) -> SurveillanceGame:
+        """The ``surveillance-game/1`` game of the world."""
+        return self.grid.to_game()
+
+
+class _Source:
+    """Values of a YAML document with the position of every node."""
+
+    def __init__(self, text: str, path: str) -> None:
+        self.path = path
+        self.lines = text.splitlines()
+        try:
+            self.root = yaml.compose(text)
+        except yaml.YAMLError as exc:
+            mark = getattr(exc, "problem_mark", None)
+            where = f"{mark.line + 1}:{mark.column + 1}" if mark else "1:1"
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise WorldError(f"{path}:{where}: malformed YAML: {problem}") from None
+
+    def fail(
+        self, node: yaml.Node | None, msg: str, line: int | None = None, col: int | None = None
+    ) -> WorldError:
+        if line is None:
+            line = node.start_mark.line if node is not None else 0
+            col = node.start_mark.column if node is not None else 0
+        return WorldError(f"{self.path}:{line + 1}:{(col or 0) + 1}: {msg}")
+
+    def mapping(self, node: yaml.Node | None, what: str) -> dict[str, tuple[yaml.Node, yaml.Node]]:
+        if not isinstance(node, yaml.MappingNode):
+            raise self.fail(node, f"{what}: expected a mapping")
+        out = {}
+        for key, value in node.value:
+            out[str(key.value)] = (key, value)
+        return out
+
+    def scalar(self, node: yaml.Node) -> Any:
+        return yaml.safe_load(yaml.serialize(node)) if node is not None else None
+
+
+def _get(
+    src: _Source, fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str
+) -> yaml.Node | None:
+    return fields[key][1] if key in fields else None
+
+
+def _check_keys(
+    src: _Source, fields: dict[str, tuple[yaml.Node, yaml.Node]], allowed: set[str], what: str
+) -> None:
+    for name, (key, _) in fields.items():
+        if name not in allowed:
+            raise src.fail(
+                key,
+                f"{what}: unknown field {name!r} (expected one of {', '.join(sorted(allowed))})",
+            )
+
+
+def _rows(src: _Source, node: yaml.Node | None, what: str) -> list[tuple[str, int, int]]:
+    """The rows of a map as (text, line, column of the first cell)."""
+    if node is None:
+        raise src.fail(None, f"{what}: missing field")
+    if isinstance(node, yaml.ScalarNode) and isinstance(node.value, str):
+        if node.style in ("|", ">"):
+            first = node.start_mark.line + 1
+            rows = []
+            for i, text in enumerate(node.value.rstrip("\n").split("\n")):
+                raw = src.lines[first + i] if first + i < len(src.lines) else text
+                rows.append((text, first + i, len(raw) - len(raw.lstrip(" "))))
+            return rows
+        return [(node.value, node.start_mark.line, node.start_mark.column)]
+    if isinstance(node, yaml.SequenceNode):
+        rows = []
+        for item in node.value:
+            if not isinstance(item, yaml.ScalarNode) or not isinstance(item.value, str):
+                raise src.fail(item, f"{what}: expected a string per row")
+            quoted = 1 if item.style in ("'", '"') else 0
+            rows.append((item.value, item.start_mark.line, item.start_mark.column + quoted))
+        return rows
+    raise src.fail(node, f"{what}: expected a block of rows or a list of strings")
+
+
+def _int(src: _Source, node: yaml.Node | None, what: str, default: int, low: int) -> int:
+    if node is None:
+        return default
+    value = src.scalar(node)
+    if not isinstance(value, int) or isinstance(value, bool) or value < low:
+        raise src.fail(node, f"{what}: expected an integer >= {low}, got {value!r}")
+    return value
+
+
+def _bool(src: _Source, node: yaml.Node | None, what: str, default: bool) -> bool:
+    if node is None:
+        return default
+    value = src.scalar(node)
+    if not isinstance(value, bool):
+        raise src.fail(node, f"{what}: expected true or false, got {value!r}")
+    return value
+
+
+def _names(src: _Source, node: yaml.Node | None, what: str) -> list[str]:
+    if node is None:
+        return []
+    value = src.scalar(node)
+    items = value if isinstance(value, list) else [value]
+    for name in items:
+        if not isinstance(name, str) or not NAME.match(name) or PREDICATE.match(name):
+            raise src.fail(
+                node, f"{what}: {name!r} is not a label name (a NAME not shaped like p<K>)"
+            )
+    return items
+
+
+def parse_world(text: str, path: str = "<world>") -> World:
+    """Parse a ``surveillance-world/1`` document."""
+    src = _Source(text, path)
+    top = src.mapping(src.root, "world")
+    _check_keys(
+        src,
+        top,
+        {
+            "format",
+            "name",
+            "description",
+            "map",
+            "legend",
+            "agent",
+            "target",
+            "sensor",
+            "partitions",
+            "spec",
+        },
+        "world",
+    )
+    fmt_node = _get(src, top, "format")
+    if fmt_node is None or src.scalar(fmt_node) != FORMAT:
+        raise src.fail(fmt_node, f"format: expected {FORMAT!r}")
+    name_node = _get(src, top, "name")
+    name = str(src.scalar(name_node)) if name_node is not None else Path(path).stem
+
+    legend: dict[str, dict[str, Any]] = {}
+    legend_node = _get(src, top, "legend")
+    if legend_node is not None:
+        for char, (key, value) in src.mapping(legend_node, "legend").items():
+            if len(char) != 1 or char in RESERVED or char.isspace():
+                raise src.fail(
+                    key, f"legend: {char!r} must be one character other than {RESERVED!r}"
+                )
+            entry = src.mapping(value, f"legend.{char}")
+            _check_keys(src, entry, {"agent", "target", "target_may_not_enter"}, f"legend.{char}")
+            legend[char] = {
+                "agent": _names(src, _get(src, entry, "agent"), f"legend.{char}.agent"),
+                "target": _names(src, _get(src, entry, "target"), f"legend.{char}.target"),
+                "forbidden": _bool(
+                    src,
+                    _get(src, entry, "target_may_not_enter"),
+                    f"legend.{char}.target_may_not_enter",
+                    False,
+                ),
+            }
+
+    rows = _rows(src, _get(src, top, "map"), "map")
+    if not rows or not rows[0][0]:
+        raise src.fail(_get(src, top, "map"), "map: expected at least one row")
+    n_cols = len(rows[0][0])
+    obstacles: set[int] = set()
+    starts: dict[str, list[tuple[int, int, int]]] = {"A": [], "T": []}
+    agent_labels: dict[str, set[int]] = {}
+    target_labels: dict[str, set[int]] = {}
+    forbidden: set[int] = set()
+    for r, (row, line, col0) in enumerate(rows):
+        if len(row) != n_cols:
+            raise src.fail(
+                None,
+                f"map: row {r} has {len(row)} cells, expected {n_cols} (ragged rows)",
+                line,
+                col0 + min(len(row), n_cols),
+            )
+        for c, ch in enumerate(row):
+            cell = r * n_cols + c
+            if ch == "#":
+                obstacles.add(cell)
+            elif ch in "AT":
+                starts[ch].append((cell, line, col0 + c))
+            elif ch in legend:
+                for lab in legend[ch]["agent"]:
+                    agent_labels.setdefault(lab, set()).add(cell)
+                for lab in legend[ch]["target"]:
+                    target_labels.setdefault(lab, set()).add(cell)
+                if legend[ch]["forbidden"]:
+                    forbidden.add(cell)
+            elif ch != ".":
+                raise src.fail(
+                    None,
+                    f"map: unknown character {ch!r} (not '#', '.', 'A', 'T' or in the legend)",
+                    line,
+                    col0 + c,
+                )
+    n_rows = len(rows)
+
+    sides: dict[str, dict[str, Any]] = {}
+    for side, char in (("agent", "A"), ("target", "T")):
+        node = _get(src, top, side)
+        fields = src.mapping(node, side) if node is not None else {}
+        _check_keys(src, fields, {"speed", "may_stay", "start"}, side)
+        start_node = _get(src, fields, "start")
+        marks = starts[char]
+        if start_node is not None:
+            if marks:
+                _, line, col = marks[0]
+                raise src.fail(
+                    None,
+                    f"map: {side} start {char!r} and {side}.start both given (two starts)",
+                    line,
+                    col,
+                )
+            value = src.scalar(start_node)
+            if (
+                not isinstance(value, list)
+                or len(value) != 2
+                or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+                or not (0 <= value[0] < n_rows and 0 <= value[1] < n_cols)
+            ):
+                raise src.fail(
+                    start_node,
+                    f"{side}.start: expected [row, col] inside the {n_rows}x{n_cols} map",
+                )
+            cell = value[0] * n_cols + value[1]
+            if cell in obstacles:
+                raise src.fail(start_node, f"{side}.start: cell {value} is an obstacle")
+        else:
+            if not marks:
+                raise src.fail(_get(src, top, "map"), f"map: no {side} start {char!r}")
+            if len(marks) > 1:
+                _, line, col = marks[1]
+                raise src.fail(
+                    None, f"map: a second {side} start {char!r} (one expected)", line, col
+                )
+            cell = marks[0][0]
+        sides[side] = {
+            "start": cell,
+            "speed": _int(src, _get(src, fields, "speed"), f"{side}.speed", 1, 1),
+            "may_stay": _bool(src, _get(src, fields, "may_stay"), f"{side}.may_stay", False),
+        }
+
+    sensor_range: float | None = None
+    sensor_node = _get(src, top, "sensor")
+    if sensor_node is not None:
+        sensor = src.mapping(sensor_node, "sensor")
+        _check_keys(src, sensor, {"range"}, "sensor")
+        range_node = _get(src, sensor, "range")
+        reach = src.scalar(range_node) if range_node is not None else None
+        if reach is not None:
+            if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
+                raise src.fail(
+                    range_node,
+                    f"sensor.range: expected a number of cells > 0 or null, got {reach!r}",
+                )
+            sensor_range = float(reach)
+
+    grid = GridWorld(
+        rows=n_rows,
+        cols=n_cols,
+        obstacles=frozenset(obstacles),
+        agent_start=sides["agent"]["start"],
+        target_start=sides["target"]["start"],
+        agent_speed=sides["agent"]["speed"],
+        target_speed=sides["target"]["speed"],
+        agent_may_stay=sides["agent"]["may_stay"],
+        target_may_stay=sides["target"]["may_stay"],
+        target_forbidden=frozenset(forbidden),
+        sensor_range=sensor_range,
+        agent_labels={k: frozenset(v) for k, v in agent_labels.items()},
+        target_labels={k: frozenset(v) for k, v in target_labels.items()},
+        name=name,
+    )
+    if sides["target"]["start"] in forbidden:
+        raise src.fail(None, "target: the target starts on a cell it may not enter")
+
+    partitions: dict[str, Partition] = {}
+    parts_node = _get(src, top, "partitions")
+    if parts_node is not None:
+        index = {c: i for i, c in enumerate(grid.free)}
+        for pname, (key, value) in src.mapping(parts_node, "partitions").items():
+            groups: dict[str, int] = {}
+            prow = _rows(src, value, f"partitions.{pname}")
+            if len(prow) != n_rows:
+                raise src.fail(key, f"partitions.{pname}: {len(prow)} rows, expected {n_rows}")
+            for r, (row, line, col0) in enumerate(prow):
+                if len(row) != n_cols:
+                    raise src.fail(
+                        None,
+                        f"partitions.{pname}: row {r} has {len(row)} cells, expected {n_cols}",
+                        line,
+                        col0 + min(len(row), n_cols),
+                    )
+                for c, ch in enumerate(row):
+                    cell = r * n_cols + c
+                    if cell in obstacles:
+                        if ch != "#":
+                            raise src.fail(
+                                None,
+                                f"partitions.{pname}: {ch!r} on an obstacle, expected '#'",
+                                line,
+                                col0 + c,
+                            )
+                        continue
+                    if not ch.isalnum():
+                        raise src.fail(
+                            None,
+                            f"partitions.{pname}: free cell marked {ch!r}, expected a block letter "
+                            "(the partition must cover every free cell)",
+                            line,
+                            col0 + c,
+                        )
+                    groups[ch] = groups.get(ch, 0) | 1 << index[cell]
+            partitions[pname] = Partition(groups.values(), len(index))
+
+    spec_node = _get(src, top, "spec")
+    desc_node = _get(src, top, "description")
+    return World(
+        grid=grid,
+        partitions=partitions,
+        spec=str(src.scalar(spec_node)) if spec_node is not None else None,
+        description=str(src.scalar(desc_node)) if desc_node is not None else "",
+    )
+
+
+def load_world(path: Path | str) -> World:
+    """Load a world file; every mistake names the file, line and column."""
+    p = Path(path)
+    try:
+        text = p.read_text()
+    except OSError as exc:
+        raise WorldError(f"{p}: cannot read world file: {exc.strerror or exc}") from None
+    return parse_world(text, str(p))
+
+
+def is_world_file(path: Path | str) -> bool:
+    """Whether ``path`` looks like a world file (YAML) rather than a game file (JSON)."""
+    p = Path(path)
+    if p.suffix in (".yaml", ".yml"):
+        return True
+    try:
+        head = p.read_text()[:4096].lstrip()
+    except OSError:
+        return False
+    return not head.startswith("{") and "surveillance-world/1" in head
