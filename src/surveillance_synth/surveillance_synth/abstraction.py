@@ -15,6 +15,10 @@ from __future__ import annotations
 import logging
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any, overload
+
+import numpy as np
+import numpy.typing as npt
 
 from surveillance_synth import bitset
 from surveillance_synth.belief import UNSEEN, BeliefModel
@@ -22,6 +26,8 @@ from surveillance_synth.errors import PartitionError
 from surveillance_synth.game import SurveillanceGame
 
 log = logging.getLogger(__name__)
+
+Ints = npt.NDArray[np.int64]
 
 
 class Partition:
@@ -161,45 +167,102 @@ def code_value(code: int) -> int:
     return code >> 1
 
 
+class _Rows(Sequence[list[Any]]):
+    """A read-only view of CSR rows as lists (``pairs``: rows of (obs, dst) tuples)."""
+
+    def __init__(self, ptr: Ints, dst: Ints, obs: Ints | None = None) -> None:
+        self._ptr, self._dst, self._obs = ptr, dst, obs
+
+    def __len__(self) -> int:
+        return int(self._ptr.shape[0]) - 1
+
+    @overload
+    def __getitem__(self, i: int) -> list[Any]: ...
+    @overload
+    def __getitem__(self, i: slice) -> list[list[Any]]: ...
+    def __getitem__(self, i: int | slice) -> list[Any] | list[list[Any]]:
+        if isinstance(i, slice):
+            return [self[k] for k in range(*i.indices(len(self)))]
+        lo, hi = int(self._ptr[i]), int(self._ptr[i + 1])
+        dst: list[int] = self._dst[lo:hi].tolist()
+        if self._obs is None:
+            return dst
+        return list(zip(self._obs[lo:hi].tolist(), dst, strict=True))
+
+
 @dataclass
 class AbstractGame:
     """The reachable part of α_Q(G) (Section III) as a two-player game graph.
 
-    Target states (the target moves) are belief states ``(a, A)``; agent states are
-    ``(a, A')``: the agent at ``a`` knows the new belief ``A'`` and chooses ``a'``,
-    reaching the target state ``(a', A')``. ``target_succ[u]`` lists ``(observation,
-    agent state)`` with the observation a location (seen) or :data:`UNSEEN`;
-    ``agent_succ[v]`` lists target states in the order of ``agent.moves[a]``.
+    Target states (the target moves) are belief states ``(a, A)``, numbered from 0 (the
+    initial state); agent states are ``(a, A')``: the agent at ``a`` knows the new
+    belief ``A'`` and chooses ``a'``, reaching the target state ``(a', A')``. Edges are
+    kept in CSR form: target state ``u`` has edges ``t_ptr[u] .. t_ptr[u+1]`` to agent
+    states ``t_dst`` with observations ``t_obs`` (a location when seen, :data:`UNSEEN`);
+    agent state ``v`` has edges to target states ``a_dst`` in the order of
+    ``agent.moves[a]``. ``target_succ[u]`` and ``agent_succ[v]`` show them as lists.
     """
 
     game: SurveillanceGame
     partition: Partition
     target_states: list[tuple[int, int]]
     agent_states: list[tuple[int, int]]
-    target_succ: list[list[tuple[int, int]]]
-    agent_succ: list[list[int]]
     concretization: list[int]
+    t_ptr: Ints
+    t_dst: Ints
+    t_obs: Ints
+    a_ptr: Ints
+    a_dst: Ints
+
+    @property
+    def target_succ(self) -> _Rows:
+        """Per target state, its ``(observation, agent state)`` edges."""
+        return _Rows(self.t_ptr, self.t_dst, self.t_obs)
+
+    @property
+    def agent_succ(self) -> _Rows:
+        """Per agent state, the target states its moves reach."""
+        return _Rows(self.a_ptr, self.a_dst)
 
     @property
     def n_edges(self) -> int:
         """Edges of the game graph (target moves plus agent moves)."""
-        return sum(map(len, self.target_succ)) + sum(map(len, self.agent_succ))
+        return int(self.t_dst.shape[0] + self.a_dst.shape[0])
 
     def gamma_of_code(self, code: int) -> int:
         """γ of a belief code."""
         return 1 << code_value(code) if is_at(code) else self.partition.gamma(code_value(code))
+
+    def signature(self) -> tuple[Any, ...]:
+        """The game up to the numbering of states (for comparing two builders)."""
+        ts, ag = self.target_states, self.agent_states
+        tedges = sorted(
+            (ts[u], obs, ag[v]) for u in range(len(ts)) for obs, v in self.target_succ[u]
+        )
+        aedges = sorted((ag[v], ts[w]) for v in range(len(ag)) for w in self.agent_succ[v])
+        return (sorted(ts), sorted(ag), tedges, aedges)
+
+
+def csr(rows: list[list[int]]) -> tuple[Ints, Ints]:
+    """CSR arrays (ptr, flat) of a list of rows."""
+    ptr = np.zeros(len(rows) + 1, dtype=np.int64)
+    ptr[1:] = np.cumsum([len(r) for r in rows])
+    flat = np.fromiter((x for r in rows for x in r), dtype=np.int64, count=int(ptr[-1]))
+    return ptr, flat
 
 
 class GameTooLargeError(RuntimeError):
     """The abstract game has more target states than the exploration budget allows."""
 
 
-def build_abstract_game(
+def build_abstract_game_reference(
     game: SurveillanceGame, partition: Partition, limit: int | None = None
 ) -> AbstractGame:
     """Explore α_Q(G) from its initial state ``(a_init, t_init)`` (Section III).
 
-    With ``limit``, stop with :class:`GameTooLargeError` past that many target states.
+    The reference path: one state at a time, in plain Python; the fast path
+    (:mod:`.fast_abstraction`) must build the same game. With ``limit``, stop with
+    :class:`GameTooLargeError` past that many target states.
     """
     model = BeliefModel(game)
     post_mask = model.post_mask
@@ -279,12 +342,18 @@ def build_abstract_game(
         len(target_states),
         len(agent_states),
     )
+    t_ptr, t_dst = csr([[v for _, v in row] for row in target_succ])
+    _, t_obs = csr([[o for o, _ in row] for row in target_succ])
+    a_ptr, a_dst = csr(agent_succ)
     return AbstractGame(
         game=game,
         partition=partition,
         target_states=target_states,
         agent_states=agent_states,
-        target_succ=target_succ,
-        agent_succ=agent_succ,
         concretization=concretization,
+        t_ptr=t_ptr,
+        t_dst=t_dst,
+        t_obs=t_obs,
+        a_ptr=a_ptr,
+        a_dst=a_dst,
     )

@@ -38,7 +38,7 @@ class AbstractCounterexample:
         self.target: TargetSolution = solved.target
         abstract = solved.abstract
         self._nt = len(abstract.target_states)
-        self._observation = [{v: obs for obs, v in succ} for succ in abstract.target_succ]
+        self._observation: dict[int, dict[int, int]] = {}
 
     def is_leaf(self, u: int) -> bool:
         """Whether target state ``u`` violates a safety guarantee (a leaf, Section IV-A)."""
@@ -46,10 +46,13 @@ class AbstractCounterexample:
 
     def moves(self, u: int, memory: int) -> list[Move]:
         """The moves the strategy allows at target state ``u``, best first."""
+        seen = self._observation.get(u)
+        if seen is None:
+            seen = self._observation[u] = {v: obs for obs, v in self.solved.abstract.target_succ[u]}
         out = []
         for node, m in self.target.moves(u, memory):
             v = node - self._nt
-            out.append(Move(self._observation[u][v], v, m))
+            out.append(Move(seen[v], v, m))
         return out
 
     def replies(self, agent_state: int) -> list[int]:

@@ -74,25 +74,28 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
             buchi[j][u] = model.holds(atom, a, conc)
         for i, label in enumerate(spec.assumptions):
             assume[i][u] = model.assumption_holds(label, conc)
-    degrees = np.empty(n, dtype=np.int64)
-    flat: list[int] = []
-    for u, succ in enumerate(abstract.target_succ):
-        if unsafe[u]:
-            flat.append(u)
-            degrees[u] = 1
-        else:
-            # the hidden move first: among equally good moves the target's strategy
-            # takes the first, and hiding is the one a concrete target can most often make
-            flat.extend(nt + v for obs, v in succ if obs == UNSEEN)
-            flat.extend(nt + v for obs, v in succ if obs != UNSEEN)
-            degrees[u] = len(succ)
-    for v, agent_succ in enumerate(abstract.agent_succ):
-        flat.extend(agent_succ)
-        degrees[nt + v] = len(agent_succ)
+    # Target edges, the hidden move first in each row: among equally good moves the
+    # target's strategy takes the first, and hiding is the one a concrete target can
+    # most often make. Violating states get a self-loop instead.
+    t_deg = np.diff(abstract.t_ptr)
+    src = np.repeat(np.arange(nt, dtype=np.int64), t_deg)
+    order = np.lexsort((abstract.t_obs != UNSEEN, src))
+    t_flat = nt + abstract.t_dst[order]
+    keep = ~unsafe[:nt][src[order]]
+    t_flat = t_flat[keep]
+    loops = np.flatnonzero(unsafe[:nt])
+    degrees = np.concatenate((np.where(unsafe[:nt], 1, t_deg), np.diff(abstract.a_ptr)))
     ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
+    flat = np.empty(int(ptr[-1]), dtype=np.int64)
+    t_starts = ptr[:nt]
+    inner = np.ones(int(ptr[nt]), dtype=bool)
+    inner[t_starts[loops]] = False
+    flat[: int(ptr[nt])][inner] = t_flat
+    flat[t_starts[loops]] = loops
+    flat[int(ptr[nt]) :] = abstract.a_dst
     owner = np.zeros(n, dtype=bool)
     owner[nt:] = True
-    graph = GameGraph(owner, ptr, np.asarray(flat, dtype=np.int64))
+    graph = GameGraph(owner, ptr, flat)
     target_nodes = ~owner
     guarantees = [b & ~unsafe for b in buchi] or [target_nodes & ~unsafe]
     assumptions = [a | unsafe for a in assume] or [np.ones(n, dtype=bool)]

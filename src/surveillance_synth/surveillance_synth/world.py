@@ -29,6 +29,7 @@ start on a labelled cell). Every mistake is reported with the file, line and col
 from __future__ import annotations
 
 import re
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -139,6 +140,22 @@ def _rows(src: _Source, node: yaml.Node | None, what: str) -> list[tuple[str, in
     raise src.fail(node, f"{what}: expected a block of rows or a list of strings")
 
 
+def _cells(
+    src: _Source, rows: list[tuple[str, int, int]], n_cols: int, what: str
+) -> Iterator[tuple[int, str, int, int]]:
+    """Every cell of a map as (cell number, character, line, column); rows must be even."""
+    for r, (row, line, col0) in enumerate(rows):
+        if len(row) != n_cols:
+            raise src.fail(
+                None,
+                f"{what}: row {r} has {len(row)} cells, expected {n_cols} (ragged rows)",
+                line,
+                col0 + min(len(row), n_cols),
+            )
+        for c, ch in enumerate(row):
+            yield r * n_cols + c, ch, line, col0 + c
+
+
 def _int(src: _Source, node: yaml.Node | None, what: str, default: int, low: int) -> int:
     if node is None:
         return default
@@ -227,34 +244,25 @@ def parse_world(text: str, path: str = "<world>") -> World:
     agent_labels: dict[str, set[int]] = {}
     target_labels: dict[str, set[int]] = {}
     forbidden: set[int] = set()
-    for r, (row, line, col0) in enumerate(rows):
-        if len(row) != n_cols:
+    for cell, ch, line, col in _cells(src, rows, n_cols, "map"):
+        if ch == "#":
+            obstacles.add(cell)
+        elif ch in "AT":
+            starts[ch].append((cell, line, col))
+        elif ch in legend:
+            for lab in legend[ch]["agent"]:
+                agent_labels.setdefault(lab, set()).add(cell)
+            for lab in legend[ch]["target"]:
+                target_labels.setdefault(lab, set()).add(cell)
+            if legend[ch]["forbidden"]:
+                forbidden.add(cell)
+        elif ch != ".":
             raise src.fail(
                 None,
-                f"map: row {r} has {len(row)} cells, expected {n_cols} (ragged rows)",
+                f"map: unknown character {ch!r} (not '#', '.', 'A', 'T' or in the legend)",
                 line,
-                col0 + min(len(row), n_cols),
+                col,
             )
-        for c, ch in enumerate(row):
-            cell = r * n_cols + c
-            if ch == "#":
-                obstacles.add(cell)
-            elif ch in "AT":
-                starts[ch].append((cell, line, col0 + c))
-            elif ch in legend:
-                for lab in legend[ch]["agent"]:
-                    agent_labels.setdefault(lab, set()).add(cell)
-                for lab in legend[ch]["target"]:
-                    target_labels.setdefault(lab, set()).add(cell)
-                if legend[ch]["forbidden"]:
-                    forbidden.add(cell)
-            elif ch != ".":
-                raise src.fail(
-                    None,
-                    f"map: unknown character {ch!r} (not '#', '.', 'A', 'T' or in the legend)",
-                    line,
-                    col0 + c,
-                )
     n_rows = len(rows)
 
     sides: dict[str, dict[str, Any]] = {}
@@ -345,34 +353,25 @@ def parse_world(text: str, path: str = "<world>") -> World:
             prow = _rows(src, value, f"partitions.{pname}")
             if len(prow) != n_rows:
                 raise src.fail(key, f"partitions.{pname}: {len(prow)} rows, expected {n_rows}")
-            for r, (row, line, col0) in enumerate(prow):
-                if len(row) != n_cols:
-                    raise src.fail(
-                        None,
-                        f"partitions.{pname}: row {r} has {len(row)} cells, expected {n_cols}",
-                        line,
-                        col0 + min(len(row), n_cols),
-                    )
-                for c, ch in enumerate(row):
-                    cell = r * n_cols + c
-                    if cell in obstacles:
-                        if ch != "#":
-                            raise src.fail(
-                                None,
-                                f"partitions.{pname}: {ch!r} on an obstacle, expected '#'",
-                                line,
-                                col0 + c,
-                            )
-                        continue
-                    if not ch.isalnum():
+            for cell, ch, line, col in _cells(src, prow, n_cols, f"partitions.{pname}"):
+                if cell in obstacles:
+                    if ch != "#":
                         raise src.fail(
                             None,
-                            f"partitions.{pname}: free cell marked {ch!r}, expected a block letter "
-                            "(the partition must cover every free cell)",
+                            f"partitions.{pname}: {ch!r} on an obstacle, expected '#'",
                             line,
-                            col0 + c,
+                            col,
                         )
-                    groups[ch] = groups.get(ch, 0) | 1 << index[cell]
+                    continue
+                if not ch.isalnum():
+                    raise src.fail(
+                        None,
+                        f"partitions.{pname}: free cell marked {ch!r}, expected a block letter "
+                        "(the partition must cover every free cell)",
+                        line,
+                        col,
+                    )
+                groups[ch] = groups.get(ch, 0) | 1 << index[cell]
             partitions[pname] = Partition(groups.values(), len(index))
 
     spec_node = _get(src, top, "spec")

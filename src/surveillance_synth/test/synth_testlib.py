@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import os
 import random
+import subprocess
+import sys
 from pathlib import Path
 
 from surveillance_synth import bitset
@@ -133,4 +135,15 @@ def random_partition(rng: random.Random, n: int) -> Partition:
     groups = [rng.randrange(min(3, n)) for _ in range(n)]
     return Partition(
         [bitset.from_iter(t for t in range(n) if groups[t] == g) for g in set(groups)], n
+    )
+
+
+def run_cli(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m surveillance_synth ARGS`` and capture its output."""
+    return subprocess.run(
+        [sys.executable, "-m", "surveillance_synth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
     )

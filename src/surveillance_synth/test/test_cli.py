@@ -4,24 +4,12 @@ from __future__ import annotations
 
 import copy
 import json
-import subprocess
-import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from synth_testlib import PAPER5X5
-
-
-def run(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "surveillance_synth", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+from synth_testlib import PAPER5X5, run_cli
 
 
 def reference() -> dict[str, Any]:
@@ -38,7 +26,7 @@ def write(tmp_path: Path, name: str, data: Any) -> Path:
 @pytest.mark.parametrize(("spec", "realizable"), [("G p5", True), ("G p2", False), ("GF p2", True)])
 def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Path) -> None:
     out_file = tmp_path / "strategy.json"
-    proc = run("solve", PAPER5X5, "--spec", spec, "--json", "--strategy-out", out_file)
+    proc = run_cli("solve", PAPER5X5, "--spec", spec, "--json", "--strategy-out", out_file)
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1
@@ -52,7 +40,7 @@ def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Pat
     assert len(answer["rounds"]) == answer["iterations"] + 1
     assert out_file.exists() is realizable
     if realizable:
-        verify = run("verify", PAPER5X5, out_file, "--spec", spec)
+        verify = run_cli("verify", PAPER5X5, out_file, "--spec", spec)
         assert verify.returncode == 0, verify.stdout + verify.stderr
         assert verify.stdout.startswith("OK")
     else:
@@ -63,7 +51,7 @@ def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Pat
 def test_solve_with_a_partition_file(tmp_path: Path) -> None:
     n = len(reference()["target"]["moves"])
     part = write(tmp_path, "p.json", [list(range(0, 10)), list(range(10, n))])
-    proc = run("solve", PAPER5X5, "--spec", "G p5", "--partition", part, "--json")
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--partition", part, "--json")
     assert proc.returncode == 0, proc.stderr
     assert json.loads(proc.stdout)["rounds"][0]["blocks"] == 2
 
@@ -109,7 +97,7 @@ BAD_GAMES = {
 def test_bad_game_files_exit_2_with_one_line(case: str, tmp_path: Path) -> None:
     data, expected = BAD_GAMES[case]
     path = write(tmp_path, "game.json", data)
-    proc = run("solve", path, "--spec", "G p1", "--json")
+    proc = run_cli("solve", path, "--spec", "G p1", "--json")
     assert proc.returncode == 2
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
@@ -120,7 +108,7 @@ def test_bad_game_files_exit_2_with_one_line(case: str, tmp_path: Path) -> None:
 
 
 def test_missing_game_file(tmp_path: Path) -> None:
-    proc = run("solve", tmp_path / "nope.json", "--spec", "G p1")
+    proc = run_cli("solve", tmp_path / "nope.json", "--spec", "G p1")
     assert proc.returncode == 2
     assert "cannot read game file" in proc.stderr
 
@@ -141,7 +129,7 @@ BAD_SPECS = {
 
 @pytest.mark.parametrize("spec", list(BAD_SPECS))
 def test_bad_specs_exit_2_naming_the_token(spec: str) -> None:
-    proc = run("solve", PAPER5X5, "--spec", spec)
+    proc = run_cli("solve", PAPER5X5, "--spec", spec)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
@@ -161,7 +149,7 @@ BAD_PARTITIONS = {
 def test_bad_partitions_exit_2(case: str, tmp_path: Path) -> None:
     data, expected = BAD_PARTITIONS[case]
     path = write(tmp_path, "part.json", data)
-    proc = run("solve", PAPER5X5, "--spec", "G p5", "--partition", path)
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--partition", path)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
@@ -169,7 +157,7 @@ def test_bad_partitions_exit_2(case: str, tmp_path: Path) -> None:
 
 
 def test_bad_arguments_exit_2_in_one_line() -> None:
-    proc = run("solve", PAPER5X5)
+    proc = run_cli("solve", PAPER5X5)
     assert proc.returncode == 2
     assert len(proc.stderr.strip().splitlines()) == 1
     assert "--spec" in proc.stderr
@@ -178,7 +166,7 @@ def test_bad_arguments_exit_2_in_one_line() -> None:
 @pytest.fixture(scope="module")
 def g_p5_strategy(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Any]:
     out = tmp_path_factory.mktemp("strategy") / "s.json"
-    proc = run("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
     assert proc.returncode == 0, proc.stderr
     data: dict[str, Any] = json.loads(out.read_text())
     return data
@@ -188,7 +176,7 @@ def verify(
     tmp_path: Path, strategy: dict[str, Any], spec: str, game: Path = PAPER5X5
 ) -> dict[str, Any]:
     path = write(tmp_path, "broken.json", strategy)
-    proc = run("verify", game, path, "--spec", spec, "--json")
+    proc = run_cli("verify", game, path, "--spec", spec, "--json")
     assert proc.returncode in (0, 1), proc.stderr
     verdict: dict[str, Any] = json.loads(proc.stdout)
     assert (proc.returncode == 0) is verdict["ok"]
@@ -258,7 +246,7 @@ def test_verify_rejects_a_strategy_for_another_game(
     other = game_with(lambda d: d["target"]["moves"].__setitem__(0, [0]))
     game_path = write(tmp_path, "other.json", other)
     path = write(tmp_path, "s.json", g_p5_strategy)
-    proc = run("verify", game_path, path, "--spec", "G p5")
+    proc = run_cli("verify", game_path, path, "--spec", "G p5")
     assert proc.returncode == 2
     assert "the embedded game is not" in proc.stderr
 
@@ -269,7 +257,7 @@ def test_verify_rejects_a_malformed_strategy_file(
     broken = copy.deepcopy(g_p5_strategy)
     broken["nodes"][0]["agent"] = 99
     path = write(tmp_path, "s.json", broken)
-    proc = run("verify", PAPER5X5, path, "--spec", "G p5")
+    proc = run_cli("verify", PAPER5X5, path, "--spec", "G p5")
     assert proc.returncode == 2
     assert "nodes[0].agent: expected an agent location" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1

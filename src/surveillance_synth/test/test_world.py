@@ -3,8 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -13,23 +11,13 @@ from surveillance_synth.cegar import synthesize
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.verify import verify_strategy
 from surveillance_synth.world import load_world, parse_world
-from synth_testlib import PAPER5X5
+from synth_testlib import PAPER5X5, run_cli
 
 WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"
 
 
-def cli(*args: str | Path) -> subprocess.CompletedProcess[str]:
-    return subprocess.run(
-        [sys.executable, "-m", "surveillance_synth", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=300,
-        check=False,
-    )
-
-
 def test_the_paper_world_exports_to_exactly_the_reference_game() -> None:
-    proc = cli("export", WORLDS / "paper5x5.yaml")
+    proc = run_cli("export", WORLDS / "paper5x5.yaml")
     assert proc.returncode == 0, proc.stderr
     assert proc.stdout == PAPER5X5.read_text()
 
@@ -50,14 +38,14 @@ def test_case_studies_solve_and_their_strategies_verify(
     spec = load_world(path).spec
     assert spec is not None
     out = tmp_path / "strategy.json"
-    proc = cli(
+    proc = run_cli(
         "solve", path, "--spec", spec, "--partition", partition, "--json", "--strategy-out", out
     )
     assert proc.returncode == 0, proc.stderr
     answer = json.loads(proc.stdout)
     assert answer["realizable"] is True
     assert answer["rounds"][0]["blocks"] == int(partition[1:])
-    check = cli("verify", path, out, "--spec", spec)
+    check = run_cli("verify", path, out, "--spec", spec)
     assert check.returncode == 0, check.stdout
 
 
@@ -165,7 +153,7 @@ def test_malformed_world_files_name_file_line_and_column(case: str, tmp_path: Pa
         text = text.replace("agent: {speed: 1, may_stay: true}", "agent: {speed: 1, start: [1, 1]}")
     path = tmp_path / "world.yaml"
     path.write_text(text)
-    proc = cli("export", path)
+    proc = run_cli("export", path)
     assert proc.returncode == 2
     assert proc.stdout == ""
     lines = proc.stderr.strip().splitlines()
@@ -178,9 +166,9 @@ def test_malformed_world_files_name_file_line_and_column(case: str, tmp_path: Pa
 def test_solve_accepts_a_world_and_names_a_missing_partition(tmp_path: Path) -> None:
     path = tmp_path / "world.yaml"
     path.write_text(GOOD)
-    ok = cli("solve", path, "--spec", "G p3", "--partition", "two", "--json")
+    ok = run_cli("solve", path, "--spec", "G p3", "--partition", "two", "--json")
     assert ok.returncode == 0, ok.stderr
     assert json.loads(ok.stdout)["rounds"][0]["blocks"] == 2
-    bad = cli("solve", path, "--spec", "G p3", "--partition", "three")
+    bad = run_cli("solve", path, "--spec", "G p3", "--partition", "three")
     assert bad.returncode == 2
     assert "neither a file nor a partition of the world (two)" in bad.stderr
