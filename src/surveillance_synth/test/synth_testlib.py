@@ -62,10 +62,12 @@ def columns_partition(game: SurveillanceGame, cells: Cells) -> Partition:
 # Seeded random games and specs for the property tests.
 
 
-def random_grid_game(rng: random.Random) -> SurveillanceGame:
-    """A small grid world: random obstacles, speeds, staying, range and labels."""
+def random_grid_game(
+    rng: random.Random, sides: tuple[int, int] = (2, 4), speeds: tuple[int, ...] = (1, 1, 2)
+) -> SurveillanceGame:
+    """A grid world: random obstacles, speeds, staying, range and labels."""
     while True:
-        rows, cols = rng.randint(2, 4), rng.randint(2, 4)
+        rows, cols = rng.randint(*sides), rng.randint(*sides)
         cells = list(range(rows * cols))
         obstacles = frozenset(c for c in cells if rng.random() < 0.2)
         free = [c for c in cells if c not in obstacles]
@@ -78,7 +80,7 @@ def random_grid_game(rng: random.Random) -> SurveillanceGame:
         obstacles=obstacles,
         agent_start=agent,
         target_start=target,
-        agent_speed=rng.choice([1, 1, 2]),
+        agent_speed=rng.choice(speeds),
         target_speed=1,
         agent_may_stay=rng.random() < 0.5,
         target_may_stay=rng.random() < 0.5,

@@ -8,30 +8,9 @@ import pytest
 
 from surveillance_synth.abstraction import Partition, build_abstract_game_reference
 from surveillance_synth.fast_abstraction import build_abstract_game
-from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.synthesis import solve_abstract_game
 from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
-
-
-def bigger_world(rng: random.Random) -> GridWorld:
-    rows, cols = rng.randint(4, 6), rng.randint(4, 6)
-    obstacles = frozenset(c for c in range(rows * cols) if rng.random() < 0.2)
-    free = [c for c in range(rows * cols) if c not in obstacles]
-    agent, target = rng.sample(free, 2)
-    return GridWorld(
-        rows=rows,
-        cols=cols,
-        obstacles=obstacles,
-        agent_start=agent,
-        target_start=target,
-        agent_speed=rng.choice([1, 2, 3]),
-        agent_may_stay=rng.random() < 0.5,
-        target_may_stay=rng.random() < 0.5,
-        sensor_range=rng.choice([None, 2.0, 3.5]),
-        agent_labels={"goal": frozenset(rng.sample(free, 1))},
-        target_labels={"den": frozenset(rng.sample(free, 2))},
-    )
 
 
 @pytest.mark.parametrize("seed", range(300))
@@ -43,7 +22,7 @@ def test_fast_and_reference_builders_agree(seed: int) -> None:
     elif kind == 1:
         game = random_grid_game(rng)
     else:
-        game = bigger_world(rng).to_game()
+        game = random_grid_game(rng, sides=(4, 6), speeds=(1, 2, 3))
     exact = game.n_target <= 10 and rng.random() < 0.3
     part = Partition.singletons(game.n_target) if exact else random_partition(rng, game.n_target)
     fast = build_abstract_game(game, part)
