@@ -36,6 +36,18 @@ Ints = npt.NDArray[np.int64]
 NONE = -1
 
 
+def _first_occurrences(values: Ints) -> tuple[Ints, Ints]:
+    """The distinct values (sorted) and the index of each one's first occurrence."""
+    if values.size < 2:
+        return values, np.arange(values.size, dtype=np.int64)
+    order = np.argsort(values, kind="stable")
+    ordered = values[order]
+    first = np.empty(ordered.size, dtype=bool)
+    first[0] = True
+    np.not_equal(ordered[1:], ordered[:-1], out=first[1:])
+    return ordered[first], order[first]
+
+
 class GameGraph:
     """A two-player game graph in CSR form; every node has at least one successor."""
 
@@ -93,6 +105,17 @@ class GameGraph:
         out[ok] = self.succ_idx[first[ok]]
         return out
 
+    def first_successor_among(self, nodes: Ints, s: Mask) -> Ints:
+        """For each of ``nodes``, its first successor in ``s`` (or -1); cost: their edges."""
+        succ, _ = self._gather(self.succ_ptr, self.succ_idx, nodes)
+        hit = s[succ]
+        out = np.full(nodes.size, NONE, dtype=np.int64)
+        if hit.any():
+            rank = np.repeat(np.arange(nodes.size, dtype=np.int64), self.outdeg[nodes])
+            rows, first = _first_occurrences(rank[hit])
+            out[rows] = succ[hit][first]
+        return out
+
     def attractor(
         self, agent: bool, target: Mask, within: Mask | None = None
     ) -> tuple[Mask, Ints, Ints]:
@@ -116,15 +139,15 @@ class GameGraph:
             keep = ~inset[preds] & allowed[preds]
             preds, via = preds[keep], via[keep]
             own = mine[preds]
-            p_nodes, first = np.unique(preds[own], return_index=True)
+            p_nodes, first = _first_occurrences(preds[own])
             choice[p_nodes] = via[own][first]
             o_nodes = preds[~own]
             if o_nodes.size:
                 np.subtract.at(count, o_nodes, 1)
-                o_new = np.unique(o_nodes[count[o_nodes] == 0])
+                o_new, _ = _first_occurrences(o_nodes[count[o_nodes] == 0])
             else:
                 o_new = o_nodes
-            new = np.union1d(p_nodes, o_new)
+            new = np.concatenate((p_nodes, o_new))
             inset[new] = True
             rank[new] = r
             frontier = new
@@ -257,19 +280,14 @@ def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, I
         new = y_new & ~y
         if not new.any():
             return y, choice
-        agent_new = new & g.agent_owned
-        toward_y = g.first_successor_in(y)
-        progress = agent_new & (toward_y != NONE)
-        choice[progress] = toward_y[progress]
-        rest = agent_new & ~progress
-        for x in xs:
-            if not rest.any():
+        rest = np.flatnonzero(new & g.agent_owned)
+        for target_set in (y, *xs):
+            if not rest.size:
                 break
-            stay = rest & x
-            if stay.any():
-                inside = g.first_successor_in(x)
-                choice[stay] = inside[stay]
-                rest &= ~stay
+            picked = g.first_successor_among(rest, target_set)
+            ok = picked != NONE
+            choice[rest[ok]] = picked[ok]
+            rest = rest[~ok]
         y = y_new
 
 
