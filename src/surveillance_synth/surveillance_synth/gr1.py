@@ -64,7 +64,6 @@ class GameGraph:
         self.pred_idx: Ints = src[order]
         counts = np.bincount(succ_idx, minlength=self.n)
         self.pred_ptr: Ints = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
-        self._edge_pos = np.arange(succ_idx.shape[0], dtype=np.int64)
 
     @property
     def n_edges(self) -> int:
@@ -92,18 +91,6 @@ class GameGraph:
         if agent:
             return np.where(self.agent_owned, some, every)
         return np.where(self.agent_owned, every, some)
-
-    def first_successor_in(self, s: Mask) -> Ints:
-        """Per node, its first successor in ``s`` (in successor order), or -1."""
-        if self.n == 0:
-            return np.zeros(0, dtype=np.int64)
-        big = self.n_edges
-        key = np.where(s[self.succ_idx], self._edge_pos, big)
-        first = np.minimum.reduceat(key, self.succ_ptr[:-1])
-        out = np.full(self.n, NONE, dtype=np.int64)
-        ok = first < big
-        out[ok] = self.succ_idx[first[ok]]
-        return out
 
     def first_successor_among(self, nodes: Ints, s: Mask) -> Ints:
         """For each of ``nodes``, its first successor in ``s`` (or -1); cost: their edges."""

@@ -55,11 +55,6 @@ class Spec:
             return " & ".join(f"GF {n}" for n in self.assumptions) + " -> " + body
         return body
 
-    @property
-    def thresholds(self) -> tuple[int, ...]:
-        """Every K of a p_K in the guarantees."""
-        return tuple(a.k for a in (*self.safety, *self.buchi) if a.k is not None)
-
     def check_labels(self, game: SurveillanceGame) -> None:
         """Raise :class:`SpecError` if a label of the spec is not in ``game``."""
         for name in self.assumptions:

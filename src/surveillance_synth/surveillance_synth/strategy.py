@@ -43,13 +43,6 @@ class Strategy:
     def __len__(self) -> int:
         return len(self.agents)
 
-    def concretization(self, n: int) -> int:
-        """γ of node ``n``'s belief, as a bitset of target locations."""
-        kind, value = self.beliefs[n]
-        if kind == "at":
-            return 1 << int(value)
-        return self.partition.gamma(bitset.from_iter(value))
-
     def to_json(self) -> dict[str, Any]:
         """The ``surveillance-strategy/1`` object."""
         nodes = []

@@ -46,11 +46,6 @@ class SolvedGame:
     target: TargetSolution | None
 
     @property
-    def n_target_states(self) -> int:
-        """Number of target states (belief states) of the abstract game."""
-        return len(self.abstract.target_states)
-
-    @property
     def realizable(self) -> bool:
         """Whether the agent wins from the initial state (node 0)."""
         return self.agent is not None

@@ -109,13 +109,6 @@ class PropagationGraph:
         """γ of the abstract belief at D node ``d``."""
         return self._abstract.gamma_of_code(self.code(d))
 
-    def observation(self, d: int) -> int:
-        """The target's observation at expanded inner node ``d``."""
-        mv = self.move[d]
-        if mv is None:
-            raise ValueError(f"D node {d} has no move")
-        return mv.observation
-
 
 @dataclass
 class Witness:
