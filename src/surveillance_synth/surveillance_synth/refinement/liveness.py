@@ -16,6 +16,7 @@ from collections import deque
 
 from surveillance_synth.belief import BeliefModel
 from surveillance_synth.refinement.propagation import PropagationGraph, Witness
+from surveillance_synth.refinement.safety import widen
 from surveillance_synth.spec import Spec
 
 
@@ -143,7 +144,10 @@ def find_lasso(d_graph: PropagationGraph, model: BeliefModel, spec: Spec) -> Wit
                     and atom.k is not None
                     and not any(abstract_g(j, x) for x in cycle)
                 ):
-                    constraints[start + cycle.index(d)] = d_graph.belief[d]
+                    region, b = d_graph.abstract_region(d), d_graph.belief[d]
+                    constraints[start + cycle.index(d)] = widen(
+                        model, d_graph.agent(d), region, b, atom.k
+                    )
             return Witness("liveness", positions, constraints, loop_to=start)
         for i, label in enumerate(spec.assumptions):
             quiet = [d for d in comp if not concrete_a(i, d)]

@@ -42,8 +42,26 @@ def spurious_leaves(
         b = d_graph.belief[d]
         if all(model.holds(atom, a, b) for atom in spec.safety):
             path = d_graph.path_to(d)
-            found.append(Witness(kind="safety", positions=path, constraints={len(path) - 1: b}))
+            ks = [atom.k for atom in spec.safety if atom.k is not None]
+            keep = widen(model, a, d_graph.abstract_region(d), b, min(ks)) if ks else b
+            found.append(Witness(kind="safety", positions=path, constraints={len(path) - 1: keep}))
     return found
+
+
+def widen(model: BeliefModel, a: int, region: int, belief: int, k: int) -> int:
+    """The largest ``post``-closure step of ``belief`` inside ``region`` that keeps p_k at ``a``.
+
+    Algorithm 2 confines the leaf to its concrete belief ``B``; any ``S ⊇ B`` with at
+    most ``k`` cells out of sight from ``a`` serves as well. Growing ``B`` by the
+    target's moves (while p_k still holds) leaves room for the next steps of the
+    play, so the refinement does not have to be repeated one step further each round.
+    """
+    s = belief
+    while True:
+        grown = (model.post(s) | s) & region
+        if grown == s or (grown & model.hidden[a]).bit_count() > k:
+            return s
+        s = grown
 
 
 def refine_by(partition: Partition, splits: list[tuple[int, int]]) -> Partition:
