@@ -8,8 +8,7 @@ description: >
   cells per step, the target (T) 1; both may stay. The target visits its own goal (g,
   target label goal_t) infinitely often, which the agent may assume; the agent keeps
   its uncertainty at most 30 cells and visits its goal G infinitely often. The
-  partition p6 cuts the district into 2 x 3 parts. (A layout with a ring road let the
-  target circle away faster than CEGAR from p6 converged; see the closing note.)
+  partition p6 cuts the district into 2 x 3 parts; CEGAR refines it as needed.
 spec: "GF goal_t -> G p30 & GF goal"
 map: |
   G#####.######T#####.
