@@ -251,6 +251,17 @@ def csr(rows: list[list[int]]) -> tuple[Ints, Ints]:
     return ptr, flat
 
 
+def _intern(
+    index: dict[tuple[int, int], int], states: list[tuple[int, int]], key: tuple[int, int]
+) -> int:
+    """The number of state ``key``, appending it to ``states`` when new."""
+    i = index.get(key)
+    if i is None:
+        i = index[key] = len(states)
+        states.append(key)
+    return i
+
+
 class GameTooLargeError(RuntimeError):
     """The abstract game has more target states than the exploration budget allows."""
 
@@ -266,13 +277,7 @@ def build_abstract_game_reference(
     """
     model = BeliefModel(game)
     post_mask = model.post_mask
-    block_post = [0] * len(partition)
-    for q, block in enumerate(partition.blocks):
-        acc = 0
-        for t in bitset.members(block):
-            acc |= post_mask[t]
-        block_post[q] = acc
-    blocks = partition.blocks
+    block_post = [model.post(block) for block in partition.blocks]
     visible, hidden = model.visible, model.hidden
     agent_moves = game.agent_moves
 
@@ -287,18 +292,10 @@ def build_abstract_game_reference(
     gamma_cache: dict[int, int] = {}
 
     def target_state(key: tuple[int, int]) -> int:
-        i = target_index.get(key)
-        if i is None:
-            i = target_index[key] = len(target_states)
-            target_states.append(key)
-        return i
+        return _intern(target_index, target_states, key)
 
     def agent_state(key: tuple[int, int]) -> int:
-        i = agent_index.get(key)
-        if i is None:
-            i = agent_index[key] = len(agent_states)
-            agent_states.append(key)
-        return i
+        return _intern(agent_index, agent_states, key)
 
     target_state((game.agent_initial, at_code(game.target_initial)))
     ut = va = 0
@@ -315,10 +312,7 @@ def build_abstract_game_reference(
                 abstract = code_value(code)
                 conc = gamma_cache.get(abstract, -1)
                 if conc < 0:
-                    conc = 0
-                    for q in bitset.members(abstract):
-                        conc |= blocks[q]
-                    gamma_cache[abstract] = conc
+                    conc = gamma_cache[abstract] = partition.gamma(abstract)
                 post = 0
                 for q in bitset.members(abstract):
                     post |= block_post[q]

@@ -99,9 +99,7 @@ class _Source:
         return yaml.safe_load(yaml.serialize(node)) if node is not None else None
 
 
-def _get(
-    src: _Source, fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str
-) -> yaml.Node | None:
+def _get(fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str) -> yaml.Node | None:
     return fields[key][1] if key in fields else None
 
 
@@ -208,14 +206,14 @@ def parse_world(text: str, path: str = "<world>") -> World:
         },
         "world",
     )
-    fmt_node = _get(src, top, "format")
+    fmt_node = _get(top, "format")
     if fmt_node is None or src.scalar(fmt_node) != FORMAT:
         raise src.fail(fmt_node, f"format: expected {FORMAT!r}")
-    name_node = _get(src, top, "name")
+    name_node = _get(top, "name")
     name = str(src.scalar(name_node)) if name_node is not None else Path(path).stem
 
     legend: dict[str, dict[str, Any]] = {}
-    legend_node = _get(src, top, "legend")
+    legend_node = _get(top, "legend")
     if legend_node is not None:
         for char, (key, value) in src.mapping(legend_node, "legend").items():
             if len(char) != 1 or char in RESERVED or char.isspace():
@@ -225,19 +223,19 @@ def parse_world(text: str, path: str = "<world>") -> World:
             entry = src.mapping(value, f"legend.{char}")
             _check_keys(src, entry, {"agent", "target", "target_may_not_enter"}, f"legend.{char}")
             legend[char] = {
-                "agent": _names(src, _get(src, entry, "agent"), f"legend.{char}.agent"),
-                "target": _names(src, _get(src, entry, "target"), f"legend.{char}.target"),
+                "agent": _names(src, _get(entry, "agent"), f"legend.{char}.agent"),
+                "target": _names(src, _get(entry, "target"), f"legend.{char}.target"),
                 "forbidden": _bool(
                     src,
-                    _get(src, entry, "target_may_not_enter"),
+                    _get(entry, "target_may_not_enter"),
                     f"legend.{char}.target_may_not_enter",
                     False,
                 ),
             }
 
-    rows = _rows(src, _get(src, top, "map"), "map")
+    rows = _rows(src, _get(top, "map"), "map")
     if not rows or not rows[0][0]:
-        raise src.fail(_get(src, top, "map"), "map: expected at least one row")
+        raise src.fail(_get(top, "map"), "map: expected at least one row")
     n_cols = len(rows[0][0])
     obstacles: set[int] = set()
     starts: dict[str, list[tuple[int, int, int]]] = {"A": [], "T": []}
@@ -267,10 +265,10 @@ def parse_world(text: str, path: str = "<world>") -> World:
 
     sides: dict[str, dict[str, Any]] = {}
     for side, char in (("agent", "A"), ("target", "T")):
-        node = _get(src, top, side)
+        node = _get(top, side)
         fields = src.mapping(node, side) if node is not None else {}
         _check_keys(src, fields, {"speed", "may_stay", "start"}, side)
-        start_node = _get(src, fields, "start")
+        start_node = _get(fields, "start")
         marks = starts[char]
         if start_node is not None:
             if marks:
@@ -297,7 +295,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
                 raise src.fail(start_node, f"{side}.start: cell {value} is an obstacle")
         else:
             if not marks:
-                raise src.fail(_get(src, top, "map"), f"map: no {side} start {char!r}")
+                raise src.fail(_get(top, "map"), f"map: no {side} start {char!r}")
             if len(marks) > 1:
                 _, line, col = marks[1]
                 raise src.fail(
@@ -306,16 +304,16 @@ def parse_world(text: str, path: str = "<world>") -> World:
             cell = marks[0][0]
         sides[side] = {
             "start": cell,
-            "speed": _int(src, _get(src, fields, "speed"), f"{side}.speed", 1, 1),
-            "may_stay": _bool(src, _get(src, fields, "may_stay"), f"{side}.may_stay", False),
+            "speed": _int(src, _get(fields, "speed"), f"{side}.speed", 1, 1),
+            "may_stay": _bool(src, _get(fields, "may_stay"), f"{side}.may_stay", False),
         }
 
     sensor_range: float | None = None
-    sensor_node = _get(src, top, "sensor")
+    sensor_node = _get(top, "sensor")
     if sensor_node is not None:
         sensor = src.mapping(sensor_node, "sensor")
         _check_keys(src, sensor, {"range"}, "sensor")
-        range_node = _get(src, sensor, "range")
+        range_node = _get(sensor, "range")
         reach = src.scalar(range_node) if range_node is not None else None
         if reach is not None:
             if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
@@ -345,7 +343,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
         raise src.fail(None, "target: the target starts on a cell it may not enter")
 
     partitions: dict[str, Partition] = {}
-    parts_node = _get(src, top, "partitions")
+    parts_node = _get(top, "partitions")
     if parts_node is not None:
         index = {c: i for i, c in enumerate(grid.free)}
         for pname, (key, value) in src.mapping(parts_node, "partitions").items():
@@ -374,8 +372,8 @@ def parse_world(text: str, path: str = "<world>") -> World:
                 groups[ch] = groups.get(ch, 0) | 1 << index[cell]
             partitions[pname] = Partition(groups.values(), len(index))
 
-    spec_node = _get(src, top, "spec")
-    desc_node = _get(src, top, "description")
+    spec_node = _get(top, "spec")
+    desc_node = _get(top, "description")
     return World(
         grid=grid,
         partitions=partitions,
