@@ -103,42 +103,55 @@ class GameGraph:
             out[rows] = succ[hit][first]
         return out
 
-    def attractor(
-        self, agent: bool, target: Mask, within: Mask | None = None
-    ) -> tuple[Mask, Ints, Ints]:
-        """μX. target ∨ (within ∧ CPre_player(X)), with ranks and the player's choices.
+    def attractor(self, agent: bool, target: Mask, within: Mask | None = None) -> tuple[Mask, Ints]:
+        """μX. target ∨ (within ∧ CPre_player(X)), with the step at which each node joined.
 
-        Returns ``(set, rank, choice)``: ``rank`` is 0 on ``target``, the step at which a
-        node joined otherwise (-1 outside); ``choice[v]`` for a node of the player that
-        joined is a successor of smaller rank. Linear in the edges.
+        Returns ``(set, rank)``: ``rank`` is 0 on ``target``, the step at which a node
+        joined otherwise (-1 outside). Linear in the edges: each level gathers the
+        frontier's predecessors once and removes duplicates without sorting.
         """
         inset = target.copy()
         rank = np.where(target, 0, NONE).astype(np.int64)
-        choice = np.full(self.n, NONE, dtype=np.int64)
         allowed = np.ones(self.n, dtype=bool) if within is None else within
-        mine = self.agent_owned if agent else ~self.agent_owned
+        theirs = ~self.agent_owned if agent else self.agent_owned
         count = self.outdeg.copy()
+        slot = np.empty(self.n, dtype=np.int64)
         frontier = np.flatnonzero(target)
         r = 0
         while frontier.size:
             r += 1
-            preds, via = self._gather(self.pred_ptr, self.pred_idx, frontier)
-            keep = ~inset[preds] & allowed[preds]
-            preds, via = preds[keep], via[keep]
-            own = mine[preds]
-            p_nodes, first = _first_occurrences(preds[own])
-            choice[p_nodes] = via[own][first]
-            o_nodes = preds[~own]
-            if o_nodes.size:
+            preds = self._gather(self.pred_ptr, self.pred_idx, frontier)[0]
+            preds = preds[~inset[preds] & allowed[preds]]
+            other = theirs[preds]
+            if other.any():
+                o_nodes = preds[other]
                 np.subtract.at(count, o_nodes, 1)
-                o_new, _ = _first_occurrences(o_nodes[count[o_nodes] == 0])
-            else:
-                o_new = o_nodes
-            new = np.concatenate((p_nodes, o_new))
+                other[other] = count[o_nodes] > 0
+                preds = preds[~other]
+            # One entry per node: the entry whose index survives in ``slot``.
+            at = np.arange(preds.size, dtype=np.int64)
+            slot[preds] = at
+            new = preds[slot[preds] == at]
             inset[new] = True
             rank[new] = r
             frontier = new
-        return inset, rank, choice
+        return inset, rank
+
+    def descend(self, agent: bool, rank: Ints) -> Ints:
+        """For each node of the player with ``rank > 0``, its first successor of smaller rank.
+
+        This is the player's attractor strategy for the ranks :meth:`attractor` returned;
+        -1 elsewhere.
+        """
+        nodes = np.flatnonzero((rank > 0) & (self.agent_owned if agent else ~self.agent_owned))
+        out = np.full(self.n, NONE, dtype=np.int64)
+        if nodes.size:
+            succ, src = self._gather(self.succ_ptr, self.succ_idx, nodes)
+            down = rank[succ]
+            hit = (down != NONE) & (down < rank[src])
+            rows, first = _first_occurrences(src[hit])
+            out[rows] = succ[hit][first]
+        return out
 
 
 @dataclass
@@ -147,12 +160,14 @@ class AgentSolution:
 
     In mode ``j`` at a target node in ``base[j]`` (G_j holds and the agent can keep the
     play in Z) the mode advances to ``j+1``; at an agent node ``v`` the agent moves to
-    ``choice[j][v]``.
+    ``choice[j][v]``. ``complete`` is False when the fixpoint was stopped early
+    (see :func:`solve_agent`'s ``watch``).
     """
 
     winning: Mask
     base: list[Mask]
     choice: list[Ints]
+    complete: bool
 
 
 UNWON = np.iinfo(np.int64).max
@@ -168,7 +183,8 @@ class TargetSolution:
     visits every A_i in turn (``pursue_rank[i]`` orders the approach to A_i). Along any
     play where the target takes one of :meth:`moves`, the region never increases and
     finally settles in some Y' region, where the target wins. Memory ``i`` is the
-    assumption the target pursues.
+    assumption the target pursues. ``complete`` is False when the sweep stopped at a
+    watched node (see :func:`solve_target`).
     """
 
     graph: GameGraph
@@ -180,6 +196,7 @@ class TargetSolution:
     pursue_rank: list[Ints]
     guarantees: list[Mask]
     assumptions: list[Mask]
+    complete: bool
 
     def _advance(self, u: int, i: int) -> int:
         """Memory after target node ``u``: move past the assumptions ``u`` satisfies."""
@@ -222,8 +239,15 @@ class TargetSolution:
         return self.moves(u, i)[0]
 
 
-def solve_agent(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -> AgentSolution:
-    """The agent's GR(1) winning region and strategy (ν Z, μ Y, ν X fixpoint)."""
+def solve_agent(
+    g: GameGraph, guarantees: list[Mask], assumptions: list[Mask], watch: int | None = None
+) -> AgentSolution:
+    """The agent's GR(1) winning region and strategy (ν Z, μ Y, ν X fixpoint).
+
+    Z only shrinks, so once node ``watch`` has left it the agent has lost there: with
+    ``watch`` given the iteration stops at that point and the result is an
+    over-approximation of the region, good only for that answer (``complete`` False).
+    """
     if not guarantees or not assumptions:
         raise ValueError("pass [all nodes] for an empty list of guarantees or assumptions")
     trivial = len(assumptions) == 1 and bool(assumptions[0].all())
@@ -238,17 +262,21 @@ def solve_agent(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -
         for gj in guarantees:
             base = gj & cz
             if trivial:
-                y, _, choice = g.attractor(True, base)
+                y, rank = g.attractor(True, base)
+                choice = g.descend(True, rank)
             else:
                 y, choice = _agent_y(g, base, assumptions)
             bases.append(base)
             choices.append(choice)
             z_new &= y
+            if watch is not None and not z_new[watch]:
+                log.debug("agent fixpoint: node %d lost after %d iterations", watch, iterations)
+                return AgentSolution(winning=z_new, base=bases, choice=choices, complete=False)
         if np.array_equal(z_new, z):
             break
         z = z_new
     log.debug("agent fixpoint: %d outer iterations, %d winning nodes", iterations, int(z.sum()))
-    return AgentSolution(winning=z, base=bases, choice=choices)
+    return AgentSolution(winning=z, base=bases, choice=choices, complete=True)
 
 
 def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, Ints]:
@@ -261,7 +289,7 @@ def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, I
         for a_i in assumptions:
             # νX. T ∨ (¬A_i ∧ CPre_a(X)) is the complement of the target's attractor to
             # A_i avoiding T.
-            w, _, _ = g.attractor(False, ~t & a_i, within=~t)
+            w = g.attractor(False, ~t & a_i, within=~t)[0]
             xs.append(~w)
         y_new = np.logical_or.reduce(xs)
         new = y_new & ~y
@@ -278,12 +306,18 @@ def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, I
         y = y_new
 
 
-def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) -> TargetSolution:
+def solve_target(
+    g: GameGraph, guarantees: list[Mask], assumptions: list[Mask], watch: int | None = None
+) -> TargetSolution:
     """The target's winning region and strategy (μ Z', ν Y', μ X' fixpoint).
 
     Regions are won in order (level k, guarantee j), each one's Y' computed with every
     earlier region counted in Z' (a Gauss-Seidel sweep of the μ-iteration, same least
-    fixpoint), and after each level the target's attractor of all that is won.
+    fixpoint), and after each level the target's attractor of all that is won. With
+    ``watch`` given the sweep stops as soon as that node is won: the regions won so far
+    are closed under the moves (the target's winning moves and all the agent's lead to
+    earlier or equal regions), so the strategy from ``watch`` is complete; ``winning``
+    is then an under-approximation elsewhere (``complete`` False).
     """
     n = g.n
     won = np.zeros(n, dtype=bool)
@@ -294,7 +328,11 @@ def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) 
     pursue_rank = [np.full(n, NONE, dtype=np.int64) for _ in assumptions]
     count = 0
     k = 0
-    while True:
+
+    def done() -> bool:
+        return watch is not None and bool(won[watch])
+
+    while not done():
         k += 1
         before = int(won.sum())
         for j, gj in enumerate(guarantees):
@@ -313,10 +351,14 @@ def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) 
             region[fresh] = count
             count += 1
             region_j[fresh] = j
-            for i, (_, rank, _) in enumerate(attrs):
+            for i, (_, rank) in enumerate(attrs):
                 pursue_rank[i][fresh] = rank[fresh]
             won |= fresh
-        closure, rank, _ = g.attractor(False, won)
+            if done():
+                break
+        if done():
+            break
+        closure, rank = g.attractor(False, won)
         fresh = closure & ~won
         if fresh.any():
             region[fresh] = count
@@ -337,4 +379,5 @@ def solve_target(g: GameGraph, guarantees: list[Mask], assumptions: list[Mask]) 
         pursue_rank=pursue_rank,
         guarantees=guarantees,
         assumptions=assumptions,
+        complete=watch is None or not bool(won[watch]),
     )

@@ -98,15 +98,23 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
 
 
 def solve_abstract_game(abstract: AbstractGame, spec: Spec) -> SolvedGame:
-    """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target)."""
+    """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target).
+
+    Only the initial node's answer and the winner's strategy from it are needed, so
+    both fixpoints stop early (``watch=0``): the agent's as soon as the initial node
+    leaves Z, the target's as soon as it is won. The target's is computed only when
+    the agent loses, and must then win the initial node (each fixpoint checks the
+    other; tests compare the full regions on random games).
+    """
     graph, unsafe, guarantees, assumptions = encode(abstract, spec)
-    agent = solve_agent(graph, guarantees, assumptions)
-    agent_wins = bool(agent.winning[0])
-    target = None
+    agent_solution = solve_agent(graph, guarantees, assumptions, watch=0)
+    agent_wins = bool(agent_solution.winning[0])
+    agent: AgentSolution | None = agent_solution if agent_wins else None
+    target: TargetSolution | None = None
     if not agent_wins:
-        target = solve_target(graph, guarantees, assumptions)
-        if not np.array_equal(target.winning, ~agent.winning):
-            raise RuntimeError("GR(1) fixpoints disagree: agent and target regions overlap or gap")
+        target = solve_target(graph, guarantees, assumptions, watch=0)
+        if not target.winning[0]:
+            raise RuntimeError("GR(1) fixpoints disagree: neither player wins the initial node")
     log.debug(
         "solved: %d nodes, %d edges, agent wins %s",
         graph.n,
@@ -120,6 +128,6 @@ def solve_abstract_game(abstract: AbstractGame, spec: Spec) -> SolvedGame:
         unsafe=unsafe,
         guarantees=guarantees,
         assumptions=assumptions,
-        agent=agent if agent_wins else None,
+        agent=agent,
         target=target,
     )

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from surveillance_synth.gr1 import GameGraph, solve_agent, solve_target
 
@@ -24,11 +25,13 @@ def mask(n: int, *nodes: int) -> np.ndarray:
 def test_attractor_ranks_and_choices() -> None:
     # 0(t) -> 1, 2 ; 1(a) -> 3, 0 ; 2(a) -> 2 ; 3(t) -> 3
     g = graph("taat", {0: [1, 2], 1: [3, 0], 2: [2], 3: [3]})
-    inset, rank, choice = g.attractor(True, mask(4, 3))
+    inset, rank = g.attractor(True, mask(4, 3))
+    choice = g.descend(True, rank)
     assert list(inset) == [False, True, False, True]
     assert list(rank) == [-1, 1, -1, 0]
     assert choice[1] == 3
-    inset_t, _, choice_t = g.attractor(False, mask(4, 2))
+    inset_t, rank_t = g.attractor(False, mask(4, 2))
+    choice_t = g.descend(False, rank_t)
     assert list(inset_t) == [True, False, True, False]
     assert choice_t[0] == 2
 
@@ -69,3 +72,78 @@ def test_two_guarantees_need_memory() -> None:
     assert agent.winning.all()
     assert agent.choice[0][1] == 2
     assert agent.choice[1][1] == 3
+
+
+def random_graph(rng: np.random.Generator, n: int) -> GameGraph:
+    """A random game graph: owners and 1-3 successors drawn at random."""
+    owner = rng.random(n) < 0.5
+    degrees = rng.integers(1, 4, size=n)
+    ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
+    idx = rng.integers(0, n, size=int(ptr[-1])).astype(np.int64)
+    return GameGraph(owner, ptr, idx)
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_agent_and_target_fixpoints_are_complements(seed: int) -> None:
+    # solve_abstract_game skips the agent's fixpoint when the target wins the initial
+    # node, so the two must agree on every node of every game, not only where checked.
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(2, 40))
+    g = random_graph(rng, n)
+    guarantees = [rng.random(n) < 0.3 for _ in range(int(rng.integers(1, 3)))]
+    assumptions = [rng.random(n) < 0.4 for _ in range(int(rng.integers(0, 3)))]
+    assumptions = assumptions or [np.ones(n, dtype=bool)]
+    agent = solve_agent(g, guarantees, assumptions)
+    target = solve_target(g, guarantees, assumptions)
+    assert np.array_equal(target.winning, ~agent.winning)
+
+
+@pytest.mark.parametrize("seed", range(100))
+def test_attractor_choices_descend_and_stay_inside(seed: int) -> None:
+    rng = np.random.default_rng(1000 + seed)
+    n = int(rng.integers(2, 40))
+    g = random_graph(rng, n)
+    goal = rng.random(n) < 0.2
+    for agent in (True, False):
+        inset, rank = g.attractor(agent, goal)
+        assert np.array_equal(inset, rank >= 0)
+        choice = g.descend(agent, rank)
+        mine = g.agent_owned if agent else ~g.agent_owned
+        for v in range(n):
+            succ = g.successors(v)
+            if rank[v] > 0 and mine[v]:
+                assert choice[v] in succ and 0 <= rank[choice[v]] < rank[v]
+            elif rank[v] > 0:
+                assert all(0 <= rank[w] < rank[v] for w in succ)
+            else:
+                assert choice[v] == -1
+            if not inset[v] and not goal[v]:
+                # outside: the player cannot force entry in one step
+                reach = [inset[w] for w in succ]
+                assert not (any(reach) if mine[v] else all(reach))
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_stopping_at_the_initial_node_keeps_its_answer_and_strategy(seed: int) -> None:
+    rng = np.random.default_rng(5000 + seed)
+    n = int(rng.integers(2, 40))
+    g = random_graph(rng, n)
+    guarantees = [rng.random(n) < 0.3 for _ in range(int(rng.integers(1, 3)))]
+    assumptions = [rng.random(n) < 0.4] if rng.random() < 0.5 else [np.ones(n, dtype=bool)]
+    full = solve_agent(g, guarantees, assumptions)
+    early = solve_agent(g, guarantees, assumptions, watch=0)
+    assert bool(early.winning[0]) == bool(full.winning[0])
+    assert early.complete == bool(full.winning[0])
+    if full.winning[0]:
+        assert np.array_equal(early.winning, full.winning)
+        return
+    target = solve_target(g, guarantees, assumptions, watch=0)
+    assert target.winning[0]
+    # The regions won so far are closed: from a won node the target has a winning move
+    # that stays in them and every agent move does.
+    for v in np.flatnonzero(target.winning):
+        if g.agent_owned[v]:
+            assert all(target.winning[w] for w in g.successors(v))
+        else:
+            assert all(target.winning[w] for w, _ in target.moves(int(v), 0))
+            assert target.moves(int(v), 0)
