@@ -25,6 +25,7 @@ setup(
         "console_scripts": [
             "surveillance-synth = surveillance_synth.cli:main",
             "executor_node = surveillance_synth.nodes.executor_node:main",
+            "synthesis_node = surveillance_synth.nodes.synthesis_node:main",
         ],
     },
 )

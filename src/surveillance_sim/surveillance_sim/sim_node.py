@@ -1,62 +1,308 @@
-"""``sim_node``: the headless simulator.
+"""``sim_node``: the headless surveillance simulator.
 
-Today it is the suite's clock: it advances a step counter at a fixed rate and publishes
-the step on the simulator status topic. The world, sensing and target policies arrive
-with the grid-world file (issue 4) and the node suite (issue 5).
+Loads a world file and runs :class:`~surveillance_sim.simulation.Simulation` over the
+suite's topics (:mod:`surveillance_msgs_py.topics`): the map (latched), and per step
+the agent's pose, one detection and the target's ground truth, all stamped with the
+step; then it applies the agent's waypoint for that step if it is a legal move (an
+illegal one is refused, logged and counted, and the agent stays).
+
+Modes: ``lockstep`` starts with step 0 (the initial state), repeated until a waypoint
+for step 0 acknowledges it, and runs step k+1 as soon as the waypoint for step k
+arrives (or ``waypoint_timeout`` passes: the agent stays, counted as missed); ``rate``
+steps at ``rate_hz`` with the latest waypoint received for the current step. The
+``surveillance/sim/reset`` service (std_srvs/Trigger) restarts the run.
 """
 
+from __future__ import annotations
+
+import json
 import sys
+from pathlib import Path
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
 from rclpy.node import Node
+from std_srvs.srv import Trigger
 
 from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
+from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.status import to_status
+from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.simulation import (
+    POLICIES,
+    Simulation,
+    StepRecord,
+    counterexample_from_json,
+    make_policy,
+)
+from surveillance_synth.errors import InputError
+from surveillance_synth.world import load_world
+
+MAX_INT = 2**31 - 1
+
+
+def _int_param(description: str, low: int, high: int) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_INTEGER,
+        description=description,
+        read_only=True,
+        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)],
+    )
+
+
+def _float_param(description: str, low: float, high: float) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_DOUBLE,
+        description=description,
+        read_only=True,
+        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
+    )
+
+
+def _str_param(description: str) -> ParameterDescriptor:
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_STRING, description=description, read_only=True
+    )
 
 
 class SimNode(Node):
-    """Publishes ``step`` on ``surveillance/sim/status`` at ``rate_hz``."""
+    """The simulator: world, target policy, sensing, waypoint checks, step counters."""
 
     def __init__(self) -> None:
         super().__init__("sim_node")
-        self.declare_parameter(
-            "rate_hz",
-            10.0,
+        p = self.declare_parameter
+        p("world", "", _str_param("surveillance-world/1 file to simulate (required)."))
+        p("policy", "evasive", _str_param(f"Target policy: one of {', '.join(POLICIES)}."))
+        p("seed", 0, _int_param("Seed of the target policy's random choices.", 0, MAX_INT))
+        p("goal_label", "", _str_param("Target label the 'goal' policy visits."))
+        p(
+            "goal_cells",
+            [0],
             ParameterDescriptor(
-                description="Steps per second.",
-                floating_point_range=[
-                    FloatingPointRange(from_value=0.1, to_value=1000.0, step=0.0)
-                ],
+                type=ParameterType.PARAMETER_INTEGER_ARRAY,
+                description="Cells the 'goal' policy visits when goal_label is empty.",
+                read_only=True,
             ),
         )
-        self.declare_parameter(
-            "max_steps",
+        p("counterexample", "", _str_param("'solve --json' output the 'replay' policy follows."))
+        p("mode", "lockstep", _str_param("'lockstep' (step on each waypoint) or 'rate'."))
+        p("rate_hz", 10.0, _float_param("Steps per second in rate mode.", 0.1, 1000.0))
+        p("max_steps", 0, _int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
+        p("cell_size", 1.0, _float_param("Cell size in metres in the map frame.", 0.01, 100.0))
+        p(
+            "waypoint_timeout",
+            2.0,
+            _float_param("Lockstep: seconds to wait for a waypoint before stepping.", 0.01, 3600.0),
+        )
+        p(
+            "status_subscribers",
             0,
-            ParameterDescriptor(
-                description="Stop stepping after this many steps; 0 steps forever.",
-                integer_range=[IntegerRange(from_value=0, to_value=2**31 - 1, step=1)],
+            _int_param(
+                "Hold the initial state until this many subscribers hear the status (recorders).",
+                0,
+                1000,
             ),
         )
-        rate = self.get_parameter("rate_hz").get_parameter_value().double_value
-        self._max_steps = self.get_parameter("max_steps").get_parameter_value().integer_value
-        self._step = 0
-        self._status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
-        self._timer = self.create_timer(1.0 / rate, self._tick)
-        self.get_logger().info(f"stepping at {rate:g} Hz")
+        get = self.get_parameter
+        self.status_subscribers = int(get("status_subscribers").value)
+        world_path = get("world").value
+        if not world_path:
+            raise InputError("world: the simulator needs a world file (parameter 'world')")
+        world = load_world(world_path)
+        self.game = world.to_game()
+        grid = world.grid
+        self.cells = self.game.grid_cells()
+        self.location = {c: i for i, c in enumerate(self.cells)}
+        self.geometry = GridGeometry(grid.rows, grid.cols, float(get("cell_size").value))
+        coords = [divmod(c, grid.cols) for c in self.cells]
+        tree = None
+        cex_path = get("counterexample").value
+        if cex_path:
+            tree = counterexample_from_json(_load_json(cex_path), self.game)
+        self.policy_name = str(get("policy").value)
+        policy = make_policy(
+            self.policy_name,
+            self.game,
+            int(get("seed").value),
+            coords,
+            goal_label=str(get("goal_label").value),
+            goal=(
+                self._goal_locations([int(c) for c in get("goal_cells").value])
+                if self.policy_name == "goal"
+                else ()
+            ),
+            counterexample=tree,
+        )
+        self.mode = str(get("mode").value)
+        if self.mode not in ("lockstep", "rate"):
+            raise InputError(f"mode: expected 'lockstep' or 'rate', got '{self.mode}'")
+        self.max_steps = int(get("max_steps").value)
+        self.timeout = float(get("waypoint_timeout").value)
+        self.sim = Simulation(self.game, policy)
+        self.counters = {"illegal": 0, "missed": 0, "stale": 0, "malformed": 0, "resets": 0}
+        self.waypoint: int | None = None
+        self.answered = False
+        self.acknowledged = False
+        self.done = False
+        self.record = self.sim.reset()
+
+        self.pub_map = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED)
+        self.pub_pose = self.create_publisher(PoseStamped, topics.AGENT_POSE, qos.STEP)
+        self.pub_det = self.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
+        self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
+        self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
+        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
+        self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
+        if self.mode == "rate":
+            self.timer = self.create_timer(1.0 / float(get("rate_hz").value), self._tick)
+        else:
+            self.timer = self.create_timer(self.timeout, self._on_timeout)
+        self._publish_step()
+        self.get_logger().info(
+            f"{world.grid.name}: {self.mode} mode, policy {self.policy_name}, "
+            f"{len(self.cells)} free cells"
+        )
+
+    def _goal_locations(self, cells: list[int]) -> list[int]:
+        bad = [c for c in cells if c not in self.location]
+        if bad:
+            raise InputError(f"goal_cells: cell {bad[0]} is not a free cell of the world")
+        return [self.location[c] for c in cells]
+
+    # -- publishing ---------------------------------------------------------------
+    def _publish_step(self) -> None:
+        r = self.record
+        g = self.geometry
+        cell = self.cells
+        self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
+        self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
+        seen = None if r.seen is None else cell[r.seen]
+        self.pub_det.publish(detection_msg(g, r.step, seen))
+        self._publish_status()
+
+    def _publish_status(self, message: str = "") -> None:
+        r = self.record
+        values: dict[str, Any] = {
+            "step": r.step,
+            "agent": self.cells[r.agent],
+            "target": self.cells[r.target],
+            "seen": "" if r.seen is None else self.cells[r.seen],
+            "mode": self.mode,
+            "policy": self.policy_name,
+            "illegal_waypoints": self.counters["illegal"],
+            "missed_waypoints": self.counters["missed"],
+            "stale_waypoints": self.counters["stale"],
+            "malformed_waypoints": self.counters["malformed"],
+            "resets": self.counters["resets"],
+            "replay_deviations": getattr(self.sim.policy, "deviations", 0),
+            "done": self.done,
+        }
+        level = WARN if message else 0
+        self.pub_status.publish(to_status(self.get_name(), values, level=level, message=message))
+
+    # -- stepping -----------------------------------------------------------------
+    def _advance(self) -> None:
+        """Apply the waypoint for the current step, then run the next one."""
+        if self.max_steps and self.record.step >= self.max_steps:
+            if not self.done:
+                self.done = True
+                self.get_logger().info(f"finished after {self.record.step} steps")
+                self._publish_status()
+            return
+        if self.record.step > 0:
+            if not self.answered:
+                self.counters["missed"] += 1
+            self.sim.apply(self.waypoint)
+        self.waypoint = None
+        self.answered = False
+        self.record = self.sim.advance()
+        self._publish_step()
 
     def _tick(self) -> None:
-        if self._max_steps and self._step >= self._max_steps:
-            self._timer.cancel()
+        self._advance()
+
+    def _on_timeout(self) -> None:
+        if self.done:
             return
-        self._step += 1
-        self._status.publish(to_status(self.get_name(), {"step": self._step}))
+        if self.record.step == 0 and not self.acknowledged:
+            self._publish_step()  # nobody has acknowledged the initial state yet
+            return
+        self.get_logger().warning(f"no waypoint for step {self.record.step}: the agent stays")
+        self._advance()
+        self.timer.reset()
+
+    def _on_waypoint(self, msg: PoseStamped) -> None:
+        try:
+            step, cell = pose_cell(self.geometry, msg)
+        except MessageError as exc:
+            self.counters["malformed"] += 1
+            self.get_logger().warning(f"malformed waypoint: {exc}")
+            self._publish_status(f"malformed waypoint: {exc}")
+            return
+        if step != self.record.step or self.done or (step == 0 and self.acknowledged):
+            self.counters["stale"] += 1
+            self.get_logger().warning(
+                f"waypoint for step {step} while at step {self.record.step}: ignored"
+            )
+            return
+        if step == 0:
+            if self.pub_status.get_subscription_count() < self.status_subscribers:
+                return  # the initial state is repeated until they are there
+            self.acknowledged = True
+            if self.mode == "lockstep":
+                self._advance()
+                self.timer.reset()
+            return
+        loc = self.location.get(cell)
+        if loc is None or not self.sim.is_legal(loc):
+            self.counters["illegal"] += 1
+            why = "an obstacle" if loc is None else "not a legal move"
+            self.get_logger().warning(
+                f"step {step}: waypoint to cell {cell} refused ({why}); the agent stays"
+            )
+            self._publish_status(f"illegal waypoint to cell {cell}")
+            loc = None
+        self.waypoint = loc
+        self.answered = True
+        if self.mode == "lockstep":
+            self._advance()
+            self.timer.reset()
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.counters["resets"] += 1
+        self.record = self.sim.reset()
+        self.waypoint = None
+        self.answered = False
+        self.acknowledged = False
+        self.done = False
+        self._publish_step()
+        response.success = True
+        response.message = "back at step 0"
+        return response
+
+
+def _load_json(path: str) -> Any:
+    try:
+        return json.loads(Path(path).read_text())
+    except OSError as exc:
+        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not JSON: {exc.msg} at line {exc.lineno}") from None
 
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim sim_node``."""
-    return run_node(SimNode, args)
+    return run_node(SimNode, args, user_errors=(InputError,))
 
 
 if __name__ == "__main__":

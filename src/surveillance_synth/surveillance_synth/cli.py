@@ -91,7 +91,7 @@ def load_any(path: Path) -> tuple[SurveillanceGame, World | None]:
     return load_game(path), None
 
 
-def _load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Partition:
+def load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Partition:
     path = Path(arg)
     if world is not None and arg in world.partitions and not path.exists():
         return world.partitions[arg]
@@ -111,7 +111,7 @@ def _solve(args: argparse.Namespace) -> int:
     game, world = load_any(args.game)
     spec = parse_spec(args.spec)
     spec.check_labels(game)
-    partition = _load_partition(args.partition, game, world) if args.partition else None
+    partition = load_partition(args.partition, game, world) if args.partition else None
     try:
         result = synthesize(
             game, spec, partition, max_rounds=args.max_rounds, time_limit=args.time_limit

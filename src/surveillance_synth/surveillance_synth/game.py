@@ -85,6 +85,22 @@ class SurveillanceGame:
             out["names"] = {"agent": list(self.agent_names), "target": list(self.target_names)}
         return out
 
+    def grid_cells(self) -> tuple[int, ...]:
+        """The grid cell of every location, for a game exported from a grid world.
+
+        CONTRACT §1: such a game names each location by its row-major cell number, the
+        same for agent and target. Raises :class:`GameError` for any other game.
+        """
+        if self.agent_names is None or self.agent_names != self.target_names:
+            raise GameError("names: a grid game names agent and target locations alike")
+        try:
+            cells = tuple(int(n) for n in self.agent_names)
+        except ValueError:
+            raise GameError("names: a grid game names each location by its cell number") from None
+        if len(set(cells)) != len(cells) or min(cells, default=0) < 0:
+            raise GameError("names: cell numbers must be distinct and non-negative")
+        return cells
+
 
 def _require(obj: Any, key: str, kind: type | tuple[type, ...], where: str) -> Any:
     here = f"{where}.{key}" if where else key

@@ -1,0 +1,188 @@
+"""``synthesis_node``: the CEGAR loop of Section V, offline, from parameters.
+
+Runs :func:`surveillance_synth.cegar.synthesize` on a world or game file, logs every
+refinement round, writes the strategy file (realizable) or the counterexample file
+(unrealizable), publishes a latched summary on ``surveillance/synthesis/summary`` and
+exits. Exit status: 0 realizable, 1 unrealizable (counterexample written), 3 no answer
+within the round or time limit, 2 bad parameters or input.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+)
+from rclpy.node import Node
+
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.node_main import EXIT_BAD_INPUT, PARAMETER_ERRORS
+from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
+from surveillance_synth.cegar import RoundLimitError, synthesize
+from surveillance_synth.cli import load_any, load_partition
+from surveillance_synth.errors import InputError
+from surveillance_synth.spec import parse_spec
+
+EXIT_REALIZABLE = 0
+EXIT_UNREALIZABLE = 1
+EXIT_LIMIT = 3
+
+
+class _RoundLog(logging.Handler):
+    """Forwards the CEGAR loop's round messages to the node's logger."""
+
+    def __init__(self, node: Node) -> None:
+        super().__init__(logging.INFO)
+        self.node = node
+
+    def emit(self, record: logging.LogRecord) -> None:
+        self.node.get_logger().info(record.getMessage())
+
+
+class SynthesisNode(Node):
+    """Declares the synthesis parameters; :meth:`run` does the work once."""
+
+    def __init__(self) -> None:
+        super().__init__("synthesis_node")
+
+        def text(name: str, default: str, description: str) -> None:
+            self.declare_parameter(
+                name,
+                default,
+                ParameterDescriptor(
+                    type=ParameterType.PARAMETER_STRING, description=description, read_only=True
+                ),
+            )
+
+        text("game", "", "surveillance-game/1 or surveillance-world/1 file (required).")
+        text("spec", "", "Specification, e.g. 'G p5' (CONTRACT §2; default: the world's).")
+        text("partition", "", "Initial partition: JSON file or a partition of the world.")
+        text("strategy_out", "strategy.json", "Where to write the strategy when realizable.")
+        text("counterexample_out", "counterexample.json", "Where to write the counterexample.")
+        self.declare_parameter(
+            "max_rounds",
+            0,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_INTEGER,
+                description="Give up after this many refinement rounds; 0: no limit.",
+                read_only=True,
+                integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)],
+            ),
+        )
+        self.declare_parameter(
+            "time_limit",
+            0.0,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_DOUBLE,
+                description="Give up after this many seconds (checked between rounds); 0: none.",
+                read_only=True,
+                floating_point_range=[
+                    FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)
+                ],
+            ),
+        )
+        self.declare_parameter(
+            "linger",
+            1.0,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_DOUBLE,
+                description="Seconds to stay up after publishing the summary, for late joiners.",
+                read_only=True,
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0, step=0.0)],
+            ),
+        )
+        self.pub = self.create_publisher(DiagnosticStatus, topics.SYNTHESIS_SUMMARY, qos.LATCHED)
+
+    def param(self, name: str) -> Any:
+        """A parameter's value."""
+        return self.get_parameter(name).value
+
+    def run(self) -> int:
+        """Synthesize, write the result, publish the summary; the exit status."""
+        path = str(self.param("game"))
+        if not path:
+            raise InputError("game: the synthesis node needs a game or world file")
+        game, world = load_any(Path(path))
+        spec_text = str(self.param("spec")) or (world.spec if world and world.spec else "")
+        if not spec_text:
+            raise InputError("spec: no specification given and the world has none")
+        spec = parse_spec(spec_text)
+        spec.check_labels(game)
+        part = str(self.param("partition"))
+        partition = load_partition(part, game, world) if part else None
+        rounds = int(self.param("max_rounds")) or None
+        limit = float(self.param("time_limit")) or None
+        handler = _RoundLog(self)
+        cegar_log = logging.getLogger("surveillance_synth.cegar")
+        cegar_log.addHandler(handler)
+        cegar_log.setLevel(logging.INFO)
+        start = time.perf_counter()
+        try:
+            result = synthesize(game, spec, partition, max_rounds=rounds, time_limit=limit)
+        except RoundLimitError as exc:
+            self.get_logger().error(str(exc))
+            self._summary({"spec": spec.text, "answer": "no answer", "reason": str(exc),
+                           "seconds": f"{time.perf_counter() - start:.3f}"}, ERROR)
+            return EXIT_LIMIT
+        finally:
+            cegar_log.removeHandler(handler)
+        values: dict[str, Any] = {
+            "spec": spec.text,
+            "answer": "realizable" if result.realizable else "unrealizable",
+            "rounds": result.iterations,
+            "partition_size": len(result.partition),
+            "abstract_states": result.rounds[-1].target_states,
+            "seconds": f"{result.seconds:.3f}",
+        }
+        if result.strategy is not None:
+            out = str(self.param("strategy_out"))
+            result.strategy.write(out)
+            values["strategy"] = out
+            values["strategy_nodes"] = len(result.strategy)
+        else:
+            out = str(self.param("counterexample_out"))
+            data = {"spec": spec.text, **result.to_json()}
+            Path(out).write_text(json.dumps(data))
+            values["counterexample"] = out
+        self.get_logger().info(", ".join(f"{k}={v}" for k, v in values.items()))
+        self._summary(values, OK if result.realizable else WARN)
+        return EXIT_REALIZABLE if result.realizable else EXIT_UNREALIZABLE
+
+    def _summary(self, values: dict[str, Any], level: int) -> None:
+        self.pub.publish(to_status(self.get_name(), values, level=level))
+        end = time.monotonic() + float(self.param("linger"))
+        while rclpy.ok() and time.monotonic() < end:
+            rclpy.spin_once(self, timeout_sec=0.05)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run surveillance_synth synthesis_node``."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SynthesisNode()
+        return node.run()
+    except (*PARAMETER_ERRORS, InputError, OSError) as exc:
+        print(f"synthesis_node: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        return 130
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())

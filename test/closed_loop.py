@@ -1,0 +1,106 @@
+"""Closed-loop runs of the installed simulator and executor for the tests."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from surveillance_msgs_py import topics
+from surveillance_sim.observer import RunObserver
+from surveillance_synth.abstraction import Partition
+from surveillance_synth.cegar import synthesize
+from surveillance_synth.spec import parse_spec
+from surveillance_synth.world import World, load_world
+
+WORLDS = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
+
+
+@dataclass
+class Synthesized:
+    """A world with a strategy file (realizable) or a counterexample file."""
+
+    world_path: Path
+    world: World
+    spec: str
+    path: Path
+    nodes: int = 0
+    depth: int | None = None
+
+
+def synthesize_to(world_name: str, spec: str, partition: str | None, out: Path) -> Synthesized:
+    """Solve ``spec`` on a bundled world; write the strategy or the ``solve --json`` object."""
+    path = WORLDS / f"{world_name}.yaml"
+    world = load_world(path)
+    game = world.to_game()
+    q: Partition | None = world.partitions[partition] if partition else None
+    result = synthesize(game, parse_spec(spec), q)
+    if result.strategy is not None:
+        result.strategy.write(out)
+        return Synthesized(path, world, spec, out, nodes=len(result.strategy))
+    out.write_text(json.dumps({"spec": spec, **result.to_json()}))
+    return Synthesized(path, world, spec, out)
+
+
+def sim_args(world: Path, **params: Any) -> list[str]:
+    """``--ros-args`` for the simulator: lockstep, short timeouts, the given parameters."""
+    merged = {
+        "world": str(world),
+        "mode": "lockstep",
+        "waypoint_timeout": 0.5,
+        "status_subscribers": 1,
+        **params,
+    }
+    args: list[str] = []
+    for key, value in merged.items():
+        if isinstance(value, list):
+            value = "[" + ",".join(str(v) for v in value) + "]"
+        args += ["-p", f"{key}:={value}"]
+    return args
+
+
+def run_closed_loop(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    world: Path,
+    strategy: Path,
+    steps: int,
+    *,
+    during: Callable[[RunObserver, list[NodeProcess]], None] | None = None,
+    timeout: float = 90.0,
+    **sim_params: Any,
+) -> RunObserver:
+    """Run simulator + executor for ``steps`` lockstep steps; the observer's records."""
+    obs = RunObserver(probe.node)
+    executor = launch(
+        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={strategy}"]
+    )
+    probe.wait_for(
+        lambda: all(
+            probe.node.count_publishers(t) >= 1
+            for t in (topics.EXECUTOR_STATUS, topics.BELIEF_EXACT, topics.BELIEF_ABSTRACT)
+        ),
+        20.0,
+        what="the executor's publishers",
+        watch=[executor],
+    )
+    sim = launch(
+        "surveillance_sim", "sim_node", ros_args=sim_args(world, max_steps=steps, **sim_params)
+    )
+    procs = [sim, executor]
+    if during is not None:
+        during(obs, procs)
+    probe.wait_for(lambda: obs.done, timeout, what=f"{steps} steps", watch=procs)
+    probe.wait_for(
+        lambda: steps in obs.executor and steps in obs.exact and steps in obs.abstract,
+        10.0,
+        what="the executor's last reports",
+        watch=procs,
+    )
+    for proc in procs:
+        if proc.alive:
+            stop_cleanly(proc)
+    return obs

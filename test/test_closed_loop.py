@@ -1,0 +1,233 @@
+"""The node suite in closed loop over real DDS: simulator and executor processes.
+
+Strategies are synthesized once per session with the library; the nodes are started
+from their installed executables, in lockstep, on this test's own domain.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from geometry_msgs.msg import PointStamped, PoseStamped
+
+from closed_loop import Synthesized, WORLDS, run_closed_loop, synthesize_to
+from ros_harness import NodeProcess, TopicProbe
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import detection_msg, pose_msg
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_sim.observer import RunObserver
+from surveillance_sim.simulation import counterexample_from_json
+from surveillance_synth.strategy import load_strategy
+
+STEPS = 200
+
+
+@pytest.fixture(scope="session")
+def solved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Synthesized]:
+    """The strategies and counterexamples the tests run (5x5 and case 1)."""
+    out = tmp_path_factory.mktemp("synthesized")
+    jobs = {
+        "p5": ("paper5x5", "G p5", None),
+        "gf2": ("paper5x5", "GF p2", None),
+        "p2": ("paper5x5", "G p2", None),
+        "case1": ("case1", "GF p1 & GF goal", "p7"),
+    }
+    made = {k: synthesize_to(w, s, q, out / f"{k}.json") for k, (w, s, q) in jobs.items()}
+    for key in ("p2",):
+        data = json.loads(made[key].path.read_text())
+        assert data["realizable"] is False, key
+        game = made[key].world.to_game()
+        made[key].depth = counterexample_from_json(data, game).depth()
+    return made
+
+
+def policy_params(policy: str, solved: dict[str, Synthesized], world: str) -> dict[str, object]:
+    """Simulator parameters for ``policy`` on ``world`` (replay: that world's counterexample)."""
+    if policy == "goal":
+        return {"goal_cells": [0] if world == "paper5x5" else [140]}
+    if policy == "replay":
+        return {"counterexample": solved["p2"].path}
+    return {}
+
+
+def check_run(obs: RunObserver, steps: int) -> dict[str, object]:
+    """What holds for every run: every step decided, no illegal waypoint, exact ⊆ abstract."""
+    summary = obs.summary()
+    assert summary["steps"] == steps
+    assert sorted(obs.executor) == list(range(steps + 1))
+    assert summary["illegal_waypoints"] == 0
+    assert summary["missed_waypoints"] == 0
+    for k in range(1, steps + 1):
+        assert obs.executor[k]["exact_in_abstract"] == "True", k
+        assert obs.exact[k] <= obs.abstract[k], k
+        assert len(obs.exact[k]) == int(obs.executor[k]["exact_size"])
+    # the waypoint the executor chose at step k is where the simulator has the agent at k+1
+    for k in range(1, steps):
+        assert int(obs.sim[k + 1]["agent"]) == int(obs.executor[k]["waypoint"]), k
+    return summary
+
+
+@pytest.mark.parametrize("policy", ["random", "evasive", "goal", "replay"])
+def test_g_p5_holds_on_the_5x5_world_against_every_policy(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    solved: dict[str, Synthesized],
+    policy: str,
+) -> None:
+    s = solved["p5"]
+    params = policy_params(policy, solved, "paper5x5")
+    obs = run_closed_loop(launch, probe, s.world_path, s.path, STEPS, policy=policy, seed=3, **params)
+    summary = check_run(obs, STEPS)
+    assert summary["largest_exact_unknown"] <= 5
+    assert summary["G p5"] is True and summary["spec_held"] is True
+    assert all(int(obs.executor[k]["exact_unknown"]) <= 5 for k in range(STEPS + 1))
+    assert summary["faults"] == 0
+    print(f"5x5 G p5 vs {policy}: {summary}")
+
+
+@pytest.mark.parametrize("policy", ["random", "evasive", "goal"])
+def test_case1_liveness_recurs_against_every_policy(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    solved: dict[str, Synthesized],
+    policy: str,
+) -> None:
+    s = solved["case1"]
+    params = policy_params(policy, solved, "case1")
+    obs = run_closed_loop(launch, probe, s.world_path, s.path, STEPS, policy=policy, seed=5, **params)
+    summary = check_run(obs, STEPS)
+    # Without assumptions the strategy's attractor ranks strictly fall between two
+    # visits, so no strategy node repeats: a gap is at most the number of nodes.
+    for atom in ("p1", "goal"):
+        assert summary[f"GF {atom} visits"] >= 2, atom
+        assert summary[f"GF {atom} longest gap"] <= s.nodes, atom
+    assert summary["faults"] == 0
+    print(f"case 1 GF p1 & GF goal vs {policy}: {summary}")
+
+
+@pytest.mark.parametrize("agent", ["p5", "gf2"])
+def test_the_g_p2_counterexample_beats_the_agent_in_the_steps_it_predicts(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    solved: dict[str, Synthesized],
+    agent: str,
+) -> None:
+    cex = solved["p2"]
+    assert cex.depth is not None and cex.depth >= 1
+    s = solved[agent]
+    steps = cex.depth + 5
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, steps, policy="replay", counterexample=cex.path
+    )
+    check_run(obs, steps)
+    unknown = [int(obs.executor[k]["exact_unknown"]) for k in range(steps + 1)]
+    first = next(k for k, u in enumerate(unknown) if u > 2)
+    assert first <= cex.depth, (unknown, cex.depth)
+    assert obs.sim[steps]["replay_deviations"] == "0"
+
+
+def test_the_executor_killed_and_restarted_resynchronises(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    s = solved["p5"]
+    restarted_at: list[int] = []
+
+    def kill_and_restart(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        probe.wait_for(lambda: obs.last_step >= 40, 60.0, what="step 40", watch=procs)
+        procs[1].popen.send_signal(signal.SIGKILL)
+        procs[1].popen.wait(10)
+        restarted_at.append(obs.last_step)
+        procs[1] = launch(
+            "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"]
+        )
+
+    steps = 150
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, steps, during=kill_and_restart, policy="random",
+        seed=11, waypoint_timeout=0.2,
+    )
+    killed = restarted_at[0]
+    assert int(obs.sim[steps]["missed_waypoints"]) >= 1
+    assert obs.sim[steps]["illegal_waypoints"] == "0"
+    after = [v for v in obs.executor_log if int(v["step"]) > killed and v["resyncs"] != "0"]
+    assert after, "the restarted executor never resynchronised"
+    first = min(int(v["step"]) for v in after if v["resynced"] == "True")
+    back = min(int(v["step"]) for v in obs.executor_log if int(v["step"]) > killed)
+    # it resynchronised on the first sighting it heard of (or earlier), and from there
+    # on follows the strategy
+    sightings = [k for k in range(back, steps + 1) if obs.sim[k]["seen"] != ""]
+    assert first <= min(sightings)
+    for k in range(first, steps + 1):
+        assert obs.executor[k]["node"] != "", k
+        assert obs.executor[k]["exact_in_abstract"] == "True", k
+        assert int(obs.executor[k]["exact_unknown"]) <= 5, k
+
+
+def test_hostile_input_is_survived_and_counted(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    s = solved["p5"]
+    geometry = GridGeometry(5, 5)
+    pose_pub = probe.publisher(topics.AGENT_POSE, PoseStamped, qos.STEP)
+    det_pub = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
+    way_pub = probe.publisher(topics.WAYPOINT, PoseStamped, qos.STEP)
+
+    def attack(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
+        nan = pose_msg(geometry, 3, 21)
+        nan.pose.position.x = math.nan
+        off = pose_msg(geometry, 3, 21)
+        off.pose.position.y = 99.0
+        frame = detection_msg(geometry, 21, None)
+        frame.header.frame_id = "odom"
+        stale = pose_msg(geometry, 3, 2)
+        stale_det = detection_msg(geometry, 2, None)
+        for msg in (nan, off, stale):
+            pose_pub.publish(msg)
+        for msg in (frame, stale_det):
+            det_pub.publish(msg)
+        for i in range(300):  # a flood of detections for steps long gone
+            det_pub.publish(detection_msg(geometry, 1 + i % 15, 7))
+        way_pub.publish(pose_msg(geometry, 12, obs.last_step))  # an obstacle cell
+        probe.spin_for(0.5)
+
+    steps = 120
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, steps, during=attack, policy="evasive", seed=2
+    )
+    final = obs.executor[steps]
+    assert int(final["input:malformed_pose"]) >= 2
+    assert int(final["input:malformed_detection"]) >= 1
+    assert int(final["input:stale_step"]) >= 50  # a burst overruns the publisher's history
+    sim_final = obs.sim[steps]
+    assert int(sim_final["illegal_waypoints"]) + int(sim_final["stale_waypoints"]) >= 1
+    if int(sim_final["illegal_waypoints"]):
+        # the agent stayed where the executor had not sent it: seen, counted, resynced
+        assert int(final["fault:pose_off_command"]) >= 1
+    assert obs.summary()["steps"] == steps
+    assert all(obs.executor[k]["exact_in_abstract"] == "True" for k in range(1, 20))
+
+
+def test_identical_seeds_give_identical_runs(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    s = solved["case1"]
+    runs = []
+    for seed in (7, 7, 8):
+        obs = run_closed_loop(launch, probe, s.world_path, s.path, 60, policy="random", seed=seed)
+        runs.append(
+            [(k, v["agent"], v["target"], v["seen"]) for k, v in sorted(obs.sim.items())]
+        )
+    assert runs[0] == runs[1]
+    assert runs[0] != runs[2]
+
+
+def test_the_strategy_files_used_here_load(solved: dict[str, Synthesized]) -> None:
+    for key in ("p5", "gf2", "case1"):
+        assert len(load_strategy(solved[key].path)) == solved[key].nodes
+    assert (WORLDS / "case1.yaml").exists()
