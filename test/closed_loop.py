@@ -56,9 +56,8 @@ def sim_args(world: Path, **params: Any) -> list[str]:
     }
     args: list[str] = []
     for key, value in merged.items():
-        if isinstance(value, list):
-            value = "[" + ",".join(str(v) for v in value) + "]"
-        args += ["-p", f"{key}:={value}"]
+        text = "[" + ",".join(map(str, value)) + "]" if isinstance(value, list) else value
+        args += ["-p", f"{key}:={text}"]
     return args
 
 

@@ -10,12 +10,11 @@ import json
 import math
 import signal
 from collections.abc import Callable
-from pathlib import Path
 
 import pytest
+from closed_loop import WORLDS, Synthesized, run_closed_loop, synthesize_to
 from geometry_msgs.msg import PointStamped, PoseStamped
 
-from closed_loop import Synthesized, WORLDS, run_closed_loop, synthesize_to
 from ros_harness import NodeProcess, TopicProbe
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
@@ -81,7 +80,9 @@ def test_g_p5_holds_on_the_5x5_world_against_every_policy(
 ) -> None:
     s = solved["p5"]
     params = policy_params(policy, solved, "paper5x5")
-    obs = run_closed_loop(launch, probe, s.world_path, s.path, STEPS, policy=policy, seed=3, **params)
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, STEPS, policy=policy, seed=3, **params
+    )
     summary = check_run(obs, STEPS)
     assert summary["largest_exact_unknown"] <= 5
     assert summary["G p5"] is True and summary["spec_held"] is True
@@ -99,7 +100,9 @@ def test_case1_liveness_recurs_against_every_policy(
 ) -> None:
     s = solved["case1"]
     params = policy_params(policy, solved, "case1")
-    obs = run_closed_loop(launch, probe, s.world_path, s.path, STEPS, policy=policy, seed=5, **params)
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, STEPS, policy=policy, seed=5, **params
+    )
     summary = check_run(obs, STEPS)
     # Without assumptions the strategy's attractor ranks strictly fall between two
     # visits, so no strategy node repeats: a gap is at most the number of nodes.
@@ -143,29 +146,51 @@ def test_the_executor_killed_and_restarted_resynchronises(
         procs[1].popen.wait(10)
         restarted_at.append(obs.last_step)
         procs[1] = launch(
-            "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"]
+            "surveillance_synth",
+            "executor_node",
+            ros_args=["-p", f"strategy:={s.path}", "-r", "__node:=executor_again"],
+        )
+        probe.wait_for(
+            lambda: any(
+                i.node_name == "executor_again"
+                for i in probe.node.get_publishers_info_by_topic(topics.EXECUTOR_STATUS)
+            ),
+            30.0,
+            what="the restarted executor's status publisher",
+            watch=procs,
         )
 
     steps = 150
     obs = run_closed_loop(
-        launch, probe, s.world_path, s.path, steps, during=kill_and_restart, policy="random",
-        seed=11, waypoint_timeout=0.2,
+        launch,
+        probe,
+        s.world_path,
+        s.path,
+        steps,
+        during=kill_and_restart,
+        policy="random",
+        seed=11,
+        waypoint_timeout=0.2,
     )
     killed = restarted_at[0]
     assert int(obs.sim[steps]["missed_waypoints"]) >= 1
     assert obs.sim[steps]["illegal_waypoints"] == "0"
-    after = [v for v in obs.executor_log if int(v["step"]) > killed and v["resyncs"] != "0"]
-    assert after, "the restarted executor never resynchronised"
-    first = min(int(v["step"]) for v in after if v["resynced"] == "True")
-    back = min(int(v["step"]) for v in obs.executor_log if int(v["step"]) > killed)
-    # it resynchronised on the first sighting it heard of (or earlier), and from there
-    # on follows the strategy
-    sightings = [k for k in range(back, steps + 1) if obs.sim[k]["seen"] != ""]
-    assert first <= min(sightings)
-    for k in range(first, steps + 1):
-        assert obs.executor[k]["node"] != "", k
-        assert obs.executor[k]["exact_in_abstract"] == "True", k
-        assert int(obs.executor[k]["exact_unknown"]) <= 5, k
+    again = [v for v in obs.executor_log if int(v["step"]) > killed]
+    assert again and int(again[-1]["resyncs"]) >= 1, "the restarted executor never resynchronised"
+    back = int(again[0]["step"])
+    resynced = [int(v["step"]) for v in again if v["resynced"] == "True"]
+    assert resynced, "the restarted executor never resynchronised"
+    # Until the simulator hears the new executor its waypoints are late (the agent
+    # stays, a pose_off_command fault, another resync); the last resync is the one
+    # that holds, it happens at a sighting, and from there on the strategy is followed.
+    first = resynced[-1]
+    assert obs.sim[first]["seen"] != "", (first, obs.sim[first])
+    print(f"killed at {killed}, back at {back}, resynchronised at {resynced}")
+    for v in again:
+        if int(v["step"]) >= first:
+            assert v["node"] != "", v
+            assert v["exact_in_abstract"] == "True", v
+            assert int(v["exact_unknown"]) <= 5, v
 
 
 def test_hostile_input_is_survived_and_counted(
@@ -220,9 +245,7 @@ def test_identical_seeds_give_identical_runs(
     runs = []
     for seed in (7, 7, 8):
         obs = run_closed_loop(launch, probe, s.world_path, s.path, 60, policy="random", seed=seed)
-        runs.append(
-            [(k, v["agent"], v["target"], v["seen"]) for k, v in sorted(obs.sim.items())]
-        )
+        runs.append([(k, v["agent"], v["target"], v["seen"]) for k, v in sorted(obs.sim.items())])
     assert runs[0] == runs[1]
     assert runs[0] != runs[2]
 

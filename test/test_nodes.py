@@ -1,10 +1,12 @@
 """Node processes over real DDS on loopback: start, exchange a message, stop cleanly."""
 
+import json
 import signal
 from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from closed_loop import WORLDS, sim_args, synthesize_to
 from diagnostic_msgs.msg import DiagnosticStatus
 
 from ros_harness import (
@@ -17,6 +19,7 @@ from ros_harness import (
 )
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
+from surveillance_synth.strategy import load_strategy
 
 NODES = [
     (package, name)
@@ -24,42 +27,105 @@ NODES = [
     for name in installed_executables(package)
     if name.endswith("_node")
 ]
+#: Nodes that run until stopped (the synthesis node does its job and exits).
+LONG_RUNNING = [n for n in NODES if n[1] != "synthesis_node"]
+
+
+@pytest.fixture(scope="module")
+def p5_strategy(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A strategy for the executor to load."""
+    return synthesize_to("paper5x5", "G p5", None, tmp_path_factory.mktemp("p5") / "p5.json").path
+
+
+def node_args(name: str, strategy: Path) -> list[str]:
+    """The parameters each node needs to start."""
+    if name == "sim_node":
+        return sim_args(WORLDS / "paper5x5.yaml")
+    if name == "executor_node":
+        return ["-p", f"strategy:={strategy}"]
+    return []
 
 
 def test_the_suite_has_nodes() -> None:
     assert ("surveillance_sim", "sim_node") in NODES
     assert ("surveillance_synth", "executor_node") in NODES
+    assert ("surveillance_synth", "synthesis_node") in NODES
 
 
-@pytest.mark.parametrize(("package", "name"), NODES)
+@pytest.mark.parametrize(("package", "name"), LONG_RUNNING)
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_installed_node_starts_and_exits_cleanly(
-    launch: Callable[..., NodeProcess], probe: TopicProbe, package: str, name: str, sig: int
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    package: str,
+    name: str,
+    *,
+    sig: int,
+    p5_strategy: Path,
 ) -> None:
-    node = launch(package, name)
+    node = launch(package, name, ros_args=node_args(name, p5_strategy))
     probe.wait_for(
         lambda: name in probe.node_names(), 20.0, what=f"{name} in the graph", watch=[node]
     )
     stop_cleanly(node, sig)
 
 
-def test_one_message_crosses_between_two_node_processes(
-    launch: Callable[..., NodeProcess], probe: TopicProbe
+@pytest.mark.parametrize(
+    ("name", "args", "needle"),
+    [
+        ("sim_node", [], "world"),
+        ("sim_node", ["-p", "world:=/no/such/world.yaml"], "/no/such/world.yaml"),
+        ("sim_node", ["-p", "policy:=teleport"], "policy"),
+        ("sim_node", ["-p", "seed:=minus"], "seed"),
+        ("executor_node", [], "strategy"),
+        ("executor_node", ["-p", "strategy:=/no/such.json"], "/no/such.json"),
+        ("synthesis_node", [], "game"),
+        ("synthesis_node", ["-p", "spec:=G q5"], "q5"),
+    ],
+)
+def test_bad_parameters_end_a_node_with_one_line_and_status_2(
+    launch: Callable[..., NodeProcess], name: str, args: list[str], needle: str
 ) -> None:
-    statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
-    sim = launch("surveillance_sim", "sim_node", ros_args=["-p", "rate_hz:=20.0"])
-    executor = launch("surveillance_synth", "executor_node")
-    probe.wait_for(
-        lambda: any(int(from_status(m)["received"]) >= 1 for m in statuses),
-        20.0,
-        what="the executor to report a simulator step",
-        watch=[sim, executor],
-    )
-    first = from_status(statuses[0])
-    assert int(first["sim_step"]) >= 1
-    assert first["faults"] == "0"
-    stop_cleanly(executor)
-    stop_cleanly(sim)
+    package = "surveillance_sim" if name == "sim_node" else "surveillance_synth"
+    if name == "sim_node" and args and "world" not in args[1]:
+        args = [*sim_args(WORLDS / "paper5x5.yaml"), *args]
+    if name == "synthesis_node" and args:
+        args = ["-p", f"game:={WORLDS / 'paper5x5.yaml'}", *args]
+    node = launch(package, name, ros_args=args)
+    assert node.popen.wait(30) == 2
+    errors = [line for line in node.output().splitlines() if "error" in line]
+    assert len(errors) == 1 and needle in errors[0], node.output()
+    assert "Traceback" not in node.output()
+
+
+@pytest.mark.parametrize(("spec", "status"), [("G p5", 0), ("G p2", 1)])
+def test_the_synthesis_node_writes_its_answer_and_a_latched_summary(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path, spec: str, status: int
+) -> None:
+    summaries = probe.subscribe(topics.SYNTHESIS_SUMMARY, DiagnosticStatus, qos.LATCHED)
+    strategy, cex = tmp_path / "s.json", tmp_path / "c.json"
+    node = launch(
+        "surveillance_synth",
+        "synthesis_node",
+        ros_args=[
+            "-p", f"game:={WORLDS / 'paper5x5.yaml'}",
+            "-p", f"spec:={spec}",
+            "-p", f"strategy_out:={strategy}",
+            "-p", f"counterexample_out:={cex}",
+            "-p", "linger:=5.0",
+        ],
+    )  # fmt: skip
+    probe.wait_for(lambda: bool(summaries), 30.0, what="the summary")
+    values = from_status(summaries[-1])
+    assert node.popen.wait(30) == status
+    assert values["answer"] == ("realizable" if status == 0 else "unrealizable")
+    assert "round 1:" in node.output()
+    if status == 0:
+        assert len(load_strategy(strategy)) == int(values["strategy_nodes"])
+        assert not cex.exists()
+    else:
+        assert json.loads(cex.read_text())["realizable"] is False
+        assert not strategy.exists()
 
 
 def test_a_run_on_another_domain_hears_nothing(
@@ -73,7 +139,10 @@ def test_a_run_on_another_domain_hears_nothing(
             theirs = other.subscribe(topics.SIM_STATUS, DiagnosticStatus, qos.STEP)
             other_env = ros_environment(other_lease.domain_id, tmp_path / "other_log")
             their_sim = launch(
-                "surveillance_sim", "sim_node", env=other_env, ros_args=["-p", "rate_hz:=50.0"]
+                "surveillance_sim",
+                "sim_node",
+                env=other_env,
+                ros_args=sim_args(WORLDS / "paper5x5.yaml", mode="rate", rate_hz=50.0),
             )
             other.wait_for(lambda: len(theirs) >= 5, 20.0, what="5 steps", watch=[their_sim])
             probe.spin_for(1.0)

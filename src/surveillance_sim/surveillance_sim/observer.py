@@ -7,6 +7,7 @@ simulator and the executor reported; :meth:`RunObserver.summary` condenses a run
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -24,7 +25,7 @@ def _gaps(steps: list[int], last: int) -> int | None:
     if not steps:
         return None
     points = [0, *steps, last]
-    return max(b - a for a, b in zip(points, points[1:], strict=False))
+    return max(b - a for a, b in itertools.pairwise(points))
 
 
 @dataclass
@@ -91,9 +92,7 @@ class RunObserver:
             "steps": self.last_step,
             "decisions": len(decided),
             "largest_exact": max((int(ex[k]["exact_size"]) for k in decided), default=0),
-            "largest_exact_unknown": max(
-                (int(ex[k]["exact_unknown"]) for k in decided), default=0
-            ),
+            "largest_exact_unknown": max((int(ex[k]["exact_unknown"]) for k in decided), default=0),
             "largest_abstract": max(
                 (int(ex[k]["abstract_size"]) for k in decided if ex[k]["abstract_size"]),
                 default=0,

@@ -40,7 +40,6 @@ from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.simulation import (
     POLICIES,
     Simulation,
-    StepRecord,
     counterexample_from_json,
     make_policy,
 )

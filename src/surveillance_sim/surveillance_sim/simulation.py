@@ -144,7 +144,7 @@ class CounterexampleTree:
 
     agents: list[int]
     beliefs: list[int]
-    observations: list[int | None | str]
+    observations: list[int | str | None]
     next: list[dict[int, int]]
     initial: int = 0
 
@@ -190,7 +190,7 @@ def counterexample_from_json(data: Any, game: SurveillanceGame) -> Counterexampl
             a = int(node["agent"])
             belief = bitset.from_iter(int(t) for t in node["belief"])
             if node.get("violates"):
-                obs: int | None | str = "violates"
+                obs: int | str | None = "violates"
                 nxt: dict[int, int] = {}
             else:
                 key = node["observation"]
@@ -257,9 +257,7 @@ class Replay(RandomWalk):
 
     def _realizable_pairs(self) -> set[tuple[int, int]]:
         good = {
-            (d, t)
-            for d, belief in enumerate(self.tree.beliefs)
-            for t in bitset.members(belief)
+            (d, t) for d, belief in enumerate(self.tree.beliefs) for t in bitset.members(belief)
         }
         while True:
             keep = {(d, t) for d, t in good if self._options(d, t, good)}
@@ -277,10 +275,12 @@ class Replay(RandomWalk):
     def choose(self, target: int, agent: int) -> int:
         """The counterexample's move, or an evasive one once the play has left it."""
         d = self.node
-        if d is not None and self.tree.agents[d] != agent:
-            self._leave(f"the agent is at {agent}, the counterexample expected {self.tree.agents[d]}")
-            d = None
         if d is None or self.tree.observations[d] == "violates":
+            return self.fallback.choose(target, agent)  # off the tree, or already won
+        if self.tree.agents[d] != agent:
+            self._leave(
+                f"the agent is at {agent}, the counterexample expected {self.tree.agents[d]}"
+            )
             return self.fallback.choose(target, agent)
         options = self._options(d, target, self.good) or self._candidates(d, target)
         if not options:
@@ -328,7 +328,9 @@ def make_policy(
         if goal_label:
             if goal_label not in game.target_labels:
                 known = ", ".join(sorted(game.target_labels)) or "none"
-                raise InputError(f"goal_label: unknown target label '{goal_label}' (known: {known})")
+                raise InputError(
+                    f"goal_label: unknown target label '{goal_label}' (known: {known})"
+                )
             goal = bitset.to_list(game.target_labels[goal_label])
         if not goal:
             raise InputError("goal_label: the goal policy needs a target label or goal cells")

@@ -92,6 +92,7 @@ def load_any(path: Path) -> tuple[SurveillanceGame, World | None]:
 
 
 def load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Partition:
+    """The initial partition ``arg``: a partition named in the world, or a JSON file."""
     path = Path(arg)
     if world is not None and arg in world.partitions and not path.exists():
         return world.partitions[arg]

@@ -13,13 +13,16 @@ evidence (a sighting puts it at that cell; an impossible "not seen" makes it eve
 hidden cell), and the executor looks for a strategy node to continue from: one whose
 location the agent can move to now and whose γ contains the exact belief. Any node
 of a winning strategy is winning from every belief its γ covers, so the guarantee
-holds again from there. Until one exists the agent holds its position.
+holds again from there. Until one exists the agent heads for the locations the
+strategy uses and waits there (:meth:`Executor.hold`).
 """
 
 from __future__ import annotations
 
+import functools
 import logging
-from collections import Counter
+import math
+from collections import Counter, deque
 from dataclasses import dataclass, field
 
 from surveillance_synth import bitset
@@ -60,7 +63,7 @@ class Decision:
 
     @property
     def exact_in_abstract(self) -> bool:
-        """exact ⊆ γ(abstract); vacuously False while lost."""
+        """Exact ⊆ γ(abstract); vacuously False while lost."""
         return self.abstract is not None and self.exact & ~self.abstract == 0
 
 
@@ -137,7 +140,9 @@ class Executor:
             self.node = None
         self._update_belief(agent, seen, faults)
         if self.node is not None:
-            nxt = self.strategy.next[self.node].get(observation_key(UNSEEN if seen is None else seen))
+            nxt = self.strategy.next[self.node].get(
+                observation_key(UNSEEN if seen is None else seen)
+            )
             if nxt is None:
                 faults.append("no_strategy_entry")
             elif self.exact & ~self.gamma[nxt]:
@@ -179,14 +184,45 @@ class Executor:
                 self.resyncs += 1
                 log.info("resynchronised at step %d to strategy node %s", step, self.node)
         if self.node is None:
-            moves = self.game.agent_moves[agent]
-            waypoint = agent if agent in moves else moves[0]
+            waypoint = self.hold(agent)
             abstract = None
         else:
             waypoint = self.strategy.agents[self.node]
             abstract = self.gamma[self.node]
         self.agent = waypoint
         return Decision(step, agent, waypoint, self.node, self.exact, abstract, faults, resynced)
+
+    def hold(self, agent: int) -> int:
+        """Where the agent goes while lost: towards the strategy's locations, else stays.
+
+        Resynchronising needs a node whose location the agent can move to, so a lost
+        agent heads (by a shortest path of its moves) for the locations the strategy
+        uses, and waits among them.
+        """
+        moves = self.game.agent_moves[agent]
+        dist = self._distance_to_strategy
+        best = min(dist[m] for m in moves)
+        if dist[agent] <= best and agent in moves:
+            return agent
+        return next(m for m in moves if dist[m] == best)
+
+    @functools.cached_property
+    def _distance_to_strategy(self) -> list[float]:
+        back: list[list[int]] = [[] for _ in range(self.game.n_agent)]
+        for a, moves in enumerate(self.game.agent_moves):
+            for m in moves:
+                back[m].append(a)
+        dist = [math.inf] * self.game.n_agent
+        queue = deque(sorted(set(self.strategy.agents)))
+        for a in queue:
+            dist[a] = 0
+        while queue:
+            m = queue.popleft()
+            for a in back[m]:
+                if dist[a] == math.inf:
+                    dist[a] = dist[m] + 1
+                    queue.append(a)
+        return dist
 
     def resync(self, agent: int, exact: int) -> int | None:
         """A strategy node to continue from: reachable from ``agent``, γ ⊇ ``exact``.

@@ -124,6 +124,7 @@ class ExecutorNode(Node):
             self.counts["before_map"] += 1
             return
         try:
+            cell: int | None
             if i == 0:
                 step, cell = pose_cell(self.geometry, msg)
             else:

@@ -87,9 +87,7 @@ class SynthesisNode(Node):
                 type=ParameterType.PARAMETER_DOUBLE,
                 description="Give up after this many seconds (checked between rounds); 0: none.",
                 read_only=True,
-                floating_point_range=[
-                    FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)
-                ],
+                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
             ),
         )
         self.declare_parameter(
@@ -132,8 +130,15 @@ class SynthesisNode(Node):
             result = synthesize(game, spec, partition, max_rounds=rounds, time_limit=limit)
         except RoundLimitError as exc:
             self.get_logger().error(str(exc))
-            self._summary({"spec": spec.text, "answer": "no answer", "reason": str(exc),
-                           "seconds": f"{time.perf_counter() - start:.3f}"}, ERROR)
+            self._summary(
+                {
+                    "spec": spec.text,
+                    "answer": "no answer",
+                    "reason": str(exc),
+                    "seconds": f"{time.perf_counter() - start:.3f}",
+                },
+                ERROR,
+            )
             return EXIT_LIMIT
         finally:
             cegar_log.removeHandler(handler)
@@ -173,7 +178,7 @@ def main(args: list[str] | None = None) -> int:
     try:
         node = SynthesisNode()
         return node.run()
-    except (*PARAMETER_ERRORS, InputError, OSError) as exc:
+    except (InputError, OSError, *PARAMETER_ERRORS) as exc:  # type: ignore[misc]
         print(f"synthesis_node: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
