@@ -16,12 +16,13 @@ SOURCES := $(shell find $(ROOT)/src -type f -not -path '*/__pycache__/*' -not -n
 PYTEST_ARGS ?=
 BENCH_ARGS ?= --max-side 40 --time-limit 60
 
-.PHONY: help venv build test lint typecheck pytest demo bench clean distclean
+.PHONY: help venv build test lint typecheck pytest demo bench bench-nodes clean distclean
 
 help:
 	@echo "make demo   set up, build and run the demonstration"
 	@echo "make test   set up, build, then ruff, mypy and the whole pytest suite"
 	@echo "make bench  the synthesis benchmark (writes bench/synth.md)"
+	@echo "make bench-nodes  lockstep steps/s and executor latency over DDS (bench/nodes.md)"
 	@echo "make build  set up and colcon build only;  make clean / distclean"
 
 venv: $(VENV_STAMP)
@@ -60,6 +61,10 @@ demo: $(BUILD_STAMP)
 bench: $(BUILD_STAMP)
 	@echo "== bench (writes bench/synth.md)"
 	cd $(ROOT) && $(PY) $(ROOT)/scripts/bench_synth.py $(BENCH_ARGS)
+
+bench-nodes: $(BUILD_STAMP)
+	@echo "== bench-nodes (writes bench/nodes.md)"
+	cd $(ROOT) && $(RUN) $(PY) $(ROOT)/scripts/bench_nodes.py
 
 clean:
 	rm -rf $(ROOT)/build $(ROOT)/install $(ROOT)/log $(ROOT)/.run

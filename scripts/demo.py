@@ -1,18 +1,18 @@
-"""``make demo``: what the project can demonstrate so far, headless, exit 0 on success.
+"""``make demo``: synthesize the paper's case 1 and run it over DDS, headless.
 
 Run through ``scripts/with_ros_env`` (loopback DDS, own domain, logs in the run folder).
-Solves the paper's 5x5 specs (``G p5``, ``G p2``, ``GF p2``) and verifies the
-strategies; then starts the simulator and the executor as separate node processes from
-their installed executables, follows the executor's status over DDS for a number of
-steps, stops both with SIGINT and prints a summary.
+1. ``synthesis_node`` (a process) solves case 1 (Section VI-A: 10x15, agent speed 3,
+   range 5) for ``GF p1 & GF goal`` from the 7-block partition and writes the strategy.
+2. ``sim_node`` and ``executor_node`` (two processes) run it in lockstep for 300 steps
+   against the evasive target; this script watches their topics.
+3. It prints a summary: steps, largest exact and abstract belief, goal visits, faults,
+   and whether the spec held. Exit status 0 when it did.
 """
 
 from __future__ import annotations
 
 import argparse
-import json
 import os
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -23,129 +23,128 @@ from rclpy.executors import SingleThreadedExecutor
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
+from surveillance_sim.observer import RunObserver
 from surveillance_sim.processes import NodeProcess
 
-_SHARED = Path(__file__).resolve().parents[2] / "shared" / "examples"
-EXAMPLES = _SHARED if _SHARED.is_dir() else Path(__file__).resolve().parents[1] / "test" / "data"
-PAPER5X5 = EXAMPLES / "paper5x5.json"
-PAPER_CLAIMS = {"G p5": True, "G p2": False, "GF p2": True}
+WORLD = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
 
 
-def synthesis_demo(run_dir: Path) -> bool:
-    """Solve the paper's 5x5 specs with the command line and verify each strategy."""
-    ok = True
-    for spec, claim in PAPER_CLAIMS.items():
-        out = run_dir / f"strategy-{spec.replace(' ', '_')}.json"
-        solve = subprocess.run(
-            [
-                sys.executable,
-                "-m",
-                "surveillance_synth",
-                "solve",
-                str(PAPER5X5),
-                "--spec",
-                spec,
-                "--json",
-                "--strategy-out",
-                str(out),
-            ],
-            capture_output=True,
-            text=True,
-            check=False,
-        )
-        if solve.returncode != 0:
-            print(f"solve {spec!r} failed: {solve.stderr.strip()}")
+def spin_until(executor: SingleThreadedExecutor, done: object, timeout: float, procs: list) -> bool:
+    """Spin until ``done()`` or ``timeout``; False if it timed out or a node died."""
+    deadline = time.monotonic() + timeout
+    while not done():  # type: ignore[operator]
+        if time.monotonic() > deadline or any(not p.alive for p in procs):
             return False
-        answer = json.loads(solve.stdout)
-        verdict = "-"
-        if answer["realizable"]:
-            check = subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "surveillance_synth",
-                    "verify",
-                    str(PAPER5X5),
-                    str(out),
-                    "--spec",
-                    spec,
-                ],
-                capture_output=True,
-                text=True,
-                check=False,
-            )
-            verdict = "verified" if check.returncode == 0 else "NOT VERIFIED"
-            ok &= check.returncode == 0
-        ok &= answer["realizable"] is claim
-        print(
-            f"paper 5x5 {spec:6}: realizable={answer['realizable']} (paper: {claim}), "
-            f"{answer['iterations']} refinements, {answer['partition_size']} blocks, "
-            f"{answer['seconds']:.3f} s, strategy {verdict}"
-        )
-    return ok
+        executor.spin_once(timeout_sec=0.05)
+    return True
 
 
 def main() -> int:
     """Run the demonstration; return the exit status."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--steps", type=int, default=50, help="simulator steps to follow")
-    parser.add_argument("--timeout", type=float, default=60.0, help="seconds before giving up")
+    parser.add_argument("--steps", type=int, default=300, help="simulator steps")
+    parser.add_argument("--policy", default="evasive", help="target policy")
+    parser.add_argument("--seed", type=int, default=1, help="target policy seed")
+    parser.add_argument("--timeout", type=float, default=120.0, help="seconds before giving up")
     args = parser.parse_args()
-    run_dir = Path(os.environ.get("SURVEILLANCE_RUN_DIR", "."))
+    run_dir = Path(os.environ.get("SURVEILLANCE_RUN_DIR", ".")).resolve()
     env = dict(os.environ)
+    world = WORLD / "case1.yaml"
+    strategy = run_dir / "case1-strategy.json"
     print(f"run folder {run_dir}, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}, loopback only")
-    if not synthesis_demo(run_dir):
-        print("demo FAILED (synthesis)", file=sys.stderr)
-        return 1
 
     rclpy.init()
     node = rclpy.create_node("demo_observer")
     executor = SingleThreadedExecutor()
     executor.add_node(node)
-    statuses: list[dict[str, str]] = []
+    summaries: list[dict[str, str]] = []
     node.create_subscription(
         DiagnosticStatus,
-        topics.EXECUTOR_STATUS,
-        lambda m: statuses.append(from_status(m)),
-        qos.STEP,
+        topics.SYNTHESIS_SUMMARY,
+        lambda m: summaries.append(from_status(m)),
+        qos.LATCHED,
     )
-    procs = [
-        NodeProcess(
+    procs: list[NodeProcess] = []
+    try:
+        synth = NodeProcess(
+            "surveillance_synth",
+            "synthesis_node",
+            env=env,
+            log_dir=run_dir,
+            ros_args=[
+                "-p", f"game:={world}",
+                "-p", "spec:=GF p1 & GF goal",
+                "-p", "partition:=p7",
+                "-p", f"strategy_out:={strategy}",
+                "-p", "linger:=3.0",
+            ],
+        )  # fmt: skip
+        procs.append(synth)
+        spin_until(executor, lambda: bool(summaries) or not synth.alive, 120.0, [])
+        status = synth.popen.wait(60)
+        if status != 0 or not summaries:
+            print(f"synthesis FAILED (exit {status}):\n{synth.output()[-2000:]}", file=sys.stderr)
+            return 1
+        s = summaries[-1]
+        print(
+            f"synthesis: {s['spec']} {s['answer']} on case 1 from p7 in {s['seconds']} s, "
+            f"{s['partition_size']} blocks, {s['abstract_states']} abstract states, "
+            f"{s['strategy_nodes']} strategy nodes -> {strategy}"
+        )
+        observer = RunObserver(node)
+        ex_node = NodeProcess(
+            "surveillance_synth",
+            "executor_node",
+            env=env,
+            log_dir=run_dir,
+            ros_args=["-p", f"strategy:={strategy}"],
+        )
+        procs.append(ex_node)
+        spin_until(
+            executor, lambda: node.count_publishers(topics.EXECUTOR_STATUS) > 0, 30.0, [ex_node]
+        )
+        sim = NodeProcess(
             "surveillance_sim",
             "sim_node",
             env=env,
             log_dir=run_dir,
-            ros_args=["-p", "rate_hz:=50.0", "-p", f"max_steps:={args.steps}"],
-        ),
-        NodeProcess("surveillance_synth", "executor_node", env=env, log_dir=run_dir),
-    ]
-    started = time.monotonic()
-    ok = False
-    try:
-        deadline = started + args.timeout
-        while time.monotonic() < deadline and all(p.alive for p in procs):
-            executor.spin_once(timeout_sec=0.05)
-            if statuses and int(statuses[-1]["sim_step"]) >= args.steps:
-                ok = True
-                break
+            ros_args=[
+                "-p", f"world:={world}",
+                "-p", f"policy:={args.policy}",
+                "-p", f"seed:={args.seed}",
+                "-p", f"max_steps:={args.steps}",
+                "-p", "status_subscribers:=1",
+            ],
+        )  # fmt: skip
+        procs.append(sim)
+        start = time.monotonic()
+        finished = spin_until(
+            executor,
+            lambda: observer.done and args.steps in observer.executor,
+            args.timeout,
+            [ex_node, sim],
+        )
+        seconds = time.monotonic() - start
+        if not finished:
+            print("demo FAILED: the run did not finish", file=sys.stderr)
+            for p in procs:
+                print(f"--- {p.name}\n{p.output()[-2000:]}", file=sys.stderr)
+            return 1
+        summary = observer.summary()
+        print(
+            f"run: {summary['steps']} lockstep steps against the {args.policy} target "
+            f"(seed {args.seed}) in {seconds:.1f} s over DDS"
+        )
+        for key, value in summary.items():
+            print(f"  {key}: {value}")
+        return 0 if summary["spec_held"] and summary["faults"] == 0 else 1
     finally:
-        codes = [p.stop() for p in procs]
+        for p in procs:
+            if p.alive:
+                p.stop()
+        executor.shutdown()
         node.destroy_node()
         rclpy.try_shutdown()
-    seconds = time.monotonic() - started
-    last = statuses[-1] if statuses else {}
-    print(
-        f"steps followed: {last.get('sim_step', 0)} of {args.steps}; "
-        f"executor statuses received: {len(statuses)}; faults: {last.get('faults', '-')}; "
-        f"{seconds:.2f} s"
-    )
-    for proc, code in zip(procs, codes, strict=True):
-        print(f"{proc.name}: exit {code} (log {proc.output_path})")
-    if not ok or any(codes):
-        print("demo FAILED", file=sys.stderr)
-        return 1
-    print("demo OK")
-    return 0
 
 
 if __name__ == "__main__":

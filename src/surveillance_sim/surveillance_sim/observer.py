@@ -8,6 +8,7 @@ simulator and the executor reported; :meth:`RunObserver.summary` condenses a run
 from __future__ import annotations
 
 import itertools
+import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -39,6 +40,9 @@ class RunObserver:
     abstract: dict[int, frozenset[int]] = field(default_factory=dict)
     sim_log: list[dict[str, str]] = field(default_factory=list)
     executor_log: list[dict[str, str]] = field(default_factory=list)
+    #: ``time.monotonic()`` when each step's simulator and executor status arrived.
+    sim_arrival: dict[int, float] = field(default_factory=dict)
+    executor_arrival: dict[int, float] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         n = self.node
@@ -57,12 +61,16 @@ class RunObserver:
     def _on_sim(self, msg: DiagnosticStatus) -> None:
         values = from_status(msg)
         self.sim_log.append(values)
-        self.sim[int(values["step"])] = values
+        step = int(values["step"])
+        self.sim[step] = values
+        self.sim_arrival.setdefault(step, time.monotonic())
 
     def _on_ex(self, msg: DiagnosticStatus) -> None:
         values = from_status(msg)
         self.executor_log.append(values)
-        self.executor[int(values["step"])] = values
+        step = int(values["step"])
+        self.executor[step] = values
+        self.executor_arrival.setdefault(step, time.monotonic())
 
     @staticmethod
     def _on_belief(msg: OccupancyGrid, into: dict[int, frozenset[int]]) -> None:

@@ -1,0 +1,151 @@
+"""``make bench-nodes``: lockstep steps per second over DDS and the executor's latency.
+
+Run through ``scripts/with_ros_env``. For each instance it synthesizes the strategy
+with the library, starts ``executor_node`` and ``sim_node`` as processes (lockstep,
+evasive target) and watches their status topics from this process. Reported: steps per
+second (simulator status arrivals, first to last step), the executor's own decision
+time per step (``decide_us`` in its status: evidence paired -> decision made) and the
+round trip seen from outside (simulator status of step k -> executor status of step k,
+both received here), as median and p99. Writes ``bench/nodes.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import platform
+import statistics
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+
+from surveillance_msgs_py import topics
+from surveillance_sim.observer import RunObserver
+from surveillance_sim.processes import NodeProcess
+from surveillance_synth.cegar import synthesize
+from surveillance_synth.spec import parse_spec
+from surveillance_synth.world import load_world
+
+ROOT = Path(__file__).resolve().parents[1]
+WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"
+INSTANCES = [("paper5x5", "G p5", None), ("case1", "GF p1 & GF goal", "p7")]
+
+
+def percentile(values: list[float], q: float) -> float:
+    """The ``q`` quantile (nearest rank) of ``values``."""
+    ordered = sorted(values)
+    return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def run(world: str, spec: str, partition: str | None, steps: int, run_dir: Path) -> dict:
+    """One measured run; the row of the table."""
+    w = load_world(WORLDS / f"{world}.yaml")
+    result = synthesize(
+        w.to_game(), parse_spec(spec), w.partitions[partition] if partition else None
+    )
+    assert result.strategy is not None
+    strategy = run_dir / f"{world}-strategy.json"
+    result.strategy.write(strategy)
+    env = dict(os.environ)
+    node = rclpy.create_node(f"bench_{world}")
+    spin = SingleThreadedExecutor()
+    spin.add_node(node)
+    obs = RunObserver(node)
+    procs = [
+        NodeProcess(
+            "surveillance_synth",
+            "executor_node",
+            env=env,
+            log_dir=run_dir,
+            ros_args=["-p", f"strategy:={strategy}"],
+        ),
+    ]
+    try:
+        deadline = time.monotonic() + 30
+        while node.count_publishers(topics.EXECUTOR_STATUS) == 0 and time.monotonic() < deadline:
+            spin.spin_once(timeout_sec=0.05)
+        procs.append(
+            NodeProcess(
+                "surveillance_sim",
+                "sim_node",
+                env=env,
+                log_dir=run_dir,
+                ros_args=[
+                    "-p",
+                    f"world:={WORLDS / f'{world}.yaml'}",
+                    "-p",
+                    f"max_steps:={steps}",
+                    "-p",
+                    "policy:=evasive",
+                    "-p",
+                    "status_subscribers:=1",
+                ],
+            )
+        )
+        deadline = time.monotonic() + 300
+        while not (obs.done and steps in obs.executor) and time.monotonic() < deadline:
+            spin.spin_once(timeout_sec=0.05)
+    finally:
+        for p in procs:
+            if p.alive:
+                p.stop()
+        spin.shutdown()
+        node.destroy_node()
+    decided = [k for k in range(1, steps + 1) if k in obs.executor]
+    decide = [int(obs.executor[k]["decide_us"]) / 1000 for k in decided]
+    trip = [
+        (obs.executor_arrival[k] - obs.sim_arrival[k]) * 1000
+        for k in decided
+        if k in obs.sim_arrival
+    ]
+    span = obs.sim_arrival[steps] - obs.sim_arrival[1]
+    return {
+        "instance": f"{world} `{spec}`",
+        "strategy nodes": len(result.strategy),
+        "steps": steps,
+        "steps/s": f"{(steps - 1) / span:.0f}",
+        "decide median ms": f"{statistics.median(decide):.2f}",
+        "decide p99 ms": f"{percentile(decide, 0.99):.2f}",
+        "round trip median ms": f"{statistics.median(trip):.2f}",
+        "round trip p99 ms": f"{percentile(trip, 0.99):.2f}",
+    }
+
+
+def main() -> int:
+    """Measure every instance and write the table."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--steps", type=int, default=1000)
+    parser.add_argument("--out", type=Path, default=ROOT / "bench" / "nodes.md")
+    args = parser.parse_args()
+    run_dir = Path(os.environ.get("SURVEILLANCE_RUN_DIR", ".")).resolve()
+    rclpy.init()
+    try:
+        rows = [run(w, s, q, args.steps, run_dir) for w, s, q in INSTANCES]
+    finally:
+        rclpy.try_shutdown()
+    keys = list(rows[0])
+    lines = [
+        "# Node benchmark",
+        "",
+        f"Command: `make bench-nodes` (`scripts/bench_nodes.py --steps {args.steps}`); "
+        f"{platform.machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        "",
+        "Lockstep over Fast DDS on loopback, evasive target; `decide` is the executor's",
+        "own time per step, `round trip` the simulator's status of step k to the",
+        "executor's status of step k as both arrive at the watching process.",
+        "",
+        "| " + " | ".join(keys) + " |",
+        "|" + "---|" * len(keys),
+        *("| " + " | ".join(str(r[k]) for k in keys) + " |" for r in rows),
+        "",
+    ]
+    args.out.write_text("\n".join(lines))
+    print("\n".join(lines))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
