@@ -1,0 +1,144 @@
+"""The simulation core and the executor core in closed loop, without ROS."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from surveillance_sim.simulation import (
+    Simulation,
+    counterexample_from_json,
+    make_policy,
+)
+from surveillance_synth.cegar import Result, synthesize
+from surveillance_synth.errors import InputError
+from surveillance_synth.execution import Executor
+from surveillance_synth.spec import parse_spec
+from surveillance_synth.world import load_world
+
+WORLDS = Path(__file__).resolve().parents[2] / "surveillance_synth/surveillance_synth/worlds"
+WORLD = load_world(WORLDS / "paper5x5.yaml")
+GAME = WORLD.to_game()
+COORDS = [divmod(c, WORLD.grid.cols) for c in GAME.grid_cells()]
+
+
+def solve(spec: str) -> Result:
+    return synthesize(GAME, parse_spec(spec))
+
+
+P5 = solve("G p5").strategy
+P2 = solve("G p2")
+
+
+def loop(
+    policy_name: str, seed: int, steps: int = 150, **kw: object
+) -> list[tuple[int, int, int | None, int]]:
+    assert P5 is not None
+    policy = make_policy(policy_name, GAME, seed, COORDS, **kw)  # type: ignore[arg-type]
+    sim = Simulation(GAME, policy)
+    ex = Executor(P5)
+    r = sim.reset()
+    ex.observe(0, r.agent, r.seen)
+    trace = []
+    for k in range(1, steps + 1):
+        r = sim.advance()
+        d = ex.observe(k, r.agent, r.seen)
+        assert d is not None and d.exact_in_abstract and not d.faults
+        assert ex.unknown(d) <= 5
+        assert sim.apply(d.waypoint)
+        trace.append((r.agent, r.target, r.seen, d.waypoint))
+    return trace
+
+
+@pytest.mark.parametrize("policy", ["random", "evasive", "goal"])
+@pytest.mark.parametrize("seed", range(5))
+def test_the_g_p5_strategy_holds_in_simulation(policy: str, seed: int) -> None:
+    trace = loop(policy, seed, goal=[0])
+    assert trace == loop(policy, seed, goal=[0])  # same seed, same run
+
+
+def test_different_seeds_give_different_random_walks() -> None:
+    assert loop("random", 1) != loop("random", 2)
+
+
+def test_the_evasive_target_hides_when_it_can() -> None:
+    policy = make_policy("evasive", GAME, 0, COORDS)
+    for t in range(GAME.n_target):
+        for a in range(GAME.n_agent):
+            hidden = [u for u in GAME.target_moves[t] if not GAME.vis(a, u)]
+            if hidden:
+                assert not GAME.vis(a, policy.choose(t, a))
+
+
+def test_the_goal_target_keeps_coming_back() -> None:
+    policy = make_policy("goal", GAME, 4, COORDS, goal=[0])
+    t, visits = GAME.target_initial, []
+    for k in range(300):
+        t = policy.choose(t, GAME.agent_initial)
+        if t == 0:
+            visits.append(k)
+    assert len(visits) >= 10
+
+
+def test_the_replayed_counterexample_breaks_p2_within_its_depth() -> None:
+    assert P2.counterexample is not None
+    tree = counterexample_from_json(json.loads(json.dumps(P2.to_json())), GAME)
+    depth = tree.depth()
+    assert depth is not None
+    policy = make_policy("replay", GAME, 0, COORDS, counterexample=tree)
+    sim = Simulation(GAME, policy)
+    assert P5 is not None
+    ex = Executor(P5)
+    r = sim.reset()
+    ex.observe(0, r.agent, r.seen)
+    worst = 0
+    for k in range(1, depth + 1):
+        r = sim.advance()
+        d = ex.observe(k, r.agent, r.seen)
+        assert d is not None
+        worst = max(worst, ex.unknown(d))
+        sim.apply(d.waypoint)
+    assert worst > 2
+    assert policy.deviations == 0  # type: ignore[attr-defined]
+
+
+def test_illegal_waypoints_are_refused_and_counted() -> None:
+    sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
+    sim.advance()
+    far = next(a for a in range(GAME.n_agent) if a not in GAME.agent_moves[sim.agent])
+    before = sim.agent
+    assert not sim.apply(far)
+    assert sim.agent == before and sim.illegal == 1
+
+
+def test_the_executor_counts_faults_and_resynchronises() -> None:
+    assert P5 is not None
+    ex = Executor(P5)
+    d0 = ex.observe(0, GAME.agent_initial, GAME.target_initial)
+    assert d0 is not None and d0.node == P5.initial
+    assert ex.observe(0, GAME.agent_initial, None) is None
+    assert ex.faults["stale_step"] == 1
+    # a sighting no target move explains: the belief is put at that cell
+    far = max(range(GAME.n_target), key=lambda t: abs(t - GAME.target_initial))
+    seen = far if GAME.vis(GAME.agent_initial, far) else None
+    d1 = ex.observe(1, GAME.agent_initial, seen)
+    assert d1 is not None
+    if seen is not None:
+        assert "impossible_detection" in d1.faults and d1.exact == 1 << far
+    # missed steps: the belief spreads and the node is lost until a resync
+    d5 = ex.observe(5, d1.waypoint, None)
+    assert d5 is not None and "missed_steps" in d5.faults
+    assert d5.node is None or d5.exact_in_abstract
+
+
+def test_bad_policy_names_and_missing_inputs_are_input_errors() -> None:
+    with pytest.raises(InputError, match="policy"):
+        make_policy("teleport", GAME, 0, COORDS)
+    with pytest.raises(InputError, match="goal_label"):
+        make_policy("goal", GAME, 0, COORDS)
+    with pytest.raises(InputError, match="counterexample"):
+        make_policy("replay", GAME, 0, COORDS)
+    with pytest.raises(InputError, match="counterexample"):
+        counterexample_from_json({"nodes": "x"}, GAME)
