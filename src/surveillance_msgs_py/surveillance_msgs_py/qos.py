@@ -1,7 +1,8 @@
 """QoS profiles of the surveillance suite.
 
 ``STEP`` carries per-step data: reliable, so a lockstep run loses no step, with a depth
-that absorbs a short burst. ``LATCHED`` carries data a late joiner must still get (the
+that lets a slow listener (a recorder, a test on a loaded machine) fall a thousand
+steps behind a fast lockstep run without losing one. ``LATCHED`` carries data a late joiner must still get (the
 map, a synthesis summary): reliable and transient-local with depth one.
 """
 
@@ -9,7 +10,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 
 STEP = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
-    depth=50,
+    depth=1000,
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
