@@ -2,8 +2,9 @@
 
 ``STEP`` carries per-step data: reliable, so a lockstep run loses no step, with a depth
 that lets a slow listener (a recorder, a test on a loaded machine) fall a thousand
-steps behind a fast lockstep run without losing one. ``LATCHED`` carries data a late joiner must still get (the
-map, a synthesis summary): reliable and transient-local with depth one.
+steps behind a fast lockstep run without losing one. ``LATCHED`` carries data a late
+joiner must still get (the map, a synthesis summary): reliable and transient-local with
+depth one.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
