@@ -23,12 +23,7 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-)
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -36,6 +31,7 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
+from surveillance_msgs_py.params import MAX_INT, float_param, int_param, str_param
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.simulation import (
     POLICIES,
@@ -46,32 +42,6 @@ from surveillance_sim.simulation import (
 from surveillance_synth.errors import InputError
 from surveillance_synth.world import load_world
 
-MAX_INT = 2**31 - 1
-
-
-def _int_param(description: str, low: int, high: int) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        type=ParameterType.PARAMETER_INTEGER,
-        description=description,
-        read_only=True,
-        integer_range=[IntegerRange(from_value=low, to_value=high, step=1)],
-    )
-
-
-def _float_param(description: str, low: float, high: float) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        type=ParameterType.PARAMETER_DOUBLE,
-        description=description,
-        read_only=True,
-        floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
-    )
-
-
-def _str_param(description: str) -> ParameterDescriptor:
-    return ParameterDescriptor(
-        type=ParameterType.PARAMETER_STRING, description=description, read_only=True
-    )
-
 
 class SimNode(Node):
     """The simulator: world, target policy, sensing, waypoint checks, step counters."""
@@ -79,10 +49,10 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_node")
         p = self.declare_parameter
-        p("world", "", _str_param("surveillance-world/1 file to simulate (required)."))
-        p("policy", "evasive", _str_param(f"Target policy: one of {', '.join(POLICIES)}."))
-        p("seed", 0, _int_param("Seed of the target policy's random choices.", 0, MAX_INT))
-        p("goal_label", "", _str_param("Target label the 'goal' policy visits."))
+        p("world", "", str_param("surveillance-world/1 file to simulate (required)."))
+        p("policy", "evasive", str_param(f"Target policy: one of {', '.join(POLICIES)}."))
+        p("seed", 0, int_param("Seed of the target policy's random choices.", 0, MAX_INT))
+        p("goal_label", "", str_param("Target label the 'goal' policy visits."))
         p(
             "goal_cells",
             [0],
@@ -92,20 +62,20 @@ class SimNode(Node):
                 read_only=True,
             ),
         )
-        p("counterexample", "", _str_param("'solve --json' output the 'replay' policy follows."))
-        p("mode", "lockstep", _str_param("'lockstep' (step on each waypoint) or 'rate'."))
-        p("rate_hz", 10.0, _float_param("Steps per second in rate mode.", 0.1, 1000.0))
-        p("max_steps", 0, _int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
-        p("cell_size", 1.0, _float_param("Cell size in metres in the map frame.", 0.01, 100.0))
+        p("counterexample", "", str_param("'solve --json' output the 'replay' policy follows."))
+        p("mode", "lockstep", str_param("'lockstep' (step on each waypoint) or 'rate'."))
+        p("rate_hz", 10.0, float_param("Steps per second in rate mode.", 0.1, 1000.0))
+        p("max_steps", 0, int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
+        p("cell_size", 1.0, float_param("Cell size in metres in the map frame.", 0.01, 100.0))
         p(
             "waypoint_timeout",
             2.0,
-            _float_param("Lockstep: seconds to wait for a waypoint before stepping.", 0.01, 3600.0),
+            float_param("Lockstep: seconds to wait for a waypoint before stepping.", 0.01, 3600.0),
         )
         p(
             "status_subscribers",
             0,
-            _int_param(
+            int_param(
                 "Hold the initial state until this many subscribers hear the status (recorders).",
                 0,
                 1000,

@@ -17,14 +17,13 @@ from __future__ import annotations
 import logging
 import math
 import random
-from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
 from surveillance_synth import bitset
 from surveillance_synth.errors import InputError
-from surveillance_synth.game import SurveillanceGame
+from surveillance_synth.game import SurveillanceGame, distances_to
 
 log = logging.getLogger(__name__)
 
@@ -91,7 +90,7 @@ class GoalSeeking(RandomWalk):
         self, game: SurveillanceGame, seed: int, goal: Sequence[int], wander: int = 6
     ) -> None:
         super().__init__(game, seed)
-        self.distance = _distances_to(game, goal)
+        self.distance = distances_to(game.target_moves, goal)
         self.wander = wander
         self.left = 0
 
@@ -111,25 +110,6 @@ class GoalSeeking(RandomWalk):
         if self.distance[nxt] == 0:
             self.left = self.rng.randint(1, self.wander)
         return nxt
-
-
-def _distances_to(game: SurveillanceGame, goal: Sequence[int]) -> list[float]:
-    """Target-move distance from every location to ``goal`` (inf if it cannot get there)."""
-    back: list[list[int]] = [[] for _ in range(game.n_target)]
-    for t, moves in enumerate(game.target_moves):
-        for u in moves:
-            back[u].append(t)
-    dist = [math.inf] * game.n_target
-    queue = deque(goal)
-    for g in goal:
-        dist[g] = 0
-    while queue:
-        u = queue.popleft()
-        for t in back[u]:
-            if dist[t] == math.inf:
-                dist[t] = dist[u] + 1
-                queue.append(t)
-    return dist
 
 
 @dataclass

@@ -21,12 +21,12 @@ from __future__ import annotations
 
 import functools
 import logging
-import math
-from collections import Counter, deque
+from collections import Counter
 from dataclasses import dataclass, field
 
 from surveillance_synth import bitset
 from surveillance_synth.belief import UNSEEN, BeliefModel, observation_key
+from surveillance_synth.game import distances_to
 from surveillance_synth.spec import Atom, parse_spec
 from surveillance_synth.strategy import Strategy
 
@@ -208,21 +208,7 @@ class Executor:
 
     @functools.cached_property
     def _distance_to_strategy(self) -> list[float]:
-        back: list[list[int]] = [[] for _ in range(self.game.n_agent)]
-        for a, moves in enumerate(self.game.agent_moves):
-            for m in moves:
-                back[m].append(a)
-        dist = [math.inf] * self.game.n_agent
-        queue = deque(sorted(set(self.strategy.agents)))
-        for a in queue:
-            dist[a] = 0
-        while queue:
-            m = queue.popleft()
-            for a in back[m]:
-                if dist[a] == math.inf:
-                    dist[a] = dist[m] + 1
-                    queue.append(a)
-        return dist
+        return distances_to(self.game.agent_moves, self.strategy.agents)
 
     def resync(self, agent: int, exact: int) -> int | None:
         """A strategy node to continue from: reachable from ``agent``, γ ⊇ ``exact``.

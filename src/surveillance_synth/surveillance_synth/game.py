@@ -10,7 +10,10 @@ from __future__ import annotations
 
 import json
 import logging
+import math
 import re
+from collections import deque
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -100,6 +103,29 @@ class SurveillanceGame:
         if len(set(cells)) != len(cells) or min(cells, default=0) < 0:
             raise GameError("names: cell numbers must be distinct and non-negative")
         return cells
+
+
+def distances_to(moves: Sequence[Sequence[int]], goal: Iterable[int]) -> list[float]:
+    """Fewest moves from every location to one in ``goal`` (inf where none leads there).
+
+    ``moves[v]`` lists the successors of ``v`` (``agent_moves`` or ``target_moves``);
+    a breadth-first search backwards from ``goal``.
+    """
+    back: list[list[int]] = [[] for _ in moves]
+    for v, succ in enumerate(moves):
+        for w in succ:
+            back[w].append(v)
+    dist = [math.inf] * len(moves)
+    queue = deque(sorted(set(goal)))
+    for g in queue:
+        dist[g] = 0
+    while queue:
+        w = queue.popleft()
+        for v in back[w]:
+            if dist[v] == math.inf:
+                dist[v] = dist[w] + 1
+                queue.append(v)
+    return dist
 
 
 def _require(obj: Any, key: str, kind: type | tuple[type, ...], where: str) -> Any:

@@ -18,7 +18,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import IntegerRange, ParameterDescriptor, ParameterType
 from rclpy.node import Node
 
 from surveillance_msgs_py import qos, topics
@@ -31,6 +30,7 @@ from surveillance_msgs_py.convert import (
 )
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
+from surveillance_msgs_py.params import int_param, str_param
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_synth import bitset
 from surveillance_synth.errors import InputError
@@ -49,23 +49,12 @@ class ExecutorNode(Node):
     def __init__(self) -> None:
         super().__init__("executor_node")
         self.declare_parameter(
-            "strategy",
-            "",
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING,
-                description="surveillance-strategy/1 file to run (required).",
-                read_only=True,
-            ),
+            "strategy", "", str_param("surveillance-strategy/1 file to run (required).")
         )
         self.declare_parameter(
             "max_step_gap",
             100,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_INTEGER,
-                description="A step this far past the last one is implausible and refused.",
-                read_only=True,
-                integer_range=[IntegerRange(from_value=1, to_value=2**31 - 1, step=1)],
-            ),
+            int_param("A step this far past the last one is implausible and refused.", 1),
         )
         path = str(self.get_parameter("strategy").value)
         if not path:

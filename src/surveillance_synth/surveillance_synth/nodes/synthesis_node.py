@@ -18,16 +18,11 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    ParameterType,
-)
 from rclpy.node import Node
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.node_main import EXIT_BAD_INPUT, PARAMETER_ERRORS
+from surveillance_msgs_py.params import float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.cli import load_any, load_partition
@@ -56,48 +51,33 @@ class SynthesisNode(Node):
     def __init__(self) -> None:
         super().__init__("synthesis_node")
 
-        def text(name: str, default: str, description: str) -> None:
-            self.declare_parameter(
-                name,
-                default,
-                ParameterDescriptor(
-                    type=ParameterType.PARAMETER_STRING, description=description, read_only=True
-                ),
-            )
-
-        text("game", "", "surveillance-game/1 or surveillance-world/1 file (required).")
-        text("spec", "", "Specification, e.g. 'G p5' (CONTRACT §2; default: the world's).")
-        text("partition", "", "Initial partition: JSON file or a partition of the world.")
-        text("strategy_out", "strategy.json", "Where to write the strategy when realizable.")
-        text("counterexample_out", "counterexample.json", "Where to write the counterexample.")
-        self.declare_parameter(
-            "max_rounds",
-            0,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_INTEGER,
-                description="Give up after this many refinement rounds; 0: no limit.",
-                read_only=True,
-                integer_range=[IntegerRange(from_value=0, to_value=100000, step=1)],
-            ),
+        p = self.declare_parameter
+        p("game", "", str_param("surveillance-game/1 or surveillance-world/1 file (required)."))
+        p("spec", "", str_param("Specification, e.g. 'G p5' (CONTRACT §2; default: the world's)."))
+        p("partition", "", str_param("Initial partition: JSON file or a partition of the world."))
+        p(
+            "strategy_out",
+            "strategy.json",
+            str_param("Where to write the strategy when realizable."),
         )
-        self.declare_parameter(
+        p(
+            "counterexample_out",
+            "counterexample.json",
+            str_param("Where to write the counterexample."),
+        )
+        p("max_rounds", 0, int_param("Give up after this many refinement rounds; 0: no limit.", 0))
+        p(
             "time_limit",
             0.0,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE,
-                description="Give up after this many seconds (checked between rounds); 0: none.",
-                read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=1e6, step=0.0)],
+            float_param(
+                "Give up after this many seconds (checked between rounds); 0: none.", 0.0, 1e6
             ),
         )
-        self.declare_parameter(
+        p(
             "linger",
             1.0,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_DOUBLE,
-                description="Seconds to stay up after publishing the summary, for late joiners.",
-                read_only=True,
-                floating_point_range=[FloatingPointRange(from_value=0.0, to_value=60.0, step=0.0)],
+            float_param(
+                "Seconds to stay up after publishing the summary, for late joiners.", 0.0, 60.0
             ),
         )
         self.pub = self.create_publisher(DiagnosticStatus, topics.SYNTHESIS_SUMMARY, qos.LATCHED)
