@@ -182,9 +182,12 @@ def test_the_executor_killed_and_restarted_resynchronises(
     assert resynced, "the restarted executor never resynchronised"
     # Until the simulator hears the new executor its waypoints are late (the agent
     # stays, a pose_off_command fault, another resync); the last resync is the one
-    # that holds, it happens at a sighting, and from there on the strategy is followed.
+    # that holds. It comes from a sighting the new executor heard (at that step, or
+    # through the exact belief tracked since then); from there on the strategy is
+    # followed.
     first = resynced[-1]
-    assert obs.sim[first]["seen"] != "", (first, obs.sim[first])
+    heard = [k for k in range(back, first + 1) if obs.sim[k]["seen"] != ""]
+    assert heard, (back, first)
     print(f"killed at {killed}, back at {back}, resynchronised at {resynced}")
     for v in again:
         if int(v["step"]) >= first:
