@@ -81,7 +81,7 @@ def run(world: str, spec: str, partition: str | None, steps: int, run_dir: Path)
                     "-p",
                     "policy:=evasive",
                     "-p",
-                    "status_subscribers:=1",
+                    "wait_subscribers:=1",
                 ],
             )
         )

@@ -1,12 +1,14 @@
 """``make demo``: synthesize the paper's case 1 and run it over DDS, headless.
 
 Run through ``scripts/with_ros_env`` (loopback DDS, own domain, logs in the run folder).
+0. ``recorder_node`` (a process) records every topic of the suite into an MCAP bag.
 1. ``synthesis_node`` (a process) solves case 1 (Section VI-A: 10x15, agent speed 3,
    range 5) for ``GF p1 & GF goal`` from the 7-block partition and writes the strategy.
 2. ``sim_node`` and ``executor_node`` (two processes) run it in lockstep for 300 steps
    against the evasive target; this script watches their topics.
 3. It prints a summary: steps, largest exact and abstract belief, goal visits, faults,
-   and whether the spec held. Exit status 0 when it did.
+   and whether the spec held, stops the recorder and turns the bag into a report
+   (frames, GIF, belief plot, summary). Exit status 0 when the spec held.
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.observer import RunObserver
 from surveillance_sim.processes import NodeProcess
+from surveillance_sim.report import write_report
 
 WORLD = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
 
@@ -65,7 +68,25 @@ def main() -> int:
         qos.LATCHED,
     )
     procs: list[NodeProcess] = []
+    bag = run_dir / "demo-bag"
     try:
+        recorder = NodeProcess(
+            "surveillance_sim",
+            "recorder_node",
+            env=env,
+            log_dir=run_dir,
+            ros_args=["-p", f"bag:={bag}"],
+        )
+        procs.append(recorder)
+        spin_until(
+            executor,
+            lambda: all(
+                "recorder_node" in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}
+                for t in topics.ALL_TOPICS
+            ),
+            30.0,
+            [recorder],
+        )
         synth = NodeProcess(
             "surveillance_synth",
             "synthesis_node",
@@ -113,7 +134,8 @@ def main() -> int:
                 "-p", f"policy:={args.policy}",
                 "-p", f"seed:={args.seed}",
                 "-p", f"max_steps:={args.steps}",
-                "-p", "status_subscribers:=1",
+                "-p", "wait_subscribers:=2",
+                "-p", "wait_nodes:=[recorder_node]",
             ],
         )  # fmt: skip
         procs.append(sim)
@@ -137,6 +159,17 @@ def main() -> int:
         )
         for key, value in summary.items():
             print(f"  {key}: {value}")
+        spin_until(executor, lambda: False, 0.3, [])
+        if recorder.stop() != 0:
+            print(f"recorder FAILED:\n{recorder.output()[-2000:]}", file=sys.stderr)
+            return 1
+        start = time.monotonic()
+        files = write_report(bag, run_dir / "demo-report")
+        print(
+            f"bag: {bag} ({sum(files.summary['messages'].values())} messages); report in "
+            f"{time.monotonic() - start:.1f} s: {len(files.frames)} frames in "
+            f"{files.frames[0].parent}, {files.gif}, {files.plot}, {files.summary_text}"
+        )
         return 0 if summary["spec_held"] and summary["faults"] == 0 else 1
     finally:
         for p in procs:

@@ -51,7 +51,7 @@ def sim_args(world: Path, **params: Any) -> list[str]:
         "world": str(world),
         "mode": "lockstep",
         "waypoint_timeout": 0.5,
-        "status_subscribers": 1,
+        "wait_subscribers": 1,
         **params,
     }
     args: list[str] = []

@@ -20,6 +20,9 @@ setup(
     entry_points={
         "console_scripts": [
             "sim_node = surveillance_sim.sim_node:main",
+            "recorder_node = surveillance_sim.recorder_node:main",
+            "player_node = surveillance_sim.player_node:main",
+            "report = surveillance_sim.report:main",
         ],
     },
 )

@@ -3,10 +3,17 @@
 SIGINT raises ``KeyboardInterrupt`` and SIGTERM ``ExternalShutdownException`` inside
 ``rclpy.spin``; both end the node cleanly with exit status 0, also when the signal
 arrives while the node is still being constructed.
+
+A node that must finish what it is doing when signalled (the recorder closing its bag)
+runs ``graceful``: rclpy installs no signal handlers, SIGINT and SIGTERM only raise a
+flag, and the node is spun one callback at a time until the flag is up (or until it says
+it is ``finished``), so a signal never lands in the middle of a callback.
 """
 
+import signal
 import sys
 from collections.abc import Callable, Sequence
+from types import FrameType
 
 import rclpy
 from rclpy.exceptions import (
@@ -16,6 +23,7 @@ from rclpy.exceptions import (
 )
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 #: Exit status of a node given bad parameters or input files.
 EXIT_BAD_INPUT = 2
@@ -27,22 +35,49 @@ PARAMETER_ERRORS: tuple[type[Exception], ...] = (
 )
 
 
+class _StopFlag:
+    """Set by SIGINT or SIGTERM; the previous handlers come back on :meth:`restore`."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+        self._old = {s: signal.signal(s, self._raise) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    def _raise(self, signum: int, frame: FrameType | None) -> None:
+        self.signal = signum
+
+    def restore(self) -> None:
+        for signum, handler in self._old.items():
+            signal.signal(signum, handler)
+
+
 def run_node(
     factory: Callable[[], Node],
     args: Sequence[str] | None = None,
     user_errors: tuple[type[Exception], ...] = (),
+    *,
+    graceful: bool = False,
+    finished: Callable[[Node], bool] | None = None,
 ) -> int:
     """Initialise rclpy, spin the node ``factory()`` builds until shutdown, return 0.
 
     A user's mistake found while building the node (a bad parameter, one of
     ``user_errors`` such as an unreadable world file) is printed as one line on
-    stderr and the status is :data:`EXIT_BAD_INPUT`, without a traceback.
+    stderr and the status is :data:`EXIT_BAD_INPUT`, without a traceback. With
+    ``graceful`` (implied by ``finished``) signals are flags checked between callbacks,
+    and the node also stops once ``finished(node)`` is true.
     """
-    rclpy.init(args=None if args is None else list(args))
+    graceful = graceful or finished is not None
+    flag = _StopFlag() if graceful else None
+    options = SignalHandlerOptions.NO if graceful else None
+    rclpy.init(args=None if args is None else list(args), signal_handler_options=options)
     node = None
     try:
         node = factory()
-        rclpy.spin(node)
+        if flag is None:
+            rclpy.spin(node)
+        else:
+            while flag.signal is None and not (finished is not None and finished(node)):
+                rclpy.spin_once(node, timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (*PARAMETER_ERRORS, *user_errors) as exc:
@@ -57,4 +92,6 @@ def run_node(
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
+        if flag is not None:
+            flag.restore()
     return 0

@@ -52,3 +52,20 @@ ALL_TOPICS: Final = (
     EXECUTOR_STATUS,
     SYNTHESIS_SUMMARY,
 )
+
+#: The ROS 2 type of each topic of the suite (``package/msg/Name``, as bags spell it).
+TYPES: Final = {
+    MAP: "nav_msgs/msg/OccupancyGrid",
+    AGENT_POSE: "geometry_msgs/msg/PoseStamped",
+    DETECTION: "geometry_msgs/msg/PointStamped",
+    TARGET_TRUTH: "geometry_msgs/msg/PoseStamped",
+    WAYPOINT: "geometry_msgs/msg/PoseStamped",
+    BELIEF_EXACT: "nav_msgs/msg/OccupancyGrid",
+    BELIEF_ABSTRACT: "nav_msgs/msg/OccupancyGrid",
+    SIM_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
+    EXECUTOR_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
+    SYNTHESIS_SUMMARY: "diagnostic_msgs/msg/DiagnosticStatus",
+}
+
+#: The topics published latched (:data:`surveillance_msgs_py.qos.LATCHED`).
+LATCHED_TOPICS: Final = frozenset({MAP, SYNTHESIS_SUMMARY})

@@ -7,7 +7,6 @@ simulator and the executor reported; :meth:`RunObserver.summary` condenses a run
 
 from __future__ import annotations
 
-import itertools
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -19,14 +18,7 @@ from rclpy.node import Node
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells
 from surveillance_msgs_py.status import from_status
-
-
-def _gaps(steps: list[int], last: int) -> int | None:
-    """The longest stretch of steps without an occurrence (None if none occurred)."""
-    if not steps:
-        return None
-    points = [0, *steps, last]
-    return max(b - a for a, b in itertools.pairwise(points))
+from surveillance_sim.summary import summarize
 
 
 @dataclass
@@ -93,40 +85,4 @@ class RunObserver:
 
     def summary(self) -> dict[str, Any]:
         """Steps, largest beliefs, predicate recurrences, faults and whether the spec held."""
-        ex = self.executor
-        last_sim = self.sim.get(self.last_step, {})
-        decided = sorted(k for k in ex if k > 0)
-        out: dict[str, Any] = {
-            "steps": self.last_step,
-            "decisions": len(decided),
-            "largest_exact": max((int(ex[k]["exact_size"]) for k in decided), default=0),
-            "largest_exact_unknown": max((int(ex[k]["exact_unknown"]) for k in decided), default=0),
-            "largest_abstract": max(
-                (int(ex[k]["abstract_size"]) for k in decided if ex[k]["abstract_size"]),
-                default=0,
-            ),
-            "exact_in_abstract_every_step": all(
-                ex[k]["exact_in_abstract"] == "True" for k in decided
-            ),
-            "illegal_waypoints": int(last_sim.get("illegal_waypoints", 0)),
-            "missed_waypoints": int(last_sim.get("missed_waypoints", 0)),
-        }
-        final = ex[decided[-1]] if decided else {}
-        out["faults"] = sum(int(v) for k, v in final.items() if k.startswith("fault:"))
-        out["input_errors"] = sum(int(v) for k, v in final.items() if k.startswith("input:"))
-        held = True
-        for key in final:
-            if not key.startswith("holds:"):
-                continue
-            atom = key.removeprefix("holds:")
-            hits = [k for k in decided if ex[k][key] == "True"]
-            safety = f"visits:{atom}" not in final
-            if safety:
-                out[f"G {atom}"] = len(hits) == len(decided)
-                held = held and len(hits) == len(decided)
-            else:
-                out[f"GF {atom} visits"] = len(hits)
-                out[f"GF {atom} longest gap"] = _gaps(hits, self.last_step)
-                held = held and bool(hits)
-        out["spec_held"] = held
-        return out
+        return summarize(self.sim, self.executor)

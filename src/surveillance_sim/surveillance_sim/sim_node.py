@@ -73,16 +73,27 @@ class SimNode(Node):
             float_param("Lockstep: seconds to wait for a waypoint before stepping.", 0.01, 3600.0),
         )
         p(
-            "status_subscribers",
+            "wait_subscribers",
             0,
             int_param(
-                "Hold the initial state until this many subscribers hear the status (recorders).",
+                "Hold the initial state until the status has this many subscribers.",
                 0,
                 1000,
             ),
         )
+        p(
+            "wait_nodes",
+            [""],
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING_ARRAY,
+                description="Hold the initial state until these nodes (recorders) subscribe "
+                "to every per-step topic.",
+                read_only=True,
+            ),
+        )
         get = self.get_parameter
-        self.status_subscribers = int(get("status_subscribers").value)
+        self.wait_subscribers = int(get("wait_subscribers").value)
+        self.wait_nodes = {str(n) for n in get("wait_nodes").value if str(n)}
         world_path = get("world").value
         if not world_path:
             raise InputError("world: the simulator needs a world file (parameter 'world')")
@@ -180,6 +191,24 @@ class SimNode(Node):
         self.pub_status.publish(to_status(self.get_name(), values, level=level, message=message))
 
     # -- stepping -----------------------------------------------------------------
+    def _subscribed(self) -> bool:
+        """Whether the run may start: enough status subscribers and the ``wait_nodes``.
+
+        The status needs ``wait_subscribers`` subscribers, and every node named in
+        ``wait_nodes`` must subscribe to each per-step topic of the simulator.
+        """
+        if self.pub_status.get_subscription_count() < self.wait_subscribers:
+            return False
+        if not self.wait_nodes:
+            return True
+        for pub in (self.pub_status, self.pub_pose, self.pub_det, self.pub_truth):
+            infos = self.get_subscriptions_info_by_topic(pub.topic_name)
+            if not self.wait_nodes <= {i.node_name for i in infos}:
+                return False
+            if pub.get_subscription_count() < len(self.wait_nodes):
+                return False
+        return True
+
     def _advance(self) -> None:
         """Apply the waypoint for the current step, then run the next one."""
         if self.max_steps and self.record.step >= self.max_steps:
@@ -225,7 +254,7 @@ class SimNode(Node):
             )
             return
         if step == 0:
-            if self.pub_status.get_subscription_count() < self.status_subscribers:
+            if not self._subscribed():
                 return  # the initial state is repeated until they are there
             self.acknowledged = True
             if self.mode == "lockstep":

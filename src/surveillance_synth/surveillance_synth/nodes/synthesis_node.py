@@ -18,6 +18,7 @@ from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.duration import Duration
 from rclpy.node import Node
 
 from surveillance_msgs_py import qos, topics
@@ -78,6 +79,14 @@ class SynthesisNode(Node):
             1.0,
             float_param(
                 "Seconds to stay up after publishing the summary, for late joiners.", 0.0, 60.0
+            ),
+        )
+        p(
+            "wait_subscribers",
+            0,
+            int_param(
+                "Leave as soon as this many subscribers have the summary (at most linger s).",
+                0,
             ),
         )
         self.pub = self.create_publisher(DiagnosticStatus, topics.SYNTHESIS_SUMMARY, qos.LATCHED)
@@ -147,7 +156,11 @@ class SynthesisNode(Node):
     def _summary(self, values: dict[str, Any], level: int) -> None:
         self.pub.publish(to_status(self.get_name(), values, level=level))
         end = time.monotonic() + float(self.param("linger"))
+        wanted = int(self.param("wait_subscribers"))
         while rclpy.ok() and time.monotonic() < end:
+            heard = wanted and self.pub.get_subscription_count() >= wanted
+            if heard and self.pub.wait_for_all_acked(Duration(seconds=0.05)):
+                return
             rclpy.spin_once(self, timeout_sec=0.05)
 
 

@@ -1,0 +1,282 @@
+"""Runs as rosbag2 bags: written as messages arrive, read back with checks.
+
+A bag is a folder with ``metadata.yaml`` (version 9) and one storage file, MCAP (the
+default, ``ros2`` profile) or sqlite3, of CDR messages, as Jazzy's ``ros2 bag record``
+writes it. Writing and reading go through the ``rosbags`` library, so this module needs
+no rclpy: the recorder node feeds it the CDR bytes it receives, the report and the player
+read bags with it.
+
+:class:`BagWriter` keeps timestamps strictly increasing (the order messages arrived is the
+order every reader gives back) and :meth:`BagWriter.flush` puts everything received so far
+into the storage file. :func:`read_bag` rejects what is not a complete bag (no folder, no
+or broken ``metadata.yaml``, a storage file cut short or overwritten, counts that disagree
+with the metadata) with one :class:`BagError` line.
+"""
+
+from __future__ import annotations
+
+import logging
+import sqlite3
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from rosbags.interfaces import (
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
+from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
+from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys.store import Typestore
+
+log = logging.getLogger(__name__)
+
+#: Storage plugins by the names ``ros2 bag record -s`` takes.
+STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
+
+#: The largest QoS duration rosbag2 writes ("infinite").
+INFINITE = QosTime(sec=2**31 - 1, nsec=2**32 - 1)
+
+
+class BagError(Exception):
+    """A bag that cannot be written or read; the message is one line naming the bag."""
+
+
+def typestore() -> Typestore:
+    """The message definitions of ROS 2 Jazzy (CDR layouts and RIHS01 type hashes)."""
+    return _TYPESTORE
+
+
+_TYPESTORE = get_typestore(Stores.ROS2_JAZZY)
+
+
+def qos_time(nanoseconds: int) -> QosTime:
+    """A QoS duration in rosbag2's ``sec``/``nsec`` form; huge values mean infinite."""
+    sec, nsec = divmod(max(0, nanoseconds), 10**9)
+    return INFINITE if sec >= INFINITE.sec else QosTime(sec=sec, nsec=nsec)
+
+
+def make_qos(
+    *,
+    reliable: bool,
+    transient_local: bool,
+    depth: int,
+    keep_all: bool = False,
+    deadline_ns: int = 2**63 - 1,
+    lifespan_ns: int = 2**63 - 1,
+    lease_ns: int = 2**63 - 1,
+    liveliness: int = 1,
+) -> Qos:
+    """A publisher's offered QoS profile as rosbag2 records it in ``metadata.yaml``."""
+    return Qos(
+        history=QosHistory.KEEP_ALL if keep_all else QosHistory.KEEP_LAST,
+        depth=depth,
+        reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
+        durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,
+        deadline=qos_time(deadline_ns),
+        lifespan=qos_time(lifespan_ns),
+        liveliness=QosLiveliness(liveliness)
+        if liveliness in (1, 2, 3)
+        else QosLiveliness.AUTOMATIC,
+        liveliness_lease_duration=qos_time(lease_ns),
+        avoid_ros_namespace_conventions=False,
+    )
+
+
+class BagWriter:
+    """A rosbag2 bag being recorded: topics added as they appear, messages as they arrive."""
+
+    def __init__(self, path: Path | str, storage: str = "mcap") -> None:
+        if storage not in STORAGES:
+            raise BagError(f"storage: expected one of {', '.join(STORAGES)}, got {storage!r}")
+        self.path = Path(path)
+        if self.path.exists():
+            raise BagError(f"{self.path}: exists already; a bag is never overwritten")
+        if not self.path.parent.is_dir():
+            raise BagError(f"{self.path}: the folder {self.path.parent} does not exist")
+        self.storage = storage
+        self._writer = Writer(self.path, version=9, storage_plugin=STORAGES[storage])
+        try:
+            self._writer.open()
+        except (WriterError, OSError) as exc:
+            raise BagError(f"{self.path}: cannot create the bag: {exc}") from exc
+        self._connections: dict[str, Connection] = {}
+        self.counts: dict[str, int] = {}
+        self._last_ns = 0
+        self._unflushed = 0
+        self.closed = False
+
+    def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos]) -> None:
+        """Declare ``topic`` of type ``msgtype`` (``pkg/msg/Name``) with its publishers' QoS."""
+        if topic in self._connections:
+            return
+        try:
+            conn = self._writer.add_connection(
+                topic, msgtype, typestore=_TYPESTORE, offered_qos_profiles=list(offered_qos)
+            )
+        except Exception as exc:  # rosbags raises several kinds for unknown types
+            raise BagError(f"{topic}: cannot record type {msgtype!r}: {exc}") from exc
+        self._connections[topic] = conn
+        self.counts[topic] = 0
+
+    def has_topic(self, topic: str) -> bool:
+        """Whether ``topic`` was declared."""
+        return topic in self._connections
+
+    def write(self, topic: str, data: bytes | memoryview, timestamp_ns: int) -> int:
+        """Append one CDR message; returns the timestamp used (strictly after the last)."""
+        stamp = max(timestamp_ns, self._last_ns + 1)
+        self._writer.write(self._connections[topic], stamp, bytes(data))
+        self._last_ns = stamp
+        self.counts[topic] += 1
+        self._unflushed += 1
+        return stamp
+
+    def flush(self) -> None:
+        """Put every message written so far into the storage file on disk.
+
+        The MCAP writer keeps the open chunk in memory and the sqlite3 writer one
+        transaction until the bag is closed; this ends the chunk or commits, so a
+        recorder that dies without closing leaves its messages in the file.
+        """
+        if self._unflushed == 0 or self.closed:
+            return
+        store = self._writer.storage
+        if isinstance(store, McapWriter):
+            if store.chunk.bio.tell():
+                store.close_chunk()
+            store.bio.flush()
+        elif isinstance(store, Sqlite3Writer):
+            store.conn.commit()
+        self._unflushed = 0
+
+    def close(self) -> None:
+        """Finish the bag: the storage file's index and ``metadata.yaml``."""
+        if self.closed:
+            return
+        self.closed = True
+        self._writer.close()
+        log.info("bag %s closed: %d messages", self.path, sum(self.counts.values()))
+
+
+@dataclass(frozen=True)
+class BagTopic:
+    """One topic of a bag as ``metadata.yaml`` describes it."""
+
+    name: str
+    msgtype: str
+    count: int
+    offered_qos: tuple[Qos, ...]
+
+
+@dataclass(frozen=True)
+class BagMessage:
+    """One recorded message: topic, type, receive time (ns since the epoch), CDR bytes."""
+
+    topic: str
+    msgtype: str
+    timestamp: int
+    data: bytes
+
+    def decode(self) -> Any:
+        """The message as a ``rosbags`` object with the ROS field names."""
+        return _TYPESTORE.deserialize_cdr(self.data, self.msgtype)
+
+
+@dataclass
+class Bag:
+    """A bag read completely: its topics and its messages in timestamp order."""
+
+    path: Path
+    storage: str
+    topics: dict[str, BagTopic]
+    messages: list[BagMessage] = field(default_factory=list)
+
+    def on(self, topic: str) -> list[BagMessage]:
+        """The messages of ``topic``, in order."""
+        return [m for m in self.messages if m.topic == topic]
+
+    @property
+    def duration_ns(self) -> int:
+        """Time between the first and the last message."""
+        if not self.messages:
+            return 0
+        return self.messages[-1].timestamp - self.messages[0].timestamp
+
+
+def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
+    """Read the bag at ``path`` (its folder or its ``metadata.yaml``), checking it is whole.
+
+    Only ``topics`` are kept when given. Raises :class:`BagError` for a missing or empty
+    folder, a broken ``metadata.yaml``, a storage file cut short or damaged, or message
+    counts that disagree with the metadata.
+    """
+    p = Path(path)
+    if p.name == "metadata.yaml":
+        p = p.parent
+    if not p.exists():
+        raise BagError(f"{p}: no such bag")
+    if not p.is_dir():
+        raise BagError(f"{p}: a rosbag2 bag is a folder with metadata.yaml, this is a file")
+    if not (p / "metadata.yaml").is_file():
+        listing = sorted(x.name for x in p.iterdir())
+        what = "empty folder" if not listing else f"it holds {', '.join(listing[:4])}"
+        raise BagError(
+            f"{p}: not a finished bag: no metadata.yaml ({what}); was the recorder killed?"
+        )
+    wanted = None if topics is None else set(topics)
+    storage = "mcap" if any(p.glob("*.mcap")) else "sqlite3"
+    try:
+        with Reader(p) as reader:
+            infos: dict[str, BagTopic] = {}
+            for conn in reader.connections:
+                ext: Any = conn.ext
+                infos[conn.topic] = BagTopic(
+                    conn.topic,
+                    conn.msgtype,
+                    conn.msgcount,
+                    tuple(ext.offered_qos_profiles),
+                )
+            chosen = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            messages = [
+                BagMessage(conn.topic, conn.msgtype, stamp, bytes(raw))
+                for conn, stamp, raw in reader.messages(connections=chosen)
+            ]
+    except BagError:
+        raise
+    except ReaderError as exc:
+        raise BagError(f"{p}: not a readable rosbag2 bag: {_one_line(exc)}") from exc
+    except (sqlite3.Error, OSError, EOFError, ValueError, KeyError, IndexError) as exc:
+        raise BagError(f"{p}: damaged storage file: {_one_line(exc)}") from exc
+    except Exception as exc:  # the storage readers raise struct/yaml errors on damage
+        raise BagError(f"{p}: damaged bag: {type(exc).__name__}: {_one_line(exc)}") from exc
+    bag = Bag(p, storage, infos, messages)
+    _check_counts(bag, wanted)
+    return bag
+
+
+def _check_counts(bag: Bag, wanted: set[str] | None) -> None:
+    got: dict[str, int] = {}
+    for m in bag.messages:
+        got[m.topic] = got.get(m.topic, 0) + 1
+    for info in bag.topics.values():
+        if wanted is not None and info.name not in wanted:
+            continue
+        if got.get(info.name, 0) != info.count:
+            raise BagError(
+                f"{bag.path}: damaged storage file: {info.name} has {got.get(info.name, 0)} "
+                f"messages, metadata.yaml says {info.count}"
+            )
+
+
+def _one_line(exc: BaseException) -> str:
+    text = " ".join(str(exc).split())
+    return text or type(exc).__name__

@@ -1,0 +1,212 @@
+"""``recorder_node``: record a run's topics into a rosbag2 bag.
+
+Subscribes to the suite's topics (:data:`surveillance_msgs_py.topics.ALL_TOPICS`) or to
+the ``topics`` parameter's list, and writes every message as it arrives, in CDR as it
+came off the wire, to a standard rosbag2 bag (:mod:`surveillance_sim.bag`): MCAP by
+default, sqlite3 with ``storage:=sqlite3``. Each topic is added to the bag at its first
+message with the QoS profiles its publishers offer, which ``ros2 bag play`` uses to
+publish it again (the map and the synthesis summary come back latched).
+
+The suite's topics are subscribed at once with the suite's QoS (latched topics with
+transient-local durability, so a map published before the recorder started is still
+recorded). Other topics are subscribed once discovery shows a publisher, with a QoS
+matching what the publishers offer. Every ``flush_period`` seconds the bag's storage
+file gets what arrived so far. SIGINT and SIGTERM are taken between callbacks: the
+recorder then writes the messages DDS already delivered to it and closes the bag
+(index and ``metadata.yaml``) before it exits, so a stopped run loses nothing received.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from collections.abc import Sequence
+from typing import Any
+
+import rclpy
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rclpy.qos import (
+    DurabilityPolicy,
+    HistoryPolicy,
+    QoSProfile,
+    ReliabilityPolicy,
+)
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.node_main import run_node
+from surveillance_msgs_py.params import float_param, str_param
+from surveillance_sim.bag import STORAGES, BagError, BagWriter, make_qos
+
+#: Depth of the recorder's subscriptions to other topics (the suite's use ``qos.STEP``).
+DEPTH = qos.STEP.depth
+
+
+def message_class(msgtype: str) -> type:
+    """The Python class of ``pkg/msg/Name``; ``ValueError`` when it cannot be imported."""
+    parts = msgtype.split("/")
+    if len(parts) != 3 or parts[1] != "msg":
+        raise ValueError(f"expected a message type 'pkg/msg/Name', got {msgtype!r}")
+    try:
+        cls = getattr(importlib.import_module(f"{parts[0]}.msg"), parts[2])
+    except (ImportError, AttributeError) as exc:
+        raise ValueError(f"message type {msgtype!r} is not installed") from exc
+    if not isinstance(cls, type):
+        raise ValueError(f"{msgtype!r} is not a message type")
+    return cls
+
+
+def offered_qos(infos: Sequence[TopicEndpointInfo]) -> list[Any]:
+    """The publishers' QoS profiles in the bag's (``rosbags``) form."""
+    out = []
+    for info in infos:
+        q = info.qos_profile
+        out.append(
+            make_qos(
+                reliable=q.reliability == ReliabilityPolicy.RELIABLE,
+                transient_local=q.durability == DurabilityPolicy.TRANSIENT_LOCAL,
+                depth=int(q.depth),
+                keep_all=q.history == HistoryPolicy.KEEP_ALL,
+                deadline_ns=q.deadline.nanoseconds or 2**63 - 1,
+                lifespan_ns=q.lifespan.nanoseconds or 2**63 - 1,
+                lease_ns=q.liveliness_lease_duration.nanoseconds or 2**63 - 1,
+                liveliness=int(q.liveliness),
+            )
+        )
+    return out
+
+
+def subscription_qos(infos: Sequence[TopicEndpointInfo]) -> QoSProfile:
+    """A QoS that hears every publisher: reliable or transient-local only if all are."""
+    profiles = [i.qos_profile for i in infos]
+    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
+    latched = bool(profiles) and all(
+        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles
+    )
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=DEPTH,
+        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+class RecorderNode(Node):
+    """Writes the messages of its topics to a bag as they arrive."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder_node")
+        p = self.declare_parameter
+        p("bag", "", str_param("Folder of the bag to write; must not exist (required)."))
+        p("storage", "mcap", str_param(f"Storage plugin: one of {', '.join(STORAGES)}."))
+        p(
+            "topics",
+            list(topics.ALL_TOPICS),
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_STRING_ARRAY,
+                description="Topics to record (default: all of the suite's).",
+                read_only=True,
+            ),
+        )
+        p(
+            "flush_period",
+            0.2,
+            float_param("Seconds between writes to the storage file.", 0.01, 60.0),
+        )
+        p(
+            "discovery_period",
+            0.5,
+            float_param("Seconds between looks for publishers of other topics.", 0.05, 60.0),
+        )
+        bag = str(self.get_parameter("bag").value)
+        if not bag:
+            raise BagError("bag: a folder for the bag is required (-p bag:=PATH)")
+        names = [str(t) for t in self.get_parameter("topics").value]
+        if not names or any(not t.strip() for t in names):
+            raise BagError("topics: expected a list of topic names, got an empty name")
+        self.writer = BagWriter(bag, str(self.get_parameter("storage").value))
+        self.pending: dict[str, str] = {}
+        self.subscribed: dict[str, str] = {}
+        self.dropped: dict[str, int] = {}
+        suite = {self.resolve_topic_name(t): t for t in topics.TYPES}
+        for name in names:
+            topic = self.resolve_topic_name(name)
+            if topic in suite:
+                ours = suite[topic]
+                latched = ours in topics.LATCHED_TOPICS
+                self._subscribe(topic, topics.TYPES[ours], qos.LATCHED if latched else qos.STEP)
+            else:
+                self.pending[topic] = name
+        self.create_timer(float(self.get_parameter("flush_period").value), self.writer.flush)
+        if self.pending:
+            self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
+        self.get_logger().info(
+            f"recording {len(names)} topics to {bag} ({self.writer.storage}); "
+            f"{len(self.pending)} wait for a publisher"
+        )
+
+    def _subscribe(self, topic: str, msgtype: str, profile: QoSProfile) -> None:
+        try:
+            cls = message_class(msgtype)
+        except ValueError as exc:
+            self.get_logger().error(f"{topic}: not recorded: {exc}")
+            self.dropped[topic] = self.dropped.get(topic, 0) + 1
+            return
+        self.subscribed[topic] = msgtype
+
+        def take(data: bytes) -> None:
+            self._on_message(topic, msgtype, data)
+
+        self.create_subscription(cls, topic, take, profile, raw=True)
+
+    def _discover(self) -> None:
+        if not self.pending:
+            return
+        known = dict(self.get_topic_names_and_types())
+        for topic in list(self.pending):
+            types = known.get(topic)
+            if not types:
+                continue
+            del self.pending[topic]
+            if len(types) > 1:
+                self.get_logger().warning(f"{topic}: several types {types}; recording {types[0]}")
+            infos = self.get_publishers_info_by_topic(topic)
+            self._subscribe(topic, types[0], subscription_qos(infos))
+
+    def _on_message(self, topic: str, msgtype: str, data: bytes) -> None:
+        now = time.time_ns()
+        if not self.writer.has_topic(topic):
+            infos = self.get_publishers_info_by_topic(topic)
+            self.writer.add_topic(topic, msgtype, offered_qos(infos))
+        self.writer.write(topic, data, now)
+
+    def drain(self, limit_s: float = 0.5) -> None:
+        """Take the messages DDS already holds for the recorder (at most ``limit_s``)."""
+        end = time.monotonic() + limit_s
+        while time.monotonic() < end:
+            before = sum(self.writer.counts.values())
+            rclpy.spin_once(self, timeout_sec=0.02)
+            if sum(self.writer.counts.values()) == before:
+                return
+
+    def destroy_node(self) -> None:
+        """Record what DDS already received, close the bag, then destroy the node."""
+        writer = getattr(self, "writer", None)
+        if writer is not None and not writer.closed:
+            if rclpy.ok():
+                self.drain()
+            writer.close()
+            counts = ", ".join(f"{t}={n}" for t, n in writer.counts.items())
+            self.get_logger().info(f"bag {writer.path} closed: {counts or 'no messages'}")
+        super().destroy_node()
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run surveillance_sim recorder_node``."""
+    return run_node(RecorderNode, args, (BagError,), graceful=True)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,611 @@
+"""Runs recorded as rosbag2 bags, played back, and turned into a report.
+
+One real closed-loop run (simulator + executor over DDS) is recorded by two recorder
+processes at once, MCAP and sqlite3, while a probe in the test process keeps what the
+nodes published. The bags are read back with readers that share no code with the
+recorder (:mod:`bag_readers`). Other tests stop recorders with signals mid-run, replay a
+bag into a fresh subscriber, and run the report on a bag and on damaged bags.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import signal
+import subprocess
+import time
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from bag_readers import (
+    Record,
+    metadata,
+    plain,
+    rclpy_class,
+    read_any,
+    read_mcap,
+    topic_metadata,
+)
+from closed_loop import Synthesized, run_closed_loop, sim_args, synthesize_to
+from PIL import Image
+
+from ros_harness import (
+    DomainLease,
+    NodeProcess,
+    TopicProbe,
+    executable,
+    ros_environment,
+    stop_cleanly,
+)
+from surveillance_msgs_py import qos, topics
+from surveillance_sim import report
+from surveillance_sim.bag import BagWriter, make_qos
+from surveillance_sim.observer import RunObserver
+
+STEPS = 40
+STORAGES = ("mcap", "sqlite3")
+#: Per-step topics: every step of a run has one message on each (the map is latched).
+STEP_TOPICS = tuple(t for t in topics.ALL_TOPICS if t not in topics.LATCHED_TOPICS)
+
+
+def absolute(topic: str) -> str:
+    """The name a recorder in the root namespace records ``topic`` under."""
+    return "/" + topic
+
+
+def step_of(fields: dict[str, Any]) -> int:
+    """The step a message (as :func:`bag_readers.plain` fields) belongs to."""
+    if "header" in fields:
+        return int(fields["header"]["stamp"]["sec"])
+    values = {kv["key"]: kv["value"] for kv in fields["values"]}
+    return int(values["step"])
+
+
+def capture_all(probe: TopicProbe) -> dict[str, list[Any]]:
+    """Subscribe the probe to every topic of the suite; the live lists of messages."""
+    return {
+        absolute(t): probe.subscribe(
+            t,
+            rclpy_class(topics.TYPES[t]),
+            qos.LATCHED if t in topics.LATCHED_TOPICS else qos.STEP,
+        )
+        for t in topics.ALL_TOPICS
+    }
+
+
+def recorder(
+    launch: Callable[..., NodeProcess], bag: Path, storage: str = "mcap", *extra: str
+) -> NodeProcess:
+    """Start a recorder node named after its storage."""
+    return launch(
+        "surveillance_sim",
+        "recorder_node",
+        ros_args=[
+            "-r", f"__node:=recorder_{storage}",
+            "-p", f"bag:={bag}",
+            "-p", f"storage:={storage}",
+            *extra,
+        ],
+    )  # fmt: skip
+
+
+def wait_recording(probe: TopicProbe, names: list[str], procs: list[NodeProcess]) -> None:
+    """Wait until the named recorder nodes subscribe to every topic of the suite."""
+
+    def ready() -> bool:
+        for t in topics.ALL_TOPICS:
+            subs = {i.node_name for i in probe.node.get_subscriptions_info_by_topic(t)}
+            if not set(names) <= subs:
+                return False
+        return True
+
+    probe.wait_for(ready, 20.0, what=f"{names} to subscribe", watch=procs)
+
+
+@dataclass
+class Recording:
+    """A recorded run: its bags and what the probe heard the nodes publish."""
+
+    bags: dict[str, Path]
+    published: dict[str, list[Any]]
+    window: tuple[int, int]
+    observer: RunObserver
+    solved: Synthesized
+    outputs: dict[str, str] = field(default_factory=dict)
+
+
+@pytest.fixture(scope="module")
+def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
+    """One 5x5 ``G p5`` run against the evasive target, recorded in MCAP and sqlite3.
+
+    The synthesis node solves the spec while the recorders listen (its latched summary
+    goes into the bags); the test's own solve gives the world and strategy size.
+    """
+    tmp = tmp_path_factory.mktemp("recorded")
+    solved = synthesize_to("paper5x5", "G p5", None, tmp / "p5-library.json")
+    with DomainLease() as lease:
+        env = ros_environment(lease.domain_id, tmp / "ros_log")
+        probe = TopicProbe(lease.domain_id)
+        started: list[NodeProcess] = []
+
+        def launch(package: str, name: str, **kw: Any) -> NodeProcess:
+            proc = NodeProcess(package, name, env=env, log_dir=tmp, **kw)
+            started.append(proc)
+            return proc
+
+        try:
+            published = capture_all(probe)
+            start = time.time_ns()
+            bags = {s: tmp / f"run_{s}" for s in STORAGES}
+            recs = [recorder(launch, bags[s], s) for s in STORAGES]
+            wait_recording(probe, [f"recorder_{s}" for s in STORAGES], recs)
+            strategy = tmp / "p5.json"
+            synth = launch(
+                "surveillance_synth",
+                "synthesis_node",
+                ros_args=[
+                    "-p", f"game:={solved.world_path}",
+                    "-p", "spec:=G p5",
+                    "-p", f"strategy_out:={strategy}",
+                    "-p", "linger:=20.0",
+                    "-p", "wait_subscribers:=3",  # the probe and both recorders have it
+                ],
+            )  # fmt: skip
+            probe.wait_for(lambda: not synth.alive, 60.0, what="the synthesis node to finish")
+            assert synth.popen.returncode == 0, synth.output()
+            assert len(published[absolute(topics.SYNTHESIS_SUMMARY)]) == 1
+            obs = run_closed_loop(
+                launch,
+                probe,
+                solved.world_path,
+                strategy,
+                STEPS,
+                policy="evasive",
+                seed=3,
+                wait_subscribers=4,  # probe (2), two recorders
+                wait_nodes=[f"recorder_{s}" for s in STORAGES],
+            )
+            probe.spin_for(0.3)
+            for proc in recs:
+                stop_cleanly(proc)
+            end = time.time_ns()
+            yield Recording(
+                bags,
+                published,
+                (start, end),
+                obs,
+                solved,
+                {p.name + str(i): p.output() for i, p in enumerate(recs)},
+            )
+        finally:
+            for proc in started:
+                proc.kill()
+            probe.close()
+
+
+def by_topic(records: list[Record]) -> dict[str, list[Record]]:
+    """Records grouped by topic, in the reader's order."""
+    out: dict[str, list[Record]] = {}
+    for r in records:
+        out.setdefault(r.topic, []).append(r)
+    return out
+
+
+def compare_with_published(
+    records: dict[str, list[Record]], published: dict[str, list[Any]], upto: int | None = None
+) -> None:
+    """Per topic: the bag holds what was published, in the same order, same contents.
+
+    The simulator repeats step 0 until the executor answers, and the executor repeats
+    its answer (with its counters): how many of those step-0 copies a subscriber hears
+    depends on when discovery matched it with each publisher, so the bag's step-0
+    messages must be some of the published ones; every later step must match one for
+    one. With ``upto`` only the messages of steps ``<= upto`` are compared.
+    """
+    for topic, sent in published.items():
+        want = [plain(m) for m in sent]
+        got = [r.fields for r in records.get(topic, [])]
+        if topic[1:] in topics.LATCHED_TOPICS:
+            assert got == want and len(got) <= 1, topic
+            continue
+        assert got, f"nothing recorded on {topic}"
+        if upto is not None:
+            want = [w for w in want if step_of(w) <= upto]
+            got = [g for g in got if step_of(g) <= upto]
+        got0 = [g for g in got if step_of(g) == 0]
+        want0 = [w for w in want if step_of(w) == 0]
+        assert got0 and want0, topic
+        assert {json.dumps(g) for g in got0} <= {json.dumps(w) for w in want0}, topic
+        assert got[len(got0) :] == want[len(want0) :], topic
+        assert all(step_of(g) == 0 for g in got[: len(got0)]), topic
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_a_recorded_run_reads_back_with_an_independent_reader(
+    recorded: Recording, storage: str
+) -> None:
+    bag = recorded.bags[storage]
+    meta = topic_metadata(bag)
+    info = metadata(bag)
+    assert info["version"] == 9
+    assert info["storage_identifier"] == storage
+    suffix = ".mcap" if storage == "mcap" else ".db3"
+    assert info["relative_file_paths"] == [bag.name + suffix]
+    # every suite topic that carried messages, with its type, CDR, a type hash and QoS
+    assert set(meta) == {absolute(t) for t in topics.ALL_TOPICS}
+    for name, m in meta.items():
+        assert m["type"] == topics.TYPES[name[1:]]
+        assert m["serialization_format"] == "cdr"
+        assert m["type_description_hash"].startswith("RIHS01_")
+        offered = m["offered_qos_profiles"]
+        assert len(offered) == 1, name  # one publisher per topic
+        latched = name[1:] in topics.LATCHED_TOPICS
+        assert offered[0]["reliability"] == "reliable"
+        assert offered[0]["durability"] == ("transient_local" if latched else "volatile")
+        # DDS discovery does not carry history and depth: rosbag2 records them as unknown
+        assert offered[0]["depth"] == 0, name
+    records = read_any(bag)
+    grouped = by_topic(records)
+    # counts: the metadata's, the storage file's, and every step of the run once
+    assert sum(m["message_count"] for m in meta.values()) == len(records)
+    for name, m in meta.items():
+        assert m["message_count"] == len(grouped[name]), name
+    for t in STEP_TOPICS:
+        steps = [step_of(r.fields) for r in grouped[absolute(t)]]
+        assert sorted(set(steps)) == list(range(STEPS + 1)), t
+    # contents and order against what the nodes published
+    compare_with_published(grouped, recorded.published)
+    # timestamps: receive times (ns since the epoch) inside the recording's window,
+    # strictly increasing in the order the recorder got them, steps in order per topic
+    start, end = recorded.window
+    stamps = [r.log_time for r in records]
+    assert stamps == sorted(stamps) and len(set(stamps)) == len(stamps)
+    assert start < stamps[0] and stamps[-1] < end
+    for t in STEP_TOPICS:
+        steps = [step_of(r.fields) for r in grouped[absolute(t)]]
+        assert steps == sorted(steps), t
+    assert info["message_count"] == len(records)
+    assert info["starting_time"]["nanoseconds_since_epoch"] == stamps[0]
+    assert info["duration"]["nanoseconds"] == stamps[-1] - stamps[0]
+
+
+def test_both_storages_hold_the_same_run(recorded: Recording) -> None:
+    runs = [by_topic(read_any(recorded.bags[s])) for s in STORAGES]
+    assert set(runs[0]) == set(runs[1])
+    for t in topics.LATCHED_TOPICS:
+        assert [r.fields for r in runs[0][absolute(t)]] == [r.fields for r in runs[1][absolute(t)]]
+    for t in STEP_TOPICS:
+        a = [r.fields for r in runs[0][absolute(t)] if step_of(r.fields) > 0]
+        b = [r.fields for r in runs[1][absolute(t)] if step_of(r.fields) > 0]
+        assert a == b, t
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+    sig: int,
+) -> None:
+    solved = synthesize_to("paper5x5", "G p5", None, tmp_path / "p5.json")
+    published = capture_all(probe)
+    bag = tmp_path / "stopped"
+    rec = recorder(launch, bag, "mcap")
+    wait_recording(probe, ["recorder_mcap"], [rec])
+    obs = RunObserver(probe.node)
+    executor = launch(
+        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
+    )
+    probe.wait_for(
+        lambda: probe.node.count_publishers(topics.EXECUTOR_STATUS) >= 1,
+        20.0,
+        what="the executor",
+        watch=[executor],
+    )
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(
+            solved.world_path, max_steps=0, wait_subscribers=3, wait_nodes=["recorder_mcap"]
+        ),
+    )
+    probe.wait_for(lambda: obs.last_step >= 60, 60.0, what="60 steps", watch=[sim, executor, rec])
+    at_signal = obs.last_step
+    stop_cleanly(rec, sig)
+    probe.spin_for(0.2)
+    assert not obs.done and sim.alive  # the run was still going
+    for proc in (sim, executor):
+        stop_cleanly(proc)
+    records = read_any(bag)  # mcap's reader checks the summary, index and footer
+    grouped = by_topic(records)
+    meta = topic_metadata(bag)
+    for name, m in meta.items():
+        assert m["message_count"] == len(grouped[name]), name
+    last = max(step_of(r.fields) for r in grouped[absolute(topics.SIM_STATUS)])
+    # what DDS had delivered when the signal came is in the bag (drained before closing)
+    assert last >= at_signal, (last, at_signal)
+    # every step up to the last complete one is there on every per-step topic
+    complete = min(max(step_of(r.fields) for r in grouped[absolute(t)]) for t in STEP_TOPICS)
+    assert complete >= at_signal - 1
+    for t in STEP_TOPICS:
+        steps = {step_of(r.fields) for r in grouped[absolute(t)]}
+        assert set(range(complete + 1)) <= steps, t
+    heard = min(max(step_of(plain(m)) for m in published[absolute(t)]) for t in STEP_TOPICS)
+    compare_with_published(grouped, published, upto=min(complete, heard))
+    assert "closed" in rec.output()
+
+
+#: Playback speed of the timed replay: slow enough that its length is well above jitter.
+RATE = 0.5
+
+
+def test_the_player_replays_a_bag_into_a_fresh_subscriber(
+    recorded: Recording, launch: Callable[..., NodeProcess], probe: TopicProbe
+) -> None:
+    bag = recorded.bags["mcap"]
+    # the per-step topics only: the run, without the wait for synthesis before it
+    records = {
+        name: rs
+        for name, rs in by_topic(read_mcap(bag / f"{bag.name}.mcap")).items()
+        if name[1:] in STEP_TOPICS
+    }
+    heard = capture_all(probe)
+    arrivals: list[float] = []
+    probe.node.create_subscription(
+        rclpy_class(topics.TYPES[topics.SIM_STATUS]),
+        topics.SIM_STATUS,
+        lambda _m: arrivals.append(time.monotonic()),
+        qos.STEP,
+    )
+    player = launch(
+        "surveillance_sim",
+        "player_node",
+        ros_args=[
+            "-p", f"bag:={bag}",
+            "-p", "wait_subscribers:=1",
+            "-p", f"rate:={RATE}",
+            "-p", f"topics:=[{','.join(STEP_TOPICS)}]",
+            "-p", "linger:=0.5",
+        ],
+    )  # fmt: skip
+    total = sum(len(v) for v in records.values())
+    probe.wait_for(
+        lambda: sum(len(v) for v in heard.values()) >= total,
+        60.0,
+        what=f"{total} replayed messages",
+        watch=[player],
+    )
+    probe.wait_for(lambda: not player.alive, 20.0, what="the player to finish")
+    assert player.popen.returncode == 0, player.output()
+    for name, rs in records.items():
+        assert [plain(m) for m in heard[name]] == [r.fields for r in rs], name
+    for t in topics.LATCHED_TOPICS:
+        assert heard[absolute(t)] == [], t  # not chosen, not played
+    # the recorded timing, slowed down RATE times: the replay takes at least that long
+    # (a lower bound: a loaded machine only makes it longer)
+    recorded_span = (rs := records[absolute(topics.SIM_STATUS)])[-1].log_time - rs[0].log_time
+    assert arrivals[-1] - arrivals[0] >= 0.8 * recorded_span / 1e9 / RATE
+
+
+def test_the_player_as_fast_as_possible_keeps_order(
+    recorded: Recording, launch: Callable[..., NodeProcess], probe: TopicProbe
+) -> None:
+    bag = recorded.bags["sqlite3"]
+    records = by_topic(read_any(bag))
+    heard = capture_all(probe)
+    player = launch(
+        "surveillance_sim",
+        "player_node",
+        ros_args=["-p", f"bag:={bag}", "-p", "rate:=0.0", "-p", "wait_subscribers:=1"],
+    )
+    total = sum(len(v) for v in records.values())
+    probe.wait_for(
+        lambda: sum(len(v) for v in heard.values()) >= total,
+        60.0,
+        what=f"{total} replayed messages",
+        watch=[player],
+    )
+    for name, rs in records.items():
+        assert [plain(m) for m in heard[name]] == [r.fields for r in rs], name
+    probe.wait_for(lambda: not player.alive, 20.0, what="the player to finish")
+    assert player.popen.returncode == 0
+
+
+def run_report(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    """The installed ``report`` executable."""
+    return subprocess.run(
+        [str(executable("surveillance_sim", "report", env)), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        check=False,
+    )
+
+
+def classify(rgb: tuple[int, int, int]) -> str:
+    """What a frame's shade pixel says of its cell."""
+    names = {
+        report.EXACT: "exact",
+        report.ABSTRACT: "abstract",
+        report.OBSTACLE: "obstacle",
+        report.WHITE: "free",
+    }
+    return names[rgb]
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_the_report_draws_the_published_beliefs(
+    recorded: Recording, tmp_path: Path, node_env: dict[str, str], storage: str
+) -> None:
+    out = tmp_path / "report"
+    done = run_report([str(recorded.bags[storage]), "--out", str(out)], node_env)
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    world = recorded.solved.world
+    rows, cols = world.grid.rows, world.grid.cols
+    px = 16
+    frames = sorted((out / "frames").glob("step_*.png"))
+    assert [f.name for f in frames] == [f"step_{k:05d}.png" for k in range(STEPS + 1)]
+    geometry = report.GridGeometry(rows, cols)
+    size = (cols * px + 1, report.CAPTION + rows * px + 1)
+    obs = recorded.observer
+    for k, path in enumerate(frames):
+        img = Image.open(path)
+        assert img.format == "PNG" and img.size == size
+        pixels = np.asarray(img.convert("RGB"))
+        shade = {}
+        for cell in range(rows * cols):
+            y, x = report.shade_pixel(geometry, cell, px)
+            shade[cell] = classify(tuple(int(v) for v in pixels[y, x]))  # type: ignore[arg-type]
+        exact = {c for c, s in shade.items() if s == "exact"}
+        only_abstract = {c for c, s in shade.items() if s == "abstract"}
+        # exactly the beliefs the executor published at step k (as the probe heard them)
+        assert exact == set(obs.exact[k]), k
+        assert only_abstract == set(obs.abstract[k] - obs.exact[k]), k
+        assert {c for c, s in shade.items() if s == "obstacle"} == set(world.grid.obstacles)
+        # the agent where the simulator had it
+        y, x = report.cell_box(geometry, int(obs.sim[k]["agent"]), px)
+        assert tuple(pixels[y + px // 2, x + px // 2]) in (report.AGENT, report.TARGET)
+    gif = Image.open(out / "run.gif")
+    assert gif.format == "GIF" and gif.size == size and gif.n_frames == STEPS + 1
+    gif.seek(STEPS)
+    last = np.asarray(gif.convert("RGB"))
+    assert np.array_equal(last, np.asarray(Image.open(frames[-1]).convert("RGB")))
+    plot = Image.open(out / "belief.png")
+    assert plot.format == "PNG" and plot.size == (720, 320)
+    summary = json.loads((out / "summary.json").read_text())
+    live = obs.summary()
+    for key in ("steps", "largest_exact", "largest_abstract", "faults", "spec_held", "G p5"):
+        assert summary[key] == live[key], key
+    assert summary["threshold"] == 5 and summary["spec_held"] is True
+    assert summary["synthesis_spec"] == "G p5"
+    assert summary["synthesis_answer"] == "realizable"
+    text = (out / "summary.txt").read_text()
+    assert f"steps: {STEPS}" in text and "spec_held: True" in text
+    assert str(STEPS) in done.stdout and "held" in done.stdout
+
+
+def damaged_bags(src: Path, tmp: Path) -> dict[str, Path]:
+    """Copies of a good MCAP bag broken in the ways a user meets (and two non-bags)."""
+    out: dict[str, Path] = {}
+
+    def copy(name: str) -> Path:
+        dst = tmp / name
+        shutil.copytree(src, dst)
+        return dst
+
+    storage = f"{src.name}.mcap"
+    cut = copy("truncated")
+    data = (cut / storage).read_bytes()
+    (cut / storage).rename(cut / f"{cut.name}.mcap")
+    (cut / f"{cut.name}.mcap").write_bytes(data[: len(data) // 2])
+    _fix_names(cut, storage)
+    out["truncated"] = cut
+    bad = copy("corrupt")
+    (bad / storage).rename(bad / f"{bad.name}.mcap")
+    raw = bytearray((bad / f"{bad.name}.mcap").read_bytes())
+    for i in range(len(raw) // 3, len(raw) // 3 + 2000):
+        raw[i] ^= 0xA5
+    (bad / f"{bad.name}.mcap").write_bytes(bytes(raw))
+    _fix_names(bad, storage)
+    out["corrupt"] = bad
+    gone = copy("no-metadata")
+    (gone / "metadata.yaml").unlink()
+    out["no-metadata"] = gone
+    junk = copy("broken-metadata")
+    (junk / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: [9\n")
+    out["broken-metadata"] = junk
+    empty = tmp / "empty-folder"
+    empty.mkdir()
+    out["empty-folder"] = empty
+    none = tmp / "no-messages"
+    writer = BagWriter(none, "mcap")
+    writer.add_topic(
+        absolute(topics.MAP),
+        topics.TYPES[topics.MAP],
+        [make_qos(reliable=True, transient_local=True, depth=1)],
+    )
+    writer.close()
+    out["no-messages"] = none
+    out["missing"] = tmp / "never-recorded"
+    file = tmp / "a-file"
+    file.write_text("not a bag\n")
+    out["a-file"] = file
+    return out
+
+
+def _fix_names(bag: Path, old: str) -> None:
+    meta = bag / "metadata.yaml"
+    meta.write_text(meta.read_text().replace(old, f"{bag.name}.mcap"))
+
+
+def test_the_report_refuses_damaged_bags_with_one_line(
+    recorded: Recording, tmp_path: Path, node_env: dict[str, str]
+) -> None:
+    expected = {
+        "truncated": "not a readable rosbag2 bag",
+        "corrupt": "damaged",
+        "no-metadata": "no metadata.yaml",
+        "broken-metadata": "metadata.yaml",
+        "empty-folder": "empty folder",
+        "no-messages": "no messages",
+        "missing": "no such bag",
+        "a-file": "this is a file",
+    }
+    cases = damaged_bags(recorded.bags["mcap"], tmp_path)
+    assert set(cases) == set(expected)
+    for name, bag in cases.items():
+        out = tmp_path / f"{name}-report"
+        done = run_report([str(bag), "--out", str(out)], node_env)
+        assert done.returncode == 2, (name, done.stdout, done.stderr)
+        lines = done.stderr.strip().splitlines()
+        assert len(lines) == 1, (name, done.stderr)
+        assert lines[0].startswith("report: error: "), name
+        assert str(bag) in lines[0] and expected[name] in lines[0], (name, lines[0])
+        assert "Traceback" not in done.stderr
+        assert not (out / "run.gif").exists()
+
+
+def test_a_recorder_with_nothing_to_hear_leaves_an_empty_bag_the_report_refuses(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+    node_env: dict[str, str],
+) -> None:
+    bag = tmp_path / "quiet"
+    rec = recorder(launch, bag, "sqlite3")
+    wait_recording(probe, ["recorder_sqlite3"], [rec])
+    stop_cleanly(rec, signal.SIGTERM)
+    assert (bag / "metadata.yaml").is_file() and (bag / "quiet.db3").is_file()
+    assert read_any(bag) == []
+    done = run_report([str(bag)], node_env)
+    assert done.returncode == 2 and "no messages" in done.stderr, done.stderr
+
+
+def test_recorder_parameters_are_checked(
+    launch: Callable[..., NodeProcess], tmp_path: Path
+) -> None:
+    existing = tmp_path / "exists"
+    existing.mkdir()
+    x = tmp_path / "x"
+    cases = {
+        "bag: a folder": [],
+        "storage: expected one of mcap, sqlite3": ["-p", f"bag:={x}", "-p", "storage:=rosbag"],
+        "exists already": ["-p", f"bag:={existing}"],
+        "does not exist": ["-p", f"bag:={tmp_path / 'no' / 'such' / 'bag'}"],
+    }
+    for what, args in cases.items():
+        proc = launch("surveillance_sim", "recorder_node", ros_args=args)
+        assert proc.popen.wait(30) == 2, proc.output()
+        text = proc.output().strip()
+        assert what in text and "Traceback" not in text, text
+        assert len(text.splitlines()) == 1, text
+    assert not x.exists()
+    player = launch("surveillance_sim", "player_node", ros_args=["-p", f"bag:={existing}"])
+    assert player.popen.wait(30) == 2
+    assert "no metadata.yaml" in player.output() and "Traceback" not in player.output()
