@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 from closed_loop import WORLDS, sim_args, synthesize_to
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.serialization import serialize_message
 
 from ros_harness import (
     DomainLease,
@@ -18,7 +19,8 @@ from ros_harness import (
     stop_cleanly,
 )
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.status import from_status
+from surveillance_msgs_py.status import from_status, to_status
+from surveillance_sim.bag import BagWriter, make_qos
 from surveillance_synth.strategy import load_strategy
 
 NODES = [
@@ -37,12 +39,29 @@ def p5_strategy(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return synthesize_to("paper5x5", "G p5", None, tmp_path_factory.mktemp("p5") / "p5.json").path
 
 
-def node_args(name: str, strategy: Path) -> list[str]:
-    """The parameters each node needs to start."""
+@pytest.fixture(scope="module")
+def minute_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A bag of 61 simulator statuses one second apart: a player of it runs a minute."""
+    path = tmp_path_factory.mktemp("bags") / "minute"
+    writer = BagWriter(path)
+    topic, msgtype = "/" + topics.SIM_STATUS, topics.TYPES[topics.SIM_STATUS]
+    writer.add_topic(topic, msgtype, [make_qos(reliable=True, transient_local=False, depth=10)])
+    for k in range(61):
+        writer.write(topic, serialize_message(to_status("sim_node", {"step": k})), k * 10**9)
+    writer.close()
+    return path
+
+
+def node_args(name: str, strategy: Path, bag: Path, tmp_path: Path) -> list[str]:
+    """The parameters each node needs to start (and keep running)."""
     if name == "sim_node":
         return sim_args(WORLDS / "paper5x5.yaml")
     if name == "executor_node":
         return ["-p", f"strategy:={strategy}"]
+    if name == "recorder_node":
+        return ["-p", f"bag:={tmp_path / 'recorded'}"]
+    if name == "player_node":
+        return ["-p", f"bag:={bag}"]
     return []
 
 
@@ -50,6 +69,8 @@ def test_the_suite_has_nodes() -> None:
     assert ("surveillance_sim", "sim_node") in NODES
     assert ("surveillance_synth", "executor_node") in NODES
     assert ("surveillance_synth", "synthesis_node") in NODES
+    assert ("surveillance_sim", "recorder_node") in NODES
+    assert ("surveillance_sim", "player_node") in NODES
 
 
 @pytest.mark.parametrize(("package", "name"), LONG_RUNNING)
@@ -62,8 +83,10 @@ def test_installed_node_starts_and_exits_cleanly(
     *,
     sig: int,
     p5_strategy: Path,
+    minute_bag: Path,
+    tmp_path: Path,
 ) -> None:
-    node = launch(package, name, ros_args=node_args(name, p5_strategy))
+    node = launch(package, name, ros_args=node_args(name, p5_strategy, minute_bag, tmp_path))
     probe.wait_for(
         lambda: name in probe.node_names(), 20.0, what=f"{name} in the graph", watch=[node]
     )
@@ -81,12 +104,19 @@ def test_installed_node_starts_and_exits_cleanly(
         ("executor_node", ["-p", "strategy:=/no/such.json"], "/no/such.json"),
         ("synthesis_node", [], "game"),
         ("synthesis_node", ["-p", "spec:=G q5"], "q5"),
+        ("recorder_node", [], "bag"),
+        ("recorder_node", ["-p", "bag:=/no/such/folder/bag"], "/no/such/folder"),
+        ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0.0"], "flush_period"),
+        ("player_node", [], "bag"),
+        ("player_node", ["-p", "bag:=/no/such/bag"], "/no/such/bag"),
+        ("player_node", ["-p", "bag:=b", "-p", "rate:=-1.0"], "rate"),
     ],
 )
 def test_bad_parameters_end_a_node_with_one_line_and_status_2(
     launch: Callable[..., NodeProcess], name: str, args: list[str], needle: str
 ) -> None:
-    package = "surveillance_sim" if name == "sim_node" else "surveillance_synth"
+    sim_package = name in {"sim_node", "recorder_node", "player_node"}
+    package = "surveillance_sim" if sim_package else "surveillance_synth"
     if name == "sim_node" and args and "world" not in args[1]:
         args = [*sim_args(WORLDS / "paper5x5.yaml"), *args]
     if name == "synthesis_node" and args:

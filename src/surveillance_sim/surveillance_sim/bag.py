@@ -246,9 +246,10 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
                     tuple(ext.offered_qos_profiles),
                 )
             chosen = [c for c in reader.connections if wanted is None or c.topic in wanted]
+            # (rosbags reads every connection when given none)
             messages = [
                 BagMessage(conn.topic, conn.msgtype, stamp, bytes(raw))
-                for conn, stamp, raw in reader.messages(connections=chosen)
+                for conn, stamp, raw in (reader.messages(connections=chosen) if chosen else ())
             ]
     except BagError:
         raise

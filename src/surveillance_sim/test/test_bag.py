@@ -1,0 +1,151 @@
+"""Bags written with :class:`BagWriter` and read with :func:`read_bag` (no rclpy, no DDS).
+
+The storage files are also opened with other readers (sqlite3, mcap's stream reader)
+to show that :meth:`BagWriter.flush` puts messages on disk before the bag is closed.
+"""
+
+from __future__ import annotations
+
+import shutil
+import sqlite3
+from pathlib import Path
+
+import pytest
+from mcap.records import Message
+from mcap.stream_reader import StreamReader
+
+from surveillance_sim.bag import BagError, BagWriter, make_qos, read_bag, typestore
+
+STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
+
+
+def status_cdr(step: int) -> bytes:
+    """A DiagnosticStatus for ``step`` in CDR."""
+    ts = typestore()
+    cls = ts.types[STATUS]
+    kv = ts.types["diagnostic_msgs/msg/KeyValue"]
+    msg = cls(level=0, name="t", message="", hardware_id="", values=[kv("step", str(step))])
+    return bytes(ts.serialize_cdr(msg, STATUS))
+
+
+def write(path: Path, storage: str, stamps: list[int], *, close: bool = True) -> BagWriter:
+    """A bag with one status topic and one message per stamp."""
+    w = BagWriter(path, storage)
+    w.add_topic("/s", STATUS, [make_qos(reliable=True, transient_local=False, depth=10)])
+    for i, stamp in enumerate(stamps):
+        w.write("/s", status_cdr(i), stamp)
+    if close:
+        w.close()
+    return w
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_messages_come_back_in_order_with_strictly_increasing_stamps(
+    tmp_path: Path, storage: str
+) -> None:
+    stamps = [100, 100, 50, 200, 200, 10**18]
+    write(tmp_path / "b", storage, stamps)
+    bag = read_bag(tmp_path / "b")
+    assert bag.storage == storage
+    got = [m.timestamp for m in bag.messages]
+    assert got == [100, 101, 102, 200, 201, 10**18]
+    assert [m.decode().values[0].value for m in bag.messages] == [str(i) for i in range(6)]
+    assert bag.topics["/s"].count == 6 and bag.topics["/s"].msgtype == STATUS
+    qos = bag.topics["/s"].offered_qos[0]
+    assert qos.depth == 10 and qos.reliability.name == "RELIABLE"
+    assert read_bag(tmp_path / "b" / "metadata.yaml").messages == bag.messages
+    assert read_bag(tmp_path / "b", topics=["/other"]).messages == []
+
+
+def test_flush_puts_sqlite3_messages_on_disk_before_the_bag_is_closed(tmp_path: Path) -> None:
+    w = write(tmp_path / "b", "sqlite3", [1, 2, 3], close=False)
+    db = tmp_path / "b" / "b.db3"
+
+    def rows() -> int:
+        con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
+        try:
+            return int(con.execute("SELECT count(*) FROM messages").fetchone()[0])
+        finally:
+            con.close()
+
+    assert rows() == 0  # still in the open transaction
+    w.flush()
+    assert rows() == 3
+    w.write("/s", status_cdr(3), 4)
+    assert rows() == 3
+    w.close()
+    assert rows() == 4
+
+
+def test_flush_puts_mcap_messages_on_disk_before_the_bag_is_closed(tmp_path: Path) -> None:
+    w = write(tmp_path / "b", "mcap", [1, 2, 3], close=False)
+    path = tmp_path / "b" / "b.mcap"
+
+    def on_disk() -> int:
+        snapshot = tmp_path / "snap.mcap"
+        shutil.copy(path, snapshot)
+        with snapshot.open("rb") as f:
+            count = 0
+            try:
+                for record in StreamReader(f, emit_chunks=False).records:
+                    count += isinstance(record, Message)
+            except Exception:  # the file ends without a footer: it is not closed yet
+                pass
+            return count
+
+    assert on_disk() == 0  # the open chunk is in memory
+    w.flush()
+    assert on_disk() == 3
+    w.close()
+    assert on_disk() == 3
+    assert len(read_bag(tmp_path / "b").messages) == 3
+
+
+def test_a_closed_bag_is_read_and_damage_is_reported(tmp_path: Path) -> None:
+    write(tmp_path / "good", "mcap", list(range(1, 3000)))
+    cases: dict[str, tuple[Path, str]] = {}
+    for name in ("cut", "zero", "flip"):
+        shutil.copytree(tmp_path / "good", tmp_path / name)
+        (tmp_path / name / "good.mcap").rename(tmp_path / name / f"{name}.mcap")
+        meta = tmp_path / name / "metadata.yaml"
+        meta.write_text(meta.read_text().replace("good.mcap", f"{name}.mcap"))
+    data = (tmp_path / "cut" / "cut.mcap").read_bytes()
+    (tmp_path / "cut" / "cut.mcap").write_bytes(data[: len(data) * 2 // 3])
+    cases["cut"] = (tmp_path / "cut", "not a readable rosbag2 bag")
+    (tmp_path / "zero" / "zero.mcap").write_bytes(b"")
+    cases["zero"] = (tmp_path / "zero", "empty")
+    raw = bytearray((tmp_path / "flip" / "flip.mcap").read_bytes())
+    for i in range(len(raw) // 4, len(raw) // 4 + 4000):
+        raw[i] ^= 0xFF
+    (tmp_path / "flip" / "flip.mcap").write_bytes(bytes(raw))
+    cases["flip"] = (tmp_path / "flip", "damaged")
+    (tmp_path / "nometa").mkdir()
+    (tmp_path / "nometa" / "x.mcap").write_bytes(data)
+    cases["nometa"] = (tmp_path / "nometa", "no metadata.yaml (it holds x.mcap)")
+    (tmp_path / "empty").mkdir()
+    cases["empty"] = (tmp_path / "empty", "no metadata.yaml (empty folder)")
+    cases["missing"] = (tmp_path / "missing", "no such bag")
+    (tmp_path / "file").write_text("x")
+    cases["file"] = (tmp_path / "file", "this is a file")
+    for name, (path, words) in cases.items():
+        with pytest.raises(BagError) as info:
+            read_bag(path)
+        text = str(info.value)
+        assert str(path) in text and words in text, (name, text)
+        assert "\n" not in text, name
+    assert len(read_bag(tmp_path / "good").messages) == 2999
+
+
+def test_the_writer_refuses_what_it_cannot_write(tmp_path: Path) -> None:
+    (tmp_path / "there").mkdir()
+    with pytest.raises(BagError, match="exists already"):
+        BagWriter(tmp_path / "there")
+    with pytest.raises(BagError, match="storage: expected one of mcap, sqlite3"):
+        BagWriter(tmp_path / "new", "db3")
+    with pytest.raises(BagError, match="does not exist"):
+        BagWriter(tmp_path / "no" / "bag")
+    w = BagWriter(tmp_path / "new")
+    with pytest.raises(BagError, match="cannot record type"):
+        w.add_topic("/x", "no_such_pkg/msg/Thing", [])
+    w.close()
+    assert read_bag(tmp_path / "new").messages == []
