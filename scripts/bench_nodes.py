@@ -6,7 +6,10 @@ evasive target) and watches their status topics from this process. Reported: ste
 second (simulator status arrivals, first to last step), the executor's own decision
 time per step (``decide_us`` in its status: evidence paired -> decision made) and the
 round trip seen from outside (simulator status of step k -> executor status of step k,
-both received here), as median and p99. Writes ``bench/nodes.md``.
+both received here), as median and p99. Each instance runs twice: alone, and with
+``recorder_node`` writing an MCAP bag of every topic; for the recorded run the table
+gives the steps missing from the bag on any per-step topic and the time the report
+takes on the bag. Writes ``bench/nodes.md``.
 """
 
 from __future__ import annotations
@@ -23,8 +26,10 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from surveillance_msgs_py import topics
+from surveillance_sim.bag import read_bag
 from surveillance_sim.observer import RunObserver
 from surveillance_sim.processes import NodeProcess
+from surveillance_sim.report import load_run, write_report
 from surveillance_synth.cegar import synthesize
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.world import load_world
@@ -40,7 +45,9 @@ def percentile(values: list[float], q: float) -> float:
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
 
 
-def run(world: str, spec: str, partition: str | None, steps: int, run_dir: Path) -> dict:
+def run(
+    world: str, spec: str, partition: str | None, steps: int, run_dir: Path, *, record: bool
+) -> dict:
     """One measured run; the row of the table."""
     w = load_world(WORLDS / f"{world}.yaml")
     result = synthesize(
@@ -54,16 +61,34 @@ def run(world: str, spec: str, partition: str | None, steps: int, run_dir: Path)
     spin = SingleThreadedExecutor()
     spin.add_node(node)
     obs = RunObserver(node)
-    procs = [
-        NodeProcess(
-            "surveillance_synth",
-            "executor_node",
-            env=env,
-            log_dir=run_dir,
-            ros_args=["-p", f"strategy:={strategy}"],
-        ),
-    ]
+    bag = run_dir / f"{world}-bag"
+    procs: list[NodeProcess] = []
+    recorder: NodeProcess | None = None
     try:
+        if record:
+            recorder = NodeProcess(
+                "surveillance_sim",
+                "recorder_node",
+                env=env,
+                log_dir=run_dir,
+                ros_args=["-p", f"bag:={bag}"],
+            )
+            procs.append(recorder)
+            deadline = time.monotonic() + 30
+            while time.monotonic() < deadline and not all(
+                "recorder_node" in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}
+                for t in topics.ALL_TOPICS
+            ):
+                spin.spin_once(timeout_sec=0.05)
+        procs.append(
+            NodeProcess(
+                "surveillance_synth",
+                "executor_node",
+                env=env,
+                log_dir=run_dir,
+                ros_args=["-p", f"strategy:={strategy}"],
+            )
+        )
         deadline = time.monotonic() + 30
         while node.count_publishers(topics.EXECUTOR_STATUS) == 0 and time.monotonic() < deadline:
             spin.spin_once(timeout_sec=0.05)
@@ -81,7 +106,8 @@ def run(world: str, spec: str, partition: str | None, steps: int, run_dir: Path)
                     "-p",
                     "policy:=evasive",
                     "-p",
-                    "wait_subscribers:=1",
+                    f"wait_subscribers:={2 if record else 1}",
+                    *(["-p", "wait_nodes:=[recorder_node]"] if record else []),
                 ],
             )
         )
@@ -102,8 +128,20 @@ def run(world: str, spec: str, partition: str | None, steps: int, run_dir: Path)
         if k in obs.sim_arrival
     ]
     span = obs.sim_arrival[steps] - obs.sim_arrival[1]
+    missing, report_s = "", ""
+    if record:
+        recorded = load_run(read_bag(bag))
+        per_topic = [recorded.sim, recorded.executor, recorded.agent, recorded.seen]
+        per_topic += [recorded.exact, recorded.abstract]
+        missing = str(max(steps + 1 - len(set(d)) for d in per_topic))
+        start = time.monotonic()
+        write_report(bag, run_dir / f"{world}-report")
+        report_s = f"{time.monotonic() - start:.1f}"
     return {
         "instance": f"{world} `{spec}`",
+        "recorder": "MCAP" if record else "none",
+        "steps missing from the bag": missing,
+        "report s": report_s,
         "strategy nodes": len(result.strategy),
         "steps": steps,
         "steps/s": f"{(steps - 1) / span:.0f}",
@@ -123,7 +161,11 @@ def main() -> int:
     run_dir = Path(os.environ.get("SURVEILLANCE_RUN_DIR", ".")).resolve()
     rclpy.init()
     try:
-        rows = [run(w, s, q, args.steps, run_dir) for w, s, q in INSTANCES]
+        rows = [
+            run(w, s, q, args.steps, run_dir, record=record)
+            for w, s, q in INSTANCES
+            for record in (False, True)
+        ]
     finally:
         rclpy.try_shutdown()
     keys = list(rows[0])
@@ -135,7 +177,9 @@ def main() -> int:
         "",
         "Lockstep over Fast DDS on loopback, evasive target; `decide` is the executor's",
         "own time per step, `round trip` the simulator's status of step k to the",
-        "executor's status of step k as both arrive at the watching process.",
+        "executor's status of step k as both arrive at the watching process. With the",
+        "recorder: the largest number of steps any per-step topic lacks in the bag, and",
+        "the time `report` takes on the bag (frames, GIF, plot, summary).",
         "",
         "| " + " | ".join(keys) + " |",
         "|" + "---|" * len(keys),

@@ -11,9 +11,11 @@ The suite's topics are subscribed at once with the suite's QoS (latched topics w
 transient-local durability, so a map published before the recorder started is still
 recorded). Other topics are subscribed once discovery shows a publisher, with a QoS
 matching what the publishers offer. Every ``flush_period`` seconds the bag's storage
-file gets what arrived so far. SIGINT and SIGTERM are taken between callbacks: the
-recorder then writes the messages DDS already delivered to it and closes the bag
-(index and ``metadata.yaml``) before it exits, so a stopped run loses nothing received.
+file gets what arrived so far. A message's timestamp is the time DDS received it (ns
+since the epoch), made strictly increasing. SIGINT and SIGTERM are taken between
+callbacks: the recorder then writes the messages DDS received before the signal that
+it had not taken yet and closes the bag (index and ``metadata.yaml``) before it exits,
+so a stopped run loses nothing received.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import importlib
 import sys
 import time
 from collections.abc import Sequence
-from typing import Any
+from typing import Any, cast
 
 import rclpy
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
@@ -130,6 +132,7 @@ class RecorderNode(Node):
         self.pending: dict[str, str] = {}
         self.subscribed: dict[str, str] = {}
         self.dropped: dict[str, int] = {}
+        self.last_received = 0
         suite = {self.resolve_topic_name(t): t for t in topics.TYPES}
         for name in names:
             topic = self.resolve_topic_name(name)
@@ -156,10 +159,11 @@ class RecorderNode(Node):
             return
         self.subscribed[topic] = msgtype
 
-        def take(data: bytes) -> None:
-            self._on_message(topic, msgtype, data)
+        def take(data: bytes, info: dict[str, Any]) -> None:
+            self._on_message(topic, msgtype, data, int(info.get("received_timestamp") or 0))
 
-        self.create_subscription(cls, topic, take, profile, raw=True)
+        # rclpy passes the message info to a callback of two arguments
+        self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
 
     def _discover(self) -> None:
         if not self.pending:
@@ -175,21 +179,27 @@ class RecorderNode(Node):
             infos = self.get_publishers_info_by_topic(topic)
             self._subscribe(topic, types[0], subscription_qos(infos))
 
-    def _on_message(self, topic: str, msgtype: str, data: bytes) -> None:
-        now = time.time_ns()
+    def _on_message(self, topic: str, msgtype: str, data: bytes, received_ns: int) -> None:
         if not self.writer.has_topic(topic):
             infos = self.get_publishers_info_by_topic(topic)
             self.writer.add_topic(topic, msgtype, offered_qos(infos))
-        self.writer.write(topic, data, now)
+        self.last_received = received_ns or time.time_ns()
+        self.writer.write(topic, data, self.last_received)
 
-    def drain(self, limit_s: float = 0.5) -> None:
-        """Take the messages DDS already holds for the recorder (at most ``limit_s``)."""
+    def drain(self, limit_s: float = 5.0, quiet_s: float = 0.1) -> None:
+        """Take the messages DDS received for the recorder before now.
+
+        Stops at the first message received later, after ``quiet_s`` without any, or
+        after ``limit_s`` (a recorder far behind a fast run).
+        """
+        stop_ns = time.time_ns()
         end = time.monotonic() + limit_s
-        while time.monotonic() < end:
+        quiet_until = time.monotonic() + quiet_s
+        while time.monotonic() < min(end, quiet_until) and self.last_received <= stop_ns:
             before = sum(self.writer.counts.values())
             rclpy.spin_once(self, timeout_sec=0.02)
-            if sum(self.writer.counts.values()) == before:
-                return
+            if sum(self.writer.counts.values()) != before:
+                quiet_until = time.monotonic() + quiet_s
 
     def destroy_node(self) -> None:
         """Record what DDS already received, close the bag, then destroy the node."""
