@@ -27,7 +27,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from surveillance_msgs_py import topics
 from surveillance_sim.bag import read_bag
-from surveillance_sim.observer import RunObserver
+from surveillance_sim.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 from surveillance_sim.processes import NodeProcess
 from surveillance_sim.report import load_run, write_report
 from surveillance_synth.cegar import synthesize
@@ -61,6 +61,7 @@ def run(
     spin = SingleThreadedExecutor()
     spin.add_node(node)
     obs = RunObserver(node)
+    watch = RecorderWatch(node)
     bag = run_dir / f"{world}-bag"
     procs: list[NodeProcess] = []
     recorder: NodeProcess | None = None
@@ -90,7 +91,10 @@ def run(
             )
         )
         deadline = time.monotonic() + 30
-        while node.count_publishers(topics.EXECUTOR_STATUS) == 0 and time.monotonic() < deadline:
+        while time.monotonic() < deadline and not (
+            node.count_publishers(topics.EXECUTOR_STATUS) > 0
+            and (not record or watch.hears(["recorder_node"], EXECUTOR_TOPICS))
+        ):
             spin.spin_once(timeout_sec=0.05)
         procs.append(
             NodeProcess(

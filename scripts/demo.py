@@ -25,7 +25,7 @@ from rclpy.executors import SingleThreadedExecutor
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
-from surveillance_sim.observer import RunObserver
+from surveillance_sim.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 from surveillance_sim.processes import NodeProcess
 from surveillance_sim.report import write_report
 
@@ -69,6 +69,7 @@ def main() -> int:
     )
     procs: list[NodeProcess] = []
     bag = run_dir / "demo-bag"
+    watch = RecorderWatch(node)
     try:
         recorder = NodeProcess(
             "surveillance_sim",
@@ -124,6 +125,8 @@ def main() -> int:
         spin_until(
             executor, lambda: node.count_publishers(topics.EXECUTOR_STATUS) > 0, 30.0, [ex_node]
         )
+        # the recorder must have discovered the executor, or it misses the first steps
+        spin_until(executor, lambda: watch.hears(["recorder_node"], EXECUTOR_TOPICS), 60.0, procs)
         sim = NodeProcess(
             "surveillance_sim",
             "sim_node",

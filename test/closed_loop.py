@@ -69,10 +69,15 @@ def run_closed_loop(
     steps: int,
     *,
     during: Callable[[RunObserver, list[NodeProcess]], None] | None = None,
+    before_sim: Callable[[list[NodeProcess]], None] | None = None,
     timeout: float = 90.0,
     **sim_params: Any,
 ) -> RunObserver:
-    """Run simulator + executor for ``steps`` lockstep steps; the observer's records."""
+    """Run simulator + executor for ``steps`` lockstep steps; the observer's records.
+
+    ``before_sim(procs)`` runs once the executor is up, before the simulator starts;
+    ``during(observer, [sim, executor])`` once the simulator is started.
+    """
     obs = RunObserver(probe.node)
     executor = launch(
         "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={strategy}"]
@@ -86,6 +91,8 @@ def run_closed_loop(
         what="the executor's publishers",
         watch=[executor],
     )
+    if before_sim is not None:
+        before_sim([executor])
     sim = launch(
         "surveillance_sim", "sim_node", ros_args=sim_args(world, max_steps=steps, **sim_params)
     )

@@ -44,12 +44,14 @@ from ros_harness import (
 from surveillance_msgs_py import qos, topics
 from surveillance_sim import report
 from surveillance_sim.bag import BagWriter, make_qos
-from surveillance_sim.observer import RunObserver
+from surveillance_sim.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 
 STEPS = 40
 STORAGES = ("mcap", "sqlite3")
 #: Per-step topics: every step of a run has one message on each (the map is latched).
 STEP_TOPICS = tuple(t for t in topics.ALL_TOPICS if t not in topics.LATCHED_TOPICS)
+#: The latched topics a recorder records by default (the map, the synthesis summary).
+LATCHED = tuple(t for t in topics.ALL_TOPICS if t in topics.LATCHED_TOPICS)
 
 
 def absolute(topic: str) -> str:
@@ -91,6 +93,22 @@ def recorder(
             *extra,
         ],
     )  # fmt: skip
+
+
+def wait_hearing(
+    watch: RecorderWatch, probe: TopicProbe, names: list[str], procs: list[NodeProcess]
+) -> None:
+    """Wait until the named recorders have discovered the executor's publishers.
+
+    (A recorder that has not discovered a publisher yet misses its first messages; on
+    a loaded machine discovery of a new process can take seconds.)
+    """
+    probe.wait_for(
+        lambda: watch.hears(names, EXECUTOR_TOPICS),
+        60.0,
+        what=f"{names} to discover the executor",
+        watch=procs,
+    )
 
 
 def wait_recording(probe: TopicProbe, names: list[str], procs: list[NodeProcess]) -> None:
@@ -139,10 +157,12 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
 
         try:
             published = capture_all(probe)
+            watch = RecorderWatch(probe.node)
             start = time.time_ns()
             bags = {s: tmp / f"run_{s}" for s in STORAGES}
             recs = [recorder(launch, bags[s], s) for s in STORAGES]
-            wait_recording(probe, [f"recorder_{s}" for s in STORAGES], recs)
+            names = [f"recorder_{s}" for s in STORAGES]
+            wait_recording(probe, names, recs)
             strategy = tmp / "p5.json"
             synth = launch(
                 "surveillance_synth",
@@ -164,6 +184,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
                 solved.world_path,
                 strategy,
                 STEPS,
+                before_sim=lambda procs: wait_hearing(watch, probe, names, [*recs, *procs]),
                 policy="evasive",
                 seed=3,
                 wait_subscribers=4,  # probe (2), two recorders
@@ -276,7 +297,7 @@ def test_a_recorded_run_reads_back_with_an_independent_reader(
 def test_both_storages_hold_the_same_run(recorded: Recording) -> None:
     runs = [by_topic(read_any(recorded.bags[s])) for s in STORAGES]
     assert set(runs[0]) == set(runs[1])
-    for t in topics.LATCHED_TOPICS:
+    for t in LATCHED:
         assert [r.fields for r in runs[0][absolute(t)]] == [r.fields for r in runs[1][absolute(t)]]
     for t in STEP_TOPICS:
         a = [r.fields for r in runs[0][absolute(t)] if step_of(r.fields) > 0]
@@ -295,6 +316,7 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
     published = capture_all(probe)
     bag = tmp_path / "stopped"
     rec = recorder(launch, bag, "mcap")
+    watch = RecorderWatch(probe.node)
     wait_recording(probe, ["recorder_mcap"], [rec])
     obs = RunObserver(probe.node)
     executor = launch(
@@ -306,6 +328,7 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
         what="the executor",
         watch=[executor],
     )
+    wait_hearing(watch, probe, ["recorder_mcap"], [rec, executor])
     sim = launch(
         "surveillance_sim",
         "sim_node",
@@ -383,7 +406,7 @@ def test_the_player_replays_a_bag_into_a_fresh_subscriber(
     assert player.popen.returncode == 0, player.output()
     for name, rs in records.items():
         assert [plain(m) for m in heard[name]] == [r.fields for r in rs], name
-    for t in topics.LATCHED_TOPICS:
+    for t in LATCHED:
         assert heard[absolute(t)] == [], t  # not chosen, not played
     # the recorded timing, slowed down RATE times: the replay takes at least that long
     # (a lower bound: a loaded machine only makes it longer)

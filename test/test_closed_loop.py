@@ -162,6 +162,13 @@ def test_the_executor_killed_and_restarted_resynchronises(
             what="the restarted executor's status publisher",
             watch=procs,
         )
+        # and until it has heard the simulator (discovery can take seconds under load)
+        probe.wait_for(
+            lambda: any(int(v["step"]) > restarted_at[0] for v in obs.executor_log),
+            60.0,
+            what="the restarted executor's first decision",
+            watch=procs,
+        )
 
     steps = 150
     obs = run_closed_loop(

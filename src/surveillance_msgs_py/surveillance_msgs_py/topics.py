@@ -36,6 +36,11 @@ EXECUTOR_STATUS: Final = "surveillance/executor/status"
 #: ``diagnostic_msgs/DiagnosticStatus``, latched: the synthesis node's summary.
 SYNTHESIS_SUMMARY: Final = "surveillance/synthesis/summary"
 
+#: ``diagnostic_msgs/DiagnosticStatus``, latched: a recorder's view of its topics, 4 Hz
+#: (publishers it has discovered and messages it wrote, per topic). Not in ALL_TOPICS:
+#: recorders do not record each other unless asked to.
+RECORDER_STATUS: Final = "surveillance/recorder/status"
+
 #: ``std_srvs/Trigger`` service: put the simulation back at its initial state.
 SIM_RESET: Final = "surveillance/sim/reset"
 
@@ -65,7 +70,8 @@ TYPES: Final = {
     SIM_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     EXECUTOR_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     SYNTHESIS_SUMMARY: "diagnostic_msgs/msg/DiagnosticStatus",
+    RECORDER_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
 }
 
 #: The topics published latched (:data:`surveillance_msgs_py.qos.LATCHED`).
-LATCHED_TOPICS: Final = frozenset({MAP, SYNTHESIS_SUMMARY})
+LATCHED_TOPICS: Final = frozenset({MAP, SYNTHESIS_SUMMARY, RECORDER_STATUS})

@@ -3,17 +3,21 @@
 Used by the demo, the node benchmark and the tests. A :class:`RunObserver` subscribes
 an existing rclpy node to the status and belief topics and keeps, per step, what the
 simulator and the executor reported; :meth:`RunObserver.summary` condenses a run.
+A :class:`RecorderWatch` follows recorders' statuses, to start a run only once they
+hear every publisher of it.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
+from rclpy.qos import HistoryPolicy, QoSProfile
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells
@@ -86,3 +90,45 @@ class RunObserver:
     def summary(self) -> dict[str, Any]:
         """Steps, largest beliefs, predicate recurrences, faults and whether the spec held."""
         return summarize(self.sim, self.executor)
+
+
+#: Topics the executor publishes: a recorder must hear them before a run starts.
+EXECUTOR_TOPICS = (
+    topics.WAYPOINT,
+    topics.BELIEF_EXACT,
+    topics.BELIEF_ABSTRACT,
+    topics.EXECUTOR_STATUS,
+)
+
+
+@dataclass
+class RecorderWatch:
+    """The latest status of each recorder (``surveillance/recorder/status``) on a node."""
+
+    node: Node
+    latest: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        profile = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=100,
+            reliability=qos.LATCHED.reliability,
+            durability=qos.LATCHED.durability,
+        )
+        self.node.create_subscription(
+            DiagnosticStatus, topics.RECORDER_STATUS, self._on_status, profile
+        )
+
+    def _on_status(self, msg: DiagnosticStatus) -> None:
+        self.latest[msg.name.lstrip("/")] = from_status(msg)
+
+    def hears(self, recorders: Iterable[str], names: Iterable[str]) -> bool:
+        """Whether every recorder (node name) has discovered a publisher of every topic."""
+        wanted = [self.node.resolve_topic_name(t) for t in names]
+        for rec in recorders:
+            status = self.latest.get(rec)
+            if status is None:
+                return False
+            if any(int(status.get(f"publishers:{t}", "0")) < 1 for t in wanted):
+                return False
+        return True

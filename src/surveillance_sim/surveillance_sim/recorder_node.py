@@ -16,6 +16,10 @@ since the epoch), made strictly increasing. SIGINT and SIGTERM are taken between
 callbacks: the recorder then writes the messages DDS received before the signal that
 it had not taken yet and closes the bag (index and ``metadata.yaml``) before it exits,
 so a stopped run loses nothing received.
+
+Four times a second the recorder publishes its status (latched, on
+``surveillance/recorder/status``): per topic the publishers it has discovered and the
+messages it wrote, so a launcher can start a run only once the recorder hears it all.
 """
 
 from __future__ import annotations
@@ -27,6 +31,7 @@ from collections.abc import Sequence
 from typing import Any, cast
 
 import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.qos import (
@@ -40,10 +45,14 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import float_param, str_param
+from surveillance_msgs_py.status import to_status
 from surveillance_sim.bag import STORAGES, BagError, BagWriter, make_qos
 
 #: Depth of the recorder's subscriptions to other topics (the suite's use ``qos.STEP``).
 DEPTH = qos.STEP.depth
+
+#: Seconds between the recorder's status messages.
+STATUS_PERIOD = 0.25
 
 
 def message_class(msgtype: str) -> type:
@@ -143,6 +152,11 @@ class RecorderNode(Node):
             else:
                 self.pending[topic] = name
         self.create_timer(float(self.get_parameter("flush_period").value), self.writer.flush)
+        self.names = [self.resolve_topic_name(n) for n in names]
+        self.pub_status = self.create_publisher(
+            DiagnosticStatus, topics.RECORDER_STATUS, qos.LATCHED
+        )
+        self.create_timer(STATUS_PERIOD, self._status)
         if self.pending:
             self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
         self.get_logger().info(
@@ -164,6 +178,18 @@ class RecorderNode(Node):
 
         # rclpy passes the message info to a callback of two arguments
         self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
+
+    def _status(self) -> None:
+        """What the recorder hears: publishers discovered and messages written, per topic."""
+        values: dict[str, object] = {
+            "bag": str(self.writer.path),
+            "storage": self.writer.storage,
+            "messages": sum(self.writer.counts.values()),
+        }
+        for topic in self.names:
+            values[f"publishers:{topic}"] = self.count_publishers(topic)
+            values[f"messages:{topic}"] = self.writer.counts.get(topic, 0)
+        self.pub_status.publish(to_status(self.get_fully_qualified_name(), values))
 
     def _discover(self) -> None:
         if not self.pending:
