@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import shutil
 import signal
+import sqlite3
 import subprocess
 import time
 from collections.abc import Callable, Iterator
@@ -245,6 +246,31 @@ def compare_with_published(
         assert all(step_of(g) == 0 for g in got[: len(got0)]), topic
 
 
+def check_storage_file(path: Path) -> None:
+    """What Jazzy's storage plugins expect of the file beyond its messages."""
+    if path.suffix == ".mcap":
+        from mcap.reader import make_reader
+
+        with path.open("rb") as f:
+            reader = make_reader(f)
+            assert reader.get_header().profile == "ros2"
+            summary = reader.get_summary()
+            assert summary is not None and summary.statistics is not None
+            assert {s.encoding for s in summary.schemas.values()} == {"ros2msg"}
+            assert {c.message_encoding for c in summary.channels.values()} == {"cdr"}
+            assert summary.chunk_indexes, "an indexed file: readers can seek"
+    else:
+        db = sqlite3.connect(f"file:{path}?mode=ro", uri=True)
+        try:
+            tables = {r[0] for r in db.execute("SELECT name FROM sqlite_master WHERE type='table'")}
+            assert {"topics", "messages", "metadata", "schema", "message_definitions"} <= tables
+            assert db.execute("SELECT metadata_version FROM metadata").fetchall() == [(9,)]
+            encodings = {r[0] for r in db.execute("SELECT encoding FROM message_definitions")}
+            assert encodings == {"ros2msg"}
+        finally:
+            db.close()
+
+
 @pytest.mark.parametrize("storage", STORAGES)
 def test_a_recorded_run_reads_back_with_an_independent_reader(
     recorded: Recording, storage: str
@@ -269,8 +295,10 @@ def test_a_recorded_run_reads_back_with_an_independent_reader(
         assert offered[0]["durability"] == ("transient_local" if latched else "volatile")
         # DDS discovery does not carry history and depth: rosbag2 records them as unknown
         assert offered[0]["depth"] == 0, name
+        assert offered[0]["history"] == "unknown", name
     records = read_any(bag)
     grouped = by_topic(records)
+    check_storage_file(bag / info["relative_file_paths"][0])
     # counts: the metadata's, the storage file's, and every step of the run once
     assert sum(m["message_count"] for m in meta.values()) == len(records)
     for name, m in meta.items():

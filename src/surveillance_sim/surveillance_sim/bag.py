@@ -69,15 +69,19 @@ def make_qos(
     reliable: bool,
     transient_local: bool,
     depth: int,
-    keep_all: bool = False,
+    history: int = 1,
     deadline_ns: int = 2**63 - 1,
     lifespan_ns: int = 2**63 - 1,
     lease_ns: int = 2**63 - 1,
     liveliness: int = 1,
 ) -> Qos:
-    """A publisher's offered QoS profile as rosbag2 records it in ``metadata.yaml``."""
+    """A publisher's offered QoS profile as rosbag2 records it in ``metadata.yaml``.
+
+    ``history`` and ``liveliness`` take the rmw enum values (history 1 keep-last, 2
+    keep-all, anything else unknown, as discovery reports it).
+    """
     return Qos(
-        history=QosHistory.KEEP_ALL if keep_all else QosHistory.KEEP_LAST,
+        history=QosHistory(history) if history in (0, 1, 2) else QosHistory.UNKNOWN,
         depth=depth,
         reliability=QosReliability.RELIABLE if reliable else QosReliability.BEST_EFFORT,
         durability=QosDurability.TRANSIENT_LOCAL if transient_local else QosDurability.VOLATILE,

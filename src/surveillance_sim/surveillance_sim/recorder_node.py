@@ -79,7 +79,7 @@ def offered_qos(infos: Sequence[TopicEndpointInfo]) -> list[Any]:
                 reliable=q.reliability == ReliabilityPolicy.RELIABLE,
                 transient_local=q.durability == DurabilityPolicy.TRANSIENT_LOCAL,
                 depth=int(q.depth),
-                keep_all=q.history == HistoryPolicy.KEEP_ALL,
+                history=int(q.history),
                 deadline_ns=q.deadline.nanoseconds or 2**63 - 1,
                 lifespan_ns=q.lifespan.nanoseconds or 2**63 - 1,
                 lease_ns=q.liveliness_lease_duration.nanoseconds or 2**63 - 1,
