@@ -660,3 +660,44 @@ def test_recorder_parameters_are_checked(
     player = launch("surveillance_sim", "player_node", ros_args=["-p", f"bag:={existing}"])
     assert player.popen.wait(30) == 2
     assert "no metadata.yaml" in player.output() and "Traceback" not in player.output()
+
+
+def test_a_recorder_given_other_topics_subscribes_once_it_discovers_them(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    bag = tmp_path / "other"
+    rec = recorder(
+        launch,
+        bag,
+        "sqlite3",
+        "-p", "topics:=[chatter/other, surveillance/map]",
+        "-p", "discovery_period:=0.1",
+    )  # fmt: skip
+    watch = RecorderWatch(probe.node)
+    probe.wait_for(lambda: "recorder_sqlite3" in watch.latest, 20.0, what="its status", watch=[rec])
+    assert watch.latest["recorder_sqlite3"]["publishers:/chatter/other"] == "0"
+    profile = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
+    pub = probe.publisher("chatter/other", String, profile)
+    probe.wait_for(
+        lambda: pub.get_subscription_count() >= 1, 20.0, what="the recorder to subscribe"
+    )
+    sent = [f"message {i}" for i in range(20)]
+    for text in sent:
+        pub.publish(String(data=text))
+        probe.spin_for(0.01)
+    probe.wait_for(
+        lambda: watch.latest["recorder_sqlite3"].get("messages:/chatter/other") == "20",
+        20.0,
+        what="20 messages recorded",
+        watch=[rec],
+    )
+    stop_cleanly(rec)
+    meta = topic_metadata(bag)
+    assert set(meta) == {"/chatter/other"}  # the map had no publisher
+    assert meta["/chatter/other"]["type"] == "std_msgs/msg/String"
+    offered = meta["/chatter/other"]["offered_qos_profiles"]
+    assert [(q["reliability"], q["durability"]) for q in offered] == [("reliable", "volatile")]
+    assert [r.fields["data"] for r in read_any(bag)] == sent
