@@ -494,7 +494,9 @@ def test_the_report_draws_the_published_beliefs(
     recorded: Recording, tmp_path: Path, node_env: dict[str, str], storage: str
 ) -> None:
     out = tmp_path / "report"
-    done = run_report([str(recorded.bags[storage]), "--out", str(out)], node_env)
+    truth = storage == "sqlite3"  # one of the two also outlines the unseen target
+    args = [str(recorded.bags[storage]), "--out", str(out), *(["--truth"] if truth else [])]
+    done = run_report(args, node_env)
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
     world = recorded.solved.world
@@ -519,9 +521,18 @@ def test_the_report_draws_the_published_beliefs(
         assert exact == set(obs.exact[k]), k
         assert only_abstract == set(obs.abstract[k] - obs.exact[k]), k
         assert {c for c, s in shade.items() if s == "obstacle"} == set(world.grid.obstacles)
-        # the agent where the simulator had it
+        # the agent where the simulator had it, the target where it was seen
         y, x = report.cell_box(geometry, int(obs.sim[k]["agent"]), px)
         assert tuple(pixels[y + px // 2, x + px // 2]) in (report.AGENT, report.TARGET)
+        target = report.cell_box(geometry, int(obs.sim[k]["target"]), px)
+        middle = tuple(pixels[target[0] + px // 2, target[1] + px // 2])
+        corner = tuple(pixels[target[0] + px // 4 + 1, target[1] + px // 4 + 1])
+        if obs.sim[k]["seen"] != "":
+            assert middle == corner == report.TARGET, k
+        elif truth:
+            assert corner == report.TARGET and middle != report.TARGET, k
+        else:
+            assert report.TARGET not in (middle, corner), k
     gif = Image.open(out / "run.gif")
     assert gif.format == "GIF" and gif.size == size and gif.n_frames == STEPS + 1
     gif.seek(STEPS)

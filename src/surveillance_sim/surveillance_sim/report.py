@@ -5,7 +5,8 @@ A bag of a run (:mod:`surveillance_sim.recorder_node`) in; files out, in ``--out
 - ``frames/step_NNNNN.png``: the grid at each step, as in the paper's Figures 8-10:
   obstacles dark, the exact belief of the executor at that step shaded orange, the rest
   of the abstract belief's concretization γ light blue, the agent a blue square, the
-  target a red square where the agent saw it;
+  target a red square where the agent saw it (with ``--truth`` a red outline where it
+  was when unseen);
 - ``run.gif``: the same frames, animated;
 - ``belief.png``: exact belief size, its part outside the agent's sight (what ``G pK``
   bounds) and abstract belief size over the steps, the threshold K as a red line and
@@ -68,6 +69,7 @@ class Run:
     obstacles: frozenset[int]
     agent: dict[int, int] = field(default_factory=dict)
     seen: dict[int, int | None] = field(default_factory=dict)
+    truth: dict[int, int] = field(default_factory=dict)
     exact: dict[int, frozenset[int]] = field(default_factory=dict)
     abstract: dict[int, frozenset[int]] = field(default_factory=dict)
     sim: dict[int, dict[str, str]] = field(default_factory=dict)
@@ -138,6 +140,10 @@ def load_run(bag: Bag) -> Run:
         for m in _messages(bag, topics.AGENT_POSE):
             step, cell = pose_cell(geometry, _decode(bag, m))
             run.agent[step] = cell
+        current = topics.TARGET_TRUTH
+        for m in _messages(bag, topics.TARGET_TRUTH):
+            step, cell = pose_cell(geometry, _decode(bag, m))
+            run.truth[step] = cell
         current = topics.DETECTION
         for m in _messages(bag, topics.DETECTION):
             step, seen = detection_cell(geometry, _decode(bag, m))
@@ -178,8 +184,32 @@ def shade_pixel(geometry: GridGeometry, cell: int, cell_px: int) -> tuple[int, i
     return y + cell_px - 2, x + cell_px - 2
 
 
-def render_frame(run: Run, step: int, cell_px: int = 16) -> np.ndarray:
-    """Frame ``step``: caption, obstacles, beliefs shaded, agent, target where seen."""
+def _marker(
+    img: np.ndarray,
+    corner: tuple[int, int],
+    cell_px: int,
+    inset: int,
+    color: images.Color,
+    *,
+    outline: bool = False,
+) -> None:
+    """A square ``inset`` pixels inside the cell at ``corner``, filled or outlined."""
+    y, x = corner[0] + inset, corner[1] + inset
+    side = cell_px - 2 * inset
+    if not outline:
+        images.fill(img, (y, x, side, side), color)
+        return
+    for box in ((y, x, 1, side), (y + side - 1, x, 1, side), (y, x, side, 1)):
+        images.fill(img, box, color)
+    images.fill(img, (y, x + side - 1, side, 1), color)
+
+
+def render_frame(run: Run, step: int, cell_px: int = 16, *, truth: bool = False) -> np.ndarray:
+    """Frame ``step``: caption, obstacles, beliefs shaded, agent, target where seen.
+
+    With ``truth`` the target's true cell is outlined in red when the agent does not see
+    it (what the agent does not know, for whoever analyses the run).
+    """
     g = run.geometry
     img = images.canvas(CAPTION + g.rows * cell_px + 1, g.cols * cell_px + 1, WHITE)
     exact = run.exact.get(step, frozenset())
@@ -200,15 +230,12 @@ def render_frame(run: Run, step: int, cell_px: int = 16) -> np.ndarray:
     images.fill(img, (CAPTION, g.cols * cell_px, g.rows * cell_px + 1, 1), GRID)
     quarter = max(1, cell_px // 4)
     if step in run.agent:
-        y, x = cell_box(g, run.agent[step], cell_px)
-        images.fill(
-            img, (y + quarter, x + quarter, cell_px - 2 * quarter, cell_px - 2 * quarter), AGENT
-        )
-    seen = run.seen.get(step)
+        _marker(img, cell_box(g, run.agent[step], cell_px), cell_px, quarter, AGENT)
+    seen, hidden = run.seen.get(step), run.truth.get(step)
     if seen is not None:
-        y, x = cell_box(g, seen, cell_px)
-        inset = quarter + 1
-        images.fill(img, (y + inset, x + inset, cell_px - 2 * inset, cell_px - 2 * inset), TARGET)
+        _marker(img, cell_box(g, seen, cell_px), cell_px, quarter + 1, TARGET)
+    elif truth and hidden is not None:
+        _marker(img, cell_box(g, hidden, cell_px), cell_px, quarter + 1, TARGET, outline=True)
     room = img.shape[1] - 4
     captions = (
         f"STEP {step}  EXACT {len(exact)}  ABSTRACT {len(abstract)}",
@@ -322,6 +349,7 @@ def write_report(
     cell_px: int = 16,
     every: int = 1,
     delay_cs: int = 10,
+    truth: bool = False,
 ) -> ReportFiles:
     """Read the bag at ``bag_path`` and write its report into the folder ``out``."""
     bag = read_bag(bag_path)
@@ -334,7 +362,7 @@ def write_report(
     written: list[Path] = []
     gif_frames: list[np.ndarray] = []
     for step in run.steps[::every]:
-        img = render_frame(run, step, cell_px)
+        img = render_frame(run, step, cell_px, truth=truth)
         path = frames_dir / f"step_{step:05d}.png"
         path.write_bytes(images.png_bytes(img))
         written.append(path)
@@ -361,6 +389,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--cell-px", type=int, default=16, help="pixels per cell (4 to 64)")
     parser.add_argument("--every", type=int, default=1, help="draw every K-th step")
     parser.add_argument("--delay", type=int, default=10, help="GIF frame time, 1/100 s")
+    parser.add_argument(
+        "--truth", action="store_true", help="outline the target's true cell when unseen"
+    )
     args = parser.parse_args(argv)
     if not 4 <= args.cell_px <= 64:
         parser.error("--cell-px: expected 4 to 64")
@@ -369,7 +400,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     out = Path(args.out) if args.out else Path(str(Path(args.bag)).rstrip("/") + "-report")
     try:
         files = write_report(
-            args.bag, out, cell_px=args.cell_px, every=args.every, delay_cs=args.delay
+            args.bag,
+            out,
+            cell_px=args.cell_px,
+            every=args.every,
+            delay_cs=args.delay,
+            truth=args.truth,
         )
     except BagError as exc:
         print(f"report: error: {exc}", file=sys.stderr)

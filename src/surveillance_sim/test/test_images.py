@@ -66,6 +66,7 @@ def small_run() -> report.Run:
     run = report.Run(GridGeometry(3, 4), frozenset({5}))
     run.agent = {0: 0, 1: 1}
     run.seen = {0: None, 1: 6}
+    run.truth = {0: 9, 1: 6}
     run.exact = {0: frozenset({3, 7, 11}), 1: frozenset({6})}
     run.abstract = {0: frozenset({2, 3, 7, 10, 11}), 1: frozenset({6, 7})}
     base = {"exact_in_abstract": "True", "threshold": "3", "holds:p3": "True"}
@@ -95,6 +96,14 @@ def test_a_frame_shades_exactly_the_beliefs_and_marks_agent_and_target() -> None
     y, x = report.cell_box(run.geometry, 6, 12)
     assert tuple(report.render_frame(run, 1, 12)[y + 6, x + 6]) == report.TARGET
     assert tuple(report.render_frame(run, 0, 12)[y + 6, x + 6]) == report.WHITE
+    # the unseen target's true cell (9) only with truth, as an outline over the shading
+    y, x = report.cell_box(run.geometry, 9, 12)
+    plain, shown = report.render_frame(run, 0, 12), report.render_frame(run, 0, 12, truth=True)
+    assert report.TARGET not in {tuple(int(v) for v in p) for p in plain.reshape(-1, 3)}
+    assert tuple(shown[y + 4, x + 4]) == report.TARGET  # the outline's corner
+    assert tuple(shown[y + 6, x + 6]) == report.WHITE  # hollow
+    sy, sx = report.shade_pixel(run.geometry, 9, 12)
+    assert tuple(shown[sy, sx]) == tuple(plain[sy, sx])
 
 
 def test_the_plot_draws_the_threshold_and_the_series() -> None:
