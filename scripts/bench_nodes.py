@@ -76,10 +76,7 @@ def run(
             )
             procs.append(recorder)
             deadline = time.monotonic() + 30
-            while time.monotonic() < deadline and not all(
-                "recorder_node" in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}
-                for t in topics.ALL_TOPICS
-            ):
+            while time.monotonic() < deadline and not watch.started(["recorder_node"]):
                 spin.spin_once(timeout_sec=0.05)
         procs.append(
             NodeProcess(

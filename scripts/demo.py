@@ -68,40 +68,29 @@ def main() -> int:
         qos.LATCHED,
     )
     procs: list[NodeProcess] = []
+
+    def launch(package: str, name: str, ros_args: list[str]) -> NodeProcess:
+        proc = NodeProcess(package, name, env=env, log_dir=run_dir, ros_args=ros_args)
+        procs.append(proc)
+        return proc
+
     bag = run_dir / "demo-bag"
     watch = RecorderWatch(node)
     try:
-        recorder = NodeProcess(
-            "surveillance_sim",
-            "recorder_node",
-            env=env,
-            log_dir=run_dir,
-            ros_args=["-p", f"bag:={bag}"],
-        )
-        procs.append(recorder)
-        spin_until(
-            executor,
-            lambda: all(
-                "recorder_node" in {i.node_name for i in node.get_subscriptions_info_by_topic(t)}
-                for t in topics.ALL_TOPICS
-            ),
-            30.0,
-            [recorder],
-        )
-        synth = NodeProcess(
+        recorder = launch("surveillance_sim", "recorder_node", ["-p", f"bag:={bag}"])
+        spin_until(executor, lambda: watch.started(["recorder_node"]), 30.0, [recorder])
+        synth = launch(
             "surveillance_synth",
             "synthesis_node",
-            env=env,
-            log_dir=run_dir,
-            ros_args=[
+            [
                 "-p", f"game:={world}",
                 "-p", "spec:=GF p1 & GF goal",
                 "-p", "partition:=p7",
                 "-p", f"strategy_out:={strategy}",
-                "-p", "linger:=3.0",
+                "-p", "linger:=10.0",
+                "-p", "wait_subscribers:=2",  # this script and the recorder
             ],
         )  # fmt: skip
-        procs.append(synth)
         spin_until(executor, lambda: bool(summaries) or not synth.alive, 120.0, [])
         status = synth.popen.wait(60)
         if status != 0 or not summaries:
@@ -114,25 +103,16 @@ def main() -> int:
             f"{s['strategy_nodes']} strategy nodes -> {strategy}"
         )
         observer = RunObserver(node)
-        ex_node = NodeProcess(
-            "surveillance_synth",
-            "executor_node",
-            env=env,
-            log_dir=run_dir,
-            ros_args=["-p", f"strategy:={strategy}"],
-        )
-        procs.append(ex_node)
+        ex_node = launch("surveillance_synth", "executor_node", ["-p", f"strategy:={strategy}"])
         spin_until(
             executor, lambda: node.count_publishers(topics.EXECUTOR_STATUS) > 0, 30.0, [ex_node]
         )
         # the recorder must have discovered the executor, or it misses the first steps
         spin_until(executor, lambda: watch.hears(["recorder_node"], EXECUTOR_TOPICS), 60.0, procs)
-        sim = NodeProcess(
+        sim = launch(
             "surveillance_sim",
             "sim_node",
-            env=env,
-            log_dir=run_dir,
-            ros_args=[
+            [
                 "-p", f"world:={world}",
                 "-p", f"policy:={args.policy}",
                 "-p", f"seed:={args.seed}",
@@ -141,7 +121,6 @@ def main() -> int:
                 "-p", "wait_nodes:=[recorder_node]",
             ],
         )  # fmt: skip
-        procs.append(sim)
         start = time.monotonic()
         finished = spin_until(
             executor,

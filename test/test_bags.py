@@ -112,17 +112,11 @@ def wait_hearing(
     )
 
 
-def wait_recording(probe: TopicProbe, names: list[str], procs: list[NodeProcess]) -> None:
-    """Wait until the named recorder nodes subscribe to every topic of the suite."""
-
-    def ready() -> bool:
-        for t in topics.ALL_TOPICS:
-            subs = {i.node_name for i in probe.node.get_subscriptions_info_by_topic(t)}
-            if not set(names) <= subs:
-                return False
-        return True
-
-    probe.wait_for(ready, 20.0, what=f"{names} to subscribe", watch=procs)
+def wait_recording(
+    watch: RecorderWatch, probe: TopicProbe, names: list[str], procs: list[NodeProcess]
+) -> None:
+    """Wait until the named recorders report: they have subscribed to all their topics."""
+    probe.wait_for(lambda: watch.started(names), 20.0, what=f"{names} to start", watch=procs)
 
 
 @dataclass
@@ -163,7 +157,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
             bags = {s: tmp / f"run_{s}" for s in STORAGES}
             recs = [recorder(launch, bags[s], s) for s in STORAGES]
             names = [f"recorder_{s}" for s in STORAGES]
-            wait_recording(probe, names, recs)
+            wait_recording(watch, probe, names, recs)
             strategy = tmp / "p5.json"
             synth = launch(
                 "surveillance_synth",
@@ -345,7 +339,7 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
     bag = tmp_path / "stopped"
     rec = recorder(launch, bag, "mcap")
     watch = RecorderWatch(probe.node)
-    wait_recording(probe, ["recorder_mcap"], [rec])
+    wait_recording(watch, probe, ["recorder_mcap"], [rec])
     obs = RunObserver(probe.node)
     executor = launch(
         "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
@@ -390,6 +384,26 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
     assert "closed" in rec.output()
 
 
+def check_replay(
+    probe: TopicProbe,
+    player: NodeProcess,
+    records: dict[str, list[Record]],
+    heard: dict[str, list[Any]],
+) -> None:
+    """The player published every record of the bag, per topic in the bag's order."""
+    total = sum(len(v) for v in records.values())
+    probe.wait_for(
+        lambda: sum(len(v) for v in heard.values()) >= total,
+        60.0,
+        what=f"{total} replayed messages",
+        watch=[player],
+    )
+    probe.wait_for(lambda: not player.alive, 20.0, what="the player to finish")
+    assert player.popen.returncode == 0, player.output()
+    for name, rs in records.items():
+        assert [plain(m) for m in heard[name]] == [r.fields for r in rs], name
+
+
 #: Playback speed of the timed replay: slow enough that its length is well above jitter.
 RATE = 0.5
 
@@ -423,17 +437,7 @@ def test_the_player_replays_a_bag_into_a_fresh_subscriber(
             "-p", "linger:=0.5",
         ],
     )  # fmt: skip
-    total = sum(len(v) for v in records.values())
-    probe.wait_for(
-        lambda: sum(len(v) for v in heard.values()) >= total,
-        60.0,
-        what=f"{total} replayed messages",
-        watch=[player],
-    )
-    probe.wait_for(lambda: not player.alive, 20.0, what="the player to finish")
-    assert player.popen.returncode == 0, player.output()
-    for name, rs in records.items():
-        assert [plain(m) for m in heard[name]] == [r.fields for r in rs], name
+    check_replay(probe, player, records, heard)
     for t in LATCHED:
         assert heard[absolute(t)] == [], t  # not chosen, not played
     # the recorded timing, slowed down RATE times: the replay takes at least that long
@@ -453,17 +457,7 @@ def test_the_player_as_fast_as_possible_keeps_order(
         "player_node",
         ros_args=["-p", f"bag:={bag}", "-p", "rate:=0.0", "-p", "wait_subscribers:=1"],
     )
-    total = sum(len(v) for v in records.values())
-    probe.wait_for(
-        lambda: sum(len(v) for v in heard.values()) >= total,
-        60.0,
-        what=f"{total} replayed messages",
-        watch=[player],
-    )
-    for name, rs in records.items():
-        assert [plain(m) for m in heard[name]] == [r.fields for r in rs], name
-    probe.wait_for(lambda: not player.alive, 20.0, what="the player to finish")
-    assert player.popen.returncode == 0
+    check_replay(probe, player, records, heard)
 
 
 def run_report(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
@@ -641,7 +635,7 @@ def test_a_recorder_with_nothing_to_hear_leaves_an_empty_bag_the_report_refuses(
 ) -> None:
     bag = tmp_path / "quiet"
     rec = recorder(launch, bag, "sqlite3")
-    wait_recording(probe, ["recorder_sqlite3"], [rec])
+    wait_recording(RecorderWatch(probe.node), probe, ["recorder_sqlite3"], [rec])
     stop_cleanly(rec, signal.SIGTERM)
     assert (bag / "metadata.yaml").is_file() and (bag / "quiet.db3").is_file()
     assert read_any(bag) == []
@@ -712,3 +706,48 @@ def test_a_recorder_given_other_topics_subscribes_once_it_discovers_them(
     offered = meta["/chatter/other"]["offered_qos_profiles"]
     assert [(q["reliability"], q["durability"]) for q in offered] == [("reliable", "volatile")]
     assert [r.fields["data"] for r in read_any(bag)] == sent
+
+
+def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    # The recorder is frozen (SIGSTOP) for the second half of a run, so when the run
+    # is over everything after step 50 still waits for it (in its socket buffers, or
+    # with the publishers for resending); it is then resumed and told to stop at once:
+    # the bag must hold the whole run anyway.
+    solved = synthesize_to("paper5x5", "G p5", None, tmp_path / "p5.json")
+    bag = tmp_path / "behind"
+    # what it never received comes again at the publishers' next heartbeat (3 s)
+    rec = recorder(launch, bag, "mcap", "-p", "drain_quiet:=4.0", "-p", "drain_limit:=20.0")
+    watch = RecorderWatch(probe.node)
+    wait_recording(watch, probe, ["recorder_mcap"], [rec])
+    steps = 120
+    obs = RunObserver(probe.node)
+    executor = launch(
+        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
+    )
+    wait_hearing(watch, probe, ["recorder_mcap"], [rec, executor])
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(
+            solved.world_path, max_steps=steps, wait_subscribers=2, wait_nodes=["recorder_mcap"]
+        ),
+    )
+    procs = [sim, executor]
+    try:
+        probe.wait_for(lambda: obs.last_step >= 50, 60.0, what="step 50", watch=procs)
+        rec.popen.send_signal(signal.SIGSTOP)
+        probe.wait_for(lambda: obs.done, 60.0, what=f"{steps} steps", watch=procs)
+    finally:
+        rec.popen.send_signal(signal.SIGCONT)
+    stop_cleanly(rec, signal.SIGINT)  # the publishers are still there to resend
+    for proc in procs:
+        stop_cleanly(proc)
+    grouped = by_topic(read_any(bag))
+    for t in STEP_TOPICS:
+        steps_in_bag = {step_of(r.fields) for r in grouped[absolute(t)]}
+        assert steps_in_bag == set(range(steps + 1)), (
+            t,
+            sorted(set(range(steps + 1)) - steps_in_bag),
+        )

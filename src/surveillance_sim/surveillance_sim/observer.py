@@ -122,6 +122,10 @@ class RecorderWatch:
     def _on_status(self, msg: DiagnosticStatus) -> None:
         self.latest[msg.name.lstrip("/")] = from_status(msg)
 
+    def started(self, recorders: Iterable[str]) -> bool:
+        """Whether every recorder (node name) reported: it subscribed to all its topics."""
+        return all(rec in self.latest for rec in recorders)
+
     def hears(self, recorders: Iterable[str], names: Iterable[str]) -> bool:
         """Whether every recorder (node name) has discovered a publisher of every topic."""
         wanted = [self.node.resolve_topic_name(t) for t in names]

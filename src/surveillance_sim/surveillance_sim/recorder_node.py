@@ -13,9 +13,10 @@ recorded). Other topics are subscribed once discovery shows a publisher, with a 
 matching what the publishers offer. Every ``flush_period`` seconds the bag's storage
 file gets what arrived so far. A message's timestamp is the time DDS received it (ns
 since the epoch), made strictly increasing. SIGINT and SIGTERM are taken between
-callbacks: the recorder then writes the messages DDS received before the signal that
-it had not taken yet and closes the bag (index and ``metadata.yaml``) before it exits,
-so a stopped run loses nothing received.
+callbacks: the recorder then takes the messages published before the signal that are
+still queued or on their way (until one published later comes, or none for 0.5 s, at
+most 5 s) and closes the bag (index and ``metadata.yaml``) before it exits, so a
+stopped run loses nothing it was sent before the signal.
 
 Four times a second the recorder publishes its status (latched, on
 ``surveillance/recorder/status``): per topic the publishers it has discovered and the
@@ -131,6 +132,18 @@ class RecorderNode(Node):
             0.5,
             float_param("Seconds between looks for publishers of other topics.", 0.05, 60.0),
         )
+        p(
+            "drain_quiet",
+            0.5,
+            float_param(
+                "On a signal: stop taking messages after this many quiet seconds.", 0.0, 60.0
+            ),
+        )
+        p(
+            "drain_limit",
+            5.0,
+            float_param("On a signal: take messages for at most this many seconds.", 0.0, 600.0),
+        )
         bag = str(self.get_parameter("bag").value)
         if not bag:
             raise BagError("bag: a folder for the bag is required (-p bag:=PATH)")
@@ -141,7 +154,7 @@ class RecorderNode(Node):
         self.pending: dict[str, str] = {}
         self.subscribed: dict[str, str] = {}
         self.dropped: dict[str, int] = {}
-        self.last_received = 0
+        self.last_sent = 0
         suite = {self.resolve_topic_name(t): t for t in topics.TYPES}
         for name in names:
             topic = self.resolve_topic_name(name)
@@ -174,7 +187,9 @@ class RecorderNode(Node):
         self.subscribed[topic] = msgtype
 
         def take(data: bytes, info: dict[str, Any]) -> None:
-            self._on_message(topic, msgtype, data, int(info.get("received_timestamp") or 0))
+            received = int(info.get("received_timestamp") or 0) or time.time_ns()
+            self.last_sent = int(info.get("source_timestamp") or 0) or received
+            self._on_message(topic, msgtype, data, received)
 
         # rclpy passes the message info to a callback of two arguments
         self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
@@ -209,19 +224,21 @@ class RecorderNode(Node):
         if not self.writer.has_topic(topic):
             infos = self.get_publishers_info_by_topic(topic)
             self.writer.add_topic(topic, msgtype, offered_qos(infos))
-        self.last_received = received_ns or time.time_ns()
-        self.writer.write(topic, data, self.last_received)
+        self.writer.write(topic, data, received_ns)
 
-    def drain(self, limit_s: float = 5.0, quiet_s: float = 0.1) -> None:
-        """Take the messages DDS received for the recorder before now.
+    def drain(self, limit_s: float, quiet_s: float) -> None:
+        """Take the messages published before now that are still on their way.
 
-        Stops at the first message received later, after ``quiet_s`` without any, or
-        after ``limit_s`` (a recorder far behind a fast run).
+        A recorder behind a fast run (or starved of CPU) has messages queued in DDS or
+        not yet received; it takes them until one was published after now, none came
+        for ``quiet_s``, or ``limit_s`` passed. (What a recorder did not receive at all,
+        frozen or with its socket buffers full, the publishers send again after their
+        next heartbeat, seconds later: a ``quiet_s`` above that waits for it.)
         """
         stop_ns = time.time_ns()
         end = time.monotonic() + limit_s
         quiet_until = time.monotonic() + quiet_s
-        while time.monotonic() < min(end, quiet_until) and self.last_received <= stop_ns:
+        while time.monotonic() < min(end, quiet_until) and self.last_sent <= stop_ns:
             before = sum(self.writer.counts.values())
             rclpy.spin_once(self, timeout_sec=0.02)
             if sum(self.writer.counts.values()) != before:
@@ -232,7 +249,10 @@ class RecorderNode(Node):
         writer = getattr(self, "writer", None)
         if writer is not None and not writer.closed:
             if rclpy.ok():
-                self.drain()
+                self.drain(
+                    float(self.get_parameter("drain_limit").value),
+                    float(self.get_parameter("drain_quiet").value),
+                )
             writer.close()
             counts = ", ".join(f"{t}={n}" for t, n in writer.counts.items())
             self.get_logger().info(f"bag {writer.path} closed: {counts or 'no messages'}")
