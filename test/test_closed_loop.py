@@ -189,13 +189,15 @@ def test_the_executor_killed_and_restarted_resynchronises(
     assert again and int(again[-1]["resyncs"]) >= 1, "the restarted executor never resynchronised"
     back = int(again[0]["step"])
     resynced = [int(v["step"]) for v in again if v["resynced"] == "True"]
-    assert resynced, "the restarted executor never resynchronised"
     # Until the simulator hears the new executor its waypoints are late (the agent
     # stays, a pose_off_command fault, another resync); the last resync is the one
     # that holds. It comes from the evidence the new executor heard: a sighting, or
     # (with case 1's large abstract beliefs) the hidden cells alone; from there on the
-    # strategy is followed with exact ⊆ γ(abstract).
-    first = resynced[-1]
+    # strategy is followed with exact ⊆ γ(abstract). (The probe may hear the new
+    # executor only after its first statuses, so the step after the last resync is
+    # where its resync counter reaches its final value.)
+    final = int(again[-1]["resyncs"])
+    first = next(int(v["step"]) for v in again if int(v["resyncs"]) == final)
     heard = [k for k in range(back, first + 1) if obs.sim[k]["seen"] != ""]
     print(f"killed at {killed}, back at {back}, resynchronised at {resynced}, sightings {heard}")
     for v in again:
