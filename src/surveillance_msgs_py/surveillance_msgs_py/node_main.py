@@ -1,13 +1,12 @@
 """The Jazzy ``main()`` every node of the suite shares.
 
-SIGINT raises ``KeyboardInterrupt`` and SIGTERM ``ExternalShutdownException`` inside
-``rclpy.spin``; both end the node cleanly with exit status 0, also when the signal
-arrives while the node is still being constructed.
-
-A node that must finish what it is doing when signalled (the recorder closing its bag)
-runs ``graceful``: rclpy installs no signal handlers, SIGINT and SIGTERM only raise a
-flag, and the node is spun one callback at a time until the flag is up (or until it says
-it is ``finished``), so a signal never lands in the middle of a callback.
+rclpy installs no signal handlers: SIGINT and SIGTERM only raise a flag, and the node
+is spun one callback at a time until the flag is up (or until it says it is
+``finished``). So a signal never lands in the middle of a callback (the recorder closes
+its bag whole) nor in rclpy's own construction of an executor (rclpy's handlers, which
+raise inside ``rclpy.spin``, could leave a half-built executor that prints a traceback
+when collected); the node ends with exit status 0, also when signalled while it is
+still being constructed.
 """
 
 import signal
@@ -21,7 +20,7 @@ from rclpy.exceptions import (
     InvalidParameterValueException,
     ParameterException,
 )
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -55,29 +54,26 @@ def run_node(
     args: Sequence[str] | None = None,
     user_errors: tuple[type[Exception], ...] = (),
     *,
-    graceful: bool = False,
     finished: Callable[[Node], bool] | None = None,
 ) -> int:
     """Initialise rclpy, spin the node ``factory()`` builds until shutdown, return 0.
 
     A user's mistake found while building the node (a bad parameter, one of
     ``user_errors`` such as an unreadable world file) is printed as one line on
-    stderr and the status is :data:`EXIT_BAD_INPUT`, without a traceback. With
-    ``graceful`` (implied by ``finished``) signals are flags checked between callbacks,
-    and the node also stops once ``finished(node)`` is true.
+    stderr and the status is :data:`EXIT_BAD_INPUT`, without a traceback. The node
+    also stops once ``finished(node)`` is true.
     """
-    graceful = graceful or finished is not None
-    flag = _StopFlag() if graceful else None
-    options = SignalHandlerOptions.NO if graceful else None
-    rclpy.init(args=None if args is None else list(args), signal_handler_options=options)
+    flag = _StopFlag()
+    rclpy.init(
+        args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO
+    )
     node = None
+    executor = SingleThreadedExecutor()
     try:
         node = factory()
-        if flag is None:
-            rclpy.spin(node)
-        else:
-            while flag.signal is None and not (finished is not None and finished(node)):
-                rclpy.spin_once(node, timeout_sec=0.05)
+        executor.add_node(node)
+        while flag.signal is None and not (finished is not None and finished(node)):
+            executor.spin_once(timeout_sec=0.05)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (*PARAMETER_ERRORS, *user_errors) as exc:
@@ -90,8 +86,8 @@ def run_node(
         # a signal shut the context down while the node or its executor was being built
     finally:
         if node is not None:
-            node.destroy_node()
+            node.destroy_node()  # still in the executor: it may spin to finish its work
+        executor.shutdown()
         rclpy.try_shutdown()
-        if flag is not None:
-            flag.restore()
+        flag.restore()
     return 0

@@ -14,8 +14,8 @@ matching what the publishers offer. Every ``flush_period`` seconds the bag's sto
 file gets what arrived so far. A message's timestamp is the time DDS received it (ns
 since the epoch), made strictly increasing. SIGINT and SIGTERM are taken between
 callbacks: the recorder then takes the messages published before the signal that are
-still queued or on their way (until one published later comes, or none for 0.5 s, at
-most 5 s) and closes the bag (index and ``metadata.yaml``) before it exits, so a
+still queued or on their way (until none of those came for 0.5 s, at most 5 s) and
+closes the bag (index and ``metadata.yaml``) before it exits, so a
 stopped run loses nothing it was sent before the signal.
 
 Four times a second the recorder publishes its status (latched, on
@@ -31,7 +31,6 @@ import time
 from collections.abc import Sequence
 from typing import Any, cast
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
@@ -230,25 +229,30 @@ class RecorderNode(Node):
         """Take the messages published before now that are still on their way.
 
         A recorder behind a fast run (or starved of CPU) has messages queued in DDS or
-        not yet received; it takes them until one was published after now, none came
-        for ``quiet_s``, or ``limit_s`` passed. (What a recorder did not receive at all,
+        not yet received. It goes on taking messages (later ones too, as they come in
+        any order across topics) until none published before now came for
+        ``quiet_s``, or ``limit_s`` passed. (What a recorder did not receive at all,
         frozen or with its socket buffers full, the publishers send again after their
         next heartbeat, seconds later: a ``quiet_s`` above that waits for it.)
         """
+        executor = self.executor
+        if executor is None:
+            return  # not being spun: nothing comes in
         stop_ns = time.time_ns()
         end = time.monotonic() + limit_s
         quiet_until = time.monotonic() + quiet_s
-        while time.monotonic() < min(end, quiet_until) and self.last_sent <= stop_ns:
+        while time.monotonic() < min(end, quiet_until):
             before = sum(self.writer.counts.values())
-            rclpy.spin_once(self, timeout_sec=0.02)
-            if sum(self.writer.counts.values()) != before:
+            executor.spin_once(timeout_sec=0.02)
+            took = sum(self.writer.counts.values()) != before
+            if took and self.last_sent <= stop_ns:
                 quiet_until = time.monotonic() + quiet_s
 
     def destroy_node(self) -> None:
         """Record what DDS already received, close the bag, then destroy the node."""
         writer = getattr(self, "writer", None)
         if writer is not None and not writer.closed:
-            if rclpy.ok():
+            if self.context.ok():
                 self.drain(
                     float(self.get_parameter("drain_limit").value),
                     float(self.get_parameter("drain_quiet").value),
@@ -261,7 +265,7 @@ class RecorderNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim recorder_node``."""
-    return run_node(RecorderNode, args, (BagError,), graceful=True)
+    return run_node(RecorderNode, args, (BagError,))
 
 
 if __name__ == "__main__":
