@@ -98,7 +98,6 @@ class PlayerNode(Node):
         self.wait_until = time.monotonic() + float(self.get_parameter("wait_timeout").value)
         self.linger = float(self.get_parameter("linger").value)
         self.next = 0
-        self.published = 0
         self.started: float | None = None
         self.ended: float | None = None
         self.create_timer(0.001, self._tick)
@@ -134,12 +133,11 @@ class PlayerNode(Node):
                 break
             self.publishers_by_topic[msg.topic].publish(msg.data)
             self.next += 1
-            self.published += 1
             sent += 1
         if self.next >= len(self.messages):
             self.ended = time.monotonic()
             self.get_logger().info(
-                f"played {self.published} messages in {self.ended - self.started:.3f} s"
+                f"played {self.next} messages in {self.ended - self.started:.3f} s"
             )
 
     @property

@@ -150,21 +150,20 @@ class RecorderNode(Node):
         if not names or any(not t.strip() for t in names):
             raise BagError("topics: expected a list of topic names, got an empty name")
         self.writer = BagWriter(bag, str(self.get_parameter("storage").value))
-        self.pending: dict[str, str] = {}
-        self.subscribed: dict[str, str] = {}
-        self.dropped: dict[str, int] = {}
+        #: Topics waiting for a publisher to tell their type; topics that cannot be recorded.
+        self.pending: set[str] = set()
+        self.skipped: dict[str, str] = {}
         self.last_sent = 0
+        self.names = [self.resolve_topic_name(n) for n in names]
         suite = {self.resolve_topic_name(t): t for t in topics.TYPES}
-        for name in names:
-            topic = self.resolve_topic_name(name)
+        for topic in self.names:
             if topic in suite:
                 ours = suite[topic]
                 latched = ours in topics.LATCHED_TOPICS
                 self._subscribe(topic, topics.TYPES[ours], qos.LATCHED if latched else qos.STEP)
             else:
-                self.pending[topic] = name
+                self.pending.add(topic)
         self.create_timer(float(self.get_parameter("flush_period").value), self.writer.flush)
-        self.names = [self.resolve_topic_name(n) for n in names]
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.RECORDER_STATUS, qos.LATCHED
         )
@@ -181,14 +180,16 @@ class RecorderNode(Node):
             cls = message_class(msgtype)
         except ValueError as exc:
             self.get_logger().error(f"{topic}: not recorded: {exc}")
-            self.dropped[topic] = self.dropped.get(topic, 0) + 1
+            self.skipped[topic] = str(exc)
             return
-        self.subscribed[topic] = msgtype
 
         def take(data: bytes, info: dict[str, Any]) -> None:
             received = int(info.get("received_timestamp") or 0) or time.time_ns()
             self.last_sent = int(info.get("source_timestamp") or 0) or received
-            self._on_message(topic, msgtype, data, received)
+            if not self.writer.has_topic(topic):
+                publishers = self.get_publishers_info_by_topic(topic)
+                self.writer.add_topic(topic, msgtype, offered_qos(publishers))
+            self.writer.write(topic, data, received)
 
         # rclpy passes the message info to a callback of two arguments
         self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
@@ -203,6 +204,8 @@ class RecorderNode(Node):
         for topic in self.names:
             values[f"publishers:{topic}"] = self.count_publishers(topic)
             values[f"messages:{topic}"] = self.writer.counts.get(topic, 0)
+        for topic, reason in self.skipped.items():
+            values[f"skipped:{topic}"] = reason
         self.pub_status.publish(to_status(self.get_fully_qualified_name(), values))
 
     def _discover(self) -> None:
@@ -213,17 +216,11 @@ class RecorderNode(Node):
             types = known.get(topic)
             if not types:
                 continue
-            del self.pending[topic]
+            self.pending.discard(topic)
             if len(types) > 1:
                 self.get_logger().warning(f"{topic}: several types {types}; recording {types[0]}")
             infos = self.get_publishers_info_by_topic(topic)
             self._subscribe(topic, types[0], subscription_qos(infos))
-
-    def _on_message(self, topic: str, msgtype: str, data: bytes, received_ns: int) -> None:
-        if not self.writer.has_topic(topic):
-            infos = self.get_publishers_info_by_topic(topic)
-            self.writer.add_topic(topic, msgtype, offered_qos(infos))
-        self.writer.write(topic, data, received_ns)
 
     def drain(self, limit_s: float, quiet_s: float) -> None:
         """Take the messages published before now that are still on their way.
