@@ -26,7 +26,7 @@ import argparse
 import itertools
 import json
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -123,41 +123,30 @@ def load_run(bag: Bag) -> Run:
     statuses = _messages(bag, topics.SIM_STATUS)
     if not statuses:
         raise BagError(f"{bag.path}: no message on {topics.SIM_STATUS}: the run has no steps")
-    current = ""
+    current = topics.MAP
     try:
-        current = topics.MAP
         geometry, obstacles = map_from_msg(_decode(bag, maps[-1]))
         run = Run(geometry, obstacles)
-        current = topics.SIM_STATUS
-        for m in statuses:
-            values = _key_values(_decode(bag, m))
-            run.sim[int(values["step"])] = values
-        current = topics.EXECUTOR_STATUS
-        for m in _messages(bag, topics.EXECUTOR_STATUS):
-            values = _key_values(_decode(bag, m))
-            run.executor[int(values["step"])] = values
-        current = topics.AGENT_POSE
-        for m in _messages(bag, topics.AGENT_POSE):
-            step, cell = pose_cell(geometry, _decode(bag, m))
-            run.agent[step] = cell
-        current = topics.TARGET_TRUTH
-        for m in _messages(bag, topics.TARGET_TRUTH):
-            step, cell = pose_cell(geometry, _decode(bag, m))
-            run.truth[step] = cell
-        current = topics.DETECTION
-        for m in _messages(bag, topics.DETECTION):
-            step, seen = detection_cell(geometry, _decode(bag, m))
-            run.seen[step] = seen
-        for name, into in (
-            (topics.BELIEF_EXACT, run.exact),
-            (topics.BELIEF_ABSTRACT, run.abstract),
-        ):
-            current = name
-            for m in _messages(bag, name):
-                step, cells = belief_cells(_decode(bag, m))
-                into[step] = cells
+
+        def status(msg: Any) -> tuple[int, dict[str, str]]:
+            values = _key_values(msg)
+            return int(values["step"]), values
+
+        readers: list[tuple[str, dict[int, Any], Callable[[Any], tuple[int, Any]]]] = [
+            (topics.SIM_STATUS, run.sim, status),
+            (topics.EXECUTOR_STATUS, run.executor, status),
+            (topics.AGENT_POSE, run.agent, lambda m: pose_cell(geometry, m)),
+            (topics.TARGET_TRUTH, run.truth, lambda m: pose_cell(geometry, m)),
+            (topics.DETECTION, run.seen, lambda m: detection_cell(geometry, m)),
+            (topics.BELIEF_EXACT, run.exact, belief_cells),
+            (topics.BELIEF_ABSTRACT, run.abstract, belief_cells),
+        ]
+        for current, into, read in readers:
+            for m in _messages(bag, current):
+                step, value = read(_decode(bag, m))
+                into[step] = value  # the last message of a step wins
         current = topics.SYNTHESIS_SUMMARY
-        summaries = _messages(bag, topics.SYNTHESIS_SUMMARY)
+        summaries = _messages(bag, current)
         if summaries:
             run.synthesis = _key_values(_decode(bag, summaries[-1]), stepped=False)
     except (MessageError, KeyError, ValueError) as exc:

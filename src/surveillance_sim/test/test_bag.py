@@ -149,3 +149,35 @@ def test_the_writer_refuses_what_it_cannot_write(tmp_path: Path) -> None:
         w.add_topic("/x", "no_such_pkg/msg/Thing", [])
     w.close()
     assert read_bag(tmp_path / "new").messages == []
+
+
+def test_the_report_names_the_topic_of_a_message_that_breaks_the_conventions(
+    tmp_path: Path,
+) -> None:
+    from rclpy.serialization import serialize_message
+
+    from surveillance_msgs_py import topics
+    from surveillance_msgs_py.convert import map_msg, pose_msg
+    from surveillance_msgs_py.grid import GridGeometry
+    from surveillance_msgs_py.status import to_status
+    from surveillance_sim.report import load_run
+
+    g = GridGeometry(2, 3)
+    qos = [make_qos(reliable=True, transient_local=False, depth=1)]
+    pose = pose_msg(g, 4, 1)
+    pose.header.frame_id = "odom"
+    cases = {
+        "no-step": (topics.SIM_STATUS, to_status("sim_node", {"agent": 1}), "'step' key"),
+        "odom": (topics.AGENT_POSE, pose, "header.frame_id: expected 'map', got 'odom'"),
+    }
+    for name, (topic, msg, words) in cases.items():
+        w = BagWriter(tmp_path / name)
+        first = [(topics.MAP, map_msg(g, [2])), (topics.SIM_STATUS, to_status("s", {"step": 0}))]
+        for t, m in [*first, (topic, msg)]:
+            if not w.has_topic("/" + t):
+                w.add_topic("/" + t, topics.TYPES[t], qos)
+            w.write("/" + t, serialize_message(m), 1)
+        w.close()
+        with pytest.raises(BagError) as info:
+            load_run(read_bag(tmp_path / name))
+        assert f"{tmp_path / name}: {topic}: " in str(info.value) and words in str(info.value)
