@@ -203,12 +203,22 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
             probe.close()
 
 
+def last_complete(steps: dict[str, list[dict[str, Any]]]) -> int:
+    """The last step every per-step topic has a message of (messages as plain fields)."""
+    return min(max(step_of(m) for m in steps[absolute(t)]) for t in STEP_TOPICS)
+
+
 def by_topic(records: list[Record]) -> dict[str, list[Record]]:
     """Records grouped by topic, in the reader's order."""
     out: dict[str, list[Record]] = {}
     for r in records:
         out.setdefault(r.topic, []).append(r)
     return out
+
+
+def fields_of(grouped: dict[str, list[Record]]) -> dict[str, list[dict[str, Any]]]:
+    """The decoded fields of grouped records."""
+    return {t: [r.fields for r in rs] for t, rs in grouped.items()}
 
 
 def compare_with_published(
@@ -218,9 +228,9 @@ def compare_with_published(
 
     The simulator repeats step 0 until the executor answers, and the executor repeats
     its answer (with its counters): how many of those step-0 copies a subscriber hears
-    depends on when discovery matched it with each publisher, so the bag's step-0
-    messages must be some of the published ones; every later step must match one for
-    one. With ``upto`` only the messages of steps ``<= upto`` are compared.
+    depends on when discovery matched it with each publisher (the probe or the recorder
+    may be the later one), so the two must share a step-0 message; every later step
+    must match one for one. With ``upto`` only the messages of steps ``<= upto`` are compared.
     """
     for topic, sent in published.items():
         want = [plain(m) for m in sent]
@@ -235,7 +245,7 @@ def compare_with_published(
         got0 = [g for g in got if step_of(g) == 0]
         want0 = [w for w in want if step_of(w) == 0]
         assert got0 and want0, topic
-        assert {json.dumps(g) for g in got0} <= {json.dumps(w) for w in want0}, topic
+        assert {json.dumps(g) for g in got0} & {json.dumps(w) for w in want0}, topic
         assert got[len(got0) :] == want[len(want0) :], topic
         assert all(step_of(g) == 0 for g in got[: len(got0)]), topic
 
@@ -374,12 +384,12 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
     # what DDS had delivered when the signal came is in the bag (drained before closing)
     assert last >= at_signal, (last, at_signal)
     # every step up to the last complete one is there on every per-step topic
-    complete = min(max(step_of(r.fields) for r in grouped[absolute(t)]) for t in STEP_TOPICS)
+    complete = last_complete(fields_of(grouped))
     assert complete >= at_signal - 1
     for t in STEP_TOPICS:
         steps = {step_of(r.fields) for r in grouped[absolute(t)]}
         assert set(range(complete + 1)) <= steps, t
-    heard = min(max(step_of(plain(m)) for m in published[absolute(t)]) for t in STEP_TOPICS)
+    heard = last_complete({t: [plain(m) for m in ms] for t, ms in published.items()})
     compare_with_published(grouped, published, upto=min(complete, heard))
     assert "closed" in rec.output()
 
@@ -751,3 +761,55 @@ def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
             t,
             sorted(set(range(steps + 1)) - steps_in_bag),
         )
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+    node_env: dict[str, str],
+    storage: str,
+) -> None:
+    solved = synthesize_to("paper5x5", "G p5", None, tmp_path / "p5.json")
+    published = capture_all(probe)
+    bag = tmp_path / "killed"
+    rec = recorder(launch, bag, storage, "-p", "flush_period:=0.05")
+    watch = RecorderWatch(probe.node)
+    wait_recording(watch, probe, [f"recorder_{storage}"], [rec])
+    obs = RunObserver(probe.node)
+    executor = launch(
+        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
+    )
+    wait_hearing(watch, probe, [f"recorder_{storage}"], [rec, executor])
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(
+            solved.world_path, max_steps=0, wait_subscribers=3, wait_nodes=[f"recorder_{storage}"]
+        ),
+    )
+    procs = [sim, executor]
+    probe.wait_for(lambda: obs.last_step >= 60, 60.0, what="60 steps", watch=[*procs, rec])
+    rec.popen.send_signal(signal.SIGKILL)
+    rec.popen.wait(10)
+    for proc in procs:
+        stop_cleanly(proc)
+    done = run_report([str(bag)], node_env)
+    assert done.returncode == 2 and "recover_bag makes a bag of it" in done.stderr
+    tool = executable("surveillance_sim", "recover_bag", node_env)
+    fixed = subprocess.run(
+        [str(tool), str(bag)], capture_output=True, text=True, env=node_env, check=False
+    )
+    assert fixed.returncode == 0, fixed.stderr
+    whole = tmp_path / "killed-recovered"
+    grouped = by_topic(read_any(whole))  # the independent reader, index and all
+    for name, m in topic_metadata(whole).items():
+        assert m["message_count"] == len(grouped[name]), name
+    complete = last_complete(fields_of(grouped))
+    assert complete >= 1
+    for t in STEP_TOPICS:
+        assert set(range(complete + 1)) <= {step_of(r.fields) for r in grouped[absolute(t)]}, t
+    heard = last_complete({t: [plain(m) for m in ms] for t, ms in published.items()})
+    compare_with_published(grouped, published, upto=min(complete, heard))
+    assert run_report([str(whole)], node_env).returncode == 0

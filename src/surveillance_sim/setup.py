@@ -23,6 +23,7 @@ setup(
             "recorder_node = surveillance_sim.recorder_node:main",
             "player_node = surveillance_sim.player_node:main",
             "report = surveillance_sim.report:main",
+            "recover_bag = surveillance_sim.bag:main",
         ],
     },
 )

@@ -15,9 +15,14 @@ with the metadata) with one :class:`BagError` line.
 
 from __future__ import annotations
 
+import argparse
 import logging
+import shutil
 import sqlite3
-from collections.abc import Iterable, Sequence
+import struct
+import sys
+import tempfile
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -32,6 +37,7 @@ from rosbags.interfaces import (
     QosTime,
 )
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer, WriterError
+from rosbags.rosbag2.metadata import parse_qos
 from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
@@ -233,9 +239,8 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
     if not (p / "metadata.yaml").is_file():
         listing = sorted(x.name for x in p.iterdir())
         what = "empty folder" if not listing else f"it holds {', '.join(listing[:4])}"
-        raise BagError(
-            f"{p}: not a finished bag: no metadata.yaml ({what}); was the recorder killed?"
-        )
+        hint = "; was the recorder killed? recover_bag makes a bag of it" if listing else ""
+        raise BagError(f"{p}: not a finished bag: no metadata.yaml ({what}){hint}")
     wanted = None if topics is None else set(topics)
     storage = "mcap" if any(p.glob("*.mcap")) else "sqlite3"
     try:
@@ -285,3 +290,157 @@ def _check_counts(bag: Bag, wanted: set[str] | None) -> None:
 def _one_line(exc: BaseException) -> str:
     text = " ".join(str(exc).split())
     return text or type(exc).__name__
+
+
+def _unpack(fmt: str, data: bytes, at: int) -> tuple[tuple[Any, ...], int]:
+    size = struct.calcsize(fmt)
+    if at + size > len(data):
+        raise _TruncatedError
+    return struct.unpack_from(fmt, data, at), at + size
+
+
+def _string(data: bytes, at: int) -> tuple[bytes, int]:
+    (n,), at = _unpack("<I", data, at)
+    if at + n > len(data):
+        raise _TruncatedError
+    return data[at : at + n], at + n
+
+
+class _TruncatedError(Exception):
+    """A record that the file ends inside of."""
+
+
+def _mcap_records(data: bytes) -> Iterator[tuple[int, bytes]]:
+    """``(opcode, content)`` of every whole record, chunks opened, until the data ends."""
+    at = 0
+    while at + 9 <= len(data):
+        op, length = struct.unpack_from("<BQ", data, at)
+        if at + 9 + length > len(data):
+            return  # the record the recorder was writing when it died
+        content = data[at + 9 : at + 9 + length]
+        at += 9 + length
+        if op != 0x06:
+            yield op, content
+            continue
+        (_, _, _, _), pos = _unpack("<QQQI", content, 0)
+        compression, pos = _string(content, pos)
+        if compression:
+            raise BagError(f"compressed MCAP chunks ({compression.decode()}) are not recovered")
+        (n,), pos = _unpack("<Q", content, pos)
+        yield from _mcap_records(content[pos : pos + n])
+
+
+def _recover_mcap(path: Path) -> tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]:
+    data = path.read_bytes()
+    if not data.startswith(b"\x89MCAP0\r\n"):
+        raise BagError(f"{path}: not an MCAP file")
+    schemas: dict[int, str] = {}
+    channels: dict[int, tuple[str, str]] = {}
+    topics: dict[str, tuple[str, list[Qos]]] = {}
+    messages: list[BagMessage] = []
+    try:
+        for op, rec in _mcap_records(data[8:]):
+            if op == 0x03:
+                (sid,), at = _unpack("<H", rec, 0)
+                schema, at = _string(rec, at)
+                schemas[sid] = schema.decode()
+            elif op == 0x04:
+                (cid, sid), at = _unpack("<HH", rec, 0)
+                topic, at = _string(rec, at)
+                _, at = _string(rec, at)  # message encoding (cdr)
+                (size,), at = _unpack("<I", rec, at)
+                meta: dict[str, str] = {}
+                end = at + size
+                while at < end:
+                    key, at = _string(rec, at)
+                    value, at = _string(rec, at)
+                    meta[key.decode()] = value.decode()
+                channels[cid] = (topic.decode(), schemas[sid])
+                qos = (
+                    parse_qos(meta["offered_qos_profiles"])
+                    if "offered_qos_profiles" in meta
+                    else []
+                )
+                topics[topic.decode()] = (schemas[sid], qos)
+            elif op == 0x05:
+                (cid, _, log_time, _), at = _unpack("<HIQQ", rec, 0)
+                on, msgtype = channels[cid]
+                messages.append(BagMessage(on, msgtype, log_time, rec[at:]))
+    except (_TruncatedError, KeyError, UnicodeDecodeError) as exc:
+        raise BagError(f"{path}: damaged MCAP records: {type(exc).__name__}") from exc
+    return topics, messages
+
+
+def _recover_sqlite3(path: Path) -> tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]:
+    with tempfile.TemporaryDirectory() as tmp:
+        # a copy with its journal: opening it rolls back the transaction left open
+        for extra in ("", "-journal", "-wal", "-shm"):
+            side = path.with_name(path.name + extra)
+            if side.exists():
+                shutil.copy(side, Path(tmp) / side.name)
+        db = sqlite3.connect(Path(tmp) / path.name)
+        try:
+            rows = db.execute("SELECT id, name, type, offered_qos_profiles FROM topics")
+            ids = {}
+            topics: dict[str, tuple[str, list[Qos]]] = {}
+            for tid, name, msgtype, qos in rows.fetchall():
+                ids[tid] = (name, msgtype)
+                topics[name] = (msgtype, parse_qos(qos) if qos else [])
+            messages = [
+                BagMessage(*ids[tid], int(stamp), bytes(data))
+                for tid, stamp, data in db.execute(
+                    "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id"
+                )
+            ]
+        except (sqlite3.Error, KeyError) as exc:
+            raise BagError(f"{path}: damaged sqlite3 file: {_one_line(exc)}") from exc
+        finally:
+            db.close()
+    return topics, messages
+
+
+def recover_bag(src: Path | str, dst: Path | str) -> Bag:
+    """Make a finished bag at ``dst`` of what an unfinished one at ``src`` holds.
+
+    A recorder killed without closing (SIGKILL, a crash, power loss) leaves its storage
+    file with every flushed message but no index and no ``metadata.yaml``. This reads
+    the file record by record (MCAP: whole records up to where it ends, chunks opened;
+    sqlite3: the committed rows) and writes a new bag of the same storage.
+    """
+    src, dst = Path(src), Path(dst)
+    if not src.is_dir():
+        raise BagError(f"{src}: no such bag folder")
+    files = sorted(src.glob("*.mcap")) or sorted(src.glob("*.db3"))
+    if len(files) != 1:
+        raise BagError(f"{src}: expected one .mcap or .db3 storage file, found {len(files)}")
+    storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"
+    reader = _recover_mcap if storage == "mcap" else _recover_sqlite3
+    found, messages = reader(files[0])
+    writer = BagWriter(dst, storage)
+    for topic, (msgtype, qos) in found.items():
+        writer.add_topic(topic, msgtype, qos)
+    for m in messages:
+        writer.write(m.topic, m.data, m.timestamp)
+    writer.close()
+    log.info("recovered %d messages from %s into %s", len(messages), src, dst)
+    return read_bag(dst)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``recover_bag SRC [DST]``: a finished bag of what a killed recorder left; exit 0 or 2."""
+    parser = argparse.ArgumentParser(prog="recover_bag", description=recover_bag.__doc__)
+    parser.add_argument("src", help="the unfinished bag's folder")
+    parser.add_argument("dst", nargs="?", help="the new bag's folder (default: SRC-recovered)")
+    args = parser.parse_args(argv)
+    dst = args.dst or str(args.src).rstrip("/") + "-recovered"
+    try:
+        bag = recover_bag(args.src, dst)
+    except BagError as exc:
+        print(f"recover_bag: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"recover_bag: {len(bag.messages)} messages on {len(bag.topics)} topics -> {dst}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -14,7 +14,7 @@ import pytest
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
-from surveillance_sim.bag import BagError, BagWriter, make_qos, read_bag, typestore
+from surveillance_sim.bag import BagError, BagWriter, make_qos, read_bag, recover_bag, typestore
 
 STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 
@@ -181,3 +181,46 @@ def test_the_report_names_the_topic_of_a_message_that_breaks_the_conventions(
         with pytest.raises(BagError) as info:
             load_run(read_bag(tmp_path / name))
         assert f"{tmp_path / name}: {topic}: " in str(info.value) and words in str(info.value)
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_bag_left_unfinished_is_recovered_up_to_its_last_flush(
+    tmp_path: Path, storage: str
+) -> None:
+    w = write(tmp_path / "b", storage, list(range(1, 201)), close=False)
+    w.flush()
+    for i in range(200, 230):  # written after the last flush: not on disk
+        w.write("/s", status_cdr(i), 1000 + i)
+    # what a killed recorder leaves: a copy of the folder as it is on disk now
+    shutil.copytree(tmp_path / "b", tmp_path / "killed")
+    w.close()
+    with pytest.raises(BagError, match="recover_bag makes a bag of it"):
+        read_bag(tmp_path / "killed")
+    bag = recover_bag(tmp_path / "killed", tmp_path / "recovered")
+    assert bag.storage == storage
+    assert [m.decode().values[0].value for m in bag.messages] == [str(i) for i in range(200)]
+    assert [m.timestamp for m in bag.messages] == list(range(1, 201))
+    assert bag.topics["/s"].offered_qos[0].depth == 10
+    with pytest.raises(BagError, match="exists already"):
+        recover_bag(tmp_path / "killed", tmp_path / "recovered")
+
+
+def test_an_mcap_file_cut_inside_a_record_is_recovered_up_to_the_cut(tmp_path: Path) -> None:
+    w = write(tmp_path / "b", "mcap", list(range(1, 101)), close=False)
+    w.flush()  # one chunk of 100 messages
+    for i in range(100, 150):
+        w.write("/s", status_cdr(i), 1000 + i)
+    w.flush()  # a second chunk of 50
+    w.close()
+    data = (tmp_path / "b" / "b.mcap").read_bytes()
+    (tmp_path / "cut").mkdir()
+    second_chunk_ends = data.rindex(status_cdr(149)) + len(status_cdr(149))
+    (tmp_path / "cut" / "cut.mcap").write_bytes(data[: second_chunk_ends - 10])
+    bag = recover_bag(tmp_path / "cut", tmp_path / "recovered")
+    assert [m.decode().values[0].value for m in bag.messages] == [str(i) for i in range(100)]
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "junk.mcap").write_bytes(b"not mcap")
+    with pytest.raises(BagError, match="not an MCAP file"):
+        recover_bag(tmp_path / "junk", tmp_path / "r2")
+    with pytest.raises(BagError, match=r"expected one \.mcap or \.db3"):
+        recover_bag(tmp_path / "recovered" / "..", tmp_path / "r3")
