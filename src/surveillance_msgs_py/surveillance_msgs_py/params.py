@@ -40,3 +40,17 @@ def str_param(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(
         type=ParameterType.PARAMETER_STRING, description=description, read_only=True
     )
+
+
+def str_array_param(description: str) -> ParameterDescriptor:
+    """A read-only list-of-strings parameter."""
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_STRING_ARRAY, description=description, read_only=True
+    )
+
+
+def int_array_param(description: str) -> ParameterDescriptor:
+    """A read-only list-of-integers parameter."""
+    return ParameterDescriptor(
+        type=ParameterType.PARAMETER_INTEGER_ARRAY, description=description, read_only=True
+    )

@@ -19,14 +19,13 @@ import sys
 import time
 from collections.abc import Sequence
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.publisher import Publisher
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import MAX_INT, float_param, int_param, str_param
+from surveillance_msgs_py.params import MAX_INT, float_param, int_param, str_array_param, str_param
 from surveillance_sim.bag import BagError, BagMessage, read_bag
 from surveillance_sim.recorder_node import DEPTH, message_class
 
@@ -64,11 +63,7 @@ class PlayerNode(Node):
         p(
             "topics",
             [""],
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY,
-                description="Topics to play (default: every topic of the bag).",
-                read_only=True,
-            ),
+            str_array_param("Topics to play (default: every topic of the bag)."),
         )
         p(
             "wait_subscribers",

@@ -32,7 +32,6 @@ from collections.abc import Sequence
 from typing import Any, cast
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -44,7 +43,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import float_param, str_param
+from surveillance_msgs_py.params import float_param, str_array_param, str_param
 from surveillance_msgs_py.status import to_status
 from surveillance_sim.bag import STORAGES, BagError, BagWriter, make_qos
 
@@ -115,11 +114,7 @@ class RecorderNode(Node):
         p(
             "topics",
             list(topics.ALL_TOPICS),
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY,
-                description="Topics to record (default: all of the suite's).",
-                read_only=True,
-            ),
+            str_array_param("Topics to record (default: all of the suite's)."),
         )
         p(
             "flush_period",

@@ -23,7 +23,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from std_srvs.srv import Trigger
 
@@ -31,7 +30,14 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import MAX_INT, float_param, int_param, str_param
+from surveillance_msgs_py.params import (
+    MAX_INT,
+    float_param,
+    int_array_param,
+    int_param,
+    str_array_param,
+    str_param,
+)
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.simulation import (
     POLICIES,
@@ -56,11 +62,7 @@ class SimNode(Node):
         p(
             "goal_cells",
             [0],
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_INTEGER_ARRAY,
-                description="Cells the 'goal' policy visits when goal_label is empty.",
-                read_only=True,
-            ),
+            int_array_param("Cells the 'goal' policy visits when goal_label is empty."),
         )
         p("counterexample", "", str_param("'solve --json' output the 'replay' policy follows."))
         p("mode", "lockstep", str_param("'lockstep' (step on each waypoint) or 'rate'."))
@@ -84,11 +86,9 @@ class SimNode(Node):
         p(
             "wait_nodes",
             [""],
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_STRING_ARRAY,
-                description="Hold the initial state until these nodes (recorders) subscribe "
-                "to every per-step topic.",
-                read_only=True,
+            str_array_param(
+                "Hold the initial state until these nodes (recorders) subscribe "
+                "to every per-step topic."
             ),
         )
         get = self.get_parameter
