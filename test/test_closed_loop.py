@@ -12,10 +12,10 @@ import signal
 from collections.abc import Callable
 
 import pytest
-from closed_loop import WORLDS, Synthesized, run_closed_loop, synthesize_to
+from closed_loop import WORLDS, Synthesized, run_closed_loop, sim_args, synthesize_to
 from geometry_msgs.msg import PointStamped, PoseStamped
 
-from ros_harness import NodeProcess, TopicProbe
+from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
@@ -170,18 +170,37 @@ def test_the_executor_killed_and_restarted_resynchronises(
             watch=procs,
         )
 
-    steps = 150
-    obs = run_closed_loop(
-        launch,
-        probe,
-        s.world_path,
-        s.path,
-        steps,
-        during=kill_and_restart,
-        policy="random",
-        seed=11,
-        waypoint_timeout=0.2,
+    # An endless lockstep run (150 steps take well under a second, less than the
+    # probe may lag behind), ended here 100 steps after the restarted executor spoke.
+    obs = RunObserver(probe.node)
+    first_executor = launch(
+        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"]
     )
+    probe.wait_for(
+        lambda: probe.node.count_publishers(topics.EXECUTOR_STATUS) >= 1,
+        20.0,
+        what="the executor",
+        watch=[first_executor],
+    )
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(
+            s.world_path, max_steps=0, policy="random", seed=11, waypoint_timeout=0.2
+        ),
+    )
+    procs = [sim, first_executor]
+    kill_and_restart(obs, procs)
+    back_at = max(int(v["step"]) for v in obs.executor_log)
+    probe.wait_for(
+        lambda: max(int(v["step"]) for v in obs.executor_log) >= back_at + 100,
+        60.0,
+        what="100 steps after the restart",
+        watch=procs,
+    )
+    for proc in procs:
+        stop_cleanly(proc)
+    steps = max(k for k in obs.sim if k in obs.executor)
     killed = restarted_at[0]
     assert int(obs.sim[steps]["missed_waypoints"]) >= 1
     assert obs.sim[steps]["illegal_waypoints"] == "0"
