@@ -721,8 +721,8 @@ def test_a_recorder_given_other_topics_subscribes_once_it_discovers_them(
 def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
     launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
 ) -> None:
-    # The recorder is frozen (SIGSTOP) for the second half of a run, so when the run
-    # is over everything after step 50 still waits for it (in its socket buffers, or
+    # The recorder is frozen (SIGSTOP) for most of a run, so when the run is over
+    # everything after step 20 still waits for it (in its socket buffers, or
     # with the publishers for resending); it is then resumed and told to stop at once:
     # the bag must hold the whole run anyway.
     solved = synthesize_to("paper5x5", "G p5", None, tmp_path / "p5.json")
@@ -731,7 +731,7 @@ def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
     rec = recorder(launch, bag, "mcap", "-p", "drain_quiet:=4.0", "-p", "drain_limit:=20.0")
     watch = RecorderWatch(probe.node)
     wait_recording(watch, probe, ["recorder_mcap"], [rec])
-    steps = 120
+    steps = 300
     obs = RunObserver(probe.node)
     executor = launch(
         "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
@@ -746,15 +746,21 @@ def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
     )
     procs = [sim, executor]
     try:
-        probe.wait_for(lambda: obs.last_step >= 50, 60.0, what="step 50", watch=procs)
+        probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
         rec.popen.send_signal(signal.SIGSTOP)
         probe.wait_for(lambda: obs.done, 60.0, what=f"{steps} steps", watch=procs)
     finally:
+        resumed = time.time_ns()
         rec.popen.send_signal(signal.SIGCONT)
     stop_cleanly(rec, signal.SIGINT)  # the publishers are still there to resend
     for proc in procs:
         stop_cleanly(proc)
-    grouped = by_topic(read_any(bag))
+    records = read_any(bag)
+    # the freeze mattered: part of the run reached the recorder only once it resumed
+    # (the bag's timestamps are the times DDS received the messages)
+    late = [r for r in records if r.log_time > resumed]
+    assert len(late) > 8 * 10, len(late)
+    grouped = by_topic(records)
     for t in STEP_TOPICS:
         steps_in_bag = {step_of(r.fields) for r in grouped[absolute(t)]}
         assert steps_in_bag == set(range(steps + 1)), (
