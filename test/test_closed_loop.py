@@ -253,7 +253,9 @@ def test_hostile_input_is_survived_and_counted(
         way_pub.publish(pose_msg(geometry, 12, obs.last_step))  # an obstacle cell
         probe.spin_for(0.5)
 
-    steps = 120
+    # long enough that the attack at step 20 lands mid-run: lockstep runs hundreds of
+    # steps a second, and the probe may lag behind the simulator
+    steps = 600
     obs = run_closed_loop(
         launch, probe, s.world_path, s.path, steps, during=attack, policy="evasive", seed=2
     )
@@ -267,6 +269,8 @@ def test_hostile_input_is_survived_and_counted(
         # the agent stayed where the executor had not sent it: seen, counted, resynced
         assert int(final["fault:pose_off_command"]) >= 1
     assert obs.summary()["steps"] == steps
+    # the attack landed mid-run: the counters rose before the last step
+    assert any(v.get("input:malformed_pose", "0") != "0" for v in obs.executor_log[:-1])
     assert all(obs.executor[k]["exact_in_abstract"] == "True" for k in range(1, 20))
 
 
