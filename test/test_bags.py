@@ -783,7 +783,6 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
     rec = recorder(launch, bag, storage, "-p", "flush_period:=0.05")
     watch = RecorderWatch(probe.node)
     wait_recording(watch, probe, [f"recorder_{storage}"], [rec])
-    obs = RunObserver(probe.node)
     executor = launch(
         "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
     )
@@ -796,7 +795,16 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
         ),
     )
     procs = [sim, executor]
-    probe.wait_for(lambda: obs.last_step >= 60, 60.0, what="60 steps", watch=[*procs, rec])
+    name = f"recorder_{storage}"
+
+    def written(n: int) -> bool:
+        status = watch.latest.get(name, {})
+        return all(int(status.get(f"messages:/{t}", "0")) >= n for t in STEP_TOPICS)
+
+    # killed once it has written 30 messages of every per-step topic and had time to
+    # flush them (its status counts written messages; flush_period is 0.05 s)
+    probe.wait_for(lambda: written(30), 60.0, what="30 steps written", watch=[*procs, rec])
+    probe.spin_for(0.3)
     rec.popen.send_signal(signal.SIGKILL)
     rec.popen.wait(10)
     for proc in procs:
@@ -812,8 +820,9 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
     grouped = by_topic(read_any(whole))  # the independent reader, index and all
     for name, m in topic_metadata(whole).items():
         assert m["message_count"] == len(grouped[name]), name
+    assert set(grouped) >= {absolute(t) for t in STEP_TOPICS}
     complete = last_complete(fields_of(grouped))
-    assert complete >= 1
+    assert complete >= 20  # 30 messages a topic, less step-0 repeats
     for t in STEP_TOPICS:
         assert set(range(complete + 1)) <= {step_of(r.fields) for r in grouped[absolute(t)]}, t
     heard = last_complete({t: [plain(m) for m in ms] for t, ms in published.items()})
