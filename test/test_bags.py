@@ -783,6 +783,7 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
     rec = recorder(launch, bag, storage, "-p", "flush_period:=0.05")
     watch = RecorderWatch(probe.node)
     wait_recording(watch, probe, [f"recorder_{storage}"], [rec])
+    obs = RunObserver(probe.node)  # one of the simulator's 3 status subscribers
     executor = launch(
         "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
     )
@@ -803,6 +804,7 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
 
     # killed once it has written 30 messages of every per-step topic and had time to
     # flush them (its status counts written messages; flush_period is 0.05 s)
+    probe.wait_for(lambda: obs.last_step >= 40, 60.0, what="40 steps", watch=[*procs, rec])
     probe.wait_for(lambda: written(30), 60.0, what="30 steps written", watch=[*procs, rec])
     probe.spin_for(0.3)
     rec.popen.send_signal(signal.SIGKILL)
