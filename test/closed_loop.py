@@ -61,6 +61,25 @@ def sim_args(world: Path, **params: Any) -> list[str]:
     return args
 
 
+def start_executor(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, strategy: Path
+) -> NodeProcess:
+    """Start an executor node on ``strategy``; return once the probe sees its publishers."""
+    executor = launch(
+        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={strategy}"]
+    )
+    probe.wait_for(
+        lambda: all(
+            probe.node.count_publishers(t) >= 1
+            for t in (topics.EXECUTOR_STATUS, topics.BELIEF_EXACT, topics.BELIEF_ABSTRACT)
+        ),
+        20.0,
+        what="the executor's publishers",
+        watch=[executor],
+    )
+    return executor
+
+
 def run_closed_loop(
     launch: Callable[..., NodeProcess],
     probe: TopicProbe,
@@ -79,18 +98,7 @@ def run_closed_loop(
     ``during(observer, [sim, executor])`` once the simulator is started.
     """
     obs = RunObserver(probe.node)
-    executor = launch(
-        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={strategy}"]
-    )
-    probe.wait_for(
-        lambda: all(
-            probe.node.count_publishers(t) >= 1
-            for t in (topics.EXECUTOR_STATUS, topics.BELIEF_EXACT, topics.BELIEF_ABSTRACT)
-        ),
-        20.0,
-        what="the executor's publishers",
-        watch=[executor],
-    )
+    executor = start_executor(launch, probe, strategy)
     if before_sim is not None:
         before_sim([executor])
     sim = launch(

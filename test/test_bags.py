@@ -31,7 +31,7 @@ from bag_readers import (
     read_mcap,
     topic_metadata,
 )
-from closed_loop import Synthesized, run_closed_loop, sim_args, synthesize_to
+from closed_loop import Synthesized, run_closed_loop, sim_args, start_executor, synthesize_to
 from PIL import Image
 
 from ros_harness import (
@@ -367,15 +367,7 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
     watch = RecorderWatch(probe.node)
     wait_recording(watch, probe, ["recorder_mcap"], [rec])
     obs = RunObserver(probe.node)
-    executor = launch(
-        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
-    )
-    probe.wait_for(
-        lambda: probe.node.count_publishers(topics.EXECUTOR_STATUS) >= 1,
-        20.0,
-        what="the executor",
-        watch=[executor],
-    )
+    executor = start_executor(launch, probe, solved.path)
     wait_hearing(watch, probe, ["recorder_mcap"], [rec, executor])
     sim = launch(
         "surveillance_sim",
@@ -753,9 +745,7 @@ def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
     wait_recording(watch, probe, ["recorder_mcap"], [rec])
     steps = 300
     obs = RunObserver(probe.node)
-    executor = launch(
-        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
-    )
+    executor = start_executor(launch, probe, solved.path)
     wait_hearing(watch, probe, ["recorder_mcap"], [rec, executor])
     sim = launch(
         "surveillance_sim",
@@ -804,9 +794,7 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
     watch = RecorderWatch(probe.node)
     wait_recording(watch, probe, [f"recorder_{storage}"], [rec])
     obs = RunObserver(probe.node)  # one of the simulator's 3 status subscribers
-    executor = launch(
-        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={solved.path}"]
-    )
+    executor = start_executor(launch, probe, solved.path)
     wait_hearing(watch, probe, [f"recorder_{storage}"], [rec, executor])
     sim = launch(
         "surveillance_sim",

@@ -12,7 +12,14 @@ import signal
 from collections.abc import Callable
 
 import pytest
-from closed_loop import WORLDS, Synthesized, run_closed_loop, sim_args, synthesize_to
+from closed_loop import (
+    WORLDS,
+    Synthesized,
+    run_closed_loop,
+    sim_args,
+    start_executor,
+    synthesize_to,
+)
 from geometry_msgs.msg import PointStamped, PoseStamped
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
@@ -173,15 +180,7 @@ def test_the_executor_killed_and_restarted_resynchronises(
     # An endless lockstep run (150 steps take well under a second, less than the
     # probe may lag behind), ended here 100 steps after the restarted executor spoke.
     obs = RunObserver(probe.node)
-    first_executor = launch(
-        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"]
-    )
-    probe.wait_for(
-        lambda: probe.node.count_publishers(topics.EXECUTOR_STATUS) >= 1,
-        20.0,
-        what="the executor",
-        watch=[first_executor],
-    )
+    first_executor = start_executor(launch, probe, s.path)
     sim = launch(
         "surveillance_sim",
         "sim_node",
