@@ -623,7 +623,8 @@ def test_the_report_refuses_damaged_bags_with_one_line(
 ) -> None:
     expected = {
         "truncated": "not a readable rosbag2 bag",
-        # where the flipped bytes land decides which check sees them first
+        # where the flipped bytes land decides which check sees them first: the chunk
+        # checksum, the message counts, or the decoding of a message
         "corrupt": ("damaged", "Chunk checksum mismatch"),
         "no-metadata": "no metadata.yaml",
         "broken-metadata": "metadata.yaml",

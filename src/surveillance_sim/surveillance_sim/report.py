@@ -107,7 +107,9 @@ def _decode(bag: Bag, msg: BagMessage) -> Any:
     try:
         return msg.decode()
     except Exception as exc:  # the CDR reader raises struct/index errors on damage
-        raise BagError(f"{bag.path}: {msg.topic}: a message does not decode: {exc}") from exc
+        raise BagError(
+            f"{bag.path}: {msg.topic}: damaged message, it does not decode: {' '.join(str(exc).split())}"
+        ) from exc
 
 
 def load_run(bag: Bag) -> Run:
