@@ -107,8 +107,9 @@ def _decode(bag: Bag, msg: BagMessage) -> Any:
     try:
         return msg.decode()
     except Exception as exc:  # the CDR reader raises struct/index errors on damage
+        why = " ".join(str(exc).split())
         raise BagError(
-            f"{bag.path}: {msg.topic}: damaged message, it does not decode: {' '.join(str(exc).split())}"
+            f"{bag.path}: {msg.topic}: damaged message, it does not decode: {why}"
         ) from exc
 
 
