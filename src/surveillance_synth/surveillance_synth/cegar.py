@@ -17,10 +17,10 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from surveillance_synth import bitset
-from surveillance_synth.abstraction import GameTooLargeError, Partition
+from surveillance_synth.abstract_game import GameTooLargeError, build_abstract_game
+from surveillance_synth.abstraction import Partition
 from surveillance_synth.belief import BeliefModel, observation_key
 from surveillance_synth.counterexample import AbstractCounterexample
-from surveillance_synth.fast_abstraction import build_abstract_game
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.refinement import general
 from surveillance_synth.refinement.propagation import PropagationGraph

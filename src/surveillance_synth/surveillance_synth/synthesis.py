@@ -17,8 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from surveillance_synth.abstraction import AbstractGame
-from surveillance_synth.belief import UNSEEN, BeliefModel
+from surveillance_synth import packed
+from surveillance_synth.abstract_game import AbstractGame
+from surveillance_synth.belief import UNSEEN
 from surveillance_synth.gr1 import (
     AgentSolution,
     GameGraph,
@@ -27,7 +28,7 @@ from surveillance_synth.gr1 import (
     solve_agent,
     solve_target,
 )
-from surveillance_synth.spec import Spec
+from surveillance_synth.spec import Atom, Spec
 
 log = logging.getLogger(__name__)
 
@@ -52,23 +53,51 @@ class SolvedGame:
 
 
 def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Mask], list[Mask]]:
-    """The game graph and the unsafe, guarantee and assumption masks of ``abstract``."""
-    model = BeliefModel(abstract.game)
-    nt = len(abstract.target_states)
-    na = len(abstract.agent_states)
+    """The game graph and the unsafe, guarantee and assumption masks of ``abstract``.
+
+    Atoms are evaluated for all target states at once: ``p_K`` counts the bits of
+    ``γ(A) \\ vis(a)``, agent labels look up ``a``, assumptions test ``γ(A) ∩ label``.
+    """
+    game = abstract.game
+    nt = abstract.n_target_states
+    na = abstract.n_agent_states
     n = nt + na
+    wl = packed.width(game.n_target)
+    gamma = abstract.gamma_rows()
+    hid = packed.pack([game.all_targets & ~v for v in game.visible], wl)
+    agent_of, belief_of = abstract.t_agent, abstract.t_belief
+    unknown = np.zeros(nt, dtype=np.int64)
+    if any(atom.k is not None for atom in (*spec.safety, *spec.buchi)):
+        chunk = 1 << 18
+        for lo in range(0, nt, chunk):
+            hi = min(nt, lo + chunk)
+            unknown[lo:hi] = packed.count(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
+
+    def holds(atom: Atom) -> Mask:
+        if atom.k is not None:
+            within: Mask = unknown <= atom.k
+            return within
+        assert atom.label is not None
+        inside = np.zeros(game.n_agent, dtype=bool)
+        inside[list(game.agent_labels[atom.label])] = True
+        out: Mask = inside[agent_of] != atom.negated
+        return out
+
     unsafe = np.zeros(n, dtype=bool)
-    buchi = [np.zeros(n, dtype=bool) for _ in spec.buchi]
-    assume = [np.zeros(n, dtype=bool) for _ in spec.assumptions]
-    for u, (a, _code) in enumerate(abstract.target_states):
-        conc = abstract.concretization[u]
-        if not all(model.holds(atom, a, conc) for atom in spec.safety):
-            unsafe[u] = True
-            continue
-        for j, atom in enumerate(spec.buchi):
-            buchi[j][u] = model.holds(atom, a, conc)
-        for i, label in enumerate(spec.assumptions):
-            assume[i][u] = model.assumption_holds(label, conc)
+    for atom in spec.safety:
+        unsafe[:nt] |= ~holds(atom)
+    safe = ~unsafe[:nt]
+    buchi = []
+    for atom in spec.buchi:
+        mask = np.zeros(n, dtype=bool)
+        mask[:nt] = holds(atom) & safe
+        buchi.append(mask)
+    assume = []
+    for label in spec.assumptions:
+        meets = np.any(gamma & packed.pack([game.target_labels[label]], wl), axis=1)
+        mask = np.zeros(n, dtype=bool)
+        mask[:nt] = meets[belief_of] & safe
+        assume.append(mask)
     # Target edges, the hidden move first in each row: among equally good moves the
     # target's strategy takes the first, and hiding is the one a concrete target can
     # most often make. Violating states get a self-loop instead.

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 import pytest
 
+from surveillance_synth.abstract_game import build_abstract_game
 from surveillance_synth.abstraction import Partition, code_value, is_at
 from surveillance_synth.belief import UNSEEN, BeliefModel
 from surveillance_synth.cegar import synthesize
-from surveillance_synth.fast_abstraction import build_abstract_game
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.refinement.safety import refine_by
 from surveillance_synth.spec import parse_spec

@@ -7,10 +7,10 @@ from collections import deque
 
 import pytest
 
+from surveillance_synth.abstract_game import build_abstract_game
 from surveillance_synth.abstraction import Partition, code_value, is_at
 from surveillance_synth.belief import BeliefModel
 from surveillance_synth.cegar import synthesize
-from surveillance_synth.fast_abstraction import build_abstract_game
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.verify import verify_counterexample, verify_strategy

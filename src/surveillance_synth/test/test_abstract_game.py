@@ -1,4 +1,4 @@
-"""The fast path builds the same abstract game as the reference path."""
+"""The frontier builder builds the same abstract game as the reference builder."""
 
 from __future__ import annotations
 
@@ -6,8 +6,8 @@ import random
 
 import pytest
 
-from surveillance_synth.abstraction import Partition, build_abstract_game_reference
-from surveillance_synth.fast_abstraction import build_abstract_game
+from surveillance_synth.abstract_game import build_abstract_game, build_abstract_game_reference
+from surveillance_synth.abstraction import Partition
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.synthesis import solve_abstract_game
 from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
