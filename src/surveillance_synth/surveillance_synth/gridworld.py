@@ -12,9 +12,13 @@ location by its cell number (CONTRACT §1).
 
 from __future__ import annotations
 
+import functools
 from collections import deque
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
+
+import numpy as np
+import numpy.typing as npt
 
 from surveillance_synth import bitset
 from surveillance_synth.game import SurveillanceGame, check_label_names
@@ -79,6 +83,65 @@ class GridWorld:
                 return False
         return not any(c in self.obstacles for c in touched_cells(a, b, self.cols))
 
+    def visibility(self) -> tuple[int, ...]:
+        """Per free cell, the free cells it sees, as bitsets over free-cell indices.
+
+        Equal to :meth:`line_of_sight` for every pair (a test checks it), all pairs at
+        once: the cells a segment touches depend only on its offset ``(dr, dc)``, so
+        for each offset the obstacles over its touched pattern are gathered for every
+        source cell in one array operation; a segment and its reverse touch the same
+        cells, so half of the offsets suffice.
+        """
+        rows, cols = self.rows, self.cols
+        blocked = np.zeros((rows, cols), dtype=bool)
+        for c in self.obstacles:
+            blocked[divmod(c, cols)] = True
+        free = ~blocked
+        index = np.full((rows, cols), -1, dtype=np.int64)
+        index[free] = np.arange(int(free.sum()), dtype=np.int64)
+        reach = self.sensor_range
+        max_dr = rows - 1 if reach is None else min(rows - 1, int(reach))
+        max_dc = cols - 1 if reach is None else min(cols - 1, int(reach))
+        src_parts, dst_parts = [np.flatnonzero(free.ravel())], [np.flatnonzero(free.ravel())]
+        for dr in range(max_dr + 1):
+            for dc in range(-max_dc, max_dc + 1):
+                if (dr == 0 and dc <= 0) or (reach is not None and dr * dr + dc * dc > reach**2):
+                    continue
+                r1, c0, c1 = rows - dr, max(0, -dc), cols - max(0, dc)
+                if r1 <= 0 or c1 <= c0:
+                    continue
+                er, ec = _touched_offsets(dr, dc)
+                window = blocked[
+                    er[:, None, None] + np.arange(r1)[None, :, None],
+                    ec[:, None, None] + np.arange(c0, c1)[None, None, :],
+                ]
+                clear = ~window.any(axis=0)
+                rr, cc = np.nonzero(clear)
+                cc += c0
+                src_parts.append(rr * cols + cc)
+                dst_parts.append((rr + dr) * cols + cc + dc)
+        src_cell = np.concatenate(src_parts)
+        dst_cell = np.concatenate(dst_parts)
+        flat = index.ravel()
+        src, dst = flat[src_cell], flat[dst_cell]
+        n = int(free.sum())
+        both_ways_src = np.concatenate((src, dst))
+        both_ways_dst = np.concatenate((dst, src))
+        out: list[int] = []
+        order = np.argsort(both_ways_src, kind="stable")
+        both_ways_src, both_ways_dst = both_ways_src[order], both_ways_dst[order]
+        bounds = np.searchsorted(both_ways_src, np.arange(n + 1))
+        width = (n + 7) // 8
+        chunk = 4096
+        for lo in range(0, n, chunk):
+            hi = min(n, lo + chunk)
+            m = np.zeros((hi - lo, 8 * width), dtype=bool)
+            a, b = int(bounds[lo]), int(bounds[hi])
+            m[both_ways_src[a:b] - lo, both_ways_dst[a:b]] = True
+            bits = np.packbits(m, axis=1, bitorder="little")
+            out.extend(int.from_bytes(row.tobytes(), "little") for row in bits)
+        return tuple(out)
+
     def to_game(self) -> SurveillanceGame:
         """The ``surveillance-game/1`` game of this world (free cells only)."""
         free = self.free
@@ -97,9 +160,7 @@ class GridWorld:
             or (index[cell],)
             for cell in free
         )
-        visible = tuple(
-            bitset.from_iter(index[t] for t in free if self.line_of_sight(a, t)) for a in free
-        )
+        visible = self.visibility()
         names = tuple(str(c) for c in free)
         game = SurveillanceGame(
             name=self.name,
@@ -117,6 +178,17 @@ class GridWorld:
         )
         check_label_names(game)
         return game
+
+
+@functools.cache
+def _touched_offsets(dr: int, dc: int) -> tuple[npt.NDArray[np.int64], npt.NDArray[np.int64]]:
+    """The cells a segment from (0, 0) to (dr, dc) touches, as (row, column) offsets."""
+    cols = 2 * abs(dc) + 3
+    base = abs(dc) + 1
+    cells = list(touched_cells(base, dr * cols + base + dc, cols))
+    er = np.asarray([c // cols for c in cells], dtype=np.int64)
+    ec = np.asarray([c % cols - base for c in cells], dtype=np.int64)
+    return er, ec
 
 
 def touched_cells(a: int, b: int, cols: int) -> Iterator[int]:

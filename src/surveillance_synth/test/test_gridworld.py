@@ -7,6 +7,7 @@ import random
 
 import pytest
 
+from surveillance_synth import bitset
 from surveillance_synth.gridworld import GridWorld, touched_cells
 from synth_testlib import PAPER5X5
 
@@ -106,3 +107,15 @@ def test_reference_copies_match_the_shared_examples() -> None:
 
     for name in ("paper5x5.json", "case1_10x15.json"):
         assert json.loads((COPIES / name).read_text()) == json.loads((EXAMPLES / name).read_text())
+
+
+@pytest.mark.parametrize("seed", range(60))
+def test_visibility_of_all_pairs_is_line_of_sight(seed: int) -> None:
+    """The all-pairs computation agrees with the segment test pair by pair."""
+    world = random_world(seed)
+    free = world.free
+    visible = world.visibility()
+    assert len(visible) == len(free)
+    for i, a in enumerate(free):
+        expected = {j for j, b in enumerate(free) if world.line_of_sight(a, b)}
+        assert set(bitset.members(visible[i])) == expected
