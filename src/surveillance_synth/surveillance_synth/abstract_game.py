@@ -27,7 +27,7 @@ from typing import Any, overload
 
 import numpy as np
 
-from surveillance_synth import bitset, packed
+from surveillance_synth import bitset, kernels, packed
 from surveillance_synth.abstraction import Partition, at_code, blocks_code
 from surveillance_synth.belief import UNSEEN, BeliefModel
 from surveillance_synth.game import SurveillanceGame
@@ -256,30 +256,201 @@ def _assemble(n: int, parts: list[tuple[Ints, ...]], columns: int) -> tuple[Ints
 Progress = Callable[[int], None]
 
 
+class _OutgrownError(Exception):
+    """The frontier builder passed the size at which the compiled one takes over."""
+
+
 def build_abstract_game(
     game: SurveillanceGame,
     partition: Partition,
     limit: int | None = None,
     progress: Progress | None = None,
+    compiled: bool | None = None,
 ) -> AbstractGame:
-    """Explore α_Q(G) from ``(a_init, t_init)`` (Section III), a frontier at a time.
+    """Explore α_Q(G) from ``(a_init, t_init)`` (Section III).
 
     With ``limit``, stop with :class:`GameTooLargeError` past that many target states;
-    ``progress`` is called between frontiers with the number of target states so far
-    (it may raise to stop the exploration).
+    ``progress`` is called now and then with the number of target states so far (it
+    may raise to stop the exploration). ``compiled`` True explores one state at a time
+    in compiled code (:mod:`.kernels`), False a frontier at a time in numpy; by default
+    numpy starts, and a game that grows past :data:`.kernels.MIN_STATES` target states
+    is explored again compiled (numba's start-up is not worth it on small games).
     """
-    na, nt, nb = game.n_agent, game.n_target, len(partition)
-    wl, wb = packed.width(nt), packed.width(nb)
-    singletons = _is_singletons(partition)
+    if compiled is None:
+        found = kernels.MIN_STATES
+
+        def watch(n: int) -> None:
+            if n > found:
+                raise _OutgrownError
+            if progress is not None:
+                progress(n)
+
+        try:
+            return _explore_frontiers(game, partition, limit, watch)
+        except _OutgrownError:
+            if kernels.load() is None:
+                return _explore_frontiers(game, partition, limit, progress)
+    if compiled is False:
+        return _explore_frontiers(game, partition, limit, progress)
+    return _explore_compiled(game, partition, limit, progress)
+
+
+def _tables(
+    game: SurveillanceGame, partition: Partition
+) -> tuple[Words, Words, Words, packed.ByteUnion, packed.ByteUnion | None]:
+    """Rows of vis, of ¬vis, of post per location; byte tables of post per block and α."""
+    wl, wb = packed.width(game.n_target), packed.width(len(partition))
     vis = packed.pack(game.visible, wl)
     hid = packed.pack([game.all_targets & ~v for v in game.visible], wl)
     post_of_location = packed.pack(game.post_masks(), wl)
     model = BeliefModel(game)
     post_of_blocks = packed.ByteUnion([model.post(b) for b in partition.blocks], wl)
+    singletons = _is_singletons(partition)
     alpha = None if singletons else packed.ByteUnion([1 << q for q in partition.block_of], wb)
-    m_ptr = np.zeros(na + 1, dtype=np.int64)
+    return vis, hid, post_of_location, post_of_blocks, alpha
+
+
+def _moves_csr(game: SurveillanceGame) -> tuple[Ints, Ints]:
+    m_ptr = np.zeros(game.n_agent + 1, dtype=np.int64)
     m_ptr[1:] = np.cumsum([len(m) for m in game.agent_moves])
     m_idx = np.asarray([x for m in game.agent_moves for x in m], dtype=np.int64)
+    return m_ptr, m_idx
+
+
+def _explore_compiled(
+    game: SurveillanceGame,
+    partition: Partition,
+    limit: int | None,
+    progress: Progress | None,
+) -> AbstractGame:
+    """Explore α_Q(G) one state at a time with the compiled explorer of :mod:`.kernels`.
+
+    Target states are expanded in the order they are numbered; a new agent state is
+    expanded (its moves) when it is met. The kernel returns every so many states (for
+    ``limit`` and ``progress``) and when an array is full (it is then doubled).
+    """
+    k = kernels.load()
+    if k is None:
+        raise RuntimeError("the compiled explorer needs numba, which is not installed")
+    na, nt = game.n_agent, game.n_target
+    wb = packed.width(len(partition))
+    vis, hid, post_loc, post_of_blocks, alpha = _tables(game, partition)
+    alpha_tab = alpha.table if alpha is not None else np.zeros((1, 256, wb), dtype=np.uint64)
+    m_ptr, m_idx = _moves_csr(game)
+    c = np.zeros(6, dtype=np.int64)
+    cap = 1 << 12
+    arrays: dict[str, Any] = {
+        "tkeys": np.zeros(cap, dtype=np.int64),
+        "akeys": np.zeros(cap, dtype=np.int64),
+        "brows": np.zeros((cap, wb), dtype=np.uint64),
+        "t_ptr": np.zeros(cap + 1, dtype=np.int64),
+        "a_ptr": np.zeros(cap + 1, dtype=np.int64),
+        "t_dst": np.zeros(cap, dtype=np.int64),
+        "t_obs": np.zeros(cap, dtype=np.int64),
+        "a_dst": np.zeros(cap, dtype=np.int64),
+    }
+    bits = {"t": 13, "a": 13, "b": 13}
+    slots = {name: np.full(1 << 13, -1, dtype=np.int64) for name in bits}
+    key0 = game.target_initial * na + game.agent_initial
+    arrays["tkeys"][0] = key0
+    slots["t"] = k["rehash_keys"](arrays["tkeys"], 1, bits["t"])
+    c[kernels.N_TARGET] = 1
+    max_deg = int(np.diff(m_ptr).max())
+    chunk = 1 << 17
+    while True:
+        code = k["explore"](
+            na, nt, vis, hid, post_loc, post_of_blocks.table, alpha_tab,
+            alpha is None, m_ptr, m_idx, c,
+            arrays["tkeys"], slots["t"], bits["t"],
+            arrays["akeys"], slots["a"], bits["a"],
+            arrays["brows"], slots["b"], bits["b"],
+            arrays["t_ptr"], arrays["t_dst"], arrays["t_obs"],
+            arrays["a_ptr"], arrays["a_dst"],
+            int(c[kernels.DONE]) + chunk,
+        )  # fmt: skip
+        if limit is not None and c[kernels.N_TARGET] > limit:
+            raise GameTooLargeError(f"more than {limit} target states")
+        if code == kernels.FINISHED:
+            break
+        if progress is not None:
+            progress(int(c[kernels.N_TARGET]))
+        if code == kernels.FULL:
+            _grow(k, c, arrays, slots, bits, nt, max_deg)
+    nts, nas = int(c[kernels.N_TARGET]), int(c[kernels.N_AGENT])
+    t_keys, a_keys = arrays["tkeys"][:nts], arrays["akeys"][:nas]
+    return AbstractGame(
+        game=game,
+        partition=partition,
+        beliefs=arrays["brows"][: int(c[kernels.N_BELIEF])].copy(),
+        t_agent=t_keys % na,
+        t_belief=t_keys // na,
+        a_agent=a_keys % na,
+        a_belief=a_keys // na,
+        t_ptr=arrays["t_ptr"][: nts + 1].copy(),
+        t_dst=arrays["t_dst"][: int(c[kernels.N_T_EDGE])].copy(),
+        t_obs=arrays["t_obs"][: int(c[kernels.N_T_EDGE])].copy(),
+        a_ptr=arrays["a_ptr"][: nas + 1].copy(),
+        a_dst=arrays["a_dst"][: int(c[kernels.N_A_EDGE])].copy(),
+    )
+
+
+def _grow(  # noqa: PLR0917
+    k: dict[str, Any],
+    c: Ints,
+    arrays: dict[str, Any],
+    slots: dict[str, Ints],
+    bits: dict[str, int],
+    nt: int,
+    max_deg: int,
+) -> None:
+    """Double every array of the compiled explorer that lacks room for one expansion."""
+
+    def fit(name: str, need: int) -> None:
+        old = arrays[name]
+        size = old.shape[0]
+        if need <= size:
+            return
+        while size < need:
+            size *= 2
+        grown = np.zeros((size, *old.shape[1:]), dtype=old.dtype)
+        grown[: old.shape[0]] = old
+        arrays[name] = grown
+
+    need_a = int(c[kernels.N_AGENT]) + nt + 1
+    need_t = int(c[kernels.N_TARGET]) + (nt + 1) * max_deg
+    need_b = int(c[kernels.N_BELIEF]) + 1
+    fit("tkeys", need_t)
+    fit("t_ptr", arrays["tkeys"].shape[0] + 1)
+    fit("akeys", need_a)
+    fit("a_ptr", arrays["akeys"].shape[0] + 1)
+    fit("brows", need_b)
+    fit("t_dst", int(c[kernels.N_T_EDGE]) + nt + 1)
+    fit("t_obs", int(c[kernels.N_T_EDGE]) + nt + 1)
+    fit("a_dst", int(c[kernels.N_A_EDGE]) + (nt + 1) * max_deg)
+    for name, need, keys, n in (
+        ("t", need_t, "tkeys", kernels.N_TARGET),
+        ("a", need_a, "akeys", kernels.N_AGENT),
+        ("b", need_b, "brows", kernels.N_BELIEF),
+    ):
+        if 2 * need <= slots[name].size:
+            continue
+        while 2 * need > 1 << bits[name]:
+            bits[name] += 1
+        rehash = k["rehash_rows"] if name == "b" else k["rehash_keys"]
+        slots[name] = rehash(arrays[keys], int(c[n]), bits[name])
+
+
+def _explore_frontiers(
+    game: SurveillanceGame,
+    partition: Partition,
+    limit: int | None,
+    progress: Progress | None,
+) -> AbstractGame:
+    """Explore α_Q(G) a frontier at a time in numpy (see the module docstring)."""
+    na, nt, nb = game.n_agent, game.n_target, len(partition)
+    wl, wb = packed.width(nt), packed.width(nb)
+    vis, hid, post_of_location, post_of_blocks, alpha = _tables(game, partition)
+    m_ptr, m_idx = _moves_csr(game)
     m_deg = np.diff(m_ptr)
 
     beliefs = RowSet(wb)

@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from surveillance_synth import kernels
+
 log = logging.getLogger(__name__)
 
 Mask = npt.NDArray[np.bool_]
@@ -51,7 +53,14 @@ def _first_occurrences(values: Ints) -> tuple[Ints, Ints]:
 class GameGraph:
     """A two-player game graph in CSR form; every node has at least one successor."""
 
-    def __init__(self, agent_owned: Mask, succ_ptr: Ints, succ_idx: Ints) -> None:
+    def __init__(
+        self,
+        agent_owned: Mask,
+        succ_ptr: Ints,
+        succ_idx: Ints,
+        compiled: bool | None = None,
+    ) -> None:
+        """The graph; ``compiled`` picks the loops of :mod:`.kernels` (None: by size)."""
         self.n = int(agent_owned.shape[0])
         self.agent_owned = agent_owned
         self.succ_ptr = succ_ptr
@@ -59,11 +68,23 @@ class GameGraph:
         self.outdeg = np.diff(succ_ptr)
         if self.n and int(self.outdeg.min()) < 1:
             raise ValueError("every node of a game graph needs a successor")
+        large = int(succ_idx.shape[0]) >= kernels.MIN_EDGES
+        self._k = kernels.load() if (large if compiled is None else compiled) else None
+        if compiled and self._k is None:
+            raise RuntimeError("the compiled loops need numba, which is not installed")
+        if self._k is not None:
+            self.pred_ptr, self.pred_idx = self._k["predecessors"](succ_ptr, succ_idx, self.n)
+            return
         src = np.repeat(np.arange(self.n, dtype=np.int64), self.outdeg)
         order = np.argsort(succ_idx, kind="stable")
-        self.pred_idx: Ints = src[order]
+        self.pred_idx = src[order]
         counts = np.bincount(succ_idx, minlength=self.n)
-        self.pred_ptr: Ints = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+        self.pred_ptr = np.concatenate(([0], np.cumsum(counts))).astype(np.int64)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether this graph runs the compiled loops."""
+        return self._k is not None
 
     @property
     def n_edges(self) -> int:
@@ -85,6 +106,10 @@ class GameGraph:
         """CPre of player ``agent`` (True) or target (False): the nodes it forces into ``s``."""
         if self.n == 0:
             return s.copy()
+        if self._k is not None:
+            owned = self.agent_owned if agent else ~self.agent_owned
+            out: Mask = self._k["cpre"](self.succ_ptr, self.succ_idx, owned, s)
+            return out
         vals = s[self.succ_idx]
         some = np.logical_or.reduceat(vals, self.succ_ptr[:-1])
         every = np.logical_and.reduceat(vals, self.succ_ptr[:-1])
@@ -94,6 +119,9 @@ class GameGraph:
 
     def first_successor_among(self, nodes: Ints, s: Mask) -> Ints:
         """For each of ``nodes``, its first successor in ``s`` (or -1); cost: their edges."""
+        if self._k is not None:
+            first: Ints = self._k["first_among"](self.succ_ptr, self.succ_idx, nodes, s)
+            return first
         succ, _ = self._gather(self.succ_ptr, self.succ_idx, nodes)
         hit = s[succ]
         out = np.full(nodes.size, NONE, dtype=np.int64)
@@ -110,10 +138,15 @@ class GameGraph:
         joined otherwise (-1 outside). Linear in the edges: each level gathers the
         frontier's predecessors once and removes duplicates without sorting.
         """
-        inset = target.copy()
-        rank = np.where(target, 0, NONE).astype(np.int64)
         allowed = np.ones(self.n, dtype=bool) if within is None else within
         theirs = ~self.agent_owned if agent else self.agent_owned
+        if self._k is not None:
+            found: tuple[Mask, Ints] = self._k["attractor"](
+                self.pred_ptr, self.pred_idx, self.outdeg, theirs, target, allowed
+            )
+            return found
+        inset = target.copy()
+        rank = np.where(target, 0, NONE).astype(np.int64)
         count = self.outdeg.copy()
         slot = np.empty(self.n, dtype=np.int64)
         frontier = np.flatnonzero(target)
@@ -143,7 +176,11 @@ class GameGraph:
         This is the player's attractor strategy for the ranks :meth:`attractor` returned;
         -1 elsewhere.
         """
-        nodes = np.flatnonzero((rank > 0) & (self.agent_owned if agent else ~self.agent_owned))
+        mine = self.agent_owned if agent else ~self.agent_owned
+        if self._k is not None:
+            down: Ints = self._k["descend"](self.succ_ptr, self.succ_idx, mine, rank)
+            return down
+        nodes = np.flatnonzero((rank > 0) & mine)
         out = np.full(self.n, NONE, dtype=np.int64)
         if nodes.size:
             succ, src = self._gather(self.succ_ptr, self.succ_idx, nodes)
@@ -279,6 +316,23 @@ def solve_agent(
     return AgentSolution(winning=z, base=bases, choice=choices, complete=True)
 
 
+def solve_safety(g: GameGraph, unsafe: Mask) -> AgentSolution:
+    """The agent's winning region when the spec is safety only (one attractor).
+
+    With violating nodes absorbing, the GR(1) fixpoint for the single guarantee "every
+    safe target node" is the complement of the target's attractor to ``unsafe``; the
+    agent's strategy takes, at each of its nodes, the first successor that stays in it.
+    """
+    lost = g.attractor(False, unsafe)[0]
+    winning = ~lost
+    choice = np.full(g.n, NONE, dtype=np.int64)
+    mine = np.flatnonzero(winning & g.agent_owned)
+    choice[mine] = g.first_successor_among(mine, winning)
+    return AgentSolution(
+        winning=winning, base=[winning & ~g.agent_owned], choice=[choice], complete=True
+    )
+
+
 def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, Ints]:
     """μY. ∨_i νX. base ∨ CPre_a(Y) ∨ (¬A_i ∧ CPre_a(X)), with the agent's choices."""
     y = np.zeros(g.n, dtype=bool)
@@ -320,6 +374,7 @@ def solve_target(
     is then an under-approximation elsewhere (``complete`` False).
     """
     n = g.n
+    trivial = len(assumptions) == 1 and bool(assumptions[0].all())
     won = np.zeros(n, dtype=bool)
     region = np.full(n, UNWON, dtype=np.int64)
     attracted = np.zeros(n, dtype=bool)
@@ -337,14 +392,20 @@ def solve_target(
         before = int(won.sum())
         for j, gj in enumerate(guarantees):
             h = ~gj | g.cpre(False, won)
-            y = np.ones(n, dtype=bool)
-            while True:
-                r = h & g.cpre(False, y)
-                attrs = [g.attractor(False, r & a_i, within=r) for a_i in assumptions]
-                y_new = np.logical_and.reduce([a[0] for a in attrs])
-                if np.array_equal(y_new, y):
-                    break
-                y = y_new
+            if trivial:
+                # νY'. h ∧ CPre_t(Y') is the complement of the agent's attractor to ¬h,
+                # and μX'. true ∨ ... is all of it (rank 0).
+                y = ~g.attractor(True, ~h)[0]
+                attrs = [(y, np.where(y, 0, NONE).astype(np.int64))]
+            else:
+                y = np.ones(n, dtype=bool)
+                while True:
+                    r = h & g.cpre(False, y)
+                    attrs = [g.attractor(False, r & a_i, within=r) for a_i in assumptions]
+                    y_new = np.logical_and.reduce([a[0] for a in attrs])
+                    if np.array_equal(y_new, y):
+                        break
+                    y = y_new
             fresh = y & ~won
             if not fresh.any():
                 continue

@@ -26,6 +26,7 @@ from surveillance_synth.gr1 import (
     Mask,
     TargetSolution,
     solve_agent,
+    solve_safety,
     solve_target,
 )
 from surveillance_synth.spec import Atom, Spec
@@ -100,12 +101,20 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
         assume.append(mask)
     # Target edges, the hidden move first in each row: among equally good moves the
     # target's strategy takes the first, and hiding is the one a concrete target can
-    # most often make. Violating states get a self-loop instead.
-    t_deg = np.diff(abstract.t_ptr)
-    src = np.repeat(np.arange(nt, dtype=np.int64), t_deg)
-    order = np.lexsort((abstract.t_obs != UNSEEN, src))
-    t_flat = nt + abstract.t_dst[order]
-    keep = ~unsafe[:nt][src[order]]
+    # most often make (builders put it last: rotate those rows by one). Violating
+    # states get a self-loop instead.
+    t_ptr = abstract.t_ptr
+    t_deg = np.diff(t_ptr)
+    perm = np.arange(t_ptr[-1], dtype=np.int64)
+    rows = np.flatnonzero(t_deg > 0)
+    rows = rows[abstract.t_obs[t_ptr[rows + 1] - 1] == UNSEEN]
+    shift = np.zeros(perm.size + 1, dtype=np.int64)
+    np.add.at(shift, t_ptr[rows] + 1, 1)
+    np.add.at(shift, t_ptr[rows + 1], -1)
+    perm -= np.cumsum(shift[:-1])
+    perm[t_ptr[rows]] = t_ptr[rows + 1] - 1
+    t_flat = nt + abstract.t_dst[perm]
+    keep = np.repeat(~unsafe[:nt], t_deg)
     t_flat = t_flat[keep]
     loops = np.flatnonzero(unsafe[:nt])
     degrees = np.concatenate((np.where(unsafe[:nt], 1, t_deg), np.diff(abstract.a_ptr)))
@@ -136,7 +145,10 @@ def solve_abstract_game(abstract: AbstractGame, spec: Spec) -> SolvedGame:
     other; tests compare the full regions on random games).
     """
     graph, unsafe, guarantees, assumptions = encode(abstract, spec)
-    agent_solution = solve_agent(graph, guarantees, assumptions, watch=0)
+    if spec.buchi or spec.assumptions:
+        agent_solution = solve_agent(graph, guarantees, assumptions, watch=0)
+    else:
+        agent_solution = solve_safety(graph, unsafe)
     agent_wins = bool(agent_solution.winning[0])
     agent: AgentSolution | None = agent_solution if agent_wins else None
     target: TargetSolution | None = None

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from surveillance_synth.gr1 import GameGraph, solve_agent, solve_target
+from surveillance_synth.gr1 import GameGraph, solve_agent, solve_safety, solve_target
 
 
 def graph(owner: str, edges: dict[int, list[int]]) -> GameGraph:
@@ -147,3 +147,61 @@ def test_stopping_at_the_initial_node_keeps_its_answer_and_strategy(seed: int) -
         else:
             assert all(target.winning[w] for w, _ in target.moves(int(v), 0))
             assert target.moves(int(v), 0)
+
+
+@pytest.mark.parametrize("seed", range(300))
+def test_compiled_and_numpy_loops_give_the_same_solutions(seed: int) -> None:
+    """Same predecessors, CPre, attractor ranks, choices and strategies, both ways."""
+    rng = np.random.default_rng(9000 + seed)
+    n = int(rng.integers(2, 60))
+    g = random_graph(rng, n)
+    fast = GameGraph(g.agent_owned, g.succ_ptr, g.succ_idx, compiled=True)
+    slow = GameGraph(g.agent_owned, g.succ_ptr, g.succ_idx, compiled=False)
+    assert fast.compiled and not slow.compiled
+    assert np.array_equal(fast.pred_ptr, slow.pred_ptr)
+    assert np.array_equal(fast.pred_idx, slow.pred_idx)
+    s = rng.random(n) < 0.4
+    nodes = np.flatnonzero(rng.random(n) < 0.5)
+    assert np.array_equal(
+        fast.first_successor_among(nodes, s), slow.first_successor_among(nodes, s)
+    )
+    for agent in (True, False):
+        assert np.array_equal(fast.cpre(agent, s), slow.cpre(agent, s))
+        within = rng.random(n) < 0.8
+        a_fast, a_slow = fast.attractor(agent, s, within), slow.attractor(agent, s, within)
+        assert np.array_equal(a_fast[0], a_slow[0]) and np.array_equal(a_fast[1], a_slow[1])
+        assert np.array_equal(fast.descend(agent, a_fast[1]), slow.descend(agent, a_slow[1]))
+    guarantees = [rng.random(n) < 0.3 for _ in range(int(rng.integers(1, 3)))]
+    assumptions = [rng.random(n) < 0.4 for _ in range(int(rng.integers(0, 3)))]
+    assumptions = assumptions or [np.ones(n, dtype=bool)]
+    ag_fast, ag_slow = (solve_agent(x, guarantees, assumptions) for x in (fast, slow))
+    assert np.array_equal(ag_fast.winning, ag_slow.winning)
+    for c_fast, c_slow in zip(ag_fast.choice, ag_slow.choice, strict=True):
+        assert np.array_equal(c_fast, c_slow)
+    t_fast, t_slow = (solve_target(x, guarantees, assumptions) for x in (fast, slow))
+    assert np.array_equal(t_fast.winning, t_slow.winning)
+    assert np.array_equal(t_fast.region, t_slow.region)
+    for v in np.flatnonzero(t_fast.winning & ~g.agent_owned):
+        assert t_fast.moves(int(v), 0) == t_slow.moves(int(v), 0)
+
+
+@pytest.mark.parametrize("seed", range(200))
+def test_safety_shortcut_is_the_gr1_fixpoint(seed: int) -> None:
+    """One attractor gives the region GR(1) gives for "always safe" on a game that
+    alternates between the players, as abstract games do (violations absorbing)."""
+    rng = np.random.default_rng(12000 + seed)
+    n = int(rng.integers(2, 40))
+    owner = np.arange(n) % 2 == 1
+    unsafe = (rng.random(n) < 0.2) & ~owner
+    rows = [
+        [v] if unsafe[v] else rng.choice(np.flatnonzero(owner != owner[v]), rng.integers(1, 4))
+        for v in range(n)
+    ]
+    ptr = np.concatenate(([0], np.cumsum([len(r) for r in rows]))).astype(np.int64)
+    idx = np.asarray([w for r in rows for w in r], dtype=np.int64)
+    h = GameGraph(owner, ptr, idx)
+    safety = solve_safety(h, unsafe)
+    full = solve_agent(h, [~owner & ~unsafe], [np.ones(n, dtype=bool)])
+    assert np.array_equal(safety.winning, full.winning)
+    for v in np.flatnonzero(safety.winning & owner):
+        assert safety.winning[safety.choice[0][v]] and safety.choice[0][v] in h.successors(v)
