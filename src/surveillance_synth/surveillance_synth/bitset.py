@@ -6,6 +6,8 @@ difference cost a few machine words, and ``int.bit_count`` is the size.
 
 from collections.abc import Iterable, Iterator
 
+import numpy as np
+
 
 def from_iter(items: Iterable[int]) -> int:
     """The bitset of ``items``."""
@@ -24,5 +26,10 @@ def members(mask: int) -> Iterator[int]:
 
 
 def to_list(mask: int) -> list[int]:
-    """The elements of ``mask`` as a sorted list."""
-    return list(members(mask))
+    """The elements of ``mask`` as a sorted list (by bytes for a large, dense mask)."""
+    size = mask.bit_length()
+    if size <= 256 or mask.bit_count() < 16:
+        return list(members(mask))
+    raw = np.frombuffer(mask.to_bytes((size + 7) // 8, "little"), dtype=np.uint8)
+    found: list[int] = np.flatnonzero(np.unpackbits(raw, bitorder="little")).tolist()
+    return found

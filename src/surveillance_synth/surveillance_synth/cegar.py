@@ -13,13 +13,15 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from surveillance_synth import bitset
-from surveillance_synth.abstract_game import GameTooLargeError, build_abstract_game
+from surveillance_synth.abstract_game import AbstractGame, GameTooLargeError, build_abstract_game
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.belief import BeliefModel, observation_key
+from surveillance_synth.budget import Budget, BudgetSpent, Status
 from surveillance_synth.counterexample import AbstractCounterexample
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.refinement import general
@@ -32,7 +34,14 @@ log = logging.getLogger(__name__)
 
 
 class RoundLimitError(RuntimeError):
-    """The refinement loop reached its round or time limit without an answer."""
+    """The refinement loop reached its round, time or state limit without an answer.
+
+    ``stats`` is the ``solve --json`` object of the run so far (``"realizable": null``).
+    """
+
+    def __init__(self, message: str, stats: dict[str, Any] | None = None) -> None:
+        super().__init__(message)
+        self.stats = stats if stats is not None else {"realizable": None, "limit": message}
 
 
 @dataclass
@@ -73,6 +82,7 @@ class Result:
     counterexample: dict[str, Any] | None = None
     seconds: float = 0.0
     phases: dict[str, float] = field(default_factory=dict)
+    path: str = "refinement"
 
     @property
     def iterations(self) -> int:
@@ -87,6 +97,7 @@ class Result:
             "iterations": self.iterations,
             "partition_size": len(self.partition),
             "seconds": round(self.seconds, 6),
+            "path": self.path,
             "abstract_game": {
                 "states": last.target_states + last.agent_states,
                 "belief_states": last.target_states,
@@ -129,6 +140,11 @@ def concrete_counterexample(d_graph: PropagationGraph) -> dict[str, Any]:
     return {"initial": 0, "target_initial": game.target_initial, "nodes": nodes}
 
 
+#: Belief states per second the exact path is assumed to build and solve (measured on
+#: this machine's bench: well above it for safety specs, below it for GR(1) ones).
+EXACT_RATE = 1_000_000
+
+
 def synthesize(
     game: SurveillanceGame,
     spec: Spec,
@@ -136,95 +152,168 @@ def synthesize(
     *,
     max_rounds: int | None = None,
     time_limit: float | None = None,
-    exact_budget: int | None = 50_000,
+    max_states: int | None = None,
+    exact_budget: int | None = 250_000,
+    observer: Callable[[Status], None] | None = None,
+    started: float | None = None,
 ) -> Result:
     """Run CEGAR until a strategy or a concrete counterexample is found.
 
     The partition of singletons is the finest refinement there is, and its abstract
-    game is the exact belief-set game; an abstract game can nonetheless outgrow it.
-    So whenever the abstract game grows past ``exact_budget`` target states, the exact
-    game is explored with that budget first, and solved directly if it fits (the
-    answer is the same, Theorem 1 with the identity abstraction). The budget doubles
-    each time the exact game does not fit.
+    game is the exact belief-set game (Theorem 1 with the identity abstraction). So the
+    loop races it, without threads: once refinement has spent as long as exploring and
+    solving an exact game of ``exact_budget`` belief states would take (at
+    :data:`EXACT_RATE`), or as soon as an abstract game has more states than that,
+    the exact game is explored with that budget and, if it fits, solved directly; if
+    not, the budget doubles. A user thus waits at most about three times as long as
+    the faster of the two paths (``exact_budget`` None: refinement only).
+    ``Result.path`` says which answered.
+
+    ``time_limit`` (seconds) and ``max_states`` (belief states of any one game) are
+    checked inside every phase; running out raises :class:`RoundLimitError`, whose
+    ``stats`` hold the figures so far. ``observer`` sees the run's :class:`Status`;
+    ``started`` (a ``time.perf_counter()`` reading) is when the time limit began to
+    run, by default now.
     """
     spec.check_labels(game)
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
     finest = Partition.singletons(game.n_target)
     budget = exact_budget
-    start = time.perf_counter()
-    phases = {"build": 0.0, "solve": 0.0, "analyse": 0.0, "refine": 0.0}
+    if budget is not None and max_states is not None:
+        budget = min(budget, max_states)
+    meter = Budget(time_limit=time_limit, max_states=max_states, observer=observer)
+    if started is not None:
+        meter.status.started = started
+    start = meter.status.started
+    phases = {"build": 0.0, "solve": 0.0, "analyse": 0.0, "refine": 0.0, "exact": 0.0}
     rounds: list[Round] = []
-    while True:
+    path = "refinement"
+
+    def stats(message: str) -> dict[str, Any]:
+        last = rounds[-1] if rounds else None
+        return {
+            "realizable": None,
+            "limit": message,
+            "iterations": max(0, len(rounds) - 1),
+            "partition_size": len(q),
+            "seconds": round(time.perf_counter() - start, 6),
+            "path": path,
+            "phase": meter.status.phase,
+            "states_so_far": meter.status.states,
+            "abstract_game": None
+            if last is None
+            else {"belief_states": last.target_states, "agent_states": last.agent_states},
+            "time": {k: round(v, 6) for k, v in phases.items()},
+            "rounds": [r.to_json() for r in rounds],
+        }
+
+    def try_exact(limit: int) -> AbstractGame | None:
+        """The exact game if it has at most ``limit`` belief states."""
+        meter.enter("exact", path="exact")
         t0 = time.perf_counter()
-        abstract = build_abstract_game(game, q)
-        if budget is not None and q != finest and len(abstract.target_states) > budget:
-            try:
-                abstract = build_abstract_game(game, finest, limit=budget)
-                log.info("the exact game fits in %d states: solving it directly", budget)
+        try:
+            return build_abstract_game(game, finest, limit=limit, progress=meter.check)
+        except GameTooLargeError:
+            log.info("the exact game has more than %d belief states", limit)
+            return None
+        finally:
+            phases["exact"] += time.perf_counter() - t0
+            meter.status.path = "refinement"
+
+    try:
+        while True:
+            meter.enter("build", round=len(rounds) + 1, blocks=len(q))
+            t0 = time.perf_counter()
+            abstract: AbstractGame | None = None
+            refining = sum(phases[k] for k in ("build", "solve", "analyse", "refine"))
+            if budget is not None and q != finest and refining * EXACT_RATE >= budget:
+                abstract = try_exact(budget)
+                budget = None if abstract is not None else _double(budget, max_states)
+            if abstract is None:
+                abstract = build_abstract_game(game, q, progress=meter.check)
+                size = abstract.n_target_states
+                if budget is not None and q != finest and size > budget:
+                    abstract = try_exact(max(budget, size)) or abstract
+                    budget = _double(max(budget, size), max_states)
+            if abstract.partition == finest and q != finest:
+                log.info("the exact game fits: solving it directly")
                 q = finest
-            except GameTooLargeError:
-                budget *= 2
-        t1 = time.perf_counter()
-        solved = solve_abstract_game(abstract, spec)
-        t2 = time.perf_counter()
-        rnd = Round(
-            partition=q,
-            target_states=len(abstract.target_states),
-            agent_states=len(abstract.agent_states),
-            edges=abstract.n_edges,
-            realizable=solved.realizable,
-        )
-        rnd.seconds = {"build": t1 - t0, "solve": t2 - t1}
-        rounds.append(rnd)
-        phases["build"] += t1 - t0
-        phases["solve"] += t2 - t1
-        log.info(
-            "round %d: %d blocks, %d abstract states, %d edges, agent %s",
-            len(rounds),
-            len(q),
-            rnd.target_states,
-            rnd.edges,
-            "wins" if solved.realizable else "loses",
-        )
-        if solved.realizable:
-            strategy = extract_strategy(solved)
+            if q == finest:
+                path = meter.status.path = "exact"
+            t1 = time.perf_counter()
+            meter.enter("solve")
+            solved = solve_abstract_game(abstract, spec, check=meter.check)
+            t2 = time.perf_counter()
+            rnd = Round(
+                partition=q,
+                target_states=abstract.n_target_states,
+                agent_states=abstract.n_agent_states,
+                edges=abstract.n_edges,
+                realizable=solved.realizable,
+            )
+            rnd.seconds = {"build": t1 - t0, "solve": t2 - t1}
+            rounds.append(rnd)
+            phases["build"] += t1 - t0
+            phases["solve"] += t2 - t1
+            log.info(
+                "round %d: %d blocks, %d abstract states, %d edges, agent %s",
+                len(rounds),
+                len(q),
+                rnd.target_states,
+                rnd.edges,
+                "wins" if solved.realizable else "loses",
+            )
+            if solved.realizable:
+                strategy = extract_strategy(solved)
+                t3 = time.perf_counter()
+                rnd.seconds["extract"] = t3 - t2
+                phases["solve"] += t3 - t2
+                return Result(
+                    True,
+                    q,
+                    rounds,
+                    strategy=strategy,
+                    seconds=time.perf_counter() - start,
+                    phases=phases,
+                    path=path,
+                )
+            meter.enter("analyse")
+            cex = AbstractCounterexample(solved)
+            analysis = general.analyse(cex, model, check=meter.check)
             t3 = time.perf_counter()
-            rnd.seconds["extract"] = t3 - t2
-            phases["solve"] += t3 - t2
-            return Result(
-                True,
-                q,
-                rounds,
-                strategy=strategy,
-                seconds=time.perf_counter() - start,
-                phases=phases,
-            )
-        cex = AbstractCounterexample(solved)
-        analysis = general.analyse(cex, model)
-        t3 = time.perf_counter()
-        phases["analyse"] += t3 - t2
-        rnd.seconds["analyse"] = t3 - t2
-        rnd.counterexample = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
-        if analysis.concretizable:
-            return Result(
-                False,
-                q,
-                rounds,
-                counterexample=concrete_counterexample(analysis.d_graph),
-                seconds=time.perf_counter() - start,
-                phases=phases,
-            )
-        rnd.counterexample["witnesses"] = len(analysis.witnesses)
-        rnd.counterexample["path"] = max(w.size for w in analysis.witnesses)
-        if max_rounds is not None and len(rounds) > max_rounds:
-            raise RoundLimitError(f"no answer after {max_rounds} refinement rounds")
-        if time_limit is not None and time.perf_counter() - start > time_limit:
-            raise RoundLimitError(f"no answer within {time_limit:g} s")
-        q_next, how = general.refine(q, model, analysis)
-        t4 = time.perf_counter()
-        phases["refine"] += t4 - t3
-        rnd.seconds["refine"] = t4 - t3
-        rnd.counterexample["split"] = how
-        log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
-        q = q_next
+            phases["analyse"] += t3 - t2
+            rnd.seconds["analyse"] = t3 - t2
+            rnd.counterexample = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
+            if analysis.concretizable:
+                return Result(
+                    False,
+                    q,
+                    rounds,
+                    counterexample=concrete_counterexample(analysis.d_graph),
+                    seconds=time.perf_counter() - start,
+                    phases=phases,
+                    path=path,
+                )
+            rnd.counterexample["witnesses"] = len(analysis.witnesses)
+            rnd.counterexample["path"] = max(w.size for w in analysis.witnesses)
+            if max_rounds is not None and len(rounds) > max_rounds:
+                message = f"no answer after {max_rounds} refinement rounds"
+                raise RoundLimitError(message, stats(message))
+            meter.enter("refine")
+            q_next, how = general.refine(q, model, analysis)
+            t4 = time.perf_counter()
+            phases["refine"] += t4 - t3
+            rnd.seconds["refine"] = t4 - t3
+            rnd.counterexample["split"] = how
+            log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
+            q = q_next
+    except BudgetSpent as exc:
+        raise RoundLimitError(str(exc), stats(str(exc))) from None
+
+
+def _double(budget: int, max_states: int | None) -> int | None:
+    """The next exact budget, or None once it would pass ``max_states``."""
+    if max_states is not None and budget >= max_states:
+        return None
+    return budget * 2 if max_states is None else min(2 * budget, max_states)

@@ -18,6 +18,7 @@ import argparse
 import json
 import logging
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -27,6 +28,7 @@ from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.errors import InputError
 from surveillance_synth.game import SurveillanceGame, load_game, load_json_file
+from surveillance_synth.progress import progress_display
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.strategy import load_strategy
 from surveillance_synth.verify import verify_strategy
@@ -71,6 +73,11 @@ def build_parser() -> argparse.ArgumentParser:
     solve.add_argument("--json", action="store_true", help="print one JSON object")
     solve.add_argument("--max-rounds", type=int, help="give up after this many refinements")
     solve.add_argument("--time-limit", type=float, help="give up after this many seconds")
+    solve.add_argument(
+        "--max-states",
+        type=int,
+        help="give up when an abstract game would have more belief states than this",
+    )
 
     verify = verbs.add_parser("verify", help="check a strategy against the exact belief game")
     verify.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
@@ -109,16 +116,34 @@ def load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Par
 
 
 def _solve(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
     game, world = load_any(args.game)
     spec = parse_spec(args.spec)
     spec.check_labels(game)
     partition = load_partition(args.partition, game, world) if args.partition else None
-    try:
-        result = synthesize(
-            game, spec, partition, max_rounds=args.max_rounds, time_limit=args.time_limit
-        )
-    except RoundLimitError as exc:
-        print(f"surveillance_synth: {exc}", file=sys.stderr)
+    for name in ("max_rounds", "max_states", "time_limit"):
+        value = getattr(args, name)
+        if value is not None and not value > 0:
+            raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {value}")
+    limited: RoundLimitError | None = None
+    with progress_display(sys.stderr) as observer:
+        try:
+            result = synthesize(
+                game,
+                spec,
+                partition,
+                max_rounds=args.max_rounds,
+                time_limit=args.time_limit,
+                max_states=args.max_states,
+                observer=observer,
+                started=started,
+            )
+        except RoundLimitError as exc:
+            limited = exc
+    if limited is not None:
+        if args.json:
+            print(json.dumps({"spec": spec.text, **limited.stats}))
+        print(f"surveillance_synth: {limited}", file=sys.stderr)
         return EXIT_LIMIT
     if args.strategy_out and result.strategy is not None:
         try:

@@ -23,6 +23,7 @@ kept, so that a counterexample can pick, among them, one a concrete target can m
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -36,6 +37,9 @@ Mask = npt.NDArray[np.bool_]
 Ints = npt.NDArray[np.int64]
 
 NONE = -1
+
+#: Called between attractors; it may raise to stop a long solve (see :mod:`.budget`).
+Check = Callable[[], None]
 
 
 def _first_occurrences(values: Ints) -> tuple[Ints, Ints]:
@@ -277,7 +281,11 @@ class TargetSolution:
 
 
 def solve_agent(
-    g: GameGraph, guarantees: list[Mask], assumptions: list[Mask], watch: int | None = None
+    g: GameGraph,
+    guarantees: list[Mask],
+    assumptions: list[Mask],
+    watch: int | None = None,
+    check: Check | None = None,
 ) -> AgentSolution:
     """The agent's GR(1) winning region and strategy (ν Z, μ Y, ν X fixpoint).
 
@@ -297,12 +305,14 @@ def solve_agent(
         bases: list[Mask] = []
         choices: list[Ints] = []
         for gj in guarantees:
+            if check is not None:
+                check()
             base = gj & cz
             if trivial:
                 y, rank = g.attractor(True, base)
                 choice = g.descend(True, rank)
             else:
-                y, choice = _agent_y(g, base, assumptions)
+                y, choice = _agent_y(g, base, assumptions, check)
             bases.append(base)
             choices.append(choice)
             z_new &= y
@@ -333,11 +343,15 @@ def solve_safety(g: GameGraph, unsafe: Mask) -> AgentSolution:
     )
 
 
-def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, Ints]:
+def _agent_y(
+    g: GameGraph, base: Mask, assumptions: list[Mask], check: Check | None
+) -> tuple[Mask, Ints]:
     """μY. ∨_i νX. base ∨ CPre_a(Y) ∨ (¬A_i ∧ CPre_a(X)), with the agent's choices."""
     y = np.zeros(g.n, dtype=bool)
     choice = np.full(g.n, NONE, dtype=np.int64)
     while True:
+        if check is not None:
+            check()
         t = base | g.cpre(True, y)
         xs = []
         for a_i in assumptions:
@@ -361,7 +375,11 @@ def _agent_y(g: GameGraph, base: Mask, assumptions: list[Mask]) -> tuple[Mask, I
 
 
 def solve_target(
-    g: GameGraph, guarantees: list[Mask], assumptions: list[Mask], watch: int | None = None
+    g: GameGraph,
+    guarantees: list[Mask],
+    assumptions: list[Mask],
+    watch: int | None = None,
+    check: Check | None = None,
 ) -> TargetSolution:
     """The target's winning region and strategy (μ Z', ν Y', μ X' fixpoint).
 
@@ -391,6 +409,8 @@ def solve_target(
         k += 1
         before = int(won.sum())
         for j, gj in enumerate(guarantees):
+            if check is not None:
+                check()
             h = ~gj | g.cpre(False, won)
             if trivial:
                 # νY'. h ∧ CPre_t(Y') is the complement of the agent's attractor to ¬h,
@@ -400,6 +420,8 @@ def solve_target(
             else:
                 y = np.ones(n, dtype=bool)
                 while True:
+                    if check is not None:
+                        check()
                     r = h & g.cpre(False, y)
                     attrs = [g.attractor(False, r & a_i, within=r) for a_i in assumptions]
                     y_new = np.logical_and.reduce([a[0] for a in attrs])

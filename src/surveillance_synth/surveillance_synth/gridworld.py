@@ -125,19 +125,20 @@ class GridWorld:
         flat = index.ravel()
         src, dst = flat[src_cell], flat[dst_cell]
         n = int(free.sum())
-        both_ways_src = np.concatenate((src, dst))
-        both_ways_dst = np.concatenate((dst, src))
-        out: list[int] = []
-        order = np.argsort(both_ways_src, kind="stable")
-        both_ways_src, both_ways_dst = both_ways_src[order], both_ways_dst[order]
-        bounds = np.searchsorted(both_ways_src, np.arange(n + 1))
         width = (n + 7) // 8
-        chunk = 4096
+        out: list[int] = []
+        # Rows of the visibility matrix, a block of sources at a time: every pair is
+        # recorded both ways (a sees b iff b sees a).
+        chunk = max(1, (1 << 26) // (8 * width))
+        pairs = [(src, dst), (dst, src)]
+        if chunk < n:
+            pairs = [(x[o], y[o]) for x, y in pairs for o in [np.argsort(x, kind="stable")]]
         for lo in range(0, n, chunk):
             hi = min(n, lo + chunk)
             m = np.zeros((hi - lo, 8 * width), dtype=bool)
-            a, b = int(bounds[lo]), int(bounds[hi])
-            m[both_ways_src[a:b] - lo, both_ways_dst[a:b]] = True
+            for x, y in pairs:
+                a, b = np.searchsorted(x, (lo, hi)) if chunk < n else (0, x.size)
+                m[x[a:b] - lo, y[a:b]] = True
             bits = np.packbits(m, axis=1, bitorder="little")
             out.extend(int.from_bytes(row.tobytes(), "little") for row in bits)
         return tuple(out)

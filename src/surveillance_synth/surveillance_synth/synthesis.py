@@ -22,6 +22,7 @@ from surveillance_synth.abstract_game import AbstractGame
 from surveillance_synth.belief import UNSEEN
 from surveillance_synth.gr1 import (
     AgentSolution,
+    Check,
     GameGraph,
     Mask,
     TargetSolution,
@@ -135,7 +136,9 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
     return graph, unsafe, guarantees, assumptions
 
 
-def solve_abstract_game(abstract: AbstractGame, spec: Spec) -> SolvedGame:
+def solve_abstract_game(
+    abstract: AbstractGame, spec: Spec, check: Check | None = None
+) -> SolvedGame:
     """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target).
 
     Only the initial node's answer and the winner's strategy from it are needed, so
@@ -146,14 +149,14 @@ def solve_abstract_game(abstract: AbstractGame, spec: Spec) -> SolvedGame:
     """
     graph, unsafe, guarantees, assumptions = encode(abstract, spec)
     if spec.buchi or spec.assumptions:
-        agent_solution = solve_agent(graph, guarantees, assumptions, watch=0)
+        agent_solution = solve_agent(graph, guarantees, assumptions, watch=0, check=check)
     else:
         agent_solution = solve_safety(graph, unsafe)
     agent_wins = bool(agent_solution.winning[0])
     agent: AgentSolution | None = agent_solution if agent_wins else None
     target: TargetSolution | None = None
     if not agent_wins:
-        target = solve_target(graph, guarantees, assumptions, watch=0)
+        target = solve_target(graph, guarantees, assumptions, watch=0, check=check)
         if not target.winning[0]:
             raise RuntimeError("GR(1) fixpoints disagree: neither player wins the initial node")
     log.debug(

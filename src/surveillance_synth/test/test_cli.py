@@ -35,7 +35,8 @@ def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Pat
     assert isinstance(answer["iterations"], int)
     assert answer["partition_size"] == len(answer["partition"])
     assert answer["seconds"] >= 0
-    assert set(answer["time"]) == {"build", "solve", "analyse", "refine"}
+    assert set(answer["time"]) == {"build", "solve", "analyse", "refine", "exact"}
+    assert answer["path"] in {"refinement", "exact"}
     assert answer["abstract_game"]["edges"] > 0
     assert len(answer["rounds"]) == answer["iterations"] + 1
     assert out_file.exists() is realizable
@@ -261,3 +262,77 @@ def test_verify_rejects_a_malformed_strategy_file(
     assert proc.returncode == 2
     assert "nodes[0].agent: expected an agent location" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def open_world(tmp_path: Path, side: int) -> Path:
+    """An open square world with unlimited sight: its games are large from the start."""
+    rows = ["." * side for _ in range(side)]
+    rows[0] = "A" + "." * (side - 2) + "T"
+    text = "format: surveillance-world/1\nname: open\nmap: |\n" + "".join(f"  {r}\n" for r in rows)
+    text += "agent: {speed: 2, may_stay: true}\ntarget: {speed: 1, may_stay: true}\n"
+    path = tmp_path / "open.yaml"
+    path.write_text(text)
+    return path
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "message"),
+    [("--time-limit", "1", "no answer within 1 s"), ("--max-states", "20000", "--max-states")],
+)
+def test_a_limit_inside_the_first_round_ends_with_json_and_exit_3(
+    tmp_path: Path, option: str, value: str, message: str
+) -> None:
+    """The first round's game alone outgrows the limit: stopped inside it, not after."""
+    world = open_world(tmp_path, 40)
+    out_file = tmp_path / "strategy.json"
+    proc = run_cli(
+        "solve", world, "--spec", "GF p1", "--json", option, value, "--strategy-out", out_file
+    )
+    assert proc.returncode == 3, proc.stderr
+    lines = proc.stdout.strip().splitlines()
+    assert len(lines) == 1
+    answer = json.loads(lines[0])
+    assert answer["realizable"] is None
+    assert message in answer["limit"]
+    assert answer["rounds"] == []  # no round finished
+    assert answer["phase"] == "build"
+    assert answer["states_so_far"] > 0
+    assert proc.stderr.strip().splitlines() == [f"surveillance_synth: {answer['limit']}"]
+    assert not out_file.exists()
+
+
+def test_limits_must_be_positive(tmp_path: Path) -> None:
+    for option in ("--time-limit", "--max-states", "--max-rounds"):
+        proc = run_cli("solve", PAPER5X5, "--spec", "G p5", option, "0")
+        assert proc.returncode == 2
+        assert proc.stderr.count("\n") == 1 and option in proc.stderr
+
+
+def test_progress_line_on_a_terminal_only(tmp_path: Path) -> None:
+    """On a pseudo-terminal the solve draws its status line; into a pipe it says nothing."""
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    world = open_world(tmp_path, 12)
+    args = [sys.executable, "-m", "surveillance_synth", "solve", str(world), "--spec", "G p20"]
+    quiet = subprocess.run(args, capture_output=True, text=True, timeout=300, check=False)
+    assert quiet.returncode == 0 and quiet.stderr == ""
+    leader, follower = pty.openpty()
+    proc = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=follower, text=True)
+    os.close(follower)
+    drawn = b""
+    while True:
+        try:
+            chunk = os.read(leader, 4096)
+        except OSError:
+            break
+        if not chunk:
+            break
+        drawn += chunk
+    assert proc.wait(timeout=300) == 0
+    os.close(leader)
+    text = drawn.decode(errors="replace")
+    assert "solve: round 1, 1 blocks" in text
+    assert "states" in text and " s" in text

@@ -12,6 +12,7 @@ counterexample (the abstract play along the witness then equals the concrete one
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from surveillance_synth import bitset
@@ -79,9 +80,11 @@ def strictly_smaller(d_graph: PropagationGraph) -> Witness | None:
 def analyse(
     cex: AbstractCounterexample,
     model: BeliefModel,
+    *,
     limit: int = 200_000,
     first: int = 1024,
     most: int = 8,
+    check: Callable[[], None] | None = None,
 ) -> Analysis:
     """Forward propagation and the case analysis of Sections IV, V and V-C.
 
@@ -93,7 +96,7 @@ def analyse(
     spec = cex.solved.spec
     step = first
     while True:
-        d_graph.expand(step)
+        d_graph.expand(step, check)
         witnesses = safety.spurious_leaves(d_graph, model, spec, most) or impossible_moves(
             d_graph, model, most
         )

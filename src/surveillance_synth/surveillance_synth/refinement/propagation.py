@@ -13,6 +13,7 @@ nodes met again are merged, which is Algorithm 3's construction of D.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 from surveillance_synth.belief import UNSEEN, BeliefModel
@@ -67,10 +68,12 @@ class PropagationGraph:
             self.succ.append([])
         return d
 
-    def expand(self, until: int) -> None:
+    def expand(self, until: int, check: Callable[[], None] | None = None) -> None:
         """Expand nodes in BFS order until ``until`` are expanded or D is complete."""
         cex, model = self.cex, self.model
         while self.expanded < min(until, len(self.state)):
+            if check is not None and not self.expanded & 4095:
+                check()
             k = self.expanded
             self.expanded += 1
             u, b = self.state[k], self.belief[k]
