@@ -29,9 +29,7 @@ def progress_display(stream: TextIO, interval: float = 0.1) -> Iterator[Observer
     # A terminal that reports no size (a bare pseudo-terminal) counts as 80 x 24 (tqdm
     # would draw nothing on a screen of height 0).
     size = shutil.get_terminal_size()
-    bar = tqdm(
-        file=stream, bar_format="{desc}", leave=False, ncols=size.columns, nrows=size.lines
-    )
+    bar = tqdm(file=stream, bar_format="{desc}", leave=False, ncols=size.columns, nrows=size.lines)
     last = [0.0]
 
     def show(status: Status) -> None:
