@@ -323,121 +323,149 @@ def _explore_compiled(
     limit: int | None,
     progress: Progress | None,
 ) -> AbstractGame:
-    """Explore α_Q(G) one state at a time with the compiled explorer of :mod:`.kernels`.
+    """Explore α_Q(G) with a :class:`CompiledExplorer` (or raise past ``limit``)."""
+    found = CompiledExplorer(game, partition).run(limit, progress)
+    if found is None:
+        raise GameTooLargeError(f"more than {limit} target states")
+    return found
+
+
+class CompiledExplorer:
+    """α_Q(G) explored one state at a time by the compiled explorer of :mod:`.kernels`.
 
     Target states are expanded in the order they are numbered; a new agent state is
     expanded (its moves) when it is met. The kernel returns every so many states (for
-    ``limit`` and ``progress``) and when an array is full (it is then doubled).
+    the limit and progress) and when an array is full (it is then doubled). An
+    exploration stopped at a limit keeps what it has built: :meth:`run` with a larger
+    limit goes on from there, so racing the exact game with growing budgets costs no
+    more than exploring it once.
     """
-    k = kernels.load()
-    if k is None:
-        raise RuntimeError("the compiled explorer needs numba, which is not installed")
-    na, nt = game.n_agent, game.n_target
-    wb = packed.width(len(partition))
-    vis, hid, post_loc, post_of_blocks, alpha = _tables(game, partition)
-    alpha_tab = alpha.table if alpha is not None else np.zeros((1, 256, wb), dtype=np.uint64)
-    m_ptr, m_idx = _moves_csr(game)
-    c = np.zeros(6, dtype=np.int64)
-    cap = 1 << 12
-    arrays: dict[str, Any] = {
-        "tkeys": np.zeros(cap, dtype=np.int64),
-        "akeys": np.zeros(cap, dtype=np.int64),
-        "brows": np.zeros((cap, wb), dtype=np.uint64),
-        "t_ptr": np.zeros(cap + 1, dtype=np.int64),
-        "a_ptr": np.zeros(cap + 1, dtype=np.int64),
-        "t_dst": np.zeros(cap, dtype=np.int64),
-        "t_obs": np.zeros(cap, dtype=np.int64),
-        "a_dst": np.zeros(cap, dtype=np.int64),
-    }
-    bits = {"t": 13, "a": 13, "b": 13}
-    slots = {name: np.full(1 << 13, -1, dtype=np.int64) for name in bits}
-    key0 = game.target_initial * na + game.agent_initial
-    arrays["tkeys"][0] = key0
-    slots["t"] = k["rehash_keys"](arrays["tkeys"], 1, bits["t"])
-    c[kernels.N_TARGET] = 1
-    max_deg = int(np.diff(m_ptr).max())
-    chunk = 1 << 17
-    while True:
-        code = k["explore"](
-            na, nt, vis, hid, post_loc, post_of_blocks.table, alpha_tab,
-            alpha is None, m_ptr, m_idx, c,
-            arrays["tkeys"], slots["t"], bits["t"],
-            arrays["akeys"], slots["a"], bits["a"],
-            arrays["brows"], slots["b"], bits["b"],
-            arrays["t_ptr"], arrays["t_dst"], arrays["t_obs"],
-            arrays["a_ptr"], arrays["a_dst"],
-            int(c[kernels.DONE]) + chunk,
-        )  # fmt: skip
-        if limit is not None and c[kernels.N_TARGET] > limit:
-            raise GameTooLargeError(f"more than {limit} target states")
-        if code == kernels.FINISHED:
-            break
-        if progress is not None:
-            progress(int(c[kernels.N_TARGET]))
-        if code == kernels.FULL:
-            _grow(k, c, arrays, slots, bits, nt, max_deg)
-    nts, nas = int(c[kernels.N_TARGET]), int(c[kernels.N_AGENT])
-    t_keys, a_keys = arrays["tkeys"][:nts], arrays["akeys"][:nas]
-    return AbstractGame(
-        game=game,
-        partition=partition,
-        beliefs=arrays["brows"][: int(c[kernels.N_BELIEF])].copy(),
-        t_agent=t_keys % na,
-        t_belief=t_keys // na,
-        a_agent=a_keys % na,
-        a_belief=a_keys // na,
-        t_ptr=arrays["t_ptr"][: nts + 1].copy(),
-        t_dst=arrays["t_dst"][: int(c[kernels.N_T_EDGE])].copy(),
-        t_obs=arrays["t_obs"][: int(c[kernels.N_T_EDGE])].copy(),
-        a_ptr=arrays["a_ptr"][: nas + 1].copy(),
-        a_dst=arrays["a_dst"][: int(c[kernels.N_A_EDGE])].copy(),
-    )
 
+    def __init__(self, game: SurveillanceGame, partition: Partition) -> None:
+        k = kernels.load()
+        if k is None:
+            raise RuntimeError("the compiled explorer needs numba, which is not installed")
+        self._k = k
+        self.game, self.partition = game, partition
+        na, nt = game.n_agent, game.n_target
+        wb = packed.width(len(partition))
+        vis, hid, post_loc, post_of_blocks, alpha = _tables(game, partition)
+        alpha_tab = alpha.table if alpha is not None else np.zeros((1, 256, wb), np.uint64)
+        m_ptr, m_idx = _moves_csr(game)
+        self._fixed: tuple[Any, ...] = (na, nt, vis, hid, post_loc, post_of_blocks.table)
+        self._fixed += (alpha_tab, alpha is None, m_ptr, m_idx)
+        self._max_deg = int(np.diff(m_ptr).max())
+        self.c = np.zeros(6, dtype=np.int64)
+        cap = 1 << 12
+        self.arrays: dict[str, Any] = {
+            "tkeys": np.zeros(cap, dtype=np.int64),
+            "akeys": np.zeros(cap, dtype=np.int64),
+            "brows": np.zeros((cap, wb), dtype=np.uint64),
+            "t_ptr": np.zeros(cap + 1, dtype=np.int64),
+            "a_ptr": np.zeros(cap + 1, dtype=np.int64),
+            "t_dst": np.zeros(cap, dtype=np.int64),
+            "t_obs": np.zeros(cap, dtype=np.int64),
+            "a_dst": np.zeros(cap, dtype=np.int64),
+        }
+        self.bits = {"t": 13, "a": 13, "b": 13}
+        self.slots = {name: np.full(1 << 13, -1, dtype=np.int64) for name in self.bits}
+        # states "seen at t" are numbered in a dense table (agent, target states)
+        self.dense = np.full((2, nt * na), -1, dtype=np.int64)
+        key0 = game.target_initial * na + game.agent_initial
+        self.arrays["tkeys"][0] = key0
+        self.dense[1, key0] = 0
+        self.c[kernels.N_TARGET] = 1
 
-def _grow(  # noqa: PLR0917
-    k: dict[str, Any],
-    c: Ints,
-    arrays: dict[str, Any],
-    slots: dict[str, Ints],
-    bits: dict[str, int],
-    nt: int,
-    max_deg: int,
-) -> None:
-    """Double every array of the compiled explorer that lacks room for one expansion."""
+    @property
+    def target_states(self) -> int:
+        """Target states met so far."""
+        return int(self.c[kernels.N_TARGET])
 
-    def fit(name: str, need: int) -> None:
-        old = arrays[name]
-        size = old.shape[0]
-        if need <= size:
-            return
-        while size < need:
-            size *= 2
-        grown = np.zeros((size, *old.shape[1:]), dtype=old.dtype)
-        grown[: old.shape[0]] = old
-        arrays[name] = grown
+    def run(
+        self, limit: int | None = None, progress: Progress | None = None
+    ) -> AbstractGame | None:
+        """Go on exploring: the game when done, None once past ``limit`` target states."""
+        arrays, slots, bits, c = self.arrays, self.slots, self.bits, self.c
+        chunk = 1 << 17
+        while limit is None or c[kernels.N_TARGET] <= limit:
+            code = self._k["explore"](
+                *self._fixed, c,
+                arrays["tkeys"], slots["t"], bits["t"],
+                arrays["akeys"], slots["a"], bits["a"],
+                arrays["brows"], slots["b"], bits["b"],
+                arrays["t_ptr"], arrays["t_dst"], arrays["t_obs"],
+                arrays["a_ptr"], arrays["a_dst"], self.dense,
+                int(c[kernels.DONE]) + chunk,
+            )  # fmt: skip
+            if code == kernels.FINISHED:
+                return self._game()
+            if progress is not None:
+                progress(int(c[kernels.N_TARGET]))
+            if code == kernels.FULL:
+                self._grow()
+        return None
 
-    need_a = int(c[kernels.N_AGENT]) + nt + 1
-    need_t = int(c[kernels.N_TARGET]) + (nt + 1) * max_deg
-    need_b = int(c[kernels.N_BELIEF]) + 1
-    fit("tkeys", need_t)
-    fit("t_ptr", arrays["tkeys"].shape[0] + 1)
-    fit("akeys", need_a)
-    fit("a_ptr", arrays["akeys"].shape[0] + 1)
-    fit("brows", need_b)
-    fit("t_dst", int(c[kernels.N_T_EDGE]) + nt + 1)
-    fit("t_obs", int(c[kernels.N_T_EDGE]) + nt + 1)
-    fit("a_dst", int(c[kernels.N_A_EDGE]) + (nt + 1) * max_deg)
-    for name, need, keys, n in (
-        ("t", need_t, "tkeys", kernels.N_TARGET),
-        ("a", need_a, "akeys", kernels.N_AGENT),
-        ("b", need_b, "brows", kernels.N_BELIEF),
-    ):
-        if 2 * need <= slots[name].size:
-            continue
-        while 2 * need > 1 << bits[name]:
-            bits[name] += 1
-        rehash = k["rehash_rows"] if name == "b" else k["rehash_keys"]
-        slots[name] = rehash(arrays[keys], int(c[n]), bits[name])
+    def _game(self) -> AbstractGame:
+        c, arrays, na = self.c, self.arrays, self.game.n_agent
+        nts, nas = int(c[kernels.N_TARGET]), int(c[kernels.N_AGENT])
+        t_keys, a_keys = arrays["tkeys"][:nts], arrays["akeys"][:nas]
+        return AbstractGame(
+            game=self.game,
+            partition=self.partition,
+            beliefs=arrays["brows"][: int(c[kernels.N_BELIEF])].copy(),
+            t_agent=t_keys % na,
+            t_belief=t_keys // na,
+            a_agent=a_keys % na,
+            a_belief=a_keys // na,
+            t_ptr=arrays["t_ptr"][: nts + 1].copy(),
+            t_dst=arrays["t_dst"][: int(c[kernels.N_T_EDGE])].copy(),
+            t_obs=arrays["t_obs"][: int(c[kernels.N_T_EDGE])].copy(),
+            a_ptr=arrays["a_ptr"][: nas + 1].copy(),
+            a_dst=arrays["a_dst"][: int(c[kernels.N_A_EDGE])].copy(),
+        )
+
+    def _grow(self) -> None:
+        """Double every array that lacks room for one more expansion."""
+        c, arrays, nt, max_deg = self.c, self.arrays, self.game.n_target, self._max_deg
+
+        def fit(name: str, need: int) -> None:
+            old = arrays[name]
+            size = old.shape[0]
+            if need <= size:
+                return
+            while size < need:
+                size *= 2
+            grown = np.zeros((size, *old.shape[1:]), dtype=old.dtype)
+            grown[: old.shape[0]] = old
+            arrays[name] = grown
+
+        need_a = int(c[kernels.N_AGENT]) + nt + 1
+        need_t = int(c[kernels.N_TARGET]) + (nt + 1) * max_deg
+        need_b = int(c[kernels.N_BELIEF]) + 1
+        fit("tkeys", need_t)
+        fit("t_ptr", arrays["tkeys"].shape[0] + 1)
+        fit("akeys", need_a)
+        fit("a_ptr", arrays["akeys"].shape[0] + 1)
+        fit("brows", need_b)
+        fit("t_dst", int(c[kernels.N_T_EDGE]) + nt + 1)
+        fit("t_obs", int(c[kernels.N_T_EDGE]) + nt + 1)
+        fit("a_dst", int(c[kernels.N_A_EDGE]) + (nt + 1) * max_deg)
+        for name, need, keys, n in (
+            ("t", need_t, "tkeys", kernels.N_TARGET),
+            ("a", need_a, "akeys", kernels.N_AGENT),
+            ("b", need_b, "brows", kernels.N_BELIEF),
+        ):
+            if 2 * need <= self.slots[name].size:
+                continue
+            while 2 * need > 1 << self.bits[name]:
+                self.bits[name] += 1
+            if name == "b":
+                self.slots[name] = self._k["rehash_rows"](arrays[keys], int(c[n]), self.bits[name])
+            else:
+                seen = self.dense.shape[1]
+                self.slots[name] = self._k["rehash_keys"](
+                    arrays[keys], int(c[n]), self.bits[name], seen
+                )
 
 
 def _explore_frontiers(

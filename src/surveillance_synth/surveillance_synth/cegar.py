@@ -17,8 +17,13 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from surveillance_synth import bitset
-from surveillance_synth.abstract_game import AbstractGame, GameTooLargeError, build_abstract_game
+from surveillance_synth import bitset, kernels
+from surveillance_synth.abstract_game import (
+    AbstractGame,
+    CompiledExplorer,
+    GameTooLargeError,
+    build_abstract_game,
+)
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.belief import BeliefModel, observation_key
 from surveillance_synth.budget import Budget, BudgetSpent, Status
@@ -208,15 +213,24 @@ def synthesize(
             "rounds": [r.to_json() for r in rounds],
         }
 
+    explorer: list[CompiledExplorer] = []
+
     def try_exact(limit: int) -> AbstractGame | None:
-        """The exact game if it has at most ``limit`` belief states."""
+        """The exact game if it has at most ``limit`` belief states (explored once)."""
         meter.enter("exact", path="exact")
         t0 = time.perf_counter()
         try:
-            return build_abstract_game(game, finest, limit=limit, progress=meter.check)
-        except GameTooLargeError:
-            log.info("the exact game has more than %d belief states", limit)
-            return None
+            if kernels.load() is None:
+                try:
+                    return build_abstract_game(game, finest, limit=limit, progress=meter.check)
+                except GameTooLargeError:
+                    return None
+            if not explorer:
+                explorer.append(CompiledExplorer(game, finest))
+            found = explorer[0].run(limit, progress=meter.check)
+            if found is None:
+                log.info("the exact game has more than %d belief states", limit)
+            return found
         finally:
             phases["exact"] += time.perf_counter() - t0
             meter.status.path = "refinement"
@@ -225,6 +239,7 @@ def synthesize(
         while True:
             meter.enter("build", round=len(rounds) + 1, blocks=len(q))
             t0 = time.perf_counter()
+            exact_before = phases["exact"]
             abstract: AbstractGame | None = None
             refining = sum(phases[k] for k in ("build", "solve", "analyse", "refine"))
             if budget is not None and q != finest and refining * EXACT_RATE >= budget:
@@ -252,9 +267,10 @@ def synthesize(
                 edges=abstract.n_edges,
                 realizable=solved.realizable,
             )
-            rnd.seconds = {"build": t1 - t0, "solve": t2 - t1}
+            exact_spent = phases["exact"] - exact_before
+            rnd.seconds = {"build": t1 - t0 - exact_spent, "exact": exact_spent, "solve": t2 - t1}
             rounds.append(rnd)
-            phases["build"] += t1 - t0
+            phases["build"] += t1 - t0 - exact_spent
             phases["solve"] += t2 - t1
             log.info(
                 "round %d: %d blocks, %d abstract states, %d edges, agent %s",

@@ -26,6 +26,8 @@ Mask = npt.NDArray[np.bool_]
 Ints = npt.NDArray[np.int64]
 
 jit = numba.njit(cache=True, nogil=True)
+#: Helpers of the explorer, inlined into it (a call passing arrays costs reference counts).
+inline = numba.njit(cache=True, nogil=True, inline="always")
 golden = np.uint64(0x9E3779B97F4A7C15)
 
 
@@ -134,19 +136,25 @@ def first_among(succ_ptr: Ints, succ_idx: Ints, nodes: Ints, s: Mask) -> Ints:
     return out
 
 
-@jit
+@inline
 def slot_of(h: np.uint64, bits: int) -> np.int64:
     """The home slot of hash ``h`` in a table of ``2**bits`` slots (Fibonacci hashing)."""
     return np.int64((h * golden) >> np.uint64(64 - bits))
 
 
-@jit
-def key_hash(key: int) -> np.uint64:
-    """The hash of a state key."""
-    return np.uint64(key) ^ (np.uint64(key) >> np.uint64(29))
+@inline
+def key_home(key: int, bits: int) -> np.int64:
+    """The home slot of a state key ``belief * |L_a| + a``.
+
+    Keys that differ only in their low 6 bits (one belief, nearby agent locations: the
+    states one agent move reaches) get neighbouring slots, so an expansion touches few
+    cache lines.
+    """
+    mask = (1 << bits) - 1
+    return (slot_of(np.uint64(key >> 6), bits) + (key & 63)) & mask
 
 
-@jit
+@inline
 def row_hash(row: npt.NDArray[np.uint64]) -> np.uint64:
     """The hash of a row of words."""
     h = np.uint64(0)
@@ -156,11 +164,11 @@ def row_hash(row: npt.NDArray[np.uint64]) -> np.uint64:
     return h
 
 
-@jit
+@inline
 def find_key(keys: Ints, slots: Ints, bits: int, key: int) -> np.int64:
     """The slot holding ``key``, or the empty slot where it goes."""
     mask = (1 << bits) - 1
-    s = slot_of(key_hash(key), bits)
+    s = key_home(key, bits)
     while True:
         i = slots[s]
         if i < 0 or keys[i] == key:
@@ -168,7 +176,7 @@ def find_key(keys: Ints, slots: Ints, bits: int, key: int) -> np.int64:
         s = (s + 1) & mask
 
 
-@jit
+@inline
 def find_row(
     rows: npt.NDArray[np.uint64], slots: Ints, bits: int, row: npt.NDArray[np.uint64]
 ) -> np.int64:
@@ -190,10 +198,12 @@ def find_row(
 
 
 @jit
-def rehash_keys(keys: Ints, n: int, bits: int) -> Ints:
-    """A table of ``2**bits`` slots holding keys ``0 .. n-1``."""
+def rehash_keys(keys: Ints, n: int, bits: int, dense: int) -> Ints:
+    """A table of ``2**bits`` slots holding keys ``0 .. n-1`` (not those below ``dense``)."""
     slots = np.full(1 << bits, -1, dtype=np.int64)
     for i in range(n):
+        if keys[i] < dense:
+            continue
         slots[find_key(keys, slots, bits, keys[i])] = i
     return slots
 
@@ -207,7 +217,7 @@ def rehash_rows(rows: npt.NDArray[np.uint64], n: int, bits: int) -> Ints:
     return slots
 
 
-@jit
+@inline
 def union_by_bytes(
     row: npt.NDArray[np.uint64], table: npt.NDArray[np.uint64], out: npt.NDArray[np.uint64]
 ) -> None:
@@ -226,7 +236,7 @@ def union_by_bytes(
             k += 1
 
 
-@jit
+@inline
 def agent_state(  # noqa: PLR0917
     key: int,
     b: int,
@@ -243,26 +253,49 @@ def agent_state(  # noqa: PLR0917
     a_dst: Ints,
     m_ptr: Ints,
     m_idx: Ints,
+    dense: npt.NDArray[np.int64],
 ) -> int:
-    """The agent state ``key``; a new one is expanded at once (its moves)."""
-    s = find_key(akeys, aslots, abits, key)
-    if aslots[s] >= 0:
-        return aslots[s]
+    """The agent state ``key``; a new one is expanded at once (its moves).
+
+    States whose belief is "seen at t" (keys below ``dense.shape[1]``) are numbered in
+    the dense table ``dense`` (row 0 agent, row 1 target states), the others in the
+    hash tables.
+    """
+    seen = dense.shape[1]
+    if key < seen:
+        if dense[0, key] >= 0:
+            return dense[0, key]
+        s = -1
+    else:
+        s = find_key(akeys, aslots, abits, key)
+        if aslots[s] >= 0:
+            return aslots[s]
     v = c[N_AGENT]
     c[N_AGENT] += 1
     akeys[v] = key
-    aslots[s] = v
+    if s < 0:
+        dense[0, key] = v
+    else:
+        aslots[s] = v
     e = c[N_A_EDGE]
     a_ptr[v] = e
     for m in range(m_ptr[a], m_ptr[a + 1]):
         tkey = b * na + m_idx[m]
-        ts = find_key(tkeys, tslots, tbits, tkey)
-        u = tslots[ts]
-        if u < 0:
-            u = c[N_TARGET]
-            c[N_TARGET] += 1
-            tkeys[u] = tkey
-            tslots[ts] = u
+        if tkey < seen:
+            u = dense[1, tkey]
+            if u < 0:
+                u = c[N_TARGET]
+                c[N_TARGET] += 1
+                tkeys[u] = tkey
+                dense[1, tkey] = u
+        else:
+            ts = find_key(tkeys, tslots, tbits, tkey)
+            u = tslots[ts]
+            if u < 0:
+                u = c[N_TARGET]
+                c[N_TARGET] += 1
+                tkeys[u] = tkey
+                tslots[ts] = u
         a_dst[e] = u
         e += 1
     a_ptr[v + 1] = e
@@ -297,6 +330,7 @@ def explore(  # noqa: PLR0917
     t_obs: Ints,
     a_ptr: Ints,
     a_dst: Ints,
+    dense: npt.NDArray[np.int64],
     stop: int,
 ) -> int:
     """Expand target states from ``c[DONE]`` on, until done, ``stop``, or full."""
@@ -344,10 +378,12 @@ def explore(  # noqa: PLR0917
                 for bit in range(8):
                     if byte >> bit & 1:
                         t = 64 * w + 8 * k + bit
-                        v = agent_state(
-                            t * na + a, t, a, na, c, akeys, aslots, abits,
-                            tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx,
-                        )  # fmt: skip
+                        v = dense[0, t * na + a]  # most are met already: no call
+                        if v < 0:
+                            v = agent_state(
+                                t * na + a, t, a, na, c, akeys, aslots, abits,
+                                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx, dense,
+                            )  # fmt: skip
                         t_dst[e] = v
                         t_obs[e] = t
                         e += 1
@@ -373,7 +409,7 @@ def explore(  # noqa: PLR0917
             b2 = nt + k2
             v = agent_state(
                 b2 * na + a, b2, a, na, c, akeys, aslots, abits,
-                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx,
+                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx, dense,
             )  # fmt: skip
             t_dst[e] = v
             t_obs[e] = -1
