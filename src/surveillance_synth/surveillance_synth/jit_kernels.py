@@ -265,7 +265,7 @@ def agent_state(  # noqa: PLR0917
     if key < seen:
         if dense[0, key] >= 0:
             return dense[0, key]
-        s = -1
+        s = np.int64(-1)
     else:
         s = find_key(akeys, aslots, abits, key)
         if aslots[s] >= 0:
