@@ -14,7 +14,7 @@ VENV_STAMP  := $(VENV)/.stamp-$(ROS_MODE)
 BUILD_STAMP := $(ROOT)/install/.stamp
 SOURCES := $(shell find $(ROOT)/src -type f -not -path '*/__pycache__/*' -not -name '*.pyc' 2>/dev/null)
 PYTEST_ARGS ?=
-BENCH_ARGS ?= --max-side 40 --time-limit 60
+BENCH_ARGS ?= --time-limit 60
 
 .PHONY: help venv build test lint typecheck pytest demo bench bench-nodes clean distclean
 

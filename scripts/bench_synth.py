@@ -1,15 +1,24 @@
 """Benchmark of the synthesis core (``make bench``; not a test).
 
-    .venv/bin/python scripts/bench_synth.py [--max-side 40] [--time-limit 120]
+    .venv/bin/python scripts/bench_synth.py [--time-limit 60] [--baseline REV] [--quick]
 
-Each instance runs in its own process (so peak memory is its own) and reports: grid,
-|Q| (target locations), the final abstract game's size, refinement rounds, blocks,
-seconds per phase and peak resident memory; the paper's figure where there is one.
-Instances: the paper's 5x5 specs from the default and the two-column partition; the
-case studies (world files in surveillance_synth/worlds) from their partitions and
-from the default one; a scaling series of seeded square grids with 15 % obstacles,
-agent speed 3, target speed 1, both may stay, sensor range 5, with k x k district
-partitions of growing size and with CEGAR from the default partition.
+Every instance runs in its own process (so peak memory is its own). Sections:
+
+1. The paper's 5x5 specs and the case studies (their partitions and the default one).
+2. A seeded series of user-like maps: city blocks (streets every 4 cells, 3x3 buildings,
+   12 % of building cells open) and 15 % random obstacles, sides 10 to 40, three seeds
+   each; agent speed 2, target speed 1, both may stay, sensor range 5, one goal cell,
+   a target label ``den`` (a 3x3 patch); specs ``G p10``, ``GF p1``,
+   ``GF p1 & GF goal``, ``GF den -> GF p1 & GF goal``; from the default partition.
+   Every realizable answer is checked by ``verify``, every unrealizable one by
+   ``verify_counterexample``, and on the 10x10 maps by the simulator's replay policy.
+3. Exact belief-set games (partition of singletons) of the 10x10 city maps: the
+   compiled explorer and solver against the plain reference builder on the same game.
+4. Line of sight (``export``) and a time limit inside a round.
+
+"today" columns run the same instance on the revision ``--baseline`` (the last one
+before this benchmark's engines) from a git worktree, in the same run; ratios are
+today's time over ours.
 """
 
 from __future__ import annotations
@@ -21,211 +30,462 @@ import random
 import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 from typing import Any
 
+from surveillance_sim.simulation import Replay, counterexample_from_json
+from surveillance_synth.abstract_game import build_abstract_game, build_abstract_game_reference
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.spec import parse_spec
+from surveillance_synth.synthesis import solve_abstract_game
+from surveillance_synth.verify import verify_counterexample, verify_strategy
 from surveillance_synth.world import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
+BASELINE = "c945c11"
+SPECS = ("G p10", "GF p1", "GF p1 & GF goal", "GF den -> GF p1 & GF goal")
+SIDES = (10, 12, 15, 20, 30, 40)
+GOALS = {10: "<= 5 s", 12: "<= 5 s", 15: "<= 15 s", 20: "<= 60 s, <= 4 GB"}
 
 
-def random_grid(side: int, seed: int) -> GridWorld:
-    """A seeded square grid world of the scaling series."""
-    rng = random.Random(seed)
-    cells = side * side
-    obstacles = {c for c in range(cells) if rng.random() < 0.15}
-    free = [c for c in range(cells) if c not in obstacles]
-    agent, target, goal = rng.sample(free, 3)
+def _largest_component(side: int, blocked: set[int]) -> list[int]:
+    free = {c for c in range(side * side) if c not in blocked}
+    best: list[int] = []
+    seen: set[int] = set()
+    for start in sorted(free):
+        if start in seen:
+            continue
+        comp, k = [start], 0
+        seen.add(start)
+        while k < len(comp):
+            r, c = divmod(comp[k], side)
+            k += 1
+            for rr, cc in ((r + 1, c), (r - 1, c), (r, c + 1), (r, c - 1)):
+                n = rr * side + cc
+                if 0 <= rr < side and 0 <= cc < side and n in free and n not in seen:
+                    seen.add(n)
+                    comp.append(n)
+        best = max(best, comp, key=len)
+    return sorted(best)
+
+
+def user_map(kind: str, side: int, seed: int) -> GridWorld:
+    """A seeded map of the series: ``city`` blocks or ``random`` obstacles."""
+    rng = random.Random(f"{kind}-{side}-{seed}")
+    cells = range(side * side)
+    if kind == "city":
+        blocked = {c for c in cells if c // side % 4 and c % side % 4 and rng.random() >= 0.12}
+    else:
+        blocked = {c for c in cells if rng.random() < 0.15}
+    free = _largest_component(side, blocked)
+    agent, target, goal, den = rng.sample(free, 4)
+    r0, c0 = divmod(den, side)
+    patch = {c for c in free if abs(c // side - r0) <= 1 and abs(c % side - c0) <= 1}
     return GridWorld(
         rows=side,
         cols=side,
-        obstacles=frozenset(obstacles),
+        obstacles=frozenset(set(cells) - set(free)),
         agent_start=agent,
         target_start=target,
-        agent_speed=3,
+        agent_speed=2,
         target_speed=1,
         agent_may_stay=True,
         target_may_stay=True,
         sensor_range=5.0,
         agent_labels={"goal": frozenset({goal})},
-        name=f"random {side}x{side}",
+        target_labels={"den": frozenset(patch)},
+        name=f"{kind} {side}x{side} #{seed}",
     )
 
 
-def districts(world: GridWorld, game: SurveillanceGame, k: int) -> Partition:
-    """K x k rectangular districts of the grid (empty ones dropped)."""
-    cells = [int(n) for n in game.target_names or ()]
-    groups: dict[tuple[int, int], int] = {}
-    for i, c in enumerate(cells):
-        r, col = divmod(c, world.cols)
-        key = (r * k // world.rows, col * k // world.cols)
-        groups[key] = groups.get(key, 0) | 1 << i
-    return Partition(groups.values(), game.n_target)
+def open_map(side: int, sensor_range: float | None) -> GridWorld:
+    """An open square map (line of sight between every pair within range)."""
+    return GridWorld(
+        rows=side,
+        cols=side,
+        obstacles=frozenset(),
+        agent_start=0,
+        target_start=side * side - 1,
+        agent_speed=2,
+        target_speed=1,
+        agent_may_stay=True,
+        target_may_stay=True,
+        sensor_range=sensor_range,
+        name=f"open {side}x{side}",
+    )
 
 
 def instance(desc: dict[str, Any]) -> tuple[str, SurveillanceGame, Partition | None, str]:
-    """Build the game, start partition and spec an instance descriptor names."""
+    """The game, start partition and spec an instance descriptor names."""
     if desc["kind"] == "world":
         world = load_world(WORLDS / desc["world"])
-        game = world.to_game()
         part = world.partitions.get(desc["partition"]) if desc["partition"] else None
-        return world.grid.name, game, part, desc["spec"] or world.spec or ""
-    grid = random_grid(desc["side"], desc["side"])
-    game = grid.to_game()
-    part = districts(grid, game, desc["k"]) if desc["k"] else None
-    return grid.name, game, part, desc["spec"]
+        return world.grid.name, world.to_game(), part, desc["spec"] or world.spec or ""
+    grid = user_map(desc["kind"], desc["side"], desc["seed"])
+    return grid.name, grid.to_game(), None, desc["spec"]
+
+
+def replay_follows(game: SurveillanceGame, cex: dict[str, Any], side: int, seed: int) -> bool:
+    """Whether the simulator's replay target can follow the counterexample (200 steps)."""
+    tree = counterexample_from_json(cex, game)
+    coords = [divmod(int(n), side) for n in game.agent_names or ()]
+    replay = Replay(game, seed, tree, coords)
+    if (tree.initial, game.target_initial) not in replay.good:
+        return False
+    rng = random.Random(seed)
+    agent, target = game.agent_initial, game.target_initial
+    for _ in range(200):
+        target = replay.choose(target, agent)
+        agent = rng.choice(game.agent_moves[agent])
+        replay.agent_moved(agent)
+        if replay.node is None or tree.observations[replay.node] == "violates":
+            break
+    return replay.deviations == 0
 
 
 def run_one(desc: dict[str, Any], time_limit: float) -> dict[str, Any]:
-    """Run one instance in this process; the result row as a dict."""
-    t0 = time.perf_counter()
-    name, game, part, spec = instance(desc)
-    setup = time.perf_counter() - t0
-    out: dict[str, Any] = {"name": name, "q": game.n_target, "spec": spec, "setup": setup}
+    """Solve one instance in this process and check the answer; the result as a dict."""
+    name, game, part, spec_text = instance(desc)
+    spec = parse_spec(spec_text)
+    out: dict[str, Any] = {"name": name, "q": game.n_target, "spec": spec_text}
     try:
-        result = synthesize(game, parse_spec(spec), part, time_limit=time_limit)
-        out.update(result.to_json())
-        out.pop("rounds"), out.pop("partition"), out.pop("counterexample", None)
-        out["start_blocks"] = result.rounds[0].to_json()["blocks"]
+        result = synthesize(game, spec, part, time_limit=time_limit)
     except RoundLimitError as exc:
-        out["limit"] = str(exc)
+        out.update(limit=str(exc), path=exc.stats.get("path"), phase=exc.stats.get("phase"))
+        out["seconds"] = exc.stats.get("seconds")
+    else:
+        data = result.to_json()
+        for key in ("realizable", "iterations", "partition_size", "seconds", "path", "time"):
+            out[key] = data[key]
+        out["states"] = data["abstract_game"]["belief_states"]
+        out["start_blocks"] = result.rounds[0].to_json()["blocks"]
+        t0 = time.perf_counter()
+        if result.strategy is not None:
+            verdict = verify_strategy(game, result.strategy, spec)
+            out["checked"] = "verify OK" if verdict.ok else f"verify FAILED: {verdict.message}"
+        else:
+            assert result.counterexample is not None
+            verdict = verify_counterexample(game, spec, result.counterexample)
+            out["checked"] = "cex OK" if verdict.ok else f"cex FAILED: {verdict.message}"
+            if desc.get("side") == 10:
+                follows = replay_follows(game, result.counterexample, 10, 0)
+                out["checked"] += ", replay OK" if follows else ", replay FAILED"
+        out["check_s"] = time.perf_counter() - t0
     out["peak_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     return out
 
 
-def row(desc: dict[str, Any], r: dict[str, Any]) -> str:
-    """One markdown row."""
-    start = desc.get("partition") or (
-        f"{desc['k']}x{desc['k']} districts" if desc.get("k") else "default"
-    )
-    head = f"| {r['name']} | {r['q']} | `{r['spec']}` | {start} |"
-    if "limit" in r or "error" in r:
-        note = r.get("limit") or r.get("error")
-        return (
-            head
-            + f" {note} |"
-            + " |" * 9
-            + f" {r.get('peak_mb', 0):.0f} | {desc.get('paper', '')} |"
+def run_exact(desc: dict[str, Any], engine: str) -> dict[str, Any]:
+    """Build and solve (``G p10``) one exact game with ``engine``; times and memory."""
+    _, game, _, _ = instance(desc)
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    t0 = time.perf_counter()
+    finest = Partition.singletons(game.n_target)
+    if engine == "reference":
+        abstract = build_abstract_game_reference(game, finest)
+    else:
+        abstract = build_abstract_game(game, finest)
+    t1 = time.perf_counter()
+    solved = solve_abstract_game(abstract, parse_spec("G p10"))
+    t2 = time.perf_counter()
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    return {
+        "states": abstract.n_target_states,
+        "edges": abstract.n_edges,
+        "build": t1 - t0,
+        "solve": t2 - t1,
+        "realizable": solved.realizable,
+        "peak_mb": peak / 1024,
+        "bytes_per_state": (peak - before) * 1024 / abstract.n_target_states,
+    }
+
+
+def child(args: list[str], timeout: float) -> dict[str, Any]:
+    """Run this script in a child process with ``args``; its last line as JSON."""
+    try:
+        proc = subprocess.run(
+            [sys.executable, __file__, *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
         )
-    t, g = r["time"], r["abstract_game"]
+    except subprocess.TimeoutExpired:
+        return {"error": f"killed after {timeout:g} s"}
+    try:
+        result: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        result = {"error": f"failed: {proc.stderr.strip().splitlines()[-1:]}"}
+    return result
+
+
+class Baseline:
+    """The command line of revision ``rev``, from a worktree, timed on the same inputs."""
+
+    def __init__(self, rev: str, scratch: Path) -> None:
+        self.tree = scratch / "baseline"
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(self.tree), rev],
+            check=True,
+            capture_output=True,
+        )
+        self.scratch = scratch
+
+    def close(self) -> None:
+        """Remove the worktree."""
+        subprocess.run(
+            ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(self.tree)],
+            check=False,
+            capture_output=True,
+        )
+
+    def run(self, args: list[str], timeout: float) -> tuple[float | None, str]:
+        """Seconds the command took (None: killed at ``timeout``) and its stdout."""
+        env = {"PYTHONPATH": str(self.tree / "src" / "surveillance_synth"), "PATH": "/usr/bin"}
+        t0 = time.perf_counter()
+        try:
+            proc = subprocess.run(
+                [sys.executable, "-m", "surveillance_synth", *args],
+                capture_output=True,
+                text=True,
+                timeout=timeout,
+                check=False,
+                env=env,
+            )
+        except subprocess.TimeoutExpired:
+            return None, ""
+        return time.perf_counter() - t0, proc.stdout
+
+    def solve(self, desc: dict[str, Any], time_limit: float) -> str:
+        """Today's time on an instance: seconds, or how it ended."""
+        _, game, part, spec = instance(desc)
+        path = self.scratch / "game.json"
+        path.write_text(json.dumps(game.to_json()))
+        args = ["solve", str(path), "--spec", spec, "--json", "--time-limit", str(time_limit)]
+        if part is not None:
+            ppath = self.scratch / "partition.json"
+            ppath.write_text(json.dumps(part.to_lists()))
+            args += ["--partition", str(ppath)]
+        seconds, out = self.run(args, 2 * time_limit + 60)
+        if seconds is None:
+            return f"killed at {2 * time_limit + 60:g} s"
+        try:
+            answer = json.loads(out.strip().splitlines()[-1])
+        except (IndexError, json.JSONDecodeError):
+            return f"no answer ({seconds:.1f} s)"
+        return f"{seconds:.2f}" + ("" if "realizable" in answer else " (no answer)")
+
+
+def _fmt(x: Any, digits: int = 2) -> str:
+    return f"{x:.{digits}f}" if isinstance(x, float) else str(x)
+
+
+def _ratio(today: str, ours: float | None) -> str:
+    try:
+        return f"{float(today.split(maxsplit=1)[0]) / ours:.1f}x" if ours else ""
+    except ValueError:
+        return f"> {float(today.split()[-2]) / ours:.0f}x" if ours and "killed" in today else ""
+
+
+def series_row(desc: dict[str, Any], r: dict[str, Any], today: str) -> str:
+    """One row of the user-map series."""
+    goal = GOALS.get(desc.get("side", 0), "reported")
+    if "realizable" not in r:
+        note = r.get("limit") or r.get("error", "")
+        return (
+            f"| {r.get('name', desc)} | {r.get('q', '')} | `{desc['spec']}` | {note} | "
+            f"{r.get('path', '')} | | | | {_fmt(r.get('seconds'))} | "
+            f"{r.get('peak_mb', 0):.0f} | {goal} | {today} | | |"
+        )
     return (
-        head
-        + f" {r['realizable']} | {r['iterations']} | {r['start_blocks']}->{r['partition_size']} | "
-        f"{g['belief_states']} | {g['edges']} | {t['build']:.3f} | {t['solve']:.3f} | "
-        f"{t['analyse']:.3f} | {t['refine']:.3f} | {r['seconds']:.3f} | {r['peak_mb']:.0f} | "
-        f"{desc.get('paper', '')} |"
+        f"| {r['name']} | {r['q']} | `{r['spec']}` | {r['realizable']} | {r['path']} | "
+        f"{r['iterations']} | {r['start_blocks']}->{r['partition_size']} | {r['states']} | "
+        f"{r['seconds']:.2f} | {r['peak_mb']:.0f} | {goal} | {today} | "
+        f"{_ratio(today, r['seconds'])} | {r['checked']} ({r['check_s']:.1f} s) |"
     )
 
 
-def instances(max_side: int) -> list[dict[str, Any]]:
-    """The benchmark's instance descriptors."""
+def paper_instances() -> list[dict[str, Any]]:
+    """The paper's 5x5 specs and the case studies."""
     out: list[dict[str, Any]] = []
-    paper = {"G p5": "6 rounds, 11 blocks", "G p2": "1 round, 4 blocks", "GF p2": "10 blocks"}
-    for spec, figure in paper.items():
+    for spec in ("G p5", "G p2", "GF p2"):
         for part in (None, "columns"):
-            out.append(
-                {
-                    "kind": "world",
-                    "world": "paper5x5.yaml",
-                    "partition": part,
-                    "spec": spec,
-                    "paper": figure,
-                }
-            )
-    out += [
-        {
-            "kind": "world",
-            "world": "case1.yaml",
-            "partition": "p7",
-            "spec": None,
-            "paper": "278 states, 237 s (their pipeline here: 273 s)",
-        },
-        {
-            "kind": "world",
-            "world": "case1.yaml",
-            "partition": "p12",
-            "spec": None,
-            "paper": "4346 states, 810 s (here: stopped after 62 min)",
-        },
-        {"kind": "world", "world": "case1.yaml", "partition": None, "spec": None, "paper": ""},
-        {
-            "kind": "world",
-            "world": "case2.yaml",
-            "partition": "p6",
-            "spec": None,
-            "paper": "6 blocks, 210 s",
-        },
-    ]
-    for side in range(10, max_side + 1, 10):
-        for k in (1, 2, 3):
-            out.append({"kind": "grid", "side": side, "k": k, "spec": "G p10"})
-        out.append({"kind": "grid", "side": side, "k": 0, "spec": "G p10"})
-        out.append({"kind": "grid", "side": side, "k": 2, "spec": "GF p1 & GF goal"})
+            out.append({"kind": "world", "world": "paper5x5.yaml", "partition": part, "spec": spec})
+    for world, parts in (("case1.yaml", ("p7", "p12", None)), ("case2.yaml", ("p6", None))):
+        for part in parts:
+            out.append({"kind": "world", "world": world, "partition": part, "spec": None})
     return out
 
 
 def main() -> int:
-    """Run the benchmark (or, with --one, one instance) and write the table."""
+    """Run the benchmark (or, with --one/--exact, one instance) and write the table."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--max-side", type=int, default=40)
-    parser.add_argument("--time-limit", type=float, default=120.0, help="seconds per instance")
+    parser.add_argument("--time-limit", type=float, default=60.0, help="seconds per instance")
+    parser.add_argument("--baseline", default=BASELINE, help="revision of the 'today' columns")
+    parser.add_argument("--quick", action="store_true", help="sides 10 and 12, one seed")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
     parser.add_argument("--one", help=argparse.SUPPRESS)
+    parser.add_argument("--exact", help=argparse.SUPPRESS)
+    parser.add_argument("--engine", help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.one:
         print(json.dumps(run_one(json.loads(args.one), args.time_limit)))
         return 0
+    if args.exact:
+        print(json.dumps(run_exact(json.loads(args.exact), args.engine)))
+        return 0
+    limit = args.time_limit
+    command = f".venv/bin/python scripts/bench_synth.py --time-limit {limit:g}"
     lines = [
         "# Synthesis benchmark",
         "",
-        f"Command: `make bench` (`.venv/bin/python scripts/bench_synth.py --max-side "
-        f"{args.max_side} --time-limit {args.time_limit:g}`); {platform.machine()}, "
-        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
+        f"Command: `make bench` (`{command}`); {platform.machine()}, 2 cores, "
+        f"Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}. "
+        f'"today" is revision `{args.baseline}` run in the same session on the same '
+        "inputs (its command line, from a worktree); ratios are today's time over ours.",
         "",
-        "States are belief states (target to move) of the final abstract game; edges count",
-        "both players' moves; seconds per phase are summed over rounds; peak memory is the",
-        "instance process's. A time limit is checked between rounds, so a round can overrun.",
-        "",
-        "| instance | \\|Q\\| | spec | start | realizable | rounds | blocks | states | edges | "
-        "build s | solve s | analyse s | refine s | total s | peak MB | paper |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for desc in instances(args.max_side):
-        proc = subprocess.run(
-            [
-                sys.executable,
-                __file__,
-                "--one",
-                json.dumps(desc),
-                "--time-limit",
-                str(args.time_limit),
-            ],
-            capture_output=True,
-            text=True,
-            timeout=args.time_limit * 4 + 60,
-            check=False,
-        )
+
+    def emit(line: str) -> None:
+        lines.append(line)
+        print(line, flush=True)
+        args.out.parent.mkdir(parents=True, exist_ok=True)
+        tmp = args.out.with_suffix(".md.tmp")
+        tmp.write_text("\n".join(lines) + "\n")
+        tmp.replace(args.out)
+
+    with tempfile.TemporaryDirectory() as scratch:
+        base = Baseline(args.baseline, Path(scratch))
         try:
-            result = json.loads(proc.stdout.strip().splitlines()[-1])
-        except (IndexError, json.JSONDecodeError):
-            result = {
-                "name": desc.get("world") or desc.get("side"),
-                "q": "?",
-                "spec": desc["spec"],
-                "error": f"failed: {proc.stderr.strip().splitlines()[-1:]}",
-            }
-        lines.append(row(desc, result))
-        print(lines[-1], flush=True)
-    args.out.parent.mkdir(parents=True, exist_ok=True)
-    args.out.write_text("\n".join(lines) + "\n")
+            emit("## The paper's examples and case studies")
+            emit("")
+            emit("| instance | \\|Q\\| | spec | start | realizable | path | rounds | blocks | "
+                 "states | s | peak MB | today s | ratio | checked |")  # fmt: skip
+            emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+            for desc in paper_instances():
+                r = child(["--one", json.dumps(desc), "--time-limit", str(limit)], 4 * limit)
+                today = base.solve(desc, limit)
+                start = desc["partition"] or "default"
+                if "realizable" not in r:
+                    emit(f"| {desc['world']} | | | {start} | {r.get('limit') or r.get('error')} "
+                         f"| | | | | | | {today} | | |")  # fmt: skip
+                    continue
+                emit(f"| {r['name']} | {r['q']} | `{r['spec']}` | {start} | {r['realizable']} | "
+                     f"{r['path']} | {r['iterations']} | {r['start_blocks']}->"
+                     f"{r['partition_size']} | {r['states']} | {r['seconds']:.3f} | "
+                     f"{r['peak_mb']:.0f} | {today} | {_ratio(today, r['seconds'])} | "
+                     f"{r['checked']} |")  # fmt: skip
+            emit("")
+            emit("## User-like maps from the default partition")
+            emit("")
+            emit(f"Time limit {limit:g} s per instance (the answer, the run's own `seconds`); "
+                 "today's runs are seed 0 of sides 10 and 12. Goals: issue 11.")  # fmt: skip
+            emit("")
+            emit("| map | \\|Q\\| | spec | realizable | path | rounds | blocks | states | s | "
+                 "peak MB | goal | today s | ratio | checked |")  # fmt: skip
+            emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+            sides = (10, 12) if args.quick else SIDES
+            seeds = (0,) if args.quick else (0, 1, 2)
+            for side in sides:
+                for kind in ("city", "random"):
+                    for seed in seeds:
+                        for spec in SPECS:
+                            desc = {"kind": kind, "side": side, "seed": seed, "spec": spec}
+                            one = ["--one", json.dumps(desc), "--time-limit", str(limit)]
+                            r = child(one, 4 * limit + 60)
+                            today = base.solve(desc, limit) if side <= 12 and seed == 0 else ""
+                            emit(series_row(desc, r, today))
+            emit("")
+            emit("## Exact belief-set games (partition of singletons), `G p10`")
+            emit("")
+            emit("Compiled explorer and solver against the plain reference builder (one state "
+                 "at a time, Python ints, dictionaries) and the same solver, on the same game, "
+                 "each in its own process. Goal: >= 1M belief states a second (build + "
+                 "solve), <= 300 bytes a state.")  # fmt: skip
+            emit("")
+            emit("| map | belief states | edges | engine | build s | solve s | "
+                 "states/s | bytes/state | peak MB | ratio |")  # fmt: skip
+            emit("|---|---|---|---|---|---|---|---|---|---|")
+            for seed in (0, 1) if not args.quick else (0,):
+                desc = {"kind": "city", "side": 10, "seed": seed, "spec": "G p10"}
+                ours = child(["--exact", json.dumps(desc), "--engine", "compiled"], 900)
+                ref = child(["--exact", json.dumps(desc), "--engine", "reference"], 900)
+                for engine, r in (("compiled", ours), ("reference", ref)):
+                    if "states" not in r:
+                        emit(f"| city 10x10 #{seed} | | | {engine} | {r.get('error')} "
+                             "| | | | | |")  # fmt: skip
+                        continue
+                    total = r["build"] + r["solve"]
+                    ratio = ""
+                    if engine == "compiled" and "states" in ref:
+                        ratio = f"{(ref['build'] + ref['solve']) / total:.1f}x"
+                    rate, size = r["states"] / total, r["bytes_per_state"]
+                    emit(f"| city 10x10 #{seed} | {r['states']} | {r['edges']} | {engine} | "
+                         f"{r['build']:.2f} | {r['solve']:.2f} | {rate:,.0f} | {size:.0f} | "
+                         f"{r['peak_mb']:.0f} | {ratio} |")  # fmt: skip
+            emit("")
+            emit("## Line of sight and time limits (the command line, wall clock)")
+            emit("")
+            emit("| what | goal | ours s | today s | ratio |")
+            emit("|---|---|---|---|---|")
+            for side, reach, goal in ((50, None, 2.0), (100, 10.0, 5.0)):
+                path = Path(scratch) / f"open{side}.json"
+                grid = open_map(side, reach)
+                world = Path(scratch) / f"open{side}.yaml"
+                world.write_text(_world_yaml(grid))
+                t0 = time.perf_counter()
+                subprocess.run(
+                    [sys.executable, "-m", "surveillance_synth", "export", str(world)],
+                    stdout=path.open("w"),
+                    check=True,
+                )
+                ours_s = time.perf_counter() - t0
+                seconds, _ = base.run(["export", str(world)], 330)
+                today = "killed at 330 s" if seconds is None else f"{seconds:.1f}"
+                what = f"export open {side}x{side}, range {reach or 'unlimited'}"
+                emit(f"| {what} | <= {goal:g} s | {ours_s:.2f} | {today} | "
+                     f"{_ratio(today, ours_s)} |")  # fmt: skip
+            world = Path(scratch) / "open50.yaml"
+            for tl in (5.0, 20.0):
+                cmd = ["solve", str(world), "--spec", "GF p1", "--json", "--time-limit", str(tl)]
+                t0 = time.perf_counter()
+                proc = subprocess.run(
+                    [sys.executable, "-m", "surveillance_synth", *cmd],
+                    capture_output=True,
+                    text=True,
+                    check=False,
+                )
+                ours_s = time.perf_counter() - t0
+                seconds, _ = base.run(cmd, 330)
+                today = "killed at 330 s" if seconds is None else f"{seconds:.1f}"
+                emit(f"| `solve` open 50x50 `GF p1 --time-limit {tl:g}` (exit {proc.returncode}) "
+                     f"| <= {1.1 * tl:g} s | {ours_s:.2f} | {today} | |")  # fmt: skip
+        finally:
+            base.close()
     return 0
+
+
+def _world_yaml(grid: GridWorld) -> str:
+    """A ``surveillance-world/1`` file of an open map (both starts in the map)."""
+    rows = []
+    for r in range(grid.rows):
+        row = ""
+        for c in range(grid.cols):
+            cell = r * grid.cols + c
+            row += "A" if cell == grid.agent_start else "T" if cell == grid.target_start else "."
+        rows.append(f"  {row}\n")
+    reach = "null" if grid.sensor_range is None else f"{grid.sensor_range:g}"
+    return (
+        f"format: surveillance-world/1\nname: {grid.name}\nmap: |\n{''.join(rows)}"
+        "agent: {speed: 2, may_stay: true}\ntarget: {speed: 1, may_stay: true}\n"
+        f"sensor: {{range: {reach}}}\n"
+    )
 
 
 if __name__ == "__main__":

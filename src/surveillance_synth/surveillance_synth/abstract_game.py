@@ -363,14 +363,14 @@ class CompiledExplorer:
             "brows": np.zeros((cap, wb), dtype=np.uint64),
             "t_ptr": np.zeros(cap + 1, dtype=np.int64),
             "a_ptr": np.zeros(cap + 1, dtype=np.int64),
-            "t_dst": np.zeros(cap, dtype=np.int64),
-            "t_obs": np.zeros(cap, dtype=np.int64),
-            "a_dst": np.zeros(cap, dtype=np.int64),
+            "t_dst": np.zeros(cap, dtype=np.int32),
+            "t_obs": np.zeros(cap, dtype=np.int32),
+            "a_dst": np.zeros(cap, dtype=np.int32),
         }
         self.bits = {"t": 13, "a": 13, "b": 13}
-        self.slots = {name: np.full(1 << 13, -1, dtype=np.int64) for name in self.bits}
+        self.slots = {name: np.full(1 << 13, -1, dtype=np.int32) for name in self.bits}
         # states "seen at t" are numbered in a dense table (agent, target states)
-        self.dense = np.full((2, nt * na), -1, dtype=np.int64)
+        self.dense = np.full((2, nt * na), -1, dtype=np.int32)
         key0 = game.target_initial * na + game.agent_initial
         self.arrays["tkeys"][0] = key0
         self.dense[1, key0] = 0
@@ -406,22 +406,36 @@ class CompiledExplorer:
         return None
 
     def _game(self) -> AbstractGame:
+        """The finished game; the explorer's arrays are cut to size in place (no copy)."""
         c, arrays, na = self.c, self.arrays, self.game.n_agent
-        nts, nas = int(c[kernels.N_TARGET]), int(c[kernels.N_AGENT])
-        t_keys, a_keys = arrays["tkeys"][:nts], arrays["akeys"][:nas]
+        sizes = {
+            "tkeys": int(c[kernels.N_TARGET]),
+            "akeys": int(c[kernels.N_AGENT]),
+            "brows": int(c[kernels.N_BELIEF]),
+            "t_ptr": int(c[kernels.N_TARGET]) + 1,
+            "a_ptr": int(c[kernels.N_AGENT]) + 1,
+            "t_dst": int(c[kernels.N_T_EDGE]),
+            "t_obs": int(c[kernels.N_T_EDGE]),
+            "a_dst": int(c[kernels.N_A_EDGE]),
+        }
+        self.slots.clear()
+        self.dense = np.zeros((2, 0), dtype=np.int32)
+        for name, size in sizes.items():
+            arrays[name].resize((size, *arrays[name].shape[1:]), refcheck=False)
+        t_keys, a_keys = arrays.pop("tkeys"), arrays.pop("akeys")
         return AbstractGame(
             game=self.game,
             partition=self.partition,
-            beliefs=arrays["brows"][: int(c[kernels.N_BELIEF])].copy(),
+            beliefs=arrays.pop("brows"),
             t_agent=t_keys % na,
             t_belief=t_keys // na,
             a_agent=a_keys % na,
             a_belief=a_keys // na,
-            t_ptr=arrays["t_ptr"][: nts + 1].copy(),
-            t_dst=arrays["t_dst"][: int(c[kernels.N_T_EDGE])].copy(),
-            t_obs=arrays["t_obs"][: int(c[kernels.N_T_EDGE])].copy(),
-            a_ptr=arrays["a_ptr"][: nas + 1].copy(),
-            a_dst=arrays["a_dst"][: int(c[kernels.N_A_EDGE])].copy(),
+            t_ptr=arrays.pop("t_ptr"),
+            t_dst=arrays.pop("t_dst"),
+            t_obs=arrays.pop("t_obs"),
+            a_ptr=arrays.pop("a_ptr"),
+            a_dst=arrays.pop("a_dst"),
         )
 
     def _grow(self) -> None:
@@ -435,9 +449,7 @@ class CompiledExplorer:
                 return
             while size < need:
                 size *= 2
-            grown = np.zeros((size, *old.shape[1:]), dtype=old.dtype)
-            grown[: old.shape[0]] = old
-            arrays[name] = grown
+            old.resize((size, *old.shape[1:]), refcheck=False)  # in place: no second copy
 
         need_a = int(c[kernels.N_AGENT]) + nt + 1
         need_t = int(c[kernels.N_TARGET]) + (nt + 1) * max_deg

@@ -145,9 +145,18 @@ def concrete_counterexample(d_graph: PropagationGraph) -> dict[str, Any]:
     return {"initial": 0, "target_initial": game.target_initial, "nodes": nodes}
 
 
-#: Belief states per second the exact path is assumed to build and solve (measured on
-#: this machine's bench: well above it for safety specs, below it for GR(1) ones).
-EXACT_RATE = 1_000_000
+#: The race's exchange rate: the exact path may explore this many belief states for
+#: each unit of refinement work (a belief state built in a round; a node of D propagated
+#: counts :data:`D_NODE_WORK`). Work, not seconds, so the same input takes the same path and gives
+#: the same strategy file; 4 because the exact path's answer is certain and its cost
+#: predictable, refinement's neither.
+EXACT_RATE = 4
+#: Units of refinement work per node of D propagated (Python, about ten times slower
+#: per node than building a state).
+D_NODE_WORK = 10
+#: The race explores the exact game up to this many belief states (about 2.5 GB) unless
+#: ``max_states`` says otherwise.
+EXACT_CAP = 16_000_000
 
 
 def synthesize(
@@ -166,12 +175,14 @@ def synthesize(
 
     The partition of singletons is the finest refinement there is, and its abstract
     game is the exact belief-set game (Theorem 1 with the identity abstraction). So the
-    loop races it, without threads: once refinement has spent as long as exploring and
-    solving an exact game of ``exact_budget`` belief states would take (at
-    :data:`EXACT_RATE`), or as soon as an abstract game has more states than that,
-    the exact game is explored with that budget and, if it fits, solved directly; if
-    not, the budget doubles. A user thus waits at most about three times as long as
-    the faster of the two paths (``exact_budget`` None: refinement only).
+    loop races it, without threads and by work rather than time (deterministic): once
+    refinement has done ``exact_budget`` / :data:`EXACT_RATE` units of work (belief
+    states built, nodes of D propagated), or as soon as an abstract game has more
+    states than that, the exact game is explored with that budget and, if it fits,
+    solved directly; if
+    not, the budget doubles, up to :data:`EXACT_CAP` (or ``max_states``). The exact
+    exploration is resumed, not redone, so a user waits little longer than the faster
+    of the two paths (``exact_budget`` None: refinement only).
     ``Result.path`` says which answered.
 
     ``time_limit`` (seconds) and ``max_states`` (belief states of any one game) are
@@ -185,8 +196,9 @@ def synthesize(
     q = partition if partition is not None else Partition.respecting_labels(game)
     finest = Partition.singletons(game.n_target)
     budget = exact_budget
-    if budget is not None and max_states is not None:
-        budget = min(budget, max_states)
+    cap = EXACT_CAP if max_states is None else max_states
+    if budget is not None:
+        budget = min(budget, cap)
     meter = Budget(time_limit=time_limit, max_states=max_states, observer=observer)
     if started is not None:
         meter.status.started = started
@@ -194,6 +206,7 @@ def synthesize(
     phases = {"build": 0.0, "solve": 0.0, "analyse": 0.0, "refine": 0.0, "exact": 0.0}
     rounds: list[Round] = []
     path = "refinement"
+    work = 0
 
     def stats(message: str) -> dict[str, Any]:
         last = rounds[-1] if rounds else None
@@ -241,16 +254,16 @@ def synthesize(
             t0 = time.perf_counter()
             exact_before = phases["exact"]
             abstract: AbstractGame | None = None
-            refining = sum(phases[k] for k in ("build", "solve", "analyse", "refine"))
-            if budget is not None and q != finest and refining * EXACT_RATE >= budget:
+            if budget is not None and q != finest and work * EXACT_RATE >= budget:
+                budget = min(cap, max(budget, work * EXACT_RATE))
                 abstract = try_exact(budget)
-                budget = None if abstract is not None else _double(budget, max_states)
+                budget = None if abstract is not None else _double(budget, cap)
             if abstract is None:
                 abstract = build_abstract_game(game, q, progress=meter.check)
                 size = abstract.n_target_states
                 if budget is not None and q != finest and size > budget:
-                    abstract = try_exact(max(budget, size)) or abstract
-                    budget = _double(max(budget, size), max_states)
+                    abstract = try_exact(min(max(budget, size), cap)) or abstract
+                    budget = _double(min(max(budget, size), cap), cap)
             if abstract.partition == finest and q != finest:
                 log.info("the exact game fits: solving it directly")
                 q = finest
@@ -269,6 +282,7 @@ def synthesize(
             )
             exact_spent = phases["exact"] - exact_before
             rnd.seconds = {"build": t1 - t0 - exact_spent, "exact": exact_spent, "solve": t2 - t1}
+            work += rnd.target_states
             rounds.append(rnd)
             phases["build"] += t1 - t0 - exact_spent
             phases["solve"] += t2 - t1
@@ -301,6 +315,7 @@ def synthesize(
             phases["analyse"] += t3 - t2
             rnd.seconds["analyse"] = t3 - t2
             rnd.counterexample = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
+            work += D_NODE_WORK * len(analysis.d_graph)
             if analysis.concretizable:
                 return Result(
                     False,
@@ -328,8 +343,8 @@ def synthesize(
         raise RoundLimitError(str(exc), stats(str(exc))) from None
 
 
-def _double(budget: int, max_states: int | None) -> int | None:
-    """The next exact budget, or None once it would pass ``max_states``."""
-    if max_states is not None and budget >= max_states:
+def _double(budget: int, cap: int) -> int | None:
+    """The next exact budget, or None once it has reached ``cap``."""
+    if budget >= cap:
         return None
-    return budget * 2 if max_states is None else min(2 * budget, max_states)
+    return min(2 * budget, cap)

@@ -25,6 +25,7 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -35,6 +36,8 @@ log = logging.getLogger(__name__)
 
 Mask = npt.NDArray[np.bool_]
 Ints = npt.NDArray[np.int64]
+#: Node numbers of edges: int32 for the large graphs of the explorer, int64 otherwise.
+Index = npt.NDArray[np.integer[Any]]
 
 NONE = -1
 
@@ -61,7 +64,7 @@ class GameGraph:
         self,
         agent_owned: Mask,
         succ_ptr: Ints,
-        succ_idx: Ints,
+        succ_idx: Index,
         compiled: bool | None = None,
     ) -> None:
         """The graph; ``compiled`` picks the loops of :mod:`.kernels` (None: by size)."""
@@ -95,11 +98,11 @@ class GameGraph:
         """Number of edges."""
         return int(self.succ_idx.shape[0])
 
-    def successors(self, v: int) -> Ints:
+    def successors(self, v: int) -> Index:
         """The successors of node ``v``."""
         return self.succ_idx[self.succ_ptr[v] : self.succ_ptr[v + 1]]
 
-    def _gather(self, ptr: Ints, idx: Ints, nodes: Ints) -> tuple[Ints, Ints]:
+    def _gather(self, ptr: Ints, idx: Index, nodes: Ints) -> tuple[Ints, Ints]:
         starts = ptr[nodes]
         lens = ptr[nodes + 1] - starts
         total = int(lens.sum())

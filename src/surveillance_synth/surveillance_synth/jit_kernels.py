@@ -6,6 +6,8 @@ Every function is compiled on first use and cached on disk beside this file.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numba
 import numpy as np
 import numpy.typing as npt
@@ -23,7 +25,8 @@ from surveillance_synth.kernels import (
 )
 
 Mask = npt.NDArray[np.bool_]
-Ints = npt.NDArray[np.int64]
+#: Index arrays: int64, or int32 where the explorer numbers states compactly.
+Ints = npt.NDArray[np.integer[Any]]
 
 jit = numba.njit(cache=True, nogil=True)
 #: Helpers of the explorer, inlined into it (a call passing arrays costs reference counts).
@@ -39,7 +42,7 @@ def predecessors(succ_ptr: Ints, succ_idx: Ints, n: int) -> tuple[Ints, Ints]:
         counts[succ_idx[e] + 1] += 1
     pred_ptr = np.cumsum(counts)
     fill = pred_ptr[:-1].copy()
-    pred_idx = np.empty(succ_idx.size, dtype=np.int64)
+    pred_idx = np.empty_like(succ_idx)
     for u in range(n):
         for e in range(succ_ptr[u], succ_ptr[u + 1]):
             w = succ_idx[e]
@@ -200,7 +203,7 @@ def find_row(
 @jit
 def rehash_keys(keys: Ints, n: int, bits: int, dense: int) -> Ints:
     """A table of ``2**bits`` slots holding keys ``0 .. n-1`` (not those below ``dense``)."""
-    slots = np.full(1 << bits, -1, dtype=np.int64)
+    slots = np.full(1 << bits, -1, dtype=np.int32)
     for i in range(n):
         if keys[i] < dense:
             continue
@@ -211,7 +214,7 @@ def rehash_keys(keys: Ints, n: int, bits: int, dense: int) -> Ints:
 @jit
 def rehash_rows(rows: npt.NDArray[np.uint64], n: int, bits: int) -> Ints:
     """A table of ``2**bits`` slots holding rows ``0 .. n-1``."""
-    slots = np.full(1 << bits, -1, dtype=np.int64)
+    slots = np.full(1 << bits, -1, dtype=np.int32)
     for i in range(n):
         slots[find_row(rows, slots, bits, rows[i])] = i
     return slots

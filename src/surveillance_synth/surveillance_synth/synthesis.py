@@ -24,6 +24,7 @@ from surveillance_synth.gr1 import (
     AgentSolution,
     Check,
     GameGraph,
+    Index,
     Mask,
     TargetSolution,
     solve_agent,
@@ -120,7 +121,8 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
     loops = np.flatnonzero(unsafe[:nt])
     degrees = np.concatenate((np.where(unsafe[:nt], 1, t_deg), np.diff(abstract.a_ptr)))
     ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
-    flat = np.empty(int(ptr[-1]), dtype=np.int64)
+    # node numbers fit 32 bits (the explorer numbers states in int32): half the memory
+    flat: Index = np.empty(int(ptr[-1]), dtype=np.int32 if n < 2**31 else np.int64)
     t_starts = ptr[:nt]
     inner = np.ones(int(ptr[nt]), dtype=bool)
     inner[t_starts[loops]] = False
