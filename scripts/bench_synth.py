@@ -279,7 +279,8 @@ class Baseline:
             answer = json.loads(out.strip().splitlines()[-1])
         except (IndexError, json.JSONDecodeError):
             return f"no answer ({seconds:.1f} s)"
-        return f"{seconds:.2f}" + ("" if "realizable" in answer else " (no answer)")
+        # the run's own seconds, as ours: start-up and loading are not compared
+        return f"{answer['seconds']:.3f}" if "seconds" in answer else f"no answer ({seconds:.1f} s)"
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
@@ -290,7 +291,9 @@ def _ratio(today: str, ours: float | None) -> str:
     try:
         return f"{float(today.split(maxsplit=1)[0]) / ours:.1f}x" if ours else ""
     except ValueError:
-        return f"> {float(today.split()[-2]) / ours:.0f}x" if ours and "killed" in today else ""
+        if not ours or not ("killed" in today or "no answer" in today):
+            return ""
+        return f"> {float(today.split()[-2].strip('(')) / ours:.0f}x"
 
 
 def series_row(desc: dict[str, Any], r: dict[str, Any], today: str) -> str:

@@ -115,9 +115,10 @@ class AbstractGame:
     its agent location (``t_agent``, ``a_agent``) and belief number (``t_belief``,
     ``a_belief``; see the module docstring). Edges are in CSR form: target state ``u``
     has edges ``t_ptr[u] .. t_ptr[u+1]`` to agent states ``t_dst`` with observations
-    ``t_obs`` (a location when seen, :data:`UNSEEN`), seen ones by location, the unseen
-    one last; agent state ``v`` has edges to target states ``a_dst`` in the order of
-    ``agent.moves[a]``.
+    ``t_obs`` (a location when seen, :data:`UNSEEN`): the unseen one first (among
+    equally good moves the target's strategy takes the first, and hiding is the one a
+    concrete target can most often make), then the seen ones by location; agent state
+    ``v`` has edges to target states ``a_dst`` in the order of ``agent.moves[a]``.
     """
 
     game: SurveillanceGame
@@ -517,21 +518,22 @@ def _explore_frontiers(
             if not at.all():
                 distinct, inv = np.unique(b[~at], return_inverse=True)
                 post[~at] = post_of_blocks(beliefs.rows[distinct - nt])[inv]
-            seen = post & vis[a]
-            rows = np.flatnonzero(seen.any(axis=1))
-            r, t = packed.members(seen[rows], nt)
-            del seen
-            rows = rows[r]
-            dst = agents.add_keys(t * na + a[rows])
-            t_parts.append((src[rows], dst, t))
             hidden = post & hid[a]
-            del post
             rows = np.flatnonzero(hidden.any(axis=1))
             if rows.size:
                 blocks = hidden[rows] if alpha is None else alpha(hidden[rows])
                 b2 = beliefs.add(blocks) + nt
                 dst = agents.add_keys(b2 * na + a[rows])
                 t_parts.append((src[rows], dst, np.full(rows.size, UNSEEN, dtype=np.int64)))
+            del hidden
+            seen = post & vis[a]
+            del post
+            rows = np.flatnonzero(seen.any(axis=1))
+            r, t = packed.members(seen[rows], nt)
+            del seen
+            rows = rows[r]
+            dst = agents.add_keys(t * na + a[rows])
+            t_parts.append((src[rows], dst, t))
             continue
         lo, hi = a_done, agents.n
         a_done = hi
@@ -632,13 +634,14 @@ def build_abstract_game_reference(
                 post = 0
                 for q in bitset.members(blocks_of[b]):
                     post |= block_post[q]
-            succ = [(t, agent_state((a, t))) for t in bitset.members(post & visible[a])]
+            succ = []
             unseen = post & hidden[a]
             if unseen:
                 abstract_next = partition.alpha(unseen)
                 b2 = number(abstract_next)
                 blocks_of[b2] = abstract_next
                 succ.append((UNSEEN, agent_state((a, b2))))
+            succ += [(t, agent_state((a, t))) for t in bitset.members(post & visible[a])]
             target_succ.append(succ)
             ut += 1
         while va < len(agent_states):

@@ -373,25 +373,6 @@ def explore(  # noqa: PLR0917
             union_by_bytes(brows[b - nt], post_tab, post)
         e = c[N_T_EDGE]
         t_ptr[u] = e
-        for w in range(wl):
-            x = post[w] & vis[a, w]
-            k = 0
-            while x:
-                byte = int(x & np.uint64(255))
-                for bit in range(8):
-                    if byte >> bit & 1:
-                        t = 64 * w + 8 * k + bit
-                        v = dense[0, t * na + a]  # most are met already: no call
-                        if v < 0:
-                            v = agent_state(
-                                t * na + a, t, a, na, c, akeys, aslots, abits,
-                                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx, dense,
-                            )  # fmt: skip
-                        t_dst[e] = v
-                        t_obs[e] = t
-                        e += 1
-                x >>= np.uint64(8)
-                k += 1
         some = False
         for w in range(wl):
             hidden[w] = post[w] & hid[a, w]
@@ -417,6 +398,25 @@ def explore(  # noqa: PLR0917
             t_dst[e] = v
             t_obs[e] = -1
             e += 1
+        for w in range(wl):
+            x = post[w] & vis[a, w]
+            k = 0
+            while x:
+                byte = int(x & np.uint64(255))
+                for bit in range(8):
+                    if byte >> bit & 1:
+                        t = 64 * w + 8 * k + bit
+                        v = dense[0, t * na + a]  # most are met already: no call
+                        if v < 0:
+                            v = agent_state(
+                                t * na + a, t, a, na, c, akeys, aslots, abits,
+                                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx, dense,
+                            )  # fmt: skip
+                        t_dst[e] = v
+                        t_obs[e] = t
+                        e += 1
+                x >>= np.uint64(8)
+                k += 1
         t_ptr[u + 1] = e
         c[N_T_EDGE] = e
         c[DONE] = u + 1

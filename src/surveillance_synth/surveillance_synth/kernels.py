@@ -28,10 +28,11 @@ log = logging.getLogger(__name__)
 Mask = npt.NDArray[np.bool_]
 Ints = npt.NDArray[np.int64]
 
-#: Game graphs with at least this many edges use the compiled loops.
-MIN_EDGES = 150_000
+#: Game graphs with at least this many edges use the compiled loops (below it numpy is
+#: quicker than numba's start-up, about 0.4 s: case 1 from its 12 blocks, 263k edges).
+MIN_EDGES = 1_000_000
 #: Abstract games with more target states than this are explored compiled.
-MIN_STATES = 20_000
+MIN_STATES = 100_000
 
 _loaded: dict[str, Callable[..., Any]] | None = None
 _failed = False

@@ -19,7 +19,6 @@ import numpy as np
 
 from surveillance_synth import packed
 from surveillance_synth.abstract_game import AbstractGame
-from surveillance_synth.belief import UNSEEN
 from surveillance_synth.gr1 import (
     AgentSolution,
     Check,
@@ -101,33 +100,23 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
         mask = np.zeros(n, dtype=bool)
         mask[:nt] = meets[belief_of] & safe
         assume.append(mask)
-    # Target edges, the hidden move first in each row: among equally good moves the
-    # target's strategy takes the first, and hiding is the one a concrete target can
-    # most often make (builders put it last: rotate those rows by one). Violating
-    # states get a self-loop instead.
+    # Target edges as the builders order them (the hidden move first); violating states
+    # get a self-loop instead.
     t_ptr = abstract.t_ptr
     t_deg = np.diff(t_ptr)
-    perm = np.arange(t_ptr[-1], dtype=np.int64)
-    rows = np.flatnonzero(t_deg > 0)
-    rows = rows[abstract.t_obs[t_ptr[rows + 1] - 1] == UNSEEN]
-    shift = np.zeros(perm.size + 1, dtype=np.int64)
-    np.add.at(shift, t_ptr[rows] + 1, 1)
-    np.add.at(shift, t_ptr[rows + 1], -1)
-    perm -= np.cumsum(shift[:-1])
-    perm[t_ptr[rows]] = t_ptr[rows + 1] - 1
-    t_flat = nt + abstract.t_dst[perm]
-    keep = np.repeat(~unsafe[:nt], t_deg)
-    t_flat = t_flat[keep]
     loops = np.flatnonzero(unsafe[:nt])
     degrees = np.concatenate((np.where(unsafe[:nt], 1, t_deg), np.diff(abstract.a_ptr)))
     ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
-    # node numbers fit 32 bits (the explorer numbers states in int32): half the memory
     flat: Index = np.empty(int(ptr[-1]), dtype=np.int32 if n < 2**31 else np.int64)
-    t_starts = ptr[:nt]
-    inner = np.ones(int(ptr[nt]), dtype=bool)
-    inner[t_starts[loops]] = False
-    flat[: int(ptr[nt])][inner] = t_flat
-    flat[t_starts[loops]] = loops
+    t_part = flat[: int(ptr[nt])]
+    if loops.size:
+        keep = np.repeat(~unsafe[:nt], t_deg)
+        inner = np.ones(t_part.size, dtype=bool)
+        inner[ptr[loops]] = False
+        t_part[inner] = abstract.t_dst[keep] + nt
+        t_part[ptr[loops]] = loops
+    else:
+        np.add(abstract.t_dst, nt, out=t_part, casting="unsafe")
     flat[int(ptr[nt]) :] = abstract.a_dst
     owner = np.zeros(n, dtype=bool)
     owner[nt:] = True
