@@ -78,18 +78,27 @@ def cpre(succ_ptr: Ints, succ_idx: Ints, owned: Mask, s: Mask) -> Mask:
 def attractor(  # noqa: PLR0917 (a compiled function takes its arrays by position)
     pred_ptr: Ints, pred_idx: Ints, outdeg: Ints, theirs: Mask, target: Mask, allowed: Mask
 ) -> tuple[Mask, Ints]:
-    """μX. target ∨ (allowed ∧ CPre(X)) by a backward BFS: the set and the level of each."""
+    """μX. target ∨ (allowed ∧ CPre(X)) by a backward BFS: the set and the level of each.
+
+    One byte of state per node (in the set, outside and allowed, not allowed) and 32-bit
+    counters and levels: the search is bound by memory latency, so the per-node arrays
+    it touches at random are kept small.
+    """
     n = target.size
-    inset = target.copy()
-    rank = np.full(n, -1, dtype=np.int64)
-    count = outdeg.copy()
-    queue = np.empty(n, dtype=np.int64)
+    state = np.empty(n, dtype=np.uint8)  # 0 outside and allowed, 1 in the set, 2 not allowed
+    rank = np.full(n, -1, dtype=np.int32)
+    count = np.empty(n, dtype=np.int32)
+    queue = np.empty(n, dtype=np.int32)
     tail = 0
     for v in range(n):
+        count[v] = outdeg[v]
         if target[v]:
+            state[v] = 1
             rank[v] = 0
             queue[tail] = v
             tail += 1
+        else:
+            state[v] = 0 if allowed[v] else 2
     head = 0
     while head < tail:
         v = queue[head]
@@ -97,17 +106,17 @@ def attractor(  # noqa: PLR0917 (a compiled function takes its arrays by positio
         r = rank[v] + 1
         for e in range(pred_ptr[v], pred_ptr[v + 1]):
             u = pred_idx[e]
-            if inset[u] or not allowed[u]:
+            if state[u]:
                 continue
             if theirs[u]:
                 count[u] -= 1
                 if count[u] > 0:
                     continue
-            inset[u] = True
+            state[u] = 1
             rank[u] = r
             queue[tail] = u
             tail += 1
-    return inset, rank
+    return state == 1, rank
 
 
 @jit
