@@ -54,7 +54,9 @@ class SolvedGame:
         return self.agent is not None
 
 
-def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Mask], list[Mask]]:
+def encode(
+    abstract: AbstractGame, spec: Spec, compiled: bool | None = None
+) -> tuple[GameGraph, Mask, list[Mask], list[Mask]]:
     """The game graph and the unsafe, guarantee and assumption masks of ``abstract``.
 
     Atoms are evaluated for all target states at once: ``p_K`` counts the bits of
@@ -120,7 +122,7 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
     flat[int(ptr[nt]) :] = abstract.a_dst
     owner = np.zeros(n, dtype=bool)
     owner[nt:] = True
-    graph = GameGraph(owner, ptr, flat)
+    graph = GameGraph(owner, ptr, flat, compiled=compiled)
     target_nodes = ~owner
     guarantees = [b & ~unsafe for b in buchi] or [target_nodes & ~unsafe]
     assumptions = [a | unsafe for a in assume] or [np.ones(n, dtype=bool)]
@@ -128,7 +130,10 @@ def encode(abstract: AbstractGame, spec: Spec) -> tuple[GameGraph, Mask, list[Ma
 
 
 def solve_abstract_game(
-    abstract: AbstractGame, spec: Spec, check: Check | None = None
+    abstract: AbstractGame,
+    spec: Spec,
+    check: Check | None = None,
+    compiled: bool | None = None,
 ) -> SolvedGame:
     """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target).
 
@@ -136,9 +141,11 @@ def solve_abstract_game(
     both fixpoints stop early (``watch=0``): the agent's as soon as the initial node
     leaves Z, the target's as soon as it is won. The target's is computed only when
     the agent loses, and must then win the initial node (each fixpoint checks the
-    other; tests compare the full regions on random games).
+    other; tests compare the full regions on random games). ``check`` is called between
+    attractors (see :mod:`.budget`); ``compiled`` picks the solver's loops (None: by
+    the graph's size, see :class:`.gr1.GameGraph`).
     """
-    graph, unsafe, guarantees, assumptions = encode(abstract, spec)
+    graph, unsafe, guarantees, assumptions = encode(abstract, spec, compiled)
     if spec.buchi or spec.assumptions:
         agent_solution = solve_agent(graph, guarantees, assumptions, watch=0, check=check)
     else:

@@ -31,7 +31,8 @@ def random_case(seed: int) -> tuple[SurveillanceGame, Partition, random.Random]:
 
 @pytest.mark.parametrize("seed", range(300))
 def test_the_three_builders_agree(seed: int) -> None:
-    """Frontier (numpy), compiled and reference builders: the same game, the same answer."""
+    """Frontier (numpy), compiled and reference builders: the same game, and the numpy
+    and compiled solvers the same answer as the reference game's."""
     game, part, rng = random_case(seed)
     ref = build_abstract_game_reference(game, part)
     assert ref.target_states[0] == (game.agent_initial, 2 * game.target_initial)
@@ -46,4 +47,6 @@ def test_the_three_builders_agree(seed: int) -> None:
         assert built.n_edges == ref.n_edges
         assert built.signature() == ref.signature()
         assert dict(zip(built.target_states, built.concretization, strict=True)) == conc_ref
-        assert solve_abstract_game(built, spec).realizable == answer
+        solved = solve_abstract_game(built, spec, compiled=compiled)
+        assert solved.graph.compiled is compiled
+        assert solved.realizable == answer
