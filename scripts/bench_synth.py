@@ -288,6 +288,8 @@ def _fmt(x: Any, digits: int = 2) -> str:
 
 
 def _ratio(today: str, ours: float | None) -> str:
+    if not today:
+        return ""
     try:
         return f"{float(today.split(maxsplit=1)[0]) / ours:.1f}x" if ours else ""
     except ValueError:
