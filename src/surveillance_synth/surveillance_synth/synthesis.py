@@ -55,13 +55,22 @@ class SolvedGame:
 
 
 def encode(
-    abstract: AbstractGame, spec: Spec, compiled: bool | None = None
+    abstract: AbstractGame,
+    spec: Spec,
+    compiled: bool | None = None,
+    check: Check | None = None,
 ) -> tuple[GameGraph, Mask, list[Mask], list[Mask]]:
     """The game graph and the unsafe, guarantee and assumption masks of ``abstract``.
 
     Atoms are evaluated for all target states at once: ``p_K`` counts the bits of
     ``γ(A) \\ vis(a)``, agent labels look up ``a``, assumptions test ``γ(A) ∩ label``.
+    ``check`` is called between the steps (each linear in the game).
     """
+
+    def step() -> None:
+        if check is not None:
+            check()
+
     game = abstract.game
     nt = abstract.n_target_states
     na = abstract.n_agent_states
@@ -76,6 +85,7 @@ def encode(
         for lo in range(0, nt, chunk):
             hi = min(nt, lo + chunk)
             unknown[lo:hi] = packed.count(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
+            step()
 
     def holds(atom: Atom) -> Mask:
         if atom.k is not None:
@@ -102,6 +112,7 @@ def encode(
         mask = np.zeros(n, dtype=bool)
         mask[:nt] = meets[belief_of] & safe
         assume.append(mask)
+    step()
     # Target edges as the builders order them (the hidden move first); violating states
     # get a self-loop instead.
     t_ptr = abstract.t_ptr
@@ -122,6 +133,7 @@ def encode(
     flat[int(ptr[nt]) :] = abstract.a_dst
     owner = np.zeros(n, dtype=bool)
     owner[nt:] = True
+    step()
     graph = GameGraph(owner, ptr, flat, compiled=compiled)
     target_nodes = ~owner
     guarantees = [b & ~unsafe for b in buchi] or [target_nodes & ~unsafe]
@@ -145,7 +157,7 @@ def solve_abstract_game(
     attractors (see :mod:`.budget`); ``compiled`` picks the solver's loops (None: by
     the graph's size, see :class:`.gr1.GameGraph`).
     """
-    graph, unsafe, guarantees, assumptions = encode(abstract, spec, compiled)
+    graph, unsafe, guarantees, assumptions = encode(abstract, spec, compiled, check)
     if spec.buchi or spec.assumptions:
         agent_solution = solve_agent(graph, guarantees, assumptions, watch=0, check=check)
     else:
