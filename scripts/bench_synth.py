@@ -334,6 +334,11 @@ def main() -> int:
     parser.add_argument("--time-limit", type=float, default=60.0, help="seconds per instance")
     parser.add_argument("--baseline", default=BASELINE, help="revision of the 'today' columns")
     parser.add_argument("--quick", action="store_true", help="sides 10 and 12, one seed")
+    parser.add_argument(
+        "--sections", default="paper,series,exact,los", help="which sections, comma-separated"
+    )
+    parser.add_argument("--sides", help="sides of the series, comma-separated")
+    parser.add_argument("--seeds", type=int, help="seeds per side of the series")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     parser.add_argument("--exact", help=argparse.SUPPRESS)
@@ -346,7 +351,8 @@ def main() -> int:
         print(json.dumps(run_exact(json.loads(args.exact), args.engine)))
         return 0
     limit = args.time_limit
-    command = f".venv/bin/python scripts/bench_synth.py --time-limit {limit:g}"
+    command = " ".join([".venv/bin/python scripts/bench_synth.py", *sys.argv[1:]])
+    sections = set(args.sections.split(","))
     lines = [
         "# Synthesis benchmark",
         "",
@@ -368,109 +374,126 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as scratch:
         base = Baseline(args.baseline, Path(scratch))
         try:
-            emit("## The paper's examples and case studies")
-            emit("")
-            emit("| instance | \\|Q\\| | spec | start | realizable | path | rounds | blocks | "
-                 "states | s | peak MB | today s | ratio | checked |")  # fmt: skip
-            emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-            for desc in paper_instances():
-                r = child(["--one", json.dumps(desc), "--time-limit", str(limit)], 4 * limit)
-                today = base.solve(desc, limit)
-                start = desc["partition"] or "default"
-                if "realizable" not in r:
-                    emit(f"| {desc['world']} | | | {start} | {r.get('limit') or r.get('error')} "
-                         f"| | | | | | | {today} | | |")  # fmt: skip
-                    continue
-                emit(f"| {r['name']} | {r['q']} | `{r['spec']}` | {start} | {r['realizable']} | "
-                     f"{r['path']} | {r['iterations']} | {r['start_blocks']}->"
-                     f"{r['partition_size']} | {r['states']} | {r['seconds']:.3f} | "
-                     f"{r['peak_mb']:.0f} | {today} | {_ratio(today, r['seconds'])} | "
-                     f"{r['checked']} |")  # fmt: skip
-            emit("")
-            emit("## User-like maps from the default partition")
-            emit("")
-            emit(f"Time limit {limit:g} s per instance (the answer, the run's own `seconds`); "
-                 "today's runs are seed 0 of sides 10 and 12. Goals: issue 11.")  # fmt: skip
-            emit("")
-            emit("| map | \\|Q\\| | spec | realizable | path | rounds | blocks | states | s | "
-                 "peak MB | goal | today s | ratio | checked |")  # fmt: skip
-            emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
-            sides = (10, 12) if args.quick else SIDES
-            seeds = (0,) if args.quick else (0, 1, 2)
-            for side in sides:
-                for kind in ("city", "random"):
-                    for seed in seeds:
-                        for spec in SPECS:
-                            desc = {"kind": kind, "side": side, "seed": seed, "spec": spec}
-                            one = ["--one", json.dumps(desc), "--time-limit", str(limit)]
-                            r = child(one, 4 * limit + 60)
-                            today = base.solve(desc, limit) if side <= 12 and seed == 0 else ""
-                            emit(series_row(desc, r, today))
-            emit("")
-            emit("## Exact belief-set games (partition of singletons), `G p10`")
-            emit("")
-            emit("Compiled explorer and solver against the plain reference builder (one state "
-                 "at a time, Python ints, dictionaries) and the same solver, on the same game, "
-                 "each in its own process. Goal: >= 1M belief states a second (build + "
-                 "solve), <= 300 bytes a state.")  # fmt: skip
-            emit("")
-            emit("| map | belief states | edges | engine | build s | solve s | "
-                 "states/s | bytes/state | peak MB | ratio |")  # fmt: skip
-            emit("|---|---|---|---|---|---|---|---|---|---|")
-            for seed in (0, 1) if not args.quick else (0,):
-                desc = {"kind": "city", "side": 10, "seed": seed, "spec": "G p10"}
-                ours = child(["--exact", json.dumps(desc), "--engine", "compiled"], 900)
-                ref = child(["--exact", json.dumps(desc), "--engine", "reference"], 900)
-                for engine, r in (("compiled", ours), ("reference", ref)):
-                    if "states" not in r:
-                        emit(f"| city 10x10 #{seed} | | | {engine} | {r.get('error')} "
-                             "| | | | | |")  # fmt: skip
+            if "paper" in sections:
+                emit("## The paper's examples and case studies")
+                emit("")
+                emit("| instance | \\|Q\\| | spec | start | realizable | path | rounds | blocks | "
+                     "states | s | peak MB | today s | ratio | checked |")  # fmt: skip
+                emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+                for desc in paper_instances():
+                    r = child(["--one", json.dumps(desc), "--time-limit", str(limit)], 4 * limit)
+                    today = base.solve(desc, limit)
+                    start = desc["partition"] or "default"
+                    if "realizable" not in r:
+                        why = r.get("limit") or r.get("error")
+                        emit(f"| {desc['world']} | | | {start} | {why} | | | | | | | {today} | | |")
                         continue
-                    total = r["build"] + r["solve"]
-                    ratio = ""
-                    if engine == "compiled" and "states" in ref:
-                        ratio = f"{(ref['build'] + ref['solve']) / total:.1f}x"
-                    rate, size = r["states"] / total, r["bytes_per_state"]
-                    emit(f"| city 10x10 #{seed} | {r['states']} | {r['edges']} | {engine} | "
-                         f"{r['build']:.2f} | {r['solve']:.2f} | {rate:,.0f} | {size:.0f} | "
-                         f"{r['peak_mb']:.0f} | {ratio} |")  # fmt: skip
-            emit("")
-            emit("## Line of sight and time limits (the command line, wall clock)")
-            emit("")
-            emit("| what | goal | ours s | today s | ratio |")
-            emit("|---|---|---|---|---|")
-            for side, reach, goal in ((50, None, 2.0), (100, 10.0, 5.0)):
-                path = Path(scratch) / f"open{side}.json"
-                grid = open_map(side, reach)
-                world = Path(scratch) / f"open{side}.yaml"
-                world.write_text(_world_yaml(grid))
-                t0 = time.perf_counter()
-                subprocess.run(
-                    [sys.executable, "-m", "surveillance_synth", "export", str(world)],
-                    stdout=path.open("w"),
-                    check=True,
-                )
-                ours_s = time.perf_counter() - t0
-                seconds, _ = base.run(["export", str(world)], 330)
-                today = "killed at 330 s" if seconds is None else f"{seconds:.1f}"
-                what = f"export open {side}x{side}, range {reach or 'unlimited'}"
-                emit(f"| {what} | <= {goal:g} s | {ours_s:.2f} | {today} | "
-                     f"{_ratio(today, ours_s)} |")  # fmt: skip
-            world = Path(scratch) / "open50.yaml"
-            for tl in (5.0, 20.0):
-                cmd = ["solve", str(world), "--spec", "GF p1", "--json", "--time-limit", str(tl)]
-                t0 = time.perf_counter()
-                proc = subprocess.run(
-                    [sys.executable, "-m", "surveillance_synth", *cmd],
-                    capture_output=True,
-                    text=True,
-                    check=False,
-                )
-                ours_s = time.perf_counter() - t0
-                seconds, _ = base.run(cmd, 330)
-                today = "killed at 330 s" if seconds is None else f"{seconds:.1f}"
-                emit(f"| `solve` open 50x50 `GF p1 --time-limit {tl:g}` (exit {proc.returncode}) "
-                     f"| <= {1.1 * tl:g} s | {ours_s:.2f} | {today} | |")  # fmt: skip
+                    emit(f"| {r['name']} | {r['q']} | `{r['spec']}` | {start} | "
+                         f"{r['realizable']} | {r['path']} | {r['iterations']} | "
+                         f"{r['start_blocks']}->{r['partition_size']} | {r['states']} | "
+                         f"{r['seconds']:.3f} | {r['peak_mb']:.0f} | {today} | "
+                         f"{_ratio(today, r['seconds'])} | "
+                         f"{r['checked']} |")  # fmt: skip
+                emit("")
+            if "series" in sections:
+                emit("## User-like maps from the default partition")
+                emit("")
+                emit(f"Time limit {limit:g} s per instance (the answer, the run's own `seconds`); "
+                     "today's runs are seed 0 of sides 10 and 12. Goals: issue 11.")  # fmt: skip
+                emit("")
+                emit("| map | \\|Q\\| | spec | realizable | path | rounds | blocks | states | s | "
+                     "peak MB | goal | today s | ratio | checked |")  # fmt: skip
+                emit("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+                sides = (10, 12) if args.quick else SIDES
+                if args.sides:
+                    sides = tuple(int(x) for x in args.sides.split(","))
+                seeds = tuple(range(args.seeds or (1 if args.quick else 3)))
+                for side in sides:
+                    for kind in ("city", "random"):
+                        for seed in seeds:
+                            for spec in SPECS:
+                                desc = {"kind": kind, "side": side, "seed": seed, "spec": spec}
+                                one = ["--one", json.dumps(desc), "--time-limit", str(limit)]
+                                r = child(one, 4 * limit + 60)
+                                today = base.solve(desc, limit) if side <= 12 and seed == 0 else ""
+                                emit(series_row(desc, r, today))
+                emit("")
+            if "exact" in sections:
+                emit("## Exact belief-set games (partition of singletons), `G p10`")
+                emit("")
+                emit("Compiled explorer and solver against the plain reference builder (one state "
+                     "at a time, Python ints, dictionaries) and the same solver, on the same game, "
+                     "each in its own process. Goal: >= 1M belief states a second (build + "
+                     "solve), <= 300 bytes a state.")  # fmt: skip
+                emit("")
+                emit("| map | belief states | edges | engine | build s | solve s | "
+                     "states/s | bytes/state | peak MB | ratio |")  # fmt: skip
+                emit("|---|---|---|---|---|---|---|---|---|---|")
+                for seed in (0, 1) if not args.quick else (0,):
+                    desc = {"kind": "city", "side": 10, "seed": seed, "spec": "G p10"}
+                    ours = child(["--exact", json.dumps(desc), "--engine", "compiled"], 900)
+                    ref = child(["--exact", json.dumps(desc), "--engine", "reference"], 900)
+                    for engine, r in (("compiled", ours), ("reference", ref)):
+                        if "states" not in r:
+                            emit(f"| city 10x10 #{seed} | | | {engine} | {r.get('error')} "
+                                 "| | | | | |")  # fmt: skip
+                            continue
+                        total = r["build"] + r["solve"]
+                        ratio = ""
+                        if engine == "compiled" and "states" in ref:
+                            ratio = f"{(ref['build'] + ref['solve']) / total:.1f}x"
+                        rate, size = r["states"] / total, r["bytes_per_state"]
+                        emit(f"| city 10x10 #{seed} | {r['states']} | {r['edges']} | {engine} | "
+                             f"{r['build']:.2f} | {r['solve']:.2f} | {rate:,.0f} | {size:.0f} | "
+                             f"{r['peak_mb']:.0f} | {ratio} |")  # fmt: skip
+                emit("")
+            if "los" in sections:
+                emit("## Line of sight and time limits (the command line, wall clock)")
+                emit("")
+                emit("| what | goal | ours s | today s | ratio |")
+                emit("|---|---|---|---|---|")
+                for side, reach, goal in ((50, None, 2.0), (100, 10.0, 5.0)):
+                    path = Path(scratch) / f"open{side}.json"
+                    grid = open_map(side, reach)
+                    world = Path(scratch) / f"open{side}.yaml"
+                    world.write_text(_world_yaml(grid))
+                    t0 = time.perf_counter()
+                    subprocess.run(
+                        [sys.executable, "-m", "surveillance_synth", "export", str(world)],
+                        stdout=path.open("w"),
+                        check=True,
+                    )
+                    ours_s = time.perf_counter() - t0
+                    seconds, _ = base.run(["export", str(world)], 200)
+                    today = "killed at 200 s" if seconds is None else f"{seconds:.1f}"
+                    what = f"export open {side}x{side}, range {reach or 'unlimited'}"
+                    emit(f"| {what} | <= {goal:g} s | {ours_s:.2f} | {today} | "
+                         f"{_ratio(today, ours_s)} |")  # fmt: skip
+                world = Path(scratch) / "open50.yaml"
+                for tl in (5.0, 20.0):
+                    cmd = [
+                        "solve",
+                        str(world),
+                        "--spec",
+                        "GF p1",
+                        "--json",
+                        "--time-limit",
+                        str(tl),
+                    ]
+                    t0 = time.perf_counter()
+                    proc = subprocess.run(
+                        [sys.executable, "-m", "surveillance_synth", *cmd],
+                        capture_output=True,
+                        text=True,
+                        check=False,
+                    )
+                    ours_s = time.perf_counter() - t0
+                    seconds, _ = base.run(cmd, 200)
+                    today = "killed at 200 s" if seconds is None else f"{seconds:.1f}"
+                    what = (
+                        f"`solve` open 50x50 `GF p1 --time-limit {tl:g}` (exit {proc.returncode})"
+                    )
+                    emit(f"| {what} | <= {1.1 * tl:g} s | {ours_s:.2f} | {today} | |")
         finally:
             base.close()
     return 0
