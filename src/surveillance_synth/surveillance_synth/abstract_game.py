@@ -1,4 +1,4 @@
-"""The abstract game α_Q(G) of Section III: its reachable part, built two ways.
+"""The abstract game α_Q(G) of Section III: its reachable part, built three ways.
 
 States of α_Q(G) are ``(a, t)`` (the target seen at ``t``) and ``(a, A)`` with ``A`` a
 set of blocks of the partition Q. From a target state the target is seen at some
@@ -6,13 +6,14 @@ set of blocks of the partition Q. From a target state the target is seen at some
 moves. With the partition of singletons this is the belief-set game of Section II-B
 itself. Only the part reachable from ``(a_init, t_init)`` is built.
 
-:func:`build_abstract_game` explores a whole frontier at a time on packed words
-(:mod:`.packed`): ``post(γ(A))`` by byte tables once per distinct belief of the
+:func:`build_abstract_game` explores small games a whole frontier at a time on packed
+words (:mod:`.packed`): ``post(γ(A))`` by byte tables once per distinct belief of the
 frontier, the seen and hidden parts by masking with the rows of ``vis``, ``α`` of
 the hidden part by byte tables again (nothing to do for singletons), and states
-deduplicated in hash sets of keys ``belief * |L_a| + a``.
+deduplicated in hash sets of keys ``belief * |L_a| + a``; large ones with the compiled
+:class:`CompiledExplorer` (one state at a time, resumable).
 :func:`build_abstract_game_reference` expands one state at a time in plain Python; the
-two give the same game up to the numbering of states (a property test checks it).
+three give the same game up to the numbering of states (a property test checks it).
 
 Beliefs are numbered: ``0 .. |L_t|-1`` is "seen at t", ``|L_t| + k`` the k-th set of
 blocks met (a row of :attr:`AbstractGame.beliefs`).
