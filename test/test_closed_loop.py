@@ -280,9 +280,13 @@ def test_identical_seeds_give_identical_runs(
     runs = []
     for seed in (7, 7, 8):
         obs = run_closed_loop(launch, probe, s.world_path, s.path, 60, policy="random", seed=seed)
-        runs.append([(k, v["agent"], v["target"], v["seen"]) for k, v in sorted(obs.sim.items())])
-    assert runs[0] == runs[1]
-    assert runs[0] != runs[2]
+        runs.append({k: (v["agent"], v["target"], v["seen"]) for k, v in obs.sim.items()})
+    # A loaded probe can miss a step's message (seen once: step 0); compare the steps
+    # both runs were heard at, which must be nearly all of them.
+    common = sorted(set(runs[0]) & set(runs[1]) & set(runs[2]))
+    assert len(common) >= 55, common
+    assert [runs[0][k] for k in common] == [runs[1][k] for k in common]
+    assert [runs[0][k] for k in common] != [runs[2][k] for k in common]
 
 
 def test_the_strategy_files_used_here_load(solved: dict[str, Synthesized]) -> None:
