@@ -176,12 +176,6 @@ class AbstractGame:
         """Edges of the game graph (target moves plus agent moves)."""
         return int(self.t_dst.shape[0] + self.a_dst.shape[0])
 
-    def nbytes(self) -> int:
-        """Memory held by the game's arrays."""
-        arrays = [self.beliefs, self.t_agent, self.t_belief, self.a_agent, self.a_belief]
-        arrays += [self.t_ptr, self.t_dst, self.t_obs, self.a_ptr, self.a_dst]
-        return sum(int(x.nbytes) for x in arrays)
-
     def belief_code(self, b: int) -> int:
         """The code (:mod:`.abstraction`) of belief number ``b``."""
         nt = self.game.n_target
@@ -377,11 +371,6 @@ class CompiledExplorer:
         self.arrays["tkeys"][0] = key0
         self.dense[1, key0] = 0
         self.c[kernels.N_TARGET] = 1
-
-    @property
-    def target_states(self) -> int:
-        """Target states met so far."""
-        return int(self.c[kernels.N_TARGET])
 
     def run(
         self, limit: int | None = None, progress: Progress | None = None

@@ -104,10 +104,6 @@ class RowSet:
         """The rows, by number."""
         return self._rows[: self.n]
 
-    def nbytes(self) -> int:
-        """Memory held by the set."""
-        return int(self._rows.nbytes + self._slots.nbytes)
-
     def _hash(self, rows: Words) -> npt.NDArray[np.uint64]:
         h = rows[:, 0] * _MIX
         for j in range(1, self.w):
