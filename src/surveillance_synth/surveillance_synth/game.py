@@ -257,7 +257,9 @@ def load_json_file(path: Path | str, what: str) -> Any:
     """Parse a JSON file; unreadable or malformed files raise :class:`GameError`."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise GameError(f"{p}: {what} is not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise GameError(f"{p}: cannot read {what}: {exc.strerror or exc}") from None
     try:

@@ -204,7 +204,9 @@ def load_strategy(path: Path | str) -> Strategy:
     """Load and validate a strategy file; errors name the file and field."""
     p = Path(path)
     try:
-        data = json.loads(p.read_text())
+        data = json.loads(p.read_text(encoding="utf-8"))
+    except UnicodeDecodeError as exc:
+        raise StrategyError(f"{p}: strategy file is not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise StrategyError(f"{p}: cannot read strategy file: {exc.strerror or exc}") from None
     except json.JSONDecodeError as exc:

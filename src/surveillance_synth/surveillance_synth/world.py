@@ -96,7 +96,14 @@ class _Source:
         return out
 
     def scalar(self, node: yaml.Node) -> Any:
-        return yaml.safe_load(yaml.serialize(node)) if node is not None else None
+        """The value of ``node`` by YAML's safe constructor (no re-parsing of the node)."""
+        if node is None:
+            return None
+        try:
+            return yaml.constructor.SafeConstructor().construct_object(node, deep=True)
+        except (yaml.YAMLError, ValueError, TypeError) as exc:
+            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+            raise self.fail(node, f"not a plain YAML value ({problem})") from None
 
 
 def _get(fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str) -> yaml.Node | None:
@@ -386,7 +393,9 @@ def load_world(path: Path | str) -> World:
     """Load a world file; every mistake names the file, line and column."""
     p = Path(path)
     try:
-        text = p.read_text()
+        text = p.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise WorldError(f"{p}: not UTF-8 text (byte {exc.start})") from None
     except OSError as exc:
         raise WorldError(f"{p}: cannot read world file: {exc.strerror or exc}") from None
     return parse_world(text, str(p))
@@ -398,7 +407,7 @@ def is_world_file(path: Path | str) -> bool:
     if p.suffix in (".yaml", ".yml"):
         return True
     try:
-        head = p.read_text()[:4096].lstrip()
-    except OSError:
+        head = p.read_text(encoding="utf-8")[:4096].lstrip()
+    except (OSError, UnicodeDecodeError):
         return False
     return not head.startswith("{") and "surveillance-world/1" in head

@@ -336,3 +336,25 @@ def test_progress_line_on_a_terminal_only(tmp_path: Path) -> None:
     text = drawn.decode(errors="replace")
     assert "solve: round 1, 1 blocks" in text
     assert "states" in text and " s" in text
+
+
+@pytest.mark.parametrize(
+    ("name", "content", "expected"),
+    [
+        ("binary.json", b"\x00\xff\xfe\x10 not text", "not UTF-8 text"),
+        ("binary.yaml", b"format: surveillance-world/1\nname: \xff\n", "not UTF-8 text"),
+        ("empty.yaml", b"format: surveillance-world/1\nname:\n", "missing field"),
+        ("date.yaml", b"format: surveillance-world/1\nname: 2001-02-30\n", "plain YAML value"),
+        ("tag.yaml", b"format: surveillance-world/1\nname: !!python/name:os.system\n", "tag"),
+    ],
+)
+def test_undecodable_or_unconstructible_input_is_one_line(
+    tmp_path: Path, name: str, content: bytes, expected: str
+) -> None:
+    """Bytes that are not UTF-8 and YAML values that do not construct: exit 2, one line."""
+    path = tmp_path / name
+    path.write_bytes(content)
+    proc = run_cli("solve", path, "--spec", "G p5")
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert expected in proc.stderr and str(path) in proc.stderr
