@@ -10,6 +10,7 @@ bag into a fresh subscriber, and run the report on a bag and on damaged bags.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import signal
 import sqlite3
@@ -648,6 +649,28 @@ def test_the_report_refuses_damaged_bags_with_one_line(
         assert any(w in lines[0] for w in alternatives), (name, lines[0])
         assert "Traceback" not in done.stderr
         assert not (out / "run.gif").exists()
+
+
+def test_a_report_into_a_folder_it_cannot_write_is_one_line(
+    recorded: Recording, tmp_path: Path, node_env: dict[str, str]
+) -> None:
+    locked = tmp_path / "locked"
+    (locked / "frames").mkdir(parents=True)
+    locked.chmod(0o500)
+    (locked / "frames").chmod(0o500)
+    try:
+        if os.access(locked / "frames", os.W_OK):  # root ignores modes: a file in the way
+            (locked / "frames").chmod(0o700)
+            locked.chmod(0o700)
+            (locked / "frames").rmdir()
+            (locked / "frames").write_text("a file where the frames folder goes")
+        done = run_report([str(recorded.bags["mcap"]), "--out", str(locked)], node_env)
+    finally:
+        locked.chmod(0o700)
+    assert done.returncode == 2, done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in done.stderr, done.stderr
+    assert lines[0].startswith("report: error: ") and str(locked) in lines[0], lines[0]
 
 
 def test_a_recorder_with_nothing_to_hear_leaves_an_empty_bag_the_report_refuses(

@@ -2,6 +2,8 @@
 
 import json
 import signal
+import subprocess
+import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -156,6 +158,50 @@ def test_the_synthesis_node_writes_its_answer_and_a_latched_summary(
     else:
         assert json.loads(cex.read_text())["realizable"] is False
         assert not strategy.exists()
+
+
+def _open_world(path: Path, side: int = 40) -> Path:
+    """An open map whose `GF p1` takes the refinement many seconds (a long solve)."""
+    rows = ["A" + "." * (side - 1)] + ["." * side] * (side - 2) + ["." * (side - 1) + "T"]
+    path.write_text(
+        "format: surveillance-world/1\nmap: |\n"
+        + "".join(f"  {r}\n" for r in rows)
+        + "agent: {speed: 2, may_stay: true}\ntarget: {speed: 1, may_stay: true}\n"
+        + "sensor: {range: 4}\n"
+    )
+    return path
+
+
+@pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_a_signal_stops_the_synthesis_node_inside_the_solve(
+    launch: Callable[..., NodeProcess], tmp_path: Path, sig: int, status: int
+) -> None:
+    strategy, cex = tmp_path / "s.json", tmp_path / "c.json"
+    node = launch(
+        "surveillance_synth",
+        "synthesis_node",
+        ros_args=[
+            "-p", f"game:={_open_world(tmp_path / 'open.yaml')}",
+            "-p", "spec:=GF p1",
+            "-p", f"strategy_out:={strategy}",
+            "-p", f"counterexample_out:={cex}",
+        ],
+    )  # fmt: skip
+    deadline = time.monotonic() + 60
+    while "round 1:" not in node.output() and node.alive and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert "round 1:" in node.output() and node.alive, node.output()
+    node.popen.send_signal(sig)
+    try:
+        code = node.popen.wait(timeout=5)  # "within a second", with room for a loaded CI
+    except subprocess.TimeoutExpired:
+        pytest.fail("the synthesis node did not stop within 5 s of the signal")
+    assert code == status, node.output()
+    out = node.output()
+    assert "Traceback" not in out
+    assert out.strip().splitlines()[-1] == f"synthesis_node: stopped by {signal.Signals(sig).name}"
+    assert not strategy.exists() and not cex.exists()
+    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".json") == []
 
 
 def test_a_run_on_another_domain_hears_nothing(

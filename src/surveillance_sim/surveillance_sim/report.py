@@ -39,6 +39,7 @@ from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_sim import images
 from surveillance_sim.bag import Bag, BagError, BagMessage, read_bag
 from surveillance_sim.summary import summarize
+from surveillance_synth.files import write_atomic
 
 EXIT_BAD_INPUT = 2
 
@@ -356,20 +357,20 @@ def write_report(
     for step in run.steps[::every]:
         img = render_frame(run, step, cell_px, truth=truth)
         path = frames_dir / f"step_{step:05d}.png"
-        path.write_bytes(images.png_bytes(img))
+        write_atomic(path, images.png_bytes(img), sync=False)
         written.append(path)
         gif_frames.append(images.palette_indices(img, PALETTE))
     gif = out / "run.gif"
-    gif.write_bytes(images.gif_bytes(gif_frames, PALETTE, delay_cs))
+    write_atomic(gif, images.gif_bytes(gif_frames, PALETTE, delay_cs))
     plot = out / "belief.png"
-    plot.write_bytes(images.png_bytes(render_plot(run)))
+    write_atomic(plot, images.png_bytes(render_plot(run)))
     summary = report_summary(bag, run)
     text_path = out / "summary.txt"
     lines = [f"{key}: {value}" for key, value in summary.items() if key != "messages"]
     lines += [f"messages {topic}: {n}" for topic, n in summary["messages"].items()]
-    text_path.write_text("\n".join(lines) + "\n")
+    write_atomic(text_path, "\n".join(lines) + "\n")
     json_path = out / "summary.json"
-    json_path.write_text(json.dumps(summary, indent=2) + "\n")
+    write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
     return ReportFiles(written, gif, plot, text_path, json_path, summary)
 
 
@@ -401,6 +402,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         )
     except BagError as exc:
         print(f"report: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except OSError as exc:
+        where = exc.filename or out
+        print(
+            f"report: error: {where}: cannot write the report: {exc.strerror or exc}",
+            file=sys.stderr,
+        )
         return EXIT_BAD_INPUT
     s = files.summary
     print(

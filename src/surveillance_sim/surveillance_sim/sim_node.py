@@ -15,9 +15,7 @@ steps at ``rate_hz`` with the latest waypoint received for the current step. The
 
 from __future__ import annotations
 
-import json
 import sys
-from pathlib import Path
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -46,6 +44,7 @@ from surveillance_sim.simulation import (
     make_policy,
 )
 from surveillance_synth.errors import InputError
+from surveillance_synth.files import load_json
 from surveillance_synth.world import load_world
 
 
@@ -107,7 +106,7 @@ class SimNode(Node):
         tree = None
         cex_path = get("counterexample").value
         if cex_path:
-            tree = counterexample_from_json(_load_json(cex_path), self.game)
+            tree = counterexample_from_json(load_json(cex_path, "counterexample file"), self.game)
         self.policy_name = str(get("policy").value)
         policy = make_policy(
             self.policy_name,
@@ -287,15 +286,6 @@ class SimNode(Node):
         response.success = True
         response.message = "back at step 0"
         return response
-
-
-def _load_json(path: str) -> Any:
-    try:
-        return json.loads(Path(path).read_text())
-    except OSError as exc:
-        raise InputError(f"{path}: cannot read: {exc.strerror}") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: not JSON: {exc.msg} at line {exc.lineno}") from None
 
 
 def main(args: list[str] | None = None) -> int:

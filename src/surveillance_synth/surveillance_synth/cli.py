@@ -17,13 +17,14 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import os
 import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
-from surveillance_synth import __version__
+from surveillance_synth import __version__, files
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.errors import InputError
@@ -40,6 +41,7 @@ EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
 EXIT_LIMIT = 3
+EXIT_INTERRUPTED = 130
 
 
 class _Parser(argparse.ArgumentParser):
@@ -60,6 +62,16 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
     parser.add_argument("-v", "--verbose", action="count", default=0, help="log more (-vv: debug)")
+    parser.add_argument(
+        "--max-locations",
+        type=int,
+        help=f"refuse games and maps with more locations (default {files.MAX_LOCATIONS})",
+    )
+    parser.add_argument(
+        "--max-file-mb",
+        type=float,
+        help=f"refuse larger input files (default {files.MAX_FILE_BYTES >> 20} MB)",
+    )
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=_Parser)
 
     solve = verbs.add_parser("solve", help="synthesize a strategy or prove there is none")
@@ -150,8 +162,13 @@ def _solve(args: argparse.Namespace) -> int:
             result.strategy.write(args.strategy_out)
         except OSError as exc:
             raise InputError(
-                f"{args.strategy_out}: cannot write strategy: {exc.strerror}"
+                f"{args.strategy_out}: cannot write strategy: {exc.strerror or exc}"
             ) from None
+    elif args.strategy_out:
+        print(
+            f"surveillance_synth: unrealizable: no strategy written to {args.strategy_out}",
+            file=sys.stderr,
+        )
     if args.json:
         out: dict[str, Any] = {"spec": spec.text, **result.to_json()}
         print(json.dumps(out))
@@ -212,6 +229,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.verb is None:
         parser.print_help(sys.stderr)
         return EXIT_BAD_INPUT
+    for option, name, value in (
+        ("--max-locations", "SURVEILLANCE_MAX_LOCATIONS", args.max_locations),
+        ("--max-file-mb", "SURVEILLANCE_MAX_FILE_MB", args.max_file_mb),
+    ):
+        if value is not None:
+            if not value > 0:
+                print(
+                    f"surveillance_synth: error: {option}: expected a positive number",
+                    file=sys.stderr,
+                )
+                return EXIT_BAD_INPUT
+            os.environ[name] = str(value)
     try:
         if args.verb == "solve":
             return _solve(args)
@@ -221,3 +250,6 @@ def main(argv: Sequence[str] | None = None) -> int:
     except InputError as exc:
         print(f"surveillance_synth: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("surveillance_synth: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED

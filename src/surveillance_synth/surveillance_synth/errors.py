@@ -19,3 +19,12 @@ class PartitionError(InputError):
 
 class StrategyError(InputError):
     """A ``surveillance-strategy/1`` file is malformed (CONTRACT §4)."""
+
+
+def shown(value: object, most: int = 40) -> str:
+    """``repr(value)`` cut to ``most`` characters, for a one-line message about hostile input."""
+    try:
+        text = repr(value)
+    except ValueError:  # an integer too long to print
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= most else text[: most - 3] + "..."

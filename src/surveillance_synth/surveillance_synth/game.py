@@ -8,7 +8,6 @@ given per agent location as the set of target locations in sight. Locations are
 
 from __future__ import annotations
 
-import json
 import logging
 import math
 import re
@@ -20,6 +19,7 @@ from typing import Any
 
 from surveillance_synth import bitset
 from surveillance_synth.errors import GameError
+from surveillance_synth.files import check_locations, load_json
 
 log = logging.getLogger(__name__)
 
@@ -161,6 +161,7 @@ def _moves(side: dict[str, Any], where: str) -> tuple[tuple[int, ...], ...]:
     moves = _require(side, "moves", list, where)
     if not moves:
         raise GameError(f"{where}.moves: expected at least one location")
+    check_locations(len(moves), f"{where}.moves", GameError)
     n = len(moves)
     out = []
     for i, succ in enumerate(moves):
@@ -254,20 +255,8 @@ def game_from_json(data: Any) -> SurveillanceGame:
 
 
 def load_json_file(path: Path | str, what: str) -> Any:
-    """Parse a JSON file; unreadable or malformed files raise :class:`GameError`."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise GameError(f"{p}: {what} is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise GameError(f"{p}: cannot read {what}: {exc.strerror or exc}") from None
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise GameError(
-            f"{p}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from None
+    """Parse a JSON file (bounded, strict: :mod:`.files`); failures raise :class:`GameError`."""
+    return load_json(path, what, GameError)
 
 
 def load_game(path: Path | str) -> SurveillanceGame:

@@ -23,6 +23,10 @@ from surveillance_synth.game import SurveillanceGame
 
 _TOKEN = re.compile(r"\s*(?:(->)|(&)|(!)|([A-Za-z_][A-Za-z0-9_]*)|(\S))")
 PREDICATE = re.compile(r"p_?([0-9]+)\Z")
+#: Longest specification accepted (characters): far beyond any hand-written one.
+MAX_SPEC_CHARS = 10_000
+#: Digits of the largest K in ``pK`` (no game has a billion target locations).
+MAX_K_DIGITS = 9
 
 
 @dataclass(frozen=True)
@@ -136,6 +140,10 @@ class _Parser:
             raise SpecError(f"spec: unexpected token {tok!r} after {op!r}, expected an atom")
         m = PREDICATE.match(tok)
         if m:
+            if len(m.group(1)) > MAX_K_DIGITS:
+                raise SpecError(
+                    f"spec: {tok[:16]!r}...: K has {len(m.group(1))} digits, at most {MAX_K_DIGITS}"
+                )
             k = int(m.group(1))
             if k < 1:
                 raise SpecError(f"spec: {tok!r}: a surveillance predicate needs K >= 1")
@@ -147,6 +155,8 @@ def parse_spec(text: str) -> Spec:
     """Parse a specification (CONTRACT §2); errors name the offending token."""
     if not isinstance(text, str) or not text.strip():
         raise SpecError("spec: empty specification")
+    if len(text) > MAX_SPEC_CHARS:
+        raise SpecError(f"spec: {len(text)} characters, at most {MAX_SPEC_CHARS}")
     parser = _Parser(text)
     first = parser.conj()
     assumptions: list[tuple[str, Atom]] = []

@@ -18,6 +18,7 @@ from surveillance_synth import bitset
 from surveillance_synth.abstraction import Partition, code_value, is_at
 from surveillance_synth.belief import observation_key
 from surveillance_synth.errors import InputError, StrategyError
+from surveillance_synth.files import load_json, write_atomic
 from surveillance_synth.game import SurveillanceGame, game_from_json
 from surveillance_synth.synthesis import SolvedGame
 
@@ -61,7 +62,7 @@ class Strategy:
 
     def write(self, path: Path | str) -> None:
         """Write the strategy file (deterministic: same strategy, same bytes)."""
-        Path(path).write_text(json.dumps(self.to_json(), separators=(",", ":")) + "\n")
+        write_atomic(path, json.dumps(self.to_json(), separators=(",", ":")) + "\n")
 
 
 def extract_strategy(solved: SolvedGame) -> Strategy:
@@ -203,16 +204,7 @@ def strategy_from_json(data: Any) -> Strategy:
 def load_strategy(path: Path | str) -> Strategy:
     """Load and validate a strategy file; errors name the file and field."""
     p = Path(path)
-    try:
-        data = json.loads(p.read_text(encoding="utf-8"))
-    except UnicodeDecodeError as exc:
-        raise StrategyError(f"{p}: strategy file is not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise StrategyError(f"{p}: cannot read strategy file: {exc.strerror or exc}") from None
-    except json.JSONDecodeError as exc:
-        raise StrategyError(
-            f"{p}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
-        ) from None
+    data = load_json(p, "strategy file", StrategyError)
     try:
         return strategy_from_json(data)
     except StrategyError as exc:

@@ -37,7 +37,8 @@ from typing import Any
 import yaml
 
 from surveillance_synth.abstraction import Partition
-from surveillance_synth.errors import InputError
+from surveillance_synth.errors import InputError, shown
+from surveillance_synth.files import MAX_WORLD_BYTES, check_locations, compose_yaml, read_text
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.gridworld import GridWorld
 
@@ -71,13 +72,7 @@ class _Source:
     def __init__(self, text: str, path: str) -> None:
         self.path = path
         self.lines = text.splitlines()
-        try:
-            self.root = yaml.compose(text)
-        except yaml.YAMLError as exc:
-            mark = getattr(exc, "problem_mark", None)
-            where = f"{mark.line + 1}:{mark.column + 1}" if mark else "1:1"
-            problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-            raise WorldError(f"{path}:{where}: malformed YAML: {problem}") from None
+        self.root = compose_yaml(text, path, WorldError)
 
     def fail(
         self, node: yaml.Node | None, msg: str, line: int | None = None, col: int | None = None
@@ -117,7 +112,8 @@ def _check_keys(
         if name not in allowed:
             raise src.fail(
                 key,
-                f"{what}: unknown field {name!r} (expected one of {', '.join(sorted(allowed))})",
+                f"{what}: unknown field {shown(name)} "
+                f"(expected one of {', '.join(sorted(allowed))})",
             )
 
 
@@ -166,8 +162,17 @@ def _int(src: _Source, node: yaml.Node | None, what: str, default: int, low: int
         return default
     value = src.scalar(node)
     if not isinstance(value, int) or isinstance(value, bool) or value < low:
-        raise src.fail(node, f"{what}: expected an integer >= {low}, got {value!r}")
+        raise src.fail(node, f"{what}: expected an integer >= {low}, got {shown(value)}")
     return value
+
+
+def _text(src: _Source, node: yaml.Node, what: str) -> str:
+    """A text field: a string, number or boolean scalar; empty (null) is a mistake."""
+    value = src.scalar(node)
+    if value is None or isinstance(value, (list, dict)):
+        got = "an empty value" if value is None else f"a {type(value).__name__}"
+        raise src.fail(node, f"{what}: expected text, got {got}")
+    return str(value)
 
 
 def _bool(src: _Source, node: yaml.Node | None, what: str, default: bool) -> bool:
@@ -175,7 +180,7 @@ def _bool(src: _Source, node: yaml.Node | None, what: str, default: bool) -> boo
         return default
     value = src.scalar(node)
     if not isinstance(value, bool):
-        raise src.fail(node, f"{what}: expected true or false, got {value!r}")
+        raise src.fail(node, f"{what}: expected true or false, got {shown(value)}")
     return value
 
 
@@ -187,7 +192,7 @@ def _names(src: _Source, node: yaml.Node | None, what: str) -> list[str]:
     for name in items:
         if not isinstance(name, str) or not NAME.match(name) or PREDICATE.match(name):
             raise src.fail(
-                node, f"{what}: {name!r} is not a label name (a NAME not shaped like p<K>)"
+                node, f"{what}: {shown(name)} is not a label name (a NAME not shaped like p<K>)"
             )
     return items
 
@@ -217,7 +222,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
     if fmt_node is None or src.scalar(fmt_node) != FORMAT:
         raise src.fail(fmt_node, f"format: expected {FORMAT!r}")
     name_node = _get(top, "name")
-    name = str(src.scalar(name_node)) if name_node is not None else Path(path).stem
+    name = _text(src, name_node, "name") if name_node is not None else Path(path).stem
 
     legend: dict[str, dict[str, Any]] = {}
     legend_node = _get(top, "legend")
@@ -244,6 +249,10 @@ def parse_world(text: str, path: str = "<world>") -> World:
     if not rows or not rows[0][0]:
         raise src.fail(_get(top, "map"), "map: expected at least one row")
     n_cols = len(rows[0][0])
+    try:
+        check_locations(len(rows) * n_cols, f"map: {len(rows)}x{n_cols} cells", WorldError)
+    except WorldError as exc:
+        raise src.fail(_get(top, "map"), str(exc)) from None
     obstacles: set[int] = set()
     starts: dict[str, list[tuple[int, int, int]]] = {"A": [], "T": []}
     agent_labels: dict[str, set[int]] = {}
@@ -326,7 +335,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
             if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
                 raise src.fail(
                     range_node,
-                    f"sensor.range: expected a number of cells > 0 or null, got {reach!r}",
+                    f"sensor.range: expected a number of cells > 0 or null, got {shown(reach)}",
                 )
             sensor_range = float(reach)
 
@@ -384,21 +393,14 @@ def parse_world(text: str, path: str = "<world>") -> World:
     return World(
         grid=grid,
         partitions=partitions,
-        spec=str(src.scalar(spec_node)) if spec_node is not None else None,
-        description=str(src.scalar(desc_node)) if desc_node is not None else "",
+        spec=_text(src, spec_node, "spec") if spec_node is not None else None,
+        description=_text(src, desc_node, "description") if desc_node is not None else "",
     )
 
 
 def load_world(path: Path | str) -> World:
     """Load a world file; every mistake names the file, line and column."""
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise WorldError(f"{p}: not UTF-8 text (byte {exc.start})") from None
-    except OSError as exc:
-        raise WorldError(f"{p}: cannot read world file: {exc.strerror or exc}") from None
-    return parse_world(text, str(p))
+    return parse_world(read_text(path, "world file", WorldError, limit=MAX_WORLD_BYTES), str(path))
 
 
 def is_world_file(path: Path | str) -> bool:
@@ -407,7 +409,8 @@ def is_world_file(path: Path | str) -> bool:
     if p.suffix in (".yaml", ".yml"):
         return True
     try:
-        head = p.read_text(encoding="utf-8")[:4096].lstrip()
-    except (OSError, UnicodeDecodeError):
+        with p.open("rb") as stream:
+            head = stream.read(4096).decode("utf-8", errors="replace").lstrip()
+    except OSError:
         return False
     return not head.startswith("{") and "surveillance-world/1" in head

@@ -343,7 +343,7 @@ def test_progress_line_on_a_terminal_only(tmp_path: Path) -> None:
     [
         ("binary.json", b"\x00\xff\xfe\x10 not text", "not UTF-8 text"),
         ("binary.yaml", b"format: surveillance-world/1\nname: \xff\n", "not UTF-8 text"),
-        ("empty.yaml", b"format: surveillance-world/1\nname:\n", "missing field"),
+        ("empty.yaml", b"format: surveillance-world/1\nname:\n", "name: expected text"),
         ("date.yaml", b"format: surveillance-world/1\nname: 2001-02-30\n", "plain YAML value"),
         ("tag.yaml", b"format: surveillance-world/1\nname: !!python/name:os.system\n", "tag"),
     ],

@@ -11,15 +11,19 @@ from __future__ import annotations
 
 import json
 import logging
+import signal
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
 from typing import Any
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.node_main import EXIT_BAD_INPUT, PARAMETER_ERRORS
@@ -28,6 +32,7 @@ from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.cli import load_any, load_partition
 from surveillance_synth.errors import InputError
+from surveillance_synth.files import write_atomic
 from surveillance_synth.spec import parse_spec
 
 EXIT_REALIZABLE = 0
@@ -71,7 +76,7 @@ class SynthesisNode(Node):
             "time_limit",
             0.0,
             float_param(
-                "Give up after this many seconds (checked between rounds); 0: none.", 0.0, 1e6
+                "Give up after this many seconds (checked inside every phase); 0: none.", 0.0, 1e6
             ),
         )
         p(
@@ -141,13 +146,13 @@ class SynthesisNode(Node):
         }
         if result.strategy is not None:
             out = str(self.param("strategy_out"))
-            result.strategy.write(out)
+            _write(out, result.strategy.write)
             values["strategy"] = out
             values["strategy_nodes"] = len(result.strategy)
         else:
             out = str(self.param("counterexample_out"))
             data = {"spec": spec.text, **result.to_json()}
-            Path(out).write_text(json.dumps(data))
+            _write(out, lambda path: write_atomic(path, json.dumps(data)))
             values["counterexample"] = out
         self.get_logger().info(", ".join(f"{k}={v}" for k, v in values.items()))
         self._summary(values, OK if result.realizable else WARN)
@@ -164,19 +169,44 @@ class SynthesisNode(Node):
             rclpy.spin_once(self, timeout_sec=0.05)
 
 
+def _write(path: str, write: Callable[[str], None]) -> None:
+    """Write an output file whole (:func:`~surveillance_synth.files.write_atomic`)."""
+    try:
+        write(path)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run surveillance_synth synthesis_node``."""
-    rclpy.init(args=args)
+    """Entry point of ``ros2 run surveillance_synth synthesis_node``.
+
+    rclpy's own signal handlers would only shut its context down and let the solve run
+    on; here SIGINT and SIGTERM raise :class:`KeyboardInterrupt` in the solve itself
+    (the budget checks it inside every phase), nothing partial is written (files are
+    renamed into place whole) and the node exits 128 + the signal's number.
+    """
+    received: list[int] = []
+
+    def stop(signum: int, frame: FrameType | None) -> None:
+        received.append(signum)
+        raise KeyboardInterrupt
+
+    old = {s: signal.signal(s, stop) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     try:
+        rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
         node = SynthesisNode()
         return node.run()
     except (InputError, OSError, *PARAMETER_ERRORS) as exc:  # type: ignore[misc]
         print(f"synthesis_node: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        return 130
+        signum = received[-1] if received else signal.SIGINT
+        print(f"synthesis_node: stopped by {signal.Signals(signum).name}", file=sys.stderr)
+        return 128 + signum
     finally:
+        for s, handler in old.items():
+            signal.signal(s, handler)
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()

@@ -1,0 +1,329 @@
+"""Hostile files and arguments (issue 12): each ends in one line naming the file, exit 2.
+
+Every case here failed on the revision before it with a traceback, a MemoryError or a
+silent acceptance. The CLI runs as a process, as a user runs it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import resource
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from surveillance_synth.errors import InputError
+from surveillance_synth.files import compose_yaml, parse_json, write_atomic
+from synth_testlib import PAPER5X5, run_cli
+
+CLI = [sys.executable, "-m", "surveillance_synth"]
+WORLD = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds" / "paper5x5.yaml"
+
+
+def one_line_exit_2(proc: subprocess.CompletedProcess[str], *expected: str) -> None:
+    assert proc.returncode == 2, (proc.returncode, proc.stderr[-2000:])
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.count("\n") == 1, proc.stderr[-2000:]
+    for text in expected:
+        assert text in proc.stderr, proc.stderr
+
+
+def world_text(**replace: str) -> str:
+    text = WORLD.read_text()
+    for old, new in replace.items():
+        assert old in text
+        text = text.replace(old, new, 1)
+    return text
+
+
+@pytest.fixture(scope="module")
+def strategy_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("strategy") / "s.json"
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
+    assert proc.returncode == 0, proc.stderr
+    return out
+
+
+# -- YAML: empty values, constructed scalars, tags, aliases, duplicates, nesting ------------
+
+
+PWNED = Path(os.environ.get("TMPDIR", "/tmp")) / f"surveillance-pwned-{os.getpid()}"
+
+
+def _world_cases() -> dict[str, tuple[str, str]]:
+    base = WORLD.read_text()
+    fmt = base.index("format:")
+    lol = "".join(f"l{i}: &l{i} [{','.join([f'*l{i - 1}'] * 9)}]\n" for i in range(1, 10))
+    return {
+        "empty name": ("format: surveillance-world/1\nname:\nmap: |\n  AT\n", "name"),
+        "empty spec": (base + "spec:\n", "spec"),
+        "empty speed": (world_text(**{"speed: 1": "speed: "}), "speed"),
+        "cut after format": (base[: fmt + len("format: ")], "format"),
+        "timestamp name": (world_text(**{"name: paper-5x5": "name: 2001-02-30"}), "YAML"),
+        "int tag": (world_text(**{"speed: 1": "speed: !!int abc"}), "YAML"),
+        "python name": (world_text(**{"name: paper-5x5": "name: !!python/name:os.system"}), "tag"),
+        "python apply": (
+            world_text(
+                **{"name: paper-5x5": f"name: !!python/object/apply:os.system [touch {PWNED}]"}
+            ),
+            "tag",
+        ),
+        "alias bomb in name": ('l0: &l0 "lol"\n' + lol + "name: *l9\n", "alias"),
+        "alias bomb in spec": (
+            world_text(**{"format:": 'x: &x "G p1"\nformat:'}) + "spec: *x\n",
+            "alias",
+        ),
+        "duplicate key": (base + "spec: G p5\nspec: G p2\n", "duplicate key 'spec'"),
+        "nested 100000": ("format: surveillance-world/1\nname: " + "[" * 100_000, "nested"),
+        "nested mappings": ("a:\n" + "".join(" " * i + "b:\n" for i in range(1, 200)), "nested"),
+        "500x500": (
+            "format: surveillance-world/1\nmap: |\n" + ("  " + "." * 500 + "\n") * 500,
+            "at most",
+        ),
+        "1x200000": (
+            "format: surveillance-world/1\nmap: |\n  A" + "." * 200_000 + "T\n",
+            "at most",
+        ),
+        "utf-16": ("\ufeff" + base, "not UTF-8"),
+    }
+
+
+WORLD_CASES = _world_cases()
+
+
+@pytest.mark.parametrize("case", list(WORLD_CASES))
+def test_hostile_world_files_are_refused_in_one_line(case: str, tmp_path: Path) -> None:
+    text, expected = WORLD_CASES[case]
+    path = tmp_path / "w.yaml"
+    path.write_bytes(text.encode("utf-16") if case == "utf-16" else text.encode())
+    started = time.perf_counter()
+    proc = run_cli("solve", path, "--spec", "G p5")
+    one_line_exit_2(proc, str(path), expected)
+    assert not PWNED.exists()
+    # refused, not worked through: the bound is generous (process start-up included)
+    assert time.perf_counter() - started < 60
+
+
+def test_an_empty_range_is_null_as_yaml_says(tmp_path: Path) -> None:
+    path = tmp_path / "w.yaml"
+    path.write_text(world_text(**{"range: null": "range: "}))
+    proc = run_cli("solve", path, "--spec", "G p5")
+    assert proc.returncode == 0, proc.stderr
+    assert "G p5: realizable" in proc.stdout
+
+
+def test_duplicate_keys_name_line_and_column() -> None:
+    with pytest.raises(InputError, match=r"w\.yaml:3:1: malformed YAML: duplicate key 'b'"):
+        compose_yaml("b: 1\nc: 2\nb: 3\n", "w.yaml")
+
+
+def test_an_anchor_without_an_alias_is_fine() -> None:
+    node = compose_yaml("a: &x 1\nb: 2\n", "w.yaml")
+    assert node is not None
+
+
+# -- JSON: bytes, nesting, huge integers, sizes --------------------------------------------
+
+
+def _game_cases() -> dict[str, tuple[bytes, str]]:
+    good = PAPER5X5.read_bytes()
+    text = good.decode().replace('"initial":15', '"initial":' + "9" * 5000)
+    n = 200_000
+    huge = {
+        "format": "surveillance-game/1",
+        "agent": {"initial": 0, "moves": [[0]]},
+        "target": {"initial": 0, "moves": [[0]] * n},
+        "visible": [[]],
+    }
+    return {
+        "byte 0xff": (good[:100] + b"\xff" + good[100:], "not UTF-8"),
+        "utf-16 bom": (good.decode().encode("utf-16"), "not UTF-8"),
+        "binary": (bytes(range(256)) * 64, "not UTF-8"),
+        "nested 100000": (b"[" * 100_000 + b"]" * 100_000, "nested too deeply"),
+        "nested objects": (b'{"a":' * 100_000 + b"1" + b"}" * 100_000, "nested too deeply"),
+        "5000-digit initial": (text.encode(), "5000 digits"),
+        "NaN": (good.replace(b'"initial":15', b'"initial":NaN'), "NaN"),
+        "200000 target locations": (json.dumps(huge).encode(), "at most"),
+    }
+
+
+GAME_CASES = _game_cases()
+
+
+@pytest.mark.parametrize("case", list(GAME_CASES))
+def test_hostile_game_files_are_refused_in_one_line(case: str, tmp_path: Path) -> None:
+    content, expected = GAME_CASES[case]
+    path = tmp_path / "g.json"
+    path.write_bytes(content)
+    proc = run_cli("solve", path, "--spec", "G p5")
+    one_line_exit_2(proc, str(path), expected)
+
+
+def test_a_bigger_bound_can_be_asked_for(tmp_path: Path) -> None:
+    n = 50_000
+    game = {
+        "format": "surveillance-game/1",
+        "agent": {"initial": 0, "moves": [[0]]},
+        "target": {"initial": 0, "moves": [[0]] * n},
+        "visible": [[]],
+    }
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps(game))
+    one_line_exit_2(run_cli("solve", path, "--spec", "G p1"), "50000 locations, at most 40000")
+    proc = run_cli("--max-locations", "60000", "solve", path, "--spec", "G p1")
+    assert proc.returncode == 0, proc.stderr
+    assert "G p1: realizable" in proc.stdout
+
+
+PARTITION = b"[[0,1,2,3,4,5,6,7,8,9],[10,11,12,13,14,15,16,17,18,19,20,21]]"
+FILE_MUTATIONS = {
+    "partition": [
+        (PARTITION[:20] + b"\xff" + PARTITION[20:], "not UTF-8"),
+        (b"[" * 100_000, "nested too deeply"),
+        (PARTITION.replace(b"[0,", b"[" + b"7" * 5000 + b",", 1), "5000 digits"),
+    ],
+    "strategy": [
+        (lambda t: t[:50] + b"\xff" + t[50:], "not UTF-8"),
+        (lambda t: b'{"a":' * 100_000, "nested too deeply"),
+        (lambda t: t.replace(b'"initial":4', b'"initial":' + b"4" * 5000, 1), "5000 digits"),
+        (
+            lambda t: t.encode("utf-16") if isinstance(t, str) else t.decode().encode("utf-16"),
+            "not UTF-8",
+        ),
+    ],
+}
+
+
+@pytest.mark.parametrize("k", range(3))
+def test_hostile_partition_files(k: int, tmp_path: Path) -> None:
+    content, expected = FILE_MUTATIONS["partition"][k]
+    path = tmp_path / "p.json"
+    path.write_bytes(content)
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--partition", path)
+    one_line_exit_2(proc, str(path), expected)
+
+
+@pytest.mark.parametrize("k", range(4))
+def test_hostile_strategy_files(k: int, strategy_file: Path, tmp_path: Path) -> None:
+    mutate, expected = FILE_MUTATIONS["strategy"][k]
+    path = tmp_path / "s.json"
+    content = mutate(strategy_file.read_bytes())
+    assert content != strategy_file.read_bytes()
+    path.write_bytes(content)
+    proc = run_cli("verify", PAPER5X5, path, "--spec", "G p5")
+    one_line_exit_2(proc, str(path), expected)
+
+
+@pytest.mark.parametrize(
+    "spec", ["G p" + "9" * 5000, "GF p_" + "1" * 20, "G p5 & " * 5000 + "G p5"]
+)
+def test_huge_numbers_and_lengths_in_a_spec(spec: str) -> None:
+    proc = run_cli("solve", PAPER5X5, "--spec", spec)
+    one_line_exit_2(proc, "spec:", "at most")
+
+
+def test_a_file_larger_than_the_bound(tmp_path: Path) -> None:
+    path = tmp_path / "g.json"
+    path.write_bytes(b" " * (3 * 2**20))
+    env = {**os.environ, "SURVEILLANCE_MAX_FILE_MB": "2"}
+    proc = subprocess.run(
+        [*CLI, "solve", str(path), "--spec", "G p5"],
+        capture_output=True,
+        text=True,
+        env=env,
+        check=False,
+    )
+    one_line_exit_2(proc, str(path), "larger than 2 MB")
+
+
+def test_parse_json_refuses_nan_and_long_integers() -> None:
+    with pytest.raises(InputError, match="x: Infinity is not a JSON number"):
+        parse_json("[Infinity]", "x")
+    with pytest.raises(InputError, match="19 digits"):
+        parse_json("[1234567890123456789]", "x")
+    assert parse_json("[-123456789012345678]", "x") == [-123456789012345678]
+
+
+# -- writing: atomic, and saying what was not written ------------------------------------
+
+
+def test_write_atomic_keeps_the_old_file_when_the_write_fails(tmp_path: Path) -> None:
+    path = tmp_path / "out.json"
+    path.write_text("old")
+    with pytest.raises(TypeError):
+        write_atomic(path, 12)  # type: ignore[arg-type]
+    assert path.read_text() == "old"
+    assert os.listdir(tmp_path) == ["out.json"]
+    write_atomic(path, "new")
+    assert path.read_text() == "new"
+    assert os.listdir(tmp_path) == ["out.json"]
+
+
+def _limit_file_size() -> None:
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (512, 512))
+
+
+def test_a_full_disk_keeps_the_old_strategy(tmp_path: Path) -> None:
+    """A file size limit stands in for a full disk: the write fails with EFBIG."""
+    out = tmp_path / "strategy.json"
+    out.write_text("the old strategy")
+    proc = subprocess.run(
+        [*CLI, "solve", str(PAPER5X5), "--spec", "G p5", "--strategy-out", str(out)],
+        capture_output=True,
+        text=True,
+        preexec_fn=_limit_file_size,
+        check=False,
+    )
+    one_line_exit_2(proc, str(out), "cannot write strategy")
+    assert out.read_text() == "the old strategy"
+    assert os.listdir(tmp_path) == ["strategy.json"]
+
+
+def test_unrealizable_with_strategy_out_says_nothing_was_written(tmp_path: Path) -> None:
+    out = tmp_path / "strategy.json"
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p2", "--strategy-out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert "unrealizable" in proc.stdout
+    assert f"no strategy written to {out}" in proc.stderr
+    assert not out.exists()
+
+
+def test_sigint_ends_solve_in_one_line_with_130(tmp_path: Path) -> None:
+    out = tmp_path / "strategy.json"
+    world = tmp_path / "open.yaml"
+    world.write_text(
+        "format: surveillance-world/1\nmap: |\n"
+        + "".join(
+            "  "
+            + ("A" if r == 0 else "")
+            + "." * (40 - (r == 0) - (r == 39))
+            + ("T" if r == 39 else "")
+            + "\n"
+            for r in range(40)
+        )
+        + "agent: {speed: 2, may_stay: true}\ntarget: {speed: 1, may_stay: true}\n"
+        + "sensor: {range: 4}\n"
+    )
+    proc = subprocess.Popen(
+        [*CLI, "-v", "solve", str(world), "--spec", "GF p1", "--strategy-out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    assert proc.stderr is not None
+    line = proc.stderr.readline()
+    while line and "round" not in line:  # wait until the first round is done
+        line = proc.stderr.readline()
+    assert "round" in line, line
+    proc.send_signal(signal.SIGINT)
+    _, stderr = proc.communicate(timeout=60)
+    assert proc.returncode == 130, stderr[-2000:]
+    assert "Traceback" not in stderr
+    assert stderr.strip().splitlines()[-1] == "surveillance_synth: interrupted"
+    assert not out.exists() and os.listdir(tmp_path) == ["open.yaml"]
