@@ -35,10 +35,11 @@ import time
 from pathlib import Path
 from typing import Any
 
-from surveillance_sim.simulation import Replay, counterexample_from_json
+from surveillance_sim.simulation import Replay
 from surveillance_synth.abstract_game import build_abstract_game, build_abstract_game_reference
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.spec import parse_spec
@@ -131,9 +132,10 @@ def instance(desc: dict[str, Any]) -> tuple[str, SurveillanceGame, Partition | N
     return grid.name, grid.to_game(), None, desc["spec"]
 
 
-def replay_follows(game: SurveillanceGame, cex: dict[str, Any], side: int, seed: int) -> bool:
+def replay_follows(
+    game: SurveillanceGame, tree: ConcreteCounterexample, side: int, seed: int
+) -> bool:
     """Whether the simulator's replay target can follow the counterexample (200 steps)."""
-    tree = counterexample_from_json(cex, game)
     coords = [divmod(int(n), side) for n in game.agent_names or ()]
     replay = Replay(game, seed, tree, coords)
     if (tree.initial, game.target_initial) not in replay.good:

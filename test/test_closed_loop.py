@@ -27,7 +27,7 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_sim.observer import RunObserver
-from surveillance_sim.simulation import counterexample_from_json
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.strategy import load_strategy
 
 STEPS = 200
@@ -48,7 +48,7 @@ def solved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Synthesized]:
         data = json.loads(made[key].path.read_text())
         assert data["realizable"] is False, key
         game = made[key].world.to_game()
-        made[key].depth = counterexample_from_json(data, game).depth()
+        made[key].depth = ConcreteCounterexample.from_json(data, game).depth()
     return made
 
 

@@ -40,11 +40,10 @@ from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.simulation import (
     POLICIES,
     Simulation,
-    counterexample_from_json,
     make_policy,
 )
+from surveillance_synth.concrete_counterexample import load_counterexample
 from surveillance_synth.errors import InputError
-from surveillance_synth.files import load_json
 from surveillance_synth.world import load_world
 
 
@@ -106,7 +105,7 @@ class SimNode(Node):
         tree = None
         cex_path = get("counterexample").value
         if cex_path:
-            tree = counterexample_from_json(load_json(cex_path, "counterexample file"), self.game)
+            tree = load_counterexample(cex_path, self.game)
         self.policy_name = str(get("policy").value)
         policy = make_policy(
             self.policy_name,

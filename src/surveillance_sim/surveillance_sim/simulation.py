@@ -17,11 +17,12 @@ from __future__ import annotations
 import logging
 import math
 import random
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any, Protocol
+from typing import Protocol
 
 from surveillance_synth import bitset
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.errors import InputError
 from surveillance_synth.game import SurveillanceGame, distances_to
 
@@ -112,85 +113,6 @@ class GoalSeeking(RandomWalk):
         return nxt
 
 
-@dataclass
-class CounterexampleTree:
-    """A synthesized counterexample (``counterexample`` of ``solve --json``), checked.
-
-    ``nodes[d]`` is ``(agent, belief, observation, next)``: at belief state ``(agent,
-    belief)`` the target makes ``observation`` (a location seen, ``None`` for unseen)
-    and the agent's move ``m`` leads to ``next[m]``; ``observation`` is ``"violates"``
-    where a safety guarantee already fails.
-    """
-
-    agents: list[int]
-    beliefs: list[int]
-    observations: list[int | str | None]
-    next: list[dict[int, int]]
-    initial: int = 0
-
-    def depth(self) -> int | None:
-        """The most steps the target needs to reach a violation; ``None`` if it never must."""
-        memo: dict[int, int | None] = {}
-        on_path: set[int] = set()
-
-        def longest(d: int) -> int | None:
-            if d in memo:
-                return memo[d]
-            if self.observations[d] == "violates":
-                return 0
-            if d in on_path:
-                return None
-            on_path.add(d)
-            best = 0
-            for n in self.next[d].values():
-                sub = longest(n)
-                if sub is None:
-                    on_path.discard(d)
-                    memo[d] = None
-                    return None
-                best = max(best, sub + 1)
-            on_path.discard(d)
-            memo[d] = best
-            return best
-
-        return longest(self.initial)
-
-
-def counterexample_from_json(data: Any, game: SurveillanceGame) -> CounterexampleTree:
-    """Parse and check a counterexample object against ``game``; InputError names the field."""
-    if isinstance(data, Mapping) and "counterexample" in data:
-        data = data["counterexample"]
-    if not isinstance(data, Mapping) or not isinstance(data.get("nodes"), list):
-        raise InputError("counterexample: expected an object with a 'nodes' list")
-    nodes = data["nodes"]
-    tree = CounterexampleTree([], [], [], [], initial=int(data.get("initial", 0)))
-    for d, node in enumerate(nodes):
-        where = f"counterexample.nodes[{d}]"
-        try:
-            a = int(node["agent"])
-            belief = bitset.from_iter(int(t) for t in node["belief"])
-            if node.get("violates"):
-                obs: int | str | None = "violates"
-                nxt: dict[int, int] = {}
-            else:
-                key = node["observation"]
-                obs = None if key == "unseen" else int(str(key).removeprefix("seen:"))
-                nxt = {int(m): int(n) for m, n in node["next"].items()}
-        except (KeyError, TypeError, ValueError, AttributeError):
-            raise InputError(f"{where}: expected agent, belief and observation/next") from None
-        if not 0 <= a < game.n_agent or belief >> game.n_target:
-            raise InputError(f"{where}: a location out of range for the game")
-        if any(not 0 <= n < len(nodes) for n in nxt.values()):
-            raise InputError(f"{where}.next: a node index out of range")
-        tree.agents.append(a)
-        tree.beliefs.append(belief)
-        tree.observations.append(obs)
-        tree.next.append(nxt)
-    if not 0 <= tree.initial < len(nodes):
-        raise InputError("counterexample.initial: out of range")
-    return tree
-
-
 class Replay(RandomWalk):
     """Follow a counterexample with a concrete target; evasive once off it.
 
@@ -205,7 +127,7 @@ class Replay(RandomWalk):
         self,
         game: SurveillanceGame,
         seed: int,
-        tree: CounterexampleTree,
+        tree: ConcreteCounterexample,
         coords: Sequence[tuple[int, int]],
     ) -> None:
         super().__init__(game, seed)
@@ -221,7 +143,7 @@ class Replay(RandomWalk):
         """The moves from ``t`` that make node ``d``'s observation."""
         obs = self.tree.observations[d]
         moves = self.game.target_moves[t]
-        if obs == "violates":
+        if self.tree.violates[d]:
             return list(moves)
         if obs is None:
             return [u for u in moves if not self.game.vis(self.tree.agents[d], u)]
@@ -255,7 +177,7 @@ class Replay(RandomWalk):
     def choose(self, target: int, agent: int) -> int:
         """The counterexample's move, or an evasive one once the play has left it."""
         d = self.node
-        if d is None or self.tree.observations[d] == "violates":
+        if d is None or self.tree.violates[d]:
             return self.fallback.choose(target, agent)  # off the tree, or already won
         if self.tree.agents[d] != agent:
             self._leave(
@@ -271,7 +193,7 @@ class Replay(RandomWalk):
     def agent_moved(self, agent: int) -> None:
         """Follow the agent's move down the tree."""
         d = self.node
-        if d is None or self.tree.observations[d] == "violates":
+        if d is None or self.tree.violates[d]:
             return
         nxt = self.tree.next[d].get(agent)
         if nxt is None:
@@ -293,7 +215,7 @@ def make_policy(
     *,
     goal_label: str = "",
     goal: Sequence[int] = (),
-    counterexample: CounterexampleTree | None = None,
+    counterexample: ConcreteCounterexample | None = None,
 ) -> TargetPolicy:
     """The target policy ``name`` (one of :data:`POLICIES`).
 

@@ -9,10 +9,10 @@ import pytest
 
 from surveillance_sim.simulation import (
     Simulation,
-    counterexample_from_json,
     make_policy,
 )
 from surveillance_synth.cegar import Result, synthesize
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.errors import InputError
 from surveillance_synth.execution import Executor
 from surveillance_synth.spec import parse_spec
@@ -84,7 +84,7 @@ def test_the_goal_target_keeps_coming_back() -> None:
 
 def test_the_replayed_counterexample_breaks_p2_within_its_depth() -> None:
     assert P2.counterexample is not None
-    tree = counterexample_from_json(json.loads(json.dumps(P2.to_json())), GAME)
+    tree = ConcreteCounterexample.from_json(json.loads(json.dumps(P2.to_json())), GAME)
     depth = tree.depth()
     assert depth is not None
     policy = make_policy("replay", GAME, 0, COORDS, counterexample=tree)
@@ -141,4 +141,4 @@ def test_bad_policy_names_and_missing_inputs_are_input_errors() -> None:
     with pytest.raises(InputError, match="counterexample"):
         make_policy("replay", GAME, 0, COORDS)
     with pytest.raises(InputError, match="counterexample"):
-        counterexample_from_json({"nodes": "x"}, GAME)
+        ConcreteCounterexample.from_json({"nodes": "x"}, GAME)

@@ -17,7 +17,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from surveillance_synth import bitset, kernels
+from surveillance_synth import kernels
 from surveillance_synth.abstract_game import (
     AbstractGame,
     CompiledExplorer,
@@ -25,15 +25,16 @@ from surveillance_synth.abstract_game import (
     build_abstract_game,
 )
 from surveillance_synth.abstraction import Partition
-from surveillance_synth.belief import BeliefModel, observation_key
+from surveillance_synth.belief import UNSEEN, BeliefModel
 from surveillance_synth.budget import Budget, BudgetSpent, Status
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.counterexample import AbstractCounterexample
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.refinement import general
 from surveillance_synth.refinement.propagation import PropagationGraph
 from surveillance_synth.spec import Spec
-from surveillance_synth.strategy import Strategy, extract_strategy
-from surveillance_synth.synthesis import solve_abstract_game
+from surveillance_synth.strategy import Strategy
+from surveillance_synth.synthesis import extract_strategy, solve_abstract_game
 
 log = logging.getLogger(__name__)
 
@@ -58,7 +59,7 @@ class Round:
     agent_states: int
     edges: int
     realizable: bool
-    counterexample: dict[str, Any] | None = None
+    counterexample: dict[str, Any] | None = None  # what the round's analysis found
     seconds: dict[str, float] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
@@ -84,7 +85,7 @@ class Result:
     partition: Partition
     rounds: list[Round]
     strategy: Strategy | None = None
-    counterexample: dict[str, Any] | None = None
+    counterexample: ConcreteCounterexample | None = None
     seconds: float = 0.0
     phases: dict[str, float] = field(default_factory=dict)
     path: str = "refinement"
@@ -116,33 +117,30 @@ class Result:
         if self.strategy is not None:
             out["strategy_nodes"] = len(self.strategy)
         if self.counterexample is not None:
-            out["counterexample"] = self.counterexample
+            out["counterexample"] = self.counterexample.to_json()
         return out
 
 
-def concrete_counterexample(d_graph: PropagationGraph) -> dict[str, Any]:
+def concrete_counterexample(d_graph: PropagationGraph) -> ConcreteCounterexample:
     """The target's winning strategy in the belief-set game, from a concretizable D.
 
-    Nodes are concrete belief states ``(agent, belief)``; at each the target makes its
-    ``observation`` (``seen:<t>`` or ``unseen``) and ``next`` maps each agent move to
-    the next node; ``violates`` marks states that break a safety guarantee.
+    Nodes are the concrete belief states of D; at each the target makes the observation
+    of its move and each agent move leads to the next node; a node without a move
+    violates a safety guarantee.
     """
     abstract = d_graph.cex.solved.abstract
-    game = abstract.game
-    nodes = []
+    cex = ConcreteCounterexample(target_initial=abstract.game.target_initial)
     for d in range(len(d_graph)):
-        a = d_graph.agent(d)
-        node: dict[str, Any] = {"agent": a, "belief": bitset.to_list(d_graph.belief[d])}
         move = d_graph.move[d]
         if move is None:
-            node["violates"] = True
-        else:
-            node["observation"] = observation_key(move.observation)
-            v = move.agent_state
-            moves = [abstract.target_states[w][0] for w in abstract.agent_succ[v]]
-            node["next"] = {str(m): s for m, s in zip(moves, d_graph.succ[d], strict=True)}
-        nodes.append(node)
-    return {"initial": 0, "target_initial": game.target_initial, "nodes": nodes}
+            cex.add(d_graph.agent(d), d_graph.belief[d], violates=True)
+            continue
+        moves = [abstract.target_states[w][0] for w in abstract.agent_succ[move.agent_state]]
+        obs = None if move.observation == UNSEEN else move.observation
+        cex.add(
+            d_graph.agent(d), d_graph.belief[d], obs, dict(zip(moves, d_graph.succ[d], strict=True))
+        )
+    return cex
 
 
 #: The race's exchange rate: the exact path may explore this many belief states for

@@ -1,7 +1,7 @@
 """The command line of CONTRACT §5: ``python -m surveillance_synth VERB ...``.
 
 - ``solve GAME --spec SPEC [--partition FILE] [--strategy-out FILE] [--json]``
-- ``verify GAME STRATEGY --spec SPEC [--json]``
+- ``verify GAME STRATEGY|COUNTEREXAMPLE --spec SPEC [--json]``
 - ``export WORLD``
 
 GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world file;
@@ -27,12 +27,15 @@ from typing import Any, NoReturn
 from surveillance_synth import __version__, files
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
-from surveillance_synth.errors import InputError
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.errors import InputError, StrategyError
+from surveillance_synth.files import load_json
 from surveillance_synth.game import SurveillanceGame, load_game, load_json_file
 from surveillance_synth.progress import progress_display
 from surveillance_synth.spec import parse_spec
-from surveillance_synth.strategy import load_strategy
-from surveillance_synth.verify import verify_strategy
+from surveillance_synth.strategy import FORMAT as STRATEGY_FORMAT
+from surveillance_synth.strategy import strategy_from_json
+from surveillance_synth.verify import verify_counterexample, verify_strategy
 from surveillance_synth.world import World, is_world_file, load_world
 
 log = logging.getLogger(__name__)
@@ -91,9 +94,15 @@ def build_parser() -> argparse.ArgumentParser:
         help="give up when an abstract game would have more belief states than this",
     )
 
-    verify = verbs.add_parser("verify", help="check a strategy against the exact belief game")
+    verify = verbs.add_parser(
+        "verify", help="check a strategy, or a counterexample, against the exact belief game"
+    )
     verify.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
-    verify.add_argument("strategy", type=Path, help="surveillance-strategy/1 file")
+    verify.add_argument(
+        "strategy",
+        type=Path,
+        help="surveillance-strategy/1 file, or a counterexample (the output of solve --json)",
+    )
     verify.add_argument("--spec", required=True, help="specification to check")
     verify.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -194,19 +203,34 @@ def _export(args: argparse.Namespace) -> int:
 
 def _verify(args: argparse.Namespace) -> int:
     game, _ = load_any(args.game)
-    strategy = load_strategy(args.strategy)
     spec = parse_spec(args.spec)
     spec.check_labels(game)
+    data = load_json(args.strategy, "strategy or counterexample file", StrategyError)
+    if (
+        isinstance(data, dict)
+        and data.get("format") != STRATEGY_FORMAT
+        and ("counterexample" in data or ("nodes" in data and "next" not in data))
+    ):
+        try:
+            cex = ConcreteCounterexample.from_json(data, game)
+        except InputError as exc:
+            raise InputError(f"{args.strategy}: {exc}") from None
+        verdict = verify_counterexample(game, spec, cex)
+    else:
+        try:
+            strategy = strategy_from_json(data)
+        except InputError as exc:
+            raise InputError(f"{args.strategy}: {exc}") from None
 
-    def shape(g: SurveillanceGame) -> dict[str, Any]:
-        data = g.to_json()
-        data.pop("names", None)
-        data.pop("name", None)
-        return data
+        def shape(g: SurveillanceGame) -> dict[str, Any]:
+            data = g.to_json()
+            data.pop("names", None)
+            data.pop("name", None)
+            return data
 
-    if shape(strategy.game) != shape(game):
-        raise InputError(f"{args.strategy}: game: the embedded game is not {args.game}")
-    verdict = verify_strategy(game, strategy, spec)
+        if shape(strategy.game) != shape(game):
+            raise InputError(f"{args.strategy}: game: the embedded game is not {args.game}")
+        verdict = verify_strategy(game, strategy, spec)
     if args.json:
         print(json.dumps(verdict.to_json()))
     else:

@@ -17,8 +17,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from surveillance_synth import packed
+from surveillance_synth import bitset, packed
 from surveillance_synth.abstract_game import AbstractGame
+from surveillance_synth.abstraction import code_value, is_at
+from surveillance_synth.belief import observation_key
 from surveillance_synth.gr1 import (
     AgentSolution,
     Check,
@@ -31,6 +33,7 @@ from surveillance_synth.gr1 import (
     solve_target,
 )
 from surveillance_synth.spec import Atom, Spec
+from surveillance_synth.strategy import Strategy
 
 log = logging.getLogger(__name__)
 
@@ -184,4 +187,54 @@ def solve_abstract_game(
         assumptions=assumptions,
         agent=agent,
         target=target,
+    )
+
+
+def extract_strategy(solved: SolvedGame) -> Strategy:
+    """The agent's winning strategy in α_Q(G), restricted to what is reachable (Section III).
+
+    Nodes are pairs (target state, mode of the GR(1) strategy), numbered in BFS order
+    from the initial state.
+    """
+    agent = solved.agent
+    if agent is None:
+        raise ValueError("the agent does not win this abstract game")
+    abstract = solved.abstract
+    nt = len(abstract.target_states)
+    n_modes = len(agent.base)
+    index: dict[tuple[int, int], int] = {(0, 0): 0}
+    order: list[tuple[int, int]] = [(0, 0)]
+    transitions: list[dict[str, int]] = []
+    k = 0
+    while k < len(order):
+        u, j = order[k]
+        j_next = (j + 1) % n_modes if agent.base[j][u] else j
+        row: dict[str, int] = {}
+        for obs, v in abstract.target_succ[u]:
+            w = int(agent.choice[j_next][nt + v])
+            if w < 0 or not agent.winning[w]:
+                raise RuntimeError(f"strategy undefined at agent state {v} in mode {j_next}")
+            key = (w, j_next)
+            if key not in index:
+                index[key] = len(order)
+                order.append(key)
+            row[observation_key(obs)] = index[key]
+        transitions.append(row)
+        k += 1
+    agents, beliefs, memories = [], [], []
+    for u, j in order:
+        a, code = abstract.target_states[u]
+        agents.append(a)
+        value = code_value(code)
+        beliefs.append(("at", value) if is_at(code) else ("blocks", tuple(bitset.members(value))))
+        memories.append(j)
+    return Strategy(
+        spec=solved.spec.text,
+        game=abstract.game,
+        partition=abstract.partition,
+        initial=0,
+        agents=agents,
+        beliefs=beliefs,
+        memories=memories,
+        next=transitions,
     )

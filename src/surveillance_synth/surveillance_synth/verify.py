@@ -16,6 +16,7 @@ from collections.abc import Hashable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
+from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.spec import Atom, Spec
 from surveillance_synth.strategy import Strategy
@@ -252,19 +253,22 @@ def _cycle_in(edges: dict[State, list[State]], members: set[State], start: State
     return [start]
 
 
-def verify_counterexample(game: SurveillanceGame, spec: Spec, cex: dict[str, Any]) -> Verdict:
-    """Check that a counterexample (``solve --json``) is a target win in G_belief.
+def verify_counterexample(
+    game: SurveillanceGame, spec: Spec, cex: ConcreteCounterexample
+) -> Verdict:
+    """Check that a counterexample is a target win in G_belief (Section II-B).
 
     Every node's belief must be the true belief after the recorded play, every target
     observation possible, every agent move answered, every leaf a safety violation,
     and no cycle of the graph one the agent wins (all Büchi guarantees met, or some
-    assumption missed).
+    assumption missed). Belief successors and cycles are computed here, independently
+    of the solver that produced the counterexample.
     """
     spec.check_labels(game)
-    nodes = cex["nodes"]
     visible = [_set(v) for v in game.visible]
     moves = [frozenset(m) for m in game.target_moves]
     labels = {k: _set(v) for k, v in game.target_labels.items()}
+    beliefs = [_set(b) for b in cex.beliefs]
 
     def holds(atom: Atom, a: int, belief: frozenset[int]) -> bool:
         if atom.k is not None:
@@ -272,48 +276,44 @@ def verify_counterexample(game: SurveillanceGame, spec: Spec, cex: dict[str, Any
         assert atom.label is not None
         return (a in game.agent_labels[atom.label]) != atom.negated
 
-    root = nodes[cex["initial"]]
-    if root["agent"] != game.agent_initial or root["belief"] != [game.target_initial]:
+    root = cex.initial
+    if cex.agents[root] != game.agent_initial or beliefs[root] != {game.target_initial}:
         return Verdict(False, "initial", "counterexample does not start at the initial state")
     edges: dict[int, list[int]] = {}
-    for k, node in enumerate(nodes):
-        a, belief = node["agent"], frozenset(node["belief"])
-        if node.get("violates"):
+    for k in range(len(cex)):
+        a, belief = cex.agents[k], beliefs[k]
+        if cex.violates[k]:
             if all(holds(atom, a, belief) for atom in spec.safety):
                 return Verdict(False, "leaf", f"leaf {k} satisfies every safety guarantee")
             edges[k] = []
             continue
         reach = frozenset().union(*(moves[t] for t in belief))
-        obs = node["observation"]
-        if obs == "unseen":
+        obs = cex.observations[k]
+        if obs is None:
             after = reach - visible[a]
         else:
-            t = int(obs.split(":")[1])
-            after = frozenset([t]) if t in reach and t in visible[a] else frozenset()
+            after = frozenset([obs]) if obs in reach and obs in visible[a] else frozenset()
         if not after:
-            return Verdict(False, "observation", f"node {k}: the target cannot make {obs!r}")
-        nxt = node["next"]
-        if sorted(map(int, nxt)) != sorted(game.agent_moves[a]):
+            shown = "unseen" if obs is None else f"seen:{obs}"
+            return Verdict(False, "observation", f"node {k}: the target cannot make {shown!r}")
+        nxt = cex.next[k]
+        if sorted(nxt) != sorted(game.agent_moves[a]):
             return Verdict(
                 False,
                 "move",
-                f"node {k}: agent moves {sorted(map(int, nxt))} "
-                f"are not {sorted(game.agent_moves[a])}",
+                f"node {k}: agent moves {sorted(nxt)} are not {sorted(game.agent_moves[a])}",
             )
         edges[k] = []
         for a2, m in nxt.items():
-            succ = nodes[m]
-            if succ["agent"] != int(a2) or frozenset(succ["belief"]) != after:
+            if cex.agents[m] != a2 or beliefs[m] != after:
                 return Verdict(
                     False,
                     "belief",
-                    f"node {k} -> {m}: expected agent {a2} with "
-                    f"belief {sorted(after)}, got {succ['agent']} {succ['belief']}",
+                    f"node {k} -> {m}: expected agent {a2} with belief {sorted(after)}, "
+                    f"got {cex.agents[m]} {sorted(beliefs[m])}",
                 )
             edges[k].append(m)
-    states: dict[int, State] = {
-        k: (nodes[k]["agent"], frozenset(nodes[k]["belief"])) for k in edges
-    }
+    states: dict[int, State] = {k: (cex.agents[k], beliefs[k]) for k in edges}
     graph = {states[k]: [states[m] for m in edges[k]] for k in edges}
     inner = [s for s in graph if graph[s]]
     for comp in _components(graph, inner):
@@ -326,4 +326,4 @@ def verify_counterexample(game: SurveillanceGame, spec: Spec, cex: dict[str, Any
             for sub in _components(graph, quiet):
                 if len(sub) > 1 or sub[0] in graph[sub[0]]:
                     return Verdict(False, "cycle", f"a cycle of the counterexample misses {name}")
-    return Verdict(True, message="counterexample is a target win", states=len(nodes))
+    return Verdict(True, message="counterexample is a target win", states=len(cex))

@@ -59,3 +59,34 @@ def test_the_nodes_do_need_rclpy() -> None:
     )
     assert out.returncode != 0
     assert "blocked for this test" in out.stderr
+
+
+CHECKERS_WITHOUT_SOLVER = textwrap.dedent(
+    """
+    import sys
+    import surveillance_synth.concrete_counterexample
+    import surveillance_synth.execution
+    import surveillance_synth.strategy
+    import surveillance_synth.verify
+    engines = {"abstract_game", "cegar", "gr1", "jit_kernels", "kernels", "refinement", "synthesis"}
+    loaded = sorted(
+        m for m in sys.modules
+        if m.split(".")[0] == "numba" or m.startswith("surveillance_synth.")
+        and m.split(".")[1] in engines
+    )
+    print(",".join(loaded))
+    """
+)
+
+
+def test_strategies_counterexamples_and_their_checks_load_without_the_solver() -> None:
+    """The executor and ``verify`` read and check answers with code independent of the engines."""
+    out = subprocess.run(
+        [sys.executable, "-c", CHECKERS_WITHOUT_SOLVER],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert out.returncode == 0, out.stdout + out.stderr
+    assert out.stdout.strip() == "", out.stdout

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -327,3 +328,87 @@ def test_sigint_ends_solve_in_one_line_with_130(tmp_path: Path) -> None:
     assert "Traceback" not in stderr
     assert stderr.strip().splitlines()[-1] == "surveillance_synth: interrupted"
     assert not out.exists() and os.listdir(tmp_path) == ["open.yaml"]
+
+
+# -- counterexamples: one reader, checked by verify --------------------------------------
+
+
+@pytest.fixture(scope="module")
+def counterexample_file(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("cex") / "answer.json"
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p2", "--json")
+    assert proc.returncode == 0, proc.stderr
+    out.write_text(proc.stdout)
+    assert json.loads(proc.stdout)["realizable"] is False
+    return out
+
+
+def test_verify_checks_a_counterexample(counterexample_file: Path, tmp_path: Path) -> None:
+    proc = run_cli("verify", PAPER5X5, counterexample_file, "--spec", "G p2")
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert proc.stdout.startswith("OK: counterexample is a target win")
+    # the same counterexample does not refute a spec it does not break
+    proc = run_cli("verify", PAPER5X5, counterexample_file, "--spec", "G p20")
+    assert proc.returncode == 1 and proc.stdout.startswith("FAILED (leaf)"), proc.stdout
+    # a belief that is not the true one is caught
+    data = json.loads(counterexample_file.read_text())
+    node = next(n for n in data["counterexample"]["nodes"][1:] if len(n["belief"]) > 1)
+    node["belief"] = node["belief"][:-1]
+    forged = tmp_path / "forged.json"
+    forged.write_text(json.dumps(data["counterexample"]))
+    proc = run_cli("verify", PAPER5X5, forged, "--spec", "G p2")
+    assert proc.returncode == 1 and proc.stdout.startswith("FAILED (belief)"), proc.stdout
+
+
+def _cex_mutations() -> dict[str, tuple[Any, str]]:
+    return {
+        "nodes a string": (lambda c: {**c, "nodes": "x"}, "counterexample.nodes"),
+        "no nodes": (lambda c: {**c, "nodes": []}, "counterexample.nodes"),
+        "initial out of range": (lambda c: {**c, "initial": 10**6}, "counterexample.initial"),
+        "agent missing": (lambda c: _node(c, 0, agent=None), "nodes[0].agent"),
+        "agent a float": (lambda c: _node(c, 0, agent=4.0), "nodes[0].agent"),
+        "belief empty": (lambda c: _node(c, 0, belief=[]), "nodes[0].belief"),
+        "belief out of range": (lambda c: _node(c, 0, belief=[99]), "nodes[0].belief[0]"),
+        "observation odd": (lambda c: _node(c, 0, observation="seen:x"), "nodes[0].observation"),
+        "next not an object": (lambda c: _node(c, 0, next=[1]), "nodes[0].next"),
+        "next key": (lambda c: _node(c, 0, next={"north": 1}), "nodes[0].next"),
+        "next target": (lambda c: _node(c, 0, next={"3": 10**6}), "nodes[0].next['3']"),
+        "violates a string": (lambda c: _node(c, 0, violates="yes"), "nodes[0].violates"),
+    }
+
+
+def _node(cex: dict[str, Any], d: int, **fields: Any) -> dict[str, Any]:
+    nodes = [dict(n) for n in cex["nodes"]]
+    for key, value in fields.items():
+        if value is None:
+            nodes[d].pop(key, None)
+        else:
+            nodes[d][key] = value
+    return {**cex, "nodes": nodes}
+
+
+CEX_MUTATIONS = _cex_mutations()
+
+
+@pytest.mark.parametrize("case", list(CEX_MUTATIONS))
+def test_malformed_counterexamples_name_the_field(
+    case: str, counterexample_file: Path, tmp_path: Path
+) -> None:
+    mutate, expected = CEX_MUTATIONS[case]
+    cex = json.loads(counterexample_file.read_text())["counterexample"]
+    path = tmp_path / "c.json"
+    path.write_text(json.dumps({"counterexample": mutate(cex)}))
+    proc = run_cli("verify", PAPER5X5, path, "--spec", "G p2")
+    one_line_exit_2(proc, str(path), expected)
+
+
+def test_the_counterexample_model_round_trips(counterexample_file: Path) -> None:
+    from surveillance_synth.concrete_counterexample import ConcreteCounterexample
+    from surveillance_synth.game import load_game
+
+    game = load_game(PAPER5X5)
+    data = json.loads(counterexample_file.read_text())["counterexample"]
+    cex = ConcreteCounterexample.from_json(data, game)
+    assert cex.to_json() == data
+    assert ConcreteCounterexample.from_json(cex.to_json(), game) == cex
+    assert cex.depth() is not None and cex.depth() >= 1

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import pytest
 
+from surveillance_synth import bitset
 from surveillance_synth.abstract_game import build_abstract_game
 from surveillance_synth.abstraction import Partition, code_value, is_at
 from surveillance_synth.belief import UNSEEN, BeliefModel
@@ -11,7 +12,6 @@ from surveillance_synth.cegar import synthesize
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.refinement.safety import refine_by
 from surveillance_synth.spec import parse_spec
-from surveillance_synth.strategy import extract_strategy
 from surveillance_synth.verify import verify_counterexample, verify_strategy
 from synth_testlib import Cells, columns_partition, rows_partition
 
@@ -84,12 +84,14 @@ def test_example_6_counterexample_tree_for_g_p1(paper: SurveillanceGame, cells: 
     assert result.iterations == 0
     cex = result.counterexample
     assert cex is not None
-    root = cex["nodes"][cex["initial"]]
-    assert root["observation"] == "unseen"
-    children = [cex["nodes"][m] for m in root["next"].values()]
-    assert {cells.cell[c["agent"]] for c in children} == {3, 9}
-    assert all({cells.cell[t] for t in c["belief"]} == {17, 23} for c in children)
-    assert all(c.get("violates") for c in children)
+    root = cex.initial
+    assert cex.observations[root] is None and not cex.violates[root]  # unseen
+    children = list(cex.next[root].values())
+    assert {cells.cell[cex.agents[c]] for c in children} == {3, 9}
+    assert all(
+        {cells.cell[t] for t in bitset.members(cex.beliefs[c])} == {17, 23} for c in children
+    )
+    assert all(cex.violates[c] for c in children)
     assert verify_counterexample(paper, parse_spec("G p1"), cex).ok
 
 
@@ -153,7 +155,7 @@ def test_examples_9_to_12_realizability_by_cegar(
 
 
 def test_exact_game_strategy_is_winning_for_g_p5(paper: SurveillanceGame) -> None:
-    from surveillance_synth.synthesis import solve_abstract_game
+    from surveillance_synth.synthesis import extract_strategy, solve_abstract_game
 
     spec = parse_spec("G p5")
     solved = solve_abstract_game(
