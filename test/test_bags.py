@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 import os
+import resource
 import shutil
 import signal
 import sqlite3
@@ -862,3 +863,57 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
     heard = last_complete({t: [plain(m) for m in ms] for t, ms in published.items()})
     compare_with_published(grouped, published, upto=min(complete, heard), probe_may_drop=True)
     assert run_report([str(whole)], node_env).returncode == 0
+
+
+@pytest.mark.parametrize("storage", STORAGES)
+def test_a_full_disk_stops_the_recorder_with_one_line_and_status_1(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+    node_env: dict[str, str],
+    storage: str,
+) -> None:
+    """Issue 12: a full disk gave a 61-line traceback and a run that went on unrecorded.
+
+    A file size limit on the recorder's process stands in for the full disk: its storage
+    file cannot grow past 150 kB (EFBIG, as ENOSPC would)."""
+    solved = synthesize_to("paper5x5", "G p5", None, tmp_path / "p5.json")
+    bag = tmp_path / "full"
+    watch = RecorderWatch(probe.node)
+    old_limit = resource.getrlimit(resource.RLIMIT_FSIZE)
+    old_handler = signal.signal(signal.SIGXFSZ, signal.SIG_IGN)  # inherited: EFBIG, not death
+    resource.setrlimit(resource.RLIMIT_FSIZE, (150_000, old_limit[1]))
+    try:
+        rec = recorder(launch, bag, storage, "-p", "flush_period:=0.05")
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, old_limit)
+        signal.signal(signal.SIGXFSZ, old_handler)
+    name = f"recorder_{storage}"
+    wait_recording(watch, probe, [name], [rec])
+    executor = start_executor(launch, probe, solved.path)
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(solved.world_path, max_steps=0, wait_subscribers=1),
+    )
+    probe.wait_for(lambda: not rec.alive, 120.0, what="the recorder to stop", watch=[sim, executor])
+    assert rec.popen.returncode == 1, rec.output()[-3000:]
+    out = rec.output()
+    assert "Traceback" not in out
+    errors = [line for line in out.splitlines() if "cannot write the bag" in line]
+    assert len(errors) == 1, out[-3000:]
+    status = watch.latest[name]
+    assert status["failure"].startswith("cannot write the bag"), status
+    assert sim.alive and executor.alive  # the run itself goes on
+    for proc in (sim, executor):
+        stop_cleanly(proc)
+    # what reached the disk is still a bag, or recover_bag makes one of it
+    tool = executable("surveillance_sim", "recover_bag", node_env)
+    if not (bag / "metadata.yaml").exists():
+        fixed = subprocess.run(
+            [str(tool), str(bag)], capture_output=True, text=True, env=node_env, check=False
+        )
+        assert fixed.returncode == 0, fixed.stderr
+        bag = tmp_path / "full-recovered"
+    grouped = by_topic(read_any(bag))
+    assert sum(len(v) for v in grouped.values()) > 100

@@ -13,7 +13,6 @@ from collections.abc import Callable
 
 import pytest
 from closed_loop import (
-    WORLDS,
     Synthesized,
     run_closed_loop,
     sim_args,
@@ -205,8 +204,6 @@ def test_the_executor_killed_and_restarted_resynchronises(
     assert obs.sim[steps]["illegal_waypoints"] == "0"
     again = [v for v in obs.executor_log if int(v["step"]) > killed]
     assert again and int(again[-1]["resyncs"]) >= 1, "the restarted executor never resynchronised"
-    back = int(again[0]["step"])
-    resynced = [int(v["step"]) for v in again if v["resynced"] == "True"]
     # Until the simulator hears the new executor its waypoints are late (the agent
     # stays, a pose_off_command fault, another resync); the last resync is the one
     # that holds. It comes from the evidence the new executor heard: a sighting, or
@@ -216,8 +213,6 @@ def test_the_executor_killed_and_restarted_resynchronises(
     # where its resync counter reaches its final value.)
     final = int(again[-1]["resyncs"])
     first = next(int(v["step"]) for v in again if int(v["resyncs"]) == final)
-    heard = [k for k in range(back, first + 1) if obs.sim[k]["seen"] != ""]
-    print(f"killed at {killed}, back at {back}, resynchronised at {resynced}, sightings {heard}")
     for v in again:
         if int(v["step"]) >= first:
             assert v["node"] != "", v
@@ -273,6 +268,38 @@ def test_hostile_input_is_survived_and_counted(
     assert all(obs.executor[k]["exact_in_abstract"] == "True" for k in range(1, 20))
 
 
+def test_a_forged_pair_from_the_future_does_not_stall_the_run(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    """Issue 12: a pose and detection stamped 90 steps ahead, the pose where the agent
+    stands, used to make the executor skip ahead and ignore the next 90 real steps."""
+    s = solved["p5"]
+    geometry = GridGeometry(5, 5)
+    pose_pub = probe.publisher(topics.AGENT_POSE, PoseStamped, qos.STEP)
+    det_pub = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
+    forged_at: list[int] = []
+
+    def attack(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
+        k = obs.last_step
+        where = int(obs.sim[k]["agent"])
+        forged_at.append(k)
+        pose_pub.publish(pose_msg(geometry, where, k + 90))
+        det_pub.publish(detection_msg(geometry, k + 90, None))
+        probe.spin_for(0.2)
+
+    steps = 400
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, steps, during=attack, policy="random", seed=3
+    )
+    assert obs.summary()["steps"] == steps
+    # every step was answered in time: the simulator never waited out a timeout
+    assert obs.sim[steps]["missed_waypoints"] == "0", obs.sim[steps]
+    final = obs.executor[steps]
+    assert final["node"] != "" and final["exact_in_abstract"] == "True"
+    assert forged_at and forged_at[0] < steps - 90
+
+
 def test_identical_seeds_give_identical_runs(
     launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
 ) -> None:
@@ -292,4 +319,3 @@ def test_identical_seeds_give_identical_runs(
 def test_the_strategy_files_used_here_load(solved: dict[str, Synthesized]) -> None:
     for key in ("p5", "gf2", "case1"):
         assert len(load_strategy(solved[key].path)) == solved[key].nodes
-    assert (WORLDS / "case1.yaml").exists()

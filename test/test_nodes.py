@@ -9,7 +9,9 @@ from pathlib import Path
 
 import pytest
 from closed_loop import WORLDS, sim_args, synthesize_to
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import OccupancyGrid
 from rclpy.serialization import serialize_message
 
 from ros_harness import (
@@ -21,7 +23,9 @@ from ros_harness import (
     stop_cleanly,
 )
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.status import from_status, to_status
+from surveillance_msgs_py.convert import detection_msg, map_msg, pose_msg
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_msgs_py.status import from_status, status_level, to_status
 from surveillance_sim.bag import BagWriter, make_qos
 from surveillance_synth.strategy import load_strategy
 
@@ -109,6 +113,8 @@ def test_installed_node_starts_and_exits_cleanly(
         ("recorder_node", [], "bag"),
         ("recorder_node", ["-p", "bag:=/no/such/folder/bag"], "/no/such/folder"),
         ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0.0"], "flush_period"),
+        ("recorder_node", ["-p", "bag:=b", "-p", "topics:=['bad topic!!']"], "bad topic!!"),
+        ("recorder_node", ["-p", "bag:="], "bag"),
         ("player_node", [], "bag"),
         ("player_node", ["-p", "bag:=/no/such/bag"], "/no/such/bag"),
         ("player_node", ["-p", "bag:=b", "-p", "rate:=-1.0"], "rate"),
@@ -228,3 +234,64 @@ def test_a_run_on_another_domain_hears_nothing(
             stop_cleanly(their_sim)
         finally:
             other.close()
+
+
+def _diagnostics_of(arrays: list[DiagnosticArray], node: str) -> list[DiagnosticStatus]:
+    return [s for a in arrays for s in a.status if s.hardware_id.endswith(f"/{node}")]
+
+
+def test_the_executor_refuses_a_map_of_another_resolution_and_says_so(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    """Issue 12: the same free cells at 2 m a cell were taken, then nothing was decided."""
+    s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
+    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray, 50)
+    waypoints = probe.subscribe(topics.WAYPOINT, PoseStamped, qos.STEP)
+    executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
+    wide = GridGeometry(5, 5, 2.0)
+    map_pub = probe.publisher(topics.MAP, OccupancyGrid, qos.LATCHED)
+    map_pub.publish(map_msg(wide, s.world.grid.obstacles))
+
+    def refused() -> bool:
+        mine = _diagnostics_of(diagnostics, "executor_node")
+        return any(status_level(m) == 2 and "resolution 2" in m.message for m in mine)
+
+    probe.wait_for(refused, 30.0, what="the executor's refusal on /diagnostics", watch=[executor])
+    pose_pub = probe.publisher(topics.AGENT_POSE, PoseStamped, qos.STEP)
+    det_pub = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
+    pose_pub.publish(pose_msg(wide, s.world.grid.agent_start, 0))
+    det_pub.publish(detection_msg(wide, 0, None))
+    probe.spin_for(1.0)
+    assert waypoints == []
+    assert "resolution 2 m is not the cell size 1 m" in executor.output()
+    stop_cleanly(executor)
+
+
+def test_every_node_reports_on_diagnostics(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
+    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray, 50)
+    executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=30, wait_subscribers=0),
+    )
+    recorder = launch(
+        "surveillance_sim", "recorder_node", ros_args=["-p", f"bag:={tmp_path / 'bag'}"]
+    )
+    names = ("executor_node", "sim_node", "recorder_node")
+    probe.wait_for(
+        lambda: all(_diagnostics_of(diagnostics, n) for n in names),
+        30.0,
+        what="/diagnostics from the executor, the simulator and the recorder",
+        watch=[executor, sim, recorder],
+    )
+    for n in names:
+        latest = _diagnostics_of(diagnostics, n)[-1]
+        assert latest.hardware_id == f"/{n}" and latest.name, latest
+        assert status_level(latest) in (0, 1, 2)
+    assert all(a.header.stamp.sec > 0 for a in diagnostics)
+    for proc in (sim, executor, recorder):
+        stop_cleanly(proc)

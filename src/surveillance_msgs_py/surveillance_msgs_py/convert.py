@@ -101,6 +101,14 @@ def _cells_of(msg: OccupancyGrid) -> tuple[GridGeometry, np.ndarray]:
     data = np.frombuffer(bytes(memoryview(msg.data).cast("B")), dtype=np.int8)
     if data.size != rows * cols:
         raise MessageError(f"data: expected {rows * cols} cells, got {data.size}")
+    origin = msg.info.origin
+    placed = (origin.position.x, origin.position.y, origin.position.z)
+    turned = (origin.orientation.x, origin.orientation.y, origin.orientation.z)
+    if any(v != 0.0 for v in placed + turned) or origin.orientation.w != 1.0:
+        raise MessageError(
+            "info.origin: expected the grid's corner at the frame's origin, not rotated "
+            f"(got position {placed})"
+        )
     geometry = GridGeometry(rows, cols, float(msg.info.resolution))
     return geometry, data.reshape(rows, cols)[::-1].reshape(-1)
 

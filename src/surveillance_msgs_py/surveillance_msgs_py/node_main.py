@@ -21,6 +21,7 @@ from rclpy.exceptions import (
     ParameterException,
 )
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
@@ -32,6 +33,12 @@ PARAMETER_ERRORS: tuple[type[Exception], ...] = (
     InvalidParameterValueException,
     ParameterException,
 )
+
+
+def ros_args_error(exc: Exception) -> str:
+    """One line for arguments rcl refused (``-p name:=`` with no value, a bad rule)."""
+    text = str(exc).split(", at ")[0].strip()
+    return f"--ros-args: {text.removeprefix('failed to initialize rcl: ')}"
 
 
 class _StopFlag:
@@ -61,23 +68,32 @@ def run_node(
     A user's mistake found while building the node (a bad parameter, one of
     ``user_errors`` such as an unreadable world file) is printed as one line on
     stderr and the status is :data:`EXIT_BAD_INPUT`, without a traceback. The node
-    also stops once ``finished(node)`` is true.
+    also stops once ``finished(node)`` is true; the status is then the node's
+    ``exit_status`` attribute if it has one (a recorder that could not write), else 0.
     """
     flag = _StopFlag()
-    rclpy.init(
-        args=None if args is None else list(args), signal_handler_options=SignalHandlerOptions.NO
-    )
+    name = getattr(factory, "__name__", "node")
+    try:
+        rclpy.init(
+            args=None if args is None else list(args),
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
+    except _rclpy.RCLError as exc:
+        flag.restore()
+        print(f"{name}: error: {ros_args_error(exc)}", file=sys.stderr)
+        return EXIT_BAD_INPUT
     node = None
+    status = 0
     executor = SingleThreadedExecutor()
     try:
         node = factory()
         executor.add_node(node)
         while flag.signal is None and not (finished is not None and finished(node)):
             executor.spin_once(timeout_sec=0.05)
+        status = int(getattr(node, "exit_status", 0) or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (*PARAMETER_ERRORS, *user_errors) as exc:
-        name = getattr(factory, "__name__", "node")
         print(f"{name}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except Exception:
@@ -90,4 +106,4 @@ def run_node(
         executor.shutdown()
         rclpy.try_shutdown()
         flag.restore()
-    return 0
+    return status

@@ -26,12 +26,15 @@ messages it wrote, so a launcher can start a run only once the recorder hears it
 from __future__ import annotations
 
 import importlib
+import sqlite3
 import sys
 import time
 from collections.abc import Sequence
 from typing import Any, cast
 
 from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.exceptions import InvalidTopicNameException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
@@ -40,15 +43,20 @@ from rclpy.qos import (
     ReliabilityPolicy,
 )
 from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rclpy.validate_topic_name import validate_topic_name
 
 from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import float_param, str_array_param, str_param
-from surveillance_msgs_py.status import to_status
+from surveillance_msgs_py.status import ERROR, OK, to_status
 from surveillance_sim.bag import STORAGES, BagError, BagWriter, make_qos
 
 #: Depth of the recorder's subscriptions to other topics (the suite's use ``qos.STEP``).
 DEPTH = qos.STEP.depth
+
+#: What a storage file that cannot grow raises (a full disk, a file size limit, EIO).
+WRITE_ERRORS = (OSError, sqlite3.Error)
 
 #: Seconds between the recorder's status messages.
 STATUS_PERIOD = 0.25
@@ -144,6 +152,16 @@ class RecorderNode(Node):
         names = [str(t) for t in self.get_parameter("topics").value]
         if not names or any(not t.strip() for t in names):
             raise BagError("topics: expected a list of topic names, got an empty name")
+        for name in names:
+            try:
+                validate_topic_name(name)
+                self.resolve_topic_name(name)
+            except (InvalidTopicNameException, _rclpy.RCLError) as exc:
+                first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+                raise BagError(f"topics: {name!r} is not a valid topic name ({first})") from None
+        #: Why recording stopped (a full disk), and the exit status it gives.
+        self.failure = ""
+        self.exit_status = 0
         self.writer = BagWriter(bag, str(self.get_parameter("storage").value))
         #: Topics waiting for a publisher to tell their type; topics that cannot be recorded.
         self.pending: set[str] = set()
@@ -158,10 +176,12 @@ class RecorderNode(Node):
                 self._subscribe(topic, topics.TYPES[ours], qos.LATCHED if latched else qos.STEP)
             else:
                 self.pending.add(topic)
-        self.create_timer(float(self.get_parameter("flush_period").value), self.writer.flush)
+        self.dropped = 0
+        self.create_timer(float(self.get_parameter("flush_period").value), self._flush)
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.RECORDER_STATUS, qos.LATCHED
         )
+        self.diagnostics = Diagnostics(self)
         self.create_timer(STATUS_PERIOD, self._status)
         if self.pending:
             self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
@@ -181,13 +201,41 @@ class RecorderNode(Node):
         def take(data: bytes, info: dict[str, Any]) -> None:
             received = int(info.get("received_timestamp") or 0) or time.time_ns()
             self.last_sent = int(info.get("source_timestamp") or 0) or received
-            if not self.writer.has_topic(topic):
-                publishers = self.get_publishers_info_by_topic(topic)
-                self.writer.add_topic(topic, msgtype, offered_qos(publishers))
-            self.writer.write(topic, data, received)
+            if self.failure:
+                self.dropped += 1
+                return
+            try:
+                if not self.writer.has_topic(topic):
+                    publishers = self.get_publishers_info_by_topic(topic)
+                    self.writer.add_topic(topic, msgtype, offered_qos(publishers))
+                self.writer.write(topic, data, received)
+            except WRITE_ERRORS as exc:
+                self._fail(exc)
 
         # rclpy passes the message info to a callback of two arguments
         self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
+
+    def _fail(self, exc: Exception) -> None:
+        """The bag cannot be written (ENOSPC, EIO...): close it with what is on disk, stop."""
+        why = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
+        self.failure = f"cannot write the bag: {why}"
+        self.exit_status = 1
+        self.get_logger().error(f"{self.writer.path}: {self.failure}; closing it and stopping")
+        try:
+            self.writer.close()
+        except OSError as again:
+            self.get_logger().error(
+                f"{self.writer.path}: not closed whole: {again.strerror or again}"
+            )
+        self._status()
+
+    def _flush(self) -> None:
+        if self.failure or self.writer.closed:
+            return
+        try:
+            self.writer.flush()
+        except WRITE_ERRORS as exc:
+            self._fail(exc)
 
     def _status(self) -> None:
         """What the recorder hears: publishers discovered and messages written, per topic."""
@@ -195,13 +243,22 @@ class RecorderNode(Node):
             "bag": str(self.writer.path),
             "storage": self.writer.storage,
             "messages": sum(self.writer.counts.values()),
+            "dropped": self.dropped,
+            "failure": self.failure,
         }
         for topic in self.names:
             values[f"publishers:{topic}"] = self.count_publishers(topic)
             values[f"messages:{topic}"] = self.writer.counts.get(topic, 0)
         for topic, reason in self.skipped.items():
             values[f"skipped:{topic}"] = reason
-        self.pub_status.publish(to_status(self.get_fully_qualified_name(), values))
+        status = to_status(
+            self.get_fully_qualified_name(),
+            values,
+            level=ERROR if self.failure else OK,
+            message=self.failure,
+        )
+        self.pub_status.publish(status)
+        self.diagnostics.update(status)
 
     def _discover(self) -> None:
         if not self.pending:
@@ -249,15 +306,27 @@ class RecorderNode(Node):
                     float(self.get_parameter("drain_limit").value),
                     float(self.get_parameter("drain_quiet").value),
                 )
-            writer.close()
+            try:
+                writer.close()
+            except WRITE_ERRORS as exc:
+                self.get_logger().error(
+                    f"{writer.path}: not closed whole ({exc}); recover_bag makes a bag of it"
+                )
+                self.exit_status = 1
             counts = ", ".join(f"{t}={n}" for t, n in writer.counts.items())
             self.get_logger().info(f"bag {writer.path} closed: {counts or 'no messages'}")
         super().destroy_node()
 
 
 def main(args: list[str] | None = None) -> int:
-    """Entry point of ``ros2 run surveillance_sim recorder_node``."""
-    return run_node(RecorderNode, args, (BagError,))
+    """Entry point of ``ros2 run surveillance_sim recorder_node``.
+
+    Exit status 0; 2 for bad parameters; 1 when the bag could not be written (a full
+    disk): the node stops then, after closing the bag with what is on disk.
+    """
+    return run_node(
+        RecorderNode, args, (BagError,), finished=lambda n: bool(getattr(n, "failure", ""))
+    )
 
 
 if __name__ == "__main__":

@@ -26,6 +26,7 @@ from std_srvs.srv import Trigger
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
+from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import (
@@ -138,6 +139,7 @@ class SimNode(Node):
         self.pub_det = self.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
         self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
+        self.diagnostics = Diagnostics(self)
         self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
@@ -186,7 +188,9 @@ class SimNode(Node):
             "done": self.done,
         }
         level = WARN if message else 0
-        self.pub_status.publish(to_status(self.get_name(), values, level=level, message=message))
+        status = to_status(self.get_name(), values, level=level, message=message)
+        self.pub_status.publish(status)
+        self.diagnostics.update(status)
 
     # -- stepping -----------------------------------------------------------------
     def _subscribed(self) -> bool:

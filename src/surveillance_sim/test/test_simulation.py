@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import json
 from pathlib import Path
 
@@ -24,21 +25,19 @@ GAME = WORLD.to_game()
 COORDS = [divmod(c, WORLD.grid.cols) for c in GAME.grid_cells()]
 
 
+@functools.cache
 def solve(spec: str) -> Result:
     return synthesize(GAME, parse_spec(spec))
-
-
-P5 = solve("G p5").strategy
-P2 = solve("G p2")
 
 
 def loop(
     policy_name: str, seed: int, steps: int = 150, **kw: object
 ) -> list[tuple[int, int, int | None, int]]:
-    assert P5 is not None
+    p5 = solve("G p5").strategy
+    assert p5 is not None
     policy = make_policy(policy_name, GAME, seed, COORDS, **kw)  # type: ignore[arg-type]
     sim = Simulation(GAME, policy)
-    ex = Executor(P5)
+    ex = Executor(p5)
     r = sim.reset()
     ex.observe(0, r.agent, r.seen)
     trace = []
@@ -83,14 +82,16 @@ def test_the_goal_target_keeps_coming_back() -> None:
 
 
 def test_the_replayed_counterexample_breaks_p2_within_its_depth() -> None:
-    assert P2.counterexample is not None
-    tree = ConcreteCounterexample.from_json(json.loads(json.dumps(P2.to_json())), GAME)
+    p2 = solve("G p2")
+    assert p2.counterexample is not None
+    tree = ConcreteCounterexample.from_json(json.loads(json.dumps(p2.to_json())), GAME)
     depth = tree.depth()
     assert depth is not None
     policy = make_policy("replay", GAME, 0, COORDS, counterexample=tree)
     sim = Simulation(GAME, policy)
-    assert P5 is not None
-    ex = Executor(P5)
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    ex = Executor(p5)
     r = sim.reset()
     ex.observe(0, r.agent, r.seen)
     worst = 0
@@ -114,23 +115,27 @@ def test_illegal_waypoints_are_refused_and_counted() -> None:
 
 
 def test_the_executor_counts_faults_and_resynchronises() -> None:
-    assert P5 is not None
-    ex = Executor(P5)
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    ex = Executor(p5)
     d0 = ex.observe(0, GAME.agent_initial, GAME.target_initial)
-    assert d0 is not None and d0.node == P5.initial
+    assert d0 is not None and d0.node == p5.initial
     assert ex.observe(0, GAME.agent_initial, None) is None
     assert ex.faults["stale_step"] == 1
     # a sighting no target move explains: the belief is put at that cell
-    far = max(range(GAME.n_target), key=lambda t: abs(t - GAME.target_initial))
-    seen = far if GAME.vis(GAME.agent_initial, far) else None
-    d1 = ex.observe(1, GAME.agent_initial, seen)
+    reach = ex.model.post(1 << GAME.target_initial)
+    far = next(
+        t for t in range(GAME.n_target) if GAME.vis(GAME.agent_initial, t) and not reach >> t & 1
+    )
+    d1 = ex.observe(1, GAME.agent_initial, far)
     assert d1 is not None
-    if seen is not None:
-        assert "impossible_detection" in d1.faults and d1.exact == 1 << far
-    # missed steps: the belief spreads and the node is lost until a resync
+    assert "impossible_detection" in d1.faults and d1.exact == 1 << far
+    # missed steps: the belief spreads, the node is lost, and the executor goes on from a
+    # strategy node covering the exact belief if there is one (then exact ⊆ γ), else holds
     d5 = ex.observe(5, d1.waypoint, None)
     assert d5 is not None and "missed_steps" in d5.faults
-    assert d5.node is None or d5.exact_in_abstract
+    assert d5.resynced == (d5.node is not None)
+    assert d5.exact_in_abstract == (d5.node is not None)
 
 
 def test_bad_policy_names_and_missing_inputs_are_input_errors() -> None:

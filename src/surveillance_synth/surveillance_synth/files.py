@@ -180,9 +180,16 @@ class StrictLoader(yaml.SafeLoader):
 
 def compose_yaml(text: str, where: str, error: type[InputError] = InputError) -> yaml.Node | None:
     """The node graph of one YAML document, or ``error`` naming ``where:line:column``."""
-    loader = StrictLoader(text)
+    loader = None
     try:
+        loader = StrictLoader(text)
         return loader.get_single_node()
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, exc.position) + 1
+        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        raise error(
+            f"{where}:{line}:{col}: malformed YAML: character #x{exc.character:04x} is not allowed"
+        ) from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f"{mark.line + 1}:{mark.column + 1}" if mark else "1:1"
@@ -191,7 +198,8 @@ def compose_yaml(text: str, where: str, error: type[InputError] = InputError) ->
     except RecursionError:
         raise error(f"{where}: YAML nested too deeply") from None
     finally:
-        loader.dispose()
+        if loader is not None:
+            loader.dispose()
 
 
 def write_atomic(path: Path | str, data: str | bytes, *, sync: bool = True) -> None:

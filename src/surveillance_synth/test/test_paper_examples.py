@@ -60,7 +60,6 @@ def test_figure_3_abstract_successors_with_row_partition(
     assert part.alpha(cells.mask(17, 23)) == 0b11000  # {Q4, Q5}
     assert cells.cells(part.gamma(0b11000)) == set(range(15, 25))
     game = build_abstract_game(paper, part)
-    nt = len(game.target_states)
     root_succ = set()
     for _obs, v in game.target_succ[0]:
         _, code = game.agent_states[v]
@@ -74,7 +73,6 @@ def test_figure_3_abstract_successors_with_row_partition(
             )
             root_succ.add((cells.cell[a2], belief))
     assert root_succ == {(3, 19), (9, 19), (3, frozenset({4, 5})), (9, frozenset({4, 5}))}
-    assert nt > 0
 
 
 def test_example_6_counterexample_tree_for_g_p1(paper: SurveillanceGame, cells: Cells) -> None:
@@ -119,10 +117,11 @@ def test_example_8_split_by_the_leaf_belief(paper: SurveillanceGame, cells: Cell
 
 
 PAPER = {
-    # spec: (realizable, the paper's rounds, the paper's final blocks)
-    "G p5": (True, 6, 11),
-    "G p2": (False, 1, 4),
-    "GF p2": (True, None, 10),
+    # spec: realizable, as the paper states (its rounds and blocks are compared in the
+    # bench table, bench/synth.md: they depend on choices the paper leaves open)
+    "G p5": True,
+    "G p2": False,
+    "GF p2": True,
 }
 
 
@@ -134,7 +133,7 @@ def test_examples_9_to_12_realizability_by_cegar(
     spec = parse_spec(text)
     initial = None if start == "default" else columns_partition(paper, cells)
     result = synthesize(paper, spec, initial)
-    realizable, rounds, blocks = PAPER[text]
+    realizable = PAPER[text]
     assert result.realizable is realizable
     exact = synthesize(paper, spec, Partition.singletons(paper.n_target))
     assert exact.realizable is realizable and exact.iterations == 0
@@ -148,10 +147,8 @@ def test_examples_9_to_12_realizability_by_cegar(
     else:
         assert result.counterexample is not None
         assert verify_counterexample(paper, spec, result.counterexample).ok
-    print(
-        f"{text} from {start}: {result.iterations} rounds, {len(result.partition)} blocks "
-        f"(paper: {rounds} rounds, {blocks} blocks)"
-    )
+    # the abstraction answers before the partition of singletons (the exact game)
+    assert len(result.partition) < paper.n_target
 
 
 def test_exact_game_strategy_is_winning_for_g_p5(paper: SurveillanceGame) -> None:

@@ -1,10 +1,12 @@
 """``executor_node``: runs a synthesized strategy against the simulator or a robot.
 
-A thin adapter around :class:`surveillance_synth.execution.Executor`. It waits for the
-latched map (for the grid geometry, checked against the strategy's game), pairs each
-step's agent pose and detection by their step stamp, and answers with the waypoint for
-that step, both beliefs as OccupancyGrids and a status (step, strategy node, belief
-sizes, threshold, predicate values, fault counters). Malformed messages and faults are
+A thin adapter around :class:`surveillance_synth.execution.Executor` and
+:class:`surveillance_synth.evidence.StepPairing` (which pairs each step's agent pose and
+detection by their step stamp, ROS-free). It waits for the latched map (for the grid
+geometry, checked against the strategy's game and the ``cell_size`` parameter), checks
+every message, and answers each step with its waypoint, both beliefs as OccupancyGrids
+and a status (step, strategy node, belief sizes, threshold, predicate values, fault
+counters; WARN while lost). Malformed messages and faults are
 logged and counted; the node never stops on input.
 """
 
@@ -28,17 +30,16 @@ from surveillance_msgs_py.convert import (
     pose_cell,
     pose_msg,
 )
+from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import int_param, str_param
-from surveillance_msgs_py.status import WARN, to_status
+from surveillance_msgs_py.params import float_param, int_param, str_param
+from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth import bitset
 from surveillance_synth.errors import InputError
+from surveillance_synth.evidence import NOT_ERRORS, StepPairing
 from surveillance_synth.execution import FAULTS, Decision, Executor
 from surveillance_synth.strategy import load_strategy
-
-#: A detection slot not filled yet (``None`` is "target not seen").
-_MISSING = object()
 
 PENDING_LIMIT = 16
 
@@ -56,17 +57,23 @@ class ExecutorNode(Node):
             100,
             int_param("A step this far past the last one is implausible and refused.", 1),
         )
+        self.declare_parameter(
+            "cell_size",
+            1.0,
+            float_param("Metres per cell; a map of another resolution is refused.", 1e-6, 1e6),
+        )
+        self.cell_size = float(self.get_parameter("cell_size").value)
         path = str(self.get_parameter("strategy").value)
         if not path:
             raise InputError("strategy: the executor needs a strategy file (parameter 'strategy')")
         self.max_gap = int(self.get_parameter("max_step_gap").value)
         self.runner = Executor(load_strategy(path))
+        self.pairing = StepPairing(self.runner, max_gap=self.max_gap, pending_limit=PENDING_LIMIT)
         game = self.runner.game
         self.cells = game.grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
         self.geometry: GridGeometry | None = None
         self.obstacles: frozenset[int] = frozenset()
-        self.pending: dict[int, list[Any]] = {}
         self.counts: Counter[str] = Counter()
         self.buchi_visits: Counter[str] = Counter()
         self.last: Decision | None = None
@@ -75,6 +82,7 @@ class ExecutorNode(Node):
         self.pub_exact = self.create_publisher(OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
         self.pub_abstract = self.create_publisher(OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP)
+        self.diagnostics = Diagnostics(self)
         self.create_subscription(OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED)
         self.create_subscription(PoseStamped, topics.AGENT_POSE, self._on_pose, qos.STEP)
         self.create_subscription(PointStamped, topics.DETECTION, self._on_detection, qos.STEP)
@@ -94,76 +102,52 @@ class ExecutorNode(Node):
             self._reject("map", exc)
             return
         free = {c for c in range(geometry.rows * geometry.cols) if c not in obstacles}
+        why = ""
         if free != set(self.cells):
+            why = "the map's free cells are not the strategy's game"
+        elif geometry.cell_size != self.cell_size:
+            why = (
+                f"the map's resolution {geometry.cell_size:g} m is not the cell size "
+                f"{self.cell_size:g} m (parameter cell_size)"
+            )
+        if why:
             self.counts["map_mismatch"] += 1
-            self.get_logger().error("the map's free cells are not the strategy's game: ignored")
+            self.get_logger().error(f"{why}: map ignored")
+            values = {f"input:{k}": n for k, n in sorted(self.counts.items())}
+            self.diagnostics.update(to_status(self.get_name(), values, level=ERROR, message=why))
             return
         self.geometry, self.obstacles = geometry, obstacles
         self.get_logger().info(f"map {geometry.rows}x{geometry.cols}, cell {geometry.cell_size} m")
-        self._drain()
 
     def _on_pose(self, msg: PoseStamped) -> None:
-        self._slot(msg, 0, "pose")
+        self._evidence(msg, pose=True)
 
     def _on_detection(self, msg: PointStamped) -> None:
-        self._slot(msg, 1, "detection")
+        self._evidence(msg, pose=False)
 
-    def _slot(self, msg: Any, i: int, what: str) -> None:
+    def _evidence(self, msg: Any, *, pose: bool) -> None:
+        """Check a pose or detection message, then hand it to the step pairing."""
+        what = "pose" if pose else "detection"
         if self.geometry is None:
             self.counts["before_map"] += 1
             return
         try:
             cell: int | None
-            if i == 0:
-                step, cell = pose_cell(self.geometry, msg)
-            else:
-                step, cell = detection_cell(self.geometry, msg)
+            step, cell = (pose_cell if pose else detection_cell)(self.geometry, msg)
             if cell is not None and cell not in self.location:
                 raise MessageError(f"cell {cell} is an obstacle")
         except MessageError as exc:
             self._reject(what, exc)
             return
-        last = self.runner.last_step
-        if step == 0 and last == 0 and i == 0 and self.last is not None:
-            # the simulator repeats the initial state until it hears a waypoint for it
-            self._publish(self.last, again=True)
-            return
-        if step == 0 and last is not None and last > 0:
-            self.get_logger().info(f"step 0 after step {last}: a new run starts")
-            self.counts["new_runs"] += 1
-            self.runner.last_step = None
-            self.pending.clear()
-            last = None
-        if last is not None and (step <= last or step > last + self.max_gap):
-            key = "stale_step" if step <= last else "implausible_step"
-            self.counts[key] += 1
-            self.get_logger().warning(f"{what} for step {step} after step {last}: ignored")
-            return
-        slot = self.pending.setdefault(step, [_MISSING, _MISSING])
-        if slot[i] is not _MISSING:
-            self.counts[f"duplicate_{what}"] += 1
-            self.get_logger().warning(f"second {what} for step {step}: ignored")
-            return
-        slot[i] = None if cell is None else self.location[cell]
-        while len(self.pending) > PENDING_LIMIT:
-            del self.pending[min(self.pending)]
-            self.counts["dropped_steps"] += 1
-        self._drain()
-
-    def _drain(self) -> None:
-        for step in sorted(self.pending):
-            pose, seen = self.pending[step]
-            if pose is _MISSING or seen is _MISSING:
-                continue
-            del self.pending[step]
-            last = self.runner.last_step
-            if last is not None and step <= last:
-                self.counts["stale_step"] += 1
-                continue
-            start = time.perf_counter()
-            decision = self.runner.observe(step, pose, seen)
-            if decision is not None:
-                self._publish(decision, decide_s=time.perf_counter() - start)
+        loc = None if cell is None else self.location[cell]
+        start = time.perf_counter()
+        if pose:
+            assert loc is not None
+            answers = self.pairing.pose(step, loc)
+        else:
+            answers = self.pairing.detection(step, loc)
+        for answer in answers:
+            self._publish(answer.decision, again=answer.again, decide_s=time.perf_counter() - start)
 
     # -- output ---------------------------------------------------------------------
     def _publish(self, d: Decision, again: bool = False, decide_s: float = 0.0) -> None:
@@ -199,12 +183,19 @@ class ExecutorNode(Node):
             values[f"visits:{atom}"] = self.buchi_visits[str(atom)]
         for fault in FAULTS:
             values[f"fault:{fault}"] = ex.faults[fault]
-        for key, n in sorted(self.counts.items()):
-            values[f"input:{key}"] = n
+        for key, n in sorted((self.counts + self.pairing.counts).items()):
+            values[f"{'info' if key in NOT_ERRORS else 'input'}:{key}"] = n
         message = ", ".join(d.faults)
-        self.pub_status.publish(
-            to_status(self.get_name(), values, level=WARN if d.faults else 0, message=message)
-        )
+        if d.node is None:
+            message = ", ".join([*d.faults, "lost: no strategy node covers the exact belief"])
+        level = WARN if d.faults or d.node is None else OK
+        broken = [str(a) for a in ex.spec.safety if not values[f"holds:{a}"]]
+        if "belief_escaped" in d.faults or broken:
+            level = ERROR
+            message = ", ".join([message, *(f"G {a} violated" for a in broken)]).strip(", ")
+        status = to_status(self.get_name(), values, level=level, message=message)
+        self.pub_status.publish(status)
+        self.diagnostics.update(status)
         self.last = d
 
 

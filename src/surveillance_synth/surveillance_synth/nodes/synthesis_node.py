@@ -22,11 +22,13 @@ from typing import Any
 import rclpy
 from diagnostic_msgs.msg import DiagnosticStatus
 from rclpy.duration import Duration
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.node_main import EXIT_BAD_INPUT, PARAMETER_ERRORS
+from surveillance_msgs_py.diagnostics import Diagnostics
+from surveillance_msgs_py.node_main import EXIT_BAD_INPUT, PARAMETER_ERRORS, ros_args_error
 from surveillance_msgs_py.params import float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.cegar import RoundLimitError, synthesize
@@ -95,6 +97,7 @@ class SynthesisNode(Node):
             ),
         )
         self.pub = self.create_publisher(DiagnosticStatus, topics.SYNTHESIS_SUMMARY, qos.LATCHED)
+        self.diagnostics = Diagnostics(self)
 
     def param(self, name: str) -> Any:
         """A parameter's value."""
@@ -159,7 +162,9 @@ class SynthesisNode(Node):
         return EXIT_REALIZABLE if result.realizable else EXIT_UNREALIZABLE
 
     def _summary(self, values: dict[str, Any], level: int) -> None:
-        self.pub.publish(to_status(self.get_name(), values, level=level))
+        status = to_status(self.get_name(), values, level=level)
+        self.pub.publish(status)
+        self.diagnostics.update(status)
         end = time.monotonic() + float(self.param("linger"))
         wanted = int(self.param("wait_subscribers"))
         while rclpy.ok() and time.monotonic() < end:
@@ -199,6 +204,11 @@ def main(args: list[str] | None = None) -> int:
         return node.run()
     except (InputError, OSError, *PARAMETER_ERRORS) as exc:  # type: ignore[misc]
         print(f"synthesis_node: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except _rclpy.RCLError as exc:
+        if rclpy.ok():
+            raise
+        print(f"synthesis_node: error: {ros_args_error(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
         signum = received[-1] if received else signal.SIGINT
