@@ -226,7 +226,6 @@ def test_hostile_input_is_survived_and_counted(
     geometry = GridGeometry(5, 5)
     pose_pub = probe.publisher(topics.AGENT_POSE, PoseStamped, qos.STEP)
     det_pub = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
-    way_pub = probe.publisher(topics.WAYPOINT, PoseStamped, qos.STEP)
 
     def attack(obs: RunObserver, procs: list[NodeProcess]) -> None:
         probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
@@ -244,8 +243,18 @@ def test_hostile_input_is_survived_and_counted(
             det_pub.publish(msg)
         for i in range(300):  # a flood of detections for steps long gone
             det_pub.publish(detection_msg(geometry, 1 + i % 15, 7))
+        # a second publisher of waypoints: refused while it is there (only the executor
+        # drives the run), then the run goes on
+        way_pub = probe.publisher(topics.WAYPOINT, PoseStamped, qos.STEP)
+        probe.wait_for(
+            lambda: any(v["foreign_publishers"] for v in obs.sim_log[-5:]),
+            30.0,
+            what="the simulator to see the second publisher",
+            watch=procs,
+        )
         way_pub.publish(pose_msg(geometry, 12, obs.last_step))  # an obstacle cell
         probe.spin_for(0.5)
+        probe.node.destroy_publisher(way_pub)
 
     # long enough that the attack at step 20 lands mid-run: lockstep runs hundreds of
     # steps a second, and the probe may lag behind the simulator
@@ -258,9 +267,12 @@ def test_hostile_input_is_survived_and_counted(
     assert int(final["input:malformed_detection"]) >= 1
     assert int(final["input:stale_step"]) >= 50  # a burst overruns the publisher's history
     sim_final = obs.sim[steps]
-    assert int(sim_final["illegal_waypoints"]) + int(sim_final["stale_waypoints"]) >= 1
-    if int(sim_final["illegal_waypoints"]):
-        # the agent stayed where the executor had not sent it: seen, counted, resynced
+    assert int(sim_final["foreign_waypoints"]) >= 1 and sim_final["illegal_waypoints"] == "0"
+    assert any(v["foreign_publishers"] == "/test_probe" for v in obs.sim_log)
+    assert sim_final["foreign_publishers"] == ""
+    if int(sim_final["missed_waypoints"]):
+        # refused while the second publisher was there: the agent stayed, the executor
+        # saw it off its command and went on
         assert int(final["fault:pose_off_command"]) >= 1
     assert obs.summary()["steps"] == steps
     # the attack landed mid-run: the counters rose before the last step

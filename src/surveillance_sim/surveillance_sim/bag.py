@@ -19,14 +19,18 @@ import argparse
 import logging
 import shutil
 import sqlite3
-import struct
 import sys
 import tempfile
-from collections.abc import Iterable, Iterator, Sequence
+from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from mcap.exceptions import EndOfFile, InvalidMagic, UnsupportedCompressionError
+from mcap.records import Channel as McapChannel
+from mcap.records import Message as McapMessage
+from mcap.records import Schema as McapSchema
+from mcap.stream_reader import StreamReader
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -292,82 +296,45 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
-def _unpack(fmt: str, data: bytes, at: int) -> tuple[tuple[Any, ...], int]:
-    size = struct.calcsize(fmt)
-    if at + size > len(data):
-        raise _TruncatedError
-    return struct.unpack_from(fmt, data, at), at + size
-
-
-def _string(data: bytes, at: int) -> tuple[bytes, int]:
-    (n,), at = _unpack("<I", data, at)
-    if at + n > len(data):
-        raise _TruncatedError
-    return data[at : at + n], at + n
-
-
-class _TruncatedError(Exception):
-    """A record that the file ends inside of."""
-
-
-def _mcap_records(data: bytes) -> Iterator[tuple[int, bytes]]:
-    """``(opcode, content)`` of every whole record, chunks opened, until the data ends."""
-    at = 0
-    while at + 9 <= len(data):
-        op, length = struct.unpack_from("<BQ", data, at)
-        if at + 9 + length > len(data):
-            return  # the record the recorder was writing when it died
-        content = data[at + 9 : at + 9 + length]
-        at += 9 + length
-        if op != 0x06:
-            yield op, content
-            continue
-        (_, _, _, _), pos = _unpack("<QQQI", content, 0)
-        compression, pos = _string(content, pos)
-        if compression:
-            raise BagError(f"compressed MCAP chunks ({compression.decode()}) are not recovered")
-        (n,), pos = _unpack("<Q", content, pos)
-        yield from _mcap_records(content[pos : pos + n])
-
-
 def _recover_mcap(path: Path) -> tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]:
-    data = path.read_bytes()
-    if not data.startswith(b"\x89MCAP0\r\n"):
-        raise BagError(f"{path}: not an MCAP file")
+    """Every whole record of an MCAP file, up to where it ends or is damaged.
+
+    The ``mcap`` library's stream reader reads the records (chunks opened, compressed or
+    not, their CRCs checked); a record cut short or damaged ends the recovery there, and
+    what came before it is kept.
+    """
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     topics: dict[str, tuple[str, list[Qos]]] = {}
     messages: list[BagMessage] = []
+    size = path.stat().st_size
+    damage = ""
     try:
-        for op, rec in _mcap_records(data[8:]):
-            if op == 0x03:
-                (sid,), at = _unpack("<H", rec, 0)
-                schema, at = _string(rec, at)
-                schemas[sid] = schema.decode()
-            elif op == 0x04:
-                (cid, sid), at = _unpack("<HH", rec, 0)
-                topic, at = _string(rec, at)
-                _, at = _string(rec, at)  # message encoding (cdr)
-                (size,), at = _unpack("<I", rec, at)
-                meta: dict[str, str] = {}
-                end = at + size
-                while at < end:
-                    key, at = _string(rec, at)
-                    value, at = _string(rec, at)
-                    meta[key.decode()] = value.decode()
-                channels[cid] = (topic.decode(), schemas[sid])
-                qos = (
-                    parse_qos(meta["offered_qos_profiles"])
-                    if "offered_qos_profiles" in meta
-                    else []
-                )
-                topics[topic.decode()] = (schemas[sid], qos)
-            elif op == 0x05:
-                (cid, _, log_time, _), at = _unpack("<HIQQ", rec, 0)
-                on, msgtype = channels[cid]
-                messages.append(BagMessage(on, msgtype, log_time, rec[at:]))
-    except (_TruncatedError, KeyError, UnicodeDecodeError) as exc:
-        raise BagError(f"{path}: damaged MCAP records: {type(exc).__name__}") from exc
+        with path.open("rb") as stream:
+            reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
+            for record in reader.records:
+                if isinstance(record, McapSchema):
+                    schemas[record.id] = record.name
+                elif isinstance(record, McapChannel):
+                    msgtype = schemas[record.schema_id]
+                    channels[record.id] = (record.topic, msgtype)
+                    meta = record.metadata.get("offered_qos_profiles", "")
+                    topics[record.topic] = (msgtype, parse_qos(meta) if meta else [])
+                elif isinstance(record, McapMessage):
+                    on, msgtype = channels[record.channel_id]
+                    messages.append(BagMessage(on, msgtype, record.log_time, bytes(record.data)))
+    except EndOfFile:
+        pass  # the record the recorder was writing when it stopped
+    except InvalidMagic:
+        raise BagError(f"{path}: not an MCAP file") from None
+    except UnsupportedCompressionError as exc:
+        raise BagError(f"{path}: {_one_line(exc)}") from None
+    except Exception as exc:
+        damage = f"{type(exc).__name__}: {_one_line(exc)}"
+    if damage:
+        if not messages:
+            raise BagError(f"{path}: damaged MCAP records, nothing recoverable ({damage})")
+        log.warning("%s: damaged after %d messages (%s): kept those", path, len(messages), damage)
     return topics, messages
 
 
@@ -416,12 +383,36 @@ def recover_bag(src: Path | str, dst: Path | str) -> Bag:
     storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"
     reader = _recover_mcap if storage == "mcap" else _recover_sqlite3
     found, messages = reader(files[0])
-    writer = BagWriter(dst, storage)
-    for topic, (msgtype, qos) in found.items():
-        writer.add_topic(topic, msgtype, qos)
-    for m in messages:
-        writer.write(m.topic, m.data, m.timestamp)
-    writer.close()
+    if not messages:
+        raise BagError(f"{files[0]}: no message could be recovered")
+    if dst.exists():
+        raise BagError(f"{dst}: exists already (give another DST)")
+    # written beside ``dst`` and renamed into place: a full disk leaves no partial bag
+    try:
+        scratch = Path(tempfile.mkdtemp(prefix=".recover-", dir=dst.parent))
+    except OSError as exc:
+        raise BagError(f"{dst.parent}: cannot write there: {exc.strerror or exc}") from None
+    try:
+        writer = BagWriter(scratch / dst.name, storage)
+        kept = set()
+        for topic, (msgtype, qos) in found.items():
+            try:
+                writer.add_topic(topic, msgtype, qos)
+                kept.add(topic)
+            except BagError as exc:  # a damaged type name
+                log.warning("%s: %s: its messages are left out", files[0], exc)
+        messages = [m for m in messages if m.topic in kept]
+        if not messages:
+            raise BagError(f"{files[0]}: no message of a known type could be recovered")
+        for m in messages:
+            writer.write(m.topic, m.data, m.timestamp)
+        writer.close()
+        (scratch / dst.name).rename(dst)
+    except (OSError, sqlite3.Error) as exc:
+        why = getattr(exc, "strerror", None) or _one_line(exc)
+        raise BagError(f"{dst}: cannot write the recovered bag: {why}") from None
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
     log.info("recovered %d messages from %s into %s", len(messages), src, dst)
     return read_bag(dst)
 

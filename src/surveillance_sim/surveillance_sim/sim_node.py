@@ -10,12 +10,16 @@ Modes: ``lockstep`` starts with step 0 (the initial state), repeated until a way
 for step 0 acknowledges it, and runs step k+1 as soon as the waypoint for step k
 arrives (or ``waypoint_timeout`` passes: the agent stays, counted as missed); ``rate``
 steps at ``rate_hz`` with the latest waypoint received for the current step. The
-``surveillance/sim/reset`` service (std_srvs/Trigger) restarts the run.
+``surveillance/sim/reset`` service (std_srvs/Trigger) restarts the run. The protocol
+itself is :class:`~surveillance_sim.lockstep.Stepper` (ROS-free); this node publishes
+what it says. Only the ``executor`` node may drive the run: while another node publishes
+waypoints, every waypoint is refused, counted and the status names the publishers.
 """
 
 from __future__ import annotations
 
 import sys
+import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -38,6 +42,7 @@ from surveillance_msgs_py.params import (
     str_param,
 )
 from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.lockstep import MODES, Outcome, Stepper
 from surveillance_sim.simulation import (
     POLICIES,
     Simulation,
@@ -68,6 +73,14 @@ class SimNode(Node):
         p("rate_hz", 10.0, float_param("Steps per second in rate mode.", 0.1, 1000.0))
         p("max_steps", 0, int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
         p("cell_size", 1.0, float_param("Cell size in metres in the map frame.", 0.01, 100.0))
+        p(
+            "executor",
+            "executor_node",
+            str_param(
+                "The node whose waypoints drive the run (relative to this namespace); "
+                "waypoints are refused while another node publishes them. Empty: any."
+            ),
+        )
         p(
             "waypoint_timeout",
             2.0,
@@ -121,18 +134,18 @@ class SimNode(Node):
             ),
             counterexample=tree,
         )
-        self.mode = str(get("mode").value)
-        if self.mode not in ("lockstep", "rate"):
-            raise InputError(f"mode: expected 'lockstep' or 'rate', got '{self.mode}'")
-        self.max_steps = int(get("max_steps").value)
+        mode = str(get("mode").value)
+        if mode not in MODES:
+            raise InputError(f"mode: expected 'lockstep' or 'rate', got '{mode}'")
         self.timeout = float(get("waypoint_timeout").value)
-        self.sim = Simulation(self.game, policy)
-        self.counters = {"illegal": 0, "missed": 0, "stale": 0, "malformed": 0, "resets": 0}
-        self.waypoint: int | None = None
-        self.answered = False
-        self.acknowledged = False
-        self.done = False
-        self.record = self.sim.reset()
+        self.executor_name = str(get("executor").value)
+        self.stepper = Stepper(
+            Simulation(self.game, policy),
+            mode=mode,
+            max_steps=int(get("max_steps").value),
+            ready=self._subscribed,
+        )
+        self._seen_publishers: tuple[float, list[str]] = (-1.0, [])
 
         self.pub_map = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED)
         self.pub_pose = self.create_publisher(PoseStamped, topics.AGENT_POSE, qos.STEP)
@@ -140,17 +153,16 @@ class SimNode(Node):
         self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
         self.diagnostics = Diagnostics(self)
-        self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
+        sub = self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
+        self.waypoint_topic = sub.topic_name
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        if self.mode == "rate":
-            self.timer = self.create_timer(1.0 / float(get("rate_hz").value), self._tick)
-        else:
-            self.timer = self.create_timer(self.timeout, self._on_timeout)
+        period = 1.0 / float(get("rate_hz").value) if mode == "rate" else self.timeout
+        self.timer = self.create_timer(period, self._on_timer)
         self._publish_step()
         self.get_logger().info(
-            f"{world.grid.name}: {self.mode} mode, policy {self.policy_name}, "
-            f"{len(self.cells)} free cells"
+            f"{world.grid.name}: {mode} mode, policy {self.policy_name}, "
+            f"{len(self.cells)} free cells, following {self.executor_name or 'any publisher'}"
         )
 
     def _goal_locations(self, cells: list[int]) -> list[int]:
@@ -160,37 +172,53 @@ class SimNode(Node):
         return [self.location[c] for c in cells]
 
     # -- publishing ---------------------------------------------------------------
-    def _publish_step(self) -> None:
-        r = self.record
+    def _publish_step(self, message: str = "") -> None:
+        r = self.stepper.record
         g = self.geometry
         cell = self.cells
         self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
         self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
         seen = None if r.seen is None else cell[r.seen]
         self.pub_det.publish(detection_msg(g, r.step, seen))
-        self._publish_status()
+        self._publish_status(message)
 
     def _publish_status(self, message: str = "") -> None:
-        r = self.record
+        st = self.stepper
+        r = st.record
+        counters = st.counters
         values: dict[str, Any] = {
             "step": r.step,
             "agent": self.cells[r.agent],
             "target": self.cells[r.target],
             "seen": "" if r.seen is None else self.cells[r.seen],
-            "mode": self.mode,
+            "mode": st.mode,
             "policy": self.policy_name,
-            "illegal_waypoints": self.counters["illegal"],
-            "missed_waypoints": self.counters["missed"],
-            "stale_waypoints": self.counters["stale"],
-            "malformed_waypoints": self.counters["malformed"],
-            "resets": self.counters["resets"],
-            "replay_deviations": getattr(self.sim.policy, "deviations", 0),
-            "done": self.done,
+            "illegal_waypoints": counters["illegal"],
+            "missed_waypoints": counters["missed"],
+            "stale_waypoints": counters["stale"],
+            "malformed_waypoints": counters["malformed"],
+            "foreign_waypoints": counters["foreign"],
+            "foreign_publishers": " ".join(self._foreign()),
+            "resets": counters["resets"],
+            "replay_deviations": getattr(st.sim.policy, "deviations", 0),
+            "done": st.done,
         }
-        level = WARN if message else 0
+        level = WARN if message or values["foreign_publishers"] else 0
         status = to_status(self.get_name(), values, level=level, message=message)
         self.pub_status.publish(status)
         self.diagnostics.update(status)
+
+    def _act(self, out: Outcome) -> None:
+        """Publish what the stepping protocol asks for."""
+        if out.warning:
+            self.get_logger().warning(out.warning)
+        if out.finished:
+            self.get_logger().info(f"finished after {self.stepper.step} steps")
+            self._publish_status()
+        if out.publish_step:
+            self._publish_step(out.warning if out.report else "")
+        elif out.report:
+            self._publish_status(out.warning)
 
     # -- stepping -----------------------------------------------------------------
     def _subscribed(self) -> bool:
@@ -211,81 +239,41 @@ class SimNode(Node):
                 return False
         return True
 
-    def _advance(self) -> None:
-        """Apply the waypoint for the current step, then run the next one."""
-        if self.max_steps and self.record.step >= self.max_steps:
-            if not self.done:
-                self.done = True
-                self.get_logger().info(f"finished after {self.record.step} steps")
-                self._publish_status()
-            return
-        if self.record.step > 0:
-            if not self.answered:
-                self.counters["missed"] += 1
-            self.sim.apply(self.waypoint)
-        self.waypoint = None
-        self.answered = False
-        self.record = self.sim.advance()
-        self._publish_step()
+    def _foreign(self) -> list[str]:
+        """Nodes other than the followed executor publishing waypoints (looked up 5 Hz)."""
+        if not self.executor_name:
+            return []
+        now = time.monotonic()
+        looked, names = self._seen_publishers
+        if now - looked > 0.2:
+            expected = self.resolve_topic_name(self.executor_name).rstrip("/")
+            infos = self.get_publishers_info_by_topic(self.waypoint_topic)
+            full = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
+            names = sorted(n for n in full if n != expected)
+            self._seen_publishers = (now, names)
+        return names
 
-    def _tick(self) -> None:
-        self._advance()
-
-    def _on_timeout(self) -> None:
-        if self.done:
-            return
-        if self.record.step == 0 and not self.acknowledged:
-            self._publish_step()  # nobody has acknowledged the initial state yet
-            return
-        self.get_logger().warning(f"no waypoint for step {self.record.step}: the agent stays")
-        self._advance()
-        self.timer.reset()
+    def _on_timer(self) -> None:
+        self._act(self.stepper.tick())
+        if self.stepper.mode == "lockstep":
+            self.timer.reset()
 
     def _on_waypoint(self, msg: PoseStamped) -> None:
         try:
             step, cell = pose_cell(self.geometry, msg)
         except MessageError as exc:
-            self.counters["malformed"] += 1
-            self.get_logger().warning(f"malformed waypoint: {exc}")
-            self._publish_status(f"malformed waypoint: {exc}")
+            self._act(self.stepper.malformed(str(exc)))
             return
-        if step != self.record.step or self.done or (step == 0 and self.acknowledged):
-            self.counters["stale"] += 1
-            self.get_logger().warning(
-                f"waypoint for step {step} while at step {self.record.step}: ignored"
-            )
-            return
-        if step == 0:
-            if not self._subscribed():
-                return  # the initial state is repeated until they are there
-            self.acknowledged = True
-            if self.mode == "lockstep":
-                self._advance()
-                self.timer.reset()
-            return
-        loc = self.location.get(cell)
-        if loc is None or not self.sim.is_legal(loc):
-            self.counters["illegal"] += 1
-            why = "an obstacle" if loc is None else "not a legal move"
-            self.get_logger().warning(
-                f"step {step}: waypoint to cell {cell} refused ({why}); the agent stays"
-            )
-            self._publish_status(f"illegal waypoint to cell {cell}")
-            loc = None
-        self.waypoint = loc
-        self.answered = True
-        if self.mode == "lockstep":
-            self._advance()
+        before = self.stepper.step
+        out = self.stepper.waypoint_for(
+            step, self.location.get(cell), foreign=bool(self._foreign())
+        )
+        self._act(out)
+        if self.stepper.step != before and self.stepper.mode == "lockstep":
             self.timer.reset()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self.counters["resets"] += 1
-        self.record = self.sim.reset()
-        self.waypoint = None
-        self.answered = False
-        self.acknowledged = False
-        self.done = False
-        self._publish_step()
+        self._act(self.stepper.reset())
         response.success = True
         response.message = "back at step 0"
         return response

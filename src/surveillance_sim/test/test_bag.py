@@ -6,8 +6,13 @@ to show that :meth:`BagWriter.flush` puts messages on disk before the bag is clo
 
 from __future__ import annotations
 
+import random
+import resource
 import shutil
+import signal
 import sqlite3
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -224,3 +229,63 @@ def test_an_mcap_file_cut_inside_a_record_is_recovered_up_to_the_cut(tmp_path: P
         recover_bag(tmp_path / "junk", tmp_path / "r2")
     with pytest.raises(BagError, match=r"expected one \.mcap or \.db3"):
         recover_bag(tmp_path / "recovered" / "..", tmp_path / "r3")
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_flipped_bytes_are_recovered_around_or_refused_in_one_line(
+    tmp_path: Path, seed: int
+) -> None:
+    """Issue 12: 20 flipped bytes in an MCAP crashed the recovery inside rosbags."""
+    w = write(tmp_path / "b", "mcap", list(range(1, 301)), close=False)
+    for k in range(3):
+        for i in range(100):
+            w.write("/s", status_cdr(1000 + 100 * k + i), 5000 + 100 * k + i)
+        w.flush()
+    data = bytearray((tmp_path / "b" / "b.mcap").read_bytes())
+    rng = random.Random(seed)
+    for _ in range(20):
+        data[rng.randrange(8, len(data))] = rng.randrange(256)
+    (tmp_path / "flipped").mkdir()
+    (tmp_path / "flipped" / "flipped.mcap").write_bytes(bytes(data))
+    try:
+        bag = recover_bag(tmp_path / "flipped", tmp_path / "recovered")
+    except BagError as exc:
+        assert "\n" not in str(exc) and "flipped" in str(exc)
+        assert not (tmp_path / "recovered").exists()
+    else:
+        assert bag.messages  # what was before the damage, read back as a whole bag
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".recover")] == []
+
+
+def test_a_file_with_no_message_left_is_a_failure(tmp_path: Path) -> None:
+    w = write(tmp_path / "b", "mcap", list(range(1, 50)), close=False)
+    w.close()
+    data = (tmp_path / "b" / "b.mcap").read_bytes()
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "empty.mcap").write_bytes(data[:40])  # the header alone
+    with pytest.raises(BagError, match="no message could be recovered"):
+        recover_bag(tmp_path / "empty", tmp_path / "r")
+    assert not (tmp_path / "r").exists()
+
+
+def _small_files() -> None:
+    signal.signal(signal.SIGXFSZ, signal.SIG_IGN)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (20_000, 20_000))
+
+
+def test_recovery_onto_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None:
+    """A file size limit stands in for the full disk: one line, exit 2, no partial bag."""
+    w = write(tmp_path / "b", "mcap", list(range(1, 2001)), close=False)
+    w.flush()
+    shutil.copytree(tmp_path / "b", tmp_path / "killed")
+    w.close()
+    done = subprocess.run(
+        [sys.executable, "-m", "surveillance_sim.bag", str(tmp_path / "killed")],
+        capture_output=True,
+        text=True,
+        preexec_fn=_small_files,
+        check=False,
+    )
+    assert done.returncode == 2, done.stderr
+    assert done.stderr.count("\n") == 1 and "cannot write the recovered bag" in done.stderr
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "killed"]

@@ -147,3 +147,43 @@ def test_bad_policy_names_and_missing_inputs_are_input_errors() -> None:
         make_policy("replay", GAME, 0, COORDS)
     with pytest.raises(InputError, match="counterexample"):
         ConcreteCounterexample.from_json({"nodes": "x"}, GAME)
+
+
+def _lose_three_steps(policy: str, seed: int, *, recover: bool) -> tuple[int | None, bool]:
+    """A run whose steps 20-22 never reach the executor; when it is back on a strategy for
+    its spec, and whether every G guarantee held from then on."""
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    sim = Simulation(GAME, make_policy(policy, GAME, seed, COORDS))
+    ex = Executor(p5)
+    if not recover:  # what the executor did before: wait for a node to cover the belief
+        ex.recovery_states, ex.resolve_seconds = 0, 0.0
+    r = sim.reset()
+    d = ex.observe(0, r.agent, r.seen)
+    assert d is not None
+    back, held = None, True
+    for k in range(1, 200):
+        r = sim.advance()
+        if k in (20, 21, 22):
+            sim.apply(d.waypoint)
+            continue
+        d = ex.observe(k, r.agent, r.seen)
+        assert d is not None
+        if k > 22 and back is None and d.node is not None and not ex.sighting:
+            back = k - 23
+        if back is not None:
+            held = held and d.exact_in_abstract and all(ex.holds(a, d) for a in ex.spec.safety)
+        sim.apply(d.waypoint)
+    return back, held
+
+
+@pytest.mark.parametrize("policy", ["evasive", "random"])
+def test_a_lost_executor_gets_back_on_a_strategy_whatever_the_target_does(policy: str) -> None:
+    """Issue 12: after a fault the executor waited for a strategy node to cover its belief,
+    which against the evasive target never happened. Now it solves its way back."""
+    before = [_lose_three_steps(policy, seed, recover=False)[0] for seed in range(5)]
+    assert before == [None] * 5  # the paper's G p5 strategy: never back on its own
+    for seed in range(5):
+        back, held = _lose_three_steps(policy, seed, recover=True)
+        assert back is not None and back <= 3, (seed, back)
+        assert held, seed  # from there on the guarantee holds again, checked every step

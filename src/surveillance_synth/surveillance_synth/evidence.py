@@ -65,7 +65,7 @@ class _Record:
     pose: int
     seen: int | None
     decision: Decision
-    after: tuple[int | None, int, int, int | None]
+    after: tuple[object, ...]
     jumped: bool = False
 
 
@@ -184,8 +184,7 @@ class StepPairing:
         undone = {k: r for k, r in self._history.items() if k >= step}
         for k in undone:
             del self._history[k]
-        ex = self.executor
-        ex.node, ex.exact, ex.agent, ex.last_step = before.after
+        self.executor.restore(before.after)
         self.last = before.decision
         # what was decided after ``step`` in order is evidence again, up to a jump
         self._ahead = {}
@@ -204,9 +203,7 @@ class StepPairing:
         decision = self.executor.observe(step, pose, seen)
         if decision is None:
             return None
-        ex = self.executor
-        after = (ex.node, ex.exact, ex.agent, ex.last_step)
-        self._history[step] = _Record(pose, seen, decision, after, jumped)
+        self._history[step] = _Record(pose, seen, decision, self.executor.state(), jumped)
         while len(self._history) > HISTORY:
             self._history.popitem(last=False)
         self.last = decision

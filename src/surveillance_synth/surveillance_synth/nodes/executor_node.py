@@ -38,7 +38,13 @@ from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth import bitset
 from surveillance_synth.errors import InputError
 from surveillance_synth.evidence import NOT_ERRORS, StepPairing
-from surveillance_synth.execution import FAULTS, Decision, Executor
+from surveillance_synth.execution import (
+    FAULTS,
+    RECOVERY_STATES,
+    RESOLVE_SECONDS,
+    Decision,
+    Executor,
+)
 from surveillance_synth.strategy import load_strategy
 
 PENDING_LIMIT = 16
@@ -63,11 +69,25 @@ class ExecutorNode(Node):
             float_param("Metres per cell; a map of another resolution is refused.", 1e-6, 1e6),
         )
         self.cell_size = float(self.get_parameter("cell_size").value)
+        self.declare_parameter(
+            "recovery_states",
+            RECOVERY_STATES,
+            int_param("Lost: belief states a search for a way back may explore; 0: none.", 0),
+        )
+        self.declare_parameter(
+            "recovery_seconds",
+            RESOLVE_SECONDS,
+            float_param(
+                "Lost: seconds a synthesis from the current belief may take; 0: none.", 0.0, 600.0
+            ),
+        )
         path = str(self.get_parameter("strategy").value)
         if not path:
             raise InputError("strategy: the executor needs a strategy file (parameter 'strategy')")
         self.max_gap = int(self.get_parameter("max_step_gap").value)
         self.runner = Executor(load_strategy(path))
+        self.runner.recovery_states = int(self.get_parameter("recovery_states").value)
+        self.runner.resolve_seconds = float(self.get_parameter("recovery_seconds").value)
         self.pairing = StepPairing(self.runner, max_gap=self.max_gap, pending_limit=PENDING_LIMIT)
         game = self.runner.game
         self.cells = game.grid_cells()
@@ -172,6 +192,8 @@ class ExecutorNode(Node):
             "threshold": "" if ex.threshold is None else ex.threshold,
             "resynced": d.resynced,
             "resyncs": ex.resyncs,
+            "recovery": d.recovery,
+            "resolves": ex.resolves,
             "decide_us": round(decide_s * 1e6),
         }
         for atom in (*ex.spec.safety, *ex.spec.buchi):
@@ -188,7 +210,12 @@ class ExecutorNode(Node):
         message = ", ".join(d.faults)
         if d.node is None:
             message = ", ".join([*d.faults, "lost: no strategy node covers the exact belief"])
-        level = WARN if d.faults or d.node is None else OK
+        elif d.recovery:
+            message = ", ".join([*d.faults, f"recovered ({d.recovery})"])
+        if ex.sighting:
+            message = ", ".join([message, "finding the target: the spec is out of reach here"])
+            message = message.strip(", ")
+        level = WARN if d.faults or d.node is None or ex.sighting else OK
         broken = [str(a) for a in ex.spec.safety if not values[f"holds:{a}"]]
         if "belief_escaped" in d.faults or broken:
             level = ERROR
