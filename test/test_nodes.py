@@ -12,6 +12,8 @@ from closed_loop import WORLDS, sim_args, synthesize_to
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import Log
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 
 from ros_harness import (
@@ -295,3 +297,27 @@ def test_every_node_reports_on_diagnostics(
     assert all(a.header.stamp.sec > 0 for a in diagnostics)
     for proc in (sim, executor, recorder):
         stop_cleanly(proc)
+
+
+def test_a_startup_error_reaches_rosout(
+    launch: Callable[..., NodeProcess], probe: TopicProbe
+) -> None:
+    """Startup errors go through the node's logger: stderr, and /rosout for rqt_console."""
+    rosout_qos = QoSProfile(
+        depth=1000,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+    logs = probe.subscribe("/rosout", Log, rosout_qos)
+    node = launch("surveillance_sim", "sim_node", ros_args=["-p", "world:=/no/such/world.yaml"])
+    assert node.popen.wait(30) == 2
+
+    def heard() -> bool:
+        return any(
+            m.name == "sim_node" and m.level == Log.ERROR and "/no/such/world.yaml" in m.msg
+            for m in logs
+        )
+
+    probe.wait_for(heard, 10.0, what="the startup error on /rosout")
+    lines = [line for line in node.output().splitlines() if "/no/such/world.yaml" in line]
+    assert len(lines) == 1 and "[sim_node]: error: " in lines[0], node.output()

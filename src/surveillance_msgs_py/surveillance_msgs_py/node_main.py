@@ -9,8 +9,10 @@ when collected); the node ends with exit status 0, also when signalled while it 
 still being constructed.
 """
 
+import re
 import signal
 import sys
+import time
 from collections.abc import Callable, Sequence
 from types import FrameType
 
@@ -25,14 +27,48 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from surveillance_msgs_py import exit_status
+
 #: Exit status of a node given bad parameters or input files.
-EXIT_BAD_INPUT = 2
+EXIT_BAD_INPUT = exit_status.BAD_INPUT
 
 PARAMETER_ERRORS: tuple[type[Exception], ...] = (
     InvalidParameterTypeException,
     InvalidParameterValueException,
     ParameterException,
 )
+
+
+def node_name(class_name: str) -> str:
+    """``SimNode`` -> ``sim_node``: the name a node class gives its node."""
+    return re.sub(r"(?<!^)(?=[A-Z])", "_", class_name).lower()
+
+
+def report_startup_error(
+    name: str, message: str, node: Node | None = None, linger: float = 1.0
+) -> None:
+    """One line through a node's logger, so it reaches ``/rosout`` as well as stderr.
+
+    ``node`` is the node that failed, if it was built; otherwise a stand-in of the same
+    name logs the error. ``/rosout`` keeps the line for late joiners for a while
+    (transient-local); the node stays up to ``linger`` seconds for a ``/rosout``
+    subscriber to be discovered and take it.
+    """
+    try:
+        logger = node if node is not None else rclpy.create_node(name)
+    except Exception:
+        print(f"{name}: error: {message}", file=sys.stderr)
+        return
+    try:
+        logger.get_logger().error(f"error: {message}")
+        end = time.monotonic() + linger
+        while time.monotonic() < end and logger.count_subscribers("/rosout") == 0:
+            time.sleep(0.02)
+        if logger.count_subscribers("/rosout"):
+            time.sleep(0.2)  # the subscriber takes the latched log message
+    finally:
+        if node is None:
+            logger.destroy_node()
 
 
 def ros_args_error(exc: Exception) -> str:
@@ -66,8 +102,9 @@ def run_node(
     """Initialise rclpy, spin the node ``factory()`` builds until shutdown, return 0.
 
     A user's mistake found while building the node (a bad parameter, one of
-    ``user_errors`` such as an unreadable world file) is printed as one line on
-    stderr and the status is :data:`EXIT_BAD_INPUT`, without a traceback. The node
+    ``user_errors`` such as an unreadable world file) is logged as one line through the
+    node's logger (stderr and ``/rosout``: :func:`report_startup_error`) and the status
+    is :data:`EXIT_BAD_INPUT`, without a traceback. The node
     also stops once ``finished(node)`` is true; the status is then the node's
     ``exit_status`` attribute if it has one (a recorder that could not write), else 0.
     """
@@ -80,7 +117,7 @@ def run_node(
         )
     except _rclpy.RCLError as exc:
         flag.restore()
-        print(f"{name}: error: {ros_args_error(exc)}", file=sys.stderr)
+        print(f"{node_name(name)}: error: {ros_args_error(exc)}", file=sys.stderr)
         return EXIT_BAD_INPUT
     node = None
     status = 0
@@ -94,7 +131,7 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (*PARAMETER_ERRORS, *user_errors) as exc:
-        print(f"{name}: error: {exc}", file=sys.stderr)
+        report_startup_error(node_name(name), str(exc))
         return EXIT_BAD_INPUT
     except Exception:
         if rclpy.ok():

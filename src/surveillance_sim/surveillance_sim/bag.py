@@ -47,6 +47,8 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
+from surveillance_msgs_py import exit_status
+
 log = logging.getLogger(__name__)
 
 #: Storage plugins by the names ``ros2 bag record -s`` takes.
@@ -428,9 +430,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         bag = recover_bag(args.src, dst)
     except BagError as exc:
         print(f"recover_bag: error: {exc}", file=sys.stderr)
-        return 2
+        return exit_status.BAD_INPUT
     print(f"recover_bag: {len(bag.messages)} messages on {len(bag.topics)} topics -> {dst}")
-    return 0
+    return exit_status.OK
 
 
 if __name__ == "__main__":

@@ -45,7 +45,7 @@ from rclpy.qos import (
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.validate_topic_name import validate_topic_name
 
-from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py import exit_status, qos, topics
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import float_param, str_array_param, str_param
@@ -219,7 +219,7 @@ class RecorderNode(Node):
         """The bag cannot be written (ENOSPC, EIO...): close it with what is on disk, stop."""
         why = getattr(exc, "strerror", None) or str(exc).splitlines()[0]
         self.failure = f"cannot write the bag: {why}"
-        self.exit_status = 1
+        self.exit_status = exit_status.FAILED
         self.get_logger().error(f"{self.writer.path}: {self.failure}; closing it and stopping")
         try:
             self.writer.close()
@@ -312,7 +312,7 @@ class RecorderNode(Node):
                 self.get_logger().error(
                     f"{writer.path}: not closed whole ({exc}); recover_bag makes a bag of it"
                 )
-                self.exit_status = 1
+                self.exit_status = exit_status.FAILED
             counts = ", ".join(f"{t}={n}" for t, n in writer.counts.items())
             self.get_logger().info(f"bag {writer.path} closed: {counts or 'no messages'}")
         super().destroy_node()

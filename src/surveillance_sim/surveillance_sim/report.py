@@ -33,7 +33,7 @@ from typing import Any
 
 import numpy as np
 
-from surveillance_msgs_py import topics
+from surveillance_msgs_py import exit_status, topics
 from surveillance_msgs_py.convert import belief_cells, detection_cell, map_from_msg, pose_cell
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_sim import images
@@ -41,7 +41,7 @@ from surveillance_sim.bag import Bag, BagError, BagMessage, read_bag
 from surveillance_sim.summary import summarize
 from surveillance_synth.files import write_atomic
 
-EXIT_BAD_INPUT = 2
+EXIT_BAD_INPUT = exit_status.BAD_INPUT
 
 WHITE = (255, 255, 255)
 GRID = (205, 205, 205)

@@ -48,9 +48,8 @@ from surveillance_sim.simulation import (
     Simulation,
     make_policy,
 )
-from surveillance_synth.concrete_counterexample import load_counterexample
 from surveillance_synth.errors import InputError
-from surveillance_synth.world import load_world
+from surveillance_synth.inputs import load_counterexample, load_world
 
 
 class SimNode(Node):

@@ -24,27 +24,28 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
+from surveillance_msgs_py import exit_status
 from surveillance_synth import __version__, files
-from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.errors import InputError, StrategyError
 from surveillance_synth.files import load_json
-from surveillance_synth.game import SurveillanceGame, load_game, load_json_file
+from surveillance_synth.game import SurveillanceGame
+from surveillance_synth.inputs import load_any, load_partition
 from surveillance_synth.progress import progress_display
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.strategy import FORMAT as STRATEGY_FORMAT
 from surveillance_synth.strategy import strategy_from_json
 from surveillance_synth.verify import verify_counterexample, verify_strategy
-from surveillance_synth.world import World, is_world_file, load_world
+from surveillance_synth.world import load_world
 
 log = logging.getLogger(__name__)
 
-EXIT_OK = 0
-EXIT_FAILED = 1
-EXIT_BAD_INPUT = 2
-EXIT_LIMIT = 3
-EXIT_INTERRUPTED = 130
+EXIT_OK = exit_status.OK
+EXIT_FAILED = exit_status.FAILED
+EXIT_BAD_INPUT = exit_status.BAD_INPUT
+EXIT_LIMIT = exit_status.LIMIT
+EXIT_INTERRUPTED = exit_status.INTERRUPTED
 
 
 class _Parser(argparse.ArgumentParser):
@@ -109,31 +110,6 @@ def build_parser() -> argparse.ArgumentParser:
     export = verbs.add_parser("export", help="print the surveillance-game/1 form of a world")
     export.add_argument("world", type=Path, help="surveillance-world/1 grid-world file")
     return parser
-
-
-def load_any(path: Path) -> tuple[SurveillanceGame, World | None]:
-    """A game file or a world file (and the world, for its partitions)."""
-    if is_world_file(path):
-        world = load_world(path)
-        return world.to_game(), world
-    return load_game(path), None
-
-
-def load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Partition:
-    """The initial partition ``arg``: a partition named in the world, or a JSON file."""
-    path = Path(arg)
-    if world is not None and arg in world.partitions and not path.exists():
-        return world.partitions[arg]
-    if world is not None and not path.exists():
-        known = ", ".join(sorted(world.partitions)) or "none"
-        raise InputError(
-            f"--partition: {arg!r} is neither a file nor a partition of the world ({known})"
-        )
-    data = load_json_file(path, "partition file")
-    try:
-        return Partition.from_lists(data, game.n_target)
-    except InputError as exc:
-        raise InputError(f"{path}: {exc}") from None
 
 
 def _solve(args: argparse.Namespace) -> int:

@@ -45,7 +45,7 @@ from surveillance_synth.execution import (
     Decision,
     Executor,
 )
-from surveillance_synth.strategy import load_strategy
+from surveillance_synth.inputs import load_strategy
 
 PENDING_LIMIT = 16
 

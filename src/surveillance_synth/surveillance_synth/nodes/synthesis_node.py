@@ -26,20 +26,25 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
-from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py import exit_status, qos, topics
 from surveillance_msgs_py.diagnostics import Diagnostics
-from surveillance_msgs_py.node_main import EXIT_BAD_INPUT, PARAMETER_ERRORS, ros_args_error
+from surveillance_msgs_py.node_main import (
+    EXIT_BAD_INPUT,
+    PARAMETER_ERRORS,
+    report_startup_error,
+    ros_args_error,
+)
 from surveillance_msgs_py.params import float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.cegar import RoundLimitError, synthesize
-from surveillance_synth.cli import load_any, load_partition
 from surveillance_synth.errors import InputError
 from surveillance_synth.files import write_atomic
+from surveillance_synth.inputs import load_any, load_partition
 from surveillance_synth.spec import parse_spec
 
-EXIT_REALIZABLE = 0
-EXIT_UNREALIZABLE = 1
-EXIT_LIMIT = 3
+EXIT_REALIZABLE = exit_status.OK
+EXIT_UNREALIZABLE = exit_status.FAILED
+EXIT_LIMIT = exit_status.LIMIT
 
 
 class _RoundLog(logging.Handler):
@@ -203,7 +208,7 @@ def main(args: list[str] | None = None) -> int:
         node = SynthesisNode()
         return node.run()
     except (InputError, OSError, *PARAMETER_ERRORS) as exc:  # type: ignore[misc]
-        print(f"synthesis_node: error: {exc}", file=sys.stderr)
+        report_startup_error("synthesis_node", str(exc), node)
         return EXIT_BAD_INPUT
     except _rclpy.RCLError as exc:
         if rclpy.ok():
@@ -213,7 +218,7 @@ def main(args: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         signum = received[-1] if received else signal.SIGINT
         print(f"synthesis_node: stopped by {signal.Signals(signum).name}", file=sys.stderr)
-        return 128 + signum
+        return exit_status.signalled(signum)
     finally:
         for s, handler in old.items():
             signal.signal(s, handler)
