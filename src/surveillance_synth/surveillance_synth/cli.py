@@ -15,9 +15,12 @@ strategy is not winning.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import logging
+import math
 import os
+import signal
 import sys
 import time
 from collections.abc import Sequence
@@ -28,7 +31,7 @@ from surveillance_msgs_py import exit_status
 from surveillance_synth import __version__, files
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.errors import InputError, StrategyError
+from surveillance_synth.errors import InputError, StrategyError, one_line, shown
 from surveillance_synth.files import load_json
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.inputs import load_any, load_partition
@@ -112,16 +115,35 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _check_output(path: Path, option: str) -> None:
+    """Refuse an output path that cannot be a file written in place (before any work)."""
+    if not path.name or path.is_dir():
+        raise InputError(f"{option}: {shown(str(path))} is a folder, expected a file name")
+    target = path.resolve() if path.is_symlink() else path
+    if path.is_symlink() and not target.exists():
+        raise InputError(f"{option}: {shown(str(path))} is a symbolic link to nothing")
+    if target.exists() and not target.is_file():
+        raise InputError(f"{option}: {shown(str(path))} is not a regular file")
+    folder = target.parent
+    if not folder.is_dir():
+        raise InputError(f"{option}: the folder {shown(str(folder))} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{option}: the folder {shown(str(folder))} is not writable")
+
+
 def _solve(args: argparse.Namespace) -> int:
     started = time.perf_counter()
-    game, world = load_any(args.game)
+    # what costs nothing to check comes first: the spec, the limits, the output folder
     spec = parse_spec(args.spec)
-    spec.check_labels(game)
-    partition = load_partition(args.partition, game, world) if args.partition else None
     for name in ("max_rounds", "max_states", "time_limit"):
         value = getattr(args, name)
-        if value is not None and not value > 0:
+        if value is not None and not (value > 0 and math.isfinite(value)):
             raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {value}")
+    if args.strategy_out is not None:
+        _check_output(args.strategy_out, "--strategy-out")
+    game, world = load_any(args.game)
+    spec.check_labels(game)
+    partition = load_partition(args.partition, game, world) if args.partition else None
     limited: RoundLimitError | None = None
     with progress_display(sys.stderr) as observer:
         try:
@@ -219,6 +241,12 @@ def _verify(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; return the exit status."""
+    for stream in (sys.stdout, sys.stderr):  # a path or label no encoding can print
+        with contextlib.suppress(AttributeError, ValueError):
+            stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
+    if sys.stdout is None:  # started with standard output closed
+        _say("error: standard output is closed")
+        return EXIT_BAD_INPUT
     parser = build_parser()
     args = parser.parse_args(argv)
     logging.basicConfig(
@@ -227,29 +255,40 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     if args.verb is None:
-        parser.print_help(sys.stderr)
+        _say("error: a verb is expected: solve, verify or export (--help says more)")
         return EXIT_BAD_INPUT
     for option, name, value in (
         ("--max-locations", "SURVEILLANCE_MAX_LOCATIONS", args.max_locations),
         ("--max-file-mb", "SURVEILLANCE_MAX_FILE_MB", args.max_file_mb),
     ):
         if value is not None:
-            if not value > 0:
-                print(
-                    f"surveillance_synth: error: {option}: expected a positive number",
-                    file=sys.stderr,
-                )
+            if not (value > 0 and math.isfinite(value) and value <= files.MAX_SETTING):
+                _say(f"error: {option}: expected a positive number up to {files.MAX_SETTING}")
                 return EXIT_BAD_INPUT
             os.environ[name] = str(value)
     try:
-        if args.verb == "solve":
-            return _solve(args)
-        if args.verb == "export":
-            return _export(args)
-        return _verify(args)
+        verb = {"solve": _solve, "export": _export, "verify": _verify}[args.verb]
+        status = verb(args)
+        sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
+        return status
     except InputError as exc:
-        print(f"surveillance_synth: error: {exc}", file=sys.stderr)
+        _say(f"error: {exc}")
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:
-        print("surveillance_synth: interrupted", file=sys.stderr)
+        _say("interrupted")
         return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        # the reader of standard output went away (``| head``): stop as a pipe would
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return exit_status.signalled(signal.SIGPIPE)
+    except OSError as exc:
+        where = exc.filename if exc.filename is not None else "standard output"
+        _say(f"error: {where}: {exc.strerror or exc}")
+        return EXIT_BAD_INPUT
+
+
+def _say(text: str) -> None:
+    """One line on standard error, whatever the text holds (control characters escaped)."""
+    with contextlib.suppress(OSError, ValueError, AttributeError):
+        print(f"surveillance_synth: {one_line(text)}", file=sys.stderr, flush=True)

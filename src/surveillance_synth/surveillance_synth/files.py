@@ -7,10 +7,11 @@ parsing starts:
 
 - size: at most :data:`MAX_FILE_BYTES` (``SURVEILLANCE_MAX_FILE_MB`` raises it);
 - text: UTF-8, strictly (a UTF-16 file or a binary one is refused with the byte offset);
-- JSON: integers of at most :data:`MAX_INT_DIGITS` digits, nesting bounded by the parser's
-  recursion guard;
+- only regular files (a FIFO, a device, a directory is refused before it is opened);
+- JSON: no NaN or Infinity, no key twice in one object, integers and nesting bounded;
 - YAML: no aliases at all (a hand-written world never needs one, and "billion laughs"
-  needs them), nesting at most :data:`MAX_YAML_DEPTH` levels, no duplicate keys.
+  needs them), nesting at most :data:`MAX_YAML_DEPTH` levels and :data:`MAX_YAML_NODES`
+  nodes, no duplicate keys.
 
 Each refusal is an :class:`~surveillance_synth.errors.InputError` (or the subclass the
 caller names) with one line that names the file and what was expected. Files are
@@ -21,8 +22,13 @@ or a signal leaves the old file or none, never a truncated one.
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
+import math
 import os
+import re
+import stat
+import sys
 import tempfile
 from pathlib import Path
 from typing import Any
@@ -30,33 +36,48 @@ from typing import Any
 import yaml
 from yaml.composer import ComposerError
 
-from surveillance_synth.errors import InputError
+from surveillance_synth.errors import InputError, shown
 
 #: Largest file read (bytes); ``SURVEILLANCE_MAX_FILE_MB`` in the environment overrides it.
 MAX_FILE_BYTES = 256 * 2**20
+#: Largest value any bound may be raised to (a setting beyond it is this).
+MAX_SETTING = 2**40
+
 #: Most locations of a side of a game, or cells of a world's map; line of sight alone
 #: costs |L|^2 bits. ``SURVEILLANCE_MAX_LOCATIONS`` in the environment overrides it.
 MAX_LOCATIONS = 40_000
+#: Most work line of sight may take for a world: free cells x cells in range x path
+#: length, about 10 s here (a 70x70 open map with unlimited range; 100x100 would take
+#: a minute). ``SURVEILLANCE_MAX_SIGHT_WORK`` raises it.
+MAX_SIGHT_WORK = 2_000_000_000
 #: Largest world file (YAML is parsed in pure Python, about 1 MB a second).
-MAX_WORLD_BYTES = 8 * 2**20
-#: Digits of the longest integer a JSON file may hold (location numbers, memories, steps).
-MAX_INT_DIGITS = 18
+MAX_WORLD_BYTES = 2 * 2**20
+#: Most YAML nodes a world file may hold (a map is one; legends and partitions a few).
+MAX_YAML_NODES = 20_000
 #: Deepest nesting of a YAML document (a world file needs 4 levels).
 MAX_YAML_DEPTH = 32
 
 
 def _setting(name: str, default: int, scale: int = 1) -> int:
+    """An integer bound from the environment: a positive finite number, else the default."""
     raw = os.environ.get(name, "")
     try:
-        value = int(float(raw) * scale) if raw else default
+        value = float(raw) * scale if raw else float(default)
     except ValueError:
         return default
-    return value if value > 0 else default
+    if not math.isfinite(value) or value <= 0:
+        return default
+    return max(1, min(int(value), MAX_SETTING))
 
 
 def max_file_bytes() -> int:
     """The size bound in force: :data:`MAX_FILE_BYTES` or ``SURVEILLANCE_MAX_FILE_MB``."""
     return _setting("SURVEILLANCE_MAX_FILE_MB", MAX_FILE_BYTES, 2**20)
+
+
+def max_sight_work() -> int:
+    """The bound in force on line-of-sight work (:data:`MAX_SIGHT_WORK`, or the env)."""
+    return _setting("SURVEILLANCE_MAX_SIGHT_WORK", MAX_SIGHT_WORK)
 
 
 def max_locations() -> int:
@@ -90,30 +111,42 @@ def read_text(
     head = f"{p}: "
     limit = max_file_bytes() if limit is None else min(limit, max_file_bytes())
     try:
-        with p.open("rb") as stream:
-            if os.fstat(stream.fileno()).st_size > limit:
-                raise error(
-                    f"{head}{what} is larger than {limit >> 20} MB "
-                    "(SURVEILLANCE_MAX_FILE_MB raises the bound)"
-                )
-            data = stream.read(limit + 1)
+        info = p.stat()
+        if not stat.S_ISREG(info.st_mode):
+            kind = "a directory" if stat.S_ISDIR(info.st_mode) else "not a regular file"
+            raise error(f"{head}{what} is {kind}")
+        if info.st_size > limit:
+            raise error(
+                f"{head}{what} is larger than {_megabytes(limit)} "
+                "(--max-file-mb or SURVEILLANCE_MAX_FILE_MB raises the bound)"
+            )
+        # O_NONBLOCK: should the path have become a FIFO since, opening does not wait
+        fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
+        with os.fdopen(fd, "rb") as stream:
+            data = stream.read(info.st_size + 1)
     except OSError as exc:
         raise error(f"{head}cannot read {what}: {exc.strerror or exc}") from None
     if len(data) > limit:
-        raise error(f"{head}{what} is larger than {limit >> 20} MB")
+        raise error(f"{head}{what} is larger than {_megabytes(limit)}")
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
         raise error(f"{head}{what} is not UTF-8 text (byte {exc.start})") from None
 
 
-def _bounded_int(token: str) -> int:
-    digits = len(token.lstrip("-"))
-    if digits > MAX_INT_DIGITS:
-        raise _TokenError(
-            f"an integer of {digits} digits ({token[:12]}...), at most {MAX_INT_DIGITS}"
-        )
-    return int(token)
+def _megabytes(n: int) -> str:
+    return f"{n / 2**20:.6g} MB"
+
+
+def _pairs(pairs: list[tuple[str, Any]]) -> dict[str, Any]:
+    out = dict(pairs)
+    if len(out) != len(pairs):
+        seen: set[str] = set()
+        for key, _ in pairs:
+            if key in seen:
+                raise _TokenError(f"duplicate key {shown(key)} in an object")
+            seen.add(key)
+    return out
 
 
 def _no_constant(token: str) -> Any:
@@ -125,9 +158,12 @@ class _TokenError(ValueError):
 
 
 def parse_json(text: str, where: str, error: type[InputError] = InputError) -> Any:
-    """Parse JSON text strictly: bounded integers and nesting, no NaN or Infinity."""
+    """Parse JSON text strictly: no NaN or Infinity, no key twice in an object.
+
+    Integers are bounded by Python's 4 300 digits and nesting by its recursion guard.
+    """
     try:
-        return json.loads(text, parse_int=_bounded_int, parse_constant=_no_constant)
+        data = json.loads(text, parse_constant=_no_constant, object_pairs_hook=_pairs)
     except json.JSONDecodeError as exc:
         raise error(
             f"{where}: malformed JSON at line {exc.lineno} column {exc.colno}: {exc.msg}"
@@ -136,6 +172,13 @@ def parse_json(text: str, where: str, error: type[InputError] = InputError) -> A
         raise error(f"{where}: {exc}") from None
     except RecursionError:
         raise error(f"{where}: JSON nested too deeply") from None
+    except ValueError as exc:  # Python's own bound: integers of more than 4 300 digits
+        digits = re.search(r"has (\d+) digits", str(exc))
+        what = f"{digits.group(1)} digits" if digits else "too many digits"
+        raise error(
+            f"{where}: an integer of {what}, at most {sys.get_int_max_str_digits()}"
+        ) from None
+    return data
 
 
 def load_json(path: Path | str, what: str, error: type[InputError] = InputError) -> Any:
@@ -149,6 +192,7 @@ class StrictLoader(yaml.SafeLoader):
     def __init__(self, stream: str) -> None:
         super().__init__(stream)
         self._depth = 0
+        self._nodes = 0
 
     def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
         """Compose one node, refusing an alias and nesting beyond :data:`MAX_YAML_DEPTH`."""
@@ -156,7 +200,13 @@ class StrictLoader(yaml.SafeLoader):
             event = self.peek_event()  # type: ignore[no-untyped-call]
             raise ComposerError(None, None, "aliases (*name) are not allowed", event.start_mark)
         self._depth += 1
+        self._nodes += 1
         try:
+            if self._nodes > MAX_YAML_NODES:
+                event = self.peek_event()  # type: ignore[no-untyped-call]
+                raise ComposerError(
+                    None, None, f"more than {MAX_YAML_NODES} YAML nodes", event.start_mark
+                )
             if self._depth > MAX_YAML_DEPTH:
                 event = self.peek_event()  # type: ignore[no-untyped-call]
                 raise ComposerError(
@@ -211,6 +261,16 @@ def write_atomic(path: Path | str, data: str | bytes, *, sync: bool = True) -> N
     power cut too); many small files of one report may skip it.
     """
     p = Path(path)
+    if not p.name:
+        raise IsADirectoryError(errno.EISDIR, "not a file name", str(p))
+    if p.is_symlink():
+        if not p.exists():
+            raise FileNotFoundError(errno.ENOENT, "a symbolic link to nothing", str(p))
+        p = p.resolve()  # replace what the link points to, not the link
+    if p.exists() and not p.is_file():
+        raise IsADirectoryError(
+            errno.EISDIR if p.is_dir() else errno.EINVAL, "not a regular file", str(p)
+        )
     raw = data.encode("utf-8") if isinstance(data, str) else data
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
     try:

@@ -28,7 +28,9 @@ start on a labelled cell). Every mistake is reported with the file, line and col
 
 from __future__ import annotations
 
+import math
 import re
+import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -38,7 +40,13 @@ import yaml
 
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.errors import InputError, shown
-from surveillance_synth.files import MAX_WORLD_BYTES, check_locations, compose_yaml, read_text
+from surveillance_synth.files import (
+    MAX_WORLD_BYTES,
+    check_locations,
+    compose_yaml,
+    max_sight_work,
+    read_text,
+)
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.gridworld import GridWorld
 
@@ -96,9 +104,20 @@ class _Source:
             return None
         try:
             return yaml.constructor.SafeConstructor().construct_object(node, deep=True)
-        except (yaml.YAMLError, ValueError, TypeError) as exc:
+        except yaml.YAMLError as exc:
             problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
             raise self.fail(node, f"not a plain YAML value ({problem})") from None
+        except Exception:  # the safe constructor's own bugs: !!int "", !!bool x
+            raise self.fail(
+                node, f"not a plain YAML value ({node.tag} {shown(node.value)})"
+            ) from None
+
+
+def sight_work(free: int, rows: int, cols: int, reach: float | None) -> float:
+    """About how many cell visits line of sight for every pair costs (pairs x path)."""
+    diagonal = math.hypot(rows, cols)
+    within = free if reach is None else min(free, math.pi * reach * reach)
+    return free * within * (diagonal if reach is None else min(diagonal, reach))
 
 
 def _get(fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str) -> yaml.Node | None:
@@ -337,7 +356,9 @@ def parse_world(text: str, path: str = "<world>") -> World:
                     range_node,
                     f"sensor.range: expected a number of cells > 0 or null, got {shown(reach)}",
                 )
-            sensor_range = float(reach)
+            diagonal = math.hypot(n_rows, n_cols)
+            # beyond the map's diagonal (.inf included) a range is unlimited
+            sensor_range = None if reach >= diagonal else float(reach)
 
     grid = GridWorld(
         rows=n_rows,
@@ -357,6 +378,15 @@ def parse_world(text: str, path: str = "<world>") -> World:
     )
     if sides["target"]["start"] in forbidden:
         raise src.fail(None, "target: the target starts on a cell it may not enter")
+    work = sight_work(n_rows * n_cols - len(obstacles), n_rows, n_cols, sensor_range)
+    if work > max_sight_work():
+        raise src.fail(
+            _get(top, "map"),
+            f"map: line of sight for {n_rows * n_cols - len(obstacles)} free cells "
+            f"{'with unlimited range' if sensor_range is None else f'within {sensor_range:g}'} "
+            f"is about {work:.1e} steps of work, at most {max_sight_work():.1e}: give a "
+            "smaller sensor.range (SURVEILLANCE_MAX_SIGHT_WORK raises the bound)",
+        )
 
     partitions: dict[str, Partition] = {}
     parts_node = _get(top, "partitions")
@@ -409,6 +439,8 @@ def is_world_file(path: Path | str) -> bool:
     if p.suffix in (".yaml", ".yml"):
         return True
     try:
+        if not stat.S_ISREG(p.stat().st_mode):
+            return False  # a FIFO or a device is not opened here (the loader refuses it)
         with p.open("rb") as stream:
             head = stream.read(4096).decode("utf-8", errors="replace").lstrip()
     except OSError:

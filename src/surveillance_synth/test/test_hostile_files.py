@@ -242,12 +242,14 @@ def test_a_file_larger_than_the_bound(tmp_path: Path) -> None:
     one_line_exit_2(proc, str(path), "larger than 2 MB")
 
 
-def test_parse_json_refuses_nan_and_long_integers() -> None:
+def test_parse_json_refuses_nan_long_integers_and_duplicate_keys() -> None:
     with pytest.raises(InputError, match="x: Infinity is not a JSON number"):
         parse_json("[Infinity]", "x")
-    with pytest.raises(InputError, match="19 digits"):
-        parse_json("[1234567890123456789]", "x")
-    assert parse_json("[-123456789012345678]", "x") == [-123456789012345678]
+    with pytest.raises(InputError, match="x: an integer of 5000 digits, at most 4300"):
+        parse_json("[" + "7" * 5000 + "]", "x")
+    with pytest.raises(InputError, match="x: duplicate key 'initial' in an object"):
+        parse_json('{"initial": 4, "initial": 999}', "x")
+    assert parse_json("[-123456789012345678901]", "x") == [-123456789012345678901]
 
 
 # -- writing: atomic, and saying what was not written ------------------------------------
@@ -412,3 +414,183 @@ def test_the_counterexample_model_round_trips(counterexample_file: Path) -> None
     assert cex.to_json() == data
     assert ConcreteCounterexample.from_json(cex.to_json(), game) == cex
     assert cex.depth() is not None and cex.depth() >= 1
+
+
+# -- a red-team pass over this module's first version (issue 12, "go looking") -----------
+
+
+def _world_with(line: str) -> str:
+    return f"format: surveillance-world/1\nmap: |\n  A.T\n{line}\n"
+
+
+RED_TEAM_WORLDS = {
+    "bool tag": (_world_with("agent: {speed: 1, may_stay: !!bool x}"), "plain YAML value"),
+    "empty int tag": (_world_with('agent: {speed: !!int ""}'), "plain YAML value"),
+    "sign int tag": (_world_with("agent: {speed: !!int -}"), "plain YAML value"),
+    "empty float tag": (_world_with('sensor: {range: !!float ""}'), "plain YAML value"),
+    "bad timestamp": (_world_with("name: !!timestamp x"), "plain YAML value"),
+    "tag on format": ("format: !!bool x\n", "plain YAML value"),
+    "bell in a name": (_world_with("name: t\x07"), "#x0007"),
+    "NUL byte": (_world_with("name: t\x00"), "#x0000"),
+    "huge description list": (
+        _world_with("description: [" + ", ".join(["1"] * 30_000) + "]"),
+        "more than 20000 YAML nodes",
+    ),
+    "open 100x100, unlimited range": (
+        "format: surveillance-world/1\nmap: |\n"
+        + "".join(
+            "  " + ("A" if r == 0 else ".") + "." * 98 + ("T" if r == 99 else ".") + "\n"
+            for r in range(100)
+        ),
+        "give a smaller sensor.range",
+    ),
+    "newline in a partition name": (_world_with('partitions: {"a\\nb": x}'), "partitions.a\\nb"),
+}
+
+
+@pytest.mark.parametrize("case", list(RED_TEAM_WORLDS))
+def test_red_team_worlds(case: str, tmp_path: Path) -> None:
+    text, expected = RED_TEAM_WORLDS[case]
+    path = tmp_path / "w.yaml"
+    path.write_text(text)
+    one_line_exit_2(run_cli("export", path), str(path), expected)
+
+
+@pytest.mark.parametrize("reach", [".inf", "1.0e+200", "9" * 500])
+def test_a_range_beyond_the_map_is_unlimited(reach: str, tmp_path: Path) -> None:
+    path = tmp_path / "w.yaml"
+    path.write_text(_world_with(f"sensor: {{range: {reach}}}"))
+    unlimited = tmp_path / "u.yaml"
+    unlimited.write_text(_world_with("sensor: {range: null}"))
+    proc = run_cli("export", path)
+    assert proc.returncode == 0, proc.stderr
+    assert (
+        json.loads(proc.stdout)["visible"]
+        == json.loads(run_cli("export", unlimited).stdout)["visible"]
+    )
+
+
+@pytest.mark.parametrize("verb", ["solve", "verify", "partition", "export"])
+def test_a_fifo_is_refused_not_waited_on(verb: str, tmp_path: Path) -> None:
+    fifo = tmp_path / "f"
+    os.mkfifo(fifo)
+    args = {
+        "solve": ["solve", fifo, "--spec", "G p5"],
+        "verify": ["verify", PAPER5X5, fifo, "--spec", "G p5"],
+        "partition": ["solve", PAPER5X5, "--spec", "G p5", "--partition", fifo],
+        "export": ["export", fifo],
+    }[verb]
+    one_line_exit_2(run_cli(*args, timeout=60), str(fifo), "not a regular file")
+
+
+@pytest.mark.parametrize("value", ["inf", "1e400", "1e30", "nan", "-1"])
+def test_bounds_given_on_the_command_line_are_checked(value: str) -> None:
+    one_line_exit_2(
+        run_cli("--max-file-mb", value, "solve", PAPER5X5, "--spec", "G p5"), "--max-file-mb"
+    )
+
+
+@pytest.mark.parametrize("value", ["inf", "1e400", "-3", "x"])
+def test_bounds_in_the_environment_fall_back_to_the_default(value: str) -> None:
+    proc = subprocess.run(
+        [*CLI, "solve", str(PAPER5X5), "--spec", "G p5"],
+        capture_output=True,
+        text=True,
+        env={**os.environ, "SURVEILLANCE_MAX_FILE_MB": value, "SURVEILLANCE_MAX_LOCATIONS": value},
+        check=False,
+    )
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_paths_and_names_with_line_breaks_stay_on_one_line(tmp_path: Path) -> None:
+    one_line_exit_2(run_cli("solve", tmp_path / "no\nexist.json", "--spec", "G p5"), "no\\nexist")
+    game = json.loads(PAPER5X5.read_text())
+    game["target"]["labels"] = {"a\nb\u2028c": [0]}
+    path = write_json(tmp_path / "g.json", game)
+    one_line_exit_2(run_cli("solve", path, "--spec", "G p5"), "a\\nb\\u2028c")
+
+
+def write_json(path: Path, data: object) -> Path:
+    path.write_text(json.dumps(data))
+    return path
+
+
+def test_no_verb_is_one_line() -> None:
+    proc = subprocess.run(CLI, capture_output=True, text=True, check=False)
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1 and "verb" in proc.stderr
+
+
+def test_duplicate_json_keys_are_refused(tmp_path: Path) -> None:
+    text = PAPER5X5.read_text().replace('"initial":15', '"initial":15,"initial":3', 1)
+    path = tmp_path / "g.json"
+    path.write_text(text)
+    one_line_exit_2(run_cli("solve", path, "--spec", "G p5"), "duplicate key 'initial'")
+
+
+def test_outputs_that_cannot_be_files_are_refused_before_the_work(tmp_path: Path) -> None:
+    dangling = tmp_path / "link"
+    dangling.symlink_to(tmp_path / "nowhere" / "x.json")
+    cases = {
+        tmp_path: "folder",
+        tmp_path / "missing" / "s.json": "does not exist",
+        dangling: "symbolic link to nothing",
+        Path("/dev/null"): "not a regular file",
+    }
+    for out, expected in cases.items():
+        proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
+        one_line_exit_2(proc, "--strategy-out", expected)
+    assert Path("/dev/null").is_char_device()
+    # a link to a file: the file is written, the link stays a link
+    real = tmp_path / "real.json"
+    real.write_text("old")
+    link = tmp_path / "to-real"
+    link.symlink_to(real)
+    assert run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", link).returncode == 0
+    assert link.is_symlink() and json.loads(real.read_text())["format"] == "surveillance-strategy/1"
+
+
+def test_a_bad_spec_is_refused_before_the_world_is_built(tmp_path: Path) -> None:
+    path = tmp_path / "w.yaml"
+    path.write_text(RED_TEAM_WORLDS["open 100x100, unlimited range"][0])
+    one_line_exit_2(run_cli("solve", path, "--spec", "G G"), "spec:")
+
+
+def test_standard_output_that_fails_is_one_line() -> None:
+    with Path("/dev/full").open("w") as full:
+        proc = subprocess.run(
+            [*CLI, "verify", str(PAPER5X5), str(PAPER5X5), "--spec", "G p5"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            check=False,
+        )
+    # the game file is no strategy: the verdict never gets printed, one line instead
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1
+    with Path("/dev/full").open("w") as full:
+        proc = subprocess.run(
+            [*CLI, "solve", str(PAPER5X5), "--spec", "G p5", "--json"],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            check=False,
+        )
+    assert proc.returncode == 2 and "standard output: No space left" in proc.stderr
+    assert proc.stderr.count("\n") == 1
+    pipe = subprocess.Popen(
+        [*CLI, "solve", str(PAPER5X5), "--spec", "G p5", "--json"],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+    )
+    assert pipe.stdout is not None and pipe.stderr is not None
+    pipe.stdout.close()  # the reader goes away before the answer is printed
+    err = pipe.stderr.read().decode()
+    assert pipe.wait(60) == 141 and "Traceback" not in err
+    closed = subprocess.run(
+        [*CLI, "export", str(WORLD)],
+        stdout=None,
+        stderr=subprocess.PIPE,
+        text=True,
+        check=False,
+        preexec_fn=lambda: os.close(1),
+    )
+    assert closed.returncode == 2 and "standard output is closed" in closed.stderr
