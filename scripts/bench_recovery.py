@@ -118,32 +118,24 @@ def main() -> int:
         for fault in ("restart", "missed"):
             for policy in POLICIES:
                 cells = []
-                started = time.perf_counter()
-                now = [
-                    run(
-                        world,
-                        result.strategy,
-                        policy,
-                        seed=s,
-                        steps=args.steps,
-                        fault=fault,
-                        recover=True,
-                    )
-                    for s in range(args.seeds)
-                ]
-                seconds = time.perf_counter() - started
-                then = [
-                    run(
-                        world,
-                        result.strategy,
-                        policy,
-                        seed=s,
-                        steps=args.steps,
-                        fault=fault,
-                        recover=False,
-                    )
-                    for s in range(args.seeds)
-                ]
+                rows_by: dict[bool, list[tuple[int | None, int]]] = {}
+                seconds = 0.0
+                for recover in (True, False):
+                    started = time.perf_counter()
+                    rows_by[recover] = [
+                        run(
+                            world,
+                            result.strategy,
+                            policy,
+                            seed=s,
+                            steps=args.steps,
+                            fault=fault,
+                            recover=recover,
+                        )
+                        for s in range(args.seeds)
+                    ]
+                    seconds = seconds or time.perf_counter() - started
+                now, then = rows_by[True], rows_by[False]
                 for rows in (now, then):
                     lost = [b for b, _ in rows]
                     got = sorted(b for b in lost if b is not None)

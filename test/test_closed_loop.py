@@ -9,7 +9,10 @@ from __future__ import annotations
 import json
 import math
 import signal
+import subprocess
+import sys
 from collections.abc import Callable
+from pathlib import Path
 
 import pytest
 from closed_loop import (
@@ -67,6 +70,8 @@ def check_run(obs: RunObserver, steps: int) -> dict[str, object]:
     assert sorted(obs.executor) == list(range(steps + 1))
     assert summary["illegal_waypoints"] == 0
     assert summary["missed_waypoints"] == 0
+    # a clean run has no input error (issue 12: the repeated step 0 used to count as one)
+    assert summary["input_errors"] == 0, obs.executor[steps]
     for k in range(1, steps + 1):
         assert obs.executor[k]["exact_in_abstract"] == "True", k
         assert obs.exact[k] <= obs.abstract[k], k
@@ -265,7 +270,9 @@ def test_hostile_input_is_survived_and_counted(
     final = obs.executor[steps]
     assert int(final["input:malformed_pose"]) >= 2
     assert int(final["input:malformed_detection"]) >= 1
-    assert int(final["input:stale_step"]) >= 50  # a burst overruns the publisher's history
+    # the burst: stale pairs, and exact repeats dropped before they are deserialized
+    repeats = int(final.get("input:dropped_repeated_detection", "0"))
+    assert int(final["input:stale_step"]) + repeats >= 50
     sim_final = obs.sim[steps]
     assert int(sim_final["foreign_waypoints"]) >= 1 and sim_final["illegal_waypoints"] == "0"
     assert any(v["foreign_publishers"] == "/test_probe" for v in obs.sim_log)
@@ -310,6 +317,67 @@ def test_a_forged_pair_from_the_future_does_not_stall_the_run(
     final = obs.executor[steps]
     assert final["node"] != "" and final["exact_in_abstract"] == "True"
     assert forged_at and forged_at[0] < steps - 90
+
+
+#: The flood the red team sent (messages a second), from another process.
+FLOOD_RATE = 22_000
+FLOOD = Path(__file__).with_name("flood.py")
+
+
+@pytest.mark.parametrize(
+    ("topic", "kind"), [(topics.AGENT_POSE, "stale"), (topics.DETECTION, "nan")]
+)
+def test_a_flood_of_ignored_messages_does_not_stall_the_run(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    *,
+    solved: dict[str, Synthesized],
+    node_env: dict[str, str],
+    topic: str,
+    kind: str,
+) -> None:
+    """Issue 12: about 22 000 stale poses or NaN detections a second for 10 s made the
+    executor miss genuine messages. Another process floods at that rate for 5 s mid-run.
+    (Beyond about 45 000 a second on these machines the executor falls behind: the
+    waypoints come late. Only DDS security keeps strangers off the topic.)"""
+    s = solved["p5"]
+    flooded: list[str] = []
+
+    def attack(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
+        flood = subprocess.run(
+            [sys.executable, str(FLOOD), f"/{topic}", kind, "5", str(FLOOD_RATE)],
+            capture_output=True,
+            text=True,
+            env=node_env,
+            timeout=60,
+            check=False,
+        )
+        assert flood.returncode == 0, flood.stderr[-2000:]
+        flooded.append(flood.stdout.strip())
+
+    steps = 3000
+    obs = run_closed_loop(
+        launch,
+        probe,
+        s.world_path,
+        s.path,
+        steps,
+        during=attack,
+        policy="random",
+        seed=5,
+        timeout=180.0,
+        waypoint_timeout=2.0,  # the simulator's default (the other tests use 0.5 s)
+    )
+    sent = int(flooded[0])
+    print(
+        f"flood of {sent} {kind} messages on {topic}: sim {obs.sim[steps]} ex {obs.executor[steps]}"
+    )
+    assert sent >= FLOOD_RATE * 4
+    assert obs.sim[steps]["missed_waypoints"] == "0"
+    final = obs.executor[steps]
+    what = "pose" if kind == "stale" else "detection"
+    assert int(final[f"input:dropped_repeated_{what}"]) > 1000, final  # counted
 
 
 def test_identical_seeds_give_identical_runs(

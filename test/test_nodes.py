@@ -321,3 +321,36 @@ def test_a_startup_error_reaches_rosout(
     probe.wait_for(heard, 10.0, what="the startup error on /rosout")
     lines = [line for line in node.output().splitlines() if "/no/such/world.yaml" in line]
     assert len(lines) == 1 and "[sim_node]: error: " in lines[0], node.output()
+
+
+@pytest.mark.parametrize(
+    ("package", "name", "param", "content", "needle"),
+    [
+        ("surveillance_sim", "sim_node", "world", b"format: x\nname: \xff\n", "not UTF-8"),
+        ("surveillance_sim", "sim_node", "world", b'a: &x "lol"\nb: *x\n', "aliases"),
+        ("surveillance_synth", "executor_node", "strategy", b"[" * 100_000, "nested"),
+        ("surveillance_synth", "executor_node", "strategy", "\ufeff{}".encode("utf-16"), "UTF-8"),
+        ("surveillance_synth", "synthesis_node", "game", b"\x00\xff binary", "not UTF-8"),
+    ],
+)
+def test_hostile_files_given_to_nodes_end_in_one_line(
+    launch: Callable[..., NodeProcess],
+    tmp_path: Path,
+    *,
+    package: str,
+    name: str,
+    param: str,
+    content: bytes,
+    needle: str,
+) -> None:
+    path = tmp_path / ("f.yaml" if param == "world" else "f.json")
+    path.write_bytes(content)
+    args = ["-p", f"{param}:={path}"]
+    if name == "synthesis_node":
+        args += ["-p", "spec:=G p5"]
+    node = launch(package, name, ros_args=args)
+    assert node.popen.wait(30) == 2
+    out = node.output()
+    errors = [line for line in out.splitlines() if "error" in line]
+    assert len(errors) == 1 and needle in errors[0] and str(path) in errors[0], out
+    assert "Traceback" not in out

@@ -17,6 +17,7 @@ from collections.abc import Callable, Sequence
 from types import FrameType
 
 import rclpy
+import rclpy.logging
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -47,28 +48,26 @@ def node_name(class_name: str) -> str:
 def report_startup_error(
     name: str, message: str, node: Node | None = None, linger: float = 1.0
 ) -> None:
-    """One line through a node's logger, so it reaches ``/rosout`` as well as stderr.
+    """One line through the node's logger, so it reaches ``/rosout`` as well as stderr.
 
-    ``node`` is the node that failed, if it was built; otherwise a stand-in of the same
-    name logs the error. ``/rosout`` keeps the line for late joiners for a while
-    (transient-local); the node stays up to ``linger`` seconds for a ``/rosout``
-    subscriber to be discovered and take it.
+    ``node`` is the node that failed, if it was built. If it was not, the logger of its
+    name is used: a node that raised in its constructor has registered that logger's
+    ``/rosout`` publisher already, and it is alive while its exception is handled.
+    ``/rosout`` keeps the line for late joiners (transient-local) while the publisher
+    lives: the caller stays up to ``linger`` seconds for a subscriber to take it.
     """
-    try:
-        logger = node if node is not None else rclpy.create_node(name)
-    except Exception:
-        print(f"{name}: error: {message}", file=sys.stderr)
+    line = f"error: {message}"
+    if node is None:
+        rclpy.logging.get_logger(name).error(line)
+        if rclpy.ok():
+            time.sleep(min(linger, 0.5))
         return
-    try:
-        logger.get_logger().error(f"error: {message}")
-        end = time.monotonic() + linger
-        while time.monotonic() < end and logger.count_subscribers("/rosout") == 0:
-            time.sleep(0.02)
-        if logger.count_subscribers("/rosout"):
-            time.sleep(0.2)  # the subscriber takes the latched log message
-    finally:
-        if node is None:
-            logger.destroy_node()
+    node.get_logger().error(line)
+    end = time.monotonic() + linger
+    while time.monotonic() < end and node.count_subscribers("/rosout") == 0:
+        time.sleep(0.02)
+    if node.count_subscribers("/rosout"):
+        time.sleep(0.2)  # the subscriber takes the latched log message
 
 
 def ros_args_error(exc: Exception) -> str:

@@ -22,3 +22,16 @@ LATCHED = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+#: What the executor subscribes its inputs with: reliable, KEEP_LAST with a deep history.
+#: It takes its queues in batches (faster than a flood of 22 000 messages a second), so
+#: the history holds ten thousand messages while a genuine one waits behind a flood.
+#: KEEP_ALL was measured and refused: a full history rejects samples, and the reliable
+#: writer sends them again only at its next heartbeat, seconds later. History is not part
+#: of QoS matching: the publishers keep ``STEP``.
+INPUT = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10_000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)

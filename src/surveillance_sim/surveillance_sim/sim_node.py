@@ -247,7 +247,9 @@ class SimNode(Node):
         if now - looked > 0.2:
             expected = self.resolve_topic_name(self.executor_name).rstrip("/")
             infos = self.get_publishers_info_by_topic(self.waypoint_topic)
-            full = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in infos}
+            # a publisher discovered before its node's name shows no name yet: not judged
+            known = [i for i in infos if i.node_name and i.node_name != "_NODE_NAME_UNKNOWN_"]
+            full = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in known}
             names = sorted(n for n in full if n != expected)
             self._seen_publishers = (now, names)
         return names

@@ -43,6 +43,13 @@ log = logging.getLogger(__name__)
 #: A slot not filled yet (``None`` is "target not seen").
 MISSING = object()
 
+#: Evidence for a step more than this many steps after the last one decided came "long
+#: before" its step: genuine messages come in time (the simulator publishes step k+1 once
+#: it has the waypoint for k, or a timeout later; in rate mode an executor may lag a few
+#: steps), so such a pair is decided only once a message of it is repeated or replaced
+#: in time.
+EARLY = 8
+
 #: Counts that are not input errors: the simulator repeats step 0, runs restart.
 NOT_ERRORS = frozenset({"repeated_pose", "repeated_detection", "new_runs"})
 
@@ -80,6 +87,7 @@ class StepPairing:
         self.last: Decision | None = None
         self._ahead: dict[int, list[object]] = {}  # evidence for steps not decided yet
         self._behind: dict[int, list[object]] = {}  # other evidence for steps decided
+        self._early: dict[int, list[bool]] = {}  # which evidence ahead came long before
         self._history: OrderedDict[int, _Record] = OrderedDict()
 
     @property
@@ -103,6 +111,7 @@ class StepPairing:
     def reset(self) -> None:
         """Forget the run (a new one starts)."""
         self._ahead.clear()
+        self._early.clear()
         self._behind.clear()
         self._history.clear()
         self.executor.last_step = None
@@ -120,29 +129,54 @@ class StepPairing:
             self.counts["implausible_step"] += 1
             log.warning("%s for step %d after step %d: implausible, ignored", what, step, last)
             return []
-        if not self._fill(self._ahead, step, i, value, what):
+        early = last is not None and step > last + EARLY
+        if not self._fill(self._ahead, step, i, value, what, early=early):
             return []
         while len(self._ahead) > self.pending_limit:
-            del self._ahead[min(self._ahead)]
+            gone = min(self._ahead)
+            del self._ahead[gone]
+            self._early.pop(gone, None)
             self.counts["dropped_steps"] += 1
         return self._drain()
 
     def _fill(
-        self, slots: dict[int, list[object]], step: int, i: int, value: object, what: str
+        self,
+        slots: dict[int, list[object]],
+        step: int,
+        i: int,
+        value: object,
+        what: str,
+        *,
+        early: bool = False,
     ) -> bool:
-        """Put ``value`` in its slot; False for a repeat (counted)."""
+        """Put ``value`` in its slot; False for a repeat (counted).
+
+        For steps to come, ``early`` marks evidence that came long before its step
+        (:data:`EARLY`); a repeat that comes in time confirms it.
+        """
         slot = slots.setdefault(step, [MISSING, MISSING])
+        flags = self._early.setdefault(step, [False, False]) if slots is self._ahead else None
         if slot[i] is MISSING:
             slot[i] = value
+            if flags is not None:
+                flags[i] = early
             return True
         if slot[i] == value:
             self.counts[f"repeated_{what}"] += 1
+            if flags is not None and flags[i] and not early:
+                flags[i] = False  # confirmed in time
+                return True
             return False
         # two sources disagree about a step to come: the later one counts (evidence
-        # stamped ahead of time is what a forger can send early)
+        # stamped ahead of time is what a forger can send early), and the other half of
+        # the step, if it came early too, goes with the first
         self.counts[f"conflicting_{what}"] += 1
         log.warning("a second, different %s for step %d: it replaces the first", what, step)
         slot[i] = value
+        if flags is not None:
+            flags[i] = early
+            if flags[1 - i]:
+                slot[1 - i], flags[1 - i] = MISSING, False
         return True
 
     def _past(self, step: int, i: int, value: int | None, what: str) -> list[Answer]:
@@ -173,7 +207,10 @@ class StepPairing:
             return self._drain()
         if known is not None and (pose, seen) == (known.pose, known.seen):
             return []
-        before = self._history.get(step - 1)
+        # the last step decided in order before this one: the run this pair may continue
+        # (the agent stays where it was sent when the simulator timed out in between)
+        earlier = [k for k, r in self._history.items() if k < step and not r.jumped]
+        before = self._history[max(earlier)] if earlier else None
         if before is None or pose != before.decision.waypoint:
             log.warning("a pair for step %d after step %s: stale, ignored", step, last)
             return []
@@ -181,13 +218,14 @@ class StepPairing:
         # did not (forged, or from another run); go back to the state after step - 1
         log.warning("step %d continues the run, step %s did not: rolling back", step, last)
         self.counts["rolled_back"] += 1
-        undone = {k: r for k, r in self._history.items() if k >= step}
+        undone = {k: r for k, r in self._history.items() if k > before.decision.step}
         for k in undone:
             del self._history[k]
         self.executor.restore(before.after)
         self.last = before.decision
         # what was decided after ``step`` in order is evidence again, up to a jump
         self._ahead = {}
+        self._early.clear()
         for k, r in sorted(undone.items()):
             if r.jumped:
                 break
@@ -212,7 +250,13 @@ class StepPairing:
     def _drain(self) -> list[Answer]:
         out: list[Answer] = []
         while True:
-            ready = sorted(k for k, slot in self._ahead.items() if MISSING not in slot)
+            early = self._early
+            # complete, and none of it came long before its step unconfirmed
+            ready = sorted(
+                k
+                for k, slot in self._ahead.items()
+                if MISSING not in slot and not any(early.get(k, (False, False)))
+            )
             if not ready:
                 return out
             last = self.last_step
@@ -236,8 +280,13 @@ class StepPairing:
                     "steps %d..%d never came: going on from step %d", last + 1, nxt - 1, nxt
                 )
             for k in [k for k in self._ahead if k < nxt]:
-                del self._ahead[k]
+                # passed over: what came of them is kept apart, should they continue the run
+                slot = self._ahead.pop(k)
+                self._early.pop(k, None)
+                if jumped:
+                    self._behind[k] = slot
             pose, seen = self._ahead.pop(nxt)
+            self._early.pop(nxt, None)
             assert isinstance(pose, int) and (seen is None or isinstance(seen, int))
             answer = self._decide(nxt, pose, seen, jumped=jumped)
             if answer is not None:

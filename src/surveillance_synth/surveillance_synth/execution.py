@@ -49,12 +49,13 @@ from surveillance_synth.strategy import Strategy
 log = logging.getLogger(__name__)
 
 #: Belief states one recovery search may explore (a search runs when the executor is
-#: lost and has no plan for where it is).
-RECOVERY_STATES = 20_000
+#: lost and has no plan for where it is; about 50 ms).
+RECOVERY_STATES = 2_000
 
 #: Seconds one synthesis from the executor's belief state may take (when no plan back
-#: to the strategy exists).
-RESOLVE_SECONDS = 1.0
+#: to the strategy exists). The executor answers nothing meanwhile: two of them and the
+#: search stay under the simulator's shortest waypoint timeout in the tests (0.5 s).
+RESOLVE_SECONDS = 0.2
 
 #: What a lost executor keeps when its spec cannot be guaranteed from where it is: it
 #: finds the target again and again (then tries its spec from there).
@@ -117,6 +118,8 @@ class Executor:
         self.recovery_states = RECOVERY_STATES
         self.resolve_seconds = RESOLVE_SECONDS
         self.resolves = 0
+        #: decisions in a row made without a strategy node
+        self.lost_steps = 0
         self._base = strategy
         self._plan: dict[tuple[int, int], int] = {}
         self._plan_kind = ""
@@ -278,6 +281,7 @@ class Executor:
             waypoint = self.strategy.agents[self.node]
             abstract = self.gamma[self.node]
         self.agent = waypoint
+        self.lost_steps = self.lost_steps + 1 if self.node is None else 0
         return Decision(
             step, agent, waypoint, self.node, self.exact, abstract, faults, resynced, recovery
         )

@@ -37,15 +37,17 @@ BLOCK_AND_IMPORT = textwrap.dedent(
 )
 
 
-def test_core_imports_without_rclpy() -> None:
+def run_python(code: str) -> subprocess.CompletedProcess[str]:
+    """``code`` in a fresh interpreter (nothing imported yet); it must exit 0."""
     out = subprocess.run(
-        [sys.executable, "-c", BLOCK_AND_IMPORT],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=120, check=False
     )
     assert out.returncode == 0, out.stdout + out.stderr
+    return out
+
+
+def test_core_imports_without_rclpy() -> None:
+    out = run_python(BLOCK_AND_IMPORT)
     assert int(out.stdout.strip()) >= 1
 
 
@@ -81,12 +83,5 @@ CHECKERS_WITHOUT_SOLVER = textwrap.dedent(
 
 def test_strategies_counterexamples_and_their_checks_load_without_the_solver() -> None:
     """The executor and ``verify`` read and check answers with code independent of the engines."""
-    out = subprocess.run(
-        [sys.executable, "-c", CHECKERS_WITHOUT_SOLVER],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
-    assert out.returncode == 0, out.stdout + out.stderr
+    out = run_python(CHECKERS_WITHOUT_SOLVER)
     assert out.stdout.strip() == "", out.stdout

@@ -17,7 +17,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from surveillance_synth.cegar import synthesize
-from surveillance_synth.evidence import Answer, StepPairing
+from surveillance_synth.evidence import EARLY, Answer, StepPairing
 from surveillance_synth.execution import Executor
 from surveillance_synth.game import SurveillanceGame, load_game
 from surveillance_synth.spec import parse_spec
@@ -43,6 +43,13 @@ class Run:
     waypoints: list[int]
     nodes: list[int | None]
     exact: list[int]
+
+
+def executor() -> Executor:
+    """An executor for the tests of pairing: recovery by search only (no synthesis)."""
+    ex = Executor(strategy())
+    ex.resolve_seconds = 0.0
+    return ex
 
 
 def genuine_run(steps: int, seed: int) -> Run:
@@ -77,7 +84,7 @@ def decided(answers: list[Answer]) -> dict[int, int]:
 
 def test_in_order_messages_give_the_executors_own_decisions() -> None:
     run = genuine_run(40, 1)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     answers = []
     for k in range(40):
         answers += pairing.pose(k, run.poses[k])
@@ -107,7 +114,7 @@ def test_pair_order_repeats_and_stale_pairs_change_nothing(
     """Each step's two messages either way round, identical repeats of earlier messages and
     stale pairs that do not continue the run: the same decisions, each step once."""
     run = genuine_run(30, seed)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     answers: list[Answer] = []
     extra = sorted(repeats)
     junk = sorted(stale)
@@ -143,7 +150,7 @@ def test_a_forged_pair_from_the_future_does_not_take_the_run(
     sent (so the executor takes it): the next genuine pair rolls it back, and every genuine
     step after it is answered as in the run without the forgery."""
     run = genuine_run(30, seed)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     answers: list[Answer] = []
     for k in range(30):
         if k == at:
@@ -159,13 +166,15 @@ def test_a_forged_pair_from_the_future_does_not_take_the_run(
         assert latest[k].node == run.nodes[k]
         assert pairing.last_step == k
     assert {k: w for k, w in decided(answers).items() if k < 30} == dict(enumerate(run.waypoints))
-    assert pairing.counts["jumps"] >= 1
-    assert pairing.counts["rolled_back"] >= 1
+    if ahead > EARLY:  # long before its step: never decided, so nothing to roll back
+        assert pairing.counts["jumps"] == 0 and pairing.counts["rolled_back"] == 0
+    else:  # taken (the agent was where it was sent), then rolled back
+        assert pairing.counts["jumps"] >= 1 and pairing.counts["rolled_back"] >= 1
 
 
 def test_the_finding_a_pair_90_steps_ahead_then_90_genuine_steps() -> None:
     run = genuine_run(100, 7)
-    pairing = StepPairing(Executor(strategy()), max_gap=100)
+    pairing = StepPairing(executor(), max_gap=100)
     for k in range(5):
         pairing.pose(k, run.poses[k])
         pairing.detection(k, run.seen[k])
@@ -175,13 +184,14 @@ def test_the_finding_a_pair_90_steps_ahead_then_90_genuine_steps() -> None:
     for k in range(5, 100):
         answered += pairing.pose(k, run.poses[k]) + pairing.detection(k, run.seen[k])
     assert decided(answered) == {k: run.waypoints[k] for k in range(5, 100)}
-    # the two messages of step 5 came after the forged step 95: then the run went on
-    assert pairing.counts["rolled_back"] == 1 and pairing.counts["stale_step"] == 2
+    # the forged step 95 came long before its step: held, never decided, and replaced by
+    # the genuine messages of step 95 when they came
+    assert pairing.counts["jumps"] == 0 and pairing.counts["stale_step"] == 0
 
 
 def test_a_pair_ahead_waits_for_the_next_unless_the_agent_is_where_it_was_sent() -> None:
     run = genuine_run(12, 3)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     for k in range(4):
         pairing.pose(k, run.poses[k])
         pairing.detection(k, run.seen[k])
@@ -203,7 +213,7 @@ def test_a_forged_pair_held_ahead_gives_way_to_the_genuine_one() -> None:
     """Forged early for step 10 (the pose not where the agent will be sent): held, then
     the genuine messages of step 10 replace it when they come."""
     run = genuine_run(14, 4)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     pairing.pose(0, run.poses[0])
     pairing.detection(0, run.seen[0])
     wrong = next(a for a in range(GAME.n_agent) if a not in (run.poses[10], run.waypoints[0]))
@@ -217,7 +227,7 @@ def test_a_forged_pair_held_ahead_gives_way_to_the_genuine_one() -> None:
 
 def test_step_0_repeats_are_answered_again_and_are_not_errors() -> None:
     run = genuine_run(3, 0)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     first = pairing.pose(0, run.poses[0]) + pairing.detection(0, run.seen[0])
     assert len(first) == 1
     for _ in range(3):  # the simulator repeats step 0 until it hears the answer
@@ -229,7 +239,7 @@ def test_step_0_repeats_are_answered_again_and_are_not_errors() -> None:
 
 def test_a_complete_step_0_after_later_steps_starts_a_new_run() -> None:
     run = genuine_run(8, 2)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     for k in range(8):
         pairing.pose(k, run.poses[k])
         pairing.detection(k, run.seen[k])
@@ -242,7 +252,7 @@ def test_a_complete_step_0_after_later_steps_starts_a_new_run() -> None:
 
 def test_joining_a_run_under_way_and_conflicting_messages() -> None:
     run = genuine_run(10, 5)
-    pairing = StepPairing(Executor(strategy()))
+    pairing = StepPairing(executor())
     got = pairing.pose(6, run.poses[6]) + pairing.detection(6, run.seen[6])
     assert [a.decision.step for a in got] == [6]  # a restarted executor joins at once
     # two different poses for step 7: the later one counts
@@ -256,7 +266,7 @@ def test_joining_a_run_under_way_and_conflicting_messages() -> None:
 
 @pytest.mark.parametrize("step", [-1, -(10**9)])
 def test_negative_and_implausible_steps_are_counted(step: int) -> None:
-    pairing = StepPairing(Executor(strategy()), max_gap=10)
+    pairing = StepPairing(executor(), max_gap=10)
     assert pairing.pose(step, 0) == []
     pairing.pose(0, GAME.agent_initial)
     pairing.detection(0, None)

@@ -15,12 +15,15 @@ from __future__ import annotations
 import sys
 import time
 from collections import Counter
-from typing import Any
+from typing import Any, Literal
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
+from rclpy.subscription import Subscription
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import (
@@ -48,6 +51,22 @@ from surveillance_synth.execution import (
 from surveillance_synth.inputs import load_strategy
 
 PENDING_LIMIT = 16
+#: Messages taken from a subscription's queue in one callback.
+DRAIN_BATCH = 4096
+#: Messages remembered to drop exact repeats without deserializing them.
+RECENT = 256
+#: Seconds between two repeated answers to a repeated step 0 (a flood of them is not
+#: answered with a flood).
+AGAIN_PERIOD = 0.02
+
+
+def _passed(data: bytes, last: int | None) -> bool:
+    """Whether a serialized stamped message is for a step before ``last`` (or 0 after 0)."""
+    if last is None or len(data) < 8:
+        return False
+    order: Literal["little", "big"] = "little" if data[1] & 1 else "big"
+    step = int.from_bytes(data[4:8], order, signed=True)
+    return step < last or (step == last and last > 0)
 
 
 class ExecutorNode(Node):
@@ -104,8 +123,15 @@ class ExecutorNode(Node):
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP)
         self.diagnostics = Diagnostics(self)
         self.create_subscription(OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED)
-        self.create_subscription(PoseStamped, topics.AGENT_POSE, self._on_pose, qos.STEP)
-        self.create_subscription(PointStamped, topics.DETECTION, self._on_detection, qos.STEP)
+        # raw: a message is deserialized only when it is not a repeat of one just seen
+        self.sub_pose = self.create_subscription(
+            PoseStamped, topics.AGENT_POSE, self._on_pose, qos.INPUT, raw=True
+        )
+        self.sub_detection = self.create_subscription(
+            PointStamped, topics.DETECTION, self._on_detection, qos.INPUT, raw=True
+        )
+        self._recent: dict[bytes, None] = {}
+        self._again_at = 0.0
         self.get_logger().info(
             f"strategy {path}: {len(self.runner.strategy)} nodes, spec {self.runner.spec.text}"
         )
@@ -139,11 +165,50 @@ class ExecutorNode(Node):
         self.geometry, self.obstacles = geometry, obstacles
         self.get_logger().info(f"map {geometry.rows}x{geometry.cols}, cell {geometry.cell_size} m")
 
-    def _on_pose(self, msg: PoseStamped) -> None:
-        self._evidence(msg, pose=True)
+    def _on_pose(self, data: bytes) -> None:
+        self._take(self.sub_pose, data, PoseStamped, pose=True)
 
-    def _on_detection(self, msg: PointStamped) -> None:
-        self._evidence(msg, pose=False)
+    def _on_detection(self, data: bytes) -> None:
+        self._take(self.sub_detection, data, PointStamped, pose=False)
+
+    def _take(self, sub: Subscription, data: bytes, msg_type: type, *, pose: bool) -> None:
+        """Take ``data``, then what else is queued on ``sub`` (at most :data:`DRAIN_BATCH`).
+
+        Taking the queue in one callback skips the executor's cost per message, and a
+        message whose bytes repeat one of the last :data:`RECENT` is dropped before it
+        is deserialized (counted): a flood of one message costs a dictionary look-up each,
+        so the genuine messages behind it are reached in time.
+        """
+        what = "pose" if pose else "detection"
+        recent, dropped = self._recent, 0
+        try:
+            with sub.handle:
+                for _ in range(DRAIN_BATCH):
+                    # exact repeats of a past step are dropped here; the step to come and a
+                    # repeated step 0 (answered again) go on to the pairing
+                    if data in recent and _passed(data, self.pairing.last_step):
+                        dropped += 1
+                    else:
+                        self._fresh(data, msg_type, pose=pose)
+                    got = sub.handle.take_message(msg_type, True)
+                    if got is None:
+                        break
+                    data = got[0]
+        except InvalidHandle:  # destroyed at shutdown: nothing more to take
+            pass
+        self.counts[f"dropped_repeated_{what}"] += dropped
+
+    def _fresh(self, data: bytes, msg_type: type, *, pose: bool) -> None:
+        what = "pose" if pose else "detection"
+        self._recent[data] = None
+        if len(self._recent) > RECENT:
+            del self._recent[next(iter(self._recent))]
+        try:
+            msg = deserialize_message(data, msg_type)
+        except Exception as exc:  # bytes that are no such message
+            self._reject(what, exc)
+            return
+        self._evidence(msg, pose=pose)
 
     def _evidence(self, msg: Any, *, pose: bool) -> None:
         """Check a pose or detection message, then hand it to the step pairing."""
@@ -167,6 +232,12 @@ class ExecutorNode(Node):
         else:
             answers = self.pairing.detection(step, loc)
         for answer in answers:
+            if answer.again:
+                now = time.monotonic()
+                if now - self._again_at < AGAIN_PERIOD:
+                    self.counts["dropped_repeated_answer"] += 1
+                    continue
+                self._again_at = now
             self._publish(answer.decision, again=answer.again, decide_s=time.perf_counter() - start)
 
     # -- output ---------------------------------------------------------------------
