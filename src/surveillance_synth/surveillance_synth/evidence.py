@@ -14,11 +14,13 @@ clock on its own:
 - a pair from further ahead is decided (the gap counted) when its pose is where the
   executor last sent the agent, and otherwise held until the pair after it is in too
   (the source has moved on: the steps between were lost);
-- a pair for a step already passed, whose pose is where the executor sent the agent
-  the step before, continues the executor's own run: when it differs from what was
-  decided at that step (or the step was jumped over), the executor was led astray by
-  messages that did not continue its run, and it rolls back to its state after the
-  step before and decides the genuine pair;
+- a pair for a step already passed, whose pose is where the executor sent the agent at
+  the last step it decided in order before it, continues the executor's own run: when
+  it differs from what was decided at that step (or the step was jumped over), the
+  executor was led astray by messages that did not continue its run, and it rolls back
+  to its state after that step and decides the genuine pair;
+- evidence that comes more than :data:`EARLY` steps before its step is held until a
+  message of that step is repeated or replaced in time;
 - a complete pair for step 0 after later steps starts a new run; the simulator repeats
   step 0 until it hears a waypoint for it, and each repeat gets the same answer again;
 - an identical repeat of a message is counted, not an error; a second, different
@@ -214,8 +216,8 @@ class StepPairing:
         if before is None or pose != before.decision.waypoint:
             log.warning("a pair for step %d after step %s: stale, ignored", step, last)
             return []
-        # the pair continues the executor's own run from step - 1: what came after it
-        # did not (forged, or from another run); go back to the state after step - 1
+        # the pair continues the executor's own run from ``before``: what came after it
+        # did not (forged, or from another run); go back to the state after ``before``
         log.warning("step %d continues the run, step %s did not: rolling back", step, last)
         self.counts["rolled_back"] += 1
         undone = {k: r for k, r in self._history.items() if k > before.decision.step}
