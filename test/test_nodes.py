@@ -15,6 +15,7 @@ from nav_msgs.msg import OccupancyGrid
 from rcl_interfaces.msg import Log
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock
 
 from ros_harness import (
     DomainLease,
@@ -354,3 +355,33 @@ def test_hostile_files_given_to_nodes_end_in_one_line(
     errors = [line for line in out.splitlines() if "error" in line]
     assert len(errors) == 1 and needle in errors[0] and str(path) in errors[0], out
     assert "Traceback" not in out
+
+
+def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    """Issue 13: /clock (rosgraph_msgs/Clock) carries each step's stamp, k seconds at step k."""
+    s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
+    clocks = probe.subscribe(topics.CLOCK, Clock, qos.CLOCK)
+    poses = probe.subscribe(topics.AGENT_POSE, PoseStamped, qos.STEP)
+    executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=20, wait_subscribers=0),
+    )
+    probe.wait_for(
+        lambda: any(c.clock.sec == 20 for c in clocks),
+        60.0,
+        what="/clock at step 20",
+        watch=[sim, executor],
+    )
+    seen = [c.clock.sec for c in clocks]
+    assert all(c.clock.nanosec == 0 for c in clocks)
+    # the latest time only (depth 1): some steps may be overtaken, never out of order,
+    # and each time is the stamp of a step's messages
+    assert seen == sorted(seen) and len(set(seen)) >= 5
+    probe.wait_for(lambda: any(p.header.stamp.sec == 20 for p in poses), 10.0, what="pose 20")
+    assert set(seen) <= {p.header.stamp.sec for p in poses}
+    for proc in (sim, executor):
+        stop_cleanly(proc)

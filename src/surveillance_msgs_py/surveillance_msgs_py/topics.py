@@ -41,6 +41,12 @@ SYNTHESIS_SUMMARY: Final = "surveillance/synthesis/summary"
 #: recorders do not record each other unless asked to.
 RECORDER_STATUS: Final = "surveillance/recorder/status"
 
+#: ``rosgraph_msgs/Clock``: simulated time from ``sim_node``, each step's stamp (step k
+#: is k seconds), so nodes and tools run with ``use_sim_time:=true`` agree with the
+#: messages. Absolute, as ROS 2 expects it; not in ALL_TOPICS (a recorder records it
+#: when asked to).
+CLOCK: Final = "/clock"
+
 #: ``std_srvs/Trigger`` service: put the simulation back at its initial state.
 SIM_RESET: Final = "surveillance/sim/reset"
 

@@ -26,12 +26,13 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
 from surveillance_msgs_py.diagnostics import Diagnostics
-from surveillance_msgs_py.grid import GridGeometry, MessageError
+from surveillance_msgs_py.grid import GridGeometry, MessageError, step_stamp
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import (
     MAX_INT,
@@ -147,6 +148,8 @@ class SimNode(Node):
         self._seen_publishers: tuple[float, list[str]] = (-1.0, [])
 
         self.pub_map = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED)
+        # simulated time: /clock is each step's stamp, so use_sim_time nodes and tools agree
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK)
         self.pub_pose = self.create_publisher(PoseStamped, topics.AGENT_POSE, qos.STEP)
         self.pub_det = self.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
         self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
@@ -175,6 +178,7 @@ class SimNode(Node):
         r = self.stepper.record
         g = self.geometry
         cell = self.cells
+        self.pub_clock.publish(Clock(clock=step_stamp(r.step)))
         self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
         self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
         seen = None if r.seen is None else cell[r.seen]

@@ -83,7 +83,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     solve = verbs.add_parser("solve", help="synthesize a strategy or prove there is none")
     solve.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
-    solve.add_argument("--spec", required=True, help="specification, e.g. 'G p5 & GF goal'")
+    solve.add_argument(
+        "--spec", help="specification, e.g. 'G p5 & GF goal' (default: the world file's spec)"
+    )
     solve.add_argument(
         "--partition",
         help="initial partition: a JSON file listing blocks, or a partition of the world file",
@@ -134,7 +136,7 @@ def _check_output(path: Path, option: str) -> None:
 def _solve(args: argparse.Namespace) -> int:
     started = time.perf_counter()
     # what costs nothing to check comes first: the spec, the limits, the output folder
-    spec = parse_spec(args.spec)
+    spec = parse_spec(args.spec) if args.spec is not None else None
     for name in ("max_rounds", "max_states", "time_limit"):
         value = getattr(args, name)
         if value is not None and not (value > 0 and math.isfinite(value)):
@@ -142,6 +144,10 @@ def _solve(args: argparse.Namespace) -> int:
     if args.strategy_out is not None:
         _check_output(args.strategy_out, "--strategy-out")
     game, world = load_any(args.game)
+    if spec is None:
+        if world is None or not world.spec:
+            raise InputError(f"--spec: required, {args.game} has no spec of its own")
+        spec = parse_spec(world.spec)
     spec.check_labels(game)
     partition = load_partition(args.partition, game, world) if args.partition else None
     limited: RoundLimitError | None = None

@@ -11,6 +11,8 @@ import pytest
 
 from synth_testlib import PAPER5X5, run_cli
 
+WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"
+
 
 def reference() -> dict[str, Any]:
     data: dict[str, Any] = json.loads(PAPER5X5.read_text())
@@ -358,3 +360,13 @@ def test_undecodable_or_unconstructible_input_is_one_line(
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert expected in proc.stderr and str(path) in proc.stderr
+
+
+def test_solve_takes_the_world_files_spec_when_none_is_given() -> None:
+    """Issue 13: ``solve WORLD`` said ``required: --spec`` though the world has one."""
+    proc = run_cli("solve", WORLDS / "case1.yaml", "--partition", "p7", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["spec"] == "GF p1 & GF goal"
+    proc = run_cli("solve", PAPER5X5)  # a game file has no spec of its own
+    assert proc.returncode == 2 and "--spec: required" in proc.stderr
+    assert proc.stderr.count("\n") == 1
