@@ -16,6 +16,7 @@ from surveillance_synth.cegar import Result, synthesize
 from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.errors import InputError
 from surveillance_synth.execution import Executor
+from surveillance_synth.kstar import least_k
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.world import load_world
 
@@ -187,3 +188,31 @@ def test_a_lost_executor_gets_back_on_a_strategy_whatever_the_target_does(policy
         back, held = _lose_three_steps(policy, seed, recover=True)
         assert back is not None and back <= 3, (seed, back)
         assert held, seed  # from there on the guarantee holds again, checked every step
+
+
+def test_kstar_is_proved_by_replay_too() -> None:
+    """Issue 13: the least K's counterexample at K*-1, replayed by the simulator's target
+    against the strategy at K*, breaks the bound K*-1 within its depth; the strategy
+    keeps K* all the while."""
+    answer = least_k(GAME, "G p{K}")
+    assert answer.k_star is not None and answer.k_star > 1 and answer.proved
+    assert answer.at is not None and answer.below is not None
+    strategy, cex = answer.at.result.strategy, answer.below.result.counterexample
+    assert strategy is not None and cex is not None
+    depth = cex.depth()
+    assert depth is not None
+    policy = make_policy("replay", GAME, 0, COORDS, counterexample=cex)
+    sim = Simulation(GAME, policy)
+    ex = Executor(strategy)
+    r = sim.reset()
+    ex.observe(0, r.agent, r.seen)
+    worst = 0
+    for k in range(1, depth + 1):
+        r = sim.advance()
+        d = ex.observe(k, r.agent, r.seen)
+        assert d is not None
+        worst = max(worst, ex.unknown(d))
+        assert ex.unknown(d) <= answer.k_star
+        sim.apply(d.waypoint)
+    assert worst > answer.k_star - 1
+    assert policy.deviations == 0  # type: ignore[attr-defined]

@@ -2,6 +2,7 @@
 
 - ``solve GAME --spec SPEC [--partition FILE] [--strategy-out FILE] [--json]``
 - ``verify GAME STRATEGY|COUNTEREXAMPLE --spec SPEC [--json]``
+- ``kstar GAME [--spec-form 'G p{K}'] [--json]``: the least K, proved both ways
 - ``export WORLD``
 
 GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world file;
@@ -35,6 +36,7 @@ from surveillance_synth.errors import InputError, StrategyError, one_line, shown
 from surveillance_synth.files import load_json
 from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.inputs import load_any, load_partition
+from surveillance_synth.kstar import Check, least_k, spec_at
 from surveillance_synth.progress import progress_display
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.strategy import FORMAT as STRATEGY_FORMAT
@@ -111,6 +113,20 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("--spec", required=True, help="specification to check")
     verify.add_argument("--json", action="store_true", help="print one JSON object")
+
+    kstar = verbs.add_parser(
+        "kstar", help="the least K for which a spec form such as 'G p{K}' is realizable"
+    )
+    kstar.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
+    kstar.add_argument(
+        "--spec-form", default="G p{K}", help="the spec with {K} for the bound (default 'G p{K}')"
+    )
+    kstar.add_argument("--strategy-out", type=Path, help="write the strategy at K* here")
+    kstar.add_argument(
+        "--counterexample-out", type=Path, help="write the counterexample at K*-1 here"
+    )
+    kstar.add_argument("--json", action="store_true", help="print one JSON object")
+    kstar.add_argument("--time-limit", type=float, help="give up after this many seconds")
 
     export = verbs.add_parser("export", help="print the surveillance-game/1 form of a world")
     export.add_argument("world", type=Path, help="surveillance-world/1 grid-world file")
@@ -198,6 +214,74 @@ def _solve(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _kstar(args: argparse.Namespace) -> int:
+    started = time.perf_counter()
+    spec_at(args.spec_form, 1)
+    if args.time_limit is not None and not (args.time_limit > 0 and math.isfinite(args.time_limit)):
+        raise InputError(f"--time-limit: expected a positive number, got {args.time_limit}")
+    for option, path in (
+        ("--strategy-out", args.strategy_out),
+        ("--counterexample-out", args.counterexample_out),
+    ):
+        if path is not None:
+            _check_output(path, option)
+    game, _ = load_any(args.game)
+    spec_at(args.spec_form, 1).check_labels(game)
+    try:
+        answer = least_k(game, args.spec_form, time_limit=args.time_limit, started=started)
+    except RoundLimitError as exc:
+        if args.json:
+            print(json.dumps({"form": args.spec_form, "k_star": None, **exc.stats}))
+        _say(str(exc))
+        return EXIT_LIMIT
+    out = answer.to_json()
+    for path, check, key in (
+        (args.strategy_out, answer.at, "strategy"),
+        (args.counterexample_out, answer.below, "counterexample"),
+    ):
+        if path is None or check is None:
+            continue
+        try:
+            if key == "strategy":
+                assert check.result.strategy is not None
+                check.result.strategy.write(path)
+            else:
+                data = {"spec": check.spec, **check.result.to_json()}
+                files.write_atomic(path, json.dumps(data, separators=(",", ":")) + "\n")
+        except OSError as exc:
+            raise InputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        out[key]["file"] = str(path)
+    if args.json:
+        print(json.dumps(out))
+    elif answer.k_star is None:
+        below = answer.below
+        assert below is not None
+        print(
+            f"{args.spec_form}: no K up to {game.n_target} is realizable "
+            f"({below.spec} has a counterexample, {_checked(below)})"
+        )
+    else:
+        at = answer.at
+        assert at is not None
+        print(f"{args.spec_form}: K* = {answer.k_star}")
+        print(
+            f"  {at.spec}: realizable, strategy of {len(at.result.strategy or [])} nodes, "
+            f"{_checked(at)}, {at.seconds:.3f} s"
+        )
+        if answer.below is not None:
+            b = answer.below
+            nodes = len(b.result.counterexample or [])
+            print(
+                f"  {b.spec}: unrealizable, counterexample of {nodes} nodes, "
+                f"{_checked(b)}, {b.seconds:.3f} s"
+            )
+    return EXIT_OK if answer.proved else EXIT_FAILED
+
+
+def _checked(check: Check) -> str:
+    return "verified" if check.verdict is not None and check.verdict.ok else "NOT verified"
+
+
 def _export(args: argparse.Namespace) -> int:
     world = load_world(args.world)
     sys.stdout.write(json.dumps(world.to_game().to_json(), separators=(",", ":")))
@@ -261,7 +345,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     if args.verb is None:
-        _say("error: a verb is expected: solve, verify or export (--help says more)")
+        _say("error: a verb is expected: solve, verify, kstar or export (--help says more)")
         return EXIT_BAD_INPUT
     for option, name, value in (
         ("--max-locations", "SURVEILLANCE_MAX_LOCATIONS", args.max_locations),
@@ -273,7 +357,7 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return EXIT_BAD_INPUT
             os.environ[name] = str(value)
     try:
-        verb = {"solve": _solve, "export": _export, "verify": _verify}[args.verb]
+        verb = {"solve": _solve, "export": _export, "verify": _verify, "kstar": _kstar}[args.verb]
         status = verb(args)
         sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
         return status

@@ -370,3 +370,46 @@ def test_solve_takes_the_world_files_spec_when_none_is_given() -> None:
     proc = run_cli("solve", PAPER5X5)  # a game file has no spec of its own
     assert proc.returncode == 2 and "--spec: required" in proc.stderr
     assert proc.stderr.count("\n") == 1
+
+
+@pytest.mark.parametrize("form", ["G p{K}", "GF p{K}"])
+def test_kstar_is_the_least_k_and_both_answers_are_proofs(form: str, tmp_path: Path) -> None:
+    """Issue 13: ``kstar`` finds the least K and proves it both ways (CONTRACT §6 sight)."""
+    from surveillance_synth.cegar import synthesize
+    from surveillance_synth.game import load_game
+    from surveillance_synth.kstar import spec_at
+
+    game = load_game(PAPER5X5)
+    least = next(
+        k for k in range(1, game.n_target + 1) if synthesize(game, spec_at(form, k)).realizable
+    )
+    strategy, cex = tmp_path / "s.json", tmp_path / "c.json"
+    proc = run_cli(
+        "kstar", PAPER5X5, "--spec-form", form, "--json",
+        "--strategy-out", strategy, "--counterexample-out", cex,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert answer["k_star"] == least and answer["proved"] is True
+    assert answer["strategy"]["verified"] is True and answer["strategy"]["k"] == least
+    at = form.replace("{K}", str(least))
+    assert run_cli("verify", PAPER5X5, strategy, "--spec", at).returncode == 0
+    if least > 1:
+        below = form.replace("{K}", str(least - 1))
+        assert answer["counterexample"]["verified"] is True
+        verdict = run_cli("verify", PAPER5X5, cex, "--spec", below)
+        assert verdict.returncode == 0 and verdict.stdout.startswith("OK"), verdict.stdout
+        # the same counterexample does not refute the spec at K*
+        assert run_cli("verify", PAPER5X5, cex, "--spec", at).returncode == 1
+    else:
+        assert answer["counterexample"] is None and not cex.exists()
+
+
+@pytest.mark.parametrize(
+    ("form", "expected"),
+    [("G p5", "no {K}"), ("G goal & {K}", "p{K}"), ("G p{K} & GF nolabel", "nolabel")],
+)
+def test_kstar_refuses_a_bad_form_in_one_line(form: str, expected: str) -> None:
+    proc = run_cli("kstar", PAPER5X5, "--spec-form", form)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and expected in proc.stderr
