@@ -24,6 +24,7 @@ setup(
             "player_node = surveillance_sim.player_node:main",
             "report = surveillance_sim.report:main",
             "recover_bag = surveillance_sim.bag:main",
+            "simulate = surveillance_sim.simulate:main",
         ],
     },
 )

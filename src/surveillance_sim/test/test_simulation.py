@@ -5,6 +5,7 @@ from __future__ import annotations
 import functools
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -216,3 +217,42 @@ def test_kstar_is_proved_by_replay_too() -> None:
         sim.apply(d.waypoint)
     assert worst > answer.k_star - 1
     assert policy.deviations == 0  # type: ignore[attr-defined]
+
+
+def test_simulate_runs_the_strategy_and_the_baselines_on_the_same_seeds(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 13: many seeded runs in process; the strategy never breaks its bound."""
+    from surveillance_sim.simulate import main
+
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    path = tmp_path / "p5.json"
+    p5.write(path)
+    cex = tmp_path / "p2.json"
+    cex.write_text(json.dumps(solve("G p2").to_json()))
+    args = [str(WORLDS / "paper5x5.yaml"), str(path), "--runs", "8", "--steps", "150"]
+    assert main([*args, "--counterexample", str(cex), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert set(out["results"]) == {"random", "evasive", "goal", "replay"}
+    for by in out["results"].values():
+        assert set(by) == {"strategy", "greedy", "random"}
+        assert by["strategy"]["G_broke_in_runs"] == {"p5": 0}
+        assert by["strategy"]["largest_exact_unknown"] <= 5
+        assert all(t["runs"] == 8 and t["steps"] == 8 * 150 for t in by.values())
+    # the same seeds give the same table
+    assert main([*args, "--counterexample", str(cex), "--json"]) == 0
+    again = json.loads(capsys.readouterr().out)
+
+    def strip(results: dict[str, Any]) -> dict[str, Any]:
+        return {
+            p: {a: {k: v for k, v in t.items() if k != "steps_per_second"} for a, t in by.items()}
+            for p, by in results.items()
+        }
+
+    assert strip(again["results"]) == strip(out["results"])
+    # a strategy for another game is refused in one line
+    other = tmp_path / "other.json"
+    other.write_text(path.read_text().replace('"initial":4', '"initial":9', 1))
+    assert main([str(WORLDS / "paper5x5.yaml"), str(other)]) == 2
+    assert capsys.readouterr().err.count("\n") == 1

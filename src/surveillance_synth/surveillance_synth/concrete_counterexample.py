@@ -111,6 +111,8 @@ class ConcreteCounterexample:
         """
         if isinstance(data, Mapping) and "counterexample" in data:
             data = data["counterexample"]
+        elif isinstance(data, Mapping) and data.get("realizable") is True:
+            raise InputError("counterexample: the answer is realizable, it holds none")
         where = "counterexample"
         if not isinstance(data, Mapping):
             raise InputError(f"{where}: expected an object")
