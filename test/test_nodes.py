@@ -109,6 +109,7 @@ def test_installed_node_starts_and_exits_cleanly(
         ("sim_node", ["-p", "world:=/no/such/world.yaml"], "/no/such/world.yaml"),
         ("sim_node", ["-p", "policy:=teleport"], "policy"),
         ("sim_node", ["-p", "seed:=minus"], "seed"),
+        ("sim_node", ["-p", "frame_id:=/bad frame"], "frame_id"),
         ("executor_node", [], "strategy"),
         ("executor_node", ["-p", "strategy:=/no/such.json"], "/no/such.json"),
         ("synthesis_node", [], "game"),
@@ -384,4 +385,51 @@ def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
     probe.wait_for(lambda: any(p.header.stamp.sec == 20 for p in poses), 10.0, what="pose 20")
     assert set(seen) <= {p.header.stamp.sec for p in poses}
     for proc in (sim, executor):
+        stop_cleanly(proc)
+
+
+def test_two_drones_side_by_side_in_their_own_namespaces_and_frames(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    """Issue 13: ``frame_id`` on every node; two runs under /drone1 and /drone2 at once."""
+    s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
+    statuses: dict[str, list[DiagnosticStatus]] = {}
+    poses: dict[str, list[PoseStamped]] = {}
+    procs = []
+    for drone in ("drone1", "drone2"):
+        ns = ["-r", f"__ns:=/{drone}", "-p", f"frame_id:={drone}/map"]
+        statuses[drone] = probe.subscribe(
+            f"/{drone}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP
+        )
+        poses[drone] = probe.subscribe(f"/{drone}/{topics.AGENT_POSE}", PoseStamped, qos.STEP)
+        probe.subscribe(f"/{drone}/{topics.SIM_STATUS}", DiagnosticStatus, qos.STEP)
+        executor = launch(
+            "surveillance_synth", "executor_node", ros_args=[*ns, "-p", f"strategy:={s.path}"]
+        )
+        procs.append(executor)
+        status_topic = f"/{drone}/{topics.EXECUTOR_STATUS}"
+        probe.wait_for(  # heard before its run starts: lockstep runs 30 steps in a second
+            lambda topic=status_topic: probe.node.count_publishers(topic) >= 1,
+            20.0,
+            what=f"{drone}'s executor",
+            watch=[executor],
+        )
+        procs.append(
+            launch(
+                "surveillance_sim",
+                "sim_node",
+                ros_args=[*ns, *sim_args(WORLDS / "paper5x5.yaml", max_steps=30, seed=7)],
+            )
+        )
+
+    def done(drone: str) -> bool:
+        return any(from_status(m)["step"] == "30" for m in statuses[drone])
+
+    probe.wait_for(lambda: done("drone1") and done("drone2"), 60.0, what="both runs", watch=procs)
+    for drone in ("drone1", "drone2"):
+        assert {p.header.frame_id for p in poses[drone]} == {f"{drone}/map"}
+        steps = {int(from_status(m)["step"]) for m in statuses[drone]}
+        assert set(range(31)) <= steps
+        assert all(from_status(m)["exact_in_abstract"] == "True" for m in statuses[drone][1:])
+    for proc in procs:
         stop_cleanly(proc)

@@ -30,15 +30,15 @@ IN_BELIEF = 100
 UNKNOWN = -1
 
 
-def _check_frame(frame_id: str) -> None:
-    if frame_id != FRAME:
-        raise MessageError(f"header.frame_id: expected '{FRAME}', got '{frame_id}'")
+def _check_frame(frame_id: str, frame: str = FRAME) -> None:
+    if frame_id != frame:
+        raise MessageError(f"header.frame_id: expected '{frame}', got '{frame_id}'")
 
 
 def pose_msg(geometry: GridGeometry, cell: int, step: int) -> PoseStamped:
     """A pose at the centre of ``cell`` for step ``step``."""
     msg = PoseStamped()
-    msg.header.frame_id = FRAME
+    msg.header.frame_id = geometry.frame
     msg.header.stamp = step_stamp(step)
     msg.pose.position.x, msg.pose.position.y = geometry.centre(cell)
     msg.pose.orientation.w = 1.0
@@ -47,7 +47,7 @@ def pose_msg(geometry: GridGeometry, cell: int, step: int) -> PoseStamped:
 
 def pose_cell(geometry: GridGeometry, msg: PoseStamped) -> tuple[int, int]:
     """``(step, cell)`` of a pose message."""
-    _check_frame(msg.header.frame_id)
+    _check_frame(msg.header.frame_id, geometry.frame)
     step = stamp_step(msg.header.stamp)
     p = msg.pose.position
     return step, geometry.cell_at(p.x, p.y, "pose.position")
@@ -56,7 +56,7 @@ def pose_cell(geometry: GridGeometry, msg: PoseStamped) -> tuple[int, int]:
 def detection_msg(geometry: GridGeometry, step: int, cell: int | None) -> PointStamped:
     """Step ``step``'s detection: the target seen in ``cell``, or not seen (``None``)."""
     msg = PointStamped()
-    msg.header.frame_id = FRAME
+    msg.header.frame_id = geometry.frame
     msg.header.stamp = step_stamp(step)
     if cell is None:
         msg.point.x = msg.point.y = msg.point.z = math.nan
@@ -68,7 +68,7 @@ def detection_msg(geometry: GridGeometry, step: int, cell: int | None) -> PointS
 
 def detection_cell(geometry: GridGeometry, msg: PointStamped) -> tuple[int, int | None]:
     """``(step, cell)`` of a detection; the cell is ``None`` for "target not seen"."""
-    _check_frame(msg.header.frame_id)
+    _check_frame(msg.header.frame_id, geometry.frame)
     step = stamp_step(msg.header.stamp)
     p = msg.point
     if math.isnan(p.x) and math.isnan(p.y) and math.isnan(p.z):
@@ -80,7 +80,7 @@ def detection_cell(geometry: GridGeometry, msg: PointStamped) -> tuple[int, int 
 
 def _grid(geometry: GridGeometry, values: np.ndarray, step: int) -> OccupancyGrid:
     msg = OccupancyGrid()
-    msg.header.frame_id = FRAME
+    msg.header.frame_id = geometry.frame
     msg.header.stamp = step_stamp(step)
     msg.info.resolution = float(geometry.cell_size)
     msg.info.width = geometry.cols
@@ -91,8 +91,8 @@ def _grid(geometry: GridGeometry, values: np.ndarray, step: int) -> OccupancyGri
     return msg
 
 
-def _cells_of(msg: OccupancyGrid) -> tuple[GridGeometry, np.ndarray]:
-    _check_frame(msg.header.frame_id)
+def _cells_of(msg: OccupancyGrid, frame: str = FRAME) -> tuple[GridGeometry, np.ndarray]:
+    _check_frame(msg.header.frame_id, frame)
     rows, cols = int(msg.info.height), int(msg.info.width)
     if rows < 1 or cols < 1:
         raise MessageError("info: expected a non-empty grid")
@@ -109,7 +109,7 @@ def _cells_of(msg: OccupancyGrid) -> tuple[GridGeometry, np.ndarray]:
             "info.origin: expected the grid's corner at the frame's origin, not rotated "
             f"(got position {placed})"
         )
-    geometry = GridGeometry(rows, cols, float(msg.info.resolution))
+    geometry = GridGeometry(rows, cols, float(msg.info.resolution), frame)
     return geometry, data.reshape(rows, cols)[::-1].reshape(-1)
 
 
@@ -120,9 +120,14 @@ def map_msg(geometry: GridGeometry, obstacles: Iterable[int]) -> OccupancyGrid:
     return _grid(geometry, values, 0)
 
 
-def map_from_msg(msg: OccupancyGrid) -> tuple[GridGeometry, frozenset[int]]:
-    """The geometry and the obstacle cells of a map message."""
-    geometry, values = _cells_of(msg)
+def map_from_msg(
+    msg: OccupancyGrid, frame: str | None = FRAME
+) -> tuple[GridGeometry, frozenset[int]]:
+    """The geometry and the obstacle cells of a map message in ``frame``.
+
+    ``frame`` None takes the map's own frame (a bag read afterwards: its frame is the run's).
+    """
+    geometry, values = _cells_of(msg, msg.header.frame_id if frame is None else frame)
     if not np.isin(values, (FREE, OBSTACLE)).all():
         raise MessageError("data: a map holds only 0 (free) and 100 (obstacle)")
     return geometry, frozenset(int(c) for c in np.flatnonzero(values == OBSTACLE))
@@ -138,9 +143,9 @@ def belief_msg(
     return _grid(geometry, values, step)
 
 
-def belief_cells(msg: OccupancyGrid) -> tuple[int, frozenset[int]]:
-    """``(step, cells)`` of a belief message."""
-    _, values = _cells_of(msg)
+def belief_cells(msg: OccupancyGrid, frame: str = FRAME) -> tuple[int, frozenset[int]]:
+    """``(step, cells)`` of a belief message in ``frame``."""
+    _, values = _cells_of(msg, frame)
     step = stamp_step(msg.header.stamp)
     if not np.isin(values, (FREE, IN_BELIEF, UNKNOWN)).all():
         raise MessageError("data: a belief holds only 100, 0 and -1")

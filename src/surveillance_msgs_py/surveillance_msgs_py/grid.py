@@ -28,11 +28,17 @@ class MessageError(ValueError):
 
 @dataclass(frozen=True)
 class GridGeometry:
-    """``rows`` x ``cols`` cells of ``cell_size`` metres with the origin at (0, 0)."""
+    """``rows`` x ``cols`` cells of ``cell_size`` metres with the origin at (0, 0).
+
+    ``frame`` is the frame every message of the grid is expressed in (a node's
+    ``frame_id`` parameter, :data:`FRAME` by default: several drones in one TF tree each
+    have their own).
+    """
 
     rows: int
     cols: int
     cell_size: float = 1.0
+    frame: str = FRAME
 
     def centre(self, cell: int) -> tuple[float, float]:
         """The ``map``-frame centre of ``cell``."""

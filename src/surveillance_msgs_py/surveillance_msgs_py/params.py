@@ -10,6 +10,10 @@ from rcl_interfaces.msg import (
     ParameterDescriptor,
     ParameterType,
 )
+from rclpy.exceptions import ParameterException
+from rclpy.node import Node
+
+from surveillance_msgs_py.grid import FRAME
 
 #: The largest value of an int32 parameter range.
 MAX_INT = 2**31 - 1
@@ -54,3 +58,19 @@ def int_array_param(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(
         type=ParameterType.PARAMETER_INTEGER_ARRAY, description=description, read_only=True
     )
+
+
+def frame_param(node: Node) -> str:
+    """Declare and read ``frame_id``: the frame of every message the node sends and expects.
+
+    The default is ``map``; each drone has its own when several share a TF tree.
+    """
+    node.declare_parameter(
+        "frame_id",
+        FRAME,
+        str_param("Frame of every pose, detection and grid (default 'map')."),
+    )
+    frame = str(node.get_parameter("frame_id").value)
+    if not frame or frame.startswith("/") or any(c.isspace() for c in frame):
+        raise ParameterException(f"{frame!r} is not a frame name", "frame_id")
+    return frame

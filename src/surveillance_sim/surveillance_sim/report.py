@@ -129,7 +129,7 @@ def load_run(bag: Bag) -> Run:
         raise BagError(f"{bag.path}: no message on {topics.SIM_STATUS}: the run has no steps")
     current = topics.MAP
     try:
-        geometry, obstacles = map_from_msg(_decode(bag, maps[-1]))
+        geometry, obstacles = map_from_msg(_decode(bag, maps[-1]), frame=None)
         run = Run(geometry, obstacles)
 
         def status(msg: Any) -> tuple[int, dict[str, str]]:
@@ -142,8 +142,8 @@ def load_run(bag: Bag) -> Run:
             (topics.AGENT_POSE, run.agent, lambda m: pose_cell(geometry, m)),
             (topics.TARGET_TRUTH, run.truth, lambda m: pose_cell(geometry, m)),
             (topics.DETECTION, run.seen, lambda m: detection_cell(geometry, m)),
-            (topics.BELIEF_EXACT, run.exact, belief_cells),
-            (topics.BELIEF_ABSTRACT, run.abstract, belief_cells),
+            (topics.BELIEF_EXACT, run.exact, lambda m: belief_cells(m, geometry.frame)),
+            (topics.BELIEF_ABSTRACT, run.abstract, lambda m: belief_cells(m, geometry.frame)),
         ]
         for current, into, read in readers:
             for m in _messages(bag, current):

@@ -37,6 +37,7 @@ from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import (
     MAX_INT,
     float_param,
+    frame_param,
     int_array_param,
     int_param,
     str_array_param,
@@ -114,7 +115,9 @@ class SimNode(Node):
         grid = world.grid
         self.cells = self.game.grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
-        self.geometry = GridGeometry(grid.rows, grid.cols, float(get("cell_size").value))
+        self.geometry = GridGeometry(
+            grid.rows, grid.cols, float(get("cell_size").value), frame_param(self)
+        )
         coords = [divmod(c, grid.cols) for c in self.cells]
         tree = None
         cex_path = get("counterexample").value

@@ -36,7 +36,7 @@ from surveillance_msgs_py.convert import (
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import float_param, int_param, str_param
+from surveillance_msgs_py.params import float_param, frame_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth import bitset
 from surveillance_synth.errors import InputError
@@ -88,6 +88,7 @@ class ExecutorNode(Node):
             float_param("Metres per cell; a map of another resolution is refused.", 1e-6, 1e6),
         )
         self.cell_size = float(self.get_parameter("cell_size").value)
+        self.frame = frame_param(self)
         self.declare_parameter(
             "recovery_states",
             RECOVERY_STATES,
@@ -143,7 +144,7 @@ class ExecutorNode(Node):
 
     def _on_map(self, msg: OccupancyGrid) -> None:
         try:
-            geometry, obstacles = map_from_msg(msg)
+            geometry, obstacles = map_from_msg(msg, self.frame)
         except MessageError as exc:
             self._reject("map", exc)
             return
