@@ -169,13 +169,6 @@ def run_campaign(
     return tally
 
 
-def _shape(game: SurveillanceGame) -> dict[str, Any]:
-    data = game.to_json()
-    data.pop("names", None)
-    data.pop("name", None)
-    return data
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """``simulate WORLD STRATEGY [--policy P ...] [--runs N] [--steps M] [--seed S] [--json]``."""
     parser = argparse.ArgumentParser(prog="simulate", description=__doc__.splitlines()[0])
@@ -200,7 +193,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         world = load_world(args.world)
         game = world.to_game()
         strategy = load_strategy(args.strategy)
-        if _shape(strategy.game) != _shape(game):
+        if not strategy.game.same_as(game):
             raise InputError(f"{args.strategy}: game: the embedded game is not {args.world}'s")
         policies = args.policy or [p for p in POLICIES if p != "replay" or args.counterexample]
         cex = load_counterexample(args.counterexample, game) if args.counterexample else None

@@ -19,6 +19,7 @@ from surveillance_synth.errors import InputError
 from surveillance_synth.execution import Executor
 from surveillance_synth.kstar import least_k
 from surveillance_synth.spec import parse_spec
+from surveillance_synth.strategy import Strategy
 from surveillance_synth.world import load_world
 
 WORLDS = Path(__file__).resolve().parents[2] / "surveillance_synth/surveillance_synth/worlds"
@@ -83,28 +84,35 @@ def test_the_goal_target_keeps_coming_back() -> None:
     assert len(visits) >= 10
 
 
-def test_the_replayed_counterexample_breaks_p2_within_its_depth() -> None:
-    p2 = solve("G p2")
-    assert p2.counterexample is not None
-    tree = ConcreteCounterexample.from_json(json.loads(json.dumps(p2.to_json())), GAME)
+def replay_against(tree: ConcreteCounterexample, strategy: Strategy) -> list[int]:
+    """The exact unknown at each step of the replayed counterexample's depth, against the
+    executor running ``strategy`` (the replay target never leaves the tree)."""
     depth = tree.depth()
     assert depth is not None
     policy = make_policy("replay", GAME, 0, COORDS, counterexample=tree)
     sim = Simulation(GAME, policy)
-    p5 = solve("G p5").strategy
-    assert p5 is not None
-    ex = Executor(p5)
+    ex = Executor(strategy)
     r = sim.reset()
     ex.observe(0, r.agent, r.seen)
-    worst = 0
+    unknowns = []
     for k in range(1, depth + 1):
         r = sim.advance()
         d = ex.observe(k, r.agent, r.seen)
         assert d is not None
-        worst = max(worst, ex.unknown(d))
+        unknowns.append(ex.unknown(d))
         sim.apply(d.waypoint)
-    assert worst > 2
     assert policy.deviations == 0  # type: ignore[attr-defined]
+    return unknowns
+
+
+def test_the_replayed_counterexample_breaks_p2_within_its_depth() -> None:
+    p2 = solve("G p2")
+    assert p2.counterexample is not None
+    tree = ConcreteCounterexample.from_json(json.loads(json.dumps(p2.to_json())), GAME)
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    unknowns = replay_against(tree, p5)
+    assert max(unknowns) > 2
 
 
 def test_illegal_waypoints_are_refused_and_counted() -> None:
@@ -200,23 +208,9 @@ def test_kstar_is_proved_by_replay_too() -> None:
     assert answer.at is not None and answer.below is not None
     strategy, cex = answer.at.result.strategy, answer.below.result.counterexample
     assert strategy is not None and cex is not None
-    depth = cex.depth()
-    assert depth is not None
-    policy = make_policy("replay", GAME, 0, COORDS, counterexample=cex)
-    sim = Simulation(GAME, policy)
-    ex = Executor(strategy)
-    r = sim.reset()
-    ex.observe(0, r.agent, r.seen)
-    worst = 0
-    for k in range(1, depth + 1):
-        r = sim.advance()
-        d = ex.observe(k, r.agent, r.seen)
-        assert d is not None
-        worst = max(worst, ex.unknown(d))
-        assert ex.unknown(d) <= answer.k_star
-        sim.apply(d.waypoint)
-    assert worst > answer.k_star - 1
-    assert policy.deviations == 0  # type: ignore[attr-defined]
+    unknowns = replay_against(cex, strategy)
+    assert max(unknowns) <= answer.k_star  # the strategy keeps its bound
+    assert max(unknowns) > answer.k_star - 1  # and the counterexample breaks the one below
 
 
 def test_simulate_runs_the_strategy_and_the_baselines_on_the_same_seeds(

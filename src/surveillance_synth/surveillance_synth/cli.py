@@ -34,7 +34,6 @@ from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.errors import InputError, StrategyError, one_line, shown
 from surveillance_synth.files import load_json
-from surveillance_synth.game import SurveillanceGame
 from surveillance_synth.inputs import load_any, load_partition
 from surveillance_synth.kstar import Check, least_k, spec_at
 from surveillance_synth.progress import progress_display
@@ -310,13 +309,7 @@ def _verify(args: argparse.Namespace) -> int:
         except InputError as exc:
             raise InputError(f"{args.strategy}: {exc}") from None
 
-        def shape(g: SurveillanceGame) -> dict[str, Any]:
-            data = g.to_json()
-            data.pop("names", None)
-            data.pop("name", None)
-            return data
-
-        if shape(strategy.game) != shape(game):
+        if not strategy.game.same_as(game):
             raise InputError(f"{args.strategy}: game: the embedded game is not {args.game}")
         verdict = verify_strategy(game, strategy, spec)
     if args.json:

@@ -70,6 +70,17 @@ class SurveillanceGame:
         """succ_t of every single target location, as bitsets (Section II-A)."""
         return tuple(bitset.from_iter(m) for m in self.target_moves)
 
+    def same_as(self, other: SurveillanceGame) -> bool:
+        """Whether ``other`` is this game, names aside (CONTRACT §4's embedded game)."""
+
+        def shape(g: SurveillanceGame) -> dict[str, Any]:
+            data = g.to_json()
+            data.pop("names", None)
+            data.pop("name", None)
+            return data
+
+        return shape(self) == shape(other)
+
     def to_json(self) -> dict[str, Any]:
         """The ``surveillance-game/1`` object of this game."""
         out: dict[str, Any] = {"format": FORMAT, "name": self.name}
