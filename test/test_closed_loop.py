@@ -369,7 +369,9 @@ def test_a_flood_of_ignored_messages_does_not_stall_the_run(
         policy="random",
         seed=5,
         timeout=180.0,
-        waypoint_timeout=2.0,  # the simulator's default (the other tests use 0.5 s)
+        # a message lost is a missed step whatever the timeout; a loaded CI machine can
+        # delay one by seconds, which is not what this test is about
+        waypoint_timeout=5.0,
     )
     sent = int(flooded[0])
     print(
