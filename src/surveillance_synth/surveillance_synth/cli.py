@@ -4,9 +4,12 @@
 - ``verify GAME STRATEGY|COUNTEREXAMPLE --spec SPEC [--json]``
 - ``kstar GAME [--spec-form 'G p{K}'] [--json]``: the least K, proved both ways
 - ``export WORLD``
+- ``import-map MAP --overlay OVERLAY [--cell 1.0] -o WORLD``: a Nav2 / map_server map
+  made a ``surveillance-world/1`` file (:mod:`.occupancy_map`)
 
 GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world file;
-for a world, ``--partition`` may also name one of the world's partitions.
+for a world, ``--partition`` may also name one of the world's partitions. With
+``--overlay``, GAME (or WORLD) is a map_server map YAML, imported on the fly.
 
 User mistakes (bad files, bad specs) end with one line on standard error naming the
 problem and exit status 2; they never show a traceback. ``verify`` exits 1 when the
@@ -34,14 +37,15 @@ from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.errors import InputError, StrategyError, one_line, shown
 from surveillance_synth.files import load_json
-from surveillance_synth.inputs import load_any, load_partition
+from surveillance_synth.inputs import MapOptions, load_any, load_partition, load_world_or_map
 from surveillance_synth.kstar import Check, least_k, spec_at
+from surveillance_synth.occupancy_map import import_map
 from surveillance_synth.progress import progress_display
 from surveillance_synth.spec import parse_spec
 from surveillance_synth.strategy import FORMAT as STRATEGY_FORMAT
 from surveillance_synth.strategy import strategy_from_json
 from surveillance_synth.verify import verify_counterexample, verify_strategy
-from surveillance_synth.world import load_world
+from surveillance_synth.world import dump_world
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +61,41 @@ class _Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> NoReturn:
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
+
+
+def _map_options(verb: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """The options that make a map_server map a world (:class:`MapOptions`)."""
+    group = verb.add_argument_group("a map_server map (Nav2) as the world")
+    group.add_argument(
+        "--overlay",
+        type=Path,
+        required=required,
+        help="surveillance-overlay/1 file: starts, labels and partitions in map metres; "
+        "the file given is then a map_server map YAML",
+    )
+    group.add_argument("--cell", type=float, default=1.0, help="cell size in metres (default 1.0)")
+    group.add_argument(
+        "--block-fraction",
+        type=float,
+        default=0.0,
+        help="a cell is blocked when more than this fraction of its pixels is occupied or "
+        "unknown (default 0: any)",
+    )
+    group.add_argument(
+        "--unknown",
+        choices=("blocked", "free"),
+        default="blocked",
+        help="unknown map space (default: blocked, as an obstacle)",
+    )
+
+
+def _options(args: argparse.Namespace) -> MapOptions:
+    cell, fraction = args.cell, args.block_fraction
+    if not (cell > 0 and math.isfinite(cell)):
+        raise InputError(f"--cell: expected a positive number of metres, got {cell}")
+    if not 0.0 <= fraction < 1.0:
+        raise InputError(f"--block-fraction: expected a fraction in [0, 1), got {fraction}")
+    return MapOptions(args.overlay, cell, fraction, args.unknown == "free")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -100,6 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
         type=int,
         help="give up when an abstract game would have more belief states than this",
     )
+    _map_options(solve)
 
     verify = verbs.add_parser(
         "verify", help="check a strategy, or a counterexample, against the exact belief game"
@@ -112,6 +152,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     verify.add_argument("--spec", required=True, help="specification to check")
     verify.add_argument("--json", action="store_true", help="print one JSON object")
+    _map_options(verify)
 
     kstar = verbs.add_parser(
         "kstar", help="the least K for which a spec form such as 'G p{K}' is realizable"
@@ -126,9 +167,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     kstar.add_argument("--json", action="store_true", help="print one JSON object")
     kstar.add_argument("--time-limit", type=float, help="give up after this many seconds")
+    _map_options(kstar)
 
     export = verbs.add_parser("export", help="print the surveillance-game/1 form of a world")
     export.add_argument("world", type=Path, help="surveillance-world/1 grid-world file")
+    _map_options(export)
+
+    imp = verbs.add_parser(
+        "import-map", help="make a Nav2 / map_server map and an overlay a grid-world file"
+    )
+    imp.add_argument("map", type=Path, help="map_server map YAML (its image: PGM, PNG or BMP)")
+    imp.add_argument("-o", "--output", type=Path, required=True, help="world file to write")
+    imp.add_argument("--json", action="store_true", help="print one JSON object")
+    _map_options(imp, required=True)
     return parser
 
 
@@ -158,7 +209,7 @@ def _solve(args: argparse.Namespace) -> int:
             raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {value}")
     if args.strategy_out is not None:
         _check_output(args.strategy_out, "--strategy-out")
-    game, world = load_any(args.game)
+    game, world = load_any(args.game, _options(args))
     if spec is None:
         if world is None or not world.spec:
             raise InputError(f"--spec: required, {args.game} has no spec of its own")
@@ -224,7 +275,7 @@ def _kstar(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             _check_output(path, option)
-    game, _ = load_any(args.game)
+    game, _ = load_any(args.game, _options(args))
     spec_at(args.spec_form, 1).check_labels(game)
     try:
         answer = least_k(game, args.spec_form, time_limit=args.time_limit, started=started)
@@ -281,15 +332,56 @@ def _checked(check: Check) -> str:
     return "verified" if check.verdict is not None and check.verdict.ok else "NOT verified"
 
 
+def _import_map(args: argparse.Namespace) -> int:
+    options = _options(args)
+    _check_output(args.output, "--output")
+    assert options.overlay is not None
+    world, counts = import_map(
+        args.map,
+        options.overlay,
+        options.cell,
+        block_fraction=options.block_fraction,
+        unknown_free=options.unknown_free,
+    )
+    text = dump_world(world)
+    try:
+        files.write_atomic(args.output, text)
+    except OSError as exc:
+        raise InputError(f"{args.output}: cannot write world: {exc.strerror or exc}") from None
+    grid = world.grid
+    free = grid.rows * grid.cols - len(grid.obstacles)
+    summary = {
+        "world": str(args.output),
+        "rows": grid.rows,
+        "cols": grid.cols,
+        "cell_size": world.cell_size,
+        "origin": list(world.origin),
+        "free_cells": free,
+        "blocked_cells": counts["blocked"],
+        "unreachable_cells": counts["unreachable"],
+        "map_pixels": counts["pixels"],
+    }
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(
+            f"{args.output}: {grid.rows}x{grid.cols} cells of {world.cell_size:g} m from "
+            f"{counts['pixels']} pixels, origin ({world.origin[0]:g}, {world.origin[1]:g}); "
+            f"{free} free, {counts['blocked']} blocked, {counts['unreachable']} free but "
+            "unreachable from the agent's start (made obstacles)"
+        )
+    return EXIT_OK
+
+
 def _export(args: argparse.Namespace) -> int:
-    world = load_world(args.world)
+    world = load_world_or_map(args.world, _options(args))
     sys.stdout.write(json.dumps(world.to_game().to_json(), separators=(",", ":")))
     sys.stdout.flush()
     return EXIT_OK
 
 
 def _verify(args: argparse.Namespace) -> int:
-    game, _ = load_any(args.game)
+    game, _ = load_any(args.game, _options(args))
     spec = parse_spec(args.spec)
     spec.check_labels(game)
     data = load_json(args.strategy, "strategy or counterexample file", StrategyError)
@@ -338,7 +430,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         stream=sys.stderr,
     )
     if args.verb is None:
-        _say("error: a verb is expected: solve, verify, kstar or export (--help says more)")
+        _say(
+            "error: a verb is expected: solve, verify, kstar, export or import-map "
+            "(--help says more)"
+        )
         return EXIT_BAD_INPUT
     for option, name, value in (
         ("--max-locations", "SURVEILLANCE_MAX_LOCATIONS", args.max_locations),
@@ -350,7 +445,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                 return EXIT_BAD_INPUT
             os.environ[name] = str(value)
     try:
-        verb = {"solve": _solve, "export": _export, "verify": _verify, "kstar": _kstar}[args.verb]
+        verb = {
+            "solve": _solve,
+            "export": _export,
+            "verify": _verify,
+            "kstar": _kstar,
+            "import-map": _import_map,
+        }[args.verb]
         status = verb(args)
         sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
         return status

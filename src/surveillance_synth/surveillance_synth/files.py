@@ -95,16 +95,16 @@ def check_locations(count: int, what: str, error: type[InputError] = InputError)
         )
 
 
-def read_text(
+def read_bytes(
     path: Path | str,
     what: str,
     error: type[InputError] = InputError,
     *,
     limit: int | None = None,
-) -> str:
-    """The UTF-8 text of ``path``, refused beyond ``limit`` bytes (one-line errors).
+) -> bytes:
+    """The bytes of the regular file ``path``, refused beyond ``limit`` bytes (one-line errors).
 
-    ``what`` names the file's role ("game file", "strategy file"); ``limit`` defaults to
+    ``what`` names the file's role ("game file", "map image"); ``limit`` defaults to
     :func:`max_file_bytes`.
     """
     p = Path(path)
@@ -128,10 +128,22 @@ def read_text(
         raise error(f"{head}cannot read {what}: {exc.strerror or exc}") from None
     if len(data) > limit:
         raise error(f"{head}{what} is larger than {_megabytes(limit)}")
+    return data
+
+
+def read_text(
+    path: Path | str,
+    what: str,
+    error: type[InputError] = InputError,
+    *,
+    limit: int | None = None,
+) -> str:
+    """The UTF-8 text of ``path`` (:func:`read_bytes`), strictly decoded (one-line errors)."""
+    data = read_bytes(path, what, error, limit=limit)
     try:
         return data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise error(f"{head}{what} is not UTF-8 text (byte {exc.start})") from None
+        raise error(f"{Path(path)}: {what} is not UTF-8 text (byte {exc.start})") from None
 
 
 def _megabytes(n: int) -> str:

@@ -1,23 +1,27 @@
 """What a user hands the suite, loaded: the one place the CLI and every node load files.
 
-A game (``surveillance-game/1``) or a grid world (``surveillance-world/1``), an initial
-partition (a JSON file or a partition the world names), a strategy, a counterexample.
+A game (``surveillance-game/1``), a grid world (``surveillance-world/1``) or a
+map_server map with an overlay (:mod:`.occupancy_map`), an initial partition (a JSON
+file or a partition the world names), a strategy, a counterexample.
 Each loader reads through :mod:`.files` (bounded, strict) and raises an
 :class:`~surveillance_synth.errors.InputError` with one line naming the file and field.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.concrete_counterexample import load_counterexample
 from surveillance_synth.errors import InputError
 from surveillance_synth.game import SurveillanceGame, load_game, load_json_file
+from surveillance_synth.occupancy_map import import_map
 from surveillance_synth.strategy import load_strategy
-from surveillance_synth.world import World, is_world_file, load_world
+from surveillance_synth.world import World, WorldError, is_world_file, load_world
 
 __all__ = [
+    "MapOptions",
     "load_any",
     "load_counterexample",
     "load_partition",
@@ -26,10 +30,59 @@ __all__ = [
 ]
 
 
-def load_any(path: Path) -> tuple[SurveillanceGame, World | None]:
-    """A game file or a world file (and the world, for its partitions and spec)."""
-    if is_world_file(path):
-        world = load_world(path)
+@dataclass(frozen=True)
+class MapOptions:
+    """How a map_server map becomes a world (``--overlay``, ``--cell``, ...).
+
+    ``overlay`` None: the file given is a game or a world, not a map.
+    """
+
+    overlay: Path | None = None
+    cell: float = 1.0
+    block_fraction: float = 0.0
+    unknown_free: bool = False
+
+
+def load_world_or_map(path: Path | str, options: MapOptions | None = None) -> World:
+    """A world file, or a map_server map YAML made a world with ``options.overlay``."""
+    if options is not None and options.overlay is not None:
+        world, _ = import_map(
+            path,
+            options.overlay,
+            options.cell,
+            block_fraction=options.block_fraction,
+            unknown_free=options.unknown_free,
+        )
+        return world
+    try:
+        return load_world(path)
+    except WorldError:
+        if _looks_like_map(Path(path)):
+            raise WorldError(
+                f"{path}: a map_server map, not a world: give its overlay (--overlay, or the "
+                "node parameter 'overlay'), or make a world with import-map"
+            ) from None
+        raise
+
+
+def _looks_like_map(path: Path) -> bool:
+    try:
+        with path.open("rb") as stream:
+            head = stream.read(4096).decode("utf-8", errors="replace")
+    except OSError:
+        return False
+    return any(line.startswith("image:") for line in head.splitlines())
+
+
+def load_any(
+    path: Path, options: MapOptions | None = None
+) -> tuple[SurveillanceGame, World | None]:
+    """A game file, a world file or a map with its overlay; and the world, if one.
+
+    The world gives its partitions and spec.
+    """
+    if (options is not None and options.overlay is not None) or is_world_file(path):
+        world = load_world_or_map(path, options)
         return world.to_game(), world
     return load_game(path), None
 

@@ -16,6 +16,8 @@
     agent:  {speed: 1, may_stay: false}          # cells per step (4-connected path)
     target: {speed: 1, may_stay: false}
     sensor: {range: null}                        # cells, Euclidean; null: unlimited
+    geometry: {cell_size: 0.5, origin: [-3.0, -2.5]}  # optional: metres a cell and the
+                                                 #   map-frame corner of the lower-left cell
     partitions:                                  # optional, one letter per free cell
       rows: |
         aaaaa
@@ -38,6 +40,7 @@ from typing import Any
 
 import yaml
 
+from surveillance_synth import bitset
 from surveillance_synth.abstraction import Partition
 from surveillance_synth.errors import InputError, shown
 from surveillance_synth.files import (
@@ -54,6 +57,10 @@ FORMAT = "surveillance-world/1"
 RESERVED = "#.AT"
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 PREDICATE = re.compile(r"p_?[0-9]+\Z")
+#: Bounds of ``geometry.cell_size`` (metres) and of a coordinate's size (metres).
+MIN_CELL_SIZE = 1e-3
+MAX_CELL_SIZE = 1e3
+MAX_COORDINATE = 1e7
 
 
 class WorldError(InputError):
@@ -68,13 +75,15 @@ class World:
     partitions: dict[str, Partition] = field(default_factory=dict)
     spec: str | None = None
     description: str = ""
+    cell_size: float | None = None
+    origin: tuple[float, float] = (0.0, 0.0)
 
     def to_game(self) -> SurveillanceGame:
         """The ``surveillance-game/1`` game of the world."""
         return self.grid.to_game()
 
 
-class _Source:
+class YamlSource:
     """Values of a YAML document with the position of every node."""
 
     def __init__(self, text: str, path: str) -> None:
@@ -85,12 +94,14 @@ class _Source:
     def fail(
         self, node: yaml.Node | None, msg: str, line: int | None = None, col: int | None = None
     ) -> WorldError:
+        """The error to raise: ``msg`` at ``node``'s line and column (or the ones given)."""
         if line is None:
             line = node.start_mark.line if node is not None else 0
             col = node.start_mark.column if node is not None else 0
         return WorldError(f"{self.path}:{line + 1}:{(col or 0) + 1}: {msg}")
 
     def mapping(self, node: yaml.Node | None, what: str) -> dict[str, tuple[yaml.Node, yaml.Node]]:
+        """The fields of a mapping node by name, as (key node, value node)."""
         if not isinstance(node, yaml.MappingNode):
             raise self.fail(node, f"{what}: expected a mapping")
         out = {}
@@ -120,13 +131,15 @@ def sight_work(free: int, rows: int, cols: int, reach: float | None) -> float:
     return free * within * (diagonal if reach is None else min(diagonal, reach))
 
 
-def _get(fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str) -> yaml.Node | None:
+def field_node(fields: dict[str, tuple[yaml.Node, yaml.Node]], key: str) -> yaml.Node | None:
+    """The value node of ``key`` in ``fields``, None when absent."""
     return fields[key][1] if key in fields else None
 
 
-def _check_keys(
-    src: _Source, fields: dict[str, tuple[yaml.Node, yaml.Node]], allowed: set[str], what: str
+def check_keys(
+    src: YamlSource, fields: dict[str, tuple[yaml.Node, yaml.Node]], allowed: set[str], what: str
 ) -> None:
+    """Refuse a field not in ``allowed`` (one line naming it and the ones expected)."""
     for name, (key, _) in fields.items():
         if name not in allowed:
             raise src.fail(
@@ -136,7 +149,7 @@ def _check_keys(
             )
 
 
-def _rows(src: _Source, node: yaml.Node | None, what: str) -> list[tuple[str, int, int]]:
+def _rows(src: YamlSource, node: yaml.Node | None, what: str) -> list[tuple[str, int, int]]:
     """The rows of a map as (text, line, column of the first cell)."""
     if node is None:
         raise src.fail(None, f"{what}: missing field")
@@ -161,7 +174,7 @@ def _rows(src: _Source, node: yaml.Node | None, what: str) -> list[tuple[str, in
 
 
 def _cells(
-    src: _Source, rows: list[tuple[str, int, int]], n_cols: int, what: str
+    src: YamlSource, rows: list[tuple[str, int, int]], n_cols: int, what: str
 ) -> Iterator[tuple[int, str, int, int]]:
     """Every cell of a map as (cell number, character, line, column); rows must be even."""
     for r, (row, line, col0) in enumerate(rows):
@@ -176,7 +189,8 @@ def _cells(
             yield r * n_cols + c, ch, line, col0 + c
 
 
-def _int(src: _Source, node: yaml.Node | None, what: str, default: int, low: int) -> int:
+def int_field(src: YamlSource, node: yaml.Node | None, what: str, default: int, low: int) -> int:
+    """An integer field ``>= low``; ``default`` when absent."""
     if node is None:
         return default
     value = src.scalar(node)
@@ -185,7 +199,7 @@ def _int(src: _Source, node: yaml.Node | None, what: str, default: int, low: int
     return value
 
 
-def _text(src: _Source, node: yaml.Node, what: str) -> str:
+def text_field(src: YamlSource, node: yaml.Node, what: str) -> str:
     """A text field: a string, number or boolean scalar; empty (null) is a mistake."""
     value = src.scalar(node)
     if value is None or isinstance(value, (list, dict)):
@@ -194,7 +208,8 @@ def _text(src: _Source, node: yaml.Node, what: str) -> str:
     return str(value)
 
 
-def _bool(src: _Source, node: yaml.Node | None, what: str, default: bool) -> bool:
+def bool_field(src: YamlSource, node: yaml.Node | None, what: str, default: bool) -> bool:
+    """A true/false field; ``default`` when absent."""
     if node is None:
         return default
     value = src.scalar(node)
@@ -203,7 +218,7 @@ def _bool(src: _Source, node: yaml.Node | None, what: str, default: bool) -> boo
     return value
 
 
-def _names(src: _Source, node: yaml.Node | None, what: str) -> list[str]:
+def _names(src: YamlSource, node: yaml.Node | None, what: str) -> list[str]:
     if node is None:
         return []
     value = src.scalar(node)
@@ -218,9 +233,9 @@ def _names(src: _Source, node: yaml.Node | None, what: str) -> list[str]:
 
 def parse_world(text: str, path: str = "<world>") -> World:
     """Parse a ``surveillance-world/1`` document."""
-    src = _Source(text, path)
+    src = YamlSource(text, path)
     top = src.mapping(src.root, "world")
-    _check_keys(
+    check_keys(
         src,
         top,
         {
@@ -234,17 +249,18 @@ def parse_world(text: str, path: str = "<world>") -> World:
             "sensor",
             "partitions",
             "spec",
+            "geometry",
         },
         "world",
     )
-    fmt_node = _get(top, "format")
+    fmt_node = field_node(top, "format")
     if fmt_node is None or src.scalar(fmt_node) != FORMAT:
         raise src.fail(fmt_node, f"format: expected {FORMAT!r}")
-    name_node = _get(top, "name")
-    name = _text(src, name_node, "name") if name_node is not None else Path(path).stem
+    name_node = field_node(top, "name")
+    name = text_field(src, name_node, "name") if name_node is not None else Path(path).stem
 
     legend: dict[str, dict[str, Any]] = {}
-    legend_node = _get(top, "legend")
+    legend_node = field_node(top, "legend")
     if legend_node is not None:
         for char, (key, value) in src.mapping(legend_node, "legend").items():
             if len(char) != 1 or char in RESERVED or char.isspace():
@@ -252,26 +268,26 @@ def parse_world(text: str, path: str = "<world>") -> World:
                     key, f"legend: {char!r} must be one character other than {RESERVED!r}"
                 )
             entry = src.mapping(value, f"legend.{char}")
-            _check_keys(src, entry, {"agent", "target", "target_may_not_enter"}, f"legend.{char}")
+            check_keys(src, entry, {"agent", "target", "target_may_not_enter"}, f"legend.{char}")
             legend[char] = {
-                "agent": _names(src, _get(entry, "agent"), f"legend.{char}.agent"),
-                "target": _names(src, _get(entry, "target"), f"legend.{char}.target"),
-                "forbidden": _bool(
+                "agent": _names(src, field_node(entry, "agent"), f"legend.{char}.agent"),
+                "target": _names(src, field_node(entry, "target"), f"legend.{char}.target"),
+                "forbidden": bool_field(
                     src,
-                    _get(entry, "target_may_not_enter"),
+                    field_node(entry, "target_may_not_enter"),
                     f"legend.{char}.target_may_not_enter",
                     False,
                 ),
             }
 
-    rows = _rows(src, _get(top, "map"), "map")
+    rows = _rows(src, field_node(top, "map"), "map")
     if not rows or not rows[0][0]:
-        raise src.fail(_get(top, "map"), "map: expected at least one row")
+        raise src.fail(field_node(top, "map"), "map: expected at least one row")
     n_cols = len(rows[0][0])
     try:
         check_locations(len(rows) * n_cols, f"map: {len(rows)}x{n_cols} cells", WorldError)
     except WorldError as exc:
-        raise src.fail(_get(top, "map"), str(exc)) from None
+        raise src.fail(field_node(top, "map"), str(exc)) from None
     obstacles: set[int] = set()
     starts: dict[str, list[tuple[int, int, int]]] = {"A": [], "T": []}
     agent_labels: dict[str, set[int]] = {}
@@ -300,10 +316,10 @@ def parse_world(text: str, path: str = "<world>") -> World:
 
     sides: dict[str, dict[str, Any]] = {}
     for side, char in (("agent", "A"), ("target", "T")):
-        node = _get(top, side)
+        node = field_node(top, side)
         fields = src.mapping(node, side) if node is not None else {}
-        _check_keys(src, fields, {"speed", "may_stay", "start"}, side)
-        start_node = _get(fields, "start")
+        check_keys(src, fields, {"speed", "may_stay", "start"}, side)
+        start_node = field_node(fields, "start")
         marks = starts[char]
         if start_node is not None:
             if marks:
@@ -330,7 +346,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
                 raise src.fail(start_node, f"{side}.start: cell {value} is an obstacle")
         else:
             if not marks:
-                raise src.fail(_get(top, "map"), f"map: no {side} start {char!r}")
+                raise src.fail(field_node(top, "map"), f"map: no {side} start {char!r}")
             if len(marks) > 1:
                 _, line, col = marks[1]
                 raise src.fail(
@@ -339,16 +355,16 @@ def parse_world(text: str, path: str = "<world>") -> World:
             cell = marks[0][0]
         sides[side] = {
             "start": cell,
-            "speed": _int(src, _get(fields, "speed"), f"{side}.speed", 1, 1),
-            "may_stay": _bool(src, _get(fields, "may_stay"), f"{side}.may_stay", False),
+            "speed": int_field(src, field_node(fields, "speed"), f"{side}.speed", 1, 1),
+            "may_stay": bool_field(src, field_node(fields, "may_stay"), f"{side}.may_stay", False),
         }
 
     sensor_range: float | None = None
-    sensor_node = _get(top, "sensor")
+    sensor_node = field_node(top, "sensor")
     if sensor_node is not None:
         sensor = src.mapping(sensor_node, "sensor")
-        _check_keys(src, sensor, {"range"}, "sensor")
-        range_node = _get(sensor, "range")
+        check_keys(src, sensor, {"range"}, "sensor")
+        range_node = field_node(sensor, "range")
         reach = src.scalar(range_node) if range_node is not None else None
         if reach is not None:
             if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
@@ -381,7 +397,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
     work = sight_work(n_rows * n_cols - len(obstacles), n_rows, n_cols, sensor_range)
     if work > max_sight_work():
         raise src.fail(
-            _get(top, "map"),
+            field_node(top, "map"),
             f"map: line of sight for {n_rows * n_cols - len(obstacles)} free cells "
             f"{'with unlimited range' if sensor_range is None else f'within {sensor_range:g}'} "
             f"is about {work:.1e} steps of work, at most {max_sight_work():.1e}: give a "
@@ -389,7 +405,7 @@ def parse_world(text: str, path: str = "<world>") -> World:
         )
 
     partitions: dict[str, Partition] = {}
-    parts_node = _get(top, "partitions")
+    parts_node = field_node(top, "partitions")
     if parts_node is not None:
         index = {c: i for i, c in enumerate(grid.free)}
         for pname, (key, value) in src.mapping(parts_node, "partitions").items():
@@ -418,14 +434,56 @@ def parse_world(text: str, path: str = "<world>") -> World:
                 groups[ch] = groups.get(ch, 0) | 1 << index[cell]
             partitions[pname] = Partition(groups.values(), len(index))
 
-    spec_node = _get(top, "spec")
-    desc_node = _get(top, "description")
+    spec_node = field_node(top, "spec")
+    desc_node = field_node(top, "description")
+    cell_size, origin = _geometry(src, field_node(top, "geometry"))
     return World(
         grid=grid,
         partitions=partitions,
-        spec=_text(src, spec_node, "spec") if spec_node is not None else None,
-        description=_text(src, desc_node, "description") if desc_node is not None else "",
+        spec=text_field(src, spec_node, "spec") if spec_node is not None else None,
+        description=text_field(src, desc_node, "description") if desc_node is not None else "",
+        cell_size=cell_size,
+        origin=origin,
     )
+
+
+def _finite(value: Any) -> bool:
+    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def _geometry(src: YamlSource, node: yaml.Node | None) -> tuple[float | None, tuple[float, float]]:
+    """``geometry: {cell_size, origin}``: metres a cell, and the lower-left cell's corner."""
+    if node is None:
+        return None, (0.0, 0.0)
+    fields = src.mapping(node, "geometry")
+    check_keys(src, fields, {"cell_size", "origin"}, "geometry")
+    size_node = field_node(fields, "cell_size")
+    cell_size = None
+    if size_node is not None:
+        value = src.scalar(size_node)
+        if not _finite(value) or not MIN_CELL_SIZE <= value <= MAX_CELL_SIZE:
+            raise src.fail(
+                size_node,
+                f"geometry.cell_size: expected metres in [{MIN_CELL_SIZE:g}, "
+                f"{MAX_CELL_SIZE:g}], got {shown(value)}",
+            )
+        cell_size = float(value)
+    origin_node = field_node(fields, "origin")
+    origin = (0.0, 0.0)
+    if origin_node is not None:
+        value = src.scalar(origin_node)
+        if (
+            not isinstance(value, list)
+            or len(value) != 2
+            or not all(_finite(v) and abs(v) <= MAX_COORDINATE for v in value)
+        ):
+            raise src.fail(
+                origin_node,
+                f"geometry.origin: expected [x, y] in metres (at most {MAX_COORDINATE:g} "
+                f"in size), got {shown(value)}",
+            )
+        origin = (float(value[0]), float(value[1]))
+    return cell_size, origin
 
 
 def load_world(path: Path | str) -> World:
@@ -446,3 +504,125 @@ def is_world_file(path: Path | str) -> bool:
     except OSError:
         return False
     return not head.startswith("{") and "surveillance-world/1" in head
+
+
+#: Characters a written world uses for labelled cells (legend) and for partition blocks.
+LEGEND_CHARS = "".join(
+    c for c in "abcdefghijklmnopqrstuvwxyzBCDEFGHIJKLMNOPQRSUVWXYZ0123456789" if c not in RESERVED
+)
+BLOCK_CHARS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789"
+
+
+class _WorldDumper(yaml.SafeDumper):
+    """A dumper that writes text with line breaks as a literal block (maps stay readable)."""
+
+
+def _text_block(dumper: yaml.SafeDumper, value: str) -> yaml.ScalarNode:
+    style = "|" if "\n" in value else None
+    return dumper.represent_scalar("tag:yaml.org,2002:str", value, style=style)
+
+
+_WorldDumper.add_representer(str, _text_block)
+
+
+def dump_world(world: World) -> str:
+    """The ``surveillance-world/1`` text of ``world``; :func:`parse_world` reads it back.
+
+    Labelled cells get legend characters (one per distinct set of labels), starts on a
+    labelled cell are written as ``start: [row, col]``, and partitions as block letters.
+    """
+    grid = world.grid
+    free = grid.free
+    kinds: dict[tuple[tuple[str, ...], tuple[str, ...], bool], str] = {}
+    char_of: dict[int, str] = {}
+    for cell in free:
+        kind = (
+            tuple(sorted(n for n, cells in grid.agent_labels.items() if cell in cells)),
+            tuple(sorted(n for n, cells in grid.target_labels.items() if cell in cells)),
+            cell in grid.target_forbidden,
+        )
+        if kind == ((), (), False):
+            continue
+        if kind not in kinds:
+            if len(kinds) == len(LEGEND_CHARS):
+                raise InputError(
+                    f"world {grid.name}: more than {len(LEGEND_CHARS)} distinct sets of labels "
+                    "on cells; a world file cannot name them all"
+                )
+            kinds[kind] = LEGEND_CHARS[len(kinds)]
+        char_of[cell] = kinds[kind]
+    sides: dict[str, dict[str, Any]] = {}
+    marks: dict[int, str] = {}
+    for side, char, start, speed, stay in (
+        ("agent", "A", grid.agent_start, grid.agent_speed, grid.agent_may_stay),
+        ("target", "T", grid.target_start, grid.target_speed, grid.target_may_stay),
+    ):
+        sides[side] = {"speed": speed, "may_stay": stay}
+        if start in char_of or start in marks:
+            sides[side]["start"] = list(divmod(start, grid.cols))
+        else:
+            marks[start] = char
+    lines = []
+    for r in range(grid.rows):
+        row = []
+        for c in range(grid.cols):
+            cell = r * grid.cols + c
+            if cell in grid.obstacles:
+                row.append("#")
+            else:
+                row.append(marks.get(cell) or char_of.get(cell, "."))
+        lines.append("".join(row))
+    doc: dict[str, Any] = {"format": FORMAT, "name": grid.name}
+    if world.description:
+        doc["description"] = world.description
+    doc["map"] = "\n".join(lines) + "\n"
+    if kinds:
+        legend = {}
+        for (agent, target, forbidden), char in kinds.items():
+            entry: dict[str, Any] = {}
+            if agent:
+                entry["agent"] = list(agent)
+            if target:
+                entry["target"] = list(target)
+            if forbidden:
+                entry["target_may_not_enter"] = True
+            legend[char] = entry
+        doc["legend"] = legend
+    doc["agent"] = sides["agent"]
+    doc["target"] = sides["target"]
+    doc["sensor"] = {"range": grid.sensor_range}
+    if world.cell_size is not None or world.origin != (0.0, 0.0):
+        doc["geometry"] = {
+            "cell_size": world.cell_size if world.cell_size is not None else 1.0,
+            "origin": [world.origin[0], world.origin[1]],
+        }
+    if world.partitions:
+        parts = {}
+        for name, partition in world.partitions.items():
+            blocks = list(partition.blocks)
+            if len(blocks) > len(BLOCK_CHARS):
+                raise InputError(
+                    f"partition {name}: {len(blocks)} blocks, a world file holds at most "
+                    f"{len(BLOCK_CHARS)}"
+                )
+            block_of = {}
+            for b, bits in enumerate(blocks):
+                for i in bitset.members(bits):
+                    block_of[free[i]] = BLOCK_CHARS[b]
+            parts[name] = (
+                "\n".join(
+                    "".join(
+                        "#" if (cell := r * grid.cols + c) in grid.obstacles else block_of[cell]
+                        for c in range(grid.cols)
+                    )
+                    for r in range(grid.rows)
+                )
+                + "\n"
+            )
+        doc["partitions"] = parts
+    if world.spec is not None:
+        doc["spec"] = world.spec
+    text: str = yaml.dump(
+        doc, Dumper=_WorldDumper, sort_keys=False, default_flow_style=None, width=1000
+    )
+    return text

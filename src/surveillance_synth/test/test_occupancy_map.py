@@ -1,0 +1,377 @@
+"""Nav2 / map_server maps made grid worlds: pixel classes, down-sampling, overlay, errors.
+
+Every map here is drawn from a layout of cells (one character a cell), each cell painted
+as ``n x n`` pixels of its class, so the expected world is the layout itself: the test
+checks the imported world cell by cell against it.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from surveillance_synth.errors import InputError
+from surveillance_synth.occupancy_map import import_map, load_map
+from surveillance_synth.world import dump_world, load_world, parse_world
+from synth_testlib import run_cli
+
+#: Grey levels map_saver writes: free 254, occupied 0, unknown 205.
+SHADE = {".": 254, "#": 0, "?": 205}
+
+# a lab: two rooms joined by a door in row 3, an unknown patch (?) in the right room
+LAB = [
+    "##########",
+    "#...#....#",
+    "#...#.??.#",
+    "#........#",
+    "#...#....#",
+    "##########",
+]
+
+
+def paint(layout: list[str], n: int, shade: dict[str, int] = SHADE) -> np.ndarray:
+    """The image of a cell layout, ``n`` pixels a cell, row 0 at the top."""
+    cells = np.array([[shade[ch] for ch in row] for row in layout], dtype=np.uint8)
+    return np.kron(cells, np.ones((n, n), dtype=np.uint8))
+
+
+def write_map(
+    folder: Path,
+    pixels: np.ndarray,
+    *,
+    name: str = "lab",
+    fmt: str = "pgm",
+    resolution: float = 0.25,
+    origin: tuple[float, float] = (-3.0, 2.0),
+    extra: str = "",
+    mode: str = "L",
+) -> Path:
+    """A map_server pair: ``name.yaml`` and its image."""
+    image = folder / f"{name}.{fmt}"
+    Image.fromarray(pixels, mode=mode).save(image)
+    yaml_path = folder / f"{name}.yaml"
+    yaml_path.write_text(
+        f"image: {image.name}\nresolution: {resolution}\n"
+        f"origin: [{origin[0]}, {origin[1]}, 0.0]\n"
+        f"negate: 0\noccupied_thresh: 0.65\nfree_thresh: 0.196\n{extra}"
+    )
+    return yaml_path
+
+
+def centre(
+    row: int, col: int, rows: int, *, cell: float, origin: tuple[float, float]
+) -> list[float]:
+    """The map-frame centre of layout cell (row, col)."""
+    return [origin[0] + (col + 0.5) * cell, origin[1] + (rows - 1 - row + 0.5) * cell]
+
+
+def write_overlay(folder: Path, body: dict[str, Any]) -> Path:
+    path = folder / "overlay.yaml"
+    path.write_text(json.dumps({"format": "surveillance-overlay/1", **body}))
+    return path
+
+
+def lab_overlay(
+    folder: Path, *, cell: float = 0.5, origin: tuple[float, float] = (-3.0, 2.0), **more: Any
+) -> Path:
+    rows = len(LAB)
+    return write_overlay(
+        folder,
+        {
+            "agent": {"start": centre(1, 1, rows, cell=cell, origin=origin), "may_stay": True},
+            "target": {"start": centre(4, 8, rows, cell=cell, origin=origin), "may_stay": True},
+            "labels": {"goal": [centre(4, 1, rows, cell=cell, origin=origin)]},
+            **more,
+        },
+    )
+
+
+def layout_of(world: Any) -> list[str]:
+    grid = world.grid
+    return [
+        "".join("#" if r * grid.cols + c in grid.obstacles else "." for c in range(grid.cols))
+        for r in range(grid.rows)
+    ]
+
+
+def blocked_layout(layout: list[str], unknown_free: bool = False) -> list[str]:
+    bad = "#" if unknown_free else "#?"
+    return ["".join("#" if ch in bad else "." for ch in row) for row in layout]
+
+
+@pytest.mark.parametrize("fmt", ["pgm", "png"])
+def test_a_map_becomes_the_world_it_shows_cell_by_cell(tmp_path: Path, fmt: str) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2), fmt=fmt)
+    world, counts = import_map(map_yaml, lab_overlay(tmp_path), 0.5)
+    assert layout_of(world) == blocked_layout(LAB)
+    assert (world.cell_size, world.origin) == (0.5, (-3.0, 2.0))
+    assert counts == {
+        "pixels": 20 * 12,
+        "blocked": sum(r.count("#") + r.count("?") for r in LAB),
+        "unreachable": 0,
+    }
+    cols = len(LAB[0])
+    assert world.grid.agent_start == 1 * cols + 1
+    assert world.grid.target_start == 4 * cols + 8
+    assert world.grid.agent_labels["goal"] == {4 * cols + 1}
+
+
+def test_negate_reads_white_as_occupied(tmp_path: Path) -> None:
+    inverted = {ch: 255 - v for ch, v in SHADE.items()}
+    map_yaml = write_map(tmp_path, paint(LAB, 2, inverted), fmt="png")
+    text = map_yaml.read_text().replace("negate: 0", "negate: 1")
+    map_yaml.write_text(text)
+    world, _ = import_map(map_yaml, lab_overlay(tmp_path), 0.5)
+    assert layout_of(world) == blocked_layout(LAB)
+    # the same image read without negate is nearly all wall: the agent's start is blocked
+    map_yaml.write_text(text.replace("negate: 1", "negate: 0"))
+    with pytest.raises(InputError, match=r"agent\.start: .* is in a blocked cell"):
+        import_map(map_yaml, lab_overlay(tmp_path), 0.5)
+
+
+def test_unknown_space_is_blocked_unless_the_user_says_it_is_free(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    world, _ = import_map(map_yaml, lab_overlay(tmp_path), 0.5, unknown_free=True)
+    assert layout_of(world) == blocked_layout(LAB, unknown_free=True)
+    assert layout_of(world) != blocked_layout(LAB)
+
+
+def test_the_pixel_classes_follow_map_server_thresholds(tmp_path: Path) -> None:
+    # p = (255 - x) / 255: x=89 gives p=0.651 > 0.65, occupied; x=90 gives 0.647 and
+    # x=205 0.1961 > 0.196, unknown; x=206 gives 0.192 < 0.196, free
+    values = np.array([[0, 89, 90, 205, 206, 255]], dtype=np.uint8)
+    occupancy = load_map(write_map(tmp_path, values))
+    assert occupancy.pixels.tolist() == [[100, 100, -1, -1, 0, 0]]
+
+
+def test_raw_mode_reads_percent_values(tmp_path: Path) -> None:
+    values = np.array([[0, 10, 19, 66, 100, 101, 255]], dtype=np.uint8)
+    occupancy = load_map(write_map(tmp_path, values, extra="mode: raw\n"))
+    assert occupancy.pixels.tolist() == [[0, 0, 0, 100, 100, -1, -1]]
+
+
+def test_alpha_counts_in_trinary_and_makes_scale_unknown(tmp_path: Path) -> None:
+    rgba = np.zeros((1, 3, 4), dtype=np.uint8)
+    rgba[0, 0] = (255, 255, 255, 255)  # opaque white: free
+    rgba[0, 1] = (255, 255, 255, 0)  # transparent white: trinary mean 0.75 -> p 0.25, unknown
+    rgba[0, 2] = (0, 0, 0, 255)  # opaque black: occupied
+    path = write_map(tmp_path, rgba, fmt="png", mode="RGBA")
+    assert load_map(path).pixels.tolist() == [[0, -1, 100]]
+    path.write_text(path.read_text() + "mode: scale\n")
+    assert load_map(path).pixels.tolist() == [[0, -1, 100]]
+    rgba[0, 1] = (255, 255, 255, 254)  # nearly opaque white
+    path = write_map(tmp_path, rgba, fmt="png", mode="RGBA", extra="mode: scale\n")
+    assert load_map(path).pixels.tolist() == [[0, -1, 100]]
+    path.write_text(path.read_text().replace("mode: scale\n", ""))
+    assert load_map(path).pixels.tolist() == [[0, 0, 100]]
+
+
+def test_block_fraction_decides_a_partly_occupied_cell(tmp_path: Path) -> None:
+    pixels = paint(LAB, 2)
+    pixels[2 * 3, 2 * 2] = 0  # one of the four pixels of cell (3, 2) occupied
+    map_yaml = write_map(tmp_path, pixels)
+    overlay = lab_overlay(tmp_path)
+    cell = 3 * len(LAB[0]) + 2
+    for fraction, blocked in ((0.0, True), (0.2, True), (0.25, False), (0.5, False)):
+        world, _ = import_map(map_yaml, overlay, 0.5, block_fraction=fraction)
+        assert (cell in world.grid.obstacles) is blocked, fraction
+
+
+def test_coarser_cells_close_a_corridor_and_drop_what_lies_beyond(tmp_path: Path) -> None:
+    # at 0.25 m a one-pixel door in the wall of column 4 joins the rooms; at 0.5 m the
+    # door's cell also holds wall pixels and closes
+    pixels = paint(LAB, 2)
+    pixels[2 * 3 : 2 * 3 + 2, 2 * 4 : 2 * 4 + 2] = 0
+    pixels[2 * 3, 2 * 4 : 2 * 4 + 2] = 254  # the door: the top pixel row of cell (3, 4)
+    map_yaml = write_map(tmp_path, pixels)
+    fine = write_overlay(
+        tmp_path,
+        {
+            "agent": {"start": centre(1, 1, 6, cell=0.5, origin=(-3.0, 2.0))},
+            "target": {"start": centre(1, 2, 6, cell=0.5, origin=(-3.0, 2.0))},
+        },
+    )
+    world_fine, counts_fine = import_map(map_yaml, fine, 0.25)
+    world_coarse, counts_coarse = import_map(map_yaml, fine, 0.5)
+    assert counts_fine["unreachable"] == 0
+    right_room = sum(row[5:].count(".") for row in LAB)  # its two '?' cells are blocked
+    assert counts_coarse["unreachable"] == right_room
+    assert all(r * 10 + c in world_coarse.grid.obstacles for r in range(6) for c in range(5, 10))
+    assert len(world_fine.grid.free) > 4 * len(world_coarse.grid.free)
+    far = write_overlay(
+        tmp_path,
+        {
+            "agent": {"start": centre(1, 1, 6, cell=0.5, origin=(-3.0, 2.0))},
+            "target": {"start": centre(4, 8, 6, cell=0.5, origin=(-3.0, 2.0))},
+        },
+    )
+    with pytest.raises(InputError, match="agent cannot reach the target"):
+        import_map(map_yaml, far, 0.5)
+
+
+def test_a_map_whose_size_is_not_a_whole_number_of_cells_pads_with_blocked_cells(
+    tmp_path: Path,
+) -> None:
+    pixels = paint(LAB, 2)[:, :19]  # the last column of pixels cut
+    world, _ = import_map(write_map(tmp_path, pixels), lab_overlay(tmp_path), 0.5)
+    assert layout_of(world) == blocked_layout(LAB)  # that column was wall anyway
+    pixels = paint(["...", "..."], 2)[1:, :]  # 3 pixel rows: the top cell row is half outside
+    map_yaml = write_map(tmp_path, pixels, name="small", origin=(0.0, 0.0))
+    overlay = write_overlay(
+        tmp_path, {"agent": {"start": [0.25, 0.25]}, "target": {"start": [1.25, 0.25]}}
+    )
+    world, _ = import_map(map_yaml, overlay, 0.5)
+    assert layout_of(world) == ["###", "..."]
+
+
+def test_overlay_regions_labels_partitions_and_sensor_in_metres(tmp_path: Path) -> None:
+    origin = (10.0, -5.0)
+    map_yaml = write_map(tmp_path, paint(LAB, 4), origin=origin, resolution=0.25)
+    rows, cols = len(LAB), len(LAB[0])
+    left = {"box": [[origin[0], origin[1]], [origin[0] + 4.0, origin[1] + 6.0]]}
+    overlay = lab_overlay(
+        tmp_path,
+        cell=1.0,
+        origin=origin,
+        sensor={"range": 3.0},
+        target_labels={"den": [left]},
+        target_may_not_enter=[centre(3, 4, rows, cell=1.0, origin=origin)],
+        partitions={"rooms": [[left]]},
+        spec="G p20 & GF goal",
+        name="lab-1m",
+    )
+    world, _ = import_map(map_yaml, overlay, 1.0)
+    grid = world.grid
+    left_cells = {r * cols + c for r in range(rows) for c in range(4) if LAB[r][c] == "."}
+    assert grid.target_labels["den"] == left_cells
+    assert grid.target_forbidden == {3 * cols + 4}
+    assert grid.sensor_range == 3.0
+    assert (world.spec, grid.name, world.origin) == ("G p20 & GF goal", "lab-1m", origin)
+    blocks = sorted(len(b) for b in world.partitions["rooms"].to_lists())
+    assert blocks == sorted([len(left_cells), len(grid.free) - len(left_cells)])
+    # the written world reads back as the same world, geometry included
+    again = parse_world(dump_world(world), "again.yaml")
+    assert again.grid == grid
+    assert (again.cell_size, again.origin, again.spec) == (1.0, origin, world.spec)
+    assert again.partitions["rooms"].blocks == world.partitions["rooms"].blocks
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda m, o: m.write_text(m.read_text().replace("0.0]", "0.5]")), "rotated map"),
+        (
+            lambda m, o: m.write_text(m.read_text().replace("image: lab.pgm", "image: gone.pgm")),
+            "cannot read map image",
+        ),
+        (
+            lambda m, o: (m.parent / "lab.pgm").write_bytes(b"P5\n4 4\n255\n\x00"),
+            "cannot be decoded",
+        ),
+        (
+            lambda m, o: (m.parent / "lab.pgm").write_bytes(b"GIF89a" + bytes(40)),
+            "expected PGM/PPM, PNG, BMP|cannot be decoded",
+        ),
+        (
+            lambda m, o: m.write_text(m.read_text().replace("resolution: 0.25", "resolution: -1")),
+            "resolution: expected a number",
+        ),
+        (
+            lambda m, o: m.write_text(
+                m.read_text().replace("free_thresh: 0.196", "free_thresh: 0.9")
+            ),
+            "must be below occupied_thresh",
+        ),
+        (lambda m, o: m.write_text(m.read_text() + "mode: fancy\n"), "mode: expected one of"),
+        (
+            lambda m, o: m.write_text(m.read_text().replace("negate: 0", "negate: 2")),
+            "negate: expected",
+        ),
+        (
+            lambda m, o: o.write_text(o.read_text().replace("surveillance-overlay/1", "x")),
+            "format: expected",
+        ),
+        (
+            lambda m, o: o.write_text(o.read_text().replace('"labels"', '"lables"')),
+            "unknown field 'lables'",
+        ),
+        (lambda m, o: o.write_text(o.read_text().replace("[-2.25", "[99.0")), "off the map"),
+        (lambda m, o: o.write_text(o.read_text().replace('"goal"', '"p3"')), "not a label name"),
+    ],
+    ids=[
+        "yaw",
+        "missing-image",
+        "truncated-image",
+        "gif",
+        "resolution",
+        "thresholds",
+        "mode",
+        "negate",
+        "overlay-format",
+        "overlay-key",
+        "off-map",
+        "label-name",
+    ],
+)
+def test_bad_maps_and_overlays_are_one_line_naming_the_field(
+    tmp_path: Path, change: Any, message: str
+) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    overlay = lab_overlay(tmp_path)
+    change(map_yaml, overlay)
+    with pytest.raises(InputError, match=message) as caught:
+        import_map(map_yaml, overlay, 0.5)
+    assert "\n" not in str(caught.value)
+
+
+def test_huge_and_deep_images_are_refused_before_decoding(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    Image.new("L", (9000, 9000), 254).save(tmp_path / "lab.png")
+    map_yaml.write_text(map_yaml.read_text().replace("lab.pgm", "lab.png"))
+    with pytest.raises(InputError, match="9000x9000 pixels, at most"):
+        load_map(map_yaml)
+    Image.fromarray(np.full((4, 4), 60000, dtype=np.uint16)).save(tmp_path / "lab.png")
+    with pytest.raises(InputError, match="16-bit or float"):
+        load_map(map_yaml)
+
+
+def test_a_cell_that_is_not_a_whole_number_of_pixels_is_refused(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    with pytest.raises(InputError, match=r"whole multiple of the map's resolution 0\.25"):
+        import_map(map_yaml, lab_overlay(tmp_path), 0.3)
+
+
+def test_import_map_writes_a_world_that_solves_as_the_map_does(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    overlay = lab_overlay(tmp_path, spec="G p30 & GF goal")
+    out = tmp_path / "world.yaml"
+    proc = run_cli(
+        "import-map", map_yaml, "--overlay", overlay, "--cell", "0.5", "-o", out, "--json"
+    )
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(proc.stdout)
+    world = load_world(out)
+    assert layout_of(world) == blocked_layout(LAB)
+    assert summary["free_cells"] == len(world.grid.free)
+    assert (summary["origin"], summary["cell_size"]) == ([-3.0, 2.0], 0.5)
+    direct = run_cli("solve", map_yaml, "--overlay", overlay, "--cell", "0.5", "--json")
+    via_world = run_cli("solve", out, "--json")
+    assert direct.returncode == via_world.returncode == 0, direct.stderr + via_world.stderr
+    a, b = json.loads(direct.stdout), json.loads(via_world.stdout)
+    assert a["realizable"] is b["realizable"] is True
+    assert (a["iterations"], a["partition_size"]) == (b["iterations"], b["partition_size"])
+    exported = run_cli("export", map_yaml, "--overlay", overlay, "--cell", "0.5")
+    assert exported.stdout == run_cli("export", out).stdout
+
+
+def test_a_map_given_without_its_overlay_says_so(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    proc = run_cli("solve", map_yaml, "--spec", "G p5")
+    assert proc.returncode == 2
+    assert "a map_server map, not a world: give its overlay" in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
