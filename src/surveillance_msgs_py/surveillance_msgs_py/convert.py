@@ -5,7 +5,8 @@
 - Detections: ``geometry_msgs/PointStamped``, exactly one per step. "Target seen" is the
   centre of the cell it was seen in with ``z = 0``; "target not seen" is the point with
   x, y and z all NaN. Anything else is malformed.
-- The map and beliefs: ``nav_msgs/OccupancyGrid`` with ``resolution`` the cell size.
+- The map and beliefs: ``nav_msgs/OccupancyGrid`` with ``resolution`` the cell size and
+  ``info.origin`` the grid's lower-left corner (not rotated).
   In the map 100 is an obstacle and 0 free; in a belief 100 is a cell of the belief, 0
   a free cell outside it and -1 an obstacle.
 
@@ -85,6 +86,7 @@ def _grid(geometry: GridGeometry, values: np.ndarray, step: int) -> OccupancyGri
     msg.info.resolution = float(geometry.cell_size)
     msg.info.width = geometry.cols
     msg.info.height = geometry.rows
+    msg.info.origin.position.x, msg.info.origin.position.y = geometry.origin
     msg.info.origin.orientation.w = 1.0
     flipped = values.reshape(geometry.rows, geometry.cols)[::-1]
     msg.data = array.array("b", flipped.astype(np.int8).tobytes())
@@ -102,14 +104,13 @@ def _cells_of(msg: OccupancyGrid, frame: str = FRAME) -> tuple[GridGeometry, np.
     if data.size != rows * cols:
         raise MessageError(f"data: expected {rows * cols} cells, got {data.size}")
     origin = msg.info.origin
-    placed = (origin.position.x, origin.position.y, origin.position.z)
+    corner = (origin.position.x, origin.position.y)
     turned = (origin.orientation.x, origin.orientation.y, origin.orientation.z)
-    if any(v != 0.0 for v in placed + turned) or origin.orientation.w != 1.0:
-        raise MessageError(
-            "info.origin: expected the grid's corner at the frame's origin, not rotated "
-            f"(got position {placed})"
-        )
-    geometry = GridGeometry(rows, cols, float(msg.info.resolution), frame)
+    if not all(math.isfinite(v) for v in corner):
+        raise MessageError(f"info.origin.position: expected finite x and y, got {corner}")
+    if origin.position.z != 0.0 or any(v != 0.0 for v in turned) or origin.orientation.w != 1.0:
+        raise MessageError("info.origin: expected a grid in the frame's plane, not rotated")
+    geometry = GridGeometry(rows, cols, float(msg.info.resolution), frame, corner)
     return geometry, data.reshape(rows, cols)[::-1].reshape(-1)
 
 

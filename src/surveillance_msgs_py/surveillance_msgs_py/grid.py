@@ -1,11 +1,12 @@
 """Grid geometry of a surveillance world in the ``map`` frame, and step stamps.
 
 Cells are numbered row-major as in the world file's ASCII map (row 0 is the map's first
-line). In the ``map`` frame the grid's origin is the lower-left corner of the map, x to
-the right and y up, so a map drawn in a world file looks the same in RViz: cell
-``(row, col)`` has its centre at ``((col + 0.5) s, (rows - 1 - row + 0.5) s)`` for cell
-size ``s``. OccupancyGrid rows follow y, so grid row ``i`` of a message is map line
-``rows - 1 - i``.
+line). In the ``map`` frame the grid's lower-left corner is at ``origin`` (``(0, 0)``
+unless the world, say one imported from a Nav2 map, gives its own), x to the right and y
+up, so a map drawn in a world file looks the same in RViz: cell ``(row, col)`` has its
+centre at ``origin + ((col + 0.5) s, (rows - 1 - row + 0.5) s)`` for cell size ``s``.
+OccupancyGrid rows follow y, so grid row ``i`` of a message is map line ``rows - 1 - i``,
+and ``info.origin`` is ``origin``, as map_server publishes a map.
 
 Steps: a simulated run stamps every message of step ``k`` with ``k`` seconds (header
 ``stamp.sec = k``, ``nanosec = 0``); that stamp is the step number the nodes pair on.
@@ -28,7 +29,7 @@ class MessageError(ValueError):
 
 @dataclass(frozen=True)
 class GridGeometry:
-    """``rows`` x ``cols`` cells of ``cell_size`` metres with the origin at (0, 0).
+    """``rows`` x ``cols`` cells of ``cell_size`` metres, the lower-left corner at ``origin``.
 
     ``frame`` is the frame every message of the grid is expressed in (a node's
     ``frame_id`` parameter, :data:`FRAME` by default: several drones in one TF tree each
@@ -39,18 +40,22 @@ class GridGeometry:
     cols: int
     cell_size: float = 1.0
     frame: str = FRAME
+    origin: tuple[float, float] = (0.0, 0.0)
 
     def centre(self, cell: int) -> tuple[float, float]:
         """The ``map``-frame centre of ``cell``."""
         row, col = divmod(cell, self.cols)
-        return ((col + 0.5) * self.cell_size, (self.rows - 1 - row + 0.5) * self.cell_size)
+        return (
+            self.origin[0] + (col + 0.5) * self.cell_size,
+            self.origin[1] + (self.rows - 1 - row + 0.5) * self.cell_size,
+        )
 
     def cell_at(self, x: float, y: float, field: str = "position") -> int:
         """The cell containing ``(x, y)``; :class:`MessageError` when off the grid or not finite."""
         if not (math.isfinite(x) and math.isfinite(y)):
             raise MessageError(f"{field}: expected finite x and y, got ({x}, {y})")
-        col = math.floor(x / self.cell_size)
-        up = math.floor(y / self.cell_size)
+        col = math.floor((x - self.origin[0]) / self.cell_size)
+        up = math.floor((y - self.origin[1]) / self.cell_size)
         if not (0 <= col < self.cols and 0 <= up < self.rows):
             raise MessageError(
                 f"{field}: ({x:g}, {y:g}) is off the {self.rows}x{self.cols} grid "

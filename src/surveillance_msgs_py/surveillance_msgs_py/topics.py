@@ -47,6 +47,11 @@ RECORDER_STATUS: Final = "surveillance/recorder/status"
 #: when asked to).
 CLOCK: Final = "/clock"
 
+#: ``visualization_msgs/MarkerArray`` for RViz (:mod:`surveillance_msgs_py.markers`):
+#: the executor's agent, sighting, waypoint, belief, partition and labels, and the
+#: simulator's target truth. Not in ALL_TOPICS (a view, not a record of the run).
+MARKERS: Final = "surveillance/markers"
+
 #: ``std_srvs/Trigger`` service: put the simulation back at its initial state.
 SIM_RESET: Final = "surveillance/sim/reset"
 
@@ -77,6 +82,8 @@ TYPES: Final = {
     EXECUTOR_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     SYNTHESIS_SUMMARY: "diagnostic_msgs/msg/DiagnosticStatus",
     RECORDER_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
+    MARKERS: "visualization_msgs/msg/MarkerArray",
+    CLOCK: "rosgraph_msgs/msg/Clock",
 }
 
 #: The topics published latched (:data:`surveillance_msgs_py.qos.LATCHED`).

@@ -106,3 +106,33 @@ def test_a_grid_of_the_wrong_size_is_malformed() -> None:
     empty.header.frame_id = "map"
     with pytest.raises(MessageError, match="info"):
         map_from_msg(empty)
+
+
+def test_a_grid_placed_off_the_frame_origin_carries_it_into_every_message() -> None:
+    """A world imported from a Nav2 map keeps the map's origin (issue 13)."""
+    placed = GridGeometry(rows=3, cols=4, cell_size=0.5, origin=(-10.25, 3.5))
+    msg = map_msg(placed, {5})
+    assert (msg.info.origin.position.x, msg.info.origin.position.y) == (-10.25, 3.5)
+    geometry, obstacles = map_from_msg(msg)
+    assert geometry == placed and obstacles == {5}
+    # cell 0 is the top-left cell: its centre is a quarter metre in from the top-left corner
+    assert placed.centre(0) == (-10.0, 3.5 + 2.5 * 0.5)
+    for cell in range(12):
+        step, back = pose_cell(placed, pose_msg(placed, cell, 7))
+        assert (step, back) == (7, cell)
+    with pytest.raises(MessageError, match="off the 3x4 grid"):
+        placed.cell_at(0.1, 0.1)  # inside the frame's first quadrant, outside this grid
+
+
+def test_a_rotated_or_lifted_grid_is_malformed() -> None:
+    for change in ("orientation", "z", "nan"):
+        msg = map_msg(GEOMETRY, set())
+        if change == "orientation":
+            msg.info.origin.orientation.z = 0.7071
+            msg.info.origin.orientation.w = 0.7071
+        elif change == "z":
+            msg.info.origin.position.z = 1.0
+        else:
+            msg.info.origin.position.x = math.nan
+        with pytest.raises(MessageError, match=r"info\.origin"):
+            map_from_msg(msg)

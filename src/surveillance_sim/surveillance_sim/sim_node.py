@@ -25,14 +25,17 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
 from surveillance_msgs_py.diagnostics import Diagnostics
-from surveillance_msgs_py.grid import GridGeometry, MessageError, step_stamp
+from surveillance_msgs_py.grid import MessageError, step_stamp
+from surveillance_msgs_py.markers import truth_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import (
     MAX_INT,
@@ -51,7 +54,8 @@ from surveillance_sim.simulation import (
     make_policy,
 )
 from surveillance_synth.errors import InputError
-from surveillance_synth.inputs import load_counterexample, load_world
+from surveillance_synth.inputs import load_counterexample
+from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
 
 
 class SimNode(Node):
@@ -60,7 +64,11 @@ class SimNode(Node):
     def __init__(self) -> None:
         super().__init__("sim_node")
         p = self.declare_parameter
-        p("world", "", str_param("surveillance-world/1 file to simulate (required)."))
+        declare_world(
+            self,
+            world_help="surveillance-world/1 file to simulate, or a Nav2 map with 'overlay' "
+            "(required).",
+        )
         p("policy", "evasive", str_param(f"Target policy: one of {', '.join(POLICIES)}."))
         p("seed", 0, int_param("Seed of the target policy's random choices.", 0, MAX_INT))
         p("goal_label", "", str_param("Target label the 'goal' policy visits."))
@@ -73,7 +81,15 @@ class SimNode(Node):
         p("mode", "lockstep", str_param("'lockstep' (step on each waypoint) or 'rate'."))
         p("rate_hz", 10.0, float_param("Steps per second in rate mode.", 0.1, 1000.0))
         p("max_steps", 0, int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
-        p("cell_size", 1.0, float_param("Cell size in metres in the map frame.", 0.01, 100.0))
+        p(
+            "truth_marker",
+            True,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_BOOL,
+                description="Publish the target's true cell on surveillance/markers.",
+                read_only=True,
+            ),
+        )
         p(
             "executor",
             "executor_node",
@@ -107,17 +123,14 @@ class SimNode(Node):
         get = self.get_parameter
         self.wait_subscribers = int(get("wait_subscribers").value)
         self.wait_nodes = {str(n) for n in get("wait_nodes").value if str(n)}
-        world_path = get("world").value
-        if not world_path:
+        world = load_declared_world(self)
+        if world is None:
             raise InputError("world: the simulator needs a world file (parameter 'world')")
-        world = load_world(world_path)
         self.game = world.to_game()
         grid = world.grid
         self.cells = self.game.grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
-        self.geometry = GridGeometry(
-            grid.rows, grid.cols, float(get("cell_size").value), frame_param(self)
-        )
+        self.geometry = world_geometry(world, frame_param(self))
         coords = [divmod(c, grid.cols) for c in self.cells]
         tree = None
         cex_path = get("counterexample").value
@@ -157,6 +170,11 @@ class SimNode(Node):
         self.pub_det = self.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
         self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
+        self.pub_markers = (
+            self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
+            if bool(get("truth_marker").value)
+            else None
+        )
         self.diagnostics = Diagnostics(self)
         sub = self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
         self.waypoint_topic = sub.topic_name
@@ -184,6 +202,8 @@ class SimNode(Node):
         self.pub_clock.publish(Clock(clock=step_stamp(r.step)))
         self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
         self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
+        if self.pub_markers is not None:
+            self.pub_markers.publish(truth_markers(g, r.step, cell[r.target]))
         seen = None if r.seen is None else cell[r.seen]
         self.pub_det.publish(detection_msg(g, r.step, seen))
         self._publish_status(message)

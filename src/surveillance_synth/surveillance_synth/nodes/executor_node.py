@@ -2,8 +2,10 @@
 
 A thin adapter around :class:`surveillance_synth.execution.Executor` and
 :class:`surveillance_synth.evidence.StepPairing` (which pairs each step's agent pose and
-detection by their step stamp, ROS-free). It waits for the latched map (for the grid
-geometry, checked against the strategy's game and the ``cell_size`` parameter), checks
+detection by their step stamp, ROS-free). It takes the grid geometry from its ``world``
+(a world file, or a Nav2 map with its overlay: cell size and origin), or else from the
+latched map, checked against the strategy's game and the expected cell size and origin
+(``cell_size``, 1 m, and the frame's origin without a world); it checks
 every message, and answers each step with its waypoint, both beliefs as OccupancyGrids
 and a status (step, strategy node, belief sizes, threshold, predicate values, fault
 counters; WARN while lost). Malformed messages and faults are
@@ -24,6 +26,7 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
+from visualization_msgs.msg import MarkerArray
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import (
@@ -35,6 +38,7 @@ from surveillance_msgs_py.convert import (
 )
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
+from surveillance_msgs_py.markers import step_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import float_param, frame_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
@@ -49,6 +53,7 @@ from surveillance_synth.execution import (
     Executor,
 )
 from surveillance_synth.inputs import load_strategy
+from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
 
 PENDING_LIMIT = 16
 #: Messages taken from a subscription's queue in one callback.
@@ -58,6 +63,8 @@ RECENT = 256
 #: Seconds between two repeated answers to a repeated step 0 (a flood of them is not
 #: answered with a flood).
 AGAIN_PERIOD = 0.02
+#: Steps whose detection is kept for the markers' sighting.
+SEEN_KEPT = 64
 
 
 def _passed(data: bytes, last: int | None) -> bool:
@@ -82,12 +89,11 @@ class ExecutorNode(Node):
             100,
             int_param("A step this far past the last one is implausible and refused.", 1),
         )
-        self.declare_parameter(
-            "cell_size",
-            1.0,
-            float_param("Metres per cell; a map of another resolution is refused.", 1e-6, 1e6),
+        declare_world(
+            self,
+            world_help="Optional: the strategy's world file, or a Nav2 map with 'overlay'; "
+            "gives the geometry (a map of another resolution or origin is refused).",
         )
-        self.cell_size = float(self.get_parameter("cell_size").value)
         self.frame = frame_param(self)
         self.declare_parameter(
             "recovery_states",
@@ -114,6 +120,18 @@ class ExecutorNode(Node):
         self.location = {c: i for i, c in enumerate(self.cells)}
         self.geometry: GridGeometry | None = None
         self.obstacles: frozenset[int] = frozenset()
+        world = load_declared_world(self)
+        if world is not None:
+            if not world.to_game().same_as(game):
+                raise InputError(
+                    f"world: {self.get_parameter('world').value} is not the strategy's game"
+                )
+            self.geometry = world_geometry(world, self.frame)
+            self.obstacles = world.grid.obstacles
+        cell = float(self.get_parameter("cell_size").value) or 1.0
+        self.expected = (
+            (self.geometry.cell_size, self.geometry.origin) if self.geometry else (cell, (0.0, 0.0))
+        )
         self.counts: Counter[str] = Counter()
         self.buchi_visits: Counter[str] = Counter()
         self.last: Decision | None = None
@@ -122,6 +140,15 @@ class ExecutorNode(Node):
         self.pub_exact = self.create_publisher(OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
         self.pub_abstract = self.create_publisher(OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP)
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP)
+        self.pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
+        strategy = self.runner.strategy
+        self.blocks = [
+            [self.cells[t] for t in bitset.members(b)] for b in strategy.partition.blocks
+        ]
+        self.labels = {
+            name: [self.cells[a] for a in sorted(locs)] for name, locs in game.agent_labels.items()
+        }
+        self._seen_at: dict[int, int | None] = {}
         self.diagnostics = Diagnostics(self)
         self.create_subscription(OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED)
         # raw: a message is deserialized only when it is not a repeat of one just seen
@@ -152,10 +179,15 @@ class ExecutorNode(Node):
         why = ""
         if free != set(self.cells):
             why = "the map's free cells are not the strategy's game"
-        elif geometry.cell_size != self.cell_size:
+        elif geometry.cell_size != self.expected[0]:
             why = (
                 f"the map's resolution {geometry.cell_size:g} m is not the cell size "
-                f"{self.cell_size:g} m (parameter cell_size)"
+                f"{self.expected[0]:g} m (parameter cell_size, or the world's)"
+            )
+        elif geometry.origin != self.expected[1]:
+            why = (
+                f"the map's origin ({geometry.origin[0]:g}, {geometry.origin[1]:g}) is not "
+                f"({self.expected[1][0]:g}, {self.expected[1][1]:g}) (the world's geometry)"
             )
         if why:
             self.counts["map_mismatch"] += 1
@@ -227,6 +259,10 @@ class ExecutorNode(Node):
             return
         loc = None if cell is None else self.location[cell]
         start = time.perf_counter()
+        if not pose:
+            self._seen_at[step] = cell
+            if len(self._seen_at) > SEEN_KEPT:
+                del self._seen_at[next(iter(self._seen_at))]
         if pose:
             assert loc is not None
             answers = self.pairing.pose(step, loc)
@@ -252,6 +288,18 @@ class ExecutorNode(Node):
         self.pub_exact.publish(belief_msg(g, self.obstacles, exact, d.step))
         abstract = [] if d.abstract is None else [cells[t] for t in bitset.members(d.abstract)]
         self.pub_abstract.publish(belief_msg(g, self.obstacles, abstract, d.step))
+        self.pub_markers.publish(
+            step_markers(
+                g,
+                d.step,
+                agent=cells[d.agent],
+                waypoint=cells[d.waypoint],
+                seen=self._seen_at.get(d.step),
+                belief=exact,
+                blocks=self.blocks,
+                labels=self.labels,
+            )
+        )
         values: dict[str, Any] = {
             "step": d.step,
             "node": "" if d.node is None else d.node,

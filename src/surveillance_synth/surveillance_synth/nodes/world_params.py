@@ -1,0 +1,84 @@
+"""The parameters that name a node's world: a world file, or a Nav2 map with its overlay.
+
+``world`` is a ``surveillance-world/1`` file, or a map_server map YAML when ``overlay``
+names its ``surveillance-overlay/1`` file (:mod:`surveillance_synth.occupancy_map`).
+``cell_size`` is the cell in metres: for a map, the cell it is down-sampled to; for a
+world, it must agree with the world's own ``geometry`` when the world gives one. The
+geometry in the map frame (cell size and origin) goes into every message.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from rclpy.node import Node
+
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_msgs_py.params import float_param, str_param
+from surveillance_synth.errors import InputError
+from surveillance_synth.inputs import MapOptions, load_world_or_map
+from surveillance_synth.world import World
+
+
+def declare_world(node: Node, *, world_help: str) -> None:
+    """Declare ``world``, ``overlay``, ``cell_size``, ``block_fraction`` and ``unknown``."""
+    node.declare_parameter("world", "", str_param(world_help))
+    node.declare_parameter(
+        "overlay",
+        "",
+        str_param("surveillance-overlay/1 file: 'world' is then a Nav2 / map_server map YAML."),
+    )
+    node.declare_parameter(
+        "cell_size",
+        0.0,
+        float_param(
+            "Metres a cell: a map's cells, or the world's (0: the world's geometry, else 1).",
+            0.0,
+            1000.0,
+        ),
+    )
+    node.declare_parameter(
+        "block_fraction",
+        0.0,
+        float_param("A map: a cell is blocked above this share of bad pixels.", 0.0, 0.999),
+    )
+    node.declare_parameter(
+        "unknown", "blocked", str_param("A map: unknown space is 'blocked' or 'free'.")
+    )
+
+
+def load_declared_world(node: Node) -> World | None:
+    """The world the parameters name (None when ``world`` is empty); one-line errors."""
+    path = str(node.get_parameter("world").value)
+    overlay = str(node.get_parameter("overlay").value)
+    cell = float(node.get_parameter("cell_size").value)
+    unknown = str(node.get_parameter("unknown").value)
+    if unknown not in ("blocked", "free"):
+        raise InputError(f"unknown: expected 'blocked' or 'free', got {unknown!r}")
+    if not path:
+        if overlay:
+            raise InputError("overlay: given without a map (parameter 'world')")
+        return None
+    if overlay:
+        options = MapOptions(
+            Path(overlay),
+            cell or 1.0,
+            float(node.get_parameter("block_fraction").value),
+            unknown == "free",
+        )
+        return load_world_or_map(path, options)
+    world = load_world_or_map(path)
+    if cell and world.cell_size is not None and cell != world.cell_size:
+        raise InputError(
+            f"cell_size: {cell:g} m, but {path} has cells of {world.cell_size:g} m (geometry)"
+        )
+    if cell:
+        world.cell_size = cell
+    return world
+
+
+def world_geometry(world: World, frame: str) -> GridGeometry:
+    """The grid geometry of ``world`` in ``frame`` (1 m cells at the origin by default)."""
+    grid = world.grid
+    cell = world.cell_size if world.cell_size is not None else 1.0
+    return GridGeometry(grid.rows, grid.cols, cell, frame, world.origin)
