@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -62,11 +62,19 @@ def sim_args(world: Path, **params: Any) -> list[str]:
 
 
 def start_executor(
-    launch: Callable[..., NodeProcess], probe: TopicProbe, strategy: Path
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    strategy: Path,
+    extra: Sequence[str] = (),
 ) -> NodeProcess:
-    """Start an executor node on ``strategy``; return once the probe sees its publishers."""
+    """Start an executor node on ``strategy``; return once the probe sees its publishers.
+
+    ``extra``: more ``--ros-args`` (``-p world:=...``).
+    """
     executor = launch(
-        "surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={strategy}"]
+        "surveillance_synth",
+        "executor_node",
+        ros_args=["-p", f"strategy:={strategy}", *extra],
     )
     probe.wait_for(
         lambda: all(
@@ -90,6 +98,7 @@ def run_closed_loop(
     during: Callable[[RunObserver, list[NodeProcess]], None] | None = None,
     before_sim: Callable[[list[NodeProcess]], None] | None = None,
     timeout: float = 90.0,
+    executor_args: Sequence[str] = (),
     **sim_params: Any,
 ) -> RunObserver:
     """Run simulator + executor for ``steps`` lockstep steps; the observer's records.
@@ -98,7 +107,7 @@ def run_closed_loop(
     ``during(observer, [sim, executor])`` once the simulator is started.
     """
     obs = RunObserver(probe.node)
-    executor = start_executor(launch, probe, strategy)
+    executor = start_executor(launch, probe, strategy, executor_args)
     if before_sim is not None:
         before_sim([executor])
     sim = launch(

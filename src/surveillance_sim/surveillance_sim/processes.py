@@ -22,17 +22,36 @@ class NodeHangError(RuntimeError):
 
 
 def package_prefix(package: str, env: dict[str, str] | None = None) -> Path:
-    """The install prefix of ``package`` found through the ament index, as ``ros2 run``."""
+    """The install prefix of ``package`` by the ament index (``ament_index_python``).
+
+    ``env`` is the environment whose ``AMENT_PREFIX_PATH`` is searched (a child node's;
+    this process's by default): ament_index_python reads it from ``os.environ``, so it is
+    put there for the lookup and restored.
+    """
+    from ament_index_python.packages import (  # noqa: PLC0415 - ROS only when a node runs
+        PackageNotFoundError,
+        get_package_prefix,
+    )
+
     prefixes = (env or os.environ).get("AMENT_PREFIX_PATH", "")
-    for prefix in prefixes.split(os.pathsep):
-        if (
-            prefix
-            and (
-                Path(prefix) / "share" / "ament_index" / "resource_index" / "packages" / package
-            ).is_file()
-        ):
-            return Path(prefix)
-    raise LookupError(f"package {package!r} is not in AMENT_PREFIX_PATH={prefixes!r}")
+    saved = os.environ.get("AMENT_PREFIX_PATH")
+    os.environ["AMENT_PREFIX_PATH"] = prefixes
+    try:
+        return Path(get_package_prefix(package))
+    except (PackageNotFoundError, LookupError):
+        raise LookupError(f"package {package!r} is not in AMENT_PREFIX_PATH={prefixes!r}") from None
+    finally:
+        if saved is None:
+            del os.environ["AMENT_PREFIX_PATH"]
+        else:
+            os.environ["AMENT_PREFIX_PATH"] = saved
+
+
+def share_file(package: str, *parts: str) -> Path:
+    """A file ``package`` installs under ``share/<package>`` (``rviz/surveillance.rviz``)."""
+    from ament_index_python.packages import get_package_share_directory  # noqa: PLC0415
+
+    return Path(get_package_share_directory(package), *parts)
 
 
 def executable(package: str, name: str, env: dict[str, str] | None = None) -> Path:

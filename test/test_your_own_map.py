@@ -1,0 +1,173 @@
+"""Issue 13's workflow, end to end: a user's own Nav2 map to a recorded run and a report.
+
+A TurtleBot3-style map of our own making (map_server YAML + PGM with an origin that is
+not zero, ``scripts/example_map.py``) and an overlay in map metres go through
+``import-map`` and ``solve``; then the simulator, the executor (given the imported world
+too, so it knows the geometry without our map) and a recorder run over real DDS. The
+map on ``surveillance/map`` must carry the map's resolution and origin, waypoints must
+be cell centres in that frame, and the markers and ``/clock`` must be heard with their
+types, frames and stamps. The bag is read back by an independent reader and turned
+into a report.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import numpy as np
+from bag_readers import read_mcap
+from closed_loop import run_closed_loop
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from PIL import Image
+from rosgraph_msgs.msg import Clock
+from visualization_msgs.msg import Marker, MarkerArray
+
+from ros_harness import NodeProcess, TopicProbe, executable, stop_cleanly
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_sim.observer import RecorderWatch
+from surveillance_synth.world import load_world
+
+ROOT = Path(__file__).resolve().parents[1]
+STEPS = 25
+CELL = 0.5
+
+
+def _example_map() -> object:
+    spec = importlib.util.spec_from_file_location("example_map", ROOT / "scripts/example_map.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _cli(env: dict[str, str], *args: str | Path) -> subprocess.CompletedProcess[str]:
+    return subprocess.run(
+        [sys.executable, "-m", "surveillance_synth", *map(str, args)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        check=False,
+    )
+
+
+def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    node_env: dict[str, str],
+    tmp_path: Path,
+) -> None:
+    example = _example_map()
+    map_yaml, overlay = example.write_example(tmp_path / "maps")  # type: ignore[attr-defined]
+    world_path = tmp_path / "flat.yaml"
+    done = _cli(
+        node_env, "import-map", map_yaml, "--overlay", overlay, "--cell", CELL, "-o", world_path
+    )
+    assert done.returncode == 0, done.stderr
+    strategy = tmp_path / "strategy.json"
+    done = _cli(node_env, "solve", world_path, "--strategy-out", strategy, "--json")
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout)["realizable"] is True
+    world = load_world(world_path)
+    origin = tuple(example.ORIGIN)  # type: ignore[attr-defined]
+    assert (world.cell_size, world.origin) == (CELL, origin)
+    grid = world.grid
+    placed = GridGeometry(grid.rows, grid.cols, CELL, "map", origin)
+
+    maps = probe.subscribe(topics.MAP, OccupancyGrid, qos.LATCHED)
+    markers = probe.subscribe(topics.MARKERS, MarkerArray, qos.STEP)
+    clock = probe.subscribe(topics.CLOCK, Clock, qos.CLOCK)
+    waypoints = probe.subscribe(topics.WAYPOINT, PoseStamped, qos.STEP)
+    poses = probe.subscribe(topics.AGENT_POSE, PoseStamped, qos.STEP)
+    bag = tmp_path / "bag"
+    watch = RecorderWatch(probe.node)
+    recorder = launch("surveillance_sim", "recorder_node", ros_args=["-p", f"bag:={bag}"])
+    probe.wait_for(
+        lambda: watch.started(["recorder_node"]), 30.0, what="the recorder", watch=[recorder]
+    )
+    obs = run_closed_loop(
+        launch,
+        probe,
+        world_path,
+        strategy,
+        STEPS,
+        executor_args=["-p", f"world:={world_path}"],
+        policy="evasive",
+        seed=5,
+        wait_subscribers=2,  # the probe's observer and the recorder
+        wait_nodes=["recorder_node"],
+    )
+    probe.spin_for(0.5)
+    stop_cleanly(recorder)
+
+    # the published map overlays the user's map: its resolution, origin and frame
+    assert maps, "no map heard"
+    m = maps[-1]
+    assert m.header.frame_id == "map"
+    assert (m.info.resolution, m.info.width, m.info.height) == (CELL, grid.cols, grid.rows)
+    assert (m.info.origin.position.x, m.info.origin.position.y) == origin
+    # waypoints and poses are free cells' centres in that frame
+    free = set(grid.free)
+    assert len(waypoints) >= STEPS
+    for msg in (*waypoints, *poses):
+        p = msg.pose.position
+        cell = placed.cell_at(p.x, p.y)
+        assert cell in free and placed.centre(cell) == (p.x, p.y), (p.x, p.y)
+    # the run kept its guarantee on the imported world
+    for step in range(STEPS + 1):
+        assert obs.executor[step]["holds:p30"] == "True", obs.executor[step]
+        assert int(obs.executor[step]["exact_unknown"]) <= 30
+    # markers: the executor's and the simulator's namespaces, in the map frame, stamped
+    pose_at = {msg.header.stamp.sec: msg.pose.position for msg in poses}
+    namespaces = set()
+    for array in markers:
+        for marker in array.markers:
+            namespaces.add(marker.ns)
+            assert marker.header.frame_id == "map"
+            assert marker.header.stamp.nanosec == 0 and 0 <= marker.header.stamp.sec <= STEPS
+            if marker.ns == "agent":
+                at = pose_at[marker.header.stamp.sec]
+                assert (marker.pose.position.x, marker.pose.position.y) == (at.x, at.y)
+                assert marker.type == Marker.SPHERE
+    assert {"agent", "seen", "waypoint", "belief", "partition", "label:goal", "target_truth"} <= (
+        namespaces
+    )
+    # /clock is each step's stamp
+    ticks = [(c.clock.sec, c.clock.nanosec) for c in clock]
+    assert ticks, "no /clock heard"
+    assert all(ns == 0 for _, ns in ticks)
+    assert {s for s, _ in ticks} <= set(range(STEPS + 1))
+    assert ticks == sorted(ticks)
+
+    # the bag, read by the mcap library, holds the run on the imported map
+    records = read_mcap(next(bag.glob("*.mcap")))
+    in_bag = {r.topic for r in records}
+    assert f"/{topics.MAP}" in in_bag and f"/{topics.AGENT_POSE}" in in_bag
+    bag_map = next(r for r in records if r.topic == f"/{topics.MAP}").fields
+    assert bag_map["info"]["resolution"] == CELL
+    assert bag_map["info"]["origin"]["position"]["x"] == origin[0]
+
+    # and the report draws it
+    out = tmp_path / "report"
+    report = subprocess.run(
+        [str(executable("surveillance_sim", "report", node_env)), str(bag), "--out", str(out)],
+        capture_output=True,
+        text=True,
+        env=node_env,
+        timeout=300,
+        check=False,
+    )
+    assert report.returncode == 0, report.stderr
+    frames = sorted((out / "frames").glob("step_*.png"))
+    assert len(frames) == STEPS + 1
+    first = np.asarray(Image.open(frames[0]).convert("RGB"))
+    assert first.shape[0] > grid.rows and first.shape[1] > grid.cols
+    gif = Image.open(out / "run.gif")
+    assert gif.format == "GIF" and gif.n_frames == STEPS + 1
