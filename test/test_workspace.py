@@ -108,3 +108,72 @@ def test_two_concurrent_runs_get_different_domains() -> None:
         assert holder.stdin is not None
         holder.stdin.close()
         holder.wait(timeout=30)
+
+
+#: The rosdep key of every third-party module the packages import (rosdistro's
+#: rosdep/python.yaml; ROS packages are their own keys). mcap has no key of its own:
+#: mcap-ros2-support (pip) requires it.
+ROSDEP_KEYS = {
+    "numpy": "python3-numpy",
+    "yaml": "python3-yaml",
+    "PIL": "python3-pil",
+    "matplotlib": "python3-matplotlib",
+    "tqdm": "python3-tqdm",
+    "numba": "python3-numba",
+    "rosbags": "python3-rosbags-pip",
+    "mcap": "mcap-ros2-support",
+    "mcap_ros2": "mcap-ros2-support",
+    "pytest": "python3-pytest",
+    "hypothesis": "python3-hypothesis",
+}
+ROS_PACKAGES = {
+    "rclpy",
+    "ament_index_python",
+    "builtin_interfaces",
+    "diagnostic_msgs",
+    "geometry_msgs",
+    "nav_msgs",
+    "rcl_interfaces",
+    "rosgraph_msgs",
+    "std_msgs",
+    "std_srvs",
+    "visualization_msgs",
+}
+
+
+def _imports(folder: Path) -> set[str]:
+    import ast
+
+    found: set[str] = set()
+    for path in folder.rglob("*.py"):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.Import):
+                found |= {a.name.split(".")[0] for a in node.names}
+            elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                found.add(node.module.split(".")[0])
+    return found
+
+
+@pytest.mark.parametrize("package", PACKAGES)
+def test_package_xml_lists_every_dependency_the_code_imports_by_its_rosdep_key(
+    package: str,
+) -> None:
+    """So ``rosdep install --from-paths src`` installs what a full ROS 2 install lacks."""
+    import xml.etree.ElementTree as ET
+
+    source = WORKSPACE / "src" / package
+    manifest = ET.parse(source / "package.xml").getroot()
+    run = {e.text for e in manifest if e.tag in ("exec_depend", "depend")}
+    test = run | {e.text for e in manifest if e.tag == "test_depend"}
+    ours = {*PACKAGES, "test", "synth_testlib"}
+    for folder, listed in ((source / package, run), (source / "test", test)):
+        for module in sorted(_imports(folder) - set(sys.stdlib_module_names) - {"__future__"}):
+            if module in ours:
+                if module in PACKAGES and module != package:
+                    assert module in listed, f"{package}: {module} is not in package.xml"
+                continue
+            key = module if module in ROS_PACKAGES else ROSDEP_KEYS.get(module)
+            assert key is not None, f"{package} imports {module}: no rosdep key known here"
+            assert key in listed, (
+                f"{package}: {folder.name} imports {module}, package.xml lacks {key}"
+            )
