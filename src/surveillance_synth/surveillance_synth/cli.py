@@ -2,7 +2,8 @@
 
 - ``solve GAME --spec SPEC [--partition FILE] [--strategy-out FILE] [--json]``
 - ``verify GAME STRATEGY|COUNTEREXAMPLE --spec SPEC [--json]``
-- ``kstar GAME [--spec-form 'G p{K}'] [--json]``: the least K, proved both ways
+- ``kstar GAME [--spec-form 'G p{K}'] [--partition P] [--json]``: the least K, proved
+  both ways
 - ``export WORLD``
 - ``import-map MAP --overlay OVERLAY [--cell 1.0] -o WORLD``: a Nav2 / map_server map
   made a ``surveillance-world/1`` file (:mod:`.occupancy_map`)
@@ -167,6 +168,10 @@ def build_parser() -> argparse.ArgumentParser:
     )
     kstar.add_argument("--json", action="store_true", help="print one JSON object")
     kstar.add_argument("--time-limit", type=float, help="give up after this many seconds")
+    kstar.add_argument(
+        "--partition",
+        help="initial partition of every check: a JSON file, or a partition of the world file",
+    )
     _map_options(kstar)
 
     export = verbs.add_parser("export", help="print the surveillance-game/1 form of a world")
@@ -275,10 +280,17 @@ def _kstar(args: argparse.Namespace) -> int:
     ):
         if path is not None:
             _check_output(path, option)
-    game, _ = load_any(args.game, _options(args))
+    game, world = load_any(args.game, _options(args))
     spec_at(args.spec_form, 1).check_labels(game)
+    partition = load_partition(args.partition, game, world) if args.partition else None
     try:
-        answer = least_k(game, args.spec_form, time_limit=args.time_limit, started=started)
+        answer = least_k(
+            game,
+            args.spec_form,
+            time_limit=args.time_limit,
+            started=started,
+            partition=partition,
+        )
     except RoundLimitError as exc:
         if args.json:
             print(json.dumps({"form": args.spec_form, "k_star": None, **exc.stats}))

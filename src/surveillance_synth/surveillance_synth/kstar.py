@@ -17,6 +17,7 @@ import time
 from dataclasses import dataclass, field
 from typing import Any
 
+from surveillance_synth.abstraction import Partition
 from surveillance_synth.cegar import Result, synthesize
 from surveillance_synth.errors import SpecError
 from surveillance_synth.game import SurveillanceGame
@@ -54,6 +55,8 @@ class Check:
             "realizable": self.result.realizable,
             "seconds": round(self.seconds, 6),
             "iterations": self.result.iterations,
+            "initial_blocks": len(self.result.rounds[0].partition),
+            "partition_size": len(self.result.partition),
         }
         if self.verdict is not None:
             out["verified"] = self.verdict.ok
@@ -100,11 +103,13 @@ def least_k(
     *,
     time_limit: float | None = None,
     started: float | None = None,
+    partition: Partition | None = None,
 ) -> LeastK:
     """The least K for which ``form`` is realizable, by bisection, proved both ways.
 
     Raises :class:`~surveillance_synth.cegar.RoundLimitError` when ``time_limit``
-    (seconds from ``started``) runs out in a check.
+    (seconds from ``started``) runs out in a check. Every check starts from
+    ``partition`` (the default partition when None).
     """
     started = time.perf_counter() if started is None else started
     spec_at(form, 1)  # the form is checked before any work
@@ -114,7 +119,7 @@ def least_k(
         if k not in done:
             t0 = time.perf_counter()
             spec = spec_at(form, k)
-            result = synthesize(game, spec, time_limit=time_limit, started=started)
+            result = synthesize(game, spec, partition, time_limit=time_limit, started=started)
             done[k] = Check(k, spec.text, result, time.perf_counter() - t0)
         return done[k]
 

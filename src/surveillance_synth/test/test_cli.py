@@ -413,3 +413,18 @@ def test_kstar_refuses_a_bad_form_in_one_line(form: str, expected: str) -> None:
     proc = run_cli("kstar", PAPER5X5, "--spec-form", form)
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and expected in proc.stderr
+
+
+def test_kstar_from_a_partition_of_the_world_gives_the_same_least_k(tmp_path: Path) -> None:
+    """``--partition`` starts every check from it; the least K does not depend on it."""
+    world = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds" / "paper5x5.yaml"
+    plain = json.loads(run_cli("kstar", world, "--json").stdout)
+    proc = run_cli("kstar", world, "--partition", "columns", "--json")
+    assert proc.returncode == 0, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert answer["k_star"] == plain["k_star"] and answer["proved"] is True
+    # every check started from the 2 column blocks, not from the default partition
+    assert all(c["initial_blocks"] == 2 for c in answer["checks"]), answer["checks"]
+    assert all(c["initial_blocks"] == 1 for c in plain["checks"]), plain["checks"]
+    bad = run_cli("kstar", world, "--partition", "nonesuch")
+    assert bad.returncode == 2 and "neither a file nor a partition" in bad.stderr
