@@ -88,8 +88,9 @@ def run(time_limit: float) -> list[str]:
                 assert result.counterexample is not None
                 ok = verify_counterexample(game, spec, result.counterexample).ok
             verdict = "realizable" if result.realizable else "unrealizable"
+            checked = "verified" if ok else "NOT verified"
             rows.append(
-                f"| {where} | `{LIVENESS}` | {verdict} | {took:.2f} | {'verified' if ok else 'NOT verified'} | {result.iterations} "
+                f"| {where} | `{LIVENESS}` | {verdict} | {took:.2f} | {checked} | {result.iterations} "
                 f"rounds, {len(result.partition)} blocks, {result.path} |"
             )
         lines += [
