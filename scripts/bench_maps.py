@@ -90,8 +90,8 @@ def run(time_limit: float) -> list[str]:
             verdict = "realizable" if result.realizable else "unrealizable"
             checked = "verified" if ok else "NOT verified"
             rows.append(
-                f"| {where} | `{LIVENESS}` | {verdict} | {took:.2f} | {checked} | {result.iterations} "
-                f"rounds, {len(result.partition)} blocks, {result.path} |"
+                f"| {where} | `{LIVENESS}` | {verdict} | {took:.2f} | {checked} | "
+                f"{result.iterations} rounds, {len(result.partition)} blocks, {result.path} |"
             )
         lines += [
             "# A user's own map",
