@@ -13,13 +13,13 @@ in this process; times are the synthesis's own.
 from __future__ import annotations
 
 import argparse
-import importlib.util
 import platform
 import sys
 import tempfile
 import time
 from pathlib import Path
-from typing import Any
+
+from example_map import write_example  # beside this script
 
 from surveillance_synth.cegar import RoundLimitError, synthesize
 from surveillance_synth.kstar import least_k
@@ -33,19 +33,11 @@ FORMS = ("G p{K}", "G p{K} & GF goal")
 LIVENESS = "GF p1 & GF goal"
 
 
-def _example() -> Any:
-    spec = importlib.util.spec_from_file_location("example_map", ROOT / "scripts/example_map.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 def run(time_limit: float) -> list[str]:
     """The benchmark's markdown lines."""
     lines: list[str] = []
     with tempfile.TemporaryDirectory() as tmp:
-        map_yaml, overlay = _example().write_example(Path(tmp))
+        map_yaml, overlay = write_example(Path(tmp))
         rows = []
         for cell in CELLS:
             t0 = time.perf_counter()

@@ -9,6 +9,7 @@ Each loader reads through :mod:`.files` (bounded, strict) and raises an
 
 from __future__ import annotations
 
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -67,6 +68,8 @@ def load_world_or_map(path: Path | str, options: MapOptions | None = None) -> Wo
 
 def _looks_like_map(path: Path) -> bool:
     try:
+        if not stat.S_ISREG(path.stat().st_mode):
+            return False  # a FIFO or a device is never opened here
         with path.open("rb") as stream:
             head = stream.read(4096).decode("utf-8", errors="replace")
     except OSError:

@@ -76,7 +76,6 @@ from surveillance_synth.files import (
 )
 from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.world import (
-    MAX_COORDINATE,
     NAME,
     PREDICATE,
     World,
@@ -85,6 +84,8 @@ from surveillance_synth.world import (
     check_keys,
     field_node,
     int_field,
+    is_coordinates,
+    sensor_range_field,
     sight_work,
     text_field,
 )
@@ -217,17 +218,7 @@ def load_map(path: Path | str) -> OccupancyMap:
     if origin_node is None:
         raise src.fail(src.root, "origin: missing field ([x, y, yaw] of the lower-left pixel)")
     origin = src.scalar(origin_node)
-    if (
-        not isinstance(origin, list)
-        or len(origin) != 3
-        or not all(
-            isinstance(v, int | float)
-            and not isinstance(v, bool)
-            and math.isfinite(v)
-            and abs(v) <= MAX_COORDINATE
-            for v in origin
-        )
-    ):
+    if not is_coordinates(origin, 3):
         raise src.fail(origin_node, f"origin: expected [x, y, yaw] in metres, got {shown(origin)}")
     if origin[2] != 0:
         raise src.fail(
@@ -362,17 +353,7 @@ class _Overlay:
             raise self.src.fail(fmt, f"format: expected {OVERLAY_FORMAT!r}")
 
     def point(self, value: Any, node: yaml.Node, what: str) -> tuple[float, float]:
-        if (
-            not isinstance(value, list)
-            or len(value) != 2
-            or not all(
-                isinstance(v, int | float)
-                and not isinstance(v, bool)
-                and math.isfinite(v)
-                and abs(v) <= MAX_COORDINATE
-                for v in value
-            )
-        ):
+        if not is_coordinates(value, 2):
             raise self.src.fail(node, f"{what}: expected [x, y] in metres, got {shown(value)}")
         return float(value[0]), float(value[1])
 
@@ -483,20 +464,9 @@ def import_map(
         "blocked": int(grid.blocked.sum()),
         "unreachable": int((~grid.blocked).sum()) - len(free),
     }
-    sensor_range = None
-    sensor_node = field_node(ov.top, "sensor")
-    if sensor_node is not None:
-        sensor = src.mapping(sensor_node, "sensor")
-        check_keys(src, sensor, {"range"}, "sensor")
-        range_node = field_node(sensor, "range")
-        reach = src.scalar(range_node) if range_node is not None else None
-        if reach is not None:
-            if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
-                raise src.fail(
-                    range_node, f"sensor.range: expected metres > 0 or null, got {shown(reach)}"
-                )
-            in_cells = reach / cell
-            sensor_range = None if in_cells >= math.hypot(grid.rows, grid.cols) else in_cells
+    sensor_range = sensor_range_field(
+        src, field_node(ov.top, "sensor"), math.hypot(grid.rows, grid.cols), "metres", cell
+    )
     forbidden: set[int] = set()
     forbid_node = field_node(ov.top, "target_may_not_enter")
     if forbid_node is not None:

@@ -359,22 +359,9 @@ def parse_world(text: str, path: str = "<world>") -> World:
             "may_stay": bool_field(src, field_node(fields, "may_stay"), f"{side}.may_stay", False),
         }
 
-    sensor_range: float | None = None
-    sensor_node = field_node(top, "sensor")
-    if sensor_node is not None:
-        sensor = src.mapping(sensor_node, "sensor")
-        check_keys(src, sensor, {"range"}, "sensor")
-        range_node = field_node(sensor, "range")
-        reach = src.scalar(range_node) if range_node is not None else None
-        if reach is not None:
-            if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
-                raise src.fail(
-                    range_node,
-                    f"sensor.range: expected a number of cells > 0 or null, got {shown(reach)}",
-                )
-            diagonal = math.hypot(n_rows, n_cols)
-            # beyond the map's diagonal (.inf included) a range is unlimited
-            sensor_range = None if reach >= diagonal else float(reach)
+    sensor_range = sensor_range_field(
+        src, field_node(top, "sensor"), math.hypot(n_rows, n_cols), "a number of cells"
+    )
 
     grid = GridWorld(
         rows=n_rows,
@@ -451,6 +438,42 @@ def _finite(value: Any) -> bool:
     return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def is_coordinates(value: Any, n: int) -> bool:
+    """Whether ``value`` is a list of ``n`` finite numbers of at most :data:`MAX_COORDINATE`."""
+    return (
+        isinstance(value, list)
+        and len(value) == n
+        and all(_finite(v) and abs(v) <= MAX_COORDINATE for v in value)
+    )
+
+
+def sensor_range_field(
+    src: YamlSource,
+    node: yaml.Node | None,
+    diagonal: float,
+    unit: str,
+    cell: float = 1.0,
+) -> float | None:
+    """``sensor: {range}`` in cells (``range / cell``), given in ``unit``.
+
+    None (unlimited) when absent, null, or beyond the map's ``diagonal`` in cells
+    (``.inf`` included).
+    """
+    if node is None:
+        return None
+    sensor = src.mapping(node, "sensor")
+    check_keys(src, sensor, {"range"}, "sensor")
+    range_node = field_node(sensor, "range")
+    reach = src.scalar(range_node) if range_node is not None else None
+    if reach is None:
+        return None
+    if not isinstance(reach, int | float) or isinstance(reach, bool) or not reach > 0:
+        raise src.fail(range_node, f"sensor.range: expected {unit} > 0 or null, got {shown(reach)}")
+    if reach >= diagonal * cell:  # compared before dividing: an integer may exceed a float
+        return None
+    return float(reach / cell)
+
+
 def _geometry(src: YamlSource, node: yaml.Node | None) -> tuple[float | None, tuple[float, float]]:
     """``geometry: {cell_size, origin}``: metres a cell, and the lower-left cell's corner."""
     if node is None:
@@ -472,11 +495,7 @@ def _geometry(src: YamlSource, node: yaml.Node | None) -> tuple[float | None, tu
     origin = (0.0, 0.0)
     if origin_node is not None:
         value = src.scalar(origin_node)
-        if (
-            not isinstance(value, list)
-            or len(value) != 2
-            or not all(_finite(v) and abs(v) <= MAX_COORDINATE for v in value)
-        ):
+        if not is_coordinates(value, 2):
             raise src.fail(
                 origin_node,
                 f"geometry.origin: expected [x, y] in metres (at most {MAX_COORDINATE:g} "
