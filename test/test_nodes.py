@@ -365,11 +365,14 @@ def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
     s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
     clocks = probe.subscribe(topics.CLOCK, Clock, qos.CLOCK)
     poses = probe.subscribe(topics.AGENT_POSE, PoseStamped, qos.STEP)
+    # the simulator holds step 0 until the probe is matched (its topics are volatile: a
+    # 20-step run takes half a second, less than discovery may)
+    probe.subscribe(topics.SIM_STATUS, DiagnosticStatus, qos.STEP)
     executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
     sim = launch(
         "surveillance_sim",
         "sim_node",
-        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=20, wait_subscribers=0),
+        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=20, wait_subscribers=1),
     )
     probe.wait_for(
         lambda: any(c.clock.sec == 20 for c in clocks),
