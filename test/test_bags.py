@@ -518,8 +518,8 @@ def test_the_report_draws_the_published_beliefs(
     px = 16
     frames = sorted((out / "frames").glob("step_*.png"))
     assert [f.name for f in frames] == [f"step_{k:05d}.png" for k in range(STEPS + 1)]
-    geometry = report.GridGeometry(rows, cols)
-    size = (cols * px + 1, report.CAPTION + rows * px + 1)
+    layout = report.frame_layout(report.GridGeometry(rows, cols), px, last_step=STEPS, truth=truth)
+    size = layout.size
     obs = recorded.observer
     for k, path in enumerate(frames):
         img = Image.open(path)
@@ -527,7 +527,7 @@ def test_the_report_draws_the_published_beliefs(
         pixels = np.asarray(img.convert("RGB"))
         shade = {}
         for cell in range(rows * cols):
-            y, x = report.shade_pixel(geometry, cell, px)
+            y, x = layout.shade_pixel(cell)
             shade[cell] = classify(tuple(int(v) for v in pixels[y, x]))  # type: ignore[arg-type]
         exact = {c for c, s in shade.items() if s == "exact"}
         only_abstract = {c for c, s in shade.items() if s == "abstract"}
@@ -536,9 +536,9 @@ def test_the_report_draws_the_published_beliefs(
         assert only_abstract == set(obs.abstract[k] - obs.exact[k]), k
         assert {c for c, s in shade.items() if s == "obstacle"} == set(world.grid.obstacles)
         # the agent where the simulator had it, the target where it was seen
-        y, x = report.cell_box(geometry, int(obs.sim[k]["agent"]), px)
+        y, x = layout.cell_box(int(obs.sim[k]["agent"]))
         assert tuple(pixels[y + px // 2, x + px // 2]) in (report.AGENT, report.TARGET)
-        target = report.cell_box(geometry, int(obs.sim[k]["target"]), px)
+        target = layout.cell_box(int(obs.sim[k]["target"]))
         middle = tuple(pixels[target[0] + px // 2, target[1] + px // 2])
         corner = tuple(pixels[target[0] + px // 4 + 1, target[1] + px // 4 + 1])
         if obs.sim[k]["seen"] != "":
@@ -549,6 +549,7 @@ def test_the_report_draws_the_published_beliefs(
             assert report.TARGET not in (middle, corner), k
     gif = Image.open(out / "run.gif")
     assert gif.format == "GIF" and gif.size == size and gif.n_frames == STEPS + 1
+    assert gif.info["loop"] == 0 and gif.info["duration"] == 100  # --delay 10 (1/100 s)
     gif.seek(STEPS)
     last = np.asarray(gif.convert("RGB"))
     assert np.array_equal(last, np.asarray(Image.open(frames[-1]).convert("RGB")))

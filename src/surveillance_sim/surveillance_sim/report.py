@@ -4,16 +4,24 @@ A bag of a run (:mod:`surveillance_sim.recorder_node`) in; files out, in ``--out
 
 - ``frames/step_NNNNN.png``: the grid at each step, as in the paper's Figures 8-10:
   obstacles dark, the exact belief of the executor at that step shaded orange, the rest
-  of the abstract belief's concretization γ light blue, the agent a blue square, the
-  target a red square where the agent saw it (with ``--truth`` a red outline where it
-  was when unseen);
-- ``run.gif``: the same frames, animated;
-- ``belief.png``: exact belief size, its part outside the agent's sight (what ``G pK``
-  bounds) and abstract belief size over the steps, the threshold K as a red line and
-  the steps where each ``GF`` predicate held as green ticks;
+  of the abstract belief's concretization γ light blue, the edge of γ (where its
+  partition blocks meet free cells outside it: the bag does not hold the partition
+  itself) as a dark teal line, the agent a blue square and its next cell (the
+  executor's waypoint) a blue outline, the target a red square where the agent saw it
+  (with ``--truth`` a red outline where it was when unseen); a caption with the step
+  and the belief sizes above, a legend of all of it beside the grid;
+- ``run.gif``: the same frames, animated, in the same palette;
+- ``belief.png``: abstract belief size, exact belief size and its part outside the
+  agent's sight (what ``G pK`` bounds) over the steps, the threshold K as a labelled
+  dashed red line, and one row per predicate of the spec marking the steps where it
+  held (matplotlib);
 - ``summary.txt`` and ``summary.json``: steps, largest beliefs, visits and longest gaps,
   faults, whether the spec held (:func:`surveillance_sim.summary.summarize`), and what
   the bag holds.
+
+Frames are ``"P"`` (palette) images built with Pillow: the cells from a numpy index
+array, markers and text with :mod:`PIL.ImageDraw` in Pillow's default font; PNG and GIF
+are Pillow's encoders. Every colour is one of :data:`PALETTE`, exactly.
 
 Frame t shows the messages stamped with step t: the simulator's agent pose and
 detection, and the executor's beliefs after its decision at t. A bag that is not a
@@ -23,27 +31,34 @@ complete recording of a run is refused with one line and exit status 2.
 from __future__ import annotations
 
 import argparse
-import itertools
+import atexit
+import functools
+import io
 import json
+import os
+import shutil
 import sys
+import tempfile
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from PIL import Image, ImageDraw, ImageFont
 
 from surveillance_msgs_py import exit_status, topics
 from surveillance_msgs_py.convert import belief_cells, detection_cell, map_from_msg, pose_cell
 from surveillance_msgs_py.grid import GridGeometry, MessageError
-from surveillance_sim import images
 from surveillance_sim.bag import Bag, BagError, BagMessage, read_bag
 from surveillance_sim.summary import summarize
 from surveillance_synth.files import write_atomic
 
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
 
-WHITE = (255, 255, 255)
+Color = tuple[int, int, int]
+
+WHITE: Color = (255, 255, 255)
 GRID = (205, 205, 205)
 OBSTACLE = (70, 70, 70)
 ABSTRACT = (170, 205, 240)
@@ -51,15 +66,28 @@ EXACT = (245, 160, 60)
 AGENT = (30, 70, 200)
 TARGET = (210, 30, 30)
 INK = (0, 0, 0)
+EDGE = (20, 110, 120)
 THRESHOLD = (220, 40, 40)
 VISIT = (40, 160, 60)
 UNKNOWN = (150, 80, 20)
+#: The plot's colours for the spec's predicates, in turn.
+PREDICATES = (VISIT, (130, 60, 170), (20, 140, 160), (90, 90, 90))
 
-#: The frames' palette (the GIF's): every colour a frame uses.
-PALETTE = (WHITE, GRID, OBSTACLE, ABSTRACT, EXACT, AGENT, TARGET, INK)
+#: The frames' palette (the GIF's): every colour a frame uses, in index order.
+PALETTE: tuple[Color, ...] = (WHITE, GRID, OBSTACLE, ABSTRACT, EXACT, AGENT, TARGET, INK, EDGE)
+_IX = {color: i for i, color in enumerate(PALETTE)}
+_PALETTE_BYTES = bytes(v for color in PALETTE for v in color)
 
-#: Height in pixels of the caption above a frame's grid.
-CAPTION = 16
+#: Size in pixels of the frames' text (Pillow's default font), and its line height.
+FONT_PX = 11
+LINE_PX = 14
+#: Blank border around a frame, and the side of a legend swatch.
+MARGIN = 4
+SWATCH = 13
+#: Pixels between the phrases of a caption line.
+WORD_GAP = 12
+#: zlib level of the frames' PNG files (1: fastest; the frames are flat colour).
+PNG_LEVEL = 1
 
 
 @dataclass
@@ -71,6 +99,7 @@ class Run:
     agent: dict[int, int] = field(default_factory=dict)
     seen: dict[int, int | None] = field(default_factory=dict)
     truth: dict[int, int] = field(default_factory=dict)
+    waypoint: dict[int, int] = field(default_factory=dict)
     exact: dict[int, frozenset[int]] = field(default_factory=dict)
     abstract: dict[int, frozenset[int]] = field(default_factory=dict)
     sim: dict[int, dict[str, str]] = field(default_factory=dict)
@@ -141,6 +170,7 @@ def load_run(bag: Bag) -> Run:
             (topics.EXECUTOR_STATUS, run.executor, status),
             (topics.AGENT_POSE, run.agent, lambda m: pose_cell(geometry, m)),
             (topics.TARGET_TRUTH, run.truth, lambda m: pose_cell(geometry, m)),
+            (topics.WAYPOINT, run.waypoint, lambda m: pose_cell(geometry, m)),
             (topics.DETECTION, run.seen, lambda m: detection_cell(geometry, m)),
             (topics.BELIEF_EXACT, run.exact, lambda m: belief_cells(m, geometry.frame)),
             (topics.BELIEF_ABSTRACT, run.abstract, lambda m: belief_cells(m, geometry.frame)),
@@ -165,148 +195,399 @@ def _key_values(msg: Any, *, stepped: bool = True) -> dict[str, str]:
     return values
 
 
-def cell_box(geometry: GridGeometry, cell: int, cell_px: int) -> tuple[int, int]:
-    """Top-left pixel ``(y, x)`` of ``cell`` in a frame."""
-    row, col = divmod(cell, geometry.cols)
-    return CAPTION + row * cell_px, col * cell_px
+#: What the legend shows, in order: (marker, colour, words). ``truth`` only with --truth.
+LEGEND: tuple[tuple[str, Color, str], ...] = (
+    ("fill", OBSTACLE, "obstacle"),
+    ("fill", EXACT, "exact belief"),
+    ("fill", ABSTRACT, "rest of abstract belief"),
+    ("edge", EDGE, "edge of abstract belief"),
+    ("agent", AGENT, "agent"),
+    ("waypoint", AGENT, "agent's next cell"),
+    ("target", TARGET, "target, seen"),
+    ("truth", TARGET, "target, unseen (true cell)"),
+)
 
 
-def shade_pixel(geometry: GridGeometry, cell: int, cell_px: int) -> tuple[int, int]:
-    """A pixel of ``cell`` that shows its shading (no grid line, agent or target on it)."""
-    y, x = cell_box(geometry, cell, cell_px)
-    return y + cell_px - 2, x + cell_px - 2
+@functools.cache
+def font() -> ImageFont.FreeTypeFont | ImageFont.ImageFont:
+    """The frames' font: Pillow's own default font at :data:`FONT_PX` pixels."""
+    return ImageFont.load_default(size=FONT_PX)
 
 
-def _marker(
-    img: np.ndarray,
-    corner: tuple[int, int],
-    cell_px: int,
-    inset: int,
-    color: images.Color,
-    *,
-    outline: bool = False,
-) -> None:
-    """A square ``inset`` pixels inside the cell at ``corner``, filled or outlined."""
-    y, x = corner[0] + inset, corner[1] + inset
-    side = cell_px - 2 * inset
-    if not outline:
-        images.fill(img, (y, x, side, side), color)
-        return
-    for box in ((y, x, 1, side), (y + side - 1, x, 1, side), (y, x, side, 1)):
-        images.fill(img, box, color)
-    images.fill(img, (y, x + side - 1, side, 1), color)
+@functools.lru_cache(maxsize=4096)
+def text_px(text: str) -> int:
+    """Width in pixels of ``text`` in :func:`font`, drawn without anti-aliasing as frames are.
 
-
-def render_frame(run: Run, step: int, cell_px: int = 16, *, truth: bool = False) -> np.ndarray:
-    """Frame ``step``: caption, obstacles, beliefs shaded, agent, target where seen.
-
-    With ``truth`` the target's true cell is outlined in red when the agent does not see
-    it (what the agent does not know, for whoever analyses the run).
+    The advance, or the ink's extent if wider; measured in mode ``"1"``, whose hinting
+    makes glyphs wider than the anti-aliased measure says.
     """
-    g = run.geometry
-    img = images.canvas(CAPTION + g.rows * cell_px + 1, g.cols * cell_px + 1, WHITE)
-    exact = run.exact.get(step, frozenset())
-    abstract = run.abstract.get(step, frozenset())
-    for cell in range(g.rows * g.cols):
-        y, x = cell_box(g, cell, cell_px)
-        if cell in run.obstacles:
-            color = OBSTACLE
-        elif cell in exact:
-            color = EXACT
-        elif cell in abstract:
-            color = ABSTRACT
+    f = font()
+    return int(np.ceil(max(f.getlength(text, mode="1"), f.getbbox(text, mode="1")[2])))
+
+
+@functools.lru_cache(maxsize=4096)
+def text_mask(text: str) -> np.ndarray:
+    """``text`` drawn with :mod:`PIL.ImageDraw` in :func:`font`: a boolean ink mask.
+
+    It is :data:`LINE_PX` high and :func:`text_px` wide. A frame's caption is put
+    together from such phrases; most come back often (sizes repeat), and a cached one
+    costs nothing to draw again.
+    """
+    img = Image.new("1", (max(1, text_px(text)), LINE_PX))
+    ImageDraw.Draw(img).text((0, 0), text, fill=1, font=font())
+    return np.asarray(img)
+
+
+def wrap(words: Sequence[str], width: int) -> list[list[str]]:
+    """``words`` (phrases kept whole) in lines of at most ``width`` pixels, greedily.
+
+    Phrases on a line are :data:`WORD_GAP` pixels apart; a phrase wider than ``width``
+    gets a line of its own. A line never holds more phrases than it would if every
+    phrase were wider, so a caption laid out for the widest numbers never needs more
+    lines than that layout has.
+    """
+    lines: list[list[str]] = []
+    used = 0
+    for word in words:
+        w = text_px(word)
+        if lines and used + WORD_GAP + w <= width:
+            lines[-1].append(word)
+            used += WORD_GAP + w
         else:
-            color = WHITE
-        images.fill(img, (y, x, cell_px, cell_px), GRID)
-        images.fill(img, (y + 1, x + 1, cell_px - 1, cell_px - 1), color)
-    images.fill(img, (CAPTION + g.rows * cell_px, 0, 1, img.shape[1]), GRID)
-    images.fill(img, (CAPTION, g.cols * cell_px, g.rows * cell_px + 1, 1), GRID)
-    quarter = max(1, cell_px // 4)
-    if step in run.agent:
-        _marker(img, cell_box(g, run.agent[step], cell_px), cell_px, quarter, AGENT)
-    seen, hidden = run.seen.get(step), run.truth.get(step)
-    if seen is not None:
-        _marker(img, cell_box(g, seen, cell_px), cell_px, quarter + 1, TARGET)
-    elif truth and hidden is not None:
-        _marker(img, cell_box(g, hidden, cell_px), cell_px, quarter + 1, TARGET, outline=True)
-    room = img.shape[1] - 4
-    captions = (
-        f"STEP {step}  EXACT {len(exact)}  ABSTRACT {len(abstract)}",
-        f"STEP {step} EXACT {len(exact)} ABS {len(abstract)}",
-        f"{step}: {len(exact)}/{len(abstract)}",
+            lines.append([word])
+            used = w
+    return lines
+
+
+def caption_words(step: int, exact: int, abstract: int) -> list[str]:
+    """The phrases of frame ``step``'s caption."""
+    return [f"step {step}", f"exact {exact}", f"abstract {abstract}"]
+
+
+@dataclass(frozen=True)
+class FrameLayout:
+    """Where a frame puts things: the caption on top, the grid below it, the legend beside.
+
+    Every frame of a report has this layout, so the GIF's frames share one size.
+    """
+
+    geometry: GridGeometry
+    cell_px: int
+    truth: bool
+    width: int
+    height: int
+    caption_lines: int
+    grid_top: int
+    grid_left: int
+    legend_left: int
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """``(width, height)`` in pixels, as Pillow gives an image's size."""
+        return self.width, self.height
+
+    @property
+    def legend(self) -> list[tuple[str, Color, str]]:
+        """The legend's entries of this layout."""
+        return [e for e in LEGEND if self.truth or e[0] != "truth"]
+
+    def cell_box(self, cell: int) -> tuple[int, int]:
+        """Top-left pixel ``(y, x)`` of ``cell`` (its grid line)."""
+        row, col = divmod(cell, self.geometry.cols)
+        return self.grid_top + row * self.cell_px, self.grid_left + col * self.cell_px
+
+    def shade_pixel(self, cell: int) -> tuple[int, int]:
+        """A pixel of ``cell`` that shows its shading (no line, marker or edge on it)."""
+        y, x = self.cell_box(cell)
+        return y + self.cell_px - 2, x + self.cell_px - 2
+
+
+def frame_layout(
+    geometry: GridGeometry, cell_px: int, *, last_step: int, truth: bool = False
+) -> FrameLayout:
+    """The layout of every frame of a run on ``geometry`` that ends at ``last_step``.
+
+    The canvas is as wide as the grid and the legend beside it, at least; the caption
+    is wrapped to that width, with as many lines as the widest caption of the run
+    needs (the text keeps its size, however small the map).
+    """
+    grid_w, grid_h = geometry.cols * cell_px + 1, geometry.rows * cell_px + 1
+    entries = [e for e in LEGEND if truth or e[0] != "truth"]
+    legend_w = SWATCH + 6 + max(text_px(words) for _, _, words in entries)
+    legend_h = len(entries) * LINE_PX
+    width = MARGIN + grid_w + 3 * MARGIN + legend_w + MARGIN
+    cells = geometry.rows * geometry.cols
+    widest = caption_words(int("8" * len(str(last_step))), cells, cells)
+    lines = len(wrap(widest, width - 2 * MARGIN))
+    top = MARGIN + lines * LINE_PX + MARGIN
+    height = top + max(grid_h, legend_h) + MARGIN
+    return FrameLayout(
+        geometry, cell_px, truth, width, height, lines, top, MARGIN, MARGIN + grid_w + 3 * MARGIN
     )
-    caption = next((c for c in captions if images.text_width(c) <= room), captions[-1])
-    scale = 2 if images.text_width(caption) <= room else 1
-    images.text(img, (3, 2), caption, INK, scale)
-    return img
 
 
-def render_plot(run: Run, width: int = 720, height: int = 320) -> np.ndarray:
-    """Belief sizes over the steps against the threshold, with the GF visits marked."""
-    img = images.canvas(height, width, WHITE)
-    left, right, top, bottom = 56, 16, 34, 40
+def _marker(draw: ImageDraw.ImageDraw, corner: tuple[int, int], px: int, kind: str) -> None:
+    """The agent, waypoint or target mark in the cell of ``px`` pixels at ``corner``."""
+    quarter = max(1, px // 4)
+    inset = {
+        "agent": quarter,
+        "waypoint": max(2, px // 8),  # inside the shade pixel (px - 2) and the agent
+        "target": min(quarter + 1, (px - 1) // 2),
+        "truth": min(quarter + 1, (px - 1) // 2),
+    }[kind]
+    color = _IX[AGENT if kind in ("agent", "waypoint") else TARGET]
+    y0, x0 = corner[0] + inset, corner[1] + inset
+    y1, x1 = corner[0] + px - inset, corner[1] + px - inset
+    if y1 <= y0:
+        return
+    if kind in ("agent", "target"):
+        draw.rectangle((x0, y0, x1 - 1, y1 - 1), fill=color)
+    else:
+        draw.rectangle((x0, y0, x1 - 1, y1 - 1), outline=color, width=1)
+
+
+class FramePainter:
+    """Draws the frames of one run in one :class:`FrameLayout` (``"P"`` images).
+
+    What does not change from frame to frame (the legend, the outer grid lines) is
+    drawn once; each frame copies it, fills the cells from an index array, marks the
+    edge of γ, then draws the markers and the caption with :mod:`PIL.ImageDraw`.
+    """
+
+    def __init__(self, run: Run, cell_px: int = 16, *, truth: bool = False) -> None:
+        self.run = run
+        last = run.steps[-1] if run.steps else 0
+        self.layout = lay = frame_layout(run.geometry, cell_px, last_step=last, truth=truth)
+        g = run.geometry
+        self._cells = np.full(g.rows * g.cols, _IX[WHITE], dtype=np.uint8)
+        self._obstacles = np.fromiter(sorted(run.obstacles), dtype=np.intp)
+        free = np.ones(g.rows * g.cols, dtype=bool)
+        free[self._obstacles] = False
+        self._free = free.reshape(g.rows, g.cols)
+        base = self._image(np.full((lay.height, lay.width), _IX[WHITE], dtype=np.uint8))
+        draw = ImageDraw.Draw(base)
+        bottom, right = lay.cell_box(g.rows * g.cols - 1)
+        bottom, right = bottom + cell_px, right + cell_px
+        draw.line((lay.grid_left, bottom, right, bottom), fill=_IX[GRID])
+        draw.line((right, lay.grid_top, right, bottom), fill=_IX[GRID])
+        for i, (kind, color, words) in enumerate(lay.legend):
+            y, x = lay.grid_top + i * LINE_PX, lay.legend_left
+            draw.rectangle((x, y, x + SWATCH - 1, y + SWATCH - 1), outline=_IX[GRID])
+            if kind == "fill":
+                draw.rectangle((x + 1, y + 1, x + SWATCH - 2, y + SWATCH - 2), fill=_IX[color])
+            elif kind == "edge":  # free cell | edge | cell of the abstract belief
+                middle = x + SWATCH // 2
+                draw.rectangle((middle, y + 1, x + SWATCH - 2, y + SWATCH - 2), fill=_IX[ABSTRACT])
+                draw.rectangle((middle - 1, y, middle, y + SWATCH - 1), fill=_IX[color])
+            else:
+                _marker(draw, (y, x), SWATCH, kind)
+            draw.text((x + SWATCH + 6, y), words, fill=_IX[INK], font=font())
+        self._base = np.asarray(base).copy()
+
+    @staticmethod
+    def _image(indices: np.ndarray) -> Image.Image:
+        img = Image.fromarray(indices)  # mode "L"; the palette makes it "P"
+        img.putpalette(_PALETTE_BYTES)
+        return img
+
+    def _cells_of(self, cells: frozenset[int]) -> np.ndarray:
+        return np.fromiter(cells, dtype=np.intp, count=len(cells))
+
+    def frame(self, step: int) -> Image.Image:
+        """Frame ``step``: caption, obstacles, beliefs shaded, γ's edge, agent, target."""
+        run, lay = self.run, self.layout
+        g, px = run.geometry, lay.cell_px
+        exact = run.exact.get(step, frozenset())
+        abstract = run.abstract.get(step, frozenset())
+        cells = self._cells.copy()
+        cells[self._cells_of(abstract)] = _IX[ABSTRACT]
+        cells[self._cells_of(exact)] = _IX[EXACT]
+        cells[self._obstacles] = _IX[OBSTACLE]
+        grid = cells.reshape(g.rows, g.cols).repeat(px, axis=0).repeat(px, axis=1)
+        grid[::px, :] = _IX[GRID]
+        grid[:, ::px] = _IX[GRID]
+        img = self._base.copy()
+        top, left = lay.grid_top, lay.grid_left
+        img[top : top + g.rows * px, left : left + g.cols * px] = grid
+        if abstract:
+            self._edges(img, abstract)
+        words = caption_words(step, len(exact), len(abstract))
+        for i, line in enumerate(wrap(words, lay.width - 2 * MARGIN)[: lay.caption_lines]):
+            y, x = MARGIN + i * LINE_PX, MARGIN
+            for word in line:
+                mask = text_mask(word)
+                room = img[y : y + LINE_PX, x : x + mask.shape[1]]  # a view, cut at the edge
+                room[mask[:, : room.shape[1]]] = _IX[INK]
+                x += mask.shape[1] + WORD_GAP
+        out = self._image(img)
+        draw = ImageDraw.Draw(out)
+        if step in run.waypoint:
+            _marker(draw, lay.cell_box(run.waypoint[step]), px, "waypoint")
+        if step in run.agent:
+            _marker(draw, lay.cell_box(run.agent[step]), px, "agent")
+        seen, hidden = run.seen.get(step), run.truth.get(step)
+        if seen is not None:
+            _marker(draw, lay.cell_box(seen), px, "target")
+        elif lay.truth and hidden is not None:
+            _marker(draw, lay.cell_box(hidden), px, "truth")
+        return out
+
+    def _edges(self, img: np.ndarray, abstract: frozenset[int]) -> None:
+        """Two-pixel lines between a free cell in γ and a free cell out of it.
+
+        γ is a union of partition blocks, so its edge is where blocks of the belief meet
+        blocks outside it; next to an obstacle or the border there is nothing to tell.
+        """
+        lay, g, px = self.layout, self.run.geometry, self.layout.cell_px
+        flat = np.zeros(g.rows * g.cols, dtype=bool)
+        flat[self._cells_of(abstract)] = True
+        inside, free = flat.reshape(g.rows, g.cols), self._free
+        # between row r-1 and row r (r = 1 .. rows-1), between column c-1 and column c
+        across = (inside[:-1] != inside[1:]) & free[:-1] & free[1:]
+        along = (inside[:, :-1] != inside[:, 1:]) & free[:, :-1] & free[:, 1:]
+        top, left, color = lay.grid_top, lay.grid_left, _IX[EDGE]
+        for r, c in np.argwhere(across):
+            y = top + (r + 1) * px
+            img[y - 1 : y + 1, left + c * px : left + (c + 1) * px + 1] = color
+        for r, c in np.argwhere(along):
+            x = left + (c + 1) * px
+            img[top + r * px : top + (r + 1) * px + 1, x - 1 : x + 1] = color
+
+
+def render_frame(run: Run, step: int, cell_px: int = 16, *, truth: bool = False) -> Image.Image:
+    """Frame ``step`` of ``run`` as a ``"P"`` image in :data:`PALETTE`.
+
+    Caption (step, belief sizes), obstacles, the exact belief shaded orange, the rest of
+    the abstract belief's γ light blue with its edge drawn, the agent, its next cell,
+    the target where seen, and the legend. With ``truth`` the target's true cell is
+    outlined in red when the agent does not see it (what the agent does not know, for
+    whoever analyses the run). :class:`FramePainter` draws many frames faster.
+    """
+    return FramePainter(run, cell_px, truth=truth).frame(step)
+
+
+def png_bytes(img: Image.Image) -> bytes:
+    """``img`` as a PNG file."""
+    out = io.BytesIO()
+    img.save(out, format="PNG", compress_level=PNG_LEVEL)
+    return out.getvalue()
+
+
+def gif_bytes(frames: Sequence[Image.Image], delay_cs: int) -> bytes:
+    """An animated GIF of ``frames`` (``"P"`` images in :data:`PALETTE`), looping.
+
+    Each frame shows ``delay_cs`` hundredths of a second; the palette is kept as it
+    is (``optimize=False``), so every colour comes back exactly.
+    """
+    if not frames:
+        raise ValueError("gif_bytes: no frames")
+    out = io.BytesIO()
+    frames[0].save(
+        out,
+        format="GIF",
+        save_all=True,
+        append_images=frames[1:],
+        duration=delay_cs * 10,
+        loop=0,
+        optimize=False,
+    )
+    return out.getvalue()
+
+
+def _matplotlib_config() -> None:
+    """Point matplotlib's config and cache folder at a temporary one, unless one is set.
+
+    matplotlib writes its font list into that folder (``~/.cache/matplotlib`` by
+    default); the report leaves the user's home alone. Listing this machine's fonts
+    anew each run was measured at well under a second (bench/report.md).
+    """
+    if "MPLCONFIGDIR" not in os.environ:
+        folder = tempfile.mkdtemp(prefix="report-matplotlib-")
+        atexit.register(shutil.rmtree, folder, ignore_errors=True)
+        os.environ["MPLCONFIGDIR"] = folder
+
+
+def _rgb(color: Color) -> tuple[float, float, float]:
+    return color[0] / 255, color[1] / 255, color[2] / 255
+
+
+def _runs(steps: Sequence[int]) -> list[tuple[int, int]]:
+    """Consecutive steps as ``(first, count)`` spans."""
+    spans: list[tuple[int, int]] = []
+    for k in steps:
+        if spans and spans[-1][0] + spans[-1][1] == k:
+            spans[-1] = (spans[-1][0], spans[-1][1] + 1)
+        else:
+            spans.append((k, 1))
+    return spans
+
+
+def render_plot(run: Run, width: int = 720, height: int = 320) -> bytes:
+    """Belief sizes over the steps against K, and where each predicate held, as a PNG.
+
+    Drawn with matplotlib's Agg canvas (no pyplot, no global figure): the abstract
+    belief's size, the exact belief's and its part out of the agent's sight per step,
+    the threshold K of ``G pK`` as a labelled horizontal line, and below them one row per
+    predicate of the spec marking the steps where it held; one legend for all of it.
+    """
+    _matplotlib_config()
+    from matplotlib.backends.backend_agg import FigureCanvasAgg  # noqa: PLC0415 (see above)
+    from matplotlib.figure import Figure  # noqa: PLC0415
+
     steps = [k for k in run.steps if k in run.executor]
-    last = max(run.steps[-1], 1)
-    series = {
-        "EXACT": (EXACT, [int(run.executor[k].get("exact_size") or 0) for k in steps]),
-        "UNSEEN": (UNKNOWN, [int(run.executor[k].get("exact_unknown") or 0) for k in steps]),
-        "ABSTRACT": (AGENT, [int(run.executor[k].get("abstract_size") or 0) for k in steps]),
-    }
-    k_value = run.threshold()
-    top_value = max([1, *(max(v, default=0) for _, v in series.values())])
-    if k_value is not None:
-        top_value = max(top_value, k_value)
-    top_value = int(np.ceil(top_value * 1.1))
-    w, h = width - left - right, height - top - bottom
-
-    def px(step: float, value: float) -> tuple[float, float]:
-        return top + h - value / top_value * h, left + step / last * w
-
-    images.line(img, (top, left), (top + h, left), INK)
-    images.line(img, (top + h, left), (top + h, left + w), INK)
-    for frac in (0.0, 0.5, 1.0):
-        value = round(top_value * frac)
-        y, _ = px(0, value)
-        images.line(img, (y, left - 4), (y, left), INK)
-        label = str(value)
-        images.text(img, (int(y) - 5, left - 8 - images.text_width(label)), label, INK)
-        step = round(last * frac)
-        _, x = px(step, 0)
-        images.line(img, (top + h, x), (top + h + 4, x), INK)
-        label = str(step)
-        images.text(img, (top + h + 8, int(x) - images.text_width(label) // 2), label, INK)
-    images.text(img, (height - 14, left + w // 2 - images.text_width("STEP") // 2), "STEP", INK)
-    if k_value is not None:
-        y, _ = px(0, k_value)
-        for x0 in range(left, left + w, 10):
-            images.line(img, (y, x0), (y, min(x0 + 5, left + w)), THRESHOLD, 2)
-    atoms = sorted(
-        key.removeprefix("visits:")
-        for values in run.executor.values()
-        for key in values
-        if key.startswith("visits:")
+    keys = list(dict.fromkeys(key for values in run.executor.values() for key in values))
+    atoms = [key.removeprefix("holds:") for key in keys if key.startswith("holds:")]
+    buchi = {key.removeprefix("visits:") for key in keys if key.startswith("visits:")}
+    dpi = 100
+    fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
+    FigureCanvasAgg(fig)
+    ratios = [4, max(1.0, 0.6 * len(atoms))] if atoms else [1.0]
+    axes = fig.subplots(len(ratios), 1, sharex=True, height_ratios=ratios, squeeze=False)[:, 0]
+    ax = axes[0]
+    series = (
+        ("abstract belief", AGENT, "abstract_size", 1.5),
+        ("exact belief", EXACT, "exact_size", 2.5),
+        ("exact, out of sight", UNKNOWN, "exact_unknown", 1.2),
     )
-    for i, atom in enumerate(dict.fromkeys(atoms)):
-        for k in steps:
-            if run.executor[k].get(f"holds:{atom}") == "True":
-                _, x = px(k, 0)
-                y0 = top + h - 6 - 6 * i
-                images.line(img, (y0, x), (y0 + 5, x), VISIT)
-    for color, values in series.values():
-        points = [px(k, v) for k, v in zip(steps, values, strict=True)]
-        for start, end in itertools.pairwise(points):
-            images.line(img, start, end, color, 2)
-    legend = [(name, color) for name, (color, _) in series.items()]
+    for label, color, key, line_width in series:
+        values = [int(run.executor[k].get(key) or 0) for k in steps]
+        ax.plot(steps, values, color=_rgb(color), linewidth=line_width, label=label)
+    k_value = run.threshold()
     if k_value is not None:
-        legend.append((f"K={k_value}", THRESHOLD))
+        ax.axhline(k_value, color=_rgb(THRESHOLD), linewidth=2, linestyle="--", label="threshold K")
+        ax.annotate(
+            f"K = {k_value}",
+            (1, k_value),
+            xycoords=("axes fraction", "data"),
+            xytext=(-4, 3),
+            textcoords="offset points",
+            ha="right",
+            color=_rgb(THRESHOLD),
+            fontsize=8,
+        )
+    ax.set_ylabel("cells")
+    ax.set_ylim(bottom=0)
+    ax.margins(x=0)
     if atoms:
-        legend.append(("GF " + " ".join(dict.fromkeys(atoms)), VISIT))
-    x = left
-    for name, color in legend:
-        images.fill(img, (10, x, 12, 12), color)
-        images.text(img, (11, x + 16), name, INK)
-        x += 16 + images.text_width(name) + 16
-    return img
+        marks = axes[1]
+        names = [f"GF {a}" if a in buchi else f"G {a}" for a in atoms]
+        for i, (atom, name) in enumerate(zip(atoms, names, strict=True)):
+            held = [k for k in steps if run.executor[k].get(f"holds:{atom}") == "True"]
+            spans = [(k - 0.5, n) for k, n in _runs(held)]
+            shade = _rgb(PREDICATES[i % len(PREDICATES)])
+            marks.broken_barh(spans, (i - 0.35, 0.7), color=shade, label=f"{name} held")
+        marks.set_yticks(range(len(atoms)), names)
+        marks.set_ylim(len(atoms) - 0.4, -0.6)
+        marks.tick_params(axis="y", labelsize=7, length=0)
+    axes[-1].set_xlabel("step")
+    if steps:
+        axes[-1].set_xlim(steps[0] - 0.5, max(steps[-1], steps[0] + 1) + 0.5)
+    handles = [h for a in axes for h in a.get_legend_handles_labels()[0]]
+    ncols = min(len(handles), 6)
+    fig.legend(handles=handles, loc="outside upper center", ncols=ncols, fontsize=8, frameon=False)
+    out = io.BytesIO()
+    fig.savefig(out, format="png", dpi=dpi)
+    return out.getvalue()
 
 
 @dataclass(frozen=True)
@@ -353,17 +634,18 @@ def write_report(
     for old in frames_dir.glob("step_*.png"):
         old.unlink()
     written: list[Path] = []
-    gif_frames: list[np.ndarray] = []
+    gif_frames: list[Image.Image] = []
+    painter = FramePainter(run, cell_px, truth=truth)
     for step in run.steps[::every]:
-        img = render_frame(run, step, cell_px, truth=truth)
+        img = painter.frame(step)
         path = frames_dir / f"step_{step:05d}.png"
-        write_atomic(path, images.png_bytes(img), sync=False)
+        write_atomic(path, png_bytes(img), sync=False)
         written.append(path)
-        gif_frames.append(images.palette_indices(img, PALETTE))
+        gif_frames.append(img)
     gif = out / "run.gif"
-    write_atomic(gif, images.gif_bytes(gif_frames, PALETTE, delay_cs))
+    write_atomic(gif, gif_bytes(gif_frames, delay_cs))
     plot = out / "belief.png"
-    write_atomic(plot, images.png_bytes(render_plot(run)))
+    write_atomic(plot, render_plot(run))
     summary = report_summary(bag, run)
     text_path = out / "summary.txt"
     lines = [f"{key}: {value}" for key, value in summary.items() if key != "messages"]

@@ -1,0 +1,325 @@
+"""The report's pictures and summary, drawn from a hand-made run and from a bag of it.
+
+Frames are checked pixel by pixel at known places (a cell's shade pixel, a marker's
+middle, the legend's swatches) against the colours of :data:`report.PALETTE`. The files
+:func:`report.write_report` writes are read back by their bytes (PNG and GIF
+signatures) and decoded with Pillow: the frames' pixels, the GIF's frame count, frame
+times, loop and pixels, the plot's size and colours.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from PIL import Image
+
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_sim import report
+from surveillance_sim.bag import read_bag
+from surveillance_sim.summary import longest_gap, summarize
+
+PNG = b"\x89PNG\r\n\x1a\n"
+PX = 12
+
+
+def small_run() -> report.Run:
+    """A 3x4 grid, two steps, by hand; cell 5 is an obstacle."""
+    run = report.Run(GridGeometry(3, 4), frozenset({5}))
+    run.agent = {0: 0, 1: 1}
+    run.waypoint = {0: 1, 1: 2}
+    run.seen = {0: None, 1: 6}
+    run.truth = {0: 9, 1: 6}
+    run.exact = {0: frozenset({3, 7, 11}), 1: frozenset({6})}
+    run.abstract = {0: frozenset({2, 3, 7, 10, 11}), 1: frozenset({6, 7})}
+    base = {"exact_in_abstract": "True", "threshold": "3", "holds:p3": "True"}
+    run.executor = {
+        0: {"step": "0", "exact_size": "3", "exact_unknown": "3", "abstract_size": "5", **base},
+        1: {"step": "1", "exact_size": "1", "exact_unknown": "0", "abstract_size": "2", **base},
+    }
+    run.executor[1]["holds:goal"], run.executor[1]["visits:goal"] = "True", "1"
+    run.sim = {0: {"step": "0", "agent": "0"}, 1: {"step": "1", "agent": "1", "done": "True"}}
+    return run
+
+
+def rgb(img: Image.Image) -> np.ndarray:
+    return np.asarray(img.convert("RGB"))
+
+
+def colours(pixels: np.ndarray) -> set[tuple[int, ...]]:
+    return {tuple(int(v) for v in p) for p in pixels.reshape(-1, 3)}
+
+
+def at(pixels: np.ndarray, yx: tuple[int, int]) -> tuple[int, ...]:
+    return tuple(int(v) for v in pixels[yx])
+
+
+def test_a_frame_shades_exactly_the_beliefs_and_marks_agent_waypoint_and_target() -> None:
+    run = small_run()
+    painter = report.FramePainter(run, PX)
+    lay = painter.layout
+    for step in (0, 1):
+        img = painter.frame(step)
+        assert img.mode == "P" and img.size == lay.size
+        pixels = rgb(img)
+        shade = {cell: at(pixels, lay.shade_pixel(cell)) for cell in range(12)}
+        assert {c for c, v in shade.items() if v == report.EXACT} == run.exact[step]
+        only = run.abstract[step] - run.exact[step]
+        assert {c for c, v in shade.items() if v == report.ABSTRACT} == only
+        assert {c for c, v in shade.items() if v == report.OBSTACLE} == {5}
+        assert {c for c, v in shade.items() if v == report.WHITE} == (
+            set(range(12)) - run.abstract[step] - {5}
+        )
+        y, x = lay.cell_box(run.agent[step])
+        assert at(pixels, (y + PX // 2, x + PX // 2)) == report.AGENT
+        y, x = lay.cell_box(run.waypoint[step])  # an outline a pixel or so inside the cell
+        inset = max(2, PX // 8)
+        assert at(pixels, (y + inset, x + PX // 2)) == report.AGENT
+        assert at(pixels, (y + PX // 2, x + PX // 2)) != report.AGENT
+    y, x = lay.cell_box(6)
+    assert at(rgb(painter.frame(1)), (y + PX // 2, x + PX // 2)) == report.TARGET
+    assert at(rgb(painter.frame(0)), (y + PX // 2, x + PX // 2)) != report.TARGET
+    # the unseen target's true cell (9) only with truth, as an outline over the shading
+    y, x = lay.cell_box(9)
+    plain = rgb(painter.frame(0))
+    shown = rgb(report.render_frame(run, 0, PX, truth=True))
+    truth_lay = report.FramePainter(run, PX, truth=True).layout
+    ty, tx = truth_lay.cell_box(9)
+    assert report.TARGET not in colours(plain[:, : lay.legend_left])  # the grid, not the legend
+    assert at(shown, (ty + PX // 4 + 1, tx + PX // 4 + 1)) == report.TARGET  # the corner
+    assert at(shown, (ty + PX // 2, tx + PX // 2)) == report.WHITE  # hollow
+    assert at(shown, truth_lay.shade_pixel(9)) == at(plain, lay.shade_pixel(9))
+
+
+def test_the_edge_of_the_abstract_belief_runs_between_free_cells_only() -> None:
+    run = small_run()
+    lay = report.FramePainter(run, PX).layout
+    pixels = rgb(report.render_frame(run, 1, PX))  # γ = {6, 7}: row 1, columns 2 and 3
+    y, x = lay.cell_box(6)
+    # 2 | 6 and 10 | 6 (free cells out of γ above and below) and 6 | 7 (both in γ)
+    assert at(pixels, (y, x + PX // 2)) == report.EDGE
+    assert at(pixels, (y + PX, x + PX // 2)) == report.EDGE
+    assert at(pixels, (y + PX // 2 + 2, x + PX)) == report.GRID
+    # 5 | 6: an obstacle beside γ, nothing to tell; 7 | border: nothing either
+    assert at(pixels, (y + PX // 2 + 2, x)) == report.GRID
+    y7, x7 = lay.cell_box(7)
+    assert at(pixels, (y7 + PX // 2 + 2, x7 + PX)) == report.GRID
+    # no γ, no edge (the legend's swatch keeps the colour)
+    run.abstract[1] = frozenset()
+    frame = rgb(report.render_frame(run, 1, PX))
+    assert report.EDGE not in colours(frame[:, : lay.legend_left])
+    assert report.EDGE in colours(frame[:, lay.legend_left :])
+
+
+#: What the legend must say: marker, the colour the frames use for it, a word of its text.
+LEGEND = [
+    ("fill", report.OBSTACLE, "obstacle"),
+    ("fill", report.EXACT, "exact"),
+    ("fill", report.ABSTRACT, "abstract"),
+    ("edge", report.EDGE, "edge"),
+    ("agent", report.AGENT, "agent"),
+    ("waypoint", report.AGENT, "next"),
+    ("target", report.TARGET, "seen"),
+    ("truth", report.TARGET, "unseen"),
+]
+
+
+def test_the_legend_shows_each_colour_and_marker_beside_its_words() -> None:
+    run = small_run()
+    for truth in (False, True):
+        lay = report.FramePainter(run, PX, truth=truth).layout
+        pixels = rgb(report.render_frame(run, 0, PX, truth=truth))
+        expected = [e for e in LEGEND if truth or e[0] != "truth"]
+        assert len(lay.legend) == len(expected)
+        middle = report.SWATCH // 2
+        for i, ((kind, color, word), (got_kind, _, words)) in enumerate(
+            zip(expected, lay.legend, strict=True)
+        ):
+            assert got_kind == kind and word in words, (kind, words)
+            y, x = lay.grid_top + i * report.LINE_PX, lay.legend_left
+            if kind in ("fill", "edge", "agent", "target"):
+                assert at(pixels, (y + middle, x + middle)) == color, kind
+            else:  # outlines: hollow
+                assert at(pixels, (y + middle, x + middle)) == report.WHITE, kind
+                assert color in {at(pixels, (y + middle, x + k)) for k in range(report.SWATCH)}
+            if kind == "edge":  # the edge, then a cell of the abstract belief
+                assert at(pixels, (y + middle, x + middle + 2)) == report.ABSTRACT
+            text = pixels[y : y + report.LINE_PX, x + report.SWATCH : lay.width]
+            assert (text == report.INK).all(axis=2).sum() > 20, kind  # the words are there
+
+
+def caption_ink_rows(pixels: np.ndarray, lay: report.FrameLayout) -> list[int]:
+    """For each caption line, the number of ink pixels in its band."""
+    bands = []
+    for i in range(lay.caption_lines):
+        y = report.MARGIN + i * report.LINE_PX
+        bands.append(int((pixels[y : y + report.LINE_PX] == report.INK).all(axis=2).sum()))
+    return bands
+
+
+def test_the_caption_stays_at_its_size_on_a_small_map_and_wraps_on_a_tiny_one() -> None:
+    run = report.Run(GridGeometry(5, 5), frozenset({12}))
+    run.sim = {k: {"step": str(k)} for k in range(1001)}
+    run.exact = {1000: frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10})}
+    run.abstract = {1000: frozenset(range(12))}
+    lay = report.FramePainter(run, 16).layout
+    words = report.caption_words(1000, 11, 12)
+    lines = report.wrap(words, lay.width - 2 * report.MARGIN)
+    assert lay.width >= 5 * 16 + 1 and lay.caption_lines == len(lines)
+    for line in lines:
+        used = sum(report.text_px(w) for w in line) + report.WORD_GAP * (len(line) - 1)
+        assert used <= lay.width - 2 * report.MARGIN
+    frame = report.render_frame(run, 1000, 16)
+    pixels = rgb(frame)
+    assert all(n > 30 for n in caption_ink_rows(pixels, lay))
+    # the last phrase's ink ends inside the canvas, not clipped at its edge
+    assert not (pixels[:, -report.MARGIN :] == report.INK).all(axis=2).any()
+    assert report.font().size == report.FONT_PX
+    # a single cell at 4 px: the caption takes more lines, the frame grows, nothing shrinks
+    tiny = report.Run(GridGeometry(1, 1), frozenset())
+    tiny.sim = {0: {"step": "0"}, 10**7: {"step": str(10**7)}}
+    tiny_lay = report.FramePainter(tiny, 4).layout
+    assert tiny_lay.caption_lines > lay.caption_lines == 1
+    assert tiny_lay.grid_top == report.MARGIN * 2 + tiny_lay.caption_lines * report.LINE_PX
+    tiny_pixels = rgb(report.render_frame(tiny, 10**7, 4))
+    assert all(n > 10 for n in caption_ink_rows(tiny_pixels, tiny_lay))
+
+
+def test_wrapping_never_needs_more_lines_for_narrower_phrases() -> None:
+    wide = report.caption_words(88888, 888, 888)
+    for width in range(40, 400, 7):
+        most = len(report.wrap(wide, width))
+        for step, n in ((0, 0), (7, 3), (1234, 56), (88888, 888)):
+            assert len(report.wrap(report.caption_words(step, n, n), width)) <= most
+
+
+def test_gif_bytes_refuses_no_frames() -> None:
+    with pytest.raises(ValueError, match="no frames"):
+        report.gif_bytes([], 10)
+
+
+def test_the_plot_is_a_png_of_its_size_with_the_series_the_threshold_and_predicates() -> None:
+    data = report.render_plot(small_run())
+    assert data.startswith(PNG)
+    img = Image.open(io.BytesIO(data))
+    assert img.format == "PNG" and img.size == (720, 320)
+    colors = colours(rgb(img))
+    wanted = {report.THRESHOLD, report.EXACT, report.AGENT, report.UNKNOWN}
+    assert wanted | set(report.PREDICATES[:2]) <= colors
+    # no threshold and no predicates: only the series
+    run = small_run()
+    for values in run.executor.values():
+        for key in [k for k in values if k.startswith(("holds:", "visits:", "threshold"))]:
+            del values[key]
+    colors = colours(rgb(Image.open(io.BytesIO(report.render_plot(run)))))
+    assert report.THRESHOLD not in colors and report.PREDICATES[0] not in colors
+    assert {report.EXACT, report.AGENT} <= colors
+
+
+def write_bag(path: Path, run: report.Run) -> None:
+    """``run``'s messages in a bag, as the simulator and the executor publish them."""
+    from rclpy.serialization import serialize_message
+
+    from surveillance_msgs_py import topics
+    from surveillance_msgs_py.convert import belief_msg, detection_msg, map_msg, pose_msg
+    from surveillance_msgs_py.status import to_status
+    from surveillance_sim.bag import BagWriter, make_qos
+
+    g = run.geometry
+    writer = BagWriter(path)
+    qos = [make_qos(reliable=True, transient_local=False, depth=10)]
+
+    def put(topic: str, msg: object, step: int) -> None:
+        if not writer.has_topic("/" + topic):
+            writer.add_topic("/" + topic, topics.TYPES[topic], qos)
+        writer.write("/" + topic, serialize_message(msg), step * 10**9)
+
+    put(topics.MAP, map_msg(g, run.obstacles), 0)
+    for k in run.steps:
+        put(topics.AGENT_POSE, pose_msg(g, run.agent[k], k), k)
+        put(topics.TARGET_TRUTH, pose_msg(g, run.truth[k], k), k)
+        put(topics.DETECTION, detection_msg(g, k, run.seen[k]), k)
+        put(topics.SIM_STATUS, to_status("sim_node", run.sim[k]), k)
+        put(topics.WAYPOINT, pose_msg(g, run.waypoint[k], k), k)
+        put(topics.BELIEF_EXACT, belief_msg(g, run.obstacles, run.exact[k], k), k)
+        put(topics.BELIEF_ABSTRACT, belief_msg(g, run.obstacles, run.abstract[k], k), k)
+        put(topics.EXECUTOR_STATUS, to_status("executor_node", run.executor[k]), k)
+    writer.close()
+
+
+def test_write_report_writes_frames_gif_and_plot_that_decode_to_the_run(tmp_path: Path) -> None:
+    run = small_run()
+    write_bag(tmp_path / "bag", run)
+    files = report.write_report(tmp_path / "bag", tmp_path / "out", cell_px=PX, delay_cs=7)
+    loaded = report.load_run(read_bag(tmp_path / "bag"))
+    assert loaded.waypoint == run.waypoint and loaded.exact == run.exact
+    lay = report.FramePainter(run, PX).layout
+    assert [f.name for f in files.frames] == ["step_00000.png", "step_00001.png"]
+    frames = []
+    for step, path in zip(run.steps, files.frames, strict=True):
+        assert path.read_bytes().startswith(PNG)
+        img = Image.open(path)
+        assert img.format == "PNG" and img.size == lay.size
+        pixels = rgb(img)
+        exact = {c for c in range(12) if at(pixels, lay.shade_pixel(c)) == report.EXACT}
+        assert exact == run.exact[step]
+        frames.append(pixels)
+    data = files.gif.read_bytes()
+    assert data.startswith(b"GIF89a")
+    gif = Image.open(files.gif)
+    assert gif.format == "GIF" and gif.size == lay.size and gif.n_frames == 2
+    assert gif.info["loop"] == 0
+    for k, pixels in enumerate(frames):
+        gif.seek(k)
+        assert gif.info["duration"] == 70, k
+        assert np.array_equal(rgb(gif), pixels), k  # the palette kept every colour exactly
+    plot = files.plot.read_bytes()
+    assert plot.startswith(PNG) and Image.open(files.plot).size == (720, 320)
+    assert files.summary["spec_held"] is True
+    # every other step: frames 0 only, one GIF frame
+    files = report.write_report(tmp_path / "bag", tmp_path / "out", cell_px=PX, every=2)
+    assert [f.name for f in files.frames] == ["step_00000.png"]
+    assert sorted(p.name for p in (tmp_path / "out" / "frames").iterdir()) == ["step_00000.png"]
+    assert Image.open(files.gif).n_frames == 1
+
+
+def test_the_report_leaves_the_home_folder_alone(tmp_path: Path) -> None:
+    write_bag(tmp_path / "bag", small_run())
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {k: v for k, v in os.environ.items() if not k.startswith(("MPL", "XDG_"))}
+    env["HOME"] = str(home)
+    code = "import sys; from surveillance_sim.report import main; sys.exit(main(sys.argv[1:]))"
+    done = subprocess.run(
+        [sys.executable, "-c", code, str(tmp_path / "bag"), "--out", str(tmp_path / "out")],
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == 0, done.stderr
+    assert done.stderr == ""
+    assert list(home.iterdir()) == []
+    assert (tmp_path / "out" / "belief.png").read_bytes().startswith(PNG)
+
+
+def test_the_summary_says_whether_the_spec_held() -> None:
+    run = small_run()
+    del run.executor[1]["holds:goal"], run.executor[1]["visits:goal"]
+    out = summarize(run.sim, run.executor)
+    assert out["steps"] == 1 and out["decisions"] == 1 and out["spec_held"] is True
+    assert out["G p3"] is True and out["largest_exact"] == 1
+    run.executor[1]["holds:p3"] = "False"
+    assert summarize(run.sim, run.executor)["spec_held"] is False
+    run.executor[1] = {**run.executor[1], "holds:goal": "False", "visits:goal": "0"}
+    run.executor[1]["holds:p3"] = "True"
+    out = summarize(run.sim, run.executor)
+    assert out["GF goal visits"] == 0 and out["spec_held"] is False
+    assert summarize({}, {})["spec_held"] is False  # no decision: nothing held
+    assert longest_gap([], 9) is None and longest_gap([3, 4, 9], 10) == 5
