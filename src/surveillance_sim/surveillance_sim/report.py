@@ -37,6 +37,7 @@ import io
 import json
 import os
 import shutil
+import stat
 import sys
 import tempfile
 from collections.abc import Callable, Sequence
@@ -494,17 +495,35 @@ def gif_bytes(frames: Sequence[Image.Image], delay_cs: int) -> bytes:
     return out.getvalue()
 
 
-def _matplotlib_config() -> None:
-    """Point matplotlib's config and cache folder at a temporary one, unless one is set.
+def matplotlib_folder() -> str:
+    """The folder the report gives matplotlib for its config and cache.
 
-    matplotlib writes its font list into that folder (``~/.cache/matplotlib`` by
-    default); the report leaves the user's home alone. Listing this machine's fonts
-    anew each run was measured at well under a second (bench/report.md).
+    matplotlib keeps the list of the machine's fonts there (``~/.cache/matplotlib`` by
+    default); the report leaves the user's home alone and uses
+    ``$TMPDIR/surveillance-report-matplotlib-UID`` instead, made private (0700), so the
+    list is made once, not on every run (half a second on a loaded machine,
+    bench/report.md). A folder of that name that is not a private folder of this user
+    is not trusted (matplotlib reads a ``matplotlibrc`` from it): then a new temporary
+    folder, removed at exit, serves this run.
     """
+    folder = Path(tempfile.gettempdir()) / f"surveillance-report-matplotlib-{os.getuid()}"
+    try:
+        folder.mkdir(mode=0o700, exist_ok=True)
+        info = folder.lstat()
+        mine = stat.S_ISDIR(info.st_mode) and info.st_uid == os.getuid()
+        if mine and info.st_mode & 0o077 == 0:
+            return str(folder)
+    except OSError:
+        pass
+    private = tempfile.mkdtemp(prefix="report-matplotlib-")
+    atexit.register(shutil.rmtree, private, ignore_errors=True)
+    return private
+
+
+def _matplotlib_config() -> None:
+    """Give matplotlib :func:`matplotlib_folder`, unless ``MPLCONFIGDIR`` names one."""
     if "MPLCONFIGDIR" not in os.environ:
-        folder = tempfile.mkdtemp(prefix="report-matplotlib-")
-        atexit.register(shutil.rmtree, folder, ignore_errors=True)
-        os.environ["MPLCONFIGDIR"] = folder
+        os.environ["MPLCONFIGDIR"] = matplotlib_folder()
 
 
 def _rgb(color: Color) -> tuple[float, float, float]:

@@ -13,6 +13,7 @@ import io
 import os
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -307,6 +308,23 @@ def test_the_report_leaves_the_home_folder_alone(tmp_path: Path) -> None:
     assert done.stderr == ""
     assert list(home.iterdir()) == []
     assert (tmp_path / "out" / "belief.png").read_bytes().startswith(PNG)
+
+
+def test_matplotlib_gets_a_private_folder_it_keeps_or_a_fresh_one(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
+    named = tmp_path / f"surveillance-report-matplotlib-{os.getuid()}"
+    folder = report.matplotlib_folder()
+    assert folder == str(named) and named.stat().st_mode & 0o777 == 0o700
+    assert report.matplotlib_folder() == folder  # kept: the font list is made once
+    named.chmod(0o777)  # anyone may write a matplotlibrc there: not used
+    other = report.matplotlib_folder()
+    assert other != folder and Path(other).is_dir() and Path(other).parent == tmp_path
+    named.chmod(0o700)
+    named.rename(tmp_path / "elsewhere")
+    named.symlink_to(tmp_path / "elsewhere")  # a link, wherever it points: not used
+    assert report.matplotlib_folder() not in (str(named), str(tmp_path / "elsewhere"))
 
 
 def test_the_summary_says_whether_the_spec_held() -> None:
