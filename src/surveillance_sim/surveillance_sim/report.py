@@ -4,17 +4,21 @@ A bag of a run (:mod:`surveillance_sim.recorder_node`) in; files out, in ``--out
 
 - ``frames/step_NNNNN.png``: the grid at each step, as in the paper's Figures 8-10:
   obstacles dark, the exact belief of the executor at that step shaded orange, the rest
-  of the abstract belief's concretization γ light blue, the edge of γ (where its
-  partition blocks meet free cells outside it: the bag does not hold the partition
-  itself) as a dark teal line, the agent a blue square and its next cell (the
-  executor's waypoint) a blue outline, the target a red square where the agent saw it
-  (with ``--truth`` a red outline where it was when unseen); a caption with the step
-  and the belief sizes above, a legend of all of it beside the grid;
+  of the abstract belief's concretization γ light blue, the edge of γ (where it meets
+  free cells outside it) as a dark teal line, the partition's block boundaries as grey
+  lines, the cells of each label of the spec (``goal``) where it held with a corner in
+  the label's colour, the agent a blue square and its next cell (the executor's
+  waypoint) a blue outline, the target a red square where the agent saw it (with
+  ``--truth`` a red outline where it was when unseen); a caption with the step and
+  the belief sizes above, a legend of all of it beside the grid. The bag holds neither
+  the partition nor the labels' cells: the blocks are what the run's abstract beliefs
+  tell apart (:meth:`Run.blocks`), the labelled cells those the agent was sent to
+  while the label held (:meth:`Run.label_cells`);
 - ``run.gif``: the same frames, animated, in the same palette;
 - ``belief.png``: abstract belief size, exact belief size and its part outside the
   agent's sight (what ``G pK`` bounds) over the steps, the threshold K as a labelled
   dashed red line, and one row per predicate of the spec marking the steps where it
-  held (matplotlib);
+  held, in the colour its cells have in the frames (matplotlib);
 - ``summary.txt`` and ``summary.json``: steps, largest beliefs, visits and longest gaps,
   faults, whether the spec held (:func:`surveillance_sim.summary.summarize`), and what
   the bag holds.
@@ -36,6 +40,7 @@ import functools
 import io
 import json
 import os
+import re
 import shutil
 import stat
 import sys
@@ -68,6 +73,7 @@ AGENT = (30, 70, 200)
 TARGET = (210, 30, 30)
 INK = (0, 0, 0)
 EDGE = (20, 110, 120)
+BLOCK = (120, 120, 120)
 THRESHOLD = (220, 40, 40)
 VISIT = (40, 160, 60)
 UNKNOWN = (150, 80, 20)
@@ -75,7 +81,10 @@ UNKNOWN = (150, 80, 20)
 PREDICATES = (VISIT, (130, 60, 170), (20, 140, 160), (90, 90, 90))
 
 #: The frames' palette (the GIF's): every colour a frame uses, in index order.
-PALETTE: tuple[Color, ...] = (WHITE, GRID, OBSTACLE, ABSTRACT, EXACT, AGENT, TARGET, INK, EDGE)
+PALETTE: tuple[Color, ...] = (
+    *(WHITE, GRID, OBSTACLE, ABSTRACT, EXACT, AGENT, TARGET, INK, EDGE, BLOCK),
+    *PREDICATES,
+)
 _IX = {color: i for i, color in enumerate(PALETTE)}
 _PALETTE_BYTES = bytes(v for color in PALETTE for v in color)
 
@@ -118,6 +127,48 @@ class Run:
             if values.get("threshold"):
                 return int(values["threshold"])
         return None
+
+    def atoms(self) -> list[str]:
+        """The spec's predicates the executor reports on (``holds:ATOM``), in its order."""
+        keys = dict.fromkeys(key for values in self.executor.values() for key in values)
+        return [key.removeprefix("holds:") for key in keys if key.startswith("holds:")]
+
+    def label_cells(self) -> dict[str, frozenset[int]]:
+        """For each agent label of the spec (``goal``), the cells where it held in the run.
+
+        A label holds at a decision when its waypoint is in the label, so these are the
+        label's cells the agent was sent to; the bag has no list of the label's cells.
+        ``pK`` (a belief size) and negated labels say nothing of a cell.
+        """
+        out: dict[str, frozenset[int]] = {}
+        for atom in self.atoms():
+            if atom.startswith("!") or re.fullmatch(r"p\d+", atom):
+                continue
+            out[atom] = frozenset(
+                int(values["waypoint"])
+                for values in self.executor.values()
+                if values.get(f"holds:{atom}") == "True" and values.get("waypoint", "")
+            )
+        return out
+
+    def blocks(self) -> list[int]:
+        """Per cell, a number for the partition block the run's abstract beliefs put it in.
+
+        The bag does not hold the partition, but every abstract belief is a union of its
+        blocks: cells that are in the same abstract beliefs throughout the run are one
+        block as far as the run shows (blocks always seen together stay one). Obstacles
+        are -1.
+        """
+        cells = self.geometry.rows * self.geometry.cols
+        beliefs = sorted({b for b in self.abstract.values() if b}, key=sorted)
+        member = np.zeros((len(beliefs), cells), dtype=bool)
+        for i, belief in enumerate(beliefs):
+            member[i, list(belief)] = True
+        _, block = np.unique(member, axis=1, return_inverse=True)
+        out = [int(b) for b in np.asarray(block).reshape(-1)]
+        for cell in self.obstacles:
+            out[cell] = -1
+        return out
 
 
 def _topic(bag: Bag, name: str) -> str | None:
@@ -196,17 +247,33 @@ def _key_values(msg: Any, *, stepped: bool = True) -> dict[str, str]:
     return values
 
 
-#: What the legend shows, in order: (marker, colour, words). ``truth`` only with --truth.
+#: What the legend shows, in order: (marker, colour, words); then one ``label`` entry
+#: per label of the spec, and ``truth`` only with --truth.
 LEGEND: tuple[tuple[str, Color, str], ...] = (
     ("fill", OBSTACLE, "obstacle"),
     ("fill", EXACT, "exact belief"),
     ("fill", ABSTRACT, "rest of abstract belief"),
     ("edge", EDGE, "edge of abstract belief"),
+    ("block", BLOCK, "partition block boundary"),
     ("agent", AGENT, "agent"),
     ("waypoint", AGENT, "agent's next cell"),
     ("target", TARGET, "target, seen"),
     ("truth", TARGET, "target, unseen (true cell)"),
 )
+
+
+def label_color(run_atoms: Sequence[str], label: str) -> Color:
+    """The colour of ``label``'s cells: that of its row in the belief plot."""
+    return PREDICATES[run_atoms.index(label) % len(PREDICATES)]
+
+
+def legend_entries(
+    truth: bool, labels: Sequence[tuple[str, Color]] = ()
+) -> list[tuple[str, Color, str]]:
+    """The legend of a frame: :data:`LEGEND`, the labels' cells, ``truth`` if asked."""
+    entries = [e for e in LEGEND if e[0] != "truth"]
+    entries += [("label", color, f"{name} cell (reached)") for name, color in labels]
+    return entries + [e for e in LEGEND if truth and e[0] == "truth"]
 
 
 @functools.cache
@@ -281,16 +348,13 @@ class FrameLayout:
     grid_top: int
     grid_left: int
     legend_left: int
+    #: The legend's entries, top to bottom (:func:`legend_entries`).
+    legend: tuple[tuple[str, Color, str], ...]
 
     @property
     def size(self) -> tuple[int, int]:
         """``(width, height)`` in pixels, as Pillow gives an image's size."""
         return self.width, self.height
-
-    @property
-    def legend(self) -> list[tuple[str, Color, str]]:
-        """The legend's entries of this layout."""
-        return [e for e in LEGEND if self.truth or e[0] != "truth"]
 
     def cell_box(self, cell: int) -> tuple[int, int]:
         """Top-left pixel ``(y, x)`` of ``cell`` (its grid line)."""
@@ -304,16 +368,22 @@ class FrameLayout:
 
 
 def frame_layout(
-    geometry: GridGeometry, cell_px: int, *, last_step: int, truth: bool = False
+    geometry: GridGeometry,
+    cell_px: int,
+    *,
+    last_step: int,
+    truth: bool = False,
+    labels: Sequence[tuple[str, Color]] = (),
 ) -> FrameLayout:
     """The layout of every frame of a run on ``geometry`` that ends at ``last_step``.
 
     The canvas is as wide as the grid and the legend beside it, at least; the caption
     is wrapped to that width, with as many lines as the widest caption of the run
-    needs (the text keeps its size, however small the map).
+    needs (the text keeps its size, however small the map). ``labels`` are the spec's
+    labels with their colours, for the legend.
     """
     grid_w, grid_h = geometry.cols * cell_px + 1, geometry.rows * cell_px + 1
-    entries = [e for e in LEGEND if truth or e[0] != "truth"]
+    entries = legend_entries(truth, labels)
     legend_w = SWATCH + 6 + max(text_px(words) for _, _, words in entries)
     legend_h = len(entries) * LINE_PX
     width = MARGIN + grid_w + 3 * MARGIN + legend_w + MARGIN
@@ -322,8 +392,9 @@ def frame_layout(
     lines = len(wrap(widest, width - 2 * MARGIN))
     top = MARGIN + lines * LINE_PX + MARGIN
     height = top + max(grid_h, legend_h) + MARGIN
+    legend_left = MARGIN + grid_w + 3 * MARGIN
     return FrameLayout(
-        geometry, cell_px, truth, width, height, lines, top, MARGIN, MARGIN + grid_w + 3 * MARGIN
+        geometry, cell_px, truth, width, height, lines, top, MARGIN, legend_left, tuple(entries)
     )
 
 
@@ -350,21 +421,30 @@ def _marker(draw: ImageDraw.ImageDraw, corner: tuple[int, int], px: int, kind: s
 class FramePainter:
     """Draws the frames of one run in one :class:`FrameLayout` (``"P"`` images).
 
-    What does not change from frame to frame (the legend, the outer grid lines) is
-    drawn once; each frame copies it, fills the cells from an index array, marks the
-    edge of γ, then draws the markers and the caption with :mod:`PIL.ImageDraw`.
+    What does not change from frame to frame is worked out once: the legend and the
+    outer grid lines drawn, the pixels of the partition's block boundaries
+    (:meth:`Run.blocks`) and of the labelled cells' corner marks (:meth:`Run.label_cells`)
+    found. Each frame fills the cells from an index array, puts those on, marks the
+    edge of γ, then the markers and the caption (:mod:`PIL.ImageDraw`).
     """
 
     def __init__(self, run: Run, cell_px: int = 16, *, truth: bool = False) -> None:
         self.run = run
         last = run.steps[-1] if run.steps else 0
-        self.layout = lay = frame_layout(run.geometry, cell_px, last_step=last, truth=truth)
+        atoms, cells_of_label = run.atoms(), run.label_cells()
+        labels = [(name, label_color(atoms, name)) for name in cells_of_label]
+        self.layout = lay = frame_layout(
+            run.geometry, cell_px, last_step=last, truth=truth, labels=labels
+        )
         g = run.geometry
         self._cells = np.full(g.rows * g.cols, _IX[WHITE], dtype=np.uint8)
         self._obstacles = np.fromiter(sorted(run.obstacles), dtype=np.intp)
         free = np.ones(g.rows * g.cols, dtype=bool)
         free[self._obstacles] = False
         self._free = free.reshape(g.rows, g.cols)
+        masks = [(self._block_lines(run.blocks()), _IX[BLOCK])]
+        masks += [(self._corners(cells_of_label[name]), _IX[color]) for name, color in labels]
+        self._overlays = [(np.flatnonzero(mask), color) for mask, color in masks]
         base = self._image(np.full((lay.height, lay.width), _IX[WHITE], dtype=np.uint8))
         draw = ImageDraw.Draw(base)
         bottom, right = lay.cell_box(g.rows * g.cols - 1)
@@ -380,6 +460,11 @@ class FramePainter:
                 middle = x + SWATCH // 2
                 draw.rectangle((middle, y + 1, x + SWATCH - 2, y + SWATCH - 2), fill=_IX[ABSTRACT])
                 draw.rectangle((middle - 1, y, middle, y + SWATCH - 1), fill=_IX[color])
+            elif kind == "block":  # two cells of different blocks
+                draw.line((x + SWATCH // 2, y, x + SWATCH // 2, y + SWATCH - 1), fill=_IX[color])
+            elif kind == "label":
+                corner = (x + 1, y + 1)
+                draw.polygon((corner, (x + 8, y + 1), (x + 1, y + 8)), fill=_IX[color])
             else:
                 _marker(draw, (y, x), SWATCH, kind)
             draw.text((x + SWATCH + 6, y), words, fill=_IX[INK], font=font())
@@ -390,6 +475,33 @@ class FramePainter:
         img = Image.fromarray(indices)  # mode "L"; the palette makes it "P"
         img.putpalette(_PALETTE_BYTES)
         return img
+
+    def _block_lines(self, block: Sequence[int]) -> np.ndarray:
+        """Pixels of the grid region on the grid line between free cells of two blocks."""
+        g, px = self.run.geometry, self.layout.cell_px
+        ids = np.asarray(block).reshape(g.rows, g.cols)
+        free = self._free
+        mask = np.zeros((g.rows * px, g.cols * px), dtype=bool)
+        across = (ids[:-1] != ids[1:]) & free[:-1] & free[1:]  # row r | row r + 1
+        along = (ids[:, :-1] != ids[:, 1:]) & free[:, :-1] & free[:, 1:]
+        for r, c in np.argwhere(across):
+            mask[(r + 1) * px, c * px : (c + 1) * px + 1] = True
+        for r, c in np.argwhere(along):
+            mask[r * px : (r + 1) * px + 1, (c + 1) * px] = True
+        return mask
+
+    def _corners(self, cells: frozenset[int]) -> np.ndarray:
+        """Pixels of a small triangle in the top-left corner of each of ``cells``."""
+        g, px = self.run.geometry, self.layout.cell_px
+        side = max(2, px // 3)  # clear of the agent (px // 4 in) and the shade pixel
+        dy, dx = np.mgrid[1 : side + 1, 1 : side + 1]
+        keep = dy + dx <= side + 1
+        dy, dx = dy[keep], dx[keep]
+        mask = np.zeros((g.rows * px, g.cols * px), dtype=bool)
+        for cell in cells:
+            row, col = divmod(cell, g.cols)
+            mask[row * px + dy, col * px + dx] = True
+        return mask
 
     def _cells_of(self, cells: frozenset[int]) -> np.ndarray:
         return np.fromiter(cells, dtype=np.intp, count=len(cells))
@@ -407,6 +519,9 @@ class FramePainter:
         grid = cells.reshape(g.rows, g.cols).repeat(px, axis=0).repeat(px, axis=1)
         grid[::px, :] = _IX[GRID]
         grid[:, ::px] = _IX[GRID]
+        flat = grid.reshape(-1)  # a view: repeat() made a new, contiguous array
+        for pixels, color in self._overlays:
+            flat[pixels] = color
         img = self._base.copy()
         top, left = lay.grid_top, lay.grid_left
         img[top : top + g.rows * px, left : left + g.cols * px] = grid
@@ -554,8 +669,8 @@ def render_plot(run: Run, width: int = 720, height: int = 320) -> bytes:
     from matplotlib.figure import Figure  # noqa: PLC0415
 
     steps = [k for k in run.steps if k in run.executor]
-    keys = list(dict.fromkeys(key for values in run.executor.values() for key in values))
-    atoms = [key.removeprefix("holds:") for key in keys if key.startswith("holds:")]
+    keys = dict.fromkeys(key for values in run.executor.values() for key in values)
+    atoms = run.atoms()
     buchi = {key.removeprefix("visits:") for key in keys if key.startswith("visits:")}
     dpi = 100
     fig = Figure(figsize=(width / dpi, height / dpi), dpi=dpi, layout="constrained")
@@ -593,7 +708,7 @@ def render_plot(run: Run, width: int = 720, height: int = 320) -> bytes:
         for i, (atom, name) in enumerate(zip(atoms, names, strict=True)):
             held = [k for k in steps if run.executor[k].get(f"holds:{atom}") == "True"]
             spans = [(k - 0.5, n) for k, n in _runs(held)]
-            shade = _rgb(PREDICATES[i % len(PREDICATES)])
+            shade = _rgb(label_color(atoms, atom))  # as its cells in the frames
             marks.broken_barh(spans, (i - 0.35, 0.7), color=shade, label=f"{name} held")
         marks.set_yticks(range(len(atoms)), names)
         marks.set_ylim(len(atoms) - 0.4, -0.6)

@@ -43,6 +43,7 @@ def small_run() -> report.Run:
         0: {"step": "0", "exact_size": "3", "exact_unknown": "3", "abstract_size": "5", **base},
         1: {"step": "1", "exact_size": "1", "exact_unknown": "0", "abstract_size": "2", **base},
     }
+    run.executor[0]["waypoint"], run.executor[1]["waypoint"] = "1", "2"
     run.executor[1]["holds:goal"], run.executor[1]["visits:goal"] = "True", "1"
     run.sim = {0: {"step": "0", "agent": "0"}, 1: {"step": "1", "agent": "1", "done": "True"}}
     return run
@@ -102,10 +103,9 @@ def test_the_edge_of_the_abstract_belief_runs_between_free_cells_only() -> None:
     lay = report.FramePainter(run, PX).layout
     pixels = rgb(report.render_frame(run, 1, PX))  # γ = {6, 7}: row 1, columns 2 and 3
     y, x = lay.cell_box(6)
-    # 2 | 6 and 10 | 6 (free cells out of γ above and below) and 6 | 7 (both in γ)
+    # 2 | 6 and 10 | 6 (free cells out of γ above and below)
     assert at(pixels, (y, x + PX // 2)) == report.EDGE
     assert at(pixels, (y + PX, x + PX // 2)) == report.EDGE
-    assert at(pixels, (y + PX // 2 + 2, x + PX)) == report.GRID
     # 5 | 6: an obstacle beside γ, nothing to tell; 7 | border: nothing either
     assert at(pixels, (y + PX // 2 + 2, x)) == report.GRID
     y7, x7 = lay.cell_box(7)
@@ -117,15 +117,64 @@ def test_the_edge_of_the_abstract_belief_runs_between_free_cells_only() -> None:
     assert report.EDGE in colours(frame[:, lay.legend_left :])
 
 
+def test_the_partition_blocks_come_from_the_abstract_beliefs_and_are_drawn() -> None:
+    run = small_run()
+    # γ {2, 3, 7, 10, 11} at step 0 and {6, 7} at step 1: cells in the same beliefs
+    blocks = run.blocks()
+    groups: dict[int, set[int]] = {}
+    for cell, block in enumerate(blocks):
+        groups.setdefault(block, set()).add(cell)
+    assert sorted(map(sorted, groups.values())) == [[0, 1, 4, 8, 9], [2, 3, 10, 11], [5], [6], [7]]
+    assert blocks[5] == -1
+    lay = report.FramePainter(run, PX).layout
+    pixels = rgb(report.render_frame(run, 1, PX))  # γ = {6, 7}: the block lines show
+    middle = PX // 2 + 2
+
+    def between(a: int, b: int) -> tuple[int, ...]:
+        """The grid line's pixel halfway along cells a and b (b right of or below a)."""
+        (ya, xa), (yb, xb) = lay.cell_box(a), lay.cell_box(b)
+        return at(pixels, (yb, xa + middle) if xa == xb else (ya + middle, xb))
+
+    assert between(1, 2) == between(9, 10) == report.BLOCK  # A | B, outside γ
+    assert between(6, 7) == report.BLOCK  # C | D, both in γ
+    assert between(0, 1) == between(2, 3) == between(0, 4) == report.GRID  # one block
+    assert between(1, 5) == between(4, 5) == report.GRID  # an obstacle: nothing to tell
+    assert between(3, 7) == report.EDGE  # γ's edge goes over the block line
+    assert at(pixels, lay.shade_pixel(7)) == report.ABSTRACT
+
+
+def test_labelled_cells_are_where_the_label_held_and_get_a_corner_in_its_colour() -> None:
+    run = small_run()
+    assert run.atoms() == ["p3", "goal"]
+    assert run.label_cells() == {"goal": frozenset({2})}  # the waypoint when it held
+    goal = report.label_color(run.atoms(), "goal")
+    assert goal == report.PREDICATES[1]  # the goal's row in the plot has it too
+    lay = report.FramePainter(run, PX).layout
+    for step in (0, 1):
+        pixels = rgb(report.render_frame(run, step, PX))
+        y, x = lay.cell_box(2)
+        assert at(pixels, (y + 1, x + 1)) == goal
+        assert at(pixels, lay.shade_pixel(2)) != goal
+        for cell in set(range(12)) - {2}:
+            y, x = lay.cell_box(cell)
+            assert at(pixels, (y + 1, x + 1)) != goal, cell
+    run.executor[1]["holds:goal"] = "False"
+    assert run.label_cells() == {"goal": frozenset()}
+    run.executor[1]["holds:!goal"] = "True"
+    assert "!goal" not in run.label_cells()  # a negated label says nothing of a cell
+
+
 #: What the legend must say: marker, the colour the frames use for it, a word of its text.
 LEGEND = [
     ("fill", report.OBSTACLE, "obstacle"),
     ("fill", report.EXACT, "exact"),
     ("fill", report.ABSTRACT, "abstract"),
     ("edge", report.EDGE, "edge"),
+    ("block", report.BLOCK, "block"),
     ("agent", report.AGENT, "agent"),
     ("waypoint", report.AGENT, "next"),
     ("target", report.TARGET, "seen"),
+    ("label", report.PREDICATES[1], "goal"),
     ("truth", report.TARGET, "unseen"),
 ]
 
@@ -143,8 +192,10 @@ def test_the_legend_shows_each_colour_and_marker_beside_its_words() -> None:
         ):
             assert got_kind == kind and word in words, (kind, words)
             y, x = lay.grid_top + i * report.LINE_PX, lay.legend_left
-            if kind in ("fill", "edge", "agent", "target"):
+            if kind in ("fill", "edge", "block", "agent", "target"):
                 assert at(pixels, (y + middle, x + middle)) == color, kind
+            elif kind == "label":
+                assert at(pixels, (y + 2, x + 2)) == color
             else:  # outlines: hollow
                 assert at(pixels, (y + middle, x + middle)) == report.WHITE, kind
                 assert color in {at(pixels, (y + middle, x + k)) for k in range(report.SWATCH)}
