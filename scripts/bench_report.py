@@ -10,9 +10,10 @@ process, and every step's messages go into an MCAP bag as ``sim_node`` and
 both beliefs, both statuses). Then :func:`~surveillance_sim.report.write_report` is
 timed ``--repeat`` times on that bag.
 
-``--code DIR`` times the report of another checkout of the workspace (its
-``src/surveillance_sim`` goes first on ``sys.path``), so an old and a new report are
-measured on the same bag in one session::
+``--cli`` times the whole command instead (a new Python process per run: interpreter,
+imports, report), as a user runs it. ``--code DIR`` times the report of another
+checkout of the workspace (its ``src/surveillance_sim`` goes first on ``sys.path``), so
+an old and a new report are measured on the same bag in one session::
 
     scripts/with_ros_env .venv/bin/python scripts/bench_report.py --bag /tmp/b --make
     git worktree add /tmp/old <commit>
@@ -25,6 +26,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -117,6 +119,28 @@ def make_bag(bag: Path, world_name: str, steps: int, seed: int) -> None:
     writer.close()
 
 
+def time_cli(bag: Path, code: Path | None, repeat: int) -> int:
+    """Time ``report BAG --out DIR`` run ``repeat`` times as a new Python process each."""
+    path = "" if code is None else str(code.resolve() / "src" / "surveillance_sim")
+    run = (
+        f"import sys; sys.path.insert(0, {path!r}) if {path!r} else None; "
+        "from surveillance_sim.report import main; sys.exit(main(sys.argv[1:]))"
+    )
+    times = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for i in range(repeat):
+            start = time.perf_counter()
+            cmd = [sys.executable, "-c", run, str(bag), "--out", f"{tmp}/r{i}"]
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            times.append(time.perf_counter() - start)
+    print(
+        f"report CLI of {code or 'this workspace'}: wall s: "
+        + " ".join(f"{t:.2f}" for t in times)
+        + f" (min {min(times):.2f}, median {statistics.median(times):.2f})"
+    )
+    return 0
+
+
 def main() -> int:
     """Make the bag if asked, then time the report on it."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -127,7 +151,12 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--code", type=Path, help="a checkout whose report to time")
+    parser.add_argument(
+        "--cli", action="store_true", help="time `report BAG` as a new process each time"
+    )
     args = parser.parse_args()
+    if args.cli:
+        return time_cli(args.bag, args.code, args.repeat)
     if args.code is not None:
         sys.path.insert(0, str(args.code.resolve() / "src" / "surveillance_sim"))
     if args.make:
