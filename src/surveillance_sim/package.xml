@@ -21,6 +21,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pil</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- rosdep has no key for the mcap library itself; mcap-ros2-support (pip) requires it -->
   <exec_depend>mcap-ros2-support</exec_depend>
