@@ -124,6 +124,10 @@ def read_bytes(
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
         with os.fdopen(fd, "rb") as stream:
             data = stream.read(info.st_size + 1)
+    except InputError:
+        raise
+    except ValueError:  # a NUL in the path
+        raise error(f"{shown(str(p))}: cannot read {what}: a NUL character in the name") from None
     except OSError as exc:
         raise error(f"{head}cannot read {what}: {exc.strerror or exc}") from None
     if len(data) > limit:
@@ -238,6 +242,15 @@ class StrictLoader(yaml.SafeLoader):
                     raise ComposerError(None, None, f"duplicate key {key.value!r}", key.start_mark)
                 seen.add(key.value)
         return node
+
+
+# YAML 1.1 (PyYAML) reads an exponent without a dot ("5e-2", "1e+03") as text; JSON and
+# YAML 1.2 writers (and yaml-cpp, map_saver's) write such numbers: read them as floats.
+StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9]+(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
 
 
 def compose_yaml(text: str, where: str, error: type[InputError] = InputError) -> yaml.Node | None:

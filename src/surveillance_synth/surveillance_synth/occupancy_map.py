@@ -76,6 +76,8 @@ from surveillance_synth.files import (
 )
 from surveillance_synth.gridworld import GridWorld
 from surveillance_synth.world import (
+    MAX_CELL_SIZE,
+    MIN_CELL_SIZE,
     NAME,
     PREDICATE,
     World,
@@ -85,6 +87,7 @@ from surveillance_synth.world import (
     field_node,
     int_field,
     is_coordinates,
+    is_number,
     sensor_range_field,
     sight_work,
     text_field,
@@ -130,12 +133,7 @@ def _number(src: YamlSource, node: yaml.Node | None, what: str, low: float, high
     if node is None:
         raise src.fail(src.root, f"{what}: missing field")
     value = src.scalar(node)
-    if (
-        not isinstance(value, int | float)
-        or isinstance(value, bool)
-        or not math.isfinite(value)
-        or not low <= value <= high
-    ):
+    if not is_number(value) or not low <= value <= high:
         raise src.fail(
             node, f"{what}: expected a number in [{low:g}, {high:g}], got {shown(value)}"
         )
@@ -143,26 +141,32 @@ def _number(src: YamlSource, node: yaml.Node | None, what: str, low: float, high
 
 
 def _classify(image: Any, mode: str, negate: bool, occupied: float, free: float) -> np.ndarray:
-    """Each pixel's class, as map_server reads the image (see the module's text)."""
+    """Each pixel's class, as map_server reads the image (see the module's text).
+
+    A pixel's shade depends only on the sum of its channels, so each possible sum is
+    classed once (a table of at most 1 021 entries) and the image is looked up in it:
+    one byte a channel and two for the sum, not a float array the size of the map.
+    """
     has_alpha = image.mode in ("LA", "RGBA", "PA") or "transparency" in image.info
-    rgba = np.asarray(image.convert("RGBA"), dtype=np.float64) / 255.0
-    channels = rgba[..., :3]
-    alpha = rgba[..., 3]
-    if mode == "trinary" and has_alpha:
-        shade = (channels.sum(axis=2) + alpha) / 4.0
-    else:
-        shade = channels.mean(axis=2)
-    classes = np.full(shade.shape, UNKNOWN, dtype=np.int8)
+    rgba = np.asarray(image.convert("RGBA"))
+    with_alpha = mode == "trinary" and has_alpha
+    channels = 4 if with_alpha else 3
+    total = rgba[..., 0].astype(np.uint16)
+    for c in range(1, channels):
+        total += rgba[..., c]
+    shade = np.arange(channels * 255 + 1, dtype=np.float64) / (channels * 255.0)
+    table = np.full(shade.shape, UNKNOWN, dtype=np.int8)
     if mode == "raw":
         percent = np.rint(shade * 255.0)
-        classes[(percent > 100.0 * occupied) & (percent <= 100)] = OCCUPIED
-        classes[percent < 100.0 * free] = FREE
-        return classes
-    p = shade if negate else 1.0 - shade
-    classes[p > occupied] = OCCUPIED
-    classes[p < free] = FREE
+        table[(percent > 100.0 * occupied) & (percent <= 100)] = OCCUPIED
+        table[percent < 100.0 * free] = FREE
+    else:
+        p = shade if negate else 1.0 - shade
+        table[p > occupied] = OCCUPIED
+        table[p < free] = FREE
+    classes = table[total]
     if mode == "scale" and has_alpha:
-        classes[alpha < 1.0] = UNKNOWN
+        classes[rgba[..., 3] < 255] = UNKNOWN
     return classes
 
 
@@ -193,7 +197,15 @@ def _read_image(path: Path, what: str) -> Any:
             image.load()
     except MapError:
         raise
-    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError, Warning) as exc:
+    except (Image.DecompressionBombError, Image.DecompressionBombWarning):
+        raise MapError(
+            f"{path}: {what} has more than {MAX_MAP_PIXELS} pixels (a decompression bomb?)"
+        ) from None
+    except Image.UnidentifiedImageError:
+        raise MapError(
+            f"{path}: {what} is not an image (expected {', '.join(IMAGE_FORMATS.values())})"
+        ) from None
+    except (OSError, SyntaxError, ValueError, Warning) as exc:
         raise MapError(f"{path}: {what} cannot be decoded ({shown(str(exc), 60)})") from None
     return image
 
@@ -204,8 +216,7 @@ def load_map(path: Path | str) -> OccupancyMap:
     src = YamlSource(read_text(p, "map file", MapError, limit=MAX_WORLD_BYTES), str(p))
     top = src.mapping(src.root, "map file")
     known = {"image", "resolution", "origin", "negate", "occupied_thresh", "free_thresh", "mode"}
-    for name in sorted(set(top) - known):
-        logger.warning("%s: field %s is not map_server's; ignored", p, shown(name))
+    unknown = sorted(set(top) - known)
     image_node = field_node(top, "image")
     if image_node is None:
         raise src.fail(src.root, "image: missing field (the map's image file)")
@@ -244,6 +255,14 @@ def load_map(path: Path | str) -> OccupancyMap:
         raise src.fail(mode_node, f"mode: expected one of {', '.join(MODES)}, got {shown(mode)}")
     image = _read_image(image_path, "map image")
     pixels = _classify(image, mode, negate, occupied, free)
+    if unknown:
+        more = f" and {len(unknown) - 3} more" if len(unknown) > 3 else ""
+        logger.warning(
+            "%s: not map_server's, ignored: %s%s",
+            p,
+            ", ".join(shown(n) for n in unknown[:3]),
+            more,
+        )
     return OccupancyMap(str(p), pixels, resolution, (float(origin[0]), float(origin[1])))
 
 
@@ -282,6 +301,10 @@ def down_sample(
     unknown_free: bool = False,
 ) -> CellGrid:
     """Cells of ``cell`` metres over the map (module text: when a cell is blocked)."""
+    if not MIN_CELL_SIZE <= cell <= MAX_CELL_SIZE:
+        raise MapError(
+            f"--cell {cell:g}: expected metres in [{MIN_CELL_SIZE:g}, {MAX_CELL_SIZE:g}]"
+        )
     ratio = cell / occupancy.resolution
     n = round(ratio)
     if n < 1 or abs(ratio - n) > 1e-6 * ratio:
@@ -294,6 +317,11 @@ def down_sample(
     rows = -(-occupancy.height // n)
     cols = -(-occupancy.width // n)
     check_locations(rows * cols, f"{occupancy.path}: {rows}x{cols} cells of {cell:g} m", MapError)
+    if rows * cols * n * n > 2 * MAX_MAP_PIXELS:
+        raise MapError(
+            f"--cell {cell:g}: {n}x{n} pixels a cell pad the {occupancy.width}x"
+            f"{occupancy.height} map to more than {2 * MAX_MAP_PIXELS} pixels: give a smaller cell"
+        )
     bad = occupancy.pixels == OCCUPIED
     if not unknown_free:
         bad |= occupancy.pixels == UNKNOWN
@@ -364,42 +392,49 @@ class _Overlay:
             raise self.src.fail(
                 node, f"{what}: expected a list of regions ([x, y] or {{box: ...}})"
             )
-        out: set[int] = set()
-        for i, region in enumerate(regions):
+        items = node.value if isinstance(node, yaml.SequenceNode) else [node] * len(regions)
+        reachable = np.zeros((grid.rows, grid.cols), dtype=bool)
+        reachable.flat[list(free)] = True
+        chosen = np.zeros_like(reachable)
+        for i, (region, at) in enumerate(zip(regions, items, strict=True)):
             where = f"{what}[{i}]"
             if isinstance(region, dict):
                 if set(region) != {"box"}:
                     raise self.src.fail(
-                        node, f"{where}: expected [x, y] or {{box: [[x0, y0], [x1, y1]]}}"
+                        at, f"{where}: expected [x, y] or {{box: [[x0, y0], [x1, y1]]}}"
                     )
                 box = region["box"]
                 if not isinstance(box, list) or len(box) != 2:
-                    raise self.src.fail(node, f"{where}.box: expected [[x0, y0], [x1, y1]]")
-                (x0, y0), (x1, y1) = (self.point(b, node, f"{where}.box") for b in box)
-                xs, ys = sorted((x0, x1)), sorted((y0, y1))
-                inside = {
-                    c
-                    for c in free
-                    if xs[0] <= (ctr := grid.centre(c))[0] <= xs[1] and ys[0] <= ctr[1] <= ys[1]
-                }
-                if not inside:
+                    raise self.src.fail(at, f"{where}.box: expected [[x0, y0], [x1, y1]]")
+                (x0, y0), (x1, y1) = (self.point(b, at, f"{where}.box") for b in box)
+                inside = _box(grid, sorted((x0, x1)), sorted((y0, y1))) & reachable
+                if not inside.any():
                     raise self.src.fail(
-                        node, f"{where}: the box holds no centre of a free cell the agent can reach"
+                        at, f"{where}: the box holds no centre of a free cell the agent can reach"
                     )
-                out |= inside
+                chosen |= inside
             else:
-                x, y = self.point(region, node, where)
+                x, y = self.point(region, at, where)
                 cell = grid.cell_at(x, y)
                 if cell is None:
-                    raise self.src.fail(node, f"{where}: ({x:g}, {y:g}) is off the map")
+                    raise self.src.fail(at, f"{where}: ({x:g}, {y:g}) is off the map")
                 if cell not in free:
                     raise self.src.fail(
-                        node,
+                        at,
                         f"{where}: ({x:g}, {y:g}) is in a blocked cell, or one the agent "
                         "cannot reach",
                     )
-                out.add(cell)
-        return out
+                chosen.flat[cell] = True
+        return {int(c) for c in np.flatnonzero(chosen)}
+
+
+def _box(grid: CellGrid, xs: list[float], ys: list[float]) -> npt.NDArray[np.bool_]:
+    """The cells whose centres lie in the box ``xs`` x ``ys`` (closed), as a grid mask."""
+    cols = grid.origin[0] + (np.arange(grid.cols) + 0.5) * grid.cell_size
+    ups = grid.origin[1] + (np.arange(grid.rows) + 0.5) * grid.cell_size
+    in_x = (xs[0] <= cols) & (cols <= xs[1])
+    in_y = ((ys[0] <= ups) & (ups <= ys[1]))[::-1]  # grid row 0 is the top
+    return np.outer(in_y, in_x)
 
 
 def _labels(ov: _Overlay, grid: CellGrid, key: str, free: set[int]) -> dict[str, frozenset[int]]:
@@ -512,7 +547,13 @@ def import_map(
             taken: set[int] = set()
             masks = []
             for b in range(len(blocks)):
-                cells = ov.cells(grid, value.value[b], f"partitions.{pname}[{b}]", free) - taken
+                cells = ov.cells(grid, value.value[b], f"partitions.{pname}[{b}]", free)
+                if cells & taken:
+                    raise src.fail(
+                        value.value[b],
+                        f"partitions.{pname}[{b}]: {len(cells & taken)} cells are in an "
+                        "earlier block too (blocks must not overlap)",
+                    )
                 taken |= cells
                 masks.append(bitset.from_iter(index[c] for c in cells))
             masks.append(bitset.from_iter(index[c] for c in free - taken))

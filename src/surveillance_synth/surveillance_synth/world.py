@@ -104,8 +104,10 @@ class YamlSource:
         """The fields of a mapping node by name, as (key node, value node)."""
         if not isinstance(node, yaml.MappingNode):
             raise self.fail(node, f"{what}: expected a mapping")
-        out = {}
+        out: dict[str, tuple[yaml.Node, yaml.Node]] = {}
         for key, value in node.value:
+            if not isinstance(key, yaml.ScalarNode):
+                raise self.fail(key, f"{what}: expected names as keys, got a {key.id}")
             out[str(key.value)] = (key, value)
         return out
 
@@ -434,8 +436,14 @@ def parse_world(text: str, path: str = "<world>") -> World:
     )
 
 
-def _finite(value: Any) -> bool:
-    return isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+def is_number(value: Any) -> bool:
+    """Whether ``value`` is a finite int or float (not a bool, not an int beyond a float)."""
+    if not isinstance(value, int | float) or isinstance(value, bool):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:  # an integer of hundreds of digits
+        return False
 
 
 def is_coordinates(value: Any, n: int) -> bool:
@@ -443,7 +451,7 @@ def is_coordinates(value: Any, n: int) -> bool:
     return (
         isinstance(value, list)
         and len(value) == n
-        and all(_finite(v) and abs(v) <= MAX_COORDINATE for v in value)
+        and all(is_number(v) and abs(v) <= MAX_COORDINATE for v in value)
     )
 
 
@@ -471,7 +479,10 @@ def sensor_range_field(
         raise src.fail(range_node, f"sensor.range: expected {unit} > 0 or null, got {shown(reach)}")
     if reach >= diagonal * cell:  # compared before dividing: an integer may exceed a float
         return None
-    return float(reach / cell)
+    in_cells = float(reach / cell)
+    if not in_cells > 0:
+        raise src.fail(range_node, f"sensor.range: {shown(reach)} {unit} is too small")
+    return in_cells
 
 
 def _geometry(src: YamlSource, node: yaml.Node | None) -> tuple[float | None, tuple[float, float]]:
@@ -484,7 +495,7 @@ def _geometry(src: YamlSource, node: yaml.Node | None) -> tuple[float | None, tu
     cell_size = None
     if size_node is not None:
         value = src.scalar(size_node)
-        if not _finite(value) or not MIN_CELL_SIZE <= value <= MAX_CELL_SIZE:
+        if not is_number(value) or not MIN_CELL_SIZE <= value <= MAX_CELL_SIZE:
             raise src.fail(
                 size_node,
                 f"geometry.cell_size: expected metres in [{MIN_CELL_SIZE:g}, "

@@ -8,6 +8,7 @@ checks the imported world cell by cell against it.
 from __future__ import annotations
 
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -375,3 +376,183 @@ def test_a_map_given_without_its_overlay_says_so(tmp_path: Path) -> None:
     assert proc.returncode == 2
     assert "a map_server map, not a world: give its overlay" in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
+
+
+# -- red team (a helper's pass over the import; each is one of its findings) ---------------
+
+BIG = "9" * 400  # an integer no float holds
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (
+            lambda m, o: m.write_text(
+                m.read_text().replace("resolution: 0.25", f"resolution: {BIG}")
+            ),
+            "resolution: expected a number",
+        ),
+        (
+            lambda m, o: m.write_text(
+                m.read_text().replace("[-3.0, 2.0, 0.0]", f"[{BIG}, 2.0, 0.0]")
+            ),
+            "origin: expected",
+        ),
+        (
+            lambda m, o: m.write_text(m.read_text().replace("0.65", BIG)),
+            "occupied_thresh: expected",
+        ),
+        (
+            lambda m, o: o.write_text(o.read_text().replace("[-2.25", f"[{BIG}")),
+            "expected \\[x, y\\] in metres",
+        ),
+        (
+            lambda m, o: m.write_text(
+                m.read_text().replace("image: lab.pgm", 'image: "lab\\0.pgm"')
+            ),
+            "NUL character",
+        ),
+        (lambda m, o: (m.parent / "lab.pgm").write_bytes(b""), "is not an image"),
+    ],
+    ids=[
+        "big-resolution",
+        "big-origin",
+        "big-threshold",
+        "big-point",
+        "nul-name",
+        "empty-image",
+    ],
+)
+def test_red_team_inputs_are_one_line(tmp_path: Path, change: Any, message: str) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    overlay = lab_overlay(tmp_path)
+    change(map_yaml, overlay)
+    proc = run_cli(
+        "import-map", map_yaml, "--overlay", overlay, "--cell", "0.5", "-o", tmp_path / "w.yaml"
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1, proc.stderr
+    assert re.search(message, proc.stderr), proc.stderr
+    assert not (tmp_path / "w.yaml").exists()
+
+
+@pytest.mark.parametrize("cell", ["1e5", "1e300", "0.0005"])
+def test_a_cell_far_larger_or_smaller_than_the_map_is_refused_without_allocating(
+    tmp_path: Path, cell: str
+) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    if cell == "0.0005":
+        map_yaml.write_text(map_yaml.read_text().replace("resolution: 0.25", "resolution: 0.0005"))
+    proc = run_cli(
+        "import-map",
+        map_yaml,
+        "--overlay",
+        lab_overlay(tmp_path),
+        "--cell",
+        cell,
+        "-o",
+        tmp_path / "w.yaml",
+    )
+    assert proc.returncode == 2 and "--cell" in proc.stderr, proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+
+
+def test_a_world_with_a_huge_geometry_number_is_one_line(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    world, _ = import_map(map_yaml, lab_overlay(tmp_path), 0.5)
+    path = tmp_path / "w.yaml"
+    path.write_text(dump_world(world).replace("cell_size: 0.5", f"cell_size: {BIG}"))
+    proc = run_cli("export", path)
+    assert proc.returncode == 2 and "geometry.cell_size" in proc.stderr, proc.stderr
+
+
+def test_yaml_1_2_and_json_exponent_numbers_are_numbers(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    map_yaml.write_text(
+        map_yaml.read_text()
+        .replace("resolution: 0.25", "resolution: 25e-2")
+        .replace("[-3.0, 2.0, 0.0]", "[-3e+00, 2e0, 0.0]")
+    )
+    world, _ = import_map(map_yaml, lab_overlay(tmp_path), 0.5)
+    assert (world.cell_size, world.origin) == (0.5, (-3.0, 2.0))
+    assert layout_of(world) == blocked_layout(LAB)
+
+
+def test_overlapping_partition_blocks_and_non_name_keys_are_refused(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    box = {"box": [[-3.0, 2.0], [-1.0, 5.0]]}
+    overlay = lab_overlay(tmp_path, partitions={"rooms": [[box], [box]]})
+    with pytest.raises(InputError, match="in an earlier block too"):
+        import_map(map_yaml, overlay, 0.5)
+    overlay.write_text(overlay.read_text().replace('"rooms"', '"x"') + "\n")
+    text = overlay.read_text().replace('"format"', '[1, 2]: 3, "format"', 1)
+    overlay.write_text(text)
+    with pytest.raises(InputError, match="expected names as keys"):
+        import_map(map_yaml, overlay, 0.5)
+
+
+def test_a_region_error_points_at_the_region_not_the_list(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    overlay = tmp_path / "overlay.yaml"
+    overlay.write_text(
+        "format: surveillance-overlay/1\n"
+        "agent: {start: [-2.25, 4.25]}\n"
+        "target: {start: [1.25, 2.75]}\n"
+        "labels:\n"
+        "  goal:\n"
+        "    - [-2.25, 4.25]\n"
+        "    - [99.0, 99.0]\n"
+    )
+    with pytest.raises(InputError, match=r"overlay\.yaml:7:7: labels\.goal\[1\]: .* off the map"):
+        import_map(map_yaml, overlay, 0.5)
+
+
+def test_unknown_map_keys_give_one_warning_and_none_when_the_map_is_refused(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    junk = "".join(f"junk{i}: 1\n" for i in range(50))
+    map_yaml.write_text(map_yaml.read_text() + junk)
+    overlay = lab_overlay(tmp_path)
+    ok = run_cli(
+        "import-map", map_yaml, "--overlay", overlay, "--cell", "0.5", "-o", tmp_path / "w.yaml"
+    )
+    assert ok.returncode == 0, ok.stderr
+    assert len(ok.stderr.strip().splitlines()) == 1 and "and 47 more" in ok.stderr
+    map_yaml.write_text(map_yaml.read_text().replace("resolution: 0.25\n", ""))
+    bad = run_cli(
+        "import-map", map_yaml, "--overlay", overlay, "--cell", "0.5", "-o", tmp_path / "w.yaml"
+    )
+    assert bad.returncode == 2 and len(bad.stderr.strip().splitlines()) == 1, bad.stderr
+
+
+def test_many_boxes_pick_exactly_the_cells_whose_centres_they_hold(tmp_path: Path) -> None:
+    rng = np.random.default_rng(3)
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    free = set(import_map(map_yaml, lab_overlay(tmp_path), 0.5)[0].grid.free)
+    rows, cols = len(LAB), len(LAB[0])
+
+    def held(box: list[list[float]]) -> set[int]:
+        (x0, y0), (x1, y1) = box
+        out = set()
+        for cell in free:
+            x, y = centre(*divmod(cell, cols), rows, cell=0.5, origin=(-3.0, 2.0))
+            if min(x0, x1) <= x <= max(x0, x1) and min(y0, y1) <= y <= max(y0, y1):
+                out.add(cell)
+        return out
+
+    corners = rng.uniform([-3.5, 1.5, -3.5, 1.5], [2.5, 5.5, 2.5, 5.5], (300, 4))
+    boxes = [[[float(a), float(b)], [float(c), float(d)]] for a, b, c, d in corners]
+    boxes = [b for b in boxes if held(b)]  # a box holding no free centre is refused
+    assert len(boxes) > 100
+    overlay = lab_overlay(tmp_path, target_labels={"zone": [{"box": b} for b in boxes]})
+    world, _ = import_map(map_yaml, overlay, 0.5)
+    assert world.grid.target_labels["zone"] == set().union(*(held(b) for b in boxes))
+
+
+def test_a_sensor_range_that_rounds_to_no_cells_is_refused(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 8))  # 2 m cells of 8 pixels
+    overlay = lab_overlay(tmp_path, cell=2.0, sensor={"range": 4.9e-324})
+    with pytest.raises(InputError, match=r"sensor\.range: .* too small"):
+        import_map(map_yaml, overlay, 2.0)
+    overlay = lab_overlay(tmp_path, cell=2.0, sensor={"range": 1e-300})
+    world, _ = import_map(map_yaml, overlay, 2.0)  # tiny but a number of cells
+    assert world.grid.sensor_range == 5e-301
