@@ -171,3 +171,40 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
     assert first.shape[0] > grid.rows and first.shape[1] > grid.cols
     gif = Image.open(out / "run.gif")
     assert gif.format == "GIF" and gif.n_frames == STEPS + 1
+
+
+def test_the_nodes_take_the_map_and_its_overlay_directly(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    node_env: dict[str, str],
+    tmp_path: Path,
+) -> None:
+    """No world file at all: ``solve``, ``sim_node`` and ``executor_node`` read the map."""
+    example = _example_map()
+    map_yaml, overlay = example.write_example(tmp_path / "maps")  # type: ignore[attr-defined]
+    strategy = tmp_path / "strategy.json"
+    map_args = ["--overlay", overlay, "--cell", CELL]
+    done = _cli(node_env, "solve", map_yaml, *map_args, "--strategy-out", strategy)
+    assert done.returncode == 0, done.stderr
+    params = ["-p", f"overlay:={overlay}", "-p", f"cell_size:={CELL}"]
+    maps = probe.subscribe(topics.MAP, OccupancyGrid, qos.LATCHED)
+    steps = 10
+    obs = run_closed_loop(
+        launch,
+        probe,
+        map_yaml,
+        strategy,
+        steps,
+        executor_args=["-p", f"world:={map_yaml}", *params],
+        overlay=str(overlay),
+        cell_size=CELL,
+        policy="random",
+        seed=2,
+    )
+    m = maps[-1]
+    origin = tuple(example.ORIGIN)  # type: ignore[attr-defined]
+    assert m.info.resolution == CELL
+    assert (m.info.origin.position.x, m.info.origin.position.y) == origin
+    for step in range(steps + 1):
+        assert obs.executor[step]["holds:p30"] == "True"
+        assert obs.executor[step]["fault:belief_escaped"] == "0"
