@@ -18,8 +18,10 @@ import subprocess
 import sys
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+import pytest
 from bag_readers import read_mcap
 from closed_loop import run_closed_loop
 from geometry_msgs.msg import PoseStamped
@@ -47,6 +49,14 @@ def _example_map() -> object:
     return module
 
 
+@pytest.fixture
+def flat(tmp_path: Path) -> tuple[Any, Path, Path]:
+    """The example map module, and its map YAML and overlay written into ``tmp_path``."""
+    example: Any = _example_map()
+    map_yaml, overlay = example.write_example(tmp_path / "maps")
+    return example, map_yaml, overlay
+
+
 def _cli(env: dict[str, str], *args: str | Path) -> subprocess.CompletedProcess[str]:
     return subprocess.run(
         [sys.executable, "-m", "surveillance_synth", *map(str, args)],
@@ -63,9 +73,9 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
     probe: TopicProbe,
     node_env: dict[str, str],
     tmp_path: Path,
+    flat: tuple[Any, Path, Path],
 ) -> None:
-    example = _example_map()
-    map_yaml, overlay = example.write_example(tmp_path / "maps")  # type: ignore[attr-defined]
+    example, map_yaml, overlay = flat
     world_path = tmp_path / "flat.yaml"
     done = _cli(
         node_env, "import-map", map_yaml, "--overlay", overlay, "--cell", CELL, "-o", world_path
@@ -76,7 +86,7 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout)["realizable"] is True
     world = load_world(world_path)
-    origin = tuple(example.ORIGIN)  # type: ignore[attr-defined]
+    origin = tuple(example.ORIGIN)
     assert (world.cell_size, world.origin) == (CELL, origin)
     grid = world.grid
     placed = GridGeometry(grid.rows, grid.cols, CELL, "map", origin)
@@ -178,10 +188,10 @@ def test_the_nodes_take_the_map_and_its_overlay_directly(
     probe: TopicProbe,
     node_env: dict[str, str],
     tmp_path: Path,
+    flat: tuple[Any, Path, Path],
 ) -> None:
     """No world file at all: ``solve``, ``sim_node`` and ``executor_node`` read the map."""
-    example = _example_map()
-    map_yaml, overlay = example.write_example(tmp_path / "maps")  # type: ignore[attr-defined]
+    example, map_yaml, overlay = flat
     strategy = tmp_path / "strategy.json"
     map_args = ["--overlay", overlay, "--cell", CELL]
     done = _cli(node_env, "solve", map_yaml, *map_args, "--strategy-out", strategy)
@@ -202,7 +212,7 @@ def test_the_nodes_take_the_map_and_its_overlay_directly(
         seed=2,
     )
     m = maps[-1]
-    origin = tuple(example.ORIGIN)  # type: ignore[attr-defined]
+    origin = tuple(example.ORIGIN)
     assert m.info.resolution == CELL
     assert (m.info.origin.position.x, m.info.origin.position.y) == origin
     for step in range(steps + 1):
