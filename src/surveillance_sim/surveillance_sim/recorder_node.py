@@ -223,10 +223,9 @@ class RecorderNode(Node):
         self.get_logger().error(f"{self.writer.path}: {self.failure}; closing it and stopping")
         try:
             self.writer.close()
-        except OSError as again:
-            self.get_logger().error(
-                f"{self.writer.path}: not closed whole: {again.strerror or again}"
-            )
+        except WRITE_ERRORS as again:  # sqlite3 says "disk I/O error" as often as ENOSPC
+            why = getattr(again, "strerror", None) or str(again).splitlines()[0]
+            self.get_logger().error(f"{self.writer.path}: not closed whole: {why}")
         self._status()
 
     def _flush(self) -> None:
