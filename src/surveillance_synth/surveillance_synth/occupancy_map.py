@@ -284,14 +284,6 @@ class CellGrid:
             return None
         return (self.rows - 1 - up) * self.cols + col
 
-    def centre(self, cell: int) -> tuple[float, float]:
-        """The map-frame centre of ``cell``."""
-        row, col = divmod(cell, self.cols)
-        return (
-            self.origin[0] + (col + 0.5) * self.cell_size,
-            self.origin[1] + (self.rows - 1 - row + 0.5) * self.cell_size,
-        )
-
 
 def down_sample(
     occupancy: OccupancyMap,
