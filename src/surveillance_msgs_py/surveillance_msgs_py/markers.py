@@ -8,7 +8,8 @@ kind of marker has its own namespace, so a display can show or hide it:
 - ``waypoint``: an arrow from the agent to its next cell;
 - ``belief``: orange cubes, the exact belief (the target's possible cells);
 - ``partition``: flat tiles under the map, one colour per abstraction block;
-- ``label:<name>``: green tiles of the cells of a label (``goal``, ...), with its name;
+- ``label:<name>``: green tiles of the cells of a label (``goal``, ...), with its name
+  (these two do not change in a run: :func:`layout_markers` builds them alone);
 - ``target_truth``: a grey sphere, the target's true cell (the simulator's, optional).
 
 Building them is plain Python over message types; the nodes only publish.
@@ -98,6 +99,24 @@ def step_markers(
     cubes.points = [_point(geometry, c, 0.25 * s) for c in sorted(belief)]
     cubes.color = BELIEF
     out.markers.append(cubes)
+    out.markers += layout_markers(geometry, step, blocks=blocks, labels=labels).markers
+    return out
+
+
+def layout_markers(
+    geometry: GridGeometry,
+    step: int,
+    *,
+    blocks: Sequence[Iterable[int]] = (),
+    labels: Mapping[str, Iterable[int]] | None = None,
+) -> MarkerArray:
+    """The markers that do not change in a run: partition blocks and labelled cells.
+
+    A node publishes them once in a while, not every step: on a 100x100 grid they cost
+    about 40 ms a step to build and serialize, and RViz keeps a marker until replaced.
+    """
+    s = geometry.cell_size
+    out = MarkerArray()
     if blocks:
         tiles = _marker(geometry, step, "partition", Marker.CUBE_LIST, s)
         tiles.scale.z = 0.02 * s

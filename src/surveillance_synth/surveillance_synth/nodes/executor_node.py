@@ -38,7 +38,7 @@ from surveillance_msgs_py.convert import (
 )
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
-from surveillance_msgs_py.markers import step_markers
+from surveillance_msgs_py.markers import layout_markers, step_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import float_param, frame_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
@@ -65,6 +65,9 @@ RECENT = 256
 AGAIN_PERIOD = 0.02
 #: Steps whose detection is kept for the markers' sighting.
 SEEN_KEPT = 64
+#: The partition and label markers go out at the first decision and every this many
+#: steps (they do not change, and on a large map they are the markers' whole cost).
+LAYOUT_EVERY = 50
 
 
 def _passed(data: bytes, last: int | None) -> bool:
@@ -149,6 +152,7 @@ class ExecutorNode(Node):
             name: [self.cells[a] for a in sorted(locs)] for name, locs in game.agent_labels.items()
         }
         self._seen_at: dict[int, int | None] = {}
+        self._layout_at: int | None = None
         self.diagnostics = Diagnostics(self)
         self.create_subscription(OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED)
         # raw: a message is deserialized only when it is not a repeat of one just seen
@@ -296,10 +300,13 @@ class ExecutorNode(Node):
                 waypoint=cells[d.waypoint],
                 seen=self._seen_at.get(d.step),
                 belief=exact,
-                blocks=self.blocks,
-                labels=self.labels,
             )
         )
+        if d.step % LAYOUT_EVERY == 0 or self._layout_at is None:
+            self._layout_at = d.step
+            self.pub_markers.publish(
+                layout_markers(g, d.step, blocks=self.blocks, labels=self.labels)
+            )
         values: dict[str, Any] = {
             "step": d.step,
             "node": "" if d.node is None else d.node,
