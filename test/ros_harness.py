@@ -29,6 +29,7 @@ from surveillance_sim.processes import (
 )
 
 __all__ = [
+    "PROBE_NAME",
     "DomainLease",
     "NodeProcess",
     "TopicProbe",
@@ -40,6 +41,7 @@ __all__ = [
 ]
 
 WORKSPACE = Path(__file__).resolve().parents[1]
+PROBE_NAME = "test_probe"  # the probe's node: name it in the simulator's wait_nodes
 DOMAIN_IDS = range(1, 102)
 
 
@@ -107,7 +109,7 @@ def stop_cleanly(proc: NodeProcess, sig: int = signal.SIGINT, timeout: float = 1
 class TopicProbe:
     """An rclpy node in the test process, on its own context and domain."""
 
-    def __init__(self, domain_id: int, name: str = "test_probe") -> None:
+    def __init__(self, domain_id: int, name: str = PROBE_NAME) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor

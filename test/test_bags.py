@@ -37,6 +37,7 @@ from closed_loop import Synthesized, run_closed_loop, sim_args, start_executor, 
 from PIL import Image
 
 from ros_harness import (
+    PROBE_NAME,
     DomainLease,
     NodeProcess,
     TopicProbe,
@@ -185,7 +186,7 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
                 policy="evasive",
                 seed=3,
                 wait_subscribers=4,  # probe (2), two recorders
-                wait_nodes=[f"recorder_{s}" for s in STORAGES],
+                wait_nodes=[PROBE_NAME, *(f"recorder_{s}" for s in STORAGES)],
             )
             probe.spin_for(0.3)
             for proc in recs:
@@ -259,7 +260,8 @@ def compare_with_published(
             got = [g for g in got if step_of(g) <= upto]
         got0 = [g for g in got if step_of(g) == 0]
         want0 = [w for w in want if step_of(w) == 0]
-        assert got0 and want0, topic
+        first = ([step_of(g) for g in got[:3]], [step_of(w) for w in want[:3]])
+        assert got0 and want0, f"{topic}: first steps recorded {first[0]}, heard {first[1]}"
         assert {json.dumps(g) for g in got0} & {json.dumps(w) for w in want0}, topic
         if probe_may_drop:
             assert is_subsequence(want[len(want0) :], got[len(got0) :]), topic
@@ -375,7 +377,10 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
         "surveillance_sim",
         "sim_node",
         ros_args=sim_args(
-            solved.world_path, max_steps=0, wait_subscribers=3, wait_nodes=["recorder_mcap"]
+            solved.world_path,
+            max_steps=0,
+            wait_subscribers=3,
+            wait_nodes=[PROBE_NAME, "recorder_mcap"],
         ),
     )
     probe.wait_for(lambda: obs.last_step >= 60, 60.0, what="60 steps", watch=[sim, executor, rec])
@@ -826,7 +831,10 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
         "surveillance_sim",
         "sim_node",
         ros_args=sim_args(
-            solved.world_path, max_steps=0, wait_subscribers=3, wait_nodes=[f"recorder_{storage}"]
+            solved.world_path,
+            max_steps=0,
+            wait_subscribers=3,
+            wait_nodes=[PROBE_NAME, f"recorder_{storage}"],
         ),
     )
     procs = [sim, executor]

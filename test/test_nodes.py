@@ -8,6 +8,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
+from bag_readers import rclpy_class
 from closed_loop import WORLDS, sim_args, synthesize_to
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -18,6 +19,7 @@ from rclpy.serialization import serialize_message
 from rosgraph_msgs.msg import Clock
 
 from ros_harness import (
+    PROBE_NAME,
     DomainLease,
     NodeProcess,
     TopicProbe,
@@ -365,14 +367,16 @@ def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
     s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
     clocks = probe.subscribe(topics.CLOCK, Clock, qos.CLOCK)
     poses = probe.subscribe(topics.AGENT_POSE, PoseStamped, qos.STEP)
-    # the simulator holds step 0 until the probe is matched (its topics are volatile: a
-    # 20-step run takes half a second, less than discovery may)
+    # the simulator holds step 0 until the probe is matched on its per-step topics (they
+    # are volatile: a 20-step run takes half a second, less than discovery may)
     probe.subscribe(topics.SIM_STATUS, DiagnosticStatus, qos.STEP)
+    probe.subscribe(topics.DETECTION, PointStamped, qos.STEP)
+    probe.subscribe(topics.TARGET_TRUTH, PoseStamped, qos.STEP)
     executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
     sim = launch(
         "surveillance_sim",
         "sim_node",
-        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=20, wait_subscribers=1),
+        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=20, wait_nodes=[PROBE_NAME]),
     )
     probe.wait_for(
         lambda: any(c.clock.sec == 20 for c in clocks),
@@ -387,6 +391,77 @@ def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
     assert seen == sorted(seen) and len(set(seen)) >= 5
     probe.wait_for(lambda: any(p.header.stamp.sec == 20 for p in poses), 10.0, what="pose 20")
     assert set(seen) <= {p.header.stamp.sec for p in poses}
+    for proc in (sim, executor):
+        stop_cleanly(proc)
+
+
+def test_may_match_agrees_with_the_middleware_on_profiles_as_the_graph_lists_them(
+    probe: TopicProbe,
+) -> None:
+    """qos.may_match judges a subscription the graph lists as DDS matches it, for the
+    suite's publishers and the reliability and durability a tool's subscription sets."""
+    node = probe.node
+    reliability = (ReliabilityPolicy.RELIABLE, ReliabilityPolicy.BEST_EFFORT)
+    durability = (DurabilityPolicy.VOLATILE, DurabilityPolicy.TRANSIENT_LOCAL)
+    best_effort = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
+    pairs = []
+    for i, pub_qos in enumerate((qos.STEP, qos.LATCHED, best_effort)):
+        for j, (r, d) in enumerate((r, d) for r in reliability for d in durability):
+            topic = f"qos_check_{i}_{j}"
+            pub = node.create_publisher(DiagnosticStatus, topic, pub_qos)
+            sub_qos = QoSProfile(depth=5, reliability=r, durability=d)
+            probe.subscribe(topic, DiagnosticStatus, sub_qos)
+            pairs.append((pub, f"/{topic}"))
+    listed = node.get_subscriptions_info_by_topic
+    probe.wait_for(lambda: all(listed(t) for _, t in pairs), 20.0, what="the graph")
+    verdicts = [qos.may_match(p.qos_profile, listed(t)[0].qos_profile) for p, t in pairs]
+    assert 0 < sum(verdicts) < len(verdicts)
+    predicted = [p for (p, _), v in zip(pairs, verdicts, strict=True) if v]
+    probe.wait_for(
+        lambda: all(p.get_subscription_count() == 1 for p in predicted),
+        20.0,
+        what="the matches may_match predicts",
+    )
+    probe.spin_for(1.0)  # and no other match comes
+    assert [p.get_subscription_count() for p, _ in pairs] == [int(v) for v in verdicts]
+
+
+def test_the_simulator_holds_step_0_for_named_nodes_not_for_subscriptions_that_never_match(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    """With the probe in wait_nodes it hears step 0 on every per-step topic; a subscription
+    of its own whose QoS can never match (transient-local, as a tool might ask) is not
+    waited for."""
+    s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
+    heard = {
+        t: probe.subscribe(t, rclpy_class(topics.TYPES[t]), qos.STEP)
+        for t in (topics.SIM_STATUS, topics.AGENT_POSE, topics.DETECTION, topics.TARGET_TRUTH)
+    }
+    latched = QoSProfile(depth=1, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    never: list[PoseStamped] = []  # a list of its own (probe.subscribe shares one a topic)
+    probe.node.create_subscription(PoseStamped, topics.AGENT_POSE, never.append, latched)
+    executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=sim_args(
+            WORLDS / "paper5x5.yaml", max_steps=5, wait_subscribers=0, wait_nodes=[PROBE_NAME]
+        ),
+    )
+    status = heard[topics.SIM_STATUS]
+    probe.wait_for(
+        lambda: any(from_status(m)["step"] == "5" for m in status),
+        60.0,
+        what="the run's end",
+        watch=[sim, executor],
+    )
+    first = {t: ms[0] for t, ms in heard.items()}
+    steps = [
+        int(from_status(m)["step"]) if t == topics.SIM_STATUS else m.header.stamp.sec
+        for t, m in first.items()
+    ]
+    assert steps == [0, 0, 0, 0], first
+    assert never == []
     for proc in (sim, executor):
         stop_cleanly(proc)
 

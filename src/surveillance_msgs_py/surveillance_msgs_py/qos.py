@@ -44,3 +44,20 @@ CLOCK = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.VOLATILE,
 )
+
+
+def may_match(publisher: QoSProfile, subscription: QoSProfile) -> bool:
+    """Whether a subscription can match the publisher, judged on reliability and durability.
+
+    A reliable subscription needs a reliable publisher, a transient-local one a
+    transient-local publisher; those are the policies the suite sets, and the ones a
+    tool's subscription (RViz, a recorder) differs in. rclpy's ``qos_check_compatible``
+    is not used: a subscription's profile as the graph lists it has an infinite deadline
+    and liveliness lease, which it judges to clash with the publisher's unset ones, so
+    it answers ERROR for endpoints that do match.
+    """
+    reliable = ReliabilityPolicy.RELIABLE
+    latched = DurabilityPolicy.TRANSIENT_LOCAL
+    if subscription.reliability == reliable and publisher.reliability != reliable:
+        return False
+    return not (subscription.durability == latched and publisher.durability != latched)

@@ -7,7 +7,10 @@ so. :class:`Stepper` is that protocol; the node only turns its answers into mess
 - ``lockstep``: step ``k`` ends when a waypoint stamped ``k`` comes from the executor
   the simulator follows, or after ``waypoint_timeout`` (the agent stays; counted as
   missed). Step 0 is repeated on every timeout until a waypoint acknowledges it and
-  the run may start (``ready``: the recorders and watchers are there);
+  the run may start (``ready``: the recorders and watchers are there). The
+  acknowledgement counts only for a step 0 published while ``ready`` held: one that
+  comes while ready but for an earlier copy makes the simulator publish step 0 once
+  more, so a subscriber matched between two copies still hears step 0;
 - ``rate``: a step every tick; the waypoint heard for the step applies, if any;
 - a waypoint for another step, after the end, or for step 0 once acknowledged is
   stale; one to an obstacle or to a cell the agent cannot reach is illegal (the agent
@@ -21,7 +24,7 @@ Every decision is counted in :attr:`Stepper.counters`.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
 
 from surveillance_sim.simulation import Simulation, StepRecord
@@ -65,6 +68,11 @@ class Stepper:
         self.answered = False
         self.acknowledged = False
         self.done = False
+        self.shown_ready = False  # whether step 0 was last published while ready()
+
+    def start(self) -> Outcome:
+        """The first publication of step 0."""
+        return self._show_initial()
 
     @property
     def step(self) -> int:
@@ -85,6 +93,8 @@ class Stepper:
         if step == 0:
             if not self.ready():
                 return Outcome()  # the initial state is repeated until they are there
+            if not self.shown_ready:
+                return self._show_initial()  # they are there now: show them step 0 first
             self.acknowledged = True
             if self.mode == "lockstep":
                 return self._advance()
@@ -113,7 +123,7 @@ class Stepper:
         if self.done:
             return Outcome()
         if self.step == 0 and not self.acknowledged:
-            return Outcome(publish_step=True)  # nobody has acknowledged the initial state yet
+            return self._show_initial()  # nobody has acknowledged the initial state yet
         warning = f"no waypoint for step {self.step}: the agent stays"
         out = self._advance()
         out.warning = warning
@@ -127,6 +137,11 @@ class Stepper:
         self.answered = False
         self.acknowledged = False
         self.done = False
+        return self._show_initial()
+
+    def _show_initial(self) -> Outcome:
+        """Publish step 0, noting whether everyone ``ready`` waits for is there to hear it."""
+        self.shown_ready = self.ready()
         return Outcome(publish_step=True)
 
     def _advance(self) -> Outcome:
@@ -144,3 +159,25 @@ class Stepper:
         self.answered = False
         self.record = self.sim.advance()
         return Outcome(publish_step=True)
+
+
+def subscribers_waiting(
+    wanted: Collection[str], subscribers: Sequence[tuple[str, bool]], matched: int
+) -> str:
+    """What a publisher still waits for before the run starts ('' when nothing).
+
+    The wanted nodes must subscribe, and every subscription must be matched.
+    ``subscribers``: one ``(node name, QoS compatible with the publisher)`` per
+    subscription the ROS graph lists on the topic; ``matched``: how many subscriptions
+    the publisher's middleware has matched. The graph can list a subscription before
+    the publisher has matched it (and a message published then does not reach it), so
+    the count of matches must reach the count of compatible subscriptions listed;
+    incompatible ones never match and are not waited for.
+    """
+    compatible = [name for name, ok in subscribers if ok]
+    missing = sorted(set(wanted) - set(compatible))
+    if missing:
+        return f"no subscription from {', '.join(missing)}"
+    if matched < len(compatible):
+        return f"{matched} of {len(compatible)} subscriptions matched"
+    return ""

@@ -47,7 +47,7 @@ from surveillance_msgs_py.params import (
     str_param,
 )
 from surveillance_msgs_py.status import WARN, to_status
-from surveillance_sim.lockstep import MODES, Outcome, Stepper
+from surveillance_sim.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulation import (
     POLICIES,
     Simulation,
@@ -117,7 +117,7 @@ class SimNode(Node):
             [""],
             str_array_param(
                 "Hold the initial state until these nodes (recorders) subscribe "
-                "to every per-step topic."
+                "to every per-step topic and every subscription listed there is matched."
             ),
         )
         get = self.get_parameter
@@ -182,7 +182,7 @@ class SimNode(Node):
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         period = 1.0 / float(get("rate_hz").value) if mode == "rate" else self.timeout
         self.timer = self.create_timer(period, self._on_timer)
-        self._publish_step()
+        self._act(self.stepper.start())
         self.get_logger().info(
             f"{world.grid.name}: {mode} mode, policy {self.policy_name}, "
             f"{len(self.cells)} free cells, following {self.executor_name or 'any publisher'}"
@@ -251,19 +251,26 @@ class SimNode(Node):
         """Whether the run may start: enough status subscribers and the ``wait_nodes``.
 
         The status needs ``wait_subscribers`` subscribers, and every node named in
-        ``wait_nodes`` must subscribe to each per-step topic of the simulator.
+        ``wait_nodes`` must subscribe to each per-step topic of the simulator, with every
+        subscription the graph lists there matched (:func:`subscribers_waiting`). What
+        it waits for is logged every 5 s.
         """
-        if self.pub_status.get_subscription_count() < self.wait_subscribers:
-            return False
-        if not self.wait_nodes:
-            return True
+        count, least = self.pub_status.get_subscription_count(), self.wait_subscribers
+        waiting = f"{self.pub_status.topic_name}: {count} of {least} subscribers"
+        if count >= least:
+            waiting = ""
         for pub in (self.pub_status, self.pub_pose, self.pub_det, self.pub_truth):
-            infos = self.get_subscriptions_info_by_topic(pub.topic_name)
-            if not self.wait_nodes <= {i.node_name for i in infos}:
-                return False
-            if pub.get_subscription_count() < len(self.wait_nodes):
-                return False
-        return True
+            if waiting or not self.wait_nodes:
+                break
+            listed = [
+                (i.node_name, qos.may_match(pub.qos_profile, i.qos_profile))
+                for i in self.get_subscriptions_info_by_topic(pub.topic_name)
+            ]
+            why = subscribers_waiting(self.wait_nodes, listed, pub.get_subscription_count())
+            waiting = f"{pub.topic_name}: {why}" if why else ""
+        if waiting:
+            self.get_logger().info(f"step 0 held: {waiting}", throttle_duration_sec=5.0)
+        return not waiting
 
     def _foreign(self) -> list[str]:
         """Nodes other than the followed executor publishing waypoints (looked up 5 Hz)."""

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from surveillance_sim.lockstep import Stepper
+from surveillance_sim.lockstep import Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulation import Simulation, make_policy
 from surveillance_synth.world import load_world
 
@@ -19,8 +19,11 @@ COORDS = [divmod(c, WORLD.grid.cols) for c in GAME.grid_cells()]
 
 
 def stepper(mode: str = "lockstep", max_steps: int = 0, ready: bool = True) -> Stepper:
+    """A stepper that has published step 0, as the node's start does."""
     sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
-    return Stepper(sim, mode=mode, max_steps=max_steps, ready=lambda: ready)
+    s = Stepper(sim, mode=mode, max_steps=max_steps, ready=lambda: ready)
+    assert s.start().publish_step and s.step == 0
+    return s
 
 
 def legal(s: Stepper) -> int:
@@ -42,6 +45,70 @@ def test_step_0_is_held_until_the_run_is_ready() -> None:
     s = stepper(ready=False)
     assert not s.waypoint_for(0, None).publish_step and s.step == 0
     assert not s.acknowledged
+
+
+def test_an_answer_to_a_step_0_published_before_the_run_was_ready_gets_step_0_again() -> None:
+    """A recorder matched between two copies of step 0 would miss step 0 if the answer to
+    the earlier copy started the run: the simulator shows step 0 once more first."""
+    there = {"now": False}
+    sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
+    s = Stepper(sim, ready=lambda: there["now"])
+    assert s.start().publish_step and not s.shown_ready
+    assert s.waypoint_for(0, None) == Outcome()  # not ready: held, nothing published
+    there["now"] = True  # everyone is there, but the copy they answered was published before
+    out = s.waypoint_for(0, None)
+    assert out.publish_step and s.step == 0 and not s.acknowledged and s.shown_ready
+    out = s.waypoint_for(0, None)  # the answer to the copy everyone heard
+    assert out.publish_step and s.step == 1 and s.acknowledged
+    assert s.counters == dict.fromkeys(s.counters, 0)
+
+
+def test_a_timeout_copy_of_step_0_published_while_ready_may_start_the_run() -> None:
+    there = {"now": False}
+    sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
+    s = Stepper(sim, ready=lambda: there["now"])
+    s.start()
+    there["now"] = True
+    assert s.tick().publish_step and s.shown_ready and s.step == 0
+    assert s.waypoint_for(0, None).publish_step and s.step == 1
+    there["now"] = False  # readiness matters for step 0 only
+    assert s.waypoint_for(1, legal(s)).publish_step and s.step == 2
+
+
+def test_a_reset_shows_step_0_again_and_waits_for_readiness() -> None:
+    there = {"now": True}
+    sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
+    s = Stepper(sim, ready=lambda: there["now"])
+    s.start()
+    s.waypoint_for(0, None)
+    there["now"] = False
+    assert s.reset().publish_step and not s.shown_ready and s.step == 0
+    there["now"] = True
+    assert s.waypoint_for(0, None).publish_step and s.step == 0  # step 0 shown again
+    assert s.waypoint_for(0, None).publish_step and s.step == 1
+
+
+@pytest.mark.parametrize(
+    ("wanted", "listed", "matched", "waiting"),
+    [
+        ({"rec"}, [], 0, "no subscription from rec"),  # not in the graph yet
+        ({"rec"}, [("rec", True)], 0, "0 of 1 subscriptions matched"),  # not matched yet
+        ({"rec"}, [("rec", True)], 1, ""),
+        ({"rec"}, [("rec", True), ("probe", True)], 1, "1 of 2 subscriptions matched"),
+        ({"rec"}, [("rec", True), ("probe", True)], 2, ""),
+        ({"rec"}, [("rec", True), ("rviz", False)], 1, ""),  # never matches: not waited for
+        ({"rec"}, [("rec", False)], 1, "no subscription from rec"),  # its QoS cannot match
+        ({"rec", "probe"}, [("rec", True)], 3, "no subscription from probe"),
+        ({"rec", "probe"}, [("rec", True), ("probe", True), ("probe", True)], 2, "2 of 3"),
+        ({"rec", "probe"}, [("rec", True), ("probe", True), ("probe", True)], 3, ""),
+        ({"b", "a"}, [("_NODE_NAME_UNKNOWN_", True)], 1, "no subscription from a, b"),
+    ],
+)
+def test_subscribers_are_waited_for_until_the_wanted_nodes_are_listed_and_all_matched(
+    wanted: set[str], listed: list[tuple[str, bool]], matched: int, waiting: str
+) -> None:
+    said = subscribers_waiting(wanted, listed, matched)
+    assert said.startswith(waiting) and bool(said) == bool(waiting)
 
 
 def test_stale_illegal_foreign_and_timeouts_are_counted() -> None:
@@ -97,6 +164,7 @@ EVENTS = st.lists(
         st.tuples(st.just("waypoint"), st.integers(-1, 3), st.booleans(), st.booleans()),
         st.tuples(st.just("tick"), st.just(0), st.just(False), st.just(False)),
         st.tuples(st.just("reset"), st.just(0), st.just(False), st.just(False)),
+        st.tuples(st.just("ready"), st.just(0), st.booleans(), st.just(False)),
     ),
     max_size=80,
 )
@@ -109,26 +177,39 @@ def test_any_order_of_events_keeps_the_protocol(
 ) -> None:
     """Waypoints for the current step (offset 0) or others, legal or not, foreign or not,
     timer ticks and resets in any order: a step moves by at most one per event, only the
-    followed executor's legal waypoints move the agent, and the counts add up."""
-    s = stepper(mode=mode, max_steps=max_steps)
+    followed executor's legal waypoints move the agent, and the counts add up. Readiness
+    comes and goes: in lockstep a run starts only on an answer while ready, to a step 0
+    published while ready."""
+    there = {"now": False}
+    sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
+    s = Stepper(sim, mode=mode, max_steps=max_steps, ready=lambda: there["now"])
+    shown_ready = there["now"] if s.start().publish_step else False  # the model's own record
     for kind, offset, legal_move, foreign in events:
         step, at = s.step, s.sim.agent
         counts = dict(s.counters)
+        if kind == "ready":
+            there["now"] = legal_move
+            continue
         if kind == "tick":
-            s.tick()
+            out = s.tick()
         elif kind == "reset":
-            s.reset()
+            out = s.reset()
             assert s.step == 0 and s.sim.agent == GAME.agent_initial
+            shown_ready = there["now"]
             continue
         else:
             moves = GAME.agent_moves[at]
             where = (
                 moves[-1] if legal_move else next(a for a in range(GAME.n_agent) if a not in moves)
             )
-            s.waypoint_for(max(0, step + offset), where, foreign=foreign)
+            out = s.waypoint_for(max(0, step + offset), where, foreign=foreign)
             if foreign:
                 assert s.step == step and s.counters["foreign"] == counts["foreign"] + 1
                 continue
+        if mode == "lockstep" and step == 0 and s.step == 1:
+            assert kind == "waypoint" and there["now"] and shown_ready
+        if out.publish_step and s.step == 0:
+            shown_ready = there["now"]
         assert s.step in (step, step + 1)
         if max_steps:
             assert s.step <= max_steps
