@@ -2,9 +2,10 @@
 
 **The map** is map_server's pair of files: a YAML file (``image``, ``resolution``,
 ``origin``, ``negate``, ``occupied_thresh``, ``free_thresh``, optional ``mode``) and its
-8-bit PGM, PNG or BMP image (read with Pillow). Each pixel is classed as map_server does:
-its shade is the mean of its colour channels (and, in ``trinary`` mode, of its alpha) on
-a 0-1 scale, its occupancy ``p`` is ``1 - shade`` (``shade`` with ``negate``), and
+PGM, PNG or BMP image (read with Pillow: 8-bit, or 16-bit grey on its own scale). Each
+pixel is classed as map_server does: its shade is the mean of its colour channels (and,
+in ``trinary`` mode, of its alpha) on a 0-1 scale, its occupancy ``p`` is
+``1 - shade`` (``shade`` with ``negate``), and
 
 - ``trinary`` (the default): occupied when ``p > occupied_thresh``, free when
   ``p < free_thresh``, unknown otherwise;
@@ -101,6 +102,8 @@ MODES = ("trinary", "scale", "raw")
 MAX_MAP_PIXELS = 8192 * 8192
 #: Image formats map_server's documentation names (PGM is Pillow's "PPM" family).
 IMAGE_FORMATS = {"PPM": "PGM/PPM", "PNG": "PNG", "BMP": "BMP"}
+#: Pillow's modes of a 16-bit grey image (PGM with maxval above 255, PNG)
+SIXTEEN_BIT = ("I;16", "I;16B", "I;16L", "I")
 #: Pixel classes.
 FREE, OCCUPIED, UNKNOWN = 0, 100, -1
 
@@ -144,17 +147,25 @@ def _classify(image: Any, mode: str, negate: bool, occupied: float, free: float)
     """Each pixel's class, as map_server reads the image (see the module's text).
 
     A pixel's shade depends only on the sum of its channels, so each possible sum is
-    classed once (a table of at most 1 021 entries) and the image is looked up in it:
-    one byte a channel and two for the sum, not a float array the size of the map.
+    classed once (a table of at most 65 536 entries) and the image is looked up in it:
+    one byte a channel and two for the sum, not a float array the size of the map. A
+    16-bit grey image is looked up by its value (Pillow scales a PGM's maxval to 65 535).
     """
     has_alpha = image.mode in ("LA", "RGBA", "PA") or "transparency" in image.info
-    rgba = np.asarray(image.convert("RGBA"))
-    with_alpha = mode == "trinary" and has_alpha
-    channels = 4 if with_alpha else 3
-    total = rgba[..., 0].astype(np.uint16)
-    for c in range(1, channels):
-        total += rgba[..., c]
-    shade = np.arange(channels * 255 + 1, dtype=np.float64) / (channels * 255.0)
+    rgba: npt.NDArray[np.uint8] | None = None
+    total: npt.NDArray[np.uint16]
+    if image.mode in SIXTEEN_BIT:
+        has_alpha = False
+        total = np.clip(np.asarray(image), 0, 65535).astype(np.uint16)
+        top = 65535
+    else:
+        rgba = np.asarray(image.convert("RGBA"))
+        channels = 4 if mode == "trinary" and has_alpha else 3
+        total = rgba[..., 0].astype(np.uint16)
+        for c in range(1, channels):
+            total += rgba[..., c]
+        top = channels * 255
+    shade = np.arange(top + 1, dtype=np.float64) / top
     table = np.full(shade.shape, UNKNOWN, dtype=np.int8)
     if mode == "raw":
         percent = np.rint(shade * 255.0)
@@ -164,8 +175,8 @@ def _classify(image: Any, mode: str, negate: bool, occupied: float, free: float)
         p = shade if negate else 1.0 - shade
         table[p > occupied] = OCCUPIED
         table[p < free] = FREE
-    classes = table[total]
-    if mode == "scale" and has_alpha:
+    classes: npt.NDArray[np.int8] = table[total]
+    if mode == "scale" and has_alpha and rgba is not None:
         classes[rgba[..., 3] < 255] = UNKNOWN
     return classes
 
@@ -189,10 +200,10 @@ def _read_image(path: Path, what: str) -> Any:
                 raise MapError(
                     f"{path}: {what} is {width}x{height} pixels, at most {MAX_MAP_PIXELS} pixels"
                 )
-            if image.mode not in ("1", "L", "LA", "P", "PA", "RGB", "RGBA"):
+            if image.mode not in ("1", "L", "LA", "P", "PA", "RGB", "RGBA", *SIXTEEN_BIT):
                 raise MapError(
-                    f"{path}: {what} has pixel mode {image.mode} (16-bit or float), expected "
-                    "an 8-bit grey or colour image"
+                    f"{path}: {what} has pixel mode {image.mode}, expected an 8-bit grey or "
+                    "colour image or a 16-bit grey one"
                 )
             image.load()
     except MapError:

@@ -336,9 +336,55 @@ def test_huge_and_deep_images_are_refused_before_decoding(tmp_path: Path) -> Non
     map_yaml.write_text(map_yaml.read_text().replace("lab.pgm", "lab.png"))
     with pytest.raises(InputError, match="9000x9000 pixels, at most"):
         load_map(map_yaml)
-    Image.fromarray(np.full((4, 4), 60000, dtype=np.uint16)).save(tmp_path / "lab.png")
-    with pytest.raises(InputError, match="16-bit or float"):
+    Image.fromarray(np.full((4, 4), 0.5, dtype=np.float32)).save(tmp_path / "lab.tiff")
+    map_yaml.write_text(map_yaml.read_text().replace("lab.png", "lab.tiff"))
+    with pytest.raises(InputError, match="is TIFF, expected PGM/PPM, PNG, BMP"):
         load_map(map_yaml)
+
+
+def pgm16(path: Path, values: np.ndarray, maxval: int) -> None:
+    """A binary PGM of 16-bit samples (big-endian, as the format says), written by hand
+    so that any maxval can be tried."""
+    head = f"P5\n{values.shape[1]} {values.shape[0]}\n{maxval}\n".encode()
+    path.write_bytes(head + values.astype(">u2").tobytes())
+
+
+def test_16_bit_grey_maps_are_read_on_their_own_scale(tmp_path: Path) -> None:
+    """A 16-bit PGM (any maxval) or PNG is classed by its value over its maxval, as
+    map_server's reader does, not clipped to 8 bits."""
+    # shade v/maxval; p = 1 - shade is above 0.65 for v <= 22937 (0.35 * 65535 = 22937.25)
+    # and below 0.196 for v >= 52691 (0.804 * 65535 = 52690.1)
+    full = np.array([[0, 22937, 22938, 52690, 52691, 65535]])
+    want = [[100, 100, -1, -1, 0, 0]]
+    pgm16(tmp_path / "lab.pgm", full, 65535)
+    map_yaml = write_map(tmp_path, np.zeros((1, 1), dtype=np.uint8), fmt="bmp")
+    map_yaml.write_text(map_yaml.read_text().replace("lab.bmp", "lab.pgm"))
+    assert load_map(map_yaml).pixels.tolist() == want
+    # maxval 1023: 0.35 * 1023 = 358.05 and 0.804 * 1023 = 822.5
+    pgm16(tmp_path / "lab.pgm", np.array([[0, 358, 359, 822, 823, 1023]]), 1023)
+    assert load_map(map_yaml).pixels.tolist() == want
+    Image.fromarray(full.astype(np.uint16)).save(tmp_path / "lab.png")
+    map_yaml.write_text(map_yaml.read_text().replace("lab.pgm", "lab.png"))
+    assert load_map(map_yaml).pixels.tolist() == want
+    raw = map_yaml.read_text() + "mode: raw\n"
+    map_yaml.write_text(raw)  # percent round(255 v / 65535): 19 free, 20-65 unknown, 66 occupied
+    percents = np.array([[0, 4883, 5140, 16705, 16962, 25700, 25957]], dtype=np.uint16)
+    Image.fromarray(percents).save(tmp_path / "lab.png")
+    assert load_map(map_yaml).pixels.tolist() == [[0, 0, -1, -1, 100, 100, -1]]
+
+
+def test_a_16_bit_map_becomes_the_same_world_as_its_8_bit_twin(tmp_path: Path) -> None:
+    eight = tmp_path / "eight"
+    sixteen = tmp_path / "sixteen"
+    eight.mkdir()
+    sixteen.mkdir()
+    pixels = paint(LAB, 2)
+    world8, counts8 = import_map(write_map(eight, pixels), lab_overlay(eight), 0.5)
+    map_yaml = write_map(sixteen, pixels)
+    pgm16(sixteen / "lab.pgm", pixels.astype(np.uint32) * 257, 65535)
+    world16, counts16 = import_map(map_yaml, lab_overlay(sixteen), 0.5)
+    assert layout_of(world16) == layout_of(world8) == blocked_layout(LAB)
+    assert counts16 == counts8
 
 
 def test_a_cell_that_is_not_a_whole_number_of_pixels_is_refused(tmp_path: Path) -> None:
