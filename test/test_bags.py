@@ -911,6 +911,10 @@ def test_a_full_disk_stops_the_recorder_with_one_line_and_status_1(
     assert "Traceback" not in out
     errors = [line for line in out.splitlines() if "cannot write the bag" in line]
     assert len(errors) == 1, out[-3000:]
+    # its last status was acknowledged before it exited; the probe may not have taken it yet
+    probe.wait_for(
+        lambda: bool(watch.latest.get(name, {}).get("failure")), 10.0, what="the failure status"
+    )
     status = watch.latest[name]
     assert status["failure"].startswith("cannot write the bag"), status
     assert sim.alive and executor.alive  # the run itself goes on

@@ -365,7 +365,9 @@ def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
 ) -> None:
     """Issue 13: /clock (rosgraph_msgs/Clock) carries each step's stamp, k seconds at step k."""
     s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
-    clocks = probe.subscribe(topics.CLOCK, Clock, qos.CLOCK)
+    # the publisher keeps the latest time only; this subscriber keeps every one it is sent
+    # (history is not part of QoS matching), so a loaded test process loses none
+    clocks = probe.subscribe(topics.CLOCK, Clock, qos.STEP)
     poses = probe.subscribe(topics.AGENT_POSE, PoseStamped, qos.STEP)
     # the simulator holds step 0 until the probe is matched on its per-step topics (they
     # are volatile: a 20-step run takes half a second, less than discovery may)
@@ -386,9 +388,9 @@ def test_the_simulator_publishes_clock_equal_to_the_step_stamps(
     )
     seen = [c.clock.sec for c in clocks]
     assert all(c.clock.nanosec == 0 for c in clocks)
-    # the latest time only (depth 1): some steps may be overtaken, never out of order,
+    # in order, every step from the first heard (step 0 is repeated until acknowledged),
     # and each time is the stamp of a step's messages
-    assert seen == sorted(seen) and len(set(seen)) >= 5
+    assert seen == sorted(seen) and set(seen) == set(range(seen[0], 21)), seen
     probe.wait_for(lambda: any(p.header.stamp.sec == 20 for p in poses), 10.0, what="pose 20")
     assert set(seen) <= {p.header.stamp.sec for p in poses}
     for proc in (sim, executor):

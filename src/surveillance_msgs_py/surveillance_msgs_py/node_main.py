@@ -18,6 +18,7 @@ from types import FrameType
 
 import rclpy
 import rclpy.logging
+from rclpy.duration import Duration
 from rclpy.exceptions import (
     InvalidParameterTypeException,
     InvalidParameterValueException,
@@ -91,6 +92,25 @@ class _StopFlag:
             signal.signal(signum, handler)
 
 
+#: How long a node that stops by itself waits for its last messages to be acknowledged.
+LAST_WORDS_SECONDS = 2.0
+
+
+def deliver_last_words(node: Node, seconds: float = LAST_WORDS_SECONDS) -> bool:
+    """Wait until every reliable publisher's readers acknowledged it; whether they all did.
+
+    At most ``seconds`` in all. A node that stops by itself (a recorder on a full disk)
+    publishes why just before it exits; a process that exits at once takes its writer,
+    and an unacknowledged message, with it, so a subscriber would never hear the reason.
+    """
+    deadline = time.monotonic() + seconds
+    delivered = True
+    for pub in list(node.publishers):
+        left = max(0.0, deadline - time.monotonic())
+        delivered = pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))) and delivered
+    return delivered
+
+
 def run_node(
     factory: Callable[[], Node],
     args: Sequence[str] | None = None,
@@ -104,8 +124,9 @@ def run_node(
     ``user_errors`` such as an unreadable world file) is logged as one line through the
     node's logger (stderr and ``/rosout``: :func:`report_startup_error`) and the status
     is :data:`EXIT_BAD_INPUT`, without a traceback. The node
-    also stops once ``finished(node)`` is true; the status is then the node's
-    ``exit_status`` attribute if it has one (a recorder that could not write), else 0.
+    also stops once ``finished(node)`` is true, once its last messages are delivered
+    (:func:`deliver_last_words`); the status is then the node's ``exit_status``
+    attribute if it has one (a recorder that could not write), else 0.
     """
     flag = _StopFlag()
     name = getattr(factory, "__name__", "node")
@@ -126,6 +147,8 @@ def run_node(
         executor.add_node(node)
         while flag.signal is None and not (finished is not None and finished(node)):
             executor.spin_once(timeout_sec=0.05)
+        if flag.signal is None:
+            deliver_last_words(node)
         status = int(getattr(node, "exit_status", 0) or 0)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
