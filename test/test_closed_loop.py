@@ -333,53 +333,59 @@ def test_a_flood_of_ignored_messages_does_not_stall_the_run(
     *,
     solved: dict[str, Synthesized],
     node_env: dict[str, str],
+    tmp_path: Path,
     topic: str,
     kind: str,
 ) -> None:
     """Issue 12: about 22 000 stale poses or NaN detections a second for 10 s made the
     executor miss genuine messages. Another process floods at that rate for 5 s mid-run.
     (Beyond about 45 000 a second on these machines the executor falls behind: the
-    waypoints come late. Only DDS security keeps strangers off the topic.)"""
+    waypoints come late. Only DDS security keeps strangers off the topic.)
+
+    The run has no end: it is judged 100 steps after the flood, so a loaded machine that
+    is slow to start the flooding process cannot let the run end before the flood."""
     s = solved["p5"]
-    flooded: list[str] = []
-
-    def attack(obs: RunObserver, procs: list[NodeProcess]) -> None:
-        probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
-        flood = subprocess.run(
+    obs = RunObserver(probe.node)
+    executor = start_executor(launch, probe, s.path)
+    # a message lost is a missed step whatever the timeout; a loaded CI machine can
+    # delay one by seconds, which is not what this test is about
+    params = sim_args(s.world_path, max_steps=0, policy="random", seed=5, waypoint_timeout=5.0)
+    sim = launch("surveillance_sim", "sim_node", ros_args=params)
+    procs = [sim, executor]
+    probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
+    out, err = tmp_path / "flood.out", tmp_path / "flood.err"
+    with out.open("w") as stdout, err.open("w") as stderr:
+        flood = subprocess.Popen(
             [sys.executable, str(FLOOD), f"/{topic}", kind, "5", str(FLOOD_RATE)],
-            capture_output=True,
-            text=True,
+            stdout=stdout,
+            stderr=stderr,
             env=node_env,
-            timeout=60,
-            check=False,
         )
-        assert flood.returncode == 0, flood.stderr[-2000:]
-        flooded.append(flood.stdout.strip())
+    try:
+        probe.wait_for(lambda: flood.poll() is not None, 60.0, what="the flood", watch=procs)
+    finally:
+        if flood.poll() is None:
+            flood.kill()
+        flood.wait(10)
+    assert flood.returncode == 0, err.read_text()[-2000:]
+    sent = int(out.read_text().strip())
+    after = obs.last_step + 100
 
-    steps = 3000
-    obs = run_closed_loop(
-        launch,
-        probe,
-        s.world_path,
-        s.path,
-        steps,
-        during=attack,
-        policy="random",
-        seed=5,
-        timeout=180.0,
-        # a message lost is a missed step whatever the timeout; a loaded CI machine can
-        # delay one by seconds, which is not what this test is about
-        waypoint_timeout=5.0,
-    )
-    sent = int(flooded[0])
-    print(
-        f"flood of {sent} {kind} messages on {topic}: sim {obs.sim[steps]} ex {obs.executor[steps]}"
-    )
+    def judged() -> int | None:
+        """The first step from ``after`` on that the probe heard from both nodes."""
+        return next((k for k in sorted(obs.sim) if k >= after and k in obs.executor), None)
+
+    probe.wait_for(lambda: judged() is not None, 120.0, what=f"step {after}", watch=procs)
+    for proc in procs:
+        stop_cleanly(proc)
+    k = judged()
+    assert k is not None
+    print(f"flood of {sent} {kind} on {topic}: sim {obs.sim[k]} ex {obs.executor[k]}")
     assert sent >= FLOOD_RATE * 4
-    assert obs.sim[steps]["missed_waypoints"] == "0"
-    final = obs.executor[steps]
+    assert obs.sim[k]["missed_waypoints"] == "0", obs.sim[k]
+    final = obs.executor[k]
     what = "pose" if kind == "stale" else "detection"
-    assert int(final[f"input:dropped_repeated_{what}"]) > 1000, final  # counted
+    assert int(final.get(f"input:dropped_repeated_{what}", 0)) > 1000, final  # counted
 
 
 def test_identical_seeds_give_identical_runs(
