@@ -16,6 +16,7 @@ import fcntl
 import os
 import random
 import signal
+import subprocess
 import time
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -37,6 +38,7 @@ __all__ = [
     "installed_executables",
     "package_prefix",
     "ros_environment",
+    "run_report",
     "stop_cleanly",
 ]
 
@@ -170,3 +172,15 @@ class TopicProbe:
         self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
+
+
+def run_report(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
+    """The installed ``report`` executable on ``args``, its output captured."""
+    return subprocess.run(
+        [str(executable("surveillance_sim", "report", env)), *args],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=300,
+        check=False,
+    )

@@ -43,6 +43,7 @@ from ros_harness import (
     TopicProbe,
     executable,
     ros_environment,
+    run_report,
     stop_cleanly,
 )
 from surveillance_msgs_py import qos, topics
@@ -483,18 +484,6 @@ def test_the_player_as_fast_as_possible_keeps_order(
         ros_args=["-p", f"bag:={bag}", "-p", "rate:=0.0", "-p", "wait_subscribers:=1"],
     )
     check_replay(probe, player, records, heard)
-
-
-def run_report(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:
-    """The installed ``report`` executable."""
-    return subprocess.run(
-        [str(executable("surveillance_sim", "report", env)), *args],
-        capture_output=True,
-        text=True,
-        env=env,
-        timeout=300,
-        check=False,
-    )
 
 
 def classify(rgb: tuple[int, int, int]) -> str:

@@ -30,7 +30,7 @@ from PIL import Image
 from rosgraph_msgs.msg import Clock
 from visualization_msgs.msg import Marker, MarkerArray
 
-from ros_harness import NodeProcess, TopicProbe, executable, stop_cleanly
+from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_sim.observer import RecorderWatch
@@ -166,14 +166,7 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
 
     # and the report draws it
     out = tmp_path / "report"
-    report = subprocess.run(
-        [str(executable("surveillance_sim", "report", node_env)), str(bag), "--out", str(out)],
-        capture_output=True,
-        text=True,
-        env=node_env,
-        timeout=300,
-        check=False,
-    )
+    report = run_report([str(bag), "--out", str(out)], node_env)
     assert report.returncode == 0, report.stderr
     frames = sorted((out / "frames").glob("step_*.png"))
     assert len(frames) == STEPS + 1
