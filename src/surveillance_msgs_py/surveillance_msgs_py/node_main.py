@@ -61,9 +61,19 @@ def report_startup_error(
     if node is None:
         rclpy.logging.get_logger(name).error(line)
         if rclpy.ok():
-            time.sleep(min(linger, 0.5))
+            # a node of its own to look the graph up: wait for a /rosout subscriber too
+            lookup = rclpy.create_node(f"{name}_startup_error", enable_rosout=False)
+            try:
+                _wait_for_rosout(lookup, linger)
+            finally:
+                lookup.destroy_node()
         return
     node.get_logger().error(line)
+    _wait_for_rosout(node, linger)
+
+
+def _wait_for_rosout(node: Node, linger: float) -> None:
+    """Stay up to ``linger`` s until ``/rosout`` has a subscriber, and let it take the line."""
     end = time.monotonic() + linger
     while time.monotonic() < end and node.count_subscribers("/rosout") == 0:
         time.sleep(0.02)
