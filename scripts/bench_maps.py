@@ -21,11 +21,11 @@ from pathlib import Path
 
 from example_map import write_example  # beside this script
 
-from surveillance_synth.cegar import RoundLimitError, synthesize
-from surveillance_synth.kstar import least_k
-from surveillance_synth.occupancy_map import import_map
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.verify import verify_counterexample, verify_strategy
+from surveillance_synth.check.kstar import least_k
+from surveillance_synth.check.verify import verify_counterexample, verify_strategy
+from surveillance_synth.formats.nav2_map import import_map
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
 CELLS = (0.5, 1.0)

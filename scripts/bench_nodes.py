@@ -26,13 +26,13 @@ import rclpy
 from rclpy.executors import SingleThreadedExecutor
 
 from surveillance_msgs_py import topics
-from surveillance_sim.bag import read_bag
-from surveillance_sim.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
-from surveillance_sim.processes import NodeProcess
-from surveillance_sim.report import load_run, write_report
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.world import load_world
+from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
+from surveillance_sim.harness.processes import NodeProcess
+from surveillance_sim.recording.bag import read_bag
+from surveillance_sim.report.cli import load_run, write_report
+from surveillance_synth.formats.world_file import load_world
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"

@@ -21,12 +21,12 @@ import sys
 import time
 from pathlib import Path
 
-from surveillance_sim.simulation import Simulation, make_policy
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.execution import Executor
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.strategy import Strategy
-from surveillance_synth.world import World, load_world
+from surveillance_sim.simulator.simulated_game import Simulation, make_policy
+from surveillance_synth.formats.world_file import World, load_world
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
+from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.solve.strategy import Strategy
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"

@@ -3,11 +3,11 @@
 Run through ``scripts/with_ros_env`` (the messages are serialized with rclpy; no node
 is started, nothing goes over DDS). ``--make`` writes the input once: the strategy for
 a world is synthesized with the library, the ROS-free simulator
-(:class:`~surveillance_sim.simulation.Simulation`, evasive target) and executor
-(:class:`~surveillance_synth.execution.Executor`) run ``--steps`` steps in this
+(:class:`~surveillance_sim.simulator.simulated_game.Simulation`, evasive target) and executor
+(:class:`~surveillance_synth.runtime.execution.Executor`) run ``--steps`` steps in this
 process, and every step's messages go into an MCAP bag as ``sim_node`` and
 ``executor_node`` publish them (map, agent pose, target truth, detection, waypoint,
-both beliefs, both statuses). Then :func:`~surveillance_sim.report.write_report` is
+both beliefs, both statuses). Then :func:`~surveillance_sim.report.cli.write_report` is
 timed ``--repeat`` times on that bag.
 
 ``--cli`` times the whole command instead (a new Python process per run: interpreter,
@@ -38,11 +38,11 @@ from surveillance_msgs_py import topics
 from surveillance_msgs_py.convert import belief_msg, detection_msg, map_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.status import to_status
-from surveillance_synth import bitset
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.execution import Executor
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.world import load_world
+from surveillance_synth.formats.world_file import load_world
+from surveillance_synth.model import bitset
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
+from surveillance_synth.runtime.execution import Executor
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"
@@ -52,8 +52,8 @@ INSTANCES = {"case1": ("GF p1 & GF goal", "p7"), "paper5x5": ("G p5", None)}
 def make_bag(bag: Path, world_name: str, steps: int, seed: int) -> None:
     """Write a bag of one run of ``steps`` steps on ``world_name``."""
     # imported here: --code decides which surveillance_sim is imported
-    bag_module = importlib.import_module("surveillance_sim.bag")
-    simulation = importlib.import_module("surveillance_sim.simulation")
+    bag_module = importlib.import_module("surveillance_sim.recording.bag")
+    simulation = importlib.import_module("surveillance_sim.simulator.simulated_game")
     spec, partition = INSTANCES[world_name]
     world = load_world(WORLDS / f"{world_name}.yaml")
     game = world.to_game()
@@ -124,7 +124,7 @@ def time_cli(bag: Path, code: Path | None, repeat: int) -> int:
     path = "" if code is None else str(code.resolve() / "src" / "surveillance_sim")
     run = (
         f"import sys; sys.path.insert(0, {path!r}) if {path!r} else None; "
-        "from surveillance_sim.report import main; sys.exit(main(sys.argv[1:]))"
+        "from surveillance_sim.report.cli import main; sys.exit(main(sys.argv[1:]))"
     )
     times = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -167,7 +167,7 @@ def main() -> int:
             f"{time.perf_counter() - start:.1f} s"
         )
     start = time.perf_counter()
-    report = importlib.import_module("surveillance_sim.report")
+    report = importlib.import_module("surveillance_sim.report.cli")
 
     imported = time.perf_counter() - start
     times = []

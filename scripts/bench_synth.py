@@ -35,17 +35,20 @@ import time
 from pathlib import Path
 from typing import Any
 
-from surveillance_sim.simulation import Replay
-from surveillance_synth.abstract_game import build_abstract_game, build_abstract_game_reference
-from surveillance_synth.abstraction import Partition
-from surveillance_synth.cegar import RoundLimitError, synthesize
-from surveillance_synth.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.game import SurveillanceGame
-from surveillance_synth.gridworld import GridWorld
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.synthesis import solve_abstract_game
-from surveillance_synth.verify import verify_counterexample, verify_strategy
-from surveillance_synth.world import load_world
+from surveillance_sim.simulator.simulated_game import Replay
+from surveillance_synth.abstraction.abstract_game import (
+    build_abstract_game,
+    build_abstract_game_reference,
+)
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.check.verify import verify_counterexample, verify_strategy
+from surveillance_synth.formats.world_file import load_world
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.gridworld import GridWorld
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.refinement.loop import RoundLimitError, synthesize
+from surveillance_synth.solve.encoding import solve_abstract_game
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"

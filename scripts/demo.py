@@ -25,9 +25,9 @@ from rclpy.executors import SingleThreadedExecutor
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
-from surveillance_sim.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
-from surveillance_sim.processes import NodeProcess
-from surveillance_sim.report import write_report
+from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
+from surveillance_sim.harness.processes import NodeProcess
+from surveillance_sim.report.cli import write_report
 
 WORLD = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
 

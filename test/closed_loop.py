@@ -10,11 +10,11 @@ from typing import Any
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import topics
-from surveillance_sim.observer import RunObserver
-from surveillance_synth.abstraction import Partition
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.world import World, load_world
+from surveillance_sim.harness.observer import RunObserver
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.formats.world_file import World, load_world
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
 
 WORLDS = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
 

@@ -22,7 +22,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
-from surveillance_sim.processes import (
+from surveillance_sim.harness.processes import (
     NodeProcess,
     executable,
     installed_executables,

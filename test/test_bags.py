@@ -47,9 +47,9 @@ from ros_harness import (
     stop_cleanly,
 )
 from surveillance_msgs_py import qos, topics
-from surveillance_sim import report
-from surveillance_sim.bag import BagWriter, make_qos
-from surveillance_sim.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
+from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
+from surveillance_sim.recording.bag import BagWriter, make_qos
+from surveillance_sim.report import cli as report
 
 STEPS = 40
 STORAGES = ("mcap", "sqlite3")

@@ -28,9 +28,9 @@ from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_sim.observer import RunObserver
-from surveillance_synth.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.strategy import load_strategy
+from surveillance_sim.harness.observer import RunObserver
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.solve.strategy import load_strategy
 
 STEPS = 200
 

@@ -31,8 +31,8 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.status import from_status, status_level, to_status
-from surveillance_sim.bag import BagWriter, make_qos
-from surveillance_synth.strategy import load_strategy
+from surveillance_sim.recording.bag import BagWriter, make_qos
+from surveillance_synth.solve.strategy import load_strategy
 
 NODES = [
     (package, name)

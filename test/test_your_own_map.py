@@ -33,8 +33,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_sim.observer import RecorderWatch
-from surveillance_synth.world import load_world
+from surveillance_sim.harness.observer import RecorderWatch
+from surveillance_synth.formats.world_file import load_world
 
 ROOT = Path(__file__).resolve().parents[1]
 STEPS = 25

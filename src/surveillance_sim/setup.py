@@ -20,12 +20,12 @@ setup(
     extras_require={"test": ["pytest"]},
     entry_points={
         "console_scripts": [
-            "sim_node = surveillance_sim.sim_node:main",
-            "recorder_node = surveillance_sim.recorder_node:main",
-            "player_node = surveillance_sim.player_node:main",
-            "report = surveillance_sim.report:main",
-            "recover_bag = surveillance_sim.bag:main",
-            "simulate = surveillance_sim.simulate:main",
+            "sim_node = surveillance_sim.nodes.sim_node:main",
+            "recorder_node = surveillance_sim.nodes.recorder_node:main",
+            "player_node = surveillance_sim.nodes.player_node:main",
+            "report = surveillance_sim.report.cli:main",
+            "recover_bag = surveillance_sim.recording.bag:main",
+            "simulate = surveillance_sim.simulator.campaign:main",
         ],
     },
 )

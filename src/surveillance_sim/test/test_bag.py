@@ -19,7 +19,14 @@ import pytest
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
-from surveillance_sim.bag import BagError, BagWriter, make_qos, read_bag, recover_bag, typestore
+from surveillance_sim.recording.bag import (
+    BagError,
+    BagWriter,
+    make_qos,
+    read_bag,
+    recover_bag,
+    typestore,
+)
 
 STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 
@@ -165,7 +172,7 @@ def test_the_report_names_the_topic_of_a_message_that_breaks_the_conventions(
     from surveillance_msgs_py.convert import map_msg, pose_msg
     from surveillance_msgs_py.grid import GridGeometry
     from surveillance_msgs_py.status import to_status
-    from surveillance_sim.report import load_run
+    from surveillance_sim.report.cli import load_run
 
     g = GridGeometry(2, 3)
     qos = [make_qos(reliable=True, transient_local=False, depth=1)]
@@ -280,7 +287,7 @@ def test_recovery_onto_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None
     shutil.copytree(tmp_path / "b", tmp_path / "killed")
     w.close()
     done = subprocess.run(
-        [sys.executable, "-m", "surveillance_sim.bag", str(tmp_path / "killed")],
+        [sys.executable, "-m", "surveillance_sim.recording.bag", str(tmp_path / "killed")],
         capture_output=True,
         text=True,
         preexec_fn=_small_files,

@@ -8,9 +8,9 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from surveillance_sim.lockstep import Outcome, Stepper, subscribers_waiting
-from surveillance_sim.simulation import Simulation, make_policy
-from surveillance_synth.world import load_world
+from surveillance_sim.simulator.lockstep import Outcome, Stepper, subscribers_waiting
+from surveillance_sim.simulator.simulated_game import Simulation, make_policy
+from surveillance_synth.formats.world_file import load_world
 
 WORLDS = Path(__file__).resolve().parents[2] / "surveillance_synth/surveillance_synth/worlds"
 WORLD = load_world(WORLDS / "paper5x5.yaml")

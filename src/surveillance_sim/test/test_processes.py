@@ -4,7 +4,7 @@ from pathlib import Path
 
 import pytest
 
-from surveillance_sim.processes import executable, package_prefix
+from surveillance_sim.harness.processes import executable, package_prefix
 
 
 def fake_prefix(root: Path, package: str, exe: str) -> Path:

@@ -21,9 +21,9 @@ import pytest
 from PIL import Image
 
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_sim import report
-from surveillance_sim.bag import read_bag
-from surveillance_sim.summary import longest_gap, summarize
+from surveillance_sim.recording.bag import read_bag
+from surveillance_sim.report import cli as report
+from surveillance_sim.report.summary import longest_gap, summarize
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PX = 12
@@ -280,7 +280,7 @@ def write_bag(path: Path, run: report.Run) -> None:
     from surveillance_msgs_py import topics
     from surveillance_msgs_py.convert import belief_msg, detection_msg, map_msg, pose_msg
     from surveillance_msgs_py.status import to_status
-    from surveillance_sim.bag import BagWriter, make_qos
+    from surveillance_sim.recording.bag import BagWriter, make_qos
 
     g = run.geometry
     writer = BagWriter(path)
@@ -346,7 +346,7 @@ def test_the_report_leaves_the_home_folder_alone(tmp_path: Path) -> None:
     home.mkdir()
     env = {k: v for k, v in os.environ.items() if not k.startswith(("MPL", "XDG_"))}
     env["HOME"] = str(home)
-    code = "import sys; from surveillance_sim.report import main; sys.exit(main(sys.argv[1:]))"
+    code = "import sys; from surveillance_sim.report.cli import main; sys.exit(main(sys.argv[1:]))"
     done = subprocess.run(
         [sys.executable, "-c", code, str(tmp_path / "bag"), "--out", str(tmp_path / "out")],
         env=env,

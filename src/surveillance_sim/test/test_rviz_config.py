@@ -8,7 +8,7 @@ from typing import Any
 import yaml
 
 from surveillance_msgs_py import topics
-from surveillance_sim.processes import share_file
+from surveillance_sim.harness.processes import share_file
 
 SOURCE = Path(__file__).resolve().parents[1] / "rviz" / "surveillance.rviz"
 #: Every topic a node of the suite publishes, as RViz names them (absolute).

@@ -9,18 +9,18 @@ from typing import Any
 
 import pytest
 
-from surveillance_sim.simulation import (
+from surveillance_sim.simulator.simulated_game import (
     Simulation,
     make_policy,
 )
-from surveillance_synth.cegar import Result, synthesize
-from surveillance_synth.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.errors import InputError
-from surveillance_synth.execution import Executor
-from surveillance_synth.kstar import least_k
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.strategy import Strategy
-from surveillance_synth.world import load_world
+from surveillance_synth.check.kstar import least_k
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.world_file import load_world
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.refinement.loop import Result, synthesize
+from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.solve.strategy import Strategy
 
 WORLDS = Path(__file__).resolve().parents[2] / "surveillance_synth/surveillance_synth/worlds"
 WORLD = load_world(WORLDS / "paper5x5.yaml")
@@ -217,7 +217,7 @@ def test_simulate_runs_the_strategy_and_the_baselines_on_the_same_seeds(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """Issue 13: many seeded runs in process; the strategy never breaks its bound."""
-    from surveillance_sim.simulate import main
+    from surveillance_sim.simulator.campaign import main
 
     p5 = solve("G p5").strategy
     assert p5 is not None

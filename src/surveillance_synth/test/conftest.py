@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from surveillance_synth.game import SurveillanceGame, load_game
+from surveillance_synth.model.game import SurveillanceGame, load_game
 from synth_testlib import PAPER5X5, Cells
 
 

@@ -8,10 +8,10 @@ import subprocess
 import sys
 from pathlib import Path
 
-from surveillance_synth import bitset
-from surveillance_synth.abstraction import Partition
-from surveillance_synth.game import SurveillanceGame
-from surveillance_synth.gridworld import GridWorld
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.model import bitset
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.gridworld import GridWorld
 
 _REPO = Path(__file__).resolve().parents[3]
 # The reference games live in ../shared/examples beside the clone; test/data holds

@@ -6,11 +6,14 @@ import random
 
 import pytest
 
-from surveillance_synth.abstract_game import build_abstract_game, build_abstract_game_reference
-from surveillance_synth.abstraction import Partition
-from surveillance_synth.game import SurveillanceGame
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.synthesis import solve_abstract_game
+from surveillance_synth.abstraction.abstract_game import (
+    build_abstract_game,
+    build_abstract_game_reference,
+)
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.solve.encoding import solve_abstract_game
 from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
 
 

@@ -375,9 +375,9 @@ def test_solve_takes_the_world_files_spec_when_none_is_given() -> None:
 @pytest.mark.parametrize("form", ["G p{K}", "GF p{K}"])
 def test_kstar_is_the_least_k_and_both_answers_are_proofs(form: str, tmp_path: Path) -> None:
     """Issue 13: ``kstar`` finds the least K and proves it both ways (CONTRACT §6 sight)."""
-    from surveillance_synth.cegar import synthesize
-    from surveillance_synth.game import load_game
-    from surveillance_synth.kstar import spec_at
+    from surveillance_synth.check.kstar import spec_at
+    from surveillance_synth.model.game import load_game
+    from surveillance_synth.refinement.loop import synthesize
 
     game = load_game(PAPER5X5)
     least = next(

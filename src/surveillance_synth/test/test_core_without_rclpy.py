@@ -66,16 +66,18 @@ def test_the_nodes_do_need_rclpy() -> None:
 CHECKERS_WITHOUT_SOLVER = textwrap.dedent(
     """
     import sys
-    import surveillance_synth.concrete_counterexample
-    import surveillance_synth.execution
-    import surveillance_synth.strategy
-    import surveillance_synth.verify
-    engines = {"abstract_game", "cegar", "gr1", "jit_kernels", "kernels", "refinement", "synthesis"}
-    loaded = sorted(
-        m for m in sys.modules
-        if m.split(".")[0] == "numba" or m.startswith("surveillance_synth.")
-        and m.split(".")[1] in engines
-    )
+    import surveillance_synth.refinement.concrete_counterexample
+    import surveillance_synth.runtime.execution
+    import surveillance_synth.solve.strategy
+    import surveillance_synth.check.verify
+    engines = {
+        "surveillance_synth.abstraction.abstract_game", "surveillance_synth.inner_loops",
+        "surveillance_synth.inner_loops_compiled", "surveillance_synth.refinement.general",
+        "surveillance_synth.refinement.liveness", "surveillance_synth.refinement.loop",
+        "surveillance_synth.refinement.propagation", "surveillance_synth.refinement.safety",
+        "surveillance_synth.solve.encoding", "surveillance_synth.solve.gr1",
+    }
+    loaded = sorted(m for m in sys.modules if m.split(".")[0] == "numba" or m in engines)
     print(",".join(loaded))
     """
 )

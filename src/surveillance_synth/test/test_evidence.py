@@ -16,12 +16,12 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.evidence import EARLY, Answer, StepPairing
-from surveillance_synth.execution import Executor
-from surveillance_synth.game import SurveillanceGame, load_game
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.strategy import Strategy
+from surveillance_synth.model.game import SurveillanceGame, load_game
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
+from surveillance_synth.runtime.evidence import EARLY, Answer, StepPairing
+from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.solve.strategy import Strategy
 from synth_testlib import PAPER5X5
 
 GAME: SurveillanceGame = load_game(PAPER5X5)

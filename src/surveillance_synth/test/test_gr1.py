@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from surveillance_synth.gr1 import GameGraph, solve_agent, solve_safety, solve_target
+from surveillance_synth.solve.gr1 import GameGraph, solve_agent, solve_safety, solve_target
 
 
 def graph(owner: str, edges: dict[int, list[int]]) -> GameGraph:

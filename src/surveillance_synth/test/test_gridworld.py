@@ -7,8 +7,8 @@ import random
 
 import pytest
 
-from surveillance_synth import bitset
-from surveillance_synth.gridworld import GridWorld, touched_cells
+from surveillance_synth.model import bitset
+from surveillance_synth.model.gridworld import GridWorld, touched_cells
 from synth_testlib import PAPER5X5
 
 PAPER_WORLD = GridWorld(

@@ -18,8 +18,8 @@ from typing import Any
 
 import pytest
 
-from surveillance_synth.errors import InputError
-from surveillance_synth.files import compose_yaml, parse_json, write_atomic
+from surveillance_synth.formats.bounded import compose_yaml, parse_json, write_atomic
+from surveillance_synth.formats.errors import InputError
 from synth_testlib import PAPER5X5, run_cli
 
 CLI = [sys.executable, "-m", "surveillance_synth"]
@@ -405,8 +405,8 @@ def test_malformed_counterexamples_name_the_field(
 
 
 def test_the_counterexample_model_round_trips(counterexample_file: Path) -> None:
-    from surveillance_synth.concrete_counterexample import ConcreteCounterexample
-    from surveillance_synth.game import load_game
+    from surveillance_synth.model.game import load_game
+    from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 
     game = load_game(PAPER5X5)
     data = json.loads(counterexample_file.read_text())["counterexample"]

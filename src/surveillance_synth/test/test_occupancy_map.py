@@ -16,9 +16,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from surveillance_synth.errors import InputError
-from surveillance_synth.occupancy_map import import_map, load_map
-from surveillance_synth.world import dump_world, load_world, parse_world
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.nav2_map import import_map, load_map
+from surveillance_synth.formats.world_file import dump_world, load_world, parse_world
 from synth_testlib import run_cli
 
 #: Grey levels map_saver writes: free 254, occupied 0, unknown 205.

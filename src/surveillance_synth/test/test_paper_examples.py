@@ -4,15 +4,15 @@ from __future__ import annotations
 
 import pytest
 
-from surveillance_synth import bitset
-from surveillance_synth.abstract_game import build_abstract_game
-from surveillance_synth.abstraction import Partition, code_value, is_at
-from surveillance_synth.belief import UNSEEN, BeliefModel
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.game import SurveillanceGame
+from surveillance_synth.abstraction.abstract_game import build_abstract_game
+from surveillance_synth.abstraction.partition import Partition, code_value, is_at
+from surveillance_synth.check.verify import verify_counterexample, verify_strategy
+from surveillance_synth.model import bitset
+from surveillance_synth.model.belief import UNSEEN, BeliefModel
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
 from surveillance_synth.refinement.safety import refine_by
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.verify import verify_counterexample, verify_strategy
 from synth_testlib import Cells, columns_partition, rows_partition
 
 
@@ -152,7 +152,7 @@ def test_examples_9_to_12_realizability_by_cegar(
 
 
 def test_exact_game_strategy_is_winning_for_g_p5(paper: SurveillanceGame) -> None:
-    from surveillance_synth.synthesis import extract_strategy, solve_abstract_game
+    from surveillance_synth.solve.encoding import extract_strategy, solve_abstract_game
 
     spec = parse_spec("G p5")
     solved = solve_abstract_game(

@@ -7,13 +7,13 @@ from collections import deque
 
 import pytest
 
-from surveillance_synth.abstract_game import build_abstract_game
-from surveillance_synth.abstraction import Partition, code_value, is_at
-from surveillance_synth.belief import BeliefModel
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.game import SurveillanceGame
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.verify import verify_counterexample, verify_strategy
+from surveillance_synth.abstraction.abstract_game import build_abstract_game
+from surveillance_synth.abstraction.partition import Partition, code_value, is_at
+from surveillance_synth.check.verify import verify_counterexample, verify_strategy
+from surveillance_synth.model.belief import BeliefModel
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
 from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
 
 SEEDS = range(150)

@@ -7,10 +7,10 @@ from pathlib import Path
 
 import pytest
 
-from surveillance_synth.cegar import synthesize
-from surveillance_synth.spec import parse_spec
-from surveillance_synth.verify import verify_strategy
-from surveillance_synth.world import load_world, parse_world
+from surveillance_synth.check.verify import verify_strategy
+from surveillance_synth.formats.world_file import load_world, parse_world
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
 from synth_testlib import PAPER5X5, run_cli
 
 WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"

@@ -1,7 +1,7 @@
 """``executor_node``: runs a synthesized strategy against the simulator or a robot.
 
-A thin adapter around :class:`surveillance_synth.execution.Executor` and
-:class:`surveillance_synth.evidence.StepPairing` (which pairs each step's agent pose and
+A thin adapter around :class:`surveillance_synth.runtime.execution.Executor` and
+:class:`surveillance_synth.runtime.evidence.StepPairing` (which pairs each step's agent pose and
 detection by their step stamp, ROS-free). It takes the grid geometry from its ``world``
 (a world file, or a Nav2 map with its overlay: cell size and origin), or else from the
 latched map, checked against the strategy's game and the expected cell size and origin
@@ -42,18 +42,18 @@ from surveillance_msgs_py.markers import layout_markers, step_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import float_param, frame_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
-from surveillance_synth import bitset
-from surveillance_synth.errors import InputError
-from surveillance_synth.evidence import NOT_ERRORS, StepPairing
-from surveillance_synth.execution import (
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.loaders import load_strategy
+from surveillance_synth.model import bitset
+from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
+from surveillance_synth.runtime.evidence import NOT_ERRORS, StepPairing
+from surveillance_synth.runtime.execution import (
     FAULTS,
     RECOVERY_STATES,
     RESOLVE_SECONDS,
     Decision,
     Executor,
 )
-from surveillance_synth.inputs import load_strategy
-from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
 
 PENDING_LIMIT = 16
 #: Messages taken from a subscription's queue in one callback.

@@ -1,6 +1,6 @@
 """``synthesis_node``: the CEGAR loop of Section V, offline, from parameters.
 
-Runs :func:`surveillance_synth.cegar.synthesize` on a world or game file, logs every
+Runs :func:`surveillance_synth.refinement.loop.synthesize` on a world or game file, logs every
 refinement round, writes the strategy file (realizable) or the counterexample file
 (unrealizable), publishes a latched summary on ``surveillance/synthesis/summary`` and
 exits. Exit status: 0 realizable, 1 unrealizable (counterexample written), 3 no answer
@@ -36,11 +36,11 @@ from surveillance_msgs_py.node_main import (
 )
 from surveillance_msgs_py.params import float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
-from surveillance_synth.cegar import RoundLimitError, synthesize
-from surveillance_synth.errors import InputError
-from surveillance_synth.files import write_atomic
-from surveillance_synth.inputs import load_any, load_partition
-from surveillance_synth.spec import parse_spec
+from surveillance_synth.formats.bounded import write_atomic
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.loaders import load_any, load_partition
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
 EXIT_REALIZABLE = exit_status.OK
 EXIT_UNREALIZABLE = exit_status.FAILED
@@ -124,7 +124,7 @@ class SynthesisNode(Node):
         rounds = int(self.param("max_rounds")) or None
         limit = float(self.param("time_limit")) or None
         handler = _RoundLog(self)
-        cegar_log = logging.getLogger("surveillance_synth.cegar")
+        cegar_log = logging.getLogger("surveillance_synth.refinement.loop")
         cegar_log.addHandler(handler)
         cegar_log.setLevel(logging.INFO)
         start = time.perf_counter()
@@ -180,7 +180,7 @@ class SynthesisNode(Node):
 
 
 def _write(path: str, write: Callable[[str], None]) -> None:
-    """Write an output file whole (:func:`~surveillance_synth.files.write_atomic`)."""
+    """Write an output file whole (:func:`~surveillance_synth.formats.bounded.write_atomic`)."""
     try:
         write(path)
     except OSError as exc:

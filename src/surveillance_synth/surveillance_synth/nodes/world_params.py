@@ -1,7 +1,7 @@
 """The parameters that name a node's world: a world file, or a Nav2 map with its overlay.
 
 ``world`` is a ``surveillance-world/1`` file, or a map_server map YAML when ``overlay``
-names its ``surveillance-overlay/1`` file (:mod:`surveillance_synth.occupancy_map`).
+names its ``surveillance-overlay/1`` file (:mod:`surveillance_synth.formats.nav2_map`).
 ``cell_size`` is the cell in metres: for a map, the cell it is down-sampled to; for a
 world, it must agree with the world's own ``geometry`` when the world gives one. The
 geometry in the map frame (cell size and origin) goes into every message.
@@ -15,9 +15,9 @@ from rclpy.node import Node
 
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.params import float_param, str_param
-from surveillance_synth.errors import InputError
-from surveillance_synth.inputs import MapOptions, load_world_or_map
-from surveillance_synth.world import World
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.loaders import MapOptions, load_world_or_map
+from surveillance_synth.formats.world_file import World
 
 
 def declare_world(node: Node, *, world_help: str) -> None:

@@ -15,11 +15,11 @@ import logging
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from surveillance_synth import bitset
-from surveillance_synth.abstraction import Partition, is_at
-from surveillance_synth.belief import UNSEEN, BeliefModel
-from surveillance_synth.counterexample import AbstractCounterexample
+from surveillance_synth.abstraction.partition import Partition, is_at
+from surveillance_synth.model import bitset
+from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.refinement import liveness, safety
+from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
 from surveillance_synth.refinement.propagation import PropagationGraph, Witness
 
 log = logging.getLogger(__name__)

@@ -14,10 +14,10 @@ from __future__ import annotations
 
 from collections import deque
 
-from surveillance_synth.belief import BeliefModel
+from surveillance_synth.model.belief import BeliefModel
+from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement.propagation import PropagationGraph, Witness
 from surveillance_synth.refinement.safety import widen
-from surveillance_synth.spec import Spec
 
 
 def strongly_connected_components(succ: list[list[int]], nodes: list[int]) -> list[list[int]]:

@@ -16,8 +16,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from surveillance_synth.belief import UNSEEN, BeliefModel
-from surveillance_synth.counterexample import AbstractCounterexample, Move
+from surveillance_synth.model.belief import UNSEEN, BeliefModel
+from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample, Move
 
 
 class PropagationGraph:

@@ -18,11 +18,11 @@ from __future__ import annotations
 
 import logging
 
-from surveillance_synth import bitset
-from surveillance_synth.abstraction import Partition, is_at
-from surveillance_synth.belief import UNSEEN, BeliefModel
+from surveillance_synth.abstraction.partition import Partition, is_at
+from surveillance_synth.model import bitset
+from surveillance_synth.model.belief import UNSEEN, BeliefModel
+from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement.propagation import PropagationGraph, Witness
-from surveillance_synth.spec import Spec
 
 log = logging.getLogger(__name__)
 

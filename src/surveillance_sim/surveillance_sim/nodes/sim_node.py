@@ -1,0 +1,323 @@
+"""``sim_node``: the headless surveillance simulator.
+
+Loads a world file and runs :class:`~surveillance_sim.simulator.simulated_game.Simulation` over the
+suite's topics (:mod:`surveillance_msgs_py.topics`): the map (latched), and per step
+the agent's pose, one detection and the target's ground truth, all stamped with the
+step; then it applies the agent's waypoint for that step if it is a legal move (an
+illegal one is refused, logged and counted, and the agent stays).
+
+Modes: ``lockstep`` starts with step 0 (the initial state), repeated until a waypoint
+for step 0 acknowledges it, and runs step k+1 as soon as the waypoint for step k
+arrives (or ``waypoint_timeout`` passes: the agent stays, counted as missed); ``rate``
+steps at ``rate_hz`` with the latest waypoint received for the current step. The
+``surveillance/sim/reset`` service (std_srvs/Trigger) restarts the run. The protocol
+itself is :class:`~surveillance_sim.simulator.lockstep.Stepper` (ROS-free); this node publishes
+what it says. Only the ``executor`` node may drive the run: while another node publishes
+waypoints, every waypoint is refused, counted and the status names the publishers.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import Trigger
+from visualization_msgs.msg import MarkerArray
+
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
+from surveillance_msgs_py.diagnostics import Diagnostics
+from surveillance_msgs_py.grid import MessageError, step_stamp
+from surveillance_msgs_py.markers import truth_markers
+from surveillance_msgs_py.node_main import run_node
+from surveillance_msgs_py.params import (
+    MAX_INT,
+    float_param,
+    frame_param,
+    int_array_param,
+    int_param,
+    str_array_param,
+    str_param,
+)
+from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
+from surveillance_sim.simulator.simulated_game import (
+    POLICIES,
+    Simulation,
+    make_policy,
+)
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.loaders import load_counterexample
+from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
+
+
+class SimNode(Node):
+    """The simulator: world, target policy, sensing, waypoint checks, step counters."""
+
+    def __init__(self) -> None:
+        super().__init__("sim_node")
+        p = self.declare_parameter
+        declare_world(
+            self,
+            world_help="surveillance-world/1 file to simulate, or a Nav2 map with 'overlay' "
+            "(required).",
+        )
+        p("policy", "evasive", str_param(f"Target policy: one of {', '.join(POLICIES)}."))
+        p("seed", 0, int_param("Seed of the target policy's random choices.", 0, MAX_INT))
+        p("goal_label", "", str_param("Target label the 'goal' policy visits."))
+        p(
+            "goal_cells",
+            [0],
+            int_array_param("Cells the 'goal' policy visits when goal_label is empty."),
+        )
+        p("counterexample", "", str_param("'solve --json' output the 'replay' policy follows."))
+        p("mode", "lockstep", str_param("'lockstep' (step on each waypoint) or 'rate'."))
+        p("rate_hz", 10.0, float_param("Steps per second in rate mode.", 0.1, 1000.0))
+        p("max_steps", 0, int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
+        p(
+            "truth_marker",
+            True,
+            ParameterDescriptor(
+                type=ParameterType.PARAMETER_BOOL,
+                description="Publish the target's true cell on surveillance/markers.",
+                read_only=True,
+            ),
+        )
+        p(
+            "executor",
+            "executor_node",
+            str_param(
+                "The node whose waypoints drive the run (relative to this namespace); "
+                "waypoints are refused while another node publishes them. Empty: any."
+            ),
+        )
+        p(
+            "waypoint_timeout",
+            2.0,
+            float_param("Lockstep: seconds to wait for a waypoint before stepping.", 0.01, 3600.0),
+        )
+        p(
+            "wait_subscribers",
+            0,
+            int_param(
+                "Hold the initial state until the status has this many subscribers.",
+                0,
+                1000,
+            ),
+        )
+        p(
+            "wait_nodes",
+            [""],
+            str_array_param(
+                "Hold the initial state until these nodes (recorders) subscribe "
+                "to every per-step topic and every subscription listed there is matched."
+            ),
+        )
+        get = self.get_parameter
+        self.wait_subscribers = int(get("wait_subscribers").value)
+        self.wait_nodes = {str(n) for n in get("wait_nodes").value if str(n)}
+        world = load_declared_world(self)
+        if world is None:
+            raise InputError("world: the simulator needs a world file (parameter 'world')")
+        self.game = world.to_game()
+        grid = world.grid
+        self.cells = self.game.grid_cells()
+        self.location = {c: i for i, c in enumerate(self.cells)}
+        self.geometry = world_geometry(world, frame_param(self))
+        coords = [divmod(c, grid.cols) for c in self.cells]
+        tree = None
+        cex_path = get("counterexample").value
+        if cex_path:
+            tree = load_counterexample(cex_path, self.game)
+        self.policy_name = str(get("policy").value)
+        policy = make_policy(
+            self.policy_name,
+            self.game,
+            int(get("seed").value),
+            coords,
+            goal_label=str(get("goal_label").value),
+            goal=(
+                self._goal_locations([int(c) for c in get("goal_cells").value])
+                if self.policy_name == "goal"
+                else ()
+            ),
+            counterexample=tree,
+        )
+        mode = str(get("mode").value)
+        if mode not in MODES:
+            raise InputError(f"mode: expected 'lockstep' or 'rate', got '{mode}'")
+        self.timeout = float(get("waypoint_timeout").value)
+        self.executor_name = str(get("executor").value)
+        self.stepper = Stepper(
+            Simulation(self.game, policy),
+            mode=mode,
+            max_steps=int(get("max_steps").value),
+            ready=self._subscribed,
+        )
+        self._seen_publishers: tuple[float, list[str]] = (-1.0, [])
+
+        self.pub_map = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED)
+        # simulated time: /clock is each step's stamp, so use_sim_time nodes and tools agree
+        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK)
+        self.pub_pose = self.create_publisher(PoseStamped, topics.AGENT_POSE, qos.STEP)
+        self.pub_det = self.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
+        self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
+        self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
+        self.pub_markers = (
+            self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
+            if bool(get("truth_marker").value)
+            else None
+        )
+        self.diagnostics = Diagnostics(self)
+        sub = self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
+        self.waypoint_topic = sub.topic_name
+        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
+        self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
+        period = 1.0 / float(get("rate_hz").value) if mode == "rate" else self.timeout
+        self.timer = self.create_timer(period, self._on_timer)
+        self._act(self.stepper.start())
+        self.get_logger().info(
+            f"{world.grid.name}: {mode} mode, policy {self.policy_name}, "
+            f"{len(self.cells)} free cells, following {self.executor_name or 'any publisher'}"
+        )
+
+    def _goal_locations(self, cells: list[int]) -> list[int]:
+        bad = [c for c in cells if c not in self.location]
+        if bad:
+            raise InputError(f"goal_cells: cell {bad[0]} is not a free cell of the world")
+        return [self.location[c] for c in cells]
+
+    # -- publishing ---------------------------------------------------------------
+    def _publish_step(self, message: str = "") -> None:
+        r = self.stepper.record
+        g = self.geometry
+        cell = self.cells
+        self.pub_clock.publish(Clock(clock=step_stamp(r.step)))
+        self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
+        self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
+        if self.pub_markers is not None:
+            self.pub_markers.publish(truth_markers(g, r.step, cell[r.target]))
+        seen = None if r.seen is None else cell[r.seen]
+        self.pub_det.publish(detection_msg(g, r.step, seen))
+        self._publish_status(message)
+
+    def _publish_status(self, message: str = "") -> None:
+        st = self.stepper
+        r = st.record
+        counters = st.counters
+        values: dict[str, Any] = {
+            "step": r.step,
+            "agent": self.cells[r.agent],
+            "target": self.cells[r.target],
+            "seen": "" if r.seen is None else self.cells[r.seen],
+            "mode": st.mode,
+            "policy": self.policy_name,
+            "illegal_waypoints": counters["illegal"],
+            "missed_waypoints": counters["missed"],
+            "stale_waypoints": counters["stale"],
+            "malformed_waypoints": counters["malformed"],
+            "foreign_waypoints": counters["foreign"],
+            "foreign_publishers": " ".join(self._foreign()),
+            "resets": counters["resets"],
+            "replay_deviations": getattr(st.sim.policy, "deviations", 0),
+            "done": st.done,
+        }
+        level = WARN if message or values["foreign_publishers"] else 0
+        status = to_status(self.get_name(), values, level=level, message=message)
+        self.pub_status.publish(status)
+        self.diagnostics.update(status)
+
+    def _act(self, out: Outcome) -> None:
+        """Publish what the stepping protocol asks for."""
+        if out.warning:
+            self.get_logger().warning(out.warning)
+        if out.finished:
+            self.get_logger().info(f"finished after {self.stepper.step} steps")
+            self._publish_status()
+        if out.publish_step:
+            self._publish_step(out.warning if out.report else "")
+        elif out.report:
+            self._publish_status(out.warning)
+
+    # -- stepping -----------------------------------------------------------------
+    def _subscribed(self) -> bool:
+        """Whether the run may start: enough status subscribers and the ``wait_nodes``.
+
+        The status needs ``wait_subscribers`` subscribers, and every node named in
+        ``wait_nodes`` must subscribe to each per-step topic of the simulator, with every
+        subscription the graph lists there matched (:func:`subscribers_waiting`). What
+        it waits for is logged every 5 s.
+        """
+        count, least = self.pub_status.get_subscription_count(), self.wait_subscribers
+        waiting = f"{self.pub_status.topic_name}: {count} of {least} subscribers"
+        if count >= least:
+            waiting = ""
+        for pub in (self.pub_status, self.pub_pose, self.pub_det, self.pub_truth):
+            if waiting or not self.wait_nodes:
+                break
+            listed = [
+                (i.node_name, qos.may_match(pub.qos_profile, i.qos_profile))
+                for i in self.get_subscriptions_info_by_topic(pub.topic_name)
+            ]
+            why = subscribers_waiting(self.wait_nodes, listed, pub.get_subscription_count())
+            waiting = f"{pub.topic_name}: {why}" if why else ""
+        if waiting:
+            self.get_logger().info(f"step 0 held: {waiting}", throttle_duration_sec=5.0)
+        return not waiting
+
+    def _foreign(self) -> list[str]:
+        """Nodes other than the followed executor publishing waypoints (looked up 5 Hz)."""
+        if not self.executor_name:
+            return []
+        now = time.monotonic()
+        looked, names = self._seen_publishers
+        if now - looked > 0.2:
+            expected = self.resolve_topic_name(self.executor_name).rstrip("/")
+            infos = self.get_publishers_info_by_topic(self.waypoint_topic)
+            # a publisher discovered before its node's name shows no name yet: not judged
+            known = [i for i in infos if i.node_name and i.node_name != "_NODE_NAME_UNKNOWN_"]
+            full = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in known}
+            names = sorted(n for n in full if n != expected)
+            self._seen_publishers = (now, names)
+        return names
+
+    def _on_timer(self) -> None:
+        self._act(self.stepper.tick())
+        if self.stepper.mode == "lockstep":
+            self.timer.reset()
+
+    def _on_waypoint(self, msg: PoseStamped) -> None:
+        try:
+            step, cell = pose_cell(self.geometry, msg)
+        except MessageError as exc:
+            self._act(self.stepper.malformed(str(exc)))
+            return
+        before = self.stepper.step
+        out = self.stepper.waypoint_for(
+            step, self.location.get(cell), foreign=bool(self._foreign())
+        )
+        self._act(out)
+        if self.stepper.step != before and self.stepper.mode == "lockstep":
+            self.timer.reset()
+
+    def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self._act(self.stepper.reset())
+        response.success = True
+        response.message = "back at step 0"
+        return response
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run surveillance_sim sim_node``."""
+    return run_node(SimNode, args, user_errors=(InputError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

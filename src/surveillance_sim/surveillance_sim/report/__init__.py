@@ -1,0 +1,1 @@
+"""A recorded run turned into pictures and a summary (``report BAG --out DIR``)."""

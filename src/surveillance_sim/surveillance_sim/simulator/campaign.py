@@ -1,0 +1,260 @@
+"""``simulate WORLD STRATEGY``: many seeded closed-loop runs in process, no DDS.
+
+Each run is the simulator's game (:class:`~surveillance_sim.simulator.simulated_game.Simulation`,
+with a target policy) against an agent, with the exact belief of the belief-set game
+(Section II-B) tracked as the executor tracks it. Agents: the strategy (run by the
+executor's own :class:`~surveillance_synth.runtime.execution.Executor`) and, beside it, the
+baselines a user would otherwise write, on the same seeds:
+
+- ``greedy``: heads for the target while it is seen, else for the nearest cell of
+  the exact belief that is out of sight (shortest path over the agent's moves);
+- ``random``: a seeded random legal move each step.
+
+Per policy and agent the table gives the largest exact unknown ``|B \\ vis(a)|`` over
+all runs, for each ``G pK`` of the strategy's spec the runs in which it broke, and for
+each ``GF`` atom the visits per run and the longest gap between two visits. ``--json``
+prints the same as one object, and the steps per second.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import logging
+import random
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from surveillance_msgs_py import exit_status
+from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
+from surveillance_synth.formats.errors import InputError, one_line
+from surveillance_synth.formats.loaders import load_counterexample, load_strategy, load_world
+from surveillance_synth.model import bitset
+from surveillance_synth.model.belief import BeliefModel
+from surveillance_synth.model.game import SurveillanceGame, distances_to
+from surveillance_synth.model.spec import Spec, parse_spec
+from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.solve.strategy import Strategy
+
+AGENTS = ("strategy", "greedy", "random")
+
+
+@dataclass
+class Tally:
+    """What one agent did against one policy over the runs."""
+
+    runs: int = 0
+    steps: int = 0
+    largest_unknown: int = 0
+    broke: dict[str, int] = field(default_factory=dict)  # G atom -> runs in which it broke
+    visits: dict[str, int] = field(default_factory=dict)  # GF atom -> visits over all runs
+    longest_gap: dict[str, int] = field(default_factory=dict)
+    seconds: float = 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """The tally as a JSON object."""
+        return {
+            "runs": self.runs,
+            "steps": self.steps,
+            "largest_exact_unknown": self.largest_unknown,
+            "G_broke_in_runs": self.broke,
+            "GF_visits_per_run": {k: v / max(self.runs, 1) for k, v in self.visits.items()},
+            "GF_longest_gap": self.longest_gap,
+            "steps_per_second": round(self.steps / self.seconds) if self.seconds else None,
+        }
+
+
+class Tracker:
+    """The exact belief of the belief-set game from the agent's evidence (Section II-B)."""
+
+    def __init__(self, game: SurveillanceGame) -> None:
+        self.model = BeliefModel(game)
+        self.exact = 1 << game.target_initial
+
+    def observe(self, agent: int, seen: int | None) -> int:
+        """Update on this step's evidence; the exact belief."""
+        reach = self.model.post(self.exact)
+        self.exact = 1 << seen if seen is not None else (reach & self.model.hidden[agent] or reach)
+        return self.exact
+
+
+def greedy_agent(game: SurveillanceGame) -> Callable[[int, int, int | None], int]:
+    """The baseline that chases the sighting or the nearest hidden cell of the belief."""
+    model = BeliefModel(game)
+    cache: dict[int, list[float]] = {}
+
+    def distances(targets: int) -> list[float]:
+        d = cache.get(targets)
+        if d is None:
+            d = distances_to(game.agent_moves, bitset.members(targets))
+            if len(cache) < 4096:
+                cache[targets] = d
+        return d
+
+    def move(agent: int, exact: int, seen: int | None) -> int:
+        goal = exact if seen is not None else (exact & model.hidden[agent] or exact)
+        d = distances(goal)
+        return min(game.agent_moves[agent], key=lambda m: (d[m], m))
+
+    return move
+
+
+def run_campaign(
+    strategy: Strategy,
+    policy: str,
+    agent: str,
+    *,
+    runs: int,
+    steps: int,
+    seed: int,
+    coords: Sequence[tuple[int, int]],
+    goal: Sequence[int] = (),
+    counterexample: Any = None,
+) -> Tally:
+    """``runs`` seeded runs of ``steps`` steps of ``agent`` against ``policy``."""
+    game = strategy.game
+    spec: Spec = parse_spec(strategy.spec)
+    model = BeliefModel(game)
+    tally = Tally(
+        broke={str(a): 0 for a in spec.safety},
+        visits={str(a): 0 for a in spec.buchi},
+        longest_gap={str(a): 0 for a in spec.buchi},
+    )
+    greedy = greedy_agent(game) if agent == "greedy" else None
+    started = time.perf_counter()
+    for r in range(runs):
+        target_policy = make_policy(
+            policy, game, seed + r, coords, goal=goal, counterexample=counterexample
+        )
+        sim = Simulation(game, target_policy)
+        rng = random.Random(f"agent-{seed + r}")
+        executor = Executor(strategy) if agent == "strategy" else None
+        tracker = Tracker(game)
+        record = sim.reset()
+        broke: set[str] = set()
+        last_visit = dict.fromkeys(tally.visits, 0)
+        for k in range(steps + 1):
+            if k:
+                record = sim.advance()
+            if executor is not None:
+                decision = executor.observe(k, record.agent, record.seen)
+                assert decision is not None
+                waypoint, exact = decision.waypoint, decision.exact
+            else:
+                exact = tracker.observe(record.agent, record.seen) if k else tracker.exact
+                moves = game.agent_moves[record.agent]
+                waypoint = greedy(record.agent, exact, record.seen) if greedy else rng.choice(moves)
+            tally.largest_unknown = max(tally.largest_unknown, model.unknown(waypoint, exact))
+            for atom in spec.safety:
+                if not model.holds(atom, waypoint, exact):
+                    broke.add(str(atom))
+            for atom in spec.buchi:
+                if model.holds(atom, waypoint, exact):
+                    name = str(atom)
+                    tally.visits[name] += 1
+                    tally.longest_gap[name] = max(tally.longest_gap[name], k - last_visit[name])
+                    last_visit[name] = k
+            sim.apply(waypoint)
+        for name in tally.visits:
+            tally.longest_gap[name] = max(tally.longest_gap[name], steps - last_visit[name])
+        for name in broke:
+            tally.broke[name] += 1
+        tally.runs += 1
+        tally.steps += steps
+    tally.seconds = time.perf_counter() - started
+    return tally
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``simulate WORLD STRATEGY [--policy P ...] [--runs N] [--steps M] [--seed S] [--json]``."""
+    parser = argparse.ArgumentParser(prog="simulate", description=__doc__.splitlines()[0])
+    parser.add_argument("world", type=Path, help="surveillance-world/1 file")
+    parser.add_argument("strategy", type=Path, help="surveillance-strategy/1 file for it")
+    parser.add_argument(
+        "--policy", action="append", choices=POLICIES, help="target policy (repeat; default all)"
+    )
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--counterexample", type=Path, help="for --policy replay")
+    parser.add_argument("--goal-cells", type=int, nargs="*", default=[0], help="for goal")
+    parser.add_argument("--no-baselines", action="store_true", help="the strategy alone")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("-v", "--verbose", action="store_true", help="log the policies' notes")
+    args = parser.parse_args(argv)
+    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, stream=sys.stderr)
+    try:
+        if not (0 < args.runs <= 100_000 and 0 < args.steps <= 10_000_000):
+            raise InputError("--runs and --steps: expected positive numbers")
+        world = load_world(args.world)
+        game = world.to_game()
+        strategy = load_strategy(args.strategy)
+        if not strategy.game.same_as(game):
+            raise InputError(f"{args.strategy}: game: the embedded game is not {args.world}'s")
+        policies = args.policy or [p for p in POLICIES if p != "replay" or args.counterexample]
+        cex = load_counterexample(args.counterexample, game) if args.counterexample else None
+        cells = game.grid_cells()
+        index = {c: i for i, c in enumerate(cells)}
+        goal = [index[c] for c in args.goal_cells if c in index]
+        coords = [divmod(c, world.grid.cols) for c in cells]
+        agents = ("strategy",) if args.no_baselines else AGENTS
+        results: dict[str, dict[str, Tally]] = {}
+        for policy in policies:
+            results[policy] = {
+                agent: run_campaign(
+                    strategy,
+                    policy,
+                    agent,
+                    runs=args.runs,
+                    steps=args.steps,
+                    seed=args.seed,
+                    coords=coords,
+                    goal=goal,
+                    counterexample=cex,
+                )
+                for agent in agents
+            }
+    except InputError as exc:
+        print(f"simulate: error: {one_line(str(exc))}", file=sys.stderr)
+        return exit_status.BAD_INPUT
+    if args.json:
+        out = {
+            "spec": strategy.spec,
+            "runs": args.runs,
+            "steps": args.steps,
+            "seed": args.seed,
+            "results": {p: {a: t.to_json() for a, t in by.items()} for p, by in results.items()},
+        }
+        print(json.dumps(out))
+        return exit_status.OK
+    print(
+        f"{args.world}: {strategy.spec}, {args.runs} runs of {args.steps} steps, seed {args.seed}"
+    )
+    print(
+        "| policy | agent | largest unknown | G broke (runs) "
+        "| GF visits/run, longest gap | steps/s |"
+    )
+    print("|---|---|---|---|---|---|")
+    for policy, by in results.items():
+        for agent, t in by.items():
+            j = t.to_json()
+            broke = ", ".join(f"{k}: {v}" for k, v in t.broke.items()) or "-"
+            gf = (
+                ", ".join(
+                    f"{k}: {j['GF_visits_per_run'][k]:.1f}, {t.longest_gap[k]}" for k in t.visits
+                )
+                or "-"
+            )
+            print(
+                f"| {policy} | {agent} | {t.largest_unknown} | {broke} | {gf} | "
+                f"{j['steps_per_second']} |"
+            )
+    return exit_status.OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

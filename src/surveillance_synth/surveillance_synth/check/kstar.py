@@ -1,0 +1,152 @@
+"""The least K: the smallest uncertainty bound a strategy can guarantee (Sections II-C, V).
+
+``p_K`` holds at a belief state when at most K target locations in the belief are out
+of sight; the larger K, the weaker the predicate, so for a specification form in which
+K appears only in ``p{K}`` atoms (``G p{K}``, ``GF p{K} & GF goal``, ...) realizability
+is monotone in K. :func:`least_k` finds the least K by bisection over ``1 .. |L_t|``
+with the refinement loop, and proves the answer both ways: a strategy at K, checked by
+:func:`~surveillance_synth.check.verify.verify_strategy`, and the target's winning strategy (a
+concrete counterexample) at K-1, checked by
+:func:`~surveillance_synth.check.verify.verify_counterexample`; with no K up to |L_t| the
+answer is None, proved by the counterexample at |L_t|.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.check.verify import Verdict, verify_counterexample, verify_strategy
+from surveillance_synth.formats.errors import SpecError
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import Spec, parse_spec
+from surveillance_synth.refinement.loop import Result, synthesize
+
+#: The placeholder of K in a specification form.
+PLACEHOLDER = "{K}"
+
+
+def spec_at(form: str, k: int) -> Spec:
+    """The specification ``form`` with K = ``k`` (``{K}`` replaced, nothing else)."""
+    if PLACEHOLDER not in form:
+        raise SpecError(f"--spec-form: {form!r} has no {PLACEHOLDER} to put K in")
+    if "p" + PLACEHOLDER not in form and "p_" + PLACEHOLDER not in form:
+        raise SpecError(f"--spec-form: {PLACEHOLDER} must stand for K in p{PLACEHOLDER}")
+    return parse_spec(form.replace(PLACEHOLDER, str(k)))
+
+
+@dataclass
+class Check:
+    """One K tried: the answer, its seconds, and the proof's check."""
+
+    k: int
+    spec: str
+    result: Result
+    seconds: float
+    verdict: Verdict | None = None
+
+    def to_json(self) -> dict[str, Any]:
+        """The check as a JSON object (the proof's size and whether it was verified)."""
+        out: dict[str, Any] = {
+            "k": self.k,
+            "spec": self.spec,
+            "realizable": self.result.realizable,
+            "seconds": round(self.seconds, 6),
+            "iterations": self.result.iterations,
+            "initial_blocks": len(self.result.rounds[0].partition),
+            "partition_size": len(self.result.partition),
+        }
+        if self.verdict is not None:
+            out["verified"] = self.verdict.ok
+            out["verify_message"] = self.verdict.message
+        if self.result.strategy is not None:
+            out["strategy_nodes"] = len(self.result.strategy)
+        if self.result.counterexample is not None:
+            out["counterexample_nodes"] = len(self.result.counterexample)
+        return out
+
+
+@dataclass
+class LeastK:
+    """The least K of a form, with the checks made and the two proofs."""
+
+    form: str
+    k_star: int | None
+    checks: list[Check] = field(default_factory=list)
+    at: Check | None = None  # the strategy at K*
+    below: Check | None = None  # the counterexample at K*-1 (or at |L_t| when no K works)
+
+    @property
+    def proved(self) -> bool:
+        """Whether both proofs there are to give were checked and hold."""
+        proofs = [c for c in (self.at, self.below) if c is not None]
+        return bool(proofs) and all(c.verdict is not None and c.verdict.ok for c in proofs)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``kstar --json`` object."""
+        return {
+            "form": self.form,
+            "k_star": self.k_star,
+            "proved": self.proved,
+            "strategy": None if self.at is None else self.at.to_json(),
+            "counterexample": None if self.below is None else self.below.to_json(),
+            "checks": [c.to_json() for c in self.checks],
+            "seconds": round(sum(c.seconds for c in self.checks), 6),
+        }
+
+
+def least_k(
+    game: SurveillanceGame,
+    form: str,
+    *,
+    time_limit: float | None = None,
+    started: float | None = None,
+    partition: Partition | None = None,
+) -> LeastK:
+    """The least K for which ``form`` is realizable, by bisection, proved both ways.
+
+    Raises :class:`~surveillance_synth.refinement.loop.RoundLimitError` when ``time_limit``
+    (seconds from ``started``) runs out in a check. Every check starts from
+    ``partition`` (the default partition when None).
+    """
+    started = time.perf_counter() if started is None else started
+    spec_at(form, 1)  # the form is checked before any work
+    done: dict[int, Check] = {}
+
+    def check(k: int) -> Check:
+        if k not in done:
+            t0 = time.perf_counter()
+            spec = spec_at(form, k)
+            result = synthesize(game, spec, partition, time_limit=time_limit, started=started)
+            done[k] = Check(k, spec.text, result, time.perf_counter() - t0)
+        return done[k]
+
+    lo, hi = 1, game.n_target
+    top = check(hi)
+    if not top.result.realizable:
+        answer = LeastK(form, None, below=top)
+    else:
+        while lo < hi:  # invariant: realizable at hi; unrealizable below lo
+            mid = (lo + hi) // 2
+            if check(mid).result.realizable:
+                hi = mid
+            else:
+                lo = mid + 1
+        answer = LeastK(form, hi, at=check(hi), below=check(hi - 1) if hi > 1 else None)
+    answer.checks = [done[k] for k in sorted(done)]
+    for c, prove in ((answer.at, _prove_strategy), (answer.below, _prove_counterexample)):
+        if c is not None:
+            c.verdict = prove(game, spec_at(form, c.k), c.result)
+    return answer
+
+
+def _prove_strategy(game: SurveillanceGame, spec: Spec, result: Result) -> Verdict:
+    assert result.strategy is not None
+    return verify_strategy(game, result.strategy, spec)
+
+
+def _prove_counterexample(game: SurveillanceGame, spec: Spec, result: Result) -> Verdict:
+    assert result.counterexample is not None
+    return verify_counterexample(game, spec, result.counterexample)

@@ -1,0 +1,434 @@
+"""The compiled loops of :mod:`surveillance_synth.inner_loops` (numba).
+
+Imported only by :func:`surveillance_synth.inner_loops.load`.
+
+Every function is compiled on first use and cached on disk beside this file.
+"""
+# mypy: disable-error-code="no-any-return"
+
+from __future__ import annotations
+
+from typing import Any
+
+import numba
+import numpy as np
+import numpy.typing as npt
+
+from surveillance_synth.inner_loops import (
+    DONE,
+    FINISHED,
+    FULL,
+    N_A_EDGE,
+    N_AGENT,
+    N_BELIEF,
+    N_T_EDGE,
+    N_TARGET,
+    STOPPED,
+)
+
+Mask = npt.NDArray[np.bool_]
+#: Index arrays: int64, or int32 where the explorer numbers states compactly.
+Ints = npt.NDArray[np.integer[Any]]
+
+jit = numba.njit(cache=True, nogil=True)
+#: Helpers of the explorer, inlined into it (a call passing arrays costs reference counts).
+inline = numba.njit(cache=True, nogil=True, inline="always")
+golden = np.uint64(0x9E3779B97F4A7C15)
+
+
+@jit
+def predecessors(succ_ptr: Ints, succ_idx: Ints, n: int) -> tuple[Ints, Ints]:
+    """The predecessor CSR, each node's predecessors in increasing order (stable)."""
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for e in range(succ_idx.size):
+        counts[succ_idx[e] + 1] += 1
+    pred_ptr = np.cumsum(counts)
+    fill = pred_ptr[:-1].copy()
+    pred_idx = np.empty_like(succ_idx)
+    for u in range(n):
+        for e in range(succ_ptr[u], succ_ptr[u + 1]):
+            w = succ_idx[e]
+            pred_idx[fill[w]] = u
+            fill[w] += 1
+    return pred_ptr, pred_idx
+
+
+@jit
+def cpre(succ_ptr: Ints, succ_idx: Ints, owned: Mask, s: Mask) -> Mask:
+    """CPre of the player owning ``owned``: some successor in ``s`` there, all elsewhere."""
+    n = owned.size
+    out = np.empty(n, dtype=np.bool_)
+    for u in range(n):
+        lo, hi = succ_ptr[u], succ_ptr[u + 1]
+        if owned[u]:
+            hit = False
+            for e in range(lo, hi):
+                if s[succ_idx[e]]:
+                    hit = True
+                    break
+        else:
+            hit = True
+            for e in range(lo, hi):
+                if not s[succ_idx[e]]:
+                    hit = False
+                    break
+        out[u] = hit
+    return out
+
+
+@jit
+def attractor(  # noqa: PLR0917 (a compiled function takes its arrays by position)
+    pred_ptr: Ints, pred_idx: Ints, outdeg: Ints, theirs: Mask, target: Mask, allowed: Mask
+) -> tuple[Mask, Ints]:
+    """μX. target ∨ (allowed ∧ CPre(X)) by a backward BFS: the set and the level of each.
+
+    One byte of state per node (in the set, outside and allowed, not allowed) and 32-bit
+    counters and levels: the search is bound by memory latency, so the per-node arrays
+    it touches at random are kept small.
+    """
+    n = target.size
+    state = np.empty(n, dtype=np.uint8)  # 0 outside and allowed, 1 in the set, 2 not allowed
+    rank = np.full(n, -1, dtype=np.int32)
+    count = np.empty(n, dtype=np.int32)
+    queue = np.empty(n, dtype=np.int32)
+    tail = 0
+    for v in range(n):
+        count[v] = outdeg[v]
+        if target[v]:
+            state[v] = 1
+            rank[v] = 0
+            queue[tail] = v
+            tail += 1
+        else:
+            state[v] = 0 if allowed[v] else 2
+    head = 0
+    while head < tail:
+        v = queue[head]
+        head += 1
+        r = rank[v] + 1
+        for e in range(pred_ptr[v], pred_ptr[v + 1]):
+            u = pred_idx[e]
+            if state[u]:
+                continue
+            if theirs[u]:
+                count[u] -= 1
+                if count[u] > 0:
+                    continue
+            state[u] = 1
+            rank[u] = r
+            queue[tail] = u
+            tail += 1
+    return state == 1, rank
+
+
+@jit
+def descend(succ_ptr: Ints, succ_idx: Ints, mine: Mask, rank: Ints) -> Ints:
+    """For each of the player's nodes with rank > 0, its first successor of lower rank."""
+    n = mine.size
+    out = np.full(n, -1, dtype=np.int64)
+    for u in range(n):
+        if not mine[u] or rank[u] <= 0:
+            continue
+        for e in range(succ_ptr[u], succ_ptr[u + 1]):
+            w = succ_idx[e]
+            if rank[w] != -1 and rank[w] < rank[u]:
+                out[u] = w
+                break
+    return out
+
+
+@jit
+def first_among(succ_ptr: Ints, succ_idx: Ints, nodes: Ints, s: Mask) -> Ints:
+    """For each of ``nodes``, its first successor in ``s`` (or -1)."""
+    out = np.full(nodes.size, -1, dtype=np.int64)
+    for k in range(nodes.size):
+        u = nodes[k]
+        for e in range(succ_ptr[u], succ_ptr[u + 1]):
+            if s[succ_idx[e]]:
+                out[k] = succ_idx[e]
+                break
+    return out
+
+
+@inline
+def slot_of(h: np.uint64, bits: int) -> np.int64:
+    """The home slot of hash ``h`` in a table of ``2**bits`` slots (Fibonacci hashing)."""
+    return np.int64((h * golden) >> np.uint64(64 - bits))
+
+
+@inline
+def key_home(key: int, bits: int) -> np.int64:
+    """The home slot of a state key ``belief * |L_a| + a``.
+
+    Keys that differ only in their low 6 bits (one belief, nearby agent locations: the
+    states one agent move reaches) get neighbouring slots, so an expansion touches few
+    cache lines.
+    """
+    mask = (1 << bits) - 1
+    return (slot_of(np.uint64(key >> 6), bits) + (key & 63)) & mask
+
+
+@inline
+def row_hash(row: npt.NDArray[np.uint64]) -> np.uint64:
+    """The hash of a row of words."""
+    h = np.uint64(0)
+    for w in range(row.size):
+        h = (h ^ row[w]) * golden
+        h ^= h >> np.uint64(31)
+    return h
+
+
+@inline
+def find_key(keys: Ints, slots: Ints, bits: int, key: int) -> np.int64:
+    """The slot holding ``key``, or the empty slot where it goes."""
+    mask = (1 << bits) - 1
+    s = key_home(key, bits)
+    while True:
+        i = slots[s]
+        if i < 0 or keys[i] == key:
+            return s
+        s = (s + 1) & mask
+
+
+@inline
+def find_row(
+    rows: npt.NDArray[np.uint64], slots: Ints, bits: int, row: npt.NDArray[np.uint64]
+) -> np.int64:
+    """The slot holding ``row``, or the empty slot where it goes."""
+    mask = (1 << bits) - 1
+    s = slot_of(row_hash(row), bits)
+    while True:
+        i = slots[s]
+        if i < 0:
+            return s
+        same = True
+        for w in range(row.size):
+            if rows[i, w] != row[w]:
+                same = False
+                break
+        if same:
+            return s
+        s = (s + 1) & mask
+
+
+@jit
+def rehash_keys(keys: Ints, n: int, bits: int, dense: int) -> Ints:
+    """A table of ``2**bits`` slots holding keys ``0 .. n-1`` (not those below ``dense``)."""
+    slots = np.full(1 << bits, -1, dtype=np.int32)
+    for i in range(n):
+        if keys[i] < dense:
+            continue
+        slots[find_key(keys, slots, bits, keys[i])] = i
+    return slots
+
+
+@jit
+def rehash_rows(rows: npt.NDArray[np.uint64], n: int, bits: int) -> Ints:
+    """A table of ``2**bits`` slots holding rows ``0 .. n-1``."""
+    slots = np.full(1 << bits, -1, dtype=np.int32)
+    for i in range(n):
+        slots[find_row(rows, slots, bits, rows[i])] = i
+    return slots
+
+
+@inline
+def union_by_bytes(
+    row: npt.NDArray[np.uint64], table: npt.NDArray[np.uint64], out: npt.NDArray[np.uint64]
+) -> None:
+    """``out`` = the union of ``table[byte k of row, value of that byte]`` (:class:`.ByteUnion`)."""
+    out[:] = 0
+    for w in range(row.size):
+        x = row[w]
+        k = 0
+        while x:
+            byte = int(x & np.uint64(255))
+            if byte:
+                entry = table[8 * w + k, byte]
+                for j in range(out.size):
+                    out[j] |= entry[j]
+            x >>= np.uint64(8)
+            k += 1
+
+
+@inline
+def agent_state(  # noqa: PLR0917
+    key: int,
+    b: int,
+    a: int,
+    na: int,
+    c: Ints,
+    akeys: Ints,
+    aslots: Ints,
+    abits: int,
+    tkeys: Ints,
+    tslots: Ints,
+    tbits: int,
+    a_ptr: Ints,
+    a_dst: Ints,
+    m_ptr: Ints,
+    m_idx: Ints,
+    dense: npt.NDArray[np.int64],
+) -> int:
+    """The agent state ``key``; a new one is expanded at once (its moves).
+
+    States whose belief is "seen at t" (keys below ``dense.shape[1]``) are numbered in
+    the dense table ``dense`` (row 0 agent, row 1 target states), the others in the
+    hash tables.
+    """
+    seen = dense.shape[1]
+    if key < seen:
+        if dense[0, key] >= 0:
+            return dense[0, key]
+        s = np.int64(-1)
+    else:
+        s = find_key(akeys, aslots, abits, key)
+        if aslots[s] >= 0:
+            return aslots[s]
+    v = c[N_AGENT]
+    c[N_AGENT] += 1
+    akeys[v] = key
+    if s < 0:
+        dense[0, key] = v
+    else:
+        aslots[s] = v
+    e = c[N_A_EDGE]
+    a_ptr[v] = e
+    for m in range(m_ptr[a], m_ptr[a + 1]):
+        tkey = b * na + m_idx[m]
+        if tkey < seen:
+            u = dense[1, tkey]
+            if u < 0:
+                u = c[N_TARGET]
+                c[N_TARGET] += 1
+                tkeys[u] = tkey
+                dense[1, tkey] = u
+        else:
+            ts = find_key(tkeys, tslots, tbits, tkey)
+            u = tslots[ts]
+            if u < 0:
+                u = c[N_TARGET]
+                c[N_TARGET] += 1
+                tkeys[u] = tkey
+                tslots[ts] = u
+        a_dst[e] = u
+        e += 1
+    a_ptr[v + 1] = e
+    c[N_A_EDGE] = e
+    return v
+
+
+@jit
+def explore(  # noqa: PLR0917
+    na: int,
+    nt: int,
+    vis: npt.NDArray[np.uint64],
+    hid: npt.NDArray[np.uint64],
+    post_loc: npt.NDArray[np.uint64],
+    post_tab: npt.NDArray[np.uint64],
+    alpha_tab: npt.NDArray[np.uint64],
+    singletons: bool,
+    m_ptr: Ints,
+    m_idx: Ints,
+    c: Ints,
+    tkeys: Ints,
+    tslots: Ints,
+    tbits: int,
+    akeys: Ints,
+    aslots: Ints,
+    abits: int,
+    brows: npt.NDArray[np.uint64],
+    bslots: Ints,
+    bbits: int,
+    t_ptr: Ints,
+    t_dst: Ints,
+    t_obs: Ints,
+    a_ptr: Ints,
+    a_dst: Ints,
+    dense: npt.NDArray[np.int64],
+    stop: int,
+) -> int:
+    """Expand target states from ``c[DONE]`` on, until done, ``stop``, or full."""
+    wl = vis.shape[1]
+    wb = brows.shape[1]
+    max_deg = 0
+    for a in range(na):
+        max_deg = max(max_deg, m_ptr[a + 1] - m_ptr[a])
+    post = np.zeros(wl, dtype=np.uint64)
+    hidden = np.zeros(wl, dtype=np.uint64)
+    blocks = np.zeros(wb, dtype=np.uint64)
+    while c[DONE] < c[N_TARGET]:
+        if c[DONE] >= stop:
+            return STOPPED
+        # room for the worst case of one expansion: nt + 1 new agent states
+        need_a = c[N_AGENT] + nt + 1
+        need_t = c[N_TARGET] + (nt + 1) * max_deg
+        if (
+            need_a > akeys.size
+            or need_a >= a_ptr.size
+            or 2 * need_a > aslots.size
+            or need_t > tkeys.size
+            or need_t >= t_ptr.size
+            or 2 * need_t > tslots.size
+            or c[N_T_EDGE] + nt + 1 > t_dst.size
+            or c[N_A_EDGE] + (nt + 1) * max_deg > a_dst.size
+            or c[N_BELIEF] + 1 > brows.shape[0]
+            or 2 * (c[N_BELIEF] + 1) > bslots.size
+        ):
+            return FULL
+        u = c[DONE]
+        key = tkeys[u]
+        b, a = key // na, key % na
+        if b < nt:
+            post[:] = post_loc[b]
+        else:
+            union_by_bytes(brows[b - nt], post_tab, post)
+        e = c[N_T_EDGE]
+        t_ptr[u] = e
+        some = False
+        for w in range(wl):
+            hidden[w] = post[w] & hid[a, w]
+            if hidden[w]:
+                some = True
+        if some:
+            if singletons:
+                blocks[:] = hidden
+            else:
+                union_by_bytes(hidden, alpha_tab, blocks)
+            s = find_row(brows, bslots, bbits, blocks)
+            k2 = bslots[s]
+            if k2 < 0:
+                k2 = c[N_BELIEF]
+                c[N_BELIEF] += 1
+                brows[k2] = blocks
+                bslots[s] = k2
+            b2 = nt + k2
+            v = agent_state(
+                b2 * na + a, b2, a, na, c, akeys, aslots, abits,
+                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx, dense,
+            )  # fmt: skip
+            t_dst[e] = v
+            t_obs[e] = -1
+            e += 1
+        for w in range(wl):
+            x = post[w] & vis[a, w]
+            k = 0
+            while x:
+                byte = int(x & np.uint64(255))
+                for bit in range(8):
+                    if byte >> bit & 1:
+                        t = 64 * w + 8 * k + bit
+                        v = dense[0, t * na + a]  # most are met already: no call
+                        if v < 0:
+                            v = agent_state(
+                                t * na + a, t, a, na, c, akeys, aslots, abits,
+                                tkeys, tslots, tbits, a_ptr, a_dst, m_ptr, m_idx, dense,
+                            )  # fmt: skip
+                        t_dst[e] = v
+                        t_obs[e] = t
+                        e += 1
+                x >>= np.uint64(8)
+                k += 1
+        t_ptr[u + 1] = e
+        c[N_T_EDGE] = e
+        c[DONE] = u + 1
+    return FINISHED

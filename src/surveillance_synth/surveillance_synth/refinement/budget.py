@@ -1,0 +1,72 @@
+"""What a synthesis run may spend: wall time and abstract game size, checked as it goes.
+
+The refinement loop (:mod:`surveillance_synth.refinement.loop`) hands one :class:`Budget` to every
+phase of a round:
+the explorer checks it every frontier (or every so many states), the GR(1) fixpoints
+between attractors, forward propagation every so many nodes of D. A phase that finds
+the budget spent raises :class:`BudgetSpent`, which the loop turns into a clean "no
+answer" with the figures so far. A :class:`Budget` also forwards what the run is doing
+to an optional observer (a progress display).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+
+class BudgetSpent(Exception):  # noqa: N818 (a control-flow signal, not an error)
+    """The run's time or state budget is used up."""
+
+
+@dataclass
+class Status:
+    """Where a run is: round, blocks of the partition, states so far, phase."""
+
+    round: int = 0
+    blocks: int = 0
+    states: int = 0
+    phase: str = "start"
+    path: str = "refinement"
+    started: float = field(default_factory=time.perf_counter)
+
+    @property
+    def elapsed(self) -> float:
+        """Seconds since the run started."""
+        return time.perf_counter() - self.started
+
+
+@dataclass
+class Budget:
+    """A time limit (seconds from ``status.started``) and a limit on belief states."""
+
+    time_limit: float | None = None
+    max_states: int | None = None
+    observer: Callable[[Status], None] | None = None
+    status: Status = field(default_factory=Status)
+
+    def remaining(self) -> float | None:
+        """Seconds left, or None without a time limit."""
+        if self.time_limit is None:
+            return None
+        return self.time_limit - self.status.elapsed
+
+    def check(self, states: int | None = None) -> None:
+        """Raise :class:`BudgetSpent` when time is up or ``states`` exceeds the limit."""
+        if states is not None:
+            self.status.states = states
+        if self.observer is not None:
+            self.observer(self.status)
+        if self.max_states is not None and states is not None and states > self.max_states:
+            raise BudgetSpent(f"an abstract game outgrew --max-states {self.max_states}")
+        left = self.remaining()
+        if left is not None and left <= 0:
+            raise BudgetSpent(f"no answer within {self.time_limit:g} s")
+
+    def enter(self, phase: str, **changes: int | str) -> None:
+        """Record the phase the run enters (and round, blocks, ...), then :meth:`check`."""
+        self.status.phase = phase
+        for key, value in changes.items():
+            setattr(self.status, key, value)
+        self.check()

@@ -1,0 +1,295 @@
+"""Each step's evidence, paired and ordered for the executor (ROS-free).
+
+The simulator (or a robot) publishes per step ``k`` the agent's pose and the detection
+(a target location, or none), stamped ``k``; the executor answers each complete pair
+with a waypoint for step ``k``. Messages come in any order, may repeat, be lost, be
+late, or be forged by anyone on the domain. :class:`StepPairing` turns that stream into
+calls of :meth:`Executor.observe <surveillance_synth.runtime.execution.Executor.observe>` in
+increasing step order, and never lets one message, or one pair, move the executor's
+clock on its own:
+
+- a step is decided once its pose and detection are both in; the pair for the next
+  step (``last + 1``) is decided at once, and so is the first pair an executor hears
+  (the start of a run, or a run it joins);
+- a pair from further ahead is decided (the gap counted) when its pose is where the
+  executor last sent the agent, and otherwise held until the pair after it is in too
+  (the source has moved on: the steps between were lost);
+- a pair for a step already passed, whose pose is where the executor sent the agent at
+  the last step it decided in order before it, continues the executor's own run: when
+  it differs from what was decided at that step (or the step was jumped over), the
+  executor was led astray by messages that did not continue its run, and it rolls back
+  to its state after that step and decides the genuine pair;
+- evidence that comes more than :data:`EARLY` steps before its step is held until a
+  message of that step is repeated or replaced in time;
+- a complete pair for step 0 after later steps starts a new run; the simulator repeats
+  step 0 until it hears a waypoint for it, and each repeat gets the same answer again;
+- an identical repeat of a message is counted, not an error; a second, different
+  message for a step not decided yet is an input error and replaces the first (what
+  is stamped ahead of time, a forger can send early; the genuine message comes on
+  time).
+
+Everything is counted in :attr:`StepPairing.counts` (the node reports them); the keys in
+:data:`NOT_ERRORS` are what a healthy run does too.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import Counter, OrderedDict
+from dataclasses import dataclass
+
+from surveillance_synth.runtime.execution import Decision, Executor
+
+log = logging.getLogger(__name__)
+
+#: A slot not filled yet (``None`` is "target not seen").
+MISSING = object()
+
+#: Evidence for a step more than this many steps after the last one decided came "long
+#: before" its step: genuine messages come in time (the simulator publishes step k+1 once
+#: it has the waypoint for k, or a timeout later; in rate mode an executor may lag a few
+#: steps), so such a pair is decided only once a message of it is repeated or replaced
+#: in time.
+EARLY = 8
+
+#: Counts that are not input errors: the simulator repeats step 0, runs restart.
+NOT_ERRORS = frozenset({"repeated_pose", "repeated_detection", "new_runs"})
+
+#: Decided steps remembered, for repeats and roll-back.
+HISTORY = 256
+
+
+@dataclass
+class Answer:
+    """A decision to publish; ``again`` for a repeated answer to a repeated step 0."""
+
+    decision: Decision
+    again: bool = False
+
+
+@dataclass
+class _Record:
+    """A decided step: its evidence, the decision and the executor's state after it."""
+
+    pose: int
+    seen: int | None
+    decision: Decision
+    after: tuple[object, ...]
+    jumped: bool = False
+
+
+class StepPairing:
+    """Pairs pose and detection by step and feeds complete pairs to an :class:`Executor`."""
+
+    def __init__(self, executor: Executor, *, max_gap: int = 100, pending_limit: int = 16) -> None:
+        self.executor = executor
+        self.max_gap = max_gap
+        self.pending_limit = pending_limit
+        self.counts: Counter[str] = Counter()
+        self.last: Decision | None = None
+        self._ahead: dict[int, list[object]] = {}  # evidence for steps not decided yet
+        self._behind: dict[int, list[object]] = {}  # other evidence for steps decided
+        self._early: dict[int, list[bool]] = {}  # which evidence ahead came long before
+        self._history: OrderedDict[int, _Record] = OrderedDict()
+
+    @property
+    def last_step(self) -> int | None:
+        """The last step decided."""
+        return self.executor.last_step
+
+    @property
+    def waiting(self) -> int:
+        """Steps with evidence held, not decided yet."""
+        return len(self._ahead)
+
+    def pose(self, step: int, location: int) -> list[Answer]:
+        """The agent's location at ``step``; the answers it completes."""
+        return self._put(step, 0, location, "pose")
+
+    def detection(self, step: int, seen: int | None) -> list[Answer]:
+        """The target seen at ``seen`` at ``step`` (None: not seen); the answers it completes."""
+        return self._put(step, 1, seen, "detection")
+
+    def reset(self) -> None:
+        """Forget the run (a new one starts)."""
+        self._ahead.clear()
+        self._early.clear()
+        self._behind.clear()
+        self._history.clear()
+        self.executor.last_step = None
+        self.last = None
+
+    # -- internals ------------------------------------------------------------------
+    def _put(self, step: int, i: int, value: int | None, what: str) -> list[Answer]:
+        last = self.last_step
+        if step < 0:
+            self.counts["negative_step"] += 1
+            return []
+        if last is not None and step <= last:
+            return self._past(step, i, value, what)
+        if last is not None and step > last + self.max_gap:
+            self.counts["implausible_step"] += 1
+            log.warning("%s for step %d after step %d: implausible, ignored", what, step, last)
+            return []
+        early = last is not None and step > last + EARLY
+        if not self._fill(self._ahead, step, i, value, what, early=early):
+            return []
+        while len(self._ahead) > self.pending_limit:
+            gone = min(self._ahead)
+            del self._ahead[gone]
+            self._early.pop(gone, None)
+            self.counts["dropped_steps"] += 1
+        return self._drain()
+
+    def _fill(
+        self,
+        slots: dict[int, list[object]],
+        step: int,
+        i: int,
+        value: object,
+        what: str,
+        *,
+        early: bool = False,
+    ) -> bool:
+        """Put ``value`` in its slot; False for a repeat (counted).
+
+        For steps to come, ``early`` marks evidence that came long before its step
+        (:data:`EARLY`); a repeat that comes in time confirms it.
+        """
+        slot = slots.setdefault(step, [MISSING, MISSING])
+        flags = self._early.setdefault(step, [False, False]) if slots is self._ahead else None
+        if slot[i] is MISSING:
+            slot[i] = value
+            if flags is not None:
+                flags[i] = early
+            return True
+        if slot[i] == value:
+            self.counts[f"repeated_{what}"] += 1
+            if flags is not None and flags[i] and not early:
+                flags[i] = False  # confirmed in time
+                return True
+            return False
+        # two sources disagree about a step to come: the later one counts (evidence
+        # stamped ahead of time is what a forger can send early), and the other half of
+        # the step, if it came early too, goes with the first
+        self.counts[f"conflicting_{what}"] += 1
+        log.warning("a second, different %s for step %d: it replaces the first", what, step)
+        slot[i] = value
+        if flags is not None:
+            flags[i] = early
+            if flags[1 - i]:
+                slot[1 - i], flags[1 - i] = MISSING, False
+        return True
+
+    def _past(self, step: int, i: int, value: int | None, what: str) -> list[Answer]:
+        """Evidence for a step already decided, or jumped over."""
+        last = self.last_step
+        known = self._history.get(step)
+        slot = self._behind.setdefault(step, [MISSING, MISSING])
+        slot[i] = value  # the latest evidence heard for the step
+        while len(self._behind) > self.pending_limit:
+            del self._behind[min(self._behind)]
+        if known is not None and (known.pose, known.seen)[i] == value:
+            self.counts[f"repeated_{what}"] += 1
+            if step == 0 and last == 0 and i == 0 and self.last is not None:
+                # the simulator repeats the initial state until it hears the answer
+                return [Answer(self.last, again=True)]
+        elif not (step == 0 and last):
+            self.counts["stale_step"] += 1
+        pose, seen = slot
+        if pose is MISSING or seen is MISSING:
+            return []
+        del self._behind[step]
+        assert isinstance(pose, int) and (seen is None or isinstance(seen, int))
+        if step == 0 and last:
+            log.info("step 0 after step %s: a new run starts", last)
+            self.counts["new_runs"] += 1
+            self.reset()
+            self._ahead[0] = [pose, seen]
+            return self._drain()
+        if known is not None and (pose, seen) == (known.pose, known.seen):
+            return []
+        # the last step decided in order before this one: the run this pair may continue
+        # (the agent stays where it was sent when the simulator timed out in between)
+        earlier = [k for k, r in self._history.items() if k < step and not r.jumped]
+        before = self._history[max(earlier)] if earlier else None
+        if before is None or pose != before.decision.waypoint:
+            log.warning("a pair for step %d after step %s: stale, ignored", step, last)
+            return []
+        # the pair continues the executor's own run from ``before``: what came after it
+        # did not (forged, or from another run); go back to the state after ``before``
+        log.warning("step %d continues the run, step %s did not: rolling back", step, last)
+        self.counts["rolled_back"] += 1
+        undone = {k: r for k, r in self._history.items() if k > before.decision.step}
+        for k in undone:
+            del self._history[k]
+        self.executor.restore(before.after)
+        self.last = before.decision
+        # what was decided after ``step`` in order is evidence again, up to a jump
+        self._ahead = {}
+        self._early.clear()
+        for k, r in sorted(undone.items()):
+            if r.jumped:
+                break
+            if k > step:
+                self._ahead[k] = [r.pose, r.seen]
+        self._ahead[step] = [pose, seen]
+        self._behind.clear()
+        return self._drain()
+
+    def _decide(
+        self, step: int, pose: int, seen: int | None, *, jumped: bool = False
+    ) -> Answer | None:
+        decision = self.executor.observe(step, pose, seen)
+        if decision is None:
+            return None
+        self._history[step] = _Record(pose, seen, decision, self.executor.state(), jumped)
+        while len(self._history) > HISTORY:
+            self._history.popitem(last=False)
+        self.last = decision
+        return Answer(decision)
+
+    def _drain(self) -> list[Answer]:
+        out: list[Answer] = []
+        while True:
+            early = self._early
+            # complete, and none of it came long before its step unconfirmed
+            ready = sorted(
+                k
+                for k, slot in self._ahead.items()
+                if MISSING not in slot and not any(early.get(k, (False, False)))
+            )
+            if not ready:
+                return out
+            last = self.last_step
+            jumped = False
+            if last is None:
+                nxt = ready[0]  # the start of a run, or joining one under way
+            elif last + 1 in ready:
+                nxt = last + 1
+            else:
+                jumped = True
+                # further ahead: when the agent is where it was sent (the steps between
+                # were lost on the way), or once the pair after it is in too (the source
+                # has moved on)
+                sent = None if self.last is None else self.last.waypoint
+                later = [k for k in ready if self._ahead[k][0] == sent or k + 1 in ready]
+                if not later:
+                    return out
+                nxt = later[0]
+                self.counts["jumps"] += 1
+                log.warning(
+                    "steps %d..%d never came: going on from step %d", last + 1, nxt - 1, nxt
+                )
+            for k in [k for k in self._ahead if k < nxt]:
+                # passed over: what came of them is kept apart, should they continue the run
+                slot = self._ahead.pop(k)
+                self._early.pop(k, None)
+                if jumped:
+                    self._behind[k] = slot
+            pose, seen = self._ahead.pop(nxt)
+            self._early.pop(nxt, None)
+            assert isinstance(pose, int) and (seen is None or isinstance(seen, int))
+            answer = self._decide(nxt, pose, seen, jumped=jumped)
+            if answer is not None:
+                out.append(answer)

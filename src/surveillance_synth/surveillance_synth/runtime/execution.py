@@ -1,0 +1,473 @@
+"""Running a synthesized strategy on evidence: the executor's core (ROS-free).
+
+The strategy is the Mealy machine of CONTRACT §4 over abstract beliefs (Section III).
+Beside its node the executor keeps the exact belief of the belief-set game (Section
+II-B), updated from each step's agent location and detection, and checks every step
+that the exact belief lies in γ of the node's abstract belief — the
+over-approximation the strategy's correctness rests on.
+
+Evidence the model forbids (a detection no target move explains, a pose off the
+commanded cell, missed steps, an observation the strategy has no entry for) is a
+fault: counted, and handled by re-synchronising. The exact belief is rebuilt from the
+evidence (a sighting puts it at that cell; an impossible "not seen" makes it every
+hidden cell), and the executor looks for a strategy node to continue from: one whose
+location the agent can move to now and whose γ contains the exact belief. Any node
+of a winning strategy is winning from every belief its γ covers, so the guarantee
+holds again from there.
+
+Until one exists the executor does not wait for the target to be kind
+(:meth:`Executor.recovery`). It solves, on the spot and bounded
+(:data:`RECOVERY_STATES` belief states), the reachability game "get back to such a
+node" in the exact belief-set game from where it is, first keeping every ``G``
+guarantee on the way, and follows that plan: a plan found is a guarantee, so the agent
+is back on the strategy within the plan's depth whatever the target does. Failing
+that, it synthesizes a new strategy for the whole specification from the belief state
+it is in (the game with one more target location, the start, whose moves are the
+exact belief; the strategy's partition as the first abstraction; at most
+:data:`RESOLVE_SECONDS`), and runs that strategy from there. When the specification
+cannot be guaranteed from there (a ``G pK`` already out of reach), it keeps what it
+still can: a strategy that finds the target again and again (:data:`SIGHTING`), and
+tries the specification again once the target is found. Only when none of these exists
+does the agent head for the locations the strategy uses and wait there
+(:meth:`Executor.hold`), and the decision says so.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import logging
+from collections import Counter
+from dataclasses import dataclass, field
+
+from surveillance_synth.model import bitset
+from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
+from surveillance_synth.model.game import distances_to
+from surveillance_synth.model.spec import Atom, Spec, parse_spec
+from surveillance_synth.solve.strategy import Strategy
+
+log = logging.getLogger(__name__)
+
+#: Belief states one recovery search may explore (a search runs when the executor is
+#: lost and has no plan for where it is; about 50 ms).
+RECOVERY_STATES = 2_000
+
+#: Seconds one synthesis from the executor's belief state may take (when no plan back
+#: to the strategy exists). The executor answers nothing meanwhile: two of them and the
+#: search stay under the simulator's shortest waypoint timeout in the tests (0.5 s).
+RESOLVE_SECONDS = 0.2
+
+#: What a lost executor keeps when its spec cannot be guaranteed from where it is: it
+#: finds the target again and again (then tries its spec from there).
+SIGHTING = parse_spec("GF p1")
+
+#: Fault kinds the executor counts.
+FAULTS = (
+    "stale_step",
+    "missed_steps",
+    "pose_off_command",
+    "impossible_detection",
+    "no_strategy_entry",
+    "belief_escaped",
+)
+
+
+@dataclass
+class Decision:
+    """The executor's answer to one step's evidence.
+
+    ``waypoint`` is the agent's next location, ``node`` the strategy node it is in
+    (None while lost), ``exact`` the exact belief and ``abstract`` γ of the node's
+    belief (bitsets of target locations), ``faults`` what went wrong this step.
+    """
+
+    step: int
+    agent: int
+    waypoint: int
+    node: int | None
+    exact: int
+    abstract: int | None
+    faults: list[str] = field(default_factory=list)
+    resynced: bool = False
+    #: while lost: ``safe`` or ``unsafe`` (a plan back to the strategy, keeping the ``G``
+    #: guarantees or not), ``none`` (no plan within the bound: holding); ``resolved``: a
+    #: strategy synthesized from here took over; ``sighting``: one that finds the target
+    recovery: str = ""
+
+    @property
+    def exact_in_abstract(self) -> bool:
+        """Exact ⊆ γ(abstract); vacuously False while lost."""
+        return self.abstract is not None and self.exact & ~self.abstract == 0
+
+
+class Executor:
+    """A strategy with its node, the exact belief and fault counters."""
+
+    def __init__(self, strategy: Strategy) -> None:
+        self.strategy = strategy
+        self.game = strategy.game
+        self.model = BeliefModel(self.game)
+        self.spec = parse_spec(strategy.spec)
+        self.gamma = [self._gamma(b) for b in strategy.beliefs]
+        self.faults: Counter[str] = Counter()
+        self.resyncs = 0
+        self.node: int | None = None
+        self.exact = self.game.all_targets
+        self.agent = self.game.agent_initial
+        self.last_step: int | None = None
+        self.recovery_states = RECOVERY_STATES
+        self.resolve_seconds = RESOLVE_SECONDS
+        self.resolves = 0
+        #: decisions in a row made without a strategy node
+        self.lost_steps = 0
+        self._base = strategy
+        self._plan: dict[tuple[int, int], int] = {}
+        self._plan_kind = ""
+        self._no_plan: set[tuple[int, int]] = set()
+        self._no_resolve: set[tuple[int, int, str]] = set()
+        #: whether the strategy run now only looks for the target (:data:`SIGHTING`)
+        self.sighting = False
+
+    def state(self) -> tuple[object, ...]:
+        """Where the executor is (node, beliefs, the strategy it runs), for :meth:`restore`."""
+        return (
+            self.node,
+            self.exact,
+            self.agent,
+            self.last_step,
+            self.strategy,
+            self.gamma,
+            self.sighting,
+        )
+
+    def restore(self, state: tuple[object, ...]) -> None:
+        """Go back to a :meth:`state` (fault counters are kept: they count what happened)."""
+        node, exact, agent, last, strategy, gamma, sighting = state
+        assert isinstance(strategy, Strategy) and isinstance(gamma, list)
+        assert isinstance(exact, int) and isinstance(agent, int)
+        assert node is None or isinstance(node, int)
+        assert last is None or isinstance(last, int)
+        self.node, self.exact, self.agent, self.last_step = node, exact, agent, last
+        if strategy is not self.strategy:
+            self.__dict__.pop("_distance_to_strategy", None)
+        self.strategy, self.gamma, self.sighting = strategy, gamma, bool(sighting)
+        self._plan.clear()
+
+    def _gamma(self, belief: tuple[str, object]) -> int:
+        kind, value = belief
+        if kind == "at":
+            assert isinstance(value, int)
+            return 1 << value
+        assert isinstance(value, tuple)
+        return self.strategy.partition.gamma(bitset.from_iter(value))
+
+    @property
+    def threshold(self) -> int | None:
+        """The smallest K of the spec's ``G pK`` guarantees, if any."""
+        ks = [a.k for a in self.spec.safety if a.k is not None]
+        return min(ks) if ks else None
+
+    def holds(self, atom: Atom, decision: Decision) -> bool:
+        """Whether ``atom`` holds at the belief state ``(waypoint, exact)`` (Section II-C)."""
+        return self.model.holds(atom, decision.waypoint, decision.exact)
+
+    def unknown(self, decision: Decision) -> int:
+        """|exact \\ vis(waypoint)|: the quantity p_K bounds at the next belief state."""
+        return self.model.unknown(decision.waypoint, decision.exact)
+
+    def observe(self, step: int, agent: int, seen: int | None) -> Decision | None:
+        """Take step ``step``'s evidence: the agent at ``agent``, the target seen at ``seen``.
+
+        Step 0 is the initial state. Returns None for a stale or repeated step (counted).
+        """
+        if self.last_step is not None and step <= self.last_step:
+            self.faults["stale_step"] += 1
+            return None
+        faults: list[str] = []
+        if step == 0:
+            if self.strategy is not self._base:  # a new run: the strategy it was given
+                self.strategy = self._base
+                self.sighting = False
+                self.gamma = [self._gamma(b) for b in self._base.beliefs]
+                self.__dict__.pop("_distance_to_strategy", None)
+            self.node = self.strategy.initial
+            self.exact = 1 << self.game.target_initial
+            self.agent = self.game.agent_initial
+            self.last_step = 0
+            if agent != self.agent:
+                faults.append("pose_off_command")
+                self.node = None
+            decision = self._decide(step, agent, faults)
+            self._count(faults)
+            return decision
+        if self.last_step is None:
+            log.info("joining the run at step %d: the target may be anywhere", step)
+            self.node = None
+            self.exact = self.game.all_targets
+        elif step > self.last_step + 1:
+            faults.append("missed_steps")
+            for _ in range(step - self.last_step - 1):
+                self.exact = self.model.post(self.exact)
+            self.node = None
+        self.last_step = step
+        if self.node is not None and agent != self.strategy.agents[self.node]:
+            faults.append("pose_off_command")
+            self.node = None
+        self._update_belief(agent, seen, faults)
+        if self.node is not None:
+            nxt = self.strategy.next[self.node].get(
+                observation_key(UNSEEN if seen is None else seen)
+            )
+            if nxt is None:
+                faults.append("no_strategy_entry")
+            elif self.exact & ~self.gamma[nxt]:
+                faults.append("belief_escaped")
+                nxt = None
+            self.node = nxt
+        decision = self._decide(step, agent, faults)
+        self._count(faults)
+        return decision
+
+    def _count(self, faults: list[str]) -> None:
+        for f in faults:
+            self.faults[f] += 1
+        if faults:
+            log.warning("faults: %s", ", ".join(faults))
+
+    def _update_belief(self, agent: int, seen: int | None, faults: list[str]) -> None:
+        """Section II-B's successor from the evidence; impossible evidence resets it."""
+        reach = self.model.post(self.exact)
+        if seen is not None:
+            if not (reach >> seen & 1 and self.game.vis(agent, seen)):
+                faults.append("impossible_detection")
+                self.node = None
+            self.exact = 1 << seen
+            return
+        hidden = reach & self.model.hidden[agent]
+        if not hidden:
+            faults.append("impossible_detection")
+            self.node = None
+            hidden = self.model.hidden[agent] or self.game.all_targets
+        self.exact = hidden
+
+    def _decide(self, step: int, agent: int, faults: list[str]) -> Decision:
+        resynced = False
+        if self.node is None:
+            self.node = self.resync(agent, self.exact)
+            resynced = self.node is not None
+            if resynced:
+                self.resyncs += 1
+                log.info("resynchronised at step %d to strategy node %s", step, self.node)
+        recovery = ""
+        planned = None
+        found = self.node is not None and self.sighting and self.exact.bit_count() <= 1
+        if found and self.resolve(agent, self.exact):
+            # the strategy that only looked for the target found it: the spec took over
+            recovery = "resolved"
+        if self.node is None:
+            planned = self.recovery(agent, self.exact)
+            if planned is None and self.resolve(agent, self.exact):
+                recovery = "resolved"
+            elif planned is None and self.resolve(agent, self.exact, SIGHTING):
+                recovery = "sighting"
+        if self.node is None:
+            if planned is None:
+                waypoint, recovery = self.hold(agent), "none"
+            else:
+                waypoint, recovery = planned
+            abstract = None
+        else:
+            self._plan.clear()
+            waypoint = self.strategy.agents[self.node]
+            abstract = self.gamma[self.node]
+        self.agent = waypoint
+        self.lost_steps = self.lost_steps + 1 if self.node is None else 0
+        return Decision(
+            step, agent, waypoint, self.node, self.exact, abstract, faults, resynced, recovery
+        )
+
+    def recovery(self, agent: int, exact: int) -> tuple[int, str] | None:
+        """The move of a plan back to the strategy from ``(agent, exact)``, and its kind.
+
+        The plan is a winning strategy of the agent in the exact belief-set game (Section
+        II-B) for reaching a state :meth:`resync` accepts, solved on the explored part
+        (at most :attr:`recovery_states` states): first keeping the ``G`` guarantees on
+        the way (``safe``), else without them (``unsafe``). ``None`` when neither exists
+        within the bound. Plans are kept for the states they cover.
+        """
+        key = (agent, exact)
+        if key in self._plan:
+            return self._plan[key], self._plan_kind
+        if key in self._no_plan:
+            return None
+        for kind in ("safe", "unsafe"):
+            plan = self._solve_recovery(agent, exact, safe=kind == "safe")
+            if plan is not None:
+                self._plan, self._plan_kind = plan, kind
+                log.info("lost at %s: a %s plan back to the strategy", key[0], kind)
+                return plan[key], kind
+        if len(self._no_plan) > 10_000:
+            self._no_plan.clear()
+        self._no_plan.add(key)
+        return None
+
+    def resolve(self, agent: int, exact: int, spec: Spec | None = None) -> bool:
+        """Synthesize ``spec`` from the belief state ``(agent, exact)`` and switch to it.
+
+        ``spec`` is the executor's own by default. The game gets one more target location,
+        the start, seen from nowhere, whose moves are ``exact``: from ``(agent, {start})``
+        the target's first move makes the belief ``exact`` again, with the agent to move,
+        as now. True when a strategy was found
+        (within :attr:`resolve_seconds`); the executor is then at its node after that
+        first move.
+        """
+        target = self.spec if spec is None else spec
+        key = (agent, exact, target.text)
+        if key in self._no_resolve or self.resolve_seconds <= 0:
+            return False
+        from surveillance_synth.abstraction.partition import Partition  # noqa: PLC0415
+        from surveillance_synth.refinement.loop import RoundLimitError, synthesize  # noqa: PLC0415
+
+        base = self._base.game
+        start = base.n_target
+        names = None if base.target_names is None else (*base.target_names, "recovery")
+        game = dataclasses.replace(
+            base,
+            agent_initial=agent,
+            target_initial=start,
+            target_moves=(*base.target_moves, tuple(bitset.members(exact))),
+            target_names=names,
+        )
+        blocks = [*self._base.partition.to_lists(), [start]]
+        try:
+            result = synthesize(
+                game,
+                target,
+                Partition.from_lists(blocks, game.n_target),
+                time_limit=self.resolve_seconds,
+            )
+        except RoundLimitError:
+            log.info(
+                "no strategy from the belief state at %d within %g s", agent, self.resolve_seconds
+            )
+            self._forget(key)
+            return False
+        if result.strategy is None:
+            log.info("%s is not realizable from the belief state at %d", target.text, agent)
+            self._forget(key)
+            return False
+        strategy = result.strategy
+        seen = next(iter(bitset.members(exact))) if exact.bit_count() == 1 else None
+        obs = seen if seen is not None and self.game.vis(agent, seen) else UNSEEN
+        node = strategy.next[strategy.initial].get(observation_key(obs))
+        if node is None:
+            return False
+        self.strategy = strategy
+        self.gamma = [self._gamma(b) for b in strategy.beliefs]
+        self.node = node
+        self.sighting = spec is not None
+        self.resolves += 1
+        self._plan.clear()
+        self.__dict__.pop("_distance_to_strategy", None)
+        log.info(
+            "a strategy of %d nodes from the belief state at %d took over", len(strategy), agent
+        )
+        return True
+
+    def _forget(self, key: tuple[int, int, str]) -> None:
+        if len(self._no_resolve) > 10_000:
+            self._no_resolve.clear()
+        self._no_resolve.add(key)
+
+    def _solve_recovery(
+        self, agent: int, exact: int, *, safe: bool
+    ) -> dict[tuple[int, int], int] | None:
+        """Attractor to "a strategy node covers the belief" over the explored game."""
+        model, moves_of = self.model, self.game.agent_moves
+        safety = self.spec.safety if safe else ()
+        states: list[tuple[int, int]] = [(agent, exact)]
+        index = {states[0]: 0}
+        options: list[list[tuple[int, list[int]]]] = []
+        goal: list[bool] = []
+        k = 0
+        while k < len(states) and len(states) <= self.recovery_states:
+            a, b = states[k]
+            k += 1
+            if self.resync(a, b) is not None:
+                goal.append(True)
+                options.append([])
+                continue
+            goal.append(False)
+            mine = []
+            for m in moves_of[a]:
+                if not all(model.holds(atom, m, b) for atom in safety):
+                    continue
+                kids = []
+                for _, b2 in model.observations(m, b):
+                    key = (m, b2)
+                    j = index.get(key)
+                    if j is None:
+                        j = index[key] = len(states)
+                        states.append(key)
+                    kids.append(j)
+                mine.append((m, kids))
+            options.append(mine)
+        n = len(states)
+        goal += [False] * (n - len(goal))  # not expanded: unknown, taken as lost
+        options += [[] for _ in range(n - len(options))]
+        left = [[len(set(kids)) for _, kids in opts] for opts in options]
+        waiting: dict[int, list[tuple[int, int]]] = {}
+        for s_, opts in enumerate(options):
+            for o, (_, kids) in enumerate(opts):
+                for c in set(kids):
+                    waiting.setdefault(c, []).append((s_, o))
+        won = list(goal)
+        move: dict[int, int] = {}
+        queue = [s_ for s_ in range(n) if goal[s_]]
+        while queue and not won[0]:
+            c = queue.pop()
+            for s_, o in waiting.get(c, ()):
+                if won[s_]:
+                    continue
+                left[s_][o] -= 1
+                if left[s_][o] == 0:
+                    won[s_] = True
+                    move[s_] = options[s_][o][0]
+                    queue.append(s_)
+        if not won[0]:
+            return None
+        # the plan: the winning move of every winning state not yet back on the strategy
+        return {states[s_]: m for s_, m in move.items()}
+
+    def hold(self, agent: int) -> int:
+        """Where the agent goes while lost: towards the strategy's locations, else stays.
+
+        Resynchronising needs a node whose location the agent can move to, so a lost
+        agent heads (by a shortest path of its moves) for the locations the strategy
+        uses, and waits among them.
+        """
+        moves = self.game.agent_moves[agent]
+        dist = self._distance_to_strategy
+        best = min(dist[m] for m in moves)
+        if dist[agent] <= best and agent in moves:
+            return agent
+        return next(m for m in moves if dist[m] == best)
+
+    @functools.cached_property
+    def _distance_to_strategy(self) -> list[float]:
+        return distances_to(self.game.agent_moves, self.strategy.agents)
+
+    def resync(self, agent: int, exact: int) -> int | None:
+        """A strategy node to continue from: reachable from ``agent``, γ ⊇ ``exact``.
+
+        Among them the one with the smallest γ, then the smallest index (deterministic).
+        """
+        moves = set(self.game.agent_moves[agent])
+        best: tuple[int, int] | None = None
+        for n, a in enumerate(self.strategy.agents):
+            g = self.gamma[n]
+            if a in moves and exact & ~g == 0:
+                key = (g.bit_count(), n)
+                if best is None or key < best:
+                    best = key
+        return None if best is None else best[1]

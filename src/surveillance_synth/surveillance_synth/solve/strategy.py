@@ -1,0 +1,162 @@
+"""Strategies as finite-state controllers over abstract beliefs (CONTRACT §4).
+
+A ``surveillance-strategy/1`` file is a Mealy machine: being at node ``n`` (agent
+location, abstract belief, memory), the agent observes ``seen:<t>`` or ``unseen`` and
+goes to ``next[n][obs]``, whose ``agent`` is its move. Extraction from a GR(1) solution
+keeps only the nodes reachable from the initial one; memory is the guarantee index
+the agent pursues (Section V).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.formats.bounded import load_json, write_atomic
+from surveillance_synth.formats.errors import InputError, StrategyError
+from surveillance_synth.model.game import SurveillanceGame, game_from_json
+
+FORMAT = "surveillance-strategy/1"
+
+
+@dataclass
+class Strategy:
+    """A finite-state controller: nodes ``(agent, belief, memory)`` and transitions.
+
+    ``beliefs[n]`` is ``("at", t)`` or ``("blocks", (q, ...))``.
+    """
+
+    spec: str
+    game: SurveillanceGame
+    partition: Partition
+    initial: int
+    agents: list[int]
+    beliefs: list[tuple[str, Any]]
+    memories: list[int]
+    next: list[dict[str, int]]
+
+    def __len__(self) -> int:
+        return len(self.agents)
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``surveillance-strategy/1`` object."""
+        nodes = []
+        for a, (kind, value), m in zip(self.agents, self.beliefs, self.memories, strict=True):
+            belief: dict[str, Any] = {"at": value} if kind == "at" else {"blocks": list(value)}
+            nodes.append({"agent": a, "belief": belief, "memory": m})
+        return {
+            "format": FORMAT,
+            "spec": self.spec,
+            "game": self.game.to_json(),
+            "partition": self.partition.to_lists(),
+            "initial": self.initial,
+            "nodes": nodes,
+            "next": self.next,
+        }
+
+    def write(self, path: Path | str) -> None:
+        """Write the strategy file (deterministic: same strategy, same bytes)."""
+        write_atomic(path, json.dumps(self.to_json(), separators=(",", ":")) + "\n")
+
+
+def _fail(msg: str) -> StrategyError:
+    return StrategyError(msg)
+
+
+def strategy_from_json(data: Any) -> Strategy:
+    """Validate a parsed ``surveillance-strategy/1`` object (CONTRACT §4)."""
+    if not isinstance(data, dict):
+        raise _fail("expected a JSON object")
+    if data.get("format") != FORMAT:
+        raise _fail(f"format: expected {FORMAT!r}, got {data.get('format')!r}")
+    for key in ("spec", "game", "partition", "initial", "nodes", "next"):
+        if key not in data:
+            raise _fail(f"{key}: missing field")
+    if not isinstance(data["spec"], str):
+        raise _fail("spec: expected a string")
+    try:
+        game = game_from_json(data["game"])
+    except InputError as exc:
+        raise _fail(f"game.{exc}") from None
+    try:
+        partition = Partition.from_lists(data["partition"], game.n_target)
+    except InputError as exc:
+        raise _fail(str(exc)) from None
+    nodes, nxt = data["nodes"], data["next"]
+    if not isinstance(nodes, list) or not nodes:
+        raise _fail("nodes: expected a non-empty list")
+    if not isinstance(nxt, list) or len(nxt) != len(nodes):
+        raise _fail(f"next: expected a list of {len(nodes)} objects (one per node)")
+    initial = data["initial"]
+    if not isinstance(initial, int) or isinstance(initial, bool) or not 0 <= initial < len(nodes):
+        raise _fail(f"initial: expected a node index 0..{len(nodes) - 1}")
+    agents: list[int] = []
+    beliefs: list[tuple[str, Any]] = []
+    memories: list[int] = []
+    for n, node in enumerate(nodes):
+        where = f"nodes[{n}]"
+        if not isinstance(node, dict):
+            raise _fail(f"{where}: expected an object")
+        a = node.get("agent")
+        if not isinstance(a, int) or isinstance(a, bool) or not 0 <= a < game.n_agent:
+            raise _fail(f"{where}.agent: expected an agent location 0..{game.n_agent - 1}")
+        belief = node.get("belief")
+        if not isinstance(belief, dict) or len(belief) != 1:
+            raise _fail(f"{where}.belief: expected {{'at': t}} or {{'blocks': [...]}}")
+        if "at" in belief:
+            t = belief["at"]
+            if not isinstance(t, int) or isinstance(t, bool) or not 0 <= t < game.n_target:
+                raise _fail(f"{where}.belief.at: expected a target location 0..{game.n_target - 1}")
+            beliefs.append(("at", t))
+        elif "blocks" in belief:
+            qs = belief["blocks"]
+            if not isinstance(qs, list) or not all(
+                isinstance(q, int) and not isinstance(q, bool) and 0 <= q < len(partition)
+                for q in qs
+            ):
+                raise _fail(
+                    f"{where}.belief.blocks: expected block indices 0..{len(partition) - 1}"
+                )
+            beliefs.append(("blocks", tuple(sorted(set(qs)))))
+        else:
+            raise _fail(f"{where}.belief: expected {{'at': t}} or {{'blocks': [...]}}")
+        memory = node.get("memory", 0)
+        if not isinstance(memory, int) or isinstance(memory, bool):
+            raise _fail(f"{where}.memory: expected an integer")
+        agents.append(a)
+        memories.append(memory)
+    transitions = []
+    for n, row in enumerate(nxt):
+        if not isinstance(row, dict):
+            raise _fail(f"next[{n}]: expected an object of observation: node")
+        for key, target in row.items():
+            if (
+                not isinstance(target, int)
+                or isinstance(target, bool)
+                or not 0 <= target < len(nodes)
+            ):
+                raise _fail(f"next[{n}][{key!r}]: expected a node index 0..{len(nodes) - 1}")
+        transitions.append(dict(row))
+    return Strategy(
+        spec=data["spec"],
+        game=game,
+        partition=partition,
+        initial=initial,
+        agents=agents,
+        beliefs=beliefs,
+        memories=memories,
+        next=transitions,
+    )
+
+
+def load_strategy(path: Path | str) -> Strategy:
+    """Load and validate a strategy file; errors name the file and field."""
+    p = Path(path)
+    data = load_json(p, "strategy file", StrategyError)
+    try:
+        return strategy_from_json(data)
+    except StrategyError as exc:
+        raise StrategyError(f"{p}: {exc}") from None
