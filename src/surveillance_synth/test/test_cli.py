@@ -298,7 +298,10 @@ def test_a_limit_inside_the_first_round_ends_with_json_and_exit_3(
     assert message in answer["limit"]
     assert answer["rounds"] == []  # no round finished
     assert answer["phase"] == "build"
-    assert answer["states_so_far"] > 0
+    if option == "--max-states":  # past the bound by construction; a clock may stop at 0
+        assert answer["states_so_far"] > int(value)
+    else:
+        assert isinstance(answer["states_so_far"], int)
     assert proc.stderr.strip().splitlines() == [f"surveillance_synth: {answer['limit']}"]
     assert not out_file.exists()
 
@@ -428,3 +431,51 @@ def test_kstar_from_a_partition_of_the_world_gives_the_same_least_k(tmp_path: Pa
     assert all(c["initial_blocks"] == 1 for c in plain["checks"]), plain["checks"]
     bad = run_cli("kstar", world, "--partition", "nonesuch")
     assert bad.returncode == 2 and "neither a file nor a partition" in bad.stderr
+
+
+@pytest.mark.parametrize(
+    ("verb", "option"),
+    [("solve", "--strategy-out"), ("kstar", "--strategy-out"), ("kstar", "--counterexample-out")],
+)
+def test_an_output_onto_the_game_is_refused_and_the_game_kept(
+    tmp_path: Path, verb: str, option: str
+) -> None:
+    game = tmp_path / "paper.json"
+    game.write_bytes(PAPER5X5.read_bytes())
+    alias = tmp_path / "alias.json"
+    alias.symlink_to(game)
+    for out in (game, alias):
+        proc = run_cli(
+            verb,
+            game,
+            "--spec" if verb == "solve" else "--spec-form",
+            "G p5" if verb == "solve" else "G p{K}",
+            option,
+            out,
+        )
+        assert proc.returncode == 2, proc.stderr
+        lines = proc.stderr.strip().splitlines()
+        assert len(lines) == 1 and option in lines[0], proc.stderr
+        assert "one of this command's inputs" in lines[0]
+        assert game.read_bytes() == PAPER5X5.read_bytes()
+
+
+def test_a_partition_file_is_an_input_too(tmp_path: Path) -> None:
+    blocks = tmp_path / "blocks.json"
+    blocks.write_text(json.dumps([list(range(22))]))
+    kept = blocks.read_bytes()
+    proc = run_cli(
+        "solve", PAPER5X5, "--spec", "G p5", "--partition", blocks, "--strategy-out", blocks
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert "--strategy-out" in proc.stderr and "inputs" in proc.stderr
+    assert blocks.read_bytes() == kept
+
+
+def test_control_characters_of_an_output_path_are_escaped(tmp_path: Path) -> None:
+    out = tmp_path / "s\x1b]0;owned\x07.json"
+    proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
+    assert proc.returncode == 0, proc.stderr
+    assert out.is_file()
+    assert "\x1b" not in proc.stdout + proc.stderr and "\x07" not in proc.stdout + proc.stderr
+    assert "\\x1b]0;owned\\x07.json" in proc.stdout

@@ -602,3 +602,37 @@ def test_a_sensor_range_that_rounds_to_no_cells_is_refused(tmp_path: Path) -> No
     overlay = lab_overlay(tmp_path, cell=2.0, sensor={"range": 1e-300})
     world, _ = import_map(map_yaml, overlay, 2.0)  # tiny but a number of cells
     assert world.grid.sensor_range == 5e-301
+
+
+@pytest.mark.parametrize("victim", ["map", "image", "overlay", "link to the map"])
+def test_import_map_refuses_to_write_over_its_own_inputs(tmp_path: Path, victim: str) -> None:
+    """``-o`` naming the map YAML, its image or the overlay (by inode) is one line, exit 2."""
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    overlay = lab_overlay(tmp_path)
+    image = tmp_path / "lab.pgm"
+    target = {"map": map_yaml, "image": image, "overlay": overlay}.get(victim)
+    if target is None:
+        target = tmp_path / "alias.yaml"
+        target.symlink_to(map_yaml)
+    before = {p: p.read_bytes() for p in (map_yaml, image, overlay)}
+    proc = run_cli("import-map", map_yaml, "--overlay", overlay, "--cell", "0.5", "-o", target)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "--output" in lines[0] and "one of this command's inputs" in lines[0]
+    assert {p: p.read_bytes() for p in before} == before
+    assert sorted(q.name for q in tmp_path.iterdir()) == sorted(
+        [p.name for p in before] + (["alias.yaml"] if victim == "link to the map" else [])
+    )
+
+
+def test_import_map_escapes_control_characters_of_the_output_path(tmp_path: Path) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    out = tmp_path / "w\x1b[31m\x07.yaml"
+    proc = run_cli(
+        "import-map", map_yaml, "--overlay", lab_overlay(tmp_path), "--cell", "0.5", "-o", out
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert out.is_file()
+    assert "\x1b" not in proc.stdout and "\x07" not in proc.stdout
+    assert "\\x1b[31m\\x07.yaml" in proc.stdout

@@ -25,7 +25,7 @@ def progress_display(stream: TextIO, interval: float = 0.1) -> Iterator[Observer
     if not stream.isatty():
         yield None
         return
-    from tqdm import tqdm  # noqa: PLC0415 (only for a terminal)
+    from tqdm import tqdm
 
     # A terminal that reports no size (a bare pseudo-terminal) counts as 80 x 24 (tqdm
     # would draw nothing on a screen of height 0).

@@ -33,9 +33,6 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-import yaml
-from yaml.composer import ComposerError
-
 from surveillance_synth.formats.errors import InputError, shown
 
 #: Largest file read (bytes); ``SURVEILLANCE_MAX_FILE_MB`` in the environment overrides it.
@@ -95,6 +92,10 @@ def check_locations(count: int, what: str, error: type[InputError] = InputError)
         )
 
 
+#: (device, inode) of every file :func:`read_bytes` has read since :func:`forget_reads`.
+_READ: set[tuple[int, int]] = set()
+
+
 def read_bytes(
     path: Path | str,
     what: str,
@@ -123,6 +124,8 @@ def read_bytes(
         # O_NONBLOCK: should the path have become a FIFO since, opening does not wait
         fd = os.open(p, os.O_RDONLY | os.O_NONBLOCK)
         with os.fdopen(fd, "rb") as stream:
+            opened = os.fstat(stream.fileno())
+            _READ.add((opened.st_dev, opened.st_ino))
             data = stream.read(info.st_size + 1)
     except InputError:
         raise
@@ -133,6 +136,29 @@ def read_bytes(
     if len(data) > limit:
         raise error(f"{head}{what} is larger than {_megabytes(limit)}")
     return data
+
+
+def forget_reads() -> None:
+    """Start a new command: no file counts as read yet (see :func:`refuse_input_as_output`)."""
+    _READ.clear()
+
+
+def refuse_input_as_output(path: Path | str, option: str) -> None:
+    """Refuse to write ``path`` when it is a file this command has read (same inode).
+
+    ``import-map MAP.yaml -o MAP.yaml`` (or ``-o`` its image) and ``solve WORLD
+    --strategy-out WORLD`` would otherwise replace an input without a word. Links are
+    followed, as the writer follows them.
+    """
+    try:
+        info = Path(path).stat()
+    except (OSError, ValueError):
+        return  # nothing there yet (or no such name): not an input
+    if (info.st_dev, info.st_ino) in _READ:
+        raise InputError(
+            f"{option}: {shown(str(path))} is one of this command's inputs; "
+            "expected a new file or another output"
+        )
 
 
 def read_text(
@@ -202,79 +228,16 @@ def load_json(path: Path | str, what: str, error: type[InputError] = InputError)
     return parse_json(read_text(path, what, error), str(path), error)
 
 
-class StrictLoader(yaml.SafeLoader):
-    """PyYAML's safe loader without aliases, duplicate keys or deep nesting."""
+def compose_yaml(text: str, where: str, error: type[InputError] = InputError) -> Any:
+    """The node graph of one YAML document, or ``error`` naming ``where:line:column``.
 
-    def __init__(self, stream: str) -> None:
-        super().__init__(stream)
-        self._depth = 0
-        self._nodes = 0
+    Strict: no aliases, bounded nesting and size, no duplicate keys
+    (:mod:`surveillance_synth.formats.strict_yaml`, imported on first use: PyYAML is slow
+    to import and most commands read no YAML).
+    """
+    from surveillance_synth.formats.strict_yaml import compose  # noqa: PLC0415
 
-    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
-        """Compose one node, refusing an alias and nesting beyond :data:`MAX_YAML_DEPTH`."""
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()  # type: ignore[no-untyped-call]
-            raise ComposerError(None, None, "aliases (*name) are not allowed", event.start_mark)
-        self._depth += 1
-        self._nodes += 1
-        try:
-            if self._nodes > MAX_YAML_NODES:
-                event = self.peek_event()  # type: ignore[no-untyped-call]
-                raise ComposerError(
-                    None, None, f"more than {MAX_YAML_NODES} YAML nodes", event.start_mark
-                )
-            if self._depth > MAX_YAML_DEPTH:
-                event = self.peek_event()  # type: ignore[no-untyped-call]
-                raise ComposerError(
-                    None, None, f"nested deeper than {MAX_YAML_DEPTH} levels", event.start_mark
-                )
-            return super().compose_node(parent, index)
-        finally:
-            self._depth -= 1
-
-    def compose_mapping_node(self, anchor: Any) -> yaml.MappingNode:
-        """Compose a mapping, refusing a key given twice (with its line and column)."""
-        node: yaml.MappingNode = super().compose_mapping_node(anchor)
-        seen: set[str] = set()
-        for key, _ in node.value:
-            if isinstance(key, yaml.ScalarNode):
-                if key.value in seen:
-                    raise ComposerError(None, None, f"duplicate key {key.value!r}", key.start_mark)
-                seen.add(key.value)
-        return node
-
-
-# YAML 1.1 (PyYAML) reads an exponent without a dot ("5e-2", "1e+03") as text; JSON and
-# YAML 1.2 writers (and yaml-cpp, map_saver's) write such numbers: read them as floats.
-StrictLoader.add_implicit_resolver(
-    "tag:yaml.org,2002:float",
-    re.compile(r"^[-+]?[0-9]+(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
-    list("-+0123456789"),
-)
-
-
-def compose_yaml(text: str, where: str, error: type[InputError] = InputError) -> yaml.Node | None:
-    """The node graph of one YAML document, or ``error`` naming ``where:line:column``."""
-    loader = None
-    try:
-        loader = StrictLoader(text)
-        return loader.get_single_node()
-    except yaml.reader.ReaderError as exc:
-        line = text.count("\n", 0, exc.position) + 1
-        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
-        raise error(
-            f"{where}:{line}:{col}: malformed YAML: character #x{exc.character:04x} is not allowed"
-        ) from None
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        at = f"{mark.line + 1}:{mark.column + 1}" if mark else "1:1"
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise error(f"{where}:{at}: malformed YAML: {problem}") from None
-    except RecursionError:
-        raise error(f"{where}: YAML nested too deeply") from None
-    finally:
-        if loader is not None:
-            loader.dispose()
+    return compose(text, where, error)
 
 
 def write_atomic(path: Path | str, data: str | bytes, *, sync: bool = True) -> None:

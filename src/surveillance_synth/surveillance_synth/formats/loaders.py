@@ -1,11 +1,12 @@
 """What a user hands the suite, loaded: the one place the CLI and every node load files.
 
 A game (``surveillance-game/1``), a grid world (``surveillance-world/1``) or a
-map_server map with an overlay (:mod:`surveillance_synth.formats.nav2_map`), an initial partition
-(a JSON
-file or a partition the world names), a strategy, a counterexample.
-Each loader reads through :mod:`surveillance_synth.formats.bounded` (bounded, strict) and raises an
-:class:`~surveillance_synth.formats.errors.InputError` with one line naming the file and field.
+map_server map with an overlay (:mod:`surveillance_synth.formats.nav2_map`, imported only
+for a map), an initial partition (a JSON file or a partition the world names), a
+strategy, a counterexample. Each loader reads through
+:mod:`surveillance_synth.formats.bounded` (bounded, strict) and raises an
+:class:`~surveillance_synth.formats.errors.InputError` with one line naming the file and
+field.
 """
 
 from __future__ import annotations
@@ -16,7 +17,6 @@ from pathlib import Path
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.nav2_map import import_map
 from surveillance_synth.formats.world_file import World, WorldError, is_world_file, load_world
 from surveillance_synth.model.game import SurveillanceGame, load_game, load_json_file
 from surveillance_synth.refinement.concrete_counterexample import load_counterexample
@@ -48,6 +48,8 @@ class MapOptions:
 def load_world_or_map(path: Path | str, options: MapOptions | None = None) -> World:
     """A world file, or a map_server map YAML made a world with ``options.overlay``."""
     if options is not None and options.overlay is not None:
+        from surveillance_synth.formats.nav2_map import import_map  # noqa: PLC0415 (a map)
+
         world, _ = import_map(
             path,
             options.overlay,

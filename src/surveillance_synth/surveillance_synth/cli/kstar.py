@@ -1,0 +1,136 @@
+"""``surveillance_synth kstar GAME``: the least K of a spec form, proved both ways.
+
+Bisection over K with the refinement loop (:mod:`surveillance_synth.check.kstar`); the
+strategy at K* and the counterexample at K*-1 are checked by ``verify``'s code. Exit 0
+when proved, 1 if a proof failed its check, 3 for the time limit.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.options import add_map_options, check_output, check_positive
+from surveillance_synth.cli.runner import say
+from surveillance_synth.formats.errors import InputError
+
+if TYPE_CHECKING:
+    from surveillance_synth.check.kstar import Check, LeastK
+
+HELP = "the least K for which a spec form such as 'G p{K}' is realizable"
+
+
+def add_arguments(verb: argparse.ArgumentParser) -> None:
+    """The arguments of ``kstar``."""
+    verb.add_argument("game", type=Path, help="surveillance-game/1 or grid-world file")
+    verb.add_argument(
+        "--spec-form", default="G p{K}", help="the spec with {K} for the bound (default 'G p{K}')"
+    )
+    verb.add_argument("--strategy-out", type=Path, help="write the strategy at K* here")
+    verb.add_argument(
+        "--counterexample-out", type=Path, help="write the counterexample at K*-1 here"
+    )
+    verb.add_argument("--json", action="store_true", help="print one JSON object")
+    verb.add_argument("--time-limit", type=float, help="give up after this many seconds")
+    verb.add_argument(
+        "--partition",
+        help="initial partition of every check: a JSON file, or a partition of the world file",
+    )
+    add_map_options(verb)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Find and prove K*."""
+    from surveillance_synth.check.kstar import least_k, spec_at
+    from surveillance_synth.cli.options import map_options
+    from surveillance_synth.formats.loaders import load_any, load_partition
+    from surveillance_synth.refinement.loop import RoundLimitError
+
+    started = time.perf_counter()  # the solve's clock (imports excluded, as before)
+
+    spec_at(args.spec_form, 1)
+    check_positive(args, "time_limit")
+    inputs = (args.game, args.overlay, Path(args.partition) if args.partition else None)
+    for option, path in (
+        ("--strategy-out", args.strategy_out),
+        ("--counterexample-out", args.counterexample_out),
+    ):
+        if path is not None:
+            check_output(path, option, inputs)
+    game, world = load_any(args.game, map_options(args))
+    spec_at(args.spec_form, 1).check_labels(game)
+    partition = load_partition(args.partition, game, world) if args.partition else None
+    try:
+        answer = least_k(
+            game, args.spec_form, time_limit=args.time_limit, started=started, partition=partition
+        )
+    except RoundLimitError as exc:
+        if args.json:
+            print(json.dumps({"form": args.spec_form, "k_star": None, **exc.stats}))
+        say("surveillance_synth", str(exc))
+        return exit_status.LIMIT
+    out = answer.to_json()
+    _write_proofs(args, answer, out)
+    if args.json:
+        print(json.dumps(out))
+    else:
+        _print_answer(args.spec_form, game.n_target, answer)
+    return exit_status.OK if answer.proved else exit_status.FAILED
+
+
+def _write_proofs(args: argparse.Namespace, answer: LeastK, out: dict[str, Any]) -> None:
+    """The strategy at K* and the counterexample at K*-1, where asked for."""
+    from surveillance_synth.cli.options import write_output
+    from surveillance_synth.formats.bounded import refuse_input_as_output
+
+    for path, check, key in (
+        (args.strategy_out, answer.at, "strategy"),
+        (args.counterexample_out, answer.below, "counterexample"),
+    ):
+        if path is None or check is None:
+            continue
+        if key == "strategy":
+            assert check.result.strategy is not None
+            refuse_input_as_output(path, "--strategy-out")
+            try:
+                check.result.strategy.write(path)
+            except OSError as exc:
+                raise InputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+        else:
+            data = {"spec": check.spec, **check.result.to_json()}
+            text = json.dumps(data, separators=(",", ":")) + "\n"
+            write_output(path, text, "--counterexample-out", "counterexample")
+        out[key]["file"] = str(path)
+
+
+def _print_answer(form: str, n_target: int, answer: LeastK) -> None:
+    if answer.k_star is None:
+        below = answer.below
+        assert below is not None
+        print(
+            f"{form}: no K up to {n_target} is realizable "
+            f"({below.spec} has a counterexample, {_checked(below)})"
+        )
+        return
+    at = answer.at
+    assert at is not None
+    print(f"{form}: K* = {answer.k_star}")
+    print(
+        f"  {at.spec}: realizable, strategy of {len(at.result.strategy or [])} nodes, "
+        f"{_checked(at)}, {at.seconds:.3f} s"
+    )
+    if answer.below is not None:
+        b = answer.below
+        nodes = len(b.result.counterexample or [])
+        print(
+            f"  {b.spec}: unrealizable, counterexample of {nodes} nodes, "
+            f"{_checked(b)}, {b.seconds:.3f} s"
+        )
+
+
+def _checked(check: Check) -> str:
+    return "verified" if check.verdict is not None and check.verdict.ok else "NOT verified"

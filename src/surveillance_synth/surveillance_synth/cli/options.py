@@ -1,0 +1,108 @@
+"""Options and checks several verbs share: a Nav2 map as the world, limits, output files.
+
+Nothing here imports the solver or the map reader: the verbs import those when they run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+from surveillance_synth.formats.errors import InputError, shown
+
+if TYPE_CHECKING:
+    from surveillance_synth.formats.loaders import MapOptions
+
+
+def add_map_options(verb: argparse.ArgumentParser, *, required: bool = False) -> None:
+    """The options that make a map_server map a world (:class:`MapOptions`)."""
+    group = verb.add_argument_group("a map_server map (Nav2) as the world")
+    group.add_argument(
+        "--overlay",
+        type=Path,
+        required=required,
+        help="surveillance-overlay/1 file: starts, labels and partitions in map metres; "
+        "the file given is then a map_server map YAML",
+    )
+    group.add_argument("--cell", type=float, default=1.0, help="cell size in metres (default 1.0)")
+    group.add_argument(
+        "--block-fraction",
+        type=float,
+        default=0.0,
+        help="a cell is blocked when more than this fraction of its pixels is occupied or "
+        "unknown (default 0: any)",
+    )
+    group.add_argument(
+        "--unknown",
+        choices=("blocked", "free"),
+        default="blocked",
+        help="unknown map space (default: blocked, as an obstacle)",
+    )
+
+
+def map_options(args: argparse.Namespace) -> MapOptions:
+    """The :class:`MapOptions` of the parsed ``args``, checked (one-line errors)."""
+    from surveillance_synth.formats.loaders import MapOptions
+
+    cell, fraction = args.cell, args.block_fraction
+    if not (cell > 0 and math.isfinite(cell)):
+        raise InputError(f"--cell: expected a positive number of metres, got {cell}")
+    if not 0.0 <= fraction < 1.0:
+        raise InputError(f"--block-fraction: expected a fraction in [0, 1), got {fraction}")
+    return MapOptions(args.overlay, cell, fraction, args.unknown == "free")
+
+
+def check_positive(args: argparse.Namespace, *names: str) -> None:
+    """Each option of ``names`` given is a positive finite number (one-line errors)."""
+    for name in names:
+        value = getattr(args, name)
+        if value is not None and not (value > 0 and math.isfinite(value)):
+            raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {value}")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return a.exists() and b.exists() and os.path.samefile(a, b)
+    except (OSError, ValueError):
+        return False
+
+
+def check_output(path: Path, option: str, inputs: tuple[Path | None, ...] = ()) -> None:
+    """Refuse an output path that cannot be a file written in place (before any work).
+
+    A folder, a link to nothing, a special file, a missing or read-only folder, and one
+    of the command's own ``inputs`` (the same file by inode, links followed) are
+    refused with one line.
+    """
+    if not path.name or path.is_dir():
+        raise InputError(f"{option}: {shown(str(path))} is a folder, expected a file name")
+    target = path.resolve() if path.is_symlink() else path
+    if path.is_symlink() and not target.exists():
+        raise InputError(f"{option}: {shown(str(path))} is a symbolic link to nothing")
+    if target.exists() and not target.is_file():
+        raise InputError(f"{option}: {shown(str(path))} is not a regular file")
+    folder = target.parent
+    if not folder.is_dir():
+        raise InputError(f"{option}: the folder {shown(str(folder))} does not exist")
+    if not os.access(folder, os.W_OK):
+        raise InputError(f"{option}: the folder {shown(str(folder))} is not writable")
+    for given in inputs:
+        if given is not None and _same_file(path, given):
+            raise InputError(
+                f"{option}: {shown(str(path))} is one of this command's inputs "
+                f"({shown(str(given))}); expected a new file or another output"
+            )
+
+
+def write_output(path: Path, data: str, option: str, what: str) -> None:
+    """Write ``data`` to ``path`` atomically, unless it is a file this command read."""
+    from surveillance_synth.formats import bounded
+
+    bounded.refuse_input_as_output(path, option)
+    try:
+        bounded.write_atomic(path, data)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write {what}: {exc.strerror or exc}") from None

@@ -1,0 +1,94 @@
+"""Strict YAML for files from outside: PyYAML's safe loader without aliases or duplicates.
+
+Used through :func:`surveillance_synth.formats.bounded.compose_yaml`. A hand-written
+world never needs an alias (and "billion laughs" needs them); nesting is bounded by
+:data:`~surveillance_synth.formats.bounded.MAX_YAML_DEPTH` levels and
+:data:`~surveillance_synth.formats.bounded.MAX_YAML_NODES` nodes; a key given twice is
+refused with its line and column.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Any
+
+import yaml
+from yaml.composer import ComposerError
+
+from surveillance_synth.formats.bounded import MAX_YAML_DEPTH, MAX_YAML_NODES
+from surveillance_synth.formats.errors import InputError
+
+
+class StrictLoader(yaml.SafeLoader):
+    """PyYAML's safe loader without aliases, duplicate keys or deep nesting."""
+
+    def __init__(self, stream: str) -> None:
+        super().__init__(stream)
+        self._depth = 0
+        self._nodes = 0
+
+    def compose_node(self, parent: yaml.Node | None, index: Any) -> yaml.Node | None:
+        """Compose one node, refusing an alias and nesting beyond :data:`MAX_YAML_DEPTH`."""
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()  # type: ignore[no-untyped-call]
+            raise ComposerError(None, None, "aliases (*name) are not allowed", event.start_mark)
+        self._depth += 1
+        self._nodes += 1
+        try:
+            if self._nodes > MAX_YAML_NODES:
+                event = self.peek_event()  # type: ignore[no-untyped-call]
+                raise ComposerError(
+                    None, None, f"more than {MAX_YAML_NODES} YAML nodes", event.start_mark
+                )
+            if self._depth > MAX_YAML_DEPTH:
+                event = self.peek_event()  # type: ignore[no-untyped-call]
+                raise ComposerError(
+                    None, None, f"nested deeper than {MAX_YAML_DEPTH} levels", event.start_mark
+                )
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def compose_mapping_node(self, anchor: Any) -> yaml.MappingNode:
+        """Compose a mapping, refusing a key given twice (with its line and column)."""
+        node: yaml.MappingNode = super().compose_mapping_node(anchor)
+        seen: set[str] = set()
+        for key, _ in node.value:
+            if isinstance(key, yaml.ScalarNode):
+                if key.value in seen:
+                    raise ComposerError(None, None, f"duplicate key {key.value!r}", key.start_mark)
+                seen.add(key.value)
+        return node
+
+
+# YAML 1.1 (PyYAML) reads an exponent without a dot ("5e-2", "1e+03") as text; JSON and
+# YAML 1.2 writers (and yaml-cpp, map_saver's) write such numbers: read them as floats.
+StrictLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?[0-9]+(?:\.[0-9]*)?[eE][-+]?[0-9]+$"),
+    list("-+0123456789"),
+)
+
+
+def compose(text: str, where: str, error: type[InputError] = InputError) -> yaml.Node | None:
+    """The node graph of one YAML document, or ``error`` naming ``where:line:column``."""
+    loader = None
+    try:
+        loader = StrictLoader(text)
+        return loader.get_single_node()
+    except yaml.reader.ReaderError as exc:
+        line = text.count("\n", 0, exc.position) + 1
+        col = exc.position - (text.rfind("\n", 0, exc.position) + 1) + 1
+        raise error(
+            f"{where}:{line}:{col}: malformed YAML: character #x{exc.character:04x} is not allowed"
+        ) from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f"{mark.line + 1}:{mark.column + 1}" if mark else "1:1"
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise error(f"{where}:{at}: malformed YAML: {problem}") from None
+    except RecursionError:
+        raise error(f"{where}: YAML nested too deeply") from None
+    finally:
+        if loader is not None:
+            loader.dispose()
