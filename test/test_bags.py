@@ -50,6 +50,8 @@ from surveillance_msgs_py import qos, topics
 from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 from surveillance_sim.recording.bag import BagWriter, make_qos
 from surveillance_sim.report import cli as report
+from surveillance_sim.report import frames as report_frames
+from surveillance_sim.report import palette as report_palette
 
 STEPS = 40
 STORAGES = ("mcap", "sqlite3")
@@ -489,10 +491,10 @@ def test_the_player_as_fast_as_possible_keeps_order(
 def classify(rgb: tuple[int, int, int]) -> str:
     """What a frame's shade pixel says of its cell."""
     names = {
-        report.EXACT: "exact",
-        report.ABSTRACT: "abstract",
-        report.OBSTACLE: "obstacle",
-        report.WHITE: "free",
+        report_palette.EXACT: "exact",
+        report_palette.ABSTRACT: "abstract",
+        report_palette.OBSTACLE: "obstacle",
+        report_palette.WHITE: "free",
     }
     return names[rgb]
 
@@ -512,7 +514,9 @@ def test_the_report_draws_the_published_beliefs(
     px = 16
     frames = sorted((out / "frames").glob("step_*.png"))
     assert [f.name for f in frames] == [f"step_{k:05d}.png" for k in range(STEPS + 1)]
-    layout = report.frame_layout(report.GridGeometry(rows, cols), px, last_step=STEPS, truth=truth)
+    layout = report_frames.frame_layout(
+        report.GridGeometry(rows, cols), px, last_step=STEPS, truth=truth
+    )
     size = layout.size
     obs = recorded.observer
     for k, path in enumerate(frames):
@@ -531,16 +535,19 @@ def test_the_report_draws_the_published_beliefs(
         assert {c for c, s in shade.items() if s == "obstacle"} == set(world.grid.obstacles)
         # the agent where the simulator had it, the target where it was seen
         y, x = layout.cell_box(int(obs.sim[k]["agent"]))
-        assert tuple(pixels[y + px // 2, x + px // 2]) in (report.AGENT, report.TARGET)
+        assert tuple(pixels[y + px // 2, x + px // 2]) in (
+            report_palette.AGENT,
+            report_palette.TARGET,
+        )
         target = layout.cell_box(int(obs.sim[k]["target"]))
         middle = tuple(pixels[target[0] + px // 2, target[1] + px // 2])
         corner = tuple(pixels[target[0] + px // 4 + 1, target[1] + px // 4 + 1])
         if obs.sim[k]["seen"] != "":
-            assert middle == corner == report.TARGET, k
+            assert middle == corner == report_palette.TARGET, k
         elif truth:
-            assert corner == report.TARGET and middle != report.TARGET, k
+            assert corner == report_palette.TARGET and middle != report_palette.TARGET, k
         else:
-            assert report.TARGET not in (middle, corner), k
+            assert report_palette.TARGET not in (middle, corner), k
     gif = Image.open(out / "run.gif")
     assert gif.format == "GIF" and gif.size == size and gif.n_frames == STEPS + 1
     assert gif.info["loop"] == 0 and gif.info["duration"] == 100  # --delay 10 (1/100 s)

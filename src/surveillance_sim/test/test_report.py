@@ -1,7 +1,7 @@
 """The report's pictures and summary, drawn from a hand-made run and from a bag of it.
 
 Frames are checked pixel by pixel at known places (a cell's shade pixel, a marker's
-middle, the legend's swatches) against the colours of :data:`report.PALETTE`. The files
+middle, the legend's swatches) against the colours of :data:`~surveillance_sim.report.palette.PALETTE`. The files
 :func:`report.write_report` writes are read back by their bytes (PNG and GIF
 signatures) and decoded with Pillow: the frames' pixels, the GIF's frame count, frame
 times, loop and pixels, the plot's size and colours.
@@ -23,15 +23,19 @@ from PIL import Image
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_sim.recording.bag import read_bag
 from surveillance_sim.report import cli as report
+from surveillance_sim.report import frames as report_frames
+from surveillance_sim.report import palette as report_palette
+from surveillance_sim.report import plot as report_plot
+from surveillance_sim.report import run as report_run
 from surveillance_sim.report.summary import longest_gap, summarize
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PX = 12
 
 
-def small_run() -> report.Run:
+def small_run() -> report_run.Run:
     """A 3x4 grid, two steps, by hand; cell 5 is an obstacle."""
-    run = report.Run(GridGeometry(3, 4), frozenset({5}))
+    run = report_run.Run(GridGeometry(3, 4), frozenset({5}))
     run.agent = {0: 0, 1: 1}
     run.waypoint = {0: 1, 1: 2}
     run.seen = {0: None, 1: 6}
@@ -63,58 +67,60 @@ def at(pixels: np.ndarray, yx: tuple[int, int]) -> tuple[int, ...]:
 
 def test_a_frame_shades_exactly_the_beliefs_and_marks_agent_waypoint_and_target() -> None:
     run = small_run()
-    painter = report.FramePainter(run, PX)
+    painter = report_frames.FramePainter(run, PX)
     lay = painter.layout
     for step in (0, 1):
         img = painter.frame(step)
         assert img.mode == "P" and img.size == lay.size
         pixels = rgb(img)
         shade = {cell: at(pixels, lay.shade_pixel(cell)) for cell in range(12)}
-        assert {c for c, v in shade.items() if v == report.EXACT} == run.exact[step]
+        assert {c for c, v in shade.items() if v == report_palette.EXACT} == run.exact[step]
         only = run.abstract[step] - run.exact[step]
-        assert {c for c, v in shade.items() if v == report.ABSTRACT} == only
-        assert {c for c, v in shade.items() if v == report.OBSTACLE} == {5}
-        assert {c for c, v in shade.items() if v == report.WHITE} == (
+        assert {c for c, v in shade.items() if v == report_palette.ABSTRACT} == only
+        assert {c for c, v in shade.items() if v == report_palette.OBSTACLE} == {5}
+        assert {c for c, v in shade.items() if v == report_palette.WHITE} == (
             set(range(12)) - run.abstract[step] - {5}
         )
         y, x = lay.cell_box(run.agent[step])
-        assert at(pixels, (y + PX // 2, x + PX // 2)) == report.AGENT
+        assert at(pixels, (y + PX // 2, x + PX // 2)) == report_palette.AGENT
         y, x = lay.cell_box(run.waypoint[step])  # an outline a pixel or so inside the cell
         inset = max(2, PX // 8)
-        assert at(pixels, (y + inset, x + PX // 2)) == report.AGENT
-        assert at(pixels, (y + PX // 2, x + PX // 2)) != report.AGENT
+        assert at(pixels, (y + inset, x + PX // 2)) == report_palette.AGENT
+        assert at(pixels, (y + PX // 2, x + PX // 2)) != report_palette.AGENT
     y, x = lay.cell_box(6)
-    assert at(rgb(painter.frame(1)), (y + PX // 2, x + PX // 2)) == report.TARGET
-    assert at(rgb(painter.frame(0)), (y + PX // 2, x + PX // 2)) != report.TARGET
+    assert at(rgb(painter.frame(1)), (y + PX // 2, x + PX // 2)) == report_palette.TARGET
+    assert at(rgb(painter.frame(0)), (y + PX // 2, x + PX // 2)) != report_palette.TARGET
     # the unseen target's true cell (9) only with truth, as an outline over the shading
     y, x = lay.cell_box(9)
     plain = rgb(painter.frame(0))
-    shown = rgb(report.render_frame(run, 0, PX, truth=True))
-    truth_lay = report.FramePainter(run, PX, truth=True).layout
+    shown = rgb(report_frames.render_frame(run, 0, PX, truth=True))
+    truth_lay = report_frames.FramePainter(run, PX, truth=True).layout
     ty, tx = truth_lay.cell_box(9)
-    assert report.TARGET not in colours(plain[:, : lay.legend_left])  # the grid, not the legend
-    assert at(shown, (ty + PX // 4 + 1, tx + PX // 4 + 1)) == report.TARGET  # the corner
-    assert at(shown, (ty + PX // 2, tx + PX // 2)) == report.WHITE  # hollow
+    assert report_palette.TARGET not in colours(
+        plain[:, : lay.legend_left]
+    )  # the grid, not the legend
+    assert at(shown, (ty + PX // 4 + 1, tx + PX // 4 + 1)) == report_palette.TARGET  # the corner
+    assert at(shown, (ty + PX // 2, tx + PX // 2)) == report_palette.WHITE  # hollow
     assert at(shown, truth_lay.shade_pixel(9)) == at(plain, lay.shade_pixel(9))
 
 
 def test_the_edge_of_the_abstract_belief_runs_between_free_cells_only() -> None:
     run = small_run()
-    lay = report.FramePainter(run, PX).layout
-    pixels = rgb(report.render_frame(run, 1, PX))  # γ = {6, 7}: row 1, columns 2 and 3
+    lay = report_frames.FramePainter(run, PX).layout
+    pixels = rgb(report_frames.render_frame(run, 1, PX))  # γ = {6, 7}: row 1, columns 2 and 3
     y, x = lay.cell_box(6)
     # 2 | 6 and 10 | 6 (free cells out of γ above and below)
-    assert at(pixels, (y, x + PX // 2)) == report.EDGE
-    assert at(pixels, (y + PX, x + PX // 2)) == report.EDGE
+    assert at(pixels, (y, x + PX // 2)) == report_palette.EDGE
+    assert at(pixels, (y + PX, x + PX // 2)) == report_palette.EDGE
     # 5 | 6: an obstacle beside γ, nothing to tell; 7 | border: nothing either
-    assert at(pixels, (y + PX // 2 + 2, x)) == report.GRID
+    assert at(pixels, (y + PX // 2 + 2, x)) == report_palette.GRID
     y7, x7 = lay.cell_box(7)
-    assert at(pixels, (y7 + PX // 2 + 2, x7 + PX)) == report.GRID
+    assert at(pixels, (y7 + PX // 2 + 2, x7 + PX)) == report_palette.GRID
     # no γ, no edge (the legend's swatch keeps the colour)
     run.abstract[1] = frozenset()
-    frame = rgb(report.render_frame(run, 1, PX))
-    assert report.EDGE not in colours(frame[:, : lay.legend_left])
-    assert report.EDGE in colours(frame[:, lay.legend_left :])
+    frame = rgb(report_frames.render_frame(run, 1, PX))
+    assert report_palette.EDGE not in colours(frame[:, : lay.legend_left])
+    assert report_palette.EDGE in colours(frame[:, lay.legend_left :])
 
 
 def test_the_partition_blocks_come_from_the_abstract_beliefs_and_are_drawn() -> None:
@@ -126,8 +132,8 @@ def test_the_partition_blocks_come_from_the_abstract_beliefs_and_are_drawn() -> 
         groups.setdefault(block, set()).add(cell)
     assert sorted(map(sorted, groups.values())) == [[0, 1, 4, 8, 9], [2, 3, 10, 11], [5], [6], [7]]
     assert blocks[5] == -1
-    lay = report.FramePainter(run, PX).layout
-    pixels = rgb(report.render_frame(run, 1, PX))  # γ = {6, 7}: the block lines show
+    lay = report_frames.FramePainter(run, PX).layout
+    pixels = rgb(report_frames.render_frame(run, 1, PX))  # γ = {6, 7}: the block lines show
     middle = PX // 2 + 2
 
     def between(a: int, b: int) -> tuple[int, ...]:
@@ -135,23 +141,23 @@ def test_the_partition_blocks_come_from_the_abstract_beliefs_and_are_drawn() -> 
         (ya, xa), (yb, xb) = lay.cell_box(a), lay.cell_box(b)
         return at(pixels, (yb, xa + middle) if xa == xb else (ya + middle, xb))
 
-    assert between(1, 2) == between(9, 10) == report.BLOCK  # A | B, outside γ
-    assert between(6, 7) == report.BLOCK  # C | D, both in γ
-    assert between(0, 1) == between(2, 3) == between(0, 4) == report.GRID  # one block
-    assert between(1, 5) == between(4, 5) == report.GRID  # an obstacle: nothing to tell
-    assert between(3, 7) == report.EDGE  # γ's edge goes over the block line
-    assert at(pixels, lay.shade_pixel(7)) == report.ABSTRACT
+    assert between(1, 2) == between(9, 10) == report_palette.BLOCK  # A | B, outside γ
+    assert between(6, 7) == report_palette.BLOCK  # C | D, both in γ
+    assert between(0, 1) == between(2, 3) == between(0, 4) == report_palette.GRID  # one block
+    assert between(1, 5) == between(4, 5) == report_palette.GRID  # an obstacle: nothing to tell
+    assert between(3, 7) == report_palette.EDGE  # γ's edge goes over the block line
+    assert at(pixels, lay.shade_pixel(7)) == report_palette.ABSTRACT
 
 
 def test_labelled_cells_are_where_the_label_held_and_get_a_corner_in_its_colour() -> None:
     run = small_run()
     assert run.atoms() == ["p3", "goal"]
     assert run.label_cells() == {"goal": frozenset({2})}  # the waypoint when it held
-    goal = report.label_color(run.atoms(), "goal")
-    assert goal == report.PREDICATES[1]  # the goal's row in the plot has it too
-    lay = report.FramePainter(run, PX).layout
+    goal = report_frames.label_color(run.atoms(), "goal")
+    assert goal == report_palette.PREDICATES[1]  # the goal's row in the plot has it too
+    lay = report_frames.FramePainter(run, PX).layout
     for step in (0, 1):
-        pixels = rgb(report.render_frame(run, step, PX))
+        pixels = rgb(report_frames.render_frame(run, step, PX))
         y, x = lay.cell_box(2)
         assert at(pixels, (y + 1, x + 1)) == goal
         assert at(pixels, lay.shade_pixel(2)) != goal
@@ -166,114 +172,128 @@ def test_labelled_cells_are_where_the_label_held_and_get_a_corner_in_its_colour(
 
 #: What the legend must say: marker, the colour the frames use for it, a word of its text.
 LEGEND = [
-    ("fill", report.OBSTACLE, "obstacle"),
-    ("fill", report.EXACT, "exact"),
-    ("fill", report.ABSTRACT, "abstract"),
-    ("edge", report.EDGE, "edge"),
-    ("block", report.BLOCK, "block"),
-    ("agent", report.AGENT, "agent"),
-    ("waypoint", report.AGENT, "next"),
-    ("target", report.TARGET, "seen"),
-    ("label", report.PREDICATES[1], "goal"),
-    ("truth", report.TARGET, "unseen"),
+    ("fill", report_palette.OBSTACLE, "obstacle"),
+    ("fill", report_palette.EXACT, "exact"),
+    ("fill", report_palette.ABSTRACT, "abstract"),
+    ("edge", report_palette.EDGE, "edge"),
+    ("block", report_palette.BLOCK, "block"),
+    ("agent", report_palette.AGENT, "agent"),
+    ("waypoint", report_palette.AGENT, "next"),
+    ("target", report_palette.TARGET, "seen"),
+    ("label", report_palette.PREDICATES[1], "goal"),
+    ("truth", report_palette.TARGET, "unseen"),
 ]
 
 
 def test_the_legend_shows_each_colour_and_marker_beside_its_words() -> None:
     run = small_run()
     for truth in (False, True):
-        lay = report.FramePainter(run, PX, truth=truth).layout
-        pixels = rgb(report.render_frame(run, 0, PX, truth=truth))
+        lay = report_frames.FramePainter(run, PX, truth=truth).layout
+        pixels = rgb(report_frames.render_frame(run, 0, PX, truth=truth))
         expected = [e for e in LEGEND if truth or e[0] != "truth"]
         assert len(lay.legend) == len(expected)
-        middle = report.SWATCH // 2
+        middle = report_palette.SWATCH // 2
         for i, ((kind, color, word), (got_kind, _, words)) in enumerate(
             zip(expected, lay.legend, strict=True)
         ):
             assert got_kind == kind and word in words, (kind, words)
-            y, x = lay.grid_top + i * report.LINE_PX, lay.legend_left
+            y, x = lay.grid_top + i * report_palette.LINE_PX, lay.legend_left
             if kind in ("fill", "edge", "block", "agent", "target"):
                 assert at(pixels, (y + middle, x + middle)) == color, kind
             elif kind == "label":
                 assert at(pixels, (y + 2, x + 2)) == color
             else:  # outlines: hollow
-                assert at(pixels, (y + middle, x + middle)) == report.WHITE, kind
-                assert color in {at(pixels, (y + middle, x + k)) for k in range(report.SWATCH)}
+                assert at(pixels, (y + middle, x + middle)) == report_palette.WHITE, kind
+                assert color in {
+                    at(pixels, (y + middle, x + k)) for k in range(report_palette.SWATCH)
+                }
             if kind == "edge":  # the edge, then a cell of the abstract belief
-                assert at(pixels, (y + middle, x + middle + 2)) == report.ABSTRACT
-            text = pixels[y : y + report.LINE_PX, x + report.SWATCH : lay.width]
-            assert (text == report.INK).all(axis=2).sum() > 20, kind  # the words are there
+                assert at(pixels, (y + middle, x + middle + 2)) == report_palette.ABSTRACT
+            text = pixels[y : y + report_palette.LINE_PX, x + report_palette.SWATCH : lay.width]
+            assert (text == report_palette.INK).all(axis=2).sum() > 20, kind  # the words are there
 
 
-def caption_ink_rows(pixels: np.ndarray, lay: report.FrameLayout) -> list[int]:
+def caption_ink_rows(pixels: np.ndarray, lay: report_frames.FrameLayout) -> list[int]:
     """For each caption line, the number of ink pixels in its band."""
     bands = []
     for i in range(lay.caption_lines):
-        y = report.MARGIN + i * report.LINE_PX
-        bands.append(int((pixels[y : y + report.LINE_PX] == report.INK).all(axis=2).sum()))
+        y = report_palette.MARGIN + i * report_palette.LINE_PX
+        bands.append(
+            int((pixels[y : y + report_palette.LINE_PX] == report_palette.INK).all(axis=2).sum())
+        )
     return bands
 
 
 def test_the_caption_stays_at_its_size_on_a_small_map_and_wraps_on_a_tiny_one() -> None:
-    run = report.Run(GridGeometry(5, 5), frozenset({12}))
+    run = report_run.Run(GridGeometry(5, 5), frozenset({12}))
     run.sim = {k: {"step": str(k)} for k in range(1001)}
     run.exact = {1000: frozenset({0, 1, 2, 3, 4, 5, 6, 7, 8, 9, 10})}
     run.abstract = {1000: frozenset(range(12))}
-    lay = report.FramePainter(run, 16).layout
-    words = report.caption_words(1000, 11, 12)
-    lines = report.wrap(words, lay.width - 2 * report.MARGIN)
+    lay = report_frames.FramePainter(run, 16).layout
+    words = report_frames.caption_words(1000, 11, 12)
+    lines = report_frames.wrap(words, lay.width - 2 * report_palette.MARGIN)
     assert lay.width >= 5 * 16 + 1 and lay.caption_lines == len(lines)
     for line in lines:
-        used = sum(report.text_px(w) for w in line) + report.WORD_GAP * (len(line) - 1)
-        assert used <= lay.width - 2 * report.MARGIN
-    frame = report.render_frame(run, 1000, 16)
+        used = sum(report_frames.text_px(w) for w in line) + report_palette.WORD_GAP * (
+            len(line) - 1
+        )
+        assert used <= lay.width - 2 * report_palette.MARGIN
+    frame = report_frames.render_frame(run, 1000, 16)
     pixels = rgb(frame)
     assert all(n > 30 for n in caption_ink_rows(pixels, lay))
     # the last phrase's ink ends inside the canvas, not clipped at its edge
-    assert not (pixels[:, -report.MARGIN :] == report.INK).all(axis=2).any()
-    assert report.font().size == report.FONT_PX
+    assert not (pixels[:, -report_palette.MARGIN :] == report_palette.INK).all(axis=2).any()
+    assert report_frames.font().size == report_palette.FONT_PX
     # a single cell at 4 px: the caption takes more lines, the frame grows, nothing shrinks
-    tiny = report.Run(GridGeometry(1, 1), frozenset())
+    tiny = report_run.Run(GridGeometry(1, 1), frozenset())
     tiny.sim = {0: {"step": "0"}, 10**7: {"step": str(10**7)}}
-    tiny_lay = report.FramePainter(tiny, 4).layout
+    tiny_lay = report_frames.FramePainter(tiny, 4).layout
     assert tiny_lay.caption_lines > lay.caption_lines == 1
-    assert tiny_lay.grid_top == report.MARGIN * 2 + tiny_lay.caption_lines * report.LINE_PX
-    tiny_pixels = rgb(report.render_frame(tiny, 10**7, 4))
+    assert (
+        tiny_lay.grid_top
+        == report_palette.MARGIN * 2 + tiny_lay.caption_lines * report_palette.LINE_PX
+    )
+    tiny_pixels = rgb(report_frames.render_frame(tiny, 10**7, 4))
     assert all(n > 10 for n in caption_ink_rows(tiny_pixels, tiny_lay))
 
 
 def test_wrapping_never_needs_more_lines_for_narrower_phrases() -> None:
-    wide = report.caption_words(88888, 888, 888)
+    wide = report_frames.caption_words(88888, 888, 888)
     for width in range(40, 400, 7):
-        most = len(report.wrap(wide, width))
+        most = len(report_frames.wrap(wide, width))
         for step, n in ((0, 0), (7, 3), (1234, 56), (88888, 888)):
-            assert len(report.wrap(report.caption_words(step, n, n), width)) <= most
+            assert len(report_frames.wrap(report_frames.caption_words(step, n, n), width)) <= most
 
 
 def test_gif_bytes_refuses_no_frames() -> None:
     with pytest.raises(ValueError, match="no frames"):
-        report.gif_bytes([], 10)
+        report_frames.gif_bytes([], 10)
 
 
 def test_the_plot_is_a_png_of_its_size_with_the_series_the_threshold_and_predicates() -> None:
-    data = report.render_plot(small_run())
+    data = report_plot.render_plot(small_run())
     assert data.startswith(PNG)
     img = Image.open(io.BytesIO(data))
     assert img.format == "PNG" and img.size == (720, 320)
     colors = colours(rgb(img))
-    wanted = {report.THRESHOLD, report.EXACT, report.AGENT, report.UNKNOWN}
-    assert wanted | set(report.PREDICATES[:2]) <= colors
+    wanted = {
+        report_palette.THRESHOLD,
+        report_palette.EXACT,
+        report_palette.AGENT,
+        report_palette.UNKNOWN,
+    }
+    assert wanted | set(report_palette.PREDICATES[:2]) <= colors
     # no threshold and no predicates: only the series
     run = small_run()
     for values in run.executor.values():
         for key in [k for k in values if k.startswith(("holds:", "visits:", "threshold"))]:
             del values[key]
-    colors = colours(rgb(Image.open(io.BytesIO(report.render_plot(run)))))
-    assert report.THRESHOLD not in colors and report.PREDICATES[0] not in colors
-    assert {report.EXACT, report.AGENT} <= colors
+    colors = colours(rgb(Image.open(io.BytesIO(report_plot.render_plot(run)))))
+    assert report_palette.THRESHOLD not in colors and report_palette.PREDICATES[0] not in colors
+    assert {report_palette.EXACT, report_palette.AGENT} <= colors
 
 
-def write_bag(path: Path, run: report.Run) -> None:
+def write_bag(path: Path, run: report_run.Run) -> None:
     """``run``'s messages in a bag, as the simulator and the executor publish them."""
     from rclpy.serialization import serialize_message
 
@@ -308,9 +328,9 @@ def test_write_report_writes_frames_gif_and_plot_that_decode_to_the_run(tmp_path
     run = small_run()
     write_bag(tmp_path / "bag", run)
     files = report.write_report(tmp_path / "bag", tmp_path / "out", cell_px=PX, delay_cs=7)
-    loaded = report.load_run(read_bag(tmp_path / "bag"))
+    loaded = report_run.load_run(read_bag(tmp_path / "bag"))
     assert loaded.waypoint == run.waypoint and loaded.exact == run.exact
-    lay = report.FramePainter(run, PX).layout
+    lay = report_frames.FramePainter(run, PX).layout
     assert [f.name for f in files.frames] == ["step_00000.png", "step_00001.png"]
     frames = []
     for step, path in zip(run.steps, files.frames, strict=True):
@@ -318,7 +338,7 @@ def test_write_report_writes_frames_gif_and_plot_that_decode_to_the_run(tmp_path
         img = Image.open(path)
         assert img.format == "PNG" and img.size == lay.size
         pixels = rgb(img)
-        exact = {c for c in range(12) if at(pixels, lay.shade_pixel(c)) == report.EXACT}
+        exact = {c for c in range(12) if at(pixels, lay.shade_pixel(c)) == report_palette.EXACT}
         assert exact == run.exact[step]
         frames.append(pixels)
     data = files.gif.read_bytes()
@@ -366,16 +386,16 @@ def test_matplotlib_gets_a_private_folder_it_keeps_or_a_fresh_one(
 ) -> None:
     monkeypatch.setattr(tempfile, "tempdir", str(tmp_path))
     named = tmp_path / f"surveillance-report-matplotlib-{os.getuid()}"
-    folder = report.matplotlib_folder()
+    folder = report_plot.matplotlib_folder()
     assert folder == str(named) and named.stat().st_mode & 0o777 == 0o700
-    assert report.matplotlib_folder() == folder  # kept: the font list is made once
+    assert report_plot.matplotlib_folder() == folder  # kept: the font list is made once
     named.chmod(0o777)  # anyone may write a matplotlibrc there: not used
-    other = report.matplotlib_folder()
+    other = report_plot.matplotlib_folder()
     assert other != folder and Path(other).is_dir() and Path(other).parent == tmp_path
     named.chmod(0o700)
     named.rename(tmp_path / "elsewhere")
     named.symlink_to(tmp_path / "elsewhere")  # a link, wherever it points: not used
-    assert report.matplotlib_folder() not in (str(named), str(tmp_path / "elsewhere"))
+    assert report_plot.matplotlib_folder() not in (str(named), str(tmp_path / "elsewhere"))
 
 
 def test_the_summary_says_whether_the_spec_held() -> None:

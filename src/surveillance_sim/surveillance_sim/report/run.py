@@ -1,0 +1,171 @@
+"""A recorded run as the report reads it: per-step poses, beliefs and statuses from a bag.
+
+Frame t shows the messages stamped with step t: the simulator's agent pose and
+detection, and the executor's beliefs after its decision at t. A bag that is not a
+complete recording of a run is refused (:class:`~surveillance_sim.recording.bag.BagError`).
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from surveillance_msgs_py import topics
+from surveillance_msgs_py.convert import belief_cells, detection_cell, map_from_msg, pose_cell
+from surveillance_msgs_py.grid import GridGeometry, MessageError
+from surveillance_sim.recording.bag import Bag, BagError, BagMessage
+
+
+@dataclass
+class Run:
+    """What a bag says about a run, by step."""
+
+    geometry: GridGeometry
+    obstacles: frozenset[int]
+    agent: dict[int, int] = field(default_factory=dict)
+    seen: dict[int, int | None] = field(default_factory=dict)
+    truth: dict[int, int] = field(default_factory=dict)
+    waypoint: dict[int, int] = field(default_factory=dict)
+    exact: dict[int, frozenset[int]] = field(default_factory=dict)
+    abstract: dict[int, frozenset[int]] = field(default_factory=dict)
+    sim: dict[int, dict[str, str]] = field(default_factory=dict)
+    executor: dict[int, dict[str, str]] = field(default_factory=dict)
+    synthesis: dict[str, str] | None = None
+
+    @property
+    def steps(self) -> list[int]:
+        """Every step the simulator reported, in order."""
+        return sorted(self.sim)
+
+    def threshold(self) -> int | None:
+        """The K of the spec's ``G pK`` the executor reports, if any."""
+        for values in self.executor.values():
+            if values.get("threshold"):
+                return int(values["threshold"])
+        return None
+
+    def atoms(self) -> list[str]:
+        """The spec's predicates the executor reports on (``holds:ATOM``), in its order."""
+        keys = dict.fromkeys(key for values in self.executor.values() for key in values)
+        return [key.removeprefix("holds:") for key in keys if key.startswith("holds:")]
+
+    def label_cells(self) -> dict[str, frozenset[int]]:
+        """For each agent label of the spec (``goal``), the cells where it held in the run.
+
+        A label holds at a decision when its waypoint is in the label, so these are the
+        label's cells the agent was sent to; the bag has no list of the label's cells.
+        ``pK`` (a belief size) and negated labels say nothing of a cell.
+        """
+        out: dict[str, frozenset[int]] = {}
+        for atom in self.atoms():
+            if atom.startswith("!") or re.fullmatch(r"p\d+", atom):
+                continue
+            out[atom] = frozenset(
+                int(values["waypoint"])
+                for values in self.executor.values()
+                if values.get(f"holds:{atom}") == "True" and values.get("waypoint", "")
+            )
+        return out
+
+    def blocks(self) -> list[int]:
+        """Per cell, a number for the partition block the run's abstract beliefs put it in.
+
+        The bag does not hold the partition, but every abstract belief is a union of its
+        blocks: cells that are in the same abstract beliefs throughout the run are one
+        block as far as the run shows (blocks always seen together stay one). Obstacles
+        are -1.
+        """
+        cells = self.geometry.rows * self.geometry.cols
+        beliefs = sorted({b for b in self.abstract.values() if b}, key=sorted)
+        member = np.zeros((len(beliefs), cells), dtype=bool)
+        for i, belief in enumerate(beliefs):
+            member[i, list(belief)] = True
+        _, block = np.unique(member, axis=1, return_inverse=True)
+        out = [int(b) for b in np.asarray(block).reshape(-1)]
+        for cell in self.obstacles:
+            out[cell] = -1
+        return out
+
+
+def _topic(bag: Bag, name: str) -> str | None:
+    """The bag's topic for the suite's ``name`` (in the root or in one namespace)."""
+    exact = "/" + name
+    if exact in bag.topics:
+        return exact
+    found = sorted(t for t in bag.topics if t.endswith(exact))
+    return found[0] if found else None
+
+
+def _messages(bag: Bag, name: str) -> list[BagMessage]:
+    topic = _topic(bag, name)
+    return [] if topic is None else bag.on(topic)
+
+
+def _decode(bag: Bag, msg: BagMessage) -> Any:
+    try:
+        return msg.decode()
+    except Exception as exc:  # the CDR reader raises struct/index errors on damage
+        why = " ".join(str(exc).split())
+        raise BagError(
+            f"{bag.path}: {msg.topic}: damaged message, it does not decode: {why}"
+        ) from exc
+
+
+def load_run(bag: Bag) -> Run:
+    """The run a bag recorded; :class:`BagError` when it is not a recording of a run."""
+    if not bag.messages:
+        raise BagError(f"{bag.path}: the bag has no messages")
+    maps = _messages(bag, topics.MAP)
+    if not maps:
+        raise BagError(
+            f"{bag.path}: no message on {topics.MAP}: record the simulator's topics "
+            f"(the bag has {', '.join(sorted(bag.topics)) or 'no topics'})"
+        )
+    statuses = _messages(bag, topics.SIM_STATUS)
+    if not statuses:
+        raise BagError(f"{bag.path}: no message on {topics.SIM_STATUS}: the run has no steps")
+    current = topics.MAP
+    try:
+        geometry, obstacles = map_from_msg(_decode(bag, maps[-1]), frame=None)
+        run = Run(geometry, obstacles)
+
+        def status(msg: Any) -> tuple[int, dict[str, str]]:
+            values = _key_values(msg)
+            return int(values["step"]), values
+
+        readers: list[tuple[str, dict[int, Any], Callable[[Any], tuple[int, Any]]]] = [
+            (topics.SIM_STATUS, run.sim, status),
+            (topics.EXECUTOR_STATUS, run.executor, status),
+            (topics.AGENT_POSE, run.agent, lambda m: pose_cell(geometry, m)),
+            (topics.TARGET_TRUTH, run.truth, lambda m: pose_cell(geometry, m)),
+            (topics.WAYPOINT, run.waypoint, lambda m: pose_cell(geometry, m)),
+            (topics.DETECTION, run.seen, lambda m: detection_cell(geometry, m)),
+            (topics.BELIEF_EXACT, run.exact, lambda m: belief_cells(m, geometry.frame)),
+            (topics.BELIEF_ABSTRACT, run.abstract, lambda m: belief_cells(m, geometry.frame)),
+        ]
+        for current, into, read in readers:
+            for m in _messages(bag, current):
+                step, value = read(_decode(bag, m))
+                into[step] = value  # the last message of a step wins
+        current = topics.SYNTHESIS_SUMMARY
+        summaries = _messages(bag, current)
+        if summaries:
+            run.synthesis = _key_values(_decode(bag, summaries[-1]), stepped=False)
+    except (MessageError, KeyError, ValueError) as exc:
+        raise BagError(f"{bag.path}: {current}: {exc}") from exc
+    return run
+
+
+def _key_values(msg: Any, *, stepped: bool = True) -> dict[str, str]:
+    values = {str(kv.key): str(kv.value) for kv in msg.values}
+    if stepped and "step" not in values:
+        raise MessageError("values: expected a 'step' key")
+    return values
+
+
+#: What the legend shows, in order: (marker, colour, words); then one ``label`` entry
+#: per label of the spec, and ``truth`` only with --truth.
