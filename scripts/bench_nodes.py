@@ -29,7 +29,8 @@ from surveillance_msgs_py import topics
 from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 from surveillance_sim.harness.processes import NodeProcess
 from surveillance_sim.recording.bag import read_bag
-from surveillance_sim.report.cli import load_run, write_report
+from surveillance_sim.report.cli import write_report
+from surveillance_sim.report.run import load_run
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.loop import synthesize

@@ -172,7 +172,7 @@ def test_the_report_names_the_topic_of_a_message_that_breaks_the_conventions(
     from surveillance_msgs_py.convert import map_msg, pose_msg
     from surveillance_msgs_py.grid import GridGeometry
     from surveillance_msgs_py.status import to_status
-    from surveillance_sim.report.cli import load_run
+    from surveillance_sim.report.run import load_run
 
     g = GridGeometry(2, 3)
     qos = [make_qos(reliable=True, transient_local=False, depth=1)]
