@@ -1,7 +1,7 @@
 """The report's pictures and summary, drawn from a hand-made run and from a bag of it.
 
 Frames are checked pixel by pixel at known places (a cell's shade pixel, a marker's
-middle, the legend's swatches) against the colours of :data:`~surveillance_sim.report.palette.PALETTE`. The files
+middle, the legend's swatches) against the colours of the report's palette. The files
 :func:`report.write_report` writes are read back by their bytes (PNG and GIF
 signatures) and decoded with Pillow: the frames' pixels, the GIF's frame count, frame
 times, loop and pixels, the plot's size and colours.
