@@ -1,8 +1,12 @@
 """Parameter descriptors every node of the suite declares its parameters with.
 
 Each parameter has a type, a description and, for numbers, a range; all are read-only
-(a node reads them once, at start).
+(a node reads them once, at start). A node declares its table of
+:class:`~surveillance_msgs_py.param_table.Param` with :func:`declare_params`.
 """
+
+from collections.abc import Iterable
+from typing import Any
 
 from rcl_interfaces.msg import (
     FloatingPointRange,
@@ -14,9 +18,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from surveillance_msgs_py.grid import FRAME
-
-#: The largest value of an int32 parameter range.
-MAX_INT = 2**31 - 1
+from surveillance_msgs_py.param_table import MAX_INT, Param
 
 
 def int_param(description: str, low: int, high: int = MAX_INT) -> ParameterDescriptor:
@@ -74,3 +76,33 @@ def frame_param(node: Node) -> str:
     if not frame or frame.startswith("/") or any(c.isspace() for c in frame):
         raise ParameterException(f"{frame!r} is not a frame name", "frame_id")
     return frame
+
+
+def descriptor(param: Param) -> ParameterDescriptor:
+    """The read-only descriptor of ``param``: its type from the default, its range."""
+    value = param.default
+    if isinstance(value, bool):
+        return ParameterDescriptor(
+            type=ParameterType.PARAMETER_BOOL, description=param.description, read_only=True
+        )
+    if isinstance(value, int):
+        low = int(param.low if param.low is not None else -MAX_INT - 1)
+        high = int(param.high if param.high is not None else MAX_INT)
+        return int_param(param.description, low, high)
+    if isinstance(value, float):
+        assert param.low is not None and param.high is not None, param.name
+        return float_param(param.description, param.low, param.high)
+    if isinstance(value, str):
+        return str_param(param.description)
+    if value and isinstance(value[0], int):
+        return int_array_param(param.description)
+    return str_array_param(param.description)
+
+
+def declare_params(node: Node, table: Iterable[Param]) -> dict[str, Any]:
+    """Declare every parameter of ``table`` on ``node``; their values, by name."""
+    values: dict[str, Any] = {}
+    for param in table:
+        node.declare_parameter(param.name, param.default, descriptor(param))
+        values[param.name] = node.get_parameter(param.name).value
+    return values

@@ -25,7 +25,6 @@ from typing import Any
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import Trigger
@@ -37,15 +36,8 @@ from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import MessageError, step_stamp
 from surveillance_msgs_py.markers import truth_markers
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import (
-    MAX_INT,
-    float_param,
-    frame_param,
-    int_array_param,
-    int_param,
-    str_array_param,
-    str_param,
-)
+from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulator.simulated_game import (
@@ -55,7 +47,48 @@ from surveillance_sim.simulator.simulated_game import (
 )
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_counterexample
-from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
+from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
+
+WORLD_HELP = "surveillance-world/1 file to simulate, or a Nav2 map with 'overlay' (required)."
+
+#: The simulator's parameters besides the world's (:func:`world_params`).
+PARAMS = (
+    Param("policy", "evasive", f"Target policy: one of {', '.join(POLICIES)}."),
+    Param("seed", 0, "Seed of the target policy's random choices.", 0),
+    Param("goal_label", "", "Target label the 'goal' policy visits."),
+    Param("goal_cells", [0], "Cells the 'goal' policy visits when goal_label is empty."),
+    Param("counterexample", "", "'solve --json' output the 'replay' policy follows."),
+    Param("mode", "lockstep", "'lockstep' (step on each waypoint) or 'rate'."),
+    Param("rate_hz", 10.0, "Steps per second in rate mode.", 0.1, 1000.0),
+    Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
+    Param("truth_marker", True, "Publish the target's true cell on surveillance/markers."),
+    Param(
+        "executor",
+        "executor_node",
+        "The node whose waypoints drive the run (relative to this namespace); "
+        "waypoints are refused while another node publishes them. Empty: any.",
+    ),
+    Param(
+        "waypoint_timeout",
+        2.0,
+        "Lockstep: seconds to wait for a waypoint before stepping.",
+        0.01,
+        3600.0,
+    ),
+    Param(
+        "wait_subscribers",
+        0,
+        "Hold the initial state until the status has this many subscribers.",
+        0,
+        1000,
+    ),
+    Param(
+        "wait_nodes",
+        [""],
+        "Hold the initial state until these nodes (recorders) subscribe "
+        "to every per-step topic and every subscription listed there is matched.",
+    ),
+)
 
 
 class SimNode(Node):
@@ -63,67 +96,10 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_node")
-        p = self.declare_parameter
-        declare_world(
-            self,
-            world_help="surveillance-world/1 file to simulate, or a Nav2 map with 'overlay' "
-            "(required).",
-        )
-        p("policy", "evasive", str_param(f"Target policy: one of {', '.join(POLICIES)}."))
-        p("seed", 0, int_param("Seed of the target policy's random choices.", 0, MAX_INT))
-        p("goal_label", "", str_param("Target label the 'goal' policy visits."))
-        p(
-            "goal_cells",
-            [0],
-            int_array_param("Cells the 'goal' policy visits when goal_label is empty."),
-        )
-        p("counterexample", "", str_param("'solve --json' output the 'replay' policy follows."))
-        p("mode", "lockstep", str_param("'lockstep' (step on each waypoint) or 'rate'."))
-        p("rate_hz", 10.0, float_param("Steps per second in rate mode.", 0.1, 1000.0))
-        p("max_steps", 0, int_param("Stop after this many steps; 0 runs forever.", 0, MAX_INT))
-        p(
-            "truth_marker",
-            True,
-            ParameterDescriptor(
-                type=ParameterType.PARAMETER_BOOL,
-                description="Publish the target's true cell on surveillance/markers.",
-                read_only=True,
-            ),
-        )
-        p(
-            "executor",
-            "executor_node",
-            str_param(
-                "The node whose waypoints drive the run (relative to this namespace); "
-                "waypoints are refused while another node publishes them. Empty: any."
-            ),
-        )
-        p(
-            "waypoint_timeout",
-            2.0,
-            float_param("Lockstep: seconds to wait for a waypoint before stepping.", 0.01, 3600.0),
-        )
-        p(
-            "wait_subscribers",
-            0,
-            int_param(
-                "Hold the initial state until the status has this many subscribers.",
-                0,
-                1000,
-            ),
-        )
-        p(
-            "wait_nodes",
-            [""],
-            str_array_param(
-                "Hold the initial state until these nodes (recorders) subscribe "
-                "to every per-step topic and every subscription listed there is matched."
-            ),
-        )
-        get = self.get_parameter
-        self.wait_subscribers = int(get("wait_subscribers").value)
-        self.wait_nodes = {str(n) for n in get("wait_nodes").value if str(n)}
-        world = load_declared_world(self)
+        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS))
+        self.wait_subscribers = int(values["wait_subscribers"])
+        self.wait_nodes = {str(n) for n in values["wait_nodes"] if str(n)}
+        world = load_world(values)
         if world is None:
             raise InputError("world: the simulator needs a world file (parameter 'world')")
         self.game = world.to_game()
@@ -133,32 +109,32 @@ class SimNode(Node):
         self.geometry = world_geometry(world, frame_param(self))
         coords = [divmod(c, grid.cols) for c in self.cells]
         tree = None
-        cex_path = get("counterexample").value
+        cex_path = values["counterexample"]
         if cex_path:
             tree = load_counterexample(cex_path, self.game)
-        self.policy_name = str(get("policy").value)
+        self.policy_name = str(values["policy"])
         policy = make_policy(
             self.policy_name,
             self.game,
-            int(get("seed").value),
+            int(values["seed"]),
             coords,
-            goal_label=str(get("goal_label").value),
+            goal_label=str(values["goal_label"]),
             goal=(
-                self._goal_locations([int(c) for c in get("goal_cells").value])
+                self._goal_locations([int(c) for c in values["goal_cells"]])
                 if self.policy_name == "goal"
                 else ()
             ),
             counterexample=tree,
         )
-        mode = str(get("mode").value)
+        mode = str(values["mode"])
         if mode not in MODES:
             raise InputError(f"mode: expected 'lockstep' or 'rate', got '{mode}'")
-        self.timeout = float(get("waypoint_timeout").value)
-        self.executor_name = str(get("executor").value)
+        self.timeout = float(values["waypoint_timeout"])
+        self.executor_name = str(values["executor"])
         self.stepper = Stepper(
             Simulation(self.game, policy),
             mode=mode,
-            max_steps=int(get("max_steps").value),
+            max_steps=int(values["max_steps"]),
             ready=self._subscribed,
         )
         self._seen_publishers: tuple[float, list[str]] = (-1.0, [])
@@ -172,7 +148,7 @@ class SimNode(Node):
         self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
         self.pub_markers = (
             self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
-            if bool(get("truth_marker").value)
+            if bool(values["truth_marker"])
             else None
         )
         self.diagnostics = Diagnostics(self)
@@ -180,7 +156,7 @@ class SimNode(Node):
         self.waypoint_topic = sub.topic_name
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        period = 1.0 / float(get("rate_hz").value) if mode == "rate" else self.timeout
+        period = 1.0 / float(values["rate_hz"]) if mode == "rate" else self.timeout
         self.timer = self.create_timer(period, self._on_timer)
         self._act(self.stepper.start())
         self.get_logger().info(

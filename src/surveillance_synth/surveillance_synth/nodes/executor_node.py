@@ -40,12 +40,12 @@ from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.markers import layout_markers, step_markers
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import float_param, frame_param, int_param, str_param
+from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_strategy
 from surveillance_synth.model import bitset
-from surveillance_synth.nodes.world_params import declare_world, load_declared_world, world_geometry
 from surveillance_synth.runtime.evidence import NOT_ERRORS, StepPairing
 from surveillance_synth.runtime.execution import (
     FAULTS,
@@ -54,6 +54,7 @@ from surveillance_synth.runtime.execution import (
     Decision,
     Executor,
 )
+from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
 
 PENDING_LIMIT = 16
 #: Messages taken from a subscription's queue in one callback.
@@ -79,59 +80,58 @@ def _passed(data: bytes, last: int | None) -> bool:
     return step < last or (step == last and last > 0)
 
 
+WORLD_HELP = (
+    "Optional: the strategy's world file, or a Nav2 map with 'overlay'; "
+    "gives the geometry (a map of another resolution or origin is refused)."
+)
+
+#: The executor's parameters besides the world's (:func:`world_params`).
+PARAMS = (
+    Param("strategy", "", "surveillance-strategy/1 file to run (required)."),
+    Param("max_step_gap", 100, "A step this far past the last one is implausible and refused.", 1),
+    Param(
+        "recovery_states",
+        RECOVERY_STATES,
+        "Lost: belief states a search for a way back may explore; 0: none.",
+        0,
+    ),
+    Param(
+        "recovery_seconds",
+        RESOLVE_SECONDS,
+        "Lost: seconds a synthesis from the current belief may take; 0: none.",
+        0.0,
+        600.0,
+    ),
+)
+
+
 class ExecutorNode(Node):
     """Strategy, exact and abstract belief, waypoints and faults over DDS."""
 
     def __init__(self) -> None:
         super().__init__("executor_node")
-        self.declare_parameter(
-            "strategy", "", str_param("surveillance-strategy/1 file to run (required).")
-        )
-        self.declare_parameter(
-            "max_step_gap",
-            100,
-            int_param("A step this far past the last one is implausible and refused.", 1),
-        )
-        declare_world(
-            self,
-            world_help="Optional: the strategy's world file, or a Nav2 map with 'overlay'; "
-            "gives the geometry (a map of another resolution or origin is refused).",
-        )
+        values = declare_params(self, (*PARAMS, *world_params(WORLD_HELP)))
         self.frame = frame_param(self)
-        self.declare_parameter(
-            "recovery_states",
-            RECOVERY_STATES,
-            int_param("Lost: belief states a search for a way back may explore; 0: none.", 0),
-        )
-        self.declare_parameter(
-            "recovery_seconds",
-            RESOLVE_SECONDS,
-            float_param(
-                "Lost: seconds a synthesis from the current belief may take; 0: none.", 0.0, 600.0
-            ),
-        )
-        path = str(self.get_parameter("strategy").value)
+        path = str(values["strategy"])
         if not path:
             raise InputError("strategy: the executor needs a strategy file (parameter 'strategy')")
-        self.max_gap = int(self.get_parameter("max_step_gap").value)
+        self.max_gap = int(values["max_step_gap"])
         self.runner = Executor(load_strategy(path))
-        self.runner.recovery_states = int(self.get_parameter("recovery_states").value)
-        self.runner.resolve_seconds = float(self.get_parameter("recovery_seconds").value)
+        self.runner.recovery_states = int(values["recovery_states"])
+        self.runner.resolve_seconds = float(values["recovery_seconds"])
         self.pairing = StepPairing(self.runner, max_gap=self.max_gap, pending_limit=PENDING_LIMIT)
         game = self.runner.game
         self.cells = game.grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
         self.geometry: GridGeometry | None = None
         self.obstacles: frozenset[int] = frozenset()
-        world = load_declared_world(self)
+        world = load_world(values)
         if world is not None:
             if not world.to_game().same_as(game):
-                raise InputError(
-                    f"world: {self.get_parameter('world').value} is not the strategy's game"
-                )
+                raise InputError(f"world: {values['world']} is not the strategy's game")
             self.geometry = world_geometry(world, self.frame)
             self.obstacles = world.grid.obstacles
-        cell = float(self.get_parameter("cell_size").value) or 1.0
+        cell = float(values["cell_size"]) or 1.0
         self.expected = (
             (self.geometry.cell_size, self.geometry.origin) if self.geometry else (cell, (0.0, 0.0))
         )

@@ -5,54 +5,58 @@ names its ``surveillance-overlay/1`` file (:mod:`surveillance_synth.formats.nav2
 ``cell_size`` is the cell in metres: for a map, the cell it is down-sampled to; for a
 world, it must agree with the world's own ``geometry`` when the world gives one. The
 geometry in the map frame (cell size and origin) goes into every message.
+
+ROS-free: the parameters are a table (:func:`world_params`) that a node of either
+package declares with :func:`surveillance_msgs_py.params.declare_params`, and
+:func:`load_world` turns their values into the world.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
-
-from rclpy.node import Node
+from typing import Any
 
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_msgs_py.params import float_param, str_param
+from surveillance_msgs_py.param_table import Param
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import MapOptions, load_world_or_map
 from surveillance_synth.formats.world_file import World
 
 
-def declare_world(node: Node, *, world_help: str) -> None:
-    """Declare ``world``, ``overlay``, ``cell_size``, ``block_fraction`` and ``unknown``."""
-    node.declare_parameter("world", "", str_param(world_help))
-    node.declare_parameter(
-        "overlay",
-        "",
-        str_param("surveillance-overlay/1 file: 'world' is then a Nav2 / map_server map YAML."),
-    )
-    node.declare_parameter(
-        "cell_size",
-        0.0,
-        float_param(
+def world_params(world_help: str) -> tuple[Param, ...]:
+    """``world``, ``overlay``, ``cell_size``, ``block_fraction`` and ``unknown``."""
+    return (
+        Param("world", "", world_help),
+        Param(
+            "overlay",
+            "",
+            "surveillance-overlay/1 file: 'world' is then a Nav2 / map_server map YAML.",
+        ),
+        Param(
+            "cell_size",
+            0.0,
             "Metres a cell: a map's cells, or the world's (0: the world's geometry, else 1).",
             0.0,
             1000.0,
         ),
-    )
-    node.declare_parameter(
-        "block_fraction",
-        0.0,
-        float_param("A map: a cell is blocked above this share of bad pixels.", 0.0, 0.999),
-    )
-    node.declare_parameter(
-        "unknown", "blocked", str_param("A map: unknown space is 'blocked' or 'free'.")
+        Param(
+            "block_fraction",
+            0.0,
+            "A map: a cell is blocked above this share of bad pixels.",
+            0.0,
+            0.999,
+        ),
+        Param("unknown", "blocked", "A map: unknown space is 'blocked' or 'free'."),
     )
 
 
-def load_declared_world(node: Node) -> World | None:
-    """The world the parameters name (None when ``world`` is empty); one-line errors."""
-    path = str(node.get_parameter("world").value)
-    overlay = str(node.get_parameter("overlay").value)
-    cell = float(node.get_parameter("cell_size").value)
-    unknown = str(node.get_parameter("unknown").value)
+def load_world(values: Mapping[str, Any]) -> World | None:
+    """The world the parameters' ``values`` name (None when ``world`` is empty); one-line errors."""
+    path = str(values["world"])
+    overlay = str(values["overlay"])
+    cell = float(values["cell_size"])
+    unknown = str(values["unknown"])
     if unknown not in ("blocked", "free"):
         raise InputError(f"unknown: expected 'blocked' or 'free', got {unknown!r}")
     if not path:
@@ -61,10 +65,7 @@ def load_declared_world(node: Node) -> World | None:
         return None
     if overlay:
         options = MapOptions(
-            Path(overlay),
-            cell or 1.0,
-            float(node.get_parameter("block_fraction").value),
-            unknown == "free",
+            Path(overlay), cell or 1.0, float(values["block_fraction"]), unknown == "free"
         )
         return load_world_or_map(path, options)
     world = load_world_or_map(path)
