@@ -6,6 +6,7 @@ to show that :meth:`BagWriter.flush` puts messages on disk before the bag is clo
 
 from __future__ import annotations
 
+import os
 import random
 import resource
 import shutil
@@ -19,6 +20,7 @@ import pytest
 from mcap.records import Message
 from mcap.stream_reader import StreamReader
 
+from surveillance_msgs_py import exit_status
 from surveillance_sim.recording.bag import (
     BagError,
     BagWriter,
@@ -296,3 +298,170 @@ def test_recovery_onto_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None
     assert done.returncode == 2, done.stderr
     assert done.stderr.count("\n") == 1 and "cannot write the recovered bag" in done.stderr
     assert sorted(p.name for p in tmp_path.iterdir()) == ["b", "killed"]
+
+
+def run_recover(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    """``recover_bag ARGS`` as a subprocess; a hang fails the test instead of hanging CI."""
+    return subprocess.run(
+        [sys.executable, "-m", "surveillance_sim.recording.bag", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def listing(folder: Path) -> list[tuple[str, int, str]]:
+    """Name, mode and link target of each entry: what "input untouched" compares."""
+    return sorted(
+        (p.name, p.lstat().st_mode, str(p.readlink()) if p.is_symlink() else "")
+        for p in folder.iterdir()
+    )
+
+
+def _killed_sqlite3(folder: Path) -> Path:
+    """A sqlite3 storage file as a killed recorder leaves it (its messages committed)."""
+    w = write(folder / "b", "sqlite3", list(range(1, 21)), close=False)
+    w.flush()
+    (folder / "killed").mkdir()
+    shutil.copy(folder / "b" / "b.db3", folder / "killed" / "x.db3")
+    w.close()
+    return folder / "killed" / "x.db3"
+
+
+DB3, MCAP = "a sqlite3 storage file (a regular file)", "an MCAP storage file (a regular file)"
+
+
+@pytest.mark.parametrize(
+    ("name", "words"),
+    [
+        ("x.db3 -> /dev/zero", f"x.db3: expected {DB3}, this is a device"),
+        ("x.mcap fifo", f"x.mcap: expected {MCAP}, this is a FIFO"),
+        ("x.db3 fifo", f"x.db3: expected {DB3}, this is a FIFO"),
+        ("x.db3-journal fifo", "x.db3-journal: expected a sqlite3 journal file (a regular file)"),
+        ("x.mcap folder", f"x.mcap: expected {MCAP}, this is a directory"),
+    ],
+)
+def test_recover_bag_refuses_what_is_not_a_regular_file(
+    tmp_path: Path, name: str, words: str
+) -> None:
+    """Red team: a link to /dev/zero was copied until the disk was full, a FIFO blocked the
+    open forever or ended in shutil.SpecialFileError. Now: one line, exit 2, no output."""
+    src = tmp_path / "killed"
+    if name.startswith("x.db3-journal"):
+        _killed_sqlite3(tmp_path)
+        os.mkfifo(src / "x.db3-journal")
+    else:
+        src.mkdir()
+        if name.endswith("/dev/zero"):
+            (src / "x.db3").symlink_to("/dev/zero")
+        elif name.endswith("folder"):
+            (src / "x.mcap").mkdir()
+        else:
+            os.mkfifo(src / name.split(maxsplit=1)[0])
+    before = listing(src)
+    done = run_recover(src)
+    assert done.returncode == exit_status.BAD_INPUT, done.stderr
+    assert done.stderr.count("\n") == 1 and words in done.stderr, done.stderr
+    assert done.stderr.startswith(f"recover_bag: error: {src}/x."), done.stderr
+    assert listing(src) == before
+    assert not (tmp_path / "killed-recovered").exists()
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_recover_bag_refuses_a_storage_file_beyond_its_bound(tmp_path: Path, storage: str) -> None:
+    w = write(tmp_path / "b", storage, list(range(1, 201)), close=False)
+    w.flush()
+    shutil.copytree(tmp_path / "b", tmp_path / "killed")
+    w.close()
+    size = (tmp_path / "killed" / f"b.{'mcap' if storage == 'mcap' else 'db3'}").stat().st_size
+    with pytest.raises(BagError, match=rf"of {size} bytes, at most 1000$"):
+        recover_bag(tmp_path / "killed", tmp_path / "r", max_bytes=1000)
+    assert not (tmp_path / "r").exists()
+    assert len(recover_bag(tmp_path / "killed", tmp_path / "r", max_bytes=size).messages) == 200
+    (tmp_path / "big").mkdir()
+    (tmp_path / "big" / "x.mcap").write_bytes(b"")
+    os.truncate(tmp_path / "big" / "x.mcap", 3 * 2**20)
+    done = run_recover(tmp_path / "big", "--max-mb", "2")
+    assert done.returncode == 2 and f"of {3 * 2**20} bytes, at most {2 * 2**20}" in done.stderr
+    done = run_recover(tmp_path / "big", "--max-mb", "0")
+    assert done.returncode == 2 and "--max-mb: expected a positive number" in done.stderr
+
+
+@pytest.mark.parametrize(
+    ("qos", "words"),
+    [
+        ("[{history: 1", "offered_qos_profiles:1:13: malformed YAML"),
+        ("- &a {}\n- *a\n", "aliases (*name) are not allowed"),
+        ("[1, 2]", "expected a list of QoS profiles (mappings)"),
+        ("[{history: 1}]", "not a QoS profile: KeyError"),
+    ],
+)
+def test_recover_bag_refuses_a_db3_whose_qos_profiles_are_not_yaml(
+    tmp_path: Path, qos: str, words: str
+) -> None:
+    """Red team: a db3 whose offered_qos_profiles is not YAML ended in rosbags' ReaderError."""
+    db3 = _killed_sqlite3(tmp_path)
+    with sqlite3.connect(db3) as db:
+        db.execute("UPDATE topics SET offered_qos_profiles = ?", (qos,))
+    before = db3.read_bytes()
+    done = run_recover(tmp_path / "killed")
+    assert done.returncode == exit_status.BAD_INPUT, done.stderr
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert f"{db3}: topic /s: offered_qos_profiles" in done.stderr and words in done.stderr
+    assert db3.read_bytes() == before
+    assert not (tmp_path / "killed-recovered").exists()
+
+
+def test_read_bag_reads_metadata_bounded_and_strict(tmp_path: Path) -> None:
+    """``metadata.yaml`` is read through the bounded reader before rosbags reads it."""
+    write(tmp_path / "good", "mcap", [1, 2, 3])
+    meta = (tmp_path / "good" / "metadata.yaml").read_text()
+    alias = meta.replace("message_count: 3\n  relative", "message_count: &n 3\n  x: *n\n  relative")
+    cases = {
+        "alias": (alias, "aliases (*name) are not allowed"),
+        "deep": (meta + "  deep: " + "[" * 40 + "]" * 40 + "\n", "nested deeper than 32 levels"),
+        "big": (meta + "#" * (2 * 2**20), "bag metadata of "),
+        "names": (
+            meta.replace("  - good.mcap", "  - [good.mcap]"),
+            "relative_file_paths: expected a list of file names",
+        ),
+        "qos": (
+            meta.replace("      - avoid_ros", "      - 7\n      - avoid_ros"),
+            "offered_qos_profiles: expected a list of QoS profiles",
+        ),
+        "dir": (
+            meta.replace("  - good.mcap", "  - .."),
+            "expected a storage file (a regular file), this is a directory",
+        ),
+    }
+    for name, (text, words) in cases.items():
+        shutil.copytree(tmp_path / "good", tmp_path / name)
+        (tmp_path / name / "metadata.yaml").write_text(text)
+        with pytest.raises(BagError) as info:
+            read_bag(tmp_path / name)
+        assert words in str(info.value) and "\n" not in str(info.value), (name, info.value)
+        assert f"{tmp_path / name}" in str(info.value), name
+    assert len(read_bag(tmp_path / "good").messages) == 3
+
+
+def test_recover_bag_refuses_an_mcap_channel_whose_qos_profiles_are_not_yaml(
+    tmp_path: Path,
+) -> None:
+    from mcap.writer import Writer
+
+    (tmp_path / "killed").mkdir()
+    path = tmp_path / "killed" / "x.mcap"
+    with path.open("wb") as stream:
+        out = Writer(stream)
+        out.start(profile="ros2")
+        schema = out.register_schema(STATUS, "ros2msg", b"")
+        qos = {"offered_qos_profiles": "- &a {}\n- *a\n"}
+        channel = out.register_channel("/s", "cdr", schema, metadata=qos)
+        out.add_message(channel, log_time=1, data=status_cdr(0), publish_time=1)
+        out.finish()
+    done = run_recover(tmp_path / "killed")
+    assert done.returncode == exit_status.BAD_INPUT, done.stderr
+    assert done.stderr.count("\n") == 1, done.stderr
+    assert f"{path}: channel /s: offered_qos_profiles:" in done.stderr
+    assert "aliases (*name) are not allowed" in done.stderr

@@ -11,20 +11,29 @@ order every reader gives back) and :meth:`BagWriter.flush` puts everything recei
 into the storage file. :func:`read_bag` rejects what is not a complete bag (no folder, no
 or broken ``metadata.yaml``, a storage file cut short or overwritten, counts that disagree
 with the metadata) with one :class:`BagError` line.
+
+A bag comes from outside: ``metadata.yaml`` is read through
+:mod:`surveillance_synth.formats.bounded` (at most :data:`MAX_METADATA_BYTES`, YAML without
+aliases, nesting and nodes bounded) before rosbags reads it, and every storage file (and
+sqlite3 journal) must be a regular file of at most ``max_bytes`` (a FIFO, a device or a
+link to one is refused before it is opened, so nothing waits on it or reads it forever).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import logging
+import os
 import shutil
 import sqlite3
+import stat
 import sys
 import tempfile
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
-from pathlib import Path
-from typing import Any
+from pathlib import Path, PurePath
+from typing import IO, Any
 
 from mcap.exceptions import EndOfFile, InvalidMagic, UnsupportedCompressionError
 from mcap.records import Channel as McapChannel
@@ -48,6 +57,8 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.formats.bounded import load_yaml, read_text
+from surveillance_synth.formats.errors import InputError
 
 log = logging.getLogger(__name__)
 
@@ -57,9 +68,94 @@ STORAGES = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
 #: The largest QoS duration rosbag2 writes ("infinite").
 INFINITE = QosTime(sec=2**31 - 1, nsec=2**32 - 1)
 
+#: Largest ``metadata.yaml`` read (bytes). YAML is parsed in pure Python, about 1 MB a
+#: second, and rosbags parses it once more; a bag of 500 topics needs about 600 kB.
+MAX_METADATA_BYTES = 2 * 2**20
+#: Largest ``offered_qos_profiles`` text of one topic (bytes; one publisher's is 500).
+MAX_QOS_BYTES = 64 * 2**10
+#: Largest storage file :func:`read_bag` reads and :func:`recover_bag` recovers (bytes).
+MAX_STORAGE_BYTES = 4 * 2**30
+#: Where rosbag2 keeps a topic's QoS profiles in an MCAP channel's metadata.
+_QOS_KEY = "offered_qos_profiles"
+
 
 class BagError(Exception):
     """A bag that cannot be written or read; the message is one line naming the bag."""
+
+
+def _kind(mode: int) -> str:
+    if stat.S_ISDIR(mode):
+        return "a directory"
+    if stat.S_ISFIFO(mode):
+        return "a FIFO"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "a socket" if stat.S_ISSOCK(mode) else "not a regular file"
+
+
+def _check_regular(info: os.stat_result, path: Path, what: str, limit: int) -> None:
+    """Refuse ``path`` unless ``info`` is a regular file of at most ``limit`` bytes."""
+    if not stat.S_ISREG(info.st_mode):
+        raise BagError(f"{path}: expected {what} (a regular file), this is {_kind(info.st_mode)}")
+    if info.st_size > limit:
+        raise BagError(f"{path}: {what} of {info.st_size} bytes, at most {limit}")
+
+
+def _stat_regular(path: Path, what: str, limit: int) -> os.stat_result:
+    """``path``'s status (links followed), refused unless a regular file within ``limit``."""
+    try:
+        info = path.stat()
+    except ValueError:  # a NUL in the name
+        raise BagError(f"{path!r}: cannot read {what}: a NUL character in the name") from None
+    except OSError as exc:
+        raise BagError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+    _check_regular(info, path, what, limit)
+    return info
+
+
+@contextlib.contextmanager
+def _open_regular(path: Path, what: str, limit: int) -> Iterator[tuple[IO[bytes], int]]:
+    """``path`` open for reading, and its size; refused unless a regular file within ``limit``.
+
+    Opened without waiting (``O_NONBLOCK``: a FIFO does not block the open) and checked on
+    the open file, so a path swapped after a check is still refused.
+    """
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK | os.O_CLOEXEC)
+    except OSError as exc:
+        raise BagError(f"{path}: cannot read {what}: {exc.strerror or exc}") from None
+    try:
+        info = os.fstat(fd)
+        _check_regular(info, path, what, limit)
+        os.set_blocking(fd, True)
+        stream = os.fdopen(fd, "rb")
+    except BaseException:
+        os.close(fd)
+        raise
+    with stream:
+        yield stream, info.st_size
+
+
+def _qos(raw: Any, where: str) -> list[Qos]:
+    """``offered_qos_profiles`` as rosbag2 stores it (YAML text, or a list), read bounded."""
+    if raw is None or raw in ("", []):
+        return []
+    items = raw
+    if isinstance(raw, str):
+        if len(raw) > MAX_QOS_BYTES:
+            raise BagError(f"{where}: {len(raw)} characters, at most {MAX_QOS_BYTES}")
+        try:
+            items = load_yaml(raw, where)
+        except InputError as exc:
+            raise BagError(str(exc)) from None
+    if not isinstance(items, list) or not all(isinstance(item, dict) for item in items):
+        raise BagError(f"{where}: expected a list of QoS profiles (mappings)")
+    try:
+        return parse_qos(items)
+    except Exception as exc:  # rosbags indexes the profiles unchecked
+        raise BagError(
+            f"{where}: not a QoS profile: {type(exc).__name__}: {_one_line(exc)}"
+        ) from None
 
 
 def typestore() -> Typestore:
@@ -228,12 +324,19 @@ class Bag:
         return self.messages[-1].timestamp - self.messages[0].timestamp
 
 
-def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
+def read_bag(
+    path: Path | str,
+    topics: Iterable[str] | None = None,
+    *,
+    max_bytes: int = MAX_STORAGE_BYTES,
+) -> Bag:
     """Read the bag at ``path`` (its folder or its ``metadata.yaml``), checking it is whole.
 
     Only ``topics`` are kept when given. Raises :class:`BagError` for a missing or empty
     folder, a broken ``metadata.yaml``, a storage file cut short or damaged, or message
-    counts that disagree with the metadata.
+    counts that disagree with the metadata; and, before rosbags opens anything, for a
+    ``metadata.yaml`` beyond :data:`MAX_METADATA_BYTES` or its bounds on YAML, or a storage
+    file it names that is not a regular file of at most ``max_bytes``.
     """
     p = Path(path)
     if p.name == "metadata.yaml":
@@ -242,11 +345,12 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
         raise BagError(f"{p}: no such bag")
     if not p.is_dir():
         raise BagError(f"{p}: a rosbag2 bag is a folder with metadata.yaml, this is a file")
-    if not (p / "metadata.yaml").is_file():
+    if not (p / "metadata.yaml").exists():
         listing = sorted(x.name for x in p.iterdir())
         what = "empty folder" if not listing else f"it holds {', '.join(listing[:4])}"
         hint = "; was the recorder killed? recover_bag makes a bag of it" if listing else ""
         raise BagError(f"{p}: not a finished bag: no metadata.yaml ({what}){hint}")
+    _check_metadata(p / "metadata.yaml", max_bytes)
     wanted = None if topics is None else set(topics)
     storage = "mcap" if any(p.glob("*.mcap")) else "sqlite3"
     try:
@@ -279,6 +383,34 @@ def read_bag(path: Path | str, topics: Iterable[str] | None = None) -> Bag:
     return bag
 
 
+def _check_metadata(meta: Path, max_bytes: int) -> None:
+    """Refuse a ``metadata.yaml`` rosbags should not read, or storage files it should not open.
+
+    The file is read bounded and strict (:mod:`surveillance_synth.formats.bounded`); the
+    storage files it names (as rosbags finds them: by name, in the bag's folder) must be
+    regular files of at most ``max_bytes``; each topic's QoS profiles must be YAML.
+    """
+    _stat_regular(meta, "bag metadata", MAX_METADATA_BYTES)
+    try:
+        data = load_yaml(read_text(meta, "bag metadata", limit=MAX_METADATA_BYTES), str(meta))
+    except InputError as exc:
+        raise BagError(str(exc)) from None
+    info = data.get("rosbag2_bagfile_information") if isinstance(data, dict) else None
+    if not isinstance(info, dict):
+        raise BagError(f"{meta}: expected a mapping 'rosbag2_bagfile_information'")
+    names = info.get("relative_file_paths")
+    if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
+        raise BagError(f"{meta}: relative_file_paths: expected a list of file names")
+    for name in names:
+        _stat_regular(meta.parent / PurePath(name).name, "a storage file", max_bytes)
+    entries = info.get("topics_with_message_count")
+    for k, entry in enumerate(entries if isinstance(entries, list) else []):
+        topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
+        if isinstance(topic, dict):
+            where = f"{meta}: topics_with_message_count[{k}]: offered_qos_profiles"
+            _qos(topic.get("offered_qos_profiles"), where)
+
+
 def _check_counts(bag: Bag, wanted: set[str] | None) -> None:
     got: dict[str, int] = {}
     for m in bag.messages:
@@ -298,35 +430,43 @@ def _one_line(exc: BaseException) -> str:
     return text or type(exc).__name__
 
 
-def _recover_mcap(path: Path) -> tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]:
+_Found = tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]
+
+
+def _recover_mcap(path: Path, max_bytes: int) -> _Found:
     """Every whole record of an MCAP file, up to where it ends or is damaged.
 
     The ``mcap`` library's stream reader reads the records (chunks opened, compressed or
     not, their CRCs checked); a record cut short or damaged ends the recovery there, and
-    what came before it is kept.
+    what came before it is kept. ``path`` must be a regular file of at most ``max_bytes``.
     """
+    with _open_regular(path, "an MCAP storage file", max_bytes) as (stream, size):
+        return _mcap_records(path, stream, size)
+
+
+def _mcap_records(path: Path, stream: IO[bytes], size: int) -> _Found:
     schemas: dict[int, str] = {}
     channels: dict[int, tuple[str, str]] = {}
     topics: dict[str, tuple[str, list[Qos]]] = {}
     messages: list[BagMessage] = []
-    size = path.stat().st_size
     damage = ""
     try:
-        with path.open("rb") as stream:
-            reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
-            for record in reader.records:
-                if isinstance(record, McapSchema):
-                    schemas[record.id] = record.name
-                elif isinstance(record, McapChannel):
-                    msgtype = schemas[record.schema_id]
-                    channels[record.id] = (record.topic, msgtype)
-                    meta = record.metadata.get("offered_qos_profiles", "")
-                    topics[record.topic] = (msgtype, parse_qos(meta) if meta else [])
-                elif isinstance(record, McapMessage):
-                    on, msgtype = channels[record.channel_id]
-                    messages.append(BagMessage(on, msgtype, record.log_time, bytes(record.data)))
+        reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
+        for record in reader.records:
+            if isinstance(record, McapSchema):
+                schemas[record.id] = record.name
+            elif isinstance(record, McapChannel):
+                msgtype = schemas[record.schema_id]
+                channels[record.id] = (record.topic, msgtype)
+                where = f"{path}: channel {record.topic}: offered_qos_profiles"
+                topics[record.topic] = (msgtype, _qos(record.metadata.get(_QOS_KEY), where))
+            elif isinstance(record, McapMessage):
+                on, msgtype = channels[record.channel_id]
+                messages.append(BagMessage(on, msgtype, record.log_time, bytes(record.data)))
     except EndOfFile:
         pass  # the record the recorder was writing when it stopped
+    except BagError as exc:  # a channel's QoS profiles
+        damage = str(exc)
     except InvalidMagic:
         raise BagError(f"{path}: not an MCAP file") from None
     except UnsupportedCompressionError as exc:
@@ -340,41 +480,78 @@ def _recover_mcap(path: Path) -> tuple[dict[str, tuple[str, list[Qos]]], list[Ba
     return topics, messages
 
 
-def _recover_sqlite3(path: Path) -> tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]:
+def _recover_sqlite3(path: Path, max_bytes: int) -> _Found:
+    """The committed rows of a sqlite3 storage file (read from a copy; the input is untouched).
+
+    The file and its journal files must be regular files of at most ``max_bytes`` in all,
+    and the temporary folder must have room for the copy.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         # a copy with its journal: opening it rolls back the transaction left open
+        left = max_bytes
         for extra in ("", "-journal", "-wal", "-shm"):
             side = path.with_name(path.name + extra)
-            if side.exists():
-                shutil.copy(side, Path(tmp) / side.name)
+            if extra and not side.exists():
+                continue
+            left -= _copy_regular(side, Path(tmp) / side.name, left)
         db = sqlite3.connect(Path(tmp) / path.name)
         try:
-            rows = db.execute("SELECT id, name, type, offered_qos_profiles FROM topics")
-            ids = {}
-            topics: dict[str, tuple[str, list[Qos]]] = {}
-            for tid, name, msgtype, qos in rows.fetchall():
-                ids[tid] = (name, msgtype)
-                topics[name] = (msgtype, parse_qos(qos) if qos else [])
-            messages = [
-                BagMessage(*ids[tid], int(stamp), bytes(data))
-                for tid, stamp, data in db.execute(
-                    "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id"
-                )
-            ]
+            return _sqlite3_rows(path, db)
         except (sqlite3.Error, KeyError) as exc:
             raise BagError(f"{path}: damaged sqlite3 file: {_one_line(exc)}") from exc
         finally:
             db.close()
+
+
+def _copy_regular(src: Path, dst: Path, limit: int) -> int:
+    """Copy the regular file ``src`` (at most ``limit`` bytes) to ``dst``; the bytes copied."""
+    what = "a sqlite3 storage file" if src.suffix == ".db3" else "a sqlite3 journal file"
+    with _open_regular(src, what, limit) as (stream, size):
+        free = shutil.disk_usage(dst.parent).free
+        if size > free:
+            raise BagError(f"{src}: {size} bytes to copy, {dst.parent} has {free} free")
+        copied = 0
+        try:
+            with dst.open("wb") as out:
+                while chunk := stream.read(2**20):
+                    copied += len(chunk)
+                    if copied > limit:  # the file grew since it was opened
+                        raise BagError(f"{src}: {what} of more than {limit} bytes")
+                    out.write(chunk)
+        except OSError as exc:
+            why = exc.strerror or exc
+            raise BagError(f"{src}: cannot copy it to {dst.parent}: {why}") from None
+    return copied
+
+
+def _sqlite3_rows(path: Path, db: sqlite3.Connection) -> _Found:
+    """The topics and messages of a sqlite3 storage file, each field's type checked."""
+    ids = {}
+    topics: dict[str, tuple[str, list[Qos]]] = {}
+    rows = db.execute("SELECT id, name, type, offered_qos_profiles FROM topics")
+    for tid, name, msgtype, qos in rows.fetchall():
+        if not isinstance(name, str) or not isinstance(msgtype, str):
+            raise BagError(f"{path}: topics row {tid}: expected text name and type")
+        ids[tid] = (name, msgtype)
+        topics[name] = (msgtype, _qos(qos, f"{path}: topic {name}: offered_qos_profiles"))
+    messages = []
+    query = "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id"
+    for tid, stamp, data in db.execute(query):
+        if not isinstance(stamp, int) or not isinstance(data, bytes):
+            raise BagError(f"{path}: messages row of topic {tid}: expected integer time, blob data")
+        messages.append(BagMessage(*ids[tid], stamp, data))
     return topics, messages
 
 
-def recover_bag(src: Path | str, dst: Path | str) -> Bag:
+def recover_bag(src: Path | str, dst: Path | str, *, max_bytes: int = MAX_STORAGE_BYTES) -> Bag:
     """Make a finished bag at ``dst`` of what an unfinished one at ``src`` holds.
 
     A recorder killed without closing (SIGKILL, a crash, power loss) leaves its storage
     file with every flushed message but no index and no ``metadata.yaml``. This reads
     the file record by record (MCAP: whole records up to where it ends, chunks opened;
-    sqlite3: the committed rows) and writes a new bag of the same storage.
+    sqlite3: the committed rows, from a copy) and writes a new bag of the same storage.
+    The storage file (and a sqlite3 journal) must be a regular file, ``max_bytes`` at
+    most; ``src`` is never written.
     """
     src, dst = Path(src), Path(dst)
     if not src.is_dir():
@@ -384,7 +561,7 @@ def recover_bag(src: Path | str, dst: Path | str) -> Bag:
         raise BagError(f"{src}: expected one .mcap or .db3 storage file, found {len(files)}")
     storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"
     reader = _recover_mcap if storage == "mcap" else _recover_sqlite3
-    found, messages = reader(files[0])
+    found, messages = reader(files[0], max_bytes)
     if not messages:
         raise BagError(f"{files[0]}: no message could be recovered")
     if dst.exists():
@@ -416,7 +593,7 @@ def recover_bag(src: Path | str, dst: Path | str) -> Bag:
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
     log.info("recovered %d messages from %s into %s", len(messages), src, dst)
-    return read_bag(dst)
+    return read_bag(dst, max_bytes=sys.maxsize)  # written here, whatever its size
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -424,10 +601,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="recover_bag", description=recover_bag.__doc__)
     parser.add_argument("src", help="the unfinished bag's folder")
     parser.add_argument("dst", nargs="?", help="the new bag's folder (default: SRC-recovered)")
+    parser.add_argument(
+        "--max-mb",
+        type=int,
+        default=MAX_STORAGE_BYTES // 2**20,
+        help="largest storage file recovered, in MB (default %(default)s)",
+    )
     args = parser.parse_args(argv)
     dst = args.dst or str(args.src).rstrip("/") + "-recovered"
     try:
-        bag = recover_bag(args.src, dst)
+        if not 0 < args.max_mb <= 2**40:
+            raise BagError(f"--max-mb: expected a positive number of MB, got {args.max_mb}")
+        bag = recover_bag(args.src, dst, max_bytes=args.max_mb * 2**20)
     except BagError as exc:
         print(f"recover_bag: error: {exc}", file=sys.stderr)
         return exit_status.BAD_INPUT

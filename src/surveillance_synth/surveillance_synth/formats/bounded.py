@@ -277,6 +277,24 @@ def compose_yaml(text: str, where: str, error: type[InputError] = InputError) ->
             loader.dispose()
 
 
+def load_yaml(text: str, where: str, error: type[InputError] = InputError) -> Any:
+    """The plain values of one YAML document (:func:`compose_yaml`, then the safe constructor).
+
+    For YAML whose positions the caller does not report (a bag's ``metadata.yaml``); the
+    same bounds hold: no aliases, depth and node count bounded, no key twice.
+    """
+    node = compose_yaml(text, where, error)
+    if node is None:
+        return None
+    try:
+        return yaml.constructor.SafeConstructor().construct_document(node)
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise error(f"{where}: not a plain YAML value ({problem})") from None
+    except Exception:  # the safe constructor's own bugs: !!int "", !!bool x
+        raise error(f"{where}: not a plain YAML value ({shown(node.tag)})") from None
+
+
 def write_atomic(path: Path | str, data: str | bytes, *, sync: bool = True) -> None:
     """Write ``data`` to ``path`` through a temporary file in its folder and a rename.
 
