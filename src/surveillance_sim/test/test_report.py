@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import io
 import os
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -392,3 +393,53 @@ def test_the_summary_says_whether_the_spec_held() -> None:
     assert out["GF goal visits"] == 0 and out["spec_held"] is False
     assert summarize({}, {})["spec_held"] is False  # no decision: nothing held
     assert longest_gap([], 9) is None and longest_gap([3, 4, 9], 10) == 5
+
+
+def run_report(*args: str | Path) -> subprocess.CompletedProcess[str]:
+    """``report ARGS`` as a subprocess; a hang fails the test instead of hanging CI."""
+    return subprocess.run(
+        [sys.executable, "-m", "surveillance_sim.report.cli", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+
+
+def test_the_report_refuses_a_bag_it_would_wait_on_or_read_forever(tmp_path: Path) -> None:
+    """Red team: a metadata.yaml naming a FIFO blocked the report; a 300 MB one was still
+    being read after 30 s. A FIFO, or metadata beyond its bound: one line, exit 2."""
+    write_bag(tmp_path / "bag", small_run())
+    meta = (tmp_path / "bag" / "metadata.yaml").read_text()
+    cases = {}
+    shutil.copytree(tmp_path / "bag", tmp_path / "fifo")
+    (tmp_path / "fifo" / "bag.mcap").unlink()
+    os.mkfifo(tmp_path / "fifo" / "bag.mcap")
+    cases["fifo"] = "fifo/bag.mcap: expected a storage file (a regular file), this is a FIFO"
+    shutil.copytree(tmp_path / "bag", tmp_path / "meta-fifo")
+    (tmp_path / "meta-fifo" / "metadata.yaml").unlink()
+    os.mkfifo(tmp_path / "meta-fifo" / "metadata.yaml")
+    cases["meta-fifo"] = "metadata.yaml: expected bag metadata (a regular file), this is a FIFO"
+    shutil.copytree(tmp_path / "bag", tmp_path / "big")
+    (tmp_path / "big" / "metadata.yaml").write_text(meta + "#" * (3 * 2**20) + "\n")
+    cases["big"] = "metadata.yaml: bag metadata of 3"
+    for name, words in cases.items():
+        done = run_report(tmp_path / name, "--out", tmp_path / f"{name}-out")
+        assert done.returncode == 2, (name, done.stderr)
+        assert done.stderr.count("\n") == 1 and words in done.stderr, (name, done.stderr)
+        assert done.stderr.startswith(f"report: error: {tmp_path / name}"), done.stderr
+        assert not (tmp_path / f"{name}-out").exists()
+
+
+def test_the_gif_frame_time_is_bounded_by_what_a_gif_can_hold(tmp_path: Path) -> None:
+    """Red team: ``--delay 99999999999`` ended in Pillow's OverflowError; a GIF keeps a
+    frame's time in 16 bits of 1/100 s."""
+    write_bag(tmp_path / "bag", small_run())
+    for delay in ("99999999999", "65536", "0"):
+        done = run_report(tmp_path / "bag", "--out", tmp_path / "out", "--delay", delay)
+        assert done.returncode == 2, done.stderr
+        assert "report: error: --delay: expected 1 to 65535" in done.stderr, done.stderr
+        assert "Traceback" not in done.stderr and not (tmp_path / "out").exists()
+    done = run_report(tmp_path / "bag", "--out", tmp_path / "out", "--delay", "65535")
+    assert done.returncode == 0, done.stderr
+    assert Image.open(tmp_path / "out" / "run.gif").info["duration"] == 655350

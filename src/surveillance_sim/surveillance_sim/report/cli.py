@@ -804,8 +804,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     if not 4 <= args.cell_px <= 64:
         parser.error("--cell-px: expected 4 to 64")
-    if args.every < 1 or args.delay < 1:
-        parser.error("--every and --delay: expected positive numbers")
+    if args.every < 1:
+        parser.error("--every: expected a positive number")
+    most_cs = 2**16 - 1  # a GIF keeps a frame's time in 16 bits of 1/100 s
+    if not 1 <= args.delay <= most_cs:
+        parser.error(f"--delay: expected 1 to {most_cs} (hundredths of a second)")
     out = Path(args.out) if args.out else Path(str(Path(args.bag)).rstrip("/") + "-report")
     try:
         files = write_report(
