@@ -4,17 +4,21 @@ from __future__ import annotations
 
 import functools
 import json
+import subprocess
+import sys
 from pathlib import Path
 from typing import Any
 
 import pytest
 
+from surveillance_msgs_py import exit_status
 from surveillance_sim.simulator.simulated_game import (
     Simulation,
     make_policy,
 )
 from surveillance_synth.check.kstar import least_k
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.loaders import load_counterexample
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
@@ -250,3 +254,75 @@ def test_simulate_runs_the_strategy_and_the_baselines_on_the_same_seeds(
     other.write_text(path.read_text().replace('"initial":4', '"initial":9', 1))
     assert main([str(WORLDS / "paper5x5.yaml"), str(other)]) == 2
     assert capsys.readouterr().err.count("\n") == 1
+
+
+def other_world(tmp_path: Path) -> Path:
+    """The paper's world with its wall moved left: as many cells, another game."""
+    text = (WORLDS / "paper5x5.yaml").read_text().split("partitions:")[0]
+    path = tmp_path / "other.yaml"
+    path.write_text(text.replace(".###.", "###.."))
+    return path
+
+
+def test_a_counterexample_is_checked_against_the_game_it_is_loaded_for(tmp_path: Path) -> None:
+    """Red team: a counterexample names no game; one of another world's game was replayed
+    as nonsense. Its plays must be plays of the game it is loaded for."""
+    p2 = solve("G p2").to_json()["counterexample"]
+    path = tmp_path / "p2.json"
+    path.write_text(json.dumps(p2))
+    assert load_counterexample(path, GAME).to_json() == p2  # its own game: loaded
+    other = load_world(other_world(tmp_path)).to_game()
+    assert other.n_agent == GAME.n_agent and other.n_target == GAME.n_target
+    ConcreteCounterexample.from_json(p2, other)  # types and ranges alone: no objection
+    with pytest.raises(InputError) as info:
+        load_counterexample(path, other)
+    assert f"{path}: not a counterexample of this game: counterexample.nodes[" in str(info.value)
+    root, first = p2["initial"], p2["nodes"][p2["initial"]]
+    move, child = next(iter(first["next"].items()))
+    far = next(a for a in range(GAME.n_agent) if a not in GAME.agent_moves[first["agent"]])
+    cases = {
+        "target_initial": ({"target_initial": 0}, "target_initial: 0, but the game's target"),
+        "root": ({"root_agent": far}, f"nodes[{root}]: agent {far} with belief"),
+        "move": ({"move": far}, f"nodes[{root}].next: {far} is not an agent move from"),
+        "belief": ({"belief": [0]}, f"nodes[{child}]: agent {move} with belief [0], but node"),
+        "seen": ({"observation": f"seen:{GAME.n_target - 1}"}, "the target cannot make 'seen:"),
+    }
+    for name, (change, words) in cases.items():
+        data = json.loads(json.dumps(p2))
+        node = data["nodes"][root]
+        if "target_initial" in change:
+            data["target_initial"] = change["target_initial"]
+        if "root_agent" in change:
+            node["agent"] = change["root_agent"]
+        if "move" in change:
+            node["next"] = {str(change["move"]): child}
+        if "belief" in change:
+            data["nodes"][child]["belief"] = change["belief"]
+        if "observation" in change:
+            node["observation"] = change["observation"]
+        bad = tmp_path / f"{name}.json"
+        bad.write_text(json.dumps(data))
+        with pytest.raises(InputError) as info:
+            load_counterexample(bad, GAME)
+        assert words in str(info.value) and "\n" not in str(info.value), (name, info.value)
+
+
+def test_simulate_refuses_to_replay_another_worlds_counterexample(tmp_path: Path) -> None:
+    world = other_world(tmp_path)
+    strategy = synthesize(load_world(world).to_game(), parse_spec("G p5")).strategy
+    assert strategy is not None
+    strategy.write(tmp_path / "p5.json")
+    cex = tmp_path / "p2.json"
+    cex.write_text(json.dumps(solve("G p2").to_json()))  # the paper world's
+    args = [str(world), str(tmp_path / "p5.json"), "--runs", "1", "--steps", "5"]
+    command = [sys.executable, "-m", "surveillance_sim.simulator.campaign", *args]
+    done = subprocess.run(
+        [*command, "--policy", "replay", "--counterexample", str(cex)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert done.returncode == exit_status.BAD_INPUT, done.stderr
+    assert done.stderr.count("\n") == 1 and done.stdout == "", done.stderr
+    assert f"simulate: error: {cex}: not a counterexample of this game: " in done.stderr

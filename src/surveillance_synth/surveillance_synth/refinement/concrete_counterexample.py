@@ -28,8 +28,9 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_synth.formats.bounded import load_json
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import InputError, shown
 from surveillance_synth.model import bitset
+from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 
 #: Most nodes a counterexample file may hold (D is cut at 200 000 nodes when refining).
@@ -163,6 +164,56 @@ class ConcreteCounterexample:
             cex.add(a, belief, obs, nxt)
         return cex
 
+    def check_plays_in(self, game: SurveillanceGame) -> None:
+        """Refuse a counterexample that is not a play of ``game``'s belief-set game.
+
+        :meth:`from_json` checks types and ranges only, so a counterexample of another game
+        with as many locations passes it. Here (Section II-B): the root is the initial
+        state ``(agent.initial, {target.initial})``; at each inner node the target can make
+        its observation from its belief; each move is one of ``agent.moves[agent]``; and
+        it leads to a node at that location whose belief is the one the observation gives.
+        Moves left out are allowed (a play that takes one leaves the counterexample);
+        whether the target wins is ``verify``'s to say. One line names the node and field.
+        """
+        model = BeliefModel(game)
+        root = self.initial
+        where = "counterexample"
+        if self.target_initial is not None and self.target_initial != game.target_initial:
+            raise InputError(
+                f"{where}.target_initial: {self.target_initial}, but the game's target starts "
+                f"at {game.target_initial}"
+            )
+        start = (game.agent_initial, 1 << game.target_initial)
+        if (self.agents[root], self.beliefs[root]) != start:
+            raise InputError(
+                f"{where}.nodes[{root}]: agent {self.agents[root]} with belief "
+                f"{_cells(self.beliefs[root])}, but the game starts with agent "
+                f"{game.agent_initial} and target {game.target_initial}"
+            )
+        for d in range(len(self)):
+            if self.violates[d]:
+                continue
+            a, obs, here = self.agents[d], self.observations[d], f"{where}.nodes[{d}]"
+            after = dict(model.observations(a, self.beliefs[d])).get(UNSEEN if obs is None else obs)
+            if after is None:
+                shown_obs = "unseen" if obs is None else f"seen:{obs}"
+                raise InputError(
+                    f"{here}.observation: the target cannot make {shown_obs!r} from belief "
+                    f"{_cells(self.beliefs[d])} with the agent at {a}"
+                )
+            for move, m in self.next[d].items():
+                if move not in game.agent_moves[a]:
+                    raise InputError(
+                        f"{here}.next: {move} is not an agent move from {a} "
+                        f"(expected one of {shown(game.agent_moves[a])})"
+                    )
+                if self.agents[m] != move or self.beliefs[m] != after:
+                    raise InputError(
+                        f"{where}.nodes[{m}]: agent {self.agents[m]} with belief "
+                        f"{_cells(self.beliefs[m])}, but node {d}'s move {move} leads to "
+                        f"agent {move} with belief {_cells(after)}"
+                    )
+
     def depth(self) -> int | None:
         """The most steps the target needs to reach a violation; ``None`` if it never must.
 
@@ -191,10 +242,24 @@ class ConcreteCounterexample:
         return value[self.initial]
 
 
+def _cells(belief: int) -> str:
+    return shown(bitset.to_list(belief))
+
+
 def load_counterexample(path: Path | str, game: SurveillanceGame) -> ConcreteCounterexample:
-    """Read a counterexample file (bounded, strict); errors name the file and field."""
+    """Read a counterexample file of ``game`` (bounded, strict); errors name the file and field.
+
+    Besides :meth:`ConcreteCounterexample.from_json`'s checks, its plays must be plays of
+    ``game`` (:meth:`ConcreteCounterexample.check_plays_in`): a counterexample of another
+    game is refused here, for every program that replays one.
+    """
     data = load_json(path, "counterexample file")
     try:
-        return ConcreteCounterexample.from_json(data, game)
+        cex = ConcreteCounterexample.from_json(data, game)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
+    try:
+        cex.check_plays_in(game)
+    except InputError as exc:
+        raise InputError(f"{path}: not a counterexample of this game: {exc}") from None
+    return cex
