@@ -57,8 +57,10 @@ from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.runner import Program
+from surveillance_synth.cli.runner import run as run_program
 from surveillance_synth.formats.bounded import load_yaml, read_text
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import InputError, exception_line, one_line
 
 log = logging.getLogger(__name__)
 
@@ -154,7 +156,7 @@ def _qos(raw: Any, where: str) -> list[Qos]:
         return parse_qos(items)
     except Exception as exc:  # rosbags indexes the profiles unchecked
         raise BagError(
-            f"{where}: not a QoS profile: {type(exc).__name__}: {_one_line(exc)}"
+            f"{where}: not a QoS profile: {type(exc).__name__}: {exception_line(exc)}"
         ) from None
 
 
@@ -373,11 +375,11 @@ def read_bag(
     except BagError:
         raise
     except ReaderError as exc:
-        raise BagError(f"{p}: not a readable rosbag2 bag: {_one_line(exc)}") from exc
+        raise BagError(f"{p}: not a readable rosbag2 bag: {exception_line(exc)}") from exc
     except (sqlite3.Error, OSError, EOFError, ValueError, KeyError, IndexError) as exc:
-        raise BagError(f"{p}: damaged storage file: {_one_line(exc)}") from exc
+        raise BagError(f"{p}: damaged storage file: {exception_line(exc)}") from exc
     except Exception as exc:  # the storage readers raise struct/yaml errors on damage
-        raise BagError(f"{p}: damaged bag: {type(exc).__name__}: {_one_line(exc)}") from exc
+        raise BagError(f"{p}: damaged bag: {type(exc).__name__}: {exception_line(exc)}") from exc
     bag = Bag(p, storage, infos, messages)
     _check_counts(bag, wanted)
     return bag
@@ -425,11 +427,6 @@ def _check_counts(bag: Bag, wanted: set[str] | None) -> None:
             )
 
 
-def _one_line(exc: BaseException) -> str:
-    text = " ".join(str(exc).split())
-    return text or type(exc).__name__
-
-
 _Found = tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]
 
 
@@ -470,9 +467,9 @@ def _mcap_records(path: Path, stream: IO[bytes], size: int) -> _Found:
     except InvalidMagic:
         raise BagError(f"{path}: not an MCAP file") from None
     except UnsupportedCompressionError as exc:
-        raise BagError(f"{path}: {_one_line(exc)}") from None
+        raise BagError(f"{path}: {exception_line(exc)}") from None
     except Exception as exc:
-        damage = f"{type(exc).__name__}: {_one_line(exc)}"
+        damage = f"{type(exc).__name__}: {exception_line(exc)}"
     if damage:
         if not messages:
             raise BagError(f"{path}: damaged MCAP records, nothing recoverable ({damage})")
@@ -498,7 +495,7 @@ def _recover_sqlite3(path: Path, max_bytes: int) -> _Found:
         try:
             return _sqlite3_rows(path, db)
         except (sqlite3.Error, KeyError) as exc:
-            raise BagError(f"{path}: damaged sqlite3 file: {_one_line(exc)}") from exc
+            raise BagError(f"{path}: damaged sqlite3 file: {exception_line(exc)}") from exc
         finally:
             db.close()
 
@@ -588,7 +585,7 @@ def recover_bag(src: Path | str, dst: Path | str, *, max_bytes: int = MAX_STORAG
         writer.close()
         (scratch / dst.name).rename(dst)
     except (OSError, sqlite3.Error) as exc:
-        why = getattr(exc, "strerror", None) or _one_line(exc)
+        why = getattr(exc, "strerror", None) or exception_line(exc)
         raise BagError(f"{dst}: cannot write the recovered bag: {why}") from None
     finally:
         shutil.rmtree(scratch, ignore_errors=True)
@@ -596,9 +593,8 @@ def recover_bag(src: Path | str, dst: Path | str, *, max_bytes: int = MAX_STORAG
     return read_bag(dst, max_bytes=sys.maxsize)  # written here, whatever its size
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``recover_bag SRC [DST]``: a finished bag of what a killed recorder left; exit 0 or 2."""
-    parser = argparse.ArgumentParser(prog="recover_bag", description=recover_bag.__doc__)
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``recover_bag``."""
     parser.add_argument("src", help="the unfinished bag's folder")
     parser.add_argument("dst", nargs="?", help="the new bag's folder (default: SRC-recovered)")
     parser.add_argument(
@@ -607,17 +603,32 @@ def main(argv: Sequence[str] | None = None) -> int:
         default=MAX_STORAGE_BYTES // 2**20,
         help="largest storage file recovered, in MB (default %(default)s)",
     )
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Recover the bag; exit 0, or 2 with one line (a :class:`BagError`)."""
     dst = args.dst or str(args.src).rstrip("/") + "-recovered"
-    try:
-        if not 0 < args.max_mb <= 2**40:
-            raise BagError(f"--max-mb: expected a positive number of MB, got {args.max_mb}")
-        bag = recover_bag(args.src, dst, max_bytes=args.max_mb * 2**20)
-    except BagError as exc:
-        print(f"recover_bag: error: {exc}", file=sys.stderr)
-        return exit_status.BAD_INPUT
-    print(f"recover_bag: {len(bag.messages)} messages on {len(bag.topics)} topics -> {dst}")
+    if not 0 < args.max_mb <= 2**40:
+        raise BagError(f"--max-mb: expected a positive number of MB, got {args.max_mb}")
+    bag = recover_bag(args.src, dst, max_bytes=args.max_mb * 2**20)
+    print(
+        f"recover_bag: {len(bag.messages)} messages on {len(bag.topics)} topics -> {one_line(dst)}"
+    )
     return exit_status.OK
+
+
+PROGRAM = Program(
+    "recover_bag",
+    "A finished bag of what a killed recorder left.",
+    add_arguments,
+    run,
+    input_errors=(BagError,),
+)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``recover_bag SRC [DST]``: a finished bag of what a killed recorder left; exit 0 or 2."""
+    return run_program(PROGRAM, argv)
 
 
 if __name__ == "__main__":

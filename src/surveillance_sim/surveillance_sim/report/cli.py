@@ -48,7 +48,10 @@ from surveillance_sim.report.frames import FramePainter, gif_bytes, png_bytes
 from surveillance_sim.report.plot import render_plot
 from surveillance_sim.report.run import Run, load_run
 from surveillance_sim.report.summary import summarize
+from surveillance_synth.cli.runner import Program
+from surveillance_synth.cli.runner import run as run_program
 from surveillance_synth.formats.bounded import write_atomic
+from surveillance_synth.formats.errors import InputError, one_line
 
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
 
@@ -119,9 +122,8 @@ def write_report(
     return ReportFiles(written, gif, plot, text_path, json_path, summary)
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``report BAG [--out DIR]``: exit 0, or 2 with one line for a bag that is not a run."""
-    parser = argparse.ArgumentParser(prog="report", description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``report``."""
     parser.add_argument("bag", help="the bag's folder (or its metadata.yaml)")
     parser.add_argument("--out", help="folder for the report (default: BAG-report)")
     parser.add_argument("--cell-px", type=int, default=16, help="pixels per cell (4 to 64)")
@@ -130,14 +132,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--truth", action="store_true", help="outline the target's true cell when unseen"
     )
-    args = parser.parse_args(argv)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Write the report; exit 0, or 2 with one line for a bag that is not a run."""
     if not 4 <= args.cell_px <= 64:
-        parser.error("--cell-px: expected 4 to 64")
+        raise InputError("--cell-px: expected 4 to 64")
     if args.every < 1:
-        parser.error("--every: expected a positive number")
+        raise InputError("--every: expected a positive number")
     most_cs = 2**16 - 1  # a GIF keeps a frame's time in 16 bits of 1/100 s
     if not 1 <= args.delay <= most_cs:
-        parser.error(f"--delay: expected 1 to {most_cs} (hundredths of a second)")
+        raise InputError(f"--delay: expected 1 to {most_cs} (hundredths of a second)")
     out = Path(args.out) if args.out else Path(str(Path(args.bag)).rstrip("/") + "-report")
     try:
         files = write_report(
@@ -148,23 +153,27 @@ def main(argv: Sequence[str] | None = None) -> int:
             delay_cs=args.delay,
             truth=args.truth,
         )
-    except BagError as exc:
-        print(f"report: error: {exc}", file=sys.stderr)
-        return EXIT_BAD_INPUT
     except OSError as exc:
         where = exc.filename or out
-        print(
-            f"report: error: {where}: cannot write the report: {exc.strerror or exc}",
-            file=sys.stderr,
-        )
-        return EXIT_BAD_INPUT
+        raise InputError(f"{where}: cannot write the report: {exc.strerror or exc}") from None
     s = files.summary
     print(
-        f"report: {len(files.frames)} frames, {files.gif}, {files.plot}, {files.summary_text}: "
-        f"{s['steps']} steps, largest exact belief {s['largest_exact']}, "
-        f"spec {'held' if s['spec_held'] else 'NOT held'}, {s['faults']} faults"
+        one_line(
+            f"report: {len(files.frames)} frames, {files.gif}, {files.plot}, "
+            f"{files.summary_text}: {s['steps']} steps, largest exact belief "
+            f"{s['largest_exact']}, spec {'held' if s['spec_held'] else 'NOT held'}, "
+            f"{s['faults']} faults"
+        )
     )
-    return 0
+    return exit_status.OK
+
+
+PROGRAM = Program("report", __doc__.splitlines()[0], add_arguments, run, input_errors=(BagError,))
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``report BAG [--out DIR]``: exit 0, or 2 with one line for a bag that is not a run."""
+    return run_program(PROGRAM, argv)
 
 
 if __name__ == "__main__":

@@ -18,6 +18,7 @@ from surveillance_msgs_py import topics
 from surveillance_msgs_py.convert import belief_cells, detection_cell, map_from_msg, pose_cell
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_sim.recording.bag import Bag, BagError, BagMessage
+from surveillance_synth.formats.errors import exception_line
 
 
 @dataclass
@@ -109,9 +110,8 @@ def _decode(bag: Bag, msg: BagMessage) -> Any:
     try:
         return msg.decode()
     except Exception as exc:  # the CDR reader raises struct/index errors on damage
-        why = " ".join(str(exc).split())
         raise BagError(
-            f"{bag.path}: {msg.topic}: damaged message, it does not decode: {why}"
+            f"{bag.path}: {msg.topic}: damaged message, it does not decode: {exception_line(exc)}"
         ) from exc
 
 

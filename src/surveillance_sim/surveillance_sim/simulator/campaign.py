@@ -31,6 +31,8 @@ from typing import Any
 
 from surveillance_msgs_py import exit_status
 from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
+from surveillance_synth.cli.runner import Program
+from surveillance_synth.cli.runner import run as run_program
 from surveillance_synth.formats.errors import InputError, one_line
 from surveillance_synth.formats.loaders import load_counterexample, load_strategy, load_world
 from surveillance_synth.model import bitset
@@ -66,20 +68,6 @@ class Tally:
             "GF_longest_gap": self.longest_gap,
             "steps_per_second": round(self.steps / self.seconds) if self.seconds else None,
         }
-
-
-class Tracker:
-    """The exact belief of the belief-set game from the agent's evidence (Section II-B)."""
-
-    def __init__(self, game: SurveillanceGame) -> None:
-        self.model = BeliefModel(game)
-        self.exact = 1 << game.target_initial
-
-    def observe(self, agent: int, seen: int | None) -> int:
-        """Update on this step's evidence; the exact belief."""
-        reach = self.model.post(self.exact)
-        self.exact = 1 << seen if seen is not None else (reach & self.model.hidden[agent] or reach)
-        return self.exact
 
 
 def greedy_agent(game: SurveillanceGame) -> Callable[[int, int, int | None], int]:
@@ -133,7 +121,7 @@ def run_campaign(
         sim = Simulation(game, target_policy)
         rng = random.Random(f"agent-{seed + r}")
         executor = Executor(strategy) if agent == "strategy" else None
-        tracker = Tracker(game)
+        exact = 1 << game.target_initial  # the baselines' exact belief (Section II-B)
         record = sim.reset()
         broke: set[str] = set()
         last_visit = dict.fromkeys(tally.visits, 0)
@@ -145,7 +133,8 @@ def run_campaign(
                 assert decision is not None
                 waypoint, exact = decision.waypoint, decision.exact
             else:
-                exact = tracker.observe(record.agent, record.seen) if k else tracker.exact
+                if k:  # the simulator's evidence is always possible: never 0
+                    exact = model.successor(exact, record.agent, record.seen)
                 moves = game.agent_moves[record.agent]
                 waypoint = greedy(record.agent, exact, record.seen) if greedy else rng.choice(moves)
             tally.largest_unknown = max(tally.largest_unknown, model.unknown(waypoint, exact))
@@ -169,9 +158,8 @@ def run_campaign(
     return tally
 
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """``simulate WORLD STRATEGY [--policy P ...] [--runs N] [--steps M] [--seed S] [--json]``."""
-    parser = argparse.ArgumentParser(prog="simulate", description=__doc__.splitlines()[0])
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    """The arguments of ``simulate``."""
     parser.add_argument("world", type=Path, help="surveillance-world/1 file")
     parser.add_argument("strategy", type=Path, help="surveillance-strategy/1 file for it")
     parser.add_argument(
@@ -184,43 +172,44 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--goal-cells", type=int, nargs="*", default=[0], help="for goal")
     parser.add_argument("--no-baselines", action="store_true", help="the strategy alone")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("-v", "--verbose", action="store_true", help="log the policies' notes")
-    args = parser.parse_args(argv)
-    logging.basicConfig(level=logging.INFO if args.verbose else logging.ERROR, stream=sys.stderr)
-    try:
-        if not (0 < args.runs <= 100_000 and 0 < args.steps <= 10_000_000):
-            raise InputError("--runs and --steps: expected positive numbers")
-        world = load_world(args.world)
-        game = world.to_game()
-        strategy = load_strategy(args.strategy)
-        if not strategy.game.same_as(game):
-            raise InputError(f"{args.strategy}: game: the embedded game is not {args.world}'s")
-        policies = args.policy or [p for p in POLICIES if p != "replay" or args.counterexample]
-        cex = load_counterexample(args.counterexample, game) if args.counterexample else None
-        cells = game.grid_cells()
-        index = {c: i for i, c in enumerate(cells)}
-        goal = [index[c] for c in args.goal_cells if c in index]
-        coords = [divmod(c, world.grid.cols) for c in cells]
-        agents = ("strategy",) if args.no_baselines else AGENTS
-        results: dict[str, dict[str, Tally]] = {}
-        for policy in policies:
-            results[policy] = {
-                agent: run_campaign(
-                    strategy,
-                    policy,
-                    agent,
-                    runs=args.runs,
-                    steps=args.steps,
-                    seed=args.seed,
-                    coords=coords,
-                    goal=goal,
-                    counterexample=cex,
-                )
-                for agent in agents
-            }
-    except InputError as exc:
-        print(f"simulate: error: {one_line(str(exc))}", file=sys.stderr)
-        return exit_status.BAD_INPUT
+    parser.add_argument(
+        "-v", "--verbose", action="count", default=0, help="log the policies' notes (-vv more)"
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the campaign and print its table (or JSON)."""
+    if not (0 < args.runs <= 100_000 and 0 < args.steps <= 10_000_000):
+        raise InputError("--runs and --steps: expected positive numbers")
+    world = load_world(args.world)
+    game = world.to_game()
+    strategy = load_strategy(args.strategy)
+    if not strategy.game.same_as(game):
+        raise InputError(f"{args.strategy}: game: the embedded game is not {args.world}'s")
+    policies = args.policy or [p for p in POLICIES if p != "replay" or args.counterexample]
+    cex = load_counterexample(args.counterexample, game) if args.counterexample else None
+    cells = game.grid_cells()
+    index = {c: i for i, c in enumerate(cells)}
+    goal = [index[c] for c in args.goal_cells if c in index]
+    coords = [divmod(c, world.grid.cols) for c in cells]
+    agents = ("strategy",) if args.no_baselines else AGENTS
+    results = {
+        policy: {
+            agent: run_campaign(
+                strategy,
+                policy,
+                agent,
+                runs=args.runs,
+                steps=args.steps,
+                seed=args.seed,
+                coords=coords,
+                goal=goal,
+                counterexample=cex,
+            )
+            for agent in agents
+        }
+        for policy in policies
+    }
     if args.json:
         out = {
             "spec": strategy.spec,
@@ -230,10 +219,17 @@ def main(argv: Sequence[str] | None = None) -> int:
             "results": {p: {a: t.to_json() for a, t in by.items()} for p, by in results.items()},
         }
         print(json.dumps(out))
-        return exit_status.OK
-    print(
-        f"{args.world}: {strategy.spec}, {args.runs} runs of {args.steps} steps, seed {args.seed}"
-    )
+    else:
+        print(
+            f"{one_line(str(args.world))}: {strategy.spec}, {args.runs} runs of {args.steps} "
+            f"steps, seed {args.seed}"
+        )
+        print_table(results)
+    return exit_status.OK
+
+
+def print_table(results: dict[str, dict[str, Tally]]) -> None:
+    """The campaign as a Markdown table: per policy and agent, what held and how often."""
     print(
         "| policy | agent | largest unknown | G broke (runs) "
         "| GF visits/run, longest gap | steps/s |"
@@ -253,7 +249,15 @@ def main(argv: Sequence[str] | None = None) -> int:
                 f"| {policy} | {agent} | {t.largest_unknown} | {broke} | {gf} | "
                 f"{j['steps_per_second']} |"
             )
-    return exit_status.OK
+
+
+# the executor's fault warnings are the campaign's counts: -v shows the policies' notes
+PROGRAM = Program("simulate", __doc__.splitlines()[0], add_arguments, run, log_level=logging.ERROR)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``simulate WORLD STRATEGY [--policy P ...] [--runs N] [--steps M] [--seed S] [--json]``."""
+    return run_program(PROGRAM, argv)
 
 
 if __name__ == "__main__":

@@ -45,7 +45,8 @@ class Program:
     """A command: its name, what ``--help`` says, its arguments and what it runs.
 
     ``run`` returns the exit status; ``input_errors`` are exception types besides
-    :class:`InputError` whose message is a one-line answer to bad input (exit 2).
+    :class:`InputError` whose message is a one-line answer to bad input (exit 2);
+    ``log_level`` is what is logged without ``-v`` (each ``-v`` one level more).
     """
 
     prog: str
@@ -53,6 +54,7 @@ class Program:
     add_arguments: Callable[[argparse.ArgumentParser], None]
     run: Callable[[argparse.Namespace], int]
     input_errors: tuple[type[Exception], ...] = field(default=())
+    log_level: int = logging.WARNING
 
 
 def say(prog: str, text: str) -> None:
@@ -78,7 +80,7 @@ def run(program: Program, argv: Sequence[str] | None = None) -> int:
         return exit_status.BAD_INPUT
     args = build_parser(program).parse_args(argv)
     logging.basicConfig(
-        level=logging.WARNING - 10 * min(getattr(args, "verbose", 0) or 0, 2),
+        level=max(program.log_level - 10 * (getattr(args, "verbose", 0) or 0), logging.DEBUG),
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )

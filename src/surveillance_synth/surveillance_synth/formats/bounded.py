@@ -246,6 +246,8 @@ def load_yaml(text: str, where: str, error: type[InputError] = InputError) -> An
     For YAML whose positions the caller does not report (a bag's ``metadata.yaml``); the
     same bounds hold: no aliases, depth and node count bounded, no key twice.
     """
+    import yaml  # noqa: PLC0415 (slow to import; most commands read no YAML)
+
     node = compose_yaml(text, where, error)
     if node is None:
         return None

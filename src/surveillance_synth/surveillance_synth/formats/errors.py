@@ -36,3 +36,11 @@ def one_line(text: str) -> str:
         ch if ch.isprintable() or ch == " " else ch.encode("unicode_escape").decode("ascii")
         for ch in text
     )
+
+
+def exception_line(exc: BaseException) -> str:
+    """A library's exception as one line: white space folded, the rest :func:`one_line`.
+
+    An exception with no message is named by its type.
+    """
+    return one_line(" ".join(str(exc).split())) or type(exc).__name__

@@ -51,6 +51,18 @@ class BeliefModel:
         if unseen:
             yield UNSEEN, unseen
 
+    def successor(self, belief: int, a: int, seen: int | None) -> int:
+        """The belief after the target moves and the agent at ``a`` observes (Section II-B).
+
+        ``seen`` is the target's location when in sight, None when not. The answer is 0
+        when the evidence is impossible from ``belief`` (a sighting out of reach or out
+        of sight, or "not seen" with every reachable location in sight).
+        """
+        p = self.post(belief)
+        if seen is None:
+            return p & self.hidden[a]
+        return 1 << seen if p >> seen & self.visible[a] >> seen & 1 else 0
+
     def unknown(self, a: int, belief: int) -> int:
         """|{t ∈ B : not vis(a, t)}|, the quantity p_K bounds."""
         return (belief & self.hidden[a]).bit_count()

@@ -236,19 +236,15 @@ class Executor:
 
     def _update_belief(self, agent: int, seen: int | None, faults: list[str]) -> None:
         """Section II-B's successor from the evidence; impossible evidence resets it."""
-        reach = self.model.post(self.exact)
-        if seen is not None:
-            if not (reach >> seen & 1 and self.game.vis(agent, seen)):
-                faults.append("impossible_detection")
-                self.node = None
-            self.exact = 1 << seen
-            return
-        hidden = reach & self.model.hidden[agent]
-        if not hidden:
+        nxt = self.model.successor(self.exact, agent, seen)
+        if not nxt:
             faults.append("impossible_detection")
             self.node = None
-            hidden = self.model.hidden[agent] or self.game.all_targets
-        self.exact = hidden
+            if seen is not None:
+                nxt = 1 << seen
+            else:
+                nxt = self.model.hidden[agent] or self.game.all_targets
+        self.exact = nxt
 
     def _decide(self, step: int, agent: int, faults: list[str]) -> Decision:
         resynced = False
