@@ -77,13 +77,148 @@ class _Checker:
         assert atom.label is not None
         return (a in self.game.agent_labels[atom.label]) != atom.negated
 
+    def outcomes(self, a: int, belief: frozenset[int]) -> list[tuple[str, frozenset[int]]]:
+        """The target's observations from ``belief`` with the agent at ``a`` (Section II-B).
+
+        Each with the true belief after it: seen at one cell, or unseen.
+        """
+        reach = frozenset().union(*(self.moves[t] for t in belief))
+        outcomes = [(f"seen:{t}", frozenset([t])) for t in sorted(reach & self.visible[a])]
+        hidden = reach - self.visible[a]
+        if hidden:
+            outcomes.append(("unseen", hidden))
+        return outcomes
+
     def describe(self, state: State) -> dict[str, Any]:
         n, belief = state
         return {"node": n, "agent": self.strategy.agents[n], "belief": sorted(belief)}
 
 
+class _Product:
+    """The product of the controller with G_belief, explored breadth-first (Section II-B).
+
+    States are ``(node, true belief)``; each state remembers the one it was first
+    reached from, so every failure comes with the play that reaches it.
+    """
+
+    def __init__(self, ck: _Checker, start: State) -> None:
+        self.ck = ck
+        self.parent: dict[State, tuple[State, str] | None] = {start: None}
+        self.edges: dict[State, list[State]] = {}
+        self.order: list[State] = []
+        self.queue = deque([start])
+
+    def play_to(self, state: State, last: str | None = None) -> list[dict[str, Any]]:
+        """The witness play from the initial state to ``state`` (then ``last`` observed)."""
+        steps = []
+        cur: State | None = state
+        obs = last
+        while cur is not None:
+            step = self.ck.describe(cur)
+            if obs is not None:
+                step["observation"] = obs
+            steps.append(step)
+            link = self.parent[cur]
+            cur, obs = (link[0], link[1]) if link is not None else (None, None)
+        return steps[::-1]
+
+    def explore(self) -> Verdict | None:
+        """Every reachable state, checked; the first failure, or None when all pass."""
+        while self.queue:
+            state = self.queue.popleft()
+            self.order.append(state)
+            failure = self.check_state(state)
+            if failure is None:
+                failure = self.expand(state)
+            if failure is not None:
+                return failure
+        return None
+
+    def check_state(self, state: State) -> Verdict | None:
+        """The node's belief covers the true belief, and every safety guarantee holds."""
+        ck = self.ck
+        n, belief = state
+        a = ck.strategy.agents[n]
+        if not belief <= ck.covers[n]:
+            return Verdict(
+                False,
+                "belief",
+                f"node {n} believes {sorted(ck.covers[n])} but the "
+                f"target may be at {sorted(belief - ck.covers[n])}",
+                self.play_to(state),
+            )
+        for atom in ck.spec.safety:
+            if not ck.holds(atom, a, belief):
+                return Verdict(
+                    False,
+                    "safety",
+                    f"G {atom} violated at node {n} (agent {a}, belief {sorted(belief)})",
+                    self.play_to(state),
+                )
+        return None
+
+    def expand(self, state: State) -> Verdict | None:
+        """The successors of ``state``: each observation answered by a legal move."""
+        ck = self.ck
+        strategy = ck.strategy
+        n, belief = state
+        a = strategy.agents[n]
+        succ = []
+        for key, after in ck.outcomes(a, belief):
+            row = strategy.next[n]
+            if key not in row:
+                return Verdict(
+                    False,
+                    "observation",
+                    f"node {n} has no entry for observation {key!r}",
+                    self.play_to(state, key),
+                )
+            m = row[key]
+            a2 = strategy.agents[m]
+            if a2 not in ck.game.agent_moves[a]:
+                return Verdict(
+                    False,
+                    "move",
+                    f"node {n} -> {m} on {key!r} moves the agent {a} -> {a2}, not a legal move",
+                    self.play_to(state, key),
+                )
+            nxt: State = (m, after)
+            succ.append(nxt)
+            if nxt not in self.parent:
+                self.parent[nxt] = (state, key)
+                self.queue.append(nxt)
+        self.edges[state] = succ
+        return None
+
+    def buchi_failure(self) -> Verdict | None:
+        """A reachable cycle that misses a Büchi guarantee yet meets every assumption."""
+        ck, edges = self.ck, self.edges
+        needs = [ck.target_labels[name] for name in ck.spec.assumptions]
+        for j, atom in enumerate(ck.spec.buchi):
+            missing = [s for s in self.order if not ck.holds(atom, ck.strategy.agents[s[0]], s[1])]
+            for comp in _components(edges, missing):
+                if len(comp) == 1 and comp[0] not in edges[comp[0]]:
+                    continue
+                if all(any(s[1] & lab for s in comp) for lab in needs):
+                    cycle = _cycle_in(edges, set(comp), comp[0])
+                    return Verdict(
+                        False,
+                        "buchi",
+                        f"GF {atom} (guarantee {j}) never holds on a reachable cycle of "
+                        f"{len(cycle)} states that meets every assumption",
+                        self.play_to(comp[0]),
+                        [ck.describe(s) for s in cycle],
+                        len(self.order),
+                    )
+        return None
+
+
 def verify_strategy(game: SurveillanceGame, strategy: Strategy, spec: Spec) -> Verdict:
-    """Check ``strategy`` against every target behaviour in G_belief of ``game``."""
+    """Check ``strategy`` against every target behaviour in G_belief of ``game``.
+
+    In steps: the initial node, then the product explored with the belief, safety,
+    observation and move checks on every state, then the Büchi check on its cycles.
+    """
     spec.check_labels(game)
     ck = _Checker(game, strategy, spec)
     n0 = strategy.initial
@@ -96,97 +231,9 @@ def verify_strategy(game: SurveillanceGame, strategy: Strategy, spec: Spec) -> V
             "initial",
             f"initial node {n0} is not (agent {game.agent_initial}, at {game.target_initial})",
         )
-    start: State = (n0, frozenset([game.target_initial]))
-    parent: dict[State, tuple[State, str] | None] = {start: None}
-    edges: dict[State, list[State]] = {}
-    order: list[State] = []
-    queue = deque([start])
-
-    def play_to(state: State, last: str | None = None) -> list[dict[str, Any]]:
-        steps = []
-        cur: State | None = state
-        obs = last
-        while cur is not None:
-            step = ck.describe(cur)
-            if obs is not None:
-                step["observation"] = obs
-            steps.append(step)
-            link = parent[cur]
-            cur, obs = (link[0], link[1]) if link is not None else (None, None)
-        return steps[::-1]
-
-    while queue:
-        state = queue.popleft()
-        order.append(state)
-        n, belief = state
-        a = strategy.agents[n]
-        if not belief <= ck.covers[n]:
-            return Verdict(
-                False,
-                "belief",
-                f"node {n} believes {sorted(ck.covers[n])} but the "
-                f"target may be at {sorted(belief - ck.covers[n])}",
-                play_to(state),
-            )
-        for atom in spec.safety:
-            if not ck.holds(atom, a, belief):
-                return Verdict(
-                    False,
-                    "safety",
-                    f"G {atom} violated at node {n} (agent {a}, belief {sorted(belief)})",
-                    play_to(state),
-                )
-        reach = frozenset().union(*(ck.moves[t] for t in belief))
-        outcomes = [(f"seen:{t}", frozenset([t])) for t in sorted(reach & ck.visible[a])]
-        hidden = reach - ck.visible[a]
-        if hidden:
-            outcomes.append(("unseen", hidden))
-        succ = []
-        for key, after in outcomes:
-            row = strategy.next[n]
-            if key not in row:
-                return Verdict(
-                    False,
-                    "observation",
-                    f"node {n} has no entry for observation {key!r}",
-                    play_to(state, key),
-                )
-            m = row[key]
-            a2 = strategy.agents[m]
-            if a2 not in game.agent_moves[a]:
-                return Verdict(
-                    False,
-                    "move",
-                    f"node {n} -> {m} on {key!r} moves the agent {a} -> {a2}, not a legal move",
-                    play_to(state, key),
-                )
-            nxt: State = (m, after)
-            succ.append(nxt)
-            if nxt not in parent:
-                parent[nxt] = (state, key)
-                queue.append(nxt)
-        edges[state] = succ
-
-    for j, atom in enumerate(spec.buchi):
-        for comp in _components(
-            edges, [s for s in order if not ck.holds(atom, strategy.agents[s[0]], s[1])]
-        ):
-            members = set(comp)
-            if len(comp) == 1 and comp[0] not in edges[comp[0]]:
-                continue
-            needs = [ck.target_labels[name] for name in spec.assumptions]
-            if all(any(s[1] & lab for s in comp) for lab in needs):
-                cycle = _cycle_in(edges, members, comp[0])
-                return Verdict(
-                    False,
-                    "buchi",
-                    f"GF {atom} (guarantee {j}) never holds on a reachable cycle of "
-                    f"{len(cycle)} states that meets every assumption",
-                    play_to(comp[0]),
-                    [ck.describe(s) for s in cycle],
-                    len(order),
-                )
-    return Verdict(True, states=len(order))
+    product = _Product(ck, (n0, frozenset([game.target_initial])))
+    failure = product.explore() or product.buchi_failure()
+    return failure or Verdict(True, states=len(product.order))
 
 
 def _components(edges: Mapping[Node, list[Node]], nodes: list[Node]) -> list[list[Node]]:
