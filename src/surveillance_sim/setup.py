@@ -24,7 +24,7 @@ setup(
             "recorder_node = surveillance_sim.nodes.recorder_node:main",
             "player_node = surveillance_sim.nodes.player_node:main",
             "report = surveillance_sim.report.cli:main",
-            "recover_bag = surveillance_sim.recording.bag:main",
+            "recover_bag = surveillance_sim.recording.recovery:main",
             "simulate = surveillance_sim.simulator.campaign:main",
         ],
     },

@@ -26,9 +26,9 @@ from surveillance_sim.recording.bag import (
     BagWriter,
     make_qos,
     read_bag,
-    recover_bag,
     typestore,
 )
+from surveillance_sim.recording.recovery import recover_bag
 
 STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 
@@ -289,7 +289,7 @@ def test_recovery_onto_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None
     shutil.copytree(tmp_path / "b", tmp_path / "killed")
     w.close()
     done = subprocess.run(
-        [sys.executable, "-m", "surveillance_sim.recording.bag", str(tmp_path / "killed")],
+        [sys.executable, "-m", "surveillance_sim.recording.recovery", str(tmp_path / "killed")],
         capture_output=True,
         text=True,
         preexec_fn=_small_files,
@@ -303,7 +303,7 @@ def test_recovery_onto_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None
 def run_recover(*args: str | Path) -> subprocess.CompletedProcess[str]:
     """``recover_bag ARGS`` as a subprocess; a hang fails the test instead of hanging CI."""
     return subprocess.run(
-        [sys.executable, "-m", "surveillance_sim.recording.bag", *map(str, args)],
+        [sys.executable, "-m", "surveillance_sim.recording.recovery", *map(str, args)],
         capture_output=True,
         text=True,
         timeout=120,

@@ -8,7 +8,7 @@ import pytest
 PROGRAMS = {
     "surveillance_synth": "surveillance_synth.cli",
     "report": "surveillance_sim.report.cli",
-    "recover_bag": "surveillance_sim.recording.bag",
+    "recover_bag": "surveillance_sim.recording.recovery",
     "simulate": "surveillance_sim.simulator.campaign",
 }
 

@@ -21,25 +21,16 @@ link to one is refused before it is opened, so nothing waits on it or reads it f
 
 from __future__ import annotations
 
-import argparse
 import contextlib
 import logging
 import os
-import shutil
 import sqlite3
 import stat
-import sys
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path, PurePath
 from typing import IO, Any
 
-from mcap.exceptions import EndOfFile, InvalidMagic, UnsupportedCompressionError
-from mcap.records import Channel as McapChannel
-from mcap.records import Message as McapMessage
-from mcap.records import Schema as McapSchema
-from mcap.stream_reader import StreamReader
 from rosbags.interfaces import (
     Connection,
     Qos,
@@ -56,11 +47,8 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from surveillance_msgs_py import exit_status
-from surveillance_synth.cli.runner import Program
-from surveillance_synth.cli.runner import run as run_program
 from surveillance_synth.formats.bounded import load_yaml, read_text
-from surveillance_synth.formats.errors import InputError, exception_line, one_line
+from surveillance_synth.formats.errors import InputError, exception_line
 
 log = logging.getLogger(__name__)
 
@@ -78,7 +66,7 @@ MAX_QOS_BYTES = 64 * 2**10
 #: Largest storage file :func:`read_bag` reads and :func:`recover_bag` recovers (bytes).
 MAX_STORAGE_BYTES = 4 * 2**30
 #: Where rosbag2 keeps a topic's QoS profiles in an MCAP channel's metadata.
-_QOS_KEY = "offered_qos_profiles"
+QOS_KEY = "offered_qos_profiles"
 
 
 class BagError(Exception):
@@ -103,7 +91,7 @@ def _check_regular(info: os.stat_result, path: Path, what: str, limit: int) -> N
         raise BagError(f"{path}: {what} of {info.st_size} bytes, at most {limit}")
 
 
-def _stat_regular(path: Path, what: str, limit: int) -> os.stat_result:
+def stat_regular(path: Path, what: str, limit: int) -> os.stat_result:
     """``path``'s status (links followed), refused unless a regular file within ``limit``."""
     try:
         info = path.stat()
@@ -116,7 +104,7 @@ def _stat_regular(path: Path, what: str, limit: int) -> os.stat_result:
 
 
 @contextlib.contextmanager
-def _open_regular(path: Path, what: str, limit: int) -> Iterator[tuple[IO[bytes], int]]:
+def open_regular(path: Path, what: str, limit: int) -> Iterator[tuple[IO[bytes], int]]:
     """``path`` open for reading, and its size; refused unless a regular file within ``limit``.
 
     Opened without waiting (``O_NONBLOCK``: a FIFO does not block the open) and checked on
@@ -138,7 +126,7 @@ def _open_regular(path: Path, what: str, limit: int) -> Iterator[tuple[IO[bytes]
         yield stream, info.st_size
 
 
-def _qos(raw: Any, where: str) -> list[Qos]:
+def parse_offered_qos(raw: Any, where: str) -> list[Qos]:
     """``offered_qos_profiles`` as rosbag2 stores it (YAML text, or a list), read bounded."""
     if raw is None or raw in ("", []):
         return []
@@ -392,7 +380,7 @@ def _check_metadata(meta: Path, max_bytes: int) -> None:
     storage files it names (as rosbags finds them: by name, in the bag's folder) must be
     regular files of at most ``max_bytes``; each topic's QoS profiles must be YAML.
     """
-    _stat_regular(meta, "bag metadata", MAX_METADATA_BYTES)
+    stat_regular(meta, "bag metadata", MAX_METADATA_BYTES)
     try:
         data = load_yaml(read_text(meta, "bag metadata", limit=MAX_METADATA_BYTES), str(meta))
     except InputError as exc:
@@ -404,13 +392,13 @@ def _check_metadata(meta: Path, max_bytes: int) -> None:
     if not isinstance(names, list) or not all(isinstance(n, str) and n for n in names):
         raise BagError(f"{meta}: relative_file_paths: expected a list of file names")
     for name in names:
-        _stat_regular(meta.parent / PurePath(name).name, "a storage file", max_bytes)
+        stat_regular(meta.parent / PurePath(name).name, "a storage file", max_bytes)
     entries = info.get("topics_with_message_count")
     for k, entry in enumerate(entries if isinstance(entries, list) else []):
         topic = entry.get("topic_metadata") if isinstance(entry, dict) else None
         if isinstance(topic, dict):
             where = f"{meta}: topics_with_message_count[{k}]: offered_qos_profiles"
-            _qos(topic.get("offered_qos_profiles"), where)
+            parse_offered_qos(topic.get("offered_qos_profiles"), where)
 
 
 def _check_counts(bag: Bag, wanted: set[str] | None) -> None:
@@ -425,211 +413,3 @@ def _check_counts(bag: Bag, wanted: set[str] | None) -> None:
                 f"{bag.path}: damaged storage file: {info.name} has {got.get(info.name, 0)} "
                 f"messages, metadata.yaml says {info.count}"
             )
-
-
-_Found = tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]
-
-
-def _recover_mcap(path: Path, max_bytes: int) -> _Found:
-    """Every whole record of an MCAP file, up to where it ends or is damaged.
-
-    The ``mcap`` library's stream reader reads the records (chunks opened, compressed or
-    not, their CRCs checked); a record cut short or damaged ends the recovery there, and
-    what came before it is kept. ``path`` must be a regular file of at most ``max_bytes``.
-    """
-    with _open_regular(path, "an MCAP storage file", max_bytes) as (stream, size):
-        return _mcap_records(path, stream, size)
-
-
-def _mcap_records(path: Path, stream: IO[bytes], size: int) -> _Found:
-    schemas: dict[int, str] = {}
-    channels: dict[int, tuple[str, str]] = {}
-    topics: dict[str, tuple[str, list[Qos]]] = {}
-    messages: list[BagMessage] = []
-    damage = ""
-    try:
-        reader = StreamReader(stream, validate_crcs=True, record_size_limit=size)
-        for record in reader.records:
-            if isinstance(record, McapSchema):
-                schemas[record.id] = record.name
-            elif isinstance(record, McapChannel):
-                msgtype = schemas[record.schema_id]
-                channels[record.id] = (record.topic, msgtype)
-                where = f"{path}: channel {record.topic}: offered_qos_profiles"
-                topics[record.topic] = (msgtype, _qos(record.metadata.get(_QOS_KEY), where))
-            elif isinstance(record, McapMessage):
-                on, msgtype = channels[record.channel_id]
-                messages.append(BagMessage(on, msgtype, record.log_time, bytes(record.data)))
-    except EndOfFile:
-        pass  # the record the recorder was writing when it stopped
-    except BagError as exc:  # a channel's QoS profiles
-        damage = str(exc)
-    except InvalidMagic:
-        raise BagError(f"{path}: not an MCAP file") from None
-    except UnsupportedCompressionError as exc:
-        raise BagError(f"{path}: {exception_line(exc)}") from None
-    except Exception as exc:
-        damage = f"{type(exc).__name__}: {exception_line(exc)}"
-    if damage:
-        if not messages:
-            raise BagError(f"{path}: damaged MCAP records, nothing recoverable ({damage})")
-        log.warning("%s: damaged after %d messages (%s): kept those", path, len(messages), damage)
-    return topics, messages
-
-
-def _recover_sqlite3(path: Path, max_bytes: int) -> _Found:
-    """The committed rows of a sqlite3 storage file (read from a copy; the input is untouched).
-
-    The file and its journal files must be regular files of at most ``max_bytes`` in all,
-    and the temporary folder must have room for the copy.
-    """
-    with tempfile.TemporaryDirectory() as tmp:
-        # a copy with its journal: opening it rolls back the transaction left open
-        left = max_bytes
-        for extra in ("", "-journal", "-wal", "-shm"):
-            side = path.with_name(path.name + extra)
-            if extra and not side.exists():
-                continue
-            left -= _copy_regular(side, Path(tmp) / side.name, left)
-        db = sqlite3.connect(Path(tmp) / path.name)
-        try:
-            return _sqlite3_rows(path, db)
-        except (sqlite3.Error, KeyError) as exc:
-            raise BagError(f"{path}: damaged sqlite3 file: {exception_line(exc)}") from exc
-        finally:
-            db.close()
-
-
-def _copy_regular(src: Path, dst: Path, limit: int) -> int:
-    """Copy the regular file ``src`` (at most ``limit`` bytes) to ``dst``; the bytes copied."""
-    what = "a sqlite3 storage file" if src.suffix == ".db3" else "a sqlite3 journal file"
-    with _open_regular(src, what, limit) as (stream, size):
-        free = shutil.disk_usage(dst.parent).free
-        if size > free:
-            raise BagError(f"{src}: {size} bytes to copy, {dst.parent} has {free} free")
-        copied = 0
-        try:
-            with dst.open("wb") as out:
-                while chunk := stream.read(2**20):
-                    copied += len(chunk)
-                    if copied > limit:  # the file grew since it was opened
-                        raise BagError(f"{src}: {what} of more than {limit} bytes")
-                    out.write(chunk)
-        except OSError as exc:
-            why = exc.strerror or exc
-            raise BagError(f"{src}: cannot copy it to {dst.parent}: {why}") from None
-    return copied
-
-
-def _sqlite3_rows(path: Path, db: sqlite3.Connection) -> _Found:
-    """The topics and messages of a sqlite3 storage file, each field's type checked."""
-    ids = {}
-    topics: dict[str, tuple[str, list[Qos]]] = {}
-    rows = db.execute("SELECT id, name, type, offered_qos_profiles FROM topics")
-    for tid, name, msgtype, qos in rows.fetchall():
-        if not isinstance(name, str) or not isinstance(msgtype, str):
-            raise BagError(f"{path}: topics row {tid}: expected text name and type")
-        ids[tid] = (name, msgtype)
-        topics[name] = (msgtype, _qos(qos, f"{path}: topic {name}: offered_qos_profiles"))
-    messages = []
-    query = "SELECT topic_id, timestamp, data FROM messages ORDER BY timestamp, id"
-    for tid, stamp, data in db.execute(query):
-        if not isinstance(stamp, int) or not isinstance(data, bytes):
-            raise BagError(f"{path}: messages row of topic {tid}: expected integer time, blob data")
-        messages.append(BagMessage(*ids[tid], stamp, data))
-    return topics, messages
-
-
-def recover_bag(src: Path | str, dst: Path | str, *, max_bytes: int = MAX_STORAGE_BYTES) -> Bag:
-    """Make a finished bag at ``dst`` of what an unfinished one at ``src`` holds.
-
-    A recorder killed without closing (SIGKILL, a crash, power loss) leaves its storage
-    file with every flushed message but no index and no ``metadata.yaml``. This reads
-    the file record by record (MCAP: whole records up to where it ends, chunks opened;
-    sqlite3: the committed rows, from a copy) and writes a new bag of the same storage.
-    The storage file (and a sqlite3 journal) must be a regular file, ``max_bytes`` at
-    most; ``src`` is never written.
-    """
-    src, dst = Path(src), Path(dst)
-    if not src.is_dir():
-        raise BagError(f"{src}: no such bag folder")
-    files = sorted(src.glob("*.mcap")) or sorted(src.glob("*.db3"))
-    if len(files) != 1:
-        raise BagError(f"{src}: expected one .mcap or .db3 storage file, found {len(files)}")
-    storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"
-    reader = _recover_mcap if storage == "mcap" else _recover_sqlite3
-    found, messages = reader(files[0], max_bytes)
-    if not messages:
-        raise BagError(f"{files[0]}: no message could be recovered")
-    if dst.exists():
-        raise BagError(f"{dst}: exists already (give another DST)")
-    # written beside ``dst`` and renamed into place: a full disk leaves no partial bag
-    try:
-        scratch = Path(tempfile.mkdtemp(prefix=".recover-", dir=dst.parent))
-    except OSError as exc:
-        raise BagError(f"{dst.parent}: cannot write there: {exc.strerror or exc}") from None
-    try:
-        writer = BagWriter(scratch / dst.name, storage)
-        kept = set()
-        for topic, (msgtype, qos) in found.items():
-            try:
-                writer.add_topic(topic, msgtype, qos)
-                kept.add(topic)
-            except BagError as exc:  # a damaged type name
-                log.warning("%s: %s: its messages are left out", files[0], exc)
-        messages = [m for m in messages if m.topic in kept]
-        if not messages:
-            raise BagError(f"{files[0]}: no message of a known type could be recovered")
-        for m in messages:
-            writer.write(m.topic, m.data, m.timestamp)
-        writer.close()
-        (scratch / dst.name).rename(dst)
-    except (OSError, sqlite3.Error) as exc:
-        why = getattr(exc, "strerror", None) or exception_line(exc)
-        raise BagError(f"{dst}: cannot write the recovered bag: {why}") from None
-    finally:
-        shutil.rmtree(scratch, ignore_errors=True)
-    log.info("recovered %d messages from %s into %s", len(messages), src, dst)
-    return read_bag(dst, max_bytes=sys.maxsize)  # written here, whatever its size
-
-
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The arguments of ``recover_bag``."""
-    parser.add_argument("src", help="the unfinished bag's folder")
-    parser.add_argument("dst", nargs="?", help="the new bag's folder (default: SRC-recovered)")
-    parser.add_argument(
-        "--max-mb",
-        type=int,
-        default=MAX_STORAGE_BYTES // 2**20,
-        help="largest storage file recovered, in MB (default %(default)s)",
-    )
-
-
-def run(args: argparse.Namespace) -> int:
-    """Recover the bag; exit 0, or 2 with one line (a :class:`BagError`)."""
-    dst = args.dst or str(args.src).rstrip("/") + "-recovered"
-    if not 0 < args.max_mb <= 2**40:
-        raise BagError(f"--max-mb: expected a positive number of MB, got {args.max_mb}")
-    bag = recover_bag(args.src, dst, max_bytes=args.max_mb * 2**20)
-    print(
-        f"recover_bag: {len(bag.messages)} messages on {len(bag.topics)} topics -> {one_line(dst)}"
-    )
-    return exit_status.OK
-
-
-PROGRAM = Program(
-    "recover_bag",
-    "A finished bag of what a killed recorder left.",
-    add_arguments,
-    run,
-    input_errors=(BagError,),
-)
-
-
-def main(argv: Sequence[str] | None = None) -> int:
-    """``recover_bag SRC [DST]``: a finished bag of what a killed recorder left; exit 0 or 2."""
-    return run_program(PROGRAM, argv)
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -39,7 +39,7 @@ from surveillance_synth.formats.world_parts import (
 
 #: The import's logger: a map's warnings keep the name they had before this module was
 #: split from :mod:`.nav2_map` (the command line's log lines show it).
-logger = logging.getLogger(__name__.rpartition(".")[0] + ".nav2_map")
+logger = logging.getLogger(__name__)
 
 MODES = ("trinary", "scale", "raw")
 #: The most pixels a map image may have (8192 x 8192), checked before it is decoded.
