@@ -7,6 +7,8 @@ joiner must still get (the map, a synthesis summary): reliable and transient-loc
 depth one.
 """
 
+from collections.abc import Sequence
+
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 STEP = QoSProfile(
@@ -61,3 +63,24 @@ def may_match(publisher: QoSProfile, subscription: QoSProfile) -> bool:
     if subscription.reliability == reliable and publisher.reliability != reliable:
         return False
     return not (subscription.durability == latched and publisher.durability != latched)
+
+
+def shared_by_all(
+    reliable: Sequence[bool], latched: Sequence[bool], depth: int, *, none_reliable: bool = False
+) -> QoSProfile:
+    """One profile for the endpoints described: reliable, or latched, only if all of them are.
+
+    ``reliable`` and ``latched`` say, per endpoint, whether it is reliable and whether it
+    is transient-local. A subscription with this profile hears every publisher (the
+    recorder's), a publisher with it serves every recorded publisher's subscribers (the
+    player's, as ``ros2 bag play`` does). ``none_reliable`` is the reliability when no
+    endpoint is described; a latched profile keeps depth one (the last message).
+    """
+    is_reliable = all(reliable) if reliable else none_reliable
+    is_latched = bool(latched) and all(latched)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=1 if is_latched else depth,
+        reliability=ReliabilityPolicy.RELIABLE if is_reliable else ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL if is_latched else DurabilityPolicy.VOLATILE,
+    )

@@ -21,9 +21,10 @@ from collections.abc import Sequence
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 from rosbags.interfaces import Qos, QosDurability, QosReliability
 
+from surveillance_msgs_py import qos
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import MAX_INT, float_param, int_param, str_array_param, str_param
 from surveillance_sim.nodes.recorder_node import DEPTH, message_class
@@ -35,14 +36,11 @@ BURST = 100
 
 def playback_qos(offered: Sequence[Qos]) -> QoSProfile:
     """The QoS to publish a topic with, from what its recorded publishers offered."""
-    reliable = all(q.reliability == QosReliability.RELIABLE for q in offered)
-    latched = bool(offered) and all(q.durability == QosDurability.TRANSIENT_LOCAL for q in offered)
-    depth = max([DEPTH, *(q.depth for q in offered)])
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=1 if latched else depth,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
+    return qos.shared_by_all(
+        [q.reliability == QosReliability.RELIABLE for q in offered],
+        [q.durability == QosDurability.TRANSIENT_LOCAL for q in offered],
+        max([DEPTH, *(q.depth for q in offered)]),
+        none_reliable=True,
     )
 
 

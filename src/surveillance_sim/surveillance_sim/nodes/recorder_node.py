@@ -38,7 +38,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import (
     DurabilityPolicy,
-    HistoryPolicy,
     QoSProfile,
     ReliabilityPolicy,
 )
@@ -99,16 +98,13 @@ def offered_qos(infos: Sequence[TopicEndpointInfo]) -> list[Any]:
 def subscription_qos(infos: Sequence[TopicEndpointInfo]) -> QoSProfile:
     """A QoS that hears every publisher: reliable or transient-local only if all are."""
     profiles = [i.qos_profile for i in infos]
-    reliable = bool(profiles) and all(p.reliability == ReliabilityPolicy.RELIABLE for p in profiles)
-    latched = bool(profiles) and all(
-        p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles
+    subscription = qos.shared_by_all(
+        [p.reliability == ReliabilityPolicy.RELIABLE for p in profiles],
+        [p.durability == DurabilityPolicy.TRANSIENT_LOCAL for p in profiles],
+        DEPTH,
     )
-    return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST,
-        depth=DEPTH,
-        reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE,
-    )
+    subscription.depth = DEPTH  # a latched topic too: every message a publisher sends
+    return subscription
 
 
 class RecorderNode(Node):
