@@ -36,11 +36,9 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_sim.simulator.simulated_game import Replay
-from surveillance_synth.abstraction.abstract_game import (
-    build_abstract_game,
-    build_abstract_game_reference,
-)
+from surveillance_synth.abstraction.explore import build_abstract_game
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.abstraction.reference import build_abstract_game_reference
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.game import SurveillanceGame

@@ -4,12 +4,11 @@ The attractor of Section V-C's fixpoints is a backward breadth-first search with
 counter per opponent node; in numpy every level of it costs a handful of passes over
 the frontier's edges, here one pass over each edge in all. These loops are compiled by
 numba (cached on disk after the first use) and give exactly the results of the numpy
-ones in :mod:`surveillance_synth.solve.gr1` (same ranks, same first choices): a property test runs
-both. numba
-is imported only when a graph is large enough to repay its start-up (a few tenths of a
-second), and the numpy path is used when it is not installed. The explorer of the
-abstract game (:func:`surveillance_synth.abstraction.partition.abstract_game.build_abstract_game`)
-expands one state at a time
+ones in :mod:`surveillance_synth.solve.gr1` (same ranks, same first choices): a property
+test runs both. numba is imported only when a graph is large enough to repay its
+start-up (a few tenths of a second), and the numpy path is used when it is not
+installed. The explorer of the abstract game
+(:mod:`surveillance_synth.abstraction.compiled_explorer`) expands one state at a time
 with hash tables of state keys and belief rows; its arrays live in Python, and it
 returns when one of them is full (:data:`FULL`: they are doubled) or every so many
 states (:data:`STOPPED`: for limits and progress). The loops are in
@@ -22,13 +21,7 @@ import logging
 from collections.abc import Callable
 from typing import Any
 
-import numpy as np
-import numpy.typing as npt
-
 log = logging.getLogger(__name__)
-
-Mask = npt.NDArray[np.bool_]
-Ints = npt.NDArray[np.int64]
 
 #: Game graphs with at least this many edges use the compiled loops (below it numpy is
 #: quicker than numba's start-up, about 0.4 s: case 1 from its 12 blocks, 263k edges).
@@ -51,7 +44,7 @@ KERNELS = (
     "predecessors",
     "cpre",
     "attractor",
-    "descend",
+    "attractor_strategy",
     "first_among",
     "explore",
     "rehash_keys",

@@ -8,8 +8,6 @@ Every function is compiled on first use and cached on disk beside this file.
 
 from __future__ import annotations
 
-from typing import Any
-
 import numba
 import numpy as np
 import numpy.typing as npt
@@ -25,10 +23,7 @@ from surveillance_synth.inner_loops import (
     N_TARGET,
     STOPPED,
 )
-
-Mask = npt.NDArray[np.bool_]
-#: Index arrays: int64, or int32 where the explorer numbers states compactly.
-Ints = npt.NDArray[np.integer[Any]]
+from surveillance_synth.model.arrays import Index, Mask
 
 jit = numba.njit(cache=True, nogil=True)
 #: Helpers of the explorer, inlined into it (a call passing arrays costs reference counts).
@@ -37,7 +32,7 @@ golden = np.uint64(0x9E3779B97F4A7C15)
 
 
 @jit
-def predecessors(succ_ptr: Ints, succ_idx: Ints, n: int) -> tuple[Ints, Ints]:
+def predecessors(succ_ptr: Index, succ_idx: Index, n: int) -> tuple[Index, Index]:
     """The predecessor CSR, each node's predecessors in increasing order (stable)."""
     counts = np.zeros(n + 1, dtype=np.int64)
     for e in range(succ_idx.size):
@@ -54,7 +49,7 @@ def predecessors(succ_ptr: Ints, succ_idx: Ints, n: int) -> tuple[Ints, Ints]:
 
 
 @jit
-def cpre(succ_ptr: Ints, succ_idx: Ints, owned: Mask, s: Mask) -> Mask:
+def cpre(succ_ptr: Index, succ_idx: Index, owned: Mask, s: Mask) -> Mask:
     """CPre of the player owning ``owned``: some successor in ``s`` there, all elsewhere."""
     n = owned.size
     out = np.empty(n, dtype=np.bool_)
@@ -78,8 +73,8 @@ def cpre(succ_ptr: Ints, succ_idx: Ints, owned: Mask, s: Mask) -> Mask:
 
 @jit
 def attractor(  # noqa: PLR0917 (a compiled function takes its arrays by position)
-    pred_ptr: Ints, pred_idx: Ints, outdeg: Ints, theirs: Mask, target: Mask, allowed: Mask
-) -> tuple[Mask, Ints]:
+    pred_ptr: Index, pred_idx: Index, outdeg: Index, theirs: Mask, target: Mask, allowed: Mask
+) -> tuple[Mask, Index]:
     """μX. target ∨ (allowed ∧ CPre(X)) by a backward BFS: the set and the level of each.
 
     One byte of state per node (in the set, outside and allowed, not allowed) and 32-bit
@@ -122,8 +117,12 @@ def attractor(  # noqa: PLR0917 (a compiled function takes its arrays by positio
 
 
 @jit
-def descend(succ_ptr: Ints, succ_idx: Ints, mine: Mask, rank: Ints) -> Ints:
-    """For each of the player's nodes with rank > 0, its first successor of lower rank."""
+def attractor_strategy(succ_ptr: Index, succ_idx: Index, mine: Mask, rank: Index) -> Index:
+    """The player's attractor strategy for the ranks of :func:`attractor`.
+
+    At each of the player's nodes with rank > 0, its first successor of lower rank; -1
+    elsewhere.
+    """
     n = mine.size
     out = np.full(n, -1, dtype=np.int64)
     for u in range(n):
@@ -138,7 +137,7 @@ def descend(succ_ptr: Ints, succ_idx: Ints, mine: Mask, rank: Ints) -> Ints:
 
 
 @jit
-def first_among(succ_ptr: Ints, succ_idx: Ints, nodes: Ints, s: Mask) -> Ints:
+def first_among(succ_ptr: Index, succ_idx: Index, nodes: Index, s: Mask) -> Index:
     """For each of ``nodes``, its first successor in ``s`` (or -1)."""
     out = np.full(nodes.size, -1, dtype=np.int64)
     for k in range(nodes.size):
@@ -179,7 +178,7 @@ def row_hash(row: npt.NDArray[np.uint64]) -> np.uint64:
 
 
 @inline
-def find_key(keys: Ints, slots: Ints, bits: int, key: int) -> np.int64:
+def find_key(keys: Index, slots: Index, bits: int, key: int) -> np.int64:
     """The slot holding ``key``, or the empty slot where it goes."""
     mask = (1 << bits) - 1
     s = key_home(key, bits)
@@ -192,7 +191,7 @@ def find_key(keys: Ints, slots: Ints, bits: int, key: int) -> np.int64:
 
 @inline
 def find_row(
-    rows: npt.NDArray[np.uint64], slots: Ints, bits: int, row: npt.NDArray[np.uint64]
+    rows: npt.NDArray[np.uint64], slots: Index, bits: int, row: npt.NDArray[np.uint64]
 ) -> np.int64:
     """The slot holding ``row``, or the empty slot where it goes."""
     mask = (1 << bits) - 1
@@ -212,7 +211,7 @@ def find_row(
 
 
 @jit
-def rehash_keys(keys: Ints, n: int, bits: int, dense: int) -> Ints:
+def rehash_keys(keys: Index, n: int, bits: int, dense: int) -> Index:
     """A table of ``2**bits`` slots holding keys ``0 .. n-1`` (not those below ``dense``)."""
     slots = np.full(1 << bits, -1, dtype=np.int32)
     for i in range(n):
@@ -223,7 +222,7 @@ def rehash_keys(keys: Ints, n: int, bits: int, dense: int) -> Ints:
 
 
 @jit
-def rehash_rows(rows: npt.NDArray[np.uint64], n: int, bits: int) -> Ints:
+def rehash_rows(rows: npt.NDArray[np.uint64], n: int, bits: int) -> Index:
     """A table of ``2**bits`` slots holding rows ``0 .. n-1``."""
     slots = np.full(1 << bits, -1, dtype=np.int32)
     for i in range(n):
@@ -256,18 +255,18 @@ def agent_state(  # noqa: PLR0917
     b: int,
     a: int,
     na: int,
-    c: Ints,
-    akeys: Ints,
-    aslots: Ints,
+    c: Index,
+    akeys: Index,
+    aslots: Index,
     abits: int,
-    tkeys: Ints,
-    tslots: Ints,
+    tkeys: Index,
+    tslots: Index,
     tbits: int,
-    a_ptr: Ints,
-    a_dst: Ints,
-    m_ptr: Ints,
-    m_idx: Ints,
-    dense: npt.NDArray[np.int64],
+    a_ptr: Index,
+    a_dst: Index,
+    m_ptr: Index,
+    m_idx: Index,
+    dense: Index,
 ) -> int:
     """The agent state ``key``; a new one is expanded at once (its moves).
 
@@ -327,27 +326,31 @@ def explore(  # noqa: PLR0917
     post_tab: npt.NDArray[np.uint64],
     alpha_tab: npt.NDArray[np.uint64],
     singletons: bool,
-    m_ptr: Ints,
-    m_idx: Ints,
-    c: Ints,
-    tkeys: Ints,
-    tslots: Ints,
+    m_ptr: Index,
+    m_idx: Index,
+    c: Index,
+    tkeys: Index,
+    tslots: Index,
     tbits: int,
-    akeys: Ints,
-    aslots: Ints,
+    akeys: Index,
+    aslots: Index,
     abits: int,
     brows: npt.NDArray[np.uint64],
-    bslots: Ints,
+    bslots: Index,
     bbits: int,
-    t_ptr: Ints,
-    t_dst: Ints,
-    t_obs: Ints,
-    a_ptr: Ints,
-    a_dst: Ints,
-    dense: npt.NDArray[np.int64],
+    t_ptr: Index,
+    t_dst: Index,
+    t_obs: Index,
+    a_ptr: Index,
+    a_dst: Index,
+    dense: Index,
     stop: int,
 ) -> int:
-    """Expand target states from ``c[DONE]`` on, until done, ``stop``, or full."""
+    """Expand target states from ``c[DONE]`` on, until done, ``stop``, or full.
+
+    Long by design: a compiled kernel (exempt from the length rule), kept in one
+    function so that its helpers inline and the whole expansion stays in compiled code.
+    """
     wl = vis.shape[1]
     wb = brows.shape[1]
     max_deg = 0

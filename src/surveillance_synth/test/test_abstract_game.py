@@ -6,11 +6,9 @@ import random
 
 import pytest
 
-from surveillance_synth.abstraction.abstract_game import (
-    build_abstract_game,
-    build_abstract_game_reference,
-)
+from surveillance_synth.abstraction.explore import build_abstract_game
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.abstraction.reference import build_abstract_game_reference
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.solve.encoding import solve_abstract_game

@@ -71,11 +71,14 @@ CHECKERS_WITHOUT_SOLVER = textwrap.dedent(
     import surveillance_synth.solve.strategy
     import surveillance_synth.check.verify
     engines = {
-        "surveillance_synth.abstraction.abstract_game", "surveillance_synth.inner_loops",
+        "surveillance_synth.abstraction.abstract_game", "surveillance_synth.abstraction.explore",
+        "surveillance_synth.abstraction.compiled_explorer",
+        "surveillance_synth.abstraction.reference", "surveillance_synth.inner_loops",
         "surveillance_synth.inner_loops_compiled", "surveillance_synth.refinement.general",
-        "surveillance_synth.refinement.liveness", "surveillance_synth.refinement.loop",
-        "surveillance_synth.refinement.propagation", "surveillance_synth.refinement.safety",
-        "surveillance_synth.solve.encoding", "surveillance_synth.solve.gr1",
+        "surveillance_synth.refinement.exact_race", "surveillance_synth.refinement.liveness",
+        "surveillance_synth.refinement.loop", "surveillance_synth.refinement.propagation",
+        "surveillance_synth.refinement.safety", "surveillance_synth.solve.encoding",
+        "surveillance_synth.solve.gr1",
     }
     loaded = sorted(m for m in sys.modules if m.split(".")[0] == "numba" or m in engines)
     print(",".join(loaded))

@@ -26,12 +26,12 @@ def test_attractor_ranks_and_choices() -> None:
     # 0(t) -> 1, 2 ; 1(a) -> 3, 0 ; 2(a) -> 2 ; 3(t) -> 3
     g = graph("taat", {0: [1, 2], 1: [3, 0], 2: [2], 3: [3]})
     inset, rank = g.attractor(True, mask(4, 3))
-    choice = g.descend(True, rank)
+    choice = g.attractor_strategy(True, rank)
     assert list(inset) == [False, True, False, True]
     assert list(rank) == [-1, 1, -1, 0]
     assert choice[1] == 3
     inset_t, rank_t = g.attractor(False, mask(4, 2))
-    choice_t = g.descend(False, rank_t)
+    choice_t = g.attractor_strategy(False, rank_t)
     assert list(inset_t) == [True, False, True, False]
     assert choice_t[0] == 2
 
@@ -107,7 +107,7 @@ def test_attractor_choices_descend_and_stay_inside(seed: int) -> None:
     for agent in (True, False):
         inset, rank = g.attractor(agent, goal)
         assert np.array_equal(inset, rank >= 0)
-        choice = g.descend(agent, rank)
+        choice = g.attractor_strategy(agent, rank)
         mine = g.agent_owned if agent else ~g.agent_owned
         for v in range(n):
             succ = g.successors(v)
@@ -170,7 +170,9 @@ def test_compiled_and_numpy_loops_give_the_same_solutions(seed: int) -> None:
         within = rng.random(n) < 0.8
         a_fast, a_slow = fast.attractor(agent, s, within), slow.attractor(agent, s, within)
         assert np.array_equal(a_fast[0], a_slow[0]) and np.array_equal(a_fast[1], a_slow[1])
-        assert np.array_equal(fast.descend(agent, a_fast[1]), slow.descend(agent, a_slow[1]))
+        assert np.array_equal(
+            fast.attractor_strategy(agent, a_fast[1]), slow.attractor_strategy(agent, a_slow[1])
+        )
     guarantees = [rng.random(n) < 0.3 for _ in range(int(rng.integers(1, 3)))]
     assumptions = [rng.random(n) < 0.4 for _ in range(int(rng.integers(0, 3)))]
     assumptions = assumptions or [np.ones(n, dtype=bool)]

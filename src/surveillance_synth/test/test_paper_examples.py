@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import pytest
 
-from surveillance_synth.abstraction.abstract_game import build_abstract_game
+from surveillance_synth.abstraction.explore import build_abstract_game
 from surveillance_synth.abstraction.partition import Partition, code_value, is_at
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
 from surveillance_synth.model import bitset

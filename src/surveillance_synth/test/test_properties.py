@@ -7,7 +7,7 @@ from collections import deque
 
 import pytest
 
-from surveillance_synth.abstraction.abstract_game import build_abstract_game
+from surveillance_synth.abstraction.explore import build_abstract_game
 from surveillance_synth.abstraction.partition import Partition, code_value, is_at
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
 from surveillance_synth.model.belief import BeliefModel

@@ -4,5 +4,6 @@
 - :mod:`.belief`: the belief-set game G_belief (Section II-B) on bitsets;
 - :mod:`.spec`: GR(1) specifications over surveillance predicates (Section II-C);
 - :mod:`.gridworld`: a map of free cells made a game (line of sight, moves);
-- :mod:`.bitset`, :mod:`.packed`: sets of locations as ints and as packed word rows.
+- :mod:`.bitset`, :mod:`.packed`: sets of locations as ints and as packed word rows;
+- :mod:`.arrays`: the numpy array types (``Mask``, ``Ints``, ``Index``) of the core.
 """

@@ -1,11 +1,11 @@
 """Sets of locations and blocks as rows of packed 64-bit words, and sets of such rows.
 
 The abstract game is explored a whole frontier at a time
-(:mod:`surveillance_synth.abstraction.partition.abstract_game`), so its
-beliefs are kept as rows of ``uint64`` words (bit ``i`` of word ``i // 64``): a frontier
-is a matrix, a union over the members of a set is a few table lookups per byte of the
-row (:class:`ByteUnion`), and the states met so far are a hash set of rows that takes
-and answers a whole batch at once (:class:`RowSet`).
+(:mod:`surveillance_synth.abstraction.explore`), so its beliefs are kept as rows of
+``uint64`` words (bit ``i`` of word ``i // 64``): a frontier is a matrix, a union over
+the members of a set is a few table lookups per byte of the row (:class:`ByteUnion`),
+and the states met so far are a hash set of rows that takes and answers a whole batch
+at once (:class:`RowSet`).
 """
 
 from __future__ import annotations
@@ -15,8 +15,9 @@ from collections.abc import Sequence
 import numpy as np
 import numpy.typing as npt
 
+from surveillance_synth.model.arrays import Ints
+
 Words = npt.NDArray[np.uint64]
-Ints = npt.NDArray[np.int64]
 
 _MIX = np.uint64(0x9E3779B97F4A7C15)
 _MIX2 = np.uint64(0xBF58476D1CE4E5B9)

@@ -12,18 +12,11 @@ singletons is the exact belief-set game, so the loop terminates.
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
-from surveillance_synth import inner_loops
-from surveillance_synth.abstraction.abstract_game import (
-    AbstractGame,
-    CompiledExplorer,
-    GameTooLargeError,
-    build_abstract_game,
-)
+from surveillance_synth.abstraction.abstract_game import AbstractGame
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
@@ -32,6 +25,8 @@ from surveillance_synth.refinement import general
 from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
 from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.refinement.exact_race import ExactRace
+from surveillance_synth.refinement.phase_timer import PhaseTimer
 from surveillance_synth.refinement.propagation import PropagationGraph
 from surveillance_synth.solve.encoding import extract_strategy, solve_abstract_game
 from surveillance_synth.solve.strategy import Strategy
@@ -52,15 +47,33 @@ class RoundLimitError(RuntimeError):
 
 @dataclass
 class Round:
-    """Statistics of one round of the loop."""
+    """Statistics of one round of the loop.
+
+    ``target_states`` counts the round's target states ``(a, A)``, the belief states
+    where the target moves (JSON: ``abstract_states`` here, ``belief_states`` in
+    ``abstract_game``); ``counterexample_stats`` is what the round's analysis found
+    (JSON: ``counterexample``), ``seconds`` its phases (:class:`PhaseTimer`).
+    """
 
     partition: Partition
     target_states: int
     agent_states: int
     edges: int
     realizable: bool
-    counterexample: dict[str, Any] | None = None  # what the round's analysis found
+    counterexample_stats: dict[str, Any] | None = None
     seconds: dict[str, float] = field(default_factory=dict)
+
+    @classmethod
+    def of(cls, abstract: AbstractGame, realizable: bool, seconds: dict[str, float]) -> Round:
+        """The round that solved ``abstract``, with its phases' ``seconds``."""
+        return cls(
+            partition=abstract.partition,
+            target_states=abstract.n_target_states,
+            agent_states=abstract.n_agent_states,
+            edges=abstract.n_edges,
+            realizable=realizable,
+            seconds=seconds,
+        )
 
     def to_json(self) -> dict[str, Any]:
         """The round as a JSON object."""
@@ -72,8 +85,8 @@ class Round:
             "realizable": self.realizable,
             "seconds": {k: round(v, 6) for k, v in self.seconds.items()},
         }
-        if self.counterexample is not None:
-            out["counterexample"] = self.counterexample
+        if self.counterexample_stats is not None:
+            out["counterexample"] = self.counterexample_stats
         return out
 
 
@@ -143,20 +156,6 @@ def concrete_counterexample(d_graph: PropagationGraph) -> ConcreteCounterexample
     return cex
 
 
-#: The race's exchange rate: the exact path may explore this many belief states for
-#: each unit of refinement work (a belief state built in a round; a node of D propagated
-#: counts :data:`D_NODE_WORK`). Work, not seconds, so the same input takes the same path and gives
-#: the same strategy file; 4 because the exact path's answer is certain and its cost
-#: predictable, refinement's neither.
-EXACT_RATE = 4
-#: Units of refinement work per node of D propagated (Python, about ten times slower
-#: per node than building a state).
-D_NODE_WORK = 10
-#: The race explores the exact game up to this many belief states (about 2.5 GB) unless
-#: ``max_states`` says otherwise.
-EXACT_CAP = 16_000_000
-
-
 def synthesize(
     game: SurveillanceGame,
     spec: Spec,
@@ -171,18 +170,10 @@ def synthesize(
 ) -> Result:
     """Run CEGAR until a strategy or a concrete counterexample is found.
 
-    The partition of singletons is the finest refinement there is, and its abstract
-    game is the exact belief-set game (Theorem 1 with the identity abstraction). So the
-    loop races it, without threads and by work rather than time (deterministic): once
-    refinement has done ``exact_budget`` / :data:`EXACT_RATE` units of work (belief
-    states built, nodes of D propagated), or as soon as an abstract game has more
-    states than that, the exact game is explored with that budget and, if it fits,
-    solved directly; if
-    not, the budget doubles, up to :data:`EXACT_CAP` (or ``max_states``). The exact
-    exploration is resumed, not redone, so a user waits little longer than the faster
-    of the two paths (``exact_budget`` None: refinement only).
-    ``Result.path`` says which answered.
-
+    Each round builds α_Q(G), solves it, and either extracts the agent's strategy or
+    analyses the target's counterexample: concretizable, it is the answer; spurious, it
+    refines Q. The exact belief-set game races the rounds (:mod:`.exact_race`, from
+    ``exact_budget`` belief states; None: no race); ``Result.path`` says which answered.
     ``time_limit`` (seconds) and ``max_states`` (belief states of any one game) are
     checked inside every phase; running out raises :class:`RoundLimitError`, whose
     ``stats`` hold the figures so far. ``observer`` sees the run's :class:`Status`;
@@ -192,157 +183,93 @@ def synthesize(
     spec.check_labels(game)
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
-    finest = Partition.singletons(game.n_target)
-    budget = exact_budget
-    cap = EXACT_CAP if max_states is None else max_states
-    if budget is not None:
-        budget = min(budget, cap)
-    meter = Budget(time_limit=time_limit, max_states=max_states, observer=observer)
-    if started is not None:
-        meter.status.started = started
-    start = meter.status.started
-    phases = {"build": 0.0, "solve": 0.0, "analyse": 0.0, "refine": 0.0, "exact": 0.0}
+    status = Status() if started is None else Status(started=started)
+    meter = Budget(time_limit=time_limit, max_states=max_states, observer=observer, status=status)
+    timer = PhaseTimer()
+    race = ExactRace(game, exact_budget, max_states, meter, timer)
     rounds: list[Round] = []
-    path = "refinement"
-    work = 0
 
-    def stats(message: str) -> dict[str, Any]:
-        last = rounds[-1] if rounds else None
-        return {
-            "realizable": None,
-            "limit": message,
-            "iterations": max(0, len(rounds) - 1),
-            "partition_size": len(q),
-            "seconds": round(time.perf_counter() - start, 6),
-            "path": path,
-            "phase": meter.status.phase,
-            "states_so_far": meter.status.states,
-            "abstract_game": None
-            if last is None
-            else {"belief_states": last.target_states, "agent_states": last.agent_states},
-            "time": {k: round(v, 6) for k, v in phases.items()},
-            "rounds": [r.to_json() for r in rounds],
-        }
+    def answer(realizable: bool, **proof: Any) -> Result:  # proof: strategy or counterexample
+        elapsed = meter.status.elapsed
+        return Result(
+            realizable, q, rounds, **proof, seconds=elapsed, phases=timer.total, path=race.path
+        )
 
-    explorer: list[CompiledExplorer] = []
-
-    def try_exact(limit: int) -> AbstractGame | None:
-        """The exact game if it has at most ``limit`` belief states (explored once)."""
-        meter.enter("exact", path="exact")
-        t0 = time.perf_counter()
-        try:
-            if inner_loops.load() is None:
-                try:
-                    return build_abstract_game(game, finest, limit=limit, progress=meter.check)
-                except GameTooLargeError:
-                    return None
-            if not explorer:
-                explorer.append(CompiledExplorer(game, finest))
-            found = explorer[0].run(limit, progress=meter.check)
-            if found is None:
-                log.info("the exact game has more than %d belief states", limit)
-            return found
-        finally:
-            phases["exact"] += time.perf_counter() - t0
-            meter.status.path = "refinement"
+    def stopped(message: str) -> RoundLimitError:
+        return RoundLimitError(message, _limit_stats(message, rounds, q, race, meter, timer))
 
     try:
         while True:
             meter.enter("build", round=len(rounds) + 1, blocks=len(q))
-            t0 = time.perf_counter()
-            exact_before = phases["exact"]
-            abstract: AbstractGame | None = None
-            if budget is not None and q != finest and work * EXACT_RATE >= budget:
-                budget = min(cap, max(budget, work * EXACT_RATE))
-                abstract = try_exact(budget)
-                budget = None if abstract is not None else _double(budget, cap)
-            if abstract is None:
-                abstract = build_abstract_game(game, q, progress=meter.check)
-                size = abstract.n_target_states
-                if budget is not None and q != finest and size > budget:
-                    abstract = try_exact(min(max(budget, size), cap)) or abstract
-                    budget = _double(min(max(budget, size), cap), cap)
-            if abstract.partition == finest and q != finest:
-                log.info("the exact game fits: solving it directly")
-                q = finest
-            if q == finest:
-                path = meter.status.path = "exact"
-            t1 = time.perf_counter()
+            seconds = timer.new_round()
+            with timer.phase("build"):
+                abstract = race.build(q)
+            q = abstract.partition  # the finest one when the race's exact game is used
             meter.enter("solve")
-            solved = solve_abstract_game(abstract, spec, check=meter.check)
-            t2 = time.perf_counter()
-            rnd = Round(
-                partition=q,
-                target_states=abstract.n_target_states,
-                agent_states=abstract.n_agent_states,
-                edges=abstract.n_edges,
-                realizable=solved.realizable,
-            )
-            exact_spent = phases["exact"] - exact_before
-            rnd.seconds = {"build": t1 - t0 - exact_spent, "exact": exact_spent, "solve": t2 - t1}
-            work += rnd.target_states
+            with timer.phase("solve"):
+                solved = solve_abstract_game(abstract, spec, check=meter.check)
+            rnd = Round.of(abstract, solved.realizable, seconds)
             rounds.append(rnd)
-            phases["build"] += t1 - t0 - exact_spent
-            phases["solve"] += t2 - t1
-            log.info(
-                "round %d: %d blocks, %d abstract states, %d edges, agent %s",
-                len(rounds),
-                len(q),
-                rnd.target_states,
-                rnd.edges,
-                "wins" if solved.realizable else "loses",
-            )
+            _log_round(len(rounds), rnd)
             if solved.realizable:
-                strategy = extract_strategy(solved)
-                t3 = time.perf_counter()
-                rnd.seconds["extract"] = t3 - t2
-                phases["solve"] += t3 - t2
-                return Result(
-                    True,
-                    q,
-                    rounds,
-                    strategy=strategy,
-                    seconds=time.perf_counter() - start,
-                    phases=phases,
-                    path=path,
-                )
+                with timer.phase("extract", counted_as="solve"):
+                    strategy = extract_strategy(solved)
+                return answer(True, strategy=strategy)
             meter.enter("analyse")
-            cex = AbstractCounterexample(solved)
-            analysis = general.analyse(cex, model, check=meter.check)
-            t3 = time.perf_counter()
-            phases["analyse"] += t3 - t2
-            rnd.seconds["analyse"] = t3 - t2
-            rnd.counterexample = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
-            work += D_NODE_WORK * len(analysis.d_graph)
+            with timer.phase("analyse"):
+                analysis = general.analyse(AbstractCounterexample(solved), model, check=meter.check)
+            cex_stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
+            rnd.counterexample_stats = cex_stats
+            race.count_propagated(len(analysis.d_graph))
             if analysis.concretizable:
-                return Result(
-                    False,
-                    q,
-                    rounds,
-                    counterexample=concrete_counterexample(analysis.d_graph),
-                    seconds=time.perf_counter() - start,
-                    phases=phases,
-                    path=path,
-                )
-            rnd.counterexample["witnesses"] = len(analysis.witnesses)
-            rnd.counterexample["path"] = max(w.size for w in analysis.witnesses)
+                return answer(False, counterexample=concrete_counterexample(analysis.d_graph))
+            cex_stats["witnesses"] = len(analysis.witnesses)
+            cex_stats["path"] = max(w.size for w in analysis.witnesses)
             if max_rounds is not None and len(rounds) > max_rounds:
-                message = f"no answer after {max_rounds} refinement rounds"
-                raise RoundLimitError(message, stats(message))
+                raise stopped(f"no answer after {max_rounds} refinement rounds")
             meter.enter("refine")
-            q_next, how = general.refine(q, model, analysis)
-            t4 = time.perf_counter()
-            phases["refine"] += t4 - t3
-            rnd.seconds["refine"] = t4 - t3
-            rnd.counterexample["split"] = how
+            with timer.phase("refine"):
+                q_next, how = general.refine(q, model, analysis)
+            cex_stats["split"] = how
             log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
             q = q_next
     except BudgetSpent as exc:
-        raise RoundLimitError(str(exc), stats(str(exc))) from None
+        raise stopped(str(exc)) from None
 
 
-def _double(budget: int, cap: int) -> int | None:
-    """The next exact budget, or None once it has reached ``cap``."""
-    if budget >= cap:
-        return None
-    return min(2 * budget, cap)
+def _log_round(number: int, rnd: Round) -> None:
+    log.info(
+        "round %d: %d blocks, %d abstract states, %d edges, agent %s",
+        number,
+        len(rnd.partition),
+        rnd.target_states,
+        rnd.edges,
+        "wins" if rnd.realizable else "loses",
+    )
+
+
+def _limit_stats(  # noqa: PLR0917 (the run's state, as synthesize holds it)
+    message: str,
+    rounds: list[Round],
+    q: Partition,
+    race: ExactRace,
+    meter: Budget,
+    timer: PhaseTimer,
+) -> dict[str, Any]:
+    """The ``solve --json`` object of a run stopped by a limit (``"realizable": null``)."""
+    last = rounds[-1] if rounds else None
+    return {
+        "realizable": None,
+        "limit": message,
+        "iterations": max(0, len(rounds) - 1),
+        "partition_size": len(q),
+        "seconds": round(meter.status.elapsed, 6),
+        "path": race.path,
+        "phase": meter.status.phase,
+        "states_so_far": meter.status.states,
+        "abstract_game": None
+        if last is None
+        else {"belief_states": last.target_states, "agent_states": last.agent_states},
+        "time": {k: round(v, 6) for k, v in timer.total.items()},
+        "rounds": [r.to_json() for r in rounds],
+    }

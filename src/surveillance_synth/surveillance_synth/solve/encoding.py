@@ -20,14 +20,14 @@ import numpy as np
 from surveillance_synth.abstraction.abstract_game import AbstractGame
 from surveillance_synth.abstraction.partition import code_value, is_at
 from surveillance_synth.model import bitset, packed
+from surveillance_synth.model.arrays import Index, Ints, Mask
 from surveillance_synth.model.belief import observation_key
+from surveillance_synth.model.packed import Words
 from surveillance_synth.model.spec import Atom, Spec
 from surveillance_synth.solve.gr1 import (
     AgentSolution,
-    Check,
     GameGraph,
-    Index,
-    Mask,
+    StopCheck,
     TargetSolution,
     solve_agent,
     solve_safety,
@@ -61,7 +61,7 @@ def encode(
     abstract: AbstractGame,
     spec: Spec,
     compiled: bool | None = None,
-    check: Check | None = None,
+    check: StopCheck | None = None,
 ) -> tuple[GameGraph, Mask, list[Mask], list[Mask]]:
     """The game graph and the unsafe, guarantee and assumption masks of ``abstract``.
 
@@ -76,64 +76,27 @@ def encode(
 
     game = abstract.game
     nt = abstract.n_target_states
-    na = abstract.n_agent_states
-    n = nt + na
+    n = nt + abstract.n_agent_states
     wl = packed.width(game.n_target)
     gamma = abstract.gamma_rows()
-    hid = packed.pack([game.all_targets & ~v for v in game.visible], wl)
-    agent_of, belief_of = abstract.t_agent, abstract.t_belief
-    unknown = np.zeros(nt, dtype=np.int64)
-    if any(atom.k is not None for atom in (*spec.safety, *spec.buchi)):
-        chunk = 1 << 18
-        for lo in range(0, nt, chunk):
-            hi = min(nt, lo + chunk)
-            unknown[lo:hi] = packed.count(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
-            step()
-
-    def holds(atom: Atom) -> Mask:
-        if atom.k is not None:
-            within: Mask = unknown <= atom.k
-            return within
-        assert atom.label is not None
-        inside = np.zeros(game.n_agent, dtype=bool)
-        inside[list(game.agent_labels[atom.label])] = True
-        out: Mask = inside[agent_of] != atom.negated
-        return out
-
+    unknown = _hidden_counts(abstract, spec, gamma, step)
     unsafe = np.zeros(n, dtype=bool)
     for atom in spec.safety:
-        unsafe[:nt] |= ~holds(atom)
+        unsafe[:nt] |= ~_holds(atom, abstract, unknown)
     safe = ~unsafe[:nt]
     buchi = []
     for atom in spec.buchi:
         mask = np.zeros(n, dtype=bool)
-        mask[:nt] = holds(atom) & safe
+        mask[:nt] = _holds(atom, abstract, unknown) & safe
         buchi.append(mask)
     assume = []
     for label in spec.assumptions:
         meets = np.any(gamma & packed.pack([game.target_labels[label]], wl), axis=1)
         mask = np.zeros(n, dtype=bool)
-        mask[:nt] = meets[belief_of] & safe
+        mask[:nt] = meets[abstract.t_belief] & safe
         assume.append(mask)
     step()
-    # Target edges as the builders order them (the hidden move first); violating states
-    # get a self-loop instead.
-    t_ptr = abstract.t_ptr
-    t_deg = np.diff(t_ptr)
-    loops = np.flatnonzero(unsafe[:nt])
-    degrees = np.concatenate((np.where(unsafe[:nt], 1, t_deg), np.diff(abstract.a_ptr)))
-    ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
-    flat: Index = np.empty(int(ptr[-1]), dtype=np.int32 if n < 2**31 else np.int64)
-    t_part = flat[: int(ptr[nt])]
-    if loops.size:
-        keep = np.repeat(~unsafe[:nt], t_deg)
-        inner = np.ones(t_part.size, dtype=bool)
-        inner[ptr[loops]] = False
-        t_part[inner] = abstract.t_dst[keep] + nt
-        t_part[ptr[loops]] = loops
-    else:
-        np.add(abstract.t_dst, nt, out=t_part, casting="unsafe")
-    flat[int(ptr[nt]) :] = abstract.a_dst
+    ptr, flat = _edges(abstract, unsafe[:nt])
     owner = np.zeros(n, dtype=bool)
     owner[nt:] = True
     step()
@@ -144,10 +107,71 @@ def encode(
     return graph, unsafe, guarantees, assumptions
 
 
+def _hidden_counts(abstract: AbstractGame, spec: Spec, gamma: Words, step: StopCheck) -> Ints:
+    """Per target state ``(a, A)``, how many locations of γ(A) ``a`` cannot see (for p_K).
+
+    Zero everywhere when the spec has no ``p_K`` atom; counted in chunks, ``step``
+    called after each.
+    """
+    game = abstract.game
+    nt = abstract.n_target_states
+    unknown = np.zeros(nt, dtype=np.int64)
+    if not any(atom.k is not None for atom in (*spec.safety, *spec.buchi)):
+        return unknown
+    hid = packed.pack([game.all_targets & ~v for v in game.visible], packed.width(game.n_target))
+    agent_of, belief_of = abstract.t_agent, abstract.t_belief
+    chunk = 1 << 18
+    for lo in range(0, nt, chunk):
+        hi = min(nt, lo + chunk)
+        unknown[lo:hi] = packed.count(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
+        step()
+    return unknown
+
+
+def _holds(atom: Atom, abstract: AbstractGame, unknown: Ints) -> Mask:
+    """The target states where ``atom`` holds (``unknown``: :func:`_hidden_counts`)."""
+    if atom.k is not None:
+        within: Mask = unknown <= atom.k
+        return within
+    assert atom.label is not None
+    game = abstract.game
+    inside = np.zeros(game.n_agent, dtype=bool)
+    inside[list(game.agent_labels[atom.label])] = True
+    out: Mask = inside[abstract.t_agent] != atom.negated
+    return out
+
+
+def _edges(abstract: AbstractGame, unsafe: Mask) -> tuple[Ints, Index]:
+    """The game graph's CSR edges: target states first, then agent states (offset ``nt``).
+
+    Target edges as the builders order them (the hidden move first); the target states
+    in ``unsafe`` (violating a safety guarantee) get a self-loop instead.
+    """
+    nt = abstract.n_target_states
+    t_ptr = abstract.t_ptr
+    t_deg = np.diff(t_ptr)
+    loops = np.flatnonzero(unsafe)
+    degrees = np.concatenate((np.where(unsafe, 1, t_deg), np.diff(abstract.a_ptr)))
+    ptr = np.concatenate(([0], np.cumsum(degrees))).astype(np.int64)
+    n = nt + abstract.n_agent_states
+    flat: Index = np.empty(int(ptr[-1]), dtype=np.int32 if n < 2**31 else np.int64)
+    t_part = flat[: int(ptr[nt])]
+    if loops.size:
+        keep = np.repeat(~unsafe, t_deg)
+        inner = np.ones(t_part.size, dtype=bool)
+        inner[ptr[loops]] = False
+        t_part[inner] = abstract.t_dst[keep] + nt
+        t_part[ptr[loops]] = loops
+    else:
+        np.add(abstract.t_dst, nt, out=t_part, casting="unsafe")
+    flat[int(ptr[nt]) :] = abstract.a_dst
+    return ptr, flat
+
+
 def solve_abstract_game(
     abstract: AbstractGame,
     spec: Spec,
-    check: Check | None = None,
+    check: StopCheck | None = None,
     compiled: bool | None = None,
 ) -> SolvedGame:
     """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target).

@@ -25,25 +25,19 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
-import numpy.typing as npt
 
 from surveillance_synth import inner_loops
+from surveillance_synth.model.arrays import Index, Ints, Mask
 
 log = logging.getLogger(__name__)
-
-Mask = npt.NDArray[np.bool_]
-Ints = npt.NDArray[np.int64]
-#: Node numbers of edges: int32 for the large graphs of the explorer, int64 otherwise.
-Index = npt.NDArray[np.integer[Any]]
 
 NONE = -1
 
 #: Called between attractors; it may raise to stop a long solve (see
 #: :mod:`surveillance_synth.refinement.budget`).
-Check = Callable[[], None]
+StopCheck = Callable[[], None]
 
 
 def _first_occurrences(values: Ints) -> tuple[Ints, Ints]:
@@ -178,15 +172,15 @@ class GameGraph:
             frontier = new
         return inset, rank
 
-    def descend(self, agent: bool, rank: Ints) -> Ints:
-        """For each node of the player with ``rank > 0``, its first successor of smaller rank.
+    def attractor_strategy(self, agent: bool, rank: Ints) -> Ints:
+        """The player's attractor strategy for the ranks :meth:`attractor` returned.
 
-        This is the player's attractor strategy for the ranks :meth:`attractor` returned;
-        -1 elsewhere.
+        At each node of the player with ``rank > 0``, its first successor of smaller
+        rank; -1 elsewhere.
         """
         mine = self.agent_owned if agent else ~self.agent_owned
         if self._k is not None:
-            down: Ints = self._k["descend"](self.succ_ptr, self.succ_idx, mine, rank)
+            down: Ints = self._k["attractor_strategy"](self.succ_ptr, self.succ_idx, mine, rank)
             return down
         nodes = np.flatnonzero((rank > 0) & mine)
         out = np.full(self.n, NONE, dtype=np.int64)
@@ -289,7 +283,7 @@ def solve_agent(
     guarantees: list[Mask],
     assumptions: list[Mask],
     watch: int | None = None,
-    check: Check | None = None,
+    check: StopCheck | None = None,
 ) -> AgentSolution:
     """The agent's GR(1) winning region and strategy (ν Z, μ Y, ν X fixpoint).
 
@@ -314,7 +308,7 @@ def solve_agent(
             base = gj & cz
             if trivial:
                 y, rank = g.attractor(True, base)
-                choice = g.descend(True, rank)
+                choice = g.attractor_strategy(True, rank)
             else:
                 y, choice = _agent_y(g, base, assumptions, check)
             bases.append(base)
@@ -348,7 +342,7 @@ def solve_safety(g: GameGraph, unsafe: Mask) -> AgentSolution:
 
 
 def _agent_y(
-    g: GameGraph, base: Mask, assumptions: list[Mask], check: Check | None
+    g: GameGraph, base: Mask, assumptions: list[Mask], check: StopCheck | None
 ) -> tuple[Mask, Ints]:
     """μY. ∨_i νX. base ∨ CPre_a(Y) ∨ (¬A_i ∧ CPre_a(X)), with the agent's choices."""
     y = np.zeros(g.n, dtype=bool)
@@ -383,7 +377,7 @@ def solve_target(
     guarantees: list[Mask],
     assumptions: list[Mask],
     watch: int | None = None,
-    check: Check | None = None,
+    check: StopCheck | None = None,
 ) -> TargetSolution:
     """The target's winning region and strategy (μ Z', ν Y', μ X' fixpoint).
 
@@ -395,16 +389,14 @@ def solve_target(
     earlier or equal regions), so the strategy from ``watch`` is complete; ``winning``
     is then an under-approximation elsewhere (``complete`` False).
     """
-    n = g.n
     trivial = len(assumptions) == 1 and bool(assumptions[0].all())
-    won = np.zeros(n, dtype=bool)
-    region = np.full(n, UNWON, dtype=np.int64)
-    attracted = np.zeros(n, dtype=bool)
-    attr_rank = np.full(n, NONE, dtype=np.int64)
-    region_j = np.full(n, NONE, dtype=np.int64)
-    pursue_rank = [np.full(n, NONE, dtype=np.int64) for _ in assumptions]
-    count = 0
-    k = 0
+    won = np.zeros(g.n, dtype=bool)
+    region = np.full(g.n, UNWON, dtype=np.int64)
+    attracted = np.zeros(g.n, dtype=bool)
+    attr_rank = np.full(g.n, NONE, dtype=np.int64)
+    region_j = np.full(g.n, NONE, dtype=np.int64)
+    pursue_rank = [np.full(g.n, NONE, dtype=np.int64) for _ in assumptions]
+    count = k = 0  # regions won, levels swept
 
     def done() -> bool:
         return watch is not None and bool(won[watch])
@@ -415,30 +407,21 @@ def solve_target(
         for j, gj in enumerate(guarantees):
             if check is not None:
                 check()
-            h = ~gj | g.cpre(False, won)
+            base = ~gj | g.cpre(False, won)
             if trivial:
-                # νY'. h ∧ CPre_t(Y') is the complement of the agent's attractor to ¬h,
-                # and μX'. true ∨ ... is all of it (rank 0).
-                y = ~g.attractor(True, ~h)[0]
-                attrs = [(y, np.where(y, 0, NONE).astype(np.int64))]
+                # νY'. base ∧ CPre_t(Y') is the complement of the agent's attractor to
+                # ¬base, and μX'. true ∨ ... is all of it (rank 0).
+                y = ~g.attractor(True, ~base)[0]
+                ranks = [np.where(y, 0, NONE).astype(np.int64)]
             else:
-                y = np.ones(n, dtype=bool)
-                while True:
-                    if check is not None:
-                        check()
-                    r = h & g.cpre(False, y)
-                    attrs = [g.attractor(False, r & a_i, within=r) for a_i in assumptions]
-                    y_new = np.logical_and.reduce([a[0] for a in attrs])
-                    if np.array_equal(y_new, y):
-                        break
-                    y = y_new
+                y, ranks = _target_y(g, base, assumptions, check)
             fresh = y & ~won
             if not fresh.any():
                 continue
             region[fresh] = count
             count += 1
             region_j[fresh] = j
-            for i, (_, rank) in enumerate(attrs):
+            for i, rank in enumerate(ranks):
                 pursue_rank[i][fresh] = rank[fresh]
             won |= fresh
             if done():
@@ -468,3 +451,23 @@ def solve_target(
         assumptions=assumptions,
         complete=watch is None or not bool(won[watch]),
     )
+
+
+def _target_y(
+    g: GameGraph, base: Mask, assumptions: list[Mask], check: StopCheck | None
+) -> tuple[Mask, list[Ints]]:
+    """νY'. ∧_i μX'. base ∧ CPre_t(Y') ∧ (A_i ∨ CPre_t(X')), with the target's ranks.
+
+    ``ranks[i]`` are the ranks of the μX' for A_i: the target's approach to A_i inside
+    Y' (:attr:`TargetSolution.pursue_rank`).
+    """
+    y = np.ones(g.n, dtype=bool)
+    while True:
+        if check is not None:
+            check()
+        r = base & g.cpre(False, y)
+        attrs = [g.attractor(False, r & a_i, within=r) for a_i in assumptions]
+        y_new = np.logical_and.reduce([inside for inside, _ in attrs])
+        if np.array_equal(y_new, y):
+            return y, [rank for _, rank in attrs]
+        y = y_new

@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.formats.bounded import load_json, write_atomic
@@ -91,55 +91,16 @@ def strategy_from_json(data: Any) -> Strategy:
     if not isinstance(nxt, list) or len(nxt) != len(nodes):
         raise _fail(f"next: expected a list of {len(nodes)} objects (one per node)")
     initial = data["initial"]
-    if not isinstance(initial, int) or isinstance(initial, bool) or not 0 <= initial < len(nodes):
+    if not _is_index(initial, len(nodes)):
         raise _fail(f"initial: expected a node index 0..{len(nodes) - 1}")
     agents: list[int] = []
     beliefs: list[tuple[str, Any]] = []
     memories: list[int] = []
     for n, node in enumerate(nodes):
-        where = f"nodes[{n}]"
-        if not isinstance(node, dict):
-            raise _fail(f"{where}: expected an object")
-        a = node.get("agent")
-        if not isinstance(a, int) or isinstance(a, bool) or not 0 <= a < game.n_agent:
-            raise _fail(f"{where}.agent: expected an agent location 0..{game.n_agent - 1}")
-        belief = node.get("belief")
-        if not isinstance(belief, dict) or len(belief) != 1:
-            raise _fail(f"{where}.belief: expected {{'at': t}} or {{'blocks': [...]}}")
-        if "at" in belief:
-            t = belief["at"]
-            if not isinstance(t, int) or isinstance(t, bool) or not 0 <= t < game.n_target:
-                raise _fail(f"{where}.belief.at: expected a target location 0..{game.n_target - 1}")
-            beliefs.append(("at", t))
-        elif "blocks" in belief:
-            qs = belief["blocks"]
-            if not isinstance(qs, list) or not all(
-                isinstance(q, int) and not isinstance(q, bool) and 0 <= q < len(partition)
-                for q in qs
-            ):
-                raise _fail(
-                    f"{where}.belief.blocks: expected block indices 0..{len(partition) - 1}"
-                )
-            beliefs.append(("blocks", tuple(sorted(set(qs)))))
-        else:
-            raise _fail(f"{where}.belief: expected {{'at': t}} or {{'blocks': [...]}}")
-        memory = node.get("memory", 0)
-        if not isinstance(memory, int) or isinstance(memory, bool):
-            raise _fail(f"{where}.memory: expected an integer")
+        a, belief, memory = _node(f"nodes[{n}]", node, game, partition)
         agents.append(a)
+        beliefs.append(belief)
         memories.append(memory)
-    transitions = []
-    for n, row in enumerate(nxt):
-        if not isinstance(row, dict):
-            raise _fail(f"next[{n}]: expected an object of observation: node")
-        for key, target in row.items():
-            if (
-                not isinstance(target, int)
-                or isinstance(target, bool)
-                or not 0 <= target < len(nodes)
-            ):
-                raise _fail(f"next[{n}][{key!r}]: expected a node index 0..{len(nodes) - 1}")
-        transitions.append(dict(row))
     return Strategy(
         spec=data["spec"],
         game=game,
@@ -148,8 +109,56 @@ def strategy_from_json(data: Any) -> Strategy:
         agents=agents,
         beliefs=beliefs,
         memories=memories,
-        next=transitions,
+        next=_transitions(nxt, len(nodes)),
     )
+
+
+def _is_index(value: object, n: int) -> TypeGuard[int]:
+    """Whether ``value`` is an integer (not a bool) in ``0 .. n-1``."""
+    return isinstance(value, int) and not isinstance(value, bool) and 0 <= value < n
+
+
+def _node(
+    where: str, node: Any, game: SurveillanceGame, partition: Partition
+) -> tuple[int, tuple[str, Any], int]:
+    """A node's agent location, belief and memory, validated (``where``: its path)."""
+    if not isinstance(node, dict):
+        raise _fail(f"{where}: expected an object")
+    a = node.get("agent")
+    if not _is_index(a, game.n_agent):
+        raise _fail(f"{where}.agent: expected an agent location 0..{game.n_agent - 1}")
+    belief = node.get("belief")
+    if not isinstance(belief, dict) or len(belief) != 1:
+        raise _fail(f"{where}.belief: expected {{'at': t}} or {{'blocks': [...]}}")
+    if "at" in belief:
+        t = belief["at"]
+        if not _is_index(t, game.n_target):
+            raise _fail(f"{where}.belief.at: expected a target location 0..{game.n_target - 1}")
+        parsed: tuple[str, Any] = ("at", t)
+    elif "blocks" in belief:
+        qs = belief["blocks"]
+        if not isinstance(qs, list) or not all(_is_index(q, len(partition)) for q in qs):
+            raise _fail(f"{where}.belief.blocks: expected block indices 0..{len(partition) - 1}")
+        parsed = ("blocks", tuple(sorted(set(qs))))
+    else:
+        raise _fail(f"{where}.belief: expected {{'at': t}} or {{'blocks': [...]}}")
+    memory = node.get("memory", 0)
+    if not isinstance(memory, int) or isinstance(memory, bool):
+        raise _fail(f"{where}.memory: expected an integer")
+    return a, parsed, memory
+
+
+def _transitions(nxt: list[Any], n_nodes: int) -> list[dict[str, int]]:
+    """The ``next`` rows, validated: objects of observation: node index."""
+    transitions = []
+    for n, row in enumerate(nxt):
+        if not isinstance(row, dict):
+            raise _fail(f"next[{n}]: expected an object of observation: node")
+        for key, target in row.items():
+            if not _is_index(target, n_nodes):
+                raise _fail(f"next[{n}][{key!r}]: expected a node index 0..{n_nodes - 1}")
+        transitions.append(dict(row))
+    return transitions
 
 
 def load_strategy(path: Path | str) -> Strategy:
