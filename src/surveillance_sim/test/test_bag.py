@@ -29,6 +29,7 @@ from surveillance_sim.recording.bag import (
     typestore,
 )
 from surveillance_sim.recording.recovery import recover_bag
+from synth_testlib import run_module
 
 STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 
@@ -302,13 +303,7 @@ def test_recovery_onto_a_full_disk_leaves_nothing_behind(tmp_path: Path) -> None
 
 def run_recover(*args: str | Path) -> subprocess.CompletedProcess[str]:
     """``recover_bag ARGS`` as a subprocess; a hang fails the test instead of hanging CI."""
-    return subprocess.run(
-        [sys.executable, "-m", "surveillance_sim.recording.recovery", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    return run_module("surveillance_sim.recording.recovery", *args, timeout=120)
 
 
 def listing(folder: Path) -> list[tuple[str, int, str]]:

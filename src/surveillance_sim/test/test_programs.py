@@ -1,29 +1,21 @@
 """Every program of the suite answers a bad argument the same way: one line, exit 2."""
 
-import subprocess
-import sys
-
 import pytest
 
+from synth_testlib import run_module
+
 PROGRAMS = {
-    "surveillance_synth": "surveillance_synth.cli",
+    "surveillance_synth": "surveillance_synth",
     "report": "surveillance_sim.report.cli",
     "recover_bag": "surveillance_sim.recording.recovery",
     "simulate": "surveillance_sim.simulator.campaign",
 }
 
 
-def run(module: str, *args: str) -> subprocess.CompletedProcess[str]:
-    code = f"import sys; from {module} import main; sys.exit(main(sys.argv[1:]))"
-    return subprocess.run(
-        [sys.executable, "-c", code, *args], capture_output=True, text=True, timeout=60, check=False
-    )
-
-
 @pytest.mark.parametrize("prog", sorted(PROGRAMS))
 @pytest.mark.parametrize("args", [("--no-such-option\x1b[2J",), ()])
 def test_a_bad_or_missing_argument_is_one_line_and_exit_2(prog: str, args: tuple[str, ...]) -> None:
-    out = run(PROGRAMS[prog], *args)
+    out = run_module(PROGRAMS[prog], *args)
     assert out.returncode == 2, out.stderr
     lines = out.stderr.strip().splitlines()
     assert len(lines) == 1, out.stderr
@@ -34,6 +26,6 @@ def test_a_bad_or_missing_argument_is_one_line_and_exit_2(prog: str, args: tuple
 
 @pytest.mark.parametrize("prog", sorted(PROGRAMS))
 def test_help_names_the_program_and_exits_0(prog: str) -> None:
-    out = run(PROGRAMS[prog], "--help")
+    out = run_module(PROGRAMS[prog], "--help")
     assert out.returncode == 0, out.stderr
     assert out.stdout.startswith(f"usage: {prog} ")

@@ -29,6 +29,7 @@ from surveillance_sim.report import palette as report_palette
 from surveillance_sim.report import plot as report_plot
 from surveillance_sim.report import run as report_run
 from surveillance_sim.report.summary import longest_gap, summarize
+from synth_testlib import run_module
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PX = 12
@@ -417,13 +418,7 @@ def test_the_summary_says_whether_the_spec_held() -> None:
 
 def run_report(*args: str | Path) -> subprocess.CompletedProcess[str]:
     """``report ARGS`` as a subprocess; a hang fails the test instead of hanging CI."""
-    return subprocess.run(
-        [sys.executable, "-m", "surveillance_sim.report.cli", *map(str, args)],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    return run_module("surveillance_sim.report.cli", *args, timeout=120)
 
 
 def test_the_report_refuses_a_bag_it_would_wait_on_or_read_forever(tmp_path: Path) -> None:

@@ -140,12 +140,19 @@ def random_partition(rng: random.Random, n: int) -> Partition:
     )
 
 
-def run_cli(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
-    """Run ``python -m surveillance_synth ARGS`` and capture its output."""
+def run_module(
+    module: str, *args: str | Path, timeout: float = 300
+) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m MODULE ARGS`` and capture its output; a hang fails the test."""
     return subprocess.run(
-        [sys.executable, "-m", "surveillance_synth", *map(str, args)],
+        [sys.executable, "-m", module, *map(str, args)],
         capture_output=True,
         text=True,
         timeout=timeout,
         check=False,
     )
+
+
+def run_cli(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
+    """Run ``python -m surveillance_synth ARGS`` and capture its output."""
+    return run_module("surveillance_synth", *args, timeout=timeout)
