@@ -47,9 +47,9 @@ from ros_harness import (
     stop_cleanly,
 )
 from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.grid import GridGeometry
 from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 from surveillance_sim.recording.bag import BagWriter, make_qos
-from surveillance_sim.report import cli as report
 from surveillance_sim.report import frames as report_frames
 from surveillance_sim.report import palette as report_palette
 
@@ -514,9 +514,7 @@ def test_the_report_draws_the_published_beliefs(
     px = 16
     frames = sorted((out / "frames").glob("step_*.png"))
     assert [f.name for f in frames] == [f"step_{k:05d}.png" for k in range(STEPS + 1)]
-    layout = report_frames.frame_layout(
-        report.GridGeometry(rows, cols), px, last_step=STEPS, truth=truth
-    )
+    layout = report_frames.frame_layout(GridGeometry(rows, cols), px, last_step=STEPS, truth=truth)
     size = layout.size
     obs = recorded.observer
     for k, path in enumerate(frames):
