@@ -51,8 +51,17 @@ if [ "$(cat "$VIRTUAL_ENV/ros-mode" 2>/dev/null)" = system ]; then
   _sv_base="${AMENT_PREFIX_PATH:-}"
 else
   _sv_base="$VIRTUAL_ENV"
+  # The wheels' .pth hook (ros_wheels_bootstrapper) re-executes every Python process
+  # with LD_LIBRARY_PATH set unless _ROS_WHEELS_BOOTSTRAP_COMPLETE is: a second start of
+  # the interpreter, about 0.05-0.1 s a process here. Take the path it computes once
+  # (a Python started here is re-executed with it) and mark it done for every process.
+  if [ -z "${_ROS_WHEELS_BOOTSTRAP_COMPLETE:-}" ]; then
+    _sv_ld=$("$VIRTUAL_ENV/bin/python" -c 'import os; print(os.environ.get("LD_LIBRARY_PATH", ""))')
+    export LD_LIBRARY_PATH="$_sv_ld"
+    export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
+  fi
 fi
 export AMENT_PREFIX_PATH="${_sv_prefixes:+$_sv_prefixes:}$_sv_base"
 export PYTHONUNBUFFERED=1
 
-unset _sv_root _sv_lockdir _sv_domain _sv_start _sv_i _sv_id _sv_prefixes _sv_pkg _sv_base
+unset _sv_ld _sv_root _sv_lockdir _sv_domain _sv_start _sv_i _sv_id _sv_prefixes _sv_pkg _sv_base
