@@ -6,7 +6,7 @@ kept as bitsets over block indices. ``α(L)`` is the set of blocks meeting ``L``
 α_Q(G) of Section III has states ``(a, t)`` (the target seen at ``t``) and ``(a, A)``;
 from ``(a, A)`` the target is seen at some ``t ∈ post(γ(A)) ∩ vis(a)`` or hides, giving
 ``α(post(γ(A)) \\ vis(a))``; then the agent moves. That game is built in
-:mod:`surveillance_synth.abstraction.partition.abstract_game`.
+:mod:`surveillance_synth.abstraction.abstract_game`.
 """
 
 from __future__ import annotations

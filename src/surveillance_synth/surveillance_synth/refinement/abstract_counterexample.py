@@ -1,15 +1,13 @@
 """Abstract counterexamples: the target's winning strategy in α_Q(G) (Sections IV-A, V-A).
 
-For a safety objective the counterexample is a tree (Section IV-A): the target's move
-at each state and every agent reply, down to states that violate the objective; for
-general objectives a graph that may contain cycles (Section V-A). Here it is the
-target's winning strategy of :mod:`surveillance_synth.solve.gr1` seen in the terms of the abstract
-game: at a
-target state ``u`` with memory ``i``, the moves the strategy allows, each an
-observation with the agent state it leads to. Forward propagation
-(:mod:`.refinement.propagation`) unfolds it from the initial state, taking at each
-node the first allowed move the concrete target can make, so the unfolded graph is
-both the abstract counterexample and its annotation D.
+For a safety objective the counterexample is a tree (Section IV-A): the target's move at each state
+and every agent reply, down to states that violate the objective; for general objectives a graph
+that may contain cycles (Section V-A). Here it is the target's winning strategy of
+:mod:`surveillance_synth.solve.gr1` seen in the terms of the abstract game: at a target state ``u``
+with memory ``i``, the moves the strategy allows, each an observation with the agent state it leads
+to. Forward propagation (:mod:`.refinement.propagation`) unfolds it from the initial state, taking
+at each node the first allowed move the concrete target can make, so the unfolded graph is both the
+abstract counterexample and its annotation D.
 """
 
 from __future__ import annotations

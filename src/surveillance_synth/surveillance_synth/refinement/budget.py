@@ -1,12 +1,11 @@
 """What a synthesis run may spend: wall time and abstract game size, checked as it goes.
 
 The refinement loop (:mod:`surveillance_synth.refinement.loop`) hands one :class:`Budget` to every
-phase of a round:
-the explorer checks it every frontier (or every so many states), the GR(1) fixpoints
-between attractors, forward propagation every so many nodes of D. A phase that finds
-the budget spent raises :class:`BudgetSpent`, which the loop turns into a clean "no
-answer" with the figures so far. A :class:`Budget` also forwards what the run is doing
-to an optional observer (a progress display).
+phase of a round: the explorer checks it every frontier (or every so many states), the GR(1)
+fixpoints between attractors, forward propagation every so many nodes of D. A phase that finds the
+budget spent raises :class:`BudgetSpent`, which the loop turns into a clean "no answer" with the
+figures so far. A :class:`Budget` also forwards what the run is doing to an optional observer (a
+progress display).
 """
 
 from __future__ import annotations

@@ -176,14 +176,13 @@ def solve_abstract_game(
 ) -> SolvedGame:
     """Decide α_Q(G) for ``spec``; keep the winner's strategy (agent or target).
 
-    Only the initial node's answer and the winner's strategy from it are needed, so
-    both fixpoints stop early (``watch=0``): the agent's as soon as the initial node
-    leaves Z, the target's as soon as it is won. The target's is computed only when
-    the agent loses, and must then win the initial node (each fixpoint checks the
-    other; tests compare the full regions on random games). ``check`` is called between
-    attractors (see :mod:`surveillance_synth.refinement.budget`); ``compiled`` picks the solver's
-    loops (None: by
-    the graph's size, see :class:`surveillance_synth.solve.gr1.GameGraph`).
+    Only the initial node's answer and the winner's strategy from it are needed, so both fixpoints
+    stop early (``watch=0``): the agent's as soon as the initial node leaves Z, the target's as soon
+    as it is won. The target's is computed only when the agent loses, and must then win the initial
+    node (each fixpoint checks the other; tests compare the full regions on random games). ``check``
+    is called between attractors (see :mod:`surveillance_synth.refinement.budget`); ``compiled``
+    picks the solver's loops (None: by the graph's size, see
+    :class:`surveillance_synth.solve.gr1.GameGraph`).
     """
     graph, unsafe, guarantees, assumptions = encode(abstract, spec, compiled, check)
     if spec.buchi or spec.assumptions:
