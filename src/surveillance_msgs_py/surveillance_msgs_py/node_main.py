@@ -9,15 +9,18 @@ when collected); the node ends with exit status 0, also when signalled while it 
 still being constructed.
 """
 
+import gc
 import re
 import signal
 import sys
 import time
+import traceback
 from collections.abc import Callable, Sequence
 from types import FrameType
 
 import rclpy
 import rclpy.logging
+from rcl_interfaces.msg import Log
 from rclpy.duration import Duration
 from rclpy.exceptions import (
     InvalidParameterTypeException,
@@ -27,6 +30,7 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from surveillance_msgs_py import exit_status
@@ -46,39 +50,111 @@ def node_name(class_name: str) -> str:
     return re.sub(r"(?<!^)(?=[A-Z])", "_", class_name).lower()
 
 
-def report_startup_error(
-    name: str, message: str, node: Node | None = None, linger: float = 1.0
-) -> None:
-    """One line through the node's logger, so it reaches ``/rosout`` as well as stderr.
+#: ``/rosout``, with the QoS rcl gives its publishers (``rcl_qos_profile_rosout_default``).
+ROSOUT = "/rosout"
+ROSOUT_QOS = QoSProfile(
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    lifespan=Duration(seconds=10),
+)
 
-    ``node`` is the node that failed, if it was built. If it was not, the logger of its
-    name is used: a node that raised in its constructor has registered that logger's
-    ``/rosout`` publisher already, and it is alive while its exception is handled.
-    ``/rosout`` keeps the line for late joiners (transient-local) while the publisher
-    lives: the caller stays up to ``linger`` seconds for a subscriber to take it.
+#: How long a node that failed to start stays up for a ``/rosout`` subscriber to take
+#: its line. Longer than one discovery retry (Fast DDS announces a participant every
+#: 3 s): under load the first exchange with a subscriber already there can be lost.
+STARTUP_ERROR_LINGER = 4.0
+
+
+def report_startup_error(
+    name: str,
+    message: str,
+    node: Node | None = None,
+    linger: float = STARTUP_ERROR_LINGER,
+    *,
+    stop: Callable[[], bool] | None = None,
+) -> None:
+    """One line through the node's logger on stderr, and the same line on ``/rosout``.
+
+    ``node`` is the node that failed, if it was built; ``name`` names it otherwise. The
+    ``/rosout`` line comes from a publisher of this function's own, which stays up to
+    ``linger`` s until a subscriber has acknowledged it (a signal, or ``stop()`` true,
+    ends the wait sooner): rcl's ``/rosout`` publisher of the node gives no such
+    receipt, and a process that exits takes an unacknowledged message with it. So
+    that the line is not published twice, the node that failed goes first: ``node`` is
+    destroyed (destroying it again is harmless), and a node that raised in its
+    constructor, which only the exception being handled still reaches, is collected.
     """
     line = f"error: {message}"
+    where = traceback.extract_stack(limit=2)[0]  # the node's call, for the Log message
+    logger_name = name if node is None else node.get_logger().name
     if node is None:
-        rclpy.logging.get_logger(name).error(line)
-        if rclpy.ok():
-            # a node of its own to look the graph up: wait for a /rosout subscriber too
-            lookup = rclpy.create_node(f"{name}_startup_error", enable_rosout=False)
-            try:
-                _wait_for_rosout(lookup, linger)
-            finally:
-                lookup.destroy_node()
-        return
-    node.get_logger().error(line)
-    _wait_for_rosout(node, linger)
+        _collect_half_built_node()
+    else:
+        node.destroy_node()
+    rclpy.logging.get_logger(logger_name).error(line)
+    if rclpy.ok():
+        _deliver_to_rosout(logger_name, line, where, linger, stop or (lambda: False))
 
 
-def _wait_for_rosout(node: Node, linger: float) -> None:
-    """Stay up to ``linger`` s until ``/rosout`` has a subscriber, and let it take the line."""
-    end = time.monotonic() + linger
-    while time.monotonic() < end and node.count_subscribers("/rosout") == 0:
-        time.sleep(0.02)
-    if node.count_subscribers("/rosout"):
-        time.sleep(0.2)  # the subscriber takes the latched log message
+def _collect_half_built_node() -> None:
+    """Free a node that raised in its constructor, and with it its ``/rosout`` publisher.
+
+    Only the frames of the exception being handled (and of the ones it chains) reach
+    it; clearing them leaves it unreachable, and its reference cycles go at the collect.
+    """
+    exc, seen = sys.exception(), set()
+    while exc is not None and id(exc) not in seen:
+        seen.add(id(exc))
+        traceback.clear_frames(exc.__traceback__)
+        exc = exc.__cause__ or exc.__context__
+    gc.collect()
+
+
+def _deliver_to_rosout(
+    logger_name: str,
+    line: str,
+    where: traceback.FrameSummary,
+    linger: float,
+    stop: Callable[[], bool],
+) -> bool:
+    """Publish ``line`` as ``logger_name``'s error on ``/rosout``; whether it was taken.
+
+    Waits up to ``linger`` s for a subscriber to be matched and to acknowledge it.
+    """
+    deadline = time.monotonic() + linger
+    own: Node | None = None
+    try:
+        own = rclpy.create_node(
+            f"{logger_name.rpartition('.')[2]}_startup_error", enable_rosout=False
+        )
+        log = Log(
+            stamp=own.get_clock().now().to_msg(),
+            level=Log.ERROR,
+            name=logger_name,
+            msg=line,
+            file=where.filename,
+            function=where.name,
+            line=where.lineno or 0,
+        )
+        pub = own.create_publisher(Log, ROSOUT, ROSOUT_QOS)
+        published = False
+        while (left := deadline - time.monotonic()) > 0 and not stop():
+            if not pub.get_subscription_count():
+                time.sleep(min(0.02, left))
+                continue
+            if not published:
+                # once matched: a sample a reader finds in the history when it matches
+                # is acknowledged only at the writer's next periodic heartbeat (3 s)
+                pub.publish(log)
+                published = True
+            if pub.wait_for_all_acked(Duration(nanoseconds=int(min(0.1, left) * 1e9))):
+                return True
+    except KeyboardInterrupt:  # a signal that raises (the synthesis node's) ends the wait
+        pass
+    finally:
+        if own is not None:
+            own.destroy_node()
+    return False
 
 
 def ros_args_error(exc: Exception) -> str:
@@ -96,6 +172,10 @@ class _StopFlag:
 
     def _raise(self, signum: int, frame: FrameType | None) -> None:
         self.signal = signum
+
+    def raised(self) -> bool:
+        """Whether SIGINT or SIGTERM came."""
+        return self.signal is not None
 
     def restore(self) -> None:
         for signum, handler in self._old.items():
@@ -163,7 +243,7 @@ def run_node(
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (*PARAMETER_ERRORS, *user_errors) as exc:
-        report_startup_error(node_name(name), str(exc))
+        report_startup_error(node_name(name), str(exc), node, stop=flag.raised)
         return EXIT_BAD_INPUT
     except Exception:
         if rclpy.ok():
