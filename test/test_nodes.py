@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from bag_readers import rclpy_class
-from closed_loop import WORLDS, sim_args, synthesize_to
+from closed_loop import WORLDS, sim_args, start_executor, synthesize_to
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
@@ -77,11 +77,15 @@ def node_args(name: str, strategy: Path, bag: Path, tmp_path: Path) -> list[str]
 
 
 def test_the_suite_has_nodes() -> None:
-    assert ("surveillance_sim", "sim_node") in NODES
-    assert ("surveillance_synth", "executor_node") in NODES
-    assert ("surveillance_synth", "synthesis_node") in NODES
-    assert ("surveillance_sim", "recorder_node") in NODES
-    assert ("surveillance_sim", "player_node") in NODES
+    """Every node is installed to its package's lib folder (``ros2 run`` finds it there),
+    and the tests parametrized over NODES know each one's parameters (node_args)."""
+    assert sorted(NODES) == [
+        ("surveillance_sim", "player_node"),
+        ("surveillance_sim", "recorder_node"),
+        ("surveillance_sim", "sim_node"),
+        ("surveillance_synth", "executor_node"),
+        ("surveillance_synth", "synthesis_node"),
+    ]
 
 
 @pytest.mark.parametrize(("package", "name"), LONG_RUNNING)
@@ -188,7 +192,9 @@ def _open_world(path: Path, side: int = 40) -> Path:
 def test_a_signal_stops_the_synthesis_node_inside_the_solve(
     launch: Callable[..., NodeProcess], tmp_path: Path, sig: int, status: int
 ) -> None:
-    strategy, cex = tmp_path / "s.json", tmp_path / "c.json"
+    folder = tmp_path / "out"  # the node's outputs only: whatever it leaves there shows
+    folder.mkdir()
+    strategy, cex = folder / "s.json", folder / "c.json"
     node = launch(
         "surveillance_synth",
         "synthesis_node",
@@ -212,8 +218,8 @@ def test_a_signal_stops_the_synthesis_node_inside_the_solve(
     out = node.output()
     assert "Traceback" not in out
     assert out.strip().splitlines()[-1] == f"synthesis_node: stopped by {signal.Signals(sig).name}"
-    assert not strategy.exists() and not cex.exists()
-    assert sorted(p.name for p in tmp_path.iterdir() if p.suffix == ".json") == []
+    # neither answer, nor write_atomic's temporary files (.s.json.XXXXXX.tmp), nor any other
+    assert sorted(p.name for p in folder.iterdir()) == []
 
 
 def test_a_run_on_another_domain_hears_nothing(
@@ -273,31 +279,90 @@ def test_the_executor_refuses_a_map_of_another_resolution_and_says_so(
     stop_cleanly(executor)
 
 
+FAULTS = (
+    "stale_step",
+    "missed_steps",
+    "pose_off_command",
+    "impossible_detection",
+    "no_strategy_entry",
+    "belief_escaped",
+)
+#: The status keys each node documents (README, "Status keys" and the recorder's topic).
+DOCUMENTED_KEYS = {
+    "sim_node": {
+        "step", "agent", "target", "seen", "illegal_waypoints", "missed_waypoints",
+        "stale_waypoints", "malformed_waypoints", "resets", "replay_deviations", "done",
+    },
+    "executor_node": {
+        "step", "node", "agent", "waypoint", "exact_size", "exact_unknown", "abstract_size",
+        "exact_in_abstract", "threshold", "holds:p5", "resynced", "resyncs", "decide_us",
+        *(f"fault:{f}" for f in FAULTS),
+    },
+    "recorder_node": {
+        *(f"publishers:/{t}" for t in topics.ALL_TOPICS),
+        *(f"messages:/{t}" for t in topics.ALL_TOPICS),
+    },
+}  # fmt: skip
+
+
 def test_every_node_reports_on_diagnostics(
     launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
 ) -> None:
+    """After a healthy 30-step run each node's latest status on /diagnostics is its own
+    (name, hardware_id), at level OK with no message, with the keys it documents and
+    the values of a run that went well."""
     s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
     diagnostics = probe.subscribe("/diagnostics", DiagnosticArray, 50)
-    executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
-    sim = launch(
-        "surveillance_sim",
-        "sim_node",
-        ros_args=sim_args(WORLDS / "paper5x5.yaml", max_steps=30, wait_subscribers=0),
-    )
     recorder = launch(
         "surveillance_sim", "recorder_node", ros_args=["-p", f"bag:={tmp_path / 'bag'}"]
     )
-    names = ("executor_node", "sim_node", "recorder_node")
-    probe.wait_for(
-        lambda: all(_diagnostics_of(diagnostics, n) for n in names),
-        30.0,
-        what="/diagnostics from the executor, the simulator and the recorder",
-        watch=[executor, sim, recorder],
+    executor = start_executor(launch, probe, s.path)
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        # the recorder hears step 0; a long timeout: no waypoint is missed under load
+        ros_args=sim_args(
+            WORLDS / "paper5x5.yaml",
+            max_steps=30,
+            waypoint_timeout=5.0,
+            wait_nodes=["recorder_node"],
+        ),
     )
-    for n in names:
-        latest = _diagnostics_of(diagnostics, n)[-1]
-        assert latest.hardware_id == f"/{n}" and latest.name, latest
-        assert status_level(latest) in (0, 1, 2)
+
+    def latest(node: str) -> dict[str, str]:
+        mine = _diagnostics_of(diagnostics, node)
+        return from_status(mine[-1]) if mine else {}
+
+    def run_over() -> bool:
+        return (
+            latest("sim_node").get("done") == "True"
+            and latest("executor_node").get("step") == "30"
+            and int(latest("recorder_node").get(f"messages:/{topics.SIM_STATUS}", 0)) >= 31
+        )
+
+    procs = [executor, sim, recorder]
+    probe.wait_for(run_over, 60.0, what="the run's end on /diagnostics", watch=procs)
+    names = {"sim_node": "sim_node", "executor_node": "executor_node"}
+    names["recorder_node"] = "/recorder_node"  # the recorder names its status by its full name
+    for n, name in names.items():
+        status = _diagnostics_of(diagnostics, n)[-1]
+        values = from_status(status)
+        assert (status.name, status.hardware_id) == (name, f"/{n}"), status
+        assert (status_level(status), status.message) == (0, ""), status
+        assert DOCUMENTED_KEYS[n] <= set(values), sorted(DOCUMENTED_KEYS[n] - set(values))
+    sim_values, ex_values = latest("sim_node"), latest("executor_node")
+    assert sim_values["step"] == "30"
+    for key in ("illegal", "missed", "malformed", "foreign"):
+        assert sim_values[f"{key}_waypoints"] == "0", key
+    assert sim_values["resets"] == "0" and sim_values["foreign_publishers"] == ""
+    assert ex_values["node"] != "" and ex_values["exact_in_abstract"] == "True"
+    assert ex_values["holds:p5"] == "True" and ex_values["resyncs"] == "0"
+    assert all(ex_values[f"fault:{f}"] == "0" for f in FAULTS), ex_values
+    assert ex_values["agent"] == sim_values["agent"]
+    rec_values = latest("recorder_node")
+    assert (rec_values["failure"], rec_values["dropped"]) == ("", "0")
+    assert int(rec_values[f"publishers:/{topics.SIM_STATUS}"]) == 1
+    assert int(rec_values["messages"]) >= 31
     assert all(a.header.stamp.sec > 0 for a in diagnostics)
     for proc in (sim, executor, recorder):
         stop_cleanly(proc)
@@ -316,15 +381,18 @@ def test_a_startup_error_reaches_rosout(
     node = launch("surveillance_sim", "sim_node", ros_args=["-p", "world:=/no/such/world.yaml"])
     assert node.popen.wait(30) == 2
 
-    def heard() -> bool:
-        return any(
-            m.name == "sim_node" and m.level == Log.ERROR and "/no/such/world.yaml" in m.msg
+    def errors() -> list[Log]:
+        return [
+            m
             for m in logs
-        )
+            if m.name == "sim_node" and m.level == Log.ERROR and "/no/such/world.yaml" in m.msg
+        ]
 
-    probe.wait_for(heard, 10.0, what="the startup error on /rosout")
+    probe.wait_for(lambda: bool(errors()), 10.0, what="the startup error on /rosout")
+    probe.spin_for(0.5)  # and only once: the node that failed does not publish it too
     lines = [line for line in node.output().splitlines() if "/no/such/world.yaml" in line]
     assert len(lines) == 1 and "[sim_node]: error: " in lines[0], node.output()
+    assert [m.msg for m in errors()] == [lines[0].split("[sim_node]: ", 1)[1]]
 
 
 @pytest.mark.parametrize(
