@@ -27,6 +27,10 @@ def write(tmp_path: Path, name: str, data: Any) -> Path:
 
 @pytest.mark.parametrize(("spec", "realizable"), [("G p5", True), ("G p2", False), ("GF p2", True)])
 def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Path) -> None:
+    """Section VI's answers on Figure 1, and an answer object whose parts agree: the final
+    partition partitions the target's locations (fewer blocks than locations, as the
+    paper's 11 of 22), each round refines the one before, the abstract game is the last
+    round's, and the strategy or counterexample written checks out with ``verify``."""
     out_file = tmp_path / "strategy.json"
     proc = run_cli("solve", PAPER5X5, "--spec", spec, "--json", "--strategy-out", out_file)
     assert proc.returncode == 0, proc.stderr
@@ -34,21 +38,35 @@ def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Pat
     assert len(lines) == 1
     answer = json.loads(lines[0])
     assert answer["realizable"] is realizable
-    assert isinstance(answer["iterations"], int)
-    assert answer["partition_size"] == len(answer["partition"])
-    assert answer["seconds"] >= 0
+    assert isinstance(answer["iterations"], int) and isinstance(answer["seconds"], float)
+    n_target = len(reference()["target"]["moves"])
+    blocks = answer["partition"]
+    assert sorted(t for block in blocks for t in block) == list(range(n_target))
+    assert answer["partition_size"] == len(blocks) < n_target
+    rounds = answer["rounds"]
+    assert len(rounds) == answer["iterations"] + 1
+    assert [r["realizable"] for r in rounds] == [False] * answer["iterations"] + [realizable]
+    assert [r["blocks"] for r in rounds] == sorted({r["blocks"] for r in rounds})
+    assert rounds[0]["blocks"] == 1 and rounds[-1]["blocks"] == len(blocks)
+    states = answer["abstract_game"]
+    assert states["belief_states"] == rounds[-1]["abstract_states"]
+    assert states["agent_states"] == rounds[-1]["agent_states"]
+    assert states["edges"] == rounds[-1]["edges"]
+    assert states["states"] == states["belief_states"] + states["agent_states"]
     assert set(answer["time"]) == {"build", "solve", "analyse", "refine", "exact"}
     assert answer["path"] in {"refinement", "exact"}
-    assert answer["abstract_game"]["edges"] > 0
-    assert len(answer["rounds"]) == answer["iterations"] + 1
     assert out_file.exists() is realizable
     if realizable:
-        verify = run_cli("verify", PAPER5X5, out_file, "--spec", spec)
-        assert verify.returncode == 0, verify.stdout + verify.stderr
-        assert verify.stdout.startswith("OK")
+        assert len(json.loads(out_file.read_text())["nodes"]) == answer["strategy_nodes"]
+        checked = out_file
     else:
+        assert answer["iterations"] == 1  # "after one refinement" (Section VI)
         cex = answer["counterexample"]
         assert cex["nodes"][cex["initial"]]["agent"] == reference()["agent"]["initial"]
+        checked = write(tmp_path, "counterexample.json", proc.stdout)
+    verify = run_cli("verify", PAPER5X5, checked, "--spec", spec)
+    assert verify.returncode == 0, verify.stdout + verify.stderr
+    assert verify.stdout.startswith("OK")
 
 
 def test_solve_with_a_partition_file(tmp_path: Path) -> None:
