@@ -17,9 +17,11 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+import yaml
 
 from surveillance_synth.formats.bounded import compose_yaml, parse_json, write_atomic
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.world_file import parse_world
 from synth_testlib import PAPER5X5, run_cli
 
 CLI = [sys.executable, "-m", "surveillance_synth"]
@@ -124,8 +126,10 @@ def test_duplicate_keys_name_line_and_column() -> None:
 
 
 def test_an_anchor_without_an_alias_is_fine() -> None:
-    node = compose_yaml("a: &x 1\nb: 2\n", "w.yaml")
-    assert node is not None
+    node = compose_yaml("a: &x 1\nb: [&y 2, 3]\n", "w.yaml")
+    assert yaml.SafeLoader("").construct_document(node) == {"a": 1, "b": [2, 3]}
+    world = parse_world(world_text(**{"name: paper-5x5": "name: &n paper-5x5"}), "w.yaml")
+    assert world.to_game().to_json() == json.loads(PAPER5X5.read_text())  # the name too
 
 
 # -- JSON: bytes, nesting, huge integers, sizes --------------------------------------------
