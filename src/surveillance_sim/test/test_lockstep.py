@@ -177,35 +177,53 @@ def test_any_order_of_events_keeps_the_protocol(
 ) -> None:
     """Waypoints for the current step (offset 0) or others, legal or not, foreign or not,
     timer ticks and resets in any order: a step moves by at most one per event, only the
-    followed executor's legal waypoints move the agent, and the counts add up. Readiness
-    comes and goes: in lockstep a run starts only on an answer while ready, to a step 0
-    published while ready."""
+    followed executor's legal waypoints move the agent, and the counts add up: each
+    counter counts the events of its kind (an event at most one), and every decision
+    on a step (lockstep: its waypoint or a timeout at step k >= 1; rate: a tick) ends
+    that step once, with a step taken or the run finished; the missed steps are the
+    timeouts that took a step (lockstep), the steps taken without an answer (rate).
+    Readiness comes and goes: in lockstep a run starts only on an answer while ready,
+    to a step 0 published while ready."""
     there = {"now": False}
     sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
     s = Stepper(sim, mode=mode, max_steps=max_steps, ready=lambda: there["now"])
     shown_ready = there["now"] if s.start().publish_step else False  # the model's own record
+    tally = dict.fromkeys(s.counters, 0)  # what the counters should say
+    decisions = taken = finished = 0
+    answered = False  # whether the current step (rate mode) has had a waypoint for it
     for kind, offset, legal_move, foreign in events:
-        step, at = s.step, s.sim.agent
+        step, at, done = s.step, s.sim.agent, s.done
         counts = dict(s.counters)
         if kind == "ready":
             there["now"] = legal_move
             continue
         if kind == "tick":
             out = s.tick()
+            decisions += not done and (mode == "rate" or step > 0)
         elif kind == "reset":
             out = s.reset()
+            tally["resets"] += 1
             assert s.step == 0 and s.sim.agent == GAME.agent_initial
             shown_ready = there["now"]
+            answered = False
             continue
         else:
             moves = GAME.agent_moves[at]
             where = (
                 moves[-1] if legal_move else next(a for a in range(GAME.n_agent) if a not in moves)
             )
-            out = s.waypoint_for(max(0, step + offset), where, foreign=foreign)
+            wanted = max(0, step + offset)
+            stale = wanted != step or done or (step == 0 and s.acknowledged)
+            out = s.waypoint_for(wanted, where, foreign=foreign)
             if foreign:
-                assert s.step == step and s.counters["foreign"] == counts["foreign"] + 1
+                tally["foreign"] += 1
+                assert s.step == step and s.counters == {**counts, "foreign": counts["foreign"] + 1}
                 continue
+            tally["stale"] += stale
+            if not stale and step > 0:
+                tally["illegal"] += not legal_move
+                decisions += mode == "lockstep"
+                answered = True
         if mode == "lockstep" and step == 0 and s.step == 1:
             assert kind == "waypoint" and there["now"] and shown_ready
         if out.publish_step and s.step == 0:
@@ -215,4 +233,16 @@ def test_any_order_of_events_keeps_the_protocol(
             assert s.step <= max_steps
         if s.sim.agent != at:
             assert s.sim.agent in GAME.agent_moves[at]  # only ever a legal move
-        assert sum(s.counters.values()) >= sum(counts.values())
+        assert all(s.counters[k] >= counts[k] for k in counts)
+        assert sum(s.counters.values()) - sum(counts.values()) <= 1
+        if s.step == step + 1 and (step > 0 or mode == "rate"):
+            taken += 1
+            if mode == "lockstep":
+                tally["missed"] += kind == "tick"
+            else:
+                tally["missed"] += step > 0 and not answered
+        if s.step != step:
+            answered = False
+        finished += out.finished
+    assert s.counters == tally
+    assert decisions == taken + finished
