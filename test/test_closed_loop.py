@@ -29,6 +29,8 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_sim.harness.observer import RunObserver
+from surveillance_synth.check.verify import verify_strategy
+from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.solve.strategy import load_strategy
 
@@ -405,5 +407,12 @@ def test_identical_seeds_give_identical_runs(
 
 
 def test_the_strategy_files_used_here_load(solved: dict[str, Synthesized]) -> None:
+    """Each file the executors run loads as a strategy for its world's game and spec,
+    and is a winning one there (the closed-loop runs check single plays only)."""
     for key in ("p5", "gf2", "case1"):
-        assert len(load_strategy(solved[key].path)) == solved[key].nodes
+        s = solved[key]
+        strategy = load_strategy(s.path)
+        game = s.world.to_game()
+        assert (strategy.spec, strategy.game.to_json()) == (s.spec, game.to_json()), key
+        verdict = verify_strategy(game, strategy, parse_spec(s.spec))
+        assert verdict.ok, (key, verdict.kind, verdict.message)
