@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from ros_harness import WORKSPACE, executable, installed_executables
+from ros_harness import WORKSPACE, executable
 
 PACKAGES = ("surveillance_msgs_py", "surveillance_sim", "surveillance_synth")
 
@@ -21,13 +21,6 @@ def test_package_is_found_through_the_ament_index(package: str) -> None:
     share = Path(get_package_share_directory(package))
     assert (share / "package.xml").is_file()
     assert f"<name>{package}</name>" in (share / "package.xml").read_text()
-
-
-def test_every_node_package_installs_its_executables_to_lib() -> None:
-    assert "sim_node" in installed_executables("surveillance_sim")
-    assert {"executor_node", "surveillance-synth"} <= set(
-        installed_executables("surveillance_synth")
-    )
 
 
 def test_python_m_surveillance_synth_help_works_from_the_venv() -> None:

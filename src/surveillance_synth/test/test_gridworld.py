@@ -1,4 +1,5 @@
-"""Grid worlds: line of sight by hand and by property; the 5x5 world is the reference game."""
+"""Grid worlds: line of sight by hand and by property (test_world: the 5x5 world file exports
+to exactly the reference game)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ import pytest
 
 from surveillance_synth.model import bitset
 from surveillance_synth.model.gridworld import GridWorld, touched_cells
-from synth_testlib import PAPER5X5
 
 PAPER_WORLD = GridWorld(
     rows=5,
@@ -19,10 +19,6 @@ PAPER_WORLD = GridWorld(
     target_start=18,
     name="paper-5x5",
 )
-
-
-def test_the_paper_world_is_the_reference_game() -> None:
-    assert PAPER_WORLD.to_game().to_json() == json.loads(PAPER5X5.read_text())
 
 
 def test_figure_1_visibility_by_hand() -> None:
