@@ -8,6 +8,9 @@ import subprocess
 import sys
 from pathlib import Path
 
+from hypothesis import HealthCheck, settings
+from hypothesis import strategies as st
+
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
@@ -138,6 +141,98 @@ def random_partition(rng: random.Random, n: int) -> Partition:
     return Partition(
         [bitset.from_iter(t for t in range(n) if groups[t] == g) for g in set(groups)], n
     )
+
+
+# The same games, specs and partitions as Hypothesis strategies: a failing case shrinks
+# to a small one. Tests that use them run with HYPOTHESIS_SETTINGS (deterministic).
+
+#: Settings of the property tests: the same examples on every run and machine (derandomized,
+#: no example database), bounded, and no deadline (a solve may take a while on a loaded CI).
+HYPOTHESIS_SETTINGS = settings(
+    derandomize=True,
+    database=None,
+    deadline=None,
+    max_examples=150,
+    suppress_health_check=[HealthCheck.too_slow],
+)
+
+
+def _move_lists(n: int) -> st.SearchStrategy[tuple[tuple[int, ...], ...]]:
+    """``n`` non-empty move lists over ``0 .. n-1``, at most 3 successors each."""
+    one = st.sets(st.integers(0, n - 1), min_size=1, max_size=min(3, n)).map(
+        lambda s: tuple(sorted(s))
+    )
+    return st.tuples(*[one] * n)
+
+
+@st.composite
+def graph_games(draw: st.DrawFn) -> SurveillanceGame:
+    """A general surveillance game (as :func:`random_graph_game`)."""
+    na, nt = draw(st.integers(2, 6)), draw(st.integers(2, 7))
+    target_set = st.sets(st.integers(0, nt - 1))
+    return SurveillanceGame(
+        name="random",
+        agent_initial=draw(st.integers(0, na - 1)),
+        target_initial=draw(st.integers(0, nt - 1)),
+        agent_moves=draw(_move_lists(na)),
+        target_moves=draw(_move_lists(nt)),
+        visible=tuple(bitset.from_iter(v) for v in draw(st.tuples(*[target_set] * na))),
+        agent_labels={
+            "goal": frozenset(draw(st.sets(st.integers(0, na - 1), min_size=1, max_size=2)))
+        },
+        target_labels={
+            "den": bitset.from_iter(draw(st.sets(st.integers(0, nt - 1), min_size=1, max_size=2)))
+        },
+    )
+
+
+@st.composite
+def grid_games(draw: st.DrawFn) -> SurveillanceGame:
+    """A grid world's game (as :func:`random_grid_game`): obstacles, speeds, range, labels."""
+    rows, cols = draw(st.integers(2, 4)), draw(st.integers(2, 4))
+    cells = range(rows * cols)
+    obstacles = frozenset(draw(st.sets(st.sampled_from(cells), max_size=rows * cols - 3)))
+    free = [c for c in cells if c not in obstacles]
+    agent, target = draw(st.lists(st.sampled_from(free), min_size=2, max_size=2, unique=True))
+    some = st.sampled_from(free)
+    world = GridWorld(
+        rows=rows,
+        cols=cols,
+        obstacles=obstacles,
+        agent_start=agent,
+        target_start=target,
+        agent_speed=draw(st.sampled_from([1, 2])),
+        target_speed=1,
+        agent_may_stay=draw(st.booleans()),
+        target_may_stay=draw(st.booleans()),
+        sensor_range=draw(st.sampled_from([None, 1.5, 2.5])),
+        agent_labels={"goal": frozenset(draw(st.sets(some, min_size=1, max_size=2)))},
+        target_labels={"den": frozenset(draw(st.sets(some, min_size=1, max_size=3)))},
+    )
+    return world.to_game()
+
+
+def games() -> st.SearchStrategy[SurveillanceGame]:
+    """Small random games: general ones and grid worlds."""
+    return st.one_of(graph_games(), grid_games())
+
+
+def partitions(n: int) -> st.SearchStrategy[Partition]:
+    """A partition of ``n`` locations into at most 3 blocks (as :func:`random_partition`)."""
+    groups = st.lists(st.integers(0, min(3, n) - 1), min_size=n, max_size=n)
+    return groups.map(
+        lambda g: Partition(
+            [bitset.from_iter(t for t in range(n) if g[t] == k) for k in sorted(set(g))], n
+        )
+    )
+
+
+@st.composite
+def specs(draw: st.DrawFn) -> str:
+    """A spec over p_K, ``goal`` and ``den`` (as :func:`random_spec`)."""
+    k = draw(st.integers(1, 3))
+    j = draw(st.integers(k, 4))
+    return draw(st.sampled_from(SPEC_TEMPLATES)).format(j=j, k=k)
 
 
 def run_cli(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:

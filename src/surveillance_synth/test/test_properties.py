@@ -1,11 +1,20 @@
-"""Properties over hundreds of seeded random games and specs (grids and graphs)."""
+"""Properties over random small games, specs and partitions (grids and graphs).
+
+The structural properties and the CEGAR loop's agreement with the exact game run under
+Hypothesis (synth_testlib's strategies, deterministic settings): a failing game shrinks
+to a small one. A fixed corpus of 300 seeded cases, solved once for the module, checks
+the same agreement and that the cases reach both answers and refinement.
+"""
 
 from __future__ import annotations
 
 import random
 from collections import deque
+from dataclasses import dataclass
 
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from surveillance_synth.abstraction.abstract_game import build_abstract_game
 from surveillance_synth.abstraction.partition import Partition, code_value, is_at
@@ -13,36 +22,38 @@ from surveillance_synth.check.verify import verify_counterexample, verify_strate
 from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import parse_spec
-from surveillance_synth.refinement.loop import synthesize
-from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
+from surveillance_synth.refinement.loop import Result, synthesize
+from synth_testlib import (
+    HYPOTHESIS_SETTINGS,
+    games,
+    partitions,
+    random_graph_game,
+    random_grid_game,
+    random_partition,
+    random_spec,
+    specs,
+)
 
-SEEDS = range(150)
+CORPUS = range(300)
 
 
-def make_game(seed: int) -> SurveillanceGame:
-    rng = random.Random(seed)
-    return random_grid_game(rng) if seed % 2 else random_graph_game(rng)
-
-
-@pytest.mark.parametrize("seed", SEEDS)
-def test_gamma_of_alpha_covers(seed: int) -> None:
-    rng = random.Random(1000 + seed)
-    game = make_game(seed)
-    n = game.n_target
-    part = random_partition(rng, n)
-    for _ in range(20):
-        b = rng.getrandbits(n) or 1
+@HYPOTHESIS_SETTINGS
+@given(data=st.data(), n=st.integers(1, 8))
+def test_gamma_of_alpha_covers(data: st.DataObject, n: int) -> None:
+    part = data.draw(partitions(n))
+    for b in data.draw(st.lists(st.integers(1, (1 << n) - 1), min_size=1, max_size=20)):
         covered = part.gamma(part.alpha(b))
         assert covered & b == b
         assert (covered == b) == all(blk & b in (0, blk) for blk in part.blocks)
 
 
-@pytest.mark.parametrize("seed", SEEDS)
-def test_abstract_successors_overapproximate_concrete_ones(seed: int) -> None:
+@HYPOTHESIS_SETTINGS
+@given(data=st.data(), game=games())
+def test_abstract_successors_overapproximate_concrete_ones(
+    data: st.DataObject, game: SurveillanceGame
+) -> None:
     """Every concrete belief run is matched step by step by an abstract run covering it."""
-    rng = random.Random(2000 + seed)
-    game = make_game(seed)
-    part = random_partition(rng, game.n_target)
+    part = data.draw(partitions(game.n_target))
     abstract = build_abstract_game(game, part)
     model = BeliefModel(game)
     index = {s: i for i, s in enumerate(abstract.target_states)}
@@ -66,20 +77,10 @@ def test_abstract_successors_overapproximate_concrete_ones(seed: int) -> None:
                     queue.append(nxt)
 
 
-def _case(seed: int) -> tuple[SurveillanceGame, str, Partition | None]:
-    rng = random.Random(3000 + seed)
-    game = make_game(seed)
-    spec = random_spec(rng)
-    start = random_partition(rng, game.n_target) if rng.random() < 0.5 else None
-    return game, spec, start
-
-
-@pytest.mark.parametrize("seed", range(300))
-def test_cegar_agrees_with_the_exact_game_and_its_answers_check_out(seed: int) -> None:
-    game, text, start = _case(seed)
+def check_cegar_answer(game: SurveillanceGame, text: str, result: Result, exact: Result) -> None:
+    """The refinement loop's answer is the exact game's, its partitions refine round by
+    round, and its strategy or counterexample checks out on the concrete game."""
     spec = parse_spec(text)
-    result = synthesize(game, spec, start)
-    exact = synthesize(game, spec, Partition.singletons(game.n_target))
     assert exact.iterations == 0
     assert result.realizable == exact.realizable, (text, result.to_json()["rounds"])
     for before, after in zip(result.rounds, result.rounds[1:], strict=False):
@@ -88,50 +89,95 @@ def test_cegar_agrees_with_the_exact_game_and_its_answers_check_out(seed: int) -
     if result.realizable:
         assert result.strategy is not None
         verdict = verify_strategy(game, result.strategy, spec)
-        assert verdict.ok, (text, verdict.kind, verdict.message)
     else:
         assert result.counterexample is not None
         verdict = verify_counterexample(game, spec, result.counterexample)
-        assert verdict.ok, (text, verdict.kind, verdict.message)
+    assert verdict.ok, (text, verdict.kind, verdict.message)
 
 
-def test_the_random_cases_cover_both_answers_and_refinement() -> None:
-    answers = set()
-    refined = 0
-    for seed in range(300):
+@HYPOTHESIS_SETTINGS
+@given(data=st.data(), game=games(), text=specs())
+def test_cegar_agrees_with_the_exact_game_on_random_small_games(
+    data: st.DataObject, game: SurveillanceGame, text: str
+) -> None:
+    start = data.draw(st.none() | partitions(game.n_target))
+    spec = parse_spec(text)
+    result = synthesize(game, spec, start)
+    check_cegar_answer(
+        game, text, result, synthesize(game, spec, Partition.singletons(game.n_target))
+    )
+
+
+@dataclass
+class Case:
+    """A seeded case of the corpus, solved by refinement and exactly."""
+
+    game: SurveillanceGame
+    spec: str
+    start: Partition | None
+    result: Result
+    exact: Result
+
+
+def _case(seed: int) -> tuple[SurveillanceGame, str, Partition | None]:
+    rng = random.Random(3000 + seed)
+    game = random_grid_game(rng) if seed % 2 else random_graph_game(rng)
+    spec = random_spec(rng)
+    start = random_partition(rng, game.n_target) if rng.random() < 0.5 else None
+    return game, spec, start
+
+
+@pytest.fixture(scope="module")
+def corpus() -> dict[int, Case]:
+    """The seeded cases, each solved once for every test that reads them."""
+    cases = {}
+    for seed in CORPUS:
         game, text, start = _case(seed)
-        result = synthesize(game, parse_spec(text), start)
-        answers.add(result.realizable)
-        refined += result.iterations > 0
-    assert answers == {True, False}
-    assert refined >= 30
+        spec = parse_spec(text)
+        exact = synthesize(game, spec, Partition.singletons(game.n_target))
+        cases[seed] = Case(game, text, start, synthesize(game, spec, start), exact)
+    return cases
 
 
-def test_same_input_same_strategy_file() -> None:
-    game, text, start = _case(7)
-    for seed in range(40):
-        game, text, start = _case(seed)
-        a = synthesize(game, parse_spec(text), start)
-        b = synthesize(game, parse_spec(text), start)
-        assert (a.strategy is None) == (b.strategy is None)
-        if a.strategy is not None and b.strategy is not None:
-            assert a.strategy.to_json() == b.strategy.to_json()
-        assert a.counterexample == b.counterexample
+@pytest.mark.parametrize("seed", CORPUS)
+def test_cegar_agrees_with_the_exact_game_and_its_answers_check_out(
+    corpus: dict[int, Case], seed: int
+) -> None:
+    case = corpus[seed]
+    check_cegar_answer(case.game, case.spec, case.result, case.exact)
 
 
-def test_beliefs_only_hold_target_locations() -> None:
-    for seed in range(50):
-        game = make_game(seed)
-        abstract = build_abstract_game(game, Partition.respecting_labels(game))
-        for (_, code), conc in zip(abstract.target_states, abstract.concretization, strict=True):
-            assert conc >> game.n_target == 0
-            if is_at(code):
-                assert conc == 1 << code_value(code)
+def test_the_random_cases_cover_both_answers_and_refinement(corpus: dict[int, Case]) -> None:
+    assert {case.result.realizable for case in corpus.values()} == {True, False}
+    assert sum(case.result.iterations > 0 for case in corpus.values()) >= 30
 
 
 @pytest.mark.parametrize("seed", range(40))
-def test_default_partition_is_the_coarsest_that_respects_the_target_labels(seed: int) -> None:
-    game = make_game(seed)
+def test_same_input_same_strategy_file(corpus: dict[int, Case], seed: int) -> None:
+    """A second solve of a corpus case gives the same strategy file and counterexample."""
+    case = corpus[seed]
+    again = synthesize(case.game, parse_spec(case.spec), case.start)
+    assert (again.strategy is None) == (case.result.strategy is None)
+    if again.strategy is not None and case.result.strategy is not None:
+        assert again.strategy.to_json() == case.result.strategy.to_json()
+    assert again.counterexample == case.result.counterexample
+
+
+@HYPOTHESIS_SETTINGS
+@given(game=games())
+def test_beliefs_only_hold_target_locations(game: SurveillanceGame) -> None:
+    abstract = build_abstract_game(game, Partition.respecting_labels(game))
+    for (_, code), conc in zip(abstract.target_states, abstract.concretization, strict=True):
+        assert conc >> game.n_target == 0
+        if is_at(code):
+            assert conc == 1 << code_value(code)
+
+
+@HYPOTHESIS_SETTINGS
+@given(game=games())
+def test_default_partition_is_the_coarsest_that_respects_the_target_labels(
+    game: SurveillanceGame,
+) -> None:
     part = Partition.respecting_labels(game)
     assert all(part.respects(mask) for mask in game.target_labels.values())
     signatures = {
