@@ -170,7 +170,7 @@ EVENTS = st.lists(
 )
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True, database=None)
 @given(events=EVENTS, mode=st.sampled_from(["lockstep", "rate"]), max_steps=st.integers(0, 12))
 def test_any_order_of_events_keeps_the_protocol(
     events: list[tuple[str, int, bool, bool]], mode: str, max_steps: int
