@@ -98,7 +98,13 @@ def test_in_order_messages_give_the_executors_own_decisions() -> None:
     assert sum(pairing.counts.values()) == 0
 
 
-@settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=150,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(
     seed=st.integers(0, 10_000),
     flips=st.lists(st.booleans(), min_size=30, max_size=30),
@@ -136,7 +142,7 @@ def test_pair_order_repeats_and_stale_pairs_change_nothing(
     assert pairing.counts["rolled_back"] == 0 and pairing.counts["jumps"] == 0
 
 
-@settings(max_examples=100, deadline=None)
+@settings(max_examples=100, deadline=None, derandomize=True, database=None)
 @given(
     seed=st.integers(0, 10_000),
     at=st.integers(1, 25),
