@@ -29,7 +29,6 @@ import os
 import re
 import stat
 import sys
-import tempfile
 from pathlib import Path
 from typing import Any
 
@@ -280,6 +279,8 @@ def write_atomic(path: Path | str, data: str | bytes, *, sync: bool = True) -> N
             errno.EISDIR if p.is_dir() else errno.EINVAL, "not a regular file", str(p)
         )
     raw = data.encode("utf-8") if isinstance(data, str) else data
+    import tempfile  # noqa: PLC0415 (only to write; most reads never do)
+
     fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".tmp", dir=p.parent or ".")
     try:
         with os.fdopen(fd, "wb") as stream:

@@ -14,13 +14,16 @@ from __future__ import annotations
 import stat
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_file import World, WorldError, is_world_file, load_world
 from surveillance_synth.model.game import SurveillanceGame, load_game, load_json_file
-from surveillance_synth.refinement.concrete_counterexample import load_counterexample
 from surveillance_synth.solve.strategy import load_strategy
+
+if TYPE_CHECKING:
+    from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 
 __all__ = [
     "MapOptions",
@@ -108,3 +111,14 @@ def load_partition(arg: str, game: SurveillanceGame, world: World | None) -> Par
         return Partition.from_lists(data, game.n_target)
     except InputError as exc:
         raise InputError(f"{path}: {exc}") from None
+
+
+def load_counterexample(path: Path | str, game: SurveillanceGame) -> ConcreteCounterexample:
+    """A counterexample file (``solve --json`` output) of ``game``, checked to play in it.
+
+    :func:`surveillance_synth.refinement.concrete_counterexample.load_counterexample`,
+    imported when a counterexample is loaded (a solve never does).
+    """
+    from surveillance_synth.refinement import concrete_counterexample  # noqa: PLC0415
+
+    return concrete_counterexample.load_counterexample(path, game)

@@ -14,22 +14,24 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from surveillance_synth.abstraction.abstract_game import AbstractGame
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
-from surveillance_synth.refinement import general
-from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
 from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status
-from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.exact_race import ExactRace
 from surveillance_synth.refinement.phase_timer import PhaseTimer
-from surveillance_synth.refinement.propagation import PropagationGraph
 from surveillance_synth.solve.encoding import extract_strategy, solve_abstract_game
 from surveillance_synth.solve.strategy import Strategy
+
+# A counterexample's analysis and refinement are imported when a round needs them: a
+# spec realizable from its first partition never does (start-up of a small solve).
+if TYPE_CHECKING:
+    from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+    from surveillance_synth.refinement.propagation import PropagationGraph
 
 log = logging.getLogger(__name__)
 
@@ -142,6 +144,10 @@ def concrete_counterexample(d_graph: PropagationGraph) -> ConcreteCounterexample
     violates a safety guarantee.
     """
     abstract = d_graph.cex.solved.abstract
+    from surveillance_synth.refinement.concrete_counterexample import (  # noqa: PLC0415
+        ConcreteCounterexample,
+    )
+
     cex = ConcreteCounterexample(target_initial=abstract.game.target_initial)
     for d in range(len(d_graph)):
         move = d_graph.move[d]
@@ -217,6 +223,11 @@ def synthesize(
                 return answer(True, strategy=strategy)
             meter.enter("analyse")
             with timer.phase("analyse"):
+                from surveillance_synth.refinement import general  # noqa: PLC0415 (above)
+                from surveillance_synth.refinement.abstract_counterexample import (  # noqa: PLC0415
+                    AbstractCounterexample,
+                )
+
                 analysis = general.analyse(AbstractCounterexample(solved), model, check=meter.check)
             cex_stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
             rnd.counterexample_stats = cex_stats
