@@ -72,10 +72,6 @@ def build_parser(program: Program) -> argparse.ArgumentParser:
 
 def run(program: Program, argv: Sequence[str] | None = None) -> int:
     """Parse ``argv`` and run ``program``; return its exit status (see the module's rules)."""
-    # No program of the suite multiplies matrices, and numpy's OpenBLAS starts a thread
-    # per core when it loads: 0.07 s of a 0.3 s solve here. One thread, unless the user
-    # says otherwise (numpy is imported later, by the verb that needs it).
-    os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     for stream in (sys.stdout, sys.stderr):  # a path or label no encoding can print
         with contextlib.suppress(AttributeError, ValueError):
             stream.reconfigure(errors="backslashreplace")  # type: ignore[union-attr]
