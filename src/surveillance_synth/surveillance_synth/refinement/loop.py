@@ -31,7 +31,9 @@ from surveillance_synth.solve.strategy import Strategy
 # spec realizable from its first partition never does (start-up of a small solve).
 if TYPE_CHECKING:
     from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+    from surveillance_synth.refinement.general import Analysis
     from surveillance_synth.refinement.propagation import PropagationGraph
+    from surveillance_synth.solve.encoding import SolvedGame
 
 log = logging.getLogger(__name__)
 
@@ -223,12 +225,7 @@ def synthesize(
                 return answer(True, strategy=strategy)
             meter.enter("analyse")
             with timer.phase("analyse"):
-                from surveillance_synth.refinement import general  # noqa: PLC0415 (above)
-                from surveillance_synth.refinement.abstract_counterexample import (  # noqa: PLC0415
-                    AbstractCounterexample,
-                )
-
-                analysis = general.analyse(AbstractCounterexample(solved), model, check=meter.check)
+                analysis = _analyse(solved, model, meter.check)
             cex_stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
             rnd.counterexample_stats = cex_stats
             race.count_propagated(len(analysis.d_graph))
@@ -240,7 +237,7 @@ def synthesize(
                 raise stopped(f"no answer after {max_rounds} refinement rounds")
             meter.enter("refine")
             with timer.phase("refine"):
-                q_next, how = general.refine(q, model, analysis)
+                q_next, how = _refine(q, model, analysis)
             cex_stats["split"] = how
             log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
             q = q_next
@@ -284,3 +281,20 @@ def _limit_stats(  # noqa: PLR0917 (the run's state, as synthesize holds it)
         "time": {k: round(v, 6) for k, v in timer.total.items()},
         "rounds": [r.to_json() for r in rounds],
     }
+
+
+def _analyse(solved: SolvedGame, model: BeliefModel, check: Callable[[], None]) -> Analysis:
+    """Section IV-V's analysis of the abstract counterexample of ``solved``."""
+    from surveillance_synth.refinement import general  # noqa: PLC0415 (see the imports)
+    from surveillance_synth.refinement.abstract_counterexample import (  # noqa: PLC0415
+        AbstractCounterexample,
+    )
+
+    return general.analyse(AbstractCounterexample(solved), model, check=check)
+
+
+def _refine(q: Partition, model: BeliefModel, analysis: Analysis) -> tuple[Partition, str]:
+    """The refined partition (and how it was split) for a spurious counterexample."""
+    from surveillance_synth.refinement import general  # noqa: PLC0415 (see the imports)
+
+    return general.refine(q, model, analysis)
