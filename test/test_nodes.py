@@ -279,6 +279,9 @@ def test_the_executor_refuses_a_map_of_another_resolution_and_says_so(
     stop_cleanly(executor)
 
 
+#: The fault counters the README documents, written out here on purpose (not imported
+#: from surveillance_synth.runtime.execution.FAULTS): a counter renamed or dropped in the
+#: code, but not in the documentation, fails this test.
 FAULTS = (
     "stale_step",
     "missed_steps",
