@@ -14,26 +14,28 @@ from __future__ import annotations
 import logging
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
 from surveillance_synth.abstraction.abstract_game import AbstractGame
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
+from surveillance_synth.refinement import general
+from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
 from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.exact_race import ExactRace
+from surveillance_synth.refinement.general import Analysis
 from surveillance_synth.refinement.phase_timer import PhaseTimer
-from surveillance_synth.solve.encoding import extract_strategy, solve_abstract_game
+from surveillance_synth.refinement.propagation import PropagationGraph
+from surveillance_synth.solve.encoding import SolvedGame, extract_strategy, solve_abstract_game
 from surveillance_synth.solve.strategy import Strategy
 
-# A counterexample's analysis and refinement are imported when a round needs them: a
-# spec realizable from its first partition never does (start-up of a small solve).
-if TYPE_CHECKING:
-    from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
-    from surveillance_synth.refinement.general import Analysis
-    from surveillance_synth.refinement.propagation import PropagationGraph
-    from surveillance_synth.solve.encoding import SolvedGame
+# Everything a round may need is imported here, before any solve starts: a module
+# imported during a solve defines its dataclasses by exec'ing their methods' source, and
+# a Ctrl-C that lands in such an exec leaves CPython 3.11 marked as killed by SIGINT, so
+# the process died by the signal after the runner had answered "interrupted" (130).
 
 log = logging.getLogger(__name__)
 
@@ -146,10 +148,6 @@ def concrete_counterexample(d_graph: PropagationGraph) -> ConcreteCounterexample
     violates a safety guarantee.
     """
     abstract = d_graph.cex.solved.abstract
-    from surveillance_synth.refinement.concrete_counterexample import (  # noqa: PLC0415
-        ConcreteCounterexample,
-    )
-
     cex = ConcreteCounterexample(target_initial=abstract.game.target_initial)
     for d in range(len(d_graph)):
         move = d_graph.move[d]
@@ -285,16 +283,9 @@ def _limit_stats(  # noqa: PLR0917 (the run's state, as synthesize holds it)
 
 def _analyse(solved: SolvedGame, model: BeliefModel, check: Callable[[], None]) -> Analysis:
     """Section IV-V's analysis of the abstract counterexample of ``solved``."""
-    from surveillance_synth.refinement import general  # noqa: PLC0415 (see the imports)
-    from surveillance_synth.refinement.abstract_counterexample import (  # noqa: PLC0415
-        AbstractCounterexample,
-    )
-
     return general.analyse(AbstractCounterexample(solved), model, check=check)
 
 
 def _refine(q: Partition, model: BeliefModel, analysis: Analysis) -> tuple[Partition, str]:
     """The refined partition (and how it was split) for a spurious counterexample."""
-    from surveillance_synth.refinement import general  # noqa: PLC0415 (see the imports)
-
     return general.refine(q, model, analysis)
