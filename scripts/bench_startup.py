@@ -34,6 +34,12 @@ STARTUP = (
     ("solve case 1 p7", ["solve", CASE1, "--partition", "p7", "--strategy-out", "{out}"]),
     ("verify case 1 p7", ["verify", CASE1, "{out}", "--spec", "GF p1 & GF goal"]),
 )
+#: The floor of a solve's start-up: the interpreter, numpy, numpy and PyYAML.
+FLOOR = (
+    ("the interpreter", "pass"),
+    ("numpy", "import numpy"),
+    ("numpy and PyYAML", "import numpy, yaml"),
+)
 #: bench/synth.md's spot checks: name, solve arguments.
 SPOT = (
     ("case1 p7", [CASE1, "--partition", "p7"]),
@@ -135,6 +141,21 @@ def table(trees: list[Path], args: argparse.Namespace, scratch: Path) -> list[st
         old, new = ([s for s, _ in runs] for runs in alternate(trees, argv, args.runs, scratch))
         ratio = statistics.median(old) / statistics.median(new)
         lines.append(f"| `{name}` | {cell(old)} | {cell(new)} | {ratio:.2f}x |")
+    lines += [
+        "",
+        "What every solve of a YAML world pays before any of the suite's code runs",
+        "(the same on both sides):",
+        "",
+        "| process | median (min-max) |",
+        "|---|---|",
+    ]
+    for name, code in FLOOR:
+        secs = []
+        for _ in range(args.runs):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], check=True)
+            secs.append(time.perf_counter() - t0)
+        lines.append(f"| `python -c {code!r}` ({name}) | {cell(secs)} |")
     lines += [
         "",
         "bench/synth.md's spot checks: the solve's own `seconds` (start-up and loading",
