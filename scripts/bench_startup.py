@@ -23,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench_synth import Baseline  # beside this script
+
 ROOT = Path(__file__).resolve().parent.parent
 PACKAGES = ("surveillance_synth", "surveillance_sim", "surveillance_msgs_py")
 WORLDS = "src/surveillance_synth/surveillance_synth/worlds"
@@ -95,23 +97,14 @@ def main() -> int:
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         scratch = Path(tmp)
-        base = scratch / "baseline"
-        subprocess.run(
-            ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
-            check=True,
-            capture_output=True,
-        )
+        baseline = Baseline(args.baseline, scratch)  # a git worktree of the revision
         try:
-            trees = [base, ROOT]
+            trees = [baseline.tree, ROOT]
             for tree in trees:
                 compileall.compile_dir(tree / "src", quiet=1)
             lines = table(trees, args, scratch)
         finally:
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                check=False,
-                capture_output=True,
-            )
+            baseline.close()
     args.out.write_text("\n".join(lines) + "\n")
     print("\n".join(lines))
     return 0
