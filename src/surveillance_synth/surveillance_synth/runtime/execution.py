@@ -34,7 +34,6 @@ does the agent head for the locations the strategy uses and wait there
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 import logging
 from collections import Counter
@@ -44,6 +43,12 @@ from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
 from surveillance_synth.model.game import distances_to
 from surveillance_synth.model.spec import Atom, Spec, parse_spec
+from surveillance_synth.runtime.recovery import (
+    Prepared,
+    plan_back,
+    search_move,
+    synthesize_from,
+)
 from surveillance_synth.solve.strategy import Strategy
 
 log = logging.getLogger(__name__)
@@ -69,6 +74,7 @@ FAULTS = (
     "impossible_detection",
     "no_strategy_entry",
     "belief_escaped",
+    "step_too_slow",
 )
 
 
@@ -127,6 +133,15 @@ class Executor:
         self._no_resolve: set[tuple[int, int, str]] = set()
         #: whether the strategy run now only looks for the target (:data:`SIGHTING`)
         self.sighting = False
+        #: Recovery computed elsewhere (:meth:`prepare`, in a thread on a robot): a lost
+        #: decision flies :func:`search_move` and asks for a job in :attr:`wanted`.
+        self.deferred = False
+        #: ``(after, belief)``: the job a deferred decision asks for (None: none)
+        self.wanted: tuple[int, int] | None = None
+        self._prepared: Prepared | None = None
+        self._before = (self.agent, self.exact)
+        self._decisions = 0
+        self._last_seen = [-1] * self.game.n_target
 
     def state(self) -> tuple[object, ...]:
         """Where the executor is (node, beliefs, the strategy it runs), for :meth:`restore`."""
@@ -175,15 +190,22 @@ class Executor:
         """|exact \\ vis(waypoint)|: the quantity p_K bounds at the next belief state."""
         return self.model.unknown(decision.waypoint, decision.exact)
 
-    def observe(self, step: int, agent: int, seen: int | None) -> Decision | None:
+    def observe(
+        self, step: int, agent: int, seen: int | None, target_steps: int = 1
+    ) -> Decision | None:
         """Take step ``step``'s evidence: the agent at ``agent``, the target seen at ``seen``.
 
         Step 0 is the initial state. Returns None for a stale or repeated step (counted).
+        ``target_steps`` is how many of its game moves the target may have made since
+        the last step (more than one when the step took longer than the game's time
+        assumption allows: ``step_too_slow``, the belief is widened to match and the
+        executor recovers from there, as after missed steps).
         """
         if self.last_step is not None and step <= self.last_step:
             self.faults["stale_step"] += 1
             return None
         faults: list[str] = []
+        self._before = (self.agent, self.exact)
         if step == 0:
             if self.strategy is not self._base:  # a new run: the strategy it was given
                 self.strategy = self._base
@@ -197,7 +219,7 @@ class Executor:
             if agent != self.agent:
                 faults.append("pose_off_command")
                 self.node = None
-            decision = self._decide(step, agent, faults)
+            decision = self._decide(step, agent, faults, seen)
             self._count(faults)
             return decision
         if self.last_step is None:
@@ -207,6 +229,11 @@ class Executor:
         elif step > self.last_step + 1:
             faults.append("missed_steps")
             for _ in range(step - self.last_step - 1):
+                self.exact = self.model.post(self.exact)
+            self.node = None
+        if target_steps > 1:
+            faults.append("step_too_slow")
+            for _ in range(target_steps - 1):
                 self.exact = self.model.post(self.exact)
             self.node = None
         self.last_step = step
@@ -224,7 +251,7 @@ class Executor:
                 faults.append("belief_escaped")
                 nxt = None
             self.node = nxt
-        decision = self._decide(step, agent, faults)
+        decision = self._decide(step, agent, faults, seen)
         self._count(faults)
         return decision
 
@@ -246,7 +273,7 @@ class Executor:
                 nxt = self.model.hidden[agent] or self.game.all_targets
         self.exact = nxt
 
-    def _decide(self, step: int, agent: int, faults: list[str]) -> Decision:
+    def _decide(self, step: int, agent: int, faults: list[str], seen: int | None) -> Decision:
         resynced = False
         if self.node is None:
             self.node = self.resync(agent, self.exact)
@@ -256,11 +283,22 @@ class Executor:
                 log.info("resynchronised at step %d to strategy node %s", step, self.node)
         recovery = ""
         planned = None
+        if self.deferred:
+            recovery = self._adopt_prepared(seen)
         found = self.node is not None and self.sighting and self.exact.bit_count() <= 1
-        if found and self.resolve(agent, self.exact):
+        if found and not self.deferred and self.resolve(agent, self.exact):
             # the strategy that only looked for the target found it: the spec took over
             recovery = "resolved"
-        if self.node is None:
+        if self.node is None and self.deferred:
+            planned = self._plan.get((agent, self.exact))
+            if planned is not None:
+                planned = (planned, self._plan_kind)
+            else:
+                planned = (
+                    search_move(self.game, self.model, agent, self.exact, self._last_seen),
+                    "search",
+                )
+        elif self.node is None:
             planned = self.recovery(agent, self.exact)
             if planned is None and self.resolve(agent, self.exact):
                 recovery = "resolved"
@@ -278,9 +316,68 @@ class Executor:
             abstract = self.gamma[self.node]
         self.agent = waypoint
         self.lost_steps = self.lost_steps + 1 if self.node is None else 0
+        self._decisions += 1
+        for t in bitset.members(self.model.visible[agent]):
+            self._last_seen[t] = self._decisions
+        lost = self.node is None and recovery not in ("safe", "unsafe")
+        self.wanted = (waypoint, self.exact) if self.deferred and (lost or found) else None
         return Decision(
             step, agent, waypoint, self.node, self.exact, abstract, faults, resynced, recovery
         )
+
+    # -- recovery elsewhere (a thread) --------------------------------------------------
+    def prepare(self, after: int, belief: int) -> Prepared:
+        """Compute the way back for the state after the agent's move to ``after``.
+
+        ``belief`` is the exact belief the target moves from. Reads the executor and
+        changes nothing (it runs in :class:`~surveillance_synth.runtime.recovery.
+        BackgroundRecovery`'s thread): a plan back from every state that move can lead
+        to, else a strategy for the spec, else for :data:`SIGHTING`, from there.
+        """
+        roots = [(after, b) for _, b in self.model.observations(after, belief)]
+        # on the sighting strategy, the target found: only the spec's own strategy helps
+        for kind in () if self.sighting else ("safe", "unsafe"):
+            plan = plan_back(
+                self.model,
+                self.game.agent_moves,
+                self.spec.safety if kind == "safe" else (),
+                lambda a, b: self.resync(a, b) is not None,
+                roots=roots,
+                bound=self.recovery_states,
+            )
+            if plan is not None:
+                return Prepared(after, belief, plan=plan, kind=kind)
+        if self.resolve_seconds > 0:
+            moves = self.model.post(belief)
+            specs = [(self.spec, False)] + ([] if self.sighting else [(SIGHTING, True)])
+            for spec, sighting in specs:
+                strategy = synthesize_from(self._base, spec, after, moves, self.resolve_seconds)
+                if strategy is not None:
+                    return Prepared(after, belief, strategy=strategy, sighting=sighting)
+        return Prepared(after, belief)
+
+    def adopt(self, prepared: Prepared) -> None:
+        """Take a :meth:`prepare` answer; it is used at the next decision, if it applies."""
+        self._prepared = prepared
+
+    def _adopt_prepared(self, seen: int | None) -> str:
+        """Use the prepared answer at this decision: its plan, or its strategy's node."""
+        p, self._prepared = self._prepared, None
+        if p is None or not (self.node is None or self.sighting):
+            return ""
+        if p.plan is not None and self.node is None:
+            self._plan, self._plan_kind = p.plan, p.kind
+        if p.strategy is None or (p.after, p.belief) != self._before:
+            return ""  # the agent did not make the move it was prepared for
+        if p.sighting and self.node is not None:
+            return ""  # on a strategy already: a sighting one is no better
+        obs = seen if seen is not None else UNSEEN
+        node = p.strategy.next[p.strategy.initial].get(observation_key(obs))
+        if node is None:
+            return ""
+        self._switch(p.strategy, node, sighting=p.sighting)
+        log.info("a strategy of %d nodes from the belief state took over", len(p.strategy))
+        return "sighting" if p.sighting else "resolved"
 
     def recovery(self, agent: int, exact: int) -> tuple[int, str] | None:
         """The move of a plan back to the strategy from ``(agent, exact)``, and its kind.
@@ -321,54 +418,30 @@ class Executor:
         key = (agent, exact, target.text)
         if key in self._no_resolve or self.resolve_seconds <= 0:
             return False
-        from surveillance_synth.abstraction.partition import Partition  # noqa: PLC0415
-        from surveillance_synth.refinement.loop import RoundLimitError, synthesize  # noqa: PLC0415
-
-        base = self._base.game
-        start = base.n_target
-        names = None if base.target_names is None else (*base.target_names, "recovery")
-        game = dataclasses.replace(
-            base,
-            agent_initial=agent,
-            target_initial=start,
-            target_moves=(*base.target_moves, tuple(bitset.members(exact))),
-            target_names=names,
-        )
-        blocks = [*self._base.partition.to_lists(), [start]]
-        try:
-            result = synthesize(
-                game,
-                target,
-                Partition.from_lists(blocks, game.n_target),
-                time_limit=self.resolve_seconds,
-            )
-        except RoundLimitError:
-            log.info(
-                "no strategy from the belief state at %d within %g s", agent, self.resolve_seconds
-            )
+        strategy = synthesize_from(self._base, target, agent, exact, self.resolve_seconds)
+        if strategy is None:
             self._forget(key)
             return False
-        if result.strategy is None:
-            log.info("%s is not realizable from the belief state at %d", target.text, agent)
-            self._forget(key)
-            return False
-        strategy = result.strategy
         seen = next(iter(bitset.members(exact))) if exact.bit_count() == 1 else None
         obs = seen if seen is not None and self.game.vis(agent, seen) else UNSEEN
         node = strategy.next[strategy.initial].get(observation_key(obs))
         if node is None:
             return False
-        self.strategy = strategy
-        self.gamma = [self._gamma(b) for b in strategy.beliefs]
-        self.node = node
-        self.sighting = spec is not None
-        self.resolves += 1
-        self._plan.clear()
-        self.__dict__.pop("_distance_to_strategy", None)
+        self._switch(strategy, node, sighting=spec is not None)
         log.info(
             "a strategy of %d nodes from the belief state at %d took over", len(strategy), agent
         )
         return True
+
+    def _switch(self, strategy: Strategy, node: int | None, *, sighting: bool) -> None:
+        """Run ``strategy`` from ``node`` on (one synthesized from a belief state)."""
+        self.strategy = strategy
+        self.gamma = [self._gamma(b) for b in strategy.beliefs]
+        self.node = node
+        self.sighting = sighting
+        self.resolves += 1
+        self._plan.clear()
+        self.__dict__.pop("_distance_to_strategy", None)
 
     def _forget(self, key: tuple[int, int, str]) -> None:
         if len(self._no_resolve) > 10_000:
@@ -378,62 +451,16 @@ class Executor:
     def _solve_recovery(
         self, agent: int, exact: int, *, safe: bool
     ) -> dict[tuple[int, int], int] | None:
-        """Attractor to "a strategy node covers the belief" over the explored game."""
-        model, moves_of = self.model, self.game.agent_moves
-        safety = self.spec.safety if safe else ()
-        states: list[tuple[int, int]] = [(agent, exact)]
-        index = {states[0]: 0}
-        options: list[list[tuple[int, list[int]]]] = []
-        goal: list[bool] = []
-        k = 0
-        while k < len(states) and len(states) <= self.recovery_states:
-            a, b = states[k]
-            k += 1
-            if self.resync(a, b) is not None:
-                goal.append(True)
-                options.append([])
-                continue
-            goal.append(False)
-            mine = []
-            for m in moves_of[a]:
-                if not all(model.holds(atom, m, b) for atom in safety):
-                    continue
-                kids = []
-                for _, b2 in model.observations(m, b):
-                    key = (m, b2)
-                    j = index.get(key)
-                    if j is None:
-                        j = index[key] = len(states)
-                        states.append(key)
-                    kids.append(j)
-                mine.append((m, kids))
-            options.append(mine)
-        n = len(states)
-        goal += [False] * (n - len(goal))  # not expanded: unknown, taken as lost
-        options += [[] for _ in range(n - len(options))]
-        left = [[len(set(kids)) for _, kids in opts] for opts in options]
-        waiting: dict[int, list[tuple[int, int]]] = {}
-        for s_, opts in enumerate(options):
-            for o, (_, kids) in enumerate(opts):
-                for c in set(kids):
-                    waiting.setdefault(c, []).append((s_, o))
-        won = list(goal)
-        move: dict[int, int] = {}
-        queue = [s_ for s_ in range(n) if goal[s_]]
-        while queue and not won[0]:
-            c = queue.pop()
-            for s_, o in waiting.get(c, ()):
-                if won[s_]:
-                    continue
-                left[s_][o] -= 1
-                if left[s_][o] == 0:
-                    won[s_] = True
-                    move[s_] = options[s_][o][0]
-                    queue.append(s_)
-        if not won[0]:
-            return None
-        # the plan: the winning move of every winning state not yet back on the strategy
-        return {states[s_]: m for s_, m in move.items()}
+        """:func:`~surveillance_synth.runtime.recovery.plan_back` from ``(agent, exact)``."""
+        plan = plan_back(
+            self.model,
+            self.game.agent_moves,
+            self.spec.safety if safe else (),
+            lambda a, b: self.resync(a, b) is not None,
+            roots=[(agent, exact)],
+            bound=self.recovery_states,
+        )
+        return None if plan is None or (agent, exact) not in plan else plan
 
     def hold(self, agent: int) -> int:
         """Where the agent goes while lost: towards the strategy's locations, else stays.
