@@ -123,6 +123,10 @@ def test_installed_node_starts_and_exits_cleanly(
         ("recorder_node", [], "bag"),
         ("recorder_node", ["-p", "bag:=/no/such/folder/bag"], "/no/such/folder"),
         ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0.0"], "flush_period"),
+        ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0"], "flush_period"),
+        ("sim_node", ["-p", "rate_hz:=0"], "rate_hz"),
+        ("sim_node", ["-p", "rate_hz:=fast"], "rate_hz"),
+        ("player_node", ["-p", "bag:=b", "-p", "rate:=-1"], "rate"),
         ("recorder_node", ["-p", "bag:=b", "-p", "topics:=['bad topic!!']"], "bad topic!!"),
         ("recorder_node", ["-p", "bag:="], "bag"),
         ("player_node", [], "bag"),
@@ -236,7 +240,8 @@ def test_a_run_on_another_domain_hears_nothing(
                 "surveillance_sim",
                 "sim_node",
                 env=other_env,
-                ros_args=sim_args(WORLDS / "paper5x5.yaml", mode="rate", rate_hz=50.0),
+                # rate_hz an integer: a double parameter takes it
+                ros_args=sim_args(WORLDS / "paper5x5.yaml", mode="rate", rate_hz=50),
             )
             other.wait_for(lambda: len(theirs) >= 5, 20.0, what="5 steps", watch=[their_sim])
             probe.spin_for(1.0)

@@ -32,13 +32,29 @@ def int_param(description: str, low: int, high: int = MAX_INT) -> ParameterDescr
 
 
 def float_param(description: str, low: float, high: float) -> ParameterDescriptor:
-    """A read-only floating-point parameter in ``[low, high]``."""
+    """A read-only floating-point parameter in ``[low, high]``.
+
+    Typed dynamically, so an integer (``rate_hz:=5``) is taken as the number it is;
+    :func:`declare_params` checks the type and range itself then (rclpy checks a range
+    only for a value of the declared type).
+    """
     return ParameterDescriptor(
         type=ParameterType.PARAMETER_DOUBLE,
         description=description,
         read_only=True,
+        dynamic_typing=True,
         floating_point_range=[FloatingPointRange(from_value=low, to_value=high, step=0.0)],
     )
+
+
+def _number(name: str, value: Any, low: float, high: float) -> float:
+    """A floating-point parameter's value as a float in ``[low, high]``, else a one-line error."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ParameterException(f"expected a number, got {value!r}", name)
+    number = float(value)
+    if not low <= number <= high:
+        raise ParameterException(f"{number:g} is outside [{low:g}, {high:g}]", name)
+    return number
 
 
 def str_param(description: str) -> ParameterDescriptor:
@@ -60,6 +76,19 @@ def int_array_param(description: str) -> ParameterDescriptor:
     return ParameterDescriptor(
         type=ParameterType.PARAMETER_INTEGER_ARRAY, description=description, read_only=True
     )
+
+
+def check_numbers(node: Node) -> None:
+    """Check every :func:`float_param` parameter ``node`` has declared: a number in range.
+
+    For nodes that declare their parameters one by one (:func:`declare_params` checks
+    its own); a one-line :class:`ParameterException` otherwise.
+    """
+    names = list(node.list_parameters([], 0).names)
+    for name, desc in zip(names, node.describe_parameters(names), strict=True):
+        if desc.dynamic_typing and desc.floating_point_range:
+            bounds = desc.floating_point_range[0]
+            _number(name, node.get_parameter(name).value, bounds.from_value, bounds.to_value)
 
 
 def frame_param(node: Node) -> str:
@@ -104,5 +133,9 @@ def declare_params(node: Node, table: Iterable[Param]) -> dict[str, Any]:
     values: dict[str, Any] = {}
     for param in table:
         node.declare_parameter(param.name, param.default, descriptor(param))
-        values[param.name] = node.get_parameter(param.name).value
+        value = node.get_parameter(param.name).value
+        if isinstance(param.default, float):
+            assert param.low is not None and param.high is not None, param.name
+            value = _number(param.name, value, param.low, param.high)
+        values[param.name] = value
     return values

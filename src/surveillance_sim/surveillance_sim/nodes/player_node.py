@@ -26,7 +26,14 @@ from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from surveillance_msgs_py import qos
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import MAX_INT, float_param, int_param, str_array_param, str_param
+from surveillance_msgs_py.params import (
+    MAX_INT,
+    check_numbers,
+    float_param,
+    int_param,
+    str_array_param,
+    str_param,
+)
 from surveillance_sim.nodes.recorder_node import DEPTH, message_class
 from surveillance_sim.recording.bag import BagError, BagMessage, read_bag
 
@@ -70,6 +77,7 @@ class PlayerNode(Node):
         )
         p("wait_timeout", 10.0, float_param("Seconds to wait for those subscribers.", 0.0, 3600.0))
         p("linger", 1.0, float_param("Seconds to stay up after the last message.", 0.0, 3600.0))
+        check_numbers(self)
         path = str(self.get_parameter("bag").value)
         if not path:
             raise BagError("bag: a bag folder to play is required (-p bag:=PATH)")

@@ -47,7 +47,7 @@ from rclpy.validate_topic_name import validate_topic_name
 from surveillance_msgs_py import exit_status, qos, topics
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import float_param, str_array_param, str_param
+from surveillance_msgs_py.params import check_numbers, float_param, str_array_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, to_status
 from surveillance_sim.recording.bag import STORAGES, BagError, BagWriter, make_qos
 
@@ -142,6 +142,7 @@ class RecorderNode(Node):
             5.0,
             float_param("On a signal: take messages for at most this many seconds.", 0.0, 600.0),
         )
+        check_numbers(self)
         bag = str(self.get_parameter("bag").value)
         if not bag:
             raise BagError("bag: a folder for the bag is required (-p bag:=PATH)")

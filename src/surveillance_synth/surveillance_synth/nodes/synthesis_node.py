@@ -34,7 +34,7 @@ from surveillance_msgs_py.node_main import (
     report_startup_error,
     ros_args_error,
 )
-from surveillance_msgs_py.params import float_param, int_param, str_param
+from surveillance_msgs_py.params import check_numbers, float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError
@@ -101,6 +101,7 @@ class SynthesisNode(Node):
                 0,
             ),
         )
+        check_numbers(self)
         self.pub = self.create_publisher(DiagnosticStatus, topics.SYNTHESIS_SUMMARY, qos.LATCHED)
         self.diagnostics = Diagnostics(self)
 
