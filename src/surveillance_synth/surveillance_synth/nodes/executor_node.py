@@ -19,6 +19,7 @@ import time
 from collections import Counter
 from typing import Any, Literal
 
+from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
@@ -46,6 +47,7 @@ from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_strategy
 from surveillance_synth.model import bitset
+from surveillance_synth.nodes import on_time
 from surveillance_synth.runtime.evidence import NOT_ERRORS, StepPairing
 from surveillance_synth.runtime.execution import (
     FAULTS,
@@ -88,6 +90,12 @@ WORLD_HELP = (
 #: The executor's parameters besides the world's (:func:`world_params`).
 PARAMS = (
     Param("strategy", "", "surveillance-strategy/1 file to run (required)."),
+    Param(
+        "clock",
+        "lockstep",
+        "'lockstep': steps are the simulator's step stamps; 'time': a robot's poses, "
+        "detections and clock (see on_time).",
+    ),
     Param("max_step_gap", 100, "A step this far past the last one is implausible and refused.", 1),
     Param(
         "recovery_states",
@@ -110,7 +118,9 @@ class ExecutorNode(Node):
 
     def __init__(self) -> None:
         super().__init__("executor_node")
-        values = declare_params(self, (*PARAMS, *world_params(WORLD_HELP)))
+        values = declare_params(self, (*PARAMS, *on_time.PARAMS, *world_params(WORLD_HELP)))
+        if values["clock"] not in ("lockstep", "time"):
+            raise InputError(f"clock: expected 'lockstep' or 'time', got {values['clock']!r}")
         self.frame = frame_param(self)
         path = str(values["strategy"])
         if not path:
@@ -126,6 +136,8 @@ class ExecutorNode(Node):
         self.geometry: GridGeometry | None = None
         self.obstacles: frozenset[int] = frozenset()
         world = load_world(values)
+        #: the game's target speed in cells a step (the world's; else read off the moves)
+        self.target_speed_cells = world.grid.target_speed if world is not None else None
         if world is not None:
             if not world.to_game().same_as(game):
                 raise InputError(f"world: {values['world']} is not the strategy's game")
@@ -154,16 +166,23 @@ class ExecutorNode(Node):
         self._seen_at: dict[int, int | None] = {}
         self._layout_at: int | None = None
         self.diagnostics = Diagnostics(self)
-        self.create_subscription(OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED)
-        # raw: a message is deserialized only when it is not a repeat of one just seen
-        self.sub_pose = self.create_subscription(
-            PoseStamped, topics.AGENT_POSE, self._on_pose, qos.INPUT, raw=True
-        )
-        self.sub_detection = self.create_subscription(
-            PointStamped, topics.DETECTION, self._on_detection, qos.INPUT, raw=True
-        )
+        self.map_topic = self.create_subscription(
+            OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED
+        ).topic_name
         self._recent: dict[bytes, None] = {}
         self._again_at = 0.0
+        self.on_time: on_time.OnTime | None = None
+        if values["clock"] == "time":
+            self.on_time = on_time.OnTime(self, values)
+        else:
+            # raw: a message is deserialized only when it is not a repeat of one just seen
+            self.sub_pose = self.create_subscription(
+                PoseStamped, topics.AGENT_POSE, self._on_pose, qos.INPUT, raw=True
+            )
+            self.sub_detection = self.create_subscription(
+                PointStamped, topics.DETECTION, self._on_detection, qos.INPUT, raw=True
+            )
+        self.pose_topic = self.resolve_topic_name(topics.AGENT_POSE)
         self.get_logger().info(
             f"strategy {path}: {len(self.runner.strategy)} nodes, spec {self.runner.spec.text}"
         )
@@ -279,34 +298,62 @@ class ExecutorNode(Node):
                     self.counts["dropped_repeated_answer"] += 1
                     continue
                 self._again_at = now
-            self._publish(answer.decision, again=answer.again, decide_s=time.perf_counter() - start)
+            self.publish_decision(
+                answer.decision, again=answer.again, decide_s=time.perf_counter() - start
+            )
 
     # -- output ---------------------------------------------------------------------
-    def _publish(self, d: Decision, again: bool = False, decide_s: float = 0.0) -> None:
+    def publish_decision(
+        self,
+        d: Decision,
+        *,
+        again: bool = False,
+        decide_s: float = 0.0,
+        stamp: Time | None = None,
+        extra: dict[str, Any] | None = None,
+    ) -> None:
+        """Publish a decision: waypoint (lockstep), beliefs, markers, status.
+
+        In lockstep everything is stamped with the step; on time (``stamp`` given) with
+        the node's clock, the waypoint being the caller's (a goal with altitude and
+        heading), and ``extra`` adds the time assumption's figures to the status.
+        """
         g = self.geometry
         assert g is not None
         ex = self.runner
         cells = self.cells
-        self.pub_waypoint.publish(pose_msg(g, cells[d.waypoint], d.step))
+        if stamp is None:
+            self.pub_waypoint.publish(pose_msg(g, cells[d.waypoint], d.step))
         exact = [cells[t] for t in bitset.members(d.exact)]
-        self.pub_exact.publish(belief_msg(g, self.obstacles, exact, d.step))
         abstract = [] if d.abstract is None else [cells[t] for t in bitset.members(d.abstract)]
-        self.pub_abstract.publish(belief_msg(g, self.obstacles, abstract, d.step))
-        self.pub_markers.publish(
-            step_markers(
-                g,
-                d.step,
-                agent=cells[d.agent],
-                waypoint=cells[d.waypoint],
-                seen=self._seen_at.get(d.step),
-                belief=exact,
-            )
-        )
+        seen = self._seen_at.get(d.step) if stamp is None else _seen_cell(d, cells, ex)
+        out: list[tuple[Any, Any]] = [
+            (self.pub_exact, belief_msg(g, self.obstacles, exact, d.step)),
+            (self.pub_abstract, belief_msg(g, self.obstacles, abstract, d.step)),
+            (
+                self.pub_markers,
+                step_markers(
+                    g,
+                    d.step,
+                    agent=cells[d.agent],
+                    waypoint=cells[d.waypoint],
+                    seen=seen,
+                    belief=exact,
+                ),
+            ),
+        ]
         if d.step % LAYOUT_EVERY == 0 or self._layout_at is None:
             self._layout_at = d.step
-            self.pub_markers.publish(
-                layout_markers(g, d.step, blocks=self.blocks, labels=self.labels)
+            out.append(
+                (
+                    self.pub_markers,
+                    layout_markers(g, d.step, blocks=self.blocks, labels=self.labels),
+                )
             )
+        for pub, msg in out:
+            if stamp is not None:
+                _restamp(msg, stamp)
+            pub.publish(msg)
         values: dict[str, Any] = {
             "step": d.step,
             "node": "" if d.node is None else d.node,
@@ -334,6 +381,7 @@ class ExecutorNode(Node):
             values[f"fault:{fault}"] = ex.faults[fault]
         for key, n in sorted((self.counts + self.pairing.counts).items()):
             values[f"{'info' if key in NOT_ERRORS else 'input'}:{key}"] = n
+        values.update(extra or {})
         message = ", ".join(d.faults)
         if d.node is None:
             message = ", ".join([*d.faults, "lost: no strategy node covers the exact belief"])
@@ -342,7 +390,10 @@ class ExecutorNode(Node):
         if ex.sighting:
             message = ", ".join([message, "finding the target: the spec is out of reach here"])
             message = message.strip(", ")
-        level = WARN if d.faults or d.node is None or ex.sighting else OK
+        refusing = self.on_time.refusing_now() if self.on_time is not None else ""
+        if refusing:
+            message = ", ".join(m for m in (message, refusing) if m)
+        level = WARN if d.faults or d.node is None or ex.sighting or refusing else OK
         broken = [str(a) for a in ex.spec.safety if not values[f"holds:{a}"]]
         if "belief_escaped" in d.faults or broken:
             level = ERROR
@@ -351,6 +402,21 @@ class ExecutorNode(Node):
         self.pub_status.publish(status)
         self.diagnostics.update(status)
         self.last = d
+
+
+def _seen_cell(d: Decision, cells: tuple[int, ...], ex: Executor) -> int | None:
+    """The grid cell a decision saw the target in (a belief of one cell in view), if any."""
+    if d.exact.bit_count() == 1:
+        t = d.exact.bit_length() - 1
+        if ex.game.vis(d.agent, t):
+            return cells[t]
+    return None
+
+
+def _restamp(msg: Any, stamp: Time) -> None:
+    """Stamp a grid or every marker of an array with ``stamp``."""
+    for m in getattr(msg, "markers", [msg]):
+        m.header.stamp = stamp
 
 
 def main(args: list[str] | None = None) -> int:

@@ -1,0 +1,89 @@
+"""What a robot speaks: poses, detections and goals in ROS time (the executor's ``clock:=time``).
+
+A drone or a ground robot has none of the simulator's step stamps:
+
+- its pose comes as ``geometry_msgs/PoseStamped`` (MAVROS ``local_position/pose``),
+  ``PoseWithCovarianceStamped`` (AMCL) or ``nav_msgs/Odometry``, at tens of Hz, stamped
+  with its clock (:data:`POSE_TYPES`);
+- a detector publishes ``geometry_msgs/PointStamped`` or ``PoseStamped`` of the target
+  when it sees it, at any height, and nothing otherwise (:data:`DETECTION_TYPES`);
+- a flight controller takes ``PoseStamped`` setpoints at an altitude with a heading,
+  as a stream (PX4 OFFBOARD leaves the mode below 2 Hz); Nav2 takes one goal each.
+
+Readers return the frame and the plane position (altitude is not the grid's); the
+caller checks the frame. :class:`~surveillance_msgs_py.grid.MessageError` names the field.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
+from nav_msgs.msg import Odometry
+
+from surveillance_msgs_py.grid import GridGeometry, MessageError
+
+#: ``pose_type`` parameter values and their messages.
+POSE_TYPES: dict[str, type] = {
+    "pose": PoseStamped,
+    "pose_with_covariance": PoseWithCovarianceStamped,
+    "odometry": Odometry,
+}
+
+#: ``detection_type`` parameter values and their messages.
+DETECTION_TYPES: dict[str, type] = {"point": PointStamped, "pose": PoseStamped}
+
+
+def stamp_seconds(stamp: Time) -> float:
+    """A header stamp in seconds."""
+    return float(stamp.sec) + float(stamp.nanosec) * 1e-9
+
+
+def seconds_stamp(seconds: float) -> Time:
+    """Seconds as a header stamp."""
+    sec = math.floor(seconds)
+    return Time(sec=int(sec), nanosec=min(round((seconds - sec) * 1e9), 999_999_999))
+
+
+def plane_position(msg: Any) -> tuple[str, float, float]:
+    """``(frame, x, y)`` of any of :data:`POSE_TYPES` or :data:`DETECTION_TYPES`."""
+    if isinstance(msg, PointStamped):
+        p, field = msg.point, "point"
+    elif isinstance(msg, PoseStamped):
+        p, field = msg.pose.position, "pose.position"
+    elif isinstance(msg, PoseWithCovarianceStamped | Odometry):
+        p, field = msg.pose.pose.position, "pose.pose.position"
+    else:
+        raise MessageError(f"expected a pose or a point, got {type(msg).__name__}")
+    if not (math.isfinite(p.x) and math.isfinite(p.y)):
+        raise MessageError(f"{field}: expected finite x and y, got ({p.x}, {p.y})")
+    return msg.header.frame_id, float(p.x), float(p.y)
+
+
+def goal_msg(
+    geometry: GridGeometry, cell: int, stamp: Time, *, altitude: float, yaw: float
+) -> PoseStamped:
+    """A goal at the centre of ``cell``, ``altitude`` metres up, heading ``yaw`` (rad)."""
+    msg = PoseStamped()
+    msg.header.frame_id = geometry.frame
+    msg.header.stamp = stamp
+    msg.pose.position.x, msg.pose.position.y = geometry.centre(cell)
+    msg.pose.position.z = float(altitude)
+    msg.pose.orientation.z = math.sin(yaw / 2)
+    msg.pose.orientation.w = math.cos(yaw / 2)
+    return msg
+
+
+def heading(
+    geometry: GridGeometry, start: int, goal: int, fixed: float | None, previous: float = 0.0
+) -> float:
+    """The yaw of a move from cell ``start`` to ``goal``: along it, or ``fixed`` when given.
+
+    A move that stays keeps the ``previous`` heading.
+    """
+    if fixed is not None:
+        return fixed
+    (x0, y0), (x1, y1) = geometry.centre(start), geometry.centre(goal)
+    return math.atan2(y1 - y0, x1 - x0) if (x0, y0) != (x1, y1) else previous

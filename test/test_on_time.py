@@ -1,0 +1,152 @@
+"""The executor on a robot's clock over real DDS (``clock:=time``).
+
+A small "drone" in the test process speaks as a real one does: ``nav_msgs/Odometry`` at
+20 Hz stamped with the wall clock, a detector that publishes a ``PointStamped`` 1.5 m up
+only when it sees the target and nothing otherwise, and a flight controller that
+follows the latest setpoint. No step stamp anywhere. The wiring is what is tested here;
+the logic (:mod:`surveillance_synth.runtime.timed_steps`) is tested in process.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from closed_loop import WORLDS
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import Odometry
+
+from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_msgs_py.robot import seconds_stamp
+from surveillance_msgs_py.status import from_status
+from surveillance_synth.formats.world_file import load_world
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.loop import synthesize
+
+ALTITUDE = 2.0
+
+
+def staying_world(tmp_path: Path) -> Path:
+    """The paper's 5x5 world with a target that may stay (as on time it may)."""
+    text = (WORLDS / "paper5x5.yaml").read_text()
+    path = tmp_path / "paper5x5_stay.yaml"
+    path.write_text(
+        text.replace("target: {speed: 1, may_stay: false}", "target: {speed: 1, may_stay: true}")
+    )
+    return path
+
+
+class Drone:
+    """Odometry at 20 Hz (wall stamps), a detector of a target that stays at one cell."""
+
+    def __init__(self, probe: TopicProbe, world_path: Path) -> None:
+        self.world = load_world(world_path)
+        self.game = self.world.to_game()
+        self.cells = self.game.grid_cells()
+        self.geometry = GridGeometry(self.world.grid.rows, self.world.grid.cols, 1.0)
+        self.position = self.geometry.centre(self.world.grid.agent_start)
+        self.target = self.game.target_initial
+        self.probe = probe
+        self.odometry = probe.publisher(topics.AGENT_POSE, Odometry, qos.STEP)
+        self.detector = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
+        self.goals: list[tuple[float, PoseStamped]] = []
+        probe.node.create_subscription(PoseStamped, topics.WAYPOINT, self._on_goal, qos.STEP)
+        probe.node.create_timer(0.05, self._fly)
+        probe.node.create_timer(0.1, self._detect)
+        self.sightings = 0
+
+    def _on_goal(self, msg: PoseStamped) -> None:
+        self.goals.append((time.monotonic(), msg))
+
+    def _fly(self) -> None:
+        if self.goals:  # the flight controller: there in a few ticks
+            goal = self.goals[-1][1].pose.position
+            x, y = self.position
+            dx, dy = goal.x - x, goal.y - y
+            d = math.hypot(dx, dy)
+            step = min(d, 0.05)  # 1 m/s
+            if d > 0:
+                self.position = (x + dx / d * step, y + dy / d * step)
+        msg = Odometry()
+        msg.header.frame_id = "map"
+        msg.header.stamp = seconds_stamp(time.time())
+        msg.pose.pose.position.x, msg.pose.pose.position.y = self.position
+        msg.pose.pose.position.z = ALTITUDE
+        msg.pose.pose.orientation.w = 1.0
+        self.odometry.publish(msg)
+
+    def _detect(self) -> None:
+        cell = self.geometry.cell_at(*self.position)
+        here = self.cells.index(cell) if cell in self.cells else None
+        if here is None or not self.game.vis(here, self.target):
+            return  # a detector that sees nothing says nothing
+        msg = PointStamped()
+        msg.header.frame_id = "map"
+        msg.header.stamp = seconds_stamp(time.time())
+        msg.point.x, msg.point.y = self.geometry.centre(self.cells[self.target])
+        msg.point.z = 1.5
+        self.detector.publish(msg)
+        self.sightings += 1
+
+
+def test_a_wall_clock_drone_with_odometry_is_driven_and_streamed_setpoints(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    world = staying_world(tmp_path)
+    result = synthesize(load_world(world).to_game(), parse_spec("G p5"))
+    assert result.strategy is not None
+    strategy = tmp_path / "p5.json"
+    result.strategy.write(strategy)
+    diagnostics = probe.subscribe("/diagnostics", DiagnosticArray, 50)
+    statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
+    drone = Drone(probe, world)
+    executor = launch(
+        "surveillance_synth",
+        "executor_node",
+        ros_args=[
+            "-p", f"strategy:={strategy}",
+            "-p", f"world:={world}",
+            "-p", "clock:=time",
+            "-p", "pose_type:=odometry",
+            "-p", f"altitude:={ALTITUDE}",
+            "-p", "setpoint_rate_hz:=20",
+            "-p", "detection_timeout:=0.4",
+        ],
+    )  # fmt: skip
+    probe.wait_for(
+        lambda: any(
+            s.hardware_id.endswith("/executor_node") for a in diagnostics for s in a.status
+        ),
+        30.0,
+        what="the executor on /diagnostics",
+        watch=[executor],
+    )
+
+    def steps() -> int:
+        return max((int(from_status(s)["step"]) for s in statuses), default=-1)
+
+    probe.wait_for(lambda: steps() >= 12, 90.0, what="12 steps", watch=[executor])
+    values = [from_status(s) for s in statuses]
+    assert all(v["clock"] == "time" for v in values)
+    assert not any(k.startswith("input:") and int(n) for v in values for k, n in v.items()), values[
+        -1
+    ]
+    assert all(v["guarantee"] == "True" and v["exact_in_abstract"] == "True" for v in values)
+    seen = [v for v in values if v["exact_size"] == "1" and int(v["step"]) > 0]
+    assert drone.sightings and seen  # a detection 1.5 m up is taken
+    # the goals: at the cell centres of legal moves, 2 m up, stamped with the wall clock
+    goals = [g for _, g in drone.goals]
+    assert {g.pose.position.z for g in goals} == {ALTITUDE}
+    assert all(abs(g.header.stamp.sec - time.time()) < 600 for g in goals)
+    # the stream: 20 Hz +- 10 % over 5 s, as a subscriber hears it
+    before = len(drone.goals)
+    probe.spin_for(5.0)
+    window = [t for t, _ in drone.goals[before:]]
+    rate = (len(window) - 1) / (window[-1] - window[0])
+    assert 18.0 <= rate <= 22.0, rate
+    stop_cleanly(executor)
