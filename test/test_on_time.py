@@ -14,15 +14,17 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import pytest
 from closed_loop import WORLDS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import OccupancyGrid, Odometry
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import belief_grid_cells
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_msgs_py.robot import seconds_stamp
+from surveillance_msgs_py.robot import seconds_stamp, stamp_seconds
 from surveillance_msgs_py.status import from_status
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
@@ -150,3 +152,93 @@ def test_a_wall_clock_drone_with_odometry_is_driven_and_streamed_setpoints(
     rate = (len(window) - 1) / (window[-1] - window[0])
     assert 18.0 <= rate <= 22.0, rate
     stop_cleanly(executor)
+
+
+@pytest.mark.parametrize(
+    "case",
+    [
+        ("paper5x5", "G p5", "random"),
+        ("paper5x5", "G p5", "evasive"),
+        ("paper5x5", "G p5", "goal"),
+        ("case1", "GF p1 & GF goal", "random"),
+    ],
+)
+def test_a_continuous_run_keeps_the_guarantee_on_time(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+    case: tuple[str, str, str],
+) -> None:
+    """The simulator's drone, target and silent detector in continuous time, the executor on
+    its clock: no fault, the belief inside its abstraction, the spec's G holds, and the true
+    target is in the exact belief at the instants its observation is of."""
+    world_name, spec, policy = case
+    world = staying_world(tmp_path) if world_name == "paper5x5" else WORLDS / "case1.yaml"
+    w = load_world(world)
+    partition = w.partitions.get("p7") if world_name == "case1" else None
+    parsed = parse_spec(spec)
+    safety = [str(a) for a in parsed.safety]
+    result = synthesize(w.to_game(), parsed, partition)
+    assert result.strategy is not None
+    strategy = tmp_path / "s.json"
+    result.strategy.write(strategy)
+    statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
+    beliefs = probe.subscribe(topics.BELIEF_EXACT, OccupancyGrid, qos.STEP)
+    truth = probe.subscribe(topics.TARGET_TRUTH, PoseStamped, qos.STEP)
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=[
+            "-p", f"world:={world}", "-p", "mode:=continuous", "-p", f"policy:={policy}",
+            "-p", "goal_cells:=[0]", "-p", "real_time_factor:=3.0",
+            "-p", "target_speed_mps:=0.2", "-p", "seed:=5",
+        ],
+    )  # fmt: skip
+    executor = launch(
+        "surveillance_synth",
+        "executor_node",
+        ros_args=[
+            "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
+            "-p", "use_sim_time:=true", "-p", "target_max_speed:=0.2",
+            "-p", "detection_timeout:=0.3",
+        ],
+    )  # fmt: skip
+
+    probe.wait_for(
+        lambda: min(len(statuses), len(beliefs)) >= 30,
+        120.0,
+        what="30 decisions",
+        watch=[sim, executor],
+    )
+    g = GridGeometry(w.grid.rows, w.grid.cols, 1.0)
+    decisions = list(zip(statuses, beliefs, strict=False))  # one of each a decision, in order
+    assert len(decisions) >= 30
+    heard_from = stamp_seconds(truth[0].header.stamp)  # truth sent before that was not heard
+    checked = 0
+    for status, belief in decisions[1:]:
+        v = from_status(status)
+        assert v["guarantee"] == "True" and v["exact_in_abstract"] == "True", v
+        bad = {k: n for k, n in v.items() if k.startswith(("fault:", "input:")) and int(n)}
+        assert not bad, (bad, v["step"])
+        broken = [a for a in safety if v[f"holds:{a}"] != "True"]
+        assert not broken, (broken, v["step"], v["exact_size"], v["exact_unknown"])
+        assert int(v["target_steps"]) == 1 and float(v["time_margin_s"]) > 0, v
+        cells = belief_grid_cells(belief)
+        assert len(cells) == int(v["exact_size"])
+        # a sighting is of its stamp; a silence of some detector sample since the arrival
+        since, at = float(v["observed_since"]), float(v["observed_at"])
+        if since < heard_from:
+            continue
+        checked += 1
+        here = [
+            g.cell_at(m.pose.position.x, m.pose.position.y)
+            for m in truth
+            if since - 1e-3 <= stamp_seconds(m.header.stamp) <= at + 1e-3
+        ]
+        assert here and set(here) & cells, (v, here, sorted(cells))
+    assert checked >= 20
+    last = from_status(decisions[-1][0])
+    for atom in parsed.buchi:  # GF: visited again and again
+        assert int(last[f"visits:{atom}"]) >= 2, (atom, last[f"visits:{atom}"])
+    stop_cleanly(executor)
+    stop_cleanly(sim)

@@ -145,17 +145,23 @@ def belief_msg(
 
 
 def belief_cells(msg: OccupancyGrid, frame: str = FRAME) -> tuple[int, frozenset[int]]:
-    """``(step, cells)`` of a belief message in ``frame``."""
+    """``(step, cells)`` of a belief message in ``frame`` (stamped with its step)."""
+    cells = belief_grid_cells(msg, frame)
+    return stamp_step(msg.header.stamp), cells
+
+
+def belief_grid_cells(msg: OccupancyGrid, frame: str = FRAME) -> frozenset[int]:
+    """The cells of a belief message in ``frame``, whatever its stamp (``clock:=time``)."""
     _, values = _cells_of(msg, frame)
-    step = stamp_step(msg.header.stamp)
     if not np.isin(values, (FREE, IN_BELIEF, UNKNOWN)).all():
         raise MessageError("data: a belief holds only 100, 0 and -1")
-    return step, frozenset(int(c) for c in np.flatnonzero(values == IN_BELIEF))
+    return frozenset(int(c) for c in np.flatnonzero(values == IN_BELIEF))
 
 
 __all__ = [
     "MessageError",
     "belief_cells",
+    "belief_grid_cells",
     "belief_msg",
     "detection_cell",
     "detection_msg",

@@ -87,3 +87,10 @@ def heading(
         return fixed
     (x0, y0), (x1, y1) = geometry.centre(start), geometry.centre(goal)
     return math.atan2(y1 - y0, x1 - x0) if (x0, y0) != (x1, y1) else previous
+
+
+def restamp(msg: Any, stamp: Time) -> Any:
+    """Stamp a message, or every marker of a ``MarkerArray``, with ``stamp``; the message."""
+    for m in getattr(msg, "markers", [msg]):
+        m.header.stamp = stamp
+    return msg

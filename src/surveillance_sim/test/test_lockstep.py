@@ -145,7 +145,9 @@ def test_the_run_ends_after_max_steps_and_a_reset_starts_it_again() -> None:
 
 def test_rate_mode_steps_on_the_timer_with_the_waypoint_heard() -> None:
     s = stepper(mode="rate")
-    assert s.tick().publish_step and s.step == 1  # rate mode does not wait for step 0
+    assert s.tick().publish_step and s.step == 0  # step 0 again: nobody has answered it
+    assert not s.waypoint_for(0, legal(s)).publish_step and s.step == 0
+    assert s.tick().publish_step and s.step == 1  # acknowledged: the run goes at its rate
     target = legal(s)
     assert not s.waypoint_for(1, target).publish_step and s.step == 1
     s.tick()
@@ -198,8 +200,9 @@ def test_any_order_of_events_keeps_the_protocol(
             there["now"] = legal_move
             continue
         if kind == "tick":
+            acknowledged = s.acknowledged
             out = s.tick()
-            decisions += not done and (mode == "rate" or step > 0)
+            decisions += not done and (step > 0 or (mode == "rate" and acknowledged))
         elif kind == "reset":
             out = s.reset()
             tally["resets"] += 1
@@ -226,6 +229,8 @@ def test_any_order_of_events_keeps_the_protocol(
                 answered = True
         if mode == "lockstep" and step == 0 and s.step == 1:
             assert kind == "waypoint" and there["now"] and shown_ready
+        if mode == "rate" and step == 0 and s.step == 1:
+            assert kind == "tick" and s.acknowledged  # a rate run starts once answered
         if out.publish_step and s.step == 0:
             shown_ready = there["now"]
         assert s.step in (step, step + 1)

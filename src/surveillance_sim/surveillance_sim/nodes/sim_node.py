@@ -38,7 +38,9 @@ from surveillance_msgs_py.markers import truth_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
+from surveillance_msgs_py.robot import seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.nodes import continuous_mode
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulator.simulated_game import (
     POLICIES,
@@ -58,7 +60,12 @@ PARAMS = (
     Param("goal_label", "", "Target label the 'goal' policy visits."),
     Param("goal_cells", [0], "Cells the 'goal' policy visits when goal_label is empty."),
     Param("counterexample", "", "'solve --json' output the 'replay' policy follows."),
-    Param("mode", "lockstep", "'lockstep' (step on each waypoint) or 'rate'."),
+    Param(
+        "mode",
+        "lockstep",
+        "'lockstep' (step on each waypoint), 'rate' (steps at rate_hz) or 'continuous' "
+        "(a drone in continuous time and space: continuous_mode).",
+    ),
     Param("rate_hz", 10.0, "Steps per second in rate mode.", 0.1, 1000.0),
     Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
     Param("truth_marker", True, "Publish the target's true cell on surveillance/markers."),
@@ -96,14 +103,14 @@ class SimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("sim_node")
-        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS))
+        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS))
         self.wait_subscribers = int(values["wait_subscribers"])
         self.wait_nodes = {str(n) for n in values["wait_nodes"] if str(n)}
         world = load_world(values)
         if world is None:
             raise InputError("world: the simulator needs a world file (parameter 'world')")
         self.game = world.to_game()
-        grid = world.grid
+        self.grid = grid = world.grid
         self.cells = self.game.grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
         self.geometry = world_geometry(world, frame_param(self))
@@ -127,13 +134,14 @@ class SimNode(Node):
             counterexample=tree,
         )
         mode = str(values["mode"])
-        if mode not in MODES:
-            raise InputError(f"mode: expected 'lockstep' or 'rate', got '{mode}'")
+        if mode not in (*MODES, "continuous"):
+            raise InputError(f"mode: expected 'lockstep', 'rate' or 'continuous', got '{mode}'")
+        self.rate_hz = float(values["rate_hz"])
         self.timeout = float(values["waypoint_timeout"])
         self.executor_name = str(values["executor"])
         self.stepper = Stepper(
             Simulation(self.game, policy),
-            mode=mode,
+            mode="rate" if mode == "rate" else "lockstep",
             max_steps=int(values["max_steps"]),
             ready=self._subscribed,
         )
@@ -156,9 +164,13 @@ class SimNode(Node):
         self.waypoint_topic = sub.topic_name
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        period = 1.0 / float(values["rate_hz"]) if mode == "rate" else self.timeout
-        self.timer = self.create_timer(period, self._on_timer)
-        self._act(self.stepper.start())
+        self.continuous: continuous_mode.Continuous | None = None
+        if mode == "continuous":
+            self.continuous = continuous_mode.Continuous(self, values, policy)
+        else:
+            period = 1.0 / self.rate_hz if mode == "rate" else self.timeout
+            self.timer = self.create_timer(period, self._on_timer)
+            self._act(self.stepper.start())
         self.get_logger().info(
             f"{world.grid.name}: {mode} mode, policy {self.policy_name}, "
             f"{len(self.cells)} free cells, following {self.executor_name or 'any publisher'}"
@@ -175,7 +187,11 @@ class SimNode(Node):
         r = self.stepper.record
         g = self.geometry
         cell = self.cells
-        self.pub_clock.publish(Clock(clock=step_stamp(r.step)))
+        # simulated time: step k is k seconds in lockstep, k / rate_hz at a rate
+        rate = self.stepper.mode == "rate"
+        self.pub_clock.publish(
+            Clock(clock=seconds_stamp(r.step / self.rate_hz) if rate else step_stamp(r.step))
+        )
         self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
         self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
         if self.pub_markers is not None:
@@ -200,7 +216,7 @@ class SimNode(Node):
             "stale_waypoints": counters["stale"],
             "malformed_waypoints": counters["malformed"],
             "foreign_waypoints": counters["foreign"],
-            "foreign_publishers": " ".join(self._foreign()),
+            "foreign_publishers": " ".join(self.foreign()),
             "resets": counters["resets"],
             "replay_deviations": getattr(st.sim.policy, "deviations", 0),
             "done": st.done,
@@ -248,7 +264,7 @@ class SimNode(Node):
             self.get_logger().info(f"step 0 held: {waiting}", throttle_duration_sec=5.0)
         return not waiting
 
-    def _foreign(self) -> list[str]:
+    def foreign(self) -> list[str]:
         """Nodes other than the followed executor publishing waypoints (looked up 5 Hz)."""
         if not self.executor_name:
             return []
@@ -270,21 +286,25 @@ class SimNode(Node):
             self.timer.reset()
 
     def _on_waypoint(self, msg: PoseStamped) -> None:
+        if self.continuous is not None:
+            self.continuous.waypoint(msg, foreign=bool(self.foreign()))
+            return
         try:
             step, cell = pose_cell(self.geometry, msg)
         except MessageError as exc:
             self._act(self.stepper.malformed(str(exc)))
             return
         before = self.stepper.step
-        out = self.stepper.waypoint_for(
-            step, self.location.get(cell), foreign=bool(self._foreign())
-        )
+        out = self.stepper.waypoint_for(step, self.location.get(cell), foreign=bool(self.foreign()))
         self._act(out)
         if self.stepper.step != before and self.stepper.mode == "lockstep":
             self.timer.reset()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
-        self._act(self.stepper.reset())
+        if self.continuous is not None:
+            self.continuous.reset()
+        else:
+            self._act(self.stepper.reset())
         response.success = True
         response.message = "back at step 0"
         return response

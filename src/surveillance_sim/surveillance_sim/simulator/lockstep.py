@@ -11,7 +11,8 @@ so. :class:`Stepper` is that protocol; the node only turns its answers into mess
   acknowledgement counts only for a step 0 published while ``ready`` held: one that
   comes while ready but for an earlier copy makes the simulator publish step 0 once
   more, so a subscriber matched between two copies still hears step 0;
-- ``rate``: a step every tick; the waypoint heard for the step applies, if any;
+- ``rate``: a step every tick once step 0 is acknowledged (the initial state is
+  repeated until then, as in lockstep); the waypoint heard for the step applies, if any;
 - a waypoint for another step, after the end, or for step 0 once acknowledged is
   stale; one to an obstacle or to a cell the agent cannot reach is illegal (the agent
   stays); a waypoint while a publisher other than the followed executor is on the
@@ -117,13 +118,17 @@ class Stepper:
         return Outcome(warning=f"malformed waypoint: {why}", report=True)
 
     def tick(self) -> Outcome:
-        """The timer: a step in ``rate`` mode; a timeout in ``lockstep`` mode."""
+        """The timer: a step in ``rate`` mode; a timeout in ``lockstep`` mode.
+
+        In both modes the initial state is repeated until a waypoint acknowledges it: a
+        run at a rate does not start before its executor is there.
+        """
+        if self.step == 0 and not self.acknowledged and not self.done:
+            return self._show_initial()  # nobody has acknowledged the initial state yet
         if self.mode == "rate":
             return self._advance()
         if self.done:
             return Outcome()
-        if self.step == 0 and not self.acknowledged:
-            return self._show_initial()  # nobody has acknowledged the initial state yet
         warning = f"no waypoint for step {self.step}: the agent stays"
         out = self._advance()
         out.warning = warning

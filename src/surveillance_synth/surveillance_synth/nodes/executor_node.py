@@ -43,6 +43,7 @@ from surveillance_msgs_py.markers import layout_markers, step_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
+from surveillance_msgs_py.robot import restamp
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_strategy
@@ -352,7 +353,7 @@ class ExecutorNode(Node):
             )
         for pub, msg in out:
             if stamp is not None:
-                _restamp(msg, stamp)
+                restamp(msg, stamp)
             pub.publish(msg)
         values: dict[str, Any] = {
             "step": d.step,
@@ -411,12 +412,6 @@ def _seen_cell(d: Decision, cells: tuple[int, ...], ex: Executor) -> int | None:
         if ex.game.vis(d.agent, t):
             return cells[t]
     return None
-
-
-def _restamp(msg: Any, stamp: Time) -> None:
-    """Stamp a grid or every marker of an array with ``stamp``."""
-    for m in getattr(msg, "markers", [msg]):
-        m.header.stamp = stamp
 
 
 def main(args: list[str] | None = None) -> int:

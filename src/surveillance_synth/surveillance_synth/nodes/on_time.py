@@ -105,6 +105,8 @@ PARAMS = (
     ),
 )
 
+#: Counts that are no input error: what a robot in flight does too.
+INFO = NOT_ERRORS | {"pose_over_obstacle"}
 #: Seconds a detection's stamp may be off the node's clock before it is not believed.
 STAMP_TOLERANCE = 10.0
 #: The clock's tick: "not seen" is decided at most this late.
@@ -240,8 +242,15 @@ class OnTime:
             return
         self.poses += 1
         assert self.tracker is not None
-        if self._locate(*xy) is None:
-            self._refuse("pose_off_free_cells", f"pose ({xy[0]:g}, {xy[1]:g}) is on no free cell")
+        g = self.node.geometry
+        assert g is not None
+        try:
+            g.cell_at(*xy, "pose")
+        except MessageError as exc:
+            self._refuse("pose_off_grid", str(exc))
+            return
+        if self._locate(*xy) is None:  # over an obstacle: between cells, in flight
+            self.counts["pose_over_obstacle"] += 1
         start = time.perf_counter()
         self._act(self.steps.pose(self.now(), self.tracker.update(*xy)), start)
 
@@ -305,6 +314,7 @@ class OnTime:
         flying = "strategy" if d.node is not None else (d.recovery or "hold")
         values: dict[str, Any] = {
             "clock": "time",
+            "observed_since": f"{timed.since:.3f}",
             "observed_at": f"{timed.at:.3f}",
             "step_seconds": f"{timed.seconds:.3f}",
             "time_margin_s": "" if math.isinf(timed.margin) else f"{timed.margin:.3f}",
@@ -317,7 +327,7 @@ class OnTime:
             "recovery_busy": self.recovery.busy,
         }
         for key, n in sorted((self.counts + self.steps.counts).items()):
-            values[f"{'info' if key in NOT_ERRORS else 'input'}:{key}"] = n
+            values[f"{'info' if key in INFO else 'input'}:{key}"] = n
         return values
 
     def refusing_now(self) -> str:
@@ -341,7 +351,7 @@ class OnTime:
             "detections": self.detections,
         }
         for key, n in sorted((self.counts + self.steps.counts).items()):
-            values[f"{'info' if key in NOT_ERRORS else 'input'}:{key}"] = n
+            values[f"{'info' if key in INFO else 'input'}:{key}"] = n
         message = "; ".join(m for m in (f"waiting for {waiting}", self.refusing_now()) if m)
         self.node.diagnostics.update(
             to_status(self.node.get_name(), values, level=WARN, message=message)
