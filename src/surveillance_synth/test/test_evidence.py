@@ -256,6 +256,21 @@ def test_a_complete_step_0_after_later_steps_starts_a_new_run() -> None:
     assert got[0].decision.node == run.nodes[0]
 
 
+def test_while_another_source_publishes_no_new_run_starts() -> None:
+    """A second simulator's step 0 does not take the executor away from its run."""
+    run = genuine_run(10, 2)
+    pairing = StepPairing(executor())
+    for k in range(8):
+        pairing.pose(k, run.poses[k])
+        pairing.detection(k, run.seen[k])
+    pairing.guarded = True
+    for _ in range(3):  # the impostor repeats its step 0
+        assert pairing.pose(0, run.poses[0]) + pairing.detection(0, run.seen[0]) == []
+    assert pairing.last_step == 7 and pairing.counts["refused_new_run"] == 3
+    got = pairing.pose(8, run.poses[8]) + pairing.detection(8, run.seen[8])
+    assert [a.decision.step for a in got] == [8] and got[0].decision.waypoint == run.waypoints[8]
+
+
 def test_joining_a_run_under_way_and_conflicting_messages() -> None:
     run = genuine_run(10, 5)
     pairing = StepPairing(executor())

@@ -185,10 +185,12 @@ class Continuous:
             "malformed_waypoints": self.counts["malformed"],
             "foreign_waypoints": self.counts["foreign"],
             "foreign_publishers": " ".join(node.foreign()),
+            "other_publishers": " ".join(node.rival_watch.others()),
             "resets": self.counts["resets"],
             "done": self.done,
         }
         level = WARN if self.warning or values["foreign_publishers"] else 0
+        level = WARN if values["other_publishers"] else level
         status = to_status(node.get_name(), values, level=level, message=self.warning)
         self.warning = ""
         node.pub_status.publish(status)

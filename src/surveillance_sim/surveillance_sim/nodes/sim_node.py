@@ -19,7 +19,6 @@ waypoints, every waypoint is refused, counted and the status names the publisher
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
@@ -33,6 +32,7 @@ from visualization_msgs.msg import MarkerArray
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
 from surveillance_msgs_py.diagnostics import Diagnostics
+from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
 from surveillance_msgs_py.markers import truth_markers
 from surveillance_msgs_py.node_main import run_node
@@ -145,7 +145,6 @@ class SimNode(Node):
             max_steps=int(values["max_steps"]),
             ready=self._subscribed,
         )
-        self._seen_publishers: tuple[float, list[str]] = (-1.0, [])
 
         self.pub_map = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED)
         # simulated time: /clock is each step's stamp, so use_sim_time nodes and tools agree
@@ -160,8 +159,12 @@ class SimNode(Node):
             else None
         )
         self.diagnostics = Diagnostics(self)
-        sub = self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
-        self.waypoint_topic = sub.topic_name
+        self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_waypoint, qos.STEP)
+        self.waypoint_watch = PublisherWatch(self, [topics.WAYPOINT], [self.executor_name])
+        # another simulator (or anyone) publishing this one's per-step topics: named
+        self.rival_watch = PublisherWatch(
+            self, [topics.AGENT_POSE, topics.DETECTION, topics.TARGET_TRUTH], [self.get_name()]
+        )
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         self.continuous: continuous_mode.Continuous | None = None
@@ -217,11 +220,12 @@ class SimNode(Node):
             "malformed_waypoints": counters["malformed"],
             "foreign_waypoints": counters["foreign"],
             "foreign_publishers": " ".join(self.foreign()),
+            "other_publishers": " ".join(self.rival_watch.others()),
             "resets": counters["resets"],
             "replay_deviations": getattr(st.sim.policy, "deviations", 0),
             "done": st.done,
         }
-        level = WARN if message or values["foreign_publishers"] else 0
+        level = WARN if message or values["foreign_publishers"] or values["other_publishers"] else 0
         status = to_status(self.get_name(), values, level=level, message=message)
         self.pub_status.publish(status)
         self.diagnostics.update(status)
@@ -266,19 +270,7 @@ class SimNode(Node):
 
     def foreign(self) -> list[str]:
         """Nodes other than the followed executor publishing waypoints (looked up 5 Hz)."""
-        if not self.executor_name:
-            return []
-        now = time.monotonic()
-        looked, names = self._seen_publishers
-        if now - looked > 0.2:
-            expected = self.resolve_topic_name(self.executor_name).rstrip("/")
-            infos = self.get_publishers_info_by_topic(self.waypoint_topic)
-            # a publisher discovered before its node's name shows no name yet: not judged
-            known = [i for i in infos if i.node_name and i.node_name != "_NODE_NAME_UNKNOWN_"]
-            full = {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in known}
-            names = sorted(n for n in full if n != expected)
-            self._seen_publishers = (now, names)
-        return names
+        return self.waypoint_watch.others()
 
     def _on_timer(self) -> None:
         self._act(self.stepper.tick())

@@ -38,6 +38,7 @@ from surveillance_msgs_py.convert import (
     pose_msg,
 )
 from surveillance_msgs_py.diagnostics import Diagnostics
+from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.markers import layout_markers, step_markers
 from surveillance_msgs_py.node_main import run_node
@@ -60,6 +61,10 @@ from surveillance_synth.runtime.execution import (
 from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
 
 PENDING_LIMIT = 16
+#: Counts that are no input errors: what a healthy run does too (the simulator repeats
+#: step 0 until it is answered, and a repeat within AGAIN_PERIOD is not answered again;
+#: a pose may come before the latched map).
+INFO = NOT_ERRORS | {"dropped_repeated_answer", "before_map"}
 #: Messages taken from a subscription's queue in one callback.
 DRAIN_BATCH = 4096
 #: Messages remembered to drop exact repeats without deserializing them.
@@ -75,12 +80,16 @@ LAYOUT_EVERY = 50
 
 
 def _passed(data: bytes, last: int | None) -> bool:
-    """Whether a serialized stamped message is for a step before ``last`` (or 0 after 0)."""
+    """Whether a serialized stamped message is for a step before ``last``, but not step 0.
+
+    Step 0 after later steps may start a new run (the simulator was reset): it goes on
+    to the pairing even when its bytes repeat the run's first step 0.
+    """
     if last is None or len(data) < 8:
         return False
     order: Literal["little", "big"] = "little" if data[1] & 1 else "big"
     step = int.from_bytes(data[4:8], order, signed=True)
-    return step < last or (step == last and last > 0)
+    return 0 < step < last or (step == last and last > 0)
 
 
 WORLD_HELP = (
@@ -96,6 +105,12 @@ PARAMS = (
         "lockstep",
         "'lockstep': steps are the simulator's step stamps; 'time': a robot's poses, "
         "detections and clock (see on_time).",
+    ),
+    Param(
+        "sources",
+        ["sim_node"],
+        "The nodes whose poses and detections are followed (relative names; [''] for any): "
+        "while another publishes there it is named, and no new run starts.",
     ),
     Param("max_step_gap", 100, "A step this far past the last one is implausible and refused.", 1),
     Param(
@@ -184,6 +199,9 @@ class ExecutorNode(Node):
                 PointStamped, topics.DETECTION, self._on_detection, qos.INPUT, raw=True
             )
         self.pose_topic = self.resolve_topic_name(topics.AGENT_POSE)
+        self.source_watch = PublisherWatch(
+            self, [topics.AGENT_POSE, topics.DETECTION], [str(n) for n in values["sources"]]
+        )
         self.get_logger().info(
             f"strategy {path}: {len(self.runner.strategy)} nodes, spec {self.runner.spec.text}"
         )
@@ -283,6 +301,8 @@ class ExecutorNode(Node):
             return
         loc = None if cell is None else self.location[cell]
         start = time.perf_counter()
+        # another simulator on the topics: it is named, and cannot start a new run here
+        self.pairing.guarded = bool(self.source_watch.others())
         if not pose:
             self._seen_at[step] = cell
             if len(self._seen_at) > SEEN_KEPT:
@@ -381,7 +401,9 @@ class ExecutorNode(Node):
         for fault in FAULTS:
             values[f"fault:{fault}"] = ex.faults[fault]
         for key, n in sorted((self.counts + self.pairing.counts).items()):
-            values[f"{'info' if key in NOT_ERRORS else 'input'}:{key}"] = n
+            values[f"{'info' if key in INFO else 'input'}:{key}"] = n
+        others = self.source_watch.others()
+        values["foreign_sources"] = " ".join(others)
         values.update(extra or {})
         message = ", ".join(d.faults)
         if d.node is None:
@@ -394,7 +416,9 @@ class ExecutorNode(Node):
         refusing = self.on_time.refusing_now() if self.on_time is not None else ""
         if refusing:
             message = ", ".join(m for m in (message, refusing) if m)
-        level = WARN if d.faults or d.node is None or ex.sighting or refusing else OK
+        if others:
+            message = ", ".join(m for m in (message, f"not following {' '.join(others)}") if m)
+        level = WARN if d.faults or d.node is None or ex.sighting or refusing or others else OK
         broken = [str(a) for a in ex.spec.safety if not values[f"holds:{a}"]]
         if "belief_escaped" in d.faults or broken:
             level = ERROR

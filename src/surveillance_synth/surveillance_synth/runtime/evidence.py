@@ -21,8 +21,10 @@ clock on its own:
   to its state after that step and decides the genuine pair;
 - evidence that comes more than :data:`EARLY` steps before its step is held until a
   message of that step is repeated or replaced in time;
-- a complete pair for step 0 after later steps starts a new run; the simulator repeats
-  step 0 until it hears a waypoint for it, and each repeat gets the same answer again;
+- a complete pair for step 0 after later steps starts a new run, unless the pairing is
+  :attr:`~StepPairing.guarded` (another source publishes: a second simulator); the
+  simulator repeats step 0 until it hears a waypoint for it, and each repeat gets the
+  same answer again;
 - an identical repeat of a message is counted, not an error; a second, different
   message for a step not decided yet is an input error and replaces the first (what
   is stamped ahead of time, a forger can send early; the genuine message comes on
@@ -87,6 +89,9 @@ class StepPairing:
         self.pending_limit = pending_limit
         self.counts: Counter[str] = Counter()
         self.last: Decision | None = None
+        #: Another source publishes on the executor's topics (the node sees it in the
+        #: graph): a step 0 after later steps does not start a new run meanwhile.
+        self.guarded = False
         self._ahead: dict[int, list[object]] = {}  # evidence for steps not decided yet
         self._behind: dict[int, list[object]] = {}  # other evidence for steps decided
         self._early: dict[int, list[bool]] = {}  # which evidence ahead came long before
@@ -201,6 +206,10 @@ class StepPairing:
             return []
         del self._behind[step]
         assert isinstance(pose, int) and (seen is None or isinstance(seen, int))
+        if step == 0 and last and self.guarded:
+            self.counts["refused_new_run"] += 1
+            log.warning("step 0 after step %s while another source publishes: ignored", last)
+            return []
         if step == 0 and last:
             log.info("step 0 after step %s: a new run starts", last)
             self.counts["new_runs"] += 1

@@ -1,0 +1,132 @@
+"""Findings of a red-team pass on the running nodes (issue 19), each over real DDS.
+
+A reset early in a run, a second simulator on the same world, and an executor stalled
+while the simulator repeats its initial state: the run goes on, what is foreign is
+named, and a clean run counts no input error.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+
+import pytest
+from closed_loop import Synthesized, run_closed_loop, sim_args, synthesize_to
+from std_srvs.srv import Trigger
+
+from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from surveillance_msgs_py import topics
+from surveillance_sim.harness.observer import RunObserver
+
+
+@pytest.fixture(scope="module")
+def solved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Synthesized]:
+    out = tmp_path_factory.mktemp("red_team")
+    return {
+        "p5": synthesize_to("paper5x5", "G p5", None, out / "p5.json"),
+        "case1": synthesize_to("case1", "GF p1 & GF goal", "p7", out / "case1.json"),
+    }
+
+
+def _reset(probe: TopicProbe) -> None:
+    client = probe.node.create_client(Trigger, topics.SIM_RESET)
+    probe.wait_for(client.service_is_ready, 20.0, what="the reset service")
+    future = client.call_async(Trigger.Request())
+    probe.wait_for(future.done, 20.0, what="the reset's answer")
+    result = future.result()
+    assert result is not None and result.success
+    probe.node.destroy_client(client)
+
+
+def test_a_reset_early_in_a_run_starts_a_new_run(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    """A reset at step 34 used to leave the simulator repeating step 0 for good: its step 0
+    repeated the first one byte for byte, and the executor dropped it as a repeat."""
+    s = solved["p5"]
+    steps = 120
+
+    def reset_at_34(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        probe.wait_for(lambda: obs.last_step >= 34, 60.0, what="step 34", watch=procs)
+        _reset(probe)
+
+    obs = run_closed_loop(launch, probe, s.world_path, s.path, steps, during=reset_at_34)
+    final = obs.executor[steps]
+    assert int(final["info:new_runs"]) >= 1, final
+    assert int(obs.sim[steps]["resets"]) == 1
+    assert obs.sim[steps]["missed_waypoints"] == "0", obs.sim[steps]
+    assert all(obs.executor[k]["exact_in_abstract"] == "True" for k in range(1, steps + 1))
+
+
+def test_a_second_simulator_is_named_and_not_followed(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    """A second sim_node on the same world (another node name) used to start a "new run"
+    in the executor, which then followed the impostor."""
+    s = solved["p5"]
+    steps = 400
+    impostor: list[NodeProcess] = []
+
+    def second_sim(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        probe.wait_for(lambda: obs.last_step >= 20, 60.0, what="step 20", watch=procs)
+        impostor.append(
+            launch(
+                "surveillance_sim",
+                "sim_node",
+                ros_args=[*sim_args(s.world_path, wait_subscribers=0), "-r", "__node:=impostor"],
+            )
+        )
+        probe.wait_for(
+            lambda: any("/impostor" in v.get("foreign_sources", "") for v in obs.executor_log),
+            30.0,
+            what="the executor to name the impostor",
+            watch=[*procs, *impostor],
+        )
+
+    # at a rate, so the run is still going when the impostor is up (lockstep would be over)
+    obs = run_closed_loop(
+        launch, probe, s.world_path, s.path, steps, during=second_sim, mode="rate", rate_hz=40
+    )
+    final = obs.executor[steps]
+    named = [v for v in obs.executor_log if "/impostor" in v.get("foreign_sources", "")]
+    assert named and int(final.get("input:refused_new_run", "0")) >= 1, final
+    # the genuine run went on to its end, followed: no step missed, nothing stale
+    assert obs.sim[steps]["missed_waypoints"] == "0", obs.sim[steps]
+    assert any("/impostor" in v["other_publishers"] for v in obs.sim_log)
+    assert int(final.get("info:new_runs", "0")) == 0
+    assert all(obs.executor[k]["exact_in_abstract"] == "True" for k in range(1, steps + 1))
+    stop_cleanly(impostor[0])
+
+
+def test_a_clean_run_with_a_stalled_executor_counts_no_input_error(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
+) -> None:
+    """The executor stopped for 5 s while the simulator repeats step 0: the queued copies
+    come as one burst, and what a healthy run does is information, not an input error."""
+    s = solved["case1"]
+    steps = 80
+
+    def stall(procs: list[NodeProcess]) -> None:
+        procs[0].popen.send_signal(signal.SIGSTOP)
+
+    def resume(obs: RunObserver, procs: list[NodeProcess]) -> None:
+        time.sleep(5.0)  # the simulator repeats step 0 every waypoint_timeout meanwhile
+        procs[1].popen.send_signal(signal.SIGCONT)
+
+    obs = run_closed_loop(
+        launch,
+        probe,
+        s.world_path,
+        s.path,
+        steps,
+        before_sim=stall,
+        during=resume,
+        policy="goal",
+        goal_cells=[1],
+    )
+    final = obs.executor[steps]
+    errors = {k: v for k, v in final.items() if k.startswith("input:") and int(v)}
+    assert errors == {}, errors
+    assert obs.summary()["input_errors"] == 0
+    assert all(int(v) == 0 for k, v in final.items() if k.startswith("fault:")), final
