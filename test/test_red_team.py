@@ -13,10 +13,15 @@ from collections.abc import Callable
 
 import pytest
 from closed_loop import Synthesized, run_closed_loop, sim_args, synthesize_to
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
 from std_srvs.srv import Trigger
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
-from surveillance_msgs_py import topics
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import detection_msg, pose_msg
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.observer import RunObserver
 
 
@@ -130,3 +135,62 @@ def test_a_clean_run_with_a_stalled_executor_counts_no_input_error(
     assert errors == {}, errors
     assert obs.summary()["input_errors"] == 0
     assert all(int(v) == 0 for k, v in final.items() if k.startswith("fault:")), final
+
+
+@pytest.mark.parametrize("what", ["detection", "pose"])
+def test_pre_empted_forged_evidence_breaks_no_guarantee_the_status_claims(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized], what: str
+) -> None:
+    """When the genuine pose of step k comes, a stranger publishes evidence for step k+1
+    (the simulator publishes pose before detection): a sighting at the agent's own cell, or
+    a pose at the far corner (here: on the simulator's status of step k, which follows its
+    pose). Such a step is decided on the safe side, counted, and the
+    status claims the guarantee only where the true target is in a belief inside its
+    abstraction and p5 holds."""
+    s = solved["p5"]
+    geometry = GridGeometry(5, 5)
+    far = max(s.world.grid.free)
+    forgers = {
+        "detection": probe.publisher(topics.DETECTION, PointStamped, qos.STEP),
+        "pose": probe.publisher(topics.AGENT_POSE, PoseStamped, qos.STEP),
+    }
+
+    forged: set[int] = set()
+
+    def forge(msg: DiagnosticStatus) -> None:
+        """On the simulator's step k (right after its pose), evidence for step k+1, once."""
+        v = from_status(msg)
+        step = int(v["step"]) + 1
+        if step in forged:
+            return
+        forged.add(step)
+        here = int(v["agent"])
+        if what == "detection":
+            forgers["detection"].publish(detection_msg(geometry, step, here))
+        else:
+            forgers["pose"].publish(pose_msg(geometry, far if here != far else 0, step))
+
+    probe.node.create_subscription(DiagnosticStatus, topics.SIM_STATUS, forge, qos.STEP)
+    steps = 200
+    # at a rate, so the forgery for step k+1 has 50 ms to come first, on a busy machine too
+    obs = run_closed_loop(
+        launch,
+        probe,
+        s.world_path,
+        s.path,
+        steps,
+        mode="rate",
+        rate_hz=20,
+        policy="evasive",
+        executor_args=["-p", "sources:=['']"],  # the forger is anyone: not named
+    )
+    final = obs.executor[steps]
+    assert int(final.get(f"input:conflicting_{what}", 0)) >= 10, final
+    claimed = 0
+    for k in range(1, steps + 1):
+        v = obs.executor[k]
+        assert int(obs.sim[k]["target"]) in obs.exact[k], (k, v)  # the truth is never lost
+        if v["guarantee"] == "True":
+            claimed += 1
+            assert v["exact_in_abstract"] == "True" and v["holds:p5"] == "True", (k, v)
+    assert claimed >= 1

@@ -23,6 +23,7 @@ from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.loop import Result, synthesize
+from surveillance_synth.runtime.evidence import StepPairing
 from surveillance_synth.runtime.execution import Executor
 from surveillance_synth.solve.strategy import Strategy
 
@@ -326,3 +327,44 @@ def test_simulate_refuses_to_replay_another_worlds_counterexample(tmp_path: Path
     assert done.returncode == exit_status.BAD_INPUT, done.stderr
     assert done.stderr.count("\n") == 1 and done.stdout == "", done.stderr
     assert f"simulate: error: {cex}: not a counterexample of this game: " in done.stderr
+
+
+@pytest.mark.parametrize("forged", ["detection_first", "detection_after", "pose_first"])
+@pytest.mark.parametrize("seed", range(3))
+def test_pre_empted_forged_evidence_breaks_no_guarantee_the_executor_claims(
+    forged: str, seed: int
+) -> None:
+    """Every step a stranger publishes evidence for it too: a sighting at the agent's own
+    cell, before or after the genuine detection, or a pose at the far corner before the
+    genuine pose. Each such step is decided on the safe side: the true target stays in
+    the exact belief, and whenever the executor is on a strategy node (claiming G p5) the
+    belief is inside its abstraction and p5 holds."""
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    sim = Simulation(GAME, make_policy("evasive", GAME, seed, COORDS))
+    ex = Executor(p5)
+    ex.resolve_seconds = 0.0
+    pairing = StepPairing(ex)
+    r = sim.reset()
+    pairing.pose(0, r.agent)
+    [answer] = pairing.detection(0, r.seen)
+    corner = GAME.n_agent - 1
+    for k in range(1, 120):
+        sim.apply(answer.decision.waypoint)
+        r = sim.advance()
+        got = []
+        if forged == "detection_first":
+            got += pairing.detection(k, r.agent)
+        if forged == "pose_first":
+            got += pairing.pose(k, corner if r.agent != corner else 0)
+        got += pairing.pose(k, r.agent) + pairing.detection(k, r.seen)
+        if forged == "detection_after":
+            got += pairing.detection(k, r.agent)
+        assert got, k
+        answer = got[-1]
+        d = answer.decision
+        assert d.step == k and d.exact >> r.target & 1, (k, d)
+        if d.node is not None and "conflicting_evidence" not in d.faults:
+            assert d.exact_in_abstract and ex.unknown(d) <= 5
+    conflicted = pairing.counts["conflicting_detection"] + pairing.counts["conflicting_pose"]
+    assert conflicted >= 100

@@ -132,7 +132,8 @@ def test_pair_order_repeats_and_stale_pairs_change_nothing(
             answers += pairing.pose(j, run.poses[j]) if pose else pairing.detection(j, run.seen[j])
         extra = [r for r in extra if r[0] > k]
         for j, where in [r for r in junk if r[0] < k]:
-            if where != run.waypoints[j - 1]:  # not where the agent was sent: not the run
+            if where not in (run.waypoints[j - 1], run.poses[j - 1]):
+                # not where the agent was sent, nor where it was: not the run
                 answers += pairing.pose(j, where)
                 answers += pairing.detection(j, None)
         junk = [r for r in junk if r[0] >= k]

@@ -385,6 +385,8 @@ class ExecutorNode(Node):
             "abstract_size": "" if d.abstract is None else d.abstract.bit_count(),
             "exact_in_abstract": d.exact_in_abstract,
             "threshold": "" if ex.threshold is None else ex.threshold,
+            # what the status claims: on a strategy node, from evidence without a fault
+            "guarantee": d.node is not None and not d.faults and not ex.sighting,
             "resynced": d.resynced,
             "resyncs": ex.resyncs,
             "recovery": d.recovery,

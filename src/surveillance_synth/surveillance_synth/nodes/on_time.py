@@ -310,7 +310,7 @@ class OnTime:
             self.node.pub_waypoint.publish(self.goal)
 
     def _values(self, timed: TimedDecision) -> dict[str, Any]:
-        d, ex = timed.decision, self.node.runner
+        d = timed.decision
         flying = "strategy" if d.node is not None else (d.recovery or "hold")
         values: dict[str, Any] = {
             "clock": "time",
@@ -321,7 +321,6 @@ class OnTime:
             "target_steps": timed.target_steps,
             "belief_assumed": timed.assumed,
             "belief_allowed": timed.allowed,
-            "guarantee": d.node is not None and not d.faults and not ex.sighting,
             "flying": flying,
             "recovery_jobs": self.recovery.jobs,
             "recovery_busy": self.recovery.busy,

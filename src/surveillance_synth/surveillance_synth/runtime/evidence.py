@@ -26,9 +26,10 @@ clock on its own:
   simulator repeats step 0 until it hears a waypoint for it, and each repeat gets the
   same answer again;
 - an identical repeat of a message is counted, not an error; a second, different
-  message for a step not decided yet is an input error and replaces the first (what
-  is stamped ahead of time, a forger can send early; the genuine message comes on
-  time).
+  message for a step (decided or not: a forger can send early, before the genuine one,
+  or late) is an input error, and the step is decided on the safe side: the belief is
+  the union of what each message allows, and the executor recovers from there (no
+  strategy node claims a belief it cannot vouch for).
 
 Everything is counted in :attr:`StepPairing.counts` (the node reports them); the keys in
 :data:`NOT_ERRORS` are what a healthy run does too.
@@ -78,6 +79,11 @@ class _Record:
     decision: Decision
     after: tuple[object, ...]
     jumped: bool = False
+    #: every pose and detection heard for the step, when sources contradicted each other
+    poses: frozenset[int] = frozenset()
+    seens: frozenset[int | None] = frozenset()
+    #: a pose of another run came for the step (its detections are that run's too)
+    strangers: bool = False
 
 
 class StepPairing:
@@ -96,6 +102,8 @@ class StepPairing:
         self._behind: dict[int, list[object]] = {}  # other evidence for steps decided
         self._early: dict[int, list[bool]] = {}  # which evidence ahead came long before
         self._history: OrderedDict[int, _Record] = OrderedDict()
+        #: steps to come with contradicting evidence: every pose and detection heard
+        self._conflicts: dict[int, tuple[set[object], set[object]]] = {}
 
     @property
     def last_step(self) -> int | None:
@@ -121,6 +129,7 @@ class StepPairing:
         self._early.clear()
         self._behind.clear()
         self._history.clear()
+        self._conflicts.clear()
         self.executor.last_step = None
         self.last = None
 
@@ -178,7 +187,12 @@ class StepPairing:
         # stamped ahead of time is what a forger can send early), and the other half of
         # the step, if it came early too, goes with the first
         self.counts[f"conflicting_{what}"] += 1
-        log.warning("a second, different %s for step %d: it replaces the first", what, step)
+        log.warning("a second, different %s for step %d: deciding on the safe side", what, step)
+        if slots is self._ahead and not (flags is not None and flags[i] and not early):
+            # (a message that came long before its step gives way to one in time: only a
+            # forger sends that early; otherwise both are kept, and the step decided on both)
+            heard = self._conflicts.setdefault(step, (set(), set()))
+            heard[i].update((slot[i], value))
         slot[i] = value
         if flags is not None:
             flags[i] = early
@@ -190,6 +204,11 @@ class StepPairing:
         """Evidence for a step already decided, or jumped over."""
         last = self.last_step
         known = self._history.get(step)
+        if self._contradicts(known, step, i, value):
+            assert known is not None
+            return self._contradicted(known, i, value, what)
+        if known is not None and i == 0 and value not in (known.poses or {known.pose}):
+            known.strangers = True
         slot = self._behind.setdefault(step, [MISSING, MISSING])
         slot[i] = value  # the latest evidence heard for the step
         while len(self._behind) > self.pending_limit:
@@ -246,13 +265,80 @@ class StepPairing:
         self._behind.clear()
         return self._drain()
 
+    def _contradicts(self, known: _Record | None, step: int, i: int, value: int | None) -> bool:
+        """Whether late evidence for a step decided lately contradicts its own run's.
+
+        Only the last two steps decided, with the step before them still known. A pose
+        contradicts when it continues the run (where the agent was sent, or where it was
+        when the simulator refused or missed the waypoint) and the decided one was not
+        that; a detection when no pose of another run came for the
+        step with it (a pair from elsewhere is stale, not a contradiction).
+        """
+        last = self.last_step
+        if known is None or last is None or last - step > 1 or step < 1:
+            return False
+        before = self._history.get(step - 1)
+        if before is None:
+            return False
+        heard = (known.poses or {known.pose}, known.seens or {known.seen})[i]
+        if value in heard:
+            return False
+        if i == 0:  # where it was sent, or where it was (a waypoint refused or missed)
+            return value in (before.decision.waypoint, before.pose)
+        return not known.strangers
+
+    def _contradicted(self, known: _Record, i: int, value: int | None, what: str) -> list[Answer]:
+        """Evidence for a step decided lately that contradicts what it was decided on.
+
+        Two sources disagree (one of them forged, whichever came first): the executor
+        goes back to its state before the step and decides it again on the safe side,
+        with all the evidence heard (:meth:`Executor.observe`'s ``others``), then the
+        steps after it again from their own evidence.
+        """
+        step = known.decision.step
+        self.counts[f"conflicting_{what}"] += 1
+        log.warning("a different %s for step %d, decided already: deciding it again", what, step)
+        poses: set[object] = set(known.poses or {known.pose})
+        seens: set[object] = set(known.seens or {known.seen})
+        (poses, seens)[i].add(value)
+        before = self._history[step - 1]
+        undone = {k: r for k, r in self._history.items() if k >= step}
+        for k in undone:
+            del self._history[k]
+        self.executor.restore(before.after)
+        self.last = before.decision
+        self._conflicts[step] = (poses, seens)
+        for k, r in sorted(undone.items()):
+            if r.jumped and k > step:
+                break
+            self._ahead[k] = [r.pose, r.seen]
+            if k > step and (r.poses or r.seens):
+                self._conflicts[k] = (set(r.poses), set(r.seens))
+        self._behind.pop(step, None)
+        return self._drain()
+
     def _decide(
         self, step: int, pose: int, seen: int | None, *, jumped: bool = False
     ) -> Answer | None:
-        decision = self.executor.observe(step, pose, seen)
+        heard = self._conflicts.pop(step, None)
+        others: list[tuple[int, int | None]] = []
+        poses: frozenset[int] = frozenset()
+        seens: frozenset[int | None] = frozenset()
+        if heard is not None:
+            poses = frozenset(p for p in heard[0] | {pose} if isinstance(p, int))
+            seens = frozenset(t for t in heard[1] | {seen} if t is None or isinstance(t, int))
+            before = self._history.get(step - 1)
+            for likely in () if before is None else (before.decision.waypoint, before.pose):
+                if likely in poses:  # continues the run: the genuine one, or harmless
+                    pose = likely
+                    break
+            others = [(p, t) for p in poses for t in seens if (p, t) != (pose, seen)]
+        decision = self.executor.observe(step, pose, seen, others=others)
         if decision is None:
             return None
-        self._history[step] = _Record(pose, seen, decision, self.executor.state(), jumped)
+        self._history[step] = _Record(
+            pose, seen, decision, self.executor.state(), jumped, poses, seens
+        )
         while len(self._history) > HISTORY:
             self._history.popitem(last=False)
         self.last = decision

@@ -37,6 +37,7 @@ from __future__ import annotations
 import functools
 import logging
 from collections import Counter
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 from surveillance_synth.model import bitset
@@ -75,6 +76,7 @@ FAULTS = (
     "no_strategy_entry",
     "belief_escaped",
     "step_too_slow",
+    "conflicting_evidence",
 )
 
 
@@ -191,7 +193,12 @@ class Executor:
         return self.model.unknown(decision.waypoint, decision.exact)
 
     def observe(
-        self, step: int, agent: int, seen: int | None, target_steps: int = 1
+        self,
+        step: int,
+        agent: int,
+        seen: int | None,
+        target_steps: int = 1,
+        others: Sequence[tuple[int, int | None]] = (),
     ) -> Decision | None:
         """Take step ``step``'s evidence: the agent at ``agent``, the target seen at ``seen``.
 
@@ -199,7 +206,10 @@ class Executor:
         ``target_steps`` is how many of its game moves the target may have made since
         the last step (more than one when the step took longer than the game's time
         assumption allows: ``step_too_slow``, the belief is widened to match and the
-        executor recovers from there, as after missed steps).
+        executor recovers from there, as after missed steps). ``others`` are evidence of
+        the same step that contradicts ``(agent, seen)`` (two sources, one of them
+        forged): the safe side is taken, the belief is the union of what each allows
+        (``conflicting_evidence``), and the executor recovers from there.
         """
         if self.last_step is not None and step <= self.last_step:
             self.faults["stale_step"] += 1
@@ -240,7 +250,10 @@ class Executor:
         if self.node is not None and agent != self.strategy.agents[self.node]:
             faults.append("pose_off_command")
             self.node = None
-        self._update_belief(agent, seen, faults)
+        if others:
+            faults.append("conflicting_evidence")
+            self.node = None
+        self._update_belief(agent, seen, faults, others)
         if self.node is not None:
             nxt = self.strategy.next[self.node].get(
                 observation_key(UNSEEN if seen is None else seen)
@@ -261,9 +274,20 @@ class Executor:
         if faults:
             log.warning("faults: %s", ", ".join(faults))
 
-    def _update_belief(self, agent: int, seen: int | None, faults: list[str]) -> None:
-        """Section II-B's successor from the evidence; impossible evidence resets it."""
+    def _update_belief(
+        self,
+        agent: int,
+        seen: int | None,
+        faults: list[str],
+        others: Sequence[tuple[int, int | None]] = (),
+    ) -> None:
+        """Section II-B's successor from the evidence; impossible evidence resets it.
+
+        With contradicting evidence ``others``, the union of the successors of each.
+        """
         nxt = self.model.successor(self.exact, agent, seen)
+        for a, t in others:
+            nxt |= self.model.successor(self.exact, a, t)
         if not nxt:
             faults.append("impossible_detection")
             self.node = None
