@@ -143,8 +143,9 @@ def fly(
         made += steps.tick(run.time)
         for d in made:
             run.set_goal(*centre(d.decision.waypoint))
-            if ex.wanted is not None:  # the node runs this in a thread; here in line
+            if ex.wanted is not None:  # the node runs these in threads; here in line
                 ex.adopt(ex.prepare(*ex.wanted))
+                ex.adopt(ex.prepare(*ex.wanted, synthesis=True))
         out.decisions += made
     return out
 

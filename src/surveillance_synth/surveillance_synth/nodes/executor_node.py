@@ -54,13 +54,16 @@ from surveillance_synth.runtime.evidence import NOT_ERRORS, StepPairing
 from surveillance_synth.runtime.execution import (
     FAULTS,
     RECOVERY_STATES,
-    RESOLVE_SECONDS,
     Decision,
     Executor,
 )
+from surveillance_synth.runtime.recovery import BackgroundRecovery
 from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
 
 PENDING_LIMIT = 16
+#: The node's default for ``recovery_seconds``: the synthesis runs in a thread, so it
+#: may take longer than the executor's in-line default (RESOLVE_SECONDS).
+RECOVERY_SECONDS = 5.0
 #: Counts that are no input errors: what a healthy run does too (the simulator repeats
 #: step 0 until it is answered, and a repeat within AGAIN_PERIOD is not answered again;
 #: a pose may come before the latched map).
@@ -112,6 +115,14 @@ PARAMS = (
         "The nodes whose poses and detections are followed (relative names; [''] for any): "
         "while another publishes there it is named, and no new run starts.",
     ),
+    Param(
+        "recovery_wait",
+        0.3,
+        "Lockstep, lost: seconds a waypoint waits for the recovery jobs of the state it "
+        "leads to (the simulator waits for it; keep it under its waypoint_timeout).",
+        0.0,
+        60.0,
+    ),
     Param("max_step_gap", 100, "A step this far past the last one is implausible and refused.", 1),
     Param(
         "recovery_states",
@@ -121,8 +132,9 @@ PARAMS = (
     ),
     Param(
         "recovery_seconds",
-        RESOLVE_SECONDS,
-        "Lost: seconds a synthesis from the current belief may take; 0: none.",
+        RECOVERY_SECONDS,
+        "Lost: seconds a synthesis from the current belief may take, in a thread while "
+        "the agent searches; 0: none.",
         0.0,
         600.0,
     ),
@@ -145,6 +157,14 @@ class ExecutorNode(Node):
         self.runner = Executor(load_strategy(path))
         self.runner.recovery_states = int(values["recovery_states"])
         self.runner.resolve_seconds = float(values["recovery_seconds"])
+        # a lost executor searches while its way back is computed in a thread: pose and
+        # detection handling never waits for it
+        self.runner.deferred = True
+        self.recovery = BackgroundRecovery()  # plans back: milliseconds
+        self.synthesis = BackgroundRecovery()  # strategies from the belief: seconds
+        self.recovery_wait = float(values["recovery_wait"])
+        self._held: tuple[PoseStamped, float] | None = None
+        self.create_timer(0.005, self._release_held)
         self.pairing = StepPairing(self.runner, max_gap=self.max_gap, pending_limit=PENDING_LIMIT)
         game = self.runner.game
         self.cells = game.grid_cells()
@@ -303,6 +323,7 @@ class ExecutorNode(Node):
         start = time.perf_counter()
         # another simulator on the topics: it is named, and cannot start a new run here
         self.pairing.guarded = bool(self.source_watch.others())
+        self.take_recovery()
         if not pose:
             self._seen_at[step] = cell
             if len(self._seen_at) > SEEN_KEPT:
@@ -344,7 +365,14 @@ class ExecutorNode(Node):
         ex = self.runner
         cells = self.cells
         if stamp is None:
-            self.pub_waypoint.publish(pose_msg(g, cells[d.waypoint], d.step))
+            self._release_held()
+            waypoint = pose_msg(g, cells[d.waypoint], d.step)
+            if ex.wanted is not None and self.recovery_wait > 0 and not again:
+                # lost, in lockstep: the simulator waits for this waypoint, so it waits
+                # for the recovery jobs (for the state it leads to), at most recovery_wait
+                self._held = (waypoint, time.monotonic() + self.recovery_wait)
+            else:
+                self.pub_waypoint.publish(waypoint)
         exact = [cells[t] for t in bitset.members(d.exact)]
         abstract = [] if d.abstract is None else [cells[t] for t in bitset.members(d.abstract)]
         seen = self._seen_at.get(d.step) if stamp is None else _seen_cell(d, cells, ex)
@@ -391,6 +419,8 @@ class ExecutorNode(Node):
             "resyncs": ex.resyncs,
             "recovery": d.recovery,
             "resolves": ex.resolves,
+            "recovery_jobs": self.recovery.jobs + self.synthesis.jobs,
+            "recovery_busy": self.recovery.busy or self.synthesis.busy,
             "decide_us": round(decide_s * 1e6),
         }
         for atom in (*ex.spec.safety, *ex.spec.buchi):
@@ -429,6 +459,34 @@ class ExecutorNode(Node):
         self.pub_status.publish(status)
         self.diagnostics.update(status)
         self.last = d
+        wanted = ex.wanted
+        if wanted is not None:
+            if not self.recovery.busy:
+                self.recovery.ask(lambda: ex.prepare(*wanted))
+            if not self.synthesis.busy:
+                self.synthesis.ask(lambda: ex.prepare(*wanted, synthesis=True))
+
+    def _release_held(self) -> None:
+        """Publish a held waypoint once its recovery jobs answered, or its time is up."""
+        if self._held is None:
+            return
+        waypoint, deadline = self._held
+        busy = self.recovery.busy or self.synthesis.busy
+        if busy and time.monotonic() < deadline:
+            return
+        self._held = None
+        self.pub_waypoint.publish(waypoint)
+
+    def take_recovery(self) -> None:
+        """Before evidence is decided: hand the executor the last recovery job's answer.
+
+        The job was asked for the state after the move just sent; the next decision is
+        where it applies.
+        """
+        for worker in (self.recovery, self.synthesis):
+            answer = worker.take()
+            if answer is not None:
+                self.runner.adopt(answer)
 
 
 def _seen_cell(d: Decision, cells: tuple[int, ...], ex: Executor) -> int | None:

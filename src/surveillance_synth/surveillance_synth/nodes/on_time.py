@@ -36,7 +36,6 @@ from surveillance_msgs_py.robot import (
 )
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.runtime.recovery import BackgroundRecovery
 from surveillance_synth.runtime.timed_steps import (
     NOT_ERRORS,
     CellTracker,
@@ -133,7 +132,6 @@ class OnTime:
         self.fixed_yaw = float(values["yaw"]) if values["yaw_mode"] == "fixed" else None
         self.radius = float(values["arrive_radius"])
         self.target_max_speed = float(values["target_max_speed"])
-        ex.deferred = True
         self.steps = TimedSteps(
             ex,
             TimeAssumption(),  # its cell size comes with the geometry
@@ -142,7 +140,6 @@ class OnTime:
             settle=float(values["settle_seconds"]),
         )
         self.tracker: CellTracker | None = None
-        self.recovery = BackgroundRecovery()
         self.counts: Counter[str] = Counter()
         self.goal: PoseStamped | None = None
         self.yaw = self.fixed_yaw or 0.0
@@ -252,6 +249,7 @@ class OnTime:
         if self._locate(*xy) is None:  # over an obstacle: between cells, in flight
             self.counts["pose_over_obstacle"] += 1
         start = time.perf_counter()
+        self.node.take_recovery()
         self._act(self.steps.pose(self.now(), self.tracker.update(*xy)), start)
 
     def _on_detection(self, msg: Any) -> None:
@@ -273,15 +271,16 @@ class OnTime:
             self.counts["detection_stamp_off_clock"] += 1
             stamp = now
         start = time.perf_counter()
+        self.node.take_recovery()
         self._act(self.steps.detection(stamp, loc), start)
 
     def _on_tick(self) -> None:
         if self._ready():
+            self.node.take_recovery()
             self._act(self.steps.tick(self.now()), time.perf_counter())
 
     # -- output ---------------------------------------------------------------------
     def _act(self, decisions: list[TimedDecision], start: float) -> None:
-        ex = self.node.runner
         for timed in decisions:
             d = timed.decision
             g = self.node.geometry
@@ -296,12 +295,6 @@ class OnTime:
             latency = time.perf_counter() - start
             self._latency.append(latency)
             self.node.publish_decision(d, stamp=stamp, decide_s=latency, extra=self._values(timed))
-            answer = self.recovery.take()
-            if answer is not None:
-                ex.adopt(answer)
-            wanted = ex.wanted
-            if wanted is not None and not self.recovery.busy:
-                self.recovery.ask(lambda w=wanted: ex.prepare(*w))
 
     def _stream(self) -> None:
         """Re-publish the goal with a fresh stamp: a flight controller's setpoint stream."""
@@ -322,8 +315,6 @@ class OnTime:
             "belief_assumed": timed.assumed,
             "belief_allowed": timed.allowed,
             "flying": flying,
-            "recovery_jobs": self.recovery.jobs,
-            "recovery_busy": self.recovery.busy,
         }
         for key, n in sorted((self.counts + self.steps.counts).items()):
             values[f"{'info' if key in INFO else 'input'}:{key}"] = n

@@ -59,8 +59,9 @@ log = logging.getLogger(__name__)
 RECOVERY_STATES = 2_000
 
 #: Seconds one synthesis from the executor's belief state may take (when no plan back
-#: to the strategy exists). The executor answers nothing meanwhile: two of them and the
-#: search stay under the simulator's shortest waypoint timeout in the tests (0.5 s).
+#: to the strategy exists), in line: the executor answers nothing meanwhile, so two of
+#: them and the search stay under the simulator's shortest waypoint timeout in the
+#: tests (0.5 s). A node runs it :attr:`~Executor.deferred`, in a thread, and may allow more.
 RESOLVE_SECONDS = 0.2
 
 #: What a lost executor keeps when its spec cannot be guaranteed from where it is: it
@@ -140,7 +141,7 @@ class Executor:
         self.deferred = False
         #: ``(after, belief)``: the job a deferred decision asks for (None: none)
         self.wanted: tuple[int, int] | None = None
-        self._prepared: Prepared | None = None
+        self._prepared: list[Prepared] = []
         self._before = (self.agent, self.exact)
         self._decisions = 0
         self._last_seen = [-1] * self.game.n_target
@@ -170,13 +171,14 @@ class Executor:
         self.strategy, self.gamma, self.sighting = strategy, gamma, bool(sighting)
         self._plan.clear()
 
-    def _gamma(self, belief: tuple[str, object]) -> int:
+    def _gamma(self, belief: tuple[str, object], strategy: Strategy | None = None) -> int:
+        """γ of a strategy node's belief, in ``strategy`` (the one run now by default)."""
         kind, value = belief
         if kind == "at":
             assert isinstance(value, int)
             return 1 << value
         assert isinstance(value, tuple)
-        return self.strategy.partition.gamma(bitset.from_iter(value))
+        return (strategy or self.strategy).partition.gamma(bitset.from_iter(value))
 
     @property
     def threshold(self) -> int | None:
@@ -350,14 +352,30 @@ class Executor:
         )
 
     # -- recovery elsewhere (a thread) --------------------------------------------------
-    def prepare(self, after: int, belief: int) -> Prepared:
+    def prepare(self, after: int, belief: int, *, synthesis: bool = False) -> Prepared:
         """Compute the way back for the state after the agent's move to ``after``.
 
         ``belief`` is the exact belief the target moves from. Reads the executor and
-        changes nothing (it runs in :class:`~surveillance_synth.runtime.recovery.
-        BackgroundRecovery`'s thread): a plan back from every state that move can lead
-        to, else a strategy for the spec, else for :data:`SIGHTING`, from there.
+        changes nothing (it runs in a :class:`~surveillance_synth.runtime.recovery.
+        BackgroundRecovery` thread). A plan back from every state that move can lead to;
+        with ``synthesis``, a strategy for the spec, else for :data:`SIGHTING`, from there
+        instead (seconds: a node runs it in a thread of its own, so that plans, which
+        take milliseconds, are never held up behind it).
         """
+        if synthesis:
+            if self.resolve_seconds > 0:
+                moves = self.model.post(belief)
+                specs = [(self.spec, False)] + ([] if self.sighting else [(SIGHTING, True)])
+                for spec, sighting in specs:
+                    found = synthesize_from(self._base, spec, after, moves, self.resolve_seconds)
+                    if found is not None:
+                        return Prepared(after, belief, strategy=found, sighting=sighting)
+            return Prepared(after, belief)
+        strategy, gamma = self.strategy, self.gamma  # as they are now: the caller may switch
+
+        def covered(a: int, b: int) -> bool:
+            return self._resync_in(strategy, gamma, a, b) is not None
+
         roots = [(after, b) for _, b in self.model.observations(after, belief)]
         # on the sighting strategy, the target found: only the spec's own strategy helps
         for kind in () if self.sighting else ("safe", "unsafe"):
@@ -365,29 +383,28 @@ class Executor:
                 self.model,
                 self.game.agent_moves,
                 self.spec.safety if kind == "safe" else (),
-                lambda a, b: self.resync(a, b) is not None,
+                covered,
                 roots=roots,
                 bound=self.recovery_states,
             )
             if plan is not None:
                 return Prepared(after, belief, plan=plan, kind=kind)
-        if self.resolve_seconds > 0:
-            moves = self.model.post(belief)
-            specs = [(self.spec, False)] + ([] if self.sighting else [(SIGHTING, True)])
-            for spec, sighting in specs:
-                strategy = synthesize_from(self._base, spec, after, moves, self.resolve_seconds)
-                if strategy is not None:
-                    return Prepared(after, belief, strategy=strategy, sighting=sighting)
         return Prepared(after, belief)
 
     def adopt(self, prepared: Prepared) -> None:
         """Take a :meth:`prepare` answer; it is used at the next decision, if it applies."""
-        self._prepared = prepared
+        self._prepared.append(prepared)
 
     def _adopt_prepared(self, seen: int | None) -> str:
-        """Use the prepared answer at this decision: its plan, or its strategy's node."""
-        p, self._prepared = self._prepared, None
-        if p is None or not (self.node is None or self.sighting):
+        """Use the prepared answers at this decision: a plan, or a strategy's node."""
+        answers, self._prepared = self._prepared, []
+        said = ""
+        for p in answers:
+            said = self._adopt_one(p, seen) or said
+        return said
+
+    def _adopt_one(self, p: Prepared, seen: int | None) -> str:
+        if not (self.node is None or self.sighting):
             return ""
         if p.plan is not None and self.node is None:
             self._plan, self._plan_kind = p.plan, p.kind
@@ -397,8 +414,8 @@ class Executor:
             return ""  # on a strategy already: a sighting one is no better
         obs = seen if seen is not None else UNSEEN
         node = p.strategy.next[p.strategy.initial].get(observation_key(obs))
-        if node is None:
-            return ""
+        if node is None or self.exact & ~self._gamma(p.strategy.beliefs[node], p.strategy):
+            return ""  # (a belief widened since: too slow a step, contradicting evidence)
         self._switch(p.strategy, node, sighting=p.sighting)
         log.info("a strategy of %d nodes from the belief state took over", len(p.strategy))
         return "sighting" if p.sighting else "resolved"
@@ -509,10 +526,16 @@ class Executor:
 
         Among them the one with the smallest γ, then the smallest index (deterministic).
         """
+        return self._resync_in(self.strategy, self.gamma, agent, exact)
+
+    def _resync_in(
+        self, strategy: Strategy, gamma: Sequence[int], agent: int, exact: int
+    ) -> int | None:
+        """:meth:`resync` in ``strategy`` with its ``gamma`` (a job's snapshot of them)."""
         moves = set(self.game.agent_moves[agent])
         best: tuple[int, int] | None = None
-        for n, a in enumerate(self.strategy.agents):
-            g = self.gamma[n]
+        for n, a in enumerate(strategy.agents):
+            g = gamma[n]
             if a in moves and exact & ~g == 0:
                 key = (g.bit_count(), n)
                 if best is None or key < best:
