@@ -294,17 +294,21 @@ FAULTS = (
     "impossible_detection",
     "no_strategy_entry",
     "belief_escaped",
+    "step_too_slow",
+    "conflicting_evidence",
 )
 #: The status keys each node documents (README, "Status keys" and the recorder's topic).
 DOCUMENTED_KEYS = {
     "sim_node": {
         "step", "agent", "target", "seen", "illegal_waypoints", "missed_waypoints",
-        "stale_waypoints", "malformed_waypoints", "resets", "replay_deviations", "done",
+        "stale_waypoints", "malformed_waypoints", "foreign_publishers", "other_publishers",
+        "resets", "replay_deviations", "done",
     },
     "executor_node": {
         "step", "node", "agent", "waypoint", "exact_size", "exact_unknown", "abstract_size",
-        "exact_in_abstract", "threshold", "holds:p5", "resynced", "resyncs", "decide_us",
-        *(f"fault:{f}" for f in FAULTS),
+        "exact_in_abstract", "threshold", "holds:p5", "guarantee", "resynced", "resyncs",
+        "recovery", "resolves", "recovery_jobs", "recovery_busy", "decide_us",
+        "foreign_sources", *(f"fault:{f}" for f in FAULTS),
     },
     "recorder_node": {
         *(f"publishers:/{t}" for t in topics.ALL_TOPICS),
