@@ -9,7 +9,6 @@ the logic (:mod:`surveillance_synth.runtime.timed_steps`) is tested in process.
 
 from __future__ import annotations
 
-import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -17,15 +16,16 @@ from pathlib import Path
 import pytest
 from closed_loop import WORLDS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from geometry_msgs.msg import PointStamped, PoseStamped
-from nav_msgs.msg import OccupancyGrid, Odometry
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_grid_cells
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_msgs_py.robot import seconds_stamp, stamp_seconds
+from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
+from surveillance_sim.harness.drone import Drone, Flight
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.loop import synthesize
@@ -43,59 +43,6 @@ def staying_world(tmp_path: Path) -> Path:
     return path
 
 
-class Drone:
-    """Odometry at 20 Hz (wall stamps), a detector of a target that stays at one cell."""
-
-    def __init__(self, probe: TopicProbe, world_path: Path) -> None:
-        self.world = load_world(world_path)
-        self.game = self.world.to_game()
-        self.cells = self.game.grid_cells()
-        self.geometry = GridGeometry(self.world.grid.rows, self.world.grid.cols, 1.0)
-        self.position = self.geometry.centre(self.world.grid.agent_start)
-        self.target = self.game.target_initial
-        self.probe = probe
-        self.odometry = probe.publisher(topics.AGENT_POSE, Odometry, qos.STEP)
-        self.detector = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
-        self.goals: list[tuple[float, PoseStamped]] = []
-        probe.node.create_subscription(PoseStamped, topics.WAYPOINT, self._on_goal, qos.STEP)
-        probe.node.create_timer(0.05, self._fly)
-        probe.node.create_timer(0.1, self._detect)
-        self.sightings = 0
-
-    def _on_goal(self, msg: PoseStamped) -> None:
-        self.goals.append((time.monotonic(), msg))
-
-    def _fly(self) -> None:
-        if self.goals:  # the flight controller: there in a few ticks
-            goal = self.goals[-1][1].pose.position
-            x, y = self.position
-            dx, dy = goal.x - x, goal.y - y
-            d = math.hypot(dx, dy)
-            step = min(d, 0.05)  # 1 m/s
-            if d > 0:
-                self.position = (x + dx / d * step, y + dy / d * step)
-        msg = Odometry()
-        msg.header.frame_id = "map"
-        msg.header.stamp = seconds_stamp(time.time())
-        msg.pose.pose.position.x, msg.pose.pose.position.y = self.position
-        msg.pose.pose.position.z = ALTITUDE
-        msg.pose.pose.orientation.w = 1.0
-        self.odometry.publish(msg)
-
-    def _detect(self) -> None:
-        cell = self.geometry.cell_at(*self.position)
-        here = self.cells.index(cell) if cell in self.cells else None
-        if here is None or not self.game.vis(here, self.target):
-            return  # a detector that sees nothing says nothing
-        msg = PointStamped()
-        msg.header.frame_id = "map"
-        msg.header.stamp = seconds_stamp(time.time())
-        msg.point.x, msg.point.y = self.geometry.centre(self.cells[self.target])
-        msg.point.z = 1.5
-        self.detector.publish(msg)
-        self.sightings += 1
-
-
 def test_a_wall_clock_drone_with_odometry_is_driven_and_streamed_setpoints(
     launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
 ) -> None:
@@ -106,7 +53,7 @@ def test_a_wall_clock_drone_with_odometry_is_driven_and_streamed_setpoints(
     result.strategy.write(strategy)
     diagnostics = probe.subscribe("/diagnostics", DiagnosticArray, 50)
     statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
-    drone = Drone(probe, world)
+    drone = Drone(probe.node, load_world(world), Flight(speed=1.0))
     executor = launch(
         "surveillance_synth",
         "executor_node",
