@@ -308,7 +308,7 @@ class Executor:
                 self.resyncs += 1
                 log.info("resynchronised at step %d to strategy node %s", step, self.node)
         recovery = ""
-        planned = None
+        planned: tuple[int, str] | None = None
         if self.deferred:
             recovery = self._adopt_prepared(seen)
         found = self.node is not None and self.sighting and self.exact.bit_count() <= 1
@@ -316,14 +316,12 @@ class Executor:
             # the strategy that only looked for the target found it: the spec took over
             recovery = "resolved"
         if self.node is None and self.deferred:
-            planned = self._plan.get((agent, self.exact))
-            if planned is not None:
-                planned = (planned, self._plan_kind)
+            move = self._plan.get((agent, self.exact))
+            if move is not None:
+                planned = (move, self._plan_kind)
             else:
-                planned = (
-                    search_move(self.game, self.model, agent, self.exact, self._last_seen),
-                    "search",
-                )
+                searched = search_move(self.game, self.model, agent, self.exact, self._last_seen)
+                planned = (searched, "search")
         elif self.node is None:
             planned = self.recovery(agent, self.exact)
             if planned is None and self.resolve(agent, self.exact):
