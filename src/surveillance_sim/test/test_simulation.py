@@ -368,3 +368,35 @@ def test_pre_empted_forged_evidence_breaks_no_guarantee_the_executor_claims(
             assert d.exact_in_abstract and ex.unknown(d) <= 5
     conflicted = pairing.counts["conflicting_detection"] + pairing.counts["conflicting_pose"]
     assert conflicted >= 100
+
+
+def test_simulate_skips_the_goal_policy_without_a_goal_and_takes_row_col_cells(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 19: on an imported map the top-left cell is often a wall, and the goal policy
+    made simulate fail; --goal-cells took internal cell numbers."""
+    from surveillance_sim.simulator.campaign import main
+
+    text = (WORLDS / "paper5x5.yaml").read_text().split("partitions:")[0]
+    walled = tmp_path / "walled.yaml"
+    walled.write_text(text.replace("....A\n", "#...A\n", 1))
+    game = load_world(walled).to_game()
+    result = synthesize(game, parse_spec("G p5"))
+    assert result.strategy is not None
+    path = tmp_path / "s.json"
+    result.strategy.write(path)
+    base = [str(walled), str(path), "--runs", "2", "--steps", "20", "--json", "--no-baselines"]
+    assert main(base) == 0
+    captured = capsys.readouterr()
+    assert set(json.loads(captured.out)["results"]) == {"random", "evasive"}
+    assert "goal policy skipped" in captured.err and captured.err.count("\n") == 1
+    assert main([*base, "--policy", "goal", "--goal-cells", "4,0", "1,2"]) == 0
+    assert set(json.loads(capsys.readouterr().out)["results"]) == {"goal"}
+    for bad, needle in (("0,0", "0,0 is not a free cell"), ("2,2", "2,2 is not a free cell")):
+        assert main([*base, "--policy", "goal", "--goal-cells", bad]) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1, err
+    with pytest.raises(SystemExit) as exc:  # argparse's own answer: one line, status 2
+        main([*base, "--goal-cells", "x"])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and "expected ROW,COL" in err and err.count("\n") == 1, err

@@ -31,7 +31,7 @@ from typing import Any
 
 from surveillance_msgs_py import exit_status
 from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
-from surveillance_synth.cli.runner import Program
+from surveillance_synth.cli.runner import Program, say
 from surveillance_synth.cli.runner import run as run_program
 from surveillance_synth.formats.errors import InputError, one_line
 from surveillance_synth.formats.loaders import load_counterexample, load_strategy, load_world
@@ -158,6 +158,17 @@ def run_campaign(
     return tally
 
 
+def _grid_cell(text: str) -> tuple[int, int]:
+    """``ROW,COL`` of a map cell (argparse type)."""
+    try:
+        row, col = (int(v) for v in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected ROW,COL, got {text!r}") from None
+    if row < 0 or col < 0:
+        raise argparse.ArgumentTypeError(f"expected ROW,COL of the map, got {text!r}")
+    return row, col
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``simulate``."""
     parser.add_argument("world", type=Path, help="surveillance-world/1 file")
@@ -169,7 +180,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--counterexample", type=Path, help="for --policy replay")
-    parser.add_argument("--goal-cells", type=int, nargs="*", default=[0], help="for goal")
+    parser.add_argument(
+        "--goal-cells",
+        type=_grid_cell,
+        nargs="*",
+        help="for --policy goal: cells as ROW,COL of the map (default: the top-left cell)",
+    )
     parser.add_argument("--no-baselines", action="store_true", help="the strategy alone")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument(
@@ -190,7 +206,20 @@ def run(args: argparse.Namespace) -> int:
     cex = load_counterexample(args.counterexample, game) if args.counterexample else None
     cells = game.grid_cells()
     index = {c: i for i, c in enumerate(cells)}
-    goal = [index[c] for c in args.goal_cells if c in index]
+    cols = world.grid.cols
+    wanted = args.goal_cells if args.goal_cells is not None else [(0, 0)]
+    goal = []
+    for row, col in wanted:
+        cell = row * cols + col
+        if cell in index and 0 <= col < cols:
+            goal.append(index[cell])
+        elif args.goal_cells is not None:
+            raise InputError(f"--goal-cells: {row},{col} is not a free cell of {args.world}")
+    if not goal and "goal" in policies:
+        if args.policy:
+            raise InputError("--goal-cells: the goal policy needs a free cell to go to")
+        policies.remove("goal")
+        say("simulate", "goal policy skipped: the top-left cell is not free (--goal-cells ROW,COL)")
     coords = [divmod(c, world.grid.cols) for c in cells]
     agents = ("strategy",) if args.no_baselines else AGENTS
     results = {
