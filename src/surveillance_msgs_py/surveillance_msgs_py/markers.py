@@ -84,8 +84,13 @@ def step_markers(
     belief: Iterable[int],
     blocks: Sequence[Iterable[int]] = (),
     labels: Mapping[str, Iterable[int]] | None = None,
+    text: str = "",
 ) -> MarkerArray:
-    """The executor's markers of one step (cells are grid cells, see :mod:`.grid`)."""
+    """The executor's markers of one step (cells are grid cells, see :mod:`.grid`).
+
+    ``text`` is written above the agent (on time: the belief sizes the game assumes and
+    time allows).
+    """
     s = geometry.cell_size
     out = MarkerArray()
     out.markers.append(sphere(geometry, step, "agent", agent, AGENT))
@@ -99,6 +104,12 @@ def step_markers(
     cubes.points = [_point(geometry, c, 0.25 * s) for c in sorted(belief)]
     cubes.color = BELIEF
     out.markers.append(cubes)
+    if text:
+        note = _marker(geometry, step, "note", Marker.TEXT_VIEW_FACING, 0.4 * s)
+        note.pose.position = _point(geometry, agent, 1.2 * s)
+        note.text = text
+        note.color = INK
+        out.markers.append(note)
     out.markers += layout_markers(geometry, step, blocks=blocks, labels=labels).markers
     return out
 

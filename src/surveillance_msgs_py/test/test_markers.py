@@ -71,3 +71,14 @@ def test_an_unseen_target_deletes_the_sighting_and_the_truth_marker_is_the_sims(
         3,
     )
     assert (truth.pose.position.x, truth.pose.position.y) == PLACED.centre(9)
+
+
+def test_on_time_the_belief_sizes_are_written_above_the_agent() -> None:
+    raw = step_markers(PLACED, 3, agent=5, waypoint=6, seen=None, belief=[1, 2], text="b 2 / 7")
+    array = deserialize_message(serialize_message(raw), MarkerArray)
+    note = by_ns(array)[("note", 0)]
+    assert note.type == Marker.TEXT_VIEW_FACING and note.text == "b 2 / 7"
+    x, y = PLACED.centre(5)
+    assert (note.pose.position.x, note.pose.position.y) == (x, y) and note.pose.position.z > 0
+    plain = step_markers(PLACED, 3, agent=5, waypoint=6, seen=None, belief=[1, 2])
+    assert ("note", 0) not in by_ns(plain)

@@ -388,6 +388,7 @@ class ExecutorNode(Node):
                     waypoint=cells[d.waypoint],
                     seen=seen,
                     belief=exact,
+                    text=_sizes(extra),
                 ),
             ),
         ]
@@ -487,6 +488,13 @@ class ExecutorNode(Node):
             answer = worker.take()
             if answer is not None:
                 self.runner.adopt(answer)
+
+
+def _sizes(extra: dict[str, Any] | None) -> str:
+    """On time: the belief sizes the game assumes and time allows, for the markers."""
+    if not extra or "belief_assumed" not in extra:
+        return ""
+    return f"belief {extra['belief_assumed']} (game) / {extra['belief_allowed']} (time)"
 
 
 def _seen_cell(d: Decision, cells: tuple[int, ...], ex: Executor) -> int | None:
