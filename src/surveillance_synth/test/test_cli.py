@@ -497,3 +497,19 @@ def test_control_characters_of_an_output_path_are_escaped(tmp_path: Path) -> Non
     assert out.is_file()
     assert "\x1b" not in proc.stdout + proc.stderr and "\x07" not in proc.stdout + proc.stderr
     assert "\\x1b]0;owned\\x07.json" in proc.stdout
+
+
+def test_a_failed_verify_names_cells_by_row_col_and_metres_in_a_world(tmp_path: Path) -> None:
+    """Issue 19: user-facing failures named cells by internal index only."""
+    world = Path(__file__).resolve().parents[1] / "surveillance_synth/worlds/paper5x5.yaml"
+    strategy = tmp_path / "p5.json"
+    assert run_cli("solve", world, "--spec", "G p5", "--strategy-out", strategy).returncode == 0
+    proc = run_cli("verify", world, strategy, "--spec", "G p3")
+    assert proc.returncode == 1 and proc.stdout.startswith("FAILED (safety)"), proc.stdout
+    first = proc.stdout.splitlines()[0]
+    assert "(row " in first and " m)" in first, first
+    # the agent's start, cell (0, 4) of the 5x5 map: centre (4.5, 4.5) m
+    assert "agent 4 (row 0, col 4; 4.5, 4.5 m)" in proc.stdout
+    # JSON keeps the indices the contract has
+    verdict = json.loads(run_cli("verify", world, strategy, "--spec", "G p3", "--json").stdout)
+    assert all(isinstance(step["agent"], int) for step in verdict["play"])

@@ -12,7 +12,7 @@ or a Büchi violation with its cycle.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Hashable, Mapping
+from collections.abc import Callable, Hashable, Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
@@ -56,8 +56,15 @@ def _set(mask: int) -> frozenset[int]:
 
 
 class _Checker:
-    def __init__(self, game: SurveillanceGame, strategy: Strategy, spec: Spec) -> None:
+    def __init__(
+        self,
+        game: SurveillanceGame,
+        strategy: Strategy,
+        spec: Spec,
+        place: Callable[[int], str] = str,
+    ) -> None:
         self.game = game
+        self.place = place
         self.strategy = strategy
         self.spec = spec
         self.visible = [_set(v) for v in game.visible]
@@ -144,7 +151,7 @@ class _Product:
                 False,
                 "belief",
                 f"node {n} believes {sorted(ck.covers[n])} but the "
-                f"target may be at {sorted(belief - ck.covers[n])}",
+                f"target may be at {_places(ck.place, belief - ck.covers[n])}",
                 self.play_to(state),
             )
         for atom in ck.spec.safety:
@@ -152,7 +159,8 @@ class _Product:
                 return Verdict(
                     False,
                     "safety",
-                    f"G {atom} violated at node {n} (agent {a}, belief {sorted(belief)})",
+                    f"G {atom} violated at node {n} (agent {ck.place(a)}, belief "
+                    f"{_places(ck.place, belief)})",
                     self.play_to(state),
                 )
         return None
@@ -179,7 +187,8 @@ class _Product:
                 return Verdict(
                     False,
                     "move",
-                    f"node {n} -> {m} on {key!r} moves the agent {a} -> {a2}, not a legal move",
+                    f"node {n} -> {m} on {key!r} moves the agent {ck.place(a)} -> "
+                    f"{ck.place(a2)}, not a legal move",
                     self.play_to(state, key),
                 )
             nxt: State = (m, after)
@@ -213,14 +222,17 @@ class _Product:
         return None
 
 
-def verify_strategy(game: SurveillanceGame, strategy: Strategy, spec: Spec) -> Verdict:
+def verify_strategy(
+    game: SurveillanceGame, strategy: Strategy, spec: Spec, place: Callable[[int], str] = str
+) -> Verdict:
     """Check ``strategy`` against every target behaviour in G_belief of ``game``.
 
     In steps: the initial node, then the product explored with the belief, safety,
     observation and move checks on every state, then the Büchi check on its cycles.
+    ``place`` names a location in messages (a world's: its row, column and metres).
     """
     spec.check_labels(game)
-    ck = _Checker(game, strategy, spec)
+    ck = _Checker(game, strategy, spec, place)
     n0 = strategy.initial
     if strategy.agents[n0] != game.agent_initial or strategy.beliefs[n0] != (
         "at",
@@ -234,6 +246,11 @@ def verify_strategy(game: SurveillanceGame, strategy: Strategy, spec: Spec) -> V
     product = _Product(ck, (n0, frozenset([game.target_initial])))
     failure = product.explore() or product.buchi_failure()
     return failure or Verdict(True, states=len(product.order))
+
+
+def _places(place: Callable[[int], str], cells: Iterable[int]) -> str:
+    """Locations named by ``place``, in order."""
+    return "[" + ", ".join(place(c) for c in sorted(cells)) + "]"
 
 
 def _components(edges: Mapping[Node, list[Node]], nodes: list[Node]) -> list[list[Node]]:
@@ -301,7 +318,10 @@ def _cycle_in(edges: dict[State, list[State]], members: set[State], start: State
 
 
 def verify_counterexample(
-    game: SurveillanceGame, spec: Spec, cex: ConcreteCounterexample
+    game: SurveillanceGame,
+    spec: Spec,
+    cex: ConcreteCounterexample,
+    place: Callable[[int], str] = str,
 ) -> Verdict:
     """Check that a counterexample is a target win in G_belief (Section II-B).
 
@@ -356,8 +376,9 @@ def verify_counterexample(
                 return Verdict(
                     False,
                     "belief",
-                    f"node {k} -> {m}: expected agent {a2} with belief {sorted(after)}, "
-                    f"got {cex.agents[m]} {sorted(beliefs[m])}",
+                    f"node {k} -> {m}: expected agent {place(a2)} with belief "
+                    f"{_places(place, after)}, got {place(cex.agents[m])} "
+                    f"{_places(place, beliefs[m])}",
                 )
             edges[k].append(m)
     states: dict[int, State] = {k: (cex.agents[k], beliefs[k]) for k in edges}

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.options import add_map_options
@@ -46,7 +48,8 @@ def run(args: argparse.Namespace) -> int:
     )
     from surveillance_synth.solve.strategy import FORMAT, strategy_from_json
 
-    game, _ = load_any(args.game, map_options(args))
+    game, world = load_any(args.game, map_options(args))
+    place = world.place if world is not None else str  # row, col and metres of a world
     spec = parse_spec(args.spec)
     spec.check_labels(game)
     data = load_json(args.strategy, "strategy or counterexample file", StrategyError)
@@ -59,7 +62,7 @@ def run(args: argparse.Namespace) -> int:
             cex = ConcreteCounterexample.from_json(data, game)
         except InputError as exc:
             raise InputError(f"{args.strategy}: {exc}") from None
-        verdict = verify_counterexample(game, spec, cex)
+        verdict = verify_counterexample(game, spec, cex, place)
     else:
         try:
             strategy = strategy_from_json(data)
@@ -67,12 +70,21 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{args.strategy}: {exc}") from None
         if not strategy.game.same_as(game):
             raise InputError(f"{args.strategy}: game: the embedded game is not {args.game}")
-        verdict = verify_strategy(game, strategy, spec)
+        verdict = verify_strategy(game, strategy, spec, place)
     if args.json:
         print(json.dumps(verdict.to_json()))
     else:
         status = "OK" if verdict.ok else f"FAILED ({verdict.kind})"
         print(f"{status}: {verdict.message}; {verdict.states} product states")
         for step in verdict.play[-10:]:
-            print(f"  {step}")
+            print("  " + ", ".join(_shown(k, v, place) for k, v in step.items()))
     return exit_status.OK if verdict.ok else exit_status.FAILED
+
+
+def _shown(key: str, value: Any, place: Callable[[int], str]) -> str:
+    """One field of a play's step, its locations named by ``place``."""
+    if key == "agent" and isinstance(value, int):
+        return f"agent {place(value)}"
+    if key == "belief" and isinstance(value, list):
+        return "belief [" + ", ".join(place(v) for v in value) + "]"
+    return f"{key} {value}"

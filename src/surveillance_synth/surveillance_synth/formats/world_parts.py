@@ -61,6 +61,22 @@ class World:
         """The ``surveillance-game/1`` game of the world."""
         return self.grid.to_game()
 
+    def place(self, location: int) -> str:
+        """A game location as a user reads it: its index, map (row, col) and metres.
+
+        The cell's centre in the map frame (the world's geometry: ``cell_size``, default
+        1 m, and ``origin``), as the nodes' messages carry it.
+        """
+        grid = self.grid
+        free = grid.free
+        if not 0 <= location < len(free):
+            return str(location)
+        row, col = divmod(free[location], grid.cols)
+        size = self.cell_size or 1.0
+        x = self.origin[0] + (col + 0.5) * size
+        y = self.origin[1] + (grid.rows - 1 - row + 0.5) * size
+        return f"{location} (row {row}, col {col}; {x:g}, {y:g} m)"
+
 
 class CellKind(NamedTuple):
     """What a legend character says of its cells: labels of each side, and no-entry."""
