@@ -212,7 +212,10 @@ class StepPairing:
         slot = self._behind.setdefault(step, [MISSING, MISSING])
         slot[i] = value  # the latest evidence heard for the step
         while len(self._behind) > self.pending_limit:
-            del self._behind[min(self._behind)]
+            # the oldest goes, but not step 0's: its pair may start (or be refused as) a
+            # new run, and steps passed over would push it out first
+            rest = [k for k in self._behind if k != 0]
+            del self._behind[min(rest) if rest else 0]
         if known is not None and (known.pose, known.seen)[i] == value:
             self.counts[f"repeated_{what}"] += 1
             if step == 0 and last == 0 and i == 0 and self.last is not None:
