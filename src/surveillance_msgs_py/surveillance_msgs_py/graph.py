@@ -32,6 +32,8 @@ class PublisherWatch:
         self.expected = {node.resolve_topic_name(n).rstrip("/") for n in names}
         self._looked = -1.0
         self._others: list[str] = []
+        #: whether a publisher there has no node name yet (discovery of names lags)
+        self.unnamed = False
 
     def others(self) -> list[str]:
         """Fully qualified names of the other publishers, sorted (looked up 5 Hz at most)."""
@@ -40,11 +42,15 @@ class PublisherWatch:
         now = time.monotonic()
         if now - self._looked > PERIOD:
             full: set[str] = set()
+            unnamed = False
             for topic in self.topics:
                 infos = self.node.get_publishers_info_by_topic(topic)
-                # a publisher discovered before its node's name shows no name yet: not judged
+                # a publisher discovered before its node's name shows no name yet: not
+                # judged, but said (``unnamed``): it may be anyone
                 known = [i for i in infos if i.node_name and i.node_name != "_NODE_NAME_UNKNOWN_"]
+                unnamed = unnamed or len(known) < len(infos)
                 full |= {f"{i.node_namespace.rstrip('/')}/{i.node_name}" for i in known}
+            self.unnamed = unnamed
             self._others = sorted(full - self.expected)
             self._looked = now
         return self._others

@@ -321,8 +321,10 @@ class ExecutorNode(Node):
             return
         loc = None if cell is None else self.location[cell]
         start = time.perf_counter()
-        # another simulator on the topics: it is named, and cannot start a new run here
-        self.pairing.guarded = bool(self.source_watch.others())
+        # another simulator on the topics (or a publisher whose name is not known yet):
+        # it is named, and cannot start a new run here
+        watch = self.source_watch
+        self.pairing.guarded = bool(watch.others()) or (bool(watch.expected) and watch.unnamed)
         self.take_recovery()
         if not pose:
             self._seen_at[step] = cell
