@@ -4,7 +4,9 @@ Run through ``scripts/with_ros_env``. For each instance it synthesizes the strat
 with the library, starts ``executor_node`` and ``sim_node`` as processes (lockstep,
 evasive target) and watches their status topics from this process. Reported: steps per
 second (simulator status arrivals, first to last step), the executor's own decision
-time per step (``decide_us`` in its status: evidence paired -> decision made) and the
+time per step (``decide_us`` in its status: evidence paired -> decision made), its time
+from the message that completed the pair to the decision (``evidence_us``: the pairing
+with its checks for conflicts and strangers, and the decision) and the
 round trip seen from outside (simulator status of step k -> executor status of step k,
 both received here), as median and p99. Each instance runs twice: alone, and with
 ``recorder_node`` writing an MCAP bag of every topic; for the recorded run the table
@@ -37,6 +39,10 @@ from surveillance_synth.refinement.loop import synthesize
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"
+#: Per-step topics, each with one message a step at least.
+STEP_TOPICS = [t for t in topics.ALL_TOPICS if t not in topics.LATCHED_TOPICS]
+#: Seconds a recorder may take to catch up with a finished run.
+CATCH_UP = 30.0
 INSTANCES = [("paper5x5", "G p5", None), ("case1", "GF p1 & GF goal", "p7")]
 
 
@@ -44,6 +50,12 @@ def percentile(values: list[float], q: float) -> float:
     """The ``q`` quantile (nearest rank) of ``values``."""
     ordered = sorted(values)
     return ordered[min(len(ordered) - 1, round(q * (len(ordered) - 1)))]
+
+
+def caught_up(watch: RecorderWatch, n: int) -> bool:
+    """Whether the recorder's status counts ``n`` messages of every per-step topic."""
+    status = watch.latest.get("recorder_node", {})
+    return all(int(status.get(f"messages:/{t}", "0")) >= n for t in STEP_TOPICS)
 
 
 def run(
@@ -116,6 +128,14 @@ def run(
         deadline = time.monotonic() + 300
         while not (obs.done and steps in obs.executor) and time.monotonic() < deadline:
             spin.spin_once(timeout_sec=0.05)
+        ended = time.monotonic()
+        if record:
+            # a recorder behind the run is given time to catch up: what it still lacks
+            # after that is lost, not late
+            deadline = ended + CATCH_UP
+            while time.monotonic() < deadline and not caught_up(watch, steps + 1):
+                spin.spin_once(timeout_sec=0.05)
+        behind = time.monotonic() - ended
     finally:
         for p in procs:
             if p.alive:
@@ -124,24 +144,27 @@ def run(
         node.destroy_node()
     decided = [k for k in range(1, steps + 1) if k in obs.executor]
     decide = [int(obs.executor[k]["decide_us"]) / 1000 for k in decided]
+    evidence = [int(obs.executor[k].get("evidence_us", 0)) / 1000 for k in decided]
     trip = [
         (obs.executor_arrival[k] - obs.sim_arrival[k]) * 1000
         for k in decided
         if k in obs.sim_arrival
     ]
     span = obs.sim_arrival[steps] - obs.sim_arrival[1]
-    missing, report_s = "", ""
+    missing, report_s, late = "", "", ""
     if record:
         recorded = load_run(read_bag(bag))
         per_topic = [recorded.sim, recorded.executor, recorded.agent, recorded.seen]
-        per_topic += [recorded.exact, recorded.abstract]
+        per_topic += [recorded.exact, recorded.abstract, recorded.truth, recorded.waypoint]
         missing = str(max(steps + 1 - len(set(d)) for d in per_topic))
+        late = f"{behind:.1f}"
         start = time.monotonic()
         write_report(bag, run_dir / f"{world}-report")
         report_s = f"{time.monotonic() - start:.1f}"
     return {
         "instance": f"{world} `{spec}`",
         "recorder": "MCAP" if record else "none",
+        "recorder behind s": late,
         "steps missing from the bag": missing,
         "report s": report_s,
         "strategy nodes": len(result.strategy),
@@ -149,6 +172,8 @@ def run(
         "steps/s": f"{(steps - 1) / span:.0f}",
         "decide median ms": f"{statistics.median(decide):.2f}",
         "decide p99 ms": f"{percentile(decide, 0.99):.2f}",
+        "evidence median ms": f"{statistics.median(evidence):.2f}",
+        "evidence p99 ms": f"{percentile(evidence, 0.99):.2f}",
         "round trip median ms": f"{statistics.median(trip):.2f}",
         "round trip p99 ms": f"{percentile(trip, 0.99):.2f}",
     }
@@ -178,10 +203,14 @@ def main() -> int:
         f"{platform.machine()}, Python {platform.python_version()}, {time.strftime('%Y-%m-%d')}.",
         "",
         "Lockstep over Fast DDS on loopback, evasive target; `decide` is the executor's",
-        "own time per step, `round trip` the simulator's status of step k to the",
+        "own time per step (a complete pair to the decision), `evidence` the same from",
+        "the message that completed the pair (the pairing included; not measured before",
+        "`evidence_us` existed), `round trip` the simulator's status of step k to the",
         "executor's status of step k as both arrive at the watching process. With the",
-        "recorder: the largest number of steps any per-step topic lacks in the bag, and",
-        "the time `report` takes on the bag (frames, GIF, plot, summary).",
+        "recorder: how long after the run's last step it had written every per-step",
+        "topic's messages (at most 30 s), the largest number of steps any per-step topic",
+        "then lacks in the bag, and the time `report` takes on the bag (frames, GIF,",
+        "plot, summary).",
         "",
         "| " + " | ".join(keys) + " |",
         "|" + "---|" * len(keys),

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -16,7 +17,17 @@ from surveillance_synth.formats.world_file import World, load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.loop import synthesize
 
-WORLDS = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
+ROOT = Path(__file__).resolve().parents[1]
+WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"
+
+
+def example_map() -> Any:
+    """``scripts/example_map.py`` as a module: a flat's Nav2 map and overlay, written anew."""
+    spec = importlib.util.spec_from_file_location("example_map", ROOT / "scripts/example_map.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 @dataclass
@@ -31,9 +42,12 @@ class Synthesized:
     depth: int | None = None
 
 
-def synthesize_to(world_name: str, spec: str, partition: str | None, out: Path) -> Synthesized:
-    """Solve ``spec`` on a bundled world; write the strategy or the ``solve --json`` object."""
-    path = WORLDS / f"{world_name}.yaml"
+def synthesize_to(
+    world_name: str | Path, spec: str, partition: str | None, out: Path
+) -> Synthesized:
+    """Solve ``spec`` on a bundled world (or a world file); write the strategy or the
+    ``solve --json`` object."""
+    path = world_name if isinstance(world_name, Path) else WORLDS / f"{world_name}.yaml"
     world = load_world(path)
     game = world.to_game()
     q: Partition | None = world.partitions[partition] if partition else None

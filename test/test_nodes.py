@@ -308,7 +308,7 @@ DOCUMENTED_KEYS = {
         "step", "node", "agent", "waypoint", "exact_size", "exact_unknown", "abstract_size",
         "exact_in_abstract", "threshold", "holds:p5", "guarantee", "resynced", "resyncs",
         "recovery", "resolves", "recovery_jobs", "recovery_busy", "decide_us",
-        "foreign_sources", *(f"fault:{f}" for f in FAULTS),
+        "evidence_us", "foreign_sources", *(f"fault:{f}" for f in FAULTS),
     },
     "recorder_node": {
         *(f"publishers:/{t}" for t in topics.ALL_TOPICS),

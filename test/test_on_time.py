@@ -9,23 +9,30 @@ the logic (:mod:`surveillance_synth.runtime.timed_steps`) is tested in process.
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import pytest
 from closed_loop import WORLDS
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 
-from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_grid_cells
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.drone import Drone, Flight
+from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch
+from surveillance_sim.recording.bag import read_bag
+from surveillance_sim.report.frames import render_frame
+from surveillance_sim.report.palette import AGENT, PALETTE
+from surveillance_sim.report.run import load_run
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.loop import synthesize
@@ -189,3 +196,88 @@ def test_a_continuous_run_keeps_the_guarantee_on_time(
         assert int(last[f"visits:{atom}"]) >= 2, (atom, last[f"visits:{atom}"])
     stop_cleanly(executor)
     stop_cleanly(sim)
+
+
+def test_a_continuous_run_is_recorded_and_reported_with_positions(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+    node_env: dict[str, str],
+) -> None:
+    """A continuous run in a real bag, read back as the report reads it: one frame per
+    decision with its beliefs, the drone's flown positions (not only cells) drawn as a
+    trail, and the report's summary of the run's spec."""
+    world = staying_world(tmp_path)
+    w = load_world(world)
+    result = synthesize(w.to_game(), parse_spec("G p5"))
+    assert result.strategy is not None
+    strategy = tmp_path / "s.json"
+    result.strategy.write(strategy)
+    statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
+    bag = tmp_path / "bag"
+    watch = RecorderWatch(probe.node)
+    recorder = launch("surveillance_sim", "recorder_node", ros_args=["-p", f"bag:={bag}"])
+    probe.wait_for(
+        lambda: watch.started(["recorder_node"]), 30.0, what="the recorder", watch=[recorder]
+    )
+    executor = launch(
+        "surveillance_synth",
+        "executor_node",
+        ros_args=[
+            "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
+            "-p", "use_sim_time:=true", "-p", "target_max_speed:=0.2",
+            "-p", "detection_timeout:=0.3",
+        ],
+    )  # fmt: skip
+    # the sim starts once the recorder hears the executor's topics: no decision unheard
+    probe.wait_for(
+        lambda: watch.hears(["recorder_node"], EXECUTOR_TOPICS),
+        30.0,
+        what="the recorder to hear the executor",
+        watch=[recorder, executor],
+    )
+    sim = launch(
+        "surveillance_sim",
+        "sim_node",
+        ros_args=[
+            "-p", f"world:={world}", "-p", "mode:=continuous", "-p", "policy:=evasive",
+            "-p", "real_time_factor:=3.0", "-p", "target_speed_mps:=0.2", "-p", "seed:=3",
+        ],
+    )  # fmt: skip
+    probe.wait_for(
+        lambda: len(statuses) >= 25, 120.0, what="25 decisions", watch=[sim, executor, recorder]
+    )
+    stop_cleanly(recorder)  # first: it drains what is on its way while the others publish
+    stop_cleanly(executor)
+    stop_cleanly(sim)
+
+    run = load_run(read_bag(bag))
+    assert run.continuous and len(run.executor) >= 25
+    decided = sorted(run.executor)
+    for step in decided[1:]:
+        v = run.executor[step]
+        assert len(run.exact[step]) == int(v["exact_size"]), (step, v)
+        assert v["holds:p5"] == "True" and int(v["fault:step_too_slow"]) == 0, v
+        assert run.agent[step] == int(v["agent"]) and step in run.truth
+    g = run.geometry
+    centres = {g.centre(c) for c in range(g.rows * g.cols)}
+    flown = [(x, y) for _, x, y in run.agent_path]
+    assert len(flown) > 5 * len(decided)  # poses at their rate, not one a decision
+    assert any(p not in centres for p in flown)  # positions between the cells' centres
+    moved = next(
+        k for k in decided if len({g.cell_at(*p) for p in run.between(run.agent_path, k)}) > 1
+    )
+    with_trail = np.asarray(render_frame(run, moved))
+    run.agent_path.clear()
+    without = np.asarray(render_frame(run, moved))
+    agent = PALETTE.index(AGENT)
+    assert (with_trail == agent).sum() > (without == agent).sum()
+
+    out = tmp_path / "report"
+    report = run_report([str(bag), "--out", str(out)], node_env)
+    assert report.returncode == 0, report.stderr
+    frames = sorted((out / "frames").glob("step_*.png"))
+    assert len(frames) == len(decided)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["decisions"] == len([k for k in decided if k > 0])
+    assert summary["G p5"] is True and summary["spec_held"] is True and summary["faults"] == 0

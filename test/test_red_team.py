@@ -12,7 +12,14 @@ import time
 from collections.abc import Callable
 
 import pytest
-from closed_loop import Synthesized, run_closed_loop, sim_args, start_executor, synthesize_to
+from closed_loop import (
+    Synthesized,
+    example_map,
+    run_closed_loop,
+    sim_args,
+    start_executor,
+    synthesize_to,
+)
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from std_srvs.srv import Trigger
@@ -23,14 +30,22 @@ from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.observer import RunObserver
+from surveillance_synth.formats.nav2_map import import_map
+from surveillance_synth.formats.world_dump import dump_world
 
 
 @pytest.fixture(scope="module")
 def solved(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Synthesized]:
     out = tmp_path_factory.mktemp("red_team")
+    # a user's own map: the example flat's Nav2 map imported at 0.5 m (82 cells, K* = 7)
+    map_yaml, overlay = example_map().write_example(out / "maps")
+    flat, _ = import_map(map_yaml, overlay, 0.5)
+    flat_path = out / "flat.yaml"
+    flat_path.write_text(dump_world(flat))
     return {
         "p5": synthesize_to("paper5x5", "G p5", None, out / "p5.json"),
         "case1": synthesize_to("case1", "GF p1 & GF goal", "p7", out / "case1.json"),
+        "flat": synthesize_to(flat_path, "G p10", None, out / "flat.json"),
     }
 
 
@@ -201,20 +216,25 @@ def test_pre_empted_forged_evidence_breaks_no_guarantee_the_status_claims(
             assert v["exact_in_abstract"] == "True" and v["holds:p5"] == "True", (k, v)
 
 
-@pytest.mark.parametrize("policy", ["random", "evasive"])
+@pytest.mark.parametrize(
+    ("instance", "policy"), [("p5", "random"), ("p5", "evasive"), ("flat", "random")]
+)
 def test_an_executor_joining_late_searches_and_gets_back_on_its_strategy(
     launch: Callable[..., NodeProcess],
     probe: TopicProbe,
     solved: dict[str, Synthesized],
+    instance: str,
     policy: str,
 ) -> None:
-    """An executor started 30 steps into a G p5 run (the first one killed): the target may
-    be anywhere. It never holds in place: it searches (moves that look where the target
-    may be) while its way back is computed in a thread, answers every step meanwhile, and
-    is back on a strategy node soon after it first sees the target."""
-    s = solved["p5"]
+    """An executor started 30 steps into a run (the first one killed), of G p5 on the
+    paper's grid or of G p10 on an imported Nav2 map: the target may be anywhere. It never
+    holds in place: it searches (moves that look where the target may be) while its way
+    back is computed in a thread, answers every step meanwhile, and is back on a strategy
+    node soon after it first sees the target."""
+    s = solved[instance]
+    placed = ["-p", f"world:={s.world_path}"]  # its geometry (an imported map's is its own)
     obs = RunObserver(probe.node)
-    first = start_executor(launch, probe, s.path)
+    first = start_executor(launch, probe, s.path, placed)
     sim = launch(
         "surveillance_sim",
         "sim_node",
@@ -226,7 +246,7 @@ def test_an_executor_joining_late_searches_and_gets_back_on_its_strategy(
     probe.wait_for(lambda: obs.last_step >= 30, 60.0, what="step 30", watch=[sim])
     joined = obs.last_step
     # a lost decision's waypoint waits for its recovery jobs, under the simulator's timeout
-    second = start_executor(launch, probe, s.path, ["-p", "recovery_wait:=0.2"])
+    second = start_executor(launch, probe, s.path, [*placed, "-p", "recovery_wait:=0.2"])
     probe.wait_for(
         lambda: sum(int(v["step"]) > joined for v in obs.executor_log) >= 60,
         90.0,

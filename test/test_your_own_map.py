@@ -12,7 +12,6 @@ into a report.
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -23,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 from bag_readers import read_mcap
-from closed_loop import run_closed_loop
+from closed_loop import example_map, run_closed_loop
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from PIL import Image
@@ -41,18 +40,10 @@ STEPS = 25
 CELL = 0.5
 
 
-def _example_map() -> object:
-    spec = importlib.util.spec_from_file_location("example_map", ROOT / "scripts/example_map.py")
-    assert spec is not None and spec.loader is not None
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
 @pytest.fixture
 def flat(tmp_path: Path) -> tuple[Any, Path, Path]:
     """The example map module, and its map YAML and overlay written into ``tmp_path``."""
-    example: Any = _example_map()
+    example: Any = example_map()
     map_yaml, overlay = example.write_example(tmp_path / "maps")
     return example, map_yaml, overlay
 

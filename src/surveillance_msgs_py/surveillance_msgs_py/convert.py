@@ -31,7 +31,8 @@ IN_BELIEF = 100
 UNKNOWN = -1
 
 
-def _check_frame(frame_id: str, frame: str = FRAME) -> None:
+def check_frame(frame_id: str, frame: str = FRAME) -> None:
+    """:class:`MessageError` unless a message's ``frame_id`` is ``frame``."""
     if frame_id != frame:
         raise MessageError(f"header.frame_id: expected '{frame}', got '{frame_id}'")
 
@@ -48,7 +49,7 @@ def pose_msg(geometry: GridGeometry, cell: int, step: int) -> PoseStamped:
 
 def pose_cell(geometry: GridGeometry, msg: PoseStamped) -> tuple[int, int]:
     """``(step, cell)`` of a pose message."""
-    _check_frame(msg.header.frame_id, geometry.frame)
+    check_frame(msg.header.frame_id, geometry.frame)
     step = stamp_step(msg.header.stamp)
     p = msg.pose.position
     return step, geometry.cell_at(p.x, p.y, "pose.position")
@@ -69,7 +70,7 @@ def detection_msg(geometry: GridGeometry, step: int, cell: int | None) -> PointS
 
 def detection_cell(geometry: GridGeometry, msg: PointStamped) -> tuple[int, int | None]:
     """``(step, cell)`` of a detection; the cell is ``None`` for "target not seen"."""
-    _check_frame(msg.header.frame_id, geometry.frame)
+    check_frame(msg.header.frame_id, geometry.frame)
     step = stamp_step(msg.header.stamp)
     p = msg.point
     if math.isnan(p.x) and math.isnan(p.y) and math.isnan(p.z):
@@ -94,7 +95,7 @@ def _grid(geometry: GridGeometry, values: np.ndarray, step: int) -> OccupancyGri
 
 
 def _cells_of(msg: OccupancyGrid, frame: str = FRAME) -> tuple[GridGeometry, np.ndarray]:
-    _check_frame(msg.header.frame_id, frame)
+    check_frame(msg.header.frame_id, frame)
     rows, cols = int(msg.info.height), int(msg.info.width)
     if rows < 1 or cols < 1:
         raise MessageError("info: expected a non-empty grid")
@@ -163,6 +164,7 @@ __all__ = [
     "belief_cells",
     "belief_grid_cells",
     "belief_msg",
+    "check_frame",
     "detection_cell",
     "detection_msg",
     "map_from_msg",

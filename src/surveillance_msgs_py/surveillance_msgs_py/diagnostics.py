@@ -15,6 +15,7 @@ from __future__ import annotations
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
+from surveillance_msgs_py.qos import quiet_publisher
 from surveillance_msgs_py.status import status_level
 
 #: The conventional topic (absolute: not remapped into a node's namespace).
@@ -26,7 +27,7 @@ class Diagnostics:
 
     def __init__(self, node: Node, period: float = 1.0) -> None:
         self.node = node
-        self.pub = node.create_publisher(DiagnosticArray, TOPIC, 10)
+        self.pub = quiet_publisher(node, DiagnosticArray, TOPIC, 10)
         self.status: DiagnosticStatus | None = None
         self._sent_level: int | None = None
         self.timer = node.create_timer(period, self.flush)

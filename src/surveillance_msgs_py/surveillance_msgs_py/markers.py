@@ -1,7 +1,8 @@
 """RViz markers of a run: ``visualization_msgs/MarkerArray`` on ``surveillance/markers``.
 
-One array a step, in the grid's frame and stamped with the step (see :mod:`.grid`). Each
-kind of marker has its own namespace, so a display can show or hide it:
+One array a step (sent at a display's pace: :class:`MarkerStream`), in the grid's frame
+and stamped with the step (see :mod:`.grid`). Each kind of marker has its own
+namespace, so a display can show or hide it:
 
 - ``agent``: a blue sphere at the agent's cell;
 - ``seen``: a red sphere where the target was seen this step (deleted when not seen);
@@ -18,7 +19,8 @@ Building them is plain Python over message types; the nodes only publish.
 from __future__ import annotations
 
 import colorsys
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
+from typing import Any
 
 from builtin_interfaces.msg import Duration
 from geometry_msgs.msg import Point
@@ -26,6 +28,7 @@ from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
 from surveillance_msgs_py.grid import GridGeometry, step_stamp
+from surveillance_msgs_py.param_table import Param
 
 AGENT = ColorRGBA(r=0.1, g=0.3, b=0.9, a=1.0)
 SEEN = ColorRGBA(r=0.9, g=0.1, b=0.1, a=1.0)
@@ -34,6 +37,15 @@ WAYPOINT = ColorRGBA(r=0.1, g=0.3, b=0.9, a=0.9)
 BELIEF = ColorRGBA(r=1.0, g=0.55, b=0.0, a=0.6)
 LABEL = ColorRGBA(r=0.1, g=0.7, b=0.2, a=0.5)
 INK = ColorRGBA(r=0.0, g=0.0, b=0.0, a=1.0)
+
+#: The parameter of every node that publishes markers (:class:`MarkerStream`).
+MARKERS_RATE = Param(
+    "markers_rate_hz",
+    10.0,
+    "Marker arrays a second on surveillance/markers (the latest step's); 0: every step.",
+    0.0,
+    1000.0,
+)
 
 
 def _marker(geometry: GridGeometry, step: int, ns: str, kind: int, scale: float) -> Marker:
@@ -159,3 +171,34 @@ def truth_markers(geometry: GridGeometry, step: int, target: int) -> MarkerArray
     out = MarkerArray()
     out.markers.append(sphere(geometry, step, "target_truth", target, TRUTH))
     return out
+
+
+class MarkerStream:
+    """Markers at a display's pace: the latest, built and published ``rate_hz`` times a second.
+
+    A run in lockstep decides hundreds of steps a second; RViz draws tens of frames. The
+    node offers each step's markers as a builder and the stream's timer builds and
+    publishes only the latest one, so a skipped step costs nothing and the last step is
+    always drawn (at most one period late). ``rate_hz`` 0 publishes every offer at once.
+    """
+
+    def __init__(self, node: Any, publisher: Any, rate_hz: float) -> None:
+        self.publisher = publisher
+        self._pending: Callable[[], Iterable[MarkerArray]] | None = None
+        self.timer = node.create_timer(1.0 / rate_hz, self.flush) if rate_hz > 0 else None
+        #: arrays published so far (a builder may publish several at once)
+        self.published = 0
+
+    def offer(self, build: Callable[[], Iterable[MarkerArray]]) -> None:
+        """The markers of the latest step, as a builder called when they go out."""
+        self._pending = build
+        if self.timer is None:
+            self.flush()
+
+    def flush(self) -> None:
+        """Build and publish the pending markers, if any."""
+        build, self._pending = self._pending, None
+        if build is not None:
+            for array in build():
+                self.publisher.publish(array)
+                self.published += 1

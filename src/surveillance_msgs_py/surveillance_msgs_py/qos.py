@@ -8,7 +8,10 @@ depth one.
 """
 
 from collections.abc import Sequence
+from typing import Any
 
+from rclpy.event_handler import PublisherEventCallbacks
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 STEP = QoSProfile(
@@ -83,4 +86,21 @@ def shared_by_all(
         depth=1 if is_latched else depth,
         reliability=ReliabilityPolicy.RELIABLE if is_reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if is_latched else DurabilityPolicy.VOLATILE,
+    )
+
+
+def quiet_publisher(node: Node, msg_type: type, topic: str, profile: QoSProfile | int) -> Any:
+    """A publisher without rclpy's default QoS-event handlers (incompatible QoS and type).
+
+    Each handler is a waitable that every turn of the executor adds to its wait set and
+    asks whether it is ready: two a publisher, most of a lockstep node's overhead beside
+    publishing itself (the simulator and executor publish eight topics each, hundreds of
+    times a second). An incompatible subscriber is still reported on its own side (rclpy
+    and rclcpp both warn there by default), which is where it can be fixed.
+    """
+    return node.create_publisher(
+        msg_type,
+        topic,
+        profile,
+        event_callbacks=PublisherEventCallbacks(use_default_callbacks=False),
     )

@@ -130,8 +130,8 @@ class Continuous:
         node.pub_truth.publish(truth)
         if run.time - self._status_at >= 1.0 / STATUS_RATE_HZ:
             self._status_at = run.time
-            if node.pub_markers is not None:
-                node.pub_markers.publish(restamp(truth_markers(g, 0, cells[target]), now))
+            if node.markers is not None:
+                node.markers.offer(lambda: [restamp(truth_markers(g, 0, cells[target]), now)])
             self.publish_status()
         if self.duration and run.time >= self.duration:
             self.done = True

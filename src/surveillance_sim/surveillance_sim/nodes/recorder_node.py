@@ -48,6 +48,7 @@ from surveillance_msgs_py import exit_status, qos, topics
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.params import check_numbers, float_param, str_array_param, str_param
+from surveillance_msgs_py.queued import queued
 from surveillance_msgs_py.status import ERROR, OK, to_status
 from surveillance_sim.recording.bag import STORAGES, BagError, BagWriter, make_qos
 
@@ -59,6 +60,8 @@ WRITE_ERRORS = (OSError, sqlite3.Error)
 
 #: Seconds between the recorder's status messages.
 STATUS_PERIOD = 0.25
+#: Messages a topic's callback takes from its queue at most (then the other topics' turn).
+DRAIN_BATCH = 256
 
 
 def message_class(msgtype: str) -> type:
@@ -195,22 +198,28 @@ class RecorderNode(Node):
             self.skipped[topic] = str(exc)
             return
 
-        def take(data: bytes, info: dict[str, Any]) -> None:
-            received = int(info.get("received_timestamp") or 0) or time.time_ns()
-            self.last_sent = int(info.get("source_timestamp") or 0) or received
-            if self.failure:
-                self.dropped += 1
-                return
-            try:
-                if not self.writer.has_topic(topic):
-                    publishers = self.get_publishers_info_by_topic(topic)
-                    self.writer.add_topic(topic, msgtype, offered_qos(publishers))
-                self.writer.write(topic, data, received)
-            except WRITE_ERRORS as exc:
-                self._fail(exc)
+        def take(first: bytes, first_info: dict[str, Any]) -> None:
+            # the rest of the queue in this callback: one wait set for a burst
+            for data, info in queued(sub, cls, first, first_info, limit=DRAIN_BATCH):
+                self._write(topic, msgtype, data, info)
 
         # rclpy passes the message info to a callback of two arguments
-        self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
+        sub = self.create_subscription(cls, topic, cast(Any, take), profile, raw=True)
+
+    def _write(self, topic: str, msgtype: str, data: bytes, info: dict[str, Any]) -> None:
+        """One serialized message into the bag, at its reception time."""
+        received = int(info.get("received_timestamp") or 0) or time.time_ns()
+        self.last_sent = int(info.get("source_timestamp") or 0) or received
+        if self.failure:
+            self.dropped += 1
+            return
+        try:
+            if not self.writer.has_topic(topic):
+                publishers = self.get_publishers_info_by_topic(topic)
+                self.writer.add_topic(topic, msgtype, offered_qos(publishers))
+            self.writer.write(topic, data, received)
+        except WRITE_ERRORS as exc:
+            self._fail(exc)
 
     def _fail(self, exc: Exception) -> None:
         """The bag cannot be written (ENOSPC, EIO...): close it with what is on disk, stop."""

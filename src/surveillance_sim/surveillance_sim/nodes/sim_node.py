@@ -34,7 +34,7 @@ from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
-from surveillance_msgs_py.markers import truth_markers
+from surveillance_msgs_py.markers import MARKERS_RATE, MarkerStream, truth_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
@@ -69,6 +69,7 @@ PARAMS = (
     Param("rate_hz", 10.0, "Steps per second in rate mode.", 0.1, 1000.0),
     Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
     Param("truth_marker", True, "Publish the target's true cell on surveillance/markers."),
+    MARKERS_RATE,
     Param(
         "executor",
         "executor_node",
@@ -146,15 +147,19 @@ class SimNode(Node):
             ready=self._subscribed,
         )
 
-        self.pub_map = self.create_publisher(OccupancyGrid, topics.MAP, qos.LATCHED)
+        self.pub_map = qos.quiet_publisher(self, OccupancyGrid, topics.MAP, qos.LATCHED)
         # simulated time: /clock is each step's stamp, so use_sim_time nodes and tools agree
-        self.pub_clock = self.create_publisher(Clock, topics.CLOCK, qos.CLOCK)
-        self.pub_pose = self.create_publisher(PoseStamped, topics.AGENT_POSE, qos.STEP)
-        self.pub_det = self.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
-        self.pub_truth = self.create_publisher(PoseStamped, topics.TARGET_TRUTH, qos.STEP)
-        self.pub_status = self.create_publisher(DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
-        self.pub_markers = (
-            self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
+        self.pub_clock = qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK)
+        self.pub_pose = qos.quiet_publisher(self, PoseStamped, topics.AGENT_POSE, qos.STEP)
+        self.pub_det = qos.quiet_publisher(self, PointStamped, topics.DETECTION, qos.STEP)
+        self.pub_truth = qos.quiet_publisher(self, PoseStamped, topics.TARGET_TRUTH, qos.STEP)
+        self.pub_status = qos.quiet_publisher(self, DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
+        self.markers = (
+            MarkerStream(
+                self,
+                qos.quiet_publisher(self, MarkerArray, topics.MARKERS, qos.STEP),
+                float(values["markers_rate_hz"]),
+            )
             if bool(values["truth_marker"])
             else None
         )
@@ -197,8 +202,9 @@ class SimNode(Node):
         )
         self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
         self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
-        if self.pub_markers is not None:
-            self.pub_markers.publish(truth_markers(g, r.step, cell[r.target]))
+        if self.markers is not None:
+            step, target = r.step, cell[r.target]
+            self.markers.offer(lambda: [truth_markers(g, step, target)])
         seen = None if r.seen is None else cell[r.seen]
         self.pub_det.publish(detection_msg(g, r.step, seen))
         self._publish_status(message)

@@ -155,6 +155,13 @@ class FrameLayout:
         row, col = divmod(cell, self.geometry.cols)
         return self.grid_top + row * self.cell_px, self.grid_left + col * self.cell_px
 
+    def pixel(self, x: float, y: float) -> tuple[float, float]:
+        """The ``(x, y)`` pixel of a position in the map frame (for drawing lines)."""
+        g = self.geometry
+        col = (x - g.origin[0]) / g.cell_size
+        up = (y - g.origin[1]) / g.cell_size
+        return self.grid_left + col * self.cell_px, self.grid_top + (g.rows - up) * self.cell_px
+
     def shade_pixel(self, cell: int) -> tuple[int, int]:
         """A pixel of ``cell`` that shows its shading (no line, marker or edge on it)."""
         y, x = self.cell_box(cell)
@@ -322,6 +329,8 @@ class FramePainter:
         if abstract:
             self._edges(img, abstract)
         words = caption_words(step, len(exact), len(abstract))
+        if step in run.decided_at:  # on time: seconds since the first decision
+            words.append(f"{run.decided_at[step] - min(run.decided_at.values()):.1f} s")
         for i, line in enumerate(wrap(words, lay.width - 2 * MARGIN)[: lay.caption_lines]):
             y, x = MARGIN + i * LINE_PX, MARGIN
             for word in line:
@@ -340,6 +349,14 @@ class FramePainter:
             _marker(draw, lay.cell_box(seen), px, "target")
         elif lay.truth and hidden is not None:
             _marker(draw, lay.cell_box(hidden), px, "truth")
+        if run.continuous:
+            # on time: where the drone (and, with --truth, the target) flew since the
+            # decision before, as positions
+            trails = [(run.agent_path, AGENT)] + ([(run.target_path, TARGET)] if lay.truth else [])
+            for path, colour in trails:
+                points = [lay.pixel(x, y) for x, y in run.between(path, step)]
+                if len(points) > 1:
+                    draw.line(points, fill=_IX[colour], width=max(1, px // 8))
         return out
 
     def _edges(self, img: np.ndarray, abstract: frozenset[int]) -> None:

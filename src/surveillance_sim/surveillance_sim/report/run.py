@@ -7,6 +7,8 @@ complete recording of a run is refused (:class:`~surveillance_sim.recording.bag.
 
 from __future__ import annotations
 
+import bisect
+import math
 import re
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -15,10 +17,20 @@ from typing import Any
 import numpy as np
 
 from surveillance_msgs_py import topics
-from surveillance_msgs_py.convert import belief_cells, detection_cell, map_from_msg, pose_cell
+from surveillance_msgs_py.convert import (
+    belief_cells,
+    belief_grid_cells,
+    check_frame,
+    detection_cell,
+    map_from_msg,
+    pose_cell,
+)
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_sim.recording.bag import Bag, BagError, BagMessage
 from surveillance_synth.formats.errors import exception_line
+
+#: ``(seconds, x, y)``: where a pose was, when it was received.
+Position = tuple[float, float, float]
 
 
 @dataclass
@@ -36,6 +48,29 @@ class Run:
     sim: dict[int, dict[str, str]] = field(default_factory=dict)
     executor: dict[int, dict[str, str]] = field(default_factory=dict)
     synthesis: dict[str, str] | None = None
+    #: on time (``clock:=time``): the decisions' receive times, and the positions the
+    #: agent's and the target's poses went through, as ``(seconds, x, y)`` in the map
+    #: frame; frame k draws what happened since decision k-1
+    decided_at: dict[int, float] = field(default_factory=dict)
+    agent_path: list[Position] = field(default_factory=list)
+    target_path: list[Position] = field(default_factory=list)
+
+    @property
+    def continuous(self) -> bool:
+        """Whether the run was on time (a drone's poses), not in lockstep steps."""
+        return bool(self.decided_at)
+
+    def between(
+        self, path: list[tuple[float, float, float]], step: int
+    ) -> list[tuple[float, float]]:
+        """The positions of ``path`` from decision ``step - 1`` to decision ``step``."""
+        end = self.decided_at.get(step)
+        if end is None:
+            return []
+        start = self.decided_at.get(step - 1, end - 1e9)
+        lo = bisect.bisect_left(path, (start,))
+        hi = bisect.bisect_right(path, (end, math.inf, math.inf))
+        return [(x, y) for _, x, y in path[max(0, lo - 1) : hi]]
 
     @property
     def steps(self) -> list[int]:
@@ -133,6 +168,9 @@ def load_run(bag: Bag) -> Run:
         geometry, obstacles = map_from_msg(_decode(bag, maps[-1]), frame=None)
         run = Run(geometry, obstacles)
 
+        if _key_values(_decode(bag, statuses[0]), stepped=False).get("mode") == "continuous":
+            return _load_on_time(bag, run)
+
         def status(msg: Any) -> tuple[int, dict[str, str]]:
             values = _key_values(msg)
             return int(values["step"]), values
@@ -158,6 +196,79 @@ def load_run(bag: Bag) -> Run:
     except (MessageError, KeyError, ValueError) as exc:
         raise BagError(f"{bag.path}: {current}: {exc}") from exc
     return run
+
+
+def _load_on_time(bag: Bag, run: Run) -> Run:
+    """A run on time: one frame per decision of the executor (its ``step``).
+
+    Nothing there is stamped with a step: the decisions are ordered by the bag's
+    receive times, and each gets the beliefs published just before its status, the
+    simulator's last status, the target's cell of its last true pose and the cell of
+    the last detection since the decision before. Poses are kept as positions.
+    """
+    current = topics.EXECUTOR_STATUS
+    try:
+        g = run.geometry
+        decisions: list[tuple[int, int]] = []  # (receive time ns, step)
+        for m in _messages(bag, current):
+            values = _key_values(_decode(bag, m))
+            step = int(values["step"])
+            run.executor[step] = values
+            run.decided_at[step] = m.timestamp / 1e9
+            decisions.append((m.timestamp, step))
+            if values.get("agent", ""):
+                run.agent[step] = int(values["agent"])
+            if values.get("waypoint", ""):
+                run.waypoint[step] = int(values["waypoint"])
+        if not decisions:
+            raise BagError(f"{bag.path}: no message on {current}: the executor decided nothing")
+        times = [t for t, _ in decisions]
+
+        def decision_at(t: int, *, before: bool) -> int | None:
+            """The decision a message received at ``t`` belongs to (the next, or the last)."""
+            i = bisect.bisect_left(times, t) if before else bisect.bisect_right(times, t) - 1
+            return decisions[i][1] if 0 <= i < len(decisions) else None
+
+        for current, into in (
+            (topics.BELIEF_EXACT, run.exact),
+            (topics.BELIEF_ABSTRACT, run.abstract),
+        ):
+            for m in _messages(bag, current):
+                at = decision_at(m.timestamp, before=True)
+                if at is not None:
+                    into[at] = belief_grid_cells(_decode(bag, m), g.frame)
+        current = topics.SIM_STATUS
+        sims = [
+            (m.timestamp, _key_values(_decode(bag, m), stepped=False))
+            for m in _messages(bag, current)
+        ]
+        sim_times = [t for t, _ in sims]
+        for t, step in decisions:
+            i = max(0, bisect.bisect_right(sim_times, t) - 1)
+            run.sim[step] = {**sims[i][1], "step": str(step)}
+        for current, path in (
+            (topics.AGENT_POSE, run.agent_path),
+            (topics.TARGET_TRUTH, run.target_path),
+        ):
+            for m in _messages(bag, current):
+                msg = _decode(bag, m)
+                check_frame(msg.header.frame_id, g.frame)
+                p = msg.pose.position
+                path.append((m.timestamp / 1e9, float(p.x), float(p.y)))
+        for step in run.decided_at:
+            here = run.between(run.target_path, step)
+            if here:
+                run.truth[step] = g.cell_at(*here[-1], "target truth")
+            run.seen[step] = None
+        current = topics.DETECTION
+        for m in _messages(bag, current):
+            at = decision_at(m.timestamp, before=True)
+            p = _decode(bag, m).point
+            if at is not None and math.isfinite(p.x):
+                run.seen[at] = g.cell_at(float(p.x), float(p.y), "point")
+        return run
+    except (MessageError, KeyError, ValueError, AttributeError) as exc:
+        raise BagError(f"{bag.path}: {current}: {exc}") from exc
 
 
 def _key_values(msg: Any, *, stepped: bool = True) -> dict[str, str]:

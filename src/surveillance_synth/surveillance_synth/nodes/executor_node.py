@@ -23,7 +23,6 @@ from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
-from rclpy.exceptions import InvalidHandle
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
@@ -40,10 +39,11 @@ from surveillance_msgs_py.convert import (
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import GridGeometry, MessageError
-from surveillance_msgs_py.markers import layout_markers, step_markers
+from surveillance_msgs_py.markers import MARKERS_RATE, MarkerStream, layout_markers, step_markers
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
+from surveillance_msgs_py.queued import queued
 from surveillance_msgs_py.robot import restamp
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.formats.errors import InputError
@@ -77,8 +77,10 @@ RECENT = 256
 AGAIN_PERIOD = 0.02
 #: Steps whose detection is kept for the markers' sighting.
 SEEN_KEPT = 64
-#: The partition and label markers go out at the first decision and every this many
-#: steps (they do not change, and on a large map they are the markers' whole cost).
+#: Seconds between looks at a held waypoint's recovery jobs.
+HOLD_POLL = 0.005
+#: The partition and label markers go out with the first markers and every this many
+#: arrays after (they do not change, and on a large map they are the markers' whole cost).
 LAYOUT_EVERY = 50
 
 
@@ -138,6 +140,7 @@ PARAMS = (
         0.0,
         600.0,
     ),
+    MARKERS_RATE,
 )
 
 
@@ -164,7 +167,10 @@ class ExecutorNode(Node):
         self.synthesis = BackgroundRecovery()  # strategies from the belief: seconds
         self.recovery_wait = float(values["recovery_wait"])
         self._held: tuple[PoseStamped, float] | None = None
-        self.create_timer(0.005, self._release_held)
+        # runs only while a waypoint is held (a timer always on woke the node 200 times
+        # a second: a lockstep run's largest cost after publishing)
+        self.hold_timer = self.create_timer(HOLD_POLL, self._release_held)
+        self.hold_timer.cancel()
         self.pairing = StepPairing(self.runner, max_gap=self.max_gap, pending_limit=PENDING_LIMIT)
         game = self.runner.game
         self.cells = game.grid_cells()
@@ -187,11 +193,19 @@ class ExecutorNode(Node):
         self.buchi_visits: Counter[str] = Counter()
         self.last: Decision | None = None
 
-        self.pub_waypoint = self.create_publisher(PoseStamped, topics.WAYPOINT, qos.STEP)
-        self.pub_exact = self.create_publisher(OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
-        self.pub_abstract = self.create_publisher(OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP)
-        self.pub_status = self.create_publisher(DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP)
-        self.pub_markers = self.create_publisher(MarkerArray, topics.MARKERS, qos.STEP)
+        self.pub_waypoint = qos.quiet_publisher(self, PoseStamped, topics.WAYPOINT, qos.STEP)
+        self.pub_exact = qos.quiet_publisher(self, OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
+        self.pub_abstract = qos.quiet_publisher(
+            self, OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP
+        )
+        self.pub_status = qos.quiet_publisher(
+            self, DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP
+        )
+        self.markers = MarkerStream(
+            self,
+            qos.quiet_publisher(self, MarkerArray, topics.MARKERS, qos.STEP),
+            float(values["markers_rate_hz"]),
+        )
         strategy = self.runner.strategy
         self.blocks = [
             [self.cells[t] for t in bitset.members(b)] for b in strategy.partition.blocks
@@ -200,7 +214,7 @@ class ExecutorNode(Node):
             name: [self.cells[a] for a in sorted(locs)] for name, locs in game.agent_labels.items()
         }
         self._seen_at: dict[int, int | None] = {}
-        self._layout_at: int | None = None
+        self._layout_in = 0  # marker arrays until the layout goes out again
         self.diagnostics = Diagnostics(self)
         self.map_topic = self.create_subscription(
             OccupancyGrid, topics.MAP, self._on_map, qos.LATCHED
@@ -266,8 +280,8 @@ class ExecutorNode(Node):
     def _on_detection(self, data: bytes) -> None:
         self._take(self.sub_detection, data, PointStamped, pose=False)
 
-    def _take(self, sub: Subscription, data: bytes, msg_type: type, *, pose: bool) -> None:
-        """Take ``data``, then what else is queued on ``sub`` (at most :data:`DRAIN_BATCH`).
+    def _take(self, sub: Subscription, first: bytes, msg_type: type, *, pose: bool) -> None:
+        """Take ``first``, then what else is queued on ``sub`` (at most :data:`DRAIN_BATCH`).
 
         Taking the queue in one callback skips the executor's cost per message, and a
         message whose bytes repeat one of the last :data:`RECENT` is dropped before it
@@ -276,21 +290,13 @@ class ExecutorNode(Node):
         """
         what = "pose" if pose else "detection"
         recent, dropped = self._recent, 0
-        try:
-            with sub.handle:
-                for _ in range(DRAIN_BATCH):
-                    # exact repeats of a past step are dropped here; the step to come and a
-                    # repeated step 0 (answered again) go on to the pairing
-                    if data in recent and _passed(data, self.pairing.last_step):
-                        dropped += 1
-                    else:
-                        self._fresh(data, msg_type, pose=pose)
-                    got = sub.handle.take_message(msg_type, True)
-                    if got is None:
-                        break
-                    data = got[0]
-        except InvalidHandle:  # destroyed at shutdown: nothing more to take
-            pass
+        for data, _ in queued(sub, msg_type, first, limit=DRAIN_BATCH):
+            # exact repeats of a past step are dropped here; the step to come and a
+            # repeated step 0 (answered again) go on to the pairing
+            if data in recent and _passed(data, self.pairing.last_step):
+                dropped += 1
+            else:
+                self._fresh(data, msg_type, pose=pose)
         self.counts[f"dropped_repeated_{what}"] += dropped
 
     def _fresh(self, data: bytes, msg_type: type, *, pose: bool) -> None:
@@ -343,7 +349,10 @@ class ExecutorNode(Node):
                     continue
                 self._again_at = now
             self.publish_decision(
-                answer.decision, again=answer.again, decide_s=time.perf_counter() - start
+                answer.decision,
+                again=answer.again,
+                decide_s=answer.seconds,
+                evidence_s=time.perf_counter() - start,
             )
 
     # -- output ---------------------------------------------------------------------
@@ -353,6 +362,7 @@ class ExecutorNode(Node):
         *,
         again: bool = False,
         decide_s: float = 0.0,
+        evidence_s: float = 0.0,
         stamp: Time | None = None,
         extra: dict[str, Any] | None = None,
     ) -> None:
@@ -373,39 +383,20 @@ class ExecutorNode(Node):
                 # lost, in lockstep: the simulator waits for this waypoint, so it waits
                 # for the recovery jobs (for the state it leads to), at most recovery_wait
                 self._held = (waypoint, time.monotonic() + self.recovery_wait)
+                self.hold_timer.reset()
             else:
                 self.pub_waypoint.publish(waypoint)
         exact = [cells[t] for t in bitset.members(d.exact)]
         abstract = [] if d.abstract is None else [cells[t] for t in bitset.members(d.abstract)]
         seen = self._seen_at.get(d.step) if stamp is None else _seen_cell(d, cells, ex)
-        out: list[tuple[Any, Any]] = [
+        for pub, msg in (
             (self.pub_exact, belief_msg(g, self.obstacles, exact, d.step)),
             (self.pub_abstract, belief_msg(g, self.obstacles, abstract, d.step)),
-            (
-                self.pub_markers,
-                step_markers(
-                    g,
-                    d.step,
-                    agent=cells[d.agent],
-                    waypoint=cells[d.waypoint],
-                    seen=seen,
-                    belief=exact,
-                    text=_sizes(extra),
-                ),
-            ),
-        ]
-        if d.step % LAYOUT_EVERY == 0 or self._layout_at is None:
-            self._layout_at = d.step
-            out.append(
-                (
-                    self.pub_markers,
-                    layout_markers(g, d.step, blocks=self.blocks, labels=self.labels),
-                )
-            )
-        for pub, msg in out:
+        ):
             if stamp is not None:
                 restamp(msg, stamp)
             pub.publish(msg)
+        self.markers.offer(lambda: self._marker_arrays(d, exact, seen, _sizes(extra), stamp))
         values: dict[str, Any] = {
             "step": d.step,
             "node": "" if d.node is None else d.node,
@@ -425,6 +416,7 @@ class ExecutorNode(Node):
             "recovery_jobs": self.recovery.jobs + self.synthesis.jobs,
             "recovery_busy": self.recovery.busy or self.synthesis.busy,
             "decide_us": round(decide_s * 1e6),
+            "evidence_us": round(evidence_s * 1e6),
         }
         for atom in (*ex.spec.safety, *ex.spec.buchi):
             holds = ex.holds(atom, d)
@@ -469,6 +461,33 @@ class ExecutorNode(Node):
             if not self.synthesis.busy:
                 self.synthesis.ask(lambda: ex.prepare(*wanted, synthesis=True))
 
+    def _marker_arrays(
+        self, d: Decision, exact: list[int], seen: int | None, text: str, stamp: Time | None
+    ) -> list[MarkerArray]:
+        """A decision's markers (and now and then the layout's), when they go out."""
+        g = self.geometry
+        assert g is not None
+        cells = self.cells
+        arrays = [
+            step_markers(
+                g,
+                d.step,
+                agent=cells[d.agent],
+                waypoint=cells[d.waypoint],
+                seen=seen,
+                belief=exact,
+                text=text,
+            )
+        ]
+        if self._layout_in == 0:
+            self._layout_in = LAYOUT_EVERY
+            arrays.append(layout_markers(g, d.step, blocks=self.blocks, labels=self.labels))
+        self._layout_in -= 1
+        if stamp is not None:
+            for array in arrays:
+                restamp(array, stamp)
+        return arrays
+
     def _release_held(self) -> None:
         """Publish a held waypoint once its recovery jobs answered, or its time is up."""
         if self._held is None:
@@ -478,6 +497,7 @@ class ExecutorNode(Node):
         if busy and time.monotonic() < deadline:
             return
         self._held = None
+        self.hold_timer.cancel()
         self.pub_waypoint.publish(waypoint)
 
     def take_recovery(self) -> None:

@@ -294,7 +294,9 @@ class OnTime:
                 self.stream.reset()  # a new goal at once; the stream goes on from it
             latency = time.perf_counter() - start
             self._latency.append(latency)
-            self.node.publish_decision(d, stamp=stamp, decide_s=latency, extra=self._values(timed))
+            self.node.publish_decision(
+                d, stamp=stamp, decide_s=latency, evidence_s=latency, extra=self._values(timed)
+            )
 
     def _stream(self) -> None:
         """Re-publish the goal with a fresh stamp: a flight controller's setpoint stream."""

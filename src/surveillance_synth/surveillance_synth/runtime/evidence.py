@@ -38,6 +38,7 @@ Everything is counted in :attr:`StepPairing.counts` (the node reports them); the
 from __future__ import annotations
 
 import logging
+import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
@@ -64,10 +65,14 @@ HISTORY = 256
 
 @dataclass
 class Answer:
-    """A decision to publish; ``again`` for a repeated answer to a repeated step 0."""
+    """A decision to publish; ``again`` for a repeated answer to a repeated step 0.
+
+    ``seconds`` is the decision's own time (the complete pair to the decision).
+    """
 
     decision: Decision
     again: bool = False
+    seconds: float = 0.0
 
 
 @dataclass
@@ -336,7 +341,9 @@ class StepPairing:
                     pose = likely
                     break
             others = [(p, t) for p in poses for t in seens if (p, t) != (pose, seen)]
+        start = time.perf_counter()
         decision = self.executor.observe(step, pose, seen, others=others)
+        seconds = time.perf_counter() - start
         if decision is None:
             return None
         self._history[step] = _Record(
@@ -345,7 +352,7 @@ class StepPairing:
         while len(self._history) > HISTORY:
             self._history.popitem(last=False)
         self.last = decision
-        return Answer(decision)
+        return Answer(decision, seconds=seconds)
 
     def _drain(self) -> list[Answer]:
         out: list[Answer] = []

@@ -144,7 +144,8 @@ class Executor:
         self._prepared: list[Prepared] = []
         self._before = (self.agent, self.exact)
         self._decisions = 0
-        self._last_seen = [-1] * self.game.n_target
+        #: the decision count when the agent last decided from each location it visited
+        self._last_at: dict[int, int] = {}
 
     def state(self) -> tuple[object, ...]:
         """Where the executor is (node, beliefs, the strategy it runs), for :meth:`restore`."""
@@ -320,7 +321,7 @@ class Executor:
             if move is not None:
                 planned = (move, self._plan_kind)
             else:
-                searched = search_move(self.game, self.model, agent, self.exact, self._last_seen)
+                searched = search_move(self.game, self.model, agent, self.exact, self._last_seen())
                 planned = (searched, "search")
         elif self.node is None:
             planned = self.recovery(agent, self.exact)
@@ -341,13 +342,25 @@ class Executor:
         self.agent = waypoint
         self.lost_steps = self.lost_steps + 1 if self.node is None else 0
         self._decisions += 1
-        for t in bitset.members(self.model.visible[agent]):
-            self._last_seen[t] = self._decisions
+        self._last_at[agent] = self._decisions
         lost = self.node is None and recovery not in ("safe", "unsafe")
         self.wanted = (waypoint, self.exact) if self.deferred and (lost or found) else None
         return Decision(
             step, agent, waypoint, self.node, self.exact, abstract, faults, resynced, recovery
         )
+
+    def _last_seen(self) -> list[int]:
+        """The decision count when each target location was last in view (-1: never).
+
+        Kept as the last decision from each agent location and spread over their views
+        only when a search asks (a lost agent): a loop over the view at every step cost
+        the running executor half its decision time.
+        """
+        seen = [-1] * self.game.n_target
+        for a, when in sorted(self._last_at.items(), key=lambda item: item[1]):
+            for t in bitset.members(self.model.visible[a]):
+                seen[t] = when
+        return seen
 
     # -- recovery elsewhere (a thread) --------------------------------------------------
     def prepare(self, after: int, belief: int, *, synthesis: bool = False) -> Prepared:
