@@ -50,6 +50,69 @@ def staying_world(tmp_path: Path) -> Path:
     return path
 
 
+def start_on_time(
+    launch: Callable[..., NodeProcess],
+    world: Path,
+    strategy: Path,
+    *,
+    policy: str = "evasive",
+    seed: int = 5,
+    target_speed: float = 0.2,
+    sim: tuple[str, ...] = (),
+    executor_first: Callable[[NodeProcess], None] | None = None,
+) -> tuple[NodeProcess, NodeProcess]:
+    """The simulator in continuous mode (3x real time) and the executor on its clock.
+
+    ``executor_first`` is called with the executor before the simulator starts (to wait
+    for a recorder to hear it); otherwise the simulator starts first.
+    """
+    sim_args = [
+        "-p", f"world:={world}", "-p", "mode:=continuous", "-p", f"policy:={policy}",
+        "-p", "goal_cells:=[0]", "-p", "real_time_factor:=3.0",
+        "-p", f"target_speed_mps:={target_speed}", "-p", f"seed:={seed}", *sim,
+    ]  # fmt: skip
+    executor_args = [
+        "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
+        "-p", "use_sim_time:=true", "-p", f"target_max_speed:={target_speed}",
+        "-p", "detection_timeout:=0.3",
+    ]  # fmt: skip
+    if executor_first is None:
+        sim_node = launch("surveillance_sim", "sim_node", ros_args=sim_args)
+        executor = launch("surveillance_synth", "executor_node", ros_args=executor_args)
+    else:
+        executor = launch("surveillance_synth", "executor_node", ros_args=executor_args)
+        executor_first(executor)
+        sim_node = launch("surveillance_sim", "sim_node", ros_args=sim_args)
+    return sim_node, executor
+
+
+def truth_in_beliefs(
+    decisions: list[tuple[DiagnosticStatus, OccupancyGrid]],
+    truth: list[PoseStamped],
+    g: GridGeometry,
+) -> int:
+    """Check the true target is in each exact belief at the instants its observation is
+    of (a sighting: its stamp; a silence: some detector sample since the arrival);
+    returns how many decisions could be checked (truth heard from before them)."""
+    heard_from = stamp_seconds(truth[0].header.stamp)  # truth sent before that was not heard
+    checked = 0
+    for status, belief in decisions[1:]:
+        v = from_status(status)
+        cells = belief_grid_cells(belief)
+        assert len(cells) == int(v["exact_size"])
+        since, at = float(v["observed_since"]), float(v["observed_at"])
+        if since < heard_from:
+            continue
+        checked += 1
+        here = [
+            g.cell_at(m.pose.position.x, m.pose.position.y)
+            for m in truth
+            if since - 1e-3 <= stamp_seconds(m.header.stamp) <= at + 1e-3
+        ]
+        assert here and set(here) & cells, (v, here, sorted(cells))
+    return checked
+
+
 def test_a_wall_clock_drone_with_odometry_is_driven_and_streamed_setpoints(
     launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
 ) -> None:
@@ -139,25 +202,7 @@ def test_a_continuous_run_keeps_the_guarantee_on_time(
     statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
     beliefs = probe.subscribe(topics.BELIEF_EXACT, OccupancyGrid, qos.STEP)
     truth = probe.subscribe(topics.TARGET_TRUTH, PoseStamped, qos.STEP)
-    sim = launch(
-        "surveillance_sim",
-        "sim_node",
-        ros_args=[
-            "-p", f"world:={world}", "-p", "mode:=continuous", "-p", f"policy:={policy}",
-            "-p", "goal_cells:=[0]", "-p", "real_time_factor:=3.0",
-            "-p", "target_speed_mps:=0.2", "-p", "seed:=5",
-        ],
-    )  # fmt: skip
-    executor = launch(
-        "surveillance_synth",
-        "executor_node",
-        ros_args=[
-            "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
-            "-p", "use_sim_time:=true", "-p", "target_max_speed:=0.2",
-            "-p", "detection_timeout:=0.3",
-        ],
-    )  # fmt: skip
-
+    sim, executor = start_on_time(launch, world, strategy, policy=policy)
     probe.wait_for(
         lambda: min(len(statuses), len(beliefs)) >= 30,
         120.0,
@@ -167,9 +212,7 @@ def test_a_continuous_run_keeps_the_guarantee_on_time(
     g = GridGeometry(w.grid.rows, w.grid.cols, 1.0)
     decisions = list(zip(statuses, beliefs, strict=False))  # one of each a decision, in order
     assert len(decisions) >= 30
-    heard_from = stamp_seconds(truth[0].header.stamp)  # truth sent before that was not heard
-    checked = 0
-    for status, belief in decisions[1:]:
+    for status, _ in decisions[1:]:
         v = from_status(status)
         assert v["guarantee"] == "True" and v["exact_in_abstract"] == "True", v
         bad = {k: n for k, n in v.items() if k.startswith(("fault:", "input:")) and int(n)}
@@ -177,19 +220,7 @@ def test_a_continuous_run_keeps_the_guarantee_on_time(
         broken = [a for a in safety if v[f"holds:{a}"] != "True"]
         assert not broken, (broken, v["step"], v["exact_size"], v["exact_unknown"])
         assert int(v["target_steps"]) == 1 and float(v["time_margin_s"]) > 0, v
-        cells = belief_grid_cells(belief)
-        assert len(cells) == int(v["exact_size"])
-        # a sighting is of its stamp; a silence of some detector sample since the arrival
-        since, at = float(v["observed_since"]), float(v["observed_at"])
-        if since < heard_from:
-            continue
-        checked += 1
-        here = [
-            g.cell_at(m.pose.position.x, m.pose.position.y)
-            for m in truth
-            if since - 1e-3 <= stamp_seconds(m.header.stamp) <= at + 1e-3
-        ]
-        assert here and set(here) & cells, (v, here, sorted(cells))
+    checked = truth_in_beliefs(decisions, truth, g)
     assert checked >= 20
     last = from_status(decisions[-1][0])
     for atom in parsed.buchi:  # GF: visited again and again
@@ -220,30 +251,17 @@ def test_a_continuous_run_is_recorded_and_reported_with_positions(
     probe.wait_for(
         lambda: watch.started(["recorder_node"]), 30.0, what="the recorder", watch=[recorder]
     )
-    executor = launch(
-        "surveillance_synth",
-        "executor_node",
-        ros_args=[
-            "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
-            "-p", "use_sim_time:=true", "-p", "target_max_speed:=0.2",
-            "-p", "detection_timeout:=0.3",
-        ],
-    )  # fmt: skip
-    # the sim starts once the recorder hears the executor's topics: no decision unheard
-    probe.wait_for(
-        lambda: watch.hears(["recorder_node"], EXECUTOR_TOPICS),
-        30.0,
-        what="the recorder to hear the executor",
-        watch=[recorder, executor],
-    )
-    sim = launch(
-        "surveillance_sim",
-        "sim_node",
-        ros_args=[
-            "-p", f"world:={world}", "-p", "mode:=continuous", "-p", "policy:=evasive",
-            "-p", "real_time_factor:=3.0", "-p", "target_speed_mps:=0.2", "-p", "seed:=3",
-        ],
-    )  # fmt: skip
+
+    def heard(executor: NodeProcess) -> None:
+        # the sim starts once the recorder hears the executor's topics: no decision unheard
+        probe.wait_for(
+            lambda: watch.hears(["recorder_node"], EXECUTOR_TOPICS),
+            30.0,
+            what="the recorder to hear the executor",
+            watch=[recorder, executor],
+        )
+
+    sim, executor = start_on_time(launch, world, strategy, seed=3, executor_first=heard)
     probe.wait_for(
         lambda: len(statuses) >= 25, 120.0, what="25 decisions", watch=[sim, executor, recorder]
     )
@@ -254,11 +272,13 @@ def test_a_continuous_run_is_recorded_and_reported_with_positions(
     run = load_run(read_bag(bag))
     assert run.continuous and len(run.executor) >= 25
     decided = sorted(run.executor)
+    truth_from = run.target_path[0][0]  # the recorder may hear the simulator's truth late
     for step in decided[1:]:
         v = run.executor[step]
         assert len(run.exact[step]) == int(v["exact_size"]), (step, v)
         assert v["holds:p5"] == "True" and int(v["fault:step_too_slow"]) == 0, v
-        assert run.agent[step] == int(v["agent"]) and step in run.truth
+        assert run.agent[step] == int(v["agent"])
+        assert step in run.truth or run.decided_at[step] < truth_from, step
     g = run.geometry
     centres = {g.centre(c) for c in range(g.rows * g.cols)}
     flown = [(x, y) for _, x, y in run.agent_path]
@@ -281,3 +301,54 @@ def test_a_continuous_run_is_recorded_and_reported_with_positions(
     summary = json.loads((out / "summary.json").read_text())
     assert summary["decisions"] == len([k for k in decided if k > 0])
     assert summary["G p5"] is True and summary["spec_held"] is True and summary["faults"] == 0
+
+
+def test_a_drone_too_slow_for_the_game_widens_its_belief_and_claims_nothing(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    tmp_path: Path,
+) -> None:
+    """The same closed loop with a drone too slow for the game's time assumption (1 m
+    cells, a target of 0.5 m/s: a step may take 2 s; the drone needs about 4 s): every
+    such step is counted as ``step_too_slow``, its status claims no guarantee, the belief
+    time allows is no smaller than the game's, and the widened exact belief still holds
+    the true target."""
+    world = staying_world(tmp_path)
+    w = load_world(world)
+    result = synthesize(w.to_game(), parse_spec("G p5"))
+    assert result.strategy is not None
+    strategy = tmp_path / "s.json"
+    result.strategy.write(strategy)
+    statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
+    beliefs = probe.subscribe(topics.BELIEF_EXACT, OccupancyGrid, qos.STEP)
+    truth = probe.subscribe(topics.TARGET_TRUTH, PoseStamped, qos.STEP)
+    sim, executor = start_on_time(
+        launch,
+        world,
+        strategy,
+        policy="random",
+        seed=2,
+        target_speed=0.5,
+        sim=("-p", "drone_max_speed:=0.3"),
+    )
+    probe.wait_for(
+        lambda: min(len(statuses), len(beliefs)) >= 12,
+        180.0,
+        what="12 decisions",
+        watch=[sim, executor],
+    )
+    decisions = list(zip(statuses, beliefs, strict=False))
+    slow = 0
+    for status, _ in decisions[1:]:
+        v = from_status(status)
+        assert int(v["belief_allowed"]) >= int(v["belief_assumed"]), v
+        if int(v["target_steps"]) > 1:  # this step took longer than the game allows
+            slow += 1
+            assert v["guarantee"] == "False" and float(v["time_margin_s"]) < 0, v
+    assert slow >= 3
+    last = from_status(decisions[-1][0])
+    assert int(last["fault:step_too_slow"]) >= slow
+    g = GridGeometry(w.grid.rows, w.grid.cols, 1.0)
+    assert truth_in_beliefs(decisions, truth, g) >= 6
+    stop_cleanly(executor)
+    stop_cleanly(sim)

@@ -147,6 +147,23 @@ class SimNode(Node):
             ready=self._subscribed,
         )
 
+        self._create_io(values)
+        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
+        self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
+        self.continuous: continuous_mode.Continuous | None = None
+        if mode == "continuous":
+            self.continuous = continuous_mode.Continuous(self, values, policy)
+        else:
+            period = 1.0 / self.rate_hz if mode == "rate" else self.timeout
+            self.timer = self.create_timer(period, self._on_timer)
+            self._act(self.stepper.start())
+        self.get_logger().info(
+            f"{world.grid.name}: {mode} mode, policy {self.policy_name}, "
+            f"{len(self.cells)} free cells, following {self.executor_name or 'any publisher'}"
+        )
+
+    def _create_io(self, values: dict[str, Any]) -> None:
+        """The topics: map, /clock, each step's messages, markers, waypoints, watches."""
         self.pub_map = qos.quiet_publisher(self, OccupancyGrid, topics.MAP, qos.LATCHED)
         # simulated time: /clock is each step's stamp, so use_sim_time nodes and tools agree
         self.pub_clock = qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK)
@@ -169,19 +186,6 @@ class SimNode(Node):
         # another simulator (or anyone) publishing this one's per-step topics: named
         self.rival_watch = PublisherWatch(
             self, [topics.AGENT_POSE, topics.DETECTION, topics.TARGET_TRUTH], [self.get_name()]
-        )
-        self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
-        self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        self.continuous: continuous_mode.Continuous | None = None
-        if mode == "continuous":
-            self.continuous = continuous_mode.Continuous(self, values, policy)
-        else:
-            period = 1.0 / self.rate_hz if mode == "rate" else self.timeout
-            self.timer = self.create_timer(period, self._on_timer)
-            self._act(self.stepper.start())
-        self.get_logger().info(
-            f"{world.grid.name}: {mode} mode, policy {self.policy_name}, "
-            f"{len(self.cells)} free cells, following {self.executor_name or 'any publisher'}"
         )
 
     def _goal_locations(self, cells: list[int]) -> list[int]:

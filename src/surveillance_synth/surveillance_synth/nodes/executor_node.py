@@ -175,37 +175,12 @@ class ExecutorNode(Node):
         game = self.runner.game
         self.cells = game.grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
-        self.geometry: GridGeometry | None = None
-        self.obstacles: frozenset[int] = frozenset()
-        world = load_world(values)
-        #: the game's target speed in cells a step (the world's; else read off the moves)
-        self.target_speed_cells = world.grid.target_speed if world is not None else None
-        if world is not None:
-            if not world.to_game().same_as(game):
-                raise InputError(f"world: {values['world']} is not the strategy's game")
-            self.geometry = world_geometry(world, self.frame)
-            self.obstacles = world.grid.obstacles
-        cell = float(values["cell_size"]) or 1.0
-        self.expected = (
-            (self.geometry.cell_size, self.geometry.origin) if self.geometry else (cell, (0.0, 0.0))
-        )
+        self._place(values)
         self.counts: Counter[str] = Counter()
         self.buchi_visits: Counter[str] = Counter()
         self.last: Decision | None = None
 
-        self.pub_waypoint = qos.quiet_publisher(self, PoseStamped, topics.WAYPOINT, qos.STEP)
-        self.pub_exact = qos.quiet_publisher(self, OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
-        self.pub_abstract = qos.quiet_publisher(
-            self, OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP
-        )
-        self.pub_status = qos.quiet_publisher(
-            self, DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP
-        )
-        self.markers = MarkerStream(
-            self,
-            qos.quiet_publisher(self, MarkerArray, topics.MARKERS, qos.STEP),
-            float(values["markers_rate_hz"]),
-        )
+        self._create_publishers(values)
         strategy = self.runner.strategy
         self.blocks = [
             [self.cells[t] for t in bitset.members(b)] for b in strategy.partition.blocks
@@ -238,6 +213,39 @@ class ExecutorNode(Node):
         )
         self.get_logger().info(
             f"strategy {path}: {len(self.runner.strategy)} nodes, spec {self.runner.spec.text}"
+        )
+
+    def _place(self, values: dict[str, Any]) -> None:
+        """The geometry: the world's when given, else the map's when it comes."""
+        self.geometry: GridGeometry | None = None
+        self.obstacles: frozenset[int] = frozenset()
+        world = load_world(values)
+        #: the game's target speed in cells a step (the world's; else read off the moves)
+        self.target_speed_cells = world.grid.target_speed if world is not None else None
+        if world is not None:
+            if not world.to_game().same_as(self.runner.game):
+                raise InputError(f"world: {values['world']} is not the strategy's game")
+            self.geometry = world_geometry(world, self.frame)
+            self.obstacles = world.grid.obstacles
+        cell = float(values["cell_size"]) or 1.0
+        self.expected = (
+            (self.geometry.cell_size, self.geometry.origin) if self.geometry else (cell, (0.0, 0.0))
+        )
+
+    def _create_publishers(self, values: dict[str, Any]) -> None:
+        """The per-decision outputs (lockstep waypoints, beliefs, status, markers)."""
+        self.pub_waypoint = qos.quiet_publisher(self, PoseStamped, topics.WAYPOINT, qos.STEP)
+        self.pub_exact = qos.quiet_publisher(self, OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
+        self.pub_abstract = qos.quiet_publisher(
+            self, OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP
+        )
+        self.pub_status = qos.quiet_publisher(
+            self, DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP
+        )
+        self.markers = MarkerStream(
+            self,
+            qos.quiet_publisher(self, MarkerArray, topics.MARKERS, qos.STEP),
+            float(values["markers_rate_hz"]),
         )
 
     # -- input ----------------------------------------------------------------------
@@ -374,21 +382,12 @@ class ExecutorNode(Node):
         """
         g = self.geometry
         assert g is not None
-        ex = self.runner
         cells = self.cells
         if stamp is None:
-            self._release_held()
-            waypoint = pose_msg(g, cells[d.waypoint], d.step)
-            if ex.wanted is not None and self.recovery_wait > 0 and not again:
-                # lost, in lockstep: the simulator waits for this waypoint, so it waits
-                # for the recovery jobs (for the state it leads to), at most recovery_wait
-                self._held = (waypoint, time.monotonic() + self.recovery_wait)
-                self.hold_timer.reset()
-            else:
-                self.pub_waypoint.publish(waypoint)
+            self._send_waypoint(d, again=again)
         exact = [cells[t] for t in bitset.members(d.exact)]
         abstract = [] if d.abstract is None else [cells[t] for t in bitset.members(d.abstract)]
-        seen = self._seen_at.get(d.step) if stamp is None else _seen_cell(d, cells, ex)
+        seen = self._seen_at.get(d.step) if stamp is None else _seen_cell(d, cells, self.runner)
         for pub, msg in (
             (self.pub_exact, belief_msg(g, self.obstacles, exact, d.step)),
             (self.pub_abstract, belief_msg(g, self.obstacles, abstract, d.step)),
@@ -397,6 +396,36 @@ class ExecutorNode(Node):
                 restamp(msg, stamp)
             pub.publish(msg)
         self.markers.offer(lambda: self._marker_arrays(d, exact, seen, _sizes(extra), stamp))
+        others = self.source_watch.others()
+        values = self._status_values(d, again=again, decide_s=decide_s, evidence_s=evidence_s)
+        values["foreign_sources"] = " ".join(others)
+        values.update(extra or {})
+        level, message = self._status_level(d, values, others)
+        status = to_status(self.get_name(), values, level=level, message=message)
+        self.pub_status.publish(status)
+        self.diagnostics.update(status)
+        self.last = d
+        self._ask_recovery()
+
+    def _send_waypoint(self, d: Decision, *, again: bool) -> None:
+        """Lockstep: the waypoint for the step, or held for the recovery jobs when lost."""
+        g = self.geometry
+        assert g is not None
+        self._release_held()
+        waypoint = pose_msg(g, self.cells[d.waypoint], d.step)
+        if self.runner.wanted is not None and self.recovery_wait > 0 and not again:
+            # lost, in lockstep: the simulator waits for this waypoint, so it waits for
+            # the recovery jobs (for the state it leads to), at most recovery_wait
+            self._held = (waypoint, time.monotonic() + self.recovery_wait)
+            self.hold_timer.reset()
+        else:
+            self.pub_waypoint.publish(waypoint)
+
+    def _status_values(
+        self, d: Decision, *, again: bool, decide_s: float, evidence_s: float
+    ) -> dict[str, Any]:
+        """The status keys of a decision (README, "Status keys"); counts a GF visit."""
+        ex, cells = self.runner, self.cells
         values: dict[str, Any] = {
             "step": d.step,
             "node": "" if d.node is None else d.node,
@@ -429,9 +458,13 @@ class ExecutorNode(Node):
             values[f"fault:{fault}"] = ex.faults[fault]
         for key, n in sorted((self.counts + self.pairing.counts).items()):
             values[f"{'info' if key in INFO else 'input'}:{key}"] = n
-        others = self.source_watch.others()
-        values["foreign_sources"] = " ".join(others)
-        values.update(extra or {})
+        return values
+
+    def _status_level(
+        self, d: Decision, values: dict[str, Any], others: list[str]
+    ) -> tuple[int, str]:
+        """The status's level and message: faults, lost, recovered, refused input, strangers."""
+        ex = self.runner
         message = ", ".join(d.faults)
         if d.node is None:
             message = ", ".join([*d.faults, "lost: no strategy node covers the exact belief"])
@@ -450,10 +483,11 @@ class ExecutorNode(Node):
         if "belief_escaped" in d.faults or broken:
             level = ERROR
             message = ", ".join([message, *(f"G {a} violated" for a in broken)]).strip(", ")
-        status = to_status(self.get_name(), values, level=level, message=message)
-        self.pub_status.publish(status)
-        self.diagnostics.update(status)
-        self.last = d
+        return level, message
+
+    def _ask_recovery(self) -> None:
+        """Lost (or a search found the target): ask the idle recovery jobs for the way back."""
+        ex = self.runner
         wanted = ex.wanted
         if wanted is not None:
             if not self.recovery.busy:
