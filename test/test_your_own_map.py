@@ -202,3 +202,34 @@ def test_the_nodes_take_the_map_and_its_overlay_directly(
     for step in range(steps + 1):
         assert obs.executor[step]["holds:p30"] == "True"
         assert obs.executor[step]["fault:belief_escaped"] == "0"
+
+
+def test_kstar_under_a_limit_keeps_the_bracket_it_proved(
+    node_env: dict[str, str], tmp_path: Path, flat: tuple[Any, Path, Path]
+) -> None:
+    """Issue 20: ``kstar`` stopped by ``--max-states`` on a user's map answers with what it
+    settled (exit 3): ``k_upper`` with its strategy written and verified, ``k_lower``, and
+    the least K of the run without a limit lies between them."""
+    _, map_yaml, overlay = flat
+    world = tmp_path / "flat.yaml"
+    done = _cli(node_env, "import-map", map_yaml, "--overlay", overlay, "--cell", CELL, "-o", world)
+    assert done.returncode == 0, done.stderr
+    whole = _cli(node_env, "kstar", world, "--json")
+    assert whole.returncode == 0, whole.stderr
+    k_star = json.loads(whole.stdout)["k_star"]
+    strategy = tmp_path / "upper.json"
+    cut = _cli(
+        node_env, "kstar", world, "--json", "--max-states", "10000", "--strategy-out", strategy
+    )
+    assert cut.returncode == 3, cut.stderr
+    assert cut.stderr.count("\n") == 1 and "--max-states 10000" in cut.stderr
+    answer = json.loads(cut.stdout)
+    assert answer["k_star"] is None and "--max-states" in answer["limit"]
+    upper, lower = answer["k_upper"], answer["k_lower"]
+    assert upper is not None and lower <= k_star <= upper, (lower, k_star, upper)
+    assert answer["strategy"]["k"] == upper and answer["strategy"]["verified"] is True
+    assert answer["checks"] and all(c["realizable"] for c in answer["checks"] if c["k"] >= upper)
+    verdict = _cli(node_env, "verify", world, strategy, "--spec", f"G p{upper}")
+    assert verdict.returncode == 0, verdict.stdout
+    text = _cli(node_env, "kstar", world, "--max-states", "10000")
+    assert text.returncode == 3 and f"K* in [{lower}, {upper}]" in text.stdout, text.stdout

@@ -9,10 +9,16 @@ with the refinement loop, and proves the answer both ways: a strategy at K, chec
 concrete counterexample) at K-1, checked by
 :func:`~surveillance_synth.check.verify.verify_counterexample`; with no K up to |L_t| the
 answer is None, proved by the counterexample at |L_t|.
+
+An answer always comes back: when a check runs out of time or states, the bisection
+stops and what it settled is kept, ``k_lower`` (one more than the largest K with a
+counterexample, 1 if none) and ``k_upper`` (the smallest K with a strategy), each with
+its proof checked; K* lies in ``[k_lower, k_upper]``.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -22,7 +28,9 @@ from surveillance_synth.check.verify import Verdict, verify_counterexample, veri
 from surveillance_synth.formats.errors import SpecError
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec, parse_spec
-from surveillance_synth.refinement.loop import Result, synthesize
+from surveillance_synth.refinement.loop import Result, RoundLimitError, synthesize
+
+log = logging.getLogger(__name__)
 
 #: The placeholder of K in a specification form.
 PLACEHOLDER = "{K}"
@@ -70,13 +78,20 @@ class Check:
 
 @dataclass
 class LeastK:
-    """The least K of a form, with the checks made and the two proofs."""
+    """The least K of a form, with the checks made and the two proofs.
+
+    After a limit (``limit`` says which, in which check), ``k_star`` is None unless the
+    bracket closed, and ``at``/``below`` are the proofs of ``k_upper``/``k_lower``.
+    """
 
     form: str
     k_star: int | None
     checks: list[Check] = field(default_factory=list)
-    at: Check | None = None  # the strategy at K*
+    at: Check | None = None  # the strategy at K* (at k_upper after a limit)
     below: Check | None = None  # the counterexample at K*-1 (or at |L_t| when no K works)
+    k_lower: int = 1
+    k_upper: int | None = None
+    limit: str | None = None
 
     @property
     def proved(self) -> bool:
@@ -89,6 +104,9 @@ class LeastK:
         return {
             "form": self.form,
             "k_star": self.k_star,
+            "k_lower": self.k_lower,
+            "k_upper": self.k_upper,
+            "limit": self.limit,
             "proved": self.proved,
             "strategy": None if self.at is None else self.at.to_json(),
             "counterexample": None if self.below is None else self.below.to_json(),
@@ -102,14 +120,16 @@ def least_k(
     form: str,
     *,
     time_limit: float | None = None,
+    max_states: int | None = None,
     started: float | None = None,
     partition: Partition | None = None,
 ) -> LeastK:
     """The least K for which ``form`` is realizable, by bisection, proved both ways.
 
-    Raises :class:`~surveillance_synth.refinement.loop.RoundLimitError` when ``time_limit``
-    (seconds from ``started``) runs out in a check. Every check starts from
-    ``partition`` (the default partition when None).
+    ``time_limit`` (seconds from ``started``, for all the checks) and ``max_states``
+    (belief states of any one game) bound the work; when a check runs out, the answer
+    keeps the bracket settled so far (:class:`LeastK`, ``limit`` set). Every check
+    starts from ``partition`` (the default partition when None).
     """
     started = time.perf_counter() if started is None else started
     spec_at(form, 1)  # the form is checked before any work
@@ -119,22 +139,41 @@ def least_k(
         if k not in done:
             t0 = time.perf_counter()
             spec = spec_at(form, k)
-            result = synthesize(game, spec, partition, time_limit=time_limit, started=started)
+            log.info("K=%d: checking %s", k, spec.text)
+            result = synthesize(
+                game, spec, partition, time_limit=time_limit, max_states=max_states, started=started
+            )
             done[k] = Check(k, spec.text, result, time.perf_counter() - t0)
+            verdict = "realizable" if result.realizable else "unrealizable"
+            log.info("K=%d: %s (%.2f s)", k, verdict, done[k].seconds)
         return done[k]
 
     lo, hi = 1, game.n_target
-    top = check(hi)
-    if not top.result.realizable:
-        answer = LeastK(form, None, below=top)
-    else:
+    limit: str | None = None
+    try:
+        if not check(hi).result.realizable:
+            lo = hi + 1  # no K works
         while lo < hi:  # invariant: realizable at hi; unrealizable below lo
             mid = (lo + hi) // 2
             if check(mid).result.realizable:
                 hi = mid
             else:
                 lo = mid + 1
-        answer = LeastK(form, hi, at=check(hi), below=check(hi - 1) if hi > 1 else None)
+    except RoundLimitError as exc:
+        limit = str(exc)
+        log.info("stopped by a limit: %s; K* is in [%d, %s]", limit, lo, hi)
+    upper = min((k for k, c in done.items() if c.result.realizable), default=None)
+    lower = 1 + max((k for k, c in done.items() if not c.result.realizable), default=0)
+    closed = upper is not None and lower == upper
+    answer = LeastK(
+        form,
+        upper if closed else None,
+        at=None if upper is None else done[upper],
+        below=done.get(lower - 1),
+        k_lower=lower,
+        k_upper=upper,
+        limit=limit,
+    )
     answer.checks = [done[k] for k in sorted(done)]
     for c, prove in ((answer.at, _prove_strategy), (answer.below, _prove_counterexample)):
         if c is not None:

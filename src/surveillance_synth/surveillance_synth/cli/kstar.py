@@ -2,7 +2,9 @@
 
 Bisection over K with the refinement loop (:mod:`surveillance_synth.check.kstar`); the
 strategy at K* and the counterexample at K*-1 are checked by ``verify``'s code. Exit 0
-when proved, 1 if a proof failed its check, 3 for the time limit.
+when proved, 1 if a proof failed its check, 3 for a limit (time or states): then the
+answer is the bracket settled so far, ``k_lower`` and ``k_upper``, with their proofs
+checked and written where asked.
 """
 
 from __future__ import annotations
@@ -37,6 +39,11 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
     verb.add_argument("--json", action="store_true", help="print one JSON object")
     verb.add_argument("--time-limit", type=float, help="give up after this many seconds")
     verb.add_argument(
+        "--max-states",
+        type=int,
+        help="give up when a game of a check would have more belief states than this",
+    )
+    verb.add_argument(
         "--partition",
         help="initial partition of every check: a JSON file, or a partition of the world file",
     )
@@ -48,12 +55,11 @@ def run(args: argparse.Namespace) -> int:
     from surveillance_synth.check.kstar import least_k, spec_at
     from surveillance_synth.cli.options import map_options
     from surveillance_synth.formats.loaders import load_any, load_partition
-    from surveillance_synth.refinement.loop import RoundLimitError
 
     started = time.perf_counter()  # the solve's clock (imports excluded, as before)
 
     spec_at(args.spec_form, 1)
-    check_positive(args, "time_limit")
+    check_positive(args, "time_limit", "max_states")
     inputs = (args.game, args.overlay, Path(args.partition) if args.partition else None)
     for option, path in (
         ("--strategy-out", args.strategy_out),
@@ -64,21 +70,23 @@ def run(args: argparse.Namespace) -> int:
     game, world = load_any(args.game, map_options(args))
     spec_at(args.spec_form, 1).check_labels(game)
     partition = load_partition(args.partition, game, world) if args.partition else None
-    try:
-        answer = least_k(
-            game, args.spec_form, time_limit=args.time_limit, started=started, partition=partition
-        )
-    except RoundLimitError as exc:
-        if args.json:
-            print(json.dumps({"form": args.spec_form, "k_star": None, **exc.stats}))
-        say("surveillance_synth", str(exc))
-        return exit_status.LIMIT
+    answer = least_k(
+        game,
+        args.spec_form,
+        time_limit=args.time_limit,
+        max_states=args.max_states,
+        started=started,
+        partition=partition,
+    )
     out = answer.to_json()
     _write_proofs(args, answer, out)
     if args.json:
         print(json.dumps(out))
     else:
         _print_answer(args.spec_form, game.n_target, answer)
+    if answer.limit is not None and answer.k_star is None:
+        say("surveillance_synth", answer.limit)
+        return exit_status.LIMIT
     return exit_status.OK if answer.proved else exit_status.FAILED
 
 
@@ -108,6 +116,13 @@ def _write_proofs(args: argparse.Namespace, answer: LeastK, out: dict[str, Any])
 
 
 def _print_answer(form: str, n_target: int, answer: LeastK) -> None:
+    if answer.limit is not None and answer.k_star is None:
+        upper = "?" if answer.k_upper is None else answer.k_upper
+        print(f"{form}: K* in [{answer.k_lower}, {upper}] (stopped by a limit)")
+        for check, what in ((answer.at, "realizable"), (answer.below, "unrealizable")):
+            if check is not None:
+                print(f"  {check.spec}: {what}, {_checked(check)}, {check.seconds:.3f} s")
+        return
     if answer.k_star is None:
         below = answer.below
         assert below is not None
