@@ -314,6 +314,8 @@ def test_a_limit_inside_the_first_round_ends_with_json_and_exit_3(
     answer = json.loads(lines[0])
     assert answer["realizable"] is None
     assert message in answer["limit"]
+    # which game grew, and in which phase
+    assert "game" in answer["limit"] and "(phase: build)" in answer["limit"], answer["limit"]
     assert answer["rounds"] == []  # no round finished
     assert answer["phase"] == "build"
     if option == "--max-states":  # past the bound by construction; a clock may stop at 0
@@ -324,8 +326,25 @@ def test_a_limit_inside_the_first_round_ends_with_json_and_exit_3(
     assert not out_file.exists()
 
 
+def test_a_memory_bound_stops_a_solve_with_its_peak_and_the_game_that_grew() -> None:
+    """Issue 20: ``--max-memory`` is checked inside the phases like the time limit; the
+    answer (and a solve within the bound) gives the peak."""
+    case1 = WORLDS / "case1.yaml"
+    whole = run_cli("solve", case1, "--json")
+    assert whole.returncode == 0, whole.stderr
+    peak = json.loads(whole.stdout)["peak_memory_mb"]
+    assert peak > 0
+    bound = peak / 2  # below what this solve needs, above the interpreter's own
+    proc = run_cli("solve", case1, "--json", "--max-memory", f"{bound:.0f}")
+    assert proc.returncode == 3, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert answer["realizable"] is None and f"--max-memory {bound:.0f} MB" in answer["limit"]
+    assert "game" in answer["limit"] and answer["peak_memory_mb"] > bound
+    assert proc.stderr.strip().splitlines() == [f"surveillance_synth: {answer['limit']}"]
+
+
 def test_limits_must_be_positive(tmp_path: Path) -> None:
-    for option in ("--time-limit", "--max-states", "--max-rounds"):
+    for option in ("--time-limit", "--max-states", "--max-rounds", "--max-memory"):
         proc = run_cli("solve", PAPER5X5, "--spec", "G p5", option, "0")
         assert proc.returncode == 2
         assert proc.stderr.count("\n") == 1 and option in proc.stderr

@@ -121,15 +121,17 @@ def least_k(
     *,
     time_limit: float | None = None,
     max_states: int | None = None,
+    max_memory: int | None = None,
     started: float | None = None,
     partition: Partition | None = None,
 ) -> LeastK:
     """The least K for which ``form`` is realizable, by bisection, proved both ways.
 
-    ``time_limit`` (seconds from ``started``, for all the checks) and ``max_states``
-    (belief states of any one game) bound the work; when a check runs out, the answer
-    keeps the bracket settled so far (:class:`LeastK`, ``limit`` set). Every check
-    starts from ``partition`` (the default partition when None).
+    ``time_limit`` (seconds from ``started``, for all the checks), ``max_states``
+    (belief states of any one game) and ``max_memory`` (bytes) bound the work; when a
+    check runs out, the answer keeps the bracket settled so far (:class:`LeastK`,
+    ``limit`` set). Every check starts from ``partition`` (the default partition when
+    None).
     """
     started = time.perf_counter() if started is None else started
     spec_at(form, 1)  # the form is checked before any work
@@ -141,7 +143,13 @@ def least_k(
             spec = spec_at(form, k)
             log.info("K=%d: checking %s", k, spec.text)
             result = synthesize(
-                game, spec, partition, time_limit=time_limit, max_states=max_states, started=started
+                game,
+                spec,
+                partition,
+                time_limit=time_limit,
+                max_states=max_states,
+                max_memory=max_memory,
+                started=started,
             )
             done[k] = Check(k, spec.text, result, time.perf_counter() - t0)
             verdict = "realizable" if result.realizable else "unrealizable"

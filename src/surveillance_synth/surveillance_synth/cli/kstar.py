@@ -16,7 +16,13 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from surveillance_msgs_py import exit_status
-from surveillance_synth.cli.options import add_map_options, check_output, check_positive
+from surveillance_synth.cli.options import (
+    add_map_options,
+    add_memory_option,
+    check_output,
+    check_positive,
+    max_memory,
+)
 from surveillance_synth.cli.runner import say
 from surveillance_synth.formats.errors import InputError
 
@@ -47,6 +53,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         "--partition",
         help="initial partition of every check: a JSON file, or a partition of the world file",
     )
+    add_memory_option(verb)
     add_map_options(verb)
 
 
@@ -60,6 +67,7 @@ def run(args: argparse.Namespace) -> int:
 
     spec_at(args.spec_form, 1)
     check_positive(args, "time_limit", "max_states")
+    memory = max_memory(args)
     inputs = (args.game, args.overlay, Path(args.partition) if args.partition else None)
     for option, path in (
         ("--strategy-out", args.strategy_out),
@@ -75,6 +83,7 @@ def run(args: argparse.Namespace) -> int:
         args.spec_form,
         time_limit=args.time_limit,
         max_states=args.max_states,
+        max_memory=memory,
         started=started,
         partition=partition,
     )

@@ -55,6 +55,25 @@ def map_options(args: argparse.Namespace) -> MapOptions:
     return MapOptions(args.overlay, cell, fraction, args.unknown == "free")
 
 
+def add_memory_option(verb: argparse.ArgumentParser) -> None:
+    """``--max-memory MB``: the peak memory a solve may reach (default: a share of RAM)."""
+    verb.add_argument(
+        "--max-memory",
+        type=float,
+        metavar="MB",
+        help="give up when the process's memory passes this many MB "
+        "(default: three quarters of this machine's RAM)",
+    )
+
+
+def max_memory(args: argparse.Namespace) -> int:
+    """The ``--max-memory`` bound in bytes (checked positive), or the default share."""
+    from surveillance_synth.refinement.budget import default_max_memory
+
+    check_positive(args, "max_memory")
+    return default_max_memory() if args.max_memory is None else int(args.max_memory * 2**20)
+
+
 def check_positive(args: argparse.Namespace, *names: str) -> None:
     """Each option of ``names`` given is a positive finite number (one-line errors)."""
     for name in names:

@@ -14,7 +14,13 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
-from surveillance_synth.cli.options import add_map_options, check_output, check_positive
+from surveillance_synth.cli.options import (
+    add_map_options,
+    add_memory_option,
+    check_output,
+    check_positive,
+    max_memory,
+)
 from surveillance_synth.formats.errors import InputError, one_line
 
 HELP = "synthesize a strategy or prove there is none"
@@ -39,6 +45,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         type=int,
         help="give up when an abstract game would have more belief states than this",
     )
+    add_memory_option(verb)
     add_map_options(verb)
 
 
@@ -55,6 +62,7 @@ def run(args: argparse.Namespace) -> int:
     # what costs nothing to check comes first: the spec, the limits, the output folder
     spec = parse_spec(args.spec) if args.spec is not None else None
     check_positive(args, "max_rounds", "max_states", "time_limit")
+    memory = max_memory(args)
     if args.strategy_out is not None:
         check_output(args.strategy_out, "--strategy-out", _inputs(args))
     game, world = load_any(args.game, map_options(args))
@@ -74,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
                 max_rounds=args.max_rounds,
                 time_limit=args.time_limit,
                 max_states=args.max_states,
+                max_memory=memory,
                 observer=observer,
                 started=started,
             )

@@ -40,6 +40,7 @@ from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_any, load_partition
 from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement.budget import default_max_memory
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
 EXIT_REALIZABLE = exit_status.OK
@@ -87,6 +88,16 @@ class SynthesisNode(Node):
             ),
         )
         p(
+            "max_memory_mb",
+            0.0,
+            float_param(
+                "Give up when the node's memory passes this many MB (checked inside every "
+                "phase); 0: three quarters of this machine's RAM.",
+                0.0,
+                1e9,
+            ),
+        )
+        p(
             "linger",
             1.0,
             float_param(
@@ -124,13 +135,17 @@ class SynthesisNode(Node):
         partition = load_partition(part, game, world) if part else None
         rounds = int(self.param("max_rounds")) or None
         limit = float(self.param("time_limit")) or None
+        memory_mb = float(self.param("max_memory_mb"))
+        memory = int(memory_mb * 2**20) if memory_mb else default_max_memory()
         handler = _RoundLog(self)
         cegar_log = logging.getLogger("surveillance_synth.refinement.loop")
         cegar_log.addHandler(handler)
         cegar_log.setLevel(logging.INFO)
         start = time.perf_counter()
         try:
-            result = synthesize(game, spec, partition, max_rounds=rounds, time_limit=limit)
+            result = synthesize(
+                game, spec, partition, max_rounds=rounds, time_limit=limit, max_memory=memory
+            )
         except RoundLimitError as exc:
             self.get_logger().error(str(exc))
             self._summary(

@@ -10,9 +10,28 @@ progress display).
 
 from __future__ import annotations
 
+import os
+import resource
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+
+#: The share of this machine's memory a run may take by default (:func:`default_max_memory`).
+MEMORY_SHARE = 0.75
+
+
+def default_max_memory() -> int:
+    """Bytes a run may hold by default: :data:`MEMORY_SHARE` of the machine's RAM.
+
+    A game that outgrows it stops with an answer of "no answer" instead of swapping the
+    machine to a halt or being killed by the kernel.
+    """
+    return int(MEMORY_SHARE * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+
+
+def peak_memory() -> int:
+    """The process's peak resident memory so far, in bytes (Linux counts it in KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
 class BudgetSpent(Exception):  # noqa: N818 (a control-flow signal, not an error)
@@ -38,10 +57,11 @@ class Status:
 
 @dataclass
 class Budget:
-    """A time limit (seconds from ``status.started``) and a limit on belief states."""
+    """A time limit (seconds from ``status.started``), belief states, peak memory (bytes)."""
 
     time_limit: float | None = None
     max_states: int | None = None
+    max_memory: int | None = None
     observer: Callable[[Status], None] | None = None
     status: Status = field(default_factory=Status)
 
@@ -57,11 +77,27 @@ class Budget:
             self.status.states = states
         if self.observer is not None:
             self.observer(self.status)
+        where = self.where()
         if self.max_states is not None and states is not None and states > self.max_states:
-            raise BudgetSpent(f"an abstract game outgrew --max-states {self.max_states}")
+            raise BudgetSpent(f"{where} outgrew --max-states {self.max_states}")
         left = self.remaining()
         if left is not None and left <= 0:
-            raise BudgetSpent(f"no answer within {self.time_limit:g} s")
+            raise BudgetSpent(f"no answer within {self.time_limit:g} s ({where})")
+        if self.max_memory is not None and peak_memory() > self.max_memory:
+            raise BudgetSpent(
+                f"{where} outgrew --max-memory {self.max_memory / 2**20:.0f} MB "
+                f"(peak {peak_memory() / 2**20:.0f} MB)"
+            )
+
+    def where(self) -> str:
+        """Which game the run was in and its phase, for a limit's message.
+
+        The exact belief-set game (Section II-B) or the abstract game of a round (Section
+        IV), e.g. ``the abstract game of round 2 (phase: solve)``.
+        """
+        st = self.status
+        game = "the exact game" if st.path == "exact" else f"the abstract game of round {st.round}"
+        return game if st.phase == "exact" else f"{game} (phase: {st.phase})"
 
     def enter(self, phase: str, **changes: int | str) -> None:
         """Record the phase the run enters (and round, blocks, ...), then :meth:`check`."""

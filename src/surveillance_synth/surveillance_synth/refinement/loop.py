@@ -23,7 +23,7 @@ from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement import general
 from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
-from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status
+from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status, peak_memory
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.exact_race import ExactRace
 from surveillance_synth.refinement.general import Analysis
@@ -108,6 +108,7 @@ class Result:
     seconds: float = 0.0
     phases: dict[str, float] = field(default_factory=dict)
     path: str = "refinement"
+    peak_memory: int = 0  # bytes: the process's peak resident memory at the answer
 
     @property
     def iterations(self) -> int:
@@ -130,6 +131,7 @@ class Result:
                 "edges": last.edges,
             },
             "time": {k: round(v, 6) for k, v in self.phases.items()},
+            "peak_memory_mb": round(self.peak_memory / 2**20, 1),
             "rounds": [r.to_json() for r in self.rounds],
             "partition": self.partition.to_lists(),
         }
@@ -170,6 +172,7 @@ def synthesize(
     max_rounds: int | None = None,
     time_limit: float | None = None,
     max_states: int | None = None,
+    max_memory: int | None = None,
     exact_budget: int | None = 250_000,
     observer: Callable[[Status], None] | None = None,
     started: float | None = None,
@@ -180,8 +183,9 @@ def synthesize(
     analyses the target's counterexample: concretizable, it is the answer; spurious, it
     refines Q. The exact belief-set game races the rounds (:mod:`.exact_race`, from
     ``exact_budget`` belief states; None: no race); ``Result.path`` says which answered.
-    ``time_limit`` (seconds) and ``max_states`` (belief states of any one game) are
-    checked inside every phase; running out raises :class:`RoundLimitError`, whose
+    ``time_limit`` (seconds), ``max_states`` (belief states of any one game) and
+    ``max_memory`` (bytes of the process's peak resident memory) are checked inside every
+    phase; running out raises :class:`RoundLimitError`, whose
     ``stats`` hold the figures so far. ``observer`` sees the run's :class:`Status`;
     ``started`` (a ``time.perf_counter()`` reading) is when the time limit began to
     run, by default now.
@@ -190,7 +194,13 @@ def synthesize(
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
     status = Status() if started is None else Status(started=started)
-    meter = Budget(time_limit=time_limit, max_states=max_states, observer=observer, status=status)
+    meter = Budget(
+        time_limit=time_limit,
+        max_states=max_states,
+        max_memory=max_memory,
+        observer=observer,
+        status=status,
+    )
     timer = PhaseTimer()
     race = ExactRace(game, exact_budget, max_states, meter, timer)
     rounds: list[Round] = []
@@ -198,7 +208,14 @@ def synthesize(
     def answer(realizable: bool, **proof: Any) -> Result:  # proof: strategy or counterexample
         elapsed = meter.status.elapsed
         return Result(
-            realizable, q, rounds, **proof, seconds=elapsed, phases=timer.total, path=race.path
+            realizable,
+            q,
+            rounds,
+            **proof,
+            seconds=elapsed,
+            phases=timer.total,
+            path=race.path,
+            peak_memory=peak_memory(),
         )
 
     def stopped(message: str) -> RoundLimitError:
@@ -277,6 +294,7 @@ def _limit_stats(  # noqa: PLR0917 (the run's state, as synthesize holds it)
         if last is None
         else {"belief_states": last.target_states, "agent_states": last.agent_states},
         "time": {k: round(v, 6) for k, v in timer.total.items()},
+        "peak_memory_mb": round(peak_memory() / 2**20, 1),
         "rounds": [r.to_json() for r in rounds],
     }
 
