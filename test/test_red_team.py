@@ -243,7 +243,18 @@ def test_an_executor_joining_late_searches_and_gets_back_on_its_strategy(
     probe.wait_for(lambda: obs.last_step >= 5, 60.0, what="step 5", watch=[sim, first])
     first.popen.send_signal(signal.SIGKILL)
     first.popen.wait(10)
-    probe.wait_for(lambda: obs.last_step >= 30, 60.0, what="step 30", watch=[sim])
+    # the probe may hear the run late (a loaded machine): the first executor may have
+    # decided far past what was heard when it was killed; what it published is taken in
+    # before the last step it decided is known
+    heard = -1
+    while len(obs.executor_log) != heard:
+        heard = len(obs.executor_log)
+        probe.spin_for(1.0)
+    killed_at = max(int(v["step"]) for v in obs.executor_log)
+    # 25 steps without an executor (the simulator steps on its waypoint timeout)
+    probe.wait_for(
+        lambda: obs.last_step >= killed_at + 25, 60.0, what="25 steps alone", watch=[sim]
+    )
     joined = obs.last_step
     # a lost decision's waypoint waits for its recovery jobs, under the simulator's timeout
     second = start_executor(launch, probe, s.path, [*placed, "-p", "recovery_wait:=0.2"])
