@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from closed_loop import WORLDS
+from closed_loop import WORLDS, synthesize_to
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
@@ -192,13 +192,10 @@ def test_a_continuous_run_keeps_the_guarantee_on_time(
     world_name, spec, policy = case
     world = staying_world(tmp_path) if world_name == "paper5x5" else WORLDS / "case1.yaml"
     w = load_world(world)
-    partition = w.partitions.get("p7") if world_name == "case1" else None
     parsed = parse_spec(spec)
     safety = [str(a) for a in parsed.safety]
-    result = synthesize(w.to_game(), parsed, partition)
-    assert result.strategy is not None
-    strategy = tmp_path / "s.json"
-    result.strategy.write(strategy)
+    partition = "p7" if world_name == "case1" else None
+    strategy = synthesize_to(world, spec, partition, tmp_path / "s.json").path
     statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
     beliefs = probe.subscribe(topics.BELIEF_EXACT, OccupancyGrid, qos.STEP)
     truth = probe.subscribe(topics.TARGET_TRUTH, PoseStamped, qos.STEP)
@@ -239,11 +236,7 @@ def test_a_continuous_run_is_recorded_and_reported_with_positions(
     decision with its beliefs, the drone's flown positions (not only cells) drawn as a
     trail, and the report's summary of the run's spec."""
     world = staying_world(tmp_path)
-    w = load_world(world)
-    result = synthesize(w.to_game(), parse_spec("G p5"))
-    assert result.strategy is not None
-    strategy = tmp_path / "s.json"
-    result.strategy.write(strategy)
+    strategy = synthesize_to(world, "G p5", None, tmp_path / "s.json").path
     statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
     bag = tmp_path / "bag"
     watch = RecorderWatch(probe.node)
@@ -315,10 +308,7 @@ def test_a_drone_too_slow_for_the_game_widens_its_belief_and_claims_nothing(
     the true target."""
     world = staying_world(tmp_path)
     w = load_world(world)
-    result = synthesize(w.to_game(), parse_spec("G p5"))
-    assert result.strategy is not None
-    strategy = tmp_path / "s.json"
-    result.strategy.write(strategy)
+    strategy = synthesize_to(world, "G p5", None, tmp_path / "s.json").path
     statuses = probe.subscribe(topics.EXECUTOR_STATUS, DiagnosticStatus, qos.STEP)
     beliefs = probe.subscribe(topics.BELIEF_EXACT, OccupancyGrid, qos.STEP)
     truth = probe.subscribe(topics.TARGET_TRUTH, PoseStamped, qos.STEP)

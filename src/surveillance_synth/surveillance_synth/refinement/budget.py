@@ -77,16 +77,17 @@ class Budget:
             self.status.states = states
         if self.observer is not None:
             self.observer(self.status)
-        where = self.where()
+        # the message is built only when a limit is hit: this runs every frontier
         if self.max_states is not None and states is not None and states > self.max_states:
-            raise BudgetSpent(f"{where} outgrew --max-states {self.max_states}")
+            raise BudgetSpent(f"{self.where()} outgrew --max-states {self.max_states}")
         left = self.remaining()
         if left is not None and left <= 0:
-            raise BudgetSpent(f"no answer within {self.time_limit:g} s ({where})")
-        if self.max_memory is not None and peak_memory() > self.max_memory:
+            raise BudgetSpent(f"no answer within {self.time_limit:g} s ({self.where()})")
+        peak = peak_memory() if self.max_memory is not None else 0
+        if self.max_memory is not None and peak > self.max_memory:
             raise BudgetSpent(
-                f"{where} outgrew --max-memory {self.max_memory / 2**20:.0f} MB "
-                f"(peak {peak_memory() / 2**20:.0f} MB)"
+                f"{self.where()} outgrew --max-memory {self.max_memory / 2**20:.0f} MB "
+                f"(peak {peak / 2**20:.0f} MB)"
             )
 
     def where(self) -> str:

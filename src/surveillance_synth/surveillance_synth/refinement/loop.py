@@ -194,29 +194,17 @@ def synthesize(
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
     status = Status() if started is None else Status(started=started)
-    meter = Budget(
-        time_limit=time_limit,
-        max_states=max_states,
-        max_memory=max_memory,
-        observer=observer,
-        status=status,
-    )
+    meter = Budget(time_limit, max_states, max_memory, observer, status)
     timer = PhaseTimer()
     race = ExactRace(game, exact_budget, max_states, meter, timer)
     rounds: list[Round] = []
 
     def answer(realizable: bool, **proof: Any) -> Result:  # proof: strategy or counterexample
-        elapsed = meter.status.elapsed
+        seconds, phases = meter.status.elapsed, timer.total
         return Result(
-            realizable,
-            q,
-            rounds,
-            **proof,
-            seconds=elapsed,
-            phases=timer.total,
-            path=race.path,
+            realizable, q, rounds, **proof, seconds=seconds, phases=phases, path=race.path,
             peak_memory=peak_memory(),
-        )
+        )  # fmt: skip
 
     def stopped(message: str) -> RoundLimitError:
         return RoundLimitError(message, _limit_stats(message, rounds, q, race, meter, timer))
@@ -238,16 +226,10 @@ def synthesize(
                 with timer.phase("extract", counted_as="solve"):
                     strategy = extract_strategy(solved)
                 return answer(True, strategy=strategy)
-            meter.enter("analyse")
-            with timer.phase("analyse"):
-                analysis = _analyse(solved, model, meter.check)
-            cex_stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
+            analysis, cex_stats = _analysed_round(solved, model, meter, timer, race)
             rnd.counterexample_stats = cex_stats
-            race.count_propagated(len(analysis.d_graph))
             if analysis.concretizable:
                 return answer(False, counterexample=concrete_counterexample(analysis.d_graph))
-            cex_stats["witnesses"] = len(analysis.witnesses)
-            cex_stats["path"] = max(w.size for w in analysis.witnesses)
             if max_rounds is not None and len(rounds) > max_rounds:
                 raise stopped(f"no answer after {max_rounds} refinement rounds")
             meter.enter("refine")
@@ -297,6 +279,21 @@ def _limit_stats(  # noqa: PLR0917 (the run's state, as synthesize holds it)
         "peak_memory_mb": round(peak_memory() / 2**20, 1),
         "rounds": [r.to_json() for r in rounds],
     }
+
+
+def _analysed_round(
+    solved: SolvedGame, model: BeliefModel, meter: Budget, timer: PhaseTimer, race: ExactRace
+) -> tuple[Analysis, dict[str, Any]]:
+    """Section V: the abstract counterexample propagated, and its figures for the round."""
+    meter.enter("analyse")
+    with timer.phase("analyse"):
+        analysis = _analyse(solved, model, meter.check)
+    race.count_propagated(len(analysis.d_graph))
+    stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
+    if not analysis.concretizable:
+        stats["witnesses"] = len(analysis.witnesses)
+        stats["path"] = max(w.size for w in analysis.witnesses)
+    return analysis, stats
 
 
 def _analyse(solved: SolvedGame, model: BeliefModel, check: Callable[[], None]) -> Analysis:
