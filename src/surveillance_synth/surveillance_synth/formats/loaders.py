@@ -11,6 +11,7 @@ field.
 
 from __future__ import annotations
 
+import dataclasses
 import stat
 from dataclasses import dataclass
 from pathlib import Path
@@ -70,6 +71,19 @@ def load_world_or_map(path: Path | str, options: MapOptions | None = None) -> Wo
                 "node parameter 'overlay'), or make a world with import-map"
             ) from None
         raise
+
+
+def only_drones(world: World, names: list[str], path: Path | str) -> World:
+    """A team world with only the drones ``names`` (in the team's order)."""
+    team = world.team
+    if team is None:
+        raise InputError(f"--drones: {path} is not a team world (it has no team field)")
+    known = team.names()
+    for name in names:
+        if name not in known:
+            raise InputError(f"--drones: {name!r} is not a drone of {path} ({', '.join(known)})")
+    drones = tuple(d for d in team.drones if d.name in names)
+    return dataclasses.replace(world, team=dataclasses.replace(team, drones=drones))
 
 
 def _looks_like_map(path: Path) -> bool:

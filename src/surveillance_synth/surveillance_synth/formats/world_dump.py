@@ -18,6 +18,7 @@ from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_parts import RESERVED, WORLD_FORMAT, CellKind, World, sides_of
 from surveillance_synth.model import bitset
 from surveillance_synth.model.gridworld import GridWorld
+from surveillance_synth.model.team import Team
 
 #: Characters a written world uses for labelled cells (legend) and for partition blocks.
 LEGEND_CHARS = "".join(
@@ -91,15 +92,18 @@ def _legend_doc(kinds: dict[CellKind, str]) -> dict[str, dict[str, Any]]:
 
 
 def _sides_doc(
-    grid: GridWorld, char_of: dict[int, str]
+    grid: GridWorld, char_of: dict[int, str], team: bool
 ) -> tuple[dict[str, dict[str, Any]], dict[int, str]]:
     """The ``agent`` and ``target`` fields, and the start marks the map shows.
 
-    A start on a labelled cell, or on the other side's start, is a ``start`` field.
+    A start on a labelled cell, or on the other side's start, is a ``start`` field. A
+    team world has no ``agent`` field: its drones are in ``team``.
     """
     sides: dict[str, dict[str, Any]] = {}
     marks: dict[int, str] = {}
     for side, char, player in zip(("agent", "target"), "AT", sides_of(grid), strict=True):
+        if team and side == "agent":
+            continue
         sides[side] = {"speed": player.speed, "may_stay": player.may_stay}
         if player.start in char_of or player.start in marks:
             sides[side]["start"] = list(divmod(player.start, grid.cols))
@@ -123,6 +127,22 @@ def _partition_text(grid: GridWorld, name: str, partition: Partition) -> str:
     return _grid_text(grid, block_of.__getitem__)
 
 
+def _team_doc(grid: GridWorld, team: Team) -> dict[str, Any]:
+    """The ``team`` field: every drone's name, start, speed, may_stay (and region)."""
+    drones = []
+    for drone in team.drones:
+        entry: dict[str, Any] = {
+            "name": drone.name,
+            "start": list(divmod(drone.start, grid.cols)),
+            "speed": drone.speed,
+            "may_stay": drone.may_stay,
+        }
+        if drone.region is not None:
+            entry["region"] = drone.region
+        drones.append(entry)
+    return {"drones": drones, "collisions": team.collisions}
+
+
 def dump_world(world: World) -> str:
     """The ``surveillance-world/1`` text of ``world``; :func:`parse_world` reads it back.
 
@@ -131,14 +151,17 @@ def dump_world(world: World) -> str:
     """
     grid = world.grid
     kinds, char_of = _legend_chars(grid)
-    sides, marks = _sides_doc(grid, char_of)
+    sides, marks = _sides_doc(grid, char_of, world.team is not None)
     doc: dict[str, Any] = {"format": WORLD_FORMAT, "name": grid.name}
     if world.description:
         doc["description"] = world.description
     doc["map"] = _grid_text(grid, lambda cell: marks.get(cell) or char_of.get(cell, "."))
     if kinds:
         doc["legend"] = _legend_doc(kinds)
-    doc["agent"] = sides["agent"]
+    if world.team is None:
+        doc["agent"] = sides["agent"]
+    else:
+        doc["team"] = _team_doc(grid, world.team)
     doc["target"] = sides["target"]
     doc["sensor"] = {"range": grid.sensor_range}
     if world.cell_size is not None or world.origin != (0.0, 0.0):
@@ -151,6 +174,9 @@ def dump_world(world: World) -> str:
             name: _partition_text(grid, name, partition)
             for name, partition in world.partitions.items()
         }
+    if world.regions:
+        region_of = {cell: name for name, cells in world.regions.items() for cell in cells}
+        doc["regions"] = _grid_text(grid, region_of.__getitem__)
     if world.spec is not None:
         doc["spec"] = world.spec
     text: str = yaml.dump(

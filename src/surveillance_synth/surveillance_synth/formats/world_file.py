@@ -72,7 +72,9 @@ from surveillance_synth.formats.world_parts import (
     optional_text,
     sensor_range_field,
     side_moves,
+    text_field,
 )
+from surveillance_synth.model.team import Drone, Team
 
 __all__ = ["World", "WorldError", "dump_world", "is_world_file", "load_world", "parse_world"]
 
@@ -88,7 +90,12 @@ TOP_FIELDS = {
     "partitions",
     "spec",
     "geometry",
+    "team",
+    "regions",
 }
+#: The fields of a team's drone, and the most drones a team world may name.
+DRONE_FIELDS = {"name", "start", "speed", "may_stay", "region"}
+MAX_DRONES = 16
 
 
 @dataclass
@@ -285,11 +292,10 @@ def _check_sight(src: YamlSource, node: yaml.Node | None, board: Board) -> None:
         )
 
 
-def _partition(
-    src: YamlSource, key: yaml.Node, value: yaml.Node, grid: _Map, pname: str
-) -> list[set[int]]:
-    """One partition's block letters, one per free cell: its blocks of cells."""
-    what = f"partitions.{pname}"
+def _blocks(
+    src: YamlSource, key: yaml.Node, value: yaml.Node, grid: _Map, what: str
+) -> dict[str, set[int]]:
+    """Block letters, one per free cell (a partition's or the regions'): cells per letter."""
     groups: dict[str, set[int]] = {}
     prow = _rows(src, value, what)
     if len(prow) != grid.rows:
@@ -308,7 +314,7 @@ def _partition(
                 col,
             )
         groups.setdefault(ch, set()).add(cell)
-    return list(groups.values())
+    return groups
 
 
 def _partitions(src: YamlSource, node: yaml.Node | None, grid: _Map) -> dict[str, list[set[int]]]:
@@ -316,9 +322,70 @@ def _partitions(src: YamlSource, node: yaml.Node | None, grid: _Map) -> dict[str
     if node is None:
         return {}
     return {
-        pname: _partition(src, key, value, grid, pname)
+        pname: list(_blocks(src, key, value, grid, f"partitions.{pname}").values())
         for pname, (key, value) in src.mapping(node, "partitions").items()
     }
+
+
+def _regions(src: YamlSource, top: Fields, grid: _Map) -> dict[str, set[int]]:
+    """``regions``: a region letter on every free cell (:mod:`~surveillance_synth.model.region`)."""
+    if "regions" not in top:
+        return {}
+    key, value = top["regions"]
+    return dict(sorted(_blocks(src, key, value, grid, "regions").items()))
+
+
+def _drone(src: YamlSource, item: yaml.Node, grid: _Map, what: str, number: int) -> Drone:
+    """One entry of ``team.drones``: its name, start, speed, may_stay and region."""
+    entry = src.mapping(item, what)
+    check_keys(src, entry, DRONE_FIELDS, what)
+    name_node = field_node(entry, "name")
+    name = text_field(src, name_node, f"{what}.name") if name_node is not None else f"d{number}"
+    if not is_label_name(name):
+        raise src.fail(name_node, f"{what}.name: {shown(name)} is not a NAME (letters, digits, _)")
+    start_node = field_node(entry, "start")
+    if start_node is None:
+        raise src.fail(item, f"{what}.start: missing field (the drone's [row, col])")
+    moves = side_moves(src, entry, what, _given_start(src, start_node, grid, what))
+    region_node = field_node(entry, "region")
+    region = text_field(src, region_node, f"{what}.region") if region_node is not None else None
+    return Drone(name, moves.start, moves.speed, moves.may_stay, region)
+
+
+def _team(src: YamlSource, top: Fields, grid: _Map, regions: dict[str, set[int]]) -> Team | None:
+    """``team: {drones: [...], collisions}``: the drones of a team world (:class:`Team`)."""
+    node = field_node(top, "team")
+    if node is None:
+        return None
+    if "agent" in top or grid.starts["A"]:
+        where = top["agent"][0] if "agent" in top else None
+        raise src.fail(
+            where or node,
+            "team: a team world gives its drones in team.drones, "
+            "not an agent field or an 'A' on the map",
+        )
+    fields = src.mapping(node, "team")
+    check_keys(src, fields, {"drones", "collisions"}, "team")
+    items = field_node(fields, "drones")
+    if not isinstance(items, yaml.SequenceNode) or not 1 <= len(items.value) <= MAX_DRONES:
+        raise src.fail(items or node, f"team.drones: expected a list of 1 to {MAX_DRONES} drones")
+    collisions = bool_field(src, field_node(fields, "collisions"), "team.collisions", False)
+    drones: list[Drone] = []
+    for i, item in enumerate(items.value):
+        what = f"team.drones[{i}]"
+        drone = _drone(src, item, grid, what, i + 1)
+        if drone.name in {d.name for d in drones}:
+            raise src.fail(item, f"{what}.name: {drone.name!r} names two drones")
+        if not collisions and drone.start in {d.start for d in drones}:
+            raise src.fail(item, f"{what}.start: another drone starts there (collisions: false)")
+        if drone.region is not None and drone.region not in regions:
+            raise src.fail(
+                item,
+                f"{what}.region: {drone.region!r} is not a region of the world "
+                f"({', '.join(regions) or 'none'})",
+            )
+        drones.append(drone)
+    return Team(tuple(drones), collisions)
 
 
 def parse_world(text: str, path: str = "<world>") -> World:
@@ -330,7 +397,13 @@ def parse_world(text: str, path: str = "<world>") -> World:
     name = optional_text(src, top, "name", Path(path).stem)
     legend = _legend(src, field_node(top, "legend"))
     grid = _read_map(src, field_node(top, "map"), legend)
-    agent = _side(src, top, grid, "agent", "A")
+    regions = _regions(src, top, grid)
+    team = _team(src, top, grid, regions)
+    if team is None:
+        agent = _side(src, top, grid, "agent", "A")
+    else:
+        first = team.drones[0]
+        agent = Side(first.start, first.speed, first.may_stay, grid.labels["agent"])
     target = _side(src, top, grid, "target", "T")
     diagonal = math.hypot(grid.rows, grid.cols)
     reach = sensor_range_field(src, field_node(top, "sensor"), diagonal, "a number of cells")
@@ -351,6 +424,8 @@ def parse_world(text: str, path: str = "<world>") -> World:
         description=optional_text(src, top, "description", ""),
         cell_size=cell_size,
         origin=origin,
+        team=team,
+        regions=regions,
     )
 
 

@@ -25,6 +25,7 @@ from surveillance_synth.formats.errors import InputError, shown
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.gridworld import GridWorld
+from surveillance_synth.model.team import Team, team_game
 
 WORLD_FORMAT = "surveillance-world/1"
 #: Map characters of their own: obstacle, free, the agent's and the target's start.
@@ -56,9 +57,13 @@ class World:
     description: str = ""
     cell_size: float | None = None
     origin: tuple[float, float] = (0.0, 0.0)
+    team: Team | None = None
+    regions: dict[str, frozenset[int]] = field(default_factory=dict)
 
     def to_game(self) -> SurveillanceGame:
-        """The ``surveillance-game/1`` game of the world."""
+        """The ``surveillance-game/1`` game of the world: the team game for a team world."""
+        if self.team is not None:
+            return team_game(self.grid, self.team)
         return self.grid.to_game()
 
     def place(self, location: int) -> str:
@@ -311,8 +316,14 @@ def build_world(
     description: str = "",
     cell_size: float | None = None,
     origin: tuple[float, float] = (0.0, 0.0),
+    team: Team | None = None,
+    regions: Mapping[str, Set[int]] | None = None,
 ) -> World:
-    """The world of parsed parts; a partition is given as its blocks of free cells."""
+    """The world of parsed parts; a partition is given as its blocks of free cells.
+
+    ``team`` makes it a team world (:mod:`surveillance_synth.model.team`); ``regions``
+    name sets of free cells that cover the map (:mod:`surveillance_synth.model.region`).
+    """
     grid = GridWorld(
         rows=board.rows,
         cols=board.cols,
@@ -342,4 +353,6 @@ def build_world(
         description=description,
         cell_size=cell_size,
         origin=origin,
+        team=team,
+        regions={name: frozenset(cells) for name, cells in (regions or {}).items()},
     )

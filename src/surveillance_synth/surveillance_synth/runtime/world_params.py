@@ -69,6 +69,11 @@ def load_world(values: Mapping[str, Any]) -> World | None:
         )
         return load_world_or_map(path, options)
     world = load_world_or_map(path)
+    if world.team is not None:
+        raise InputError(
+            f"world: {path} is a team world; the nodes run one drone's world "
+            "(a team's drones each run their region's strategy, see the README's Teams)"
+        )
     if cell and world.cell_size is not None and cell != world.cell_size:
         raise InputError(
             f"cell_size: {cell:g} m, but {path} has cells of {world.cell_size:g} m (geometry)"

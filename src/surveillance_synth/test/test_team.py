@@ -1,0 +1,215 @@
+"""A team of drones as one game (model/team.py): its semantics, its world file, its answers.
+
+The team game is a plain ``surveillance-game/1`` game, so the checks here run it through
+the same ``export``, ``solve`` and ``verify`` a one-drone game goes through.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import pytest
+
+from surveillance_synth import parse_spec, synthesize
+from surveillance_synth.formats.errors import GameError, InputError
+from surveillance_synth.formats.world_file import dump_world, load_world, parse_world
+from surveillance_synth.model import bitset
+from surveillance_synth.model.team import Drone, Team, joint_cells, team_game
+from synth_testlib import run_cli
+
+WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"
+TEAM_WORLDS = ["team_ring.yaml", "team_pillars.yaml", "team_rooms.yaml"]
+
+
+def test_the_team_game_moves_every_drone_at_once() -> None:
+    world = load_world(WORLDS / "team_pillars.yaml")
+    grid, team = world.grid, world.team
+    assert team is not None
+    game = world.to_game()
+    single = grid.to_game()
+    index = {c: i for i, c in enumerate(grid.free)}
+    joints = joint_cells(game)
+    assert joints[game.agent_initial] == tuple(d.start for d in team.drones)
+    for a, joint in enumerate(joints):
+        assert len(set(joint)) == len(joint)  # collisions refused
+        for b in game.agent_moves[a]:
+            nxt = joints[b]
+            for k in range(2):
+                assert index[nxt[k]] in single.agent_moves[index[joint[k]]]
+    # every collision-free joint move from the start is there
+    a0 = game.agent_initial
+    start = joints[a0]
+    expected = {
+        (x, y)
+        for x in single.agent_moves[index[start[0]]]
+        for y in single.agent_moves[index[start[1]]]
+        if x != y
+    }
+    got = {tuple(index[c] for c in joints[b]) for b in game.agent_moves[a0]}
+    assert got == expected
+    assert game.target_moves == single.target_moves
+
+
+def test_collisions_allowed_lets_two_drones_share_a_cell() -> None:
+    world = load_world(WORLDS / "team_ring.yaml")
+    assert world.team is not None
+    shared = dataclasses.replace(world.team, collisions=True)
+    joints = joint_cells(team_game(world.grid, shared))
+    assert any(len(set(j)) == 1 for j in joints)
+    assert len(joints) > len(joint_cells(world.to_game()))
+
+
+def test_a_one_drone_team_is_the_grid_game() -> None:
+    world = load_world(WORLDS / "paper5x5.yaml")
+    grid = world.grid
+    drone = Drone("solo", grid.agent_start, grid.agent_speed, grid.agent_may_stay)
+    game = team_game(grid, Team((drone,)))
+    plain = grid.to_game()
+    assert game.agent_names == plain.agent_names  # every cell reachable, named by its cell
+    assert {k: v for k, v in game.agent_labels.items() if not k.startswith("solo_")} == (
+        plain.agent_labels
+    )
+    assert dataclasses.replace(game, agent_labels=plain.agent_labels).same_as(plain)
+
+
+def test_team_labels_name_any_drone_and_each_drone() -> None:
+    text = (WORLDS / "team_ring.yaml").read_text().replace("......T", "G.....T")
+    text += "legend:\n  G: {agent: [goal]}\n"
+    world = parse_world(text)
+    game = world.to_game()
+    joints = joint_cells(game)
+    goal = 6 * 7
+    assert game.agent_labels["goal"] == {a for a, j in enumerate(joints) if goal in j}
+    assert game.agent_labels["d1_goal"] == {a for a, j in enumerate(joints) if j[0] == goal}
+    assert game.agent_labels["d2_goal"] == {a for a, j in enumerate(joints) if j[1] == goal}
+    # d2 starts on the goal: the team is in goal at the start, d1 is not
+    assert game.agent_initial in game.agent_labels["d2_goal"]
+    assert synthesize(game, parse_spec("GF p1 & GF d1_goal")).realizable
+
+
+@pytest.mark.parametrize("name", TEAM_WORLDS)
+def test_two_drones_meet_what_one_provably_cannot(name: str, tmp_path: Path) -> None:
+    """The exported team game and the one-drone game through solve and verify: a checked
+    strategy for the team, a checked counterexample for drone d1 alone."""
+    world = WORLDS / name
+    spec = load_world(world).spec
+    assert spec is not None
+    for drones, realizable in ((None, True), ("d1", False)):
+        args = ["export", world] + ([] if drones is None else ["--drones", drones])
+        exported = run_cli(*args)
+        assert exported.returncode == 0, exported.stderr
+        game_file = tmp_path / f"game-{drones}.json"
+        game_file.write_text(exported.stdout)
+        game = json.loads(exported.stdout)
+        assert game["format"] == "surveillance-game/1"
+        width = 1 if drones else 2
+        assert all(len(n.split("+")) == width for n in game["names"]["agent"])
+        out = tmp_path / f"strategy-{drones}.json"
+        proc = run_cli("solve", game_file, "--spec", spec, "--json", "--strategy-out", out)
+        assert proc.returncode == 0, proc.stderr
+        answer = json.loads(proc.stdout)
+        assert answer["realizable"] is realizable, (name, drones)
+        if realizable:
+            checked = out
+        else:
+            checked = tmp_path / f"counterexample-{drones}.json"
+            checked.write_text(proc.stdout)
+        verdict = run_cli("verify", game_file, checked, "--spec", spec, "--json")
+        assert verdict.returncode == 0, verdict.stdout + verdict.stderr
+        assert json.loads(verdict.stdout)["ok"] is True
+
+
+def test_solve_reads_a_team_world_as_its_team_game() -> None:
+    proc = run_cli("solve", WORLDS / "team_ring.yaml", "--spec", "GF p1", "--json")
+    assert proc.returncode == 0, proc.stderr
+    assert json.loads(proc.stdout)["realizable"] is True
+
+
+def test_a_team_world_reads_back_as_written(tmp_path: Path) -> None:
+    world = load_world(WORLDS / "team_rooms.yaml")
+    regions = {"a": {c for c in world.grid.free if c % 9 < 4}}
+    regions["b"] = set(world.grid.free) - regions["a"]
+    assert world.team is not None
+    drones = tuple(
+        dataclasses.replace(d, region=r) for d, r in zip(world.team.drones, "ab", strict=True)
+    )
+    world = dataclasses.replace(
+        world,
+        team=Team(drones, collisions=True),
+        regions={k: frozenset(v) for k, v in regions.items()},
+    )
+    again = parse_world(dump_world(world), "again.yaml")
+    assert again.team == world.team
+    assert again.regions == world.regions
+    assert again.to_game() == world.to_game()
+
+
+RING = (WORLDS / "team_ring.yaml").read_text()
+
+
+@pytest.mark.parametrize(
+    ("change", "expected"),
+    [
+        (("team:", "agent: {speed: 1}\nteam:"), "not an agent field or an 'A'"),
+        (("......T", "A.....T"), "not an agent field or an 'A'"),
+        (("[6, 0]}", "[0, 0]}"), "another drone starts there"),
+        (("name: d2", "name: d1"), "'d1' names two drones"),
+        (("name: d2", "name: p3"), "is not a NAME"),
+        (("[6, 0]}", "[2, 2]}"), "is an obstacle"),
+        (("[6, 0]}", "[6, 9]}"), "expected [row, col] inside"),
+        (("{name: d2, start: [6, 0]}", "{name: d2}"), "start: missing field"),
+        (("{name: d2, start: [6, 0]}", "{name: d2, start: [6, 0], speed: 0}"), "speed"),
+        (("{name: d2, start: [6, 0]}", "{name: d2, start: [6, 0], region: x}"), "not a region"),
+        (("{name: d2, start: [6, 0]}", "{name: d2, start: [6, 0], fly: 1}"), "unknown field"),
+        (("drones:", "drone:"), "unknown field"),
+        (("collisions: false", "collisions: 3"), "team.collisions"),
+    ],
+)
+def test_a_broken_team_is_one_line_naming_the_field(change: tuple[str, str], expected: str) -> None:
+    text = RING.replace(*change)
+    assert text != RING
+    with pytest.raises(InputError) as caught:
+        parse_world(text, "ring.yaml")
+    message = str(caught.value)
+    assert expected in message and "\n" not in message
+    assert message.startswith("ring.yaml:")
+
+
+def test_too_many_drones_and_an_empty_team_are_refused() -> None:
+    many = "\n".join(f"    - {{name: d{i}, start: [0, {i % 7}]}}" for i in range(17))
+    text = RING.split("team:")[0] + f"team:\n  collisions: true\n  drones:\n{many}\ntarget: {{}}\n"
+    with pytest.raises(InputError, match="1 to 16 drones"):
+        parse_world(text, "many.yaml")
+    with pytest.raises(InputError, match="1 to 16 drones"):
+        parse_world(RING.split("team:")[0] + "team: {drones: []}\n", "none.yaml")
+
+
+def test_a_team_game_beyond_the_location_bound_is_refused(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    monkeypatch.setenv("SURVEILLANCE_MAX_LOCATIONS", "1000")
+    world = load_world(WORLDS / "team_ring.yaml")
+    with pytest.raises(GameError, match="team of 2 drones on team-ring: 1600 locations"):
+        world.to_game()
+
+
+def test_export_drones_names_an_unknown_drone_in_one_line(tmp_path: Path) -> None:
+    proc = run_cli("export", WORLDS / "team_ring.yaml", "--drones", "d9")
+    assert proc.returncode == 2
+    assert "'d9' is not a drone" in proc.stderr and proc.stderr.count("\n") == 1
+    proc = run_cli("export", WORLDS / "paper5x5.yaml", "--drones", "d1")
+    assert proc.returncode == 2 and "not a team world" in proc.stderr
+
+
+def test_the_visible_union_is_a_bitset_union() -> None:
+    """The union of two drones' sights holds exactly the cells either drone sees."""
+    world = load_world(WORLDS / "team_ring.yaml")
+    game = world.to_game()
+    single = world.grid.to_game()
+    index = {c: i for i, c in enumerate(world.grid.free)}
+    for a, joint in enumerate(joint_cells(game)):
+        seen = set(bitset.members(game.visible[a]))
+        either = {t for t in range(single.n_target) if any(single.vis(index[c], t) for c in joint)}
+        assert seen == either
