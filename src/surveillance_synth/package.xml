@@ -17,6 +17,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
+  <!-- pymetis (regions) is installed from PyPI: requirements.txt -->
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pil</exec_depend>
 

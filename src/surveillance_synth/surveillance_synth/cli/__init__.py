@@ -8,6 +8,8 @@
 - ``export WORLD`` (:mod:`.export`)
 - ``import-map MAP --overlay OVERLAY [--cell 1.0] -o WORLD``: a Nav2 / map_server map
   made a ``surveillance-world/1`` file (:mod:`.import_map`)
+- ``regions WORLD [--count N] [--kstar] [-o WORLD]``: regions of a map, each region's
+  least K and the team's composed bound (:mod:`.regions`)
 
 GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world file;
 for a world, ``--partition`` may also name one of the world's partitions. With
@@ -27,12 +29,13 @@ from collections.abc import Sequence
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth import __version__
-from surveillance_synth.cli import export, import_map, kstar, solve, verify
+from surveillance_synth.cli import export, import_map, kstar, regions, solve, verify
 from surveillance_synth.cli.runner import OneLineParser, Program, run, say
 from surveillance_synth.formats import bounded
 
 VERBS = {"solve": solve, "verify": verify, "kstar": kstar, "export": export}
 VERBS["import-map"] = import_map
+VERBS["regions"] = regions
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -60,7 +63,7 @@ def _run_verb(args: argparse.Namespace) -> int:
     if args.verb is None:
         say(
             PROGRAM.prog,
-            "error: a verb is expected: solve, verify, kstar, export or import-map "
+            "error: a verb is expected: solve, verify, kstar, export, import-map or regions "
             "(--help says more)",
         )
         return exit_status.BAD_INPUT

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.options import add_map_options
+from surveillance_synth.formats.errors import InputError
 
 HELP = "print the surveillance-game/1 form of a world"
 
@@ -21,6 +22,14 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         metavar="NAMES",
         help="a team world: the team game of only these drones (comma-separated names)",
     )
+    verb.add_argument(
+        "--region",
+        metavar="NAME",
+        help="the game of one of the world's regions and its drone (README, Regions)",
+    )
+    verb.add_argument(
+        "--margin", type=int, default=0, help="with --region: cells the drone may fly beyond it"
+    )
     add_map_options(verb)
 
 
@@ -32,6 +41,18 @@ def run(args: argparse.Namespace) -> int:
     world = load_world_or_map(args.world, map_options(args))
     if args.drones is not None:
         world = only_drones(world, args.drones.split(","), args.world)
-    sys.stdout.write(json.dumps(world.to_game().to_json(), separators=(",", ":")))
+    if args.region is None:
+        game = world.to_game()
+    else:
+        from surveillance_synth.check.composition import region_games
+
+        if args.region not in world.regions:
+            known = ", ".join(world.regions) or "none"
+            raise InputError(f"--region: {args.region!r} is not a region of {args.world} ({known})")
+        if args.margin < 0:
+            raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
+        cells = {args.region: world.regions[args.region]}
+        game = region_games(world, cells, args.margin)[0].game
+    sys.stdout.write(json.dumps(game.to_json(), separators=(",", ":")))
     sys.stdout.flush()
     return exit_status.OK

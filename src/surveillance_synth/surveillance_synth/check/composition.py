@@ -1,0 +1,138 @@
+"""Each region's least K, proved in parallel, and the team's composed bound.
+
+For every region of a world (:mod:`surveillance_synth.model.region`), the region's game
+with its drone, and :func:`~surveillance_synth.check.kstar.least_k` on it: the least
+``K_r`` for which the drone meets ``G p_K_r`` there, both ways proved by ``verify``'s
+code (or, after a limit, the bracket settled). The regions are solved in separate
+processes. If every region has a proved upper bound ``K_r``, the team of one drone per
+region keeps its uncertainty within :func:`~surveillance_synth.model.region.team_bound`
+of them (README, "Regions").
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+from collections.abc import Mapping, Set
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from surveillance_synth.formats.bounded import write_atomic
+from surveillance_synth.formats.world_parts import World
+from surveillance_synth.model.region import RegionGame, central_cell, region_game, team_bound
+from surveillance_synth.model.team import Drone
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class RegionTask:
+    """One region to solve: its game, the spec form and the limits of its solve."""
+
+    region: RegionGame
+    form: str
+    time_limit: float | None
+    max_states: int | None
+    max_memory: int | None
+    proof_dir: Path | None
+
+
+def region_drone(world: World, name: str, cells: Set[int]) -> Drone:
+    """The drone that watches region ``name``.
+
+    A team world's drone whose ``region`` is ``name``; otherwise a drone with the agent's
+    (or the first drone's) speed and may_stay, starting at the agent's start when that
+    lies in the region and at the region's most central cell when not.
+    """
+    grid = world.grid
+    if world.team is not None:
+        for drone in world.team.drones:
+            if drone.region == name:
+                return drone
+    start = grid.agent_start if grid.agent_start in cells else central_cell(grid, cells)
+    return Drone(f"drone_{name}", start, grid.agent_speed, grid.agent_may_stay, name)
+
+
+def region_games(
+    world: World, regions: Mapping[str, Set[int]], margin: int = 0
+) -> list[RegionGame]:
+    """The game of every region with its drone (:func:`region_drone`)."""
+    return [
+        region_game(world.grid, name, cells, region_drone(world, name, cells), margin)
+        for name, cells in regions.items()
+    ]
+
+
+def solve_region(task: RegionTask) -> dict[str, Any]:
+    """The least K of one region's game, proved, as a JSON object (run in a worker)."""
+    from surveillance_synth.check.kstar import least_k  # noqa: PLC0415 (the solver)
+
+    region = task.region
+    answer = least_k(
+        region.game,
+        task.form,
+        time_limit=task.time_limit,
+        max_states=task.max_states,
+        max_memory=task.max_memory,
+    )
+    out = answer.to_json()
+    out.pop("checks")
+    out["region"] = region.name
+    out["cells"] = len(region.cells)
+    out["area"] = len(region.area)
+    out["drone_start"] = region.area[region.game.agent_initial]
+    if task.proof_dir is not None:
+        _write_proofs(task, answer, out)
+    return out
+
+
+def _write_proofs(task: RegionTask, answer: Any, out: dict[str, Any]) -> None:
+    """The region's game, and its strategy and counterexample, into the proof folder."""
+    assert task.proof_dir is not None
+    stem = task.proof_dir / f"region-{task.region.name}"
+    game_file = stem.with_suffix(".game.json")
+    write_atomic(game_file, json.dumps(task.region.game.to_json(), separators=(",", ":")))
+    out["game_file"] = str(game_file)
+    if answer.at is not None and answer.at.result.strategy is not None:
+        path = stem.with_suffix(".strategy.json")
+        answer.at.result.strategy.write(path)
+        out["strategy"]["file"] = str(path)
+    if answer.below is not None:
+        path = stem.with_suffix(".counterexample.json")
+        data = {"spec": answer.below.spec, **answer.below.result.to_json()}
+        write_atomic(path, json.dumps(data, separators=(",", ":")) + "\n")
+        out["counterexample"]["file"] = str(path)
+
+
+def solve_regions(tasks: list[RegionTask], jobs: int) -> list[dict[str, Any]]:
+    """Every region's answer (:func:`solve_region`), ``jobs`` processes at a time."""
+    if jobs <= 1 or len(tasks) <= 1:
+        return [solve_region(t) for t in tasks]
+    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
+        return list(pool.map(solve_region, tasks))
+
+
+def composes(form: str) -> bool:
+    """Whether a region spec form guarantees ``G p{K}`` (the one term that composes)."""
+    return "G p{K}" in [t.strip() for t in form.rsplit("->", maxsplit=1)[-1].split("&")]
+
+
+def composed(form: str, answers: list[dict[str, Any]]) -> dict[str, Any]:
+    """The team's bound from the regions' proved upper bounds (None if one has none).
+
+    Only a form guaranteeing ``G p{K}`` composes; ``bound_exact`` says whether every
+    region's K is its least (otherwise the bound uses the upper ends of brackets).
+    """
+    uppers = {a["region"]: a["k_upper"] for a in answers}
+    proved = all(a["proved"] and a["k_upper"] is not None for a in answers)
+    exact = all(a["k_star"] is not None for a in answers)
+    bound = team_bound(uppers) if proved and composes(form) else None
+    return {"team_bound": bound, "bound_exact": exact and bound is not None}
+
+
+def default_jobs() -> int:
+    """Worker processes: the CPUs this process may use."""
+    return len(os.sched_getaffinity(0))

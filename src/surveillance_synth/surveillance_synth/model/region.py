@@ -1,0 +1,251 @@
+"""Regions of a map and each region's own game (the distributed decomposition).
+
+Bharadwaj, Dimitrova and Topcu, "Distributed synthesis of surveillance strategies for
+mobile sensors" (2019), split a team's game into regions with local specifications whose
+conjunction implies the global one. Here a region ``R`` (a set of free cells) gets a
+plain ``surveillance-game/1`` game of Section II-A:
+
+- the drone moves inside its *area*: ``R`` and the cells within ``margin`` steps of it;
+- the target locations are ``R``'s cells and one more, ``out``, standing for every cell
+  outside ``R``. A region cell moves to the region cells the target reaches in one step
+  over the *whole* map (a path may leave ``R`` and come back) and to ``out`` when it can
+  reach any cell outside; ``out`` moves to itself and to every region cell the target can
+  enter from outside in one step: the target may enter from any boundary cell at any time;
+- the drone sees a region cell as it does on the map and never sees ``out``;
+- agent labels are restricted to the area; a target label holds at ``out`` when it names
+  any cell outside ``R`` (so an assumption ``GF label`` is never excused by ``out``).
+
+Every real play of the map projects to a play of the region game (a target outside ``R``
+is at ``out``; a sighting outside ``R`` is "unseen" there), so a strategy winning the
+region game wins on the map for the region's specification. ``p_K`` in the region game
+counts ``out`` as one unseen location. The composition of the regions' ``G p_K_r`` is
+:func:`team_bound` (README, "Regions"). Proposing regions is a graph partition of the
+free cells with short boundaries: METIS (``pymetis``), with connected parts.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections import deque
+from collections.abc import Mapping, Set
+from dataclasses import dataclass
+
+from surveillance_synth.formats.errors import GameError, InputError
+from surveillance_synth.model import bitset
+from surveillance_synth.model.game import SurveillanceGame, check_label_names
+from surveillance_synth.model.gridworld import GridWorld
+from surveillance_synth.model.team import Drone
+
+log = logging.getLogger(__name__)
+
+#: The name of the target location standing for every cell outside the region.
+OUTSIDE = "out"
+
+
+@dataclass(frozen=True)
+class RegionGame:
+    """A region's game and how its locations sit on the map.
+
+    ``area[a]`` is the map cell of agent location ``a``; ``cells[t]`` the map cell of
+    target location ``t`` for the region's cells, and ``outside`` the location ``out``
+    (None when the region is the whole map).
+    """
+
+    name: str
+    game: SurveillanceGame
+    area: tuple[int, ...]
+    cells: tuple[int, ...]
+    outside: int | None
+
+
+def area_of(grid: GridWorld, region: Set[int], margin: int) -> list[int]:
+    """The region's cells and the free cells within ``margin`` steps of it, in order."""
+    dist = {c: 0 for c in region}
+    queue = deque(region)
+    while queue:
+        v = queue.popleft()
+        if dist[v] == margin:
+            continue
+        for w in grid.neighbours(v):
+            if w not in dist:
+                dist[w] = dist[v] + 1
+                queue.append(w)
+    return sorted(dist)
+
+
+def central_cell(grid: GridWorld, region: Set[int]) -> int:
+    """The region's cell with the least eccentricity inside it (the smallest such cell)."""
+    best: tuple[int, int] | None = None
+    for cell in sorted(region):
+        dist = {cell: 0}
+        queue = deque([cell])
+        while queue:
+            v = queue.popleft()
+            for w in grid.neighbours(v):
+                if w in region and w not in dist:
+                    dist[w] = dist[v] + 1
+                    queue.append(w)
+        far = max(dist.values()) if len(dist) == len(region) else len(grid.free) + 1
+        if best is None or far < best[0]:
+            best = (far, cell)
+    assert best is not None
+    return best[1]
+
+
+def region_game(
+    grid: GridWorld, name: str, region: Set[int], drone: Drone, margin: int = 0
+) -> RegionGame:
+    """The game of one region and its drone (module docstring)."""
+    free = set(grid.free)
+    if not region or not set(region) <= free:
+        raise GameError(f"region {name}: expected a non-empty set of free cells")
+    area = area_of(grid, region, margin)
+    if drone.start not in area:
+        raise GameError(
+            f"region {name}: drone {drone.name} starts at cell {drone.start}, outside the "
+            f"region's area (its cells and {margin} cells beyond)"
+        )
+    cells = sorted(region)
+    index = {c: i for i, c in enumerate(cells)}
+    outside = len(cells) if free - set(region) else None
+    target_moves: list[tuple[int, ...]] = []
+    entries: set[int] = set()
+    for cell in grid.free:
+        reach = [
+            c
+            for c in grid.reachable(cell, grid.target_speed, grid.target_may_stay)
+            if c not in grid.target_forbidden
+        ] or [cell]
+        inside = sorted(index[c] for c in reach if c in index)
+        if cell not in index:
+            entries.update(inside)
+        elif outside is not None and any(c not in index for c in reach):
+            target_moves.append((*inside, outside))
+        else:
+            target_moves.append(tuple(inside))
+    if outside is not None:
+        target_moves.append((*sorted(entries), outside))
+    blocked = free - set(area)
+    area_index = {c: i for i, c in enumerate(area)}
+    agent_moves = tuple(
+        tuple(area_index[c] for c in grid.reachable(a, drone.speed, drone.may_stay, blocked))
+        or (area_index[a],)
+        for a in area
+    )
+    visible = _visible(grid, area, index)
+    target_labels = {}
+    for label, where in grid.target_labels.items():
+        bits = bitset.from_iter(index[c] for c in where if c in index)
+        if outside is not None and any(c not in index for c in where):
+            bits |= 1 << outside
+        target_labels[label] = bits
+    t0 = grid.target_start
+    if t0 not in index and outside is None:
+        raise GameError(f"region {name}: the target starts outside the map's free cells")
+    game = SurveillanceGame(
+        name=f"{grid.name}-region-{name}",
+        agent_initial=area_index[drone.start],
+        target_initial=index[t0] if t0 in index else len(cells),
+        agent_moves=agent_moves,
+        target_moves=tuple(target_moves),
+        visible=visible,
+        agent_labels={
+            k: frozenset(area_index[c] for c in v if c in area_index)
+            for k, v in grid.agent_labels.items()
+        },
+        target_labels=target_labels,
+        agent_names=tuple(str(c) for c in area),
+        target_names=tuple(str(c) for c in cells) + ((OUTSIDE,) if outside is not None else ()),
+    )
+    check_label_names(game)
+    return RegionGame(name, game, tuple(area), tuple(cells), outside)
+
+
+def _visible(grid: GridWorld, area: list[int], index: Mapping[int, int]) -> tuple[int, ...]:
+    """Per area cell, the region's cells it sees, as bitsets over region locations."""
+    sight = grid.visibility()
+    free = grid.free
+    row = {c: i for i, c in enumerate(free)}
+    out = []
+    for a in area:
+        seen = sight[row[a]]
+        out.append(
+            bitset.from_iter(index[free[t]] for t in bitset.members(seen) if free[t] in index)
+        )
+    return tuple(out)
+
+
+def team_bound(bounds: Mapping[str, int]) -> int:
+    """The team's bound on its uncertainty when each region ``r`` meets ``G p_K_r``.
+
+    ``sum(K_r) - (R - 1)`` for ``R`` regions: the target is in exactly one region, and
+    every other region's belief holds ``out``, which its ``p_K`` counts (README,
+    "Regions", for the proof).
+    """
+    if not bounds:
+        raise InputError("regions: no region to compose")
+    return sum(bounds.values()) - (len(bounds) - 1)
+
+
+def propose_regions(grid: GridWorld, count: int, seed: int = 0) -> dict[str, frozenset[int]]:
+    """``count`` connected regions of the free cells with short boundaries (METIS).
+
+    A minimum edge-cut partition of the free cells' 4-neighbour graph into parts of
+    about equal size (``pymetis``, k-way with contiguous parts, the given seed). A map whose free
+    cells are not connected is split per connected piece as well, so a region is always
+    connected and there may be more regions than asked. Named ``a``, ``b``, ... in the
+    order of their smallest cell.
+    """
+    import pymetis  # noqa: PLC0415 (only a proposal needs it)
+
+    free = grid.free
+    if not 1 <= count <= min(len(free), len(LETTERS)):
+        raise InputError(
+            f"--count: expected 1 to {min(len(free), len(LETTERS))} regions, got {count}"
+        )
+    index = {c: i for i, c in enumerate(free)}
+    adjacency = [[index[n] for n in grid.neighbours(c)] for c in free]
+    pieces = _components(adjacency, range(len(free)))
+    parts = [0] * len(free)
+    if count > 1:
+        options = pymetis.Options(seed=seed, contig=1 if len(pieces) == 1 else 0)
+        # k-way partitioning: METIS keeps parts contiguous only there, not in bisection
+        answer = pymetis.part_graph(count, adjacency=adjacency, options=options, recursive=False)
+        parts = list(answer.vertex_part)
+    groups: dict[int, list[int]] = {}
+    for v, p in enumerate(parts):
+        groups.setdefault(int(p), []).append(v)
+    regions = [
+        piece for group in groups.values() for piece in _components(adjacency, group) if piece
+    ]
+    if len(regions) > len(LETTERS):
+        raise InputError(f"regions: {len(regions)} connected regions, at most {len(LETTERS)}")
+    regions.sort(key=min)
+    if len(regions) != count:
+        log.info("%d regions asked, %d connected regions made", count, len(regions))
+    return {LETTERS[i]: frozenset(free[v] for v in r) for i, r in enumerate(regions)}
+
+
+#: Region names a world file can hold (one character a region).
+LETTERS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789"
+
+
+def _components(adjacency: list[list[int]], members: range | list[int]) -> list[list[int]]:
+    """The connected pieces of the subgraph on ``members``."""
+    inside = set(members)
+    seen: set[int] = set()
+    out = []
+    for v in members:
+        if v in seen:
+            continue
+        piece, queue = [v], deque([v])
+        seen.add(v)
+        while queue:
+            u = queue.popleft()
+            for w in adjacency[u]:
+                if w in inside and w not in seen:
+                    seen.add(w)
+                    piece.append(w)
+                    queue.append(w)
+        out.append(sorted(piece))
+    return out
