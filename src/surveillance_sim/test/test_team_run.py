@@ -1,0 +1,125 @@
+"""A team of region strategies in process (simulator/team_run.py, runtime/region_execution.py):
+every claim of the composition checked at every step, and the checks shown able to fail."""
+
+from __future__ import annotations
+
+import dataclasses
+from functools import cache
+
+import pytest
+
+from surveillance_sim.simulator.team_run import region_k, team_run
+from surveillance_synth import parse_spec, synthesize
+from surveillance_synth.check.composition import region_games
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.world_file import World, parse_world
+from surveillance_synth.model.region import OUTSIDE
+from surveillance_synth.runtime.region_execution import RegionExecutor, RegionLayout
+from surveillance_synth.solve.strategy import Strategy
+
+HALL = """\
+format: surveillance-world/1
+name: hall
+map: |
+  A.......#......
+  ........#......
+  ...##.......##.
+  ........#......
+  ........#.....T
+regions: |
+  aaaaaaaa#bbbbbb
+  aaaaaaaa#bbbbbb
+  aaa##aaabbbb##b
+  aaaaaaaa#bbbbbb
+  aaaaaaaa#bbbbbb
+target: {speed: 1, may_stay: true}
+sensor: {range: 4}
+"""
+
+
+@cache
+def hall() -> World:
+    return parse_world(HALL, "hall.yaml")
+
+
+@cache
+def strategies() -> tuple[Strategy, ...]:
+    """Each region's strategy at its least K."""
+    out = []
+    for rg in region_games(hall(), hall().regions):
+        k = 1
+        while not (result := synthesize(rg.game, parse_spec(f"G p{k}"))).realizable:
+            k += 1
+        assert result.strategy is not None
+        out.append(result.strategy)
+    return tuple(out)
+
+
+@pytest.mark.parametrize("policy", ["random", "evasive"])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_every_claim_holds_at_every_step(policy: str, seed: int) -> None:
+    shared = team_run(hall(), strategies(), 300, policy=policy, seed=seed)
+    alone = team_run(hall(), strategies(), 300, policy=policy, seed=seed, share=False)
+    for run in (shared, alone):
+        assert run.broken == []
+        assert run.steps == 300
+        assert run.bound == sum(region_k(s) for s in strategies()) - 1
+        assert run.largest_team_unseen <= run.bound
+        assert max(run.largest_region_unseen) > 0  # the target was out of sight at times
+    assert shared.narrowed > 0 and alone.narrowed == 0
+    # the same target walk (random ignores the drones; the drones move on their own
+    # evidence): sharing only ever shrinks a region's belief
+    if policy == "random":
+        for with_, without in zip(
+            shared.largest_region_unseen, alone.largest_region_unseen, strict=True
+        ):
+            assert with_ <= without
+
+
+def test_a_claim_the_strategy_does_not_make_is_caught() -> None:
+    """A region strategy relabelled to claim a smaller K than it keeps: the run says so."""
+    lying = []
+    for s in strategies():
+        k = region_k(s)
+        lying.append(dataclasses.replace(s, spec="G p1") if k > 1 else s)
+    assert lying != list(strategies())
+    run = team_run(hall(), lying, 300, policy="random", seed=0)
+    assert any("unseen > K 1" in b for b in run.broken)
+
+
+def test_the_layout_comes_from_the_region_game_names() -> None:
+    rg = region_games(hall(), hall().regions)[0]
+    layout = RegionLayout.of(rg.game)
+    assert layout.area == rg.area and layout.cells == rg.cells
+    assert layout.outside == rg.outside
+    assert layout.location(rg.cells[3]) == 3
+    outside_cell = next(c for c in hall().grid.free if c not in rg.cells)
+    assert layout.location(outside_cell) == rg.outside
+    plain = hall().grid.to_game()
+    assert RegionLayout.of(plain).outside is None  # a whole map is one region
+    broken = dataclasses.replace(rg.game, target_names=(OUTSIDE, *rg.game.target_names[:-1]))
+    with pytest.raises(InputError, match="must be the region game's last location"):
+        RegionLayout.of(broken)
+
+
+def test_shared_evidence_narrows_only_its_own_step_and_never_contradicts() -> None:
+    strategy = strategies()[0]
+    ex = RegionExecutor(strategy)
+    start = ex.layout.area[strategy.game.agent_initial]
+    assert ex.observe(0, start, None) is not None
+    assert ex.executor.exact == 1 << ex.layout.outside  # type: ignore[operator]
+    assert not ex.share(1, set(), None) and ex.shared["late"] == 1
+    other_cell = next(c for c in hall().grid.free if c not in ex.layout.cells)
+    assert ex.share(0, set(), other_cell)  # seen outside: out, as before
+    assert not ex.share(0, set(), ex.layout.cells[0])  # seen inside: contradicts {out}
+    assert ex.shared["contradicting"] == 1
+    decision = ex.observe(1, start, None)
+    assert decision is not None
+    before = ex.executor.exact
+    inside = [ex.layout.cells[t] for t in range(len(ex.layout.cells)) if before >> t & 1]
+    assert inside  # the target may have entered
+    assert ex.share(1, set(inside), None)
+    assert ex.executor.exact == before & ~sum(1 << ex.layout.cells.index(c) for c in inside)
+    assert ex.shared["narrowed"] == 1
+    assert ex.observe(2, other_cell, None) is None  # a drone pushed out of its area
+    assert ex.shared["outside_area"] == 1
