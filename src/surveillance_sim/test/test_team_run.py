@@ -62,6 +62,7 @@ def test_every_claim_holds_at_every_step(policy: str, seed: int) -> None:
     alone = team_run(hall(), strategies(), 300, policy=policy, seed=seed, share=False)
     for run in (shared, alone):
         assert run.broken == []
+        assert run.illegal == 0  # every waypoint was one of the drone's moves
         assert run.steps == 300
         assert run.bound == sum(region_k(s) for s in strategies()) - 1
         assert run.largest_team_unseen <= run.bound

@@ -45,6 +45,7 @@ from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscri
 from surveillance_sim.simulator.simulated_game import (
     POLICIES,
     Simulation,
+    StepRecord,
     make_policy,
 )
 from surveillance_synth.formats.errors import InputError
@@ -140,8 +141,9 @@ class SimNode(Node):
         self.rate_hz = float(values["rate_hz"])
         self.timeout = float(values["waypoint_timeout"])
         self.executor_name = str(values["executor"])
-        self.stepper = Stepper(
-            Simulation(self.game, policy),
+        self.simulation = Simulation(self.game, policy)
+        self.stepper: Stepper[int, StepRecord] = Stepper(
+            self.simulation,
             mode="rate" if mode == "rate" else "lockstep",
             max_steps=int(values["max_steps"]),
             ready=self._subscribed,
@@ -232,7 +234,7 @@ class SimNode(Node):
             "foreign_publishers": " ".join(self.foreign()),
             "other_publishers": " ".join(self.rival_watch.others()),
             "resets": counters["resets"],
-            "replay_deviations": getattr(st.sim.policy, "deviations", 0),
+            "replay_deviations": getattr(self.simulation.policy, "deviations", 0),
             "done": st.done,
         }
         level = WARN if message or values["foreign_publishers"] or values["other_publishers"] else 0

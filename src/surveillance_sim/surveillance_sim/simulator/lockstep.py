@@ -27,10 +27,44 @@ from __future__ import annotations
 
 from collections.abc import Callable, Collection, Sequence
 from dataclasses import dataclass, field
-
-from surveillance_sim.simulator.simulated_game import Simulation, StepRecord
+from typing import Generic, Protocol, TypeVar
 
 MODES = ("lockstep", "rate")
+
+#: A waypoint: one agent location (:class:`Simulation`), or a team's, one per drone.
+W = TypeVar("W")
+
+
+class Record(Protocol):
+    """What a step produced; the protocol reads only its number."""
+
+    @property
+    def step(self) -> int:
+        """The step's number."""
+
+
+#: A step's record: :class:`StepRecord`, or a team's.
+R = TypeVar("R", bound=Record)
+
+
+W_contra = TypeVar("W_contra", contravariant=True)
+R_co = TypeVar("R_co", bound=Record, covariant=True)
+
+
+class SteppedGame(Protocol[W_contra, R_co]):
+    """What the protocol steps: :class:`Simulation`, or a team's simulation."""
+
+    def reset(self) -> R_co:
+        """Back to step 0."""
+
+    def advance(self) -> R_co:
+        """The next step."""
+
+    def is_legal(self, waypoint: W_contra) -> bool:
+        """Whether the waypoint is a move."""
+
+    def apply(self, waypoint: W_contra | None) -> bool:
+        """Move (None: stay)."""
 
 
 @dataclass
@@ -48,10 +82,10 @@ class Outcome:
 
 
 @dataclass
-class Stepper:
-    """The stepping protocol over a :class:`Simulation` (module docstring)."""
+class Stepper(Generic[W, R]):
+    """The stepping protocol over a :class:`Simulation` or a team's (module docstring)."""
 
-    sim: Simulation
+    sim: SteppedGame[W, R]
     mode: str = "lockstep"
     max_steps: int = 0
     ready: Callable[[], bool] = lambda: True
@@ -64,8 +98,8 @@ class Stepper:
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise ValueError(f"mode: expected 'lockstep' or 'rate', got {self.mode!r}")
-        self.record: StepRecord = self.sim.reset()
-        self.waypoint: int | None = None
+        self.record: R = self.sim.reset()
+        self.waypoint: W | None = None
         self.answered = False
         self.acknowledged = False
         self.done = False
@@ -80,7 +114,7 @@ class Stepper:
         """The current step."""
         return self.record.step
 
-    def waypoint_for(self, step: int, location: int | None, *, foreign: bool = False) -> Outcome:
+    def waypoint_for(self, step: int, location: W | None, *, foreign: bool = False) -> Outcome:
         """A waypoint stamped ``step`` to ``location`` (None: not a free cell)."""
         if foreign:
             self.counters["foreign"] += 1

@@ -14,25 +14,22 @@ at most the composed bound of cells out of every drone's sight.
 from __future__ import annotations
 
 import functools
-import math
 import operator
-import random
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
+from surveillance_sim.simulator.team_simulation import Joint, TeamRecord, team_simulation
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_parts import World
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
-from surveillance_synth.model.gridworld import GridWorld
 from surveillance_synth.model.region import team_bound
 from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.runtime.execution import Decision
 from surveillance_synth.runtime.region_execution import RegionExecutor
 from surveillance_synth.solve.strategy import Strategy
-
-TEAM_POLICIES = ("random", "evasive")
 
 
 @dataclass
@@ -45,6 +42,7 @@ class TeamRun:
     largest_region_unseen: list[int] = field(default_factory=list)
     broken: list[str] = field(default_factory=list)
     narrowed: int = 0
+    illegal: int = 0
     faults: dict[str, int] = field(default_factory=dict)
 
     def to_json(self) -> dict[str, Any]:
@@ -62,10 +60,6 @@ def region_k(strategy: Strategy) -> int:
     return min(ks)
 
 
-def _union(masks: Sequence[int]) -> int:
-    return functools.reduce(operator.or_, masks, 0)
-
-
 def team_run(
     world: World,
     strategies: Sequence[Strategy],
@@ -76,43 +70,30 @@ def team_run(
     share: bool = True,
 ) -> TeamRun:
     """Run the team's region strategies against one target policy (module docstring)."""
-    if policy not in TEAM_POLICIES:
-        raise InputError(f"policy: expected one of {', '.join(TEAM_POLICIES)}, got {policy!r}")
     grid = world.grid
-    whole = grid.to_game()
-    model = BeliefModel(whole)
-    row = {c: i for i, c in enumerate(grid.free)}
-    cell_of = grid.free
     executors = [RegionExecutor(s) for s in strategies]
+    starts = [ex.layout.area[ex.game.agent_initial] for ex in executors]
+    sim = team_simulation(grid, starts, [ex.moves() for ex in executors], policy, seed)
+    whole = sim.game
+    model = BeliefModel(whole)
     ks = [region_k(s) for s in strategies]
     run = TeamRun(bound=team_bound({str(i): k for i, k in enumerate(ks)}))
     run.largest_region_unseen = [0] * len(executors)
-    rng = random.Random(seed)
-    drones = [ex.layout.area[ex.game.agent_initial] for ex in executors]
-    target = grid.target_start
-    team = 1 << row[target]
+    record = sim.reset()
+    team = 1 << record.target
     for step in range(steps + 1):
         if step > 0:
-            target = _target_move(whole, grid, target, drones, policy=policy, rng=rng)
-        sights = [whole.visible[row[d]] for d in drones]
-        seen = target if any(s >> row[target] & 1 for s in sights) else None
-        if step > 0:
-            team = 1 << row[target] if seen is not None else model.post(team) & ~_union(sights)
-        own = [target if s >> row[target] & 1 else None for s in sights]
-        decisions = [
-            ex.observe(step, d, o) for ex, d, o in zip(executors, drones, own, strict=True)
-        ]
-        if share:
-            for i, ex in enumerate(executors):
-                for j in range(len(drones)):
-                    if j != i:
-                        cells = {cell_of[t] for t in bitset.members(sights[j])}
-                        ex.share(step, cells, own[j])
-        for i, (ex, decision) in enumerate(zip(executors, decisions, strict=True)):
-            _check_region(run, i, ex, step=step, target=target, decision=decision, k=ks[i])
-            if decision is not None:
-                drones[i] = ex.waypoint(decision)
-        unseen = (team & ~_union([whole.visible[row[d]] for d in drones])).bit_count()
+            record = sim.advance()
+            sights = [whole.visible[d] for d in record.drones]
+            team = (
+                1 << record.target
+                if record.team_seen is not None
+                else model.post(team) & ~_union(sights)
+            )
+        joint = _decide(run, executors, record, whole=whole, share=share, ks=ks)
+        if step > 0:  # step 0's decision is the start itself (as the lockstep protocol has it)
+            sim.apply(joint)
+        unseen = (team & ~_union([whole.visible[d] for d in sim.drones])).bit_count()
         run.largest_team_unseen = max(run.largest_team_unseen, unseen)
         if unseen > run.bound:
             run.broken.append(f"step {step}: the team has {unseen} unseen cells > {run.bound}")
@@ -121,7 +102,43 @@ def team_run(
     for ex in executors:
         for key, n in (ex.executor.faults + ex.shared).items():
             run.faults[key] = run.faults.get(key, 0) + n
+    run.illegal = sum(sim.illegal)
     return run
+
+
+def _decide(
+    run: TeamRun,
+    executors: list[RegionExecutor],
+    record: TeamRecord,
+    *,
+    whole: SurveillanceGame,
+    share: bool,
+    ks: list[int],
+) -> Joint:
+    """Every drone's evidence, shared when asked, its decision checked; the waypoints."""
+    free = [int(n) for n in whole.agent_names or ()]
+    index = {c: i for i, c in enumerate(free)}
+    cells = [free[d] for d in record.drones]
+    own = [None if s is None else free[s] for s in record.seen]
+    decisions = [
+        ex.observe(record.step, c, o) for ex, c, o in zip(executors, cells, own, strict=True)
+    ]
+    if share:
+        sights = [{free[t] for t in bitset.members(whole.visible[d])} for d in record.drones]
+        for i, ex in enumerate(executors):
+            for j in range(len(executors)):
+                if j != i:
+                    ex.share(record.step, sights[j], own[j])
+    joint: list[int | None] = []
+    target = free[record.target]
+    for i, (ex, decision) in enumerate(zip(executors, decisions, strict=True)):
+        _check_region(run, i, ex, step=record.step, target=target, decision=decision, k=ks[i])
+        joint.append(None if decision is None else index[ex.waypoint(decision)])
+    return tuple(joint)
+
+
+def _union(masks: Sequence[int]) -> int:
+    return functools.reduce(operator.or_, masks, 0)
 
 
 def _check_region(
@@ -131,7 +148,7 @@ def _check_region(
     *,
     step: int,
     target: int,
-    decision: Any,
+    decision: Decision | None,
     k: int,
 ) -> None:
     """The region's exact belief holds the target, and keeps ``p_K`` while on strategy."""
@@ -145,30 +162,3 @@ def _check_region(
     run.largest_region_unseen[i] = max(run.largest_region_unseen[i], unseen)
     if decision.node is not None and unseen > k:
         run.broken.append(f"step {step}: region {i} has {unseen} unseen > K {k}")
-
-
-def _target_move(
-    whole: SurveillanceGame,
-    grid: GridWorld,
-    target: int,
-    drones: list[int],
-    *,
-    policy: str,
-    rng: random.Random,
-) -> int:
-    """The target's next cell: any move (random), or out of every drone's sight and far."""
-    free = grid.free
-    row = {c: i for i, c in enumerate(free)}
-    moves = [free[t] for t in whole.target_moves[row[target]]]
-    if policy == "random":
-        return rng.choice(moves)
-    cols = grid.cols
-    sight = _union([whole.visible[row[d]] for d in drones])
-
-    def key(cell: int) -> tuple[bool, float]:
-        r, c = divmod(cell, cols)
-        near = min(math.hypot(r - dr, c - dc) for dr, dc in (divmod(d, cols) for d in drones))
-        return (bool(sight >> row[cell] & 1), -near)
-
-    best = min(key(c) for c in moves)
-    return rng.choice([c for c in moves if key(c) == best])

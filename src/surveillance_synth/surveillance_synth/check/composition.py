@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_synth.formats.bounded import write_atomic
+from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_parts import World
 from surveillance_synth.model.region import RegionGame, central_cell, region_game, team_bound
 from surveillance_synth.model.team import Drone
@@ -54,6 +55,15 @@ def region_drone(world: World, name: str, cells: Set[int]) -> Drone:
                 return drone
     start = grid.agent_start if grid.agent_start in cells else central_cell(grid, cells)
     return Drone(f"drone_{name}", start, grid.agent_speed, grid.agent_may_stay, name)
+
+
+def region_named(world: World, cells: Set[int]) -> str:
+    """The name of the world's region made of ``cells`` (a region strategy's)."""
+    for name, region in world.regions.items():
+        if region == cells:
+            return name
+    known = ", ".join(world.regions) or "none"
+    raise InputError(f"regions: no region of {world.grid.name} has these cells ({known})")
 
 
 def region_games(

@@ -125,6 +125,11 @@ class RegionExecutor:
         ex.exact = narrowed
         return True
 
+    def moves(self) -> dict[int, tuple[int, ...]]:
+        """The drone's moves inside its area, as map cells (its geofence)."""
+        area = self.layout.area
+        return {area[a]: tuple(area[m] for m in ms) for a, ms in enumerate(self.game.agent_moves)}
+
     def waypoint(self, decision: Decision) -> int:
         """The map cell of a decision's waypoint."""
         return self.layout.area[decision.waypoint]
