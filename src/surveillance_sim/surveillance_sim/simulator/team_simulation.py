@@ -20,6 +20,7 @@ import random
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from surveillance_sim.simulator.lockstep import Outcome, Stepper
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.gridworld import GridWorld
@@ -151,3 +152,81 @@ def team_simulation(
         seed,
         [divmod(c, grid.cols) for c in free],
     )
+
+
+class TeamWaypoints:
+    """The lockstep protocol for a team: one waypoint a drone, gathered into the team's.
+
+    Step ``k`` ends when every drone's waypoint stamped ``k`` is in, or at the timeout
+    (:meth:`timeout`: the drones without one stay, counted as missed for them). A
+    drone's waypoint that is not one of its moves is refused for that drone alone
+    (counted; it stays). A drone's second waypoint for a step is a repeat, ignored and
+    counted. Step 0 is acknowledged when every drone has answered it. Everything else is
+    the one-drone protocol's (:class:`~surveillance_sim.simulator.lockstep.Stepper`:
+    stale steps, step 0 held until the watchers are there, ``max_steps``).
+    """
+
+    def __init__(self, stepper: Stepper[Joint, TeamRecord], sim: TeamSimulation) -> None:
+        self.stepper = stepper
+        self.sim = sim
+        self.size = len(sim.starts)
+        self.pending: dict[int, int | None] = {}
+        self.at = stepper.step
+        self.illegal = [0] * self.size
+        self.missed = [0] * self.size
+        self.repeated = [0] * self.size
+
+    def _current(self) -> None:
+        """Forget waypoints of a step that is over."""
+        if self.at != self.stepper.step:
+            self.pending, self.at = {}, self.stepper.step
+
+    def offer(self, drone: int, step: int, location: int | None) -> Outcome:
+        """Drone ``drone``'s waypoint stamped ``step`` to ``location`` (None: not free)."""
+        st = self.stepper
+        self._current()
+        if step != st.step or st.done or (step == 0 and st.acknowledged):
+            return st.waypoint_for(step, None)  # stale: the protocol counts and says it
+        if drone in self.pending:
+            self.repeated[drone] += 1
+            return Outcome()
+        warning = ""
+        if step > 0 and (location is None or not self.sim.legal(drone, location)):
+            self.illegal[drone] += 1
+            why = "an obstacle" if location is None else "not a legal move"
+            warning = f"step {step}: drone {drone}'s waypoint refused ({why}); it stays"
+            location = None
+        self.pending[drone] = location
+        out = self._send() if len(self.pending) == self.size else Outcome()
+        if warning:
+            out.warning, out.report = warning, True
+        return out
+
+    def _send(self) -> Outcome:
+        """Every drone's waypoint is in: the team's waypoint for the step."""
+        st = self.stepper
+        if st.step == 0:
+            joint: Joint = tuple(self.sim.drones)  # the acknowledgement; nobody moves
+        else:
+            joint = tuple(self.pending.get(i) for i in range(self.size))
+        out = st.waypoint_for(st.step, joint)
+        self.pending, self.at = {}, st.step  # step 0 not yet acknowledged: answer again
+        return out
+
+    def timeout(self) -> Outcome:
+        """No full set of waypoints in time: the drones without one stay."""
+        st = self.stepper
+        self._current()
+        if st.step == 0 or st.done or not self.pending:
+            if st.step > 0 and not st.done:
+                self.missed = [m + 1 for m in self.missed]
+            self.pending = {}
+            return st.tick()
+        missing = [i for i in range(self.size) if i not in self.pending]
+        for i in missing:
+            self.missed[i] += 1
+            self.pending[i] = None
+        step = st.step
+        out = self._send()
+        out.warning = f"no waypoint from drones {missing} for step {step}: they stay"
+        return out
