@@ -14,7 +14,12 @@ from surveillance_synth.check.composition import region_games
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_file import World, parse_world
 from surveillance_synth.model.region import OUTSIDE
-from surveillance_synth.runtime.region_execution import RegionExecutor, RegionLayout
+from surveillance_synth.runtime.execution import Decision
+from surveillance_synth.runtime.region_execution import (
+    PeerEvidence,
+    RegionExecutor,
+    RegionLayout,
+)
 from surveillance_synth.solve.strategy import Strategy
 
 HALL = """\
@@ -124,3 +129,53 @@ def test_shared_evidence_narrows_only_its_own_step_and_never_contradicts() -> No
     assert ex.shared["narrowed"] == 1
     assert ex.observe(2, other_cell, None) is None  # a drone pushed out of its area
     assert ex.shared["outside_area"] == 1
+
+
+def _peer_setup() -> tuple[RegionExecutor, PeerEvidence, int, Decision]:
+    """Region a's executor at step 1, with a peer whose sight covers what it may not see."""
+    strategy = strategies()[0]
+    ex = RegionExecutor(strategy)
+    start_cell = ex.layout.area[strategy.game.agent_initial]
+    ex.observe(0, start_cell, None)
+    whole = hall().grid.to_game()
+    free = hall().grid.free
+    row = {c: i for i, c in enumerate(free)}
+
+    def sight(cell: int) -> set[int]:
+        return {free[t] for t in range(whole.n_target) if whole.vis(row[cell], t)}
+
+    peers = PeerEvidence(ex.executor, ex.layout, sight, 2)
+    decision = ex.observe(1, start_cell, None)
+    assert decision is not None
+    inside = [ex.layout.cells[t] for t in range(len(ex.layout.cells)) if ex.executor.exact >> t & 1]
+    assert inside
+    peer_cell = next(c for c in free if set(inside) & sight(c))
+    return ex, peers, peer_cell, decision
+
+
+@pytest.mark.parametrize("pose_first", [True, False])
+def test_peer_evidence_of_the_current_step_narrows_in_either_order(pose_first: bool) -> None:
+    ex, peers, cell, _ = _peer_setup()
+    before = ex.executor.exact
+    parts = [lambda: peers.pose(0, 1, cell), lambda: peers.detection(0, 1, None)]
+    for part in parts if pose_first else parts[::-1]:
+        part()
+    assert peers.counts["narrowed"] == 1
+    assert ex.executor.exact != before and ex.executor.exact & ~before == 0
+
+
+def test_peer_evidence_ahead_waits_for_its_step_and_late_or_foreign_is_counted() -> None:
+    ex, peers, cell, decision = _peer_setup()
+    peers.pose(1, 2, cell)
+    peers.detection(1, 2, None)
+    assert sum(peers.counts.values()) == 0  # step 2 is not decided yet: kept
+    assert ex.observe(2, ex.waypoint(decision), None) is not None
+    peers.decided(2)
+    assert peers.counts["narrowed"] + peers.counts["same"] + peers.counts["contradicting"] == 1
+    peers.pose(0, 0, cell)
+    assert peers.counts["late_peer_evidence"] == 1
+    peers.pose(5, 2, cell)
+    assert peers.counts["unknown_peer"] == 1
+    peers.pose(0, 2 + 9, cell)
+    assert peers.counts["early_peer_evidence"] == 1
+    assert not peers.poses and not peers.seen  # nothing kept past its step

@@ -21,7 +21,7 @@ from __future__ import annotations
 import functools
 import logging
 from collections import Counter
-from collections.abc import Set
+from collections.abc import Callable, Set
 from dataclasses import dataclass
 
 from surveillance_synth.formats.errors import GameError
@@ -31,6 +31,9 @@ from surveillance_synth.runtime.execution import Decision, Executor
 from surveillance_synth.solve.strategy import Strategy
 
 log = logging.getLogger(__name__)
+
+#: Steps ahead of the executor's a peer's evidence is kept for.
+KEEP = 8
 
 
 @dataclass(frozen=True)
@@ -68,6 +71,112 @@ class RegionLayout:
         return {c: i for i, c in enumerate(self.cells)}
 
 
+def map_layout(game: SurveillanceGame) -> RegionLayout:
+    """Where a strategy's game sits on the map: a region game's cells, or a grid game's.
+
+    A grid game names both sides' locations by their cells (CONTRACT §1); any other game
+    raises :class:`GameError`.
+    """
+    target = game.target_names or ()
+    if OUTSIDE in target or game.agent_names != game.target_names:
+        return RegionLayout.of(game)
+    cells = game.grid_cells()
+    return RegionLayout(cells, cells, None)
+
+
+def narrow(executor: Executor, layout: RegionLayout, sight: Set[int], seen: int | None) -> str:
+    """Narrow ``executor``'s exact belief with another drone's evidence of its last step.
+
+    ``sight``: the map cells the other drone saw; ``seen``: where it saw the target
+    (None: nowhere). Returns ``narrowed``, ``same`` or ``contradicting`` (the evidence
+    leaves nothing of the belief: not taken in). Sound (module docstring): evidence only
+    removes cells.
+    """
+    if seen is not None:
+        where = layout.location(seen)
+        mask = executor.game.all_targets if where is None else 1 << where
+    else:
+        mask = executor.game.all_targets
+        for cell in sight:
+            index = layout.cell_index.get(cell)
+            if index is not None:
+                mask &= ~(1 << index)
+    narrowed = executor.exact & mask
+    if not narrowed:
+        return "contradicting"
+    if narrowed == executor.exact:
+        return "same"
+    executor.exact = narrowed
+    return "narrowed"
+
+
+class PeerEvidence:
+    """The other drones' evidence, paired by step and taken in at the executor's step.
+
+    Each peer's pose (a map cell) and detection (a map cell, or None) of a step are
+    paired; a pair of the executor's last step narrows its belief at once, a pair of a
+    step to come is kept (at most :data:`KEEP` steps ahead) until the executor decides
+    that step (:meth:`decided`), and a pair of a step already passed is late (counted).
+    ``sight(cell)`` is the map cells a drone at ``cell`` sees.
+    """
+
+    def __init__(
+        self,
+        executor: Executor,
+        layout: RegionLayout,
+        sight: Callable[[int], Set[int]],
+        peers: int,
+    ) -> None:
+        self.executor = executor
+        self.layout = layout
+        self.sight = sight
+        self.peers = peers
+        self.poses: dict[tuple[int, int], int] = {}
+        self.seen: dict[tuple[int, int], int | None] = {}
+        self.counts: Counter[str] = Counter()
+
+    def pose(self, peer: int, step: int, cell: int) -> None:
+        """Peer ``peer`` was at ``cell`` at ``step``."""
+        self._take(peer, step, pose=cell)
+
+    def detection(self, peer: int, step: int, cell: int | None) -> None:
+        """Peer ``peer`` saw the target at ``cell`` (None: not) at ``step``."""
+        self._take(peer, step, seen=cell)
+
+    def _take(self, peer: int, step: int, **part: int | None) -> None:
+        last = self.executor.last_step
+        if not 0 <= peer < self.peers:
+            self.counts["unknown_peer"] += 1
+            return
+        if last is not None and step < last:
+            self.counts["late_peer_evidence"] += 1
+            return
+        if last is not None and step > last + KEEP:
+            self.counts["early_peer_evidence"] += 1
+            return
+        key = (peer, step)
+        if "pose" in part:
+            pose = part["pose"]
+            assert pose is not None
+            self.poses[key] = pose
+        else:
+            self.seen[key] = part["seen"]
+        if key in self.poses and key in self.seen and step == last:
+            self._use(key)
+
+    def _use(self, key: tuple[int, int]) -> None:
+        cell, seen = self.poses.pop(key), self.seen.pop(key)
+        self.counts[narrow(self.executor, self.layout, self.sight(cell), seen)] += 1
+
+    def decided(self, step: int) -> None:
+        """The executor decided ``step``: take in that step's pairs, drop older ones."""
+        for key in [k for k in self.poses if k[1] == step and k in self.seen]:
+            self._use(key)
+        for table in (self.poses, self.seen):
+            for key in [k for k in table if k[1] <= step]:
+                del table[key]
+
+
 class RegionExecutor:
     """A region strategy driven by map cells, with the team's evidence shared in."""
 
@@ -102,28 +211,13 @@ class RegionExecutor:
         Narrows the exact belief when the evidence is of the executor's last step and
         agrees with it; returns whether it was taken in.
         """
-        ex = self.executor
-        if ex.last_step != step:
+        if self.executor.last_step != step:
             self.shared["late"] += 1
             return False
-        if seen is not None:
-            where = self.layout.location(seen)
-            assert where is not None  # a cell outside the region is at out
-            mask = 1 << where
-        else:
-            mask = self.game.all_targets
-            for cell in sight:
-                index = self.cell_index.get(cell)
-                if index is not None:
-                    mask &= ~(1 << index)
-        narrowed = ex.exact & mask
-        if not narrowed:
-            self.shared["contradicting"] += 1
-            return False
-        if narrowed != ex.exact:
-            self.shared["narrowed"] += 1
-        ex.exact = narrowed
-        return True
+        answer = narrow(self.executor, self.layout, sight, seen)
+        if answer != "same":
+            self.shared[answer] += 1
+        return answer != "contradicting"
 
     def moves(self) -> dict[int, tuple[int, ...]]:
         """The drone's moves inside its area, as map cells (its geofence)."""
