@@ -21,6 +21,7 @@ setup(
     entry_points={
         "console_scripts": [
             "sim_node = surveillance_sim.nodes.sim_node:main",
+            "team_sim_node = surveillance_sim.nodes.team_sim_node:main",
             "recorder_node = surveillance_sim.nodes.recorder_node:main",
             "player_node = surveillance_sim.nodes.player_node:main",
             "report = surveillance_sim.report.cli:main",

@@ -160,7 +160,7 @@ def test_peer_evidence_of_the_current_step_narrows_in_either_order(pose_first: b
     parts = [lambda: peers.pose(0, 1, cell), lambda: peers.detection(0, 1, None)]
     for part in parts if pose_first else parts[::-1]:
         part()
-    assert peers.counts["narrowed"] == 1
+    assert peers.counts["peer_narrowed"] == 1
     assert ex.executor.exact != before and ex.executor.exact & ~before == 0
 
 
@@ -171,7 +171,12 @@ def test_peer_evidence_ahead_waits_for_its_step_and_late_or_foreign_is_counted()
     assert sum(peers.counts.values()) == 0  # step 2 is not decided yet: kept
     assert ex.observe(2, ex.waypoint(decision), None) is not None
     peers.decided(2)
-    assert peers.counts["narrowed"] + peers.counts["same"] + peers.counts["contradicting"] == 1
+    assert (
+        peers.counts["peer_narrowed"]
+        + peers.counts["peer_same"]
+        + peers.counts["peer_contradicting"]
+        == 1
+    )
     peers.pose(0, 0, cell)
     assert peers.counts["late_peer_evidence"] == 1
     peers.pose(5, 2, cell)

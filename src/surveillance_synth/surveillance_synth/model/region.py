@@ -73,6 +73,21 @@ def area_of(grid: GridWorld, region: Set[int], margin: int) -> list[int]:
     return sorted(dist)
 
 
+def margin_of(grid: GridWorld, region: Set[int], area: Set[int]) -> int:
+    """The margin of an area: the most steps any of its cells lies from the region."""
+    dist = {c: 0 for c in region}
+    queue = deque(region)
+    while queue:
+        v = queue.popleft()
+        for w in grid.neighbours(v):
+            if w not in dist and w in area:
+                dist[w] = dist[v] + 1
+                queue.append(w)
+    if not set(area) <= set(dist):
+        raise GameError("region: an area cell is not reached from its region through the area")
+    return max((dist[c] for c in area), default=0)
+
+
 def central_cell(grid: GridWorld, region: Set[int]) -> int:
     """The region's cell with the least eccentricity inside it (the smallest such cell)."""
     best: tuple[int, int] | None = None

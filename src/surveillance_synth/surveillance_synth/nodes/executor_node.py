@@ -14,6 +14,7 @@ logged and counted; the node never stops on input.
 
 from __future__ import annotations
 
+import functools
 import sys
 import time
 from collections import Counter
@@ -46,9 +47,13 @@ from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.queued import queued
 from surveillance_msgs_py.robot import restamp
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
+from surveillance_synth.check.composition import region_games, region_named
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_strategy
+from surveillance_synth.formats.world_parts import World
 from surveillance_synth.model import bitset
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.region import margin_of
 from surveillance_synth.nodes import on_time
 from surveillance_synth.runtime.evidence import NOT_ERRORS, StepPairing
 from surveillance_synth.runtime.execution import (
@@ -58,6 +63,12 @@ from surveillance_synth.runtime.execution import (
     Executor,
 )
 from surveillance_synth.runtime.recovery import BackgroundRecovery
+from surveillance_synth.runtime.region_execution import (
+    PEER_INFO,
+    PeerEvidence,
+    RegionLayout,
+    map_layout,
+)
 from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
 
 PENDING_LIMIT = 16
@@ -67,7 +78,7 @@ RECOVERY_SECONDS = 5.0
 #: Counts that are no input errors: what a healthy run does too (the simulator repeats
 #: step 0 until it is answered, and a repeat within AGAIN_PERIOD is not answered again;
 #: a pose may come before the latched map).
-INFO = NOT_ERRORS | {"dropped_repeated_answer", "before_map"}
+INFO = NOT_ERRORS | {"dropped_repeated_answer", "before_map", *PEER_INFO}
 #: Messages taken from a subscription's queue in one callback.
 DRAIN_BATCH = 4096
 #: Messages remembered to drop exact repeats without deserializing them.
@@ -140,8 +151,16 @@ PARAMS = (
         0.0,
         600.0,
     ),
+    Param(
+        "peers",
+        [""],
+        "A team's other drones (their namespaces, e.g. ['drone_b']): their poses and "
+        "detections narrow this drone's exact belief (needs 'world'). [''] for none.",
+    ),
     MARKERS_RATE,
 )
+#: Most peers a drone listens to.
+MAX_PEERS = 16
 
 
 class ExecutorNode(Node):
@@ -173,8 +192,16 @@ class ExecutorNode(Node):
         self.hold_timer.cancel()
         self.pairing = StepPairing(self.runner, max_gap=self.max_gap, pending_limit=PENDING_LIMIT)
         game = self.runner.game
-        self.cells = game.grid_cells()
-        self.location = {c: i for i, c in enumerate(self.cells)}
+        # where the game sits on the map: a grid game's cells for both sides, or a
+        # region's (its drone's area; the region's cells, and 'out', which has no cell)
+        self.layout = map_layout(game)
+        self.cells = self.layout.cells
+        self.agent_cells = self.layout.area
+        self.location = self.layout.cell_index
+        self.agent_location = {c: i for i, c in enumerate(self.agent_cells)}
+        self.region = self.layout.outside is not None
+        if self.region and values["clock"] == "time":
+            raise InputError("clock: a region's strategy runs in lockstep (clock:=lockstep)")
         self._place(values)
         self.counts: Counter[str] = Counter()
         self.buchi_visits: Counter[str] = Counter()
@@ -182,11 +209,10 @@ class ExecutorNode(Node):
 
         self._create_publishers(values)
         strategy = self.runner.strategy
-        self.blocks = [
-            [self.cells[t] for t in bitset.members(b)] for b in strategy.partition.blocks
-        ]
+        self.blocks = [self._cells_of(b) for b in strategy.partition.blocks]
         self.labels = {
-            name: [self.cells[a] for a in sorted(locs)] for name, locs in game.agent_labels.items()
+            name: [self.agent_cells[a] for a in sorted(locs)]
+            for name, locs in game.agent_labels.items()
         }
         self._seen_at: dict[int, int | None] = {}
         self._layout_in = 0  # marker arrays until the layout goes out again
@@ -207,6 +233,7 @@ class ExecutorNode(Node):
             self.sub_detection = self.create_subscription(
                 PointStamped, topics.DETECTION, self._on_detection, qos.INPUT, raw=True
             )
+        self._listen_to_peers([str(p) for p in values["peers"] if str(p)])
         self.pose_topic = self.resolve_topic_name(topics.AGENT_POSE)
         self.source_watch = PublisherWatch(
             self, [topics.AGENT_POSE, topics.DETECTION], [str(n) for n in values["sources"]]
@@ -215,15 +242,90 @@ class ExecutorNode(Node):
             f"strategy {path}: {len(self.runner.strategy)} nodes, spec {self.runner.spec.text}"
         )
 
+    def _listen_to_peers(self, peers: list[str]) -> None:
+        """Subscribe to each peer's pose and detection (absolute: in its namespace)."""
+        self.peer_names = peers
+        self.peers: PeerEvidence | None = None
+        if not peers:
+            return
+        if self.world is None:
+            raise InputError("peers: the executor needs its world to know what a peer sees")
+        if len(peers) > MAX_PEERS:
+            raise InputError(f"peers: at most {MAX_PEERS} drones, got {len(peers)}")
+        grid = self.world.grid
+        visible = grid.visibility()
+        free = grid.free
+        row = {c: i for i, c in enumerate(free)}
+
+        def sight(cell: int) -> set[int]:
+            return {free[t] for t in bitset.members(visible[row[cell]])} if cell in row else set()
+
+        self.peers = PeerEvidence(self.runner, self.layout, sight, len(peers))
+        for i, name in enumerate(peers):
+            base = "/" + name.strip("/")
+            for msg_type, topic, pose in (
+                (PoseStamped, topics.AGENT_POSE, True),
+                (PointStamped, topics.DETECTION, False),
+            ):
+                callback = functools.partial(self._on_peer, i, pose=pose)
+                self.create_subscription(msg_type, f"{base}/{topic}", callback, qos.INPUT)
+
+    def _on_peer(self, peer: int, msg: Any, *, pose: bool) -> None:
+        """A peer's pose or detection: checked, then paired by step (PeerEvidence)."""
+        assert self.peers is not None
+        if self.geometry is None:
+            self.counts["before_map"] += 1
+            return
+        try:
+            step, cell = (pose_cell if pose else detection_cell)(self.geometry, msg)
+            if cell is not None and cell in self.obstacles:
+                raise MessageError(f"cell {cell} is an obstacle")
+        except MessageError as exc:
+            self._reject("peer_pose" if pose else "peer_detection", exc)
+            return
+        if pose:
+            assert cell is not None
+            self.peers.pose(peer, step, cell)
+        else:
+            self.peers.detection(peer, step, cell)
+
+    def _cells_of(self, locations: int) -> list[int]:
+        """The map cells of a set of target locations (a region's 'out' has none)."""
+        cells = self.cells
+        return [cells[t] for t in bitset.members(locations) if t < len(cells)]
+
+    def layout_cells(self) -> set[int]:
+        """Every map cell the strategy's game names (both sides')."""
+        return set(self.cells) | set(self.agent_cells)
+
+    def _location_of(self, cell: int, *, pose: bool) -> int | None:
+        """A pose's agent location, or a detection's target location (None: unseen there).
+
+        A region's drone outside its area is refused; a sighting outside its region is
+        "not seen" in its region's game (the target is at 'out').
+        """
+        if pose:
+            loc = self.agent_location.get(cell)
+            if loc is None:
+                where = "outside the strategy's area" if self.region else "an obstacle"
+                raise MessageError(f"cell {cell} is {where}")
+            return loc
+        if cell in self.obstacles:
+            raise MessageError(f"cell {cell} is an obstacle")
+        loc = self.location.get(cell)
+        if loc is None and not self.region:
+            raise MessageError(f"cell {cell} is an obstacle")
+        return loc
+
     def _place(self, values: dict[str, Any]) -> None:
         """The geometry: the world's when given, else the map's when it comes."""
         self.geometry: GridGeometry | None = None
         self.obstacles: frozenset[int] = frozenset()
-        world = load_world(values)
+        self.world = world = load_world(values)
         #: the game's target speed in cells a step (the world's; else read off the moves)
         self.target_speed_cells = world.grid.target_speed if world is not None else None
         if world is not None:
-            if not world.to_game().same_as(self.runner.game):
+            if not _world_game(world, self.layout).same_as(self.runner.game):
                 raise InputError(f"world: {values['world']} is not the strategy's game")
             self.geometry = world_geometry(world, self.frame)
             self.obstacles = world.grid.obstacles
@@ -261,7 +363,7 @@ class ExecutorNode(Node):
             return
         free = {c for c in range(geometry.rows * geometry.cols) if c not in obstacles}
         why = ""
-        if free != set(self.cells):
+        if free != set(self.cells) and not (self.region and free >= self.layout_cells()):
             why = "the map's free cells are not the strategy's game"
         elif geometry.cell_size != self.expected[0]:
             why = (
@@ -328,12 +430,10 @@ class ExecutorNode(Node):
         try:
             cell: int | None
             step, cell = (pose_cell if pose else detection_cell)(self.geometry, msg)
-            if cell is not None and cell not in self.location:
-                raise MessageError(f"cell {cell} is an obstacle")
+            loc = None if cell is None else self._location_of(cell, pose=pose)
         except MessageError as exc:
             self._reject(what, exc)
             return
-        loc = None if cell is None else self.location[cell]
         start = time.perf_counter()
         # another simulator on the topics (or a publisher whose name is not known yet):
         # it is named, and cannot start a new run here
@@ -356,6 +456,10 @@ class ExecutorNode(Node):
                     self.counts["dropped_repeated_answer"] += 1
                     continue
                 self._again_at = now
+            if self.peers is not None:
+                # the peers' evidence of this step narrows the belief before it goes out
+                self.peers.decided(answer.decision.step)
+                answer.decision.exact = self.runner.exact
             self.publish_decision(
                 answer.decision,
                 again=answer.again,
@@ -382,12 +486,13 @@ class ExecutorNode(Node):
         """
         g = self.geometry
         assert g is not None
-        cells = self.cells
         if stamp is None:
             self._send_waypoint(d, again=again)
-        exact = [cells[t] for t in bitset.members(d.exact)]
-        abstract = [] if d.abstract is None else [cells[t] for t in bitset.members(d.abstract)]
-        seen = self._seen_at.get(d.step) if stamp is None else _seen_cell(d, cells, self.runner)
+        exact = self._cells_of(d.exact)
+        abstract = [] if d.abstract is None else self._cells_of(d.abstract)
+        seen = (
+            self._seen_at.get(d.step) if stamp is None else _seen_cell(d, self.cells, self.runner)
+        )
         for pub, msg in (
             (self.pub_exact, belief_msg(g, self.obstacles, exact, d.step)),
             (self.pub_abstract, belief_msg(g, self.obstacles, abstract, d.step)),
@@ -412,7 +517,7 @@ class ExecutorNode(Node):
         g = self.geometry
         assert g is not None
         self._release_held()
-        waypoint = pose_msg(g, self.cells[d.waypoint], d.step)
+        waypoint = pose_msg(g, self.agent_cells[d.waypoint], d.step)
         if self.runner.wanted is not None and self.recovery_wait > 0 and not again:
             # lost, in lockstep: the simulator waits for this waypoint, so it waits for
             # the recovery jobs (for the state it leads to), at most recovery_wait
@@ -425,7 +530,7 @@ class ExecutorNode(Node):
         self, d: Decision, *, again: bool, decide_s: float, evidence_s: float
     ) -> dict[str, Any]:
         """The status keys of a decision (README, "Status keys"); counts a GF visit."""
-        ex, cells = self.runner, self.cells
+        ex, cells = self.runner, self.agent_cells
         values: dict[str, Any] = {
             "step": d.step,
             "node": "" if d.node is None else d.node,
@@ -456,7 +561,8 @@ class ExecutorNode(Node):
             values[f"visits:{atom}"] = self.buchi_visits[str(atom)]
         for fault in FAULTS:
             values[f"fault:{fault}"] = ex.faults[fault]
-        for key, n in sorted((self.counts + self.pairing.counts).items()):
+        peer_counts = self.peers.counts if self.peers is not None else Counter()
+        for key, n in sorted((self.counts + self.pairing.counts + peer_counts).items()):
             values[f"{'info' if key in INFO else 'input'}:{key}"] = n
         return values
 
@@ -501,7 +607,7 @@ class ExecutorNode(Node):
         """A decision's markers (and now and then the layout's), when they go out."""
         g = self.geometry
         assert g is not None
-        cells = self.cells
+        cells = self.agent_cells
         arrays = [
             step_markers(
                 g,
@@ -544,6 +650,16 @@ class ExecutorNode(Node):
             answer = worker.take()
             if answer is not None:
                 self.runner.adopt(answer)
+
+
+def _world_game(world: World, layout: RegionLayout) -> SurveillanceGame:
+    """The game a world makes for a strategy: its map's, or the region's of the layout."""
+    if layout.outside is None:
+        return world.to_game()
+    name = region_named(world, set(layout.cells))
+    region = world.regions[name]
+    margin = margin_of(world.grid, region, set(layout.area))
+    return region_games(world, {name: region}, margin)[0].game
 
 
 def _sizes(extra: dict[str, Any] | None) -> str:

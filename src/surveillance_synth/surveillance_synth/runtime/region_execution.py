@@ -34,6 +34,8 @@ log = logging.getLogger(__name__)
 
 #: Steps ahead of the executor's a peer's evidence is kept for.
 KEEP = 8
+#: Counts of peers' evidence that a healthy team run has too (the rest are input errors).
+PEER_INFO = frozenset({"peer_narrowed", "peer_same", "late_peer_evidence"})
 
 
 @dataclass(frozen=True)
@@ -82,6 +84,12 @@ def map_layout(game: SurveillanceGame) -> RegionLayout:
         return RegionLayout.of(game)
     cells = game.grid_cells()
     return RegionLayout(cells, cells, None)
+
+
+def area_moves(game: SurveillanceGame, layout: RegionLayout) -> dict[int, tuple[int, ...]]:
+    """A region drone's moves inside its area as map cells (its geofence)."""
+    area = layout.area
+    return {area[a]: tuple(area[m] for m in ms) for a, ms in enumerate(game.agent_moves)}
 
 
 def narrow(executor: Executor, layout: RegionLayout, sight: Set[int], seen: int | None) -> str:
@@ -166,7 +174,7 @@ class PeerEvidence:
 
     def _use(self, key: tuple[int, int]) -> None:
         cell, seen = self.poses.pop(key), self.seen.pop(key)
-        self.counts[narrow(self.executor, self.layout, self.sight(cell), seen)] += 1
+        self.counts[f"peer_{narrow(self.executor, self.layout, self.sight(cell), seen)}"] += 1
 
     def decided(self, step: int) -> None:
         """The executor decided ``step``: take in that step's pairs, drop older ones."""
@@ -221,8 +229,7 @@ class RegionExecutor:
 
     def moves(self) -> dict[int, tuple[int, ...]]:
         """The drone's moves inside its area, as map cells (its geofence)."""
-        area = self.layout.area
-        return {area[a]: tuple(area[m] for m in ms) for a, ms in enumerate(self.game.agent_moves)}
+        return area_moves(self.game, self.layout)
 
     def waypoint(self, decision: Decision) -> int:
         """The map cell of a decision's waypoint."""

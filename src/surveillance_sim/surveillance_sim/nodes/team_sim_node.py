@@ -1,0 +1,202 @@
+"""``team_sim_node``: the headless simulator of a team, one drone a region, in lockstep.
+
+Loads a world with ``regions`` and simulates one drone per region (its start and its
+moves inside its area, as the region's game has them: a geofence) and one target over
+the whole map (:class:`~surveillance_sim.simulator.team_simulation.TeamSimulation`).
+Each drone lives in its own namespace (``drones``, default ``drone_<region>``): per
+step the simulator publishes ``/<drone>/surveillance/agent/pose`` and
+``/<drone>/surveillance/detection`` and hears ``/<drone>/surveillance/agent/waypoint``;
+the target's truth, the status and ``/clock`` are the team's. A step ends when every
+drone's waypoint is in, or at ``waypoint_timeout`` (the protocol is
+:class:`~surveillance_sim.simulator.team_simulation.TeamWaypoints`, ROS-free). A
+waypoint from a node other than the drone's executor is refused and counted.
+"""
+
+from __future__ import annotations
+
+import functools
+import re
+import sys
+from typing import Any
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PointStamped, PoseStamped
+from nav_msgs.msg import OccupancyGrid
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
+from surveillance_msgs_py.diagnostics import Diagnostics
+from surveillance_msgs_py.graph import PublisherWatch
+from surveillance_msgs_py.grid import MessageError, step_stamp
+from surveillance_msgs_py.node_main import run_node
+from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.params import declare_params, frame_param
+from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.simulator.lockstep import Outcome, Stepper
+from surveillance_sim.simulator.team_simulation import (
+    TEAM_POLICIES,
+    Joint,
+    TeamRecord,
+    TeamWaypoints,
+    team_simulation,
+)
+from surveillance_synth.check.composition import region_games
+from surveillance_synth.formats.errors import InputError
+from surveillance_synth.runtime.region_execution import RegionLayout, area_moves
+from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
+
+WORLD_HELP = "surveillance-world/1 file with regions (one drone a region; required)."
+#: A drone's namespace: ROS name tokens, '/'-separated.
+NAMESPACE = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*")
+
+PARAMS = (
+    Param(
+        "drones",
+        [""],
+        "The drones' namespaces, one a region in order; [''] names them drone_<region>.",
+    ),
+    Param("margin", 0, "Cells a drone may fly beyond its region (as its strategy's game).", 0),
+    Param("policy", "evasive", f"Target policy: one of {', '.join(TEAM_POLICIES)}."),
+    Param("seed", 0, "Seed of the target policy's random choices.", 0),
+    Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
+    Param("waypoint_timeout", 2.0, "Seconds to wait for every drone's waypoint.", 0.01, 3600.0),
+    Param(
+        "wait_subscribers", 0, "Hold step 0 until the status has this many subscribers.", 0, 1000
+    ),
+)
+
+
+class TeamSimNode(Node):
+    """The team's simulator: drones in their namespaces, one target, one truth."""
+
+    def __init__(self) -> None:
+        super().__init__("team_sim_node")
+        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS))
+        world = load_world(values)
+        if world is None or not world.regions:
+            raise InputError("world: the team simulator needs a world with regions")
+        games = region_games(world, world.regions, int(values["margin"]))
+        names = [str(n) for n in values["drones"] if str(n)] or [f"drone_{rg.name}" for rg in games]
+        if len(names) != len(games) or not all(NAMESPACE.fullmatch(n) for n in names):
+            raise InputError(
+                f"drones: expected {len(games)} namespaces (one a region), got {names}"
+            )
+        self.names = names
+        self.grid = grid = world.grid
+        self.geometry = world_geometry(world, frame_param(self))
+        layouts = [RegionLayout.of(rg.game) for rg in games]
+        moves = [area_moves(rg.game, lay) for lay, rg in zip(layouts, games, strict=True)]
+        starts = [lay.area[rg.game.agent_initial] for lay, rg in zip(layouts, games, strict=True)]
+        self.sim = team_simulation(grid, starts, moves, str(values["policy"]), int(values["seed"]))
+        self.free = grid.free
+        self.location = {c: i for i, c in enumerate(self.free)}
+        self.wait_subscribers = int(values["wait_subscribers"])
+        self.stepper: Stepper[Joint, TeamRecord] = Stepper(
+            self.sim, max_steps=int(values["max_steps"]), ready=self._ready
+        )
+        self.team = TeamWaypoints(self.stepper, self.sim)
+        self.foreign = [0] * len(names)
+        self._create_io()
+        self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
+        self.timer = self.create_timer(float(values["waypoint_timeout"]), self._on_timer)
+        self._act(self.stepper.start())
+        self.get_logger().info(
+            f"{grid.name}: {len(names)} drones ({', '.join(names)}), policy {values['policy']}"
+        )
+
+    def _create_io(self) -> None:
+        """The team's topics and each drone's, in its namespace."""
+        self.pub_map = qos.quiet_publisher(self, OccupancyGrid, topics.MAP, qos.LATCHED)
+        self.pub_clock = qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK)
+        self.pub_truth = qos.quiet_publisher(self, PoseStamped, topics.TARGET_TRUTH, qos.STEP)
+        self.pub_status = qos.quiet_publisher(self, DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
+        self.diagnostics = Diagnostics(self)
+        self.pub_pose, self.pub_det, self.watch = [], [], []
+        for i, name in enumerate(self.names):
+            base = f"/{name}"
+            self.pub_pose.append(
+                qos.quiet_publisher(self, PoseStamped, f"{base}/{topics.AGENT_POSE}", qos.STEP)
+            )
+            self.pub_det.append(
+                qos.quiet_publisher(self, PointStamped, f"{base}/{topics.DETECTION}", qos.STEP)
+            )
+            topic = f"{base}/{topics.WAYPOINT}"
+            self.create_subscription(
+                PoseStamped, topic, functools.partial(self._on_waypoint, i), qos.STEP
+            )
+            self.watch.append(PublisherWatch(self, [topic], [f"{base}/executor_node"]))
+
+    def _ready(self) -> bool:
+        return self.pub_status.get_subscription_count() >= self.wait_subscribers
+
+    def _publish_step(self, message: str = "") -> None:
+        r = self.stepper.record
+        g, free = self.geometry, self.free
+        self.pub_clock.publish(Clock(clock=step_stamp(r.step)))
+        for i, (drone, seen) in enumerate(zip(r.drones, r.seen, strict=True)):
+            self.pub_pose[i].publish(pose_msg(g, free[drone], r.step))
+            self.pub_det[i].publish(detection_msg(g, r.step, None if seen is None else free[seen]))
+        self.pub_truth.publish(pose_msg(g, free[r.target], r.step))
+        self._publish_status(message)
+
+    def _publish_status(self, message: str = "") -> None:
+        st, team, r = self.stepper, self.team, self.stepper.record
+        values: dict[str, Any] = {
+            "step": r.step,
+            "target": self.free[r.target],
+            "seen": "" if r.team_seen is None else self.free[r.team_seen],
+            "drones": " ".join(self.names),
+            "stale_waypoints": st.counters["stale"],
+            "done": st.done,
+        }
+        for i, name in enumerate(self.names):
+            values[f"agent:{name}"] = self.free[r.drones[i]]
+            values[f"illegal_waypoints:{name}"] = team.illegal[i]
+            values[f"missed_waypoints:{name}"] = team.missed[i]
+            values[f"repeated_waypoints:{name}"] = team.repeated[i]
+            values[f"foreign_waypoints:{name}"] = self.foreign[i]
+        status = to_status(self.get_name(), values, level=WARN if message else 0, message=message)
+        self.pub_status.publish(status)
+        self.diagnostics.update(status)
+
+    def _act(self, out: Outcome) -> None:
+        if out.warning:
+            self.get_logger().warning(out.warning)
+        if out.finished:
+            self.get_logger().info(f"finished after {self.stepper.step} steps")
+            self._publish_status()
+        if out.publish_step:
+            self._publish_step(out.warning if out.report else "")
+            self.timer.reset()
+        elif out.report:
+            self._publish_status(out.warning)
+
+    def _on_timer(self) -> None:
+        self._act(self.team.timeout())
+
+    def _on_waypoint(self, drone: int, msg: PoseStamped) -> None:
+        if self.watch[drone].others():
+            self.foreign[drone] += 1
+            self._act(
+                Outcome(
+                    warning=f"{self.names[drone]}: waypoint from a stranger refused", report=True
+                )
+            )
+            return
+        try:
+            step, cell = pose_cell(self.geometry, msg)
+        except MessageError as exc:
+            self._act(self.stepper.malformed(f"{self.names[drone]}: {exc}"))
+            return
+        self._act(self.team.offer(drone, step, self.location.get(cell)))
+
+
+def main(args: list[str] | None = None) -> int:
+    """Entry point of ``ros2 run surveillance_sim team_sim_node``."""
+    return run_node(TeamSimNode, args, user_errors=(InputError,))
+
+
+if __name__ == "__main__":
+    sys.exit(main())

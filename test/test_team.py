@@ -1,0 +1,135 @@
+"""A team over DDS: team_sim_node and one executor_node a region, each in its namespace.
+
+The regions and their strategies come from ``regions --count 3 --kstar`` (each proved);
+the drones share their evidence as peers. Every drone's region guarantee is checked on
+the truth: at every step the true target, projected to the region, is in the region's
+exact belief, and the executor claims its ``G pK`` on every decision.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+
+from diagnostic_msgs.msg import DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid
+
+from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.convert import belief_cells, pose_cell
+from surveillance_msgs_py.status import from_status
+from surveillance_sim.harness.team import start_team, team_nodes
+from surveillance_synth.formats.world_file import load_world
+from surveillance_synth.runtime.world_params import world_geometry
+from synth_testlib import run_cli
+
+HALLS = """\
+format: surveillance-world/1
+name: halls
+map: |
+  A.......#.........#......
+  ........#.........#......
+  ...##.......##.......##..
+  ........#.........#......
+  ........#.........#.....T
+target: {speed: 1, may_stay: true}
+sensor: {range: 5}
+"""
+STEPS = 40
+
+
+def test_three_drones_keep_their_region_guarantees_on_the_truth(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    source = tmp_path / "halls.yaml"
+    source.write_text(HALLS)
+    world_path = tmp_path / "halls-regions.yaml"
+    proofs = tmp_path / "proofs"
+    proofs.mkdir()
+    solved = run_cli(
+        "regions",
+        source,
+        "--count",
+        "3",
+        "-o",
+        world_path,
+        "--kstar",
+        "--proof-dir",
+        proofs,
+        "--json",
+    )
+    assert solved.returncode == 0, solved.stderr
+    answer = json.loads(solved.stdout)
+    regions = {r["region"]: r for r in answer["regions"]}
+    assert len(regions) == 3 and all(r["proved"] for r in regions.values())
+    strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
+
+    world = load_world(world_path)
+    g = world_geometry(world, "map")
+    status: dict[str, list[DiagnosticStatus]] = {}
+    beliefs: dict[str, list[OccupancyGrid]] = {}
+    for name in strategies:
+        ns = f"/drone_{name}"
+        status[name] = probe.subscribe(f"{ns}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP)
+        beliefs[name] = probe.subscribe(f"{ns}/{topics.BELIEF_EXACT}", OccupancyGrid, qos.STEP)
+    truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
+    sim_status = probe.subscribe(f"/{topics.SIM_STATUS}", DiagnosticStatus, qos.STEP)
+
+    nodes = team_nodes(
+        world_path,
+        strategies,
+        sim_params=[
+            f"max_steps:={STEPS}",
+            "wait_subscribers:=1",
+            "waypoint_timeout:=5.0",
+            "policy:=random",
+            "seed:=2",
+        ],
+    )
+    procs = start_team(nodes, launch)
+    probe.wait_for(
+        lambda: any(from_status(m).get("done") == "True" for m in sim_status),
+        240,
+        what=f"the team's {STEPS} steps",
+        watch=procs,
+    )
+    probe.wait_for(
+        lambda: all(
+            any(int(from_status(m)["step"]) == STEPS for m in status[n]) for n in strategies
+        ),
+        60,
+        what="every drone's last decision",
+        watch=procs,
+    )
+    for proc in procs:
+        stop_cleanly(proc)
+
+    truth_at = {pose_cell(g, m)[0]: pose_cell(g, m)[1] for m in truth}
+    assert set(range(STEPS + 1)) <= set(truth_at)
+    last = from_status(sim_status[-1])
+    for name in strategies:
+        assert last[f"missed_waypoints:drone_{name}"] == "0"
+        assert last[f"illegal_waypoints:drone_{name}"] == "0"
+        assert last[f"foreign_waypoints:drone_{name}"] == "0"
+    narrowed = 0
+    for name, r in regions.items():
+        cells = world.regions[name]
+        k = r["k_star"]
+        decided = {}
+        for m in status[name]:
+            v = from_status(m)
+            decided[int(v["step"])] = v
+            assert v["guarantee"] == "True", v
+            assert v[f"holds:p{k}"] == "True", v
+        assert set(decided) == set(range(STEPS + 1))
+        narrowed = max(narrowed, int(decided[STEPS].get("info:peer_narrowed", "0")))
+        for msg in beliefs[name]:
+            step, belief = belief_cells(msg)
+            target = truth_at[step]
+            if target in cells:  # the projected truth is a region cell: it is believed
+                assert target in belief, (name, step, target, sorted(belief))
+            else:
+                assert not belief - cells  # only region cells are drawn ('out' is none)
+    assert narrowed > 0  # the drones' evidence was shared
