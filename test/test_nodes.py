@@ -1,5 +1,6 @@
 """Node processes over real DDS on loopback: start, exchange a message, stop cleanly."""
 
+import dataclasses
 import json
 import signal
 import subprocess
@@ -32,6 +33,7 @@ from surveillance_msgs_py.convert import detection_msg, map_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.status import from_status, status_level, to_status
 from surveillance_sim.recording.bag import BagWriter, make_qos
+from surveillance_synth.formats.world_file import dump_world, load_world
 from surveillance_synth.solve.strategy import load_strategy
 
 NODES = [
@@ -73,7 +75,20 @@ def node_args(name: str, strategy: Path, bag: Path, tmp_path: Path) -> list[str]
         return ["-p", f"bag:={tmp_path / 'recorded'}"]
     if name == "player_node":
         return ["-p", f"bag:={bag}"]
+    if name == "team_sim_node":
+        return ["-p", f"world:={regions_world(tmp_path)}"]
     return []
+
+
+def regions_world(tmp_path: Path) -> Path:
+    """The 5x5 world with two regions (its left and right halves)."""
+    world = load_world(WORLDS / "paper5x5.yaml")
+    cols = world.grid.cols
+    left = frozenset(c for c in world.grid.free if c % cols < 2)
+    halves = {"a": left, "b": frozenset(world.grid.free) - left}
+    path = tmp_path / "regions.yaml"
+    path.write_text(dump_world(dataclasses.replace(world, regions=halves)))
+    return path
 
 
 def test_the_suite_has_nodes() -> None:
@@ -83,6 +98,7 @@ def test_the_suite_has_nodes() -> None:
         ("surveillance_sim", "player_node"),
         ("surveillance_sim", "recorder_node"),
         ("surveillance_sim", "sim_node"),
+        ("surveillance_sim", "team_sim_node"),
         ("surveillance_synth", "executor_node"),
         ("surveillance_synth", "synthesis_node"),
     ]
@@ -132,15 +148,31 @@ def test_installed_node_starts_and_exits_cleanly(
         ("player_node", [], "bag"),
         ("player_node", ["-p", "bag:=/no/such/bag"], "/no/such/bag"),
         ("player_node", ["-p", "bag:=b", "-p", "rate:=-1.0"], "rate"),
+        ("team_sim_node", [], "world"),
+        ("team_sim_node", ["-p", f"world:={WORLDS / 'paper5x5.yaml'}"], "regions"),
+        ("team_sim_node", ["-p", "policy:=goal"], "policy"),
+        ("team_sim_node", ["-p", "drones:=['a', 'b', 'c']"], "drones"),
+        ("team_sim_node", ["-p", "drones:=['bad name', 'b']"], "drones"),
+        ("executor_node", ["-p", "peers:=['drone_b']"], "peers"),
     ],
 )
 def test_bad_parameters_end_a_node_with_one_line_and_status_2(
-    launch: Callable[..., NodeProcess], name: str, args: list[str], needle: str
+    launch: Callable[..., NodeProcess],
+    name: str,
+    args: list[str],
+    needle: str,
+    *,
+    tmp_path: Path,
+    p5_strategy: Path,
 ) -> None:
-    sim_package = name in {"sim_node", "recorder_node", "player_node"}
+    sim_package = name in {"sim_node", "recorder_node", "player_node", "team_sim_node"}
     package = "surveillance_sim" if sim_package else "surveillance_synth"
     if name == "sim_node" and args and "world" not in args[1]:
         args = [*sim_args(WORLDS / "paper5x5.yaml"), *args]
+    if name == "team_sim_node" and args and "world" not in args[1]:
+        args = ["-p", f"world:={regions_world(tmp_path)}", *args]
+    if name == "executor_node" and "peers" in " ".join(args):
+        args = ["-p", f"strategy:={p5_strategy}", *args]
     if name == "synthesis_node" and args:
         args = ["-p", f"game:={WORLDS / 'paper5x5.yaml'}", *args]
     node = launch(package, name, ros_args=args)

@@ -1,0 +1,126 @@
+"""Start a team from one world: every region's strategy, the team simulator, N executors.
+
+Run through ``scripts/with_ros_env`` (loopback DDS, its own domain):
+
+    scripts/with_ros_env .venv/bin/python scripts/team_launch.py WORLD [--count N]
+        [--steps 200] [--policy evasive] [--seed 0] [--time-limit 60] [--out DIR]
+
+1. ``regions WORLD --kstar`` (with ``--count N`` when the world names no regions):
+   every region's least K, both proofs checked, the strategies in ``DIR/proofs``, and
+   the world with its regions in ``DIR/world.yaml``;
+2. ``team_sim_node`` and one ``executor_node`` a region (namespace ``drone_<region>``,
+   every other drone its peer), as processes from the installed executables;
+3. waits for ``--steps`` steps, then prints each drone's region, K, decisions with the
+   guarantee claimed, and the evidence it took from its peers. Exit 0 when every
+   decision of every drone claimed its guarantee.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticStatus
+from rclpy.executors import SingleThreadedExecutor
+
+from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.status import from_status
+from surveillance_sim.harness.processes import NodeProcess
+from surveillance_sim.harness.team import start_team, team_nodes
+
+
+def solve_regions(args: argparse.Namespace, out: Path) -> dict[str, dict[str, object]]:
+    """``regions --kstar`` into ``out``: each region's answer by name."""
+    proofs = out / "proofs"
+    proofs.mkdir(parents=True, exist_ok=True)
+    command = [sys.executable, "-m", "surveillance_synth", "regions", str(args.world)]
+    if args.count:
+        command += ["--count", str(args.count)]
+    command += ["-o", str(out / "world.yaml"), "--kstar", "--json", "--proof-dir", str(proofs)]
+    command += ["--time-limit", f"{args.time_limit:g}"]
+    proc = subprocess.run(command, capture_output=True, text=True, check=False)
+    if proc.returncode != 0:
+        sys.stderr.write(proc.stderr)
+        raise SystemExit(proc.returncode)
+    return {r["region"]: r for r in json.loads(proc.stdout)["regions"]}
+
+
+def main() -> int:
+    """Solve, start and watch the team; return the exit status."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("world", type=Path)
+    parser.add_argument("--count", type=int, help="propose this many regions")
+    parser.add_argument("--steps", type=int, default=200)
+    parser.add_argument("--policy", default="evasive", choices=["random", "evasive"])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--time-limit", type=float, default=60.0, help="seconds a region")
+    parser.add_argument("--out", type=Path, default=Path("team_run"))
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    regions = solve_regions(args, args.out)
+    strategies = {name: Path(str(r["strategy"]["file"])) for name, r in regions.items()}  # type: ignore[index]
+    env = dict(os.environ)
+    print(f"{len(strategies)} drones, ROS_DOMAIN_ID={env.get('ROS_DOMAIN_ID')}, loopback only")
+    rclpy.init()
+    node = rclpy.create_node("team_launch")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    status: dict[str, list[DiagnosticStatus]] = {n: [] for n in strategies}
+    for name in strategies:
+        node.create_subscription(
+            DiagnosticStatus,
+            f"/drone_{name}/{topics.EXECUTOR_STATUS}",
+            status[name].append,
+            qos.STEP,
+        )
+    sim: list[DiagnosticStatus] = []
+    node.create_subscription(DiagnosticStatus, f"/{topics.SIM_STATUS}", sim.append, qos.STEP)
+    params = [
+        f"max_steps:={args.steps}",
+        "wait_subscribers:=1",
+        f"policy:={args.policy}",
+        f"seed:={args.seed}",
+    ]
+    nodes = team_nodes(args.out / "world.yaml", strategies, sim_params=params)
+
+    def launch(package: str, name: str, ros_args: list[str]) -> NodeProcess:
+        return NodeProcess(package, name, env=env, log_dir=args.out, ros_args=ros_args)
+
+    procs = start_team(nodes, launch)
+    deadline = time.monotonic() + 60 + args.steps
+    try:
+        while not any(from_status(m).get("done") == "True" for m in sim):
+            if time.monotonic() > deadline or any(not p.alive for p in procs):
+                print("the team did not finish its steps (see the node logs in --out)")
+                return 1
+            executor.spin_once(timeout_sec=0.05)
+        end = time.monotonic() + 5
+        while time.monotonic() < end:
+            executor.spin_once(timeout_sec=0.05)
+    finally:
+        for p in procs:
+            p.stop()
+        node.destroy_node()
+        rclpy.try_shutdown()
+    held = True
+    for name, r in regions.items():
+        values = [from_status(m) for m in status[name]]
+        claimed = sum(v["guarantee"] == "True" for v in values)
+        shared = values[-1].get("info:peer_narrowed", "0") if values else "0"
+        print(
+            f"drone_{name}: region {name} ({r['cells']} cells), G p{r['k_star']}, "
+            f"{claimed} of {len(values)} decisions with the guarantee, "
+            f"{shared} beliefs narrowed by peers"
+        )
+        held = held and bool(values) and claimed == len(values)
+    return 0 if held else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
