@@ -116,7 +116,7 @@ def main() -> int:
         print(
             f"drone_{name}: region {name} ({r['cells']} cells), G p{r['k_star']}, "
             f"{claimed} of {len(values)} decisions with the guarantee, "
-            f"{shared} beliefs narrowed by peers"
+            f"peer evidence narrowed its belief {shared} times"
         )
         held = held and bool(values) and claimed == len(values)
     return 0 if held else 1
