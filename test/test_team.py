@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
@@ -40,9 +41,8 @@ sensor: {range: 5}
 STEPS = 40
 
 
-def test_three_drones_keep_their_region_guarantees_on_the_truth(
-    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
-) -> None:
+def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
+    """``regions --count 3 --kstar`` on the halls: the world with regions, each answer."""
     source = tmp_path / "halls.yaml"
     source.write_text(HALLS)
     world_path = tmp_path / "halls-regions.yaml"
@@ -64,10 +64,15 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     answer = json.loads(solved.stdout)
     regions = {r["region"]: r for r in answer["regions"]}
     assert len(regions) == 3 and all(r["proved"] for r in regions.values())
+    return world_path, regions
+
+
+def test_three_drones_keep_their_region_guarantees_on_the_truth(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    world_path, regions = solved_regions(tmp_path)
     strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
 
-    world = load_world(world_path)
-    g = world_geometry(world, "map")
     status: dict[str, list[DiagnosticStatus]] = {}
     beliefs: dict[str, list[OccupancyGrid]] = {}
     for name in strategies:
@@ -106,10 +111,27 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     for proc in procs:
         stop_cleanly(proc)
 
+    check_on_truth(
+        world_path, regions, status=status, beliefs=beliefs, truth=truth, sim_status=sim_status
+    )
+
+
+def check_on_truth(
+    world_path: Path,
+    regions: dict[str, Any],
+    *,
+    status: dict[str, list[DiagnosticStatus]],
+    beliefs: dict[str, list[OccupancyGrid]],
+    truth: list[PoseStamped],
+    sim_status: list[DiagnosticStatus],
+) -> None:
+    """Every decision claims its guarantee; every region's belief holds the true target."""
+    world = load_world(world_path)
+    g = world_geometry(world, "map")
     truth_at = {pose_cell(g, m)[0]: pose_cell(g, m)[1] for m in truth}
     assert set(range(STEPS + 1)) <= set(truth_at)
     last = from_status(sim_status[-1])
-    for name in strategies:
+    for name in regions:
         assert last[f"missed_waypoints:drone_{name}"] == "0"
         assert last[f"illegal_waypoints:drone_{name}"] == "0"
         assert last[f"foreign_waypoints:drone_{name}"] == "0"

@@ -184,3 +184,31 @@ def test_peer_evidence_ahead_waits_for_its_step_and_late_or_foreign_is_counted()
     peers.pose(0, 2 + 9, cell)
     assert peers.counts["early_peer_evidence"] == 1
     assert not peers.poses and not peers.seen  # nothing kept past its step
+
+
+def test_peer_evidence_of_an_old_run_never_narrows_a_new_one() -> None:
+    """Kept evidence for a step to come is of the run it came in: a new run (the
+    executor's step 0, or the peer's) forgets it."""
+    ex, peers, cell, _ = _peer_setup()
+    peers.pose(0, 5, cell)
+    peers.detection(0, 5, None)  # the old run's step 5, early
+    start_cell = ex.layout.area[ex.game.agent_initial]
+    ex.executor.last_step = None  # a new run, as the step pairing starts one
+    assert ex.observe(0, start_cell, None) is not None
+    peers.decided(0)
+    assert not peers.poses and not peers.seen
+    peers.pose(1, 7, cell)
+    peers.detection(1, 7, None)
+    peers.pose(1, 0, cell)  # the peer's topics restart: its old step 7 is forgotten
+    peers.detection(1, 0, None)
+    assert (1, 7) not in peers.poses and (1, 7) not in peers.seen
+
+
+def test_peer_evidence_kept_is_bounded() -> None:
+    strategy = strategies()[0]
+    ex = RegionExecutor(strategy)
+    peers = PeerEvidence(ex.executor, ex.layout, lambda cell: set(), 1)
+    for step in range(5000):  # before the executor's first step: every step is ahead
+        peers.pose(0, step, 0)
+    assert len(peers.poses) <= 1024
+    assert peers.counts["dropped_peer_evidence"] == 5000 - 1024

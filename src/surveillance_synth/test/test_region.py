@@ -294,3 +294,33 @@ def test_a_regions_field_that_misses_a_cell_is_refused() -> None:
     text = HALL.replace("  aaa##aaabbbb##b", "  aaa##aaa.bbb##b")
     with pytest.raises(InputError, match=r"regions: free cell marked '\.'"):
         parse_world(text, "hall.yaml")
+
+
+def test_fewer_regions_than_asked_or_a_seed_out_of_range_is_one_line(tmp_path: Path) -> None:
+    tiny = tmp_path / "tiny.yaml"
+    tiny.write_text("format: surveillance-world/1\nname: tiny\nmap: |\n  A.T\n")
+    proc = run_cli("regions", tiny, "--count", "2")
+    assert proc.returncode == 2 and "connected regions of the 2 asked" in proc.stderr
+    assert proc.stderr.count("\n") == 1
+    proc = run_cli("regions", WORLDS / "paper5x5.yaml", "--count", "2", "--seed", str(10**20))
+    assert proc.returncode == 2 and "--seed" in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_a_team_world_split_anew_keeps_only_its_drones_regions_that_exist(
+    tmp_path: Path,
+) -> None:
+    text = (WORLDS / "team_rooms.yaml").read_text().split("team:")[0]
+    text += "regions: |\n  aaaa#bbbb\n  aaaa#bbbb\n  aaaabbbbb\n  aaaa#bbbb\n  aaaa#bbbb\n"
+    text += (
+        "team:\n  drones:\n    - {name: d1, start: [0, 0], region: a}\n"
+        "    - {name: d2, start: [4, 8], region: b}\n"
+        "target: {speed: 1, may_stay: false}\n"
+    )
+    world = tmp_path / "rooms.yaml"
+    world.write_text(text)
+    out = tmp_path / "one.yaml"
+    proc = run_cli("regions", world, "--count", "1", "-o", out)
+    assert proc.returncode == 0, proc.stderr
+    again = load_world(out)
+    assert again.team is not None
+    assert [d.region for d in again.team.drones] == ["a", None]

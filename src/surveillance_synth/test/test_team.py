@@ -213,3 +213,23 @@ def test_the_visible_union_is_a_bitset_union() -> None:
         seen = set(bitset.members(game.visible[a]))
         either = {t for t in range(single.n_target) if any(single.vis(index[c], t) for c in joint)}
         assert seen == either
+
+
+def test_drone_labels_that_would_name_two_sets_are_refused() -> None:
+    text = RING.replace("......T", "G.....T").replace("name: d2", "name: d1_b")
+    text += "legend:\n  G: {agent: [goal, b_goal]}\n"
+    world = parse_world(text, "clash.yaml")
+    with pytest.raises(GameError, match="'d1_b_goal' would name two sets"):
+        world.to_game()
+
+
+def test_a_region_watched_by_two_drones_and_a_non_ascii_letter_are_refused() -> None:
+    rows = ["aaaaaaa", "aaaaaaa", "aa###aa", "aa###aa", "aa###aa", "aaaaaaa", "aaaaaaa"]
+    block = "regions: |\n" + "".join(f"  {r}\n" for r in rows)
+    text = RING.replace("[0, 0]}", "[0, 0], region: a}").replace("[6, 0]}", "[6, 0], region: a}")
+    assert text.count("region: a") == 2
+    with pytest.raises(InputError, match="region 'a' has a drone already"):
+        parse_world(text + block, "two.yaml")
+    parse_world(RING + block, "one.yaml")  # the regions themselves are fine
+    with pytest.raises(InputError, match=r"expected a block letter \(a-z, A-Z, 0-9\)"):
+        parse_world(RING + block.replace("a", "\u00e9", 1), "accent.yaml")

@@ -74,7 +74,7 @@ class TeamSimNode(Node):
     def __init__(self) -> None:
         super().__init__("team_sim_node")
         values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS))
-        world = load_world(values)
+        world = load_world(values, team=True)
         if world is None or not world.regions:
             raise InputError("world: the team simulator needs a world with regions")
         games = region_games(world, world.regions, int(values["margin"]))

@@ -6,10 +6,15 @@ import argparse
 import json
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.options import add_map_options
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import GameError, InputError
+
+if TYPE_CHECKING:
+    from surveillance_synth.formats.world_file import World
+    from surveillance_synth.model.game import SurveillanceGame
 
 HELP = "print the surveillance-game/1 form of a world"
 
@@ -41,18 +46,25 @@ def run(args: argparse.Namespace) -> int:
     world = load_world_or_map(args.world, map_options(args))
     if args.drones is not None:
         world = only_drones(world, args.drones.split(","), args.world)
-    if args.region is None:
-        game = world.to_game()
-    else:
-        from surveillance_synth.check.composition import region_games
-
-        if args.region not in world.regions:
-            known = ", ".join(world.regions) or "none"
-            raise InputError(f"--region: {args.region!r} is not a region of {args.world} ({known})")
-        if args.margin < 0:
-            raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
-        cells = {args.region: world.regions[args.region]}
-        game = region_games(world, cells, args.margin)[0].game
+    try:
+        game = _game(world, args)
+    except GameError as exc:  # a team's or a region's game: drones, labels, size, start
+        raise InputError(f"{args.world}: {exc}") from None
     sys.stdout.write(json.dumps(game.to_json(), separators=(",", ":")))
     sys.stdout.flush()
     return exit_status.OK
+
+
+def _game(world: World, args: argparse.Namespace) -> SurveillanceGame:
+    """The world's game, or the game of its region ``--region``."""
+    if args.region is None:
+        return world.to_game()
+    from surveillance_synth.check.composition import region_games
+
+    if args.region not in world.regions:
+        known = ", ".join(world.regions) or "none"
+        raise InputError(f"--region: {args.region!r} is not a region of {args.world} ({known})")
+    if args.margin < 0:
+        raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
+    cells = {args.region: world.regions[args.region]}
+    return region_games(world, cells, args.margin)[0].game

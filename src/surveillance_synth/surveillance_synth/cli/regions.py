@@ -14,6 +14,7 @@ upper bound, 1 when a proof failed its check.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import time
@@ -28,7 +29,8 @@ from surveillance_synth.cli.options import (
     check_positive,
     max_memory,
 )
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import GameError, InputError
+from surveillance_synth.model.team import Team
 
 HELP = "split a world into regions, and each region's least K with the team's bound"
 
@@ -78,8 +80,6 @@ def _regions(args: argparse.Namespace, world: Any) -> dict[str, frozenset[int]]:
 
 def run(args: argparse.Namespace) -> int:
     """Propose or read the regions, write them, and solve each region when asked."""
-    import dataclasses
-
     from surveillance_synth.check.composition import (
         RegionTask,
         composed,
@@ -101,8 +101,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--proof-dir: {args.proof_dir} is not a folder")
     world = load_world_or_map(args.world, map_options(args))
     regions = _regions(args, world)
-    world = dataclasses.replace(world, regions=regions)
-    games = region_games(world, regions, args.margin)
+    world = dataclasses.replace(world, regions=regions, team=_team_in(world.team, regions))
+    try:
+        games = region_games(world, regions, args.margin)
+    except GameError as exc:
+        raise InputError(f"{args.world}: {exc}") from None
     if args.output is not None:
         write_output(args.output, dump_world(world), "--output", "world")
     out: dict[str, Any] = {"world": world.grid.name, "regions": []}
@@ -138,6 +141,16 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print(args, out)
     return status
+
+
+def _team_in(team: Team | None, regions: dict[str, frozenset[int]]) -> Team | None:
+    """A team world's drones, each keeping its region only if the new regions have it."""
+    if team is None:
+        return None
+    drones = tuple(
+        d if d.region in regions else dataclasses.replace(d, region=None) for d in team.drones
+    )
+    return dataclasses.replace(team, drones=drones)
 
 
 def _boundary(grid: Any, cells: frozenset[int]) -> int:

@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from surveillance_synth.abstraction.partition import Partition
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.formats.world_file import World, WorldError, is_world_file, load_world
 from surveillance_synth.model.game import SurveillanceGame, load_game, load_json_file
 from surveillance_synth.solve.strategy import load_strategy
@@ -106,7 +106,10 @@ def load_any(
     """
     if (options is not None and options.overlay is not None) or is_world_file(path):
         world = load_world_or_map(path, options)
-        return world.to_game(), world
+        try:
+            return world.to_game(), world
+        except GameError as exc:  # a team world's game: its drones, labels, size
+            raise InputError(f"{path}: {exc}") from None
     return load_game(path), None
 
 

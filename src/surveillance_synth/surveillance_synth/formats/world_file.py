@@ -305,10 +305,10 @@ def _blocks(
             if ch != "#":
                 raise src.fail(None, f"{what}: {ch!r} on an obstacle, expected '#'", line, col)
             continue
-        if not ch.isalnum():
+        if not (ch.isascii() and ch.isalnum()):
             raise src.fail(
                 None,
-                f"{what}: free cell marked {ch!r}, expected a block letter "
+                f"{what}: free cell marked {ch!r}, expected a block letter (a-z, A-Z, 0-9) "
                 "(the partition must cover every free cell)",
                 line,
                 col,
@@ -342,7 +342,10 @@ def _drone(src: YamlSource, item: yaml.Node, grid: _Map, what: str, number: int)
     name_node = field_node(entry, "name")
     name = text_field(src, name_node, f"{what}.name") if name_node is not None else f"d{number}"
     if not is_label_name(name):
-        raise src.fail(name_node, f"{what}.name: {shown(name)} is not a NAME (letters, digits, _)")
+        raise src.fail(
+            name_node,
+            f"{what}.name: {shown(name)} is not a NAME (letters, digits, _) not shaped like p<K>",
+        )
     start_node = field_node(entry, "start")
     if start_node is None:
         raise src.fail(item, f"{what}.start: missing field (the drone's [row, col])")
@@ -378,6 +381,8 @@ def _team(src: YamlSource, top: Fields, grid: _Map, regions: dict[str, set[int]]
             raise src.fail(item, f"{what}.name: {drone.name!r} names two drones")
         if not collisions and drone.start in {d.start for d in drones}:
             raise src.fail(item, f"{what}.start: another drone starts there (collisions: false)")
+        if drone.region is not None and drone.region in {d.region for d in drones}:
+            raise src.fail(item, f"{what}.region: region {drone.region!r} has a drone already")
         if drone.region is not None and drone.region not in regions:
             raise src.fail(
                 item,

@@ -214,6 +214,8 @@ def propose_regions(grid: GridWorld, count: int, seed: int = 0) -> dict[str, fro
     import pymetis  # noqa: PLC0415 (only a proposal needs it)
 
     free = grid.free
+    if not 0 <= seed < 2**31:
+        raise InputError(f"--seed: expected an integer in [0, 2^31), got {seed}")
     if not 1 <= count <= min(len(free), len(LETTERS)):
         raise InputError(
             f"--count: expected 1 to {min(len(free), len(LETTERS))} regions, got {count}"
@@ -236,7 +238,12 @@ def propose_regions(grid: GridWorld, count: int, seed: int = 0) -> dict[str, fro
     if len(regions) > len(LETTERS):
         raise InputError(f"regions: {len(regions)} connected regions, at most {len(LETTERS)}")
     regions.sort(key=min)
-    if len(regions) != count:
+    if len(regions) < count:
+        raise InputError(
+            f"--count: METIS made {len(regions)} connected regions of the {count} asked "
+            f"({len(free)} free cells); ask for fewer"
+        )
+    if len(regions) > count:
         log.info("%d regions asked, %d connected regions made", count, len(regions))
     return {LETTERS[i]: frozenset(free[v] for v in r) for i, r in enumerate(regions)}
 

@@ -132,8 +132,11 @@ def team_game(grid: GridWorld, team: Team) -> SurveillanceGame:
         labels[label] = frozenset(i for i, j in enumerate(joints) if any(c in cells for c in j))
         for k, name in enumerate(names):
             own = f"{name}_{label}"
-            if own in grid.agent_labels:
-                raise GameError(f"team: label {own!r} names both a label and drone {name}'s")
+            if own in grid.agent_labels or own in labels:
+                raise GameError(
+                    f"team: label {own!r} would name two sets (a map label, or another "
+                    f"drone's label): rename drone {name!r} or a label"
+                )
             labels[own] = frozenset(i for i, j in enumerate(joints) if j[k] in cells)
     game = SurveillanceGame(
         name=grid.name,

@@ -321,7 +321,7 @@ class ExecutorNode(Node):
         """The geometry: the world's when given, else the map's when it comes."""
         self.geometry: GridGeometry | None = None
         self.obstacles: frozenset[int] = frozenset()
-        self.world = world = load_world(values)
+        self.world = world = load_world(values, team=self.region)
         #: the game's target speed in cells a step (the world's; else read off the moves)
         self.target_speed_cells = world.grid.target_speed if world is not None else None
         if world is not None:

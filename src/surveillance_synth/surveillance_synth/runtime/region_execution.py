@@ -23,6 +23,7 @@ import logging
 from collections import Counter
 from collections.abc import Callable, Set
 from dataclasses import dataclass
+from typing import Any
 
 from surveillance_synth.formats.errors import GameError
 from surveillance_synth.model.game import SurveillanceGame
@@ -36,6 +37,8 @@ log = logging.getLogger(__name__)
 KEEP = 8
 #: Counts of peers' evidence that a healthy team run has too (the rest are input errors).
 PEER_INFO = frozenset({"peer_narrowed", "peer_same", "late_peer_evidence"})
+#: Most pose and detection parts of peers kept waiting for their step.
+MAX_KEPT = 1024
 
 
 @dataclass(frozen=True)
@@ -125,7 +128,8 @@ class PeerEvidence:
     paired; a pair of the executor's last step narrows its belief at once, a pair of a
     step to come is kept (at most :data:`KEEP` steps ahead) until the executor decides
     that step (:meth:`decided`), and a pair of a step already passed is late (counted).
-    ``sight(cell)`` is the map cells a drone at ``cell`` sees.
+    ``sight(cell)`` is the map cells a drone at ``cell`` sees. A new run (the executor's
+    step 0, or a peer's) forgets what was kept of the old one.
     """
 
     def __init__(
@@ -151,8 +155,16 @@ class PeerEvidence:
         """Peer ``peer`` saw the target at ``cell`` (None: not) at ``step``."""
         self._take(peer, step, seen=cell)
 
+    def reset(self) -> None:
+        """Forget every peer's evidence (a new run starts: its steps are new steps)."""
+        self.poses.clear()
+        self.seen.clear()
+
     def _take(self, peer: int, step: int, **part: int | None) -> None:
         last = self.executor.last_step
+        if len(self.poses) + len(self.seen) >= MAX_KEPT:
+            self.counts["dropped_peer_evidence"] += 1
+            return
         if not 0 <= peer < self.peers:
             self.counts["unknown_peer"] += 1
             return
@@ -163,6 +175,13 @@ class PeerEvidence:
             self.counts["early_peer_evidence"] += 1
             return
         key = (peer, step)
+        table: dict[tuple[int, int], Any] = self.poses if "pose" in part else self.seen
+        if step == 0:
+            # a peer's topic restarts at step 0 (a new run): what it sent before is of the
+            # old run, and a message of the old run never comes after this one (reliable,
+            # in order on one topic)
+            for old in [k for k in table if k[0] == peer and k[1] > 0]:
+                del table[old]
         if "pose" in part:
             pose = part["pose"]
             assert pose is not None
@@ -177,7 +196,13 @@ class PeerEvidence:
         self.counts[f"peer_{narrow(self.executor, self.layout, self.sight(cell), seen)}"] += 1
 
     def decided(self, step: int) -> None:
-        """The executor decided ``step``: take in that step's pairs, drop older ones."""
+        """The executor decided ``step``: take in that step's pairs, drop older ones.
+
+        Step 0 starts a run: nothing kept before it belongs to this run.
+        """
+        if step == 0:
+            self.reset()
+            return
         for key in [k for k in self.poses if k[1] == step and k in self.seen]:
             self._use(key)
         for table in (self.poses, self.seen):

@@ -51,8 +51,11 @@ def world_params(world_help: str) -> tuple[Param, ...]:
     )
 
 
-def load_world(values: Mapping[str, Any]) -> World | None:
-    """The world the parameters' ``values`` name (None when ``world`` is empty); one-line errors."""
+def load_world(values: Mapping[str, Any], *, team: bool = False) -> World | None:
+    """The world the parameters' ``values`` name (None when ``world`` is empty); one-line errors.
+
+    A team world is refused unless ``team`` (the team's simulator, a region's executor).
+    """
     path = str(values["world"])
     overlay = str(values["overlay"])
     cell = float(values["cell_size"])
@@ -69,7 +72,7 @@ def load_world(values: Mapping[str, Any]) -> World | None:
         )
         return load_world_or_map(path, options)
     world = load_world_or_map(path)
-    if world.team is not None:
+    if world.team is not None and not team:
         raise InputError(
             f"world: {path} is a team world; the nodes run one drone's world "
             "(a team's drones each run their region's strategy, see the README's Teams)"
