@@ -13,15 +13,20 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 
-from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells, pose_cell
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.team import start_team, team_nodes
+from surveillance_sim.recording.bag import read_bag
+from surveillance_sim.report.frames import render_frame
+from surveillance_sim.report.palette import AGENT, PALETTE
+from surveillance_sim.report.run import load_run
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.runtime.world_params import world_geometry
 from synth_testlib import run_cli
@@ -39,6 +44,15 @@ target: {speed: 1, may_stay: true}
 sensor: {range: 5}
 """
 STEPS = 40
+#: What a drone's namespace holds of a team run.
+TEAM_TOPICS = (
+    topics.AGENT_POSE,
+    topics.DETECTION,
+    topics.WAYPOINT,
+    topics.EXECUTOR_STATUS,
+    topics.BELIEF_EXACT,
+    topics.BELIEF_ABSTRACT,
+)
 
 
 def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
@@ -68,7 +82,10 @@ def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
 
 
 def test_three_drones_keep_their_region_guarantees_on_the_truth(
-    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    node_env: dict[str, str],
+    tmp_path: Path,
 ) -> None:
     world_path, regions = solved_regions(tmp_path)
     strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
@@ -82,12 +99,21 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
     sim_status = probe.subscribe(f"/{topics.SIM_STATUS}", DiagnosticStatus, qos.STEP)
 
+    bag = tmp_path / "team-bag"
+    recorded = [topics.MAP, topics.SIM_STATUS, topics.TARGET_TRUTH]
+    for name in strategies:
+        recorded += [f"drone_{name}/{t}" for t in TEAM_TOPICS]
+    recorder = launch(
+        "surveillance_sim",
+        "recorder_node",
+        ros_args=["-p", f"bag:={bag}", "-p", "topics:=[" + ", ".join(recorded) + "]"],
+    )
     nodes = team_nodes(
         world_path,
         strategies,
         sim_params=[
             f"max_steps:={STEPS}",
-            "wait_subscribers:=1",
+            "wait_subscribers:=2",
             "waypoint_timeout:=5.0",
             "policy:=random",
             "seed:=2",
@@ -110,10 +136,33 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     )
     for proc in procs:
         stop_cleanly(proc)
+    stop_cleanly(recorder)
 
     check_on_truth(
         world_path, regions, status=status, beliefs=beliefs, truth=truth, sim_status=sim_status
     )
+    check_report(bag, list(strategies), node_env, tmp_path)
+
+
+def check_report(bag: Path, regions: list[str], env: dict[str, str], tmp_path: Path) -> None:
+    """The bag holds every drone, and its report draws and sums up all three."""
+    run = load_run(read_bag(bag))
+    assert sorted(run.drones) == [f"drone_{r}" for r in regions]
+    step = max(s for s in run.steps if all(s in cells for cells in run.drones.values()))
+    # the regions are disjoint (no margin): three drones, three cells, three markers
+    assert len({cells[step] for cells in run.drones.values()}) == len(regions)
+    agent = PALETTE.index(AGENT)
+    every = (np.asarray(render_frame(run, step)) == agent).sum()
+    run.drones = {"one": run.drones[f"drone_{regions[0]}"]}
+    assert every > (np.asarray(render_frame(run, step)) == agent).sum()
+    out = tmp_path / "report"
+    report = run_report([str(bag), "--out", str(out)], env)
+    assert report.returncode == 0, report.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert sorted(summary["drones"]) == [f"drone_{r}" for r in regions]
+    assert all(d["spec_held"] for d in summary["drones"].values())
+    assert summary["spec_held"] is True
+    assert len(list((out / "frames").glob("step_*.png"))) == len(run.steps)
 
 
 def check_on_truth(

@@ -79,6 +79,9 @@ def report_summary(bag: Bag, run: Run) -> dict[str, Any]:
                 out[f"synthesis_{key}"] = run.synthesis[key]
     out["threshold"] = run.threshold()
     out.update(summarize(run.sim, run.executor))
+    if run.team:  # a team: each drone's own summary, and the spec held by all of them
+        out["drones"] = {name: summarize(run.sim, ex) for name, ex in run.team.items()}
+        out["spec_held"] = all(d["spec_held"] for d in out["drones"].values())
     return out
 
 

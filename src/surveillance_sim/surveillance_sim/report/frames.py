@@ -342,8 +342,9 @@ class FramePainter:
         draw = ImageDraw.Draw(out)
         if step in run.waypoint:
             _marker(draw, lay.cell_box(run.waypoint[step]), px, "waypoint")
-        if step in run.agent:
-            _marker(draw, lay.cell_box(run.agent[step]), px, "agent")
+        for where in run.drones.values() or [run.agent]:  # a team: every drone
+            if step in where:
+                _marker(draw, lay.cell_box(where[step]), px, "agent")
         seen, hidden = run.seen.get(step), run.truth.get(step)
         if seen is not None:
             _marker(draw, lay.cell_box(seen), px, "target")

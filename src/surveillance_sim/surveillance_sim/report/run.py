@@ -54,6 +54,10 @@ class Run:
     decided_at: dict[int, float] = field(default_factory=dict)
     agent_path: list[Position] = field(default_factory=list)
     target_path: list[Position] = field(default_factory=list)
+    #: a team's run (``team_sim_node``): each drone's cell and executor statuses by
+    #: step; ``exact`` and ``abstract`` are then the union of the drones' region beliefs
+    drones: dict[str, dict[int, int]] = field(default_factory=dict)
+    team: dict[str, dict[int, dict[str, str]]] = field(default_factory=dict)
 
     @property
     def continuous(self) -> bool:
@@ -189,6 +193,9 @@ def load_run(bag: Bag) -> Run:
             for m in _messages(bag, current):
                 step, value = read(_decode(bag, m))
                 into[step] = value  # the last message of a step wins
+        names = run.sim[max(run.sim)].get("drones", "").split() if run.sim else []
+        if names:
+            current = _load_team(bag, run, names)
         current = topics.SYNTHESIS_SUMMARY
         summaries = _messages(bag, current)
         if summaries:
@@ -196,6 +203,57 @@ def load_run(bag: Bag) -> Run:
     except (MessageError, KeyError, ValueError) as exc:
         raise BagError(f"{bag.path}: {current}: {exc}") from exc
     return run
+
+
+def _load_team(bag: Bag, run: Run, names: list[str]) -> str:
+    """Every drone of a team's bag: its cells, statuses, and its beliefs into the union.
+
+    Returns the last topic read (for an error's message).
+    """
+    run.exact, run.abstract, run.seen, run.waypoint = {}, {}, {}, {}
+    current = ""
+    for name in names:
+        current = _load_drone(bag, run, name)
+    first = names[0]
+    run.agent, run.executor = run.drones[first], run.team[first]
+    return current
+
+
+def _load_drone(bag: Bag, run: Run, name: str) -> str:
+    """One drone of a team (its topics in its namespace); the last topic read."""
+    g = run.geometry
+    cells: dict[int, int] = {}
+    statuses: dict[int, dict[str, str]] = {}
+
+    def status(msg: Any) -> None:
+        values = _key_values(msg)
+        statuses[int(values["step"])] = values
+
+    parts: list[tuple[str, Callable[[Any], None]]] = [
+        (topics.AGENT_POSE, lambda m: cells.__setitem__(*pose_cell(g, m))),
+        (topics.EXECUTOR_STATUS, status),
+        (topics.BELIEF_EXACT, lambda m: _union_into(run.exact, belief_cells(m, g.frame))),
+        (topics.BELIEF_ABSTRACT, lambda m: _union_into(run.abstract, belief_cells(m, g.frame))),
+        (topics.DETECTION, lambda m: _seen_into(run.seen, detection_cell(g, m))),
+    ]
+    current = ""
+    for topic, take in parts:
+        current = f"/{name}/{topic}"
+        for m in bag.on(current) if current in bag.topics else []:
+            take(_decode(bag, m))
+    run.drones[name], run.team[name] = cells, statuses
+    return current
+
+
+def _union_into(beliefs: dict[int, frozenset[int]], step_cells: tuple[int, frozenset[int]]) -> None:
+    step, cells = step_cells
+    beliefs[step] = beliefs.get(step, frozenset()) | cells
+
+
+def _seen_into(seen: dict[int, int | None], step_cell: tuple[int, int | None]) -> None:
+    step, cell = step_cell
+    if cell is not None or step not in seen:
+        seen[step] = cell if cell is not None else seen.get(step)
 
 
 def _load_on_time(bag: Bag, run: Run) -> Run:
