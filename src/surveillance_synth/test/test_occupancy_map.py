@@ -636,3 +636,43 @@ def test_import_map_escapes_control_characters_of_the_output_path(tmp_path: Path
     assert out.is_file()
     assert "\x1b" not in proc.stdout and "\x07" not in proc.stdout
     assert "\\x1b[31m\\x07.yaml" in proc.stdout
+
+
+def test_an_overlay_names_regions_in_metres_and_the_rest_joins_the_nearest(
+    tmp_path: Path,
+) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    overlay = lab_overlay(
+        tmp_path,
+        regions={
+            "a": [{"box": [[-2.6, 2.0], [-1.1, 5.0]]}],
+            "b": [{"box": [[-0.6, 2.0], [2.0, 5.0]]}],
+        },
+    )
+    world, _ = import_map(map_yaml, overlay, 0.5)
+    cols = world.grid.cols
+    assert sorted(world.regions) == ["a", "b"]
+    assert sorted(c for r in world.regions.values() for c in r) == world.grid.free
+    door = 3 * cols + 4  # in no box: its first neighbour reached is region a's
+    assert door in world.regions["a"]
+    assert all(c % cols <= 4 for c in world.regions["a"])
+    assert all(c % cols >= 5 for c in world.regions["b"])
+    again = parse_world(dump_world(world), "again.yaml")
+    assert again.regions == world.regions
+
+
+@pytest.mark.parametrize(
+    ("regions", "expected"),
+    [
+        ({"ab": [[-2.25, 4.25]]}, "is not one letter or digit"),
+        ({"a": [{"box": [[-3, 2], [2, 5]]}], "b": [[-2.25, 4.25]]}, "in an earlier region too"),
+        ({"a": [{"box": [[50, 50], [60, 60]]}]}, "regions.a"),
+    ],
+)
+def test_bad_overlay_regions_are_one_line(
+    tmp_path: Path, regions: dict[str, Any], expected: str
+) -> None:
+    map_yaml = write_map(tmp_path, paint(LAB, 2))
+    with pytest.raises(InputError) as caught:
+        import_map(map_yaml, lab_overlay(tmp_path, regions=regions), 0.5)
+    assert expected in str(caught.value) and "\n" not in str(caught.value)

@@ -40,6 +40,9 @@ world needs in map coordinates, metres in the map frame::
     target_labels:
       den: [{box: [[0, 0], [2, 2]]}]   # a box: every free cell whose centre is inside
     target_may_not_enter: [{box: [[4, 4], [5, 6]]}]
+    regions:                           # one drone a region (regions --kstar); a free
+      a: [{box: [[0, 0], [5, 10]]}]      #   cell in no box joins the nearest region
+      b: [{box: [[5, 0], [10, 10]]}]
     partitions:                        # initial partitions: blocks of regions; free
       rooms: [[{box: [[0, 0], [5, 10]]}], [{box: [[5, 0], [10, 10]]}]]   # cells left over
     spec: "G p10 & GF goal"            #   form one more block
@@ -52,6 +55,7 @@ writes as a ``surveillance-world/1`` file.
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -115,6 +119,7 @@ class _Overlay:
                 "target_labels",
                 "target_may_not_enter",
                 "partitions",
+                "regions",
                 "spec",
             },
             "overlay",
@@ -251,6 +256,45 @@ def _partitions(ov: _Overlay, grid: CellGrid, free: set[int]) -> dict[str, list[
     return partitions
 
 
+def _regions(ov: _Overlay, grid: CellGrid, free: set[int]) -> dict[str, set[int]]:
+    """``regions``: a letter each, with its boxes and points; the rest goes to the nearest.
+
+    A free cell that no region's box holds joins the region its 4-connected steps reach
+    first (ties: the region named first), so the regions cover the map and stay
+    connected pieces of it.
+    """
+    src = ov.src
+    node = field_node(ov.top, "regions")
+    if node is None:
+        return {}
+    regions: dict[str, set[int]] = {}
+    taken: set[int] = set()
+    for name, (key, value) in src.mapping(node, "regions").items():
+        if len(name) != 1 or not (name.isascii() and name.isalnum()):
+            raise src.fail(key, f"regions: {shown(name)} is not one letter or digit")
+        cells = ov.cells(grid, value, f"regions.{name}", free)
+        if cells & taken:
+            raise src.fail(
+                value, f"regions.{name}: {len(cells & taken)} cells are in an earlier region too"
+            )
+        if not cells:
+            raise src.fail(value, f"regions.{name}: no free cell lies in it")
+        taken |= cells
+        regions[name] = cells
+    region_of = {c: name for name, cells in regions.items() for c in cells}
+    queue = deque(c for cells in regions.values() for c in sorted(cells))
+    while queue:
+        v = queue.popleft()
+        r, c = divmod(v, grid.cols)
+        steps = ((r - 1, c), (r, c - 1), (r, c + 1), (r + 1, c))
+        for w in (rr * grid.cols + cc for rr, cc in steps if 0 <= cc < grid.cols):
+            if w in free and w not in region_of:
+                region_of[w] = region_of[v]
+                regions[region_of[v]].add(w)
+                queue.append(w)
+    return regions
+
+
 def _overlay_world(
     ov: _Overlay,
     grid: CellGrid,
@@ -280,6 +324,7 @@ def _overlay_world(
             "a larger --cell"
         )
     partitions = _partitions(ov, grid, free)
+    regions = _regions(ov, grid, free)
     description = optional_text(
         src,
         ov.top,
@@ -293,6 +338,7 @@ def _overlay_world(
         target,
         target_forbidden=forbidden,
         partitions=partitions,
+        regions=regions,
         spec=optional_text(src, ov.top, "spec", None),
         description=description,
         cell_size=float(cell),
