@@ -154,6 +154,7 @@ def test_installed_node_starts_and_exits_cleanly(
         ("team_sim_node", ["-p", "drones:=['a', 'b', 'c']"], "drones"),
         ("team_sim_node", ["-p", "drones:=['bad name', 'b']"], "drones"),
         ("executor_node", ["-p", "peers:=['drone_b']"], "peers"),
+        ("synthesis_node", ["-p", "region:=z"], "region"),
     ],
 )
 def test_bad_parameters_end_a_node_with_one_line_and_status_2(
@@ -210,6 +211,31 @@ def test_the_synthesis_node_writes_its_answer_and_a_latched_summary(
     else:
         assert json.loads(cex.read_text())["realizable"] is False
         assert not strategy.exists()
+
+
+def test_the_synthesis_node_solves_a_region_of_a_world(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    summaries = probe.subscribe(topics.SYNTHESIS_SUMMARY, DiagnosticStatus, qos.LATCHED)
+    world = regions_world(tmp_path)
+    strategy = tmp_path / "region-b.json"
+    node = launch(
+        "surveillance_synth",
+        "synthesis_node",
+        ros_args=[
+            "-p", f"game:={world}",
+            "-p", "region:=b",
+            "-p", "spec:=G p20",
+            "-p", f"strategy_out:={strategy}",
+            "-p", "linger:=5.0",
+        ],
+    )  # fmt: skip
+    probe.wait_for(lambda: bool(summaries), 30.0, what="the summary")
+    assert node.popen.wait(30) == 0
+    game = load_strategy(strategy).game
+    region = load_world(world).regions["b"]
+    assert game.target_names is not None and game.target_names[-1] == "out"
+    assert {int(n) for n in game.target_names[:-1]} == set(region)
 
 
 def _open_world(path: Path, side: int = 40) -> Path:

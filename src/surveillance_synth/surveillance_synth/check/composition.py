@@ -21,8 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_synth.formats.bounded import write_atomic
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.formats.world_parts import World
+from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import RegionGame, central_cell, region_game, team_bound
 from surveillance_synth.model.team import Drone
 
@@ -64,6 +65,21 @@ def region_named(world: World, cells: Set[int]) -> str:
             return name
     known = ", ".join(world.regions) or "none"
     raise InputError(f"regions: no region of {world.grid.name} has these cells ({known})")
+
+
+def named_region_game(world: World | None, name: str, margin: int, where: str) -> SurveillanceGame:
+    """The game of region ``name`` of the world read from ``where`` (one-line errors)."""
+    if world is None:
+        raise InputError(f"region: {where} is a game file; regions are a world's")
+    if name not in world.regions:
+        known = ", ".join(world.regions) or "none"
+        raise InputError(f"region: {name!r} is not a region of {where} ({known})")
+    if margin < 0:
+        raise InputError(f"margin: expected cells >= 0, got {margin}")
+    try:
+        return region_games(world, {name: world.regions[name]}, margin)[0].game
+    except GameError as exc:
+        raise InputError(f"{where}: {exc}") from None
 
 
 def region_games(

@@ -59,12 +59,6 @@ def _game(world: World, args: argparse.Namespace) -> SurveillanceGame:
     """The world's game, or the game of its region ``--region``."""
     if args.region is None:
         return world.to_game()
-    from surveillance_synth.check.composition import region_games
+    from surveillance_synth.check.composition import named_region_game
 
-    if args.region not in world.regions:
-        known = ", ".join(world.regions) or "none"
-        raise InputError(f"--region: {args.region!r} is not a region of {args.world} ({known})")
-    if args.margin < 0:
-        raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
-    cells = {args.region: world.regions[args.region]}
-    return region_games(world, cells, args.margin)[0].game
+    return named_region_game(world, args.region, args.margin, str(args.world))

@@ -36,6 +36,7 @@ from surveillance_msgs_py.node_main import (
 )
 from surveillance_msgs_py.params import check_numbers, float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
+from surveillance_synth.check.composition import named_region_game
 from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_any, load_partition
@@ -69,6 +70,8 @@ class SynthesisNode(Node):
         p("game", "", str_param("surveillance-game/1 or surveillance-world/1 file (required)."))
         p("spec", "", str_param("Specification, e.g. 'G p5' (CONTRACT §2; default: the world's)."))
         p("partition", "", str_param("Initial partition: JSON file or a partition of the world."))
+        p("region", "", str_param("A region of the world: solve its game (regions --kstar)."))
+        p("margin", 0, int_param("With region: cells its drone may fly beyond it.", 0))
         p(
             "strategy_out",
             "strategy.json",
@@ -126,6 +129,9 @@ class SynthesisNode(Node):
         if not path:
             raise InputError("game: the synthesis node needs a game or world file")
         game, world = load_any(Path(path))
+        if str(self.param("region")):
+            region, margin = str(self.param("region")), int(self.param("margin"))
+            game = named_region_game(world, region, margin, path)
         spec_text = str(self.param("spec")) or (world.spec if world and world.spec else "")
         if not spec_text:
             raise InputError("spec: no specification given and the world has none")
