@@ -114,6 +114,7 @@ ROSDEP_KEYS = {
     "tqdm": "python3-tqdm",
     "numba": "python3-numba",
     "rosbags": "python3-rosbags-pip",
+    "pymetis": "python3-pymetis-pip",
     "mcap": "mcap-ros2-support",
     "mcap_ros2": "mcap-ros2-support",
     "pytest": "python3-pytest",

@@ -17,7 +17,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
-  <!-- pymetis (regions) is installed from PyPI: requirements.txt -->
+  <!-- pymetis (regions: METIS's graph partition) comes from PyPI; rosdep's key for a pip
+       package, as for rosbags -->
+  <exec_depend>python3-pymetis-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pil</exec_depend>
 
