@@ -233,3 +233,9 @@ def test_kstar_under_a_limit_keeps_the_bracket_it_proved(
     assert verdict.returncode == 0, verdict.stdout
     text = _cli(node_env, "kstar", world, "--max-states", "10000")
     assert text.returncode == 3 and f"K* in [{lower}, {upper}]" in text.stdout, text.stdout
+    # the bracket resumed without the limit: the same least K, proved, from inside it
+    resumed = _cli(node_env, "kstar", world, "--json", "--bracket", str(lower), str(upper))
+    assert resumed.returncode == 0, resumed.stderr
+    again = json.loads(resumed.stdout)
+    assert again["k_star"] == k_star and again["proved"] is True
+    assert all(lower - 1 <= c["k"] <= upper for c in again["checks"])

@@ -532,3 +532,29 @@ def test_a_failed_verify_names_cells_by_row_col_and_metres_in_a_world(tmp_path: 
     # JSON keeps the indices the contract has
     verdict = json.loads(run_cli("verify", world, strategy, "--spec", "G p3", "--json").stdout)
     assert all(isinstance(step["agent"], int) for step in verdict["play"])
+
+
+@pytest.mark.parametrize(
+    ("bracket", "expected"),
+    [
+        (("1", "2"), "G p2 is unrealizable: 2 is no upper end"),
+        (("5", "9"), "G p4 is realizable: 5 is no lower end"),
+        (("9", "3"), "expected 1 <= LO <= HI"),
+        (("0", "3"), "expected 1 <= LO <= HI"),
+    ],
+)
+def test_kstar_refuses_a_bracket_whose_ends_do_not_hold(
+    bracket: tuple[str, str], expected: str
+) -> None:
+    proc = run_cli("kstar", PAPER5X5, "--bracket", *bracket)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert expected in proc.stderr and proc.stderr.count("\n") == 1
+
+
+def test_kstar_from_a_bracket_checks_inside_it_and_proves_both_ends() -> None:
+    whole = json.loads(run_cli("kstar", PAPER5X5, "--json").stdout)
+    proc = run_cli("kstar", PAPER5X5, "--json", "--bracket", "2", "6")
+    assert proc.returncode == 0, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert answer["k_star"] == whole["k_star"] and answer["proved"] is True
+    assert {c["k"] for c in answer["checks"]} <= set(range(1, 7))

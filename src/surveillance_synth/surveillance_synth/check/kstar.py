@@ -20,12 +20,13 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.check.verify import Verdict, verify_counterexample, verify_strategy
-from surveillance_synth.formats.errors import SpecError
+from surveillance_synth.formats.errors import InputError, SpecError
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec, parse_spec
 from surveillance_synth.refinement.loop import Result, RoundLimitError, synthesize
@@ -124,6 +125,7 @@ def least_k(
     max_memory: int | None = None,
     started: float | None = None,
     partition: Partition | None = None,
+    bracket: tuple[int, int] | None = None,
 ) -> LeastK:
     """The least K for which ``form`` is realizable, by bisection, proved both ways.
 
@@ -131,7 +133,9 @@ def least_k(
     (belief states of any one game) and ``max_memory`` (bytes) bound the work; when a
     check runs out, the answer keeps the bracket settled so far (:class:`LeastK`,
     ``limit`` set). Every check starts from ``partition`` (the default partition when
-    None).
+    None). ``bracket`` ``(lo, hi)`` starts the bisection there (a run stopped by a
+    limit, resumed): both ends are checked first, ``hi`` realizable and ``lo - 1`` not,
+    so the answer stays proved; an end that does not hold raises :class:`InputError`.
     """
     started = time.perf_counter() if started is None else started
     spec_at(form, 1)  # the form is checked before any work
@@ -156,9 +160,13 @@ def least_k(
             log.info("K=%d: %s (%.2f s)", k, verdict, done[k].seconds)
         return done[k]
 
-    lo, hi = 1, game.n_target
+    lo, hi = bracket or (1, game.n_target)
+    if not 1 <= lo <= hi <= game.n_target:
+        raise InputError(f"--bracket: expected 1 <= LO <= HI <= {game.n_target}, got {lo} {hi}")
     limit: str | None = None
     try:
+        if bracket is not None:
+            _check_bracket(check, lo, hi)
         if not check(hi).result.realizable:
             lo = hi + 1  # no K works
         while lo < hi:  # invariant: realizable at hi; unrealizable below lo
@@ -187,6 +195,14 @@ def least_k(
         if c is not None:
             c.verdict = prove(game, spec_at(form, c.k), c.result)
     return answer
+
+
+def _check_bracket(check: Callable[[int], Check], lo: int, hi: int) -> None:
+    """A given bracket's ends: ``hi`` realizable, ``lo - 1`` unrealizable (or ``lo`` is 1)."""
+    if not check(hi).result.realizable:
+        raise InputError(f"--bracket: {check(hi).spec} is unrealizable: {hi} is no upper end")
+    if lo > 1 and check(lo - 1).result.realizable:
+        raise InputError(f"--bracket: {check(lo - 1).spec} is realizable: {lo} is no lower end")
 
 
 def _prove_strategy(game: SurveillanceGame, spec: Spec, result: Result) -> Verdict:

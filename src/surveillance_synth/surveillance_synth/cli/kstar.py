@@ -53,6 +53,14 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         "--partition",
         help="initial partition of every check: a JSON file, or a partition of the world file",
     )
+    verb.add_argument(
+        "--bracket",
+        type=int,
+        nargs=2,
+        metavar=("LO", "HI"),
+        help="start from this bracket (a limited run's k_lower and k_upper); both ends are "
+        "checked again",
+    )
     add_memory_option(verb)
     add_map_options(verb)
 
@@ -86,6 +94,7 @@ def run(args: argparse.Namespace) -> int:
         max_memory=memory,
         started=started,
         partition=partition,
+        bracket=None if args.bracket is None else (args.bracket[0], args.bracket[1]),
     )
     out = answer.to_json()
     _write_proofs(args, answer, out)
