@@ -28,7 +28,7 @@ from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_sim.harness.observer import RunObserver
+from surveillance_sim.harness.observer import FROM, RunObserver
 from surveillance_synth.check.verify import verify_strategy
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
@@ -207,7 +207,10 @@ def test_the_executor_killed_and_restarted_resynchronises(
     killed = restarted_at[0]
     assert int(obs.sim[steps]["missed_waypoints"]) >= 1
     assert obs.sim[steps]["illegal_waypoints"] == "0"
-    again = [v for v in obs.executor_log if int(v["step"]) > killed]
+    # the restarted executor's own statuses (the probe may hear the killed one's backlog
+    # of steps past `killed` after it was killed)
+    again = [v for v in obs.executor_log if v[FROM] == "executor_again"]
+    assert all(int(v["step"]) > killed for v in again)
     assert again and int(again[-1]["resyncs"]) >= 1, "the restarted executor never resynchronised"
     # Until the simulator hears the new executor its waypoints are late (the agent
     # stays, a pose_off_command fault, another resync); the last resync is the one

@@ -65,7 +65,9 @@ def test_a_reset_early_in_a_run_starts_a_new_run(
     """A reset at step 34 used to leave the simulator repeating step 0 for good: its step 0
     repeated the first one byte for byte, and the executor dropped it as a repeat."""
     s = solved["p5"]
-    steps = 120
+    # far more steps than the probe may lag behind a fast lockstep run: the reset comes
+    # while the first run is still going (at 120 steps it could come after the end)
+    steps = 2000
 
     def reset_at_34(obs: RunObserver, procs: list[NodeProcess]) -> None:
         probe.wait_for(lambda: obs.last_step >= 34, 60.0, what="step 34", watch=procs)
@@ -76,7 +78,9 @@ def test_a_reset_early_in_a_run_starts_a_new_run(
     assert int(final["info:new_runs"]) >= 1, final
     assert int(obs.sim[steps]["resets"]) == 1
     assert obs.sim[steps]["missed_waypoints"] == "0", obs.sim[steps]
-    assert all(obs.executor[k]["exact_in_abstract"] == "True" for k in range(1, steps + 1))
+    # every decision the probe heard (in a fast run it may miss some of 2 000)
+    heard = [v for k, v in obs.executor.items() if k >= 1]
+    assert heard and all(v["exact_in_abstract"] == "True" for v in heard)
 
 
 def test_a_second_simulator_is_named_and_not_followed(

@@ -35,12 +35,16 @@ class PublisherWatch:
         #: whether a publisher there has no node name yet (discovery of names lags)
         self.unnamed = False
 
-    def others(self) -> list[str]:
-        """Fully qualified names of the other publishers, sorted (looked up 5 Hz at most)."""
+    def others(self, *, fresh: bool = False) -> list[str]:
+        """Fully qualified names of the other publishers, sorted (looked up 5 Hz at most).
+
+        ``fresh`` looks now: for a decision that a publisher which came up within the
+        last look would change (a new run).
+        """
         if not self.expected:
             return []
         now = time.monotonic()
-        if now - self._looked > PERIOD:
+        if fresh or now - self._looked > PERIOD:
             full: set[str] = set()
             unnamed = False
             for topic in self.topics:

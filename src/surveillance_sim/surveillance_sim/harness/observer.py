@@ -24,6 +24,9 @@ from surveillance_msgs_py.convert import belief_cells
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.report.summary import summarize
 
+#: The key of an executor status in :attr:`RunObserver.executor_log` naming its node.
+FROM = "_from"
+
 
 @dataclass
 class RunObserver:
@@ -63,6 +66,7 @@ class RunObserver:
 
     def _on_ex(self, msg: DiagnosticStatus) -> None:
         values = from_status(msg)
+        values[FROM] = msg.name  # which executor said it (one may be restarted)
         self.executor_log.append(values)
         step = int(values["step"])
         self.executor[step] = values

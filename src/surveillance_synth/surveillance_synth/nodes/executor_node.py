@@ -438,7 +438,12 @@ class ExecutorNode(Node):
         # another simulator on the topics (or a publisher whose name is not known yet):
         # it is named, and cannot start a new run here
         watch = self.source_watch
-        self.pairing.guarded = bool(watch.others()) or (bool(watch.expected) and watch.unnamed)
+        # a step 0 after later steps may start a new run: the graph is looked at now, so
+        # a second simulator that came up since the last look is seen before it is followed
+        fresh = step == 0 and bool(self.pairing.last_step)
+        self.pairing.guarded = bool(watch.others(fresh=fresh)) or (
+            bool(watch.expected) and watch.unnamed
+        )
         self.take_recovery()
         if not pose:
             self._seen_at[step] = cell
