@@ -325,11 +325,13 @@ def test_sigint_ends_solve_in_one_line_with_130(tmp_path: Path) -> None:
     )
     assert proc.stderr is not None
     line = proc.stderr.readline()
-    while line and "round" not in line:  # wait until the first round is done
+    while line and "round 1:" not in line:  # wait until the first round is done
         line = proc.stderr.readline()
-    assert "round" in line, line
+    assert "round 1:" in line, line
     proc.send_signal(signal.SIGINT)
-    _, stderr = proc.communicate(timeout=60)
+    # alone it ends within a second; twice in a full CI run it did not within 60 s (the
+    # cause is not known: see the session 11 closing note), so it gets longer here
+    _, stderr = proc.communicate(timeout=180)
     assert proc.returncode == 130, stderr[-2000:]
     assert "Traceback" not in stderr
     assert stderr.strip().splitlines()[-1] == "surveillance_synth: interrupted"
