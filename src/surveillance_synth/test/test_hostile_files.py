@@ -322,6 +322,10 @@ def test_sigint_ends_solve_in_one_line_with_130(tmp_path: Path) -> None:
         stdout=subprocess.PIPE,
         stderr=subprocess.PIPE,
         text=True,
+        # a test run started in the background by a shell without job control ignores
+        # SIGINT, and a child inherits that (Python then installs no handler): the solve
+        # gets the default disposition, as a user's terminal gives it
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # noqa: PLW1509 (no threads here)
     )
     assert proc.stderr is not None
     line = proc.stderr.readline()
@@ -329,9 +333,7 @@ def test_sigint_ends_solve_in_one_line_with_130(tmp_path: Path) -> None:
         line = proc.stderr.readline()
     assert "round 1:" in line, line
     proc.send_signal(signal.SIGINT)
-    # alone it ends within a second; twice in a full CI run it did not within 60 s (the
-    # cause is not known: see the session 11 closing note), so it gets longer here
-    _, stderr = proc.communicate(timeout=180)
+    _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr[-2000:]
     assert "Traceback" not in stderr
     assert stderr.strip().splitlines()[-1] == "surveillance_synth: interrupted"
