@@ -209,6 +209,7 @@ def test_pre_empted_forged_evidence_breaks_no_guarantee_the_status_claims(
         rate_hz=20,
         policy="evasive",
         executor_args=["-p", "sources:=['']"],  # the forger is anyone: not named
+        wait_subscribers=2,  # the forger's and the observer's: both hear step 1
     )
     final = obs.executor[steps]
     assert int(final.get(f"input:conflicting_{what}", 0)) >= 10, final

@@ -194,6 +194,10 @@ def test_the_nodes_take_the_map_and_its_overlay_directly(
         cell_size=CELL,
         policy="random",
         seed=2,
+        # the map is latched: heard while the simulator is up (a 10-step run can end first)
+        during=lambda _obs, procs: probe.wait_for(
+            lambda: bool(maps), 30.0, what="the latched map", watch=procs
+        ),
     )
     m = maps[-1]
     origin = tuple(example.ORIGIN)
