@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Mapping, Set
+from collections.abc import Iterable, Mapping, Set
 from dataclasses import dataclass
 
 from surveillance_synth.formats.errors import GameError, InputError
@@ -58,31 +58,37 @@ class RegionGame:
     outside: int | None
 
 
-def area_of(grid: GridWorld, region: Set[int], margin: int) -> list[int]:
-    """The region's cells and the free cells within ``margin`` steps of it, in order."""
-    dist = {c: 0 for c in region}
-    queue = deque(region)
+def steps_from(
+    grid: GridWorld,
+    sources: Iterable[int],
+    within: Set[int] | None = None,
+    limit: int | None = None,
+) -> dict[int, int]:
+    """Fewest 4-connected steps from ``sources`` to each free cell reached (breadth-first).
+
+    Only through cells of ``within`` (when given), and at most ``limit`` steps.
+    """
+    dist = dict.fromkeys(sources, 0)
+    queue = deque(dist)
     while queue:
         v = queue.popleft()
-        if dist[v] == margin:
+        if dist[v] == limit:
             continue
         for w in grid.neighbours(v):
-            if w not in dist:
+            if w not in dist and (within is None or w in within):
                 dist[w] = dist[v] + 1
                 queue.append(w)
-    return sorted(dist)
+    return dist
+
+
+def area_of(grid: GridWorld, region: Set[int], margin: int) -> list[int]:
+    """The region's cells and the free cells within ``margin`` steps of it, in order."""
+    return sorted(steps_from(grid, region, limit=margin))
 
 
 def margin_of(grid: GridWorld, region: Set[int], area: Set[int]) -> int:
     """The margin of an area: the most steps any of its cells lies from the region."""
-    dist = {c: 0 for c in region}
-    queue = deque(region)
-    while queue:
-        v = queue.popleft()
-        for w in grid.neighbours(v):
-            if w not in dist and w in area:
-                dist[w] = dist[v] + 1
-                queue.append(w)
+    dist = steps_from(grid, region, within=area)
     if not set(area) <= set(dist):
         raise GameError("region: an area cell is not reached from its region through the area")
     return max((dist[c] for c in area), default=0)
@@ -92,14 +98,7 @@ def central_cell(grid: GridWorld, region: Set[int]) -> int:
     """The region's cell with the least eccentricity inside it (the smallest such cell)."""
     best: tuple[int, int] | None = None
     for cell in sorted(region):
-        dist = {cell: 0}
-        queue = deque([cell])
-        while queue:
-            v = queue.popleft()
-            for w in grid.neighbours(v):
-                if w in region and w not in dist:
-                    dist[w] = dist[v] + 1
-                    queue.append(w)
+        dist = steps_from(grid, [cell], within=region)
         far = max(dist.values()) if len(dist) == len(region) else len(grid.free) + 1
         if best is None or far < best[0]:
             best = (far, cell)
