@@ -21,25 +21,16 @@ from surveillance_synth.runtime.region_execution import (
     RegionLayout,
 )
 from surveillance_synth.solve.strategy import Strategy
+from synth_testlib import HALL_MAP, HALL_REGIONS
 
-HALL = """\
-format: surveillance-world/1
-name: hall
-map: |
-  A.......#......
-  ........#......
-  ...##.......##.
-  ........#......
-  ........#.....T
-regions: |
-  aaaaaaaa#bbbbbb
-  aaaaaaaa#bbbbbb
-  aaa##aaabbbb##b
-  aaaaaaaa#bbbbbb
-  aaaaaaaa#bbbbbb
+HALL = (
+    HALL_MAP
+    + HALL_REGIONS
+    + """\
 target: {speed: 1, may_stay: true}
 sensor: {range: 4}
 """
+)
 
 
 @cache

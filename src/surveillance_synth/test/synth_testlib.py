@@ -26,6 +26,28 @@ CASE1 = EXAMPLES / "case1_10x15.json"
 COPIES = _REPO / "test" / "data"
 
 
+# A hall of two rooms split by a wall with a door, and its two regions (issue 20): the
+# region tests of both packages run on it (each with its own target and sensor lines).
+HALL_MAP = """\
+format: surveillance-world/1
+name: hall
+map: |
+  A.......#......
+  ........#......
+  ...##.......##.
+  ........#......
+  ........#.....T
+"""
+HALL_REGIONS = """\
+regions: |
+  aaaaaaaa#bbbbbb
+  aaaaaaaa#bbbbbb
+  aaa##aaabbbb##b
+  aaaaaaaa#bbbbbb
+  aaaaaaaa#bbbbbb
+"""
+
+
 class Cells:
     """Translate the paper's cell numbers to location indices and back."""
 

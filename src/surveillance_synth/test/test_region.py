@@ -26,33 +26,15 @@ from surveillance_synth.model.region import (
 )
 from surveillance_synth.model.team import Drone
 from surveillance_synth.solve.strategy import Strategy
-from synth_testlib import run_cli
+from synth_testlib import HALL_MAP, HALL_REGIONS, run_cli
 
 WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"
 
-HALL_MAP = """\
-format: surveillance-world/1
-name: hall
-map: |
-  A.......#......
-  ........#......
-  ...##.......##.
-  ........#......
-  ........#.....T
-"""
-REGIONS = """\
-regions: |
-  aaaaaaaa#bbbbbb
-  aaaaaaaa#bbbbbb
-  aaa##aaabbbb##b
-  aaaaaaaa#bbbbbb
-  aaaaaaaa#bbbbbb
-"""
 TAIL = """\
 target: {speed: 2, may_stay: true}
 sensor: {range: 4}
 """
-HALL = HALL_MAP + REGIONS + TAIL
+HALL = HALL_MAP + HALL_REGIONS + TAIL
 
 
 def hall() -> World:

@@ -244,15 +244,9 @@ class SimNode(Node):
 
     def _act(self, out: Outcome) -> None:
         """Publish what the stepping protocol asks for."""
-        if out.warning:
-            self.get_logger().warning(out.warning)
-        if out.finished:
-            self.get_logger().info(f"finished after {self.stepper.step} steps")
-            self._publish_status()
-        if out.publish_step:
-            self._publish_step(out.warning if out.report else "")
-        elif out.report:
-            self._publish_status(out.warning)
+        out.carry_out(
+            self.get_logger(), self.stepper.step, self._publish_step, self._publish_status
+        )
 
     # -- stepping -----------------------------------------------------------------
     def _subscribed(self) -> bool:

@@ -162,16 +162,11 @@ class TeamSimNode(Node):
         self.diagnostics.update(status)
 
     def _act(self, out: Outcome) -> None:
-        if out.warning:
-            self.get_logger().warning(out.warning)
-        if out.finished:
-            self.get_logger().info(f"finished after {self.stepper.step} steps")
-            self._publish_status()
+        out.carry_out(
+            self.get_logger(), self.stepper.step, self._publish_step, self._publish_status
+        )
         if out.publish_step:
-            self._publish_step(out.warning if out.report else "")
             self.timer.reset()
-        elif out.report:
-            self._publish_status(out.warning)
 
     def _on_timer(self) -> None:
         self._act(self.team.timeout())

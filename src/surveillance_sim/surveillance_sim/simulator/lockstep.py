@@ -80,6 +80,37 @@ class Outcome:
     report: bool = False
     finished: bool = False
 
+    def carry_out(
+        self,
+        log: Logger,
+        steps: int,
+        publish_step: Callable[[str], None],
+        publish_status: Callable[[str], None],
+    ) -> None:
+        """Do it: log, publish the step (with the warning when ``report``) or the status.
+
+        ``log``: the node's logger; ``steps``: the steps made, named when ``finished``.
+        """
+        if self.warning:
+            log.warning(self.warning)
+        if self.finished:
+            log.info(f"finished after {steps} steps")
+            publish_status("")
+        if self.publish_step:
+            publish_step(self.warning if self.report else "")
+        elif self.report:
+            publish_status(self.warning)
+
+
+class Logger(Protocol):
+    """What :meth:`Outcome.carry_out` logs through (a ROS node's logger, or ``logging``'s)."""
+
+    def warning(self, message: str, /) -> object:
+        """Log a warning."""
+
+    def info(self, message: str, /) -> object:
+        """Log information."""
+
 
 @dataclass
 class Stepper(Generic[W, R]):
