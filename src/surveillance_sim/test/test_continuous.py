@@ -18,7 +18,7 @@ from pathlib import Path
 import pytest
 
 from surveillance_msgs_py.grid import GridGeometry, MessageError
-from surveillance_sim.simulator.continuous import ContinuousRun, Flight, Sensor
+from surveillance_sim.simulator.continuous import ContinuousRun, Flight, OneDrone, Sensor
 from surveillance_sim.simulator.simulated_game import make_policy
 from surveillance_synth.formats.world_file import World, load_world
 from surveillance_synth.model.spec import parse_spec
@@ -104,7 +104,7 @@ def fly(
     coords = [divmod(c, w.grid.cols) for c in cells]
     run = ContinuousRun(
         game,
-        make_policy(policy, game, seed, coords, goal=[0]),
+        OneDrone(make_policy(policy, game, seed, coords, goal=[0])),
         centre=centre,
         locate=locate,
         neighbours=neighbours,
@@ -131,12 +131,12 @@ def fly(
         if run.time < start_after:
             continue
         made: list[TimedDecision] = []
-        for t, x, y, _ in sample.poses:
+        for _, t, x, y, _ in sample.poses:
             here = tracker.update(x, y)
             if here is not None:
                 out.visited.add(here)
             made += steps.pose(t, here)
-        for stamp, x, y in sample.sightings:
+        for _, stamp, x, y in sample.sightings:
             seen = locate(x, y)
             assert seen is not None
             made += steps.detection(stamp, seen)

@@ -4,21 +4,31 @@ every claim of the composition checked at every step, and the checks shown able 
 from __future__ import annotations
 
 import dataclasses
+import functools
 from functools import cache
 
 import pytest
 
+from surveillance_msgs_py.grid import GridGeometry
+from surveillance_sim.simulator.continuous import ContinuousRun, Sensor
 from surveillance_sim.simulator.team_run import region_k, team_run
+from surveillance_sim.simulator.team_simulation import TeamTarget
 from surveillance_synth import parse_spec, synthesize
 from surveillance_synth.check.composition import region_games
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_file import World, parse_world
 from surveillance_synth.model.region import OUTSIDE
-from surveillance_synth.runtime.execution import Decision
+from surveillance_synth.runtime.execution import Decision, Executor
 from surveillance_synth.runtime.region_execution import (
     PeerEvidence,
     RegionExecutor,
     RegionLayout,
+)
+from surveillance_synth.runtime.timed_steps import (
+    CellTracker,
+    TimeAssumption,
+    TimedDecision,
+    TimedSteps,
 )
 from surveillance_synth.solve.strategy import Strategy
 from synth_testlib import HALL_MAP, HALL_REGIONS
@@ -203,3 +213,126 @@ def test_peer_evidence_kept_is_bounded() -> None:
         peers.pose(0, step, 0)
     assert len(peers.poses) <= 1024
     assert peers.counts["dropped_peer_evidence"] == 5000 - 1024
+
+
+# -- a team in continuous time, in process --------------------------------------------
+
+#: The team's detectors: 10 Hz, 50 ms from sample to message.
+TEAM_SENSOR = Sensor(rate_hz=10.0, latency=0.05)
+
+
+@dataclasses.dataclass
+class TeamFlight:
+    """What a continuous team run made: each drone's decisions, and the truth by time."""
+
+    executors: list[Executor]
+    layouts: list[RegionLayout]
+    decisions: list[list[TimedDecision]]
+    truth: dict[float, int]
+    outside_sightings: int = 0
+
+
+def fly_team(policy: str, seed: int, seconds: float = 90.0) -> TeamFlight:
+    """The hall's drones fly their region strategies on time against one walking target.
+
+    Each drone's poses are located in its area, its sightings in its region's cells (one
+    outside the region is no sighting in its region's game: the target is at ``out``),
+    as the executor node does on ``clock:=time``.
+    """
+    world = hall()
+    grid, game = world.grid, world.to_game()
+    free, cols = grid.free, grid.cols
+    g = GridGeometry(grid.rows, cols, 1.0)
+    location = {c: i for i, c in enumerate(free)}
+    plans = strategies()
+    layouts = [RegionLayout.of(s.game) for s in plans]
+    starts = [
+        location[lay.area[s.game.agent_initial]] for lay, s in zip(layouts, plans, strict=True)
+    ]
+    coords = [divmod(c, cols) for c in free]
+    run = ContinuousRun(
+        game,
+        TeamTarget(game, policy, seed, coords),
+        centre=lambda loc: g.centre(free[loc]),
+        locate=lambda x, y: location.get(g.cell_at(x, y)),
+        neighbours=[[location[n] for n in grid.neighbours(c)] for c in free],
+        cell_size=1.0,
+        target_speed=0.2,
+        sensor=TEAM_SENSOR,
+        seed=seed,
+        starts=starts,
+    )
+    executors, steps, trackers = [], [], []
+    for lay, plan in zip(layouts, plans, strict=True):
+        ex = Executor(plan)
+        ex.deferred = True
+        executors.append(ex)
+        steps.append(TimedSteps(ex, TimeAssumption(1.0, grid.target_speed, 0.2), 0.3))
+        area = {c: i for i, c in enumerate(lay.area)}
+        trackers.append(
+            CellTracker(
+                functools.partial(lambda a, x, y: a.get(g.cell_at(x, y)), area),
+                functools.partial(lambda a, loc: g.centre(a[loc]), lay.area),
+                0.25,
+            )
+        )
+    flight = TeamFlight(executors, layouts, [[] for _ in plans], {0.0: run.target_at})
+    while run.time < seconds:
+        sample = run.advance(0.02)
+        flight.truth[round(run.time, 6)] = run.target_at
+        made: list[tuple[int, TimedDecision]] = []
+        for i, t, x, y, _ in sample.poses:
+            made += [(i, d) for d in steps[i].pose(t, trackers[i].update(x, y))]
+        for i, stamp, x, y in sample.sightings:
+            seen = layouts[i].cell_index.get(g.cell_at(x, y))
+            if seen is None:
+                flight.outside_sightings += 1
+                continue
+            made += [(i, d) for d in steps[i].detection(stamp, seen)]
+        for i, st in enumerate(steps):
+            made += [(i, d) for d in st.tick(run.time)]
+        for i, d in made:
+            run.set_goal(*g.centre(layouts[i].area[d.decision.waypoint]), drone=i)
+            flight.decisions[i].append(d)
+    return flight
+
+
+@pytest.mark.parametrize(
+    ("policy", "seed", "crosses"), [("random", 4, True), ("evasive", 2, False)]
+)
+def test_a_team_on_time_keeps_every_region_guarantee_on_the_truth(
+    policy: str, seed: int, *, crosses: bool
+) -> None:
+    """Every drone's exact belief of its region's game holds the projected truth at the
+    instants its observation can be of, every decision is the strategy's with its G pK,
+    and the target was seen. Seeded so that the random target crosses the door: each
+    drone saw it, and a drone saw it outside its region (no sighting in its game)."""
+    flight = fly_team(policy, seed, 200.0)
+    free = hall().grid.free
+    period = 1.0 / TEAM_SENSOR.rate_hz
+    sightings = []
+    for ex, lay, decisions in zip(flight.executors, flight.layouts, flight.decisions, strict=True):
+        assert len(decisions) > 30 and not +ex.faults, ex.faults
+        k = region_k(ex.strategy)
+        for d in decisions[1:]:
+            dec = d.decision
+            assert dec.node is not None and dec.exact_in_abstract, d
+            assert ex.unknown(dec) <= k and d.target_steps == 1 and d.margin > 0, d
+            if d.since == d.at:  # a sighting: of its stamp
+                sightings.append(lay)
+                instants = [round(d.at, 6)]
+            else:  # not seen: every detector sample between the arrival and the decision
+                instants = [
+                    t
+                    for t in flight.truth
+                    if d.since - 1e-6 <= t <= d.at - TEAM_SENSOR.latency + 1e-6
+                    and abs(t / period - round(t / period)) < 1e-6
+                ]
+            assert instants, d
+            for t in instants:
+                where = lay.location(free[flight.truth[t]])
+                assert where is not None and dec.exact >> where & 1, (d, t, where)
+    assert sightings
+    if crosses:
+        assert all(lay in sightings for lay in flight.layouts)
+        assert flight.outside_sightings > 0

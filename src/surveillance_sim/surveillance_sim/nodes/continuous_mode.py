@@ -23,7 +23,7 @@ from surveillance_msgs_py.markers import truth_markers
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.robot import plane_position, restamp, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
-from surveillance_sim.simulator.continuous import ContinuousRun, Flight, Sensor
+from surveillance_sim.simulator.continuous import ContinuousRun, Flight, OneDrone, Sensor
 from surveillance_sim.simulator.simulated_game import TargetPolicy
 
 if TYPE_CHECKING:
@@ -72,7 +72,7 @@ class Continuous:
         neighbours = [[location[n] for n in grid.neighbours(c)] for c in cells]
         self.run = ContinuousRun(
             game,
-            policy,
+            OneDrone(policy),
             centre=lambda loc: g.centre(cells[loc]),
             locate=locate,
             neighbours=neighbours,
@@ -106,14 +106,14 @@ class Continuous:
         g, cells = node.geometry, node.cells
         now = seconds_stamp(run.time)
         node.pub_clock.publish(Clock(clock=now))
-        for t, x, y, yaw in sample.poses:
+        for _, t, x, y, yaw in sample.poses:
             msg = PoseStamped()
             msg.header.frame_id = g.frame
             msg.header.stamp = seconds_stamp(t)
             msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, self.altitude
             msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
             node.pub_pose.publish(msg)
-        for stamp, x, y in sample.sightings:
+        for _, stamp, x, y in sample.sightings:
             msg = PointStamped()
             msg.header.frame_id = g.frame
             msg.header.stamp = seconds_stamp(stamp)

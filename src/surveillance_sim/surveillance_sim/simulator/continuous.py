@@ -9,6 +9,9 @@
   paths of free cells. At each cell centre its policy (the simulator's, Section II-A's
   moves: random, evasive, goal, replay) picks its next location among the game's
   ``target.moves``; staying takes the time of one cell.
+- **A team** (``starts``: one start a drone) flies several drones at once, each to its
+  own goal, each with its own detector, against one target whose policy sees them all
+  (:class:`~surveillance_sim.simulator.team_simulation.TeamTarget`).
 - **The detector** samples at ``detection_rate_hz``: it sees the target when the game's
   ``vis`` holds between the cell the drone is in at that instant (not the cell it was
   sent to) and the target's cell, that is, line of sight and range at the grid's
@@ -26,6 +29,7 @@ import random
 from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import Protocol
 
 from surveillance_sim.simulator.simulated_game import TargetPolicy
 from surveillance_synth.model.game import SurveillanceGame
@@ -54,26 +58,92 @@ class Sensor:
 class Sample:
     """What the run produced in one :meth:`ContinuousRun.advance`: poses, sightings, truth.
 
-    ``poses``: ``(time, x, y, yaw)``; ``sightings``: ``(stamp, x, y)`` due now (made
-    ``latency`` earlier); ``truth``: ``(time, target location, x, y)`` at the end.
+    ``poses``: ``(drone, time, x, y, yaw)``; ``sightings``: ``(drone, stamp, x, y)`` due
+    now (made ``latency`` earlier); ``truth``: ``(time, target location, x, y)`` at the
+    end. ``drone`` is the drone's index (0 for a run of one).
     """
 
-    poses: list[tuple[float, float, float, float]] = field(default_factory=list)
-    sightings: list[tuple[float, float, float]] = field(default_factory=list)
+    poses: list[tuple[int, float, float, float, float]] = field(default_factory=list)
+    sightings: list[tuple[int, float, float, float]] = field(default_factory=list)
     truth: tuple[float, int, float, float] = (0.0, 0, 0.0, 0.0)
 
 
+class RunPolicy(Protocol):
+    """The target's policy in a run: told every drone's location (a team's, or one)."""
+
+    def reset(self) -> None:
+        """Back to the initial state (same seed, same run)."""
+
+    def choose(self, target: int, drones: Sequence[int]) -> int:
+        """The target's next location from ``target``, the drones at ``drones``."""
+
+    def agent_moved(self, drone: int, location: int) -> None:
+        """Drone ``drone`` came into ``location``."""
+
+
+@dataclass
+class OneDrone:
+    """A one-drone :class:`TargetPolicy` as a run's policy."""
+
+    policy: TargetPolicy
+
+    def reset(self) -> None:
+        """The policy's reset."""
+        self.policy.reset()
+
+    def choose(self, target: int, drones: Sequence[int]) -> int:
+        """The policy's choice against the (only) drone."""
+        return self.policy.choose(target, drones[0])
+
+    def agent_moved(self, drone: int, location: int) -> None:
+        """The policy hears the drone's moves."""
+        self.policy.agent_moved(location)
+
+
+@dataclass
+class Airframe:
+    """One drone's state in flight: position, velocity, heading, goal and cell."""
+
+    position: Point
+    velocity: tuple[float, float] = (0.0, 0.0)
+    yaw: float = 0.0
+    goal: Point = (0.0, 0.0)
+    at: int = 0
+
+    def fly(self, dt: float, flight: Flight) -> None:
+        """``dt`` seconds towards the goal within the flight's speed and acceleration."""
+        (x, y), (gx, gy), (vx, vy) = self.position, self.goal, self.velocity
+        dx, dy = gx - x, gy - y
+        dist = math.hypot(dx, dy)
+        a, top = flight.max_accel, flight.max_speed
+        want = min(top, math.sqrt(2 * a * dist)) if dist > 1e-9 else 0.0
+        wx, wy = (dx / dist * want, dy / dist * want) if dist > 1e-9 else (0.0, 0.0)
+        ex, ey = wx - vx, wy - vy
+        change = math.hypot(ex, ey)
+        if change > a * dt:
+            ex, ey = ex / change * a * dt, ey / change * a * dt
+        vx, vy = vx + ex, vy + ey
+        step = math.hypot(vx, vy) * dt
+        if step >= dist:  # arrives within this interval: there, at rest
+            self.position, self.velocity = (gx, gy), (0.0, 0.0)
+        else:
+            self.position, self.velocity = (x + vx * dt, y + vy * dt), (vx, vy)
+            self.yaw = math.atan2(vy, vx)
+
+
 class ContinuousRun:
-    """A drone, a target and a detector over a grid world (module docstring).
+    """Drones, a target and the drones' detectors over a grid world (module docstring).
 
     ``centre`` gives a location's cell centre, ``locate`` the location whose cell holds
     a point (None: none), ``neighbours`` each location's 4-connected free neighbours.
+    ``policy``: the target's (a one-drone policy as :class:`OneDrone`); ``starts``: each
+    drone's start (empty: one drone at the game's initial location).
     """
 
     def __init__(
         self,
         game: SurveillanceGame,
-        policy: TargetPolicy,
+        policy: RunPolicy,
         *,
         centre: Callable[[int], Point],
         locate: Callable[[float, float], int | None],
@@ -84,8 +154,10 @@ class ContinuousRun:
         sensor: Sensor = Sensor(),
         pose_rate_hz: float = 50.0,
         seed: int = 0,
+        starts: Sequence[int] = (),
     ) -> None:
         self.game, self.policy = game, policy
+        self.starts = tuple(starts) or (game.agent_initial,)
         self.centre, self.locate, self.neighbours = centre, locate, neighbours
         self.cell_size = cell_size
         self.target_speed = target_speed
@@ -99,23 +171,29 @@ class ContinuousRun:
         self.policy.reset()
         self.rng = random.Random(self.seed)
         self.time = 0.0
-        self.drone = self.centre(self.game.agent_initial)
-        self.velocity = (0.0, 0.0)
-        self.yaw = 0.0
-        self.goal = self.drone
-        self.drone_at = self.game.agent_initial
+        self.drones = [Airframe(self.centre(s), goal=self.centre(s), at=s) for s in self.starts]
         self.target_at = self.game.target_initial
         self.target = self.centre(self.target_at)
         self._path: deque[int] = deque()  # cells the target still walks through
         self._wait = 0.0  # seconds the target still stays
         self._next_pose = 0.0
         self._next_sample = 0.0
-        self._queued: deque[tuple[float, float, float, float]] = deque()
+        self._queued: deque[tuple[float, int, float, float, float]] = deque()
         self._choose()
 
-    def set_goal(self, x: float, y: float) -> None:
-        """The latest setpoint: the drone flies there and holds."""
-        self.goal = (x, y)
+    @property
+    def drone(self) -> Point:
+        """The (first) drone's position."""
+        return self.drones[0].position
+
+    @property
+    def drone_at(self) -> int:
+        """The location the (first) drone is in."""
+        return self.drones[0].at
+
+    def set_goal(self, x: float, y: float, drone: int = 0) -> None:
+        """The latest setpoint of ``drone``: it flies there and holds."""
+        self.drones[drone].goal = (x, y)
 
     def advance(self, dt: float) -> Sample:
         """Run ``dt`` simulated seconds; what was sampled and published meanwhile."""
@@ -129,45 +207,31 @@ class ContinuousRun:
                 self._walk(nxt - self.time)
                 self.time = nxt
             if self.time >= self._next_pose - 1e-12:
-                out.poses.append((self.time, *self.drone, self.yaw))
+                for i, d in enumerate(self.drones):
+                    out.poses.append((i, self.time, *d.position, d.yaw))
                 self._next_pose += self.pose_period
             if self.time >= self._next_sample - 1e-12:
                 self._sense()
                 self._next_sample += 1.0 / self.sensor.rate_hz
             while self._queued and self._queued[0][0] <= self.time + 1e-12:
-                _, stamp, x, y = self._queued.popleft()
-                out.sightings.append((stamp, x, y))
+                _, drone, stamp, x, y = self._queued.popleft()
+                out.sightings.append((drone, stamp, x, y))
         out.truth = (self.time, self.target_at, *self.target)
         return out
 
     # -- the drone ------------------------------------------------------------------
     def _fly(self, dt: float) -> None:
-        (x, y), (gx, gy), (vx, vy) = self.drone, self.goal, self.velocity
-        dx, dy = gx - x, gy - y
-        dist = math.hypot(dx, dy)
-        a, top = self.flight.max_accel, self.flight.max_speed
-        want = min(top, math.sqrt(2 * a * dist)) if dist > 1e-9 else 0.0
-        wx, wy = (dx / dist * want, dy / dist * want) if dist > 1e-9 else (0.0, 0.0)
-        ex, ey = wx - vx, wy - vy
-        change = math.hypot(ex, ey)
-        if change > a * dt:
-            ex, ey = ex / change * a * dt, ey / change * a * dt
-        vx, vy = vx + ex, vy + ey
-        step = math.hypot(vx, vy) * dt
-        if step >= dist:  # arrives within this interval: there, at rest
-            self.drone, self.velocity = (gx, gy), (0.0, 0.0)
-        else:
-            self.drone, self.velocity = (x + vx * dt, y + vy * dt), (vx, vy)
-            self.yaw = math.atan2(vy, vx)
-        here = self.locate(*self.drone)
-        if here is not None and here != self.drone_at:
-            self.drone_at = here
-            self.policy.agent_moved(here)
+        for i, d in enumerate(self.drones):
+            d.fly(dt, self.flight)
+            here = self.locate(*d.position)
+            if here is not None and here != d.at:
+                d.at = here
+                self.policy.agent_moved(i, here)
 
     # -- the target -----------------------------------------------------------------
     def _choose(self) -> None:
         """At a cell centre: the policy's next location, and the path there."""
-        nxt = self.policy.choose(self.target_at, self.drone_at)
+        nxt = self.policy.choose(self.target_at, [d.at for d in self.drones])
         if nxt not in self.game.target_moves[self.target_at]:
             raise RuntimeError(f"target policy made an illegal move {self.target_at} -> {nxt}")
         if nxt == self.target_at:
@@ -221,10 +285,11 @@ class ContinuousRun:
 
     # -- the detector ---------------------------------------------------------------
     def _sense(self) -> None:
-        if not self.game.vis(self.drone_at, self.target_at):
-            return
-        noise = self.sensor.noise
-        x, y = self.target
-        if noise > 0:
-            x, y = x + self.rng.gauss(0, noise), y + self.rng.gauss(0, noise)
-        self._queued.append((self.time + self.sensor.latency, self.time, x, y))
+        for i, d in enumerate(self.drones):
+            if not self.game.vis(d.at, self.target_at):
+                continue
+            noise = self.sensor.noise
+            x, y = self.target
+            if noise > 0:
+                x, y = x + self.rng.gauss(0, noise), y + self.rng.gauss(0, noise)
+            self._queued.append((self.time + self.sensor.latency, i, self.time, x, y))

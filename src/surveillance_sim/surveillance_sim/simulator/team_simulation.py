@@ -7,8 +7,7 @@ drone senses it by its own line of sight from where it is, then each drone's way
 is applied when it is one of that drone's moves (a drone without a legal waypoint stays,
 counted). A drone moves by its own table: its moves on the whole map, or, for a drone
 that watches a region, its moves inside its area (a geofence, as its region's game has
-them). Policies: ``random`` (uniform), ``evasive`` (out of every drone's sight first,
-then as far from the nearest drone as it can get). Locations are the map game's.
+them). Policies: :class:`TeamTarget`'s. Locations are the map game's.
 """
 
 from __future__ import annotations
@@ -46,6 +45,48 @@ class TeamRecord:
         return next((s for s in self.seen if s is not None), None)
 
 
+class TeamTarget:
+    """The target's policy against a team: ``random``, or ``evasive`` from every drone.
+
+    Evasive: out of every drone's sight first, then as far (between cell centres) from
+    the nearest drone as it can get; ties at random. ``coords``: each location's
+    ``(row, col)``. Seeded; also the continuous team run's policy.
+    """
+
+    def __init__(
+        self, game: SurveillanceGame, policy: str, seed: int, coords: Sequence[tuple[int, int]]
+    ) -> None:
+        if policy not in TEAM_POLICIES:
+            known = ", ".join(TEAM_POLICIES)
+            raise InputError(f"policy: expected one of {known} for a team, got {policy!r}")
+        self.game, self.policy, self.seed, self.coords = game, policy, seed, coords
+        self.reset()
+
+    def reset(self) -> None:
+        """Restart the random stream."""
+        self.rng = random.Random(self.seed)
+
+    def choose(self, target: int, drones: Sequence[int]) -> int:
+        """The target's next location from ``target`` with the drones at ``drones``."""
+        moves = self.game.target_moves[target]
+        if self.policy == "random":
+            return self.rng.choice(moves)
+        visible = self.game.visible
+        sight = functools.reduce(operator.or_, (visible[d] for d in drones), 0)
+        coords = self.coords
+
+        def key(t: int) -> tuple[bool, float]:
+            r, c = coords[t]
+            near = min(math.hypot(r - coords[d][0], c - coords[d][1]) for d in drones)
+            return (bool(sight >> t & 1), -near)
+
+        best = min(key(t) for t in moves)
+        return self.rng.choice([t for t in moves if key(t) == best])
+
+    def agent_moved(self, drone: int, location: int) -> None:
+        """The policy looks at the drones when it chooses: nothing to keep."""
+
+
 @dataclass
 class TeamSimulation:
     """A run of the team's game with a seeded target policy (module docstring)."""
@@ -62,9 +103,7 @@ class TeamSimulation:
     illegal: list[int] = field(init=False)
 
     def __post_init__(self) -> None:
-        if self.policy not in TEAM_POLICIES:
-            known = ", ".join(TEAM_POLICIES)
-            raise InputError(f"policy: expected one of {known} for a team, got {self.policy!r}")
+        self.target_policy = TeamTarget(self.game, self.policy, self.seed, self.coords)
         if len(self.moves) != len(self.starts):
             raise InputError("team: one move table a drone expected")
         self.illegal = [0] * len(self.starts)
@@ -72,7 +111,7 @@ class TeamSimulation:
 
     def reset(self) -> TeamRecord:
         """Back to the initial state; step 0 (the target is known there)."""
-        self.rng = random.Random(self.seed)
+        self.target_policy.reset()
         self.step = 0
         self.drones = list(self.starts)
         self.target = self.game.target_initial
@@ -85,23 +124,8 @@ class TeamSimulation:
     def advance(self) -> TeamRecord:
         """Step ``k+1``: the target moves; every drone senses from where it is."""
         self.step += 1
-        self.target = self._target_move()
+        self.target = self.target_policy.choose(self.target, self.drones)
         return TeamRecord(self.step, tuple(self.drones), self.target, self._sense())
-
-    def _target_move(self) -> int:
-        moves = self.game.target_moves[self.target]
-        if self.policy == "random":
-            return self.rng.choice(moves)
-        sight = functools.reduce(operator.or_, (self.game.visible[d] for d in self.drones), 0)
-        coords = self.coords
-
-        def key(t: int) -> tuple[bool, float]:
-            r, c = coords[t]
-            near = min(math.hypot(r - coords[d][0], c - coords[d][1]) for d in self.drones)
-            return (bool(sight >> t & 1), -near)
-
-        best = min(key(t) for t in moves)
-        return self.rng.choice([t for t in moves if key(t) == best])
 
     def legal(self, drone: int, waypoint: int) -> bool:
         """Whether drone ``drone`` may move to ``waypoint`` now."""

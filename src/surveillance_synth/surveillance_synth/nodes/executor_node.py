@@ -200,8 +200,6 @@ class ExecutorNode(Node):
         self.location = self.layout.cell_index
         self.agent_location = {c: i for i, c in enumerate(self.agent_cells)}
         self.region = self.layout.outside is not None
-        if self.region and values["clock"] == "time":
-            raise InputError("clock: a region's strategy runs in lockstep (clock:=lockstep)")
         self._place(values)
         self.counts: Counter[str] = Counter()
         self.buchi_visits: Counter[str] = Counter()
@@ -248,6 +246,8 @@ class ExecutorNode(Node):
         self.peers: PeerEvidence | None = None
         if not peers:
             return
+        if self.on_time is not None:
+            raise InputError("peers: on time (clock:=time) a drone takes no peers' evidence yet")
         if self.world is None:
             raise InputError("peers: the executor needs its world to know what a peer sees")
         if len(peers) > MAX_PEERS:

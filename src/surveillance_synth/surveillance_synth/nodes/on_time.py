@@ -105,7 +105,7 @@ PARAMS = (
 )
 
 #: Counts that are no input error: what a robot in flight does too.
-INFO = NOT_ERRORS | {"pose_over_obstacle"}
+INFO = NOT_ERRORS | {"pose_over_obstacle", "pose_outside_area", "detection_outside_region"}
 #: Seconds a detection's stamp may be off the node's clock before it is not believed.
 STAMP_TOLERANCE = 10.0
 #: The clock's tick: "not seen" is decided at most this late.
@@ -188,25 +188,31 @@ class OnTime:
         g = self.node.geometry
         assert g is not None
         cells, reach = self.node.cells, 1
-        for t, moves in enumerate(self.node.runner.game.target_moves):
+        for t, moves in enumerate(self.node.runner.game.target_moves[: len(cells)]):
             r0, c0 = divmod(cells[t], g.cols)
             for m in moves:
-                r, c = divmod(cells[m], g.cols)
-                reach = max(reach, abs(r - r0) + abs(c - c0))
+                if m < len(cells):  # a region's 'out' has no cell
+                    r, c = divmod(cells[m], g.cols)
+                    reach = max(reach, abs(r - r0) + abs(c - c0))
         return reach
 
-    def _locate(self, x: float, y: float) -> int | None:
+    def _locate(self, x: float, y: float, *, target: bool = False) -> int | None:
+        """The agent's location holding a point (``target``: the target's; None: none).
+
+        A region's drone is located in its area, a sighting in its region's cells.
+        """
         g = self.node.geometry
         assert g is not None
+        table = self.node.location if target else self.node.agent_location
         try:
-            return self.node.location.get(g.cell_at(x, y))
+            return table.get(g.cell_at(x, y))
         except MessageError:
             return None
 
     def _centre(self, loc: int) -> tuple[float, float]:
         g = self.node.geometry
         assert g is not None
-        return g.centre(self.node.cells[loc])
+        return g.centre(self.node.agent_cells[loc])
 
     # -- input ----------------------------------------------------------------------
     def _refuse(self, key: str, why: str) -> None:
@@ -246,8 +252,9 @@ class OnTime:
         except MessageError as exc:
             self._refuse("pose_off_grid", str(exc))
             return
-        if self._locate(*xy) is None:  # over an obstacle: between cells, in flight
-            self.counts["pose_over_obstacle"] += 1
+        if self._locate(*xy) is None:  # between cells, in flight (or out of its area)
+            outside = self.node.region and self._on_free_cell(*xy)
+            self.counts["pose_outside_area" if outside else "pose_over_obstacle"] += 1
         start = time.perf_counter()
         self.node.take_recovery()
         self._act(self.steps.pose(self.now(), self.tracker.update(*xy)), start)
@@ -260,7 +267,11 @@ class OnTime:
         if xy is None:
             return
         self.detections += 1
-        loc = self._locate(*xy)
+        loc = self._locate(*xy, target=True)
+        if loc is None and self.node.region and self._on_free_cell(*xy):
+            # outside its region: in the region's game the target is at 'out', unseen
+            self.counts["detection_outside_region"] += 1
+            return
         if loc is None:
             self._refuse(
                 "detection_off_free_cells", f"detection ({xy[0]:g}, {xy[1]:g}) is on no free cell"
@@ -274,6 +285,14 @@ class OnTime:
         self.node.take_recovery()
         self._act(self.steps.detection(stamp, loc), start)
 
+    def _on_free_cell(self, x: float, y: float) -> bool:
+        g = self.node.geometry
+        assert g is not None
+        try:
+            return g.cell_at(x, y) not in self.node.obstacles
+        except MessageError:
+            return False
+
     def _on_tick(self) -> None:
         if self._ready():
             self.node.take_recovery()
@@ -285,7 +304,7 @@ class OnTime:
             d = timed.decision
             g = self.node.geometry
             assert g is not None
-            cells = self.node.cells
+            cells = self.node.agent_cells
             self.yaw = heading(g, cells[d.agent], cells[d.waypoint], self.fixed_yaw, self.yaw)
             stamp = seconds_stamp(self.now())
             self.goal = goal_msg(g, cells[d.waypoint], stamp, altitude=self.altitude, yaw=self.yaw)
