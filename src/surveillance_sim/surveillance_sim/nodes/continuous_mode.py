@@ -13,6 +13,8 @@ runs at ``real_time_factor`` times simulated time (0: as fast as the timer goes)
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -23,11 +25,11 @@ from surveillance_msgs_py.markers import truth_markers
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.robot import plane_position, restamp, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
-from surveillance_sim.simulator.continuous import ContinuousRun, Flight, OneDrone, Sensor
-from surveillance_sim.simulator.simulated_game import TargetPolicy
+from surveillance_sim.simulator.continuous import ContinuousRun, Flight, RunPolicy, Sensor
 
 if TYPE_CHECKING:
     from surveillance_sim.nodes.sim_node import SimNode
+    from surveillance_sim.nodes.team_sim_node import TeamSimNode
 
 #: The simulator's parameters for ``mode:=continuous``.
 PARAMS = (
@@ -54,11 +56,41 @@ PARAMS = (
 STATUS_RATE_HZ = 2.0
 
 
-class Continuous:
-    """The continuous simulation's inputs and outputs (module docstring)."""
+@dataclass
+class DroneIO:
+    """One drone's side of a continuous run: its publishers and where it may fly.
 
-    def __init__(self, node: SimNode, values: dict[str, Any], policy: TargetPolicy) -> None:
+    ``name``: its name in the status ('' for the one drone of ``sim_node``, whose keys
+    are unsuffixed); ``start``: its location; ``area``: the map cells its setpoints may
+    be in (a region drone's geofence; None: any free cell).
+    """
+
+    name: str
+    start: int
+    pose: Any
+    detection: Any
+    area: frozenset[int] | None = None
+    counts: dict[str, int] = field(
+        default_factory=lambda: dict.fromkeys(("goals", "malformed", "foreign", "illegal"), 0)
+    )
+
+
+class Continuous:
+    """The continuous simulation's inputs and outputs (module docstring).
+
+    ``drones``: one :class:`DroneIO` a drone (a team's, or ``sim_node``'s one);
+    ``policy``: the target's, which sees every drone.
+    """
+
+    def __init__(
+        self,
+        node: SimNode | TeamSimNode,
+        values: dict[str, Any],
+        policy: RunPolicy,
+        drones: Sequence[DroneIO],
+    ) -> None:
         self.node = node
+        self.drones = list(drones)
         g, game, cells = node.geometry, node.game, node.cells
         location = node.location
 
@@ -72,7 +104,7 @@ class Continuous:
         neighbours = [[location[n] for n in grid.neighbours(c)] for c in cells]
         self.run = ContinuousRun(
             game,
-            OneDrone(policy),
+            policy,
             centre=lambda loc: g.centre(cells[loc]),
             locate=locate,
             neighbours=neighbours,
@@ -86,12 +118,13 @@ class Continuous:
             ),
             pose_rate_hz=float(values["pose_rate_hz"]),
             seed=int(values["seed"]),
+            starts=[d.start for d in self.drones],
         )
         self.tick_seconds = 1.0 / float(values["pose_rate_hz"])
         rtf = float(values["real_time_factor"])
         self.duration = float(values["duration"])
-        self.altitude = 0.0
-        self.counts = dict.fromkeys(("goals", "malformed", "foreign", "resets", "sightings"), 0)
+        self.altitude = [0.0] * len(self.drones)
+        self.counts = dict.fromkeys(("resets", "sightings"), 0)
         self.seen: int | None = None
         self.done = False
         self._status_at = -math.inf
@@ -106,19 +139,20 @@ class Continuous:
         g, cells = node.geometry, node.cells
         now = seconds_stamp(run.time)
         node.pub_clock.publish(Clock(clock=now))
-        for _, t, x, y, yaw in sample.poses:
+        for i, t, x, y, yaw in sample.poses:
             msg = PoseStamped()
             msg.header.frame_id = g.frame
             msg.header.stamp = seconds_stamp(t)
-            msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = x, y, self.altitude
+            msg.pose.position.x, msg.pose.position.y = x, y
+            msg.pose.position.z = self.altitude[i]
             msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            node.pub_pose.publish(msg)
-        for _, stamp, x, y in sample.sightings:
+            self.drones[i].pose.publish(msg)
+        for i, stamp, x, y in sample.sightings:
             msg = PointStamped()
             msg.header.frame_id = g.frame
             msg.header.stamp = seconds_stamp(stamp)
             msg.point.x, msg.point.y, msg.point.z = x, y, 1.0
-            node.pub_det.publish(msg)
+            self.drones[i].detection.publish(msg)
             self.counts["sightings"] += 1
             self.seen = run.target_at
         _, target, tx, ty = sample.truth
@@ -138,25 +172,33 @@ class Continuous:
             node.get_logger().info(f"finished after {run.time:.1f} simulated seconds")
             self.publish_status()
 
-    def waypoint(self, msg: PoseStamped, *, foreign: bool) -> None:
-        """A setpoint: the drone's goal from now on (refused from a foreign publisher)."""
+    def waypoint(self, msg: PoseStamped, *, foreign: bool, drone: int = 0) -> None:
+        """A setpoint: ``drone``'s goal from now on (not a stranger's, nor out of its area)."""
+        io = self.drones[drone]
+        who = f"{io.name}: " if io.name else ""
         if foreign:
-            self.counts["foreign"] += 1
-            self.warning = "setpoint refused: a publisher other than the executor"
+            io.counts["foreign"] += 1
+            self.warning = f"{who}setpoint refused: a publisher other than the executor"
             return
         try:
             frame, x, y = plane_position(msg)
             if frame != self.node.geometry.frame:
                 raise MessageError(f"header.frame_id: expected '{self.node.geometry.frame}'")
-            self.node.geometry.cell_at(x, y, "pose.position")
+            cell = self.node.geometry.cell_at(x, y, "pose.position")
         except MessageError as exc:
-            self.counts["malformed"] += 1
-            self.warning = f"malformed setpoint: {exc}"
+            io.counts["malformed"] += 1
+            self.warning = f"{who}malformed setpoint: {exc}"
             self.node.get_logger().warning(self.warning, throttle_duration_sec=2.0)
             return
-        self.counts["goals"] += 1
-        self.altitude = msg.pose.position.z if math.isfinite(msg.pose.position.z) else 0.0
-        self.run.set_goal(x, y)
+        if io.area is not None and cell not in io.area:
+            io.counts["illegal"] += 1
+            self.warning = f"{who}setpoint refused: cell {cell} is outside the drone's area"
+            self.node.get_logger().warning(self.warning, throttle_duration_sec=2.0)
+            return
+        io.counts["goals"] += 1
+        z = msg.pose.position.z
+        self.altitude[drone] = z if math.isfinite(z) else 0.0
+        self.run.set_goal(x, y, drone)
 
     def reset(self) -> None:
         """Back to the initial state, simulated time 0."""
@@ -172,23 +214,29 @@ class Continuous:
         values: dict[str, Any] = {
             "time": f"{run.time:.3f}",
             "mode": "continuous",
-            "agent": cells[run.drone_at],
-            "agent_x": f"{run.drone[0]:.3f}",
-            "agent_y": f"{run.drone[1]:.3f}",
             "target": cells[run.target_at],
             "target_x": f"{run.target[0]:.3f}",
             "target_y": f"{run.target[1]:.3f}",
             "seen": "" if self.seen is None else cells[self.seen],
             "policy": node.policy_name,
-            "goals": self.counts["goals"],
             "sightings": self.counts["sightings"],
-            "malformed_waypoints": self.counts["malformed"],
-            "foreign_waypoints": self.counts["foreign"],
             "foreign_publishers": " ".join(node.foreign()),
-            "other_publishers": " ".join(node.rival_watch.others()),
+            "other_publishers": " ".join(node.rivals()),
             "resets": self.counts["resets"],
             "done": self.done,
         }
+        if any(io.name for io in self.drones):
+            values["drones"] = " ".join(io.name for io in self.drones)
+        for io, flying in zip(self.drones, run.drones, strict=True):
+            on = f":{io.name}" if io.name else ""
+            values[f"agent{on}"] = cells[flying.at]
+            values[f"agent_x{on}"] = f"{flying.position[0]:.3f}"
+            values[f"agent_y{on}"] = f"{flying.position[1]:.3f}"
+            values[f"goals{on}"] = io.counts["goals"]
+            values[f"malformed_waypoints{on}"] = io.counts["malformed"]
+            values[f"foreign_waypoints{on}"] = io.counts["foreign"]
+            if io.area is not None:
+                values[f"illegal_waypoints{on}"] = io.counts["illegal"]
         level = WARN if self.warning or values["foreign_publishers"] else 0
         level = WARN if values["other_publishers"] else level
         status = to_status(node.get_name(), values, level=level, message=self.warning)

@@ -41,6 +41,7 @@ from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.robot import seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import continuous_mode
+from surveillance_sim.simulator.continuous import OneDrone
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulator.simulated_game import (
     POLICIES,
@@ -154,7 +155,8 @@ class SimNode(Node):
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         self.continuous: continuous_mode.Continuous | None = None
         if mode == "continuous":
-            self.continuous = continuous_mode.Continuous(self, values, policy)
+            one = continuous_mode.DroneIO("", self.game.agent_initial, self.pub_pose, self.pub_det)
+            self.continuous = continuous_mode.Continuous(self, values, OneDrone(policy), [one])
         else:
             period = 1.0 / self.rate_hz if mode == "rate" else self.timeout
             self.timer = self.create_timer(period, self._on_timer)
@@ -232,7 +234,7 @@ class SimNode(Node):
             "malformed_waypoints": counters["malformed"],
             "foreign_waypoints": counters["foreign"],
             "foreign_publishers": " ".join(self.foreign()),
-            "other_publishers": " ".join(self.rival_watch.others()),
+            "other_publishers": " ".join(self.rivals()),
             "resets": counters["resets"],
             "replay_deviations": getattr(self.simulation.policy, "deviations", 0),
             "done": st.done,
@@ -273,6 +275,10 @@ class SimNode(Node):
         if waiting:
             self.get_logger().info(f"step 0 held: {waiting}", throttle_duration_sec=5.0)
         return not waiting
+
+    def rivals(self) -> list[str]:
+        """Other publishers of the simulator's own topics (a second simulator)."""
+        return self.rival_watch.others()
 
     def foreign(self) -> list[str]:
         """Nodes other than the followed executor publishing waypoints (looked up 5 Hz)."""

@@ -10,6 +10,13 @@ the target's truth, the status and ``/clock`` are the team's. A step ends when e
 drone's waypoint is in, or at ``waypoint_timeout`` (the protocol is
 :class:`~surveillance_sim.simulator.team_simulation.TeamWaypoints`, ROS-free). A
 waypoint from a node other than the drone's executor is refused and counted.
+
+``mode:=continuous`` flies the drones in continuous time and space instead, each with
+its own flight controller and detector (``sim_node``'s continuous mode and parameters,
+:mod:`~surveillance_sim.nodes.continuous_mode`, for the whole team): each drone's pose
+stream and sightings go to its namespace, the latest setpoint of each drone's executor
+is where it flies, and a setpoint outside the drone's area is refused (counted as
+``illegal_waypoints:<drone>``).
 """
 
 from __future__ import annotations
@@ -34,11 +41,13 @@ from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.nodes import continuous_mode
 from surveillance_sim.simulator.lockstep import Outcome, Stepper
 from surveillance_sim.simulator.team_simulation import (
     TEAM_POLICIES,
     Joint,
     TeamRecord,
+    TeamTarget,
     TeamWaypoints,
     team_simulation,
 )
@@ -59,6 +68,7 @@ PARAMS = (
     ),
     Param("margin", 0, "Cells a drone may fly beyond its region (as its strategy's game).", 0),
     Param("policy", "evasive", f"Target policy: one of {', '.join(TEAM_POLICIES)}."),
+    Param("mode", "lockstep", "'lockstep' (a step when every drone answered) or 'continuous'."),
     Param("seed", 0, "Seed of the target policy's random choices.", 0),
     Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
     Param("waypoint_timeout", 2.0, "Seconds to wait for every drone's waypoint.", 0.01, 3600.0),
@@ -73,7 +83,10 @@ class TeamSimNode(Node):
 
     def __init__(self) -> None:
         super().__init__("team_sim_node")
-        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS))
+        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS))
+        mode = str(values["mode"])
+        if mode not in ("lockstep", "continuous"):
+            raise InputError(f"mode: expected 'lockstep' or 'continuous', got {mode!r}")
         world = load_world(values, team=True)
         if world is None or not world.regions:
             raise InputError("world: the team simulator needs a world with regions")
@@ -89,21 +102,36 @@ class TeamSimNode(Node):
         layouts = [RegionLayout.of(rg.game) for rg in games]
         moves = [area_moves(rg.game, lay) for lay, rg in zip(layouts, games, strict=True)]
         starts = [lay.area[rg.game.agent_initial] for lay, rg in zip(layouts, games, strict=True)]
-        self.sim = team_simulation(grid, starts, moves, str(values["policy"]), int(values["seed"]))
-        self.free = grid.free
+        self.policy_name = str(values["policy"])
+        self.sim = team_simulation(grid, starts, moves, self.policy_name, int(values["seed"]))
+        self.game, self.free = self.sim.game, grid.free
+        self.cells = self.free
         self.location = {c: i for i, c in enumerate(self.free)}
+        self.markers = None  # each executor draws its own
         self.wait_subscribers = int(values["wait_subscribers"])
         self.stepper: Stepper[Joint, TeamRecord] = Stepper(
             self.sim, max_steps=int(values["max_steps"]), ready=self._ready
         )
         self.team = TeamWaypoints(self.stepper, self.sim)
-        self.foreign = [0] * len(names)
+        self.refused = [0] * len(names)
         self._create_io()
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        self.timer = self.create_timer(float(values["waypoint_timeout"]), self._on_timer)
-        self._act(self.stepper.start())
+        self.continuous: continuous_mode.Continuous | None = None
+        if mode == "continuous":
+            drones = [
+                continuous_mode.DroneIO(n, self.location[s], pose, det, frozenset(lay.area))
+                for n, s, pose, det, lay in zip(
+                    names, starts, self.pub_pose, self.pub_det, layouts, strict=True
+                )
+            ]
+            target = TeamTarget(self.game, self.policy_name, int(values["seed"]), self.sim.coords)
+            self.continuous = continuous_mode.Continuous(self, values, target, drones)
+        else:
+            self.timer = self.create_timer(float(values["waypoint_timeout"]), self._on_timer)
+            self._act(self.stepper.start())
         self.get_logger().info(
-            f"{grid.name}: {len(names)} drones ({', '.join(names)}), policy {values['policy']}"
+            f"{grid.name}: {len(names)} drones ({', '.join(names)}), {mode}, "
+            f"policy {self.policy_name}"
         )
 
     def _create_io(self) -> None:
@@ -127,6 +155,14 @@ class TeamSimNode(Node):
                 PoseStamped, topic, functools.partial(self._on_waypoint, i), qos.STEP
             )
             self.watch.append(PublisherWatch(self, [topic], [f"{base}/executor_node"]))
+
+    def foreign(self) -> list[str]:
+        """Nodes other than the drones' executors publishing their waypoints."""
+        return [n for w in self.watch for n in w.others()]
+
+    def rivals(self) -> list[str]:
+        """Other publishers of the team's own topics: not watched for a team."""
+        return []
 
     def _ready(self) -> bool:
         return self.pub_status.get_subscription_count() >= self.wait_subscribers
@@ -156,7 +192,7 @@ class TeamSimNode(Node):
             values[f"illegal_waypoints:{name}"] = team.illegal[i]
             values[f"missed_waypoints:{name}"] = team.missed[i]
             values[f"repeated_waypoints:{name}"] = team.repeated[i]
-            values[f"foreign_waypoints:{name}"] = self.foreign[i]
+            values[f"foreign_waypoints:{name}"] = self.refused[i]
         status = to_status(self.get_name(), values, level=WARN if message else 0, message=message)
         self.pub_status.publish(status)
         self.diagnostics.update(status)
@@ -172,8 +208,12 @@ class TeamSimNode(Node):
         self._act(self.team.timeout())
 
     def _on_waypoint(self, drone: int, msg: PoseStamped) -> None:
+        if self.continuous is not None:
+            foreign = bool(self.watch[drone].others())
+            self.continuous.waypoint(msg, foreign=foreign, drone=drone)
+            return
         if self.watch[drone].others():
-            self.foreign[drone] += 1
+            self.refused[drone] += 1
             self._act(
                 Outcome(
                     warning=f"{self.names[drone]}: waypoint from a stranger refused", report=True
