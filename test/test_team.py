@@ -20,7 +20,8 @@ from nav_msgs.msg import OccupancyGrid
 
 from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.convert import belief_cells, pose_cell
+from surveillance_msgs_py.convert import belief_cells, belief_grid_cells, pose_cell
+from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.team import start_team, team_nodes
 from surveillance_sim.recording.bag import read_bag
@@ -144,9 +145,12 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     check_report(bag, list(strategies), node_env, tmp_path)
 
 
-def check_report(bag: Path, regions: list[str], env: dict[str, str], tmp_path: Path) -> None:
+def check_report(
+    bag: Path, regions: list[str], env: dict[str, str], tmp_path: Path, *, on_time: bool = False
+) -> None:
     """The bag holds every drone, and its report draws and sums up all three."""
     run = load_run(read_bag(bag))
+    assert run.continuous == on_time
     assert sorted(run.drones) == [f"drone_{r}" for r in regions]
     step = max(s for s in run.steps if all(s in cells for cells in run.drones.values()))
     # the regions are disjoint (no margin): three drones, three cells, three markers
@@ -204,3 +208,110 @@ def check_on_truth(
             else:
                 assert not belief - cells  # only region cells are drawn ('out' is none)
     assert narrowed > 0  # the drones' evidence was shared
+
+
+#: A team on time: the simulator at 3x real time, a target slower than a cell in 5 s.
+ON_TIME_SIM = [
+    "mode:=continuous",
+    "real_time_factor:=3.0",
+    "target_speed_mps:=0.2",
+    "policy:=random",
+    "seed:=4",
+]
+ON_TIME_EXECUTOR = [
+    "clock:=time",
+    "use_sim_time:=true",
+    "target_max_speed:=0.2",
+    "detection_timeout:=0.3",
+    "altitude:=2.0",
+    "setpoint_rate_hz:=5.0",
+]
+DECISIONS = 25
+
+
+def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    node_env: dict[str, str],
+    tmp_path: Path,
+) -> None:
+    """The team in continuous time: each executor on the simulator's clock, its drone
+    flying to its setpoints, its detector silent when it sees nothing. Every decision
+    claims its region's guarantee without a fault; the true target, projected to the
+    region, is in the region's exact belief at an instant its observation is of; the
+    bag's report draws and sums up all three."""
+    world_path, regions = solved_regions(tmp_path)
+    strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
+    status: dict[str, list[DiagnosticStatus]] = {}
+    beliefs: dict[str, list[OccupancyGrid]] = {}
+    for name in strategies:
+        ns = f"/drone_{name}"
+        status[name] = probe.subscribe(f"{ns}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP)
+        beliefs[name] = probe.subscribe(f"{ns}/{topics.BELIEF_EXACT}", OccupancyGrid, qos.STEP)
+    truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
+    bag = tmp_path / "team-bag"
+    recorded = [topics.MAP, topics.SIM_STATUS]
+    for name in strategies:
+        recorded += [f"drone_{name}/{t}" for t in TEAM_TOPICS]
+    recorder = launch(
+        "surveillance_sim",
+        "recorder_node",
+        ros_args=["-p", f"bag:={bag}", "-p", "topics:=[" + ", ".join(recorded) + "]"],
+    )
+    nodes = team_nodes(
+        world_path,
+        strategies,
+        sim_params=ON_TIME_SIM,
+        executor_params=ON_TIME_EXECUTOR,
+        peers=False,
+    )
+    procs = start_team(nodes, launch)
+    probe.wait_for(
+        lambda: all(len(status[n]) >= DECISIONS and len(beliefs[n]) >= DECISIONS for n in status),
+        240,
+        what=f"{DECISIONS} decisions of every drone",
+        watch=[*procs, recorder],
+    )
+    stop_cleanly(recorder)  # first: it drains what is on its way while the others publish
+    for proc in procs:
+        stop_cleanly(proc)
+    world = load_world(world_path)
+    g = world_geometry(world, "map")
+    for name, r in regions.items():
+        decisions = list(zip(status[name], beliefs[name], strict=False))
+        check_on_time(world.regions[name], r["k_star"], decisions, truth, g)
+    check_report(bag, list(strategies), node_env, tmp_path, on_time=True)
+
+
+def check_on_time(
+    region: frozenset[int],
+    k: int,
+    decisions: list[tuple[DiagnosticStatus, OccupancyGrid]],
+    truth: list[PoseStamped],
+    g: Any,
+) -> None:
+    """A region drone's decisions on time: its guarantee claimed, no fault, no input
+    error, and the projected truth in its exact belief at an instant its observation is
+    of (a region cell in the drawn belief; a cell outside: the belief holds 'out', which
+    has no cell, so the belief is larger than what it draws)."""
+    heard_from = stamp_seconds(truth[0].header.stamp)
+    checked = 0
+    for msg, belief in decisions[1:]:
+        v = from_status(msg)
+        assert v["guarantee"] == "True" and v[f"holds:p{k}"] == "True", v
+        bad = {key: n for key, n in v.items() if key.startswith(("fault:", "input:")) and int(n)}
+        assert not bad, (bad, v["step"])
+        cells = belief_grid_cells(belief)
+        assert not cells - region  # only region cells are drawn
+        since, at = float(v["observed_since"]), float(v["observed_at"])
+        if since < heard_from:
+            continue
+        checked += 1
+        here = {
+            g.cell_at(m.pose.position.x, m.pose.position.y)
+            for m in truth
+            if since - 1e-3 <= stamp_seconds(m.header.stamp) <= at + 1e-3
+        }
+        out = int(v["exact_size"]) > len(cells)
+        assert here and (here & cells or (out and here - region)), (v, here, sorted(cells))
+    assert checked >= DECISIONS // 2

@@ -31,11 +31,12 @@ def team_nodes(
     margin: int = 0,
     sim_params: Sequence[str] = (),
     executor_params: Sequence[str] = (),
+    peers: bool = True,
 ) -> list[TeamNode]:
     """The team simulator and an executor for each region of ``strategies`` (name: file).
 
-    The drone of region ``r`` is namespace ``drone_<r>``; its executor hears every
-    other drone as a peer.
+    The drone of region ``r`` is namespace ``drone_<r>``; with ``peers`` its executor
+    hears every other drone as a peer (in lockstep; on time a drone takes no peers).
     """
     names = [f"drone_{r}" for r in strategies]
     nodes = [
@@ -54,7 +55,7 @@ def team_nodes(
         )
     ]
     for name, path in zip(names, strategies.values(), strict=True):
-        peers = [n for n in names if n != name]
+        heard = [n for n in names if n != name and peers]
         nodes.append(
             TeamNode(
                 "surveillance_synth",
@@ -67,7 +68,7 @@ def team_nodes(
                     "-p",
                     f"world:={world}",
                     "-p",
-                    f"peers:={_list(peers)}",
+                    f"peers:={_list(heard or [''])}",
                     "-p",
                     "sources:=['/team_sim_node']",
                     *_params(executor_params),

@@ -172,7 +172,10 @@ def load_run(bag: Bag) -> Run:
         geometry, obstacles = map_from_msg(_decode(bag, maps[-1]), frame=None)
         run = Run(geometry, obstacles)
 
-        if _key_values(_decode(bag, statuses[0]), stepped=False).get("mode") == "continuous":
+        first = _key_values(_decode(bag, statuses[0]), stepped=False)
+        if first.get("mode") == "continuous" and first.get("drones"):
+            return _load_team_on_time(bag, run, first["drones"].split())
+        if first.get("mode") == "continuous":
             return _load_on_time(bag, run)
 
         def status(msg: Any) -> tuple[int, dict[str, str]]:
@@ -324,6 +327,54 @@ def _load_on_time(bag: Bag, run: Run) -> Run:
             p = _decode(bag, m).point
             if at is not None and math.isfinite(p.x):
                 run.seen[at] = g.cell_at(float(p.x), float(p.y), "point")
+        return run
+    except (MessageError, KeyError, ValueError, AttributeError) as exc:
+        raise BagError(f"{bag.path}: {current}: {exc}") from exc
+
+
+def _load_team_on_time(bag: Bag, run: Run, names: list[str]) -> Run:
+    """A team's run on time: one frame per status of the simulator (twice a second).
+
+    The drones decide each on its own clock, so a frame shows the simulator's instant:
+    every drone's cell and the target's from the status, each drone's latest beliefs
+    received by then (their union), and a sighting received since the frame before.
+    ``team`` keeps each drone's decisions by its own step, for its summary.
+    """
+    g, current = run.geometry, topics.SIM_STATUS
+    try:
+        sims = [
+            (m.timestamp, _key_values(_decode(bag, m), stepped=False))
+            for m in _messages(bag, current)
+        ]
+        times = [t for t, _ in sims]
+        for k, (t, values) in enumerate(sims):
+            run.sim[k] = {**values, "step": str(k)}
+            run.decided_at[k] = t / 1e9
+            run.truth[k] = int(values["target"])
+            run.seen[k] = None
+        for name in names:
+            current = f"{name}/{topics.EXECUTOR_STATUS}"
+            decided = (_key_values(_decode(bag, m)) for m in _messages(bag, current))
+            run.team[name] = {int(v["step"]): v for v in decided}
+            key = f"agent:{name}"
+            run.drones[name] = {k: int(v[key]) for k, (_, v) in enumerate(sims) if v.get(key)}
+            for current, into in (
+                (f"{name}/{topics.BELIEF_EXACT}", run.exact),
+                (f"{name}/{topics.BELIEF_ABSTRACT}", run.abstract),
+            ):
+                beliefs = [(m.timestamp, _decode(bag, m)) for m in _messages(bag, current)]
+                received = [t for t, _ in beliefs]
+                for k, t in enumerate(times):
+                    i = bisect.bisect_right(received, t) - 1
+                    if i >= 0:
+                        cells = belief_grid_cells(beliefs[i][1], g.frame)
+                        into[k] = into.get(k, frozenset()) | cells
+            current = f"{name}/{topics.DETECTION}"
+            for m in _messages(bag, current):
+                k, p = bisect.bisect_left(times, m.timestamp), _decode(bag, m).point
+                if k < len(times) and math.isfinite(p.x):
+                    run.seen[k] = g.cell_at(float(p.x), float(p.y), "point")
+        run.agent, run.executor = run.drones[names[0]], run.team[names[0]]
         return run
     except (MessageError, KeyError, ValueError, AttributeError) as exc:
         raise BagError(f"{bag.path}: {current}: {exc}") from exc
