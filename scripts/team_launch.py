@@ -3,16 +3,20 @@
 Run through ``scripts/with_ros_env`` (loopback DDS, its own domain):
 
     scripts/with_ros_env .venv/bin/python scripts/team_launch.py WORLD [--count N]
-        [--steps 200] [--policy evasive] [--seed 0] [--time-limit 60] [--out DIR]
+        [--steps 200] [--on-time SECONDS] [--policy evasive] [--seed 0]
+        [--time-limit 60] [--out DIR]
 
 1. ``regions WORLD --kstar`` (with ``--count N`` when the world names no regions):
    every region's least K, both proofs checked, the strategies in ``DIR/proofs``, and
    the world with its regions in ``DIR/world.yaml``;
 2. ``team_sim_node`` and one ``executor_node`` a region (namespace ``drone_<region>``,
    every other drone its peer), as processes from the installed executables;
-3. waits for ``--steps`` steps, then prints each drone's region, K, decisions with the
-   guarantee claimed, and the evidence it took from its peers. Exit 0 when every
-   decision of every drone claimed its guarantee.
+   With ``--on-time S`` the simulator flies the team in continuous time for S simulated
+   seconds (3x real time, the target at 0.2 m/s) and each executor runs on its clock
+   (``clock:=time``; the world's target must be allowed to stay);
+3. waits for ``--steps`` steps (or the S seconds), then prints each drone's region, K,
+   decisions with the guarantee claimed, and the evidence it took from its peers. Exit
+   0 when every decision of every drone claimed its guarantee.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from rclpy.executors import SingleThreadedExecutor
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.processes import NodeProcess
-from surveillance_sim.harness.team import start_team, team_nodes
+from surveillance_sim.harness.team import on_time_params, start_team, team_nodes
 
 
 def solve_regions(args: argparse.Namespace, out: Path) -> dict[str, dict[str, object]]:
@@ -59,6 +63,7 @@ def main() -> int:
     parser.add_argument("--steps", type=int, default=200)
     parser.add_argument("--policy", default="evasive", choices=["random", "evasive"])
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--on-time", type=float, metavar="SECONDS", help="continuous time")
     parser.add_argument("--time-limit", type=float, default=60.0, help="seconds a region")
     parser.add_argument("--out", type=Path, default=Path("team_run"))
     args = parser.parse_args()
@@ -81,19 +86,26 @@ def main() -> int:
         )
     sim: list[DiagnosticStatus] = []
     node.create_subscription(DiagnosticStatus, f"/{topics.SIM_STATUS}", sim.append, qos.STEP)
-    params = [
-        f"max_steps:={args.steps}",
-        "wait_subscribers:=1",
-        f"policy:={args.policy}",
-        f"seed:={args.seed}",
-    ]
-    nodes = team_nodes(args.out / "world.yaml", strategies, sim_params=params)
+    params = [f"max_steps:={args.steps}", "wait_subscribers:=1"]
+    params += [f"policy:={args.policy}", f"seed:={args.seed}"]
+    executor_params: list[str] = []
+    if args.on_time:
+        sim_params, executor_params = on_time_params()
+        params += [*sim_params, f"duration:={args.on_time:g}"]
+    world = args.out / "world.yaml"
+    nodes = team_nodes(
+        world,
+        strategies,
+        sim_params=params,
+        executor_params=executor_params,
+        peers=not args.on_time,
+    )
 
     def launch(package: str, name: str, ros_args: list[str]) -> NodeProcess:
         return NodeProcess(package, name, env=env, log_dir=args.out, ros_args=ros_args)
 
     procs = start_team(nodes, launch)
-    deadline = time.monotonic() + 60 + args.steps
+    deadline = time.monotonic() + 60 + (args.on_time or args.steps)
     try:
         while not any(from_status(m).get("done") == "True" for m in sim):
             if time.monotonic() > deadline or any(not p.alive for p in procs):
@@ -116,7 +128,7 @@ def main() -> int:
         print(
             f"drone_{name}: region {name} ({r['cells']} cells), G p{r['k_star']}, "
             f"{claimed} of {len(values)} decisions with the guarantee, "
-            f"peer evidence narrowed its belief {shared} times"
+            + ("on time, no peers" if args.on_time else f"peers narrowed its belief {shared} times")
         )
         held = held and bool(values) and claimed == len(values)
     return 0 if held else 1

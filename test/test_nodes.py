@@ -154,6 +154,8 @@ def test_installed_node_starts_and_exits_cleanly(
         ("team_sim_node", ["-p", "drones:=['a', 'b', 'c']"], "drones"),
         ("team_sim_node", ["-p", "drones:=['bad name', 'b']"], "drones"),
         ("executor_node", ["-p", "peers:=['drone_b']"], "peers"),
+        ("executor_node", ["-p", "peers:=['drone_b']", "-p", "clock:=time"], "on time"),
+        ("team_sim_node", ["-p", "mode:=rate"], "mode"),
         ("synthesis_node", ["-p", "region:=z"], "region"),
     ],
 )
@@ -172,7 +174,16 @@ def test_bad_parameters_end_a_node_with_one_line_and_status_2(
         args = [*sim_args(WORLDS / "paper5x5.yaml"), *args]
     if name == "team_sim_node" and args and "world" not in args[1]:
         args = ["-p", f"world:={regions_world(tmp_path)}", *args]
-    if name == "executor_node" and "peers" in " ".join(args):
+    if name == "executor_node" and "clock:=time" in args:  # on time: a target that may stay
+        staying = tmp_path / "stay.yaml"
+        text = (WORLDS / "paper5x5.yaml").read_text()
+        staying.write_text(text.replace("may_stay: false}", "may_stay: true}"))
+        args = [
+            "-p",
+            f"strategy:={synthesize_to(staying, 'G p5', None, tmp_path / 's.json').path}",
+            *args,
+        ]
+    elif name == "executor_node" and "peers" in " ".join(args):
         args = ["-p", f"strategy:={p5_strategy}", *args]
     if name == "synthesis_node" and args:
         args = ["-p", f"game:={WORLDS / 'paper5x5.yaml'}", *args]

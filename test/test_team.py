@@ -23,7 +23,7 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells, belief_grid_cells, pose_cell
 from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
-from surveillance_sim.harness.team import start_team, team_nodes
+from surveillance_sim.harness.team import on_time_params, start_team, team_nodes
 from surveillance_sim.recording.bag import read_bag
 from surveillance_sim.report.frames import render_frame
 from surveillance_sim.report.palette import AGENT, PALETTE
@@ -210,22 +210,6 @@ def check_on_truth(
     assert narrowed > 0  # the drones' evidence was shared
 
 
-#: A team on time: the simulator at 3x real time, a target slower than a cell in 5 s.
-ON_TIME_SIM = [
-    "mode:=continuous",
-    "real_time_factor:=3.0",
-    "target_speed_mps:=0.2",
-    "policy:=random",
-    "seed:=4",
-]
-ON_TIME_EXECUTOR = [
-    "clock:=time",
-    "use_sim_time:=true",
-    "target_max_speed:=0.2",
-    "detection_timeout:=0.3",
-    "altitude:=2.0",
-    "setpoint_rate_hz:=5.0",
-]
 DECISIONS = 25
 
 
@@ -258,11 +242,12 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
         "recorder_node",
         ros_args=["-p", f"bag:={bag}", "-p", "topics:=[" + ", ".join(recorded) + "]"],
     )
+    sim_params, executor_params = on_time_params()
     nodes = team_nodes(
         world_path,
         strategies,
-        sim_params=ON_TIME_SIM,
-        executor_params=ON_TIME_EXECUTOR,
+        sim_params=[*sim_params, "policy:=random", "seed:=4"],
+        executor_params=executor_params,
         peers=False,
     )
     procs = start_team(nodes, launch)
