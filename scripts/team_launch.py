@@ -98,7 +98,6 @@ def main() -> int:
         strategies,
         sim_params=params,
         executor_params=executor_params,
-        peers=not args.on_time,
     )
 
     def launch(package: str, name: str, ros_args: list[str]) -> NodeProcess:
@@ -128,7 +127,7 @@ def main() -> int:
         print(
             f"drone_{name}: region {name} ({r['cells']} cells), G p{r['k_star']}, "
             f"{claimed} of {len(values)} decisions with the guarantee, "
-            + ("on time, no peers" if args.on_time else f"peers narrowed its belief {shared} times")
+            f"peers' evidence narrowed its belief {shared} times"
         )
         held = held and bool(values) and claimed == len(values)
     return 0 if held else 1

@@ -154,7 +154,7 @@ def test_installed_node_starts_and_exits_cleanly(
         ("team_sim_node", ["-p", "drones:=['a', 'b', 'c']"], "drones"),
         ("team_sim_node", ["-p", "drones:=['bad name', 'b']"], "drones"),
         ("executor_node", ["-p", "peers:=['drone_b']"], "peers"),
-        ("executor_node", ["-p", "peers:=['drone_b']", "-p", "clock:=time"], "on time"),
+        ("executor_node", ["-p", "peers:=['drone_b']", "-p", "clock:=time"], "target_max_speed"),
         ("team_sim_node", ["-p", "mode:=rate"], "mode"),
         ("synthesis_node", ["-p", "region:=z"], "region"),
     ],

@@ -220,10 +220,11 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
     tmp_path: Path,
 ) -> None:
     """The team in continuous time: each executor on the simulator's clock, its drone
-    flying to its setpoints, its detector silent when it sees nothing. Every decision
-    claims its region's guarantee without a fault; the true target, projected to the
-    region, is in the region's exact belief at an instant its observation is of; the
-    bag's report draws and sums up all three."""
+    flying to its setpoints, its detector silent when it sees nothing, the peers'
+    sightings narrowing its belief. Every decision claims its region's guarantee without
+    a fault or an input error; the true target, projected to the region, is in the
+    region's exact belief at an instant its observation is of; the bag's report draws
+    and sums up all three."""
     world_path, regions = solved_regions(tmp_path)
     strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
     status: dict[str, list[DiagnosticStatus]] = {}
@@ -248,7 +249,6 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
         strategies,
         sim_params=[*sim_params, "policy:=random", "seed:=4"],
         executor_params=executor_params,
-        peers=False,
     )
     procs = start_team(nodes, launch)
     probe.wait_for(
@@ -262,9 +262,12 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
         stop_cleanly(proc)
     world = load_world(world_path)
     g = world_geometry(world, "map")
+    narrowed = 0
     for name, r in regions.items():
         decisions = list(zip(status[name], beliefs[name], strict=False))
         check_on_time(world.regions[name], r["k_star"], decisions, truth, g)
+        narrowed += int(from_status(status[name][-1]).get("info:peer_narrowed", "0"))
+    assert narrowed > 0  # the peers' sightings narrowed beliefs (and contradicted none)
     check_report(bag, list(strategies), node_env, tmp_path, on_time=True)
 
 

@@ -21,6 +21,7 @@ from surveillance_synth.model.region import OUTSIDE
 from surveillance_synth.runtime.execution import Decision, Executor
 from surveillance_synth.runtime.region_execution import (
     PeerEvidence,
+    PeerSightings,
     RegionExecutor,
     RegionLayout,
 )
@@ -230,14 +231,16 @@ class TeamFlight:
     decisions: list[list[TimedDecision]]
     truth: dict[float, int]
     outside_sightings: int = 0
+    shared: list[PeerSightings] = dataclasses.field(default_factory=list)
 
 
-def fly_team(policy: str, seed: int, seconds: float = 90.0) -> TeamFlight:
+def fly_team(policy: str, seed: int, seconds: float = 90.0, *, share: bool = False) -> TeamFlight:
     """The hall's drones fly their region strategies on time against one walking target.
 
     Each drone's poses are located in its area, its sightings in its region's cells (one
     outside the region is no sighting in its region's game: the target is at ``out``),
-    as the executor node does on ``clock:=time``.
+    as the executor node does on ``clock:=time``. With ``share`` every drone's sightings
+    go to the others' :class:`PeerSightings`.
     """
     world = hall()
     grid, game = world.grid, world.to_game()
@@ -277,6 +280,12 @@ def fly_team(policy: str, seed: int, seconds: float = 90.0) -> TeamFlight:
             )
         )
     flight = TeamFlight(executors, layouts, [[] for _ in plans], {0.0: run.target_at})
+    if share:
+        assumption = TimeAssumption(1.0, grid.target_speed, 0.2)
+        flight.shared = [
+            PeerSightings(ex, lay, assumption.target_steps, len(plans))
+            for ex, lay in zip(executors, layouts, strict=True)
+        ]
     while run.time < seconds:
         sample = run.advance(0.02)
         flight.truth[round(run.time, 6)] = run.target_at
@@ -284,6 +293,9 @@ def fly_team(policy: str, seed: int, seconds: float = 90.0) -> TeamFlight:
         for i, t, x, y, _ in sample.poses:
             made += [(i, d) for d in steps[i].pose(t, trackers[i].update(x, y))]
         for i, stamp, x, y in sample.sightings:
+            for j, peers in enumerate(flight.shared):
+                if j != i:
+                    peers.sighting(i, stamp, g.cell_at(x, y))
             seen = layouts[i].cell_index.get(g.cell_at(x, y))
             if seen is None:
                 flight.outside_sightings += 1
@@ -292,22 +304,26 @@ def fly_team(policy: str, seed: int, seconds: float = 90.0) -> TeamFlight:
         for i, st in enumerate(steps):
             made += [(i, d) for d in st.tick(run.time)]
         for i, d in made:
+            if flight.shared:
+                flight.shared[i].decided(d.since, d.at)
+                d.decision.exact = executors[i].exact
             run.set_goal(*g.centre(layouts[i].area[d.decision.waypoint]), drone=i)
             flight.decisions[i].append(d)
     return flight
 
 
 @pytest.mark.parametrize(
-    ("policy", "seed", "crosses"), [("random", 4, True), ("evasive", 2, False)]
+    ("policy", "seed", "crosses", "share"),
+    [("random", 4, True, False), ("random", 4, True, True), ("evasive", 2, False, True)],
 )
 def test_a_team_on_time_keeps_every_region_guarantee_on_the_truth(
-    policy: str, seed: int, *, crosses: bool
+    policy: str, seed: int, *, crosses: bool, share: bool
 ) -> None:
     """Every drone's exact belief of its region's game holds the projected truth at the
     instants its observation can be of, every decision is the strategy's with its G pK,
     and the target was seen. Seeded so that the random target crosses the door: each
     drone saw it, and a drone saw it outside its region (no sighting in its game)."""
-    flight = fly_team(policy, seed, 200.0)
+    flight = fly_team(policy, seed, 200.0, share=share)
     free = hall().grid.free
     period = 1.0 / TEAM_SENSOR.rate_hz
     sightings = []
@@ -336,3 +352,18 @@ def test_a_team_on_time_keeps_every_region_guarantee_on_the_truth(
     if crosses:
         assert all(lay in sightings for lay in flight.layouts)
         assert flight.outside_sightings > 0
+
+
+def test_peers_sightings_on_time_only_ever_shrink_a_belief() -> None:
+    """The same random walk with and without the peers' sightings: the drones fly the same
+    (the strategies move on their own evidence), every shared belief is inside the
+    unshared one of the same decision, and smaller at some; none contradicted."""
+    alone, shared = fly_team("random", 4, 200.0), fly_team("random", 4, 200.0, share=True)
+    narrowed = 0
+    for a, b, peers in zip(alone.decisions, shared.decisions, shared.shared, strict=True):
+        assert [d.decision.waypoint for d in a] == [d.decision.waypoint for d in b]
+        for x, y in zip(a, b, strict=True):
+            assert y.decision.exact & ~x.decision.exact == 0
+            narrowed += y.decision.exact != x.decision.exact
+        assert peers.counts["peer_contradicting"] == 0
+    assert narrowed > 0

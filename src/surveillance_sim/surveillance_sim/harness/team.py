@@ -36,7 +36,7 @@ def team_nodes(
     """The team simulator and an executor for each region of ``strategies`` (name: file).
 
     The drone of region ``r`` is namespace ``drone_<r>``; with ``peers`` its executor
-    hears every other drone as a peer (in lockstep; on time a drone takes no peers).
+    hears every other drone as a peer.
     """
     names = [f"drone_{r}" for r in strategies]
     nodes = [

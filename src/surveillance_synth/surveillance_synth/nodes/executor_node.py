@@ -66,6 +66,7 @@ from surveillance_synth.runtime.recovery import BackgroundRecovery
 from surveillance_synth.runtime.region_execution import (
     PEER_INFO,
     PeerEvidence,
+    PeerSightings,
     RegionLayout,
     map_layout,
 )
@@ -241,17 +242,22 @@ class ExecutorNode(Node):
         )
 
     def _listen_to_peers(self, peers: list[str]) -> None:
-        """Subscribe to each peer's pose and detection (absolute: in its namespace)."""
+        """Subscribe to each peer's pose and detection (absolute: in its namespace).
+
+        On time, to each peer's detections alone (:class:`PeerSightings`).
+        """
         self.peer_names = peers
         self.peers: PeerEvidence | None = None
+        self.sightings: PeerSightings | None = None
         if not peers:
             return
-        if self.on_time is not None:
-            raise InputError("peers: on time (clock:=time) a drone takes no peers' evidence yet")
-        if self.world is None:
-            raise InputError("peers: the executor needs its world to know what a peer sees")
         if len(peers) > MAX_PEERS:
             raise InputError(f"peers: at most {MAX_PEERS} drones, got {len(peers)}")
+        if self.on_time is not None:
+            self.sightings = self.on_time.listen_to(peers)
+            return
+        if self.world is None:
+            raise InputError("peers: the executor needs its world to know what a peer sees")
         grid = self.world.grid
         visible = grid.visibility()
         free = grid.free
@@ -567,6 +573,8 @@ class ExecutorNode(Node):
         for fault in FAULTS:
             values[f"fault:{fault}"] = ex.faults[fault]
         peer_counts = self.peers.counts if self.peers is not None else Counter()
+        if self.sightings is not None:
+            peer_counts = peer_counts + self.sightings.counts
         for key, n in sorted((self.counts + self.pairing.counts + peer_counts).items()):
             values[f"{'info' if key in INFO else 'input'}:{key}"] = n
         return values

@@ -14,6 +14,7 @@ first second what it waits for.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from collections import Counter
@@ -36,6 +37,7 @@ from surveillance_msgs_py.robot import (
 )
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.runtime.region_execution import PeerSightings
 from surveillance_synth.runtime.timed_steps import (
     NOT_ERRORS,
     CellTracker,
@@ -148,11 +150,12 @@ class OnTime:
         self._refused_at = -math.inf
         self._latency: list[float] = []
         pose_type = POSE_TYPES[str(values["pose_type"])]
-        detection_type = DETECTION_TYPES[str(values["detection_type"])]
+        self.detection_type = DETECTION_TYPES[str(values["detection_type"])]
+        self.sightings: PeerSightings | None = None
         # a robot's streams are often best effort (MAVROS, sensor drivers): hear both
         heard = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         node.create_subscription(pose_type, topics.AGENT_POSE, self._on_pose, heard)
-        node.create_subscription(detection_type, topics.DETECTION, self._on_detection, heard)
+        node.create_subscription(self.detection_type, topics.DETECTION, self._on_detection, heard)
         node.create_timer(TICK_SECONDS, self._on_tick)
         node.create_timer(1.0, self._report_waiting)
         rate = float(values["setpoint_rate_hz"])
@@ -285,6 +288,50 @@ class OnTime:
         self.node.take_recovery()
         self._act(self.steps.detection(stamp, loc), start)
 
+    def listen_to(self, peers: list[str]) -> PeerSightings:
+        """Hear each peer's detections (``/<peer>/surveillance/detection``) as evidence.
+
+        A sighting narrows the belief by the target's reach since (:class:`PeerSightings`),
+        which needs the target's top speed.
+        """
+        if self.target_max_speed <= 0:
+            raise InputError(
+                "peers: on time a peer's sighting needs the target's top speed "
+                "(target_max_speed > 0)"
+            )
+        node = self.node
+        self.sightings = PeerSightings(node.runner, node.layout, self._target_steps, len(peers))
+        heard = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
+        for i, name in enumerate(peers):
+            topic = f"/{name.strip('/')}/{topics.DETECTION}"
+            callback = functools.partial(self._on_peer_detection, i)
+            node.create_subscription(self.detection_type, topic, callback, heard)
+        return self.sightings
+
+    def _target_steps(self, seconds: float) -> int:
+        """The time assumption's (set once the geometry is known)."""
+        return self.steps.assumption.target_steps(seconds)
+
+    def _on_peer_detection(self, peer: int, msg: Any) -> None:
+        if not self._ready():
+            self.counts["before_map"] += 1
+            return
+        xy = self._position(msg, "peer_detection")
+        if xy is None:
+            return
+        assert self.sightings is not None
+        if not self._on_free_cell(*xy):
+            why = f"a peer's detection ({xy[0]:g}, {xy[1]:g}) is on no free cell"
+            self._refuse("peer_detection_off_free_cells", why)
+            return
+        g = self.node.geometry
+        assert g is not None
+        now, stamp = self.now(), stamp_seconds(msg.header.stamp)
+        if not abs(now - stamp) <= STAMP_TOLERANCE:
+            self.counts["peer_detection_stamp_off_clock"] += 1
+            return
+        self.sightings.sighting(peer, stamp, g.cell_at(*xy))
+
     def _on_free_cell(self, x: float, y: float) -> bool:
         g = self.node.geometry
         assert g is not None
@@ -302,6 +349,10 @@ class OnTime:
     def _act(self, decisions: list[TimedDecision], start: float) -> None:
         for timed in decisions:
             d = timed.decision
+            if self.sightings is not None and timed is decisions[-1]:
+                # the peers' latest sightings narrow the belief before it goes out
+                self.sightings.decided(timed.since, timed.at)
+                d.exact = self.node.runner.exact
             g = self.node.geometry
             assert g is not None
             cells = self.node.agent_cells

@@ -14,6 +14,11 @@ own evidence (CONTRACT §4). Another drone's evidence of the same step only remo
 cells from that exact belief (the target was there, or was not in the cells it saw),
 so the narrowed belief stays inside the node's γ, and the guarantee of ``G p_K``,
 which holds for the un-narrowed belief, holds for any subset of it.
+
+On time (``clock:=time``) nothing is stamped with a step and a detector is silent when
+it sees nothing, so a peer's silence says nothing: only its sightings are evidence
+(:class:`PeerSightings`), each narrowing the belief to the target's reach from where it
+was seen, in the time between.
 """
 
 from __future__ import annotations
@@ -112,6 +117,14 @@ def narrow(executor: Executor, layout: RegionLayout, sight: Set[int], seen: int 
             index = layout.cell_index.get(cell)
             if index is not None:
                 mask &= ~(1 << index)
+    return narrow_to(executor, mask)
+
+
+def narrow_to(executor: Executor, mask: int) -> str:
+    """Keep of ``executor``'s exact belief the target locations in ``mask``.
+
+    ``narrowed``, ``same``, or ``contradicting`` (nothing would be left: not applied).
+    """
     narrowed = executor.exact & mask
     if not narrowed:
         return "contradicting"
@@ -208,6 +221,70 @@ class PeerEvidence:
         for table in (self.poses, self.seen):
             for key in [k for k in table if k[1] <= step]:
                 del table[key]
+
+
+class PeerSightings:
+    """The other drones' sightings on time, each narrowing the belief by the target's reach.
+
+    A peer saw the target at a map cell at instant ``stamp``. The executor's exact belief
+    is of an instant in ``[since, at]`` (its last decision's window), so the target was
+    then within ``target_steps(seconds)`` of its game moves from that cell, ``seconds``
+    the longest time between the two instants (``target_steps``: the time assumption's,
+    which must know the target's top speed). The region game's moves cover the map's
+    moves, projected ('out' for every cell outside), so that reach holds the target, and
+    keeping only it removes no possible location: sound (module docstring). Each peer's
+    latest sighting narrows the belief when it comes and again at every later decision.
+    """
+
+    def __init__(
+        self,
+        executor: Executor,
+        layout: RegionLayout,
+        target_steps: Callable[[float], int],
+        peers: int,
+    ) -> None:
+        self.executor = executor
+        self.layout = layout
+        self.target_steps = target_steps
+        self.peers = peers
+        #: each peer's latest sighting: (stamp, target location in the region's game)
+        self.latest: dict[int, tuple[float, int]] = {}
+        self.window: tuple[float, float] | None = None
+        self.counts: Counter[str] = Counter()
+
+    def sighting(self, peer: int, stamp: float, cell: int) -> None:
+        """Peer ``peer`` saw the target at map ``cell`` at ``stamp`` (seconds)."""
+        where = self.layout.location(cell)
+        if not 0 <= peer < self.peers:
+            self.counts["unknown_peer"] += 1
+            return
+        if where is None:  # a whole map's game: a cell it does not have
+            self.counts["peer_sighting_off_map"] += 1
+            return
+        if peer in self.latest and stamp < self.latest[peer][0]:
+            self.counts["late_peer_evidence"] += 1
+            return
+        self.latest[peer] = (stamp, where)
+        if self.window is not None:
+            self._narrow(stamp, where)
+
+    def decided(self, since: float, at: float) -> None:
+        """The executor decided a step whose observation is of an instant in ``[since, at]``."""
+        self.window = (since, at)
+        for stamp, where in self.latest.values():
+            self._narrow(stamp, where)
+
+    def _narrow(self, stamp: float, where: int) -> None:
+        assert self.window is not None
+        since, at = self.window
+        ex = self.executor
+        reach = 1 << where
+        for _ in range(self.target_steps(max(at - stamp, stamp - since, 0.0))):
+            wider = ex.model.post(reach)
+            if wider == reach:
+                break
+            reach = wider
+        self.counts[f"peer_{narrow_to(ex, reach)}"] += 1
 
 
 class RegionExecutor:
