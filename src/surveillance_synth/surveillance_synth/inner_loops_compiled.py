@@ -150,6 +150,15 @@ def first_among(succ_ptr: Index, succ_idx: Index, nodes: Index, s: Mask) -> Inde
 
 
 @inline
+def popcount(x: np.uint64) -> int:
+    """The number of bits set in a word (SWAR: numba has no popcount of its own here)."""
+    x = x - ((x >> np.uint64(1)) & np.uint64(0x5555555555555555))
+    x = (x & np.uint64(0x3333333333333333)) + ((x >> np.uint64(2)) & np.uint64(0x3333333333333333))
+    x = (x + (x >> np.uint64(4))) & np.uint64(0x0F0F0F0F0F0F0F0F)
+    return int((x * np.uint64(0x0101010101010101)) >> np.uint64(56))
+
+
+@inline
 def slot_of(h: np.uint64, bits: int) -> np.int64:
     """The home slot of hash ``h`` in a table of ``2**bits`` slots (Fibonacci hashing)."""
     return np.int64((h * golden) >> np.uint64(64 - bits))
@@ -328,6 +337,8 @@ def explore(  # noqa: PLR0917
     singletons: bool,
     m_ptr: Index,
     m_idx: Index,
+    allowance: Index,
+    gamma_tab: npt.NDArray[np.uint64],
     c: Index,
     tkeys: Index,
     tslots: Index,
@@ -358,6 +369,7 @@ def explore(  # noqa: PLR0917
         max_deg = max(max_deg, m_ptr[a + 1] - m_ptr[a])
     post = np.zeros(wl, dtype=np.uint64)
     hidden = np.zeros(wl, dtype=np.uint64)
+    cells = np.zeros(wl, dtype=np.uint64)
     blocks = np.zeros(wb, dtype=np.uint64)
     while c[DONE] < c[N_TARGET]:
         if c[DONE] >= stop:
@@ -381,6 +393,23 @@ def explore(  # noqa: PLR0917
         u = c[DONE]
         key = tkeys[u]
         b, a = key // na, key % na
+        if allowance[a] < nt:
+            # a state past a safety guarantee is lost for the agent: kept, not expanded
+            unknown = 0
+            if b < nt:
+                unknown = int(hid[a, b // 64] >> np.uint64(b % 64) & np.uint64(1))
+            else:
+                if singletons:
+                    cells[:] = brows[b - nt]
+                else:
+                    union_by_bytes(brows[b - nt], gamma_tab, cells)
+                for w in range(wl):
+                    unknown += popcount(cells[w] & hid[a, w])
+            if unknown > allowance[a]:
+                t_ptr[u] = c[N_T_EDGE]
+                t_ptr[u + 1] = c[N_T_EDGE]
+                c[DONE] = u + 1
+                continue
         if b < nt:
             post[:] = post_loc[b]
         else:

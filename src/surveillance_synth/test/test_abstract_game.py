@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import random
 
+import numpy as np
 import pytest
 
 from surveillance_synth.abstraction.explore import build_abstract_game
@@ -11,7 +12,7 @@ from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.abstraction.reference import build_abstract_game_reference
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import parse_spec
-from surveillance_synth.solve.encoding import solve_abstract_game
+from surveillance_synth.solve.encoding import encode, safety_allowance, solve_abstract_game
 from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
 
 
@@ -51,3 +52,46 @@ def test_the_three_builders_agree(seed: int) -> None:
         solved = solve_abstract_game(built, spec, compiled=compiled)
         assert solved.graph.compiled is compiled
         assert solved.realizable == answer
+
+
+def _pruned(seed: int) -> tuple[int, int]:
+    """A random case's game built whole (reference) and not past its safety guarantees
+    (both builders): the same answer, a state left unexpanded only where a safety
+    guarantee fails; returns both games' target state counts."""
+    game, part, rng = random_case(seed)
+    spec = parse_spec(random_spec(rng))
+    whole = build_abstract_game_reference(game, part)
+    answer = solve_abstract_game(whole, spec).realizable
+    allowance = safety_allowance(game, spec)
+    built = []
+    for compiled in (False, True):
+        pruned = build_abstract_game(game, part, compiled=compiled, allowance=allowance)
+        assert pruned.n_target_states <= whole.n_target_states
+        assert solve_abstract_game(pruned, spec, compiled=compiled).realizable == answer
+        built.append(pruned)
+    assert built[0].signature() == built[1].signature()
+    pruned = built[0]
+    unsafe = encode(pruned, spec)[1][: pruned.n_target_states]
+    stopped = np.diff(pruned.t_ptr) == 0
+    assert not (stopped & ~unsafe).any()  # only a state past a safety guarantee stops
+    assert allowance is not None or not stopped.any()
+    return whole.n_target_states, pruned.n_target_states
+
+
+@pytest.mark.parametrize("chunk", range(6))
+def test_a_game_not_explored_past_its_safety_guarantees_has_the_same_answer(chunk: int) -> None:
+    sizes = [_pruned(seed) for seed in range(50 * chunk, 50 * chunk + 50)]
+    assert any(pruned < whole for whole, pruned in sizes)  # it does prune
+
+
+def test_safety_allowance_is_the_least_k_and_minus_one_off_a_safe_label() -> None:
+    game = random_grid_game(random.Random(5))
+    label = next(iter(game.agent_labels), None)
+    assert safety_allowance(game, parse_spec("GF p1")) is None
+    allowance = safety_allowance(game, parse_spec("G p4 & G p2 & GF p1"))
+    assert allowance is not None and set(allowance.tolist()) == {2}
+    if label is not None:
+        inside = game.agent_labels[label]
+        allowance = safety_allowance(game, parse_spec(f"G p3 & G {label}"))
+        assert allowance is not None
+        assert all(allowance[a] == (3 if a in inside else -1) for a in range(game.n_agent))

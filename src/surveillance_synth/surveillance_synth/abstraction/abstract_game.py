@@ -201,7 +201,7 @@ class AbstractGame:
         nt = self.game.n_target
         w = packed.width(nt)
         unit = packed.pack([1 << t for t in range(nt)], w)
-        if _is_singletons(self.partition):
+        if is_singletons(self.partition):
             blocks = self.beliefs
         else:
             blocks = packed.ByteUnion(self.partition.blocks, w)(self.beliefs)
@@ -217,7 +217,8 @@ class AbstractGame:
         return (sorted(ts), sorted(ag), tedges, aedges)
 
 
-def _is_singletons(partition: Partition) -> bool:
+def is_singletons(partition: Partition) -> bool:
+    """Whether ``partition`` is the partition of singletons (the exact belief-set game)."""
     return len(partition) == partition.n
 
 
@@ -235,7 +236,7 @@ def explorer_tables(
     post_of_location = packed.pack(game.post_masks(), wl)
     model = BeliefModel(game)
     post_of_blocks = packed.ByteUnion([model.post(b) for b in partition.blocks], wl)
-    singletons = _is_singletons(partition)
+    singletons = is_singletons(partition)
     alpha = None if singletons else packed.ByteUnion([1 << q for q in partition.block_of], wb)
     return vis, hid, post_of_location, post_of_blocks, alpha
 

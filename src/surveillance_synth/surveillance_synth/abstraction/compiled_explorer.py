@@ -25,6 +25,7 @@ from surveillance_synth.abstraction.abstract_game import (
 )
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model import packed
+from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.game import SurveillanceGame
 
 
@@ -33,9 +34,10 @@ def explore_compiled(
     partition: Partition,
     limit: int | None,
     progress: Progress | None,
+    allowance: Ints | None = None,
 ) -> AbstractGame:
     """Explore α_Q(G) with a :class:`CompiledExplorer` (or raise past ``limit``)."""
-    found = CompiledExplorer(game, partition).run(limit, progress)
+    found = CompiledExplorer(game, partition, allowance).run(limit, progress)
     if found is None:
         raise GameTooLargeError(f"more than {limit} target states")
     return found
@@ -54,7 +56,10 @@ class CompiledExplorer:
     more than exploring it once.
     """
 
-    def __init__(self, game: SurveillanceGame, partition: Partition) -> None:
+    def __init__(
+        self, game: SurveillanceGame, partition: Partition, allowance: Ints | None = None
+    ) -> None:
+        """``allowance``: the safety guarantees' (target states past it are not expanded)."""
         k = inner_loops.load()
         if k is None:
             raise RuntimeError("the compiled explorer needs numba, which is not installed")
@@ -67,6 +72,15 @@ class CompiledExplorer:
         m_ptr, m_idx = agent_moves_csr(game)
         self._fixed: tuple[Any, ...] = (na, nt, vis, hid, post_loc, post_of_blocks.table)
         self._fixed += (alpha_tab, alpha is None, m_ptr, m_idx)
+        wl = packed.width(nt)
+        if allowance is None:
+            allowance = np.full(na, nt, dtype=np.int64)
+        gamma_tab = (
+            np.zeros((1, 256, wl), np.uint64)
+            if alpha is None
+            else packed.ByteUnion(partition.blocks, wl).table
+        )
+        self._fixed += (np.asarray(allowance, dtype=np.int64), gamma_tab)
         self._max_deg = int(np.diff(m_ptr).max())
         self.c = np.zeros(6, dtype=np.int64)
         cap = 1 << 12

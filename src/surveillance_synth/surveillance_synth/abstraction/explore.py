@@ -6,6 +6,12 @@ distinct belief of the frontier, the seen and hidden parts by masking with the r
 ``vis``, ``α`` of the hidden part by byte tables again (nothing to do for singletons),
 and states deduplicated in hash sets of keys ``belief * |L_a| + a``. Large games go to
 the compiled explorer (:mod:`surveillance_synth.abstraction.compiled_explorer`).
+
+Both builders take an ``allowance`` (:func:`surveillance_synth.solve.encoding.safety_allowance`):
+a target state that violates a safety guarantee is kept but not expanded, since the
+agent has lost there and the solver makes it absorbing. For ``G pK`` that keeps the
+exploration to beliefs with at most K unknown locations: on many maps a small part of
+the whole game.
 """
 
 from __future__ import annotations
@@ -21,6 +27,7 @@ from surveillance_synth.abstraction.abstract_game import (
     Progress,
     agent_moves_csr,
     explorer_tables,
+    is_singletons,
 )
 from surveillance_synth.abstraction.compiled_explorer import explore_compiled
 from surveillance_synth.abstraction.partition import Partition
@@ -43,8 +50,13 @@ def build_abstract_game(
     limit: int | None = None,
     progress: Progress | None = None,
     compiled: bool | None = None,
+    *,
+    allowance: Ints | None = None,
 ) -> AbstractGame:
     """Explore α_Q(G) from ``(a_init, t_init)`` (Section III).
+
+    With ``allowance`` (per agent location, the most unknown locations the safety
+    guarantees allow), the target states beyond it are not expanded (module docstring).
 
     With ``limit``, stop with :class:`GameTooLargeError` past that many target states;
     ``progress`` is called now and then with the number of target states so far (it
@@ -64,13 +76,13 @@ def build_abstract_game(
                 progress(n)
 
         try:
-            return _FrontierExplorer(game, partition).run(limit, watch)
+            return _FrontierExplorer(game, partition, allowance).run(limit, watch)
         except _OutgrownError:
             if inner_loops.load() is None:
-                return _FrontierExplorer(game, partition).run(limit, progress)
+                return _FrontierExplorer(game, partition, allowance).run(limit, progress)
     if compiled is False:
-        return _FrontierExplorer(game, partition).run(limit, progress)
-    return explore_compiled(game, partition, limit, progress)
+        return _FrontierExplorer(game, partition, allowance).run(limit, progress)
+    return explore_compiled(game, partition, limit, progress, allowance)
 
 
 def _assemble(n: int, parts: list[tuple[Ints, ...]], columns: int) -> tuple[Ints, ...]:
@@ -97,8 +109,13 @@ class _FrontierExplorer:
     of edges ``(source, destination[, observation])``, assembled into CSR at the end.
     """
 
-    def __init__(self, game: SurveillanceGame, partition: Partition) -> None:
+    def __init__(
+        self, game: SurveillanceGame, partition: Partition, allowance: Ints | None = None
+    ) -> None:
         self.game, self.partition = game, partition
+        self.allowance = allowance
+        wl = packed.width(game.n_target)
+        self.gamma = None if is_singletons(partition) else packed.ByteUnion(partition.blocks, wl)
         self.na, self.nt = game.n_agent, game.n_target
         self.vis, self.hid, self.post_of_location, self.post_of_blocks, self.alpha = (
             explorer_tables(game, partition)
@@ -135,7 +152,10 @@ class _FrontierExplorer:
         keys = self.targets.keys[lo:hi]
         src = np.arange(lo, hi, dtype=np.int64)
         b, a = keys // na, keys % na
-        post = np.empty((hi - lo, packed.width(nt)), dtype=np.uint64)
+        if self.allowance is not None:  # a state past a safety guarantee: lost, not expanded
+            keep = self._unknown(b, a) <= self.allowance[a]
+            src, b, a = src[keep], b[keep], a[keep]
+        post = np.empty((src.size, packed.width(nt)), dtype=np.uint64)
         at = b < nt
         post[at] = self.post_of_location[b[at]]
         if not at.all():
@@ -157,6 +177,18 @@ class _FrontierExplorer:
         rows = rows[r]
         dst = self.agents.add_keys(t * na + a[rows])
         self.t_parts.append((src[rows], dst, t))
+
+    def _unknown(self, b: Ints, a: Ints) -> Ints:
+        """|γ(A) \\ vis(a)| of the target states ``(a, A)``, belief numbers ``b``."""
+        nt = self.nt
+        out = np.zeros(b.size, dtype=np.int64)
+        at = b < nt
+        out[at] = (self.hid[a[at], b[at] // 64] >> (b[at] % 64).astype(np.uint64)) & np.uint64(1)
+        if not at.all():
+            rows = self.beliefs.rows[b[~at] - nt]
+            gamma = rows if self.gamma is None else self.gamma(rows)
+            out[~at] = packed.count(gamma & self.hid[a[~at]])
+        return out
 
     def _expand_agents(self, lo: int, hi: int) -> None:
         """The agent's moves from agent states ``lo .. hi-1``."""

@@ -21,6 +21,7 @@ from surveillance_synth.abstraction.abstract_game import AbstractGame, GameTooLa
 from surveillance_synth.abstraction.compiled_explorer import CompiledExplorer
 from surveillance_synth.abstraction.explore import build_abstract_game
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.refinement.budget import Budget
 from surveillance_synth.refinement.phase_timer import PhaseTimer
@@ -57,8 +58,11 @@ class ExactRace:
         max_states: int | None,
         meter: Budget,
         timer: PhaseTimer,
+        *,
+        allowance: Ints | None = None,
     ) -> None:
         self.game = game
+        self.allowance = allowance  # the spec's safety guarantees: where exploring stops
         self.finest = Partition.singletons(game.n_target)
         self.cap = EXACT_CAP if max_states is None else max_states
         self.budget = None if budget is None else min(budget, self.cap)
@@ -80,7 +84,9 @@ class ExactRace:
         """
         abstract = self._earned(q)
         if abstract is None:
-            built = build_abstract_game(self.game, q, progress=self._meter.check)
+            built = build_abstract_game(
+                self.game, q, progress=self._meter.check, allowance=self.allowance
+            )
             abstract = self._outgrown(q, built)
         if abstract.partition == self.finest:
             if q != self.finest:
@@ -117,12 +123,16 @@ class ExactRace:
             if inner_loops.load() is None:
                 try:
                     return build_abstract_game(
-                        self.game, self.finest, limit=limit, progress=self._meter.check
+                        self.game,
+                        self.finest,
+                        limit=limit,
+                        progress=self._meter.check,
+                        allowance=self.allowance,
                     )
                 except GameTooLargeError:
                     return None
             if self._explorer is None:
-                self._explorer = CompiledExplorer(self.game, self.finest)
+                self._explorer = CompiledExplorer(self.game, self.finest, self.allowance)
             found = self._explorer.run(limit, progress=self._meter.check)
             if found is None:
                 log.info("the exact game has more than %d belief states", limit)

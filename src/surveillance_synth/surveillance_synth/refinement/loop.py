@@ -29,7 +29,12 @@ from surveillance_synth.refinement.exact_race import ExactRace
 from surveillance_synth.refinement.general import Analysis
 from surveillance_synth.refinement.phase_timer import PhaseTimer
 from surveillance_synth.refinement.propagation import PropagationGraph
-from surveillance_synth.solve.encoding import SolvedGame, extract_strategy, solve_abstract_game
+from surveillance_synth.solve.encoding import (
+    SolvedGame,
+    extract_strategy,
+    safety_allowance,
+    solve_abstract_game,
+)
 from surveillance_synth.solve.strategy import Strategy
 
 # Everything a round may need is imported here, before any solve starts: a module
@@ -196,7 +201,8 @@ def synthesize(
     status = Status() if started is None else Status(started=started)
     meter = Budget(time_limit, max_states, max_memory, observer, status)
     timer = PhaseTimer()
-    race = ExactRace(game, exact_budget, max_states, meter, timer)
+    allowance = safety_allowance(game, spec)  # past a G guarantee nothing is explored
+    race = ExactRace(game, exact_budget, max_states, meter, timer, allowance=allowance)
     rounds: list[Round] = []
 
     def answer(realizable: bool, **proof: Any) -> Result:  # proof: strategy or counterexample

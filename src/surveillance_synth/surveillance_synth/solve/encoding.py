@@ -22,6 +22,7 @@ from surveillance_synth.abstraction.partition import code_value, is_at
 from surveillance_synth.model import bitset, packed
 from surveillance_synth.model.arrays import Index, Ints, Mask
 from surveillance_synth.model.belief import observation_key
+from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.packed import Words
 from surveillance_synth.model.spec import Atom, Spec
 from surveillance_synth.solve.gr1 import (
@@ -126,6 +127,29 @@ def _hidden_counts(abstract: AbstractGame, spec: Spec, gamma: Words, step: StopC
         unknown[lo:hi] = packed.count(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
         step()
     return unknown
+
+
+def safety_allowance(game: SurveillanceGame, spec: Spec) -> Ints | None:
+    """Per agent location, the most unknown locations every safety guarantee allows there.
+
+    A target state ``(a, A)`` with more than ``allowance[a]`` locations of γ(A) hidden
+    from ``a`` violates a ``G`` guarantee (``G pK``: more than K; ``G L``: -1 where the
+    label fails), and :func:`encode` makes it absorbing: no player ever moves on from
+    it, so a builder need not explore its moves (Section II-B: the agent has lost
+    there). None when the spec has no safety guarantee.
+    """
+    if not spec.safety:
+        return None
+    allowance = np.full(game.n_agent, game.n_target, dtype=np.int64)
+    for atom in spec.safety:
+        if atom.k is not None:
+            np.minimum(allowance, atom.k, out=allowance)
+            continue
+        assert atom.label is not None
+        inside = np.zeros(game.n_agent, dtype=bool)
+        inside[list(game.agent_labels[atom.label])] = True
+        allowance[inside == atom.negated] = -1
+    return allowance
 
 
 def _holds(atom: Atom, abstract: AbstractGame, unknown: Ints) -> Mask:
