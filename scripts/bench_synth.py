@@ -342,6 +342,14 @@ def main() -> int:
     )
     parser.add_argument("--sides", help="sides of the series, comma-separated")
     parser.add_argument("--seeds", type=int, help="seeds per side of the series")
+    parser.add_argument(
+        "--specs", help=f"specs of the series, comma-separated (default: {', '.join(SPECS)})"
+    )
+    parser.add_argument(
+        "--compare-all",
+        action="store_true",
+        help="run the baseline on every instance of the series (default: seed 0, sides <= 12)",
+    )
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     parser.add_argument("--exact", help=argparse.SUPPRESS)
@@ -401,8 +409,9 @@ def main() -> int:
             if "series" in sections:
                 emit("## User-like maps from the default partition")
                 emit("")
+                which = "every instance" if args.compare_all else "seed 0 of sides 10 and 12"
                 emit(f"Time limit {limit:g} s per instance (the answer, the run's own `seconds`); "
-                     "today's runs are seed 0 of sides 10 and 12. Goals: issue 11.")  # fmt: skip
+                     f"today's runs are {which}. Goals: issue 11.")  # fmt: skip
                 emit("")
                 emit("| map | \\|Q\\| | spec | realizable | path | rounds | blocks | states | s | "
                      "peak MB | goal | today s | ratio | checked |")  # fmt: skip
@@ -411,14 +420,16 @@ def main() -> int:
                 if args.sides:
                     sides = tuple(int(x) for x in args.sides.split(","))
                 seeds = tuple(range(args.seeds or (1 if args.quick else 3)))
+                specs = [x.strip() for x in args.specs.split(",")] if args.specs else SPECS
                 for side in sides:
                     for kind in ("city", "random"):
                         for seed in seeds:
-                            for spec in SPECS:
+                            for spec in specs:
                                 desc = {"kind": kind, "side": side, "seed": seed, "spec": spec}
                                 one = ["--one", json.dumps(desc), "--time-limit", str(limit)]
                                 r = child(one, 4 * limit + 60)
-                                today = base.solve(desc, limit) if side <= 12 and seed == 0 else ""
+                                compared = args.compare_all or (side <= 12 and seed == 0)
+                                today = base.solve(desc, limit) if compared else ""
                                 emit(series_row(desc, r, today))
                 emit("")
             if "exact" in sections:
