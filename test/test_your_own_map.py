@@ -229,6 +229,8 @@ def test_kstar_under_a_limit_keeps_the_bracket_it_proved(
     assert cut.stderr.count("\n") == 1 and "--max-states 10000" in cut.stderr
     answer = json.loads(cut.stdout)
     assert answer["k_star"] is None and "--max-states" in answer["limit"]
+    # the total counts the check the limit stopped too, not only the finished ones
+    assert answer["seconds"] > sum(c["seconds"] for c in answer["checks"])
     upper, lower = answer["k_upper"], answer["k_lower"]
     assert upper is not None and lower <= k_star <= upper, (lower, k_star, upper)
     assert answer["strategy"]["k"] == upper and answer["strategy"]["verified"] is True

@@ -93,6 +93,9 @@ class LeastK:
     k_lower: int = 1
     k_upper: int | None = None
     limit: str | None = None
+    #: wall seconds from the start to the answer: every check, the one a limit stopped
+    #: included, and the two proofs' checks
+    seconds: float = 0.0
 
     @property
     def proved(self) -> bool:
@@ -112,7 +115,7 @@ class LeastK:
             "strategy": None if self.at is None else self.at.to_json(),
             "counterexample": None if self.below is None else self.below.to_json(),
             "checks": [c.to_json() for c in self.checks],
-            "seconds": round(sum(c.seconds for c in self.checks), 6),
+            "seconds": round(self.seconds, 6),
         }
 
 
@@ -194,6 +197,7 @@ def least_k(
     for c, prove in ((answer.at, _prove_strategy), (answer.below, _prove_counterexample)):
         if c is not None:
             c.verdict = prove(game, spec_at(form, c.k), c.result)
+    answer.seconds = time.perf_counter() - started
     return answer
 
 
