@@ -1,14 +1,14 @@
 """Benchmark of teams and regions (issue 20; not a test): one drone against 2-4 drones.
 
     .venv/bin/python scripts/bench_team.py [--time-limit 60] [--map MAP.yaml --overlay O.yaml]
-        [--cells 1.0,0.5] [--out bench/team.md]
+        [--cells 1.0,0.5] [--counts 2,3,4] [--out bench/team.md]
 
 1. The team worlds (``worlds/team_*.yaml``): their spec for drone d1 alone and for the
    team, through ``export``, ``solve`` and ``verify`` (subprocesses, as a user runs them).
 2. Maps: ``scripts/example_map.py``'s flat, and a Nav2 map when ``--map`` and
    ``--overlay`` are given (the depot of nav2_bringup is not ours to ship). For each cell
    size: one drone's ``kstar`` on the whole map (the path before regions), and
-   ``regions --count N --kstar`` for N = 2, 3, 4 (each region's least K proved, the
+   ``regions --count N --kstar`` for N in ``--counts`` (each region's least K proved, the
    team's composed bound), every run with the same ``--time-limit`` per check/region.
 """
 
@@ -85,8 +85,8 @@ def team_rows(tmp: Path) -> list[str]:
     return rows
 
 
-def map_rows(label: str, world: Path, time_limit: float) -> list[str]:
-    """One drone's kstar on the whole map, then 2-4 regions' kstar and the team's bound."""
+def map_rows(label: str, world: Path, time_limit: float, counts: list[int]) -> list[str]:
+    """One drone's kstar on the whole map, then each count of regions' kstar and the bound."""
     rows = []
     status, out, wall = cli("kstar", world, "--json", "--time-limit", f"{time_limit:g}")
     one = json.loads(out)
@@ -95,7 +95,7 @@ def map_rows(label: str, world: Path, time_limit: float) -> list[str]:
         f"| {label} | 1 (whole map) | {k} | {k} | {wall:.1f} | "
         f"{'proved' if one['proved'] else 'NOT proved'}{'' if status == 0 else ', limit'} |"
     )
-    for count in (2, 3, 4):
+    for count in counts:
         status, out, wall = cli(
             "regions",
             world,
@@ -106,6 +106,11 @@ def map_rows(label: str, world: Path, time_limit: float) -> list[str]:
             "--time-limit",
             f"{time_limit:g}",
         )
+        if status == 2:  # refused (more regions than the map makes): say so, go on
+            rows.append(
+                f"| {label} | {count} | refused: fewer connected regions | | {wall:.1f} | |"
+            )
+            continue
         answer: dict[str, Any] = json.loads(out)
         ks = []
         for r in answer["regions"]:
@@ -131,8 +136,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--map", type=Path, help="a Nav2 map YAML (with --overlay)")
     parser.add_argument("--overlay", type=Path)
     parser.add_argument("--cells", default="1.0,0.5", help="cell sizes for --map, in metres")
+    parser.add_argument("--counts", default="2,3,4", help="numbers of regions, comma-separated")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "team.md")
     args = parser.parse_args(argv)
+    counts = [int(c) for c in args.counts.split(",")]
     lines = [
         "# Teams and regions",
         "",
@@ -166,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         for label, map_yaml, over, cell in maps:
             world = Path(tmp) / f"{label.replace(' ', '_')}.yaml"
             cli("import-map", map_yaml, "--overlay", over, "--cell", f"{cell:g}", "-o", world)
-            lines += map_rows(label, world, args.time_limit)
+            lines += map_rows(label, world, args.time_limit, counts)
             print("\n".join(lines[-4:]), flush=True)
     text = "\n".join(lines) + "\n"
     args.out.write_text(text)
