@@ -17,6 +17,8 @@ from surveillance_synth import parse_spec, synthesize
 from surveillance_synth.check.composition import region_games
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_file import World, parse_world
+from surveillance_synth.model import bitset
+from surveillance_synth.model.game import SurveillanceGame, load_game
 from surveillance_synth.model.region import OUTSIDE
 from surveillance_synth.runtime.execution import Decision, Executor
 from surveillance_synth.runtime.region_execution import (
@@ -24,6 +26,7 @@ from surveillance_synth.runtime.region_execution import (
     PeerSightings,
     RegionExecutor,
     RegionLayout,
+    narrow_to,
 )
 from surveillance_synth.runtime.timed_steps import (
     CellTracker,
@@ -32,7 +35,7 @@ from surveillance_synth.runtime.timed_steps import (
     TimedSteps,
 )
 from surveillance_synth.solve.strategy import Strategy
-from synth_testlib import HALL_MAP, HALL_REGIONS
+from synth_testlib import HALL_MAP, HALL_REGIONS, PAPER5X5
 
 HALL = (
     HALL_MAP
@@ -367,3 +370,57 @@ def test_peers_sightings_on_time_only_ever_shrink_a_belief() -> None:
             narrowed += y.decision.exact != x.decision.exact
         assert peers.counts["peer_contradicting"] == 0
     assert narrowed > 0
+
+
+def test_a_peers_sighting_after_the_beliefs_instant_keeps_whoever_could_get_there() -> None:
+    """A one-way corridor 0 -> 1 -> 2 (the target may stay): the belief {0, 1, 2} is of
+    instant 10, a peer saw the target at 1 at 10.9; a target at 0 at 10 could be at 1 by
+    then, so 0 stays, and one at 2 could not, so 2 goes: the reach of a later sighting is
+    taken backwards (a game's moves need not reverse)."""
+    game = SurveillanceGame(
+        name="one-way",
+        agent_initial=0,
+        target_initial=0,
+        agent_moves=((0,), (1,), (2,)),
+        target_moves=((0, 1), (1, 2), (2,)),
+        visible=(0, 0, 0),
+        agent_names=("0", "1", "2"),
+        target_names=("0", "1", "2"),
+    )
+    result = synthesize(game, parse_spec("G p3"))
+    assert result.strategy is not None
+    ex = Executor(result.strategy)
+    for step in range(3):
+        assert ex.observe(step, 0, None) is not None
+    assert ex.exact == 0b111
+    peers = PeerSightings(ex, RegionLayout.of(game), TimeAssumption(1.0, 1, 1.0).target_steps, 1)
+    peers.decided(10.0, 10.0)
+    peers.sighting(0, 10.9, 1)
+    assert ex.exact == 0b011 and peers.counts["peer_narrowed"] == 1
+    peers.sighting(0, 11.0, 0)  # at 0 at 11: it was at 0 at 10 (it cannot move left)
+    assert ex.exact == 0b001 and peers.counts["peer_narrowed"] == 2
+
+
+@pytest.mark.parametrize("prepared_before", [True, False])
+def test_a_lost_executor_recovers_with_a_belief_the_peers_narrowed(
+    *, prepared_before: bool
+) -> None:
+    """Lost after missed steps, the executor asks for a strategy from its belief; the
+    peers' evidence then narrows that belief. The strategy prepared (for the belief
+    before, or after, the narrowing) still takes over at the next decision."""
+    game = load_game(PAPER5X5)
+    result = synthesize(game, parse_spec("G p5"))
+    assert result.strategy is not None
+    ex = Executor(result.strategy)
+    ex.deferred = True
+    assert ex.observe(0, game.agent_initial, None) is not None
+    lost = ex.observe(6, game.agent_initial, None)  # steps 1-5 missed: lost
+    assert lost is not None and lost.node is None and ex.wanted is not None
+    before = ex.wanted
+    assert ex.exact.bit_count() > 1
+    drop = 1 << next(bitset.members(ex.exact))
+    assert narrow_to(ex, ex.game.all_targets & ~drop) == "narrowed"
+    assert ex.wanted == (before[0], before[1] & ~drop)
+    ex.adopt(ex.prepare(*(before if prepared_before else ex.wanted), synthesis=True))
+    after = ex.observe(7, lost.waypoint, None)
+    assert after is not None and after.recovery == "resolved" and after.node is not None

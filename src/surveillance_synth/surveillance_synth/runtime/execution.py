@@ -419,8 +419,11 @@ class Executor:
             return ""
         if p.plan is not None and self.node is None:
             self._plan, self._plan_kind = p.plan, p.kind
-        if p.strategy is None or (p.after, p.belief) != self._before:
-            return ""  # the agent did not make the move it was prepared for
+        after, belief = self._before
+        if p.strategy is None or p.after != after or belief & ~p.belief:
+            # the agent did not make the move it was prepared for (a belief narrowed
+            # since, by other drones' evidence, is still one it was prepared for)
+            return ""
         if p.sighting and self.node is not None:
             return ""  # on a strategy already: a sighting one is no better
         obs = seen if seen is not None else UNSEEN

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from surveillance_synth.formats.errors import GameError
+from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import OUTSIDE
 from surveillance_synth.runtime.execution import Decision, Executor
@@ -131,6 +132,8 @@ def narrow_to(executor: Executor, mask: int) -> str:
     if narrowed == executor.exact:
         return "same"
     executor.exact = narrowed
+    if executor.wanted is not None:  # a lost executor's recovery is for the belief it has
+        executor.wanted = (executor.wanted[0], narrowed)
     return "narrowed"
 
 
@@ -228,12 +231,15 @@ class PeerSightings:
 
     A peer saw the target at a map cell at instant ``stamp``. The executor's exact belief
     is of an instant in ``[since, at]`` (its last decision's window), so the target was
-    then within ``target_steps(seconds)`` of its game moves from that cell, ``seconds``
+    then within ``target_steps(seconds)`` of its game moves of that cell, ``seconds``
     the longest time between the two instants (``target_steps``: the time assumption's,
-    which must know the target's top speed). The region game's moves cover the map's
-    moves, projected ('out' for every cell outside), so that reach holds the target, and
-    keeping only it removes no possible location: sound (module docstring). Each peer's
-    latest sighting narrows the belief when it comes and again at every later decision.
+    which must know the target's top speed): moves from the cell for an instant after
+    the sighting, moves to it for one before (a game's moves need not be reversible),
+    both when the window holds the sighting's instant. The region game's moves cover the
+    map's moves, projected ('out' for every cell outside), so that reach holds the
+    target, and keeping only it removes no possible location: sound (module docstring).
+    Each peer's latest sighting narrows the belief when it comes and again at every
+    later decision.
     """
 
     def __init__(
@@ -251,6 +257,11 @@ class PeerSightings:
         self.latest: dict[int, tuple[float, int]] = {}
         self.window: tuple[float, float] | None = None
         self.counts: Counter[str] = Counter()
+        #: per target location, the locations it can be reached from in one move
+        self.pre_mask = [0] * executor.game.n_target
+        for t, moves in enumerate(executor.game.target_moves):
+            for m in moves:
+                self.pre_mask[m] |= 1 << t
 
     def sighting(self, peer: int, stamp: float, cell: int) -> None:
         """Peer ``peer`` saw the target at map ``cell`` at ``stamp`` (seconds)."""
@@ -277,10 +288,13 @@ class PeerSightings:
     def _narrow(self, stamp: float, where: int) -> None:
         assert self.window is not None
         since, at = self.window
-        ex = self.executor
+        ex, pre = self.executor, self.pre_mask
+        forward, backward = stamp < at, stamp > since  # an instant after it, before it
         reach = 1 << where
         for _ in range(self.target_steps(max(at - stamp, stamp - since, 0.0))):
-            wider = ex.model.post(reach)
+            wider = reach | (ex.model.post(reach) if forward else 0)
+            for t in bitset.members(reach) if backward else ():
+                wider |= pre[t]
             if wider == reach:
                 break
             reach = wider
