@@ -9,7 +9,7 @@ exact belief, and the executor claims its ``G pK`` on every decision.
 from __future__ import annotations
 
 import json
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
@@ -56,6 +56,33 @@ TEAM_TOPICS = (
 )
 
 
+def drone_reports(
+    probe: TopicProbe, regions: Iterable[str]
+) -> tuple[dict[str, list[DiagnosticStatus]], dict[str, list[OccupancyGrid]]]:
+    """Each region's drone's executor statuses and exact beliefs, as the probe hears them."""
+    status: dict[str, list[DiagnosticStatus]] = {}
+    beliefs: dict[str, list[OccupancyGrid]] = {}
+    for name in regions:
+        ns = f"/drone_{name}"
+        status[name] = probe.subscribe(f"{ns}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP)
+        beliefs[name] = probe.subscribe(f"{ns}/{topics.BELIEF_EXACT}", OccupancyGrid, qos.STEP)
+    return status, beliefs
+
+
+def team_recorder(
+    launch: Callable[..., NodeProcess], bag: Path, regions: Iterable[str], team: list[str]
+) -> NodeProcess:
+    """A recorder of the ``team`` topics and every drone's ``TEAM_TOPICS`` into ``bag``."""
+    recorded = list(team)
+    for name in regions:
+        recorded += [f"drone_{name}/{t}" for t in TEAM_TOPICS]
+    return launch(
+        "surveillance_sim",
+        "recorder_node",
+        ros_args=["-p", f"bag:={bag}", "-p", "topics:=[" + ", ".join(recorded) + "]"],
+    )
+
+
 def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
     """``regions --count 3 --kstar`` on the halls: the world with regions, each answer."""
     source = tmp_path / "halls.yaml"
@@ -91,24 +118,13 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     world_path, regions = solved_regions(tmp_path)
     strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
 
-    status: dict[str, list[DiagnosticStatus]] = {}
-    beliefs: dict[str, list[OccupancyGrid]] = {}
-    for name in strategies:
-        ns = f"/drone_{name}"
-        status[name] = probe.subscribe(f"{ns}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP)
-        beliefs[name] = probe.subscribe(f"{ns}/{topics.BELIEF_EXACT}", OccupancyGrid, qos.STEP)
+    status, beliefs = drone_reports(probe, strategies)
     truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
     sim_status = probe.subscribe(f"/{topics.SIM_STATUS}", DiagnosticStatus, qos.STEP)
 
     bag = tmp_path / "team-bag"
-    recorded = [topics.MAP, topics.SIM_STATUS, topics.TARGET_TRUTH]
-    for name in strategies:
-        recorded += [f"drone_{name}/{t}" for t in TEAM_TOPICS]
-    recorder = launch(
-        "surveillance_sim",
-        "recorder_node",
-        ros_args=["-p", f"bag:={bag}", "-p", "topics:=[" + ", ".join(recorded) + "]"],
-    )
+    team = [topics.MAP, topics.SIM_STATUS, topics.TARGET_TRUTH]
+    recorder = team_recorder(launch, bag, strategies, team)
     nodes = team_nodes(
         world_path,
         strategies,
@@ -227,22 +243,10 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
     and sums up all three."""
     world_path, regions = solved_regions(tmp_path)
     strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
-    status: dict[str, list[DiagnosticStatus]] = {}
-    beliefs: dict[str, list[OccupancyGrid]] = {}
-    for name in strategies:
-        ns = f"/drone_{name}"
-        status[name] = probe.subscribe(f"{ns}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP)
-        beliefs[name] = probe.subscribe(f"{ns}/{topics.BELIEF_EXACT}", OccupancyGrid, qos.STEP)
+    status, beliefs = drone_reports(probe, strategies)
     truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
     bag = tmp_path / "team-bag"
-    recorded = [topics.MAP, topics.SIM_STATUS]
-    for name in strategies:
-        recorded += [f"drone_{name}/{t}" for t in TEAM_TOPICS]
-    recorder = launch(
-        "surveillance_sim",
-        "recorder_node",
-        ros_args=["-p", f"bag:={bag}", "-p", "topics:=[" + ", ".join(recorded) + "]"],
-    )
+    recorder = team_recorder(launch, bag, strategies, [topics.MAP, topics.SIM_STATUS])
     sim_params, executor_params = on_time_params()
     nodes = team_nodes(
         world_path,
