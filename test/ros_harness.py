@@ -22,6 +22,7 @@ from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Any
 
+from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_sim.harness.processes import (
     NodeProcess,
     executable,
@@ -40,6 +41,7 @@ __all__ = [
     "ros_environment",
     "run_report",
     "stop_cleanly",
+    "truth_during",
 ]
 
 WORKSPACE = Path(__file__).resolve().parents[1]
@@ -172,6 +174,22 @@ class TopicProbe:
         self.executor.shutdown()
         self.node.destroy_node()
         self._rclpy.try_shutdown(context=self.context)
+
+
+def truth_during(truth: list[Any], geometry: Any) -> Callable[[float, float], set[int] | None]:
+    """The cells the true target was in at the instants of ``[since, at]``, by the
+    ``PoseStamped`` messages heard on its topic; None for a window the truth heard does
+    not span: what was sent before the probe matched is not heard, and what came after
+    its last spin may still be queued in its reader (a spin takes one message)."""
+    stamped = [(stamp_seconds(m.header.stamp), m.pose.position) for m in truth]
+    first, last = min(t for t, _ in stamped), max(t for t, _ in stamped)
+
+    def during(since: float, at: float) -> set[int] | None:
+        if since < first or at > last:
+            return None
+        return {geometry.cell_at(p.x, p.y) for t, p in stamped if since - 1e-3 <= t <= at + 1e-3}
+
+    return during
 
 
 def run_report(args: list[str], env: dict[str, str]) -> subprocess.CompletedProcess[str]:

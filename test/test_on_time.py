@@ -21,11 +21,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 
-from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
+from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly, truth_during
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_grid_cells
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.drone import Drone, Flight
 from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch
@@ -93,23 +92,19 @@ def truth_in_beliefs(
 ) -> int:
     """Check the true target is in each exact belief at the instants its observation is
     of (a sighting: its stamp; a silence: some detector sample since the arrival);
-    returns how many decisions could be checked (truth heard from before them)."""
-    heard_from = stamp_seconds(truth[0].header.stamp)  # truth sent before that was not heard
+    returns how many decisions could be checked (the truth heard spans their window)."""
+    during = truth_during(truth, g)
     checked = 0
     for status, belief in decisions[1:]:
         v = from_status(status)
         cells = belief_grid_cells(belief)
         assert len(cells) == int(v["exact_size"])
         since, at = float(v["observed_since"]), float(v["observed_at"])
-        if since < heard_from:
+        here = during(since, at)
+        if here is None:
             continue
         checked += 1
-        here = [
-            g.cell_at(m.pose.position.x, m.pose.position.y)
-            for m in truth
-            if since - 1e-3 <= stamp_seconds(m.header.stamp) <= at + 1e-3
-        ]
-        assert here and set(here) & cells, (v, here, sorted(cells))
+        assert here & cells, (since, at, v, here, sorted(cells))
     return checked
 
 

@@ -18,10 +18,9 @@ from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 
-from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly
+from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly, truth_during
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells, belief_grid_cells, pose_cell
-from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.team import on_time_params, start_team, team_nodes
 from surveillance_sim.recording.bag import read_bag
@@ -286,7 +285,7 @@ def check_on_time(
     error, and the projected truth in its exact belief at an instant its observation is
     of (a region cell in the drawn belief; a cell outside: the belief holds 'out', which
     has no cell, so the belief is larger than what it draws)."""
-    heard_from = stamp_seconds(truth[0].header.stamp)
+    during = truth_during(truth, g)
     checked = 0
     for msg, belief in decisions[1:]:
         v = from_status(msg)
@@ -296,14 +295,10 @@ def check_on_time(
         cells = belief_grid_cells(belief)
         assert not cells - region  # only region cells are drawn
         since, at = float(v["observed_since"]), float(v["observed_at"])
-        if since < heard_from:
+        here = during(since, at)
+        if here is None:
             continue
         checked += 1
-        here = {
-            g.cell_at(m.pose.position.x, m.pose.position.y)
-            for m in truth
-            if since - 1e-3 <= stamp_seconds(m.header.stamp) <= at + 1e-3
-        }
         out = int(v["exact_size"]) > len(cells)
-        assert here and (here & cells or (out and here - region)), (v, here, sorted(cells))
+        assert here & cells or (out and here - region), (since, at, v, here, sorted(cells))
     assert checked >= DECISIONS // 2
