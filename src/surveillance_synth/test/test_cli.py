@@ -32,7 +32,9 @@ def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Pat
     paper's 11 of 22), each round refines the one before, the abstract game is the last
     round's, and the strategy or counterexample written checks out with ``verify``."""
     out_file = tmp_path / "strategy.json"
-    proc = run_cli("solve", PAPER5X5, "--spec", spec, "--json", "--strategy-out", out_file)
+    proc = run_cli(
+        "solve", PAPER5X5, "--spec", spec, "--json", "--strategy-out", out_file, "--no-antichains"
+    )
     assert proc.returncode == 0, proc.stderr
     lines = proc.stdout.strip().splitlines()
     assert len(lines) == 1
@@ -67,6 +69,24 @@ def test_solve_json_answers_the_paper(spec: str, realizable: bool, tmp_path: Pat
     verify = run_cli("verify", PAPER5X5, checked, "--spec", spec)
     assert verify.returncode == 0, verify.stdout + verify.stderr
     assert verify.stdout.startswith("OK")
+
+
+def test_a_gf_spec_is_solved_on_antichains_and_its_strategy_checks_out(tmp_path: Path) -> None:
+    """Case study 1 from the default partition: refinement has no answer within its first
+    second, the antichains have one (the finest partition, the family's maximal beliefs
+    as its states), a strategy `verify` accepts."""
+    world, spec = WORLDS / "case1.yaml", "GF p1 & GF goal"
+    out_file = tmp_path / "strategy.json"
+    proc = run_cli("solve", world, "--spec", spec, "--json", "--strategy-out", out_file)
+    assert proc.returncode == 0, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert answer["realizable"] is True and answer["path"] == "antichains"
+    n_target = len(json.loads(run_cli("export", world).stdout)["target"]["moves"])
+    assert answer["partition_size"] == n_target and answer["iterations"] == 0
+    assert answer["abstract_game"]["belief_states"] > 0
+    assert len(json.loads(out_file.read_text())["nodes"]) == answer["strategy_nodes"]
+    verify = run_cli("verify", world, out_file, "--spec", spec)
+    assert verify.returncode == 0, verify.stdout + verify.stderr
 
 
 def test_solve_with_a_partition_file(tmp_path: Path) -> None:
@@ -306,7 +326,8 @@ def test_a_limit_inside_the_first_round_ends_with_json_and_exit_3(
     world = open_world(tmp_path, 40)
     out_file = tmp_path / "strategy.json"
     proc = run_cli(
-        "solve", world, "--spec", "GF p1", "--json", option, value, "--strategy-out", out_file
+        *("solve", world, "--spec", "GF p1", "--json", option, value),
+        *("--strategy-out", out_file, "--no-antichains"),
     )
     assert proc.returncode == 3, proc.stderr
     lines = proc.stdout.strip().splitlines()

@@ -329,9 +329,9 @@ def test_sigint_ends_solve_in_one_line_with_130(tmp_path: Path) -> None:
     )
     assert proc.stderr is not None
     line = proc.stderr.readline()
-    while line and "round 1:" not in line:  # wait until the first round is done
+    while line and "antichains: solving" not in line:  # wait until the solve is under way
         line = proc.stderr.readline()
-    assert "round 1:" in line, line
+    assert "antichains: solving" in line, line
     proc.send_signal(signal.SIGINT)
     _, stderr = proc.communicate(timeout=60)
     assert proc.returncode == 130, stderr[-2000:]

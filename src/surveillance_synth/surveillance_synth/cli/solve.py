@@ -45,6 +45,12 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         type=int,
         help="give up when an abstract game would have more belief states than this",
     )
+    verb.add_argument(
+        "--no-antichains",
+        action="store_true",
+        help="solve a GF pK spec by refinement too (by default, without --partition, it is "
+        "first solved on antichains of beliefs)",
+    )
     add_memory_option(verb)
     add_map_options(verb)
 
@@ -85,6 +91,7 @@ def run(args: argparse.Namespace) -> int:
                 max_memory=memory,
                 observer=observer,
                 started=started,
+                antichains=not args.no_antichains,
             )
         except RoundLimitError as exc:
             limited = exc

@@ -93,11 +93,14 @@ class Budget:
     def where(self) -> str:
         """Which game the run was in and its phase, for a limit's message.
 
-        The exact belief-set game (Section II-B) or the abstract game of a round (Section
-        IV), e.g. ``the abstract game of round 2 (phase: solve)``.
+        The exact belief-set game (Section II-B), its antichains (solved on
+        downward-closed families) or the abstract game of a round (Section IV), e.g.
+        ``the abstract game of round 2 (phase: solve)``.
         """
         st = self.status
-        game = "the exact game" if st.path == "exact" else f"the abstract game of round {st.round}"
+        game = {"exact": "the exact game", "antichains": "the belief-set game's antichains"}.get(
+            st.path, f"the abstract game of round {st.round}"
+        )
         return game if st.phase == "exact" else f"{game} (phase: {st.phase})"
 
     def enter(self, phase: str, **changes: int | str) -> None:

@@ -12,6 +12,7 @@ singletons is the exact belief-set game, so the loop terminates.
 from __future__ import annotations
 
 import logging
+import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -29,6 +30,12 @@ from surveillance_synth.refinement.exact_race import ExactRace
 from surveillance_synth.refinement.general import Analysis
 from surveillance_synth.refinement.phase_timer import PhaseTimer
 from surveillance_synth.refinement.propagation import PropagationGraph
+from surveillance_synth.solve.antichains import (
+    SECONDS_WITHOUT_LIMIT,
+    TIME_SHARE,
+    Unsuited,
+    solve_by_antichains,
+)
 from surveillance_synth.solve.encoding import (
     SolvedGame,
     extract_strategy,
@@ -181,6 +188,7 @@ def synthesize(
     exact_budget: int | None = 250_000,
     observer: Callable[[Status], None] | None = None,
     started: float | None = None,
+    antichains: bool = True,
 ) -> Result:
     """Run CEGAR until a strategy or a concrete counterexample is found.
 
@@ -193,9 +201,18 @@ def synthesize(
     phase; running out raises :class:`RoundLimitError`, whose
     ``stats`` hold the figures so far. ``observer`` sees the run's :class:`Status`;
     ``started`` (a ``time.perf_counter()`` reading) is when the time limit began to
-    run, by default now.
+    run, by default now. With ``antichains`` and no ``partition`` given, a spec with a
+    ``GF pK`` guarantee that the rounds do not answer within a second is solved on
+    downward-closed families of beliefs (:mod:`..solve.antichains`): its strategy is the
+    answer (``path: antichains``); an unrealizable answer or an unsuited instance (too
+    many maximal beliefs, or no answer within half the time left, 60 s without a limit)
+    goes on to the rounds, which find the target's counterexample.
     """
     spec.check_labels(game)
+    if antichains and partition is None and any(atom.k is not None for atom in spec.buchi):
+        limits = {"time_limit": time_limit, "max_states": max_states, "max_memory": max_memory}
+        rest = {"max_rounds": max_rounds, "exact_budget": exact_budget, "observer": observer}
+        return _antichains_after_first_rounds(game, spec, limits, rest, started)
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
     status = Status() if started is None else Status(started=started)
@@ -246,6 +263,77 @@ def synthesize(
             q = q_next
     except BudgetSpent as exc:
         raise stopped(str(exc)) from None
+
+
+#: Seconds the rounds have before the antichains are tried: quick answers stay the paper's.
+FIRST_ROUNDS_SECONDS = 1.0
+
+
+def _antichains_after_first_rounds(
+    game: SurveillanceGame,
+    spec: Spec,
+    limits: dict[str, Any],
+    rest: dict[str, Any],
+    started: float | None,
+) -> Result:
+    """Rounds for :data:`FIRST_ROUNDS_SECONDS`, then antichains, then the rounds again.
+
+    The first rounds answer what refinement answers at once (the paper's examples, most
+    small maps); the antichains what it would take long over (``GF pK`` forces partitions
+    towards singletons); the rounds after them find the counterexample of an unrealizable
+    spec, or answer an instance unsuited to antichains, in the time left.
+    """
+    started = time.perf_counter() if started is None else started
+    time_limit = limits["time_limit"]
+    if time_limit is None or time_limit > FIRST_ROUNDS_SECONDS:
+        try:
+            first = dict(limits, time_limit=FIRST_ROUNDS_SECONDS)
+            return synthesize(game, spec, **first, **rest, started=started, antichains=False)
+        except RoundLimitError:
+            if time.perf_counter() - started < FIRST_ROUNDS_SECONDS:
+                raise  # a limit of the caller's (rounds, states or memory)
+    meter = Budget(**limits, observer=rest["observer"], status=Status(started=started))
+    timer = PhaseTimer()
+    try:
+        found = _by_antichains(game, spec, meter, timer)
+    except BudgetSpent as exc:
+        q, race = Partition.singletons(game.n_target), ExactRace(game, None, None, meter, timer)
+        stats = dict(_limit_stats(str(exc), [], q, race, meter, timer), path="antichains")
+        raise RoundLimitError(str(exc), stats) from None
+    if found is not None:
+        return found
+    return synthesize(game, spec, **limits, **rest, started=started, antichains=False)
+
+
+def _by_antichains(
+    game: SurveillanceGame, spec: Spec, meter: Budget, timer: PhaseTimer
+) -> Result | None:
+    """The answer of :func:`solve_by_antichains` when it has a strategy (else None)."""
+    meter.enter("antichains", path="antichains")
+    log.info("antichains: solving %s on downward-closed families of beliefs", spec.text)
+    seconds = timer.new_round()
+    left = meter.remaining()
+    share = SECONDS_WITHOUT_LIMIT if left is None else TIME_SHARE * left
+    try:
+        with timer.phase("antichains", counted_as="solve"):
+            solution, strategy = solve_by_antichains(game, spec, meter.check, share)
+    except Unsuited as exc:
+        log.info("antichains: %s; solving the explicit games", exc)
+        meter.status.path = "refinement"
+        return None
+    meter.status.path = "refinement"
+    if strategy is None:
+        log.info("antichains: unrealizable; the rounds look for the target's counterexample")
+        return None
+    q = strategy.partition
+    size = sum(len(x) for x in solution.z)
+    rnd = Round(
+        partition=q, target_states=size, agent_states=0, edges=0, realizable=True, seconds=seconds
+    )
+    return Result(
+        True, q, [rnd], strategy=strategy, seconds=meter.status.elapsed, phases=timer.total,
+        path="antichains", peak_memory=peak_memory(),
+    )  # fmt: skip
 
 
 def _log_round(number: int, rnd: Round) -> None:

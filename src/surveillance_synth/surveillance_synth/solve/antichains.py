@@ -1,0 +1,463 @@
+"""The belief-set game solved on downward-closed families of beliefs (Sections II-B, V).
+
+The belief-set game is monotone in the belief. If the agent wins from ``(a, B)`` it wins
+from ``(a, B')`` for every non-empty ``B' ⊆ B``: from ``B'`` the target has fewer moves
+(``post(B') ⊆ post(B)``, so a sighting of ``B'`` is one of ``B`` and its "not seen"
+belief a subset of ``B``'s), the agent answers as it would from ``B``, and the beliefs
+of the two runs stay subsets step by step. On the smaller run every ``p_K`` and agent
+label holds wherever it held on the larger one, and an assumption ``GF NAME`` (``B``
+meets the label) holds at fewer steps, which only makes the implication easier. So
+every set of the GR(1) fixpoint (Section V) is, at each agent location, downward closed
+in ``B`` and is kept as its antichain: the maximal beliefs (Doyen and Raskin's
+antichains for games of imperfect information). Where the explicit game enumerates
+millions of belief sets, a family often has a few maximal ones per location.
+
+The controllable predecessor of a family ``Z`` at ``a`` has a closed form. Let ``W``
+be the maximal beliefs of ``Z`` over ``a``'s moves and ``S`` their union (the locations
+the agent can be told about). Then ``(a, B)`` is in ``CPre(Z)`` iff
+``post(B) ⊆ (M \\ vis(a)) ∪ (S ∩ vis(a))`` for some ``M`` in ``W``: "not seen" leads
+inside ``M``, each sighting to a location some move covers. The largest such ``B`` is
+``pre∀`` of that set, so the maximal beliefs of ``CPre(Z)`` at ``a`` are among those
+of one ``pre∀`` per ``M``.
+
+A strategy is read off the fixpoint's layers with the classic GR(1) ranks. Its nodes
+carry maximal beliefs (a node's belief covers the true one: CONTRACT §4 asks no more),
+over the finest partition; they are few, since the antichains are.
+
+A spec whose ``p_K`` atoms meet large beliefs in too many ways (``G p10`` over a belief
+of fifty hidden locations has C(50, 10) maximal subsets) is not for this engine:
+:class:`Unsuited` says so, and the caller solves the explicit game instead.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass
+from itertools import combinations
+from math import comb
+from typing import Any
+
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import Atom, Spec
+from surveillance_synth.solve.encoding import safety_allowance
+from surveillance_synth.solve.strategy import Strategy
+
+log = logging.getLogger(__name__)
+
+#: Maximal beliefs (bitsets), largest first.
+Beliefs = tuple[int, ...]
+#: A downward-closed family of beliefs: per agent location, its maximal beliefs.
+Family = tuple[Beliefs, ...]
+
+#: Maximal beliefs a family may hold in all before the engine gives up (:class:`Unsuited`).
+MAX_ELEMENTS = 200_000
+#: The share of the time left that the engine may take before it gives up (:class:`Unsuited`),
+#: and its seconds without a time limit: the explicit games get the rest.
+TIME_SHARE, SECONDS_WITHOUT_LIMIT = 0.5, 60.0
+
+
+class Unsuited(Exception):  # noqa: N818 (a verdict on the instance, not an error)
+    """The spec's atoms or the game's families are too large for antichains."""
+
+
+def _order(b: int) -> tuple[int, int]:
+    return -b.bit_count(), b
+
+
+def maximal(beliefs: Iterable[int]) -> tuple[int, ...]:
+    """The maximal non-empty sets among ``beliefs`` (largest first, then by value)."""
+    kept: list[int] = []
+    for b in sorted({b for b in beliefs if b}, key=_order):
+        if all(b & ~m for m in kept):
+            kept.append(b)
+    return tuple(kept)
+
+
+def covers(family: Sequence[int], belief: int) -> bool:
+    """Whether ``belief`` is in the downward closure of ``family`` (one location's)."""
+    return any(not belief & ~m for m in family)
+
+
+def merge(kept: tuple[int, ...], beliefs: Iterable[int]) -> tuple[int, ...]:
+    """The maximal sets of ``kept`` (maximal already) and ``beliefs`` together."""
+    new = [b for b in maximal(beliefs) if not covers(kept, b)]
+    if not new:
+        return kept
+    # neither side covers a set of the other: together they are an antichain already
+    return tuple(sorted((*(k for k in kept if not covers(new, k)), *new), key=_order))
+
+
+def _union(f: Family, g: Family) -> Family:
+    return tuple(
+        merge(x, y) if len(x) >= len(y) else merge(y, x) for x, y in zip(f, g, strict=True)
+    )
+
+
+def _meet(f: Family, g: Family) -> Family:
+    return tuple(maximal(m & n for m in x for n in y) for x, y in zip(f, g, strict=True))
+
+
+def _size(f: Family) -> int:
+    return sum(len(x) for x in f)
+
+
+class BeliefFamilies:
+    """The operations on downward-closed families for one game (module docstring)."""
+
+    def __init__(self, game: SurveillanceGame, check: Callable[[], None]) -> None:
+        self.game = game
+        self.model = BeliefModel(game)
+        self.check = check
+        self.full = game.all_targets
+        self.visible = game.visible
+        self.predecessors = self._predecessors()
+        #: agent locations whose moves reach each location (whose CPre it affects)
+        self.movers: list[set[int]] = [set() for _ in range(game.n_agent)]
+        for a, moves in enumerate(game.agent_moves):
+            for b in moves:
+                self.movers[b].add(a)
+
+    def _predecessors(self) -> list[list[int]]:
+        """Per byte of a belief and its value, the target locations moving into it."""
+        pred = [0] * self.game.n_target
+        for t, moves in enumerate(self.game.target_moves):
+            for s in moves:
+                pred[s] |= 1 << t
+        table = []
+        for base in range(0, self.game.n_target, 8):
+            row = [0] * 256
+            for v in range(1, 256):
+                low = v & -v
+                t = base + low.bit_length() - 1
+                row[v] = row[v ^ low] | (pred[t] if t < self.game.n_target else 0)
+            table.append(row)
+        return table
+
+    def pre_all(self, inside: int) -> int:
+        """``pre∀``: the locations all of whose target moves stay in ``inside``."""
+        outside, reach = self.full & ~inside, 0
+        for k, row in enumerate(self.predecessors):
+            byte = outside >> 8 * k & 255
+            if byte:
+                reach |= row[byte]
+        return self.full & ~reach
+
+    def top(self) -> Family:
+        """Every belief at every location."""
+        return tuple((self.full,) for _ in range(self.game.n_agent))
+
+    def empty(self) -> Family:
+        """No belief anywhere."""
+        return tuple(() for _ in range(self.game.n_agent))
+
+    def within(self, k: int, a: int, belief: int) -> tuple[int, ...]:
+        """The maximal subsets of ``belief`` with at most ``k`` locations hidden from ``a``."""
+        seen, hidden = belief & self.visible[a], belief & ~self.visible[a]
+        n = hidden.bit_count()
+        if n <= k:
+            return (belief,)
+        if comb(n, k) > MAX_ELEMENTS:
+            raise Unsuited(f"p{k} meets a belief of {n} hidden locations in C({n}, {k}) ways")
+        cells = [1 << t for t in range(hidden.bit_length()) if hidden >> t & 1]
+        return tuple(seen | sum(c) for c in combinations(cells, k)) if k else (seen,)
+
+    def holding(self, atom: Atom, f: Family) -> Family:
+        """The beliefs of ``f`` where a guarantee's atom holds."""
+        if atom.k is not None:
+            k = atom.k
+            return tuple(
+                maximal(s for m in x for s in self.within(k, a, m)) for a, x in enumerate(f)
+            )
+        assert atom.label is not None
+        inside = self.game.agent_labels[atom.label]
+        return tuple(x if (a in inside) != atom.negated else () for a, x in enumerate(f))
+
+    def avoiding(self, label: str, f: Family) -> Family:
+        """The beliefs of ``f`` that do not meet target label ``label`` (an assumption fails)."""
+        outside = self.full & ~self.game.target_labels[label]
+        return tuple(maximal(m & outside for m in x) for x in f)
+
+    def moved_into(self, z: Family, a: int) -> tuple[set[int], int]:
+        """The beliefs of ``z`` over ``a``'s moves, and their union.
+
+        Not reduced: a smaller belief only adds a smaller predecessor.
+        """
+        w = {m for b in self.game.agent_moves[a] for m in z[b]}
+        told = 0
+        for m in w:
+            told |= m
+        return w, told
+
+    def pre_at(self, a: int, w: Iterable[int], told: int) -> set[int]:
+        """The largest beliefs at ``a`` whose every observation is covered.
+
+        "Not seen" by one of ``w``, a sighting by ``told`` (module docstring).
+        """
+        v = self.visible[a]
+        return {self.pre_all((m & ~v) | (told & v)) for m in w}
+
+
+@dataclass
+class Layer:
+    """One step ``r`` of a guarantee's least fixpoint.
+
+    ``Y^r``, its ``X^r_i`` and ``CPre(Y^{r-1})`` (the beliefs that move closer).
+    """
+
+    y: Family
+    xs: tuple[Family, ...]
+    closer: Family
+
+
+@dataclass
+class Solution:
+    """The GR(1) fixpoint on families.
+
+    The winning family ``z``; per guarantee its ``goal`` (the guarantee with a move
+    into ``z``) and its least fixpoint's ``layers``.
+    """
+
+    z: Family
+    goals: list[Family]
+    layers: list[list[Layer]]
+    realizable: bool
+
+
+class AntichainSolver:
+    """GR(1) (Section V) on downward-closed families of beliefs (module docstring)."""
+
+    def __init__(self, game: SurveillanceGame, spec: Spec, check: Callable[[], None]) -> None:
+        self.game, self.spec = game, spec
+        self.ops = BeliefFamilies(game, check)
+        self.guarantees: list[Atom | None] = list(spec.buchi) or [None]
+        allowance = safety_allowance(game, spec)
+        self.allowance = None if allowance is None else [int(x) for x in allowance]
+
+    def safe_at(self, a: int, beliefs: tuple[int, ...]) -> tuple[int, ...]:
+        """The beliefs among ``beliefs`` at ``a`` where every safety guarantee holds."""
+        if self.allowance is None:
+            return beliefs
+        k = self.allowance[a]
+        return () if k < 0 else maximal(s for m in beliefs for s in self.ops.within(k, a, m))
+
+    def cpre(self, z: Family, changed: Iterable[int] | None = None, old: Family = ()) -> Family:
+        """The safe controllable predecessor of ``z``.
+
+        At every location, or only at those whose moves reach a ``changed`` one (the
+        others kept from ``old``).
+        """
+        ops, n = self.ops, self.game.n_agent
+        if changed is None:
+            redo: Iterable[int] = range(n)
+            out: list[Beliefs] = [()] * n
+        else:
+            redo = set().union(*(ops.movers[b] for b in changed))
+            out = list(old)
+        for a in redo:
+            ops.check()
+            w, told = ops.moved_into(z, a)
+            out[a] = self.safe_at(a, maximal(ops.pre_at(a, w, told)))
+        return self._checked(out)
+
+    def _checked(self, f: list[Beliefs]) -> Family:
+        self.ops.check()
+        if sum(map(len, f)) > MAX_ELEMENTS:
+            raise Unsuited(f"a family outgrew {MAX_ELEMENTS} maximal beliefs")
+        return tuple(f)
+
+    def solve(self) -> Solution:
+        """The GR(1) fixpoint (Section V), on families.
+
+        ``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``.
+        """
+        z = tuple(self.safe_at(a, x) for a, x in enumerate(self.ops.top()))
+        while True:
+            goals, layers = [], []
+            meet: Family | None = None
+            cz = self.cpre(z)
+            for atom in self.guarantees:
+                goal = cz if atom is None else self.ops.holding(atom, cz)
+                steps = self._least(goal)
+                goals.append(goal)
+                layers.append(steps)
+                meet = steps[-1].y if meet is None else _meet(meet, steps[-1].y)
+            assert meet is not None
+            log.info("antichains: Z has %d maximal beliefs, now %d", _size(z), _size(meet))
+            if meet == z:
+                break
+            z = meet
+        t0 = 1 << self.game.target_initial
+        realizable = covers(z[self.game.agent_initial], t0)
+        return Solution(z, goals, layers, realizable)
+
+    def _least(self, goal: Family) -> list[Layer]:
+        """``μY. ∨_i νX. goal ∨ CPre Y ∨ (¬a_i ∧ CPre X)``, step by step."""
+        y = self.ops.empty()
+        growing = GrowingPredecessor(self)
+        cy, start = y, goal
+        steps: list[Layer] = []
+        while True:
+            xs = tuple(self._greatest(start, label) for label in self.spec.assumptions) or (start,)
+            nxt = xs[0]
+            for x in xs[1:]:
+                nxt = _union(nxt, x)
+            steps.append(Layer(nxt, xs, cy))
+            if nxt == y:
+                return steps
+            changed = {a for a in range(self.game.n_agent) if nxt[a] != y[a]}
+            y = nxt
+            cy, grown = growing.update(y, changed)
+            start = tuple(merge(x, grown[a]) if a in grown else x for a, x in enumerate(start))
+
+    def _greatest(self, start: Family, label: str) -> Family:
+        """``νX. start ∨ (¬a ∧ CPre X)``: stay where assumption ``label`` fails, or start."""
+        x = self.ops.top()
+        cx = self.cpre(x)
+        while True:
+            nxt = _union(start, self.ops.avoiding(label, cx))
+            if nxt == x:
+                return x
+            changed = {a for a in range(self.game.n_agent) if nxt[a] != x[a]}
+            x = nxt
+            cx = self.cpre(x, changed, cx)
+
+
+class GrowingPredecessor:
+    """``CPre`` of a family that only gains beliefs (a least fixpoint's ``Y``).
+
+    Kept up to date: at a location only the beliefs new among its moves' are taken
+    back, unless the locations it can be told about grew (then all are).
+    """
+
+    def __init__(self, solver: AntichainSolver) -> None:
+        self.solver = solver
+        n = solver.game.n_agent
+        self.told = [0] * n
+        self.done: list[set[int]] = [set() for _ in range(n)]
+        self.out: list[tuple[int, ...]] = [()] * n
+
+    def update(self, z: Family, changed: Iterable[int]) -> tuple[Family, dict[int, Beliefs]]:
+        """``CPre(z)`` for ``z`` grown at ``changed``; and where it grew, by which beliefs."""
+        solver, ops = self.solver, self.solver.ops
+        grown: dict[int, Beliefs] = {}
+        base: Beliefs
+        for a in set().union(*(ops.movers[b] for b in changed)):
+            ops.check()
+            w, told = ops.moved_into(z, a)
+            if told != self.told[a]:
+                self.told[a], self.done[a], base = told, set(), ()
+            else:
+                w -= self.done[a]
+                base = self.out[a]
+            self.done[a] |= w
+            taken = solver.safe_at(a, maximal(ops.pre_at(a, w, told)))
+            fresh = [b for b in taken if not covers(base, b)]
+            if fresh:
+                self.out[a] = merge(base, fresh)
+                grown[a] = tuple(fresh)
+        return solver._checked(self.out), grown
+
+
+def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
+    """A finite-state controller from the fixpoint's layers (the GR(1) ranks, Section V).
+
+    Memory is the guarantee pursued. At ``(a, M, j)``: with ``M`` in guarantee ``j``'s
+    goal, move into ``Z`` and pursue ``j + 1``; else at ``M``'s least rank ``r``, move
+    into ``Y^{r-1}`` when possible, else stay in the first ``X^r_i`` holding ``M`` (where
+    assumption ``i`` fails). Each "not seen" belief is raised to a maximal belief of the
+    family moved into, so the nodes are the antichains' elements.
+    """
+    game, model = solver.game, solver.ops.model
+    index: dict[tuple[int, int, bool, int], int] = {}
+    agents: list[int] = []
+    beliefs: list[tuple[str, Any]] = []
+    memories: list[int] = []
+    nxt: list[dict[str, int]] = []
+    todo: deque[tuple[int, int, bool, int]] = deque()
+
+    def node(key: tuple[int, int, bool, int]) -> int:
+        if key not in index:
+            index[key] = len(agents)
+            a, belief, known, j = key
+            agents.append(a)
+            beliefs.append(("at", belief.bit_length() - 1) if known else ("blocks", _cells(belief)))
+            memories.append(j)
+            nxt.append({})
+            todo.append(key)
+        return index[key]
+
+    initial = node((game.agent_initial, 1 << game.target_initial, True, 0))
+    while todo:
+        key = todo.popleft()
+        a, belief, _, j = key
+        into, j_next = _aim(solution, solver, a, belief, j)
+        row = nxt[index[key]]
+        for obs, after in model.observations(a, belief):
+            move = next(b for b in game.agent_moves[a] if covers(into[b], after))
+            if obs == UNSEEN:
+                raised = next(m for m in into[move] if not after & ~m)
+                row[observation_key(obs)] = node((move, raised, False, j_next))
+            else:
+                row[observation_key(obs)] = node((move, after, True, j_next))
+    return Strategy(
+        spec=solver.spec.text,
+        game=game,
+        partition=Partition.singletons(game.n_target),
+        initial=initial,
+        agents=agents,
+        beliefs=beliefs,
+        memories=memories,
+        next=nxt,
+    )
+
+
+def _cells(belief: int) -> tuple[int, ...]:
+    return tuple(t for t in range(belief.bit_length()) if belief >> t & 1)
+
+
+def _aim(
+    solution: Solution, solver: AntichainSolver, a: int, belief: int, j: int
+) -> tuple[Family, int]:
+    """The family the agent moves into from ``(a, belief)`` pursuing guarantee ``j``.
+
+    And the guarantee it pursues next.
+    """
+    if covers(solution.goals[j][a], belief):
+        return solution.z, (j + 1) % len(solver.guarantees)
+    layers = solution.layers[j]
+    r = next(r for r, step in enumerate(layers) if covers(step.y[a], belief))
+    if covers(layers[r].closer[a], belief):
+        return layers[r - 1].y, j
+    return next(x for x in layers[r].xs if covers(x[a], belief)), j
+
+
+def solve_by_antichains(
+    game: SurveillanceGame,
+    spec: Spec,
+    check: Callable[[], None],
+    seconds: float | None = None,
+) -> tuple[Solution, Strategy | None]:
+    """Decide ``spec`` on the belief-set game by antichains; the strategy when realizable.
+
+    Raises :class:`Unsuited` when a family grows past :data:`MAX_ELEMENTS` maximal
+    beliefs or the solve takes more than ``seconds`` (the caller then solves the
+    explicit game), and whatever ``check`` raises.
+    """
+    if seconds is not None:
+        deadline, outer = time.perf_counter() + seconds, check
+
+        def check() -> None:
+            outer()
+            if time.perf_counter() > deadline:
+                raise Unsuited(f"no answer within its {seconds:.3g} s")
+
+    solver = AntichainSolver(game, spec, check)
+    solution = solver.solve()
+    if not solution.realizable:
+        return solution, None
+    return solution, strategy_from(solution, solver)

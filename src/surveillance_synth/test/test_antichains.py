@@ -1,0 +1,117 @@
+"""The belief-set game solved on antichains (solve/antichains.py) against the explicit one.
+
+Every answer of the antichain engine is compared with the explicit game's (the CEGAR
+loop without it) on seeded random grids and graphs, and every strategy it writes is
+checked by the independent ``verify``. The paper's 5x5 game gives its known answers.
+The engine steps aside where it should (an unsuited spec, an unrealizable one) and
+stops inside its phase on a time limit.
+"""
+
+from __future__ import annotations
+
+import random
+
+import pytest
+
+from surveillance_synth.check.verify import verify_counterexample, verify_strategy
+from surveillance_synth.model.game import load_game
+from surveillance_synth.model.spec import parse_spec
+from surveillance_synth.refinement import loop
+from surveillance_synth.refinement.loop import RoundLimitError, synthesize
+from surveillance_synth.solve import antichains
+from surveillance_synth.solve.antichains import covers, maximal, merge, solve_by_antichains
+from synth_testlib import PAPER5X5, random_graph_game, random_grid_game, random_spec
+
+
+def test_maximal_and_merge_keep_exactly_the_maximal_sets() -> None:
+    rng = random.Random(7)
+    for _ in range(300):
+        sets = [rng.randrange(1, 64) for _ in range(rng.randint(0, 12))]
+        kept = maximal(sets)
+        assert set(kept) == {b for b in sets if not any(b != c and b & ~c == 0 for c in sets)}
+        more = [rng.randrange(1, 64) for _ in range(rng.randint(0, 6))]
+        assert merge(kept, more) == maximal([*sets, *more])
+        for b in range(1, 64):
+            assert covers(kept, b) == any(b & ~c == 0 for c in sets)
+
+
+@pytest.mark.parametrize("seed", range(240))
+def test_antichains_agree_with_the_explicit_game(seed: int) -> None:
+    """Same realizability as the explicit game; every strategy passes ``verify``."""
+    rng = random.Random(f"antichains-{seed}")
+    game = random_grid_game(rng, sides=(2, 5)) if seed % 2 else random_graph_game(rng)
+    spec = parse_spec(random_spec(rng))
+    explicit = synthesize(game, spec, antichains=False)
+    solution, strategy = solve_by_antichains(game, spec, lambda: None)
+    assert solution.realizable == explicit.realizable, (seed, spec.text)
+    assert (strategy is not None) == solution.realizable
+    if strategy is not None:
+        verdict = verify_strategy(game, strategy, spec)
+        assert verdict.ok, (seed, spec.text, verdict.message)
+        assert strategy.partition.to_lists() == [[t] for t in range(game.n_target)]
+
+
+@pytest.fixture
+def no_first_rounds(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The antichains at once: the first rounds (a second of refinement) stop at the start."""
+    monkeypatch.setattr(loop, "FIRST_ROUNDS_SECONDS", 0.0)
+
+
+def test_what_refinement_answers_at_once_stays_its_answer() -> None:
+    game, spec = load_game(PAPER5X5), parse_spec("GF p2")
+    result = synthesize(game, spec)
+    assert result.path in {"refinement", "exact"} and result.realizable
+    assert result.iterations > 0 and len(result.partition) < game.n_target
+
+
+@pytest.mark.parametrize(("text", "realizable"), [("GF p2", True), ("G p5 & GF p1", True)])
+@pytest.mark.usefixtures("no_first_rounds")
+def test_the_paper_game_by_antichains(text: str, realizable: bool) -> None:
+    game, spec = load_game(PAPER5X5), parse_spec(text)
+    result = synthesize(game, spec)
+    assert result.path == "antichains"
+    assert result.realizable is realizable
+    assert result.strategy is not None
+    assert verify_strategy(game, result.strategy, spec).ok
+    assert result.to_json()["partition_size"] == game.n_target
+
+
+@pytest.mark.usefixtures("no_first_rounds")
+def test_an_unrealizable_spec_goes_on_to_the_target_counterexample() -> None:
+    """`GF p1 & G p2` on the paper's game: antichains say no, the rounds show why."""
+    game, spec = load_game(PAPER5X5), parse_spec("G p2 & GF p1")
+    solution, strategy = solve_by_antichains(game, spec, lambda: None)
+    assert not solution.realizable and strategy is None
+    result = synthesize(game, spec)
+    assert not result.realizable and result.path != "antichains"
+    assert result.counterexample is not None
+    assert verify_counterexample(game, spec, result.counterexample).ok
+
+
+@pytest.mark.usefixtures("no_first_rounds")
+def test_an_unsuited_instance_is_solved_by_the_explicit_games(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Too many maximal beliefs: the engine steps aside and the rounds answer."""
+    game, spec = load_game(PAPER5X5), parse_spec("GF p2")
+    monkeypatch.setattr(antichains, "MAX_ELEMENTS", 2)
+    with pytest.raises(antichains.Unsuited):
+        solve_by_antichains(game, spec, lambda: None)
+    result = synthesize(game, spec)
+    assert result.realizable and result.path != "antichains"
+    assert result.strategy is not None and verify_strategy(game, result.strategy, spec).ok
+
+
+def test_the_engine_steps_aside_after_its_share_of_the_time() -> None:
+    game, spec = load_game(PAPER5X5), parse_spec("GF p1")
+    with pytest.raises(antichains.Unsuited, match="no answer within its 0 s"):
+        solve_by_antichains(game, spec, lambda: None, seconds=0.0)
+
+
+def test_a_time_limit_stops_the_engine_inside_its_phase() -> None:
+    game, spec = load_game(PAPER5X5), parse_spec("GF p1")
+    with pytest.raises(RoundLimitError) as stopped:
+        synthesize(game, spec, time_limit=0.0)
+    assert "antichains" in str(stopped.value)
+    assert stopped.value.stats["realizable"] is None
+    assert stopped.value.stats["path"] == "antichains"
