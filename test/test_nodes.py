@@ -250,7 +250,7 @@ def test_the_synthesis_node_solves_a_region_of_a_world(
 
 
 def _open_world(path: Path, side: int = 40) -> Path:
-    """An open map whose `GF p1` takes the refinement many seconds (a long solve)."""
+    """An open map whose `GF p1` takes refinement and antichains many seconds (a long solve)."""
     rows = ["A" + "." * (side - 1)] + ["." * side] * (side - 2) + ["." * (side - 1) + "T"]
     path.write_text(
         "format: surveillance-world/1\nmap: |\n"
@@ -279,9 +279,10 @@ def test_a_signal_stops_the_synthesis_node_inside_the_solve(
         ],
     )  # fmt: skip
     deadline = time.monotonic() + 60
-    while "round 1:" not in node.output() and node.alive and time.monotonic() < deadline:
+    under_way = "antichains: solving"  # after the first second of rounds: inside the solve
+    while under_way not in node.output() and node.alive and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert "round 1:" in node.output() and node.alive, node.output()
+    assert under_way in node.output() and node.alive, node.output()
     node.popen.send_signal(sig)
     try:
         code = node.popen.wait(timeout=5)  # "within a second", with room for a loaded CI
