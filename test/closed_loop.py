@@ -11,7 +11,7 @@ from typing import Any
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import topics
-from surveillance_sim.harness.observer import RunObserver
+from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.formats.world_file import World, load_world
 from surveillance_synth.model.spec import parse_spec
@@ -141,3 +141,19 @@ def run_closed_loop(
         if proc.alive:
             stop_cleanly(proc)
     return obs
+
+
+def wait_hearing(
+    watch: RecorderWatch, probe: TopicProbe, names: list[str], procs: list[NodeProcess]
+) -> None:
+    """Wait until the named recorders have discovered the executor's publishers.
+
+    (A recorder that has not discovered a publisher yet misses its first messages; on
+    a loaded machine discovery of a new process can take seconds.)
+    """
+    probe.wait_for(
+        lambda: watch.hears(names, EXECUTOR_TOPICS),
+        60.0,
+        what=f"{names} to discover the executor",
+        watch=procs,
+    )

@@ -33,7 +33,14 @@ from bag_readers import (
     read_mcap,
     topic_metadata,
 )
-from closed_loop import Synthesized, run_closed_loop, sim_args, start_executor, synthesize_to
+from closed_loop import (
+    Synthesized,
+    run_closed_loop,
+    sim_args,
+    start_executor,
+    synthesize_to,
+    wait_hearing,
+)
 from PIL import Image
 
 from ros_harness import (
@@ -48,7 +55,7 @@ from ros_harness import (
 )
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.grid import GridGeometry
-from surveillance_sim.harness.observer import EXECUTOR_TOPICS, RecorderWatch, RunObserver
+from surveillance_sim.harness.observer import RecorderWatch, RunObserver
 from surveillance_sim.recording.bag import BagWriter, make_qos
 from surveillance_sim.report import frames as report_frames
 from surveillance_sim.report import palette as report_palette
@@ -100,22 +107,6 @@ def recorder(
             *extra,
         ],
     )  # fmt: skip
-
-
-def wait_hearing(
-    watch: RecorderWatch, probe: TopicProbe, names: list[str], procs: list[NodeProcess]
-) -> None:
-    """Wait until the named recorders have discovered the executor's publishers.
-
-    (A recorder that has not discovered a publisher yet misses its first messages; on
-    a loaded machine discovery of a new process can take seconds.)
-    """
-    probe.wait_for(
-        lambda: watch.hears(names, EXECUTOR_TOPICS),
-        60.0,
-        what=f"{names} to discover the executor",
-        watch=procs,
-    )
 
 
 def wait_recording(

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 from bag_readers import read_mcap
-from closed_loop import example_map, run_closed_loop
+from closed_loop import example_map, run_closed_loop, wait_hearing
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from PIL import Image
@@ -104,6 +104,7 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
         seed=5,
         wait_subscribers=2,  # the probe's observer and the recorder
         wait_nodes=["recorder_node"],
+        before_sim=lambda procs: wait_hearing(watch, probe, ["recorder_node"], [recorder, *procs]),
     )
     probe.spin_for(0.5)
     stop_cleanly(recorder)
