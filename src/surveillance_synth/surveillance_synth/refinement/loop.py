@@ -196,17 +196,10 @@ def synthesize(
     analyses the target's counterexample: concretizable, it is the answer; spurious, it
     refines Q. The exact belief-set game races the rounds (:mod:`.exact_race`, from
     ``exact_budget`` belief states; None: no race); ``Result.path`` says which answered.
-    ``time_limit`` (seconds), ``max_states`` (belief states of any one game) and
-    ``max_memory`` (bytes of the process's peak resident memory) are checked inside every
-    phase; running out raises :class:`RoundLimitError`, whose
-    ``stats`` hold the figures so far. ``observer`` sees the run's :class:`Status`;
-    ``started`` (a ``time.perf_counter()`` reading) is when the time limit began to
-    run, by default now. With ``antichains`` and no ``partition`` given, a spec with a
-    ``GF pK`` guarantee that the rounds do not answer within a second is solved on
-    downward-closed families of beliefs (:mod:`..solve.antichains`): its strategy is the
-    answer (``path: antichains``); an unrealizable answer or an unsuited instance (too
-    many maximal beliefs, or no answer within half the time left, 60 s without a limit)
-    goes on to the rounds, which find the target's counterexample.
+    ``time_limit`` (s), ``max_states`` (of any one game), ``max_memory`` (peak bytes) are
+    checked in every phase: :class:`RoundLimitError`, its ``stats`` the figures so far.
+    ``observer`` sees the :class:`Status`; ``started``: the limit's start (default now).
+    ``antichains``: see :func:`_antichains_after_first_rounds` (``path: antichains``).
     """
     spec.check_labels(game)
     if antichains and partition is None and any(atom.k is not None for atom in spec.buchi):
@@ -277,6 +270,9 @@ def _antichains_after_first_rounds(
     started: float | None,
 ) -> Result:
     """Rounds for :data:`FIRST_ROUNDS_SECONDS`, then antichains, then the rounds again.
+
+    The antichains (:mod:`..solve.antichains`) have half the time left (60 s without a
+    limit) and at most 200 000 maximal beliefs; their strategy is the answer.
 
     The first rounds answer what refinement answers at once (the paper's examples, most
     small maps); the antichains what it would take long over (``GF pK`` forces partitions
