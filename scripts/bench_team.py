@@ -10,6 +10,9 @@
    size: one drone's ``kstar`` on the whole map (the path before regions), and
    ``regions --count N --kstar`` for N in ``--counts`` (each region's least K proved, the
    team's composed bound), every run with the same ``--time-limit`` per check/region.
+
+With ``--baseline REV`` every command also runs on revision REV (its command line from a
+git worktree, on the same world and game files, in the same run): the "previous" columns.
 """
 
 from __future__ import annotations
@@ -32,8 +35,16 @@ WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
 TEAM_WORLDS = ("team_ring.yaml", "team_pillars.yaml", "team_rooms.yaml")
 
 
-def cli(*args: str | Path, timeout: float = 3600) -> tuple[int, str, float]:
-    """Run ``python -m surveillance_synth ARGS``: exit status, stdout, wall seconds."""
+def cli(
+    *args: str | Path, timeout: float = 3600, tree: Path | None = None
+) -> tuple[int, str, float]:
+    """Run ``python -m surveillance_synth ARGS`` (of the worktree ``tree`` if given).
+
+    Returns the exit status, stdout and wall seconds.
+    """
+    env = dict(os.environ)
+    if tree is not None:
+        env["PYTHONPATH"] = str(tree / "src" / "surveillance_synth")
     t0 = time.perf_counter()
     proc = subprocess.run(
         [sys.executable, "-m", "surveillance_synth", *map(str, args)],
@@ -41,18 +52,24 @@ def cli(*args: str | Path, timeout: float = 3600) -> tuple[int, str, float]:
         text=True,
         timeout=timeout,
         check=False,
-        env=os.environ,
+        env=env,
     )
     if proc.returncode not in (0, 3):
         sys.stderr.write(proc.stderr)
     return proc.returncode, proc.stdout, time.perf_counter() - t0
 
 
-def team_rows(tmp: Path) -> list[str]:
-    """One row per team world and side: answer, seconds, verify's verdict."""
+def _ratio(previous: float | None, ours: float) -> str:
+    """Previous seconds over ours (blank without a previous run)."""
+    return f"{previous / ours:.1f}x" if previous is not None and ours > 0 else ""
+
+
+def team_rows(tmp: Path, base: Path | None) -> list[str]:
+    """One row per team world and side: answer, seconds, verify's verdict (and previous)."""
     rows = [
-        "| world | spec | drones | agent locations | answer | solve s | verify |",
-        "|---|---|---|---|---|---|---|",
+        "| world | spec | drones | agent locations | answer | solve s | verify "
+        "| previous answer | previous s | ratio |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for name in TEAM_WORLDS:
         world = WORLDS / name
@@ -77,55 +94,89 @@ def team_rows(tmp: Path) -> list[str]:
             status, _, _ = cli("verify", game, proof, "--spec", spec)
             what = "strategy" if answer["realizable"] else "counterexample"
             checked = f"{what} {'verified' if status == 0 else 'NOT verified'}"
+            before, before_s = "", None
+            if base is not None:
+                _, out, _ = cli("solve", game, "--spec", spec, "--json", tree=base)
+                old = json.loads(out)
+                before = "realizable" if old["realizable"] else "unrealizable"
+                before_s = float(old["seconds"])
             rows.append(
                 f"| {name} | `{spec}` | {'d1' if drones else 'd1, d2'} | {n_agent} | "
                 f"{'realizable' if answer['realizable'] else 'unrealizable'} | "
-                f"{answer['seconds']:.3f} | {checked} |"
+                f"{answer['seconds']:.3f} | {checked} | {before} | "
+                f"{'' if before_s is None else f'{before_s:.3f}'} | "
+                f"{_ratio(before_s, answer['seconds'])} |"
             )
     return rows
 
 
-def map_rows(label: str, world: Path, time_limit: float, counts: list[int]) -> list[str]:
-    """One drone's kstar on the whole map, then each count of regions' kstar and the bound."""
-    rows = []
-    status, out, wall = cli("kstar", world, "--json", "--time-limit", f"{time_limit:g}")
+def _kstar(world: Path, time_limit: float, tree: Path | None) -> tuple[str, str, float]:
+    """One drone's ``kstar`` on the whole map: K* (or its bracket), proofs, wall seconds."""
+    status, out, wall = cli("kstar", world, "--json", "--time-limit", f"{time_limit:g}", tree=tree)
     one = json.loads(out)
     k = one["k_star"] if one["k_star"] is not None else f"[{one['k_lower']}, {one['k_upper']}]"
-    rows.append(
-        f"| {label} | 1 (whole map) | {k} | {k} | {wall:.1f} | "
-        f"{'proved' if one['proved'] else 'NOT proved'}{'' if status == 0 else ', limit'} |"
+    proofs = f"{'proved' if one['proved'] else 'NOT proved'}{'' if status == 0 else ', limit'}"
+    return str(k), proofs, wall
+
+
+def _regions(
+    world: Path, count: int, time_limit: float, tree: Path | None
+) -> tuple[str, str, str, float] | None:
+    """``regions --count N --kstar``: each region's K, the bound, proofs, wall seconds.
+
+    None when the command refuses the count (more regions than the map makes).
+    """
+    status, out, wall = cli(
+        "regions",
+        world,
+        "--count",
+        str(count),
+        "--kstar",
+        "--json",
+        "--time-limit",
+        f"{time_limit:g}",
+        tree=tree,
     )
+    if status == 2:
+        return None
+    answer: dict[str, Any] = json.loads(out)
+    ks = []
+    for r in answer["regions"]:
+        k_r = r["k_star"] if r["k_star"] is not None else f"[{r['k_lower']}, {r['k_upper'] or '?'}]"
+        ks.append(f"{r['region']}: {r['cells']} cells, K {k_r}, {r['seconds']:.1f} s")
+    bound = answer["team_bound"] if answer["team_bound"] is not None else "none"
+    proved = all(r["proved"] for r in answer["regions"])
+    proofs = f"{'proved' if proved else 'NOT proved'}{'' if status == 0 else ', limit'}"
+    return "; ".join(ks), str(bound), proofs, wall
+
+
+def map_rows(
+    label: str, world: Path, time_limit: float, counts: list[int], base: Path | None
+) -> list[str]:
+    """One drone's kstar on the whole map, then each count of regions' kstar and the bound."""
+    k, proofs, wall = _kstar(world, time_limit, None)
+    previous = ""
+    if base is not None:
+        k0, _, wall0 = _kstar(world, time_limit, base)
+        previous = f"{k0} | {wall0:.1f} | {_ratio(wall0, wall)}"
+    rows = [
+        f"| {label} | 1 (whole map) | {k} | {k} | {wall:.1f} | {proofs} | {previous or '| |'} |"
+    ]
     for count in counts:
-        status, out, wall = cli(
-            "regions",
-            world,
-            "--count",
-            str(count),
-            "--kstar",
-            "--json",
-            "--time-limit",
-            f"{time_limit:g}",
-        )
-        if status == 2:  # refused (more regions than the map makes): say so, go on
+        ours = _regions(world, count, time_limit, None)
+        previous = "| |"
+        if base is not None:
+            old = _regions(world, count, time_limit, base)
+            previous = "refused | |" if old is None else f"{old[1]} | {old[3]:.1f} | "
+            if old is not None and ours is not None:
+                previous += _ratio(old[3], ours[3])
+        if ours is None:
             rows.append(
-                f"| {label} | {count} | refused: fewer connected regions | | {wall:.1f} | |"
+                f"| {label} | {count} | refused: fewer connected regions | | | | {previous} |"
             )
             continue
-        answer: dict[str, Any] = json.loads(out)
-        ks = []
-        for r in answer["regions"]:
-            k_r = (
-                r["k_star"]
-                if r["k_star"] is not None
-                else f"[{r['k_lower']}, {r['k_upper'] or '?'}]"
-            )
-            ks.append(f"{r['region']}: {r['cells']} cells, K {k_r}, {r['seconds']:.1f} s")
-        bound = answer["team_bound"] if answer["team_bound"] is not None else "none"
-        proved = all(r["proved"] for r in answer["regions"])
-        rows.append(
-            f"| {label} | {count} | {'; '.join(ks)} | {bound} | {wall:.1f} | "
-            f"{'proved' if proved else 'NOT proved'}{'' if status == 0 else ', limit'} |"
-        )
+        ks, bound, proofs, wall = ours
+        rows.append(f"| {label} | {count} | {ks} | {bound} | {wall:.1f} | {proofs} | {previous} |")
     return rows
 
 
@@ -138,6 +189,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--cells", default="1.0,0.5", help="cell sizes for --map, in metres")
     parser.add_argument("--counts", default="2,3,4", help="numbers of regions, comma-separated")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "team.md")
+    parser.add_argument("--baseline", help="revision of the 'previous' columns (a worktree)")
     args = parser.parse_args(argv)
     counts = [int(c) for c in args.counts.split(",")]
     lines = [
@@ -151,34 +203,58 @@ def main(argv: list[str] | None = None) -> int:
         "",
     ]
     with tempfile.TemporaryDirectory() as tmp:
-        lines += team_rows(Path(tmp))
-        lines += [
-            "",
-            "## One drone on the whole map against one drone a region",
-            "",
-            f"`kstar` of `G p{{K}}` on the whole map, and `regions --count N --kstar` (each "
-            f"region's least K proved, regions in parallel processes): {args.time_limit:g} s "
-            "for all of kstar's checks, and as much for each region. The team's bound is "
-            "the regions' K summed minus N - 1 (README, Teams and regions); s is wall "
-            "time with the processes' start.",
-            "",
-            "| map | drones | each region's K | team bound | s | proofs |",
-            "|---|---|---|---|---|---|",
-        ]
-        flat, overlay = write_example(Path(tmp))
-        maps = [("flat 0.5 m", flat, overlay, 0.5), ("flat 1 m", flat, overlay, 1.0)]
-        if args.map is not None and args.overlay is not None:
-            for cell in args.cells.split(","):
-                maps.append((f"{args.map.stem} {cell} m", args.map, args.overlay, float(cell)))
-        for label, map_yaml, over, cell in maps:
-            world = Path(tmp) / f"{label.replace(' ', '_')}.yaml"
-            cli("import-map", map_yaml, "--overlay", over, "--cell", f"{cell:g}", "-o", world)
-            lines += map_rows(label, world, args.time_limit, counts)
-            print("\n".join(lines[-4:]), flush=True)
+        base = None
+        if args.baseline:
+            base = Path(tmp) / "baseline"
+            subprocess.run(
+                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
+                check=True,
+                capture_output=True,
+            )
+        try:
+            lines += _tables(Path(tmp), args, counts, base)
+        finally:
+            if base is not None:
+                subprocess.run(
+                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
+                    check=False,
+                    capture_output=True,
+                )
     text = "\n".join(lines) + "\n"
     args.out.write_text(text)
     sys.stdout.write(text)
     return 0
+
+
+def _tables(tmp: Path, args: argparse.Namespace, counts: list[int], base: Path | None) -> list[str]:
+    """Both sections' tables, every command run as ours and (with ``base``) as before."""
+    lines = team_rows(tmp, base)
+    lines += [
+        "",
+        "## One drone on the whole map against one drone a region",
+        "",
+        f"`kstar` of `G p{{K}}` on the whole map, and `regions --count N --kstar` (each "
+        f"region's least K proved, regions in parallel processes): {args.time_limit:g} s "
+        "for all of kstar's checks, and as much for each region. The team's bound is "
+        "the regions' K summed minus N - 1 (README, Teams and regions); s is wall "
+        'time with the processes\' start; "previous" is the same command of the '
+        "baseline revision (its bound and wall time; ratio: its time over ours).",
+        "",
+        "| map | drones | each region's K | team bound | s | proofs "
+        "| previous bound | previous s | ratio |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    flat, overlay = write_example(tmp)
+    maps = [("flat 0.5 m", flat, overlay, 0.5), ("flat 1 m", flat, overlay, 1.0)]
+    if args.map is not None and args.overlay is not None:
+        for cell in args.cells.split(","):
+            maps.append((f"{args.map.stem} {cell} m", args.map, args.overlay, float(cell)))
+    for label, map_yaml, over, cell in maps:
+        world = tmp / f"{label.replace(' ', '_')}.yaml"
+        cli("import-map", map_yaml, "--overlay", over, "--cell", f"{cell:g}", "-o", world)
+        lines += map_rows(label, world, args.time_limit, counts, base)
+        print("\n".join(lines[-4:]), flush=True)
+    return lines
 
 
 if __name__ == "__main__":
