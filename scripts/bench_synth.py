@@ -15,6 +15,8 @@ Every instance runs in its own process (so peak memory is its own). Sections:
 3. Exact belief-set games (partition of singletons) of the 10x10 city maps: the
    compiled explorer and solver against the plain reference builder on the same game.
 4. Line of sight (``export``) and a time limit inside a round.
+5. ``depot`` (with ``--map`` and ``--overlay``, a Nav2 map such as nav2_bringup's depot):
+   the whole-process ``solve`` and ``kstar`` runs issue 20 measured on it, at 1 m and 0.5 m.
 
 "today" columns run the same instance on the revision ``--baseline`` (the last one
 before this benchmark's engines) from a git worktree, in the same run; ratios are
@@ -228,6 +230,50 @@ def child(args: list[str], timeout: float) -> dict[str, Any]:
     return result
 
 
+# Run the package's command line and print the process's peak RSS (MB) to stderr at exit.
+_LAUNCH = (
+    "import atexit, resource, runpy, sys; "
+    "atexit.register(lambda: sys.stderr.write("
+    "'peak_mb %.0f\\n' % (resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024))); "
+    "sys.argv[0] = 'surveillance_synth'; "
+    "runpy.run_module('surveillance_synth', run_name='__main__')"
+)
+
+
+def cli_run(
+    args: list[str], timeout: float, pythonpath: Path | None = None
+) -> tuple[float | None, dict[str, Any] | None, float | None]:
+    """Wall seconds (None: killed), the JSON answer (None: none) and peak MB of one command.
+
+    ``pythonpath``: the ``src/surveillance_synth`` of another revision (else this one's).
+    """
+    env = None
+    if pythonpath is not None:
+        env = {"PYTHONPATH": str(pythonpath), "PATH": "/usr/bin"}
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(
+            [sys.executable, "-c", _LAUNCH, *args],
+            capture_output=True,
+            text=True,
+            timeout=timeout,
+            check=False,
+            env=env,
+        )
+    except subprocess.TimeoutExpired:
+        return None, None, None
+    wall = time.perf_counter() - t0
+    peak = next(
+        (float(x.split()[1]) for x in proc.stderr.splitlines() if x.startswith("peak_mb ")), None
+    )
+    try:
+        answer: dict[str, Any] = json.loads(proc.stdout.strip().splitlines()[-1])
+    except (IndexError, json.JSONDecodeError):
+        said = [x for x in proc.stderr.splitlines() if x and not x.startswith("peak_mb ")]
+        answer = {"error": said[-1][-80:] if said else f"exit {proc.returncode}"}
+    return wall, answer, peak
+
+
 class Baseline:
     """The command line of revision ``rev``, from a worktree, timed on the same inputs."""
 
@@ -351,6 +397,8 @@ def main() -> int:
         help="run the baseline on every instance of the series (default: seed 0, sides <= 12)",
     )
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "synth.md")
+    parser.add_argument("--map", type=Path, help="the depot section's Nav2 map YAML")
+    parser.add_argument("--overlay", type=Path, help="the depot section's overlay")
     parser.add_argument("--one", help=argparse.SUPPRESS)
     parser.add_argument("--exact", help=argparse.SUPPRESS)
     parser.add_argument("--engine", help=argparse.SUPPRESS)
@@ -508,9 +556,81 @@ def main() -> int:
                         f"`solve` open 50x50 `GF p1 --time-limit {tl:g}` (exit {proc.returncode})"
                     )
                     emit(f"| {what} | <= {1.1 * tl:g} s | {ours_s:.2f} | {today} | |")
+            if "depot" in sections and args.map is not None and args.overlay is not None:
+                emit("")
+                emit(f"## {args.map.stem}: issue 20's one-drone runs (whole process, wall clock)")
+                emit("")
+                for row in depot_section(base, args.map, args.overlay, Path(scratch)):
+                    emit(row)
         finally:
             base.close()
     return 0
+
+
+DEPOT_RUNS = (
+    (1.0, ["solve", "--spec", "G p10"], 120),
+    (1.0, ["solve", "--spec", "G p50"], 120),
+    (1.0, ["solve", "--spec", "G p100"], 120),
+    (1.0, ["solve", "--spec", "G p100 & GF goal"], 120),
+    (0.5, ["solve", "--spec", "G p10"], 120),
+    (1.0, ["kstar", "--spec-form", "G p{K}"], 300),
+)
+
+
+def _answer(kind: str, wall: float | None, answer: dict[str, Any] | None) -> str:
+    """One command's answer in words: realizable or not, K* or its bracket, or how it ended."""
+    if wall is None:
+        return "killed"
+    if answer is None or "error" in answer:
+        return f"error: {(answer or {}).get('error', '')}".replace("|", "/")
+    if kind == "kstar":
+        if answer.get("k_star") is not None:
+            return f"K* = {answer['k_star']}"
+        low, high = answer.get("k_lower"), answer.get("k_upper")
+        return "no bounds" if low is None and high is None else f"K* in [{low}, {high}]"
+    if answer.get("realizable") is None:
+        return f"no answer: {answer.get('limit', '')}".rstrip(": ")
+    return "realizable" if answer["realizable"] else "unrealizable"
+
+
+def depot_section(base: Baseline, map_yaml: Path, overlay: Path, scratch: Path) -> list[str]:
+    """Issue 20's one-drone runs on a Nav2 map, whole process, ours and the baseline's."""
+    rows = [
+        "| cell | command | ours | s | peak MB | today | today s | today peak MB | ratio |",
+        "|---|---|---|---|---|---|---|---|---|",
+    ]
+    for cell, command, limit in DEPOT_RUNS:
+        world, game = scratch / f"depot{cell:g}.yaml", scratch / f"depot{cell:g}.json"
+        if not game.exists():  # both revisions read the same surveillance-game/1 file
+            subprocess.run(
+                [sys.executable, "-m", "surveillance_synth", "import-map", str(map_yaml),
+                 "--overlay", str(overlay), "--cell", f"{cell:g}", "-o", str(world)],
+                check=True, capture_output=True,
+            )  # fmt: skip
+            with game.open("w") as out:
+                subprocess.run(
+                    [sys.executable, "-m", "surveillance_synth", "export", str(world)],
+                    check=True, stdout=out,
+                )  # fmt: skip
+        args = [command[0], str(game), *command[1:], "--json", "--time-limit", f"{limit:g}"]
+        ours = cli_run(args, 2 * limit + 60)
+        today = cli_run(args, 2 * limit + 60, base.tree / "src" / "surveillance_synth")
+        cells = []
+        for wall, answer, peak in (ours, today):
+            cells += [
+                _answer(command[0], wall, answer),
+                "" if wall is None else f"{wall:.1f}",
+                "" if peak is None else f"{peak:.0f}",
+            ]
+        # a ratio only between two runs that both answered, the same
+        answered = cells[0] in ("realizable", "unrealizable") or cells[0].startswith("K* = ")
+        ratio = _ratio(cells[4], ours[0]) if answered and cells[0] == cells[3] else ""
+        what = " ".join(
+            command[:1] + [f"`{x}`" if " " in x or "{" in x else x for x in command[1:]]
+        )
+        rows.append(f"| {cell:g} m | {what} | {' | '.join(cells)} | {ratio} |")
+        print(rows[-1], flush=True)
+    return rows
 
 
 def _world_yaml(grid: GridWorld) -> str:
