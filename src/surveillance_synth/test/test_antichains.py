@@ -10,16 +10,20 @@ stops inside its phase on a time limit.
 from __future__ import annotations
 
 import random
+import threading
 
 import pytest
 
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
 from surveillance_synth.model.game import load_game
 from surveillance_synth.model.spec import parse_spec
-from surveillance_synth.refinement import loop
+from surveillance_synth.refinement import antichain_race
+from surveillance_synth.refinement.budget import Status
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 from surveillance_synth.solve import antichains
 from surveillance_synth.solve.antichains import covers, maximal, merge, solve_by_antichains
+from surveillance_synth.solve.strategy import Strategy
 from synth_testlib import PAPER5X5, random_graph_game, random_grid_game, random_spec
 
 
@@ -42,19 +46,29 @@ def test_antichains_agree_with_the_explicit_game(seed: int) -> None:
     game = random_grid_game(rng, sides=(2, 5)) if seed % 2 else random_graph_game(rng)
     spec = parse_spec(random_spec(rng))
     explicit = synthesize(game, spec, antichains=False)
-    solution, strategy = solve_by_antichains(game, spec, lambda: None)
+    solution, proof = solve_by_antichains(game, spec, lambda: None)
     assert solution.realizable == explicit.realizable, (seed, spec.text)
-    assert (strategy is not None) == solution.realizable
-    if strategy is not None:
-        verdict = verify_strategy(game, strategy, spec)
+    if solution.realizable:
+        assert isinstance(proof, Strategy)
+        verdict = verify_strategy(game, proof, spec)
         assert verdict.ok, (seed, spec.text, verdict.message)
-        assert strategy.partition.to_lists() == [[t] for t in range(game.n_target)]
+        assert proof.partition.to_lists() == [[t] for t in range(game.n_target)]
+    elif spec.assumptions:
+        assert proof is None
+    else:  # the target's strategy read off the fixpoint's levels
+        assert isinstance(proof, ConcreteCounterexample)
+        verdict = verify_counterexample(game, spec, proof)
+        assert verdict.ok, (seed, spec.text, verdict.message)
 
 
 @pytest.fixture
-def no_first_rounds(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The antichains at once: the first rounds (a second of refinement) stop at the start."""
-    monkeypatch.setattr(loop, "FIRST_ROUNDS_SECONDS", 0.0)
+def antichains_first(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The antichains' turn after the first round, as long as they need.
+
+    Refinement's head start is 0 and a unit of its work buys the antichains a million.
+    """
+    monkeypatch.setattr(antichain_race, "HEAD_START", 0)
+    monkeypatch.setattr(antichain_race, "ANTICHAIN_RATE", 1e-6)
 
 
 def test_what_refinement_answers_at_once_stays_its_answer() -> None:
@@ -65,7 +79,7 @@ def test_what_refinement_answers_at_once_stays_its_answer() -> None:
 
 
 @pytest.mark.parametrize(("text", "realizable"), [("GF p2", True), ("G p5 & GF p1", True)])
-@pytest.mark.usefixtures("no_first_rounds")
+@pytest.mark.usefixtures("antichains_first")
 def test_the_paper_game_by_antichains(text: str, realizable: bool) -> None:
     game, spec = load_game(PAPER5X5), parse_spec(text)
     result = synthesize(game, spec)
@@ -76,19 +90,47 @@ def test_the_paper_game_by_antichains(text: str, realizable: bool) -> None:
     assert result.to_json()["partition_size"] == game.n_target
 
 
-@pytest.mark.usefixtures("no_first_rounds")
-def test_an_unrealizable_spec_goes_on_to_the_target_counterexample() -> None:
-    """`GF p1 & G p2` on the paper's game: antichains say no, the rounds show why."""
+@pytest.mark.usefixtures("antichains_first")
+def test_an_unrealizable_spec_gets_the_target_strategy_of_the_fixpoint() -> None:
+    """`G p2 & GF p1` on the paper's game: antichains say no and show why."""
     game, spec = load_game(PAPER5X5), parse_spec("G p2 & GF p1")
-    solution, strategy = solve_by_antichains(game, spec, lambda: None)
-    assert not solution.realizable and strategy is None
+    result = synthesize(game, spec)
+    assert not result.realizable and result.path == "antichains"
+    assert result.counterexample is not None
+    assert verify_counterexample(game, spec, result.counterexample).ok
+
+
+@pytest.mark.usefixtures("antichains_first")
+def test_with_assumptions_the_rounds_find_the_counterexample() -> None:
+    """Antichains read no counterexample of a spec with assumptions: the rounds do."""
+    game = load_game(PAPER5X5)
+    game.target_labels["near"] = game.all_targets  # the target is always near
+    spec = parse_spec("GF near -> G p2 & GF p1")
+    solution, proof = solve_by_antichains(game, spec, lambda: None)
+    assert not solution.realizable and proof is None
     result = synthesize(game, spec)
     assert not result.realizable and result.path != "antichains"
     assert result.counterexample is not None
     assert verify_counterexample(game, spec, result.counterexample).ok
 
 
-@pytest.mark.usefixtures("no_first_rounds")
+@pytest.mark.parametrize("seed", range(60))
+def test_counterexamples_of_liveness_are_verified(seed: int) -> None:
+    """Unrealizable ``GF`` specs without assumptions: the fixpoint's target strategy wins."""
+    rng = random.Random(f"liveness-{seed}")
+    game = random_grid_game(rng, sides=(3, 6)) if seed % 2 else random_graph_game(rng)
+    spec = parse_spec(rng.choice(["GF p1", "GF p2", "G p4 & GF p1", "GF p1 & G p3"]))
+    explicit = synthesize(game, spec, antichains=False)
+    solution, proof = solve_by_antichains(game, spec, lambda: None)
+    assert solution.realizable == explicit.realizable, (seed, spec.text)
+    if not solution.realizable:
+        assert isinstance(proof, ConcreteCounterexample)
+        verdict = verify_counterexample(game, spec, proof)
+        assert verdict.ok, (seed, spec.text, verdict.message)
+
+
+@pytest.mark.usefixtures("antichains_first")
+@pytest.mark.usefixtures("antichains_first")
 def test_an_unsuited_instance_is_solved_by_the_explicit_games(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
@@ -108,10 +150,37 @@ def test_the_engine_steps_aside_after_its_share_of_the_time() -> None:
         solve_by_antichains(game, spec, lambda: None, seconds=0.0)
 
 
+@pytest.mark.usefixtures("antichains_first")
 def test_a_time_limit_stops_the_engine_inside_its_phase() -> None:
+    """The limit is checked inside the antichains' turn, and the message says so."""
     game, spec = load_game(PAPER5X5), parse_spec("GF p1")
+
+    def time_flies_in_the_antichains(status: Status) -> None:
+        if status.path == "antichains":
+            status.started -= 3600.0  # as if the hour were spent there
+
     with pytest.raises(RoundLimitError) as stopped:
-        synthesize(game, spec, time_limit=0.0)
-    assert "antichains" in str(stopped.value)
+        synthesize(game, spec, time_limit=60.0, observer=time_flies_in_the_antichains)
+    assert "the belief-set game's antichains" in str(stopped.value)
     assert stopped.value.stats["realizable"] is None
-    assert stopped.value.stats["path"] == "antichains"
+
+
+@pytest.mark.usefixtures("antichains_first")
+def test_the_race_is_deterministic_and_leaves_no_thread() -> None:
+    """Turns are counted in work: the same input gives the same answer and strategy."""
+    game, spec = load_game(PAPER5X5), parse_spec("GF p1")
+    before = threading.active_count()
+    first, second = synthesize(game, spec), synthesize(game, spec)
+    assert first.path == second.path == "antichains"
+    assert first.strategy is not None and second.strategy is not None
+    assert first.strategy.to_json() == second.strategy.to_json()
+    assert threading.active_count() == before
+
+
+def test_when_the_rounds_answer_first_the_engine_stops() -> None:
+    """A quick refinement answer cancels the engine's thread, which unwinds."""
+    game, spec = load_game(PAPER5X5), parse_spec("GF p2")
+    before = threading.active_count()
+    result = synthesize(game, spec)
+    assert result.path == "refinement"
+    assert threading.active_count() == before

@@ -12,7 +12,6 @@ singletons is the exact belief-set game, so the loop terminates.
 from __future__ import annotations
 
 import logging
-import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
@@ -24,18 +23,13 @@ from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement import general
 from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
+from surveillance_synth.refinement.antichain_race import AntichainRace
 from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status, peak_memory
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.exact_race import ExactRace
 from surveillance_synth.refinement.general import Analysis
 from surveillance_synth.refinement.phase_timer import PhaseTimer
 from surveillance_synth.refinement.propagation import PropagationGraph
-from surveillance_synth.solve.antichains import (
-    SECONDS_WITHOUT_LIMIT,
-    TIME_SHARE,
-    Unsuited,
-    solve_by_antichains,
-)
 from surveillance_synth.solve.encoding import (
     SolvedGame,
     extract_strategy,
@@ -194,18 +188,14 @@ def synthesize(
 
     Each round builds α_Q(G), solves it, and either extracts the agent's strategy or
     analyses the target's counterexample: concretizable, it is the answer; spurious, it
-    refines Q. The exact belief-set game races the rounds (:mod:`.exact_race`, from
-    ``exact_budget`` belief states; None: no race); ``Result.path`` says which answered.
-    ``time_limit`` (s), ``max_states`` (of any one game), ``max_memory`` (peak bytes) are
-    checked in every phase: :class:`RoundLimitError`, its ``stats`` the figures so far.
-    ``observer`` sees the :class:`Status`; ``started``: the limit's start (default now).
-    ``antichains``: see :func:`_antichains_after_first_rounds` (``path: antichains``).
+    refines Q. The exact belief-set game (:mod:`.exact_race`, from ``exact_budget`` belief
+    states; None: not) and, with ``antichains`` and no ``partition``, the antichain engine
+    (:mod:`.antichain_race`, ``GF pK`` specs) race the rounds; ``Result.path`` says which
+    answered. ``time_limit`` (s), ``max_states`` (of any one game), ``max_memory`` (peak
+    bytes) are checked in every phase: :class:`RoundLimitError`, its ``stats`` the
+    figures so far. ``observer`` sees the :class:`Status`; ``started``: the limit's start.
     """
     spec.check_labels(game)
-    if antichains and partition is None and any(atom.k is not None for atom in spec.buchi):
-        limits = {"time_limit": time_limit, "max_states": max_states, "max_memory": max_memory}
-        rest = {"max_rounds": max_rounds, "exact_budget": exact_budget, "observer": observer}
-        return _antichains_after_first_rounds(game, spec, limits, rest, started)
     model = BeliefModel(game)
     q = partition if partition is not None else Partition.respecting_labels(game)
     status = Status() if started is None else Status(started=started)
@@ -213,13 +203,13 @@ def synthesize(
     timer = PhaseTimer()
     allowance = safety_allowance(game, spec)  # past a G guarantee nothing is explored
     race = ExactRace(game, exact_budget, max_states, meter, timer, allowance=allowance)
+    rival = AntichainRace(game, spec, meter, timer, enabled=antichains and partition is None)
     rounds: list[Round] = []
 
     def answer(realizable: bool, **proof: Any) -> Result:  # proof: strategy or counterexample
-        seconds, phases = meter.status.elapsed, timer.total
         return Result(
-            realizable, q, rounds, **proof, seconds=seconds, phases=phases, path=race.path,
-            peak_memory=peak_memory(),
+            realizable, q, rounds, **proof, seconds=meter.status.elapsed, phases=timer.total,
+            path=race.path, peak_memory=peak_memory(),
         )  # fmt: skip
 
     def stopped(message: str) -> RoundLimitError:
@@ -227,6 +217,8 @@ def synthesize(
 
     try:
         while True:
+            if found := _rival_turn(rival, race.work, timer, meter):
+                return found
             meter.enter("build", round=len(rounds) + 1, blocks=len(q))
             seconds = timer.new_round()
             with timer.phase("build"):
@@ -256,78 +248,34 @@ def synthesize(
             q = q_next
     except BudgetSpent as exc:
         raise stopped(str(exc)) from None
+    finally:
+        rival.cancel()
 
 
-#: Seconds the rounds have before the antichains are tried: quick answers stay the paper's.
-FIRST_ROUNDS_SECONDS = 1.0
+def _rival_turn(rival: AntichainRace, work: int, timer: PhaseTimer, meter: Budget) -> Result | None:
+    """The antichains' turn in the race; their answer when they have a proof.
 
-
-def _antichains_after_first_rounds(
-    game: SurveillanceGame,
-    spec: Spec,
-    limits: dict[str, Any],
-    rest: dict[str, Any],
-    started: float | None,
-) -> Result:
-    """Rounds for :data:`FIRST_ROUNDS_SECONDS`, then antichains, then the rounds again.
-
-    The antichains (:mod:`..solve.antichains`) have half the time left (60 s without a
-    limit) and at most 200 000 maximal beliefs; their strategy is the answer.
-
-    The first rounds answer what refinement answers at once (the paper's examples, most
-    small maps); the antichains what it would take long over (``GF pK`` forces partitions
-    towards singletons); the rounds after them find the counterexample of an unrealizable
-    spec, or answer an instance unsuited to antichains, in the time left.
+    A strategy or a counterexample, as one round over the partition of singletons whose
+    belief states are the winning family's maximal beliefs or the counterexample's nodes.
     """
-    started = time.perf_counter() if started is None else started
-    time_limit = limits["time_limit"]
-    if time_limit is None or time_limit > FIRST_ROUNDS_SECONDS:
-        try:
-            first = dict(limits, time_limit=FIRST_ROUNDS_SECONDS)
-            return synthesize(game, spec, **first, **rest, started=started, antichains=False)
-        except RoundLimitError:
-            if time.perf_counter() - started < FIRST_ROUNDS_SECONDS:
-                raise  # a limit of the caller's (rounds, states or memory)
-    meter = Budget(**limits, observer=rest["observer"], status=Status(started=started))
-    timer = PhaseTimer()
-    try:
-        found = _by_antichains(game, spec, meter, timer)
-    except BudgetSpent as exc:
-        q, race = Partition.singletons(game.n_target), ExactRace(game, None, None, meter, timer)
-        stats = dict(_limit_stats(str(exc), [], q, race, meter, timer), path="antichains")
-        raise RoundLimitError(str(exc), stats) from None
-    if found is not None:
-        return found
-    return synthesize(game, spec, **limits, **rest, started=started, antichains=False)
-
-
-def _by_antichains(
-    game: SurveillanceGame, spec: Spec, meter: Budget, timer: PhaseTimer
-) -> Result | None:
-    """The answer of :func:`solve_by_antichains` when it has a strategy (else None)."""
-    meter.enter("antichains", path="antichains")
-    log.info("antichains: solving %s on downward-closed families of beliefs", spec.text)
-    seconds = timer.new_round()
-    left = meter.remaining()
-    share = SECONDS_WITHOUT_LIMIT if left is None else TIME_SHARE * left
-    try:
-        with timer.phase("antichains", counted_as="solve"):
-            solution, strategy = solve_by_antichains(game, spec, meter.check, share)
-    except Unsuited as exc:
-        log.info("antichains: %s; solving the explicit games", exc)
-        meter.status.path = "refinement"
+    outcome = rival.turn(work)
+    if outcome is None:
         return None
-    meter.status.path = "refinement"
-    if strategy is None:
-        log.info("antichains: unrealizable; the rounds look for the target's counterexample")
+    solution, proof = outcome
+    if proof is None:
+        log.info("antichains: unrealizable; the rounds look for the counterexample")
         return None
-    q = strategy.partition
-    size = sum(len(x) for x in solution.z)
+    realizable = isinstance(proof, Strategy)
+    game = rival.game
+    q = Partition.singletons(game.n_target)
+    size = sum(len(x) for x in solution.z) if realizable else len(proof)
     rnd = Round(
-        partition=q, target_states=size, agent_states=0, edges=0, realizable=True, seconds=seconds
-    )
+        partition=q, target_states=size, agent_states=0, edges=0, realizable=realizable,
+        seconds={"antichains": timer.total.get("antichains", 0.0)},
+    )  # fmt: skip
+    found = {"strategy": proof} if isinstance(proof, Strategy) else {"counterexample": proof}
     return Result(
-        True, q, [rnd], strategy=strategy, seconds=meter.status.elapsed, phases=timer.total,
+        realizable, q, [rnd], **found, seconds=meter.status.elapsed, phases=timer.total,
         path="antichains", peak_memory=peak_memory(),
     )  # fmt: skip
 

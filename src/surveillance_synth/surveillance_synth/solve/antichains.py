@@ -24,6 +24,11 @@ A strategy is read off the fixpoint's layers with the classic GR(1) ranks. Its n
 carry maximal beliefs (a node's belief covers the true one: CONTRACT §4 asks no more),
 over the finest partition; they are few, since the antichains are.
 
+When the agent loses a spec without assumptions, the target's counterexample is read
+off the same fixpoint's iterations (:func:`counterexample_from`): at each state the
+target makes one observation, so the graph is what one target strategy reaches under
+every agent move, not the whole game.
+
 A spec whose ``p_K`` atoms meet large beliefs in too many ways (``G p10`` over a belief
 of fifty hidden locations has C(50, 10) maximal subsets) is not for this engine:
 :class:`Unsuited` says so, and the caller solves the explicit game instead.
@@ -35,7 +40,7 @@ import logging
 import time
 from collections import deque
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from itertools import combinations
 from math import comb
 from typing import Any
@@ -44,6 +49,7 @@ from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Atom, Spec
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.solve.encoding import safety_allowance
 from surveillance_synth.solve.strategy import Strategy
 
@@ -56,9 +62,12 @@ Family = tuple[Beliefs, ...]
 
 #: Maximal beliefs a family may hold in all before the engine gives up (:class:`Unsuited`).
 MAX_ELEMENTS = 200_000
-#: The share of the time left that the engine may take before it gives up (:class:`Unsuited`),
-#: and its seconds without a time limit: the explicit games get the rest.
-TIME_SHARE, SECONDS_WITHOUT_LIMIT = 0.5, 60.0
+#: Nodes :func:`counterexample_from` may reach before the engine gives up (:class:`Unsuited`).
+MAX_COUNTEREXAMPLE_NODES = 200_000
+#: The engine's work (:attr:`BeliefFamilies.work`) is counted in ``pre∀`` evaluations; a
+#: node of the counterexample counts this many (measured: about 70 000 ``pre∀`` a second
+#: against 5 000 counterexample nodes).
+COUNTEREXAMPLE_NODE_WORK = 15
 
 
 class Unsuited(Exception):  # noqa: N818 (a verdict on the instance, not an error)
@@ -109,10 +118,17 @@ def _size(f: Family) -> int:
 class BeliefFamilies:
     """The operations on downward-closed families for one game (module docstring)."""
 
-    def __init__(self, game: SurveillanceGame, check: Callable[[], None]) -> None:
+    def __init__(
+        self,
+        game: SurveillanceGame,
+        check: Callable[[], None],
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
         self.game = game
         self.model = BeliefModel(game)
-        self.check = check
+        self._check, self._progress = check, progress
+        #: the work done so far (``pre∀`` evaluations; :data:`COUNTEREXAMPLE_NODE_WORK`)
+        self.work = 0
         self.full = game.all_targets
         self.visible = game.visible
         self.predecessors = self._predecessors()
@@ -121,6 +137,12 @@ class BeliefFamilies:
         for a, moves in enumerate(game.agent_moves):
             for b in moves:
                 self.movers[b].add(a)
+
+    def check(self) -> None:
+        """The caller's ``check``, then its ``progress`` with the work done so far."""
+        self._check()
+        if self._progress is not None:
+            self._progress(self.work)
 
     def _predecessors(self) -> list[list[int]]:
         """Per byte of a belief and its value, the target locations moving into it."""
@@ -199,7 +221,9 @@ class BeliefFamilies:
         "Not seen" by one of ``w``, a sighting by ``told`` (module docstring).
         """
         v = self.visible[a]
-        return {self.pre_all((m & ~v) | (told & v)) for m in w}
+        out = {self.pre_all((m & ~v) | (told & v)) for m in w}
+        self.work += len(out)
+        return out
 
 
 @dataclass
@@ -219,21 +243,30 @@ class Solution:
     """The GR(1) fixpoint on families.
 
     The winning family ``z``; per guarantee its ``goal`` (the guarantee with a move
-    into ``z``) and its least fixpoint's ``layers``.
+    into ``z``) and its least fixpoint's ``layers``; the ``levels`` the target's
+    counterexample is read from (:func:`counterexample_from`).
     """
 
     z: Family
     goals: list[Family]
     layers: list[list[Layer]]
     realizable: bool
+    #: per iteration ``k`` of ``νZ``: ``Z^k`` and each guarantee's ``μY`` computed from it
+    levels: list[tuple[Family, list[Family]]] = field(default_factory=list)
 
 
 class AntichainSolver:
     """GR(1) (Section V) on downward-closed families of beliefs (module docstring)."""
 
-    def __init__(self, game: SurveillanceGame, spec: Spec, check: Callable[[], None]) -> None:
+    def __init__(
+        self,
+        game: SurveillanceGame,
+        spec: Spec,
+        check: Callable[[], None],
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
         self.game, self.spec = game, spec
-        self.ops = BeliefFamilies(game, check)
+        self.ops = BeliefFamilies(game, check, progress)
         self.guarantees: list[Atom | None] = list(spec.buchi) or [None]
         allowance = safety_allowance(game, spec)
         self.allowance = None if allowance is None else [int(x) for x in allowance]
@@ -276,6 +309,7 @@ class AntichainSolver:
         ``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``.
         """
         z = tuple(self.safe_at(a, x) for a, x in enumerate(self.ops.top()))
+        levels: list[tuple[Family, list[Family]]] = []
         while True:
             goals, layers = [], []
             meet: Family | None = None
@@ -287,13 +321,14 @@ class AntichainSolver:
                 layers.append(steps)
                 meet = steps[-1].y if meet is None else _meet(meet, steps[-1].y)
             assert meet is not None
+            levels.append((z, [steps[-1].y for steps in layers]))
             log.info("antichains: Z has %d maximal beliefs, now %d", _size(z), _size(meet))
             if meet == z:
                 break
             z = meet
         t0 = 1 << self.game.target_initial
         realizable = covers(z[self.game.agent_initial], t0)
-        return Solution(z, goals, layers, realizable)
+        return Solution(z, goals, layers, realizable, levels)
 
     def _least(self, goal: Family) -> list[Layer]:
         """``μY. ∨_i νX. goal ∨ CPre Y ∨ (¬a_i ∧ CPre X)``, step by step."""
@@ -436,28 +471,110 @@ def _aim(
     return next(x for x in layers[r].xs if covers(x[a], belief)), j
 
 
+def _smallest_first(observation: tuple[int, int]) -> tuple[int, int]:
+    """Observations by the size of the belief they leave (sightings first), then location."""
+    obs, after = observation
+    return after.bit_count(), obs
+
+
+def counterexample_from(
+    solution: Solution,
+    solver: AntichainSolver,
+    limit: int = MAX_COUNTEREXAMPLE_NODES,
+) -> ConcreteCounterexample:
+    """The target's winning strategy read off the levels of ``νZ`` (specs without assumptions).
+
+    A state's level is the last ``Z^k`` holding it (it is not in ``Z^{k+1}``, so some
+    guarantee ``j`` has ``s ∉ Y_j(Z^k)``: the target's memory). Where ``j``'s atom holds,
+    ``s ∉ CPre(Z^k)``: the target makes an observation after which every agent move
+    leaves ``Z^k`` (the level drops). Elsewhere ``s ∉ CPre(Y_j(Z^k))``: every agent move
+    stays outside ``Y_j(Z^k) ⊇ Z^{k+1}`` (the level stays or drops, ``j`` is kept). Levels
+    drop finitely often, so every play ends at one level and one ``j`` whose atom never
+    holds again, or at a state outside ``Z^0`` (a safety guarantee violated): the target
+    wins. The graph holds what that strategy reaches under every agent move, the
+    observation leaving the smallest belief preferred (a sighting keeps the graph small).
+    Raises :class:`Unsuited` past ``limit`` nodes.
+    """
+    if solver.spec.assumptions:
+        raise ValueError("counterexample_from reads specs without assumptions")
+    game, model, levels = solver.game, solver.ops.model, solution.levels
+    cex = ConcreteCounterexample(target_initial=game.target_initial)
+    index: dict[tuple[int, int, int], int] = {}
+    todo: deque[tuple[int, int, int]] = deque()
+
+    def node(a: int, belief: int, j: int) -> int:
+        if not covers(levels[0][0][a], belief):
+            j = -1  # a safety guarantee is violated here: a leaf
+        else:
+            k = max(k for k, (z, _) in enumerate(levels) if covers(z[a], belief))
+            ys = levels[k][1]
+            if not 0 <= j < len(ys) or covers(ys[j][a], belief):
+                j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
+        key = (a, belief, j)
+        if key not in index:
+            if len(index) >= limit:
+                raise Unsuited(f"the target's counterexample outgrew {limit} nodes")
+            index[key] = cex.add(a, belief, violates=j < 0)
+            if j >= 0:
+                todo.append(key)
+        return index[key]
+
+    cex.initial = node(game.agent_initial, 1 << game.target_initial, 0)
+    expanded = 0
+    while todo:
+        a, belief, j = key = todo.popleft()
+        solver.ops.work += COUNTEREXAMPLE_NODE_WORK
+        expanded += 1
+        if expanded % 64 == 0:
+            solver.ops.check()
+        z, ys = next((z, ys) for z, ys in reversed(levels) if covers(z[a], belief))
+        atom = solver.guarantees[j]
+        away = z if atom is None or model.holds(atom, a, belief) else ys[j]
+        obs, after = next(
+            (o, b)
+            for o, b in sorted(model.observations(a, belief), key=_smallest_first)
+            if not any(covers(away[a2], b) for a2 in game.agent_moves[a])
+        )
+        d = index[key]
+        cex.observations[d] = None if obs == UNSEEN else obs
+        cex.next[d] = {a2: node(a2, after, j) for a2 in game.agent_moves[a]}
+    return cex
+
+
+def within_seconds(check: Callable[[], None], seconds: float | None) -> Callable[[], None]:
+    """``check``, and :class:`Unsuited` once ``seconds`` have passed (None: never)."""
+    if seconds is None:
+        return check
+    deadline = time.perf_counter() + seconds
+
+    def checked() -> None:
+        check()
+        if time.perf_counter() > deadline:
+            raise Unsuited(f"no answer within its {seconds:.3g} s")
+
+    return checked
+
+
 def solve_by_antichains(
     game: SurveillanceGame,
     spec: Spec,
     check: Callable[[], None],
     seconds: float | None = None,
-) -> tuple[Solution, Strategy | None]:
-    """Decide ``spec`` on the belief-set game by antichains; the strategy when realizable.
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Solution, Strategy | ConcreteCounterexample | None]:
+    """Decide ``spec`` on the belief-set game by antichains, with its proof.
 
+    The proof is the agent's strategy when realizable, the target's counterexample when
+    not and the spec has no assumptions (:func:`counterexample_from`), else None.
     Raises :class:`Unsuited` when a family grows past :data:`MAX_ELEMENTS` maximal
     beliefs or the solve takes more than ``seconds`` (the caller then solves the
-    explicit game), and whatever ``check`` raises.
+    explicit game), and whatever ``check`` raises. ``progress`` is told the engine's
+    work now and then (:attr:`BeliefFamilies.work`).
     """
-    if seconds is not None:
-        deadline, outer = time.perf_counter() + seconds, check
-
-        def check() -> None:
-            outer()
-            if time.perf_counter() > deadline:
-                raise Unsuited(f"no answer within its {seconds:.3g} s")
-
-    solver = AntichainSolver(game, spec, check)
+    solver = AntichainSolver(game, spec, within_seconds(check, seconds), progress)
     solution = solver.solve()
-    if not solution.realizable:
+    if solution.realizable:
+        return solution, strategy_from(solution, solver)
+    if spec.assumptions:
         return solution, None
-    return solution, strategy_from(solution, solver)
+    return solution, counterexample_from(solution, solver)
