@@ -65,10 +65,10 @@ def test_antichains_agree_with_the_explicit_game(seed: int) -> None:
 def antichains_first(monkeypatch: pytest.MonkeyPatch) -> None:
     """The antichains' turn after the first round, as long as they need.
 
-    Refinement's head start is 0 and a unit of its work buys the antichains a million.
+    Refinement's head start is 0 and a unit of its work buys the antichains a billion.
     """
     monkeypatch.setattr(antichain_race, "HEAD_START", 0)
-    monkeypatch.setattr(antichain_race, "ANTICHAIN_RATE", 1e-6)
+    monkeypatch.setattr(antichain_race, "ANTICHAIN_RATE", 1e9)
 
 
 def test_what_refinement_answers_at_once_stays_its_answer() -> None:

@@ -7,11 +7,12 @@ suffices (the paper's examples), antichains where ``GF pK`` drives the partition
 singletons. Neither is known in advance, so both run, taking turns by work, as the exact
 race does (:mod:`.exact_race`): refinement first, alone for :data:`HEAD_START` units of
 its work (a round's belief states, D's nodes); then, before each round, the antichains
-catch up until they have done as much work as refinement beyond the head start (their
-``pre∀`` evaluations over :data:`ANTICHAIN_RATE`). The first to answer answers. A user
-waits at most about twice as long as the faster path, the quick answers stay
-refinement's, and since turns are counted in work, not seconds, the same input takes the
-same path and gives the same strategy file on any machine, however loaded.
+catch up until they have done as much work as refinement beyond the head start, in
+time (their work, bytes of beliefs handled, is :data:`ANTICHAIN_RATE` times as fast).
+The first to answer answers. A user waits about twice as long as the faster path at
+most (turns are as long as a round), the quick answers stay refinement's, and since
+turns are counted in work, not seconds, the same input takes the same path and gives
+the same strategy file on any machine, however loaded.
 
 The engine runs in a thread that only ever runs while the loop waits for it (a
 coroutine: one of the two runs at a time, and each turn ends at the engine's own check,
@@ -40,10 +41,10 @@ log = logging.getLogger(__name__)
 #: start: about a second of rounds, in which refinement answers the paper's examples and
 #: most small maps with the paper's coarse partitions.
 HEAD_START = 250_000
-#: Units of refinement work per ``pre∀`` of the antichains: the ratio of their speeds
-#: (measured on the bench's 10x10 to 20x20 maps: about 250 000 refinement units and
-#: 70 000 ``pre∀`` a second).
-ANTICHAIN_RATE = 3.5
+#: Units of the antichains' work (bytes of beliefs handled) per unit of refinement work:
+#: the ratio of their speeds (measured on the bench's maps of 57 to 765 cells: 3.4M to
+#: 7.2M bytes a second against 210 000 to 500 000 refinement units).
+ANTICHAIN_RATE = 20.0
 
 
 class _Cancelled(Exception):  # noqa: N818 (a control-flow signal, not an error)
@@ -114,7 +115,7 @@ class AntichainRace:
         Raises what the engine raised (a limit of the run: the caller's budget), except
         :class:`Unsuited`, which only ends the race.
         """
-        allowed = (refinement_work - HEAD_START) / ANTICHAIN_RATE
+        allowed = (refinement_work - HEAD_START) * ANTICHAIN_RATE
         if not self.running or allowed <= self._allowed:
             return None
         self._allowed = allowed

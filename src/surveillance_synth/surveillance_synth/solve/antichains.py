@@ -64,10 +64,9 @@ Family = tuple[Beliefs, ...]
 MAX_ELEMENTS = 200_000
 #: Nodes :func:`counterexample_from` may reach before the engine gives up (:class:`Unsuited`).
 MAX_COUNTEREXAMPLE_NODES = 200_000
-#: The engine's work (:attr:`BeliefFamilies.work`) is counted in ``pre∀`` evaluations; a
-#: node of the counterexample counts this many (measured: about 70 000 ``pre∀`` a second
-#: against 5 000 counterexample nodes).
-COUNTEREXAMPLE_NODE_WORK = 15
+#: A node of the counterexample counts as this many sets handled (:attr:`BeliefFamilies.work`;
+#: measured: about 5 000 nodes a second against 400 000 sets on a 57-cell map).
+COUNTEREXAMPLE_NODE_WORK = 80
 
 
 class Unsuited(Exception):  # noqa: N818 (a verdict on the instance, not an error)
@@ -78,13 +77,27 @@ def _order(b: int) -> tuple[int, int]:
     return -b.bit_count(), b
 
 
-def maximal(beliefs: Iterable[int]) -> tuple[int, ...]:
-    """The maximal non-empty sets among ``beliefs`` (largest first, then by value)."""
-    kept: list[int] = []
-    for b in sorted({b for b in beliefs if b}, key=_order):
-        if all(b & ~m for m in kept):
-            kept.append(b)
-    return tuple(kept)
+def maximal(beliefs: Iterable[int], ops: BeliefFamilies | None = None) -> tuple[int, ...]:
+    """The maximal non-empty sets among ``beliefs`` (largest first, then by value).
+
+    A set is compared only with the larger ones kept (distinct sets of one size never
+    contain each other). With ``ops`` the comparisons count as its work, and its check
+    is called every 1024 sets.
+    """
+    larger: list[int] = []  # kept, of a size above the current one
+    level: list[int] = []  # kept, of the current size
+    size = -1
+    for i, b in enumerate(sorted({b for b in beliefs if b}, key=_order)):
+        if ops is not None:
+            ops.work += (1 + len(larger)) * ops.width
+            if not i % 1024:
+                ops.check()
+        if b.bit_count() != size:
+            larger += level
+            level, size = [], b.bit_count()
+        if all(b & ~m for m in larger):
+            level.append(b)
+    return (*larger, *level)
 
 
 def covers(family: Sequence[int], belief: int) -> bool:
@@ -127,8 +140,11 @@ class BeliefFamilies:
         self.game = game
         self.model = BeliefModel(game)
         self._check, self._progress = check, progress
-        #: the work done so far (``pre∀`` evaluations; :data:`COUNTEREXAMPLE_NODE_WORK`)
+        #: the work done so far, in bytes of beliefs handled: ``pre∀`` evaluations and
+        #: subset tests of :func:`maximal`, and :data:`COUNTEREXAMPLE_NODE_WORK` sets a
+        #: counterexample node (measured: their times are about proportional to it)
         self.work = 0
+        self.width = (game.n_target + 7) // 8
         self.full = game.all_targets
         self.visible = game.visible
         self.predecessors = self._predecessors()
@@ -193,7 +209,7 @@ class BeliefFamilies:
         if atom.k is not None:
             k = atom.k
             return tuple(
-                maximal(s for m in x for s in self.within(k, a, m)) for a, x in enumerate(f)
+                maximal((s for m in x for s in self.within(k, a, m)), self) for a, x in enumerate(f)
             )
         assert atom.label is not None
         inside = self.game.agent_labels[atom.label]
@@ -202,7 +218,7 @@ class BeliefFamilies:
     def avoiding(self, label: str, f: Family) -> Family:
         """The beliefs of ``f`` that do not meet target label ``label`` (an assumption fails)."""
         outside = self.full & ~self.game.target_labels[label]
-        return tuple(maximal(m & outside for m in x) for x in f)
+        return tuple(maximal((m & outside for m in x), self) for x in f)
 
     def moved_into(self, z: Family, a: int) -> tuple[set[int], int]:
         """The beliefs of ``z`` over ``a``'s moves, and their union.
@@ -222,7 +238,7 @@ class BeliefFamilies:
         """
         v = self.visible[a]
         out = {self.pre_all((m & ~v) | (told & v)) for m in w}
-        self.work += len(out)
+        self.work += len(out) * self.width  # a table row per byte
         return out
 
 
@@ -276,7 +292,8 @@ class AntichainSolver:
         if self.allowance is None:
             return beliefs
         k = self.allowance[a]
-        return () if k < 0 else maximal(s for m in beliefs for s in self.ops.within(k, a, m))
+        within = self.ops.within
+        return () if k < 0 else maximal((s for m in beliefs for s in within(k, a, m)), self.ops)
 
     def cpre(self, z: Family, changed: Iterable[int] | None = None, old: Family = ()) -> Family:
         """The safe controllable predecessor of ``z``.
@@ -294,7 +311,7 @@ class AntichainSolver:
         for a in redo:
             ops.check()
             w, told = ops.moved_into(z, a)
-            out[a] = self.safe_at(a, maximal(ops.pre_at(a, w, told)))
+            out[a] = self.safe_at(a, maximal(ops.pre_at(a, w, told), ops))
         return self._checked(out)
 
     def _checked(self, f: list[Beliefs]) -> Family:
@@ -390,7 +407,7 @@ class GrowingPredecessor:
                 w -= self.done[a]
                 base = self.out[a]
             self.done[a] |= w
-            taken = solver.safe_at(a, maximal(ops.pre_at(a, w, told)))
+            taken = solver.safe_at(a, maximal(ops.pre_at(a, w, told), ops))
             fresh = [b for b in taken if not covers(base, b)]
             if fresh:
                 self.out[a] = merge(base, fresh)
@@ -523,7 +540,7 @@ def counterexample_from(
     expanded = 0
     while todo:
         a, belief, j = key = todo.popleft()
-        solver.ops.work += COUNTEREXAMPLE_NODE_WORK
+        solver.ops.work += COUNTEREXAMPLE_NODE_WORK * solver.ops.width
         expanded += 1
         if expanded % 64 == 0:
             solver.ops.check()
