@@ -329,7 +329,9 @@ class Baseline:
         except (IndexError, json.JSONDecodeError):
             return f"no answer ({seconds:.1f} s)"
         # the run's own seconds, as ours: start-up and loading are not compared
-        return f"{answer['seconds']:.3f}" if "seconds" in answer else f"no answer ({seconds:.1f} s)"
+        if answer.get("realizable") is None or "seconds" not in answer:
+            return f"no answer ({seconds:.1f} s)"
+        return f"{answer['seconds']:.3f}"
 
 
 def _fmt(x: Any, digits: int = 2) -> str:
