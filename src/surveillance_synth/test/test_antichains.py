@@ -85,6 +85,7 @@ def test_the_paper_game_by_antichains(text: str, realizable: bool) -> None:
     result = synthesize(game, spec)
     assert result.path == "antichains"
     assert result.realizable is realizable
+    assert result.rounds[-1].seconds["antichains"] > 0
     assert result.strategy is not None
     assert verify_strategy(game, result.strategy, spec).ok
     assert result.to_json()["partition_size"] == game.n_target
@@ -163,6 +164,7 @@ def test_a_time_limit_stops_the_engine_inside_its_phase() -> None:
         synthesize(game, spec, time_limit=60.0, observer=time_flies_in_the_antichains)
     assert "the belief-set game's antichains" in str(stopped.value)
     assert stopped.value.stats["realizable"] is None
+    assert (stopped.value.stats["path"], stopped.value.stats["phase"]) == ("antichains",) * 2
 
 
 @pytest.mark.usefixtures("antichains_first")

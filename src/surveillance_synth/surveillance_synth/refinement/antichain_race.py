@@ -25,11 +25,11 @@ from __future__ import annotations
 
 import logging
 import threading
-from typing import Any
+import time
 
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
-from surveillance_synth.refinement.budget import Budget
+from surveillance_synth.refinement.budget import Budget, BudgetSpent
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.phase_timer import PhaseTimer
 from surveillance_synth.solve.antichains import Solution, Unsuited, solve_by_antichains
@@ -76,6 +76,8 @@ class AntichainRace:
         self._meter, self._timer = meter, timer
         self.running = enabled and any(atom.k is not None for atom in spec.buchi)
         self.started = False
+        #: seconds the engine has run, over all its turns
+        self.seconds = 0.0
         self._allowed = 0.0
         self._cancelled = False
         self._in_turn = False  # the engine runs (the loop waits, or was interrupted waiting)
@@ -112,34 +114,35 @@ class AntichainRace:
     def turn(self, refinement_work: int) -> tuple[Solution, Proof | None] | None:
         """Let the engine catch up with ``refinement_work``; its outcome once it has one.
 
-        Raises what the engine raised (a limit of the run: the caller's budget), except
-        :class:`Unsuited`, which only ends the race.
+        Raises what the engine raised (a limit of the run: the caller's budget, with the
+        status still saying the antichains' phase), except :class:`Unsuited`, which only
+        ends the race.
         """
         allowed = (refinement_work - HEAD_START) * ANTICHAIN_RATE
         if not self.running or allowed <= self._allowed:
             return None
         self._allowed = allowed
         status = self._meter.status
-        saved: dict[str, Any] = {"phase": status.phase, "path": status.path}
-        if not self.started:
-            log.info(
-                "antichains: solving %s on downward-closed families of beliefs", self.spec.text
-            )
-            self._thread.start()
-            self.started = True
+        saved = status.phase, status.path
+        if not self._launch():
+            return None
         self._meter.enter("antichains", path="antichains")
-        try:
-            with self._timer.phase("antichains", counted_as="solve"):
-                self._in_turn = True
-                self._resume.release()
-                self._paused.acquire()
-                self._in_turn = False
-        finally:
-            status.phase, status.path = saved["phase"], saved["path"]
-        if self._thread.is_alive() and self._outcome is None and self._error is None:
+        start = time.perf_counter()
+        self._in_turn = True
+        self._resume.release()
+        self._paused.acquire()
+        self._in_turn = False
+        spent = time.perf_counter() - start
+        self.seconds += spent
+        self._timer.count("solve", spent)
+        if self._outcome is None and self._error is None:  # paused at a check
+            status.phase, status.path = saved
             return None
         self.running = False
         self._thread.join()
+        if isinstance(self._error, BudgetSpent):
+            raise self._error
+        status.phase, status.path = saved
         if isinstance(self._error, Unsuited):
             log.info("antichains: %s; the rounds go on alone", self._error)
             return None
@@ -147,15 +150,29 @@ class AntichainRace:
             raise self._error
         return self._outcome
 
+    def _launch(self) -> bool:
+        """Start the engine's thread at its first turn; False (and the race off) if none."""
+        if self.started:
+            return True
+        log.info("antichains: solving %s on downward-closed families of beliefs", self.spec.text)
+        self.started = True  # before start(): cancel() must release a thread half started
+        try:
+            self._thread.start()
+        except RuntimeError as exc:  # no thread to be had: the rounds go on alone
+            log.warning("antichains: %s; the rounds go on alone", exc)
+            self.running = False
+            return False
+        return True
+
     def cancel(self) -> None:
         """The loop is done: the engine's thread unwinds at its next check.
 
         Between turns it is waiting at a check, so it is gone when this returns; during a
         turn (the loop interrupted, by a signal say) it goes at its next check.
         """
-        if self.running and self._thread.ident is not None:
+        if self.running and self.started:
             self._cancelled = True
             self._resume.release()
-            if not self._in_turn:
+            if not self._in_turn and self._thread.ident is not None:
                 self._thread.join()
         self.running = False

@@ -271,7 +271,7 @@ def _rival_turn(rival: AntichainRace, work: int, timer: PhaseTimer, meter: Budge
     size = sum(len(x) for x in solution.z) if realizable else len(proof)
     rnd = Round(
         partition=q, target_states=size, agent_states=0, edges=0, realizable=realizable,
-        seconds={"antichains": timer.total.get("antichains", 0.0)},
+        seconds={"antichains": rival.seconds},
     )  # fmt: skip
     found = {"strategy": proof} if isinstance(proof, Strategy) else {"counterexample": proof}
     return Result(
@@ -307,7 +307,7 @@ def _limit_stats(  # noqa: PLR0917 (the run's state, as synthesize holds it)
         "iterations": max(0, len(rounds) - 1),
         "partition_size": len(q),
         "seconds": round(meter.status.elapsed, 6),
-        "path": race.path,
+        "path": meter.status.path,  # the exact race's, or the antichains' when stopped there
         "phase": meter.status.phase,
         "states_so_far": meter.status.states,
         "abstract_game": None

@@ -45,6 +45,10 @@ class PhaseTimer:
             inner = self._inner.pop()
         self.add(name, time.perf_counter() - start - inner, counted_as)
 
+    def count(self, name: str, seconds: float) -> None:
+        """Count ``seconds`` in the total's ``name`` only: work outside the rounds."""
+        self.total[name] += seconds
+
     def add(self, name: str, seconds: float, counted_as: str | None = None) -> None:
         """Count ``seconds`` of phase ``name`` (not in the phase under way, if any)."""
         self.round[name] = self.round.get(name, 0.0) + seconds

@@ -120,8 +120,8 @@ def _union(f: Family, g: Family) -> Family:
     )
 
 
-def _meet(f: Family, g: Family) -> Family:
-    return tuple(maximal(m & n for m in x for n in y) for x, y in zip(f, g, strict=True))
+def _meet(f: Family, g: Family, ops: BeliefFamilies) -> Family:
+    return tuple(maximal((m & n for m in x for n in y), ops) for x, y in zip(f, g, strict=True))
 
 
 def _size(f: Family) -> int:
@@ -336,7 +336,7 @@ class AntichainSolver:
                 steps = self._least(goal)
                 goals.append(goal)
                 layers.append(steps)
-                meet = steps[-1].y if meet is None else _meet(meet, steps[-1].y)
+                meet = steps[-1].y if meet is None else _meet(meet, steps[-1].y, self.ops)
             assert meet is not None
             levels.append((z, [steps[-1].y for steps in layers]))
             log.info("antichains: Z has %d maximal beliefs, now %d", _size(z), _size(meet))
@@ -444,8 +444,12 @@ def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
         return index[key]
 
     initial = node((game.agent_initial, 1 << game.target_initial, True, 0))
+    done = 0
     while todo:
         key = todo.popleft()
+        done += 1
+        if done % 256 == 0:
+            solver.ops.check()
         a, belief, _, j = key
         into, j_next = _aim(solution, solver, a, belief, j)
         row = nxt[index[key]]
@@ -502,49 +506,46 @@ def counterexample_from(
     """The target's winning strategy read off the levels of ``νZ`` (specs without assumptions).
 
     A state's level is the last ``Z^k`` holding it (it is not in ``Z^{k+1}``, so some
-    guarantee ``j`` has ``s ∉ Y_j(Z^k)``: the target's memory). Where ``j``'s atom holds,
+    guarantee ``j`` has ``s ∉ Y_j(Z^k)``; take the first). Where ``j``'s atom holds,
     ``s ∉ CPre(Z^k)``: the target makes an observation after which every agent move
     leaves ``Z^k`` (the level drops). Elsewhere ``s ∉ CPre(Y_j(Z^k))``: every agent move
-    stays outside ``Y_j(Z^k) ⊇ Z^{k+1}`` (the level stays or drops, ``j`` is kept). Levels
-    drop finitely often, so every play ends at one level and one ``j`` whose atom never
-    holds again, or at a state outside ``Z^0`` (a safety guarantee violated): the target
-    wins. The graph holds what that strategy reaches under every agent move, the
-    observation leaving the smallest belief preferred (a sighting keeps the graph small).
-    Raises :class:`Unsuited` past ``limit`` nodes.
+    stays outside ``Y_j(Z^k) ⊇ Z^{k+1}``, so the level stays or drops, and where it stays
+    the first such guarantee is ``j`` or an earlier one. So along any cycle the level and
+    ``j`` are constant and ``j``'s atom never holds (the level would drop): the target
+    wins every play, or it ends at a state outside ``Z^0`` (a safety guarantee
+    violated). No memory is needed: a node is a belief state. The graph holds what that
+    strategy reaches under every agent move, the observation leaving the smallest belief
+    preferred (a sighting keeps the graph small). Raises :class:`Unsuited` past
+    ``limit`` nodes.
     """
     if solver.spec.assumptions:
         raise ValueError("counterexample_from reads specs without assumptions")
     game, model, levels = solver.game, solver.ops.model, solution.levels
     cex = ConcreteCounterexample(target_initial=game.target_initial)
-    index: dict[tuple[int, int, int], int] = {}
-    todo: deque[tuple[int, int, int]] = deque()
+    index: dict[tuple[int, int], int] = {}
+    todo: deque[tuple[int, int]] = deque()
 
-    def node(a: int, belief: int, j: int) -> int:
-        if not covers(levels[0][0][a], belief):
-            j = -1  # a safety guarantee is violated here: a leaf
-        else:
-            k = max(k for k, (z, _) in enumerate(levels) if covers(z[a], belief))
-            ys = levels[k][1]
-            if not 0 <= j < len(ys) or covers(ys[j][a], belief):
-                j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
-        key = (a, belief, j)
+    def node(a: int, belief: int) -> int:
+        key = (a, belief)
         if key not in index:
             if len(index) >= limit:
                 raise Unsuited(f"the target's counterexample outgrew {limit} nodes")
-            index[key] = cex.add(a, belief, violates=j < 0)
-            if j >= 0:
+            violates = not covers(levels[0][0][a], belief)  # outside Z^0: a leaf
+            index[key] = cex.add(a, belief, violates=violates)
+            if not violates:
                 todo.append(key)
         return index[key]
 
-    cex.initial = node(game.agent_initial, 1 << game.target_initial, 0)
+    cex.initial = node(game.agent_initial, 1 << game.target_initial)
     expanded = 0
     while todo:
-        a, belief, j = key = todo.popleft()
+        a, belief = key = todo.popleft()
         solver.ops.work += COUNTEREXAMPLE_NODE_WORK * solver.ops.width
         expanded += 1
         if expanded % 64 == 0:
             solver.ops.check()
         z, ys = next((z, ys) for z, ys in reversed(levels) if covers(z[a], belief))
+        j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
         atom = solver.guarantees[j]
         away = z if atom is None or model.holds(atom, a, belief) else ys[j]
         obs, after = next(
@@ -554,7 +555,7 @@ def counterexample_from(
         )
         d = index[key]
         cex.observations[d] = None if obs == UNSEEN else obs
-        cex.next[d] = {a2: node(a2, after, j) for a2 in game.agent_moves[a]}
+        cex.next[d] = {a2: node(a2, after) for a2 in game.agent_moves[a]}
     return cex
 
 
