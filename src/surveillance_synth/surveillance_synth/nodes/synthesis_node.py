@@ -50,7 +50,7 @@ EXIT_LIMIT = exit_status.LIMIT
 
 
 class _RoundLog(logging.Handler):
-    """Forwards the CEGAR loop's round messages to the node's logger."""
+    """Forwards the CEGAR loop's messages (its rounds, its races) to the node's logger."""
 
     def __init__(self, node: Node) -> None:
         super().__init__(logging.INFO)
@@ -144,7 +144,7 @@ class SynthesisNode(Node):
         memory_mb = float(self.param("max_memory_mb"))
         memory = int(memory_mb * 2**20) if memory_mb else default_max_memory()
         handler = _RoundLog(self)
-        cegar_log = logging.getLogger("surveillance_synth.refinement.loop")
+        cegar_log = logging.getLogger("surveillance_synth.refinement")  # the loop, its races
         cegar_log.addHandler(handler)
         cegar_log.setLevel(logging.INFO)
         start = time.perf_counter()
