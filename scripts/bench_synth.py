@@ -285,6 +285,9 @@ class Baseline:
             capture_output=True,
         )
         self.scratch = scratch
+        # a fresh worktree compiles its numba loops at its first large game (10-20 s):
+        # once here, so that no measured instance pays for it
+        self.solve({"kind": "city", "side": 10, "seed": 1, "spec": "G p10"}, 120)
 
     def close(self) -> None:
         """Remove the worktree."""

@@ -212,6 +212,10 @@ def main(argv: list[str] | None = None) -> int:
                 capture_output=True,
             )
         try:
+            if base is not None:  # its numba loops compile at its first large game: not measured
+                _, game, _ = cli("export", WORLDS / "team_rooms.yaml")
+                (Path(tmp) / "warm.json").write_text(game)
+                cli("solve", Path(tmp) / "warm.json", "--spec", "G p4", "--json", tree=base)
             lines += _tables(Path(tmp), args, counts, base)
         finally:
             if base is not None:
