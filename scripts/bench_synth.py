@@ -240,6 +240,20 @@ _LAUNCH = (
 )
 
 
+def _timed(
+    cmd: list[str], timeout: float, env: dict[str, str] | None
+) -> tuple[float, subprocess.CompletedProcess[str]] | None:
+    """Run ``cmd``: its wall seconds and result, or None when killed at ``timeout``."""
+    t0 = time.perf_counter()
+    try:
+        proc = subprocess.run(
+            cmd, capture_output=True, text=True, timeout=timeout, check=False, env=env
+        )
+    except subprocess.TimeoutExpired:
+        return None
+    return time.perf_counter() - t0, proc
+
+
 def cli_run(
     args: list[str], timeout: float, pythonpath: Path | None = None
 ) -> tuple[float | None, dict[str, Any] | None, float | None]:
@@ -250,19 +264,10 @@ def cli_run(
     env = None
     if pythonpath is not None:
         env = {"PYTHONPATH": str(pythonpath), "PATH": "/usr/bin"}
-    t0 = time.perf_counter()
-    try:
-        proc = subprocess.run(
-            [sys.executable, "-c", _LAUNCH, *args],
-            capture_output=True,
-            text=True,
-            timeout=timeout,
-            check=False,
-            env=env,
-        )
-    except subprocess.TimeoutExpired:
+    done = _timed([sys.executable, "-c", _LAUNCH, *args], timeout, env)
+    if done is None:
         return None, None, None
-    wall = time.perf_counter() - t0
+    wall, proc = done
     peak = next(
         (float(x.split()[1]) for x in proc.stderr.splitlines() if x.startswith("peak_mb ")), None
     )
@@ -300,19 +305,8 @@ class Baseline:
     def run(self, args: list[str], timeout: float) -> tuple[float | None, str]:
         """Seconds the command took (None: killed at ``timeout``) and its stdout."""
         env = {"PYTHONPATH": str(self.tree / "src" / "surveillance_synth"), "PATH": "/usr/bin"}
-        t0 = time.perf_counter()
-        try:
-            proc = subprocess.run(
-                [sys.executable, "-m", "surveillance_synth", *args],
-                capture_output=True,
-                text=True,
-                timeout=timeout,
-                check=False,
-                env=env,
-            )
-        except subprocess.TimeoutExpired:
-            return None, ""
-        return time.perf_counter() - t0, proc.stdout
+        done = _timed([sys.executable, "-m", "surveillance_synth", *args], timeout, env)
+        return (None, "") if done is None else (done[0], done[1].stdout)
 
     def solve(self, desc: dict[str, Any], time_limit: float) -> str:
         """Today's time on an instance: seconds, or how it ended."""
