@@ -279,7 +279,7 @@ def test_a_signal_stops_the_synthesis_node_inside_the_solve(
         ],
     )  # fmt: skip
     deadline = time.monotonic() + 60
-    under_way = "antichains: solving"  # after the first second of rounds: inside the solve
+    under_way = "antichains: solving"  # after refinement's head start: inside the solve
     while under_way not in node.output() and node.alive and time.monotonic() < deadline:
         time.sleep(0.05)
     assert under_way in node.output() and node.alive, node.output()
