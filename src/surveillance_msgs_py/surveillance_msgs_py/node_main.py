@@ -15,7 +15,7 @@ import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from types import FrameType
 
 import rclpy
@@ -34,6 +34,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 
 from surveillance_msgs_py import exit_status
+from surveillance_msgs_py.param_table import Param, ParamError, help_text
 
 #: Exit status of a node given bad parameters or input files.
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
@@ -42,6 +43,7 @@ PARAMETER_ERRORS: tuple[type[Exception], ...] = (
     InvalidParameterTypeException,
     InvalidParameterValueException,
     ParameterException,
+    ParamError,
 )
 
 
@@ -201,14 +203,37 @@ def deliver_last_words(node: Node, seconds: float = LAST_WORDS_SECONDS) -> bool:
     return delivered
 
 
+def asks_for_help(args: Sequence[str] | None) -> bool:
+    """Whether the command line asks for ``--help`` (``-h``) before any ``--ros-args``."""
+    words = list(sys.argv[1:] if args is None else args)
+    if "--ros-args" in words:
+        words = words[: words.index("--ros-args")]
+    return "--help" in words or "-h" in words
+
+
+def say_faults(node: Node) -> None:
+    """At exit: the node's fault and refused-input counts (kind and number) on its logger."""
+    counts = getattr(node, "fault_counts", None)
+    if callable(counts):
+        found = dict(counts())
+        parts = [f"{k}={n}" for k, n in sorted(found.items()) if n]
+        node.get_logger().info("faults: " + (", ".join(parts) if parts else "none"))
+
+
 def run_node(
     factory: Callable[[], Node],
     args: Sequence[str] | None = None,
     user_errors: tuple[type[Exception], ...] = (),
     *,
     finished: Callable[[Node], bool] | None = None,
+    table: Iterable[Param] | None = None,
+    summary: str = "",
 ) -> int:
     """Initialise rclpy, spin the node ``factory()`` builds until shutdown, return 0.
+
+    ``--help`` prints ``summary`` and the parameter ``table`` and returns 0 without
+    starting anything (no strategy, world or DDS needed). At exit a node that counts
+    faults (a ``fault_counts()`` method) says them (:func:`say_faults`).
 
     A user's mistake found while building the node (a bad parameter, one of
     ``user_errors`` such as an unreadable world file) is logged as one line through the
@@ -218,8 +243,11 @@ def run_node(
     (:func:`deliver_last_words`); the status is then the node's ``exit_status``
     attribute if it has one (a recorder that could not write), else 0.
     """
-    flag = _StopFlag()
     name = getattr(factory, "__name__", "node")
+    if table is not None and asks_for_help(args):
+        print(help_text(node_name(name), summary, table), end="")
+        return 0
+    flag = _StopFlag()
     try:
         rclpy.init(
             args=None if args is None else list(args),
@@ -237,6 +265,7 @@ def run_node(
         executor.add_node(node)
         while flag.signal is None and not (finished is not None and finished(node)):
             executor.spin_once(timeout_sec=0.05)
+        say_faults(node)
         if flag.signal is None:
             deliver_last_words(node)
         status = int(getattr(node, "exit_status", 0) or 0)

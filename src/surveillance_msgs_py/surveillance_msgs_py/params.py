@@ -137,5 +137,5 @@ def declare_params(node: Node, table: Iterable[Param]) -> dict[str, Any]:
         if isinstance(param.default, float):
             assert param.low is not None and param.high is not None, param.name
             value = _number(param.name, value, param.low, param.high)
-        values[param.name] = value
+        values[param.name] = param.check(value)
     return values

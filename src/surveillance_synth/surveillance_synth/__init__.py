@@ -53,7 +53,7 @@ _EXPORTS = {
     "Verdict": "surveillance_synth.check.verify",
     "least_k": "surveillance_synth.check.kstar",
     "Executor": "surveillance_synth.runtime.execution",
-    "Decision": "surveillance_synth.runtime.execution",
+    "Decision": "surveillance_synth.runtime.decision",
 }
 
 __all__ = [
@@ -103,7 +103,7 @@ if TYPE_CHECKING:  # the names as a type checker sees them (re-exported)
     )
     from surveillance_synth.refinement.loop import Result as Result
     from surveillance_synth.refinement.loop import synthesize as synthesize
-    from surveillance_synth.runtime.execution import Decision as Decision
+    from surveillance_synth.runtime.decision import Decision as Decision
     from surveillance_synth.runtime.execution import Executor as Executor
     from surveillance_synth.solve.strategy import Strategy as Strategy
     from surveillance_synth.solve.strategy import load_strategy as load_strategy

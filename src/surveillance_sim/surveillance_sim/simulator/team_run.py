@@ -27,7 +27,7 @@ from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import team_bound
 from surveillance_synth.model.spec import parse_spec
-from surveillance_synth.runtime.execution import Decision
+from surveillance_synth.runtime.decision import Decision
 from surveillance_synth.runtime.region_execution import RegionExecutor
 from surveillance_synth.solve.strategy import Strategy
 

@@ -42,7 +42,8 @@ import time
 from collections import Counter, OrderedDict
 from dataclasses import dataclass
 
-from surveillance_synth.runtime.execution import Decision, Executor
+from surveillance_synth.runtime.decision import Decision, ExecutorState
+from surveillance_synth.runtime.execution import Executor
 
 log = logging.getLogger(__name__)
 
@@ -82,7 +83,7 @@ class _Record:
     pose: int
     seen: int | None
     decision: Decision
-    after: tuple[object, ...]
+    after: ExecutorState
     jumped: bool = False
     #: every pose and detection heard for the step, when sources contradicted each other
     poses: frozenset[int] = frozenset()

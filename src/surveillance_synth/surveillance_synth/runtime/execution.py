@@ -16,20 +16,20 @@ of a winning strategy is winning from every belief its γ covers, so the guarant
 holds again from there.
 
 Until one exists the executor does not wait for the target to be kind
-(:meth:`Executor.recovery`). It solves, on the spot and bounded
-(:data:`RECOVERY_STATES` belief states), the reachability game "get back to such a
-node" in the exact belief-set game from where it is, first keeping every ``G``
-guarantee on the way, and follows that plan: a plan found is a guarantee, so the agent
-is back on the strategy within the plan's depth whatever the target does. Failing
-that, it synthesizes a new strategy for the whole specification from the belief state
-it is in (the game with one more target location, the start, whose moves are the
-exact belief; the strategy's partition as the first abstraction; at most
-:data:`RESOLVE_SECONDS`), and runs that strategy from there. When the specification
-cannot be guaranteed from there (a ``G pK`` already out of reach), it keeps what it
-still can: a strategy that finds the target again and again (:data:`SIGHTING`), and
-tries the specification again once the target is found. Only when none of these exists
-does the agent head for the locations the strategy uses and wait there
-(:meth:`Executor.hold`), and the decision says so.
+(:class:`~surveillance_synth.runtime.way_back.WayBack`). It solves, on the spot and
+bounded (:data:`~surveillance_synth.runtime.way_back.PLAN_STATES` belief states), the
+reachability game "get back to such a node" in the exact belief-set game from where it
+is, first keeping every ``G`` guarantee on the way, and follows that plan: a plan found
+is a guarantee, so the agent is back on the strategy within the plan's depth whatever
+the target does. Failing that, it synthesizes a new strategy for the whole specification
+from the belief state it is in (the game with one more target location, the start, whose
+moves are the exact belief; the strategy's partition as the first abstraction; at most
+:data:`~surveillance_synth.runtime.way_back.RESOLVE_SECONDS`), and runs that strategy
+from there. When the specification cannot be guaranteed from there (a ``G pK`` already
+out of reach), it keeps what it still can: a strategy that finds the target again and
+again (:data:`SIGHTING`), and tries the specification again once the target is found.
+Only when none of these exists does the agent head for the locations the strategy uses
+and wait there (:meth:`Executor.hold`), and the decision says so.
 """
 
 from __future__ import annotations
@@ -38,15 +38,18 @@ import functools
 import logging
 from collections import Counter
 from collections.abc import Sequence
-from dataclasses import dataclass, field
 
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
 from surveillance_synth.model.game import distances_to
 from surveillance_synth.model.spec import Atom, Spec, parse_spec
-from surveillance_synth.runtime.recovery import (
+from surveillance_synth.runtime.decision import Decision, ExecutorState
+from surveillance_synth.runtime.status import Fault, RecoveryKind
+from surveillance_synth.runtime.way_back import (
+    PLAN_STATES,
+    RESOLVE_SECONDS,
     Prepared,
-    plan_back,
+    WayBack,
     search_move,
     synthesize_from,
 )
@@ -54,63 +57,29 @@ from surveillance_synth.solve.strategy import Strategy
 
 log = logging.getLogger(__name__)
 
-#: Belief states one recovery search may explore (a search runs when the executor is
-#: lost and has no plan for where it is; about 50 ms).
-RECOVERY_STATES = 2_000
-
-#: Seconds one synthesis from the executor's belief state may take (when no plan back
-#: to the strategy exists), in line: the executor answers nothing meanwhile, so two of
-#: them and the search stay under the simulator's shortest waypoint timeout in the
-#: tests (0.5 s). A node runs it :attr:`~Executor.deferred`, in a thread, and may allow more.
-RESOLVE_SECONDS = 0.2
+#: Belief states one search for a plan back may explore (the node's ``recovery_states``).
+RECOVERY_STATES = PLAN_STATES
 
 #: What a lost executor keeps when its spec cannot be guaranteed from where it is: it
 #: finds the target again and again (then tries its spec from there).
 SIGHTING = parse_spec("GF p1")
 
-#: Fault kinds the executor counts.
-FAULTS = (
-    "stale_step",
-    "missed_steps",
-    "pose_off_command",
-    "impossible_detection",
-    "no_strategy_entry",
-    "belief_escaped",
-    "step_too_slow",
-    "conflicting_evidence",
-)
+#: Fault kinds the executor counts (:class:`~surveillance_synth.runtime.status.Fault`).
+FAULTS = tuple(f.value for f in Fault)
 
-
-@dataclass
-class Decision:
-    """The executor's answer to one step's evidence.
-
-    ``waypoint`` is the agent's next location, ``node`` the strategy node it is in
-    (None while lost), ``exact`` the exact belief and ``abstract`` γ of the node's
-    belief (bitsets of target locations), ``faults`` what went wrong this step.
-    """
-
-    step: int
-    agent: int
-    waypoint: int
-    node: int | None
-    exact: int
-    abstract: int | None
-    faults: list[str] = field(default_factory=list)
-    resynced: bool = False
-    #: while lost: ``safe`` or ``unsafe`` (a plan back to the strategy, keeping the ``G``
-    #: guarantees or not), ``none`` (no plan within the bound: holding); ``resolved``: a
-    #: strategy synthesized from here took over; ``sighting``: one that finds the target
-    recovery: str = ""
-
-    @property
-    def exact_in_abstract(self) -> bool:
-        """Exact ⊆ γ(abstract); vacuously False while lost."""
-        return self.abstract is not None and self.exact & ~self.abstract == 0
+__all__ = [
+    "FAULTS",
+    "RECOVERY_STATES",
+    "RESOLVE_SECONDS",
+    "SIGHTING",
+    "Decision",
+    "Executor",
+    "ExecutorState",
+]
 
 
 class Executor:
-    """A strategy with its node, the exact belief and fault counters."""
+    """A strategy with its node, the exact belief and fault counters (module docstring)."""
 
     def __init__(self, strategy: Strategy) -> None:
         self.strategy = strategy
@@ -124,20 +93,15 @@ class Executor:
         self.exact = self.game.all_targets
         self.agent = self.game.agent_initial
         self.last_step: int | None = None
-        self.recovery_states = RECOVERY_STATES
-        self.resolve_seconds = RESOLVE_SECONDS
+        self.way_back = WayBack(strategy, self.model, self.spec.safety)
         self.resolves = 0
         #: decisions in a row made without a strategy node
         self.lost_steps = 0
         self._base = strategy
-        self._plan: dict[tuple[int, int], int] = {}
-        self._plan_kind = ""
-        self._no_plan: set[tuple[int, int]] = set()
-        self._no_resolve: set[tuple[int, int, str]] = set()
         #: whether the strategy run now only looks for the target (:data:`SIGHTING`)
         self.sighting = False
-        #: Recovery computed elsewhere (:meth:`prepare`, in a thread on a robot): a lost
-        #: decision flies :func:`search_move` and asks for a job in :attr:`wanted`.
+        #: The way back is computed elsewhere (:meth:`prepare`, in a thread on a robot):
+        #: a lost decision flies :func:`search_move` and asks for a job in :attr:`wanted`.
         self.deferred = False
         #: ``(after, belief)``: the job a deferred decision asks for (None: none)
         self.wanted: tuple[int, int] | None = None
@@ -147,9 +111,27 @@ class Executor:
         #: the decision count when the agent last decided from each location it visited
         self._last_at: dict[int, int] = {}
 
-    def state(self) -> tuple[object, ...]:
+    @property
+    def recovery_states(self) -> int:
+        """Belief states one search for a plan back may explore (0: no plans)."""
+        return self.way_back.states
+
+    @recovery_states.setter
+    def recovery_states(self, states: int) -> None:
+        self.way_back.states = states
+
+    @property
+    def resolve_seconds(self) -> float:
+        """Seconds one synthesis from a belief state may take (0: none)."""
+        return self.way_back.seconds
+
+    @resolve_seconds.setter
+    def resolve_seconds(self, seconds: float) -> None:
+        self.way_back.seconds = seconds
+
+    def state(self) -> ExecutorState:
         """Where the executor is (node, beliefs, the strategy it runs), for :meth:`restore`."""
-        return (
+        return ExecutorState(
             self.node,
             self.exact,
             self.agent,
@@ -159,18 +141,14 @@ class Executor:
             self.sighting,
         )
 
-    def restore(self, state: tuple[object, ...]) -> None:
+    def restore(self, state: ExecutorState) -> None:
         """Go back to a :meth:`state` (fault counters are kept: they count what happened)."""
-        node, exact, agent, last, strategy, gamma, sighting = state
-        assert isinstance(strategy, Strategy) and isinstance(gamma, list)
-        assert isinstance(exact, int) and isinstance(agent, int)
-        assert node is None or isinstance(node, int)
-        assert last is None or isinstance(last, int)
-        self.node, self.exact, self.agent, self.last_step = node, exact, agent, last
-        if strategy is not self.strategy:
+        self.node, self.exact, self.agent = state.node, state.exact, state.agent
+        self.last_step = state.last_step
+        if state.strategy is not self.strategy:
             self.__dict__.pop("_distance_to_strategy", None)
-        self.strategy, self.gamma, self.sighting = strategy, gamma, bool(sighting)
-        self._plan.clear()
+        self.strategy, self.gamma, self.sighting = state.strategy, state.gamma, state.sighting
+        self.way_back.forget_plan()
 
     def _gamma(self, belief: tuple[str, object], strategy: Strategy | None = None) -> int:
         """γ of a strategy node's belief, in ``strategy`` (the one run now by default)."""
@@ -221,10 +199,7 @@ class Executor:
         self._before = (self.agent, self.exact)
         if step == 0:
             if self.strategy is not self._base:  # a new run: the strategy it was given
-                self.strategy = self._base
-                self.sighting = False
-                self.gamma = [self._gamma(b) for b in self._base.beliefs]
-                self.__dict__.pop("_distance_to_strategy", None)
+                self._switch(self._base, None, sighting=False, counted=False)
             self.node = self.strategy.initial
             self.exact = 1 << self.game.target_initial
             self.agent = self.game.agent_initial
@@ -301,6 +276,7 @@ class Executor:
         self.exact = nxt
 
     def _decide(self, step: int, agent: int, faults: list[str], seen: int | None) -> Decision:
+        """The decision at ``agent`` after the belief update: the strategy's move, or a way back."""
         resynced = False
         if self.node is None:
             self.node = self.resync(agent, self.exact)
@@ -308,46 +284,54 @@ class Executor:
             if resynced:
                 self.resyncs += 1
                 log.info("resynchronised at step %d to strategy node %s", step, self.node)
-        recovery = ""
-        planned: tuple[int, str] | None = None
-        if self.deferred:
-            recovery = self._adopt_prepared(seen)
+        recovery = self._adopt_prepared(seen) if self.deferred else ""
         found = self.node is not None and self.sighting and self.exact.bit_count() <= 1
         if found and not self.deferred and self.resolve(agent, self.exact):
             # the strategy that only looked for the target found it: the spec took over
-            recovery = "resolved"
-        if self.node is None and self.deferred:
-            move = self._plan.get((agent, self.exact))
-            if move is not None:
-                planned = (move, self._plan_kind)
-            else:
-                searched = search_move(self.game, self.model, agent, self.exact, self._last_seen())
-                planned = (searched, "search")
-        elif self.node is None:
-            planned = self.recovery(agent, self.exact)
-            if planned is None and self.resolve(agent, self.exact):
-                recovery = "resolved"
-            elif planned is None and self.resolve(agent, self.exact, SIGHTING):
-                recovery = "sighting"
+            recovery = RecoveryKind.RESOLVED
+        planned: tuple[int, str] | None = None
         if self.node is None:
-            if planned is None:
-                waypoint, recovery = self.hold(agent), "none"
-            else:
-                waypoint, recovery = planned
+            planned, recovery = self._lost_move(agent, recovery)
+        if self.node is None:
+            waypoint, recovery = planned if planned is not None else (self.hold(agent), "none")
             abstract = None
         else:
-            self._plan.clear()
+            self.way_back.forget_plan()
             waypoint = self.strategy.agents[self.node]
             abstract = self.gamma[self.node]
         self.agent = waypoint
         self.lost_steps = self.lost_steps + 1 if self.node is None else 0
         self._decisions += 1
         self._last_at[agent] = self._decisions
-        lost = self.node is None and recovery not in ("safe", "unsafe")
+        lost = self.node is None and recovery not in (RecoveryKind.SAFE, RecoveryKind.UNSAFE)
         self.wanted = (waypoint, self.exact) if self.deferred and (lost or found) else None
         return Decision(
             step, agent, waypoint, self.node, self.exact, abstract, faults, resynced, recovery
         )
+
+    def _lost_move(self, agent: int, recovery: str) -> tuple[tuple[int, str] | None, str]:
+        """Lost at ``agent``: a planned move (with its kind), and what took over, if anything.
+
+        Deferred: the kept plan's move, else a search move (the way back is computed
+        elsewhere). In line: a plan back, else a strategy from here for the spec, else
+        for :data:`SIGHTING` (either switches the executor onto a node).
+        """
+        state = (agent, self.exact)
+        if self.deferred:
+            kept = self.way_back.kept_move(state)
+            if kept is not None:
+                return kept, recovery
+            searched = search_move(self.game, self.model, agent, self.exact, self._last_seen())
+            return (searched, RecoveryKind.SEARCH), recovery
+        planned = self.way_back.plan_move(state, self._covered)
+        if planned is None and self.resolve(agent, self.exact):
+            recovery = RecoveryKind.RESOLVED
+        elif planned is None and self.resolve(agent, self.exact, SIGHTING):
+            recovery = RecoveryKind.SIGHTING
+        return planned, recovery
+
+    def _covered(self, agent: int, exact: int) -> bool:
+        return self.resync(agent, exact) is not None
 
     def _last_seen(self) -> list[int]:
         """The decision count when each target location was last in view (-1: never).
@@ -362,26 +346,19 @@ class Executor:
                 seen[t] = when
         return seen
 
-    # -- recovery elsewhere (a thread) --------------------------------------------------
+    # -- the way back computed elsewhere (a thread) ----------------------------------
     def prepare(self, after: int, belief: int, *, synthesis: bool = False) -> Prepared:
         """Compute the way back for the state after the agent's move to ``after``.
 
         ``belief`` is the exact belief the target moves from. Reads the executor and
-        changes nothing (it runs in a :class:`~surveillance_synth.runtime.recovery.
-        BackgroundRecovery` thread). A plan back from every state that move can lead to;
+        changes nothing (it runs in a :class:`~surveillance_synth.runtime.way_back.
+        WayBackWorker` thread). A plan back from every state that move can lead to;
         with ``synthesis``, a strategy for the spec, else for :data:`SIGHTING`, from there
         instead (seconds: a node runs it in a thread of its own, so that plans, which
         take milliseconds, are never held up behind it).
         """
         if synthesis:
-            if self.resolve_seconds > 0:
-                moves = self.model.post(belief)
-                specs = [(self.spec, False)] + ([] if self.sighting else [(SIGHTING, True)])
-                for spec, sighting in specs:
-                    found = synthesize_from(self._base, spec, after, moves, self.resolve_seconds)
-                    if found is not None:
-                        return Prepared(after, belief, strategy=found, sighting=sighting)
-            return Prepared(after, belief)
+            return self._prepare_strategy(after, belief)
         strategy, gamma = self.strategy, self.gamma  # as they are now: the caller may switch
 
         def covered(a: int, b: int) -> bool:
@@ -389,17 +366,22 @@ class Executor:
 
         roots = [(after, b) for _, b in self.model.observations(after, belief)]
         # on the sighting strategy, the target found: only the spec's own strategy helps
-        for kind in () if self.sighting else ("safe", "unsafe"):
-            plan = plan_back(
-                self.model,
-                self.game.agent_moves,
-                self.spec.safety if kind == "safe" else (),
-                covered,
-                roots=roots,
-                bound=self.recovery_states,
-            )
+        for kind in () if self.sighting else (RecoveryKind.SAFE, RecoveryKind.UNSAFE):
+            plan = self.way_back.search(kind, covered, roots)
             if plan is not None:
                 return Prepared(after, belief, plan=plan, kind=kind)
+        return Prepared(after, belief)
+
+    def _prepare_strategy(self, after: int, belief: int) -> Prepared:
+        """:meth:`prepare`'s synthesis: the spec's strategy from there, else a sighting one."""
+        seconds = self.way_back.seconds
+        if seconds > 0:
+            moves = self.model.post(belief)
+            specs = [(self.spec, False)] + ([] if self.sighting else [(SIGHTING, True)])
+            for spec, sighting in specs:
+                found = synthesize_from(self._base, spec, after, moves, seconds)
+                if found is not None:
+                    return Prepared(after, belief, strategy=found, sighting=sighting)
         return Prepared(after, belief)
 
     def adopt(self, prepared: Prepared) -> None:
@@ -418,7 +400,7 @@ class Executor:
         if not (self.node is None or self.sighting):
             return ""
         if p.plan is not None and self.node is None:
-            self._plan, self._plan_kind = p.plan, p.kind
+            self.way_back.keep(p.plan, p.kind)
         after, belief = self._before
         if p.strategy is None or p.after != after or belief & ~p.belief:
             # the agent did not make the move it was prepared for (a belief narrowed
@@ -432,32 +414,7 @@ class Executor:
             return ""  # (a belief widened since: too slow a step, contradicting evidence)
         self._switch(p.strategy, node, sighting=p.sighting)
         log.info("a strategy of %d nodes from the belief state took over", len(p.strategy))
-        return "sighting" if p.sighting else "resolved"
-
-    def recovery(self, agent: int, exact: int) -> tuple[int, str] | None:
-        """The move of a plan back to the strategy from ``(agent, exact)``, and its kind.
-
-        The plan is a winning strategy of the agent in the exact belief-set game (Section
-        II-B) for reaching a state :meth:`resync` accepts, solved on the explored part
-        (at most :attr:`recovery_states` states): first keeping the ``G`` guarantees on
-        the way (``safe``), else without them (``unsafe``). ``None`` when neither exists
-        within the bound. Plans are kept for the states they cover.
-        """
-        key = (agent, exact)
-        if key in self._plan:
-            return self._plan[key], self._plan_kind
-        if key in self._no_plan:
-            return None
-        for kind in ("safe", "unsafe"):
-            plan = self._solve_recovery(agent, exact, safe=kind == "safe")
-            if plan is not None:
-                self._plan, self._plan_kind = plan, kind
-                log.info("lost at %s: a %s plan back to the strategy", key[0], kind)
-                return plan[key], kind
-        if len(self._no_plan) > 10_000:
-            self._no_plan.clear()
-        self._no_plan.add(key)
-        return None
+        return RecoveryKind.SIGHTING if p.sighting else RecoveryKind.RESOLVED
 
     def resolve(self, agent: int, exact: int, spec: Spec | None = None) -> bool:
         """Synthesize ``spec`` from the belief state ``(agent, exact)`` and switch to it.
@@ -465,17 +422,11 @@ class Executor:
         ``spec`` is the executor's own by default. The game gets one more target location,
         the start, seen from nowhere, whose moves are ``exact``: from ``(agent, {start})``
         the target's first move makes the belief ``exact`` again, with the agent to move,
-        as now. True when a strategy was found
-        (within :attr:`resolve_seconds`); the executor is then at its node after that
-        first move.
+        as now. True when a strategy was found (within :attr:`resolve_seconds`); the
+        executor is then at its node after that first move.
         """
-        target = self.spec if spec is None else spec
-        key = (agent, exact, target.text)
-        if key in self._no_resolve or self.resolve_seconds <= 0:
-            return False
-        strategy = synthesize_from(self._base, target, agent, exact, self.resolve_seconds)
+        strategy = self.way_back.strategy_from(self.spec if spec is None else spec, agent, exact)
         if strategy is None:
-            self._forget(key)
             return False
         seen = next(iter(bitset.members(exact))) if exact.bit_count() == 1 else None
         obs = seen if seen is not None and self.game.vis(agent, seen) else UNSEEN
@@ -488,34 +439,17 @@ class Executor:
         )
         return True
 
-    def _switch(self, strategy: Strategy, node: int | None, *, sighting: bool) -> None:
-        """Run ``strategy`` from ``node`` on (one synthesized from a belief state)."""
+    def _switch(
+        self, strategy: Strategy, node: int | None, *, sighting: bool, counted: bool = True
+    ) -> None:
+        """Run ``strategy`` from ``node`` on (one synthesized from a belief state, or the base)."""
         self.strategy = strategy
         self.gamma = [self._gamma(b) for b in strategy.beliefs]
         self.node = node
         self.sighting = sighting
-        self.resolves += 1
-        self._plan.clear()
+        self.resolves += counted
+        self.way_back.forget_plan()
         self.__dict__.pop("_distance_to_strategy", None)
-
-    def _forget(self, key: tuple[int, int, str]) -> None:
-        if len(self._no_resolve) > 10_000:
-            self._no_resolve.clear()
-        self._no_resolve.add(key)
-
-    def _solve_recovery(
-        self, agent: int, exact: int, *, safe: bool
-    ) -> dict[tuple[int, int], int] | None:
-        """:func:`~surveillance_synth.runtime.recovery.plan_back` from ``(agent, exact)``."""
-        plan = plan_back(
-            self.model,
-            self.game.agent_moves,
-            self.spec.safety if safe else (),
-            lambda a, b: self.resync(a, b) is not None,
-            roots=[(agent, exact)],
-            bound=self.recovery_states,
-        )
-        return None if plan is None or (agent, exact) not in plan else plan
 
     def hold(self, agent: int) -> int:
         """Where the agent goes while lost: towards the strategy's locations, else stays.

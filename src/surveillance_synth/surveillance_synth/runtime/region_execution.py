@@ -34,7 +34,8 @@ from surveillance_synth.formats.errors import GameError
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import OUTSIDE
-from surveillance_synth.runtime.execution import Decision, Executor
+from surveillance_synth.runtime.decision import Decision
+from surveillance_synth.runtime.execution import Executor
 from surveillance_synth.solve.strategy import Strategy
 
 log = logging.getLogger(__name__)

@@ -39,7 +39,8 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from surveillance_synth.model.game import SurveillanceGame
-from surveillance_synth.runtime.execution import Decision, Executor
+from surveillance_synth.runtime.decision import Decision
+from surveillance_synth.runtime.execution import Executor
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""Getting a lost executor back on its strategy (ROS-free).
+"""A lost executor's way back to a strategy (ROS-free).
 
 A lost executor (joined late, after a fault, after a step slower than the game's time
 assumption) is at a belief state ``(agent, B)`` of the exact belief-set game (Section
@@ -12,9 +12,9 @@ II-B) that no strategy node covers. Three ways back, cheapest first:
 - :func:`search_move`: while neither has answered (or neither exists), a move that
   shrinks the belief: towards the cells of the belief the agent sees least recently.
 
-The first two are what the executor computes; on a robot they run in a
-:class:`BackgroundRecovery` thread, so pose and detection handling never wait for them,
-and the agent flies :func:`search_move` meanwhile, never holding in place.
+The first two are what the executor computes (:class:`WayBack` keeps what it found);
+on a robot they run in a :class:`WayBackWorker` thread, so pose and detection handling
+never wait for them, and the agent flies :func:`search_move` meanwhile, never holding in place.
 """
 
 from __future__ import annotations
@@ -183,7 +183,7 @@ def _watchers(game: SurveillanceGame, belief: int) -> list[int]:
 
 @dataclass
 class Prepared:
-    """What a recovery job found for the state after the agent's move to ``after``.
+    """What a way-back job found for the state after the agent's move to ``after``.
 
     ``belief`` is the belief the target moves from; ``plan`` a plan back covering the
     states that move leads to (``kind``: ``safe`` or ``unsafe``); ``strategy`` one
@@ -198,7 +198,7 @@ class Prepared:
     sighting: bool = False
 
 
-class BackgroundRecovery:
+class WayBackWorker:
     """One worker thread computing :class:`Prepared` answers, one job at a time.
 
     :meth:`ask` hands it a job (a callable returning a :class:`Prepared`) unless one is
@@ -227,7 +227,7 @@ class BackgroundRecovery:
             if self._busy:
                 return False
             self._busy = True
-        threading.Thread(target=self._run, args=(job,), daemon=True, name="recovery").start()
+        threading.Thread(target=self._run, args=(job,), daemon=True, name="way-back").start()
         return True
 
     def take(self) -> Prepared | None:
@@ -242,10 +242,108 @@ class BackgroundRecovery:
         try:
             answer = job()
         except Exception:  # a bug in a job must not end the node: logged, answer dropped
-            log.exception("a recovery job failed")
+            log.exception("a way-back job failed")
         finally:
             with self._lock:
                 self._answer = answer
                 self._busy = False
                 self.jobs += 1
                 self.seconds += time.perf_counter() - start
+
+
+#: Belief states one search for a plan back may explore (a search runs when the
+#: executor is lost and has no plan for where it is; about 50 ms).
+PLAN_STATES = 2_000
+
+#: Seconds one synthesis from the executor's belief state may take (when no plan back
+#: to the strategy exists), in line: the executor answers nothing meanwhile, so two of
+#: them and the search stay under the simulator's shortest waypoint timeout in the
+#: tests (0.5 s). A node runs it in a :class:`WayBackWorker` thread and may allow more.
+RESOLVE_SECONDS = 0.2
+
+#: Most belief states remembered as having no way back (then forgotten at once).
+FORGET_AFTER = 10_000
+
+#: ``covered(agent, belief)``: whether a node of the strategy run now covers the state.
+Covered = Callable[[int, int], bool]
+
+
+class WayBack:
+    """What a lost executor found, and finds, on its way back (module docstring).
+
+    Plans back are kept for the states they cover (one plan at a time, with its kind:
+    ``safe`` keeps the spec's ``G`` guarantees on the way, ``unsafe`` does not); states
+    and specs without a way back are remembered so they are not searched again.
+    ``states`` bounds a search for a plan, ``seconds`` a synthesis (0: none).
+    """
+
+    def __init__(self, base: Strategy, model: BeliefModel, safety: Sequence[Atom]) -> None:
+        self.base = base
+        self.model = model
+        self.safety = tuple(safety)
+        self.states = PLAN_STATES
+        self.seconds = RESOLVE_SECONDS
+        self.plan: dict[State, int] = {}
+        self.kind = ""
+        self._no_plan: set[State] = set()
+        self._no_strategy: set[tuple[int, int, str]] = set()
+
+    def forget_plan(self) -> None:
+        """Drop the plan kept (the strategy it leads back to is no longer run)."""
+        self.plan.clear()
+
+    def keep(self, plan: dict[State, int], kind: str) -> None:
+        """Keep ``plan`` (one computed elsewhere) for the states it covers."""
+        self.plan, self.kind = plan, kind
+
+    def kept_move(self, state: State) -> tuple[int, str] | None:
+        """The kept plan's move at ``state`` and its kind, if it covers ``state``."""
+        move = self.plan.get(state)
+        return None if move is None else (move, self.kind)
+
+    def plan_move(self, state: State, covered: Covered) -> tuple[int, str] | None:
+        """The move of a plan back from ``state`` (searched now if none is kept), and its kind.
+
+        The plan is a winning strategy of the agent in the exact belief-set game (Section
+        II-B) for reaching a ``covered`` state, solved on the explored part (at most
+        :attr:`states` states): first keeping the ``G`` guarantees on the way (``safe``),
+        else without them (``unsafe``). None when neither exists within the bound.
+        """
+        kept = self.kept_move(state)
+        if kept is not None or state in self._no_plan:
+            return kept
+        for kind in ("safe", "unsafe"):
+            plan = self.search(kind, covered, [state])
+            if plan is not None and state in plan:
+                self.keep(plan, kind)
+                log.info("lost at %s: a %s plan back to the strategy", state[0], kind)
+                return plan[state], kind
+        if len(self._no_plan) > FORGET_AFTER:
+            self._no_plan.clear()
+        self._no_plan.add(state)
+        return None
+
+    def search(
+        self, kind: str, covered: Covered, roots: Sequence[State]
+    ) -> dict[State, int] | None:
+        """:func:`plan_back` of ``kind`` (``safe``: keeping the ``G`` guarantees) from ``roots``."""
+        return plan_back(
+            self.model,
+            self.base.game.agent_moves,
+            self.safety if kind == "safe" else (),
+            covered,
+            roots=roots,
+            bound=self.states,
+        )
+
+    def strategy_from(self, spec: Spec, agent: int, moves: int) -> Strategy | None:
+        """:func:`synthesize_from` the base strategy's game, unless known to fail (remembered)."""
+        key = (agent, moves, spec.text)
+        if key in self._no_strategy or self.seconds <= 0:
+            return None
+        found = synthesize_from(self.base, spec, agent, moves, self.seconds)
+        if found is None:
+            if len(self._no_strategy) > FORGET_AFTER:
+                self._no_strategy.clear()
+            self._no_strategy.add(key)
+        return found
