@@ -71,8 +71,19 @@ class Param:
             extra = f", one of {', '.join(self.choices)}"
         elif self.low is not None:
             high = MAX_INT if self.high is None else self.high
-            extra = f", in [{self.low:g}, {high:g}]"
+            if isinstance(default, int):
+                extra = f", in [{int(self.low)}, {int(high)}]"
+            else:
+                extra = f", in [{self.low:g}, {high:g}]"
         return f"{self.type_name}, default {shown}{extra}"
+
+
+#: ``frame_id``: every node's frame (declared and checked by ``params.frame_param``).
+FRAME_ID = Param(
+    "frame_id",
+    "map",
+    "Frame of every pose, detection and grid (each drone its own in one TF tree).",
+)
 
 
 class ParamError(ValueError):

@@ -18,7 +18,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.node import Node
 
 from surveillance_msgs_py.grid import FRAME
-from surveillance_msgs_py.param_table import MAX_INT, Param
+from surveillance_msgs_py.param_table import FRAME_ID, MAX_INT, Param
 
 
 def int_param(description: str, low: int, high: int = MAX_INT) -> ParameterDescriptor:
@@ -96,11 +96,7 @@ def frame_param(node: Node) -> str:
 
     The default is ``map``; each drone has its own when several share a TF tree.
     """
-    node.declare_parameter(
-        "frame_id",
-        FRAME,
-        str_param("Frame of every pose, detection and grid (default 'map')."),
-    )
+    node.declare_parameter(FRAME_ID.name, FRAME, str_param(FRAME_ID.description))
     frame = str(node.get_parameter("frame_id").value)
     if not frame or frame.startswith("/") or any(c.isspace() for c in frame):
         raise ParameterException(f"{frame!r} is not a frame name", "frame_id")

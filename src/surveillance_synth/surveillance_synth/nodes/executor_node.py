@@ -25,7 +25,7 @@ from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError
 from surveillance_msgs_py.markers import MARKERS_RATE
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.param_table import FRAME_ID, Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.loaders import load_strategy
@@ -98,6 +98,12 @@ PARAMS = (
 #: Every parameter of the node, in the order ``--help`` lists them.
 TABLE = (*PARAMS, *on_time.PARAMS, *world_params(WORLD_HELP))
 
+SUMMARY = """\
+Runs a synthesized strategy (a surveillance-strategy/1 file) against the simulator or a
+robot: the agent's poses and the detector's detections in; a waypoint (or a goal, on a
+robot's clock), the exact and abstract beliefs, markers and one status per decision out.
+The status says guarantee: True only on a strategy node, from evidence without a fault."""
+
 
 def run_config(values: dict[str, Any]) -> RunConfig:
     """The run's settings from the node's parameter values."""
@@ -124,8 +130,8 @@ def timed_config(values: dict[str, Any]) -> TimedConfig:
 class ExecutorNode(Node):
     """Strategy, exact and abstract belief, waypoints and faults over DDS."""
 
-    def __init__(self) -> None:
-        super().__init__("executor_node")
+    def __init__(self, **options: Any) -> None:
+        super().__init__("executor_node", **options)
         values = declare_params(self, TABLE)
         self.frame = frame_param(self)
         path = str(values["strategy"])
@@ -191,7 +197,7 @@ class ExecutorNode(Node):
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_synth executor_node``."""
     return run_node(
-        ExecutorNode, args, user_errors=(InputError,), table=TABLE, summary=__doc__ or ""
+        ExecutorNode, args, user_errors=(InputError,), table=(*TABLE, FRAME_ID), summary=SUMMARY
     )
 
 
