@@ -4,7 +4,7 @@ Run through ``scripts/with_ros_env`` (the messages are serialized with rclpy; no
 is started, nothing goes over DDS). ``--make`` writes the input once: the strategy for
 a world is synthesized with the library, the ROS-free simulator
 (:class:`~surveillance_sim.simulator.simulated_game.Simulation`, evasive target) and executor
-(:class:`~surveillance_synth.runtime.execution.Executor`) run ``--steps`` steps in this
+(:class:`~surveillance_synth.runtime.strategy_run.StrategyRun`) run ``--steps`` steps in this
 process, and every step's messages go into an MCAP bag as ``sim_node`` and
 ``executor_node`` publish them (map, agent pose, target truth, detection, waypoint,
 both beliefs, both statuses). Then :func:`~surveillance_sim.report.cli.write_report` is
@@ -42,7 +42,7 @@ from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model import bitset
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.loop import synthesize
-from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.runtime.strategy_run import RunConfig, StrategyRun
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src/surveillance_synth/surveillance_synth/worlds"
@@ -64,7 +64,10 @@ def make_bag(bag: Path, world_name: str, steps: int, seed: int) -> None:
     geometry = GridGeometry(grid.rows, grid.cols)
     coords = [divmod(c, grid.cols) for c in cells]
     sim = simulation.Simulation(game, simulation.make_policy("evasive", game, seed, coords))
-    executor = Executor(result.strategy)
+    # the node's own status record, from the node's run (its executor decides in line)
+    run = StrategyRun(result.strategy, RunConfig(), None)
+    executor = run.executor
+    executor.deferred = False
     writer = bag_module.BagWriter(bag, "mcap")
     qos = [bag_module.make_qos(reliable=True, transient_local=False, depth=10)]
 
@@ -77,7 +80,6 @@ def make_bag(bag: Path, world_name: str, steps: int, seed: int) -> None:
     put(topics.MAP, map_msg(geometry, grid.obstacles), 0)
     summary = {"spec": spec, "answer": "realizable", "partition_size": len(result.partition)}
     put(topics.SYNTHESIS_SUMMARY, to_status("synthesis_node", summary), 0)
-    visits: dict[str, int] = {str(a): 0 for a in executor.spec.buchi}
     record = sim.reset()
     for k in range(steps + 1):
         if k:
@@ -96,25 +98,23 @@ def make_bag(bag: Path, world_name: str, steps: int, seed: int) -> None:
         put(topics.WAYPOINT, pose_msg(geometry, cells[d.waypoint], k), k)
         put(topics.BELIEF_EXACT, belief_msg(geometry, grid.obstacles, exact, k), k)
         put(topics.BELIEF_ABSTRACT, belief_msg(geometry, grid.obstacles, abstract, k), k)
-        values: dict[str, object] = {
-            "step": k,
-            "node": "" if d.node is None else d.node,
-            "agent": cells[d.agent],
-            "waypoint": cells[d.waypoint],
-            "exact_size": d.exact.bit_count(),
-            "exact_unknown": executor.unknown(d),
-            "abstract_size": "" if d.abstract is None else d.abstract.bit_count(),
-            "exact_in_abstract": d.exact_in_abstract,
-            "threshold": "" if executor.threshold is None else executor.threshold,
-        }
-        for atom in (*executor.spec.safety, *executor.spec.buchi):
-            holds = executor.holds(atom, d)
-            values[f"holds:{atom}"] = holds
-            if atom in executor.spec.buchi and holds:
-                visits[str(atom)] += 1
-        for atom in executor.spec.buchi:
-            values[f"visits:{atom}"] = visits[str(atom)]
-        put(topics.EXECUTOR_STATUS, to_status("executor_node", values), k)
+        status = run.status(
+            d,
+            again=False,
+            decide_s=0.0,
+            evidence_s=0.0,
+            strangers=(),
+            timed=None,
+            refusing="",
+            counts=None,
+        )
+        values = status.values()
+        level, message = int(status.level), status.message
+        put(
+            topics.EXECUTOR_STATUS,
+            to_status("executor_node", values, level=level, message=message),
+            k,
+        )
         sim.apply(d.waypoint)
     writer.close()
 

@@ -78,19 +78,6 @@ def int_array_param(description: str) -> ParameterDescriptor:
     )
 
 
-def check_numbers(node: Node) -> None:
-    """Check every :func:`float_param` parameter ``node`` has declared: a number in range.
-
-    For nodes that declare their parameters one by one (:func:`declare_params` checks
-    its own); a one-line :class:`ParameterException` otherwise.
-    """
-    names = list(node.list_parameters([], 0).names)
-    for name, desc in zip(names, node.describe_parameters(names), strict=True):
-        if desc.dynamic_typing and desc.floating_point_range:
-            bounds = desc.floating_point_range[0]
-            _number(name, node.get_parameter(name).value, bounds.from_value, bounds.to_value)
-
-
 def frame_param(node: Node) -> str:
     """Declare and read ``frame_id``: the frame of every message the node sends and expects.
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 import sys
 import time
 from collections.abc import Sequence
+from typing import Any
 
 from rclpy.node import Node
 from rclpy.publisher import Publisher
@@ -26,14 +27,8 @@ from rosbags.interfaces import Qos, QosDurability, QosReliability
 
 from surveillance_msgs_py import qos
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import (
-    MAX_INT,
-    check_numbers,
-    float_param,
-    int_param,
-    str_array_param,
-    str_param,
-)
+from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.params import declare_params
 from surveillance_sim.nodes.recorder_node import DEPTH, message_class
 from surveillance_sim.recording.bag import BagError, BagMessage, read_bag
 
@@ -51,40 +46,34 @@ def playback_qos(offered: Sequence[Qos]) -> QoSProfile:
     )
 
 
+#: The player's parameters.
+TABLE = (
+    Param("bag", "", "Bag folder to play (required)."),
+    Param("rate", 1.0, "Speed factor; 1 is the original timing, 0 as fast as possible.", 0.0, 1e3),
+    Param("topics", [""], "Topics to play (default: every topic of the bag)."),
+    Param("wait_subscribers", 0, "Start once every topic has this many subscribers.", 0),
+    Param("wait_timeout", 10.0, "Seconds to wait for those subscribers.", 0.0, 3600.0),
+    Param("linger", 1.0, "Seconds to stay up after the last message.", 0.0, 3600.0),
+)
+
+SUMMARY = """\
+Plays a recorded bag back on its topics, with the recorded timing (or faster), each
+topic with the QoS its recorded publishers offered; exits after the last message."""
+
+
 class PlayerNode(Node):
     """Republishes a bag's messages with their recorded timing."""
 
-    def __init__(self) -> None:
-        super().__init__("player_node")
-        p = self.declare_parameter
-        p("bag", "", str_param("Bag folder to play (required)."))
-        p(
-            "rate",
-            1.0,
-            float_param(
-                "Speed factor; 1 is the original timing, 0 as fast as possible.", 0.0, 1000.0
-            ),
-        )
-        p(
-            "topics",
-            [""],
-            str_array_param("Topics to play (default: every topic of the bag)."),
-        )
-        p(
-            "wait_subscribers",
-            0,
-            int_param("Start once every topic has this many subscribers.", 0, MAX_INT),
-        )
-        p("wait_timeout", 10.0, float_param("Seconds to wait for those subscribers.", 0.0, 3600.0))
-        p("linger", 1.0, float_param("Seconds to stay up after the last message.", 0.0, 3600.0))
-        check_numbers(self)
-        path = str(self.get_parameter("bag").value)
+    def __init__(self, **options: Any) -> None:
+        super().__init__("player_node", **options)
+        values = declare_params(self, TABLE)
+        path = str(values["bag"])
         if not path:
             raise BagError("bag: a bag folder to play is required (-p bag:=PATH)")
-        chosen = [str(t) for t in self.get_parameter("topics").value if str(t)]
+        chosen = [str(t) for t in values["topics"] if str(t)]
         bag = read_bag(path, [self.resolve_topic_name(t) for t in chosen] if chosen else None)
         self.messages: list[BagMessage] = bag.messages
-        self.rate = float(self.get_parameter("rate").value)
+        self.rate = float(values["rate"])
         self.publishers_by_topic: dict[str, Publisher] = {}
         for topic in sorted({m.topic for m in self.messages}):
             info = bag.topics[topic]
@@ -95,9 +84,9 @@ class PlayerNode(Node):
             self.publishers_by_topic[topic] = self.create_publisher(
                 cls, topic, playback_qos(info.offered_qos)
             )
-        self.wait_subscribers = int(self.get_parameter("wait_subscribers").value)
-        self.wait_until = time.monotonic() + float(self.get_parameter("wait_timeout").value)
-        self.linger = float(self.get_parameter("linger").value)
+        self.wait_subscribers = int(values["wait_subscribers"])
+        self.wait_until = time.monotonic() + float(values["wait_timeout"])
+        self.linger = float(values["linger"])
         self.next = 0
         self.started: float | None = None
         self.ended: float | None = None
@@ -154,6 +143,8 @@ def main(args: list[str] | None = None) -> int:
         args,
         (BagError,),
         finished=lambda node: isinstance(node, PlayerNode) and node.finished,
+        table=TABLE,
+        summary=SUMMARY,
     )
 
 

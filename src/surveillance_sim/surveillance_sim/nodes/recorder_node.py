@@ -47,7 +47,8 @@ from rclpy.validate_topic_name import validate_topic_name
 from surveillance_msgs_py import exit_status, qos, topics
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
-from surveillance_msgs_py.params import check_numbers, float_param, str_array_param, str_param
+from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.params import declare_params
 from surveillance_msgs_py.queued import queued
 from surveillance_msgs_py.status import ERROR, OK, to_status
 from surveillance_sim.recording.bag import STORAGES, BagError, BagWriter, make_qos
@@ -110,46 +111,43 @@ def subscription_qos(infos: Sequence[TopicEndpointInfo]) -> QoSProfile:
     return subscription
 
 
+#: The recorder's parameters.
+TABLE = (
+    Param("bag", "", "Folder of the bag to write; must not exist (required)."),
+    Param("storage", "mcap", "Storage plugin.", choices=tuple(STORAGES)),
+    Param("topics", list(topics.ALL_TOPICS), "Topics to record (default: all of the suite's)."),
+    Param("flush_period", 0.2, "Seconds between writes to the storage file.", 0.01, 60.0),
+    Param(
+        "discovery_period", 0.5, "Seconds between looks for publishers of other topics.", 0.05, 60.0
+    ),
+    Param(
+        "drain_quiet",
+        0.5,
+        "On a signal: stop taking messages after this many quiet seconds.",
+        0.0,
+        60.0,
+    ),
+    Param(
+        "drain_limit", 5.0, "On a signal: take messages for at most this many seconds.", 0.0, 600.0
+    ),
+)
+
+SUMMARY = """\
+Records the suite's topics (or the ones given) into a rosbag2 bag, MCAP or SQLite, as
+they arrive; on SIGINT/SIGTERM it takes what is still in flight and closes the bag whole.
+Exit status 0; 2 for bad parameters; 1 when the bag could not be written."""
+
+
 class RecorderNode(Node):
     """Writes the messages of its topics to a bag as they arrive."""
 
-    def __init__(self) -> None:
-        super().__init__("recorder_node")
-        p = self.declare_parameter
-        p("bag", "", str_param("Folder of the bag to write; must not exist (required)."))
-        p("storage", "mcap", str_param(f"Storage plugin: one of {', '.join(STORAGES)}."))
-        p(
-            "topics",
-            list(topics.ALL_TOPICS),
-            str_array_param("Topics to record (default: all of the suite's)."),
-        )
-        p(
-            "flush_period",
-            0.2,
-            float_param("Seconds between writes to the storage file.", 0.01, 60.0),
-        )
-        p(
-            "discovery_period",
-            0.5,
-            float_param("Seconds between looks for publishers of other topics.", 0.05, 60.0),
-        )
-        p(
-            "drain_quiet",
-            0.5,
-            float_param(
-                "On a signal: stop taking messages after this many quiet seconds.", 0.0, 60.0
-            ),
-        )
-        p(
-            "drain_limit",
-            5.0,
-            float_param("On a signal: take messages for at most this many seconds.", 0.0, 600.0),
-        )
-        check_numbers(self)
-        bag = str(self.get_parameter("bag").value)
+    def __init__(self, **options: Any) -> None:
+        super().__init__("recorder_node", **options)
+        self.values = values = declare_params(self, TABLE)
+        bag = str(values["bag"])
         if not bag:
             raise BagError("bag: a folder for the bag is required (-p bag:=PATH)")
-        names = [str(t) for t in self.get_parameter("topics").value]
+        names = [str(t) for t in values["topics"]]
         if not names or any(not t.strip() for t in names):
             raise BagError("topics: expected a list of topic names, got an empty name")
         for name in names:
@@ -162,7 +160,7 @@ class RecorderNode(Node):
         #: Why recording stopped (a full disk), and the exit status it gives.
         self.failure = ""
         self.exit_status = 0
-        self.writer = BagWriter(bag, str(self.get_parameter("storage").value))
+        self.writer = BagWriter(bag, str(values["storage"]))
         #: Topics waiting for a publisher to tell their type; topics that cannot be recorded.
         self.pending: set[str] = set()
         self.skipped: dict[str, str] = {}
@@ -177,14 +175,14 @@ class RecorderNode(Node):
             else:
                 self.pending.add(topic)
         self.dropped = 0
-        self.create_timer(float(self.get_parameter("flush_period").value), self._flush)
+        self.create_timer(float(self.values["flush_period"]), self._flush)
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.RECORDER_STATUS, qos.LATCHED
         )
         self.diagnostics = Diagnostics(self)
         self.create_timer(STATUS_PERIOD, self._status)
         if self.pending:
-            self.create_timer(float(self.get_parameter("discovery_period").value), self._discover)
+            self.create_timer(float(self.values["discovery_period"]), self._discover)
         self.get_logger().info(
             f"recording {len(names)} topics to {bag} ({self.writer.storage}); "
             f"{len(self.pending)} wait for a publisher"
@@ -308,8 +306,8 @@ class RecorderNode(Node):
         if writer is not None and not writer.closed:
             if self.context.ok():
                 self.drain(
-                    float(self.get_parameter("drain_limit").value),
-                    float(self.get_parameter("drain_quiet").value),
+                    float(self.values["drain_limit"]),
+                    float(self.values["drain_quiet"]),
                 )
             try:
                 writer.close()
@@ -330,7 +328,12 @@ def main(args: list[str] | None = None) -> int:
     disk): the node stops then, after closing the bag with what is on disk.
     """
     return run_node(
-        RecorderNode, args, (BagError,), finished=lambda n: bool(getattr(n, "failure", ""))
+        RecorderNode,
+        args,
+        (BagError,),
+        finished=lambda n: bool(getattr(n, "failure", "")),
+        table=TABLE,
+        summary=SUMMARY,
     )
 
 

@@ -15,6 +15,7 @@ import signal
 import sys
 import time
 from collections.abc import Callable
+from enum import StrEnum
 from pathlib import Path
 from types import FrameType
 from typing import Any
@@ -31,10 +32,12 @@ from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import (
     EXIT_BAD_INPUT,
     PARAMETER_ERRORS,
+    asks_for_help,
     report_startup_error,
     ros_args_error,
 )
-from surveillance_msgs_py.params import check_numbers, float_param, int_param, str_param
+from surveillance_msgs_py.param_table import Param, help_text
+from surveillance_msgs_py.params import declare_params
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.check.composition import named_region_game
 from surveillance_synth.formats.bounded import write_atomic
@@ -60,68 +63,74 @@ class _RoundLog(logging.Handler):
         self.node.get_logger().info(record.getMessage())
 
 
+class Outcome(StrEnum):
+    """The synthesis summary's ``answer``."""
+
+    REALIZABLE = "realizable"
+    UNREALIZABLE = "unrealizable"
+    NO_ANSWER = "no answer"
+
+
+#: The node's parameters.
+TABLE = (
+    Param("game", "", "surveillance-game/1 or surveillance-world/1 file (required)."),
+    Param("spec", "", "Specification, e.g. 'G p5' (docs/formats.md; default: the world's)."),
+    Param("partition", "", "Initial partition: JSON file or a partition of the world."),
+    Param("region", "", "A region of the world: solve its game (regions --kstar)."),
+    Param("margin", 0, "With region: cells its drone may fly beyond it.", 0),
+    Param("strategy_out", "strategy.json", "Where to write the strategy when realizable."),
+    Param("counterexample_out", "counterexample.json", "Where to write the counterexample."),
+    Param("max_rounds", 0, "Give up after this many refinement rounds; 0: no limit.", 0),
+    Param(
+        "time_limit",
+        0.0,
+        "Give up after this many seconds (checked inside every phase); 0: none.",
+        0.0,
+        1e6,
+    ),
+    Param(
+        "max_memory_mb",
+        0.0,
+        "Give up when the node's memory passes this many MB (checked inside every phase); "
+        "0: three quarters of this machine's RAM.",
+        0.0,
+        1e9,
+    ),
+    Param(
+        "linger",
+        1.0,
+        "Seconds to stay up after publishing the summary, for late joiners.",
+        0.0,
+        60.0,
+    ),
+    Param(
+        "wait_subscribers",
+        0,
+        "Leave as soon as this many subscribers have the summary (at most linger s).",
+        0,
+    ),
+)
+
+SUMMARY = """\
+Synthesizes a strategy for a game or world and a spec once (abstraction, GR(1) games,
+counterexample-guided refinement), writes the strategy or the target's counterexample,
+publishes a latched summary on surveillance/synthesis/summary and exits: 0 realizable,
+1 unrealizable, 2 bad input, 3 no answer within its limits."""
+
+
 class SynthesisNode(Node):
     """Declares the synthesis parameters; :meth:`run` does the work once."""
 
-    def __init__(self) -> None:
-        super().__init__("synthesis_node")
+    def __init__(self, **options: Any) -> None:
+        super().__init__("synthesis_node", **options)
 
-        p = self.declare_parameter
-        p("game", "", str_param("surveillance-game/1 or surveillance-world/1 file (required)."))
-        p("spec", "", str_param("Specification, e.g. 'G p5' (CONTRACT §2; default: the world's)."))
-        p("partition", "", str_param("Initial partition: JSON file or a partition of the world."))
-        p("region", "", str_param("A region of the world: solve its game (regions --kstar)."))
-        p("margin", 0, int_param("With region: cells its drone may fly beyond it.", 0))
-        p(
-            "strategy_out",
-            "strategy.json",
-            str_param("Where to write the strategy when realizable."),
-        )
-        p(
-            "counterexample_out",
-            "counterexample.json",
-            str_param("Where to write the counterexample."),
-        )
-        p("max_rounds", 0, int_param("Give up after this many refinement rounds; 0: no limit.", 0))
-        p(
-            "time_limit",
-            0.0,
-            float_param(
-                "Give up after this many seconds (checked inside every phase); 0: none.", 0.0, 1e6
-            ),
-        )
-        p(
-            "max_memory_mb",
-            0.0,
-            float_param(
-                "Give up when the node's memory passes this many MB (checked inside every "
-                "phase); 0: three quarters of this machine's RAM.",
-                0.0,
-                1e9,
-            ),
-        )
-        p(
-            "linger",
-            1.0,
-            float_param(
-                "Seconds to stay up after publishing the summary, for late joiners.", 0.0, 60.0
-            ),
-        )
-        p(
-            "wait_subscribers",
-            0,
-            int_param(
-                "Leave as soon as this many subscribers have the summary (at most linger s).",
-                0,
-            ),
-        )
-        check_numbers(self)
+        self.values = declare_params(self, TABLE)
         self.pub = self.create_publisher(DiagnosticStatus, topics.SYNTHESIS_SUMMARY, qos.LATCHED)
         self.diagnostics = Diagnostics(self)
 
     def param(self, name: str) -> Any:
-        """A parameter's value."""
-        return self.get_parameter(name).value
+        """A parameter's value (declared and checked at construction)."""
+        return self.values[name]
 
     def run(self) -> int:
         """Synthesize, write the result, publish the summary; the exit status."""
@@ -157,7 +166,7 @@ class SynthesisNode(Node):
             self._summary(
                 {
                     "spec": spec.text,
-                    "answer": "no answer",
+                    "answer": Outcome.NO_ANSWER.value,
                     "reason": str(exc),
                     "seconds": f"{time.perf_counter() - start:.3f}",
                 },
@@ -168,7 +177,7 @@ class SynthesisNode(Node):
             cegar_log.removeHandler(handler)
         values: dict[str, Any] = {
             "spec": spec.text,
-            "answer": "realizable" if result.realizable else "unrealizable",
+            "answer": (Outcome.REALIZABLE if result.realizable else Outcome.UNREALIZABLE).value,
             "rounds": result.iterations,
             "partition_size": len(result.partition),
             "abstract_states": result.rounds[-1].target_states,
@@ -217,6 +226,9 @@ def main(args: list[str] | None = None) -> int:
     (the budget checks it inside every phase), nothing partial is written (files are
     renamed into place whole) and the node exits 128 + the signal's number.
     """
+    if asks_for_help(args):
+        print(help_text("synthesis_node", SUMMARY, TABLE), end="")
+        return 0
     received: list[int] = []
 
     def stop(signum: int, frame: FrameType | None) -> None:
