@@ -29,7 +29,7 @@ from surveillance_sim.recording.bag import (
     typestore,
 )
 from surveillance_sim.recording.recovery import recover_bag
-from synth_testlib import run_module
+from synth_testlib import files_under, one_line_refusal, run_module
 
 STATUS = "diagnostic_msgs/msg/DiagnosticStatus"
 
@@ -460,3 +460,21 @@ def test_recover_bag_refuses_an_mcap_channel_whose_qos_profiles_are_not_yaml(
     assert done.stderr.count("\n") == 1, done.stderr
     assert f"{path}: channel /s: offered_qos_profiles:" in done.stderr
     assert "aliases (*name) are not allowed" in done.stderr
+
+
+def test_recover_bag_refuses_to_write_into_the_bag_it_recovers(tmp_path: Path) -> None:
+    """Red team: ``recover_bag BAG BAG/x.mcap`` wrote into the damaged bag, and the next
+    try found two storage files there. Refused in one line before any work."""
+    w = write(tmp_path / "b", "mcap", list(range(1, 21)), close=False)
+    w.flush()
+    shutil.copytree(tmp_path / "b", tmp_path / "killed")  # what a killed recorder leaves
+    w.close()
+    bag = tmp_path / "killed"
+    before = files_under(bag)
+    into = bag / "x.mcap"
+    done = run_recover(bag, into)
+    one_line_refusal(done, "recover_bag", "DST", str(into), "inside the input folder", str(bag))
+    assert files_under(bag) == before and sorted(p.name for p in bag.iterdir()) == ["b.mcap"]
+    done = run_recover(bag)
+    assert done.returncode == 0, done.stderr  # the next try still finds one storage file
+    assert (tmp_path / "killed-recovered" / "metadata.yaml").is_file()

@@ -29,7 +29,7 @@ from surveillance_sim.report import palette as report_palette
 from surveillance_sim.report import plot as report_plot
 from surveillance_sim.report import run as report_run
 from surveillance_sim.report.summary import longest_gap, summarize
-from synth_testlib import run_module
+from synth_testlib import files_under, one_line_refusal, run_module
 
 PNG = b"\x89PNG\r\n\x1a\n"
 PX = 12
@@ -458,3 +458,48 @@ def test_the_gif_frame_time_is_bounded_by_what_a_gif_can_hold(tmp_path: Path) ->
     done = run_report(tmp_path / "bag", "--out", tmp_path / "out", "--delay", "65535")
     assert done.returncode == 0, done.stderr
     assert Image.open(tmp_path / "out" / "run.gif").info["duration"] == 655350
+
+
+def test_report_keeps_a_users_summary_and_replaces_its_own(tmp_path: Path) -> None:
+    """Red team: ``report --out DIR`` replaced a user's ``summary.txt``. A file under a
+    report's name that no report wrote there (or one changed since) is refused."""
+    write_bag(tmp_path / "bag", small_run())
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "summary.txt").write_text("my notes\n")
+    (out / "notes.md").write_text("beside the report\n")
+    done = run_report(tmp_path / "bag", "--out", out)
+    one_line_refusal(done, "report", "--out", str(out / "summary.txt"), "did not write it")
+    assert files_under(out) == {"summary.txt": b"my notes\n", "notes.md": b"beside the report\n"}
+    (out / "summary.txt").unlink()
+    assert run_report(tmp_path / "bag", "--out", out).returncode == 0
+    first = files_under(out)
+    assert "summary.txt" in first and "frames/step_00001.png" in first
+    again = run_report(tmp_path / "bag", "--out", out, "--cell-px", "8")
+    assert again.returncode == 0, again.stderr  # its own report: replaced
+    assert files_under(out)["run.gif"] != first["run.gif"]
+    assert files_under(out)["notes.md"] == b"beside the report\n"
+    (out / "frames" / "step_00000.png").write_bytes(b"edited")
+    one_line_refusal(run_report(tmp_path / "bag", "--out", out), "report", "step_00000.png")
+    assert (out / "frames" / "step_00000.png").read_bytes() == b"edited"
+
+
+def test_report_refuses_an_output_folder_that_links_into_the_bag(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    write_bag(bag, small_run())
+    before = files_under(bag)
+    link = tmp_path / "link"
+    link.symlink_to(bag)
+    one_line_refusal(run_report(bag, "--out", link), "report", "--out", str(link), "input folder")
+    one_line_refusal(run_report(bag, "--out", link / "r"), "report", "inside the input folder")
+    assert files_under(bag) == before
+
+
+def test_a_report_of_a_bags_metadata_goes_beside_the_bag(tmp_path: Path) -> None:
+    """``report BAG/metadata.yaml`` once wrote ``BAG/metadata.yaml-report``, inside the bag."""
+    bag = tmp_path / "bag"
+    write_bag(bag, small_run())
+    before = files_under(bag)
+    done = run_report(bag / "metadata.yaml")
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "bag-report" / "summary.json").is_file() and files_under(bag) == before

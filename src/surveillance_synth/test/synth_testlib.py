@@ -273,3 +273,17 @@ def run_module(
 def run_cli(*args: str | Path, timeout: float = 300) -> subprocess.CompletedProcess[str]:
     """Run ``python -m surveillance_synth ARGS`` and capture its output."""
     return run_module("surveillance_synth", *args, timeout=timeout)
+
+
+def one_line_refusal(done: subprocess.CompletedProcess[str], prog: str, *words: str) -> str:
+    """The one line ``PROG: error: ...`` of a refusal with exit 2, holding each of ``words``."""
+    assert done.returncode == 2, done.stdout + done.stderr
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"{prog}: error: "), done.stderr
+    assert "Traceback" not in done.stderr and all(w in lines[0] for w in words), lines[0]
+    return lines[0]
+
+
+def files_under(folder: Path) -> dict[str, bytes]:
+    """Every file under ``folder`` (relative name) and its bytes: what "untouched" compares."""
+    return {str(p.relative_to(folder)): p.read_bytes() for p in folder.rglob("*") if p.is_file()}

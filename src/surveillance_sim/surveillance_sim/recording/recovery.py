@@ -42,14 +42,19 @@ from surveillance_sim.recording.bag import (
     parse_offered_qos,
     read_bag,
 )
-from surveillance_synth.cli.runner import Program
-from surveillance_synth.cli.runner import run as run_program
+from surveillance_synth.cli.files import Files, Kind, Read, Written
+from surveillance_synth.cli.program import Program
+from surveillance_synth.cli.program import run as run_program
 from surveillance_synth.formats.errors import exception_line, one_line
 
 log = logging.getLogger(__name__)
 
 
 _Found = tuple[dict[str, tuple[str, list[Qos]]], list[BagMessage]]
+FILES = Files(
+    reads=(Read("src", "SRC", folder=True),),
+    writes=(Written("dst", "DST", Kind.NEW_FOLDER, beside="src", suffix="-recovered"),),
+)
 
 
 def _recover_mcap(path: Path, max_bytes: int) -> _Found:
@@ -235,7 +240,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Recover the bag; exit 0, or 2 with one line (a :class:`BagError`)."""
-    dst = args.dst or str(args.src).rstrip("/") + "-recovered"
+    dst = args.dst  # SRC-recovered unless given (FILES)
     if not 0 < args.max_mb <= 2**40:
         raise BagError(f"--max-mb: expected a positive number of MB, got {args.max_mb}")
     bag = recover_bag(args.src, dst, max_bytes=args.max_mb * 2**20)
@@ -251,6 +256,7 @@ PROGRAM = Program(
     add_arguments,
     run,
     input_errors=(BagError,),
+    files=FILES,
 )
 
 

@@ -48,12 +48,19 @@ from surveillance_sim.report.frames import FramePainter, gif_bytes, png_bytes
 from surveillance_sim.report.plot import render_plot
 from surveillance_sim.report.run import Run, load_run
 from surveillance_sim.report.summary import summarize
-from surveillance_synth.cli.runner import Program
-from surveillance_synth.cli.runner import run as run_program
+from surveillance_synth.cli.files import Files, Kind, Read, Written
+from surveillance_synth.cli.program import Program
+from surveillance_synth.cli.program import run as run_program
 from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError, one_line
 
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
+#: what :func:`write_report` writes in its folder
+REPORT_NAMES = ("frames/step_*.png", "run.gif", "belief.png", "summary.txt", "summary.json")
+FILES = Files(
+    reads=(Read("bag", "BAG", folder=True, folder_of="metadata.yaml"),),
+    writes=(Written("out", "--out", Kind.FOLDER, REPORT_NAMES, beside="bag", suffix="-report"),),
+)
 
 
 @dataclass(frozen=True)
@@ -128,7 +135,11 @@ def write_report(
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The arguments of ``report``."""
     parser.add_argument("bag", help="the bag's folder (or its metadata.yaml)")
-    parser.add_argument("--out", help="folder for the report (default: BAG-report)")
+    parser.add_argument(
+        "--out",
+        help="folder for the report (default: BAG-report); it may hold earlier reports, "
+        "not other files under the report's names",
+    )
     parser.add_argument("--cell-px", type=int, default=16, help="pixels per cell (4 to 64)")
     parser.add_argument("--every", type=int, default=1, help="draw every K-th step")
     parser.add_argument("--delay", type=int, default=10, help="GIF frame time, 1/100 s")
@@ -146,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
     most_cs = 2**16 - 1  # a GIF keeps a frame's time in 16 bits of 1/100 s
     if not 1 <= args.delay <= most_cs:
         raise InputError(f"--delay: expected 1 to {most_cs} (hundredths of a second)")
-    out = Path(args.out) if args.out else Path(str(Path(args.bag)).rstrip("/") + "-report")
+    out = Path(args.out)  # BAG-report unless given (FILES)
     try:
         files = write_report(
             args.bag,
@@ -171,7 +182,9 @@ def run(args: argparse.Namespace) -> int:
     return exit_status.OK
 
 
-PROGRAM = Program("report", __doc__.splitlines()[0], add_arguments, run, input_errors=(BagError,))
+PROGRAM = Program(
+    "report", __doc__.splitlines()[0], add_arguments, run, input_errors=(BagError,), files=FILES
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -31,8 +31,9 @@ from typing import Any
 
 from surveillance_msgs_py import exit_status
 from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
-from surveillance_synth.cli.runner import Program, say
-from surveillance_synth.cli.runner import run as run_program
+from surveillance_synth.cli.files import Files, Read
+from surveillance_synth.cli.program import Program, say
+from surveillance_synth.cli.program import run as run_program
 from surveillance_synth.formats.errors import InputError, one_line
 from surveillance_synth.formats.loaders import load_counterexample, load_strategy, load_world
 from surveillance_synth.model import bitset
@@ -43,6 +44,13 @@ from surveillance_synth.runtime.execution import Executor
 from surveillance_synth.solve.strategy import Strategy
 
 AGENTS = ("strategy", "greedy", "random")
+FILES = Files(
+    reads=(
+        Read("world", "WORLD"),
+        Read("strategy", "STRATEGY"),
+        Read("counterexample", "--counterexample"),
+    )
+)
 
 
 @dataclass
@@ -281,7 +289,14 @@ def print_table(results: dict[str, dict[str, Tally]]) -> None:
 
 
 # the executor's fault warnings are the campaign's counts: -v shows the policies' notes
-PROGRAM = Program("simulate", __doc__.splitlines()[0], add_arguments, run, log_level=logging.ERROR)
+PROGRAM = Program(
+    "simulate",
+    __doc__.splitlines()[0],
+    add_arguments,
+    run,
+    log_level=logging.ERROR,
+    files=FILES,
+)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

@@ -15,9 +15,10 @@ GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world 
 for a world, ``--partition`` may also name one of the world's partitions. With
 ``--overlay``, GAME (or WORLD) is a map_server map YAML, imported on the fly.
 
-Each verb is a module with ``add_arguments`` and ``run``, as ros2cli's verbs are; a verb
+Each verb is a module with ``add_arguments`` and ``run``, as ros2cli's verbs are, and
+``FILES``, what it reads and writes (:mod:`.files`, checked before it runs); a verb
 imports the solver, the map reader or numpy only when it runs. The rules every program
-of the suite follows (one-line errors, exit statuses) are :mod:`.runner`'s.
+of the suite follows (one-line errors, exit statuses) are :mod:`.program`'s.
 """
 
 from __future__ import annotations
@@ -30,7 +31,8 @@ from collections.abc import Sequence
 from surveillance_msgs_py import exit_status
 from surveillance_synth import __version__
 from surveillance_synth.cli import export, import_map, kstar, regions, solve, verify
-from surveillance_synth.cli.runner import OneLineParser, Program, run, say
+from surveillance_synth.cli.files import FILES_DEST
+from surveillance_synth.cli.program import OneLineParser, Program, run, say
 from surveillance_synth.formats import bounded
 
 VERBS = {"solve": solve, "verify": verify, "kstar": kstar, "export": export}
@@ -56,7 +58,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     for name, module in VERBS.items():
         verb = verbs.add_parser(name, help=module.HELP)
         module.add_arguments(verb)
-        verb.set_defaults(run=module.run)
+        verb.set_defaults(run=module.run, **{FILES_DEST: module.FILES})
 
 
 def _run_verb(args: argparse.Namespace) -> int:

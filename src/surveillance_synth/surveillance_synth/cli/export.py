@@ -9,6 +9,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import Files, Read
 from surveillance_synth.cli.options import add_map_options
 from surveillance_synth.formats.errors import GameError, InputError
 
@@ -17,6 +18,7 @@ if TYPE_CHECKING:
     from surveillance_synth.model.game import SurveillanceGame
 
 HELP = "print the surveillance-game/1 form of a world"
+FILES = Files(reads=(Read("world", "WORLD"), Read("overlay", "--overlay")))
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:

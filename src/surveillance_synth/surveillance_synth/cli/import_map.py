@@ -12,10 +12,15 @@ import json
 from pathlib import Path
 
 from surveillance_msgs_py import exit_status
-from surveillance_synth.cli.options import add_map_options, check_output, write_output
+from surveillance_synth.cli.files import Files, Read, Written
+from surveillance_synth.cli.options import add_map_options, write_output
 from surveillance_synth.formats.errors import one_line
 
 HELP = "make a Nav2 / map_server map and an overlay a grid-world file"
+FILES = Files(
+    reads=(Read("map", "MAP"), Read("overlay", "--overlay")),
+    writes=(Written("output", "--output"),),
+)
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:
@@ -33,7 +38,6 @@ def run(args: argparse.Namespace) -> int:
     from surveillance_synth.formats.world_file import dump_world
 
     options = map_options(args)
-    check_output(args.output, "--output", (args.map, args.overlay))
     assert options.overlay is not None
     world, counts = import_map(
         args.map,

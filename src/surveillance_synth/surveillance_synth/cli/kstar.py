@@ -16,20 +16,27 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import Files, Read, Written
 from surveillance_synth.cli.options import (
     add_map_options,
     add_memory_option,
-    check_output,
     check_positive,
     max_memory,
 )
-from surveillance_synth.cli.runner import say
+from surveillance_synth.cli.program import say
 from surveillance_synth.formats.errors import InputError
 
 if TYPE_CHECKING:
     from surveillance_synth.check.kstar import Check, LeastK
 
 HELP = "the least K for which a spec form such as 'G p{K}' is realizable"
+FILES = Files(
+    reads=(Read("game", "GAME"), Read("partition", "--partition"), Read("overlay", "--overlay")),
+    writes=(
+        Written("strategy_out", "--strategy-out"),
+        Written("counterexample_out", "--counterexample-out"),
+    ),
+)
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:
@@ -76,13 +83,6 @@ def run(args: argparse.Namespace) -> int:
     spec_at(args.spec_form, 1)
     check_positive(args, "time_limit", "max_states")
     memory = max_memory(args)
-    inputs = (args.game, args.overlay, Path(args.partition) if args.partition else None)
-    for option, path in (
-        ("--strategy-out", args.strategy_out),
-        ("--counterexample-out", args.counterexample_out),
-    ):
-        if path is not None:
-            check_output(path, option, inputs)
     game, world = load_any(args.game, map_options(args))
     spec_at(args.spec_form, 1).check_labels(game)
     partition = load_partition(args.partition, game, world) if args.partition else None

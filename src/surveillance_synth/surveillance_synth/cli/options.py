@@ -1,4 +1,4 @@
-"""Options and checks several verbs share: a Nav2 map as the world, limits, output files.
+"""Options and checks several verbs share: a Nav2 map as the world, limits, writing an output.
 
 Nothing here imports the solver or the map reader: the verbs import those when they run.
 """
@@ -7,11 +7,10 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from surveillance_synth.formats.errors import InputError, shown
+from surveillance_synth.formats.errors import InputError
 
 if TYPE_CHECKING:
     from surveillance_synth.formats.loaders import MapOptions
@@ -80,40 +79,6 @@ def check_positive(args: argparse.Namespace, *names: str) -> None:
         value = getattr(args, name)
         if value is not None and not (value > 0 and math.isfinite(value)):
             raise InputError(f"--{name.replace('_', '-')}: expected a positive number, got {value}")
-
-
-def _same_file(a: Path, b: Path) -> bool:
-    try:
-        return a.exists() and b.exists() and os.path.samefile(a, b)
-    except (OSError, ValueError):
-        return False
-
-
-def check_output(path: Path, option: str, inputs: tuple[Path | None, ...] = ()) -> None:
-    """Refuse an output path that cannot be a file written in place (before any work).
-
-    A folder, a link to nothing, a special file, a missing or read-only folder, and one
-    of the command's own ``inputs`` (the same file by inode, links followed) are
-    refused with one line.
-    """
-    if not path.name or path.is_dir():
-        raise InputError(f"{option}: {shown(str(path))} is a folder, expected a file name")
-    target = path.resolve() if path.is_symlink() else path
-    if path.is_symlink() and not target.exists():
-        raise InputError(f"{option}: {shown(str(path))} is a symbolic link to nothing")
-    if target.exists() and not target.is_file():
-        raise InputError(f"{option}: {shown(str(path))} is not a regular file")
-    folder = target.parent
-    if not folder.is_dir():
-        raise InputError(f"{option}: the folder {shown(str(folder))} does not exist")
-    if not os.access(folder, os.W_OK):
-        raise InputError(f"{option}: the folder {shown(str(folder))} is not writable")
-    for given in inputs:
-        if given is not None and _same_file(path, given):
-            raise InputError(
-                f"{option}: {shown(str(path))} is one of this command's inputs "
-                f"({shown(str(given))}); expected a new file or another output"
-            )
 
 
 def write_output(path: Path, data: str, option: str, what: str) -> None:

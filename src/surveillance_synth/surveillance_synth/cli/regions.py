@@ -22,10 +22,10 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import Files, Kind, Read, Written
 from surveillance_synth.cli.options import (
     add_map_options,
     add_memory_option,
-    check_output,
     check_positive,
     max_memory,
 )
@@ -33,6 +33,15 @@ from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.model.team import Team
 
 HELP = "split a world into regions, and each region's least K with the team's bound"
+#: what ``--proof-dir`` holds of each region (:mod:`surveillance_synth.check.composition`)
+PROOF_NAMES = ("region-*.game.json", "region-*.strategy.json", "region-*.counterexample.json")
+FILES = Files(
+    reads=(Read("world", "WORLD"), Read("overlay", "--overlay")),
+    writes=(
+        Written("output", "--output"),
+        Written("proof_dir", "--proof-dir", Kind.FOLDER, PROOF_NAMES, must_exist=True),
+    ),
+)
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:
@@ -95,10 +104,6 @@ def run(args: argparse.Namespace) -> int:
     if args.margin < 0:
         raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
     memory = max_memory(args)
-    if args.output is not None:
-        check_output(args.output, "--output", (args.world, args.overlay))
-    if args.proof_dir is not None and not args.proof_dir.is_dir():
-        raise InputError(f"--proof-dir: {args.proof_dir} is not a folder")
     world = load_world_or_map(args.world, map_options(args))
     regions = _regions(args, world)
     world = dataclasses.replace(world, regions=regions, team=_team_in(world.team, regions))

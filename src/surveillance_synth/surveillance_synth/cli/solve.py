@@ -14,16 +14,20 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import Files, Read, Written
 from surveillance_synth.cli.options import (
     add_map_options,
     add_memory_option,
-    check_output,
     check_positive,
     max_memory,
 )
 from surveillance_synth.formats.errors import InputError, one_line
 
 HELP = "synthesize a strategy or prove there is none"
+FILES = Files(
+    reads=(Read("game", "GAME"), Read("partition", "--partition"), Read("overlay", "--overlay")),
+    writes=(Written("strategy_out", "--strategy-out"),),
+)
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:
@@ -65,12 +69,10 @@ def run(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()  # the solve's clock (imports excluded, as before)
 
-    # what costs nothing to check comes first: the spec, the limits, the output folder
+    # what costs nothing to check comes first: the spec, the limits (the files: FILES)
     spec = parse_spec(args.spec) if args.spec is not None else None
     check_positive(args, "max_rounds", "max_states", "time_limit")
     memory = max_memory(args)
-    if args.strategy_out is not None:
-        check_output(args.strategy_out, "--strategy-out", _inputs(args))
     game, world = load_any(args.game, map_options(args))
     if spec is None:
         if world is None or not world.spec:
@@ -115,12 +117,6 @@ def run(args: argparse.Namespace) -> int:
         if result.strategy is not None and args.strategy_out:
             print(f"strategy: {len(result.strategy)} nodes -> {one_line(str(args.strategy_out))}")
     return exit_status.OK
-
-
-def _inputs(args: argparse.Namespace) -> tuple[Path | None, ...]:
-    """The files the command reads that an output may not replace."""
-    partition = Path(args.partition) if args.partition else None
-    return (args.game, args.overlay, partition)
 
 
 def _write_strategy(args: argparse.Namespace, strategy: Any) -> None:

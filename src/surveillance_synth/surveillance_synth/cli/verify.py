@@ -14,10 +14,14 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import Files, Read
 from surveillance_synth.cli.options import add_map_options
 from surveillance_synth.formats.errors import InputError, StrategyError
 
 HELP = "check a strategy, or a counterexample, against the exact belief game"
+FILES = Files(
+    reads=(Read("game", "GAME"), Read("strategy", "STRATEGY"), Read("overlay", "--overlay"))
+)
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:

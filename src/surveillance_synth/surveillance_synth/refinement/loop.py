@@ -41,7 +41,7 @@ from surveillance_synth.solve.strategy import Strategy
 # Everything a round may need is imported here, before any solve starts: a module
 # imported during a solve defines its dataclasses by exec'ing their methods' source, and
 # a Ctrl-C that lands in such an exec leaves CPython 3.11 marked as killed by SIGINT, so
-# the process died by the signal after the runner had answered "interrupted" (130).
+# the process died by the signal after the program had answered "interrupted" (130).
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""One runner for every command-line program of the suite (CONTRACT §5 for ``surveillance_synth``).
+"""A program of the suite: what a command is, and the rules every one is run by (CONTRACT §5).
 
 A :class:`Program` names its arguments (``add_arguments``, as ros2cli's verbs do) and
 what it runs; :func:`run` does the rest the same way for ``surveillance_synth``,
@@ -10,9 +10,13 @@ what it runs; :func:`run` does the rest the same way for ``surveillance_synth``,
 - Ctrl-C is one line and exit 130; a closed pipe on standard output ends as a pipe would;
   an ``OSError`` is one line naming the file; never a traceback for input;
 - everything a program prints on standard error goes through :func:`say`, so control
-  characters in paths and labels are escaped (:func:`~surveillance_synth.formats.errors.one_line`).
+  characters in paths and labels are escaped (:func:`~surveillance_synth.formats.errors.one_line`);
+- before the program runs, the files it declares (:class:`~.files.Files`: its own, or
+  its verb's, set as the parser default :data:`~.files.FILES_DEST`) are checked by
+  :func:`~.files.check_files`: no output lands on an input, on another output, or on a
+  file in an output folder that the program did not write (one line, exit 2).
 
-This module imports only the standard library and the error types: a program's heavy
+This module imports only the standard library, the error types and :mod:`.files`: a program's heavy
 imports happen when it runs, so ``--help`` is quick.
 """
 
@@ -29,6 +33,7 @@ from dataclasses import dataclass, field
 from typing import NoReturn
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import FILES_DEST, Files, check_files, record_outputs
 from surveillance_synth.formats.errors import InputError, one_line
 
 
@@ -46,7 +51,9 @@ class Program:
 
     ``run`` returns the exit status; ``input_errors`` are exception types besides
     :class:`InputError` whose message is a one-line answer to bad input (exit 2);
-    ``log_level`` is what is logged without ``-v`` (each ``-v`` one level more).
+    ``log_level`` is what is logged without ``-v`` (each ``-v`` one level more);
+    ``files`` are the arguments naming what it reads and writes (a verb's own, set as
+    the parser default ``FILES_DEST``, take their place).
     """
 
     prog: str
@@ -55,6 +62,7 @@ class Program:
     run: Callable[[argparse.Namespace], int]
     input_errors: tuple[type[Exception], ...] = field(default=())
     log_level: int = logging.WARNING
+    files: Files = field(default_factory=Files)
 
 
 def say(prog: str, text: str) -> None:
@@ -88,8 +96,13 @@ def run(program: Program, argv: Sequence[str] | None = None) -> int:
 
     bounded.forget_reads()
     input_errors: tuple[type[Exception], ...] = (InputError, *program.input_errors)
+    files: Files = getattr(args, FILES_DEST, program.files)
     try:
-        status = program.run(args)
+        check_files(files, args)
+        try:
+            status = program.run(args)
+        finally:
+            record_outputs(files, args)
         sys.stdout.flush()  # a full disk or a closed pipe shows here, not at exit
         return status
     except input_errors as exc:
