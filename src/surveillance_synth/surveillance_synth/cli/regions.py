@@ -5,7 +5,8 @@
   world's own ``regions`` are used. ``-o FILE`` writes the world with its regions.
 - ``--kstar`` solves every region's game (:mod:`surveillance_synth.check.composition`)
   in ``--jobs`` processes, each proved by ``verify``'s code, and prints the team's
-  composed bound. ``--proof-dir`` keeps each region's game, strategy and counterexample.
+  composed bound. ``--proof-dir`` keeps each region's game, strategy and counterexample
+  (:data:`PROOF_NAMES`; the rule for what may be replaced there is :mod:`.files`').
 
 Exit 0 when every region has a proved answer, 3 when a limit left a region without an
 upper bound, 1 when a proof failed its check.
@@ -62,7 +63,12 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
     verb.add_argument("--jobs", type=int, help="regions solved at once (default: the CPUs)")
     verb.add_argument("--time-limit", type=float, help="seconds for each region")
     verb.add_argument("--max-states", type=int, help="belief states of any one region's game")
-    verb.add_argument("--proof-dir", type=Path, help="write each region's game and proofs here")
+    verb.add_argument(
+        "--proof-dir",
+        type=Path,
+        help="write each region's game and proofs here (an existing folder; a file under "
+        "their names that this command did not write there is refused)",
+    )
     verb.add_argument("--json", action="store_true", help="print one JSON object")
     add_memory_option(verb)
     add_map_options(verb)
