@@ -5,7 +5,8 @@
   world's own ``regions`` are used. ``-o FILE`` writes the world with its regions.
 - ``--kstar`` solves every region's game (:mod:`surveillance_synth.check.composition`)
   in ``--jobs`` processes, each proved by ``verify``'s code, and prints the team's
-  composed bound. ``--proof-dir`` keeps each region's game, strategy and counterexample.
+  composed bound. ``--proof-dir`` keeps each region's game, strategy and counterexample
+  (:data:`PROOF_NAMES`; the rule for what may be replaced there is :mod:`.files`').
 
 Exit 0 when every region has a proved answer, 3 when a limit left a region without an
 upper bound, 1 when a proof failed its check.
@@ -22,10 +23,10 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
+from surveillance_synth.cli.files import Files, Kind, Read, Written
 from surveillance_synth.cli.options import (
     add_map_options,
     add_memory_option,
-    check_output,
     check_positive,
     max_memory,
 )
@@ -33,6 +34,15 @@ from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.model.team import Team
 
 HELP = "split a world into regions, and each region's least K with the team's bound"
+#: what ``--proof-dir`` holds of each region (:mod:`surveillance_synth.check.composition`)
+PROOF_NAMES = ("region-*.game.json", "region-*.strategy.json", "region-*.counterexample.json")
+FILES = Files(
+    reads=(Read("world", "WORLD"), Read("overlay", "--overlay")),
+    writes=(
+        Written("output", "--output"),
+        Written("proof_dir", "--proof-dir", Kind.FOLDER, PROOF_NAMES, must_exist=True),
+    ),
+)
 
 
 def add_arguments(verb: argparse.ArgumentParser) -> None:
@@ -53,7 +63,12 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
     verb.add_argument("--jobs", type=int, help="regions solved at once (default: the CPUs)")
     verb.add_argument("--time-limit", type=float, help="seconds for each region")
     verb.add_argument("--max-states", type=int, help="belief states of any one region's game")
-    verb.add_argument("--proof-dir", type=Path, help="write each region's game and proofs here")
+    verb.add_argument(
+        "--proof-dir",
+        type=Path,
+        help="write each region's game and proofs here (an existing folder; a file under "
+        "their names that this command did not write there is refused)",
+    )
     verb.add_argument("--json", action="store_true", help="print one JSON object")
     add_memory_option(verb)
     add_map_options(verb)
@@ -95,10 +110,6 @@ def run(args: argparse.Namespace) -> int:
     if args.margin < 0:
         raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
     memory = max_memory(args)
-    if args.output is not None:
-        check_output(args.output, "--output", (args.world, args.overlay))
-    if args.proof_dir is not None and not args.proof_dir.is_dir():
-        raise InputError(f"--proof-dir: {args.proof_dir} is not a folder")
     world = load_world_or_map(args.world, map_options(args))
     regions = _regions(args, world)
     world = dataclasses.replace(world, regions=regions, team=_team_in(world.team, regions))
