@@ -12,12 +12,14 @@ from pathlib import Path
 
 import pytest
 from closed_loop import WORLDS, synthesize_to
-from diagnostic_msgs.msg import DiagnosticStatus
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
 from in_process import InProcess, in_process
+from nav_msgs.msg import OccupancyGrid
 
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.convert import detection_msg, pose_cell, pose_msg
+from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
+from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.param_table import ParamError
 from surveillance_msgs_py.status import from_status, status_level
 from surveillance_synth.formats.errors import InputError
@@ -205,3 +207,25 @@ def test_on_time_a_pose_at_the_start_is_a_decision_with_a_goal(
     assert goals[0].pose.position.z == 2.5
     x, y = geometry.centre(status.waypoint)
     assert (goals[0].pose.position.x, goals[0].pose.position.y) == (x, y)
+
+
+def test_a_map_that_is_not_the_games_is_an_error_on_diagnostics_and_the_console(
+    ros: InProcess, paper: tuple[Path, Path], capfd: pytest.CaptureFixture[str]
+) -> None:
+
+    node = ros.start(ExecutorNode, strategy=str(paper[1]))
+    diagnostics = ros.subscribe("/diagnostics", DiagnosticArray, 10)
+    latched = ros.publisher(topics.MAP, OccupancyGrid, qos.LATCHED)
+    latched.publish(map_msg(GridGeometry(5, 5), []))  # the paper's map has obstacles
+    said = "the map's free cells are not the strategy's game: map ignored"
+
+    def errored() -> bool:
+        return any(
+            status_level(s) == Level.ERROR and s.message == said
+            for array in diagnostics
+            for s in array.status
+        )
+
+    ros.wait_for(errored, what="the map's error on /diagnostics")
+    assert node.run.geometry is None  # type: ignore[attr-defined]
+    assert said in capfd.readouterr().err

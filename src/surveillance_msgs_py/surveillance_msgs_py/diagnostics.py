@@ -7,7 +7,8 @@ topic whatever namespace a node runs in). Each node keeps its own detailed statu
 the latest one once a second, and at once when its level changes. ``hardware_id`` is the
 node's fully qualified name, so two drones side by side stay apart. Levels: OK; WARN
 (lost, resynchronising, missed steps, input refused); ERROR (the belief escaped its
-abstraction, the specification was violated, a recording failed).
+abstraction, the specification was violated, a recording failed). An ERROR's message
+also reaches the console (the node's logger), once each time it changes.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.node import Node
 
 from surveillance_msgs_py.qos import quiet_publisher
-from surveillance_msgs_py.status import status_level
+from surveillance_msgs_py.status import ERROR, status_level
 
 #: The conventional topic (absolute: not remapped into a node's namespace).
 TOPIC = "/diagnostics"
@@ -30,6 +31,7 @@ class Diagnostics:
         self.pub = quiet_publisher(node, DiagnosticArray, TOPIC, 10)
         self.status: DiagnosticStatus | None = None
         self._sent_level: int | None = None
+        self._said = ""
         self.timer = node.create_timer(period, self.flush)
 
     def update(self, status: DiagnosticStatus) -> None:
@@ -41,8 +43,16 @@ class Diagnostics:
         out.hardware_id = self.node.get_fully_qualified_name()
         out.values = list(status.values)
         self.status = out
+        self._say(out)
         if status_level(out) != self._sent_level:
             self.flush()
+
+    def _say(self, status: DiagnosticStatus) -> None:
+        """An error goes to the console too (the node's logger), once each time it changes."""
+        error = status.message if status_level(status) == ERROR else ""
+        if error and error != self._said:
+            self.node.get_logger().error(error)
+        self._said = error
 
     def flush(self) -> None:
         """Publish the latest status (nothing before the first one)."""

@@ -179,10 +179,9 @@ class ExecutorNode(Node):
             return
         why = self.run.map_received(geometry, obstacles, self.expected)
         if why:
-            self.get_logger().error(f"{why}: map ignored")
             _, refused = split_counts(self.run.input_counts(), frozenset())
             values = {f"input:{k}": n for k, n in refused.items()}
-            self.out.diagnose(values, Level.ERROR, why)
+            self.out.diagnose(values, Level.ERROR, f"{why}: map ignored")  # logged there too
             return
         self.get_logger().info(f"map {geometry.rows}x{geometry.cols}, cell {geometry.cell_size} m")
 
