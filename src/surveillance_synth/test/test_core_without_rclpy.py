@@ -73,8 +73,9 @@ CHECKERS_WITHOUT_SOLVER = textwrap.dedent(
     engines = {
         "surveillance_synth.abstraction.abstract_game", "surveillance_synth.abstraction.explore",
         "surveillance_synth.abstraction.compiled_explorer",
-        "surveillance_synth.abstraction.reference", "surveillance_synth.inner_loops",
-        "surveillance_synth.inner_loops_compiled", "surveillance_synth.refinement.general",
+        "surveillance_synth.abstraction.reference", "surveillance_synth.kernels",
+        "surveillance_synth.kernels.constants", "surveillance_synth.kernels.attractor",
+        "surveillance_synth.kernels.explorer", "surveillance_synth.refinement.general",
         "surveillance_synth.refinement.exact_race", "surveillance_synth.refinement.liveness",
         "surveillance_synth.refinement.loop", "surveillance_synth.refinement.propagation",
         "surveillance_synth.refinement.safety", "surveillance_synth.solve.encoding",

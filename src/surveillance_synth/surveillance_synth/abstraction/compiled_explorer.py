@@ -1,11 +1,11 @@
 """α_Q(G) for large games: the compiled explorer, one state at a time and resumable.
 
-The Python side of the explorer kernel of :mod:`surveillance_synth.inner_loops`: it
+The Python side of the explorer kernel of :mod:`surveillance_synth.kernels`: it
 owns the arrays the kernel fills (state keys, belief rows, CSR edges, hash tables of
 keys and rows, a dense table for the states "seen at t") and doubles them when the
 kernel reports one full. :func:`surveillance_synth.abstraction.explore.build_abstract_game`
 hands a game to it once the game passes
-:data:`surveillance_synth.inner_loops.MIN_STATES` target states; the refinement loop's
+:data:`surveillance_synth.kernels.constants.MIN_STATES` target states; the refinement loop's
 race keeps one to resume the exact game with growing budgets.
 """
 
@@ -15,7 +15,7 @@ from typing import Any
 
 import numpy as np
 
-from surveillance_synth import inner_loops
+from surveillance_synth import kernels
 from surveillance_synth.abstraction.abstract_game import (
     AbstractGame,
     GameTooLargeError,
@@ -24,6 +24,7 @@ from surveillance_synth.abstraction.abstract_game import (
     explorer_tables,
 )
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.kernels import constants
 from surveillance_synth.model import packed
 from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.game import SurveillanceGame
@@ -46,7 +47,7 @@ def explore_compiled(
 class CompiledExplorer:
     """α_Q(G) explored one state at a time by the compiled explorer.
 
-    The explorer's loops are those of :mod:`surveillance_synth.inner_loops`.
+    The explorer's loops are those of :mod:`surveillance_synth.kernels`.
 
     Target states are expanded in the order they are numbered; a new agent state is
     expanded (its moves) when it is met. The kernel returns every so many states (for
@@ -60,7 +61,7 @@ class CompiledExplorer:
         self, game: SurveillanceGame, partition: Partition, allowance: Ints | None = None
     ) -> None:
         """``allowance``: the safety guarantees' (target states past it are not expanded)."""
-        k = inner_loops.load()
+        k = kernels.load()
         if k is None:
             raise RuntimeError("the compiled explorer needs numba, which is not installed")
         self._k = k
@@ -101,7 +102,7 @@ class CompiledExplorer:
         key0 = game.target_initial * na + game.agent_initial
         self.arrays["tkeys"][0] = key0
         self.dense[1, key0] = 0
-        self.c[inner_loops.N_TARGET] = 1
+        self.c[constants.N_TARGET] = 1
 
     def run(
         self, limit: int | None = None, progress: Progress | None = None
@@ -109,7 +110,7 @@ class CompiledExplorer:
         """Go on exploring: the game when done, None once past ``limit`` target states."""
         arrays, slots, bits, c = self.arrays, self.slots, self.bits, self.c
         chunk = 1 << 17
-        while limit is None or c[inner_loops.N_TARGET] <= limit:
+        while limit is None or c[constants.N_TARGET] <= limit:
             code = self._k["explore"](
                 *self._fixed, c,
                 arrays["tkeys"], slots["t"], bits["t"],
@@ -117,13 +118,13 @@ class CompiledExplorer:
                 arrays["brows"], slots["b"], bits["b"],
                 arrays["t_ptr"], arrays["t_dst"], arrays["t_obs"],
                 arrays["a_ptr"], arrays["a_dst"], self.dense,
-                int(c[inner_loops.DONE]) + chunk,
+                int(c[constants.DONE]) + chunk,
             )  # fmt: skip
-            if code == inner_loops.FINISHED:
+            if code == constants.FINISHED:
                 return self._game()
             if progress is not None:
-                progress(int(c[inner_loops.N_TARGET]))
-            if code == inner_loops.FULL:
+                progress(int(c[constants.N_TARGET]))
+            if code == constants.FULL:
                 self._grow()
         return None
 
@@ -131,14 +132,14 @@ class CompiledExplorer:
         """The finished game; the explorer's arrays are cut to size in place (no copy)."""
         c, arrays, na = self.c, self.arrays, self.game.n_agent
         sizes = {
-            "tkeys": int(c[inner_loops.N_TARGET]),
-            "akeys": int(c[inner_loops.N_AGENT]),
-            "brows": int(c[inner_loops.N_BELIEF]),
-            "t_ptr": int(c[inner_loops.N_TARGET]) + 1,
-            "a_ptr": int(c[inner_loops.N_AGENT]) + 1,
-            "t_dst": int(c[inner_loops.N_T_EDGE]),
-            "t_obs": int(c[inner_loops.N_T_EDGE]),
-            "a_dst": int(c[inner_loops.N_A_EDGE]),
+            "tkeys": int(c[constants.N_TARGET]),
+            "akeys": int(c[constants.N_AGENT]),
+            "brows": int(c[constants.N_BELIEF]),
+            "t_ptr": int(c[constants.N_TARGET]) + 1,
+            "a_ptr": int(c[constants.N_AGENT]) + 1,
+            "t_dst": int(c[constants.N_T_EDGE]),
+            "t_obs": int(c[constants.N_T_EDGE]),
+            "a_dst": int(c[constants.N_A_EDGE]),
         }
         self.slots.clear()
         self.dense = np.zeros((2, 0), dtype=np.int32)
@@ -173,21 +174,21 @@ class CompiledExplorer:
                 size *= 2
             old.resize((size, *old.shape[1:]), refcheck=False)  # in place: no second copy
 
-        need_a = int(c[inner_loops.N_AGENT]) + nt + 1
-        need_t = int(c[inner_loops.N_TARGET]) + (nt + 1) * max_deg
-        need_b = int(c[inner_loops.N_BELIEF]) + 1
+        need_a = int(c[constants.N_AGENT]) + nt + 1
+        need_t = int(c[constants.N_TARGET]) + (nt + 1) * max_deg
+        need_b = int(c[constants.N_BELIEF]) + 1
         fit("tkeys", need_t)
         fit("t_ptr", arrays["tkeys"].shape[0] + 1)
         fit("akeys", need_a)
         fit("a_ptr", arrays["akeys"].shape[0] + 1)
         fit("brows", need_b)
-        fit("t_dst", int(c[inner_loops.N_T_EDGE]) + nt + 1)
-        fit("t_obs", int(c[inner_loops.N_T_EDGE]) + nt + 1)
-        fit("a_dst", int(c[inner_loops.N_A_EDGE]) + (nt + 1) * max_deg)
+        fit("t_dst", int(c[constants.N_T_EDGE]) + nt + 1)
+        fit("t_obs", int(c[constants.N_T_EDGE]) + nt + 1)
+        fit("a_dst", int(c[constants.N_A_EDGE]) + (nt + 1) * max_deg)
         for name, need, keys, n in (
-            ("t", need_t, "tkeys", inner_loops.N_TARGET),
-            ("a", need_a, "akeys", inner_loops.N_AGENT),
-            ("b", need_b, "brows", inner_loops.N_BELIEF),
+            ("t", need_t, "tkeys", constants.N_TARGET),
+            ("a", need_a, "akeys", constants.N_AGENT),
+            ("b", need_b, "brows", constants.N_BELIEF),
         ):
             if 2 * need <= self.slots[name].size:
                 continue

@@ -20,7 +20,7 @@ import logging
 
 import numpy as np
 
-from surveillance_synth import inner_loops
+from surveillance_synth import kernels
 from surveillance_synth.abstraction.abstract_game import (
     AbstractGame,
     GameTooLargeError,
@@ -31,6 +31,7 @@ from surveillance_synth.abstraction.abstract_game import (
 )
 from surveillance_synth.abstraction.compiled_explorer import explore_compiled
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.kernels import constants
 from surveillance_synth.model import packed
 from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.belief import UNSEEN
@@ -61,13 +62,13 @@ def build_abstract_game(
     With ``limit``, stop with :class:`GameTooLargeError` past that many target states;
     ``progress`` is called now and then with the number of target states so far (it
     may raise to stop the exploration). ``compiled`` True explores one state at a time
-    in compiled code (:mod:`surveillance_synth.inner_loops`), False a frontier at a time
+    in compiled code (:mod:`surveillance_synth.kernels`), False a frontier at a time
     in numpy; by default numpy starts, and a game that grows past
-    :data:`surveillance_synth.inner_loops.MIN_STATES` target states
+    :data:`surveillance_synth.kernels.constants.MIN_STATES` target states
     is explored again compiled (numba's start-up is not worth it on small games).
     """
     if compiled is None:
-        switch_at = inner_loops.MIN_STATES
+        switch_at = constants.MIN_STATES
 
         def watch(n: int) -> None:
             if n > switch_at:
@@ -78,7 +79,7 @@ def build_abstract_game(
         try:
             return _FrontierExplorer(game, partition, allowance).run(limit, watch)
         except _OutgrownError:
-            if inner_loops.load() is None:
+            if kernels.load() is None:
                 return _FrontierExplorer(game, partition, allowance).run(limit, progress)
     if compiled is False:
         return _FrontierExplorer(game, partition, allowance).run(limit, progress)

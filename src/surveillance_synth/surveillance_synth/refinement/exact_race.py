@@ -16,7 +16,7 @@ from __future__ import annotations
 import logging
 import time
 
-from surveillance_synth import inner_loops
+from surveillance_synth import kernels
 from surveillance_synth.abstraction.abstract_game import AbstractGame, GameTooLargeError
 from surveillance_synth.abstraction.compiled_explorer import CompiledExplorer
 from surveillance_synth.abstraction.explore import build_abstract_game
@@ -120,7 +120,7 @@ class ExactRace:
         self._meter.enter("exact", path="exact")
         t0 = time.perf_counter()
         try:
-            if inner_loops.load() is None:
+            if kernels.load() is None:
                 try:
                     return build_abstract_game(
                         self.game,

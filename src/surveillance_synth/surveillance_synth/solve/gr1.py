@@ -28,7 +28,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from surveillance_synth import inner_loops
+from surveillance_synth import kernels
+from surveillance_synth.kernels import constants
 from surveillance_synth.model.arrays import Index, Ints, Mask
 
 log = logging.getLogger(__name__)
@@ -70,8 +71,8 @@ class GameGraph:
         self.outdeg = np.diff(succ_ptr)
         if self.n and int(self.outdeg.min()) < 1:
             raise ValueError("every node of a game graph needs a successor")
-        large = int(succ_idx.shape[0]) >= inner_loops.MIN_EDGES
-        self._k = inner_loops.load() if (large if compiled is None else compiled) else None
+        large = int(succ_idx.shape[0]) >= constants.MIN_EDGES
+        self._k = kernels.load() if (large if compiled is None else compiled) else None
         if compiled and self._k is None:
             raise RuntimeError("the compiled loops need numba, which is not installed")
         if self._k is not None:

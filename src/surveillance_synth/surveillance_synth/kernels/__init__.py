@@ -10,9 +10,14 @@ start-up (a few tenths of a second), and the numpy path is used when it is not
 installed. The explorer of the abstract game
 (:mod:`surveillance_synth.abstraction.compiled_explorer`) expands one state at a time
 with hash tables of state keys and belief rows; its arrays live in Python, and it
-returns when one of them is full (:data:`FULL`: they are doubled) or every so many
-states (:data:`STOPPED`: for limits and progress). The loops are in
-:mod:`surveillance_synth.inner_loops_compiled`.
+returns when one of them is full (:data:`~surveillance_synth.kernels.constants.FULL`:
+they are doubled) or every so many states
+(:data:`~surveillance_synth.kernels.constants.STOPPED`: for limits and progress).
+
+The rooms: :mod:`~surveillance_synth.kernels.constants` (thresholds and the explorer's
+protocol, importing nothing), :mod:`~surveillance_synth.kernels.attractor` (the solver's
+loops) and :mod:`~surveillance_synth.kernels.explorer` (the explorer's), both imported
+only by :func:`load`.
 """
 
 from __future__ import annotations
@@ -23,33 +28,14 @@ from typing import Any
 
 log = logging.getLogger(__name__)
 
-#: Game graphs with at least this many edges use the compiled loops (below it numpy is
-#: quicker than numba's start-up, about 0.4 s: case 1 from its 12 blocks, 263k edges).
-MIN_EDGES = 1_000_000
-#: Abstract games with more target states than this are explored compiled.
-MIN_STATES = 100_000
-
 _loaded: dict[str, Callable[..., Any]] | None = None
 _failed = False
 
-
-# Slots of the builder's counters array.
-N_TARGET, N_AGENT, N_BELIEF, N_T_EDGE, N_A_EDGE, DONE = range(6)
-#: Return codes of the builder kernel.
-FINISHED, STOPPED, FULL = 0, 1, 2
-
-
-#: The compiled functions :func:`load` returns.
-KERNELS = (
-    "predecessors",
-    "cpre",
-    "attractor",
-    "attractor_strategy",
-    "first_among",
-    "explore",
-    "rehash_keys",
-    "rehash_rows",
-)
+#: The compiled functions :func:`load` returns, by the module that holds them.
+KERNELS = {
+    "attractor": ("predecessors", "cpre", "attractor", "attractor_strategy", "first_among"),
+    "explorer": ("explore", "rehash_keys", "rehash_rows"),
+}
 
 
 def load() -> dict[str, Callable[..., Any]] | None:
@@ -57,9 +43,13 @@ def load() -> dict[str, Callable[..., Any]] | None:
     global _loaded, _failed  # noqa: PLW0603 (loaded once per process)
     if _loaded is None and not _failed:
         try:
-            from surveillance_synth import inner_loops_compiled  # noqa: PLC0415 (numba)
+            from surveillance_synth.kernels import (  # noqa: PLC0415 (numba, on demand)
+                attractor,
+                explorer,
+            )
 
-            _loaded = {name: getattr(inner_loops_compiled, name) for name in KERNELS}
+            rooms = {"attractor": attractor, "explorer": explorer}
+            _loaded = {n: getattr(rooms[r], n) for r, names in KERNELS.items() for n in names}
         except ImportError:
             _failed = True
             log.warning("numba is not installed: large games are solved with numpy only")
