@@ -20,6 +20,10 @@ when first used, so ``import surveillance_synth`` costs nothing.
 >>> ss.synthesize(game, ss.parse_spec("G p2")).counterexample is not None
 True
 
+Every exception the core raises on purpose is a :class:`SurveillanceError`: an
+:class:`InputError` (bad input, one line), :class:`LimitReached` (rounds, time, states or
+memory used up) or :class:`Unsuited` (an instance not for an engine).
+
 The core imports without rclpy; the ROS 2 nodes live in :mod:`surveillance_synth.nodes`
 and are thin adapters. The command line is :mod:`surveillance_synth.cli` (CONTRACT §5).
 """
@@ -33,7 +37,10 @@ __version__ = "0.1.0"
 
 #: Each public name and the module it lives in.
 _EXPORTS = {
+    "SurveillanceError": "surveillance_synth.errors",
     "InputError": "surveillance_synth.formats.errors",
+    "LimitReached": "surveillance_synth.errors",
+    "Unsuited": "surveillance_synth.errors",
     "load_world": "surveillance_synth.formats.world_file",
     "World": "surveillance_synth.formats.world_parts",
     "import_map": "surveillance_synth.formats.nav2_map",
@@ -61,11 +68,14 @@ __all__ = [
     "Decision",
     "Executor",
     "InputError",
+    "LimitReached",
     "Partition",
     "Result",
     "Spec",
     "Strategy",
+    "SurveillanceError",
     "SurveillanceGame",
+    "Unsuited",
     "Verdict",
     "World",
     "__version__",
@@ -87,6 +97,9 @@ if TYPE_CHECKING:  # the names as a type checker sees them (re-exported)
     from surveillance_synth.check.verify import Verdict as Verdict
     from surveillance_synth.check.verify import verify_counterexample as verify_counterexample
     from surveillance_synth.check.verify import verify_strategy as verify_strategy
+    from surveillance_synth.errors import LimitReached as LimitReached
+    from surveillance_synth.errors import SurveillanceError as SurveillanceError
+    from surveillance_synth.errors import Unsuited as Unsuited
     from surveillance_synth.formats.errors import InputError as InputError
     from surveillance_synth.formats.nav2_map import import_map as import_map
     from surveillance_synth.formats.world_file import load_world as load_world

@@ -27,6 +27,7 @@ from typing import Any, overload
 import numpy as np
 
 from surveillance_synth.abstraction.partition import Partition, at_code, blocks_code
+from surveillance_synth.errors import LimitReached
 from surveillance_synth.model import packed
 from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.belief import BeliefModel
@@ -34,7 +35,7 @@ from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.packed import Words
 
 
-class GameTooLargeError(RuntimeError):
+class GameTooLargeError(LimitReached, RuntimeError):
     """The abstract game has more target states than the exploration budget allows."""
 
 

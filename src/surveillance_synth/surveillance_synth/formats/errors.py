@@ -1,7 +1,9 @@
 """Errors for user mistakes: each carries one line that names the problem."""
 
+from surveillance_synth.errors import SurveillanceError
 
-class InputError(ValueError):
+
+class InputError(SurveillanceError, ValueError):
     """Bad input (a file, a spec, a partition): the message is one line for the user."""
 
 

@@ -17,7 +17,7 @@ the same strategy file on any machine, however loaded.
 The engine runs in a thread that only ever runs while the loop waits for it (a
 coroutine: one of the two runs at a time, and each turn ends at the engine's own check,
 so no state is shared while both run). It stops for good when it answers, when it steps
-aside (:class:`~surveillance_synth.solve.antichains.Unsuited`; an unrealizable spec with
+aside (:class:`~surveillance_synth.errors.Unsuited`; an unrealizable spec with
 assumptions, whose counterexample it does not build), or when the loop is done.
 """
 
@@ -27,12 +27,13 @@ import logging
 import threading
 import time
 
+from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement.budget import Budget, BudgetSpent
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.phase_timer import PhaseTimer
-from surveillance_synth.solve.antichains import Solution, Unsuited, solve_by_antichains
+from surveillance_synth.solve.antichains import Solution, solve_by_antichains
 from surveillance_synth.solve.strategy import Strategy
 
 log = logging.getLogger(__name__)

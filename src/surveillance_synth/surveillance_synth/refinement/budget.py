@@ -16,6 +16,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from surveillance_synth.errors import LimitReached
+
 #: The share of this machine's memory a run may take by default (:func:`default_max_memory`).
 MEMORY_SHARE = 0.75
 
@@ -34,7 +36,7 @@ def peak_memory() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
-class BudgetSpent(Exception):  # noqa: N818 (a control-flow signal, not an error)
+class BudgetSpent(LimitReached):
     """The run's time or state budget is used up."""
 
 

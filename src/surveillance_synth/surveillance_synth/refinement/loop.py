@@ -18,6 +18,7 @@ from typing import Any
 
 from surveillance_synth.abstraction.abstract_game import AbstractGame
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.errors import LimitReached
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
@@ -46,7 +47,7 @@ from surveillance_synth.solve.strategy import Strategy
 log = logging.getLogger(__name__)
 
 
-class RoundLimitError(RuntimeError):
+class RoundLimitError(LimitReached, RuntimeError):
     """The refinement loop reached its round, time or state limit without an answer.
 
     ``stats`` is the ``solve --json`` object of the run so far (``"realizable": null``).

@@ -46,6 +46,7 @@ from math import comb
 from typing import Any
 
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Atom, Spec
@@ -67,10 +68,6 @@ MAX_COUNTEREXAMPLE_NODES = 200_000
 #: A node of the counterexample counts as this many sets handled (:attr:`BeliefFamilies.work`;
 #: measured: about 5 000 nodes a second against 400 000 sets on a 57-cell map).
 COUNTEREXAMPLE_NODE_WORK = 80
-
-
-class Unsuited(Exception):  # noqa: N818 (a verdict on the instance, not an error)
-    """The spec's atoms or the game's families are too large for antichains."""
 
 
 def _order(b: int) -> tuple[int, int]:
