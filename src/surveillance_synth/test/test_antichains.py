@@ -1,4 +1,4 @@
-"""The belief-set game solved on antichains (solve/antichains.py) against the explicit one.
+"""The belief-set game solved on antichains (solve/antichains/) against the explicit one.
 
 Every answer of the antichain engine is compared with the explicit game's (the CEGAR
 loop without it) on seeded random grids and graphs, and every strategy it writes is
@@ -15,14 +15,15 @@ import threading
 import pytest
 
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
+from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.game import load_game
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement import antichain_race
 from surveillance_synth.refinement.budget import Status
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
-from surveillance_synth.solve import antichains
-from surveillance_synth.solve.antichains import covers, maximal, merge, solve_by_antichains
+from surveillance_synth.solve.antichains import families, solve_by_antichains
+from surveillance_synth.solve.antichains.families import covers, maximal, merge
 from surveillance_synth.solve.strategy import Strategy
 from synth_testlib import PAPER5X5, random_graph_game, random_grid_game, random_spec
 
@@ -137,8 +138,8 @@ def test_an_unsuited_instance_is_solved_by_the_explicit_games(
 ) -> None:
     """Too many maximal beliefs: the engine steps aside and the rounds answer."""
     game, spec = load_game(PAPER5X5), parse_spec("GF p2")
-    monkeypatch.setattr(antichains, "MAX_ELEMENTS", 2)
-    with pytest.raises(antichains.Unsuited):
+    monkeypatch.setattr(families, "MAX_ELEMENTS", 2)
+    with pytest.raises(Unsuited):
         solve_by_antichains(game, spec, lambda: None)
     result = synthesize(game, spec)
     assert result.realizable and result.path != "antichains"
@@ -147,7 +148,7 @@ def test_an_unsuited_instance_is_solved_by_the_explicit_games(
 
 def test_the_engine_steps_aside_after_its_share_of_the_time() -> None:
     game, spec = load_game(PAPER5X5), parse_spec("GF p1")
-    with pytest.raises(antichains.Unsuited, match="no answer within its 0 s"):
+    with pytest.raises(Unsuited, match="no answer within its 0 s"):
         solve_by_antichains(game, spec, lambda: None, seconds=0.0)
 
 

@@ -1,0 +1,71 @@
+"""The belief-set game solved on downward-closed families of beliefs (Sections II-B, V).
+
+The belief-set game is monotone in the belief, so every set of the GR(1) fixpoint is, at
+each agent location, downward closed and kept as its antichain, the maximal beliefs
+(Doyen and Raskin's antichains for games of imperfect information). The rooms:
+
+- :mod:`~surveillance_synth.solve.antichains.families`: the families, their union and
+  meet, ``pre∀`` and the closed form of the controllable predecessor;
+- :mod:`~surveillance_synth.solve.antichains.fixpoint`: the GR(1) fixpoint on families;
+- :mod:`~surveillance_synth.solve.antichains.proofs`: the agent's strategy read off the
+  fixpoint's layers, the target's counterexample off its iterations.
+
+A spec whose ``p_K`` atoms meet large beliefs in too many ways (``G p10`` over a belief
+of fifty hidden locations has C(50, 10) maximal subsets) is not for this engine:
+:class:`~surveillance_synth.errors.Unsuited` says so, and the caller solves the explicit
+game instead.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+
+from surveillance_synth.errors import Unsuited
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import Spec
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
+from surveillance_synth.solve.antichains.proofs import counterexample_from, strategy_from
+from surveillance_synth.solve.strategy import Strategy
+
+__all__ = ["Solution", "solve_by_antichains", "within_seconds"]
+
+
+def within_seconds(check: Callable[[], None], seconds: float | None) -> Callable[[], None]:
+    """``check``, and :class:`Unsuited` once ``seconds`` have passed (None: never)."""
+    if seconds is None:
+        return check
+    deadline = time.perf_counter() + seconds
+
+    def checked() -> None:
+        check()
+        if time.perf_counter() > deadline:
+            raise Unsuited(f"no answer within its {seconds:.3g} s")
+
+    return checked
+
+
+def solve_by_antichains(
+    game: SurveillanceGame,
+    spec: Spec,
+    check: Callable[[], None],
+    seconds: float | None = None,
+    progress: Callable[[int], None] | None = None,
+) -> tuple[Solution, Strategy | ConcreteCounterexample | None]:
+    """Decide ``spec`` on the belief-set game by antichains, with its proof.
+
+    The proof is the agent's strategy when realizable, the target's counterexample when
+    not and the spec has no assumptions (:func:`counterexample_from`), else None.
+    Raises :class:`Unsuited` when a family grows past :data:`~.families.MAX_ELEMENTS` maximal
+    beliefs or the solve takes more than ``seconds`` (the caller then solves the
+    explicit game), and whatever ``check`` raises. ``progress`` is told the engine's
+    work now and then (:attr:`BeliefFamilies.work`).
+    """
+    solver = AntichainSolver(game, spec, within_seconds(check, seconds), progress)
+    solution = solver.solve()
+    if solution.realizable:
+        return solution, strategy_from(solution, solver)
+    if spec.assumptions:
+        return solution, None
+    return solution, counterexample_from(solution, solver)

@@ -1,0 +1,214 @@
+"""Downward-closed families of beliefs and their operations (Sections II-B, V).
+
+The belief-set game is monotone in the belief. If the agent wins from ``(a, B)`` it wins
+from ``(a, B')`` for every non-empty ``B' ⊆ B``: from ``B'`` the target has fewer moves
+(``post(B') ⊆ post(B)``, so a sighting of ``B'`` is one of ``B`` and its "not seen"
+belief a subset of ``B``'s), the agent answers as it would from ``B``, and the beliefs
+of the two runs stay subsets step by step. On the smaller run every ``p_K`` and agent
+label holds wherever it held on the larger one, and an assumption ``GF NAME`` (``B``
+meets the label) holds at fewer steps, which only makes the implication easier. So
+every set of the GR(1) fixpoint (Section V) is, at each agent location, downward closed
+in ``B`` and is kept as its antichain: the maximal beliefs (Doyen and Raskin's
+antichains for games of imperfect information). Where the explicit game enumerates
+millions of belief sets, a family often has a few maximal ones per location.
+
+The controllable predecessor of a family ``Z`` at ``a`` has a closed form. Let ``W``
+be the maximal beliefs of ``Z`` over ``a``'s moves and ``S`` their union (the locations
+the agent can be told about). Then ``(a, B)`` is in ``CPre(Z)`` iff
+``post(B) ⊆ (M \\ vis(a)) ∪ (S ∩ vis(a))`` for some ``M`` in ``W``: "not seen" leads
+inside ``M``, each sighting to a location some move covers. The largest such ``B`` is
+``pre∀`` of that set, so the maximal beliefs of ``CPre(Z)`` at ``a`` are among those
+of one ``pre∀`` per ``M``: :meth:`BeliefFamilies.pre_at`.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from itertools import combinations
+from math import comb
+
+from surveillance_synth.errors import Unsuited
+from surveillance_synth.model.belief import BeliefModel
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import Atom
+
+#: Maximal beliefs (bitsets), largest first.
+Beliefs = tuple[int, ...]
+#: A downward-closed family of beliefs: per agent location, its maximal beliefs.
+Family = tuple[Beliefs, ...]
+
+#: Maximal beliefs a family may hold in all before the engine gives up (:class:`Unsuited`).
+MAX_ELEMENTS = 200_000
+
+
+def _order(b: int) -> tuple[int, int]:
+    return -b.bit_count(), b
+
+
+def maximal(beliefs: Iterable[int], ops: BeliefFamilies | None = None) -> tuple[int, ...]:
+    """The maximal non-empty sets among ``beliefs`` (largest first, then by value).
+
+    A set is compared only with the larger ones kept (distinct sets of one size never
+    contain each other). With ``ops`` the comparisons count as its work, and its check
+    is called every 1024 sets.
+    """
+    larger: list[int] = []  # kept, of a size above the current one
+    level: list[int] = []  # kept, of the current size
+    size = -1
+    for i, b in enumerate(sorted({b for b in beliefs if b}, key=_order)):
+        if ops is not None:
+            ops.work += (1 + len(larger)) * ops.width
+            if not i % 1024:
+                ops.check()
+        if b.bit_count() != size:
+            larger += level
+            level, size = [], b.bit_count()
+        if all(b & ~m for m in larger):
+            level.append(b)
+    return (*larger, *level)
+
+
+def covers(family: Sequence[int], belief: int) -> bool:
+    """Whether ``belief`` is in the downward closure of ``family`` (one location's)."""
+    return any(not belief & ~m for m in family)
+
+
+def merge(kept: tuple[int, ...], beliefs: Iterable[int]) -> tuple[int, ...]:
+    """The maximal sets of ``kept`` (maximal already) and ``beliefs`` together."""
+    new = [b for b in maximal(beliefs) if not covers(kept, b)]
+    if not new:
+        return kept
+    # neither side covers a set of the other: together they are an antichain already
+    return tuple(sorted((*(k for k in kept if not covers(new, k)), *new), key=_order))
+
+
+def union(f: Family, g: Family) -> Family:
+    """``f ∪ g``, location by location."""
+    return tuple(
+        merge(x, y) if len(x) >= len(y) else merge(y, x) for x, y in zip(f, g, strict=True)
+    )
+
+
+def meet(f: Family, g: Family, ops: BeliefFamilies) -> Family:
+    """``f ∩ g``, location by location: the maximal intersections (counted as ``ops``' work)."""
+    return tuple(maximal((m & n for m in x for n in y), ops) for x, y in zip(f, g, strict=True))
+
+
+def element_count(f: Family) -> int:
+    """The number of maximal beliefs ``f`` holds in all."""
+    return sum(len(x) for x in f)
+
+
+class BeliefFamilies:
+    """The operations on downward-closed families for one game (module docstring)."""
+
+    def __init__(
+        self,
+        game: SurveillanceGame,
+        check: Callable[[], None],
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
+        self.game = game
+        self.model = BeliefModel(game)
+        self._check, self._progress = check, progress
+        #: the work done so far, in bytes of beliefs handled: ``pre∀`` evaluations and
+        #: subset tests of :func:`maximal`, and ``COUNTEREXAMPLE_NODE_WORK`` sets a
+        #: counterexample node (:mod:`~surveillance_synth.solve.antichains.proofs`;
+        #: measured: their times are about proportional to it)
+        self.work = 0
+        self.width = (game.n_target + 7) // 8
+        self.full = game.all_targets
+        self.visible = game.visible
+        self.predecessors = self._predecessors()
+        #: agent locations whose moves reach each location (whose CPre it affects)
+        self.movers: list[set[int]] = [set() for _ in range(game.n_agent)]
+        for a, moves in enumerate(game.agent_moves):
+            for b in moves:
+                self.movers[b].add(a)
+
+    def check(self) -> None:
+        """The caller's ``check``, then its ``progress`` with the work done so far."""
+        self._check()
+        if self._progress is not None:
+            self._progress(self.work)
+
+    def _predecessors(self) -> list[list[int]]:
+        """Per byte of a belief and its value, the target locations moving into it."""
+        pred = [0] * self.game.n_target
+        for t, moves in enumerate(self.game.target_moves):
+            for s in moves:
+                pred[s] |= 1 << t
+        table = []
+        for base in range(0, self.game.n_target, 8):
+            row = [0] * 256
+            for v in range(1, 256):
+                low = v & -v
+                t = base + low.bit_length() - 1
+                row[v] = row[v ^ low] | (pred[t] if t < self.game.n_target else 0)
+            table.append(row)
+        return table
+
+    def pre_all(self, inside: int) -> int:
+        """``pre∀``: the locations all of whose target moves stay in ``inside``."""
+        outside, reach = self.full & ~inside, 0
+        for k, row in enumerate(self.predecessors):
+            byte = outside >> 8 * k & 255
+            if byte:
+                reach |= row[byte]
+        return self.full & ~reach
+
+    def top(self) -> Family:
+        """Every belief at every location."""
+        return tuple((self.full,) for _ in range(self.game.n_agent))
+
+    def empty(self) -> Family:
+        """No belief anywhere."""
+        return tuple(() for _ in range(self.game.n_agent))
+
+    def within(self, k: int, a: int, belief: int) -> tuple[int, ...]:
+        """The maximal subsets of ``belief`` with at most ``k`` locations hidden from ``a``."""
+        seen, hidden = belief & self.visible[a], belief & ~self.visible[a]
+        n = hidden.bit_count()
+        if n <= k:
+            return (belief,)
+        if comb(n, k) > MAX_ELEMENTS:
+            raise Unsuited(f"p{k} meets a belief of {n} hidden locations in C({n}, {k}) ways")
+        cells = [1 << t for t in range(hidden.bit_length()) if hidden >> t & 1]
+        return tuple(seen | sum(c) for c in combinations(cells, k)) if k else (seen,)
+
+    def holding(self, atom: Atom, f: Family) -> Family:
+        """The beliefs of ``f`` where a guarantee's atom holds."""
+        if atom.k is not None:
+            k = atom.k
+            return tuple(
+                maximal((s for m in x for s in self.within(k, a, m)), self) for a, x in enumerate(f)
+            )
+        assert atom.label is not None
+        inside = self.game.agent_labels[atom.label]
+        return tuple(x if (a in inside) != atom.negated else () for a, x in enumerate(f))
+
+    def avoiding(self, label: str, f: Family) -> Family:
+        """The beliefs of ``f`` that do not meet target label ``label`` (an assumption fails)."""
+        outside = self.full & ~self.game.target_labels[label]
+        return tuple(maximal((m & outside for m in x), self) for x in f)
+
+    def moved_into(self, z: Family, a: int) -> tuple[set[int], int]:
+        """The beliefs of ``z`` over ``a``'s moves, and their union.
+
+        Not reduced: a smaller belief only adds a smaller predecessor.
+        """
+        w = {m for b in self.game.agent_moves[a] for m in z[b]}
+        told = 0
+        for m in w:
+            told |= m
+        return w, told
+
+    def pre_at(self, a: int, w: Iterable[int], told: int) -> set[int]:
+        """The largest beliefs at ``a`` whose every observation is covered.
+
+        "Not seen" by one of ``w``, a sighting by ``told`` (module docstring).
+        """
+        v = self.visible[a]
+        out = {self.pre_all((m & ~v) | (told & v)) for m in w}
+        self.work += len(out) * self.width  # a table row per byte
+        return out

@@ -1,0 +1,211 @@
+"""The GR(1) fixpoint (Section V) on downward-closed families of beliefs.
+
+``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``, every set kept as its
+maximal beliefs per agent location (:mod:`~surveillance_synth.solve.antichains.families`),
+and safety guarantees as the allowance of hidden locations at each location. The
+solution keeps each least fixpoint's layers (for the strategy) and each iteration of
+``νZ`` (for the target's counterexample): :mod:`~surveillance_synth.solve.antichains.proofs`.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+
+from surveillance_synth.errors import Unsuited
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.spec import Atom, Spec
+from surveillance_synth.solve.antichains import families
+from surveillance_synth.solve.antichains.families import (
+    BeliefFamilies,
+    Beliefs,
+    Family,
+    covers,
+    element_count,
+    maximal,
+    meet,
+    merge,
+    union,
+)
+from surveillance_synth.solve.encoding import safety_allowance
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class Layer:
+    """One step ``r`` of a guarantee's least fixpoint.
+
+    ``Y^r``, its ``X^r_i`` and ``CPre(Y^{r-1})`` (the beliefs that move closer).
+    """
+
+    y: Family
+    xs: tuple[Family, ...]
+    closer: Family
+
+
+@dataclass
+class Solution:
+    """The GR(1) fixpoint on families.
+
+    The winning family ``z``; per guarantee its ``goal`` (the guarantee with a move
+    into ``z``) and its least fixpoint's ``layers``; the ``levels`` the target's
+    counterexample is read from (:func:`counterexample_from`).
+    """
+
+    z: Family
+    goals: list[Family]
+    layers: list[list[Layer]]
+    realizable: bool
+    #: per iteration ``k`` of ``νZ``: ``Z^k`` and each guarantee's ``μY`` computed from it
+    levels: list[tuple[Family, list[Family]]] = field(default_factory=list)
+
+
+class AntichainSolver:
+    """GR(1) (Section V) on downward-closed families of beliefs (module docstring)."""
+
+    def __init__(
+        self,
+        game: SurveillanceGame,
+        spec: Spec,
+        check: Callable[[], None],
+        progress: Callable[[int], None] | None = None,
+    ) -> None:
+        self.game, self.spec = game, spec
+        self.ops = BeliefFamilies(game, check, progress)
+        self.guarantees: list[Atom | None] = list(spec.buchi) or [None]
+        allowance = safety_allowance(game, spec)
+        self.allowance = None if allowance is None else [int(x) for x in allowance]
+
+    def safe_at(self, a: int, beliefs: tuple[int, ...]) -> tuple[int, ...]:
+        """The beliefs among ``beliefs`` at ``a`` where every safety guarantee holds."""
+        if self.allowance is None:
+            return beliefs
+        k = self.allowance[a]
+        within = self.ops.within
+        return () if k < 0 else maximal((s for m in beliefs for s in within(k, a, m)), self.ops)
+
+    def cpre(self, z: Family, changed: Iterable[int] | None = None, old: Family = ()) -> Family:
+        """The safe controllable predecessor of ``z``.
+
+        At every location, or only at those whose moves reach a ``changed`` one (the
+        others kept from ``old``).
+        """
+        ops, n = self.ops, self.game.n_agent
+        if changed is None:
+            redo: Iterable[int] = range(n)
+            out: list[Beliefs] = [()] * n
+        else:
+            redo = set().union(*(ops.movers[b] for b in changed))
+            out = list(old)
+        for a in redo:
+            ops.check()
+            w, told = ops.moved_into(z, a)
+            out[a] = self.safe_at(a, maximal(ops.pre_at(a, w, told), ops))
+        return self._checked(out)
+
+    def _checked(self, f: list[Beliefs]) -> Family:
+        self.ops.check()
+        most = families.MAX_ELEMENTS
+        if sum(map(len, f)) > most:
+            raise Unsuited(f"a family outgrew {most} maximal beliefs")
+        return tuple(f)
+
+    def solve(self) -> Solution:
+        """The GR(1) fixpoint (Section V), on families.
+
+        ``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``.
+        """
+        z = tuple(self.safe_at(a, x) for a, x in enumerate(self.ops.top()))
+        levels: list[tuple[Family, list[Family]]] = []
+        while True:
+            goals, layers = [], []
+            common: Family | None = None
+            cz = self.cpre(z)
+            for atom in self.guarantees:
+                goal = cz if atom is None else self.ops.holding(atom, cz)
+                steps = self._least(goal)
+                goals.append(goal)
+                layers.append(steps)
+                common = steps[-1].y if common is None else meet(common, steps[-1].y, self.ops)
+            assert common is not None
+            levels.append((z, [steps[-1].y for steps in layers]))
+            log.info(
+                "antichains: Z has %d maximal beliefs, now %d",
+                element_count(z),
+                element_count(common),
+            )
+            if common == z:
+                break
+            z = common
+        t0 = 1 << self.game.target_initial
+        realizable = covers(z[self.game.agent_initial], t0)
+        return Solution(z, goals, layers, realizable, levels)
+
+    def _least(self, goal: Family) -> list[Layer]:
+        """``μY. ∨_i νX. goal ∨ CPre Y ∨ (¬a_i ∧ CPre X)``, step by step."""
+        y = self.ops.empty()
+        growing = GrowingPredecessor(self)
+        cy, start = y, goal
+        steps: list[Layer] = []
+        while True:
+            xs = tuple(self._greatest(start, label) for label in self.spec.assumptions) or (start,)
+            nxt = xs[0]
+            for x in xs[1:]:
+                nxt = union(nxt, x)
+            steps.append(Layer(nxt, xs, cy))
+            if nxt == y:
+                return steps
+            changed = {a for a in range(self.game.n_agent) if nxt[a] != y[a]}
+            y = nxt
+            cy, grown = growing.update(y, changed)
+            start = tuple(merge(x, grown[a]) if a in grown else x for a, x in enumerate(start))
+
+    def _greatest(self, start: Family, label: str) -> Family:
+        """``νX. start ∨ (¬a ∧ CPre X)``: stay where assumption ``label`` fails, or start."""
+        x = self.ops.top()
+        cx = self.cpre(x)
+        while True:
+            nxt = union(start, self.ops.avoiding(label, cx))
+            if nxt == x:
+                return x
+            changed = {a for a in range(self.game.n_agent) if nxt[a] != x[a]}
+            x = nxt
+            cx = self.cpre(x, changed, cx)
+
+
+class GrowingPredecessor:
+    """``CPre`` of a family that only gains beliefs (a least fixpoint's ``Y``).
+
+    Kept up to date: at a location only the beliefs new among its moves' are taken
+    back, unless the locations it can be told about grew (then all are).
+    """
+
+    def __init__(self, solver: AntichainSolver) -> None:
+        self.solver = solver
+        n = solver.game.n_agent
+        self.told = [0] * n
+        self.done: list[set[int]] = [set() for _ in range(n)]
+        self.out: list[tuple[int, ...]] = [()] * n
+
+    def update(self, z: Family, changed: Iterable[int]) -> tuple[Family, dict[int, Beliefs]]:
+        """``CPre(z)`` for ``z`` grown at ``changed``; and where it grew, by which beliefs."""
+        solver, ops = self.solver, self.solver.ops
+        grown: dict[int, Beliefs] = {}
+        base: Beliefs
+        for a in set().union(*(ops.movers[b] for b in changed)):
+            ops.check()
+            w, told = ops.moved_into(z, a)
+            if told != self.told[a]:
+                self.told[a], self.done[a], base = told, set(), ()
+            else:
+                w -= self.done[a]
+                base = self.out[a]
+            self.done[a] |= w
+            taken = solver.safe_at(a, maximal(ops.pre_at(a, w, told), ops))
+            fresh = [b for b in taken if not covers(base, b)]
+            if fresh:
+                self.out[a] = merge(base, fresh)
+                grown[a] = tuple(fresh)
+        return solver._checked(self.out), grown

@@ -1,0 +1,174 @@
+"""The antichains' answers: the agent's strategy and the target's counterexample (Section V).
+
+A strategy is read off the fixpoint's layers with the classic GR(1) ranks. Its nodes
+carry maximal beliefs (a node's belief covers the true one: CONTRACT §4 asks no more),
+over the finest partition; they are few, since the antichains are.
+
+When the agent loses a spec without assumptions, the target's counterexample is read
+off the same fixpoint's iterations (:func:`counterexample_from`): at each state the
+target makes one observation, so the graph is what one target strategy reaches under
+every agent move, not the whole game.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from typing import Any
+
+from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.errors import Unsuited
+from surveillance_synth.model.belief import UNSEEN, observation_key
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.solve.antichains.families import Family, covers
+from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
+from surveillance_synth.solve.strategy import Strategy
+
+#: Nodes :func:`counterexample_from` may reach before the engine gives up (:class:`Unsuited`).
+MAX_COUNTEREXAMPLE_NODES = 200_000
+#: A node of the counterexample counts as this many sets handled (:attr:`BeliefFamilies.work`;
+#: measured: about 5 000 nodes a second against 400 000 sets on a 57-cell map).
+COUNTEREXAMPLE_NODE_WORK = 80
+
+
+def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
+    """A finite-state controller from the fixpoint's layers (the GR(1) ranks, Section V).
+
+    Memory is the guarantee pursued. At ``(a, M, j)``: with ``M`` in guarantee ``j``'s
+    goal, move into ``Z`` and pursue ``j + 1``; else at ``M``'s least rank ``r``, move
+    into ``Y^{r-1}`` when possible, else stay in the first ``X^r_i`` holding ``M`` (where
+    assumption ``i`` fails). Each "not seen" belief is raised to a maximal belief of the
+    family moved into, so the nodes are the antichains' elements.
+    """
+    game, model = solver.game, solver.ops.model
+    index: dict[tuple[int, int, bool, int], int] = {}
+    agents: list[int] = []
+    beliefs: list[tuple[str, Any]] = []
+    memories: list[int] = []
+    nxt: list[dict[str, int]] = []
+    todo: deque[tuple[int, int, bool, int]] = deque()
+
+    def node(key: tuple[int, int, bool, int]) -> int:
+        if key not in index:
+            index[key] = len(agents)
+            a, belief, known, j = key
+            agents.append(a)
+            beliefs.append(("at", belief.bit_length() - 1) if known else ("blocks", _cells(belief)))
+            memories.append(j)
+            nxt.append({})
+            todo.append(key)
+        return index[key]
+
+    initial = node((game.agent_initial, 1 << game.target_initial, True, 0))
+    done = 0
+    while todo:
+        key = todo.popleft()
+        done += 1
+        if done % 256 == 0:
+            solver.ops.check()
+        a, belief, _, j = key
+        into, j_next = _aim(solution, solver, a, belief, j)
+        row = nxt[index[key]]
+        for obs, after in model.observations(a, belief):
+            move = next(b for b in game.agent_moves[a] if covers(into[b], after))
+            if obs == UNSEEN:
+                raised = next(m for m in into[move] if not after & ~m)
+                row[observation_key(obs)] = node((move, raised, False, j_next))
+            else:
+                row[observation_key(obs)] = node((move, after, True, j_next))
+    return Strategy(
+        spec=solver.spec.text,
+        game=game,
+        partition=Partition.singletons(game.n_target),
+        initial=initial,
+        agents=agents,
+        beliefs=beliefs,
+        memories=memories,
+        next=nxt,
+    )
+
+
+def _cells(belief: int) -> tuple[int, ...]:
+    return tuple(t for t in range(belief.bit_length()) if belief >> t & 1)
+
+
+def _aim(
+    solution: Solution, solver: AntichainSolver, a: int, belief: int, j: int
+) -> tuple[Family, int]:
+    """The family the agent moves into from ``(a, belief)`` pursuing guarantee ``j``.
+
+    And the guarantee it pursues next.
+    """
+    if covers(solution.goals[j][a], belief):
+        return solution.z, (j + 1) % len(solver.guarantees)
+    layers = solution.layers[j]
+    r = next(r for r, step in enumerate(layers) if covers(step.y[a], belief))
+    if covers(layers[r].closer[a], belief):
+        return layers[r - 1].y, j
+    return next(x for x in layers[r].xs if covers(x[a], belief)), j
+
+
+def _smallest_first(observation: tuple[int, int]) -> tuple[int, int]:
+    """Observations by the size of the belief they leave (sightings first), then location."""
+    obs, after = observation
+    return after.bit_count(), obs
+
+
+def counterexample_from(
+    solution: Solution,
+    solver: AntichainSolver,
+    limit: int = MAX_COUNTEREXAMPLE_NODES,
+) -> ConcreteCounterexample:
+    """The target's winning strategy read off the levels of ``νZ`` (specs without assumptions).
+
+    A state's level is the last ``Z^k`` holding it (it is not in ``Z^{k+1}``, so some
+    guarantee ``j`` has ``s ∉ Y_j(Z^k)``; take the first). Where ``j``'s atom holds,
+    ``s ∉ CPre(Z^k)``: the target makes an observation after which every agent move
+    leaves ``Z^k`` (the level drops). Elsewhere ``s ∉ CPre(Y_j(Z^k))``: every agent move
+    stays outside ``Y_j(Z^k) ⊇ Z^{k+1}``, so the level stays or drops, and where it stays
+    the first such guarantee is ``j`` or an earlier one. So along any cycle the level and
+    ``j`` are constant and ``j``'s atom never holds (the level would drop): the target
+    wins every play, or it ends at a state outside ``Z^0`` (a safety guarantee
+    violated). No memory is needed: a node is a belief state. The graph holds what that
+    strategy reaches under every agent move, the observation leaving the smallest belief
+    preferred (a sighting keeps the graph small). Raises :class:`Unsuited` past
+    ``limit`` nodes.
+    """
+    if solver.spec.assumptions:
+        raise ValueError("counterexample_from reads specs without assumptions")
+    game, model, levels = solver.game, solver.ops.model, solution.levels
+    cex = ConcreteCounterexample(target_initial=game.target_initial)
+    index: dict[tuple[int, int], int] = {}
+    todo: deque[tuple[int, int]] = deque()
+
+    def node(a: int, belief: int) -> int:
+        key = (a, belief)
+        if key not in index:
+            if len(index) >= limit:
+                raise Unsuited(f"the target's counterexample outgrew {limit} nodes")
+            violates = not covers(levels[0][0][a], belief)  # outside Z^0: a leaf
+            index[key] = cex.add(a, belief, violates=violates)
+            if not violates:
+                todo.append(key)
+        return index[key]
+
+    cex.initial = node(game.agent_initial, 1 << game.target_initial)
+    expanded = 0
+    while todo:
+        a, belief = key = todo.popleft()
+        solver.ops.work += COUNTEREXAMPLE_NODE_WORK * solver.ops.width
+        expanded += 1
+        if expanded % 64 == 0:
+            solver.ops.check()
+        z, ys = next((z, ys) for z, ys in reversed(levels) if covers(z[a], belief))
+        j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
+        atom = solver.guarantees[j]
+        away = z if atom is None or model.holds(atom, a, belief) else ys[j]
+        obs, after = next(
+            (o, b)
+            for o, b in sorted(model.observations(a, belief), key=_smallest_first)
+            if not any(covers(away[a2], b) for a2 in game.agent_moves[a])
+        )
+        d = index[key]
+        cex.observations[d] = None if obs == UNSEEN else obs
+        cex.next[d] = {a2: node(a2, after) for a2 in game.agent_moves[a]}
+    return cex
