@@ -48,7 +48,7 @@ from surveillance_synth.model.gridworld import GridWorld
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
-from surveillance_synth.solve.encoding import solve_abstract_game
+from surveillance_synth.solve.solved_game import solve_abstract_game
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"

@@ -12,7 +12,7 @@ from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.abstraction.reference import build_abstract_game_reference
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import parse_spec
-from surveillance_synth.solve.encoding import encode, safety_allowance, solve_abstract_game
+from surveillance_synth.solve.solved_game import encode, safety_allowance, solve_abstract_game
 from synth_testlib import random_graph_game, random_grid_game, random_partition, random_spec
 
 

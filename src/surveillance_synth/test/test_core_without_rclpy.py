@@ -75,10 +75,11 @@ CHECKERS_WITHOUT_SOLVER = textwrap.dedent(
         "surveillance_synth.abstraction.compiled_explorer",
         "surveillance_synth.abstraction.reference", "surveillance_synth.kernels",
         "surveillance_synth.kernels.constants", "surveillance_synth.kernels.attractor",
-        "surveillance_synth.kernels.explorer", "surveillance_synth.refinement.general",
+        "surveillance_synth.kernels.explorer",
+        "surveillance_synth.refinement.counterexample_analysis",
         "surveillance_synth.refinement.exact_race", "surveillance_synth.refinement.liveness",
         "surveillance_synth.refinement.loop", "surveillance_synth.refinement.propagation",
-        "surveillance_synth.refinement.safety", "surveillance_synth.solve.encoding",
+        "surveillance_synth.refinement.safety", "surveillance_synth.solve.solved_game",
         "surveillance_synth.solve.gr1",
     }
     loaded = sorted(m for m in sys.modules if m.split(".")[0] == "numba" or m in engines)

@@ -152,7 +152,7 @@ def test_examples_9_to_12_realizability_by_cegar(
 
 
 def test_exact_game_strategy_is_winning_for_g_p5(paper: SurveillanceGame) -> None:
-    from surveillance_synth.solve.encoding import extract_strategy, solve_abstract_game
+    from surveillance_synth.solve.solved_game import extract_strategy, solve_abstract_game
 
     spec = parse_spec("G p5")
     solved = solve_abstract_game(

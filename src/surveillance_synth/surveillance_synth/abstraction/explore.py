@@ -7,7 +7,7 @@ distinct belief of the frontier, the seen and hidden parts by masking with the r
 and states deduplicated in hash sets of keys ``belief * |L_a| + a``. Large games go to
 the compiled explorer (:mod:`surveillance_synth.abstraction.compiled_explorer`).
 
-Both builders take an ``allowance`` (:func:`surveillance_synth.solve.encoding.safety_allowance`):
+Both builders take an ``allowance`` (:func:`surveillance_synth.solve.solved_game.safety_allowance`):
 a target state that violates a safety guarantee is kept but not expanded, since the
 agent has lost there and the solver makes it absorbing. For ``G pK`` that keeps the
 exploration to beliefs with at most K unknown locations: on many maps a small part of

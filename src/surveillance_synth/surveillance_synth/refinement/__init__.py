@@ -5,7 +5,8 @@
 - :mod:`.safety`: spurious leaves of the counterexample tree and backward partition
   splitting (Algorithm 2);
 - :mod:`.liveness`: lasso search in D and splitting along the lasso and its prefix;
-- :mod:`.general`: conjunctions and the general case (Section V-C): safety first,
-  then liveness, then a node whose concrete belief is strictly smaller than its
-  abstract one.
+- :mod:`.counterexample_analysis`: the analysis of one abstract counterexample,
+  conjunctions and the general case (Section V-C): safety first, then liveness, then a
+  node whose concrete belief is strictly smaller than its abstract one; and the
+  refinement it gives.
 """

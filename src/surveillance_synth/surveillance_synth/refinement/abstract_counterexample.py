@@ -14,8 +14,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from surveillance_synth.solve.encoding import SolvedGame
 from surveillance_synth.solve.gr1 import TargetSolution
+from surveillance_synth.solve.solved_game import SolvedGame
 
 
 @dataclass(frozen=True)

@@ -22,16 +22,16 @@ from surveillance_synth.errors import LimitReached
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
-from surveillance_synth.refinement import general
+from surveillance_synth.refinement import counterexample_analysis
 from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample
 from surveillance_synth.refinement.antichain_race import AntichainRace
 from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status, peak_memory
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
+from surveillance_synth.refinement.counterexample_analysis import Analysis
 from surveillance_synth.refinement.exact_race import ExactRace
-from surveillance_synth.refinement.general import Analysis
 from surveillance_synth.refinement.phase_timer import PhaseTimer
 from surveillance_synth.refinement.propagation import PropagationGraph
-from surveillance_synth.solve.encoding import (
+from surveillance_synth.solve.solved_game import (
     SolvedGame,
     extract_strategy,
     safety_allowance,
@@ -337,9 +337,9 @@ def _analysed_round(
 
 def _analyse(solved: SolvedGame, model: BeliefModel, check: Callable[[], None]) -> Analysis:
     """Section IV-V's analysis of the abstract counterexample of ``solved``."""
-    return general.analyse(AbstractCounterexample(solved), model, check=check)
+    return counterexample_analysis.analyse(AbstractCounterexample(solved), model, check=check)
 
 
 def _refine(q: Partition, model: BeliefModel, analysis: Analysis) -> tuple[Partition, str]:
     """The refined partition (and how it was split) for a spurious counterexample."""
-    return general.refine(q, model, analysis)
+    return counterexample_analysis.refine(q, model, analysis)

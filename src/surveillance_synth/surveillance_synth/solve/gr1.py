@@ -2,7 +2,7 @@
 
 The agent wins a play iff ``(∧_i GF A_i) -> (∧_j GF G_j)``; safety guarantees are folded
 in by making violating states absorbing, outside every G_j and inside every A_i (see
-:func:`surveillance_synth.solve.encoding.solve_abstract_game`). The agent's winning region
+:func:`surveillance_synth.solve.solved_game.solve_abstract_game`). The agent's winning region
 is the fixpoint of Piterman, Pnueli and Sa'ar (as in slugs):
 
     Z = νZ. ∧_j μY. ∨_i νX. (G_j ∧ CPre_a(Z)) ∨ CPre_a(Y) ∨ (¬A_i ∧ CPre_a(X))

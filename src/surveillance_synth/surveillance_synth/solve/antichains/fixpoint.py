@@ -28,7 +28,7 @@ from surveillance_synth.solve.antichains.families import (
     merge,
     union,
 )
-from surveillance_synth.solve.encoding import safety_allowance
+from surveillance_synth.solve.solved_game import safety_allowance
 
 log = logging.getLogger(__name__)
 

@@ -1,4 +1,4 @@
-"""General specifications and conjunctions (Section V-C).
+"""The analysis of an abstract counterexample: conjunctions and the general case (V-C).
 
 The analysis of a counterexample runs the cases in the paper's order: safety first
 (a spurious leaf, Section IV), then a move the concrete target cannot make, then
