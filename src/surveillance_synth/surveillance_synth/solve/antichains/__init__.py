@@ -60,7 +60,7 @@ def solve_by_antichains(
     Raises :class:`Unsuited` when a family grows past :data:`~.families.MAX_ELEMENTS` maximal
     beliefs or the solve takes more than ``seconds`` (the caller then solves the
     explicit game), and whatever ``check`` raises. ``progress`` is told the engine's
-    work now and then (:attr:`BeliefFamilies.work`).
+    work now and then (:attr:`~.families.BeliefFamilies.work`).
     """
     solver = AntichainSolver(game, spec, within_seconds(check, seconds), progress)
     solution = solver.solve()

@@ -51,7 +51,7 @@ class Solution:
 
     The winning family ``z``; per guarantee its ``goal`` (the guarantee with a move
     into ``z``) and its least fixpoint's ``layers``; the ``levels`` the target's
-    counterexample is read from (:func:`counterexample_from`).
+    counterexample is read from (:func:`~.proofs.counterexample_from`).
     """
 
     z: Family

@@ -25,8 +25,9 @@ from surveillance_synth.solve.strategy import Strategy
 
 #: Nodes :func:`counterexample_from` may reach before the engine gives up (:class:`Unsuited`).
 MAX_COUNTEREXAMPLE_NODES = 200_000
-#: A node of the counterexample counts as this many sets handled (:attr:`BeliefFamilies.work`;
-#: measured: about 5 000 nodes a second against 400 000 sets on a 57-cell map).
+#: A node of the counterexample counts as this many sets handled
+#: (:attr:`~.families.BeliefFamilies.work`; measured: about 5 000 nodes a second against
+#: 400 000 sets on a 57-cell map).
 COUNTEREXAMPLE_NODE_WORK = 80
 
 
