@@ -18,7 +18,7 @@ from surveillance_sim.simulator.simulated_game import (
 )
 from surveillance_synth.check.kstar import least_k
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.loaders import load_counterexample
+from surveillance_synth.formats.inputs import load_counterexample
 from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample

@@ -35,7 +35,7 @@ __version__ = "0.1.0"
 _EXPORTS = {
     "InputError": "surveillance_synth.formats.errors",
     "load_world": "surveillance_synth.formats.world_file",
-    "World": "surveillance_synth.formats.world_parts",
+    "World": "surveillance_synth.formats.world",
     "import_map": "surveillance_synth.formats.nav2_map",
     "load_game": "surveillance_synth.model.game",
     "SurveillanceGame": "surveillance_synth.model.game",
@@ -89,8 +89,8 @@ if TYPE_CHECKING:  # the names as a type checker sees them (re-exported)
     from surveillance_synth.check.verify import verify_strategy as verify_strategy
     from surveillance_synth.formats.errors import InputError as InputError
     from surveillance_synth.formats.nav2_map import import_map as import_map
+    from surveillance_synth.formats.world import World as World
     from surveillance_synth.formats.world_file import load_world as load_world
-    from surveillance_synth.formats.world_parts import World as World
     from surveillance_synth.model.game import SurveillanceGame as SurveillanceGame
     from surveillance_synth.model.game import load_game as load_game
     from surveillance_synth.model.spec import Spec as Spec

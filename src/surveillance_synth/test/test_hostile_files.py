@@ -19,8 +19,10 @@ from typing import Any
 import pytest
 import yaml
 
-from surveillance_synth.formats.bounded import compose_yaml, parse_json, write_atomic
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.files.strict_json import parse_json
+from surveillance_synth.formats.files.strict_yaml import compose_yaml
+from surveillance_synth.formats.files.writing import write_atomic
 from surveillance_synth.formats.world_file import parse_world
 from synth_testlib import PAPER5X5, run_cli
 

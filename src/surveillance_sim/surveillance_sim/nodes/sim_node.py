@@ -50,7 +50,7 @@ from surveillance_sim.simulator.simulated_game import (
     make_policy,
 )
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.loaders import load_counterexample
+from surveillance_synth.formats.inputs import load_counterexample
 from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
 
 WORLD_HELP = "surveillance-world/1 file to simulate, or a Nav2 map with 'overlay' (required)."

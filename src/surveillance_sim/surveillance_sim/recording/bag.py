@@ -13,7 +13,7 @@ or broken ``metadata.yaml``, a storage file cut short or overwritten, counts tha
 with the metadata) with one :class:`BagError` line.
 
 A bag comes from outside: ``metadata.yaml`` is read through
-:mod:`surveillance_synth.formats.bounded` (at most :data:`MAX_METADATA_BYTES`, YAML without
+:mod:`surveillance_synth.formats.files` (at most :data:`MAX_METADATA_BYTES`, YAML without
 aliases, nesting and nodes bounded) before rosbags reads it, and every storage file (and
 sqlite3 journal) must be a regular file of at most ``max_bytes`` (a FIFO, a device or a
 link to one is refused before it is opened, so nothing waits on it or reads it forever).
@@ -47,8 +47,9 @@ from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from surveillance_synth.formats.bounded import load_yaml, read_text
 from surveillance_synth.formats.errors import InputError, exception_line
+from surveillance_synth.formats.files.reading import read_text
+from surveillance_synth.formats.files.strict_yaml import load_yaml
 
 log = logging.getLogger(__name__)
 
@@ -376,7 +377,7 @@ def read_bag(
 def _check_metadata(meta: Path, max_bytes: int) -> None:
     """Refuse a ``metadata.yaml`` rosbags should not read, or storage files it should not open.
 
-    The file is read bounded and strict (:mod:`surveillance_synth.formats.bounded`); the
+    The file is read bounded and strict (:mod:`surveillance_synth.formats.files`); the
     storage files it names (as rosbags finds them: by name, in the bag's folder) must be
     regular files of at most ``max_bytes``; each topic's QoS profiles must be YAML.
     """

@@ -50,8 +50,8 @@ from surveillance_sim.report.run import Run, load_run
 from surveillance_sim.report.summary import summarize
 from surveillance_synth.cli.runner import Program
 from surveillance_synth.cli.runner import run as run_program
-from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError, one_line
+from surveillance_synth.formats.files.writing import write_atomic
 
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
 

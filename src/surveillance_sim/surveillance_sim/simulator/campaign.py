@@ -34,7 +34,7 @@ from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make
 from surveillance_synth.cli.runner import Program, say
 from surveillance_synth.cli.runner import run as run_program
 from surveillance_synth.formats.errors import InputError, one_line
-from surveillance_synth.formats.loaders import load_counterexample, load_strategy, load_world
+from surveillance_synth.formats.inputs import load_counterexample, load_strategy, load_world
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame, distances_to

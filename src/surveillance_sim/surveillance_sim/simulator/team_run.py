@@ -21,7 +21,7 @@ from typing import Any
 
 from surveillance_sim.simulator.team_simulation import Joint, TeamRecord, team_simulation
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.world_parts import World
+from surveillance_synth.formats.world import World
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame

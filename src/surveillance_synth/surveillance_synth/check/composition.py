@@ -20,9 +20,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import GameError, InputError
-from surveillance_synth.formats.world_parts import World
+from surveillance_synth.formats.files.writing import write_atomic
+from surveillance_synth.formats.world import World
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import RegionGame, central_cell, region_game, team_bound
 from surveillance_synth.model.team import Drone

@@ -31,7 +31,7 @@ from surveillance_msgs_py import exit_status
 from surveillance_synth import __version__
 from surveillance_synth.cli import export, import_map, kstar, regions, solve, verify
 from surveillance_synth.cli.runner import OneLineParser, Program, run, say
-from surveillance_synth.formats import bounded
+from surveillance_synth.formats.files import limits
 
 VERBS = {"solve": solve, "verify": verify, "kstar": kstar, "export": export}
 VERBS["import-map"] = import_map
@@ -45,12 +45,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "--max-locations",
         type=int,
-        help=f"refuse games and maps with more locations (default {bounded.MAX_LOCATIONS})",
+        help=f"refuse games and maps with more locations (default {limits.MAX_LOCATIONS})",
     )
     parser.add_argument(
         "--max-file-mb",
         type=float,
-        help=f"refuse larger input files (default {bounded.MAX_FILE_BYTES >> 20} MB)",
+        help=f"refuse larger input files (default {limits.MAX_FILE_BYTES >> 20} MB)",
     )
     verbs = parser.add_subparsers(dest="verb", metavar="VERB", parser_class=OneLineParser)
     for name, module in VERBS.items():
@@ -72,8 +72,8 @@ def _run_verb(args: argparse.Namespace) -> int:
         ("--max-file-mb", "SURVEILLANCE_MAX_FILE_MB", args.max_file_mb),
     ):
         if value is not None:
-            if not (value > 0 and math.isfinite(value) and value <= bounded.MAX_SETTING):
-                most = bounded.MAX_SETTING
+            if not (value > 0 and math.isfinite(value) and value <= limits.MAX_SETTING):
+                most = limits.MAX_SETTING
                 say(PROGRAM.prog, f"error: {option}: expected a positive number up to {most}")
                 return exit_status.BAD_INPUT
             os.environ[name] = str(value)

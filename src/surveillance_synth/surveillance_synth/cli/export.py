@@ -41,7 +41,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     """Print the game as one line of JSON."""
     from surveillance_synth.cli.options import map_options
-    from surveillance_synth.formats.loaders import load_world_or_map, only_drones
+    from surveillance_synth.formats.inputs import load_world_or_map, only_drones
 
     world = load_world_or_map(args.world, map_options(args))
     if args.drones is not None:

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     """Find and prove K*."""
     from surveillance_synth.check.kstar import least_k, spec_at
     from surveillance_synth.cli.options import map_options
-    from surveillance_synth.formats.loaders import load_any, load_partition
+    from surveillance_synth.formats.inputs import load_any, load_partition
 
     started = time.perf_counter()  # the solve's clock (imports excluded, as before)
 
@@ -111,7 +111,7 @@ def run(args: argparse.Namespace) -> int:
 def _write_proofs(args: argparse.Namespace, answer: LeastK, out: dict[str, Any]) -> None:
     """The strategy at K* and the counterexample at K*-1, where asked for."""
     from surveillance_synth.cli.options import write_output
-    from surveillance_synth.formats.bounded import refuse_input_as_output
+    from surveillance_synth.formats.files.reading import refuse_input_as_output
 
     for path, check, key in (
         (args.strategy_out, answer.at, "strategy"),

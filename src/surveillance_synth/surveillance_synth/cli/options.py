@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 from surveillance_synth.formats.errors import InputError, shown
 
 if TYPE_CHECKING:
-    from surveillance_synth.formats.loaders import MapOptions
+    from surveillance_synth.formats.inputs import MapOptions
 
 
 def add_map_options(verb: argparse.ArgumentParser, *, required: bool = False) -> None:
@@ -45,7 +45,7 @@ def add_map_options(verb: argparse.ArgumentParser, *, required: bool = False) ->
 
 def map_options(args: argparse.Namespace) -> MapOptions:
     """The :class:`MapOptions` of the parsed ``args``, checked (one-line errors)."""
-    from surveillance_synth.formats.loaders import MapOptions
+    from surveillance_synth.formats.inputs import MapOptions
 
     cell, fraction = args.cell, args.block_fraction
     if not (cell > 0 and math.isfinite(cell)):
@@ -118,10 +118,11 @@ def check_output(path: Path, option: str, inputs: tuple[Path | None, ...] = ()) 
 
 def write_output(path: Path, data: str, option: str, what: str) -> None:
     """Write ``data`` to ``path`` atomically, unless it is a file this command read."""
-    from surveillance_synth.formats import bounded
+    from surveillance_synth.formats.files.reading import refuse_input_as_output
+    from surveillance_synth.formats.files.writing import write_atomic
 
-    bounded.refuse_input_as_output(path, option)
+    refuse_input_as_output(path, option)
     try:
-        bounded.write_atomic(path, data)
+        write_atomic(path, data)
     except OSError as exc:
         raise InputError(f"{path}: cannot write {what}: {exc.strerror or exc}") from None

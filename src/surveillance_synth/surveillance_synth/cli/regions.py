@@ -88,7 +88,7 @@ def run(args: argparse.Namespace) -> int:
         solve_regions,
     )
     from surveillance_synth.cli.options import map_options, write_output
-    from surveillance_synth.formats.loaders import load_world_or_map
+    from surveillance_synth.formats.inputs import load_world_or_map
     from surveillance_synth.formats.world_file import dump_world
 
     check_positive(args, "time_limit", "max_states", "jobs")

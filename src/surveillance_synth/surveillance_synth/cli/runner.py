@@ -84,9 +84,9 @@ def run(program: Program, argv: Sequence[str] | None = None) -> int:
         format="%(levelname)s %(name)s: %(message)s",
         stream=sys.stderr,
     )
-    from surveillance_synth.formats import bounded
+    from surveillance_synth.formats.files import reading
 
-    bounded.forget_reads()
+    reading.forget_reads()
     input_errors: tuple[type[Exception], ...] = (InputError, *program.input_errors)
     try:
         status = program.run(args)

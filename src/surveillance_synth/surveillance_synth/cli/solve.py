@@ -59,7 +59,7 @@ def run(args: argparse.Namespace) -> int:
     """Solve; exit 0 for either answer, 3 when a limit ran out."""
     from surveillance_synth.cli.options import map_options
     from surveillance_synth.cli.progress import progress_display
-    from surveillance_synth.formats.loaders import load_any, load_partition
+    from surveillance_synth.formats.inputs import load_any, load_partition
     from surveillance_synth.model.spec import parse_spec
     from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
@@ -133,7 +133,7 @@ def _write_strategy(args: argparse.Namespace, strategy: Any) -> None:
             file=sys.stderr,
         )
         return
-    from surveillance_synth.formats.bounded import refuse_input_as_output
+    from surveillance_synth.formats.files.reading import refuse_input_as_output
 
     refuse_input_as_output(args.strategy_out, "--strategy-out")
     try:

@@ -40,8 +40,8 @@ def run(args: argparse.Namespace) -> int:
         verify_strategy,
     )
     from surveillance_synth.cli.options import map_options
-    from surveillance_synth.formats.bounded import load_json
-    from surveillance_synth.formats.loaders import load_any
+    from surveillance_synth.formats.files.strict_json import load_json
+    from surveillance_synth.formats.inputs import load_any
     from surveillance_synth.model.spec import parse_spec
     from surveillance_synth.refinement.concrete_counterexample import (
         ConcreteCounterexample,

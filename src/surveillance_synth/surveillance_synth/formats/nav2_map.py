@@ -64,23 +64,10 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from surveillance_synth.formats.bounded import MAX_WORLD_BYTES, max_sight_work, read_text
 from surveillance_synth.formats.errors import shown
-from surveillance_synth.formats.occupancy_map import (
-    CellGrid,
-    MapError,
-    OccupancyMap,
-    down_sample,
-    free_component,
-    load_map,
-)
-from surveillance_synth.formats.world_parts import (
+from surveillance_synth.formats.fields import (
     SIDE_FIELDS,
-    Board,
-    Side,
-    World,
     YamlSource,
-    build_world,
     check_format,
     check_keys,
     field_node,
@@ -90,6 +77,17 @@ from surveillance_synth.formats.world_parts import (
     sensor_range_field,
     side_moves,
 )
+from surveillance_synth.formats.files.limits import MAX_WORLD_BYTES, max_sight_work
+from surveillance_synth.formats.files.reading import read_text
+from surveillance_synth.formats.occupancy_map import (
+    CellGrid,
+    MapError,
+    OccupancyMap,
+    down_sample,
+    free_component,
+    load_map,
+)
+from surveillance_synth.formats.world import Board, Side, World, build_world
 
 __all__ = ["CellGrid", "MapError", "OccupancyMap", "down_sample", "import_map", "load_map"]
 

@@ -20,22 +20,17 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from surveillance_synth.formats.bounded import (
-    MAX_WORLD_BYTES,
-    check_locations,
-    read_bytes,
-    read_text,
-)
 from surveillance_synth.formats.errors import InputError, shown
-from surveillance_synth.formats.world_parts import (
-    MAX_CELL_SIZE,
-    MIN_CELL_SIZE,
+from surveillance_synth.formats.fields import (
     YamlSource,
     field_node,
     is_coordinates,
     is_number,
     text_field,
 )
+from surveillance_synth.formats.files.limits import MAX_WORLD_BYTES, check_locations
+from surveillance_synth.formats.files.reading import read_bytes, read_text
+from surveillance_synth.formats.world import MAX_CELL_SIZE, MIN_CELL_SIZE
 
 #: The import's logger: a map's warnings keep the name they had before this module was
 #: split from :mod:`.nav2_map` (the command line's log lines show it).

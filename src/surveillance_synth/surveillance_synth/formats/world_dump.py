@@ -15,7 +15,7 @@ import yaml
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.world_parts import RESERVED, WORLD_FORMAT, CellKind, World, sides_of
+from surveillance_synth.formats.world import RESERVED, WORLD_FORMAT, CellKind, World, sides_of
 from surveillance_synth.model import bitset
 from surveillance_synth.model.gridworld import GridWorld
 from surveillance_synth.model.team import Team

@@ -39,30 +39,12 @@ from pathlib import Path
 
 import yaml
 
-from surveillance_synth.formats.bounded import (
-    MAX_WORLD_BYTES,
-    check_locations,
-    max_sight_work,
-    read_text,
-)
 from surveillance_synth.formats.errors import shown
-from surveillance_synth.formats.world_dump import dump_world
-from surveillance_synth.formats.world_parts import (
-    MAX_CELL_SIZE,
-    MAX_COORDINATE,
-    MIN_CELL_SIZE,
-    RESERVED,
+from surveillance_synth.formats.fields import (
     SIDE_FIELDS,
-    WORLD_FORMAT,
-    Board,
-    CellKind,
     Fields,
-    Side,
-    World,
-    WorldError,
     YamlSource,
     bool_field,
-    build_world,
     check_format,
     check_keys,
     field_node,
@@ -74,6 +56,22 @@ from surveillance_synth.formats.world_parts import (
     side_moves,
     text_field,
 )
+from surveillance_synth.formats.files.limits import MAX_WORLD_BYTES, check_locations, max_sight_work
+from surveillance_synth.formats.files.reading import read_text
+from surveillance_synth.formats.world import (
+    MAX_CELL_SIZE,
+    MAX_COORDINATE,
+    MIN_CELL_SIZE,
+    RESERVED,
+    WORLD_FORMAT,
+    Board,
+    CellKind,
+    Side,
+    World,
+    WorldError,
+    build_world,
+)
+from surveillance_synth.formats.world_dump import dump_world
 from surveillance_synth.model.team import Drone, Team
 
 __all__ = ["World", "WorldError", "dump_world", "is_world_file", "load_world", "parse_world"]

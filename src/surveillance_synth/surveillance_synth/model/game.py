@@ -17,8 +17,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from surveillance_synth.formats.bounded import check_locations, load_json
 from surveillance_synth.formats.errors import GameError
+from surveillance_synth.formats.files.limits import check_locations
+from surveillance_synth.formats.files.strict_json import load_json
 from surveillance_synth.model import bitset
 
 log = logging.getLogger(__name__)

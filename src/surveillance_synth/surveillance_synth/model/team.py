@@ -26,8 +26,8 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from surveillance_synth.formats.bounded import check_locations
 from surveillance_synth.formats.errors import GameError
+from surveillance_synth.formats.files.limits import check_locations
 from surveillance_synth.model.game import SurveillanceGame, check_label_names
 from surveillance_synth.model.gridworld import GridWorld
 

@@ -49,8 +49,8 @@ from surveillance_msgs_py.robot import restamp
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.check.composition import region_games, region_named
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.loaders import load_strategy
-from surveillance_synth.formats.world_parts import World
+from surveillance_synth.formats.inputs import load_strategy
+from surveillance_synth.formats.world import World
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import margin_of

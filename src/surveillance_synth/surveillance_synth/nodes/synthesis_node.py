@@ -37,9 +37,9 @@ from surveillance_msgs_py.node_main import (
 from surveillance_msgs_py.params import check_numbers, float_param, int_param, str_param
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
 from surveillance_synth.check.composition import named_region_game
-from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.loaders import load_any, load_partition
+from surveillance_synth.formats.files.writing import write_atomic
+from surveillance_synth.formats.inputs import load_any, load_partition
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.budget import default_max_memory
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
@@ -202,7 +202,7 @@ class SynthesisNode(Node):
 
 
 def _write(path: str, write: Callable[[str], None]) -> None:
-    """Write an output file whole (:func:`~surveillance_synth.formats.bounded.write_atomic`)."""
+    """Write an output file whole (:func:`~.formats.files.writing.write_atomic`)."""
     try:
         write(path)
     except OSError as exc:

@@ -27,8 +27,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from surveillance_synth.formats.bounded import load_json
 from surveillance_synth.formats.errors import InputError, shown
+from surveillance_synth.formats.files.strict_json import load_json
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame

@@ -20,7 +20,7 @@ from typing import Any
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.param_table import Param
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.loaders import MapOptions, load_world_or_map
+from surveillance_synth.formats.inputs import MapOptions, load_world_or_map
 from surveillance_synth.formats.world_file import World
 
 

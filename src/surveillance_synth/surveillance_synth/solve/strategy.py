@@ -15,8 +15,9 @@ from pathlib import Path
 from typing import Any, TypeGuard
 
 from surveillance_synth.abstraction.partition import Partition
-from surveillance_synth.formats.bounded import load_json, write_atomic
 from surveillance_synth.formats.errors import InputError, StrategyError
+from surveillance_synth.formats.files.strict_json import load_json
+from surveillance_synth.formats.files.writing import write_atomic
 from surveillance_synth.model.game import SurveillanceGame, game_from_json
 
 FORMAT = "surveillance-strategy/1"

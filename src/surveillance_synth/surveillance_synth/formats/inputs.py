@@ -4,7 +4,7 @@ A game (``surveillance-game/1``), a grid world (``surveillance-world/1``) or a
 map_server map with an overlay (:mod:`surveillance_synth.formats.nav2_map`, imported only
 for a map), an initial partition (a JSON file or a partition the world names), a
 strategy, a counterexample. Each loader reads through
-:mod:`surveillance_synth.formats.bounded` (bounded, strict) and raises an
+:mod:`surveillance_synth.formats.files` (bounded, strict) and raises an
 :class:`~surveillance_synth.formats.errors.InputError` with one line naming the file and
 field.
 """

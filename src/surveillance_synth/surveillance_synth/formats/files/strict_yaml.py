@@ -1,10 +1,12 @@
 """Strict YAML for files from outside: PyYAML's safe loader without aliases or duplicates.
 
-Used through :func:`surveillance_synth.formats.bounded.compose_yaml`. A hand-written
-world never needs an alias (and "billion laughs" needs them); nesting is bounded by
-:data:`~surveillance_synth.formats.bounded.MAX_YAML_DEPTH` levels and
-:data:`~surveillance_synth.formats.bounded.MAX_YAML_NODES` nodes; a key given twice is
-refused with its line and column.
+A hand-written world never needs an alias (and "billion laughs" needs them); nesting is
+bounded by :data:`~surveillance_synth.formats.files.limits.MAX_YAML_DEPTH` levels and
+:data:`~surveillance_synth.formats.files.limits.MAX_YAML_NODES` nodes; a key given twice
+is refused with its line and column. :func:`character_offsets` finds where each character
+of a string came from in the text, in any of YAML's scalar styles (PyYAML gives a
+scalar's start and end only), so that a mistake inside a world's map names its line and
+column however the map was written.
 """
 
 from __future__ import annotations
@@ -15,8 +17,8 @@ from typing import Any
 import yaml
 from yaml.composer import ComposerError
 
-from surveillance_synth.formats.bounded import MAX_YAML_DEPTH, MAX_YAML_NODES
-from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.errors import InputError, shown
+from surveillance_synth.formats.files.limits import MAX_YAML_DEPTH, MAX_YAML_NODES
 
 
 class StrictLoader(yaml.SafeLoader):
@@ -70,8 +72,11 @@ StrictLoader.add_implicit_resolver(
 )
 
 
-def compose(text: str, where: str, error: type[InputError] = InputError) -> yaml.Node | None:
-    """The node graph of one YAML document, or ``error`` naming ``where:line:column``."""
+def compose_yaml(text: str, where: str, error: type[InputError] = InputError) -> yaml.Node | None:
+    """The node graph of one YAML document, or ``error`` naming ``where:line:column``.
+
+    Strict (:class:`StrictLoader`): no aliases, bounded nesting and size, no duplicate keys.
+    """
     loader = None
     try:
         loader = StrictLoader(text)
@@ -92,3 +97,21 @@ def compose(text: str, where: str, error: type[InputError] = InputError) -> yaml
     finally:
         if loader is not None:
             loader.dispose()
+
+
+def load_yaml(text: str, where: str, error: type[InputError] = InputError) -> Any:
+    """The plain values of one YAML document (:func:`compose_yaml`, then the safe constructor).
+
+    For YAML whose positions the caller does not report (a bag's ``metadata.yaml``); the
+    same bounds hold: no aliases, depth and node count bounded, no key twice.
+    """
+    node = compose_yaml(text, where, error)
+    if node is None:
+        return None
+    try:
+        return yaml.constructor.SafeConstructor().construct_document(node)
+    except yaml.YAMLError as exc:
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise error(f"{where}: not a plain YAML value ({problem})") from None
+    except Exception:  # the safe constructor's own bugs: !!int "", !!bool x
+        raise error(f"{where}: not a plain YAML value ({shown(node.tag)})") from None
