@@ -5,18 +5,23 @@
 one-line :class:`~surveillance_synth.formats.world.WorldError` naming
 ``file:line:column``; the functions read one field each (an integer, text, a flag, a
 side's moves, the sensor's range). World files and Nav2 overlays read their fields here.
+:class:`TextRows` are rows of characters (a map, a partition) given as one string in any
+of YAML's scalar styles, or a list of strings, with the line and column each character
+was written at.
 """
 
 from __future__ import annotations
 
+import bisect
 import math
 import re
+from dataclasses import dataclass, field
 from typing import Any, TypeVar
 
 import yaml
 
 from surveillance_synth.formats.errors import shown
-from surveillance_synth.formats.files.strict_yaml import compose_yaml
+from surveillance_synth.formats.files.strict_yaml import character_offsets, compose_yaml
 from surveillance_synth.formats.world import MAX_COORDINATE, Side, WorldError
 
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
@@ -26,6 +31,13 @@ SIDE_FIELDS = {"speed", "may_stay", "start"}
 Default = TypeVar("Default", str, None)
 #: A mapping's fields by name, as (key node, value node).
 Fields = dict[str, tuple[yaml.Node, yaml.Node]]
+#: The tags of scalars whose text is read as written: YAML's own scalar types, not
+#: ``!!binary`` (bytes) or an application's tag.
+TEXT_TAGS = frozenset(
+    f"tag:yaml.org,2002:{name}" for name in ("str", "int", "float", "bool", "null", "timestamp")
+)
+#: Where YAML starts a new line (its marks count lines so): after these, or a lone CR.
+_LINE_END = re.compile("\r(?!\n)|[\n\x85\u2028\u2029]")
 
 
 class YamlSource:
@@ -33,8 +45,49 @@ class YamlSource:
 
     def __init__(self, text: str, path: str) -> None:
         self.path = path
-        self.lines = text.splitlines()
+        self.text = text
         self.root = compose_yaml(text, path, WorldError)
+        self._line_starts: list[int] | None = None
+
+    def position(self, offset: int) -> tuple[int, int]:
+        """The (line, column), counted from 0 as YAML's marks are, of a character offset."""
+        if self._line_starts is None:
+            self._line_starts = [0, *(m.end() for m in _LINE_END.finditer(self.text))]
+        line = bisect.bisect_right(self._line_starts, offset) - 1
+        return line, offset - self._line_starts[line]
+
+    def text_of(self, node: yaml.Node, what: str) -> str:
+        """A scalar's text as YAML gives it (any style); a ``!!binary`` or other tag refused."""
+        if not isinstance(node, yaml.ScalarNode):
+            kind = "list" if isinstance(node, yaml.SequenceNode) else "mapping"
+            raise self.fail(node, f"{what}: expected text, got a {kind}")
+        if node.tag not in TEXT_TAGS:
+            raise self.fail(node, f"{what}: expected text, got a {short_tag(node.tag)} value")
+        return str(node.value)
+
+    def rows(self, node: yaml.Node | None, what: str) -> TextRows:
+        """Rows of characters: one string split at its line breaks, or a list of strings.
+
+        The string may be written in any scalar style (a block literal or folded, quoted,
+        plain, JSON); final line breaks end the last row.
+        """
+        if node is None:
+            raise self.fail(None, f"{what}: missing field")
+        if isinstance(node, yaml.ScalarNode):
+            rows = TextRows(self)
+            first = 0
+            for text in self.text_of(node, what).rstrip("\n").split("\n"):
+                rows.add(text, node, first)
+                first += len(text) + 1
+            return rows
+        if isinstance(node, yaml.SequenceNode):
+            rows = TextRows(self)
+            for item in node.value:
+                if not isinstance(item, yaml.ScalarNode):
+                    raise self.fail(item, f"{what}: expected a string per row")
+                rows.add(self.text_of(item, what), item, 0)
+            return rows
+        raise self.fail(node, f"{what}: expected a block of rows or a list of strings")
 
     def fail(
         self, node: yaml.Node | None, msg: str, line: int | None = None, col: int | None = None
@@ -71,6 +124,42 @@ class YamlSource:
             ) from None
 
 
+@dataclass
+class TextRows:
+    """Rows of characters read from YAML, and where each character was written.
+
+    A position is found only when an error names it
+    (:func:`~surveillance_synth.formats.files.strict_yaml.character_offsets`); should a
+    scalar's text not give its characters one by one, the scalar's start stands for them.
+    """
+
+    src: YamlSource
+    texts: list[str] = field(default_factory=list)
+    #: Each row's scalar and the index in its value of the row's first character.
+    origins: list[tuple[yaml.ScalarNode, int]] = field(default_factory=list)
+    _offsets: dict[int, list[int] | None] = field(default_factory=dict)
+
+    def add(self, text: str, node: yaml.ScalarNode, first: int) -> None:
+        """Append the row ``text``, written from character ``first`` of ``node``'s value."""
+        self.texts.append(text)
+        self.origins.append((node, first))
+
+    def at(self, row: int, index: int) -> tuple[int, int]:
+        """The (line, column) of character ``index`` of ``row`` (one past the end: its end)."""
+        node, first = self.origins[row]
+        if id(node) not in self._offsets:
+            self._offsets[id(node)] = character_offsets(self.src.text, node)
+        offsets = self._offsets[id(node)]
+        if offsets is None:
+            return node.start_mark.line, node.start_mark.column
+        return self.src.position(offsets[min(first + index, len(offsets) - 1)])
+
+
+def short_tag(tag: str) -> str:
+    """A YAML tag as it is written: ``!!binary`` for ``tag:yaml.org,2002:binary``."""
+    return shown(tag.replace("tag:yaml.org,2002:", "!!", 1))
+
+
 def field_node(fields: Fields, key: str) -> yaml.Node | None:
     """The value node of ``key`` in ``fields``, None when absent."""
     return fields[key][1] if key in fields else None
@@ -105,12 +194,20 @@ def int_field(src: YamlSource, node: yaml.Node | None, what: str, default: int, 
 
 
 def text_field(src: YamlSource, node: yaml.Node, what: str) -> str:
-    """A text field: a string, number or boolean scalar; empty (null) is a mistake."""
+    """A text field: a string, number or boolean scalar; empty (null) is a mistake.
+
+    A value of another type (``!!binary`` bytes, a ``!!set``) is refused, not printed.
+    """
     value = src.scalar(node)
-    if value is None or isinstance(value, (list, dict)):
-        got = "an empty value" if value is None else f"a {type(value).__name__}"
-        raise src.fail(node, f"{what}: expected text, got {got}")
-    return str(value)
+    if value is None:
+        got = "an empty value"
+    elif isinstance(value, list | dict):
+        got = f"a {type(value).__name__}"
+    elif node.tag not in TEXT_TAGS:
+        got = f"a {short_tag(node.tag)} value"
+    else:
+        return str(value)
+    raise src.fail(node, f"{what}: expected text, got {got}")
 
 
 def optional_text(src: YamlSource, top: Fields, key: str, default: Default) -> str | Default:

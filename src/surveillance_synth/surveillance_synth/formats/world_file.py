@@ -23,7 +23,11 @@
         aaaaa
         ...
 
-The map may also be a list of strings. Cells are numbered row-major. ``start: [row,
+The map (and a partition's or the regions' letters) is a string of rows split at its line
+breaks, in any of YAML's scalar styles: a block literal as above, folded, single or double
+quoted, plain, or a JSON string, so that a world written by any YAML emitter (or
+``json.dump``) reads as the same world; or a list of strings, a row each. A mistake in it
+names the line and column the character was written at. Cells are numbered row-major. ``start: [row,
 col]`` under ``agent`` or ``target`` replaces the ``A`` or ``T`` of the map (for a
 start on a labelled cell). Every mistake is reported with the file, line and column.
 :func:`dump_world` (:mod:`.world_dump`) writes a world back as such a file.
@@ -43,6 +47,7 @@ from surveillance_synth.formats.errors import shown
 from surveillance_synth.formats.fields import (
     SIDE_FIELDS,
     Fields,
+    TextRows,
     YamlSource,
     bool_field,
     check_format,
@@ -98,9 +103,13 @@ MAX_DRONES = 16
 
 @dataclass
 class _Map:
-    """The ``map`` field read: its shape, obstacles, start marks and labelled cells."""
+    """The ``map`` field read: its shape, obstacles, start marks and labelled cells.
+
+    ``starts`` holds each ``A`` and ``T`` as (cell, row, column) of ``written``.
+    """
 
     node: yaml.Node | None
+    written: TextRows
     rows: int
     cols: int
     obstacles: set[int] = field(default_factory=set)
@@ -121,44 +130,19 @@ class _Map:
             self.forbidden.add(cell)
 
 
-def _rows(src: YamlSource, node: yaml.Node | None, what: str) -> list[tuple[str, int, int]]:
-    """The rows of a map as (text, line, column of the first cell)."""
-    if node is None:
-        raise src.fail(None, f"{what}: missing field")
-    if isinstance(node, yaml.ScalarNode) and isinstance(node.value, str):
-        if node.style in ("|", ">"):
-            first = node.start_mark.line + 1
-            rows = []
-            for i, text in enumerate(node.value.rstrip("\n").split("\n")):
-                raw = src.lines[first + i] if first + i < len(src.lines) else text
-                rows.append((text, first + i, len(raw) - len(raw.lstrip(" "))))
-            return rows
-        return [(node.value, node.start_mark.line, node.start_mark.column)]
-    if isinstance(node, yaml.SequenceNode):
-        rows = []
-        for item in node.value:
-            if not isinstance(item, yaml.ScalarNode) or not isinstance(item.value, str):
-                raise src.fail(item, f"{what}: expected a string per row")
-            quoted = 1 if item.style in ("'", '"') else 0
-            rows.append((item.value, item.start_mark.line, item.start_mark.column + quoted))
-        return rows
-    raise src.fail(node, f"{what}: expected a block of rows or a list of strings")
-
-
 def _cells(
-    src: YamlSource, rows: list[tuple[str, int, int]], n_cols: int, what: str
+    src: YamlSource, rows: TextRows, n_cols: int, what: str
 ) -> Iterator[tuple[int, str, int, int]]:
-    """Every cell of a map as (cell number, character, line, column); rows must be even."""
-    for r, (row, line, col0) in enumerate(rows):
+    """Every cell of a map as (cell number, character, row, column); rows must be even."""
+    for r, row in enumerate(rows.texts):
         if len(row) != n_cols:
             raise src.fail(
                 None,
                 f"{what}: row {r} has {len(row)} cells, expected {n_cols} (ragged rows)",
-                line,
-                col0 + min(len(row), n_cols),
+                *rows.at(r, min(len(row), n_cols)),
             )
         for c, ch in enumerate(row):
-            yield r * n_cols + c, ch, line, col0 + c
+            yield r * n_cols + c, ch, r, c
 
 
 def _names(src: YamlSource, node: yaml.Node | None, what: str) -> tuple[str, ...]:
@@ -201,28 +185,27 @@ def _legend(src: YamlSource, node: yaml.Node | None) -> dict[str, CellKind]:
 
 def _read_map(src: YamlSource, node: yaml.Node | None, legend: dict[str, CellKind]) -> _Map:
     """``map``: one character a cell, read with the legend."""
-    rows = _rows(src, node, "map")
-    if not rows or not rows[0][0]:
+    rows = src.rows(node, "map")
+    if not rows.texts or not rows.texts[0]:
         raise src.fail(node, "map: expected at least one row")
-    n_cols = len(rows[0][0])
+    n_rows, n_cols = len(rows.texts), len(rows.texts[0])
     try:
-        check_locations(len(rows) * n_cols, f"map: {len(rows)}x{n_cols} cells", WorldError)
+        check_locations(n_rows * n_cols, f"map: {n_rows}x{n_cols} cells", WorldError)
     except WorldError as exc:
         raise src.fail(node, str(exc)) from None
-    grid = _Map(node, len(rows), n_cols)
-    for cell, ch, line, col in _cells(src, rows, n_cols, "map"):
+    grid = _Map(node, rows, n_rows, n_cols)
+    for cell, ch, r, c in _cells(src, rows, n_cols, "map"):
         if ch == "#":
             grid.obstacles.add(cell)
         elif ch in "AT":
-            grid.starts[ch].append((cell, line, col))
+            grid.starts[ch].append((cell, r, c))
         elif ch in legend:
             grid.mark(cell, legend[ch])
         elif ch != ".":
             raise src.fail(
                 None,
                 f"map: unknown character {ch!r} (not '#', '.', 'A', 'T' or in the legend)",
-                line,
-                col,
+                *rows.at(r, c),
             )
     return grid
 
@@ -251,19 +234,20 @@ def _start(src: YamlSource, fields: Fields, grid: _Map, side: str, char: str) ->
     marks = grid.starts[char]
     if start_node is not None:
         if marks:
-            _, line, col = marks[0]
+            _, r, c = marks[0]
             raise src.fail(
                 None,
                 f"map: {side} start {char!r} and {side}.start both given (two starts)",
-                line,
-                col,
+                *grid.written.at(r, c),
             )
         return _given_start(src, start_node, grid, side)
     if not marks:
         raise src.fail(grid.node, f"map: no {side} start {char!r}")
     if len(marks) > 1:
-        _, line, col = marks[1]
-        raise src.fail(None, f"map: a second {side} start {char!r} (one expected)", line, col)
+        _, r, c = marks[1]
+        raise src.fail(
+            None, f"map: a second {side} start {char!r} (one expected)", *grid.written.at(r, c)
+        )
     return marks[0][0]
 
 
@@ -295,21 +279,20 @@ def _blocks(
 ) -> dict[str, set[int]]:
     """Block letters, one per free cell (a partition's or the regions'): cells per letter."""
     groups: dict[str, set[int]] = {}
-    prow = _rows(src, value, what)
-    if len(prow) != grid.rows:
-        raise src.fail(key, f"{what}: {len(prow)} rows, expected {grid.rows}")
-    for cell, ch, line, col in _cells(src, prow, grid.cols, what):
+    prow = src.rows(value, what)
+    if len(prow.texts) != grid.rows:
+        raise src.fail(key, f"{what}: {len(prow.texts)} rows, expected {grid.rows}")
+    for cell, ch, r, c in _cells(src, prow, grid.cols, what):
         if cell in grid.obstacles:
             if ch != "#":
-                raise src.fail(None, f"{what}: {ch!r} on an obstacle, expected '#'", line, col)
+                raise src.fail(None, f"{what}: {ch!r} on an obstacle, expected '#'", *prow.at(r, c))
             continue
         if not (ch.isascii() and ch.isalnum()):
             raise src.fail(
                 None,
                 f"{what}: free cell marked {ch!r}, expected a block letter (a-z, A-Z, 0-9) "
                 "(the partition must cover every free cell)",
-                line,
-                col,
+                *prow.at(r, c),
             )
         groups.setdefault(ch, set()).add(cell)
     return groups

@@ -115,3 +115,74 @@ def load_yaml(text: str, where: str, error: type[InputError] = InputError) -> An
         raise error(f"{where}: not a plain YAML value ({problem})") from None
     except Exception:  # the safe constructor's own bugs: !!int "", !!bool x
         raise error(f"{where}: not a plain YAML value ({shown(node.tag)})") from None
+
+
+#: YAML's white space: what folding drops or turns into a space or a line break.
+_BLANKS = frozenset(" \t\r\n\x85\u2028\u2029")
+
+
+def character_offsets(text: str, node: yaml.ScalarNode) -> list[int] | None:
+    """Where in ``text`` each character of ``node.value`` was written (character offsets).
+
+    PyYAML marks a scalar's start and end only, but a world's map needs each cell's line
+    and column in whatever style it was written: a block literal or folded, single or
+    double quoted (escapes, folded line breaks), plain. The value is PyYAML's; each of
+    its characters is matched in turn to the scalar's text: a character written as
+    itself to itself, an escape (``\\n``, ``\\x41``) or a doubled quote to where it
+    starts, and white space that folding made to the next character written (indentation
+    and folded line breaks are passed over). The list ends with one more offset, the end
+    of the scalar's text. None when the text does not give the value that way (the
+    caller falls back to the node's start).
+    """
+    value: str = node.value
+    start, end = node.start_mark.index, node.end_mark.index
+    if node.style in ("|", ">"):  # the content starts on the line after the header
+        header_end = text.find("\n", start, end)
+        start = end if header_end < 0 else header_end + 1
+    elif node.style in ("'", '"'):
+        start, end = start + 1, end - 1
+    offsets: list[int] = []
+    j = start
+    for ch in value:
+        while j < end and ch not in _BLANKS and _dropped(text, j, node.style):
+            j += 1  # indentation, a folded line break, an escaped one: not in the value
+        if j >= end:
+            if ch not in _BLANKS:
+                return None
+            offsets.append(end)  # kept final line breaks
+            continue
+        written, width = _written(text, j, node.style)
+        if written == ch:
+            offsets.append(j)
+            j += width
+        elif ch in _BLANKS:
+            offsets.append(j)  # a space or a line break made by folding
+        else:
+            return None
+    offsets.append(j)
+    return offsets
+
+
+def _dropped(text: str, j: int, style: str | None) -> bool:
+    """Whether the scalar's text at ``j`` may stand for nothing (white space, ``\\`` of a break)."""
+    if text[j] in _BLANKS:
+        return True
+    return style == '"' and text[j] == "\\" and text[j + 1 : j + 2] in _BLANKS - {" ", "\t"}
+
+
+def _written(text: str, j: int, style: str | None) -> tuple[str | None, int]:
+    """The character the scalar's text at ``j`` stands for, and how many it spans."""
+    if style == '"' and text[j] == "\\":
+        code = text[j + 1 : j + 2]
+        if code in yaml.scanner.Scanner.ESCAPE_REPLACEMENTS:
+            return yaml.scanner.Scanner.ESCAPE_REPLACEMENTS[code], 2
+        digits = yaml.scanner.Scanner.ESCAPE_CODES.get(code)
+        if digits is not None:
+            try:
+                return chr(int(text[j + 2 : j + 2 + digits], 16)), 2 + digits
+            except ValueError:
+                return None, 1
+        return None, 1
+    if style == "'" and text.startswith("''", j):
+        return "'", 2
+    return text[j], 1
