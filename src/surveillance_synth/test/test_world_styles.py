@@ -19,7 +19,7 @@ import yaml
 
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.files.strict_yaml import character_offsets, compose_yaml
-from surveillance_synth.formats.inputs import load_world_or_map
+from surveillance_synth.formats.inputs import load_any, load_world_or_map
 from synth_testlib import run_cli
 
 WORLDS = sorted(Path(str(files("surveillance_synth") / "worlds")).glob("*.yaml"))
@@ -66,6 +66,28 @@ def test_export_prints_the_same_game_for_a_json_world(tmp_path: Path) -> None:
     original, dumped = run_cli("export", world), run_cli("export", copy)
     assert dumped.returncode == 0, dumped.stderr
     assert json.loads(dumped.stdout) == json.loads(original.stdout)
+
+
+@pytest.mark.parametrize("emitter", ["safe_dump_flow", "json_dump", "json_one_line"])
+@pytest.mark.parametrize("suffix", [".json", ".txt"])
+def test_a_world_in_json_or_flow_style_is_a_world_to_every_verb(
+    emitter: str, suffix: str, tmp_path: Path
+) -> None:
+    world = next(w for w in WORLDS if w.stem == "paper5x5")
+    copy = tmp_path / f"paper5x5{suffix}"
+    copy.write_text(EMITTERS[emitter][1](yaml.safe_load(world.read_text())))
+    game, read = load_any(copy)  # what solve, verify and kstar load
+    assert read is not None and sorted(read.partitions) == sorted(load_any(world)[1].partitions)
+    assert game.to_json() == _game(world)
+
+
+def test_a_game_file_is_still_a_game(tmp_path: Path) -> None:
+    world = next(w for w in WORLDS if w.stem == "paper5x5")
+    path = tmp_path / "paper5x5.json"
+    path.write_text(json.dumps(_game(world)))
+    game, read = load_any(path)
+    assert read is None
+    assert game.to_json() == _game(world)
 
 
 @pytest.mark.parametrize("emitter", list(EMITTERS))

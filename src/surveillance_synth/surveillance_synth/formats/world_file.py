@@ -27,15 +27,16 @@ The map (and a partition's or the regions' letters) is a string of rows split at
 breaks, in any of YAML's scalar styles: a block literal as above, folded, single or double
 quoted, plain, or a JSON string, so that a world written by any YAML emitter (or
 ``json.dump``) reads as the same world; or a list of strings, a row each. A mistake in it
-names the line and column the character was written at. Cells are numbered row-major. ``start: [row,
-col]`` under ``agent`` or ``target`` replaces the ``A`` or ``T`` of the map (for a
-start on a labelled cell). Every mistake is reported with the file, line and column.
+names the line and column the character was written at. Cells are numbered row-major.
+``start: [row, col]`` under ``agent`` or ``target`` replaces the ``A`` or ``T`` of the map
+(for a start on a labelled cell). Every mistake is reported with the file, line and column.
 :func:`dump_world` (:mod:`.world_dump`) writes a world back as such a file.
 """
 
 from __future__ import annotations
 
 import math
+import re
 import stat
 from collections.abc import Iterator
 from dataclasses import dataclass, field
@@ -99,6 +100,8 @@ TOP_FIELDS = {
 #: The fields of a team's drone, and the most drones a team world may name.
 DRONE_FIELDS = {"name", "start", "speed", "may_stay", "region"}
 MAX_DRONES = 16
+#: The ``format`` field of a world in JSON or flow style (quoted or not).
+_FLOW_WORLD = re.compile(r"""["']?format["']?\s*:\s*["']?surveillance-world/1\b""")
 
 
 @dataclass
@@ -452,7 +455,12 @@ def load_world(path: Path | str) -> World:
 
 
 def is_world_file(path: Path | str) -> bool:
-    """Whether ``path`` looks like a world file (YAML) rather than a game file (JSON)."""
+    """Whether ``path`` looks like a world file (YAML) rather than a game file (JSON).
+
+    A ``.yaml`` or ``.yml`` file is a world; so is another whose first 4 KB name
+    ``surveillance-world/1`` (as its ``format`` when it is in JSON or flow style, whose
+    ``{`` a game file starts with too).
+    """
     p = Path(path)
     if p.suffix in (".yaml", ".yml"):
         return True
@@ -463,4 +471,6 @@ def is_world_file(path: Path | str) -> bool:
             head = stream.read(4096).decode("utf-8", errors="replace").lstrip()
     except OSError:
         return False
-    return not head.startswith("{") and "surveillance-world/1" in head
+    if head.startswith("{"):
+        return _FLOW_WORLD.search(head) is not None
+    return "surveillance-world/1" in head

@@ -117,8 +117,10 @@ def load_yaml(text: str, where: str, error: type[InputError] = InputError) -> An
         raise error(f"{where}: not a plain YAML value ({shown(node.tag)})") from None
 
 
-#: YAML's white space: what folding drops or turns into a space or a line break.
-_BLANKS = frozenset(" \t\r\n\x85\u2028\u2029")
+#: YAML's line breaks, and its white space: what folding drops or turns into a space or
+#: a line break.
+_BREAKS = frozenset("\r\n\x85\u2028\u2029")
+_BLANKS = _BREAKS | {" ", "\t"}
 
 
 def character_offsets(text: str, node: yaml.ScalarNode) -> list[int] | None:
@@ -167,7 +169,7 @@ def _dropped(text: str, j: int, style: str | None) -> bool:
     """Whether the scalar's text at ``j`` may stand for nothing (white space, ``\\`` of a break)."""
     if text[j] in _BLANKS:
         return True
-    return style == '"' and text[j] == "\\" and text[j + 1 : j + 2] in _BLANKS - {" ", "\t"}
+    return style == '"' and text[j] == "\\" and text[j + 1 : j + 2] in _BREAKS
 
 
 def _written(text: str, j: int, style: str | None) -> tuple[str | None, int]:
