@@ -42,7 +42,7 @@ _EXPORTS = {
     "LimitReached": "surveillance_synth.errors",
     "Unsuited": "surveillance_synth.errors",
     "load_world": "surveillance_synth.formats.world_file",
-    "World": "surveillance_synth.formats.world_parts",
+    "World": "surveillance_synth.formats.world",
     "import_map": "surveillance_synth.formats.nav2_map",
     "load_game": "surveillance_synth.model.game",
     "SurveillanceGame": "surveillance_synth.model.game",
@@ -102,8 +102,8 @@ if TYPE_CHECKING:  # the names as a type checker sees them (re-exported)
     from surveillance_synth.errors import Unsuited as Unsuited
     from surveillance_synth.formats.errors import InputError as InputError
     from surveillance_synth.formats.nav2_map import import_map as import_map
+    from surveillance_synth.formats.world import World as World
     from surveillance_synth.formats.world_file import load_world as load_world
-    from surveillance_synth.formats.world_parts import World as World
     from surveillance_synth.model.game import SurveillanceGame as SurveillanceGame
     from surveillance_synth.model.game import load_game as load_game
     from surveillance_synth.model.spec import Spec as Spec

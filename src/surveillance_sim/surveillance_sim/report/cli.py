@@ -51,8 +51,8 @@ from surveillance_sim.report.summary import summarize
 from surveillance_synth.cli.files import Files, Kind, Read, Written
 from surveillance_synth.cli.program import Program
 from surveillance_synth.cli.program import run as run_program
-from surveillance_synth.formats.bounded import write_atomic
 from surveillance_synth.formats.errors import InputError, one_line
+from surveillance_synth.formats.files.writing import write_atomic
 
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
 #: what :func:`write_report` writes in its folder

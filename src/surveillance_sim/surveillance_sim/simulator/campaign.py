@@ -35,7 +35,7 @@ from surveillance_synth.cli.files import Files, Read
 from surveillance_synth.cli.program import Program, say
 from surveillance_synth.cli.program import run as run_program
 from surveillance_synth.formats.errors import InputError, one_line
-from surveillance_synth.formats.loaders import load_counterexample, load_strategy, load_world
+from surveillance_synth.formats.inputs import load_counterexample, load_strategy, load_world
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame, distances_to

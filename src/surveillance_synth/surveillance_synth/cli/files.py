@@ -322,14 +322,15 @@ def _digest(path: str) -> str | None:
 
 def _read_record(folder: str) -> dict[str, str]:
     """The folder's record (name -> SHA-256); empty when missing or not one."""
-    from surveillance_synth.formats import bounded
+    from surveillance_synth.formats.files.reading import read_text
+    from surveillance_synth.formats.files.strict_json import parse_json
 
     path = os.path.join(folder, RECORD)
     if not os.path.isfile(path):
         return {}
     try:
-        text = bounded.read_text(path, "record of outputs", limit=_RECORD_MOST_BYTES)
-        data = bounded.parse_json(text, path)
+        text = read_text(path, "record of outputs", limit=_RECORD_MOST_BYTES)
+        data = parse_json(text, path)
     except InputError:
         return {}
     files = data.get("files") if isinstance(data, dict) else None
@@ -344,7 +345,7 @@ def record_outputs(files: Files, args: argparse.Namespace) -> None:
     After :func:`check_files` passed, every such file is one the program wrote now or
     one recorded earlier. A folder that cannot be written keeps its old record.
     """
-    from surveillance_synth.formats.bounded import write_atomic
+    from surveillance_synth.formats.files.writing import write_atomic
 
     for w in files.writes:
         given = getattr(args, w.dest, None)

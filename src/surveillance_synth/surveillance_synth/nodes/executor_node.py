@@ -28,7 +28,7 @@ from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import FRAME_ID, Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.loaders import load_strategy
+from surveillance_synth.formats.inputs import load_strategy
 from surveillance_synth.nodes import on_time
 from surveillance_synth.nodes.decision_topics import DecisionTopics
 from surveillance_synth.nodes.lockstep import LockstepInputs

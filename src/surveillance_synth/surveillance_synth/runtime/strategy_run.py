@@ -26,7 +26,7 @@ from dataclasses import dataclass
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_synth.check.composition import region_games, region_named
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.formats.world_file import World
+from surveillance_synth.formats.world import World
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import margin_of
