@@ -33,10 +33,10 @@ WORLD = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillan
 
 
 def spin_until(executor: SingleThreadedExecutor, done: object, timeout: float, procs: list) -> bool:
-    """Spin until ``done()`` or ``timeout``; False if it timed out or a node died."""
+    """Spin until ``done()`` or ``timeout``; False if it timed out or a node failed."""
     deadline = time.monotonic() + timeout
     while not done():  # type: ignore[operator]
-        if time.monotonic() > deadline or any(not p.alive for p in procs):
+        if time.monotonic() > deadline or any(p.failed for p in procs):
             return False
         executor.spin_once(timeout_sec=0.05)
     return True

@@ -107,7 +107,7 @@ def main() -> int:
     deadline = time.monotonic() + 60 + (args.on_time or args.steps)
     try:
         while not any(from_status(m).get("done") == "True" for m in sim):
-            if time.monotonic() > deadline or any(not p.alive for p in procs):
+            if time.monotonic() > deadline or any(p.failed for p in procs):
                 print("the team did not finish its steps (see the node logs in --out)")
                 return 1
             executor.spin_once(timeout_sec=0.05)

@@ -144,19 +144,25 @@ class TopicProbe:
         what: str = "condition",
         watch: Iterable[NodeProcess] = (),
     ) -> None:
-        """Spin until ``condition()`` holds; fail after ``timeout`` s or if a node dies."""
+        """Spin until ``condition()`` holds; fail after ``timeout`` s or if a node fails.
+
+        A watched node that ends with status 0 (a simulator at the end of its run) has
+        not failed: what it published before it left is still taken.
+        """
         watched = list(watch)
         deadline = time.monotonic() + timeout
         while not condition():
             for proc in watched:
-                if not proc.alive:
+                if proc.failed:
                     raise AssertionError(
                         f"{proc.name} exited ({proc.popen.returncode}) while waiting for "
                         f"{what}:\n{proc.output()[-4000:]}"
                     )
             remaining = deadline - time.monotonic()
             if remaining <= 0:
-                raise AssertionError(f"timed out after {timeout} s waiting for {what}")
+                ended = [p.name for p in watched if not p.alive]
+                after = f" ({', '.join(ended)} ended by itself with 0)" if ended else ""
+                raise AssertionError(f"timed out after {timeout} s waiting for {what}{after}")
             self.executor.spin_once(timeout_sec=min(0.05, remaining))
 
     def spin_for(self, seconds: float) -> None:

@@ -104,6 +104,15 @@ class NodeProcess:
         """Whether the process is still running."""
         return self.popen.poll() is None
 
+    @property
+    def failed(self) -> bool:
+        """Whether the process ended with a status other than 0.
+
+        A node that finished its run, as a simulator at ``max_steps`` does, ends with 0.
+        """
+        code = self.popen.poll()
+        return code is not None and code != 0
+
     def output(self) -> str:
         """Everything the process wrote to stdout and stderr so far."""
         if not self._out.closed:
