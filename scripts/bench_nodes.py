@@ -117,6 +117,8 @@ def run(
                     f"world:={WORLDS / f'{world}.yaml'}",
                     "-p",
                     f"max_steps:={steps}",
+                    "-p",  # at the end it stays up as long as a recorder may catch up
+                    f"linger:={CATCH_UP:g}",
                     "-p",
                     "policy:=evasive",
                     "-p",

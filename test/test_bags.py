@@ -766,8 +766,14 @@ def test_a_recorder_behind_the_run_takes_what_was_sent_before_the_signal(
     sim = launch(
         "surveillance_sim",
         "sim_node",
+        # at the run's end the simulator stays up until the recorder has every message
+        # (linger: at most a minute), so it is there to resend what the recorder missed
         ros_args=sim_args(
-            solved.world_path, max_steps=steps, wait_subscribers=2, wait_nodes=["recorder_mcap"]
+            solved.world_path,
+            max_steps=steps,
+            wait_subscribers=2,
+            wait_nodes=["recorder_mcap"],
+            linger=60.0,
         ),
     )
     procs = [sim, executor]

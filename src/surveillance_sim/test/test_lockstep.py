@@ -129,6 +129,14 @@ def test_stale_illegal_foreign_and_timeouts_are_counted() -> None:
     assert s.sim.agent == at
     s.tick()
     assert s.counters["missed"] == 2
+    s.malformed("header.frame_id: expected 'map'")
+    assert s.faults() == {
+        "illegal_waypoints": 2,
+        "missed_waypoints": 2,
+        "stale_waypoints": 2,
+        "malformed_waypoints": 1,
+        "foreign_waypoints": 1,
+    }
 
 
 def test_the_run_ends_after_max_steps_and_a_reset_starts_it_again() -> None:

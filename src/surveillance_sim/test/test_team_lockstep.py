@@ -100,6 +100,17 @@ def test_repeats_stale_and_illegal_waypoints_are_counted_per_drone() -> None:
     assert team.illegal == [0, 1, 1]
     assert team.stepper.step == 2  # the legal one applied, the others stayed
     assert sim.drones[1] == before
+    out = team.stranger(2, "d2")
+    assert out.report and out.warning == "d2: waypoint from a stranger refused"
+    faults = team.faults(["d0", "d1", "d2"])
+    assert faults["stale_waypoints"] == stale + 2 and faults["malformed_waypoints"] == 0
+    by_drone = {k: n for k, n in faults.items() if ":" in k and n}
+    assert by_drone == {
+        "repeated_waypoints:d0": 1,
+        "illegal_waypoints:d1": 1,
+        "illegal_waypoints:d2": 1,
+        "foreign_waypoints:d2": 1,
+    }
 
 
 def test_a_timeout_moves_the_drones_that_answered_and_counts_the_others() -> None:

@@ -1,35 +1,37 @@
-"""``sim_node``'s ``mode:=continuous``: a stand-in for Gazebo and a flight controller.
+"""``sim_node``'s ``mode:=continuous`` in messages: a stand-in for Gazebo and a flight controller.
 
-A thin adapter around :class:`~surveillance_sim.simulator.continuous.ContinuousRun`
-(ROS-free, tested in process): every tick it runs ``1 / pose_rate_hz`` simulated
-seconds and publishes what happened, stamped with simulated time: ``/clock``, the
-drone's pose, the detector's sightings (only when it sees the target, ``latency``
-after the sample, stamped with the sample's time), the target's truth and its marker;
-the status twice a second. The latest setpoint on ``surveillance/agent/waypoint`` is
-where the drone flies (and holds); only the followed executor's are taken. The wall
-runs at ``real_time_factor`` times simulated time (0: as fast as the timer goes).
+The simulation and its rules are :class:`~surveillance_sim.simulator.continuous_mode.ContinuousMode`
+(ROS-free, tested in process); this module only translates. Every tick the host node
+runs ``1 / pose_rate_hz`` simulated seconds and publishes what the tick produced
+(:class:`Outlets`), stamped with simulated time: ``/clock``, the drone's pose, the
+detector's sightings (only when it sees the target, ``latency`` after the sample,
+stamped with the sample's time), the target's truth and its marker; the status twice a
+second (:func:`status_message`). The latest setpoint on ``surveillance/agent/waypoint``
+is where the drone flies (and holds); only the followed executor's are taken
+(:func:`take_setpoint`). The wall runs at ``real_time_factor`` times simulated time
+(0: as fast as the timer goes). At ``duration`` the run ends.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
-from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any
 
+from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 
-from surveillance_msgs_py.grid import MessageError
-from surveillance_msgs_py.markers import truth_markers
+from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.param_table import Param
-from surveillance_msgs_py.robot import plane_position, restamp, seconds_stamp
+from surveillance_msgs_py.robot import plane_position, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.simulator.continuous import ContinuousRun, Flight, RunPolicy, Sensor
-
-if TYPE_CHECKING:
-    from surveillance_sim.nodes.sim_node import SimNode
-    from surveillance_sim.nodes.team_sim_node import TeamSimNode
+from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status, Tick
+from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.gridworld import GridWorld
 
 #: The simulator's parameters for ``mode:=continuous``.
 PARAMS = (
@@ -48,198 +50,130 @@ PARAMS = (
     Param("detection_latency", 0.05, "continuous: seconds from sample to message.", 0.0, 60.0),
     Param("detection_noise", 0.0, "continuous: detection position noise (sigma, m).", 0.0, 100.0),
     Param(
-        "duration", 0.0, "continuous: stop after this many simulated seconds; 0: never.", 0.0, 1e9
+        "duration",
+        0.0,
+        "continuous: end the run after this many simulated seconds (the node exits); 0: never.",
+        0.0,
+        1e9,
     ),
 )
 
-#: Status messages a simulated second.
-STATUS_RATE_HZ = 2.0
 
+def from_params(
+    values: Mapping[str, Any],
+    game: SurveillanceGame,
+    grid: GridWorld,
+    geometry: GridGeometry,
+    *,
+    policy: tuple[str, RunPolicy],
+    drones: Sequence[Drone],
+) -> ContinuousMode:
+    """The continuous run of ``game`` (on ``grid``, placed by ``geometry``) the parameters ask for.
 
-@dataclass
-class DroneIO:
-    """One drone's side of a continuous run: its publishers and where it may fly.
-
-    ``name``: its name in the status ('' for the one drone of ``sim_node``, whose keys
-    are unsuffixed); ``start``: its location; ``area``: the map cells its setpoints may
-    be in (a region drone's geofence; None: any free cell).
+    ``policy``: the target policy's name and the policy; ``drones``: one a drone.
     """
+    cells = game.grid_cells()
+    location = {c: i for i, c in enumerate(cells)}
 
-    name: str
-    start: int
-    pose: Any
-    detection: Any
-    area: frozenset[int] | None = None
-    counts: dict[str, int] = field(
-        default_factory=lambda: dict.fromkeys(("goals", "malformed", "foreign", "illegal"), 0)
+    def locate(x: float, y: float) -> int | None:
+        try:
+            return location.get(geometry.cell_at(x, y))
+        except MessageError:
+            return None
+
+    run = ContinuousRun(
+        game,
+        policy[1],
+        centre=lambda loc: geometry.centre(cells[loc]),
+        locate=locate,
+        neighbours=[[location[n] for n in grid.neighbours(c)] for c in cells],
+        cell_size=geometry.cell_size,
+        target_speed=float(values["target_speed_mps"]),
+        flight=Flight(float(values["drone_max_speed"]), float(values["drone_max_accel"])),
+        sensor=Sensor(
+            float(values["detection_rate_hz"]),
+            float(values["detection_latency"]),
+            float(values["detection_noise"]),
+        ),
+        pose_rate_hz=float(values["pose_rate_hz"]),
+        seed=int(values["seed"]),
+        starts=[d.start for d in drones],
+    )
+    return ContinuousMode(
+        run,
+        drones,
+        cells,
+        policy=policy[0],
+        duration=float(values["duration"]),
+        tick_seconds=1.0 / float(values["pose_rate_hz"]),
     )
 
 
-class Continuous:
-    """The continuous simulation's inputs and outputs (module docstring).
+def wall_period(values: Mapping[str, Any]) -> float:
+    """Wall seconds between two ticks: a tick's simulated time over ``real_time_factor``."""
+    rtf = float(values["real_time_factor"])
+    return 1.0 / float(values["pose_rate_hz"]) / rtf if rtf > 0 else 0.001
 
-    ``drones``: one :class:`DroneIO` a drone (a team's, or ``sim_node``'s one);
-    ``policy``: the target's, which sees every drone.
-    """
 
-    def __init__(
-        self,
-        node: SimNode | TeamSimNode,
-        values: dict[str, Any],
-        policy: RunPolicy,
-        drones: Sequence[DroneIO],
-    ) -> None:
-        self.node = node
-        self.drones = list(drones)
-        g, game, cells = node.geometry, node.game, node.cells
-        location = node.location
+@dataclass(frozen=True)
+class Outlets:
+    """Where a tick's messages go: ``/clock``, the truth, each drone's pose and detection."""
 
-        def locate(x: float, y: float) -> int | None:
-            try:
-                return location.get(g.cell_at(x, y))
-            except MessageError:
-                return None
+    frame: str
+    clock: Publisher
+    truth: Publisher
+    poses: Sequence[Publisher]
+    detections: Sequence[Publisher]
 
-        grid = node.grid
-        neighbours = [[location[n] for n in grid.neighbours(c)] for c in cells]
-        self.run = ContinuousRun(
-            game,
-            policy,
-            centre=lambda loc: g.centre(cells[loc]),
-            locate=locate,
-            neighbours=neighbours,
-            cell_size=g.cell_size,
-            target_speed=float(values["target_speed_mps"]),
-            flight=Flight(float(values["drone_max_speed"]), float(values["drone_max_accel"])),
-            sensor=Sensor(
-                float(values["detection_rate_hz"]),
-                float(values["detection_latency"]),
-                float(values["detection_noise"]),
-            ),
-            pose_rate_hz=float(values["pose_rate_hz"]),
-            seed=int(values["seed"]),
-            starts=[d.start for d in self.drones],
-        )
-        self.tick_seconds = 1.0 / float(values["pose_rate_hz"])
-        rtf = float(values["real_time_factor"])
-        self.duration = float(values["duration"])
-        self.altitude = [0.0] * len(self.drones)
-        self.counts = dict.fromkeys(("resets", "sightings"), 0)
-        self.seen: int | None = None
-        self.done = False
-        self._status_at = -math.inf
-        self.warning = ""
-        node.create_timer(self.tick_seconds / rtf if rtf > 0 else 0.001, self._tick)
-
-    def _tick(self) -> None:
-        if self.done:
-            return
-        node, run = self.node, self.run
-        sample = run.advance(self.tick_seconds)
-        g, cells = node.geometry, node.cells
-        now = seconds_stamp(run.time)
-        node.pub_clock.publish(Clock(clock=now))
-        for i, t, x, y, yaw in sample.poses:
-            msg = PoseStamped()
-            msg.header.frame_id = g.frame
-            msg.header.stamp = seconds_stamp(t)
-            msg.pose.position.x, msg.pose.position.y = x, y
-            msg.pose.position.z = self.altitude[i]
-            msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            self.drones[i].pose.publish(msg)
-        for i, stamp, x, y in sample.sightings:
-            msg = PointStamped()
-            msg.header.frame_id = g.frame
-            msg.header.stamp = seconds_stamp(stamp)
-            msg.point.x, msg.point.y, msg.point.z = x, y, 1.0
-            self.drones[i].detection.publish(msg)
-            self.counts["sightings"] += 1
-            self.seen = run.target_at
-        _, target, tx, ty = sample.truth
+    def publish(self, tick: Tick) -> None:
+        """The tick's ``/clock``, poses, sightings and truth, in that order."""
+        self.clock.publish(Clock(clock=seconds_stamp(tick.time)))
+        for p in tick.poses:
+            pose = PoseStamped()
+            pose.header.frame_id = self.frame
+            pose.header.stamp = seconds_stamp(p.time)
+            pose.pose.position.x, pose.pose.position.y, pose.pose.position.z = p.x, p.y, p.z
+            pose.pose.orientation.z, pose.pose.orientation.w = (
+                math.sin(p.yaw / 2),
+                math.cos(p.yaw / 2),
+            )
+            self.poses[p.drone].publish(pose)
+        for s in tick.sightings:
+            point = PointStamped()
+            point.header.frame_id = self.frame
+            point.header.stamp = seconds_stamp(s.stamp)
+            point.point.x, point.point.y, point.point.z = s.x, s.y, 1.0
+            self.detections[s.drone].publish(point)
         truth = PoseStamped()
-        truth.header.frame_id = g.frame
-        truth.header.stamp = now
-        truth.pose.position.x, truth.pose.position.y = tx, ty
+        truth.header.frame_id = self.frame
+        truth.header.stamp = seconds_stamp(tick.time)
+        truth.pose.position.x, truth.pose.position.y = tick.truth.x, tick.truth.y
         truth.pose.orientation.w = 1.0
-        node.pub_truth.publish(truth)
-        if run.time - self._status_at >= 1.0 / STATUS_RATE_HZ:
-            self._status_at = run.time
-            if node.markers is not None:
-                node.markers.offer(lambda: [restamp(truth_markers(g, 0, cells[target]), now)])
-            self.publish_status()
-        if self.duration and run.time >= self.duration:
-            self.done = True
-            node.get_logger().info(f"finished after {run.time:.1f} simulated seconds")
-            self.publish_status()
+        self.truth.publish(truth)
 
-    def waypoint(self, msg: PoseStamped, *, foreign: bool, drone: int = 0) -> None:
-        """A setpoint: ``drone``'s goal from now on (not a stranger's, nor out of its area)."""
-        io = self.drones[drone]
-        who = f"{io.name}: " if io.name else ""
-        if foreign:
-            io.counts["foreign"] += 1
-            self.warning = f"{who}setpoint refused: a publisher other than the executor"
-            return
-        try:
-            frame, x, y = plane_position(msg)
-            if frame != self.node.geometry.frame:
-                raise MessageError(f"header.frame_id: expected '{self.node.geometry.frame}'")
-            cell = self.node.geometry.cell_at(x, y, "pose.position")
-        except MessageError as exc:
-            io.counts["malformed"] += 1
-            self.warning = f"{who}malformed setpoint: {exc}"
-            self.node.get_logger().warning(self.warning, throttle_duration_sec=2.0)
-            return
-        if io.area is not None and cell not in io.area:
-            io.counts["illegal"] += 1
-            self.warning = f"{who}setpoint refused: cell {cell} is outside the drone's area"
-            self.node.get_logger().warning(self.warning, throttle_duration_sec=2.0)
-            return
-        io.counts["goals"] += 1
-        z = msg.pose.position.z
-        self.altitude[drone] = z if math.isfinite(z) else 0.0
-        self.run.set_goal(x, y, drone)
 
-    def reset(self) -> None:
-        """Back to the initial state, simulated time 0."""
-        self.counts["resets"] += 1
-        self.run.reset()
-        self.done = False
-        self._status_at = -math.inf
+def take_setpoint(
+    mode: ContinuousMode, msg: PoseStamped, geometry: GridGeometry, *, foreign: bool, drone: int = 0
+) -> str:
+    """A setpoint message for ``drone`` (``foreign``: a stranger publishes there); the refusal.
 
-    def publish_status(self) -> None:
-        """The simulator's status on time: where everything is, counters."""
-        node, run = self.node, self.run
-        cells = node.cells
-        values: dict[str, Any] = {
-            "time": f"{run.time:.3f}",
-            "mode": "continuous",
-            "target": cells[run.target_at],
-            "target_x": f"{run.target[0]:.3f}",
-            "target_y": f"{run.target[1]:.3f}",
-            "seen": "" if self.seen is None else cells[self.seen],
-            "policy": node.policy_name,
-            "sightings": self.counts["sightings"],
-            "foreign_publishers": " ".join(node.foreign()),
-            "other_publishers": " ".join(node.rivals()),
-            "resets": self.counts["resets"],
-            "done": self.done,
-        }
-        if any(io.name for io in self.drones):
-            values["drones"] = " ".join(io.name for io in self.drones)
-        for io, flying in zip(self.drones, run.drones, strict=True):
-            on = f":{io.name}" if io.name else ""
-            values[f"agent{on}"] = cells[flying.at]
-            values[f"agent_x{on}"] = f"{flying.position[0]:.3f}"
-            values[f"agent_y{on}"] = f"{flying.position[1]:.3f}"
-            values[f"goals{on}"] = io.counts["goals"]
-            values[f"malformed_waypoints{on}"] = io.counts["malformed"]
-            values[f"foreign_waypoints{on}"] = io.counts["foreign"]
-            if io.area is not None:
-                values[f"illegal_waypoints{on}"] = io.counts["illegal"]
-        level = WARN if self.warning or values["foreign_publishers"] else 0
-        level = WARN if values["other_publishers"] else level
-        status = to_status(node.get_name(), values, level=level, message=self.warning)
-        self.warning = ""
-        node.pub_status.publish(status)
-        node.diagnostics.update(status)
+    '' when taken: in the grid's frame, on the map, in the drone's area.
+    """
+    if foreign:
+        return mode.foreign(drone)
+    try:
+        frame, x, y = plane_position(msg)
+        if frame != geometry.frame:
+            raise MessageError(f"header.frame_id: expected '{geometry.frame}'")
+        cell = geometry.cell_at(x, y, "pose.position")
+    except MessageError as exc:
+        return mode.malformed(str(exc), drone)
+    return mode.setpoint(x, y, msg.pose.position.z, cell, drone)
+
+
+def status_message(
+    name: str, status: Status, foreign: Sequence[str], rivals: Sequence[str]
+) -> DiagnosticStatus:
+    """``status`` as node ``name``'s message; ``foreign``/``rivals`` as :meth:`Status.values`."""
+    level = WARN if status.warns(foreign, rivals) else 0
+    return to_status(name, status.values(foreign, rivals), level=level, message=status.message)

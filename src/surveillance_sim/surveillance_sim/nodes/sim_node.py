@@ -9,7 +9,10 @@ illegal one is refused, logged and counted, and the agent stays).
 Modes: ``lockstep`` starts with step 0 (the initial state), repeated until a waypoint
 for step 0 acknowledges it, and runs step k+1 as soon as the waypoint for step k
 arrives (or ``waypoint_timeout`` passes: the agent stays, counted as missed); ``rate``
-steps at ``rate_hz`` with the latest waypoint received for the current step. The
+steps at ``rate_hz`` with the latest waypoint received for the current step. After
+``max_steps`` steps (``duration`` simulated seconds in ``mode:=continuous``) the run is
+done and the node exits 0 once its subscribers have its last messages
+(:mod:`~surveillance_sim.nodes.ending`), saying its fault counts. The
 ``surveillance/sim/reset`` service (std_srvs/Trigger) restarts the run. The protocol
 itself is :class:`~surveillance_sim.simulator.lockstep.Stepper` (ROS-free); this node publishes
 what it says. Only the ``executor`` node may drive the run: while another node publishes
@@ -38,10 +41,13 @@ from surveillance_msgs_py.markers import MARKERS_RATE, MarkerStream, truth_marke
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
-from surveillance_msgs_py.robot import seconds_stamp
+from surveillance_msgs_py.robot import restamp, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import continuous_mode
+from surveillance_sim.nodes.console import Console
+from surveillance_sim.nodes.ending import LINGER, RunEnd
 from surveillance_sim.simulator.continuous import OneDrone
+from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulator.simulated_game import (
     POLICIES,
@@ -69,7 +75,14 @@ PARAMS = (
         "(a drone in continuous time and space: continuous_mode).",
     ),
     Param("rate_hz", 10.0, "Steps per second in rate mode.", 0.1, 1000.0),
-    Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
+    Param(
+        "max_steps",
+        0,
+        "End the run after this many steps (the node exits); 0 runs forever. The steps "
+        "start once an executor acknowledged step 0.",
+        0,
+    ),
+    LINGER,
     Param("truth_marker", True, "Publish the target's true cell on surveillance/markers."),
     MARKERS_RATE,
     Param(
@@ -151,12 +164,24 @@ class SimNode(Node):
         )
 
         self._create_io(values)
+        self.console = Console(self.get_logger(), self.waypoint_watch.topics[0])
+        self.end = RunEnd(self, float(values["linger"]), self.faults)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        self.continuous: continuous_mode.Continuous | None = None
+        self.continuous: ContinuousMode | None = None
         if mode == "continuous":
-            one = continuous_mode.DroneIO("", self.game.agent_initial, self.pub_pose, self.pub_det)
-            self.continuous = continuous_mode.Continuous(self, values, OneDrone(policy), [one])
+            self.continuous = continuous_mode.from_params(
+                values,
+                self.game,
+                grid,
+                self.geometry,
+                policy=(self.policy_name, OneDrone(policy)),
+                drones=[Drone("", self.game.agent_initial)],
+            )
+            self.outlets = continuous_mode.Outlets(
+                self.geometry.frame, self.pub_clock, self.pub_truth, [self.pub_pose], [self.pub_det]
+            )
+            self.create_timer(continuous_mode.wall_period(values), self._on_tick)
         else:
             period = 1.0 / self.rate_hz if mode == "rate" else self.timeout
             self.timer = self.create_timer(period, self._on_timer)
@@ -221,6 +246,7 @@ class SimNode(Node):
         st = self.stepper
         r = st.record
         counters = st.counters
+        foreign, rivals = self.foreign(), self.rivals()
         values: dict[str, Any] = {
             "step": r.step,
             "agent": self.cells[r.agent],
@@ -233,22 +259,75 @@ class SimNode(Node):
             "stale_waypoints": counters["stale"],
             "malformed_waypoints": counters["malformed"],
             "foreign_waypoints": counters["foreign"],
-            "foreign_publishers": " ".join(self.foreign()),
-            "other_publishers": " ".join(self.rivals()),
+            "foreign_publishers": " ".join(foreign),
+            "other_publishers": " ".join(rivals),
             "resets": counters["resets"],
             "replay_deviations": getattr(self.simulation.policy, "deviations", 0),
             "done": st.done,
         }
-        level = WARN if message or values["foreign_publishers"] or values["other_publishers"] else 0
+        level = WARN if message or foreign or rivals else 0
         status = to_status(self.get_name(), values, level=level, message=message)
+        self._status(status, foreign, rivals)
+
+    def _status(self, status: DiagnosticStatus, foreign: list[str], rivals: list[str]) -> None:
+        """Publish the status (and on ``/diagnostics``); say the strangers it warns of."""
         self.pub_status.publish(status)
         self.diagnostics.update(status)
+        self.console.strangers(foreign, rivals)
 
     def _act(self, out: Outcome) -> None:
         """Publish what the stepping protocol asks for."""
         out.carry_out(
             self.get_logger(), self.stepper.step, self._publish_step, self._publish_status
         )
+        if out.finished:
+            self._ended()
+
+    def _ended(self) -> None:
+        """The run is done: its last status on ``/diagnostics`` now, and the node may leave."""
+        self.diagnostics.flush()
+        self.end.reached()
+
+    # -- continuous mode ------------------------------------------------------------
+    def _on_tick(self) -> None:
+        """A tick of the continuous run: publish what it produced."""
+        assert self.continuous is not None
+        tick = self.continuous.tick()
+        if tick is None:
+            return
+        self.outlets.publish(tick)
+        if tick.status is not None:
+            if self.markers is not None:
+                g, cell, stamp = self.geometry, tick.truth.cell, seconds_stamp(tick.time)
+                self.markers.offer(lambda: [restamp(truth_markers(g, 0, cell), stamp)])
+            self._continuous_status(tick.status)
+        if tick.ended is not None:
+            self.get_logger().info(tick.ended.why)
+            self._continuous_status(tick.ended.status)
+            self._ended()
+
+    def _continuous_status(self, status: Status) -> None:
+        foreign, rivals = self.foreign(), self.rivals()
+        message = continuous_mode.status_message(self.get_name(), status, foreign, rivals)
+        self._status(message, foreign, rivals)
+
+    def faults(self) -> dict[str, int]:
+        """The run's fault counts by kind, named as in the status."""
+        if self.continuous is not None:
+            return self.continuous.faults()
+        return self.stepper.faults()
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run is done and the node may leave (:class:`RunEnd`)."""
+        return self.end.over()
+
+    def destroy_node(self) -> None:
+        """Say the fault counts (once), then destroy the node."""
+        end = getattr(self, "end", None)
+        if end is not None:
+            end.say_faults()
+        super().destroy_node()
 
     # -- stepping -----------------------------------------------------------------
     def _subscribed(self) -> bool:
@@ -291,7 +370,11 @@ class SimNode(Node):
 
     def _on_waypoint(self, msg: PoseStamped) -> None:
         if self.continuous is not None:
-            self.continuous.waypoint(msg, foreign=bool(self.foreign()))
+            refused = continuous_mode.take_setpoint(
+                self.continuous, msg, self.geometry, foreign=bool(self.foreign())
+            )
+            if refused:
+                self.get_logger().warning(refused, throttle_duration_sec=2.0)
             return
         try:
             step, cell = pose_cell(self.geometry, msg)
@@ -305,6 +388,7 @@ class SimNode(Node):
             self.timer.reset()
 
     def _on_reset(self, request: Trigger.Request, response: Trigger.Response) -> Trigger.Response:
+        self.end.resumed()
         if self.continuous is not None:
             self.continuous.reset()
         else:
@@ -316,7 +400,12 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim sim_node``."""
-    return run_node(SimNode, args, user_errors=(InputError,))
+    return run_node(
+        SimNode,
+        args,
+        user_errors=(InputError,),
+        finished=lambda node: isinstance(node, SimNode) and node.finished,
+    )
 
 
 if __name__ == "__main__":

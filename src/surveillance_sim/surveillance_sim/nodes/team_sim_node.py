@@ -17,6 +17,10 @@ its own flight controller and detector (``sim_node``'s continuous mode and param
 stream and sightings go to its namespace, the latest setpoint of each drone's executor
 is where it flies, and a setpoint outside the drone's area is refused (counted as
 ``illegal_waypoints:<drone>``).
+
+After ``max_steps`` steps (``duration`` simulated seconds in ``mode:=continuous``) the
+run is done and the node exits 0 once its subscribers have its last messages
+(:mod:`~surveillance_sim.nodes.ending`), saying its fault counts.
 """
 
 from __future__ import annotations
@@ -42,6 +46,9 @@ from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import continuous_mode
+from surveillance_sim.nodes.console import Console
+from surveillance_sim.nodes.ending import LINGER, RunEnd
+from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
 from surveillance_sim.simulator.lockstep import Outcome, Stepper
 from surveillance_sim.simulator.team_simulation import (
     TEAM_POLICIES,
@@ -70,7 +77,8 @@ PARAMS = (
     Param("policy", "evasive", f"Target policy: one of {', '.join(TEAM_POLICIES)}."),
     Param("mode", "lockstep", "'lockstep' (a step when every drone answered) or 'continuous'."),
     Param("seed", 0, "Seed of the target policy's random choices.", 0),
-    Param("max_steps", 0, "Stop after this many steps; 0 runs forever.", 0),
+    Param("max_steps", 0, "End the run after this many steps (the node exits); 0: never.", 0),
+    LINGER,
     Param("waypoint_timeout", 2.0, "Seconds to wait for every drone's waypoint.", 0.01, 3600.0),
     Param(
         "wait_subscribers", 0, "Hold step 0 until the status has this many subscribers.", 0, 1000
@@ -105,27 +113,35 @@ class TeamSimNode(Node):
         self.policy_name = str(values["policy"])
         self.sim = team_simulation(grid, starts, moves, self.policy_name, int(values["seed"]))
         self.game, self.free = self.sim.game, grid.free
-        self.cells = self.free
         self.location = {c: i for i, c in enumerate(self.free)}
-        self.markers = None  # each executor draws its own
         self.wait_subscribers = int(values["wait_subscribers"])
         self.stepper: Stepper[Joint, TeamRecord] = Stepper(
             self.sim, max_steps=int(values["max_steps"]), ready=self._ready
         )
         self.team = TeamWaypoints(self.stepper, self.sim)
-        self.refused = [0] * len(names)
         self._create_io()
+        self.console = Console(self.get_logger(), f"<drone>/{topics.WAYPOINT}")
+        self.end = RunEnd(self, float(values["linger"]), self.faults)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
-        self.continuous: continuous_mode.Continuous | None = None
+        self.continuous: ContinuousMode | None = None
         if mode == "continuous":
             drones = [
-                continuous_mode.DroneIO(n, self.location[s], pose, det, frozenset(lay.area))
-                for n, s, pose, det, lay in zip(
-                    names, starts, self.pub_pose, self.pub_det, layouts, strict=True
-                )
+                Drone(n, self.location[s], frozenset(lay.area))
+                for n, s, lay in zip(names, starts, layouts, strict=True)
             ]
             target = TeamTarget(self.game, self.policy_name, int(values["seed"]), self.sim.coords)
-            self.continuous = continuous_mode.Continuous(self, values, target, drones)
+            self.continuous = continuous_mode.from_params(
+                values,
+                self.game,
+                grid,
+                self.geometry,
+                policy=(self.policy_name, target),
+                drones=drones,
+            )
+            self.outlets = continuous_mode.Outlets(
+                self.geometry.frame, self.pub_clock, self.pub_truth, self.pub_pose, self.pub_det
+            )
+            self.create_timer(continuous_mode.wall_period(values), self._on_tick)
         else:
             self.timer = self.create_timer(float(values["waypoint_timeout"]), self._on_timer)
             self._act(self.stepper.start())
@@ -160,10 +176,6 @@ class TeamSimNode(Node):
         """Nodes other than the drones' executors publishing their waypoints."""
         return [n for w in self.watch for n in w.others()]
 
-    def rivals(self) -> list[str]:
-        """Other publishers of the team's own topics: not watched for a team."""
-        return []
-
     def _ready(self) -> bool:
         return self.pub_status.get_subscription_count() >= self.wait_subscribers
 
@@ -192,7 +204,7 @@ class TeamSimNode(Node):
             values[f"illegal_waypoints:{name}"] = team.illegal[i]
             values[f"missed_waypoints:{name}"] = team.missed[i]
             values[f"repeated_waypoints:{name}"] = team.repeated[i]
-            values[f"foreign_waypoints:{name}"] = self.refused[i]
+            values[f"foreign_waypoints:{name}"] = team.foreign[i]
         status = to_status(self.get_name(), values, level=WARN if message else 0, message=message)
         self.pub_status.publish(status)
         self.diagnostics.update(status)
@@ -203,6 +215,52 @@ class TeamSimNode(Node):
         )
         if out.publish_step:
             self.timer.reset()
+        if out.finished:
+            self._ended()
+
+    def _ended(self) -> None:
+        """The run is done: its last status on ``/diagnostics`` now, and the node may leave."""
+        self.diagnostics.flush()
+        self.end.reached()
+
+    def _on_tick(self) -> None:
+        """A tick of the continuous run: publish what it produced."""
+        assert self.continuous is not None
+        tick = self.continuous.tick()
+        if tick is None:
+            return
+        self.outlets.publish(tick)
+        if tick.status is not None:
+            self._continuous_status(tick.status)
+        if tick.ended is not None:
+            self.get_logger().info(tick.ended.why)
+            self._continuous_status(tick.ended.status)
+            self._ended()
+
+    def _continuous_status(self, status: Status) -> None:
+        foreign = self.foreign()
+        message = continuous_mode.status_message(self.get_name(), status, foreign, [])
+        self.pub_status.publish(message)
+        self.diagnostics.update(message)
+        self.console.strangers(foreign, [])
+
+    def faults(self) -> dict[str, int]:
+        """The run's fault counts by kind and drone, named as in the status."""
+        if self.continuous is not None:
+            return self.continuous.faults()
+        return self.team.faults(self.names)
+
+    @property
+    def finished(self) -> bool:
+        """Whether the run is done and the node may leave (:class:`RunEnd`)."""
+        return self.end.over()
+
+    def destroy_node(self) -> None:
+        """Say the fault counts (once), then destroy the node."""
+        end = getattr(self, "end", None)
+        if end is not None:
+            end.say_faults()
+        super().destroy_node()
 
     def _on_timer(self) -> None:
         self._act(self.team.timeout())
@@ -210,15 +268,14 @@ class TeamSimNode(Node):
     def _on_waypoint(self, drone: int, msg: PoseStamped) -> None:
         if self.continuous is not None:
             foreign = bool(self.watch[drone].others())
-            self.continuous.waypoint(msg, foreign=foreign, drone=drone)
+            refused = continuous_mode.take_setpoint(
+                self.continuous, msg, self.geometry, foreign=foreign, drone=drone
+            )
+            if refused:
+                self.get_logger().warning(refused, throttle_duration_sec=2.0)
             return
         if self.watch[drone].others():
-            self.refused[drone] += 1
-            self._act(
-                Outcome(
-                    warning=f"{self.names[drone]}: waypoint from a stranger refused", report=True
-                )
-            )
+            self._act(self.team.stranger(drone, self.names[drone]))
             return
         try:
             step, cell = pose_cell(self.geometry, msg)
@@ -230,7 +287,12 @@ class TeamSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim team_sim_node``."""
-    return run_node(TeamSimNode, args, user_errors=(InputError,))
+    return run_node(
+        TeamSimNode,
+        args,
+        user_errors=(InputError,),
+        finished=lambda node: isinstance(node, TeamSimNode) and node.finished,
+    )
 
 
 if __name__ == "__main__":

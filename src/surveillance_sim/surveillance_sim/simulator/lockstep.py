@@ -18,7 +18,9 @@ so. :class:`Stepper` is that protocol; the node only turns its answers into mess
   stays); a waypoint while a publisher other than the followed executor is on the
   topic is foreign and refused: anyone on the domain can publish, and only the
   executor may drive the run;
-- after ``max_steps`` steps (0: no end) the run is done; a reset starts it again.
+- after ``max_steps`` steps (0: no end) the run is done: in lockstep, once the waypoint
+  for step ``max_steps`` came (or its timeout passed); at a rate, at the tick after it.
+  A reset starts it again.
 
 Every decision is counted in :attr:`Stepper.counters`.
 """
@@ -144,6 +146,11 @@ class Stepper(Generic[W, R]):
     def step(self) -> int:
         """The current step."""
         return self.record.step
+
+    def faults(self) -> dict[str, int]:
+        """The waypoints refused or missed, by kind, named as in ``sim_node``'s status."""
+        kinds = ("illegal", "missed", "stale", "malformed", "foreign")
+        return {f"{k}_waypoints": self.counters[k] for k in kinds}
 
     def waypoint_for(self, step: int, location: W | None, *, foreign: bool = False) -> Outcome:
         """A waypoint stamped ``step`` to ``location`` (None: not a free cell)."""

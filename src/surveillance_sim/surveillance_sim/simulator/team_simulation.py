@@ -199,6 +199,26 @@ class TeamWaypoints:
         self.illegal = [0] * self.size
         self.missed = [0] * self.size
         self.repeated = [0] * self.size
+        self.foreign = [0] * self.size
+
+    def stranger(self, drone: int, name: str) -> Outcome:
+        """A waypoint for drone ``drone`` (named ``name``) while a stranger publishes there.
+
+        It is refused and counted (``foreign_waypoints:<name>``).
+        """
+        self.foreign[drone] += 1
+        return Outcome(warning=f"{name}: waypoint from a stranger refused", report=True)
+
+    def faults(self, names: Sequence[str]) -> dict[str, int]:
+        """The waypoints refused or missed, by kind and drone (``names``), as in the status."""
+        counters = self.stepper.counters
+        out = {"stale_waypoints": counters["stale"], "malformed_waypoints": counters["malformed"]}
+        for i, name in enumerate(names):
+            out[f"illegal_waypoints:{name}"] = self.illegal[i]
+            out[f"missed_waypoints:{name}"] = self.missed[i]
+            out[f"repeated_waypoints:{name}"] = self.repeated[i]
+            out[f"foreign_waypoints:{name}"] = self.foreign[i]
+        return out
 
     def _current(self) -> None:
         """Forget waypoints of a step that is over."""

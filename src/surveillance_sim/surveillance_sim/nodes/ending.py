@@ -1,0 +1,73 @@
+"""How a simulator node ends: at ``max_steps`` or ``duration``, by itself, with exit status 0.
+
+Once its run is done the node stays up only until every subscriber of its reliable
+topics has acknowledged its last messages (a recorder that fell behind catches up; the
+publishers are still there to resend), at most ``linger`` seconds, and then leaves
+(a subscriber acknowledges at the publisher's next heartbeat: a few seconds at most)
+(:func:`surveillance_msgs_py.node_main.run_node`'s ``finished``). At exit, however it
+ends (by itself or by a signal), it says its fault counts in one line through its
+logger (:func:`~surveillance_sim.simulator.faults.fault_line`).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Mapping
+
+from rclpy.duration import Duration
+from rclpy.node import Node
+
+from surveillance_msgs_py.param_table import Param
+from surveillance_sim.simulator.faults import fault_line
+
+LINGER = Param(
+    "linger",
+    10.0,
+    "Once the run is done (max_steps, duration): seconds at most to stay up until every "
+    "subscriber has the last messages; the node exits 0 as soon as they all have.",
+    0.0,
+    3600.0,
+)
+
+
+def delivered(node: Node) -> bool:
+    """Whether every subscriber of the node's reliable publishers acknowledged all (now)."""
+    return all(pub.wait_for_all_acked(Duration()) for pub in list(node.publishers))
+
+
+class RunEnd:
+    """The end of ``node``'s run: when it may leave, and its fault counts at exit.
+
+    ``faults()``: the counts by kind, named as in the node's status.
+    """
+
+    def __init__(self, node: Node, linger: float, faults: Callable[[], Mapping[str, int]]) -> None:
+        self.node = node
+        self.linger = linger
+        self.faults = faults
+        self.at: float | None = None
+        self._said = False
+
+    def reached(self) -> None:
+        """The run is done (the first time counts)."""
+        if self.at is None:
+            self.at = time.monotonic()
+
+    def resumed(self) -> None:
+        """A reset started the run again: no end."""
+        self.at = None
+
+    def over(self) -> bool:
+        """Whether the node may leave: its run is done and its last messages are taken.
+
+        Or ``linger`` s have passed since the run was done.
+        """
+        if self.at is None:
+            return False
+        return time.monotonic() >= self.at + self.linger or delivered(self.node)
+
+    def say_faults(self) -> None:
+        """The fault counts, once: ``faults: illegal_waypoints=2`` or ``faults: none``."""
+        if not self._said:
+            self._said = True
+            self.node.get_logger().info(fault_line(self.faults()))
