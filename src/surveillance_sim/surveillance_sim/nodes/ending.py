@@ -6,17 +6,21 @@ publishers are still there to resend), at most ``linger`` seconds, and then leav
 (a subscriber acknowledges at the publisher's next heartbeat: a few seconds at most)
 (:func:`surveillance_msgs_py.node_main.run_node`'s ``finished``). At exit, however it
 ends (by itself or by a signal), it says its fault counts in one line through its
-logger (:func:`~surveillance_sim.simulator.faults.fault_line`).
+logger (:func:`~surveillance_sim.simulator.faults.fault_line`). A signal that comes
+while the process is leaving (a user's Ctrl-C, or a launcher's stop, just as the run
+ends) does not change its exit status (:func:`run_simulator`).
 """
 
 from __future__ import annotations
 
+import signal
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 
 from rclpy.duration import Duration
 from rclpy.node import Node
 
+from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_sim.simulator.faults import fault_line
 
@@ -71,3 +75,29 @@ class RunEnd:
         if not self._said:
             self._said = True
             self.node.get_logger().info(fault_line(self.faults()))
+
+
+def run_simulator(
+    factory: Callable[[], Node],
+    args: Sequence[str] | None,
+    user_errors: tuple[type[Exception], ...],
+) -> int:
+    """A simulator's ``main``: :func:`run_node` until a signal or the end of its run.
+
+    The node ends its run when its ``finished`` attribute says so (:meth:`RunEnd.over`).
+    Once ``run_node`` is back the process only leaves: SIGINT and SIGTERM are ignored
+    from then on, and one that came just as ``run_node`` gave its handlers back is no
+    error.
+    """
+    try:
+        status = run_node(
+            factory,
+            args,
+            user_errors,
+            finished=lambda node: bool(getattr(node, "finished", False)),
+        )
+    except KeyboardInterrupt:  # SIGINT between run_node's handlers and these
+        status = 0
+    for signum in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(signum, signal.SIG_IGN)
+    return status

@@ -38,14 +38,13 @@ from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
 from surveillance_msgs_py.markers import MARKERS_RATE, MarkerStream, truth_markers
-from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.robot import restamp, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import continuous_mode
 from surveillance_sim.nodes.console import Console
-from surveillance_sim.nodes.ending import LINGER, RunEnd
+from surveillance_sim.nodes.ending import LINGER, RunEnd, run_simulator
 from surveillance_sim.simulator.continuous import OneDrone
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
@@ -400,12 +399,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim sim_node``."""
-    return run_node(
-        SimNode,
-        args,
-        user_errors=(InputError,),
-        finished=lambda node: isinstance(node, SimNode) and node.finished,
-    )
+    return run_simulator(SimNode, args, (InputError,))
 
 
 if __name__ == "__main__":

@@ -41,13 +41,12 @@ from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
-from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import continuous_mode
 from surveillance_sim.nodes.console import Console
-from surveillance_sim.nodes.ending import LINGER, RunEnd
+from surveillance_sim.nodes.ending import LINGER, RunEnd, run_simulator
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
 from surveillance_sim.simulator.lockstep import Outcome, Stepper
 from surveillance_sim.simulator.team_simulation import (
@@ -287,12 +286,7 @@ class TeamSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim team_sim_node``."""
-    return run_node(
-        TeamSimNode,
-        args,
-        user_errors=(InputError,),
-        finished=lambda node: isinstance(node, TeamSimNode) and node.finished,
-    )
+    return run_simulator(TeamSimNode, args, (InputError,))
 
 
 if __name__ == "__main__":
