@@ -240,7 +240,7 @@ def _tables(tmp: Path, args: argparse.Namespace, counts: list[int], base: Path |
         f"`kstar` of `G p{{K}}` on the whole map, and `regions --count N --kstar` (each "
         f"region's least K proved, regions in parallel processes): {args.time_limit:g} s "
         "for all of kstar's checks, and as much for each region. The team's bound is "
-        "the regions' K summed minus N - 1 (README, Teams and regions); s is wall "
+        "the regions' K summed minus N - 1 (docs/teams-and-regions.md); s is wall "
         'time with the processes\' start; "previous" is the same command of the '
         "baseline revision (its bound and wall time; ratio: its time over ours).",
         "",

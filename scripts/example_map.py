@@ -8,7 +8,7 @@ pixel, unknown (grey) outside the walls, walls two pixels thick, two rooms joine
 1 m door, a table in the left room and a few specks of unknown inside (sensor noise).
 Its origin is not the frame's origin, as a real map's seldom is. The overlay puts the
 robot in the left room, the target in the right one and a charging pad (``goal``) by
-the door, in map metres. The README's "your own map" section, the end-to-end test and
+the door, in map metres. docs/real-drone.md's "Your own map" section, the end-to-end test and
 the map rows of the synthesis benchmark use it.
 """
 

@@ -125,12 +125,19 @@ class TopicProbe:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.received: dict[str, list[Any]] = {}
+        self.subscriptions: dict[str, Any] = {}
 
     def subscribe(self, topic: str, msg_type: type, qos: Any) -> list[Any]:
         """Record every message on ``topic``; returns the live list of them."""
         messages: list[Any] = self.received.setdefault(topic, [])
-        self.node.create_subscription(msg_type, topic, messages.append, qos)
+        sub = self.node.create_subscription(msg_type, topic, messages.append, qos)
+        self.subscriptions[topic] = sub
         return messages
+
+    def matched(self, topics: Iterable[str]) -> bool:
+        """Whether each of the probe's subscriptions to ``topics`` has matched a publisher
+        (its middleware will take what they publish from now on)."""
+        return all(self.subscriptions[t].get_publisher_count() >= 1 for t in topics)
 
     def publisher(self, topic: str, msg_type: type, qos: Any) -> Any:
         """A publisher on ``topic`` owned by the probe."""

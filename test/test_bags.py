@@ -81,6 +81,17 @@ def step_of(fields: dict[str, Any]) -> int:
     return int(values["step"])
 
 
+def heard_counts(published: dict[str, list[Any]]) -> dict[str, int]:
+    """Per step topic, the messages a recorder must have written to hold what the probe
+    heard: every message after step 0, and one of step 0 (how many step-0 copies each
+    subscriber hears depends on discovery: :func:`compare_with_published`)."""
+    counts = {}
+    for t in STEP_TOPICS:
+        steps = [step_of(plain(m)) for m in published[absolute(t)]]
+        counts[t] = sum(1 for s in steps if s > 0) + (0 in steps)
+    return counts
+
+
 def capture_all(probe: TopicProbe) -> dict[str, list[Any]]:
     """Subscribe the probe to every topic of the suite; the live lists of messages."""
     return {
@@ -182,7 +193,13 @@ def recorded(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Recording]:
                 wait_subscribers=4,  # probe (2), two recorders
                 wait_nodes=[PROBE_NAME, *(f"recorder_{s}" for s in STORAGES)],
             )
-            probe.spin_for(0.3)
+            heard = heard_counts(published)
+            probe.wait_for(
+                lambda: watch.wrote(names, heard),
+                60.0,
+                what=f"the recorders to write what the probe heard ({heard})",
+                watch=recs,
+            )
             for proc in recs:
                 stop_cleanly(proc)
             end = time.time_ns()
@@ -380,7 +397,6 @@ def test_a_recorder_stopped_mid_run_keeps_everything_up_to_the_signal(
     probe.wait_for(lambda: obs.last_step >= 60, 60.0, what="60 steps", watch=[sim, executor, rec])
     at_signal = obs.last_step
     stop_cleanly(rec, sig)
-    probe.spin_for(0.2)
     assert not obs.done and sim.alive  # the run was still going
     for proc in (sim, executor):
         stop_cleanly(proc)
@@ -728,9 +744,8 @@ def test_a_recorder_given_other_topics_subscribes_once_it_discovers_them(
         lambda: pub.get_subscription_count() >= 1, 20.0, what="the recorder to subscribe"
     )
     sent = [f"message {i}" for i in range(20)]
-    for text in sent:
+    for text in sent:  # within the publisher's history (depth 50): none is dropped
         pub.publish(String(data=text))
-        probe.spin_for(0.01)
     probe.wait_for(
         lambda: watch.latest["recorder_sqlite3"].get("messages:/chatter/other") == "20",
         20.0,
@@ -835,11 +850,17 @@ def test_a_killed_recorder_leaves_a_bag_recover_bag_makes_whole(
         status = watch.latest.get(name, {})
         return all(int(status.get(f"messages:/{t}", "0")) >= n for t in STEP_TOPICS)
 
-    # killed once it has written 30 messages of every per-step topic and had time to
-    # flush them (its status counts written messages; flush_period is 0.05 s)
+    # killed once it has written 30 messages of every per-step topic and flushed them to
+    # its storage file (its status counts both; flush_period is 0.05 s)
     probe.wait_for(lambda: obs.last_step >= 40, 60.0, what="40 steps", watch=[*procs, rec])
     probe.wait_for(lambda: written(30), 60.0, what="30 steps written", watch=[*procs, rec])
-    probe.spin_for(0.3)
+    least = int(watch.latest[name]["messages"])
+    probe.wait_for(
+        lambda: int(watch.latest[name]["flushed"]) >= least,
+        60.0,
+        what=f"{least} messages flushed",
+        watch=[*procs, rec],
+    )
     rec.popen.send_signal(signal.SIGKILL)
     rec.popen.wait(10)
     for proc in procs:

@@ -23,6 +23,7 @@ from closed_loop import (
     synthesize_to,
 )
 from geometry_msgs.msg import PointStamped, PoseStamped
+from rclpy.duration import Duration
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
@@ -261,7 +262,12 @@ def test_hostile_input_is_survived_and_counted(
             watch=procs,
         )
         way_pub.publish(pose_msg(geometry, 12, obs.last_step))  # an obstacle cell
-        probe.spin_for(0.5)
+        probe.wait_for(
+            lambda: int(obs.sim_log[-1]["foreign_waypoints"]) >= 1,
+            30.0,
+            what="the simulator to refuse the second publisher's waypoint",
+            watch=procs,
+        )
         probe.node.destroy_publisher(way_pub)
 
     # long enough that the attack at step 20 lands mid-run: lockstep runs hundreds of
@@ -308,7 +314,8 @@ def test_a_forged_pair_from_the_future_does_not_stall_the_run(
         forged_at.append(k)
         pose_pub.publish(pose_msg(geometry, where, k + 90))
         det_pub.publish(detection_msg(geometry, k + 90, None))
-        probe.spin_for(0.2)
+        for pub in (pose_pub, det_pub):  # the executor has the forged pair
+            assert pub.wait_for_all_acked(Duration(seconds=30)), pub.topic_name
 
     steps = 400
     obs = run_closed_loop(

@@ -4,7 +4,6 @@ import dataclasses
 import json
 import signal
 import subprocess
-import time
 from collections.abc import Callable
 from pathlib import Path
 
@@ -29,7 +28,7 @@ from ros_harness import (
     stop_cleanly,
 )
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.convert import detection_msg, map_msg, pose_msg
+from surveillance_msgs_py.convert import map_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.status import from_status, status_level, to_status
 from surveillance_sim.recording.bag import BagWriter, make_qos
@@ -63,6 +62,12 @@ def minute_bag(tmp_path_factory: pytest.TempPathFactory) -> Path:
         writer.write(topic, serialize_message(to_status("sim_node", {"step": k})), k * 10**9)
     writer.close()
     return path
+
+
+#: /rosout as rclpy publishes it (reliable, transient local, 1000 deep).
+ROSOUT = QoSProfile(
+    depth=1000, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL
+)
 
 
 def node_args(name: str, strategy: Path, bag: Path, tmp_path: Path) -> list[str]:
@@ -263,10 +268,11 @@ def _open_world(path: Path, side: int = 40) -> Path:
 
 @pytest.mark.parametrize(("sig", "status"), [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
 def test_a_signal_stops_the_synthesis_node_inside_the_solve(
-    launch: Callable[..., NodeProcess], tmp_path: Path, sig: int, status: int
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path, sig: int, status: int
 ) -> None:
     folder = tmp_path / "out"  # the node's outputs only: whatever it leaves there shows
     folder.mkdir()
+    logs = probe.subscribe("/rosout", Log, ROSOUT)
     strategy, cex = folder / "s.json", folder / "c.json"
     node = launch(
         "surveillance_synth",
@@ -278,11 +284,13 @@ def test_a_signal_stops_the_synthesis_node_inside_the_solve(
             "-p", f"counterexample_out:={cex}",
         ],
     )  # fmt: skip
-    deadline = time.monotonic() + 60
     under_way = "antichains: solving"  # after refinement's head start: inside the solve
-    while under_way not in node.output() and node.alive and time.monotonic() < deadline:
-        time.sleep(0.05)
-    assert under_way in node.output() and node.alive, node.output()
+    probe.wait_for(
+        lambda: any(under_way in m.msg for m in logs if m.name == "synthesis_node"),
+        60.0,
+        what=f"'{under_way}' on /rosout",
+        watch=[node],
+    )
     node.popen.send_signal(sig)
     try:
         code = node.popen.wait(timeout=5)  # "within a second", with room for a loaded CI
@@ -333,7 +341,6 @@ def test_the_executor_refuses_a_map_of_another_resolution_and_says_so(
     """Issue 12: the same free cells at 2 m a cell were taken, then nothing was decided."""
     s = synthesize_to("paper5x5", "G p5", None, tmp_path / "s.json")
     diagnostics = probe.subscribe("/diagnostics", DiagnosticArray, 50)
-    waypoints = probe.subscribe(topics.WAYPOINT, PoseStamped, qos.STEP)
     executor = launch("surveillance_synth", "executor_node", ros_args=["-p", f"strategy:={s.path}"])
     wide = GridGeometry(5, 5, 2.0)
     map_pub = probe.publisher(topics.MAP, OccupancyGrid, qos.LATCHED)
@@ -344,17 +351,13 @@ def test_the_executor_refuses_a_map_of_another_resolution_and_says_so(
         return any(status_level(m) == 2 and "resolution 2" in m.message for m in mine)
 
     probe.wait_for(refused, 30.0, what="the executor's refusal on /diagnostics", watch=[executor])
-    pose_pub = probe.publisher(topics.AGENT_POSE, PoseStamped, qos.STEP)
-    det_pub = probe.publisher(topics.DETECTION, PointStamped, qos.STEP)
-    pose_pub.publish(pose_msg(wide, s.world.grid.agent_start, 0))
-    det_pub.publish(detection_msg(wide, 0, None))
-    probe.spin_for(1.0)
-    assert waypoints == []
+    # and on its console; that no step is decided on a refused map is tested in process
+    # (test_executor_in_process.py), where the count of evidence heard shows it
     assert "resolution 2 m is not the cell size 1 m" in executor.output()
     stop_cleanly(executor)
 
 
-#: The fault counters the README documents, written out here on purpose (not imported
+#: The fault counters docs/nodes.md documents, written out here on purpose (not imported
 #: from surveillance_synth.runtime.execution.FAULTS): a counter renamed or dropped in the
 #: code, but not in the documentation, fails this test.
 FAULTS = (
@@ -367,7 +370,7 @@ FAULTS = (
     "step_too_slow",
     "conflicting_evidence",
 )
-#: The status keys each node documents (README, "Status keys" and the recorder's topic).
+#: The status keys each node documents (docs/nodes.md, "The nodes' parameters and status keys").
 DOCUMENTED_KEYS = {
     "sim_node": {
         "step", "agent", "target", "seen", "illegal_waypoints", "missed_waypoints",
@@ -454,12 +457,7 @@ def test_a_startup_error_reaches_rosout(
     launch: Callable[..., NodeProcess], probe: TopicProbe
 ) -> None:
     """Startup errors go through the node's logger: stderr, and /rosout for rqt_console."""
-    rosout_qos = QoSProfile(
-        depth=1000,
-        reliability=ReliabilityPolicy.RELIABLE,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL,
-    )
-    logs = probe.subscribe("/rosout", Log, rosout_qos)
+    logs = probe.subscribe("/rosout", Log, ROSOUT)
     node = launch("surveillance_sim", "sim_node", ros_args=["-p", "world:=/no/such/world.yaml"])
     assert node.popen.wait(30) == 2
 

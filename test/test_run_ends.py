@@ -22,9 +22,9 @@ from test_nodes import regions_world
 
 from ros_harness import PROBE_NAME, NodeProcess, TopicProbe
 from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.exit_status import fault_line
 from surveillance_msgs_py.grid import stamp_step
 from surveillance_msgs_py.status import from_status
-from surveillance_sim.simulator.faults import fault_line
 
 #: Seconds a run here may take at most, on a busy machine.
 BOUND = 120.0

@@ -22,6 +22,7 @@ from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly, truth
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells, belief_grid_cells, pose_cell
 from surveillance_msgs_py.status import from_status
+from surveillance_sim.harness.observer import RecorderWatch
 from surveillance_sim.harness.team import on_time_params, start_team, team_nodes
 from surveillance_sim.recording.bag import read_bag
 from surveillance_sim.report.frames import render_frame
@@ -66,6 +67,39 @@ def drone_reports(
         status[name] = probe.subscribe(f"{ns}/{topics.EXECUTOR_STATUS}", DiagnosticStatus, qos.STEP)
         beliefs[name] = probe.subscribe(f"{ns}/{topics.BELIEF_EXACT}", OccupancyGrid, qos.STEP)
     return status, beliefs
+
+
+def start_heard(
+    nodes: list[Any],
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    recorder: RecorderWatch,
+    regions: Iterable[str],
+) -> list[NodeProcess]:
+    """Start the team's executors, wait until the probe's subscriptions to their status
+    and belief match their publishers and the recorder has discovered every drone's
+    topics, then start the simulator (procs: the simulator first).
+
+    A lockstep run of 40 steps is over within a second, and the simulator then leaves:
+    a subscriber that matched an executor later would miss its decisions.
+    """
+    executors = start_team(nodes[1:], launch)
+    ns = [f"/drone_{r}" for r in regions]
+    heard = [f"{n}/{t}" for n in ns for t in (topics.EXECUTOR_STATUS, topics.BELIEF_EXACT)]
+    published = (
+        topics.WAYPOINT,
+        topics.EXECUTOR_STATUS,
+        topics.BELIEF_EXACT,
+        topics.BELIEF_ABSTRACT,
+    )
+    executor_topics = [f"{n}/{t}" for n in ns for t in published]
+    probe.wait_for(
+        lambda: probe.matched(heard) and recorder.hears(["recorder_node"], executor_topics),
+        60,
+        what="the probe and the recorder to match every executor",
+        watch=executors,
+    )
+    return [*start_team(nodes[:1], launch), *executors]
 
 
 def team_recorder(
@@ -123,6 +157,7 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
 
     bag = tmp_path / "team-bag"
     team = [topics.MAP, topics.SIM_STATUS, topics.TARGET_TRUTH]
+    watch = RecorderWatch(probe.node)
     recorder = team_recorder(launch, bag, strategies, team)
     nodes = team_nodes(
         world_path,
@@ -135,7 +170,8 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
             "seed:=2",
         ],
     )
-    procs = start_team(nodes, launch)
+    probe.wait_for(lambda: watch.started(["recorder_node"]), 30, what="the recorder")
+    procs = start_heard(nodes, launch, probe, watch, strategies)
     probe.wait_for(
         lambda: any(from_status(m).get("done") == "True" for m in sim_status),
         240,
@@ -294,6 +330,9 @@ def check_on_time(
         assert not bad, (bad, v["step"])
         cells = belief_grid_cells(belief)
         assert not cells - region  # only region cells are drawn
+        # the status and the belief are one decision's (paired in the order published):
+        # the belief draws the exact belief's cells, all but 'out'
+        assert len(cells) <= int(v["exact_size"]) <= len(cells) + 1, (v["step"], sorted(cells))
         since, at = float(v["observed_since"]), float(v["observed_at"])
         here = during(since, at)
         if here is None:

@@ -106,7 +106,13 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
         wait_nodes=["recorder_node"],
         before_sim=lambda procs: wait_hearing(watch, probe, ["recorder_node"], [recorder, *procs]),
     )
-    probe.spin_for(0.5)
+    heard = {topics.AGENT_POSE: len(poses), topics.WAYPOINT: len(waypoints)}
+    probe.wait_for(
+        lambda: watch.wrote(["recorder_node"], heard),
+        60.0,
+        what=f"the recorder to write what the probe heard ({heard})",
+        watch=[recorder],
+    )
     stop_cleanly(recorder)
 
     # the published map overlays the user's map: its resolution, origin and frame

@@ -212,12 +212,13 @@ def asks_for_help(args: Sequence[str] | None) -> bool:
 
 
 def say_faults(node: Node) -> None:
-    """At exit: the node's fault and refused-input counts (kind and number) on its logger."""
+    """At exit: the node's fault and refused-input counts on its logger (:func:`fault_line`).
+
+    Said by a node with a ``fault_counts()`` method (kind -> count, named as in its status).
+    """
     counts = getattr(node, "fault_counts", None)
     if callable(counts):
-        found = dict(counts())
-        parts = [f"{k}={n}" for k, n in sorted(found.items()) if n]
-        node.get_logger().info("faults: " + (", ".join(parts) if parts else "none"))
+        node.get_logger().info(exit_status.fault_line(counts()))
 
 
 def run_node(

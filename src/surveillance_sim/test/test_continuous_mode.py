@@ -8,10 +8,10 @@ from pathlib import Path
 
 import pytest
 
+from surveillance_msgs_py.exit_status import fault_line
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_sim.simulator.continuous import ContinuousRun, OneDrone, RunPolicy
 from surveillance_sim.simulator.continuous_mode import STATUS_RATE_HZ, ContinuousMode, Drone
-from surveillance_sim.simulator.faults import fault_line
 from surveillance_sim.simulator.simulated_game import make_policy
 from surveillance_sim.simulator.team_simulation import TeamTarget
 from surveillance_synth.formats.world_file import World, load_world

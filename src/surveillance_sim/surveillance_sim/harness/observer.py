@@ -10,7 +10,7 @@ hear every publisher of it.
 from __future__ import annotations
 
 import time
-from collections.abc import Iterable
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -139,4 +139,19 @@ class RecorderWatch:
                 return False
             if any(int(status.get(f"publishers:{t}", "0")) < 1 for t in wanted):
                 return False
+        return True
+
+    def wrote(self, recorders: Iterable[str], counts: Mapping[str, int]) -> bool:
+        """Whether every recorder has written at least ``counts[topic]`` messages of each.
+
+        The counts of its latest status (``messages:<topic>``); a test compares them with
+        what its own probe heard before it stops the recorder, so that nothing it heard
+        is still on its way into the bag.
+        """
+        for rec in recorders:
+            status = self.latest.get(rec, {})
+            for topic, n in counts.items():
+                name = self.node.resolve_topic_name(topic)
+                if int(status.get(f"messages:{name}", "0")) < n:
+                    return False
         return True

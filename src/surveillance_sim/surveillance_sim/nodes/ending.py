@@ -5,8 +5,8 @@ topics has acknowledged its last messages (a recorder that fell behind catches u
 publishers are still there to resend), at most ``linger`` seconds, and then leaves
 (a subscriber acknowledges at the publisher's next heartbeat: a few seconds at most)
 (:func:`surveillance_msgs_py.node_main.run_node`'s ``finished``). At exit, however it
-ends (by itself or by a signal), it says its fault counts in one line through its
-logger (:func:`~surveillance_sim.simulator.faults.fault_line`). A signal that comes
+ends (by itself or by a signal), ``run_node`` says its fault counts in one line through
+its logger (its ``fault_counts()``). A signal that comes
 while the process is leaving (a user's Ctrl-C, or a launcher's stop, just as the run
 ends) does not change its exit status (:func:`run_simulator`).
 """
@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import signal
 import time
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Sequence
 
 from rclpy.duration import Duration
 from rclpy.node import Node
 
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
-from surveillance_sim.simulator.faults import fault_line
 
 LINGER = Param(
     "linger",
@@ -40,17 +39,12 @@ def delivered(node: Node) -> bool:
 
 
 class RunEnd:
-    """The end of ``node``'s run: when it may leave, and its fault counts at exit.
+    """The end of ``node``'s run: when it may leave."""
 
-    ``faults()``: the counts by kind, named as in the node's status.
-    """
-
-    def __init__(self, node: Node, linger: float, faults: Callable[[], Mapping[str, int]]) -> None:
+    def __init__(self, node: Node, linger: float) -> None:
         self.node = node
         self.linger = linger
-        self.faults = faults
         self.at: float | None = None
-        self._said = False
 
     def reached(self) -> None:
         """The run is done (the first time counts)."""
@@ -70,17 +64,14 @@ class RunEnd:
             return False
         return time.monotonic() >= self.at + self.linger or delivered(self.node)
 
-    def say_faults(self) -> None:
-        """The fault counts, once: ``faults: illegal_waypoints=2`` or ``faults: none``."""
-        if not self._said:
-            self._said = True
-            self.node.get_logger().info(fault_line(self.faults()))
-
 
 def run_simulator(
     factory: Callable[[], Node],
     args: Sequence[str] | None,
     user_errors: tuple[type[Exception], ...],
+    *,
+    table: Iterable[Param],
+    summary: str,
 ) -> int:
     """A simulator's ``main``: :func:`run_node` until a signal or the end of its run.
 
@@ -95,6 +86,8 @@ def run_simulator(
             args,
             user_errors,
             finished=lambda node: bool(getattr(node, "finished", False)),
+            table=table,
+            summary=summary,
         )
     except KeyboardInterrupt:  # SIGINT between run_node's handlers and these
         status = 0

@@ -175,6 +175,8 @@ class RecorderNode(Node):
             else:
                 self.pending.add(topic)
         self.dropped = 0
+        #: messages written as of the last flush (in the storage file, should we die now)
+        self.flushed = 0
         self.create_timer(float(self.values["flush_period"]), self._flush)
         self.pub_status = self.create_publisher(
             DiagnosticStatus, topics.RECORDER_STATUS, qos.LATCHED
@@ -236,7 +238,9 @@ class RecorderNode(Node):
         if self.failure or self.writer.closed:
             return
         try:
+            written = sum(self.writer.counts.values())
             self.writer.flush()
+            self.flushed = written
         except WRITE_ERRORS as exc:
             self._fail(exc)
 
@@ -247,6 +251,7 @@ class RecorderNode(Node):
             "storage": self.writer.storage,
             "messages": sum(self.writer.counts.values()),
             "dropped": self.dropped,
+            "flushed": self.flushed,
             "failure": self.failure,
         }
         for topic in self.names:

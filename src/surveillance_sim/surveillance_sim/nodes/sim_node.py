@@ -38,7 +38,7 @@ from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
 from surveillance_msgs_py.markers import MARKERS_RATE, MarkerStream, truth_markers
-from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.param_table import FRAME_ID, Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.robot import restamp, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
@@ -62,7 +62,7 @@ WORLD_HELP = "surveillance-world/1 file to simulate, or a Nav2 map with 'overlay
 
 #: The simulator's parameters besides the world's (:func:`world_params`).
 PARAMS = (
-    Param("policy", "evasive", f"Target policy: one of {', '.join(POLICIES)}."),
+    Param("policy", "evasive", "Target policy.", choices=POLICIES),
     Param("seed", 0, "Seed of the target policy's random choices.", 0),
     Param("goal_label", "", "Target label the 'goal' policy visits."),
     Param("goal_cells", [0], "Cells the 'goal' policy visits when goal_label is empty."),
@@ -72,6 +72,7 @@ PARAMS = (
         "lockstep",
         "'lockstep' (step on each waypoint), 'rate' (steps at rate_hz) or 'continuous' "
         "(a drone in continuous time and space: continuous_mode).",
+        choices=(*MODES, "continuous"),
     ),
     Param("rate_hz", 10.0, "Steps per second in rate mode.", 0.1, 1000.0),
     Param(
@@ -113,12 +114,22 @@ PARAMS = (
 )
 
 
+#: Every parameter of the node, in the order ``--help`` lists them.
+TABLE = (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS)
+
+SUMMARY = """\
+The headless simulator: a world, a target that moves by a policy, and the agent's
+moves. Per step it publishes the agent's pose, one detection and the target's truth,
+and applies the executor's waypoint if it is a legal move; mode:=continuous flies a
+drone in continuous time and space instead."""
+
+
 class SimNode(Node):
     """The simulator: world, target policy, sensing, waypoint checks, step counters."""
 
-    def __init__(self) -> None:
-        super().__init__("sim_node")
-        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS))
+    def __init__(self, **options: Any) -> None:
+        super().__init__("sim_node", **options)
+        values = declare_params(self, TABLE)
         self.wait_subscribers = int(values["wait_subscribers"])
         self.wait_nodes = {str(n) for n in values["wait_nodes"] if str(n)}
         world = load_world(values)
@@ -149,8 +160,6 @@ class SimNode(Node):
             counterexample=tree,
         )
         mode = str(values["mode"])
-        if mode not in (*MODES, "continuous"):
-            raise InputError(f"mode: expected 'lockstep', 'rate' or 'continuous', got '{mode}'")
         self.rate_hz = float(values["rate_hz"])
         self.timeout = float(values["waypoint_timeout"])
         self.executor_name = str(values["executor"])
@@ -164,7 +173,7 @@ class SimNode(Node):
 
         self._create_io(values)
         self.console = Console(self.get_logger(), self.waypoint_watch.topics[0])
-        self.end = RunEnd(self, float(values["linger"]), self.faults)
+        self.end = RunEnd(self, float(values["linger"]))
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         self.continuous: ContinuousMode | None = None
@@ -310,7 +319,7 @@ class SimNode(Node):
         message = continuous_mode.status_message(self.get_name(), status, foreign, rivals)
         self._status(message, foreign, rivals)
 
-    def faults(self) -> dict[str, int]:
+    def fault_counts(self) -> dict[str, int]:
         """The run's fault counts by kind, named as in the status."""
         if self.continuous is not None:
             return self.continuous.faults()
@@ -320,13 +329,6 @@ class SimNode(Node):
     def finished(self) -> bool:
         """Whether the run is done and the node may leave (:class:`RunEnd`)."""
         return self.end.over()
-
-    def destroy_node(self) -> None:
-        """Say the fault counts (once), then destroy the node."""
-        end = getattr(self, "end", None)
-        if end is not None:
-            end.say_faults()
-        super().destroy_node()
 
     # -- stepping -----------------------------------------------------------------
     def _subscribed(self) -> bool:
@@ -399,7 +401,7 @@ class SimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim sim_node``."""
-    return run_simulator(SimNode, args, (InputError,))
+    return run_simulator(SimNode, args, (InputError,), table=(*TABLE, FRAME_ID), summary=SUMMARY)
 
 
 if __name__ == "__main__":

@@ -41,7 +41,7 @@ from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
-from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.param_table import FRAME_ID, Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import continuous_mode
@@ -73,8 +73,13 @@ PARAMS = (
         "The drones' namespaces, one a region in order; [''] names them drone_<region>.",
     ),
     Param("margin", 0, "Cells a drone may fly beyond its region (as its strategy's game).", 0),
-    Param("policy", "evasive", f"Target policy: one of {', '.join(TEAM_POLICIES)}."),
-    Param("mode", "lockstep", "'lockstep' (a step when every drone answered) or 'continuous'."),
+    Param("policy", "evasive", "Target policy.", choices=TEAM_POLICIES),
+    Param(
+        "mode",
+        "lockstep",
+        "'lockstep' (a step when every drone answered) or 'continuous'.",
+        choices=("lockstep", "continuous"),
+    ),
     Param("seed", 0, "Seed of the target policy's random choices.", 0),
     Param("max_steps", 0, "End the run after this many steps (the node exits); 0: never.", 0),
     LINGER,
@@ -85,15 +90,22 @@ PARAMS = (
 )
 
 
+#: Every parameter of the node, in the order ``--help`` lists them.
+TABLE = (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS)
+
+SUMMARY = """\
+The headless simulator of a team: one drone a region, each in its own namespace, and
+one target over the whole map. A step ends when every drone's waypoint is in (or at
+waypoint_timeout); mode:=continuous flies the drones in continuous time and space."""
+
+
 class TeamSimNode(Node):
     """The team's simulator: drones in their namespaces, one target, one truth."""
 
-    def __init__(self) -> None:
-        super().__init__("team_sim_node")
-        values = declare_params(self, (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS))
+    def __init__(self, **options: Any) -> None:
+        super().__init__("team_sim_node", **options)
+        values = declare_params(self, TABLE)
         mode = str(values["mode"])
-        if mode not in ("lockstep", "continuous"):
-            raise InputError(f"mode: expected 'lockstep' or 'continuous', got {mode!r}")
         world = load_world(values, team=True)
         if world is None or not world.regions:
             raise InputError("world: the team simulator needs a world with regions")
@@ -120,7 +132,7 @@ class TeamSimNode(Node):
         self.team = TeamWaypoints(self.stepper, self.sim)
         self._create_io()
         self.console = Console(self.get_logger(), f"<drone>/{topics.WAYPOINT}")
-        self.end = RunEnd(self, float(values["linger"]), self.faults)
+        self.end = RunEnd(self, float(values["linger"]))
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         self.continuous: ContinuousMode | None = None
         if mode == "continuous":
@@ -243,7 +255,7 @@ class TeamSimNode(Node):
         self.diagnostics.update(message)
         self.console.strangers(foreign, [])
 
-    def faults(self) -> dict[str, int]:
+    def fault_counts(self) -> dict[str, int]:
         """The run's fault counts by kind and drone, named as in the status."""
         if self.continuous is not None:
             return self.continuous.faults()
@@ -253,13 +265,6 @@ class TeamSimNode(Node):
     def finished(self) -> bool:
         """Whether the run is done and the node may leave (:class:`RunEnd`)."""
         return self.end.over()
-
-    def destroy_node(self) -> None:
-        """Say the fault counts (once), then destroy the node."""
-        end = getattr(self, "end", None)
-        if end is not None:
-            end.say_faults()
-        super().destroy_node()
 
     def _on_timer(self) -> None:
         self._act(self.team.timeout())
@@ -286,7 +291,9 @@ class TeamSimNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Entry point of ``ros2 run surveillance_sim team_sim_node``."""
-    return run_simulator(TeamSimNode, args, (InputError,))
+    return run_simulator(
+        TeamSimNode, args, (InputError,), table=(*TABLE, FRAME_ID), summary=SUMMARY
+    )
 
 
 if __name__ == "__main__":

@@ -5,10 +5,11 @@ function. Each step the target moves over the whole map (its policy seeded), eve
 drone senses it by line of sight on the map, each drone's
 :class:`~surveillance_synth.runtime.region_execution.RegionExecutor` takes its own
 evidence and, with ``share``, every other drone's, and each drone flies to its waypoint.
-What the run checks at every step is what the composition claims (README, "Teams and
-regions"): each region's exact belief holds the target (projected to the region), keeps
-its ``G p_K_r`` while its drone follows the strategy, and the team's exact belief keeps
-at most the composed bound of cells out of every drone's sight.
+What the run checks at every step is what the composition claims
+(docs/teams-and-regions.md, "What composes, and why"): each region's exact belief holds
+the target (projected to the region), keeps its ``G p_K_r`` while its drone follows the
+strategy, and the team's exact belief keeps at most the composed bound of cells out of
+every drone's sight.
 """
 
 from __future__ import annotations

@@ -6,7 +6,7 @@ with its drone, and :func:`~surveillance_synth.check.kstar.least_k` on it: the l
 code (or, after a limit, the bracket settled). The regions are solved in separate
 processes. If every region has a proved upper bound ``K_r``, the team of one drone per
 region keeps its uncertainty within :func:`~surveillance_synth.model.region.team_bound`
-of them (README, "Regions").
+of them (docs/teams-and-regions.md, "Regions").
 """
 
 from __future__ import annotations

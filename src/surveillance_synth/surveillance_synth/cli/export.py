@@ -32,7 +32,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
     verb.add_argument(
         "--region",
         metavar="NAME",
-        help="the game of one of the world's regions and its drone (README, Regions)",
+        help="the game of one of the world's regions and its drone (docs/teams-and-regions.md)",
     )
     verb.add_argument(
         "--margin", type=int, default=0, help="with --region: cells the drone may fly beyond it"

@@ -19,8 +19,9 @@ Every real play of the map projects to a play of the region game (a target outsi
 is at ``out``; a sighting outside ``R`` is "unseen" there), so a strategy winning the
 region game wins on the map for the region's specification. ``p_K`` in the region game
 counts ``out`` as one unseen location. The composition of the regions' ``G p_K_r`` is
-:func:`team_bound` (README, "Regions"). Proposing regions is a graph partition of the
-free cells with short boundaries: METIS (``pymetis``), with connected parts.
+:func:`team_bound` (docs/teams-and-regions.md, "Regions"). Proposing regions is a graph
+partition of the free cells with short boundaries: METIS (``pymetis``), with connected
+parts.
 """
 
 from __future__ import annotations
@@ -193,8 +194,8 @@ def team_bound(bounds: Mapping[str, int]) -> int:
     """The team's bound on its uncertainty when each region ``r`` meets ``G p_K_r``.
 
     ``sum(K_r) - (R - 1)`` for ``R`` regions: the target is in exactly one region, and
-    every other region's belief holds ``out``, which its ``p_K`` counts (README,
-    "Regions", for the proof).
+    every other region's belief holds ``out``, which its ``p_K`` counts (the proof:
+    docs/teams-and-regions.md, "What composes, and why").
     """
     if not bounds:
         raise InputError("regions: no region to compose")

@@ -51,7 +51,7 @@ from enum import IntEnum, StrEnum
 
 
 class Fault(StrEnum):
-    """What the executor counts as evidence the model forbids (README, "Faults")."""
+    """What the executor counts as evidence the model forbids (docs/nodes.md, status keys)."""
 
     STALE_STEP = "stale_step"
     MISSED_STEPS = "missed_steps"

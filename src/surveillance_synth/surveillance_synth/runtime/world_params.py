@@ -75,7 +75,7 @@ def load_world(values: Mapping[str, Any], *, team: bool = False) -> World | None
     if world.team is not None and not team:
         raise InputError(
             f"world: {path} is a team world; the nodes run one drone's world "
-            "(a team's drones each run their region's strategy, see the README's Teams)"
+            "(a team's drones each run their region's strategy, see docs/teams-and-regions.md)"
         )
     if cell and world.cell_size is not None and cell != world.cell_size:
         raise InputError(
