@@ -149,7 +149,10 @@ def main() -> int:
             "decision latency, event to goal heard",
             f"median {1000 * lat_med:.1f} ms, p99 {1000 * lat_p99:.1f} ms ({len(lat)} steps)",
         ),
-        ("`decide_us` (callback to publish)", f"median {dec_med:.2f} ms, p99 {dec_p99:.2f} ms"),
+        (
+            "`decide_us` (an arrival or sighting to its goal decided)",
+            f"median {dec_med:.2f} ms, p99 {dec_p99:.2f} ms",
+        ),
         ("setpoint stream", f"{rate:.2f} Hz (asked {RATE:g} Hz)"),
         (
             "setpoint interval",

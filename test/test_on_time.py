@@ -56,7 +56,7 @@ def start_on_time(
     *,
     policy: str = "evasive",
     seed: int = 5,
-    target_speed: float = 0.2,
+    target_speed_mps: float = 0.2,
     sim: tuple[str, ...] = (),
     executor_first: Callable[[NodeProcess], None] | None = None,
 ) -> tuple[NodeProcess, NodeProcess]:
@@ -68,11 +68,11 @@ def start_on_time(
     sim_args = [
         "-p", f"world:={world}", "-p", "mode:=continuous", "-p", f"policy:={policy}",
         "-p", "goal_cells:=[0]", "-p", "real_time_factor:=3.0",
-        "-p", f"target_speed_mps:={target_speed}", "-p", f"seed:={seed}", *sim,
+        "-p", f"target_speed_mps:={target_speed_mps}", "-p", f"seed:={seed}", *sim,
     ]  # fmt: skip
     executor_args = [
         "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
-        "-p", "use_sim_time:=true", "-p", f"target_max_speed:={target_speed}",
+        "-p", "use_sim_time:=true", "-p", f"target_max_speed:={target_speed_mps}",
         "-p", "detection_timeout:=0.3",
     ]  # fmt: skip
     if executor_first is None:
@@ -313,7 +313,7 @@ def test_a_drone_too_slow_for_the_game_widens_its_belief_and_claims_nothing(
         strategy,
         policy="random",
         seed=2,
-        target_speed=0.5,
+        target_speed_mps=0.5,
         sim=("-p", "drone_max_speed:=0.3"),
     )
     probe.wait_for(

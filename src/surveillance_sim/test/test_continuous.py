@@ -75,7 +75,7 @@ def fly(
     *,
     seconds: float = 120.0,
     drone_speed: float = 2.0,
-    target_speed: float = 0.2,
+    target_speed_mps: float = 0.2,
     sensor: Sensor = SENSOR,
     timeout: float = 0.3,
     start_after: float = 0.0,
@@ -109,7 +109,7 @@ def fly(
         locate=locate,
         neighbours=neighbours,
         cell_size=1.0,
-        target_speed=target_speed,
+        target_speed_mps=target_speed_mps,
         flight=Flight(max_speed=drone_speed, max_accel=2.0),
         sensor=sensor,
         seed=seed,
@@ -118,7 +118,7 @@ def fly(
     ex.deferred = True
     steps = TimedSteps(
         ex,
-        TimeAssumption(1.0, w.grid.target_speed, target_speed),
+        TimeAssumption(1.0, w.grid.target_speed, target_speed_mps),
         timeout,
         start_known=start_after == 0,
     )
@@ -214,7 +214,7 @@ def test_case1_visits_its_goal_and_finds_the_target_again_and_again_on_time() ->
 def test_a_drone_too_slow_for_the_game_widens_its_belief_and_claims_nothing() -> None:
     p5 = strategy("paper5x5.yaml", "G p5")
     # 1 m cells, a target of 0.5 m/s: a step may take 2 s; the drone needs about 4 s
-    flown = fly("paper5x5.yaml", p5, "random", seed=2, drone_speed=0.3, target_speed=0.5)
+    flown = fly("paper5x5.yaml", p5, "random", seed=2, drone_speed=0.3, target_speed_mps=0.5)
     ex = flown.executor
     assert ex is not None
     slow = [d for d in flown.decisions if "step_too_slow" in d.decision.faults]

@@ -21,6 +21,7 @@ import numpy as np
 import pytest
 from PIL import Image
 
+from surveillance_msgs_py import topics
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_sim.recording.bag import read_bag
 from surveillance_sim.report import cli as report
@@ -29,6 +30,7 @@ from surveillance_sim.report import palette as report_palette
 from surveillance_sim.report import plot as report_plot
 from surveillance_sim.report import run as report_run
 from surveillance_sim.report.summary import longest_gap, summarize
+from surveillance_synth.runtime.status import Fault, RecoveryKind, Status
 from synth_testlib import files_under, one_line_refusal, run_module
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -44,15 +46,43 @@ def small_run() -> report_run.Run:
     run.truth = {0: 9, 1: 6}
     run.exact = {0: frozenset({3, 7, 11}), 1: frozenset({6})}
     run.abstract = {0: frozenset({2, 3, 7, 10, 11}), 1: frozenset({6, 7})}
-    base = {"exact_in_abstract": "True", "threshold": "3", "holds:p3": "True"}
     run.executor = {
-        0: {"step": "0", "exact_size": "3", "exact_unknown": "3", "abstract_size": "5", **base},
-        1: {"step": "1", "exact_size": "1", "exact_unknown": "0", "abstract_size": "2", **base},
+        0: decision(0, agent=0, waypoint=1, exact=3, unknown=3, abstract=5),
+        1: decision(1, agent=1, waypoint=2, exact=1, unknown=0, abstract=2, goal=1),
     }
-    run.executor[0]["waypoint"], run.executor[1]["waypoint"] = "1", "2"
-    run.executor[1]["holds:goal"], run.executor[1]["visits:goal"] = "True", "1"
     run.sim = {0: {"step": "0", "agent": "0"}, 1: {"step": "1", "agent": "1", "done": "True"}}
     return run
+
+
+def decision(
+    step: int, *, agent: int, waypoint: int, exact: int, unknown: int, abstract: int, goal: int = 0
+) -> dict[str, str]:
+    """The executor's status of a decision of ``G p3`` (and ``GF goal`` once visited), as
+    its key-values arrive: the record :class:`Status` writes, each value a string."""
+    status = Status(
+        step=step,
+        node=step,
+        agent=agent,
+        waypoint=waypoint,
+        exact_size=exact,
+        exact_unknown=unknown,
+        abstract_size=abstract,
+        exact_in_abstract=True,
+        threshold=3,
+        guarantee=True,
+        resynced=False,
+        resyncs=0,
+        recovery=RecoveryKind.ON_STRATEGY,
+        resolves=0,
+        recovery_jobs=0,
+        recovery_busy=False,
+        decide_us=10,
+        evidence_us=20,
+        holds={"p3": True, **({"goal": True} if goal else {})},
+        visits={"goal": goal} if goal else {},
+        faults=dict.fromkeys(Fault, 0),
+    )
+    return {k: str(v) for k, v in status.values().items()}
 
 
 def rgb(img: Image.Image) -> np.ndarray:
@@ -299,7 +329,6 @@ def write_bag(path: Path, run: report_run.Run) -> None:
     """``run``'s messages in a bag, as the simulator and the executor publish them."""
     from rclpy.serialization import serialize_message
 
-    from surveillance_msgs_py import topics
     from surveillance_msgs_py.convert import belief_msg, detection_msg, map_msg, pose_msg
     from surveillance_msgs_py.status import to_status
     from surveillance_sim.recording.bag import BagWriter, make_qos
@@ -324,6 +353,19 @@ def write_bag(path: Path, run: report_run.Run) -> None:
         put(topics.BELIEF_ABSTRACT, belief_msg(g, run.obstacles, run.abstract[k], k), k)
         put(topics.EXECUTOR_STATUS, to_status("executor_node", run.executor[k]), k)
     writer.close()
+
+
+def test_a_status_that_is_not_the_executors_record_is_said_before_any_file(
+    tmp_path: Path,
+) -> None:
+    run = small_run()
+    run.executor[1]["exact_size"] = "many"
+    write_bag(tmp_path / "bag", run)
+    done = run_report(tmp_path / "bag", "--out", tmp_path / "out")
+    assert done.returncode == 2, done.stderr
+    [line] = done.stderr.splitlines()
+    assert f"{topics.EXECUTOR_STATUS}: status: " in line and "'many'" in line, line
+    assert not (tmp_path / "out").exists()
 
 
 def test_write_report_writes_frames_gif_and_plot_that_decode_to_the_run(tmp_path: Path) -> None:

@@ -263,7 +263,7 @@ def fly_team(policy: str, seed: int, seconds: float = 90.0, *, share: bool = Fal
         locate=lambda x, y: location.get(g.cell_at(x, y)),
         neighbours=[[location[n] for n in grid.neighbours(c)] for c in free],
         cell_size=1.0,
-        target_speed=0.2,
+        target_speed_mps=0.2,
         sensor=TEAM_SENSOR,
         seed=seed,
         starts=starts,

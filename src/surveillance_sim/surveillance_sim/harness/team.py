@@ -79,17 +79,17 @@ def team_nodes(
 
 
 def on_time_params(
-    target_speed: float = 0.2, real_time_factor: float = 3.0
+    target_speed_mps: float = 0.2, real_time_factor: float = 3.0
 ) -> tuple[list[str], list[str]]:
     """The simulator's and the executors' parameters for a team on time (``clock:=time``).
 
     The simulator flies the team in continuous time at ``real_time_factor``, the target
-    at ``target_speed`` m/s; each executor runs on the simulator's clock and is told the
+    at ``target_speed_mps`` m/s; each executor runs on the simulator's clock and is told the
     target's top speed (the game's time assumption: one cell a step).
     """
     sim = ["mode:=continuous", f"real_time_factor:={real_time_factor:g}"]
-    sim.append(f"target_speed_mps:={target_speed:g}")
-    executor = ["clock:=time", "use_sim_time:=true", f"target_max_speed:={target_speed:g}"]
+    sim.append(f"target_speed_mps:={target_speed_mps:g}")
+    executor = ["clock:=time", "use_sim_time:=true", f"target_max_speed:={target_speed_mps:g}"]
     executor += ["detection_timeout:=0.3", "altitude:=2.0", "setpoint_rate_hz:=5.0"]
     return sim, executor
 

@@ -88,7 +88,7 @@ def from_params(
         locate=locate,
         neighbours=[[location[n] for n in grid.neighbours(c)] for c in cells],
         cell_size=geometry.cell_size,
-        target_speed=float(values["target_speed_mps"]),
+        target_speed_mps=float(values["target_speed_mps"]),
         flight=Flight(float(values["drone_max_speed"]), float(values["drone_max_accel"])),
         sensor=Sensor(
             float(values["detection_rate_hz"]),

@@ -45,11 +45,11 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.validate_topic_name import validate_topic_name
 
 from surveillance_msgs_py import exit_status, qos, topics
+from surveillance_msgs_py.burst import burst
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params
-from surveillance_msgs_py.queued import queued
 from surveillance_msgs_py.status import ERROR, OK, to_status
 from surveillance_sim.recording.bag import STORAGES, BagError, BagWriter, make_qos
 
@@ -200,7 +200,7 @@ class RecorderNode(Node):
 
         def take(first: bytes, first_info: dict[str, Any]) -> None:
             # the rest of the queue in this callback: one wait set for a burst
-            for data, info in queued(sub, cls, first, first_info, limit=DRAIN_BATCH):
+            for data, info in burst(sub, cls, first, first_info, limit=DRAIN_BATCH):
                 self._write(topic, msgtype, data, info)
 
         # rclpy passes the message info to a callback of two arguments

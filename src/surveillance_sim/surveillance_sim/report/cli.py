@@ -42,7 +42,7 @@ from typing import Any
 
 from PIL import Image
 
-from surveillance_msgs_py import exit_status
+from surveillance_msgs_py import exit_status, topics
 from surveillance_sim.recording.bag import Bag, BagError, read_bag
 from surveillance_sim.report.frames import FramePainter, gif_bytes, png_bytes
 from surveillance_sim.report.plot import render_plot
@@ -85,10 +85,13 @@ def report_summary(bag: Bag, run: Run) -> dict[str, Any]:
             if key in run.synthesis:
                 out[f"synthesis_{key}"] = run.synthesis[key]
     out["threshold"] = run.threshold()
-    out.update(summarize(run.sim, run.executor))
-    if run.team:  # a team: each drone's own summary, and the spec held by all of them
-        out["drones"] = {name: summarize(run.sim, ex) for name, ex in run.team.items()}
-        out["spec_held"] = all(d["spec_held"] for d in out["drones"].values())
+    try:
+        out.update(summarize(run.sim, run.executor))
+        if run.team:  # a team: each drone's own summary, and the spec held by all of them
+            out["drones"] = {name: summarize(run.sim, ex) for name, ex in run.team.items()}
+            out["spec_held"] = all(d["spec_held"] for d in out["drones"].values())
+    except ValueError as exc:  # a status that is not the executor's record
+        raise BagError(f"{bag.path}: {topics.EXECUTOR_STATUS}: {exc}") from None
     return out
 
 
@@ -104,6 +107,7 @@ def write_report(
     """Read the bag at ``bag_path`` and write its report into the folder ``out``."""
     bag = read_bag(bag_path)
     run = load_run(bag)
+    summary = report_summary(bag, run)  # first: a bad status is said before any file
     out = Path(out)
     frames_dir = out / "frames"
     frames_dir.mkdir(parents=True, exist_ok=True)
@@ -122,7 +126,6 @@ def write_report(
     write_atomic(gif, gif_bytes(gif_frames, delay_cs))
     plot = out / "belief.png"
     write_atomic(plot, render_plot(run))
-    summary = report_summary(bag, run)
     text_path = out / "summary.txt"
     lines = [f"{key}: {value}" for key, value in summary.items() if key != "messages"]
     lines += [f"messages {topic}: {n}" for topic, n in summary["messages"].items()]

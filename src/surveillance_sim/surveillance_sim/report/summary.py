@@ -4,7 +4,8 @@ The simulator's status of step k and the executor's status of its decision at st
 (:mod:`surveillance_sim.harness.observer` collects them live, :mod:`surveillance_sim.report.cli`
 from a bag) give steps, belief sizes, predicate recurrences, faults, and whether the
 run met its spec (Section II-C): every ``G`` atom held at every decision, every ``GF``
-atom held at some decision.
+atom held at some decision. The executor's statuses are read as the typed record
+:class:`~surveillance_synth.runtime.status.Status`.
 """
 
 from __future__ import annotations
@@ -12,6 +13,8 @@ from __future__ import annotations
 import itertools
 from collections.abc import Mapping
 from typing import Any
+
+from surveillance_synth.runtime.status import Status
 
 Statuses = Mapping[int, Mapping[str, str]]
 
@@ -25,34 +28,33 @@ def longest_gap(steps: list[int], last: int) -> int | None:
 
 
 def summarize(sim: Statuses, executor: Statuses) -> dict[str, Any]:
-    """Steps, largest beliefs, predicate recurrences, faults and whether the spec held."""
-    ex = executor
+    """Steps, largest beliefs, predicate recurrences, faults and whether the spec held.
+
+    ``ValueError`` names a decision's status that is not the executor's record.
+    """
     last_step = max(sim, default=0)
     last_sim = sim.get(last_step, {})
-    decided = sorted(k for k in ex if k > 0)
+    decided = sorted(k for k in executor if k > 0)
+    ex = {k: Status.parse(executor[k]) for k in decided}
     out: dict[str, Any] = {
         "steps": last_step,
         "decisions": len(decided),
-        "largest_exact": max((int(ex[k]["exact_size"]) for k in decided), default=0),
-        "largest_exact_unknown": max((int(ex[k]["exact_unknown"]) for k in decided), default=0),
+        "largest_exact": max((s.exact_size for s in ex.values()), default=0),
+        "largest_exact_unknown": max((s.exact_unknown for s in ex.values()), default=0),
         "largest_abstract": max(
-            (int(ex[k]["abstract_size"]) for k in decided if ex[k]["abstract_size"]),
-            default=0,
+            (s.abstract_size for s in ex.values() if s.abstract_size is not None), default=0
         ),
-        "exact_in_abstract_every_step": all(ex[k]["exact_in_abstract"] == "True" for k in decided),
+        "exact_in_abstract_every_step": all(s.exact_in_abstract for s in ex.values()),
         "illegal_waypoints": int(last_sim.get("illegal_waypoints", 0)),
         "missed_waypoints": int(last_sim.get("missed_waypoints", 0)),
     }
-    final = ex[decided[-1]] if decided else {}
-    out["faults"] = sum(int(v) for k, v in final.items() if k.startswith("fault:"))
-    out["input_errors"] = sum(int(v) for k, v in final.items() if k.startswith("input:"))
-    held = bool(decided)
-    for key in final:
-        if not key.startswith("holds:"):
-            continue
-        atom = key.removeprefix("holds:")
-        hits = [k for k in decided if ex[k][key] == "True"]
-        if f"visits:{atom}" not in final:
+    final = ex[decided[-1]] if decided else None
+    out["faults"] = sum(final.faults.values()) if final else 0
+    out["input_errors"] = sum(final.input.values()) if final else 0
+    held = final is not None
+    for atom, visits in _atoms(final):
+        hits = [k for k, s in ex.items() if s.holds.get(atom)]
+        if visits is None:  # a G atom: at every decision
             out[f"G {atom}"] = len(hits) == len(decided)
             held = held and len(hits) == len(decided)
         else:
@@ -61,3 +63,10 @@ def summarize(sim: Statuses, executor: Statuses) -> dict[str, Any]:
             held = held and bool(hits)
     out["spec_held"] = held
     return out
+
+
+def _atoms(final: Status | None) -> list[tuple[str, int | None]]:
+    """The spec's atoms the last decision reports on, with its visits (None: a ``G`` atom)."""
+    if final is None:
+        return []
+    return [(atom, final.visits.get(atom)) for atom in final.holds]

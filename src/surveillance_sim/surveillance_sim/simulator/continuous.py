@@ -5,7 +5,7 @@
 - **The drone** flies to the latest goal at most ``max_speed`` m/s, accelerating and
   braking at most ``max_accel`` m/s², and holds there (a flight controller holding a
   stream of setpoints); its pose is sampled at ``pose_rate_hz``.
-- **The target** moves between cell centres at ``target_speed`` m/s along 4-connected
+- **The target** moves between cell centres at ``target_speed_mps`` m/s along 4-connected
   paths of free cells. At each cell centre its policy (the simulator's, Section II-A's
   moves: random, evasive, goal, replay) picks its next location among the game's
   ``target.moves``; staying takes the time of one cell.
@@ -149,7 +149,7 @@ class ContinuousRun:
         locate: Callable[[float, float], int | None],
         neighbours: Sequence[Sequence[int]],
         cell_size: float,
-        target_speed: float = 0.25,
+        target_speed_mps: float = 0.25,
         flight: Flight = Flight(),
         sensor: Sensor = Sensor(),
         pose_rate_hz: float = 50.0,
@@ -160,7 +160,7 @@ class ContinuousRun:
         self.starts = tuple(starts) or (game.agent_initial,)
         self.centre, self.locate, self.neighbours = centre, locate, neighbours
         self.cell_size = cell_size
-        self.target_speed = target_speed
+        self.target_speed_mps = target_speed_mps
         self.flight, self.sensor = flight, sensor
         self.pose_period = 1.0 / pose_rate_hz
         self.seed = seed
@@ -235,7 +235,7 @@ class ContinuousRun:
         if nxt not in self.game.target_moves[self.target_at]:
             raise RuntimeError(f"target policy made an illegal move {self.target_at} -> {nxt}")
         if nxt == self.target_at:
-            self._wait = self.cell_size / self.target_speed
+            self._wait = self.cell_size / self.target_speed_mps
         else:
             self._path = deque(self._route(self.target_at, nxt))
 
@@ -257,12 +257,12 @@ class ContinuousRun:
         return path[-2::-1]
 
     def _walk(self, dt: float) -> None:
-        left = dt * self.target_speed
+        left = dt * self.target_speed_mps
         while left > 1e-12:
             if self._wait > 0:
-                used = min(self._wait, left / self.target_speed)
+                used = min(self._wait, left / self.target_speed_mps)
                 self._wait -= used
-                left -= used * self.target_speed
+                left -= used * self.target_speed_mps
                 if self._wait <= 1e-12:
                     self._wait = 0.0
                     self._choose()

@@ -19,10 +19,10 @@ from rclpy.serialization import deserialize_message
 from rclpy.subscription import Subscription
 
 from surveillance_msgs_py import qos, topics
+from surveillance_msgs_py.burst import burst
 from surveillance_msgs_py.convert import detection_cell, pose_cell
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError
-from surveillance_msgs_py.queued import queued
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.model import bitset
 from surveillance_synth.nodes.decision_topics import DecisionTopics
@@ -122,7 +122,7 @@ class LockstepInputs:
         """
         what = "pose" if pose else "detection"
         recent, dropped = self._recent, 0
-        for data, _ in queued(sub, msg_type, first, limit=DRAIN_BATCH):
+        for data, _ in burst(sub, msg_type, first, limit=DRAIN_BATCH):
             # exact repeats of a past step are dropped here; the step to come and a
             # repeated step 0 (answered again) go on to the pairing
             if data in recent and passed(data, self.run.pairing.last_step):

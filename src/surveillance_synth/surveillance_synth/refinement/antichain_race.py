@@ -32,7 +32,7 @@ from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement.budget import Budget, BudgetSpent
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.refinement.phase_timer import PhaseTimer
+from surveillance_synth.refinement.phase_timer import Phase, PhaseTimer
 from surveillance_synth.solve.antichains import Solution, solve_by_antichains
 from surveillance_synth.solve.strategy import Strategy
 
@@ -135,7 +135,7 @@ class AntichainRace:
         self._in_turn = False
         spent = time.perf_counter() - start
         self.seconds += spent
-        self._timer.count("solve", spent)
+        self._timer.count(Phase.SOLVE, spent)
         if self._outcome is None and self._error is None:  # paused at a check
             status.phase, status.path = saved
             return None

@@ -24,7 +24,7 @@ from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.refinement.budget import Budget
-from surveillance_synth.refinement.phase_timer import PhaseTimer
+from surveillance_synth.refinement.phase_timer import Phase, PhaseTimer
 
 log = logging.getLogger(__name__)
 
@@ -138,7 +138,7 @@ class ExactRace:
                 log.info("the exact game has more than %d belief states", limit)
             return found
         finally:
-            self._timer.add("exact", time.perf_counter() - t0)
+            self._timer.add(Phase.EXACT, time.perf_counter() - t0)
             self._meter.status.path = "refinement"
 
 

@@ -29,7 +29,7 @@ from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status, pe
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.counterexample_analysis import Analysis
 from surveillance_synth.refinement.exact_race import ExactRace
-from surveillance_synth.refinement.phase_timer import PhaseTimer
+from surveillance_synth.refinement.phase_timer import Phase, PhaseTimer
 from surveillance_synth.refinement.propagation import PropagationGraph
 from surveillance_synth.solve.solved_game import (
     SolvedGame,
@@ -222,17 +222,17 @@ def synthesize(
                 return found
             meter.enter("build", round=len(rounds) + 1, blocks=len(q))
             seconds = timer.new_round()
-            with timer.phase("build"):
+            with timer.phase(Phase.BUILD):
                 abstract = race.build(q)
             q = abstract.partition  # the finest one when the race's exact game is used
             meter.enter("solve")
-            with timer.phase("solve"):
+            with timer.phase(Phase.SOLVE):
                 solved = solve_abstract_game(abstract, spec, check=meter.check)
             rnd = Round.of(abstract, solved.realizable, seconds)
             rounds.append(rnd)
             _log_round(len(rounds), rnd)
             if solved.realizable:
-                with timer.phase("extract", counted_as="solve"):
+                with timer.phase(Phase.EXTRACT, counted_as=Phase.SOLVE):
                     strategy = extract_strategy(solved)
                 return answer(True, strategy=strategy)
             analysis, cex_stats = _analysed_round(solved, model, meter, timer, race)
@@ -242,7 +242,7 @@ def synthesize(
             if max_rounds is not None and len(rounds) > max_rounds:
                 raise stopped(f"no answer after {max_rounds} refinement rounds")
             meter.enter("refine")
-            with timer.phase("refine"):
+            with timer.phase(Phase.REFINE):
                 q_next, how = _refine(q, model, analysis)
             cex_stats["split"] = how
             log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
@@ -325,7 +325,7 @@ def _analysed_round(
 ) -> tuple[Analysis, dict[str, Any]]:
     """Section V: the abstract counterexample propagated, and its figures for the round."""
     meter.enter("analyse")
-    with timer.phase("analyse"):
+    with timer.phase(Phase.ANALYSE):
         analysis = _analyse(solved, model, meter.check)
     race.count_propagated(len(analysis.d_graph))
     stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}

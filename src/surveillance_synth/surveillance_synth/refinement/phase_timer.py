@@ -11,9 +11,22 @@ from __future__ import annotations
 import time
 from collections.abc import Iterator
 from contextlib import contextmanager
+from enum import StrEnum
+
+
+class Phase(StrEnum):
+    """A phase of a round (Section V's loop): its name in ``solve --json``'s ``time``."""
+
+    BUILD = "build"  # the abstract game α_Q(G) explored
+    SOLVE = "solve"  # its GR(1) fixpoints
+    EXTRACT = "extract"  # a strategy or counterexample read off them (counted as solve)
+    ANALYSE = "analyse"  # an abstract counterexample checked on the exact game
+    REFINE = "refine"  # the partition split
+    EXACT = "exact"  # the exact game explored by the race beside the loop
+
 
 #: The phases of ``total``, in the order ``solve --json`` prints them.
-PHASES = ("build", "solve", "analyse", "refine", "exact")
+PHASES = (Phase.BUILD, Phase.SOLVE, Phase.ANALYSE, Phase.REFINE, Phase.EXACT)
 
 
 class PhaseTimer:
@@ -25,17 +38,17 @@ class PhaseTimer:
     """
 
     def __init__(self) -> None:
-        self.total: dict[str, float] = dict.fromkeys(PHASES, 0.0)
+        self.total: dict[str, float] = {str(p): 0.0 for p in PHASES}
         self.round: dict[str, float] = {}
         self._inner = [0.0]  # per phase under way: seconds of the phases timed inside it
 
     def new_round(self) -> dict[str, float]:
         """Start a round; its seconds (``build`` and ``exact`` first, then each phase)."""
-        self.round = {"build": 0.0, "exact": 0.0}
+        self.round = {Phase.BUILD.value: 0.0, Phase.EXACT.value: 0.0}
         return self.round
 
     @contextmanager
-    def phase(self, name: str, counted_as: str | None = None) -> Iterator[None]:
+    def phase(self, name: Phase, counted_as: Phase | None = None) -> Iterator[None]:
         """Time the block as the round's ``name``, in the total as ``counted_as`` (or ``name``)."""
         start = time.perf_counter()
         self._inner.append(0.0)
@@ -45,12 +58,12 @@ class PhaseTimer:
             inner = self._inner.pop()
         self.add(name, time.perf_counter() - start - inner, counted_as)
 
-    def count(self, name: str, seconds: float) -> None:
+    def count(self, name: Phase, seconds: float) -> None:
         """Count ``seconds`` in the total's ``name`` only: work outside the rounds."""
-        self.total[name] += seconds
+        self.total[name.value] += seconds
 
-    def add(self, name: str, seconds: float, counted_as: str | None = None) -> None:
+    def add(self, name: Phase, seconds: float, counted_as: Phase | None = None) -> None:
         """Count ``seconds`` of phase ``name`` (not in the phase under way, if any)."""
-        self.round[name] = self.round.get(name, 0.0) + seconds
-        self.total[counted_as or name] += seconds
+        self.round[name.value] = self.round.get(name.value, 0.0) + seconds
+        self.total[(counted_as or name).value] += seconds
         self._inner[-1] += seconds

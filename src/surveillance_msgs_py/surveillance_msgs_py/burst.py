@@ -1,9 +1,9 @@
-"""A subscription's queue taken in one callback: what a node does at hundreds of messages a second.
+"""A subscription's burst taken in one callback: what a node does at hundreds of messages a second.
 
 rclpy's executor rebuilds its wait set for every message it hands a callback; with a
 node's publishers, subscriptions, timers and their event handlers that costs more than
 the message itself. A callback that takes the rest of its subscription's queue at once
-(:func:`queued`) pays that once for a burst, so a recorder keeps up with a lockstep run
+(:func:`burst`) pays that once for a burst, so a recorder keeps up with a lockstep run
 and an executor reaches a genuine message behind a flood in time.
 """
 
@@ -16,7 +16,7 @@ from rclpy.exceptions import InvalidHandle
 from rclpy.subscription import Subscription
 
 
-def queued(
+def burst(
     sub: Subscription, msg_type: type, first: Any, info: Any = None, *, limit: int
 ) -> Iterator[tuple[Any, Any]]:
     """``(first, info)``, then the serialized messages queued on ``sub`` (at most ``limit``).
