@@ -23,7 +23,7 @@ from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.param_table import ParamError
 from surveillance_msgs_py.status import from_status, status_level
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.nodes.executor_node import TABLE, ExecutorNode, main
+from surveillance_synth.nodes.executor_node import ExecutorNode
 from surveillance_synth.runtime.execution import Executor
 from surveillance_synth.runtime.status import Fault, Level, Status
 from surveillance_synth.runtime.world_params import world_geometry
@@ -82,14 +82,6 @@ def test_a_world_that_is_not_the_strategys_game_is_refused(
 def test_peers_in_lockstep_need_the_world(ros: InProcess, paper: tuple[Path, Path]) -> None:
     with pytest.raises(InputError, match="peers: the executor needs its world"):
         ros.start(ExecutorNode, strategy=str(paper[1]), peers=["drone_b"])
-
-
-def test_help_lists_every_parameter_and_needs_nothing(capsys: pytest.CaptureFixture[str]) -> None:
-    assert main(["--help"]) == 0
-    out = capsys.readouterr().out
-    for param in TABLE:
-        assert f"  {param.name} ({param.type_name}, default " in out, param.name
-    assert "frame_id (string, default 'map')" in out
 
 
 def _lockstep(ros: InProcess, world: Path, strategy: Path) -> tuple[ExecutorNode, dict]:

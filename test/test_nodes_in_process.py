@@ -1,4 +1,5 @@
-"""synthesis_node, recorder_node and player_node in process (test/in_process.py).
+"""synthesis_node, recorder_node and player_node in process (test/in_process.py), and
+every node's ``--help``.
 
 Parameter checks, the message paths (a summary out, messages into a bag and back out
 of it) and ``--help``, each node built on the test's own rclpy context. The bag is read
@@ -10,6 +11,7 @@ from __future__ import annotations
 import json
 from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import pytest
 from bag_readers import read_any
@@ -23,12 +25,12 @@ from surveillance_msgs_py.convert import pose_cell, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.param_table import ParamError
 from surveillance_msgs_py.status import from_status
-from surveillance_sim.nodes import player_node, recorder_node
+from surveillance_sim.nodes import player_node, recorder_node, sim_node, team_sim_node
 from surveillance_sim.nodes.player_node import PlayerNode
 from surveillance_sim.nodes.recorder_node import RecorderNode
 from surveillance_sim.recording.bag import BagError
 from surveillance_synth.formats.errors import InputError
-from surveillance_synth.nodes import synthesis_node
+from surveillance_synth.nodes import executor_node, synthesis_node
 from surveillance_synth.nodes.synthesis_node import Outcome, SynthesisNode
 from surveillance_synth.solve.strategy import load_strategy
 
@@ -39,18 +41,25 @@ def ros(ros_domain: int) -> Iterator[InProcess]:
         yield world
 
 
-@pytest.mark.parametrize(
-    "module",
-    [synthesis_node, recorder_node, player_node],
-    ids=["synthesis_node", "recorder_node", "player_node"],
-)
-def test_help_lists_the_table(module: object, capsys: pytest.CaptureFixture[str]) -> None:
-    main: Callable[[list[str]], int] = module.main  # type: ignore[attr-defined]
+#: Every node of the suite, each with its parameter table (``TABLE``) and ``main``.
+NODES = [synthesis_node, executor_node, sim_node, team_sim_node, recorder_node, player_node]
+
+
+@pytest.mark.parametrize("module", NODES, ids=[m.__name__.rsplit(".", 1)[1] for m in NODES])
+def test_help_lists_every_parameter_and_needs_nothing(
+    module: Any, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--help`` exits 0 with the node's table, without a strategy, world or DDS."""
+    main: Callable[[list[str]], int] = module.main
     assert main(["--help"]) == 0
     out = capsys.readouterr().out
     assert out.startswith("usage: ")
-    for param in module.TABLE:  # type: ignore[attr-defined]
+    for param in module.TABLE:
         assert f"  {param.name} ({param.type_name}, default " in out, param.name
+    # the nodes that place messages on a map name its frame too
+    assert ("frame_id (string, default 'map')" in out) == (
+        module not in (synthesis_node, recorder_node, player_node)
+    ), out
 
 
 def test_synthesis_writes_the_strategy_and_publishes_the_summary(

@@ -1,6 +1,6 @@
 """sim_node and team_sim_node in process (test/in_process.py).
 
-``--help``, the parameter checks, and the lockstep wiring: a simulator and an executor
+The parameter checks, and the lockstep wiring: a simulator and an executor
 built on the test's own rclpy context run a whole run (``max_steps``) to its end, and a
 team simulator publishes each drone's step 0 in its namespace. The protocol itself is
 tested ROS-free (src/surveillance_sim/test/test_lockstep.py, test_team_lockstep.py).
@@ -8,7 +8,7 @@ tested ROS-free (src/surveillance_sim/test/test_lockstep.py, test_team_lockstep.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -21,7 +21,6 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.exit_status import fault_line
 from surveillance_msgs_py.param_table import ParamError
 from surveillance_msgs_py.status import from_status
-from surveillance_sim.nodes import sim_node, team_sim_node
 from surveillance_sim.nodes.sim_node import SimNode
 from surveillance_sim.nodes.team_sim_node import TeamSimNode
 from surveillance_synth.formats.errors import InputError
@@ -42,17 +41,6 @@ regions: |
 def ros(ros_domain: int) -> Iterator[InProcess]:
     with in_process(ros_domain) as world:
         yield world
-
-
-@pytest.mark.parametrize("module", [sim_node, team_sim_node], ids=["sim_node", "team_sim_node"])
-def test_help_lists_every_parameter(module: object, capsys: pytest.CaptureFixture[str]) -> None:
-    main: Callable[[list[str]], int] = module.main  # type: ignore[attr-defined]
-    assert main(["--help"]) == 0
-    out = capsys.readouterr().out
-    assert out.startswith("usage: ")
-    for param in module.TABLE:  # type: ignore[attr-defined]
-        assert f"  {param.name} ({param.type_name}, default " in out, param.name
-    assert "frame_id (string, default 'map')" in out
 
 
 @pytest.mark.parametrize(
@@ -92,10 +80,18 @@ def test_a_lockstep_run_in_process_ends_at_max_steps_with_its_guarantee(
     ex = ros.start(ExecutorNode, strategy=str(made.path), world=str(made.world_path))
     assert isinstance(sim, SimNode) and isinstance(ex, ExecutorNode)
     ros.wait_for(lambda: sim.finished, timeout=60.0, what=f"the run's end at step {steps}")
+    # the run ends once the waypoint for step max_steps came: that decision was published
+    ros.wait_for(
+        lambda: (
+            any(from_status(s)["step"] == str(steps) for s in statuses)
+            and any(m.header.stamp.sec == steps for m in truths)
+        ),
+        what=f"the executor's status and the truth of step {steps}",
+    )
     decided = [from_status(s) for s in statuses]
     # one decision a step (step 0 may be heard again while it waits for its waypoint)
-    assert sorted({int(v["step"]) for v in decided}) == list(range(steps))
-    assert all(v["guarantee"] == "True" for v in decided), [v["reason"] for v in decided]
+    assert sorted({int(v["step"]) for v in decided}) == list(range(steps + 1))
+    assert all(v["guarantee"] == "True" for v in decided), decided
     assert sorted({t.header.stamp.sec for t in truths}) == list(range(steps + 1))
     assert from_status(sim_statuses[-1])["illegal_waypoints"] == "0"
     assert fault_line(sim.fault_counts()) == "faults: none"

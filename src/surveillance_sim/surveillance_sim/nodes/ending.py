@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterable, Sequence
 from rclpy.duration import Duration
 from rclpy.node import Node
 
+from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.node_main import run_node
 from surveillance_msgs_py.param_table import Param
 
@@ -39,15 +40,21 @@ def delivered(node: Node) -> bool:
 
 
 class RunEnd:
-    """The end of ``node``'s run: when it may leave."""
+    """The end of ``node``'s run: when it may leave.
 
-    def __init__(self, node: Node, linger: float) -> None:
+    ``diagnostics``: the node's ``/diagnostics`` publisher, flushed at the end so that the
+    run's last status is there before the node leaves.
+    """
+
+    def __init__(self, node: Node, linger: float, diagnostics: Diagnostics) -> None:
         self.node = node
         self.linger = linger
+        self.diagnostics = diagnostics
         self.at: float | None = None
 
     def reached(self) -> None:
-        """The run is done (the first time counts)."""
+        """The run is done (the first time counts): its last status on ``/diagnostics`` now."""
+        self.diagnostics.flush()
         if self.at is None:
             self.at = time.monotonic()
 

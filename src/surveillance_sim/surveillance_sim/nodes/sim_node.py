@@ -173,7 +173,7 @@ class SimNode(Node):
 
         self._create_io(values)
         self.console = Console(self.get_logger(), self.waypoint_watch.topics[0])
-        self.end = RunEnd(self, float(values["linger"]))
+        self.end = RunEnd(self, float(values["linger"]), self.diagnostics)
         self.create_service(Trigger, topics.SIM_RESET, self._on_reset)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         self.continuous: ContinuousMode | None = None
@@ -289,12 +289,7 @@ class SimNode(Node):
             self.get_logger(), self.stepper.step, self._publish_step, self._publish_status
         )
         if out.finished:
-            self._ended()
-
-    def _ended(self) -> None:
-        """The run is done: its last status on ``/diagnostics`` now, and the node may leave."""
-        self.diagnostics.flush()
-        self.end.reached()
+            self.end.reached()
 
     # -- continuous mode ------------------------------------------------------------
     def _on_tick(self) -> None:
@@ -312,7 +307,7 @@ class SimNode(Node):
         if tick.ended is not None:
             self.get_logger().info(tick.ended.why)
             self._continuous_status(tick.ended.status)
-            self._ended()
+            self.end.reached()
 
     def _continuous_status(self, status: Status) -> None:
         foreign, rivals = self.foreign(), self.rivals()

@@ -132,7 +132,7 @@ class TeamSimNode(Node):
         self.team = TeamWaypoints(self.stepper, self.sim)
         self._create_io()
         self.console = Console(self.get_logger(), f"<drone>/{topics.WAYPOINT}")
-        self.end = RunEnd(self, float(values["linger"]))
+        self.end = RunEnd(self, float(values["linger"]), self.diagnostics)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
         self.continuous: ContinuousMode | None = None
         if mode == "continuous":
@@ -227,12 +227,7 @@ class TeamSimNode(Node):
         if out.publish_step:
             self.timer.reset()
         if out.finished:
-            self._ended()
-
-    def _ended(self) -> None:
-        """The run is done: its last status on ``/diagnostics`` now, and the node may leave."""
-        self.diagnostics.flush()
-        self.end.reached()
+            self.end.reached()
 
     def _on_tick(self) -> None:
         """A tick of the continuous run: publish what it produced."""
@@ -246,7 +241,7 @@ class TeamSimNode(Node):
         if tick.ended is not None:
             self.get_logger().info(tick.ended.why)
             self._continuous_status(tick.ended.status)
-            self._ended()
+            self.end.reached()
 
     def _continuous_status(self, status: Status) -> None:
         foreign = self.foreign()
