@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -141,6 +141,15 @@ def run_closed_loop(
         if proc.alive:
             stop_cleanly(proc)
     return obs
+
+
+def least_recorded(steps: Iterable[int]) -> int:
+    """Of the messages a probe heard on a per-step topic (their steps), how many a recorder
+    that heard the same run must have written: every one after step 0, and one of step 0
+    (the simulator repeats step 0 until the executor answers, and how many copies each
+    subscriber hears depends on when discovery matched it)."""
+    heard = list(steps)
+    return sum(1 for s in heard if s > 0) + (0 in heard)
 
 
 def wait_hearing(

@@ -134,7 +134,7 @@ class TopicProbe:
         self.subscriptions[topic] = sub
         return messages
 
-    def matched(self, topics: Iterable[str]) -> bool:
+    def hears_publishers(self, topics: Iterable[str]) -> bool:
         """Whether each of the probe's subscriptions to ``topics`` has matched a publisher
         (its middleware will take what they publish from now on)."""
         return all(self.subscriptions[t].get_publisher_count() >= 1 for t in topics)

@@ -35,6 +35,7 @@ from bag_readers import (
 )
 from closed_loop import (
     Synthesized,
+    least_recorded,
     run_closed_loop,
     sim_args,
     start_executor,
@@ -83,13 +84,10 @@ def step_of(fields: dict[str, Any]) -> int:
 
 def heard_counts(published: dict[str, list[Any]]) -> dict[str, int]:
     """Per step topic, the messages a recorder must have written to hold what the probe
-    heard: every message after step 0, and one of step 0 (how many step-0 copies each
-    subscriber hears depends on discovery: :func:`compare_with_published`)."""
-    counts = {}
-    for t in STEP_TOPICS:
-        steps = [step_of(plain(m)) for m in published[absolute(t)]]
-        counts[t] = sum(1 for s in steps if s > 0) + (0 in steps)
-    return counts
+    heard (:func:`closed_loop.least_recorded`)."""
+    return {
+        t: least_recorded(step_of(plain(m)) for m in published[absolute(t)]) for t in STEP_TOPICS
+    }
 
 
 def capture_all(probe: TopicProbe) -> dict[str, list[Any]]:

@@ -314,7 +314,8 @@ def test_a_forged_pair_from_the_future_does_not_stall_the_run(
         forged_at.append(k)
         pose_pub.publish(pose_msg(geometry, where, k + 90))
         det_pub.publish(detection_msg(geometry, k + 90, None))
-        for pub in (pose_pub, det_pub):  # the executor has the forged pair
+        for pub in (pose_pub, det_pub):  # the executor's reader has the forged pair
+            assert pub.get_subscription_count() >= 1, pub.topic_name
             assert pub.wait_for_all_acked(Duration(seconds=30)), pub.topic_name
 
     steps = 400

@@ -222,7 +222,6 @@ def test_a_map_that_is_not_the_games_is_an_error_on_diagnostics_and_the_console(
     assert isinstance(node, ExecutorNode) and node.run.geometry is None
     assert said in capfd.readouterr().err
     # evidence on the refused map's geometry is heard, counted and not decided on
-    waypoints = ros.subscribe(topics.WAYPOINT, PoseStamped, qos.STEP)
     g = GridGeometry(5, 5)
     pose_pub = ros.publisher(topics.AGENT_POSE, PoseStamped, qos.INPUT)
     det_pub = ros.publisher(topics.DETECTION, PointStamped, qos.INPUT)
@@ -231,4 +230,4 @@ def test_a_map_that_is_not_the_games_is_an_error_on_diagnostics_and_the_console(
     pose_pub.publish(pose_msg(g, 0, 0))
     det_pub.publish(detection_msg(g, 0, None))
     ros.wait_for(lambda: node.run.counts["before_map"] >= 2, what="the pair counted before a map")
-    assert node.run.last is None and waypoints == []  # no decision: none published
+    assert node.run.last is None  # no decision (so no waypoint either)

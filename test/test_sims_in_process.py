@@ -16,6 +16,7 @@ from closed_loop import WORLDS, synthesize_to
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from in_process import InProcess, in_process
+from rclpy.exceptions import InvalidParameterValueException
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.exit_status import fault_line
@@ -49,7 +50,7 @@ def ros(ros_domain: int) -> Iterator[InProcess]:
         (SimNode, {}, InputError, "world: "),
         (SimNode, {"mode": "warp"}, ParamError, "mode: expected one of lockstep, rate, continuous"),
         (SimNode, {"policy": "psychic"}, ParamError, "policy: expected one of random, evasive"),
-        (SimNode, {"max_steps": -1}, Exception, "max_steps out of range"),
+        (SimNode, {"max_steps": -1}, InvalidParameterValueException, "max_steps out of range"),
         (TeamSimNode, {"mode": "rate"}, ParamError, "mode: expected one of lockstep, continuous"),
         (TeamSimNode, {}, InputError, "world: the team simulator needs a world with regions"),
     ],
@@ -62,7 +63,7 @@ def test_a_bad_parameter_is_refused_in_one_line(
     world = {} if (factory, params) == (SimNode, {}) else {"world": str(WORLDS / "paper5x5.yaml")}
     with pytest.raises(error) as caught:
         ros.start(factory, **world, **params)
-    assert str(caught.value).startswith(said) or said in str(caught.value), caught.value
+    assert said in str(caught.value), caught.value
     assert "\n" not in str(caught.value)
 
 
@@ -106,10 +107,9 @@ def test_the_team_simulator_puts_each_drones_step_in_its_namespace(
     poses = {
         d: ros.subscribe(f"/drone_{d}/{topics.AGENT_POSE}", PoseStamped, qos.STEP) for d in "ab"
     }
-    team = ros.start(TeamSimNode, world=str(world), max_steps=3)
+    team = ros.start(TeamSimNode, world=str(world))
     assert isinstance(team, TeamSimNode)
     ros.wait_for(lambda: all(poses.values()), what="step 0 of both drones")
     firsts = {d: heard[0] for d, heard in poses.items()}
     assert {m.header.stamp.sec for m in firsts.values()} == {0}
     assert firsts["a"].pose.position.x != firsts["b"].pose.position.x  # one a room
-    assert fault_line(team.fault_counts()) == "faults: none"

@@ -94,7 +94,9 @@ def start_heard(
     )
     executor_topics = [f"{n}/{t}" for n in ns for t in published]
     probe.wait_for(
-        lambda: probe.matched(heard) and recorder.hears(["recorder_node"], executor_topics),
+        lambda: (
+            probe.hears_publishers(heard) and recorder.hears(["recorder_node"], executor_topics)
+        ),
         60,
         what="the probe and the recorder to match every executor",
         watch=executors,

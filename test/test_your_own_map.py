@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 import pytest
 from bag_readers import read_mcap
-from closed_loop import example_map, run_closed_loop, wait_hearing
+from closed_loop import example_map, least_recorded, run_closed_loop, wait_hearing
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 from PIL import Image
@@ -106,7 +106,10 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
         wait_nodes=["recorder_node"],
         before_sim=lambda procs: wait_hearing(watch, probe, ["recorder_node"], [recorder, *procs]),
     )
-    heard = {topics.AGENT_POSE: len(poses), topics.WAYPOINT: len(waypoints)}
+    heard = {
+        topic: least_recorded(m.header.stamp.sec for m in heard_on)
+        for topic, heard_on in ((topics.AGENT_POSE, poses), (topics.WAYPOINT, waypoints))
+    }
     probe.wait_for(
         lambda: watch.wrote(["recorder_node"], heard),
         60.0,

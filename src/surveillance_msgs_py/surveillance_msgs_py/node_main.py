@@ -260,13 +260,15 @@ def run_node(
         return EXIT_BAD_INPUT
     node = None
     status = 0
+    said = False
     executor = SingleThreadedExecutor()
     try:
         node = factory()
         executor.add_node(node)
         while flag.signal is None and not (finished is not None and finished(node)):
             executor.spin_once(timeout_sec=0.05)
-        say_faults(node)
+        said = True
+        say_faults(node)  # before the last words: its /rosout line goes with them
         if flag.signal is None:
             deliver_last_words(node)
         status = int(getattr(node, "exit_status", 0) or 0)
@@ -281,6 +283,8 @@ def run_node(
         # a signal shut the context down while the node or its executor was being built
     finally:
         if node is not None:
+            if not said:  # however the spin ended
+                say_faults(node)
             node.destroy_node()  # still in the executor: it may spin to finish its work
         executor.shutdown()
         rclpy.try_shutdown()

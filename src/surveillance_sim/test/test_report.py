@@ -355,16 +355,20 @@ def write_bag(path: Path, run: report_run.Run) -> None:
     writer.close()
 
 
+@pytest.mark.parametrize(
+    ("step", "key", "value"),
+    [(1, "exact_size", "many"), (0, "waypoint", "x"), (1, "threshold", "k")],
+)
 def test_a_status_that_is_not_the_executors_record_is_said_before_any_file(
-    tmp_path: Path,
+    tmp_path: Path, step: int, key: str, value: str
 ) -> None:
     run = small_run()
-    run.executor[1]["exact_size"] = "many"
+    run.executor[step][key] = value
     write_bag(tmp_path / "bag", run)
     done = run_report(tmp_path / "bag", "--out", tmp_path / "out")
     assert done.returncode == 2, done.stderr
     [line] = done.stderr.splitlines()
-    assert f"{topics.EXECUTOR_STATUS}: status: " in line and "'many'" in line, line
+    assert f"executor's status of step {step}: status: " in line and repr(value) in line, line
     assert not (tmp_path / "out").exists()
 
 

@@ -42,7 +42,7 @@ from typing import Any
 
 from PIL import Image
 
-from surveillance_msgs_py import exit_status, topics
+from surveillance_msgs_py import exit_status
 from surveillance_sim.recording.bag import Bag, BagError, read_bag
 from surveillance_sim.report.frames import FramePainter, gif_bytes, png_bytes
 from surveillance_sim.report.plot import render_plot
@@ -84,15 +84,22 @@ def report_summary(bag: Bag, run: Run) -> dict[str, Any]:
         for key in ("spec", "answer", "partition_size", "strategy_nodes"):
             if key in run.synthesis:
                 out[f"synthesis_{key}"] = run.synthesis[key]
-    out["threshold"] = run.threshold()
-    try:
-        out.update(summarize(run.sim, run.executor))
-        if run.team:  # a team: each drone's own summary, and the spec held by all of them
-            out["drones"] = {name: summarize(run.sim, ex) for name, ex in run.team.items()}
-            out["spec_held"] = all(d["spec_held"] for d in out["drones"].values())
-    except ValueError as exc:  # a status that is not the executor's record
-        raise BagError(f"{bag.path}: {topics.EXECUTOR_STATUS}: {exc}") from None
+    out["threshold"] = None
+    out.update(_summary(bag, run, run.executor, ""))
+    out["threshold"] = run.threshold()  # after the statuses are checked
+    if run.team:  # a team: each drone's own summary, and the spec held by all of them
+        out["drones"] = {name: _summary(bag, run, ex, name) for name, ex in run.team.items()}
+        out["spec_held"] = all(d["spec_held"] for d in out["drones"].values())
     return out
+
+
+def _summary(bag: Bag, run: Run, executor: dict[int, dict[str, str]], drone: str) -> dict:
+    """:func:`summarize`, a status not as its node writes it said as a :class:`BagError`."""
+    try:
+        return summarize(run.sim, executor)
+    except ValueError as exc:
+        where = f"{drone}'s " if drone else ""
+        raise BagError(f"{bag.path}: {where}{exc}") from None
 
 
 def write_report(

@@ -30,12 +30,14 @@ def longest_gap(steps: list[int], last: int) -> int | None:
 def summarize(sim: Statuses, executor: Statuses) -> dict[str, Any]:
     """Steps, largest beliefs, predicate recurrences, faults and whether the spec held.
 
-    ``ValueError`` names a decision's status that is not the executor's record.
+    ``ValueError`` names the status (the executor's, every step's, or the simulator's
+    last) that is not as its node writes it.
     """
     last_step = max(sim, default=0)
     last_sim = sim.get(last_step, {})
-    decided = sorted(k for k in executor if k > 0)
-    ex = {k: Status.parse(executor[k]) for k in decided}
+    statuses = _parsed(executor)
+    decided = sorted(k for k in statuses if k > 0)
+    ex = {k: statuses[k] for k in decided}
     out: dict[str, Any] = {
         "steps": last_step,
         "decisions": len(decided),
@@ -45,8 +47,8 @@ def summarize(sim: Statuses, executor: Statuses) -> dict[str, Any]:
             (s.abstract_size for s in ex.values() if s.abstract_size is not None), default=0
         ),
         "exact_in_abstract_every_step": all(s.exact_in_abstract for s in ex.values()),
-        "illegal_waypoints": int(last_sim.get("illegal_waypoints", 0)),
-        "missed_waypoints": int(last_sim.get("missed_waypoints", 0)),
+        "illegal_waypoints": _count(last_sim, "illegal_waypoints", last_step),
+        "missed_waypoints": _count(last_sim, "missed_waypoints", last_step),
     }
     final = ex[decided[-1]] if decided else None
     out["faults"] = sum(final.faults.values()) if final else 0
@@ -70,3 +72,24 @@ def _atoms(final: Status | None) -> list[tuple[str, int | None]]:
     if final is None:
         return []
     return [(atom, final.visits.get(atom)) for atom in final.holds]
+
+
+def _parsed(executor: Statuses) -> dict[int, Status]:
+    """Every step's executor status as the typed record, step 0 included."""
+    out = {}
+    for step, values in executor.items():
+        try:
+            out[step] = Status.parse(values)
+        except ValueError as exc:
+            raise ValueError(f"executor's status of step {step}: {exc}") from None
+    return out
+
+
+def _count(values: Mapping[str, str], key: str, step: int) -> int:
+    """A counter of the simulator's status (0 when it has none)."""
+    try:
+        return int(values.get(key, 0))
+    except ValueError:
+        raise ValueError(
+            f"simulator's status of step {step}: {key}: expected a count, got {values[key]!r}"
+        ) from None

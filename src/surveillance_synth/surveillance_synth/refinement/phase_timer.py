@@ -38,7 +38,7 @@ class PhaseTimer:
     """
 
     def __init__(self) -> None:
-        self.total: dict[str, float] = {str(p): 0.0 for p in PHASES}
+        self.total: dict[str, float] = {p.value: 0.0 for p in PHASES}
         self.round: dict[str, float] = {}
         self._inner = [0.0]  # per phase under way: seconds of the phases timed inside it
 
