@@ -47,6 +47,10 @@ class Diagnostics:
         if status_level(out) != self._sent_level:
             self.flush()
 
+    def logged(self, message: str) -> None:
+        """The node logged this error itself: a status with it as message is not said again."""
+        self._said = message
+
     def _say(self, status: DiagnosticStatus) -> None:
         """An error goes to the console too (the node's logger), once each time it changes."""
         error = status.message if status_level(status) == ERROR else ""

@@ -227,6 +227,7 @@ class RecorderNode(Node):
         self.failure = f"cannot write the bag: {why}"
         self.exit_status = exit_status.FAILED
         self.get_logger().error(f"{self.writer.path}: {self.failure}; closing it and stopping")
+        self.diagnostics.logged(self.failure)  # its status says the same: one line
         try:
             self.writer.close()
         except WRITE_ERRORS as again:  # sqlite3 says "disk I/O error" as often as ENOSPC
