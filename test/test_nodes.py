@@ -129,39 +129,24 @@ def test_installed_node_starts_and_exits_cleanly(
     stop_cleanly(node, sig)
 
 
+#: One refused parameter of each node, and those only a command line can give (text
+#: that ROS 2 types from ``-p name:=value``); every other refusal is tested in process
+#: (test_nodes_in_process.py, test_sims_in_process.py, test_executor_in_process.py).
 @pytest.mark.parametrize(
     ("name", "args", "needle"),
     [
         ("sim_node", [], "world"),
-        ("sim_node", ["-p", "world:=/no/such/world.yaml"], "/no/such/world.yaml"),
-        ("sim_node", ["-p", "policy:=teleport"], "policy"),
         ("sim_node", ["-p", "seed:=minus"], "seed"),
-        ("sim_node", ["-p", "frame_id:=/bad frame"], "frame_id"),
+        ("sim_node", ["-p", "rate_hz:=fast"], "rate_hz"),
         ("executor_node", [], "strategy"),
-        ("executor_node", ["-p", "strategy:=/no/such.json"], "/no/such.json"),
         ("synthesis_node", [], "game"),
         ("synthesis_node", ["-p", "spec:=G q5"], "q5"),
-        ("recorder_node", [], "bag"),
-        ("recorder_node", ["-p", "bag:=/no/such/folder/bag"], "/no/such/folder"),
-        ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0.0"], "flush_period"),
-        ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0"], "flush_period"),
-        ("sim_node", ["-p", "rate_hz:=0"], "rate_hz"),
-        ("sim_node", ["-p", "rate_hz:=fast"], "rate_hz"),
-        ("player_node", ["-p", "bag:=b", "-p", "rate:=-1"], "rate"),
-        ("recorder_node", ["-p", "bag:=b", "-p", "topics:=['bad topic!!']"], "bad topic!!"),
-        ("recorder_node", ["-p", "bag:="], "bag"),
-        ("player_node", [], "bag"),
-        ("player_node", ["-p", "bag:=/no/such/bag"], "/no/such/bag"),
-        ("player_node", ["-p", "bag:=b", "-p", "rate:=-1.0"], "rate"),
-        ("team_sim_node", [], "world"),
-        ("team_sim_node", ["-p", f"world:={WORLDS / 'paper5x5.yaml'}"], "regions"),
-        ("team_sim_node", ["-p", "policy:=goal"], "policy"),
-        ("team_sim_node", ["-p", "drones:=['a', 'b', 'c']"], "drones"),
-        ("team_sim_node", ["-p", "drones:=['bad name', 'b']"], "drones"),
-        ("executor_node", ["-p", "peers:=['drone_b']"], "peers"),
-        ("executor_node", ["-p", "peers:=['drone_b']", "-p", "clock:=time"], "target_max_speed"),
-        ("team_sim_node", ["-p", "mode:=rate"], "mode"),
         ("synthesis_node", ["-p", "region:=z"], "region"),
+        ("recorder_node", [], "bag"),
+        ("recorder_node", ["-p", "bag:=b", "-p", "flush_period:=0"], "flush_period"),
+        ("player_node", [], "bag"),
+        ("team_sim_node", [], "world"),
+        ("team_sim_node", ["-p", "drones:=['bad name', 'b']"], "drones"),
     ],
 )
 def test_bad_parameters_end_a_node_with_one_line_and_status_2(
@@ -171,7 +156,6 @@ def test_bad_parameters_end_a_node_with_one_line_and_status_2(
     needle: str,
     *,
     tmp_path: Path,
-    p5_strategy: Path,
 ) -> None:
     sim_package = name in {"sim_node", "recorder_node", "player_node", "team_sim_node"}
     package = "surveillance_sim" if sim_package else "surveillance_synth"
@@ -179,17 +163,6 @@ def test_bad_parameters_end_a_node_with_one_line_and_status_2(
         args = [*sim_args(WORLDS / "paper5x5.yaml"), *args]
     if name == "team_sim_node" and args and "world" not in args[1]:
         args = ["-p", f"world:={regions_world(tmp_path)}", *args]
-    if name == "executor_node" and "clock:=time" in args:  # on time: a target that may stay
-        staying = tmp_path / "stay.yaml"
-        text = (WORLDS / "paper5x5.yaml").read_text()
-        staying.write_text(text.replace("may_stay: false}", "may_stay: true}"))
-        args = [
-            "-p",
-            f"strategy:={synthesize_to(staying, 'G p5', None, tmp_path / 's.json').path}",
-            *args,
-        ]
-    elif name == "executor_node" and "peers" in " ".join(args):
-        args = ["-p", f"strategy:={p5_strategy}", *args]
     if name == "synthesis_node" and args:
         args = ["-p", f"game:={WORLDS / 'paper5x5.yaml'}", *args]
     node = launch(package, name, ros_args=args)

@@ -8,6 +8,7 @@ back by the independent reader of test/bag_readers.py.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Iterator
 from pathlib import Path
@@ -15,7 +16,7 @@ from typing import Any
 
 import pytest
 from bag_readers import read_any
-from closed_loop import WORLDS
+from closed_loop import WORLDS, synthesize_to
 from diagnostic_msgs.msg import DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from in_process import InProcess, in_process
@@ -23,14 +24,20 @@ from in_process import InProcess, in_process
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import pose_cell, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
+from surveillance_msgs_py.node_main import PARAMETER_ERRORS
 from surveillance_msgs_py.param_table import ParamError
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.nodes import player_node, recorder_node, sim_node, team_sim_node
 from surveillance_sim.nodes.player_node import PlayerNode
 from surveillance_sim.nodes.recorder_node import RecorderNode
+from surveillance_sim.nodes.sim_node import SimNode
+from surveillance_sim.nodes.team_sim_node import TeamSimNode
 from surveillance_sim.recording.bag import BagError
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.formats.world_dump import dump_world
+from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.nodes import executor_node, synthesis_node
+from surveillance_synth.nodes.executor_node import ExecutorNode
 from surveillance_synth.nodes.synthesis_node import Outcome, SynthesisNode
 from surveillance_synth.solve.strategy import load_strategy
 
@@ -154,3 +161,88 @@ def test_recorded_messages_are_in_the_bag_and_play_back(ros: InProcess, tmp_path
     ros.wait_for(lambda: len(heard) >= 5, what="the bag's poses played")
     played = [pose_cell(geometry, m) for m in heard]
     assert played == [(k, k) for k in range(5)]
+
+
+#: Parameters each node refuses, and a word its one-line answer names. ``{world}``,
+#: ``{regions}``, ``{staying}``, ``{strategy}`` and ``{tmp}`` are filled in by the test.
+REFUSED: list[tuple[str, dict[str, Any], str]] = [
+    ("sim_node", {}, "world"),
+    ("sim_node", {"world": "/no/such/world.yaml"}, "/no/such/world.yaml"),
+    ("sim_node", {"world": "{world}", "policy": "teleport"}, "policy"),
+    ("sim_node", {"world": "{world}", "seed": "minus"}, "seed"),
+    ("sim_node", {"world": "{world}", "frame_id": "/bad frame"}, "frame_id"),
+    ("sim_node", {"world": "{world}", "rate_hz": 0.0}, "rate_hz"),
+    ("sim_node", {"world": "{world}", "rate_hz": "fast"}, "rate_hz"),
+    ("executor_node", {}, "strategy"),
+    ("executor_node", {"strategy": "/no/such.json"}, "/no/such.json"),
+    ("executor_node", {"strategy": "{strategy}", "peers": ["drone_b"]}, "peers"),
+    (
+        "executor_node",
+        {"strategy": "{staying}", "peers": ["drone_b"], "clock": "time"},
+        "target_max_speed",
+    ),
+    ("recorder_node", {}, "bag"),
+    ("recorder_node", {"bag": ""}, "bag"),
+    ("recorder_node", {"bag": "/no/such/folder/bag"}, "/no/such/folder"),
+    ("recorder_node", {"bag": "{tmp}/b", "flush_period": 0.0}, "flush_period"),
+    ("recorder_node", {"bag": "{tmp}/b", "flush_period": 0}, "flush_period"),
+    ("recorder_node", {"bag": "{tmp}/b", "topics": ["bad topic!!"]}, "bad topic!!"),
+    ("player_node", {}, "bag"),
+    ("player_node", {"bag": "/no/such/bag"}, "/no/such/bag"),
+    ("player_node", {"bag": "{tmp}/b", "rate": -1}, "rate"),
+    ("player_node", {"bag": "{tmp}/b", "rate": -1.0}, "rate"),
+    ("team_sim_node", {}, "world"),
+    ("team_sim_node", {"world": "{world}"}, "regions"),
+    ("team_sim_node", {"world": "{regions}", "policy": "goal"}, "policy"),
+    ("team_sim_node", {"world": "{regions}", "drones": ["a", "b", "c"]}, "drones"),
+    ("team_sim_node", {"world": "{regions}", "drones": ["bad name", "b"]}, "drones"),
+    ("team_sim_node", {"world": "{regions}", "mode": "rate"}, "mode"),
+]
+#: The node classes by name.
+FACTORIES: dict[str, type] = {
+    "sim_node": SimNode,
+    "team_sim_node": TeamSimNode,
+    "executor_node": ExecutorNode,
+    "recorder_node": RecorderNode,
+    "player_node": PlayerNode,
+}
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    """The files the refused parameters name: worlds, strategies, a folder."""
+    tmp = tmp_path_factory.mktemp("refused")
+    world = load_world(WORLDS / "paper5x5.yaml")
+    left = frozenset(c for c in world.grid.free if c % world.grid.cols < 2)
+    regions = tmp / "regions.yaml"
+    halves = {"a": left, "b": frozenset(world.grid.free) - left}
+    regions.write_text(dump_world(dataclasses.replace(world, regions=halves)))
+    stay = tmp / "stay.yaml"
+    stay.write_text(
+        (WORLDS / "paper5x5.yaml").read_text().replace("may_stay: false}", "may_stay: true}")
+    )
+    return {
+        "world": str(WORLDS / "paper5x5.yaml"),
+        "regions": str(regions),
+        "strategy": str(synthesize_to("paper5x5", "G p5", None, tmp / "p5.json").path),
+        "staying": str(synthesize_to(stay, "G p5", None, tmp / "stay.json").path),
+        "tmp": str(tmp),
+    }
+
+
+@pytest.mark.parametrize(
+    ("name", "params", "needle"),
+    REFUSED,
+    ids=[f"{n}-{'-'.join(p) or 'nothing'}" for n, p, _ in REFUSED],
+)
+def test_a_refused_parameter_is_one_line_naming_it(
+    ros: InProcess, files: dict[str, str], name: str, params: dict[str, Any], needle: str
+) -> None:
+    """The node's constructor refuses it (run_node makes that exit 2 with the line: the
+    DDS test of test_nodes.py shows that for one parameter of each node)."""
+    given = {k: v.format(**files) if isinstance(v, str) else v for k, v in params.items()}
+    with pytest.raises(Exception) as caught:
+        ros.start(FACTORIES[name], **given)
+    said = str(caught.value)
+    assert needle in said and "\n" not in said, said
+    assert isinstance(caught.value, (*PARAMETER_ERRORS, InputError, BagError)), caught.value
