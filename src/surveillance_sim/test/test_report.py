@@ -372,6 +372,16 @@ def test_a_status_that_is_not_the_executors_record_is_said_before_any_file(
     assert not (tmp_path / "out").exists()
 
 
+def test_an_older_executors_status_is_named_by_the_key_it_lacks(tmp_path: Path) -> None:
+    run = small_run()
+    del run.executor[1]["evidence_us"]  # added 2026-12-17
+    write_bag(tmp_path / "bag", run)
+    done = run_report(tmp_path / "bag", "--out", tmp_path / "out")
+    assert done.returncode == 2, done.stderr
+    [line] = done.stderr.splitlines()
+    assert "executor's status of step 1: status: no 'evidence_us'" in line, line
+
+
 def test_write_report_writes_frames_gif_and_plot_that_decode_to_the_run(tmp_path: Path) -> None:
     run = small_run()
     write_bag(tmp_path / "bag", run)

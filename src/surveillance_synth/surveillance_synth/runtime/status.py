@@ -198,7 +198,9 @@ class Status:
         """A status from a message's key-values (strings); ``ValueError`` names a bad key."""
         try:
             return cls._parse(values, level, message)
-        except (KeyError, ValueError) as exc:
+        except KeyError as exc:  # an older executor's status, or not the executor's
+            raise ValueError(f"status: no {exc} (not this version's executor status)") from None
+        except ValueError as exc:
             raise ValueError(f"status: {exc}") from None
 
     @classmethod
