@@ -15,7 +15,7 @@ is where the drone flies (and holds); only the followed executor's are taken
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -150,6 +150,32 @@ class Outlets:
         truth.pose.position.x, truth.pose.position.y = tick.truth.x, tick.truth.y
         truth.pose.orientation.w = 1.0
         self.truth.publish(truth)
+
+
+def carry_tick(
+    mode: ContinuousMode,
+    outlets: Outlets,
+    log: Callable[[str], object],
+    say_status: Callable[[Status], None],
+    ended: Callable[[], None],
+) -> Tick | None:
+    """Run one tick of ``mode`` and publish what it produced (both simulators' timer).
+
+    Its messages go out through ``outlets`` and its status through ``say_status``; at the
+    end of the run the reason is logged, the last status said and ``ended()`` called.
+    The tick is returned (None: nothing was due).
+    """
+    tick = mode.tick()
+    if tick is None:
+        return None
+    outlets.publish(tick)
+    if tick.status is not None:
+        say_status(tick.status)
+    if tick.ended is not None:
+        log(tick.ended.why)
+        say_status(tick.ended.status)
+        ended()
+    return tick
 
 
 def take_setpoint(

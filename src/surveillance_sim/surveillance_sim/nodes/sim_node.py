@@ -295,19 +295,16 @@ class SimNode(Node):
     def _on_tick(self) -> None:
         """A tick of the continuous run: publish what it produced."""
         assert self.continuous is not None
-        tick = self.continuous.tick()
-        if tick is None:
-            return
-        self.outlets.publish(tick)
-        if tick.status is not None:
-            if self.markers is not None:
-                g, cell, stamp = self.geometry, tick.truth.cell, seconds_stamp(tick.time)
-                self.markers.offer(lambda: [restamp(truth_markers(g, 0, cell), stamp)])
-            self._continuous_status(tick.status)
-        if tick.ended is not None:
-            self.get_logger().info(tick.ended.why)
-            self._continuous_status(tick.ended.status)
-            self.end.reached()
+        tick = continuous_mode.carry_tick(
+            self.continuous,
+            self.outlets,
+            self.get_logger().info,
+            self._continuous_status,
+            self.end.reached,
+        )
+        if tick is not None and tick.status is not None and self.markers is not None:
+            g, cell, stamp = self.geometry, tick.truth.cell, seconds_stamp(tick.time)
+            self.markers.offer(lambda: [restamp(truth_markers(g, 0, cell), stamp)])
 
     def _continuous_status(self, status: Status) -> None:
         foreign, rivals = self.foreign(), self.rivals()

@@ -232,16 +232,13 @@ class TeamSimNode(Node):
     def _on_tick(self) -> None:
         """A tick of the continuous run: publish what it produced."""
         assert self.continuous is not None
-        tick = self.continuous.tick()
-        if tick is None:
-            return
-        self.outlets.publish(tick)
-        if tick.status is not None:
-            self._continuous_status(tick.status)
-        if tick.ended is not None:
-            self.get_logger().info(tick.ended.why)
-            self._continuous_status(tick.ended.status)
-            self.end.reached()
+        continuous_mode.carry_tick(
+            self.continuous,
+            self.outlets,
+            self.get_logger().info,
+            self._continuous_status,
+            self.end.reached,
+        )
 
     def _continuous_status(self, status: Status) -> None:
         foreign = self.foreign()
