@@ -34,6 +34,9 @@ class SurveillanceGame:
     ``agent_moves[a]`` and ``target_moves[t]`` list successor locations; ``visible[a]``
     is the bitset of target locations in sight from ``a``; labels map names to sets
     (agent labels as frozensets of agent locations, target labels as bitsets).
+    ``target_cells[t]`` is the map cell target location ``t`` stands for (CONTRACT §1's
+    ``target.cells``; several locations may stand for one cell, for instance a cell after
+    0, 1, ... consecutive missed detections); None: every location is its own cell.
     """
 
     name: str
@@ -46,6 +49,7 @@ class SurveillanceGame:
     target_labels: dict[str, int] = field(default_factory=dict)
     agent_names: tuple[str, ...] | None = None
     target_names: tuple[str, ...] | None = None
+    target_cells: tuple[int, ...] | None = None
     extra: dict[str, Any] = field(default_factory=dict, compare=False)
 
     @property
@@ -66,6 +70,20 @@ class SurveillanceGame:
     def vis(self, a: int, t: int) -> bool:
         """Whether target location ``t`` is in sight from agent location ``a`` (vis)."""
         return bool(self.visible[a] >> t & 1)
+
+    def cell_of(self, t: int) -> int:
+        """The map cell target location ``t`` stands for (``target.cells``, else ``t``)."""
+        return t if self.target_cells is None else self.target_cells[t]
+
+    def misses_of(self, t: int) -> int:
+        """How many locations before ``t`` stand for its cell: 0 without ``target.cells``.
+
+        In a world whose detector may miss (``sensor: {misses: m}``) this is the number
+        of consecutive missed detections the location records.
+        """
+        if self.target_cells is None:
+            return 0
+        return self.target_cells[:t].count(self.target_cells[t])
 
     def post_masks(self) -> tuple[int, ...]:
         """succ_t of every single target location, as bitsets (Section II-A)."""
@@ -95,6 +113,8 @@ class SurveillanceGame:
             "moves": [list(m) for m in self.target_moves],
             "labels": {k: bitset.to_list(v) for k, v in self.target_labels.items()},
         }
+        if self.target_cells is not None:
+            out["target"]["cells"] = list(self.target_cells)
         out["visible"] = [bitset.to_list(v) for v in self.visible]
         if self.agent_names is not None and self.target_names is not None:
             out["names"] = {"agent": list(self.agent_names), "target": list(self.target_names)}
@@ -247,6 +267,7 @@ def game_from_json(data: Any) -> SurveillanceGame:
                 raise GameError(f"names.{side}: expected a list of {n} strings")
         agent_names = tuple(names["agent"])
         target_names = tuple(names["target"])
+    target_cells = _cells(target, nt)
     name = data.get("name", "")
     if not isinstance(name, str):
         raise GameError(f"name: expected a string, got {_kind(name)}")
@@ -261,9 +282,23 @@ def game_from_json(data: Any) -> SurveillanceGame:
         target_labels={k: bitset.from_iter(v) for k, v in target_labels.items()},
         agent_names=agent_names,
         target_names=target_names,
+        target_cells=target_cells,
     )
     check_label_names(game)
     return game
+
+
+def _cells(target: dict[str, Any], n: int) -> tuple[int, ...] | None:
+    """``target.cells``: one non-negative integer per target location, or absent."""
+    raw = target.get("cells")
+    if raw is None:
+        return None
+    if not isinstance(raw, list) or len(raw) != n:
+        raise GameError(f"target.cells: expected a list of {n} cells (one per target location)")
+    for k, c in enumerate(raw):
+        if not isinstance(c, int) or isinstance(c, bool) or c < 0:
+            raise GameError(f"target.cells[{k}]: expected a non-negative integer, got {c!r}")
+    return tuple(raw)
 
 
 def load_json_file(path: Path | str, what: str) -> Any:
