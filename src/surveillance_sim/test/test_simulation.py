@@ -144,7 +144,7 @@ def test_the_executor_counts_faults_and_resynchronises() -> None:
     )
     d1 = ex.observe(1, GAME.agent_initial, far)
     assert d1 is not None
-    assert "impossible_detection" in d1.faults and d1.exact == 1 << far
+    assert "detection_outside_belief" in d1.faults and d1.exact == 1 << far
     # missed steps: the belief spreads, the node is lost, and the executor goes on from a
     # strategy node covering the exact belief if there is one (then exact ⊆ γ), else holds
     d5 = ex.observe(5, d1.waypoint, None)

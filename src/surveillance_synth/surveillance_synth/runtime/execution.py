@@ -41,7 +41,7 @@ from collections.abc import Sequence
 
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
-from surveillance_synth.model.game import distances_to
+from surveillance_synth.model.game import SurveillanceGame, distances_to
 from surveillance_synth.model.spec import Atom, Spec, parse_spec
 from surveillance_synth.runtime.decision import Decision, ExecutorState
 from surveillance_synth.runtime.status import Fault, RecoveryKind
@@ -78,6 +78,27 @@ __all__ = [
 ]
 
 
+def misses_per_location(game: SurveillanceGame) -> tuple[int, ...]:
+    """The missed detections in a row each target location records (0 without ``cells``).
+
+    A world whose detector may miss (``sensor: {misses: m}``) has, for each cell, one
+    location per count of misses so far, in increasing order (CONTRACT §1).
+    """
+    if game.target_cells is None:
+        return (0,) * game.n_target
+    seen: Counter[int] = Counter()
+    out = []
+    for cell in game.target_cells:
+        out.append(seen[cell])
+        seen[cell] += 1
+    return tuple(out)
+
+
+def misses_allowed(game: SurveillanceGame) -> int:
+    """The most misses in a row the game allows its detector (``sensor.misses``)."""
+    return max(misses_per_location(game), default=0)
+
+
 class Executor:
     """A strategy with its node, the exact belief and fault counters (module docstring)."""
 
@@ -110,6 +131,10 @@ class Executor:
         self._decisions = 0
         #: the decision count when the agent last decided from each location it visited
         self._last_at: dict[int, int] = {}
+        #: the missed detections each target location records (``sensor.misses``)
+        self.misses = misses_per_location(self.game)
+        #: the longest run of misses a sighting has shown so far
+        self.longest_misses = 0
 
     @property
     def recovery_states(self) -> int:
@@ -180,6 +205,9 @@ class Executor:
         seen: int | None,
         target_steps: int = 1,
         others: Sequence[tuple[int, int | None]] = (),
+        *,
+        told: bool = True,
+        why: Sequence[str] = (),
     ) -> Decision | None:
         """Take step ``step``'s evidence: the agent at ``agent``, the target seen at ``seen``.
 
@@ -190,7 +218,10 @@ class Executor:
         executor recovers from there, as after missed steps). ``others`` are evidence of
         the same step that contradicts ``(agent, seen)`` (two sources, one of them
         forged): the safe side is taken, the belief is the union of what each allows
-        (``conflicting_evidence``), and the executor recovers from there.
+        (``conflicting_evidence``), and the executor recovers from there. ``told`` False:
+        the step's observation is unknown (a silent detector, a detection off the clock:
+        the faults ``why``); the target moved and nothing of the view is ruled out, so
+        the belief is every location it may have moved to, and the executor recovers.
         """
         if self.last_step is not None and step <= self.last_step:
             self.faults["stale_step"] += 1
@@ -231,7 +262,12 @@ class Executor:
         if others:
             faults.append("conflicting_evidence")
             self.node = None
-        self._update_belief(agent, seen, faults, others)
+        if not told:
+            faults.extend(why)
+            self.node = None
+            self.exact = self.model.post(self.exact)
+        else:
+            self._update_belief(agent, seen, faults, others)
         if self.node is not None:
             nxt = self.strategy.next[self.node].get(
                 observation_key(UNSEEN if seen is None else seen)
@@ -266,14 +302,26 @@ class Executor:
         nxt = self.model.successor(self.exact, agent, seen)
         for a, t in others:
             nxt |= self.model.successor(self.exact, a, t)
+        if nxt and seen is not None:
+            self._misses_before(seen)
         if not nxt:
-            faults.append("impossible_detection")
+            outside = seen is not None and self.game.vis(agent, seen)
+            faults.append("detection_outside_belief" if outside else "impossible_detection")
             self.node = None
             if seen is not None:
                 nxt = 1 << seen
             else:
                 nxt = self.model.hidden[agent] or self.game.all_targets
         self.exact = nxt
+
+    def _misses_before(self, seen: int) -> None:
+        """A sighting at ``seen``: the fewest misses in a row any explanation of it needs."""
+        post = self.model.post_mask
+        least = min(
+            (self.misses[t] for t in bitset.members(self.exact) if post[t] >> seen & 1),
+            default=0,
+        )
+        self.longest_misses = max(self.longest_misses, least)
 
     def _decide(self, step: int, agent: int, faults: list[str], seen: int | None) -> Decision:
         """The decision at ``agent`` after the belief update: the strategy's move, or a way back."""

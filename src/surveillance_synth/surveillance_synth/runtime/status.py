@@ -20,8 +20,13 @@ Fields, in the order of the key-values:
     |γ(node's belief)| (empty while lost) and exact ⊆ γ (Section III's invariant).
 ``threshold``
     the smallest ``K`` of the spec's ``G pK`` guarantees (empty without one).
-``guarantee``
-    what the status claims: on a strategy node, from evidence without a fault.
+``guarantee``, ``no_guarantee``
+    what the status claims: on a strategy node, from evidence without a fault, and (on
+    time) within the time assumption with live pose and detector streams; else why not.
+``longest_misses``, ``assumption_breaks``
+    the longest run of missed detections the evidence has shown so far (a sighting the
+    belief explains only through misses), and the faults that showed an assumption of
+    the game broke (:data:`ASSUMPTION_BREAKS`).
 ``resynced``, ``resyncs``, ``recovery``, ``resolves``
     back on the strategy at this step; how often; the lost executor's move
     (:class:`RecoveryKind`); strategies synthesized from a belief state so far.
@@ -39,7 +44,8 @@ Fields, in the order of the key-values:
     publishers on the executor's inputs that are not its sources (space-separated).
 On time (``clock: time``, :class:`TimedFigures`): ``clock``, ``observed_since``,
 ``observed_at``, ``step_seconds``, ``time_margin_s``, ``target_steps``,
-``belief_assumed``, ``belief_allowed``, ``flying``.
+``belief_assumed``, ``belief_allowed``, ``flying``, ``live`` (a status published between
+decisions, at ``status_rate_hz``: the decision's, with the guarantee and margin of now).
 """
 
 from __future__ import annotations
@@ -61,6 +67,25 @@ class Fault(StrEnum):
     BELIEF_ESCAPED = "belief_escaped"
     STEP_TOO_SLOW = "step_too_slow"
     CONFLICTING_EVIDENCE = "conflicting_evidence"
+    #: a sighting where the belief says the target cannot be: more misses than the
+    #: world's ``sensor.misses``, or a false detection (the belief restarts from it)
+    DETECTION_OUTSIDE_BELIEF = "detection_outside_belief"
+    #: a detection of an instant a decision already said "not seen" for
+    DETECTION_LATE = "detection_late"
+    #: the detector said nothing for ``detector_timeout``: the step tells nothing
+    DETECTOR_SILENT = "detector_silent"
+    #: a detection stamped off the executor's clock: the step tells nothing
+    DETECTION_OFF_CLOCK = "detection_off_clock"
+    #: the pose stream said nothing for ``pose_timeout``
+    POSE_SILENT = "pose_silent"
+    #: a peer's sighting the drone's own evidence rules out (not taken in)
+    PEER_CONFLICT = "peer_conflict"
+
+
+#: Faults that show an assumption of the game broke (the status's ``assumption_breaks``).
+ASSUMPTION_BREAKS = frozenset(
+    {Fault.DETECTION_OUTSIDE_BELIEF, Fault.IMPOSSIBLE_DETECTION, Fault.DETECTION_LATE}
+)
 
 
 class RecoveryKind(StrEnum):
@@ -111,6 +136,8 @@ class TimedFigures:
     belief_allowed: int
     #: ``strategy``, ``hold`` or the lost executor's :class:`RecoveryKind`
     flying: str
+    #: whether this is a live status between decisions (else a decision's)
+    live: bool = False
 
     def values(self) -> dict[str, object]:
         """The key-values, as the status carries them (seconds to the millisecond)."""
@@ -125,6 +152,7 @@ class TimedFigures:
             "belief_assumed": self.belief_assumed,
             "belief_allowed": self.belief_allowed,
             "flying": self.flying,
+            "live": self.live,
         }
 
 
@@ -159,6 +187,10 @@ class Status:
     timed: TimedFigures | None = None
     level: Level = Level.OK
     message: str = ""
+    #: why ``guarantee`` is False ('' when it holds)
+    no_guarantee: str = ""
+    longest_misses: int = 0
+    assumption_breaks: int = 0
 
     def values(self) -> dict[str, object]:
         """The key-values of the status message, in the documented order."""
@@ -173,6 +205,9 @@ class Status:
             "exact_in_abstract": self.exact_in_abstract,
             "threshold": "" if self.threshold is None else self.threshold,
             "guarantee": self.guarantee,
+            "no_guarantee": self.no_guarantee,
+            "longest_misses": self.longest_misses,
+            "assumption_breaks": self.assumption_breaks,
             "resynced": self.resynced,
             "resyncs": self.resyncs,
             "recovery": self.recovery.value,
@@ -224,6 +259,7 @@ class Status:
                 int(values["belief_assumed"]),
                 int(values["belief_allowed"]),
                 values["flying"],
+                _flag(values.get("live", "False")),
             )
         return cls(
             **{k: int(v) for k, v in plain.items()},
@@ -244,6 +280,9 @@ class Status:
             timed=timed,
             level=Level(level),
             message=message,
+            no_guarantee=values.get("no_guarantee", ""),
+            longest_misses=int(values.get("longest_misses", "0")),
+            assumption_breaks=int(values.get("assumption_breaks", "0")),
         )
 
 

@@ -41,6 +41,7 @@ from surveillance_synth.runtime.region_execution import (
     map_layout,
 )
 from surveillance_synth.runtime.status import (
+    ASSUMPTION_BREAKS,
     Fault,
     Level,
     RecoveryKind,
@@ -367,6 +368,7 @@ class StrategyRun:
             more_info, more_refused = split_counts(*counts)
             info, refused = {**info, **more_info}, {**refused, **more_refused}
         level, message = self._level(d, holds, refusing, strangers)
+        why_not = no_guarantee(d, ex.sighting)
         return Status(
             step=d.step,
             node=d.node,
@@ -377,7 +379,10 @@ class StrategyRun:
             abstract_size=None if d.abstract is None else d.abstract.bit_count(),
             exact_in_abstract=d.exact_in_abstract,
             threshold=ex.threshold,
-            guarantee=d.node is not None and not d.faults and not ex.sighting,
+            guarantee=not why_not,
+            no_guarantee=why_not,
+            longest_misses=ex.longest_misses,
+            assumption_breaks=sum(ex.faults[f.value] for f in ASSUMPTION_BREAKS),
             resynced=d.resynced,
             resyncs=ex.resyncs,
             recovery=RecoveryKind(d.recovery),
@@ -473,6 +478,21 @@ class StrategyRun:
         _, refused = split_counts(self.input_counts(), INFO)
         counts.update({f"input:{k}": n for k, n in refused.items() if n})
         return counts
+
+
+def no_guarantee(d: Decision, sighting: bool) -> str:
+    """Why decision ``d`` claims no guarantee ('' when it does; Section III).
+
+    The guarantee holds on a strategy node (whose γ covers the exact belief) reached from
+    evidence without a fault, while the strategy run is the specification's.
+    """
+    if d.faults:
+        return "fault:" + ",".join(dict.fromkeys(d.faults))
+    if d.node is None:
+        return "lost"
+    if sighting:
+        return "finding the target"
+    return ""
 
 
 def _world_game(world: World, layout: RegionLayout) -> SurveillanceGame:
