@@ -282,6 +282,17 @@ class Executor:
         self._count(faults)
         return decision
 
+    def repair(self, reach: int, fault: str) -> None:
+        """Evidence between decisions showed the belief wrong: add ``reach``, count ``fault``.
+
+        The executor is lost until a node's γ covers the repaired belief (its next
+        decision resynchronises), so no guarantee is claimed from the wrong belief.
+        """
+        self.exact |= reach
+        self.node = None
+        self.faults[fault] += 1
+        log.warning("faults: %s (belief repaired)", fault)
+
     def _count(self, faults: list[str]) -> None:
         for f in faults:
             self.faults[f] += 1

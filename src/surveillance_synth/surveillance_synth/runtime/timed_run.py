@@ -12,6 +12,7 @@ and the way back are the :class:`~surveillance_synth.runtime.strategy_run.Strate
 
 from __future__ import annotations
 
+import dataclasses
 import logging
 import math
 import time
@@ -23,14 +24,23 @@ from surveillance_msgs_py.grid import MessageError
 from surveillance_msgs_py.robot import heading
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.runtime.region_execution import PeerSightings
-from surveillance_synth.runtime.status import TimedFigures, Waiting, split_counts
+from surveillance_synth.runtime.status import (
+    Fault,
+    Level,
+    Status,
+    TimedFigures,
+    Waiting,
+    split_counts,
+)
 from surveillance_synth.runtime.strategy_run import Output, StrategyRun
 from surveillance_synth.runtime.timed_steps import (
     NOT_ERRORS,
     CellTracker,
+    Detector,
     TimeAssumption,
     TimedDecision,
     TimedSteps,
+    confirmation_needs,
     time_needs,
 )
 
@@ -38,8 +48,10 @@ log = logging.getLogger(__name__)
 
 #: Counts that are no input error: what a robot in flight does too.
 INFO = NOT_ERRORS | {"pose_over_obstacle", "pose_outside_area", "detection_outside_region"}
-#: Seconds a detection's stamp may be off the node's clock before it is not believed.
-STAMP_TOLERANCE = 10.0
+#: Seconds "not seen" waits beyond the detector's measured latency.
+TICK = 0.02
+#: What the executor does with its setpoint stream while the pose stream is silent.
+STALE_POSE_ACTIONS = ("hold", "stop", "hold_then_stop")
 #: Seconds a refusal is said in the status after it happened.
 REFUSAL_SAID = 5.0
 
@@ -56,6 +68,16 @@ class TimedConfig:
     fixed_yaw: float | None = None
     #: whether the run starts at the game's initial state (else it joins one under way)
     start_known: bool = True
+    #: the detector: silent or frames, its timeouts, frames a sighting needs
+    detector: Detector = dataclasses.field(default_factory=Detector)
+    #: seconds a detection's stamp may be off the node's clock before it is refused
+    max_clock_offset: float = 1.0
+    #: seconds without a pose that make the pose stream silent (``pose_silent``)
+    pose_timeout: float = 0.5
+    #: the setpoint stream while the pose is silent (:data:`STALE_POSE_ACTIONS`)
+    stale_pose_action: str = "hold"
+    #: ``hold_then_stop``: seconds of holding before the stream stops
+    stale_pose_hold: float = 2.0
 
 
 @dataclass(frozen=True)
@@ -100,6 +122,9 @@ class TimedRun:
         why = time_needs(run.executor.game)
         if why:
             raise InputError(f"clock: time: {why}")
+        why = confirmation_needs(config.detector.confirm, run.executor.game)
+        if why:
+            raise InputError(why)
         self.run = run
         self.config = config
         self.warn = warn
@@ -107,17 +132,23 @@ class TimedRun:
         self.steps = TimedSteps(
             run.executor,
             TimeAssumption(),  # its cell size comes with the geometry
-            config.detection_timeout,
+            dataclasses.replace(config.detector, timeout=config.detection_timeout),
             start_known=config.start_known,
             settle=config.settle_seconds,
         )
         self.tracker: CellTracker | None = None
         self.counts: Counter[str] = Counter()
         self.yaw = config.fixed_yaw or 0.0
-        self.poses = self.detections = 0
+        self.poses = self.detections = self.frames = 0
         self.refusing = ""
         self._refused_at = -math.inf
         self.latencies: list[float] = []
+        #: the detector's latency: the largest measured (now - stamp), seconds
+        self.detector_latency = 0.0
+        self.last_pose_at: float | None = None
+        #: when the pose stream fell silent (None while it speaks)
+        self.pose_silent_since: float | None = None
+        self.last: TimedOutput | None = None
 
     # -- geometry --------------------------------------------------------------------
     def _ready(self) -> bool:
@@ -203,6 +234,10 @@ class TimedRun:
             return []
         x, y = at.x, at.y
         self.poses += 1
+        self.last_pose_at = now
+        if self.pose_silent_since is not None:
+            log.info("the pose stream speaks again after %.2f s", now - self.pose_silent_since)
+            self.pose_silent_since = None
         assert self.tracker is not None and self.run.geometry is not None
         try:
             self.run.geometry.cell_at(x, y, "pose")
@@ -218,34 +253,162 @@ class TimedRun:
 
     def detection(self, now: float, at: Position, stamp: float) -> list[TimedOutput]:
         """A detection of the target ``at`` a point, observed at ``stamp``: the decisions due."""
+        loc = self._sighting(now, at, stamp)
+        if loc is None:
+            return []
+        start = time.perf_counter()
+        self.run.take_way_back()
+        return self._act(self.steps.detection(stamp, loc, now), start, now)
+
+    def frame(
+        self, now: float, seen: Sequence[Position], stamp: float, frame: str
+    ) -> list[TimedOutput]:
+        """A frame detector's frame (``pose_array``) observed at ``stamp``: empty, or sightings.
+
+        An empty frame is evidence: the target is nowhere in view.
+        """
         if not self._ready():
             self.counts["before_map"] += 1
             return []
-        if not self._in_frame(at.frame, "detection"):
+        if not self._in_frame(frame, "detection"):
             return []
+        self.frames += 1
+        if not self._on_clock(now, stamp, None):
+            self.steps.last_frame = now
+            return []
+        locations = []
+        for at in seen:
+            loc = self._sighting(now, at, stamp)
+            if loc is None:
+                continue
+            locations.append(loc)
+        start = time.perf_counter()
+        self.run.take_way_back()
+        return self._act(self.steps.frame(now, stamp, locations), start, now)
+
+    def _sighting(self, now: float, at: Position, stamp: float) -> int | None:
+        """The target location of a sighting that may be used (None: counted, kept out)."""
+        if not self._ready():
+            self.counts["before_map"] += 1
+            return None
+        if not self._in_frame(at.frame, "detection"):
+            return None
         x, y = at.x, at.y
         self.detections += 1
         loc = self._locate(x, y, target=True)
         if loc is None and self.run.region and self._on_free_cell(x, y):
             # outside its region: in the region's game the target is at 'out', unseen
             self.counts["detection_outside_region"] += 1
-            return []
+            return None
         if loc is None:
             self.refuse("detection_off_free_cells", f"detection ({x:g}, {y:g}) is on no free cell")
-            return []
-        if not abs(now - stamp) <= STAMP_TOLERANCE:
-            self.counts["detection_stamp_off_clock"] += 1
-            stamp = now
-        start = time.perf_counter()
-        self.run.take_way_back()
-        return self._act(self.steps.detection(stamp, loc), start, now)
+            return None
+        if not self._on_clock(now, stamp, loc):
+            return None
+        return loc
+
+    def _on_clock(self, now: float, stamp: float, loc: int | None) -> bool:
+        """Whether a detection's stamp is on the clock; measures the detector's latency.
+
+        Off by more than ``max_clock_offset``: refused, and the step it falls in tells
+        nothing (a stamp in the past is checked against the windows it may be of). A
+        latency above ``detection_timeout`` is said at once, and "not seen" then waits
+        for it (a silent detector's later word would show the step wrong).
+        """
+        late = now - stamp
+        if not abs(late) <= self.config.max_clock_offset:
+            why = (
+                f"detection stamped {late:+.3f} s off the clock (max_clock_offset "
+                f"{self.config.max_clock_offset:g} s): refused, its step tells nothing"
+            )
+            self.refuse("detection_off_clock", why, now)
+            self.steps.off_clock(stamp, loc if late > 0 else None)
+            return False
+        if late > self.detector_latency:
+            self.detector_latency = late
+            if late > self.steps.timeout:
+                self.warn(
+                    f"detector latency {late:.3f} s exceeds detection_timeout "
+                    f"{self.steps.timeout:g} s: 'not seen' now waits {late + TICK:.3f} s"
+                )
+                self.counts["detector_latency_above_timeout"] += 1
+                self.steps.timeout = late + TICK
+        return True
 
     def tick(self, now: float) -> list[TimedOutput]:
-        """The clock: a window with no detection for ``detection_timeout`` decides "not seen"."""
+        """The clock: a window with no detection for ``detection_timeout`` decides "not seen".
+
+        It also watches the pose stream: silent for ``pose_timeout``, ``pose_silent``.
+        """
         if not self._ready():
             return []
+        self._watch_pose(now)
         self.run.take_way_back()
         return self._act(self.steps.tick(now), time.perf_counter(), now)
+
+    def _watch_pose(self, now: float) -> None:
+        """Count a pose stream that fell silent (once a silence), once deciding."""
+        last = self.last_pose_at
+        if last is None or self.pose_silent_since is not None:
+            return
+        if now - last > self.config.pose_timeout:
+            self.pose_silent_since = now
+            self.run.executor.faults[Fault.POSE_SILENT.value] += 1
+            self.warn(
+                f"pose stream silent for {now - last:.2f} s (pose_timeout "
+                f"{self.config.pose_timeout:g} s): no guarantee; setpoints: "
+                f"{self.config.stale_pose_action}"
+            )
+
+    def streaming(self, now: float) -> bool:
+        """Whether the setpoint stream goes on now (``stale_pose_action``)."""
+        since = self.pose_silent_since
+        action = self.config.stale_pose_action
+        if since is None or action == "hold":
+            return True
+        return action == "hold_then_stop" and now - since < self.config.stale_pose_hold
+
+    def live(self, now: float) -> Status | None:
+        """The last decision's status as it stands now (between decisions; None before one).
+
+        The guarantee is withdrawn at once, and said why, when the time since the last
+        observation exceeds the time assumption's step, the pose or the detector fell
+        silent, or evidence since showed the belief wrong (the executor lost its node).
+        """
+        if self.last is None:
+            return None
+        status = self.last.output.status
+        timed = status.timed
+        assert timed is not None
+        self._watch_pose(now)
+        elapsed = now - timed.observed_since
+        step = self.steps.assumption.step_seconds
+        margin = None if math.isinf(step) else step - elapsed
+        why = [status.no_guarantee] if status.no_guarantee else []
+        ex, detector = self.run.executor, self.steps.detector
+        if ex.node is None and status.node is not None:
+            why.append("belief repaired since the decision")
+        if margin is not None and margin < 0:
+            why.append("time assumption lapsed")
+        if self.pose_silent_since is not None:
+            why.append(Fault.POSE_SILENT.value)
+        last_frame = self.steps.last_frame
+        if detector.frames and (last_frame is None or now - last_frame > detector.silent_after):
+            why.append(Fault.DETECTOR_SILENT.value)
+        level, message = status.level, status.message
+        if why and status.guarantee:
+            level = max(level, Level.ERROR if self.pose_silent_since is not None else Level.WARN)
+            message = ", ".join(m for m in (message, "no guarantee: " + "; ".join(why)) if m)
+        return dataclasses.replace(
+            status,
+            guarantee=not why,
+            no_guarantee="; ".join(why),
+            longest_misses=ex.longest_misses,
+            faults={f: ex.faults[f.value] for f in Fault},
+            timed=dataclasses.replace(timed, time_margin_s=margin, live=True),
+            level=level,
+            message=message,
+        )
 
     def listen_to_peers(self, peers: int) -> PeerSightings:
         """Take ``peers`` other drones' sightings as evidence (:class:`PeerSightings`).
@@ -280,7 +443,7 @@ class TimedRun:
             why = f"a peer's detection ({x:g}, {y:g}) is on no free cell"
             self.refuse("peer_detection_off_free_cells", why)
             return
-        if not abs(now - stamp) <= STAMP_TOLERANCE:
+        if not abs(now - stamp) <= self.config.max_clock_offset:
             self.counts["peer_detection_stamp_off_clock"] += 1
             return
         sightings.sighting(peer, stamp, g.cell_at(x, y))
@@ -311,6 +474,8 @@ class TimedRun:
                 counts=(self.counts + self.steps.counts, INFO),
             )
             outputs.append(TimedOutput(output, Goal(cells[d.waypoint], self.yaw)))
+        if outputs:
+            self.last = outputs[-1]
         return outputs
 
     def refused_counts(self) -> dict[str, int]:

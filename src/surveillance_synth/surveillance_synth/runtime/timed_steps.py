@@ -28,25 +28,90 @@ that takes its time. This module makes the steps from them:
 Times are seconds on one clock (the node's, sim or wall); a detection carries the stamp
 of its observation (a detector's latency is then no error, as long as
 ``detection_timeout`` exceeds it).
+
+What a detector says, and what it may get wrong (:class:`Detector`):
+
+- **Silent detectors** (``point``, ``pose``) speak only when they see the target, so
+  silence for ``detection_timeout`` is read as "not seen": sound only while the
+  detector is alive and its latency is below the timeout.
+- **Frame detectors** (``pose_array``) send a frame each time they look, empty when
+  they see nothing: "not seen" is an empty frame stamped after the arrival, and a
+  window without any frame for ``detector_timeout`` tells nothing (``detector_silent``:
+  the belief grows by the target's moves, the view is not ruled out).
+- **Confirmation** (``confirm_frames`` n): a sighting counts once n detections of one
+  cell came in the window; fewer is no sighting, a miss the world's ``sensor.misses``
+  must allow (a false detection that n frames filter out costs no assumption).
+- **Late detections**: a detection stamped inside a window already decided "not seen",
+  where the game says the agent saw its cell, shows that decision was wrong
+  (``detection_late``): the belief is repaired with the target's reach since, and the
+  executor recovers from there. A window in which a detection came stamped off the
+  clock tells nothing (``detection_off_clock``).
 """
 
 from __future__ import annotations
 
 import logging
 import math
-from collections import Counter
+from collections import Counter, deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.runtime.decision import Decision
-from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.runtime.execution import Executor, misses_allowed
+from surveillance_synth.runtime.status import Fault
 
 log = logging.getLogger(__name__)
 
 #: Counts of :attr:`TimedSteps.counts` that a healthy run has too (the rest are input
 #: errors: the detector's or the clock's word that could not be used).
-NOT_ERRORS = frozenset({"detection_while_moving", "left_before_deciding"})
+NOT_ERRORS = frozenset({"detection_while_moving", "left_before_deciding", "unconfirmed"})
+#: Windows kept to check a late detection against.
+KEPT_WINDOWS = 64
+
+
+@dataclass(frozen=True)
+class Detector:
+    """What the detector is (module docstring): its kind, timeouts and confirmation.
+
+    ``frames``: it sends a frame each time it looks (``pose_array``), else it speaks
+    only when it sees the target; ``timeout``: seconds of silence after an arrival that
+    mean "not seen" (silent detectors); ``silent_after``: seconds without a frame that
+    make a window tell nothing (frame detectors); ``confirm``: detections of one cell
+    a sighting needs.
+    """
+
+    frames: bool = False
+    timeout: float = 0.5
+    silent_after: float = 1.0
+    confirm: int = 1
+
+
+def confirmation_needs(confirm: int, game: SurveillanceGame) -> str:
+    """Why ``confirm`` frames a sighting cannot be run on ``game`` ('' when they can).
+
+    A target in view from a window's start may be confirmed only in the next window
+    (its first frames came late in this one): one miss, which the world's
+    ``sensor.misses`` must allow.
+    """
+    allowed = misses_allowed(game)
+    if confirm > 1 and allowed < 1:
+        return (
+            f"confirm_frames: {confirm} frames a sighting may leave one unconfirmed for a "
+            f"step, a miss the strategy's world does not allow (sensor.misses: {allowed}); "
+            "synthesize with sensor: {misses: 1} or more"
+        )
+    return ""
+
+
+@dataclass(frozen=True)
+class Window:
+    """A decided window: when, from where, and whether it said "not seen"."""
+
+    start: float
+    end: float
+    agent: int
+    unseen: bool
 
 
 @dataclass(frozen=True)
@@ -161,14 +226,18 @@ class TimedSteps:
         self,
         executor: Executor,
         assumption: TimeAssumption,
-        detection_timeout: float,
+        detector: Detector | float,
         *,
         start_known: bool = True,
         settle: float = 1.0,
     ) -> None:
         self.executor = executor
         self.assumption = assumption
-        self.timeout = detection_timeout
+        if not isinstance(detector, Detector):
+            detector = Detector(timeout=detector)
+        self.detector = detector
+        #: seconds of silence that mean "not seen" (raised to the latency measured)
+        self.timeout = detector.timeout
         self.start_known = start_known
         self.settle = settle
         self._entered = 0.0  # when the agent came into its location
@@ -182,8 +251,14 @@ class TimedSteps:
         #: the earliest time the last observation can be of (a "not seen" is of some
         #: sample between the arrival and the decision)
         self._observed: float | None = None
-        self._window: tuple[float, float] | None = None  # the last window decided
+        self._windows: deque[Window] = deque(maxlen=KEPT_WINDOWS)
         self._step = -1
+        #: the open window's detections of one cell so far: (location, count)
+        self._tally: tuple[int, int] | None = None
+        #: why the open window tells nothing ('' while it may)
+        self._tainted = ""
+        #: when the last frame came (frame detectors), on the node's clock
+        self.last_frame: float | None = None
 
     @property
     def deciding(self) -> bool:
@@ -223,37 +298,107 @@ class TimedSteps:
             self._open(location, now)
         return self.tick(now)
 
-    def detection(self, stamp: float, location: int) -> list[TimedDecision]:
-        """The target seen at ``location``, observed at ``stamp``; the decision it makes."""
+    def detection(
+        self, stamp: float, location: int, now: float | None = None
+    ) -> list[TimedDecision]:
+        """The target seen at ``location``, observed at ``stamp``; the decision it makes.
+
+        ``now``: when it came (None: at once), for a late one's latency.
+        """
         if self.at is None or stamp < self.arrived:
-            window = self._window
-            late = window is not None and window[0] <= stamp <= window[1]
-            self.counts["detection_late" if late else "detection_while_moving"] += 1
+            latency = 0.0 if now is None else now - stamp
+            self._late(stamp, location, proven=latency > self.detector.timeout)
             return []
         ex = self.executor
         if not ex.game.vis(self.at, location):
             self.counts["detection_out_of_view"] += 1
             log.warning("a detection at %d, out of view from %d: kept out", location, self.at)
             return []
-        reach = ex.exact
-        for _ in range(self._moves(stamp)):
-            reach = ex.model.post(reach)
-        if not reach >> location & 1:
-            self.counts["detection_unreachable"] += 1
-            log.warning("a detection at %d, out of the target's reach: kept out", location)
+        if self._tainted:
+            return []  # the window tells nothing: decided when it closes
+        where, count = self._tally if self._tally is not None else (location, 0)
+        count = count + 1 if where == location else 1
+        self._tally = (location, count)
+        if count < self.detector.confirm:
             return []
+        # a sighting the belief cannot explain is decided too: the executor counts
+        # ``detection_outside_belief`` and restarts the belief from it
         return [self._decide(stamp, location, stamp)]
+
+    def frame(self, now: float, stamp: float, locations: list[int]) -> list[TimedDecision]:
+        """A frame detector's frame, observed at ``stamp``: empty, or the cells seen in it.
+
+        An empty frame in the window is "not seen" at once; several cells in one frame
+        are contradicting evidence (the first decides, the others widen the belief).
+        """
+        self.last_frame = now
+        if locations:
+            made = self.detection(stamp, locations[0], now)
+            if len(locations) > 1:
+                self.counts["frame_more_cells"] += 1
+            return made
+        if self.at is None or stamp < self.arrived or self._tainted:
+            return []
+        self._tally = None
+        return [self._decide(stamp, None, self.arrived)]
+
+    def off_clock(self, stamp: float, location: int | None) -> None:
+        """A detection stamped off the clock: this window tells nothing (or the next).
+
+        A stamp in the past is also checked against the windows it may belong to.
+        """
+        if location is not None:
+            self._late(stamp, location, proven=True)
+        self._tainted = Fault.DETECTION_OFF_CLOCK.value
+
+    def _late(self, stamp: float, location: int, *, proven: bool) -> None:
+        """A detection of a time no open window holds: while moving, or too late.
+
+        ``proven``: it came later than ``detection_timeout`` after its stamp (or off the
+        clock), so a window decided "not seen" that holds its stamp, from where the game
+        sees ``location``, was decided before the detector had spoken: that decision may
+        be wrong, the belief is repaired (the target at ``location`` then, and its moves
+        since) and the executor recovers (``detection_late``). A detection that came
+        within the timeout proves nothing: the silence it ended had an unseen sample.
+        """
+        ex = self.executor
+        wrong = [
+            w
+            for w in self._windows
+            if proven and w.unseen and w.start <= stamp <= w.end and ex.game.vis(w.agent, location)
+        ]
+        if not wrong:
+            self.counts["detection_while_moving"] += 1
+            return
+        last = self._windows[-1].end
+        reach = 1 << location
+        for _ in range(self.assumption.target_steps(last - stamp)):
+            reach = ex.model.post(reach)
+        ex.repair(reach, Fault.DETECTION_LATE.value)
+        log.warning(
+            "a detection at %d of %.3f s, decided unseen then: belief repaired", location, stamp
+        )
 
     def tick(self, now: float) -> list[TimedDecision]:
         """The clock: a window with no detection for ``detection_timeout`` decides "not seen"."""
-        if self.at is not None and now >= self.arrived + self.timeout:
+        if self.at is None:
+            return []
+        if self.detector.frames:
+            if now >= self.arrived + self.detector.silent_after:
+                # no frame since the arrival: the detector said nothing of this step
+                return [self._decide(now, None, self.arrived, why=Fault.DETECTOR_SILENT.value)]
+            return []
+        if now >= self.arrived + self.timeout:
+            if self._tally is not None:
+                self.counts["unconfirmed"] += 1  # fewer frames than confirm: a miss
             # silent since the arrival: the target was out of sight at some sample in
             # between, so the belief is of a time between the arrival and now
-            return [self._decide(now, None, self.arrived)]
+            return [self._decide(now, None, self.arrived, why=self._tainted)]
         return []
 
     def _open(self, location: int, now: float) -> None:
         self.at, self.arrived = location, now
+        self._tally = None
 
     def _moves(self, at: float) -> int:
         """The target's game moves since the last observation, up to ``at``."""
@@ -261,12 +406,12 @@ class TimedSteps:
             return 1
         return self.assumption.target_steps(at - self._observed)
 
-    def _decide(self, at: float, seen: int | None, earliest: float) -> TimedDecision:
+    def _decide(self, at: float, seen: int | None, earliest: float, why: str = "") -> TimedDecision:
         """Decide the step whose observation is of a time in ``[earliest, at]``.
 
         The step's duration is counted from the earliest time the last observation can
         be of to ``at``, the latest this one can be of: the most the target can have
-        moved in between.
+        moved in between. ``why`` (a fault) makes the step tell nothing.
         """
         ex = self.executor
         agent = self.at
@@ -278,9 +423,13 @@ class TimedSteps:
             self._step = 0 if self.start_known else 1  # step 1 first: joining a run
         else:
             self._step += 1
-        decision = ex.observe(self._step, agent, seen, target_steps=moves)
+        told = not why
+        decision = ex.observe(
+            self._step, agent, seen, target_steps=moves, told=told, why=[why] if why else []
+        )
         assert decision is not None  # the steps here only go up
-        self._window = (self.arrived, at)
+        self._windows.append(Window(self.arrived, at, agent, told and seen is None))
+        self._tainted = ""
         self._observed = earliest
         self.at = None
         if decision.waypoint == agent:
