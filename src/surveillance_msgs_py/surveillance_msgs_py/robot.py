@@ -6,7 +6,8 @@ A drone or a ground robot has none of the simulator's step stamps:
   ``PoseWithCovarianceStamped`` (AMCL) or ``nav_msgs/Odometry``, at tens of Hz, stamped
   with its clock (:data:`POSE_TYPES`);
 - a detector publishes ``geometry_msgs/PointStamped`` or ``PoseStamped`` of the target
-  when it sees it, at any height, and nothing otherwise (:data:`DETECTION_TYPES`);
+  when it sees it, at any height, and nothing otherwise, or a ``PoseArray`` each time it
+  looks, empty when it sees nothing (:data:`DETECTION_TYPES`; :func:`frame_positions`);
 - a flight controller takes ``PoseStamped`` setpoints at an altitude with a heading,
   as a stream (PX4 OFFBOARD leaves the mode below 2 Hz); Nav2 takes one goal each.
 
@@ -20,7 +21,7 @@ import math
 from typing import Any
 
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import PointStamped, PoseStamped, PoseWithCovarianceStamped
+from geometry_msgs.msg import PointStamped, PoseArray, PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 
 from surveillance_msgs_py.grid import GridGeometry, MessageError
@@ -33,7 +34,13 @@ POSE_TYPES: dict[str, type] = {
 }
 
 #: ``detection_type`` parameter values and their messages.
-DETECTION_TYPES: dict[str, type] = {"point": PointStamped, "pose": PoseStamped}
+DETECTION_TYPES: dict[str, type] = {
+    "point": PointStamped,
+    "pose": PoseStamped,
+    "pose_array": PoseArray,
+}
+#: Poses of one ``PoseArray`` frame read at most (a frame of more is refused).
+MAX_FRAME_POSES = 64
 
 
 def stamp_seconds(stamp: Time) -> float:
@@ -60,6 +67,19 @@ def plane_position(msg: Any) -> tuple[str, float, float]:
     if not (math.isfinite(p.x) and math.isfinite(p.y)):
         raise MessageError(f"{field}: expected finite x and y, got ({p.x}, {p.y})")
     return msg.header.frame_id, float(p.x), float(p.y)
+
+
+def frame_positions(msg: PoseArray) -> tuple[str, list[tuple[float, float]]]:
+    """``(frame, [(x, y), ...])`` of a detector's ``PoseArray`` frame (empty: nothing seen)."""
+    if len(msg.poses) > MAX_FRAME_POSES:
+        raise MessageError(f"poses: {len(msg.poses)} poses, at most {MAX_FRAME_POSES} a frame")
+    out = []
+    for i, pose in enumerate(msg.poses):
+        p = pose.position
+        if not (math.isfinite(p.x) and math.isfinite(p.y)):
+            raise MessageError(f"poses[{i}].position: expected finite x and y, got ({p.x}, {p.y})")
+        out.append((float(p.x), float(p.y)))
+    return msg.header.frame_id, out
 
 
 def goal_msg(

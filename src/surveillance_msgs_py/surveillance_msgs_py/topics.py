@@ -33,6 +33,10 @@ SIM_STATUS: Final = "surveillance/sim/status"
 #: ``diagnostic_msgs/DiagnosticStatus``: the executor's status, once per decision.
 EXECUTOR_STATUS: Final = "surveillance/executor/status"
 
+#: ``diagnostic_msgs/DiagnosticStatus``: on time, the executor's status between decisions
+#: (``status_rate_hz``): the last decision's, with its guarantee and margin of now.
+EXECUTOR_LIVE: Final = "surveillance/executor/live"
+
 #: ``diagnostic_msgs/DiagnosticStatus``, latched: the synthesis node's summary.
 SYNTHESIS_SUMMARY: Final = "surveillance/synthesis/summary"
 
@@ -80,6 +84,7 @@ TYPES: Final = {
     BELIEF_ABSTRACT: "nav_msgs/msg/OccupancyGrid",
     SIM_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     EXECUTOR_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
+    EXECUTOR_LIVE: "diagnostic_msgs/msg/DiagnosticStatus",
     SYNTHESIS_SUMMARY: "diagnostic_msgs/msg/DiagnosticStatus",
     RECORDER_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     MARKERS: "visualization_msgs/msg/MarkerArray",

@@ -46,6 +46,9 @@ class DecisionTopics:
         self.exact = qos.quiet_publisher(node, OccupancyGrid, topics.BELIEF_EXACT, qos.STEP)
         self.abstract = qos.quiet_publisher(node, OccupancyGrid, topics.BELIEF_ABSTRACT, qos.STEP)
         self.status = qos.quiet_publisher(node, DiagnosticStatus, topics.EXECUTOR_STATUS, qos.STEP)
+        self.live_status = qos.quiet_publisher(
+            node, DiagnosticStatus, topics.EXECUTOR_LIVE, qos.STEP
+        )
         self.markers = MarkerStream(
             node,
             qos.quiet_publisher(node, MarkerArray, topics.MARKERS, qos.STEP),
@@ -85,6 +88,12 @@ class DecisionTopics:
         """A status on the executor's status topic and ``/diagnostics``."""
         status = to_status(self.name, values, level=int(level), message=message)
         self.status.publish(status)
+        self.diagnostics.update(status)
+
+    def live(self, values: Mapping[str, object], level: Level, message: str) -> None:
+        """A status between decisions: on ``surveillance/executor/live`` and ``/diagnostics``."""
+        status = to_status(self.name, values, level=int(level), message=message)
+        self.live_status.publish(status)
         self.diagnostics.update(status)
 
     def diagnose(self, values: Mapping[str, object], level: Level, message: str) -> None:

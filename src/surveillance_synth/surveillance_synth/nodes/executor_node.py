@@ -36,6 +36,7 @@ from surveillance_synth.runtime.execution import RECOVERY_STATES
 from surveillance_synth.runtime.status import Clock, Level, split_counts
 from surveillance_synth.runtime.strategy_run import RunConfig, StrategyRun
 from surveillance_synth.runtime.timed_run import TimedConfig, TimedRun
+from surveillance_synth.runtime.timed_steps import Detector
 from surveillance_synth.runtime.world_params import load_world, world_geometry, world_params
 
 #: The node's default for ``recovery_seconds``: the synthesis runs in a thread, so it
@@ -124,6 +125,16 @@ def timed_config(values: dict[str, Any]) -> TimedConfig:
         target_max_speed=float(values["target_max_speed"]),
         fixed_yaw=float(values["yaw"]) if values["yaw_mode"] == "fixed" else None,
         start_known=values["start"] == "initial",
+        detector=Detector(
+            frames=values["detection_type"] == "pose_array",
+            timeout=float(values["detection_timeout"]),
+            silent_after=float(values["detector_timeout"]),
+            confirm=int(values["confirm_frames"]),
+        ),
+        max_clock_offset=float(values["max_clock_offset"]),
+        pose_timeout=float(values["pose_timeout"]),
+        stale_pose_action=str(values["stale_pose_action"]),
+        stale_pose_hold=float(values["stale_pose_hold"]),
     )
 
 

@@ -24,6 +24,7 @@ from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.robot import (
     DETECTION_TYPES,
     POSE_TYPES,
+    frame_positions,
     goal_msg,
     plane_position,
     seconds_stamp,
@@ -31,7 +32,12 @@ from surveillance_msgs_py.robot import (
 )
 from surveillance_synth.nodes.decision_topics import DecisionTopics
 from surveillance_synth.runtime.status import Level
-from surveillance_synth.runtime.timed_run import Position, TimedOutput, TimedRun
+from surveillance_synth.runtime.timed_run import (
+    STALE_POSE_ACTIONS,
+    Position,
+    TimedOutput,
+    TimedRun,
+)
 
 #: The executor's parameters for ``clock:=time``.
 PARAMS = (
@@ -58,9 +64,62 @@ PARAMS = (
         "detection_timeout",
         0.5,
         "clock:=time: seconds without a detection after an arrival that mean 'not seen' "
-        "(longer than the detector's period plus its latency).",
+        "(longer than the detector's period plus its latency; point and pose detectors).",
         0.001,
         3600.0,
+    ),
+    Param(
+        "detector_timeout",
+        1.0,
+        "clock:=time, pose_array: seconds without a frame that make the detector silent "
+        "(detector_silent: the step tells nothing).",
+        0.001,
+        3600.0,
+    ),
+    Param(
+        "confirm_frames",
+        1,
+        "clock:=time: detections of one cell in a step that make a sighting; fewer is a "
+        "miss (needs sensor.misses >= 1 when > 1).",
+        1,
+        100,
+    ),
+    Param(
+        "max_clock_offset",
+        1.0,
+        "clock:=time: seconds a detection's stamp may be off the executor's clock "
+        "(further: refused, its step tells nothing).",
+        0.0,
+        3600.0,
+    ),
+    Param(
+        "pose_timeout",
+        0.5,
+        "clock:=time: seconds without a pose that make the pose stream silent (pose_silent).",
+        0.001,
+        3600.0,
+    ),
+    Param(
+        "stale_pose_action",
+        "hold",
+        "clock:=time: setpoints while the pose is silent: keep streaming ('hold'), stop "
+        "('stop': the autopilot's failsafe takes over), or hold for stale_pose_hold s, then stop.",
+        choices=STALE_POSE_ACTIONS,
+    ),
+    Param(
+        "stale_pose_hold",
+        2.0,
+        "clock:=time, hold_then_stop: seconds of holding before the stream stops.",
+        0.0,
+        3600.0,
+    ),
+    Param(
+        "status_rate_hz",
+        2.0,
+        "clock:=time: the status between decisions, this often (its guarantee and margin "
+        "of now) on /diagnostics and surveillance/executor/live; 0: none.",
+        0.0,
+        100.0,
     ),
     Param(
         "settle_seconds",
@@ -133,6 +192,11 @@ class OnTimeInputs:
         node.create_timer(1.0, self._report_waiting)
         rate = float(values["setpoint_rate_hz"])
         self.stream = node.create_timer(1.0 / rate, self._stream) if rate > 0 else None
+        self.frames = self.detection_type is DETECTION_TYPES["pose_array"]
+        self.streaming = True
+        live = float(values["status_rate_hz"])
+        if live > 0:
+            node.create_timer(1.0 / live, self._live)
         self.map_topic = node.resolve_topic_name(topics.MAP)
         self.pose_topic = node.resolve_topic_name(topics.AGENT_POSE)
         node.get_logger().info(
@@ -166,15 +230,37 @@ class OnTimeInputs:
             self._act(self.timed.pose(self.now(), read))
 
     def _on_detection(self, msg: Any) -> None:
+        if self.frames:
+            self._on_frame(msg)
+            return
         read = self._read(msg, "detection")
         if read is not None:
             stamp = stamp_seconds(msg.header.stamp)
             self._act(self.timed.detection(self.now(), read, stamp))
 
+    def _on_frame(self, msg: Any) -> None:
+        try:
+            frame, points = frame_positions(msg)
+        except MessageError as exc:
+            self.timed.refuse("malformed_detection", f"malformed detection: {exc}")
+            return
+        seen = [Position(frame, x, y) for x, y in points]
+        stamp = stamp_seconds(msg.header.stamp)
+        self._act(self.timed.frame(self.now(), seen, stamp, frame))
+
     def _on_peer_detection(self, peer: int, msg: Any) -> None:
+        stamp = stamp_seconds(msg.header.stamp)
+        if self.frames:  # a peer's frame: each pose in it a sighting
+            try:
+                frame, points = frame_positions(msg)
+            except MessageError as exc:
+                self.timed.refuse("malformed_peer_detection", f"malformed peer detection: {exc}")
+                return
+            for x, y in points:
+                self.timed.peer_detection(peer, self.now(), Position(frame, x, y), stamp)
+            return
         read = self._read(msg, "peer_detection")
         if read is not None:
-            stamp = stamp_seconds(msg.header.stamp)
             self.timed.peer_detection(peer, self.now(), read, stamp)
 
     def _on_tick(self) -> None:
@@ -193,9 +279,26 @@ class OnTimeInputs:
                 self.stream.reset()  # a new goal at once; the stream goes on from it
             self.out.publish(timed.output, g, run.obstacles, stamp)
 
+    def _live(self) -> None:
+        """Between decisions: the last decision's status as it stands now."""
+        status = self.timed.live(self.now())
+        if status is not None:
+            self.out.live(status.values(), status.level, status.message)
+
     def _stream(self) -> None:
-        """Re-publish the goal with a fresh stamp: a flight controller's setpoint stream."""
-        if self.goal is not None:
+        """Re-publish the goal with a fresh stamp: a flight controller's setpoint stream.
+
+        While the pose is silent, ``stale_pose_action`` may stop it (the autopilot's own
+        failsafe then takes over).
+        """
+        streaming = self.timed.streaming(self.now())
+        if streaming != self.streaming:
+            self.streaming = streaming
+            say = self.node.get_logger()
+            (say.info if streaming else say.error)(
+                "setpoint stream " + ("resumed" if streaming else "stopped: the pose is silent")
+            )
+        if self.goal is not None and streaming:
             self.goal.header.stamp = seconds_stamp(self.now())
             self.out.waypoint.publish(self.goal)
 
