@@ -31,13 +31,9 @@ from surveillance_msgs_py.robot import (
     stamp_seconds,
 )
 from surveillance_synth.nodes.decision_topics import DecisionTopics
+from surveillance_synth.runtime.live_status import STALE_POSE_ACTIONS
 from surveillance_synth.runtime.status import Level
-from surveillance_synth.runtime.timed_run import (
-    STALE_POSE_ACTIONS,
-    Position,
-    TimedOutput,
-    TimedRun,
-)
+from surveillance_synth.runtime.timed_run import Position, TimedOutput, TimedRun
 
 #: The executor's parameters for ``clock:=time``.
 PARAMS = (

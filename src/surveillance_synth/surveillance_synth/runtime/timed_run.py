@@ -23,15 +23,9 @@ from dataclasses import dataclass
 from surveillance_msgs_py.grid import MessageError
 from surveillance_msgs_py.robot import heading
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.runtime.live_status import PoseStream, live_status
 from surveillance_synth.runtime.region_execution import PeerSightings
-from surveillance_synth.runtime.status import (
-    Fault,
-    Level,
-    Status,
-    TimedFigures,
-    Waiting,
-    split_counts,
-)
+from surveillance_synth.runtime.status import Status, TimedFigures, Waiting, split_counts
 from surveillance_synth.runtime.strategy_run import Output, StrategyRun
 from surveillance_synth.runtime.timed_steps import (
     NOT_ERRORS,
@@ -50,8 +44,6 @@ log = logging.getLogger(__name__)
 INFO = NOT_ERRORS | {"pose_over_obstacle", "pose_outside_area", "detection_outside_region"}
 #: Seconds "not seen" waits beyond the detector's measured latency.
 TICK = 0.02
-#: What the executor does with its setpoint stream while the pose stream is silent.
-STALE_POSE_ACTIONS = ("hold", "stop", "hold_then_stop")
 #: Seconds a refusal is said in the status after it happened.
 REFUSAL_SAID = 5.0
 
@@ -145,9 +137,13 @@ class TimedRun:
         self.latencies: list[float] = []
         #: the detector's latency: the largest measured (now - stamp), seconds
         self.detector_latency = 0.0
-        self.last_pose_at: float | None = None
-        #: when the pose stream fell silent (None while it speaks)
-        self.pose_silent_since: float | None = None
+        self.pose_stream = PoseStream(
+            config.pose_timeout,
+            config.stale_pose_action,
+            config.stale_pose_hold,
+            run.executor,
+            warn,
+        )
         self.last: TimedOutput | None = None
 
     # -- geometry --------------------------------------------------------------------
@@ -234,10 +230,7 @@ class TimedRun:
             return []
         x, y = at.x, at.y
         self.poses += 1
-        self.last_pose_at = now
-        if self.pose_silent_since is not None:
-            log.info("the pose stream speaks again after %.2f s", now - self.pose_silent_since)
-            self.pose_silent_since = None
+        self.pose_stream.heard(now)
         assert self.tracker is not None and self.run.geometry is not None
         try:
             self.run.geometry.cell_at(x, y, "pose")
@@ -342,72 +335,35 @@ class TimedRun:
         """
         if not self._ready():
             return []
-        self._watch_pose(now)
+        self.pose_stream.watch(now)
         self.run.take_way_back()
         return self._act(self.steps.tick(now), time.perf_counter(), now)
 
-    def _watch_pose(self, now: float) -> None:
-        """Count a pose stream that fell silent (once a silence), once deciding."""
-        last = self.last_pose_at
-        if last is None or self.pose_silent_since is not None:
-            return
-        if now - last > self.config.pose_timeout:
-            self.pose_silent_since = now
-            self.run.executor.faults[Fault.POSE_SILENT.value] += 1
-            self.warn(
-                f"pose stream silent for {now - last:.2f} s (pose_timeout "
-                f"{self.config.pose_timeout:g} s): no guarantee; setpoints: "
-                f"{self.config.stale_pose_action}"
-            )
-
     def streaming(self, now: float) -> bool:
         """Whether the setpoint stream goes on now (``stale_pose_action``)."""
-        since = self.pose_silent_since
-        action = self.config.stale_pose_action
-        if since is None or action == "hold":
-            return True
-        return action == "hold_then_stop" and now - since < self.config.stale_pose_hold
+        return self.pose_stream.streaming(now)
 
     def live(self, now: float) -> Status | None:
         """The last decision's status as it stands now (between decisions; None before one).
 
-        The guarantee is withdrawn at once, and said why, when the time since the last
-        observation exceeds the time assumption's step, the pose or the detector fell
-        silent, or evidence since showed the belief wrong (the executor lost its node).
+        :func:`~surveillance_synth.runtime.live_status.live_status`: the guarantee is
+        withdrawn at once, and said why, when the time assumption lapses, a stream falls
+        silent, or evidence since showed the belief wrong.
         """
         if self.last is None:
             return None
-        status = self.last.output.status
-        timed = status.timed
-        assert timed is not None
-        self._watch_pose(now)
-        elapsed = now - timed.observed_since
-        step = self.steps.assumption.step_seconds
-        margin = None if math.isinf(step) else step - elapsed
-        why = [status.no_guarantee] if status.no_guarantee else []
-        ex, detector = self.run.executor, self.steps.detector
-        if ex.node is None and status.node is not None:
-            why.append("belief repaired since the decision")
-        if margin is not None and margin < 0:
-            why.append("time assumption lapsed")
-        if self.pose_silent_since is not None:
-            why.append(Fault.POSE_SILENT.value)
-        last_frame = self.steps.last_frame
-        if detector.frames and (last_frame is None or now - last_frame > detector.silent_after):
-            why.append(Fault.DETECTOR_SILENT.value)
-        level, message = status.level, status.message
-        if why and status.guarantee:
-            level = max(level, Level.ERROR if self.pose_silent_since is not None else Level.WARN)
-            message = ", ".join(m for m in (message, "no guarantee: " + "; ".join(why)) if m)
-        return dataclasses.replace(
-            status,
-            guarantee=not why,
-            no_guarantee="; ".join(why),
-            longest_misses=ex.longest_misses,
-            faults={f: ex.faults[f.value] for f in Fault},
-            timed=dataclasses.replace(timed, time_margin_s=margin, live=True),
-            level=level,
-            message=message,
+        self.pose_stream.watch(now)
+        steps = self.steps
+        detector_silent = steps.detector.frames and (
+            steps.last_frame is None or now - steps.last_frame > steps.detector.silent_after
+        )
+        return live_status(
+            self.last.output.status,
+            now,
+            self.run.executor,
+            step_seconds=steps.assumption.step_seconds,
+            pose_silent=self.pose_stream.silent_since is not None,
+            detector_silent=detector_silent,
         )
 
     def listen_to_peers(self, peers: int) -> PeerSightings:
