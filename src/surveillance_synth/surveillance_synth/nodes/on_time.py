@@ -290,10 +290,10 @@ class OnTimeInputs:
         streaming = self.timed.streaming(self.now())
         if streaming != self.streaming:
             self.streaming = streaming
-            say = self.node.get_logger()
-            (say.info if streaming else say.error)(
-                "setpoint stream " + ("resumed" if streaming else "stopped: the pose is silent")
-            )
+            if streaming:
+                self.node.get_logger().info("setpoint stream resumed: the pose speaks again")
+            else:
+                self.node.get_logger().error("setpoint stream stopped: the pose is silent")
         if self.goal is not None and streaming:
             self.goal.header.stamp = seconds_stamp(self.now())
             self.out.waypoint.publish(self.goal)

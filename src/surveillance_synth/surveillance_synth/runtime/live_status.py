@@ -111,7 +111,7 @@ def live_status(
         no_guarantee="; ".join(why),
         longest_misses=executor.longest_misses,
         faults={f: executor.faults[f.value] for f in Fault},
-        timed=dataclasses.replace(timed, time_margin_s=margin, live=True),
+        timed=dataclasses.replace(timed, time_margin_s=margin, live=True, said_at=now),
         level=level,
         message=message,
     )

@@ -44,8 +44,9 @@ Fields, in the order of the key-values:
     publishers on the executor's inputs that are not its sources (space-separated).
 On time (``clock: time``, :class:`TimedFigures`): ``clock``, ``observed_since``,
 ``observed_at``, ``step_seconds``, ``time_margin_s``, ``target_steps``,
-``belief_assumed``, ``belief_allowed``, ``flying``, ``live`` (a status published between
-decisions, at ``status_rate_hz``: the decision's, with the guarantee and margin of now).
+``belief_assumed``, ``belief_allowed``, ``flying``, ``live`` and ``said_at`` (a status
+published between decisions, at ``status_rate_hz``: the decision's, with the guarantee
+and margin of the instant ``said_at``).
 """
 
 from __future__ import annotations
@@ -138,6 +139,8 @@ class TimedFigures:
     flying: str
     #: whether this is a live status between decisions (else a decision's)
     live: bool = False
+    #: a live status: when it was said, on the executor's clock (None: a decision's)
+    said_at: float | None = None
 
     def values(self) -> dict[str, object]:
         """The key-values, as the status carries them (seconds to the millisecond)."""
@@ -153,6 +156,7 @@ class TimedFigures:
             "belief_allowed": self.belief_allowed,
             "flying": self.flying,
             "live": self.live,
+            "said_at": "" if self.said_at is None else f"{self.said_at:.3f}",
         }
 
 
@@ -260,6 +264,7 @@ class Status:
                 int(values["belief_allowed"]),
                 values["flying"],
                 _flag(values.get("live", "False")),
+                float(values["said_at"]) if values.get("said_at") else None,
             )
         return cls(
             **{k: int(v) for k, v in plain.items()},
