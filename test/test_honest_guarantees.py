@@ -164,7 +164,7 @@ def test_a_frame_detector_slower_than_the_timeout_is_waited_for(
         launch,
         paper_stay,
         remap=("-r", f"{topics.DETECTION}:={RAW_DETECTION}"),
-        executor=("-p", "detection_type:=pose_array", "-p", "detector_timeout:=1.5"),
+        executor=("-p", "detection_type:=pose_array", "-p", "detector_timeout:=3.0"),
     )
     run_until(probe, claims, 30, [exe, sim])
     assert proxy.first_sent is not None

@@ -94,7 +94,7 @@ def live_status(
     margin = None if math.isinf(step_seconds) else step_seconds - (now - timed.observed_since)
     why = [status.no_guarantee] if status.no_guarantee else []
     if executor.node is None and status.node is not None:
-        why.append("belief repaired since the decision")
+        why.append("evidence since the decision contradicts its belief")
     if margin is not None and margin < 0:
         why.append("time assumption lapsed")
     if pose_silent:

@@ -36,6 +36,7 @@ from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import OUTSIDE
 from surveillance_synth.runtime.decision import Decision
 from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.runtime.status import Fault
 from surveillance_synth.solve.strategy import Strategy
 
 log = logging.getLogger(__name__)
@@ -210,7 +211,10 @@ class PeerEvidence:
 
     def _use(self, key: tuple[int, int]) -> None:
         cell, seen = self.poses.pop(key), self.seen.pop(key)
-        self.counts[f"peer_{narrow(self.executor, self.layout, self.sight(cell), seen)}"] += 1
+        answer = narrow(self.executor, self.layout, self.sight(cell), seen)
+        self.counts[f"peer_{answer}"] += 1
+        if answer == "contradicting":
+            peer_conflict(self.executor)
 
     def decided(self, step: int) -> None:
         """The executor decided ``step``: take in that step's pairs, drop older ones.
@@ -258,6 +262,8 @@ class PeerSightings:
         self.latest: dict[int, tuple[float, int]] = {}
         self.window: tuple[float, float] | None = None
         self.counts: Counter[str] = Counter()
+        #: contradictions found (:func:`peer_conflict`), for the decision that takes them
+        self.conflicts = 0
         #: per target location, the locations it can be reached from in one move
         self.pre_mask = [0] * executor.game.n_target
         for t, moves in enumerate(executor.game.target_moves):
@@ -299,7 +305,23 @@ class PeerSightings:
             if wider == reach:
                 break
             reach = wider
-        self.counts[f"peer_{narrow_to(ex, reach)}"] += 1
+        answer = narrow_to(ex, reach)
+        self.counts[f"peer_{answer}"] += 1
+        if answer == "contradicting":
+            peer_conflict(ex)
+            self.conflicts += 1
+
+
+def peer_conflict(executor: Executor) -> None:
+    """A peer's evidence the drone's own rules out: one of them is wrong (``peer_conflict``).
+
+    The drone's own belief is kept (the peer's evidence is not taken in) but it may be
+    the wrong one: the executor leaves its node, so no guarantee is claimed until a node
+    covers the belief again (its next decision).
+    """
+    executor.faults[Fault.PEER_CONFLICT.value] += 1
+    executor.node = None
+    log.warning("faults: peer_conflict (a peer's evidence contradicts the drone's own)")
 
 
 class RegionExecutor:

@@ -25,7 +25,7 @@ from surveillance_msgs_py.robot import heading
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.runtime.live_status import PoseStream, live_status
 from surveillance_synth.runtime.region_execution import PeerSightings
-from surveillance_synth.runtime.status import Status, TimedFigures, Waiting, split_counts
+from surveillance_synth.runtime.status import Fault, Status, TimedFigures, Waiting, split_counts
 from surveillance_synth.runtime.strategy_run import Output, StrategyRun
 from surveillance_synth.runtime.timed_steps import (
     NOT_ERRORS,
@@ -415,6 +415,9 @@ class TimedRun:
                 # the peers' latest sightings narrow the belief before it goes out
                 run.sightings.decided(timed.since, timed.at)
                 d.exact = run.executor.exact
+                if run.sightings.conflicts:  # this decision's belief may be the wrong one
+                    run.sightings.conflicts = 0
+                    d.faults.append(Fault.PEER_CONFLICT.value)
             cells = run.agent_cells
             yaw = self.config.fixed_yaw
             self.yaw = heading(g, cells[d.agent], cells[d.waypoint], yaw, self.yaw)

@@ -259,6 +259,9 @@ class TimedSteps:
         self._tainted = ""
         #: when the last frame came (frame detectors), on the node's clock
         self.last_frame: float | None = None
+        #: a silent detector spoke off the clock: its silence tells nothing until it
+        #: speaks on time again
+        self.distrusted = False
 
     @property
     def deciding(self) -> bool:
@@ -305,6 +308,7 @@ class TimedSteps:
 
         ``now``: when it came (None: at once), for a late one's latency.
         """
+        self.distrusted = False  # on the clock (the caller checked)
         if self.at is None or stamp < self.arrived:
             latency = 0.0 if now is None else now - stamp
             self._late(stamp, location, proven=latency > self.detector.timeout)
@@ -349,6 +353,9 @@ class TimedSteps:
         """
         if location is not None:
             self._late(stamp, location, proven=True)
+            # a silent detector that spoke that late may be as late again: its silence
+            # is no evidence until it speaks on time
+            self.distrusted = not self.detector.frames
         self._tainted = Fault.DETECTION_OFF_CLOCK.value
 
     def _late(self, stamp: float, location: int, *, proven: bool) -> None:
@@ -393,7 +400,8 @@ class TimedSteps:
                 self.counts["unconfirmed"] += 1  # fewer frames than confirm: a miss
             # silent since the arrival: the target was out of sight at some sample in
             # between, so the belief is of a time between the arrival and now
-            return [self._decide(now, None, self.arrived, why=self._tainted)]
+            why = self._tainted or (Fault.DETECTION_OFF_CLOCK.value if self.distrusted else "")
+            return [self._decide(now, None, self.arrived, why=why)]
         return []
 
     def _open(self, location: int, now: float) -> None:
