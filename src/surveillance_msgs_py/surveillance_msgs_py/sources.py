@@ -1,0 +1,658 @@
+"""Which publisher sent a message: take it with its publisher's gid, and gate on the name.
+
+Anyone on a domain can publish on any topic, and rclpy (Jazzy) gives no publisher id
+with a message: the message info it returns holds timestamps and sequence numbers
+only, so :mod:`surveillance_msgs_py.graph` can *name* strangers from the ROS graph
+but a node cannot drop their messages. The middleware does know: rmw's
+``rmw_message_info_t`` carries ``publisher_gid``, and rcl returns it from
+``rcl_take_serialized_message``. This module calls that function through ctypes, on
+the ``librcl`` rclpy has already loaded, and reads the 16 gid bytes, which equal the
+``endpoint_gid`` of that publisher in ``Node.get_publishers_info_by_topic`` (so the
+gid gives the publisher's node name).
+
+Every message must be taken here, none by rclpy: an rclpy executor that wakes for a
+subscription takes exactly one message through rclpy, whose gid it drops, before it
+calls the callback. A design where the callback gets that ``first`` message and takes
+the rest by ctypes would have to treat ``first`` as *unknown* (a message whose
+publisher is unknown must never pass as a named source's), so every message of a
+publisher that sends one at a time (every waypoint, every step's pose) would be lost.
+So the subscription is put in a callback group the executor never executes
+(:func:`never_executed`), and a :class:`SourcedWaitable` waits on the same
+subscription handle and drains it with :func:`drain` when it is ready:
+
+- :class:`SourcedTake` takes serialized messages with their publisher gids, drops
+  messages above a size bound, and says whether it can work here at all
+  (``available``: the libraries are loaded, the ROS distribution and the rmw are ones
+  whose layout is known) so that the caller can fall back to graph-only naming;
+- :class:`PublisherNames` maps gids to fully qualified node names from the graph;
+- :class:`SourceGate` admits messages of the expected source nodes, names strangers,
+  and passes at most a few messages of one publisher per drain;
+- :func:`sourced_subscription` puts the pieces on a node (or returns ``None``).
+
+Dropped messages are never copied out of the take buffer nor deserialized.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import enum
+import importlib.metadata
+import os
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field
+from typing import Any
+
+import rclpy
+from rclpy.callback_groups import CallbackGroup
+from rclpy.exceptions import InvalidHandle
+from rclpy.impl.implementation_singleton import rclpy_implementation
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from rclpy.subscription import Subscription
+from rclpy.utilities import get_rmw_implementation_identifier
+from rclpy.waitable import NumberOfEntities, Waitable
+
+#: Bytes of a publisher gid (``RMW_GID_STORAGE_SIZE`` of Jazzy).
+GID_SIZE = 16
+#: Serialized bytes above which a message is dropped (and counted ``oversize``).
+MAX_MESSAGE = 1 << 20
+#: Messages of one publisher passed in one drain (the newest ones).
+PER_PUBLISHER = 8
+#: Seconds between two graph looks for an unknown gid.
+REFRESH_PERIOD = 0.02
+#: Gids kept by :class:`PublisherNames`, publishers counted by :class:`SourceGate`.
+MAX_PUBLISHERS = 1024
+#: rmw implementations whose ``publisher_gid`` is the graph's ``endpoint_gid``.
+KNOWN_RMW = frozenset(
+    {"rmw_fastrtps_cpp", "rmw_fastrtps_dynamic_cpp", "rmw_cyclonedds_cpp", "rmw_connextdds"}
+)
+#: The node name the graph shows before a publisher's node is discovered.
+NODE_NAME_UNKNOWN = "_NODE_NAME_UNKNOWN_"
+
+_RCL_RET_OK = 0
+_RCL_RET_SUBSCRIPTION_TAKE_FAILED = 401
+_INITIAL_CAPACITY = 4096
+
+
+class _Allocator(ctypes.Structure):
+    """``rcutils_allocator_t``: four function pointers and a state pointer."""
+
+    _fields_ = [
+        ("allocate", ctypes.c_void_p),
+        ("deallocate", ctypes.c_void_p),
+        ("reallocate", ctypes.c_void_p),
+        ("zero_allocate", ctypes.c_void_p),
+        ("state", ctypes.c_void_p),
+    ]
+
+
+class _Serialized(ctypes.Structure):
+    """``rcl_serialized_message_t`` (``rcutils_uint8_array_t``)."""
+
+    _fields_ = [
+        ("buffer", ctypes.c_void_p),
+        ("buffer_length", ctypes.c_size_t),
+        ("buffer_capacity", ctypes.c_size_t),
+        ("allocator", _Allocator),
+    ]
+
+
+class _Gid(ctypes.Structure):
+    """``rmw_gid_t`` of Jazzy: the implementation's identifier and 16 bytes."""
+
+    _fields_ = [
+        ("implementation_identifier", ctypes.c_void_p),
+        ("data", ctypes.c_uint8 * GID_SIZE),
+    ]
+
+
+class _MessageInfo(ctypes.Structure):
+    """``rmw_message_info_t`` of Jazzy."""
+
+    _fields_ = [
+        ("source_timestamp", ctypes.c_int64),
+        ("received_timestamp", ctypes.c_int64),
+        ("publication_sequence_number", ctypes.c_uint64),
+        ("reception_sequence_number", ctypes.c_uint64),
+        ("publisher_gid", _Gid),
+        ("from_intra_process", ctypes.c_bool),
+    ]
+
+
+@dataclass(frozen=True)
+class _Library:
+    """The C functions a take needs, bound once per process."""
+
+    take: Any
+    array_init: Any
+    array_fini: Any
+    array_resize: Any
+    default_allocator: Any
+    reset_error: Any
+
+
+def _open_library(name: str) -> ctypes.CDLL:
+    """The already loaded ``name`` (never a second copy of a library rclpy uses)."""
+    return ctypes.CDLL(name, mode=os.RTLD_NOLOAD | os.RTLD_LAZY)
+
+
+def _ros_distribution_is_jazzy() -> bool:
+    """Whether the rclpy in use is Jazzy's (the struct layouts above are Jazzy's)."""
+    if os.environ.get("ROS_DISTRO") == "jazzy":
+        return True
+    try:
+        importlib.metadata.version("ros-jazzy-rclpy")
+    except importlib.metadata.PackageNotFoundError:
+        return "/jazzy/" in str(getattr(rclpy, "__file__", ""))
+    return True
+
+
+def _bind() -> _Library:
+    """Load and declare the functions; raises ``OSError``/``AttributeError``/``RuntimeError``."""
+    if not _ros_distribution_is_jazzy():
+        raise RuntimeError("the message info layout is known for ROS 2 Jazzy only")
+    if rclpy_implementation is None:  # imported: librcl is loaded
+        raise RuntimeError("rclpy's C extension is not loaded")
+    rmw = get_rmw_implementation_identifier()
+    if rmw not in KNOWN_RMW:
+        raise RuntimeError(f"publisher gids of {rmw} are not known to match the graph's")
+    rcl = _open_library("librcl.so")
+    rcutils = _open_library("librcutils.so")
+    take = rcl.rcl_take_serialized_message
+    take.argtypes = [
+        ctypes.c_void_p,
+        ctypes.POINTER(_Serialized),
+        ctypes.POINTER(_MessageInfo),
+        ctypes.c_void_p,
+    ]
+    take.restype = ctypes.c_int32
+    init = rcutils.rcutils_uint8_array_init
+    init.argtypes = [ctypes.POINTER(_Serialized), ctypes.c_size_t, ctypes.POINTER(_Allocator)]
+    init.restype = ctypes.c_int32
+    fini = rcutils.rcutils_uint8_array_fini
+    fini.argtypes = [ctypes.POINTER(_Serialized)]
+    fini.restype = ctypes.c_int32
+    resize = rcutils.rcutils_uint8_array_resize
+    resize.argtypes = [ctypes.POINTER(_Serialized), ctypes.c_size_t]
+    resize.restype = ctypes.c_int32
+    allocator = rcutils.rcutils_get_default_allocator
+    allocator.argtypes = []
+    allocator.restype = _Allocator
+    reset = rcutils.rcutils_reset_error
+    reset.argtypes = []
+    reset.restype = None
+    return _Library(take, init, fini, resize, allocator, reset)
+
+
+_lock = threading.Lock()
+_state: dict[str, _Library | str] = {}
+
+
+def library() -> _Library | None:
+    """The bound functions, loaded on first use; ``None`` if they cannot be here."""
+    with _lock:
+        if "lib" not in _state and "problem" not in _state:
+            try:
+                _state["lib"] = _bind()
+            except (OSError, AttributeError, RuntimeError, ImportError) as exc:
+                _state["problem"] = f"{type(exc).__name__}: {exc}"[:300]
+        lib = _state.get("lib")
+    return lib if isinstance(lib, _Library) else None
+
+
+def library_problem() -> str:
+    """Why :func:`library` is ``None`` (empty when it is not)."""
+    library()
+    problem = _state.get("problem", "")
+    return problem if isinstance(problem, str) else ""
+
+
+def _forget_library() -> None:
+    """Load again on next use (for tests that simulate a missing library)."""
+    with _lock:
+        _state.clear()
+
+
+class SourcedTake:
+    """Serialized messages of a raw subscription, each with its publisher's gid.
+
+    ``available`` is False (and :attr:`problem` says why) when the functions cannot
+    be bound here; :meth:`take` then takes nothing, and the caller falls back to an
+    ordinary subscription and graph-only naming. A message of more than ``max_size``
+    serialized bytes is taken, dropped and counted (:attr:`oversize`).
+    The take buffer is freed by :meth:`close` (or when this object goes).
+    """
+
+    def __init__(self, subscription: Subscription, max_size: int = MAX_MESSAGE) -> None:
+        self.subscription = subscription
+        self.max_size = max(1, int(max_size))
+        #: messages dropped for their size, messages taken, failed takes (since creation)
+        self.oversize = 0
+        self.taken = 0
+        self.errors = 0
+        self._take_lock = threading.Lock()
+        self._lib = library()
+        self.problem = library_problem() if self._lib is None else ""
+        if self._lib is not None and not subscription.raw:
+            self._lib, self.problem = None, "the subscription is not raw"
+        self._buffer: _Serialized | None = None
+        self._info = _MessageInfo()
+        if self._lib is not None:
+            buffer = _Serialized()
+            allocator = self._lib.default_allocator()
+            if self._lib.array_init(
+                ctypes.byref(buffer), _INITIAL_CAPACITY, ctypes.byref(allocator)
+            ):
+                self._lib.reset_error()
+                self._lib, self.problem = None, "cannot allocate the take buffer"
+            else:
+                self._buffer = buffer
+
+    @property
+    def available(self) -> bool:
+        """Whether messages can be taken with their gids here."""
+        return self._lib is not None and self._buffer is not None
+
+    def take(
+        self, limit: int, keep: Callable[[bytes | None], bool] | None = None
+    ) -> list[tuple[bytes, bytes | None]]:
+        """Up to ``limit`` messages, oldest first, as ``(serialized, gid)``.
+
+        ``keep(gid)`` (when given) is asked about each message within the size bound;
+        the bytes of a message it refuses are not copied. ``gid`` is ``None`` when the
+        middleware gave none.
+        """
+        out: list[tuple[bytes, bytes | None]] = []
+        lib, buffer = self._lib, self._buffer
+        if lib is None or buffer is None or limit <= 0:
+            return out
+        info = self._info
+        with self._take_lock:
+            try:
+                with self.subscription.handle:
+                    pointer = self.subscription.handle.pointer
+                    for _ in range(int(limit)):
+                        rc = lib.take(pointer, ctypes.byref(buffer), ctypes.byref(info), None)
+                        if rc != _RCL_RET_OK:
+                            if rc != _RCL_RET_SUBSCRIPTION_TAKE_FAILED:
+                                self.errors += 1
+                                lib.reset_error()
+                            break
+                        self.taken += 1
+                        if buffer.buffer_length > self.max_size:
+                            self.oversize += 1
+                            self._shrink(lib, buffer)
+                            continue
+                        gid_info = info.publisher_gid
+                        gid = (
+                            bytes(gid_info.data)
+                            if gid_info.implementation_identifier and not info.from_intra_process
+                            else None
+                        )
+                        if keep is None or keep(gid):
+                            out.append((ctypes.string_at(buffer.buffer, buffer.buffer_length), gid))
+            except InvalidHandle:
+                self.errors += 1
+        return out
+
+    def _shrink(self, lib: _Library, buffer: _Serialized) -> None:
+        """Give back the memory a large message made the middleware allocate."""
+        if buffer.buffer_capacity > max(self.max_size, _INITIAL_CAPACITY) and lib.array_resize(
+            ctypes.byref(buffer), _INITIAL_CAPACITY
+        ):
+            lib.reset_error()
+
+    def close(self) -> None:
+        """Free the take buffer; nothing is taken after this."""
+        with self._take_lock:
+            buffer, self._buffer = self._buffer, None
+            if (
+                buffer is not None
+                and self._lib is not None
+                and self._lib.array_fini(ctypes.byref(buffer))
+            ):
+                self._lib.reset_error()
+
+    def __del__(self) -> None:
+        with contextlib.suppress(Exception):
+            self.close()
+
+
+def _full_name(namespace: str, name: str) -> str:
+    """``/ns/name`` from a graph entry's namespace and node name."""
+    return f"{namespace.rstrip('/')}/{name}"
+
+
+class PublisherNames:
+    """Publisher gid → fully qualified node name, from the graph of ``topics``.
+
+    An unknown gid makes it look at the graph again at once, but at most every
+    ``period`` seconds; a gid whose node the graph does not name yet
+    (``_NODE_NAME_UNKNOWN_``) or does not show is unknown (``None``). At most
+    ``MAX_PUBLISHERS`` gids are kept.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        topics: Iterable[str],
+        *,
+        period: float = REFRESH_PERIOD,
+        clock: Callable[[], float] = time.monotonic,
+    ) -> None:
+        self.node = node
+        self.topics = sorted({node.resolve_topic_name(t) for t in topics})
+        self.period = period
+        self._clock = clock
+        self._names: dict[bytes, str] = {}
+        self._looked = -float("inf")
+        #: graph looks so far (for tests and the status)
+        self.looks = 0
+
+    def refresh(self) -> None:
+        """Look at the graph now."""
+        fresh: dict[bytes, str] = {}
+        for topic in self.topics:
+            for info in self.node.get_publishers_info_by_topic(topic):
+                gid = bytes(info.endpoint_gid)
+                name = str(info.node_name)
+                if len(gid) != GID_SIZE or not name or name == NODE_NAME_UNKNOWN:
+                    continue
+                if len(fresh) < MAX_PUBLISHERS:
+                    fresh[gid] = _full_name(str(info.node_namespace), name)
+        # a publisher that left the graph may still have messages queued: keep its name
+        for gid, name in self._names.items():
+            if len(fresh) >= MAX_PUBLISHERS:
+                break
+            fresh.setdefault(gid, name)
+        self._names = fresh
+        self._looked = self._clock()
+        self.looks += 1
+
+    def name(self, gid: bytes | None) -> str | None:
+        """The node of ``gid``, or ``None`` if the graph does not (yet) name it."""
+        if gid is None:
+            return None
+        name = self._names.get(gid)
+        if name is None and self._clock() - self._looked >= self.period:
+            self.refresh()
+            name = self._names.get(gid)
+        return name
+
+
+class Kind(enum.Enum):
+    """What :meth:`SourceGate.admit` says of a message's publisher."""
+
+    NAMED = "named"  # an expected source (or anyone, when none is expected)
+    STRANGER = "stranger"  # a node the graph names, not expected
+    UNKNOWN = "unknown"  # a gid the graph does not (yet) name, or no gid
+
+
+@dataclass(frozen=True)
+class Admit:
+    """The verdict on one message: its kind and, when known, its publisher's name."""
+
+    kind: Kind
+    name: str | None = None
+
+
+@dataclass
+class PublisherCount:
+    """Messages of one publisher: passed on, and dropped (not expected or a flood)."""
+
+    taken: int = 0
+    dropped: int = 0
+
+
+@dataclass
+class Drained:
+    """One drain: the admitted messages, oldest first, and what was dropped, by kind."""
+
+    messages: list[tuple[bytes, str | None]] = field(default_factory=list)
+    stranger: int = 0
+    unknown: int = 0
+    flood: int = 0
+    oversize: int = 0
+
+    @property
+    def dropped(self) -> int:
+        """Messages taken and not passed on."""
+        return self.stranger + self.unknown + self.flood + self.oversize
+
+
+class SourceGate:
+    """Whose messages a node takes: the ``expected`` source nodes (empty: anyone).
+
+    The names follow :class:`~surveillance_msgs_py.graph.PublisherWatch`: a relative
+    name is resolved in the node's namespace. At most ``per_publisher`` messages of
+    one publisher (the newest) pass in one :func:`drain`, so that one publisher's
+    flood neither fills the node's work nor delays another publisher's messages.
+    """
+
+    def __init__(
+        self,
+        node: Node,
+        topics: Iterable[str],
+        expected: Iterable[str],
+        *,
+        per_publisher: int = PER_PUBLISHER,
+        names: PublisherNames | None = None,
+    ) -> None:
+        self.names = names if names is not None else PublisherNames(node, topics)
+        wanted = [str(n) for n in expected if str(n)]
+        self.expected = frozenset(node.resolve_topic_name(n).rstrip("/") for n in wanted)
+        self.per_publisher = max(1, int(per_publisher))
+        self._counts: dict[str, PublisherCount] = {}
+        self._strangers: set[str] = set()
+        self.unknown = 0
+        self.lock = threading.Lock()
+
+    def admit(self, gid: bytes | None) -> Admit:
+        """The verdict on a message of publisher ``gid`` (not yet counted)."""
+        name = self.names.name(gid)
+        if not self.expected:
+            return Admit(Kind.NAMED, name)
+        if name is None:
+            return Admit(Kind.UNKNOWN)
+        return Admit(Kind.NAMED if name in self.expected else Kind.STRANGER, name)
+
+    def count(self, name: str | None, *, taken: int = 0, dropped: int = 0) -> None:
+        """Add to the counters of publisher ``name`` (``None``: an unknown one)."""
+        if name is None:
+            self.unknown += dropped
+            return
+        entry = self._counts.get(name)
+        if entry is None:
+            if len(self._counts) >= MAX_PUBLISHERS:
+                name = "(others)"
+            entry = self._counts.setdefault(name, PublisherCount())
+        entry.taken += taken
+        entry.dropped += dropped
+
+    def note_stranger(self, name: str) -> None:
+        """Remember ``name`` as a stranger seen on the topics (bounded)."""
+        if len(self._strangers) < MAX_PUBLISHERS:
+            self._strangers.add(name)
+
+    def counts(self) -> dict[str, PublisherCount]:
+        """Per publisher name, its messages passed and dropped so far (a copy)."""
+        return {k: PublisherCount(v.taken, v.dropped) for k, v in sorted(self._counts.items())}
+
+    def strangers(self) -> list[str]:
+        """The strangers whose messages were dropped, sorted."""
+        return sorted(self._strangers)
+
+
+def drain(sub: SourcedTake, gate: SourceGate, limit: int) -> Drained:
+    """Take up to ``limit`` messages of ``sub`` and pass those ``gate`` admits.
+
+    Messages of strangers and of unknown publishers are counted and dropped without
+    being copied; of one publisher only the newest ``gate.per_publisher`` pass (the
+    rest count as ``flood``). Use a ``limit`` of at least the subscription's depth,
+    so that a drain that starts after a message arrived reaches it.
+    """
+    out = Drained()
+    with gate.lock:
+        oversize = sub.oversize
+        kept: list[tuple[Admit, bytes | None]] = []
+
+        def keep(gid: bytes | None) -> bool:
+            verdict = gate.admit(gid)
+            if verdict.kind is Kind.NAMED:
+                kept.append((verdict, gid))
+                return True
+            if verdict.kind is Kind.STRANGER:
+                out.stranger += 1
+                if verdict.name is not None:
+                    gate.note_stranger(verdict.name)
+            else:
+                out.unknown += 1
+            gate.count(verdict.name, dropped=1)
+            return False
+
+        taken = sub.take(limit, keep)
+        out.oversize = sub.oversize - oversize
+        # the newest per_publisher messages of each publisher, in arrival order
+        newest: dict[bytes | str | None, deque[int]] = {}
+        for index, (verdict, gid) in enumerate(kept):
+            key: bytes | str | None = gid if gid is not None else verdict.name
+            newest.setdefault(key, deque(maxlen=gate.per_publisher)).append(index)
+        passed = sorted(i for indices in newest.values() for i in indices)
+        out.flood = len(kept) - len(passed)
+        passing = set(passed)
+        for index, (verdict, _) in enumerate(kept):
+            gate.count(verdict.name, taken=index in passing, dropped=index not in passing)
+        out.messages = [(taken[i][0], kept[i][0].name) for i in passed]
+    return out
+
+
+class _NeverExecuted(CallbackGroup):
+    """A callback group whose entities an executor neither waits on nor runs."""
+
+    def can_execute(self, entity: object) -> bool:
+        """Never."""
+        return False
+
+    def beginning_execution(self, entity: object) -> bool:
+        """Never."""
+        return False
+
+    def ending_execution(self, entity: object) -> None:
+        """Nothing began."""
+
+
+def never_executed() -> CallbackGroup:
+    """A callback group for a subscription that :class:`SourcedWaitable` takes from."""
+    return _NeverExecuted()
+
+
+class SourcedWaitable(Waitable):
+    """Wakes the executor for a subscription and drains it with :func:`drain`.
+
+    The subscription must be in a :func:`never_executed` group, so that rclpy takes
+    nothing from it; ``callback(drained)`` runs in ``callback_group``.
+    """
+
+    def __init__(
+        self,
+        take: SourcedTake,
+        gate: SourceGate,
+        callback: Callable[[Drained], None],
+        *,
+        limit: int,
+        callback_group: CallbackGroup,
+    ) -> None:
+        super().__init__(callback_group)
+        self.take = take
+        self.gate = gate
+        self.callback = callback
+        self.limit = limit
+        self._index: int | None = None
+        self._in_use = False
+
+    def __enter__(self) -> None:
+        self.take.subscription.handle.__enter__()
+        self._in_use = True
+
+    def __exit__(self, *exc: object) -> None:
+        if self._in_use:
+            self._in_use = False
+            self.take.subscription.handle.__exit__(*exc)
+
+    def get_num_entities(self) -> NumberOfEntities:
+        """One subscription."""
+        return NumberOfEntities(num_subs=1)
+
+    def add_to_wait_set(self, wait_set: Any) -> None:
+        """Add the subscription (unless it was destroyed)."""
+        self._index = (
+            wait_set.add_subscription(self.take.subscription.handle) if self._in_use else None
+        )
+
+    def is_ready(self, wait_set: Any) -> bool:
+        """Whether the subscription has messages."""
+        return self._index is not None and bool(wait_set.is_ready("subscription", self._index))
+
+    def take_data(self) -> Drained:
+        """Drain the subscription."""
+        return drain(self.take, self.gate, self.limit)
+
+    async def execute(self, taken_data: Drained) -> None:
+        """Hand the drain to the callback."""
+        self.callback(taken_data)
+
+
+@dataclass
+class SourcedSubscription:
+    """A raw subscription drained with publisher names (see :func:`sourced_subscription`)."""
+
+    node: Node
+    subscription: Subscription
+    take: SourcedTake
+    waitable: SourcedWaitable
+
+    def destroy(self) -> None:
+        """Take the subscription off the node and free the take buffer."""
+        self.node.remove_waitable(self.waitable)
+        self.node.destroy_subscription(self.subscription)
+        self.take.close()
+
+
+def sourced_subscription(
+    node: Node,
+    msg_type: type,
+    topic: str,
+    qos: QoSProfile | int,
+    *,
+    gate: SourceGate,
+    callback: Callable[[Drained], None],
+    limit: int,
+    max_size: int = MAX_MESSAGE,
+    callback_group: CallbackGroup | None = None,
+) -> SourcedSubscription | None:
+    """A subscription to ``topic`` whose drains go to ``callback``; ``None`` if unavailable.
+
+    ``None`` (nothing created) when messages cannot be taken with gids here
+    (:func:`library_problem` says why): the caller subscribes as before.
+    """
+    if library() is None:
+        return None
+    subscription = node.create_subscription(
+        msg_type, topic, _ignore, qos, callback_group=never_executed(), raw=True
+    )
+    take = SourcedTake(subscription, max_size)
+    if not take.available:
+        node.destroy_subscription(subscription)
+        return None
+    group = callback_group if callback_group is not None else node.default_callback_group
+    waitable = SourcedWaitable(take, gate, callback, limit=limit, callback_group=group)
+    node.add_waitable(waitable)
+    return SourcedSubscription(node, subscription, take, waitable)
+
+
+def _ignore(message: object) -> None:
+    """The callback of a subscription rclpy never runs."""
