@@ -240,7 +240,14 @@ class SourcedTake:
         if self._lib is not None and not subscription.raw:
             self._lib, self.problem = None, "the subscription is not raw"
         self._buffer: _Serialized | None = None
-        self._info = _MessageInfo()
+        self._info = info = _MessageInfo()
+        # views into the info the middleware writes: read without building structs
+        gid_at = _MessageInfo.publisher_gid.offset
+        self._gid_view = (ctypes.c_uint8 * GID_SIZE).from_buffer(info, gid_at + _Gid.data.offset)
+        self._impl_view = ctypes.c_void_p.from_buffer(
+            info, gid_at + _Gid.implementation_identifier.offset
+        )
+        self._intra_view = ctypes.c_bool.from_buffer(info, _MessageInfo.from_intra_process.offset)
         if self._lib is not None:
             buffer = _Serialized()
             allocator = self._lib.default_allocator()
@@ -270,31 +277,30 @@ class SourcedTake:
         lib, buffer = self._lib, self._buffer
         if lib is None or buffer is None or limit <= 0:
             return out
-        info = self._info
+        take_message, max_size = lib.take, self.max_size
+        buffer_ref, info_ref = ctypes.byref(buffer), ctypes.byref(self._info)
+        gid_view, impl_view, intra_view = self._gid_view, self._impl_view, self._intra_view
+        string_at = ctypes.string_at
         with self._take_lock:
             try:
                 with self.subscription.handle:
-                    pointer = self.subscription.handle.pointer
+                    pointer = ctypes.c_void_p(self.subscription.handle.pointer)
                     for _ in range(int(limit)):
-                        rc = lib.take(pointer, ctypes.byref(buffer), ctypes.byref(info), None)
+                        rc = take_message(pointer, buffer_ref, info_ref, None)
                         if rc != _RCL_RET_OK:
                             if rc != _RCL_RET_SUBSCRIPTION_TAKE_FAILED:
                                 self.errors += 1
                                 lib.reset_error()
                             break
                         self.taken += 1
-                        if buffer.buffer_length > self.max_size:
+                        length = buffer.buffer_length
+                        if length > max_size:
                             self.oversize += 1
                             self._shrink(lib, buffer)
                             continue
-                        gid_info = info.publisher_gid
-                        gid = (
-                            bytes(gid_info.data)
-                            if gid_info.implementation_identifier and not info.from_intra_process
-                            else None
-                        )
+                        gid = bytes(gid_view) if impl_view.value and not intra_view.value else None
                         if keep is None or keep(gid):
-                            out.append((ctypes.string_at(buffer.buffer, buffer.buffer_length), gid))
+                            out.append((string_at(buffer.buffer, length), gid))
             except InvalidHandle:
                 self.errors += 1
         return out
@@ -400,6 +406,10 @@ class Admit:
     name: str | None = None
 
 
+_UNKNOWN = Admit(Kind.UNKNOWN)
+_ANYONE = Admit(Kind.NAMED)
+
+
 @dataclass
 class PublisherCount:
     """Messages of one publisher: passed on, and dropped (not expected or a flood)."""
@@ -450,15 +460,22 @@ class SourceGate:
         self._strangers: set[str] = set()
         self.unknown = 0
         self.lock = threading.Lock()
+        # verdicts on named gids (a gid's node never changes): no graph look, no object
+        self._verdicts: dict[bytes, Admit] = {}
 
     def admit(self, gid: bytes | None) -> Admit:
         """The verdict on a message of publisher ``gid`` (not yet counted)."""
+        if gid is not None and (known := self._verdicts.get(gid)) is not None:
+            return known
         name = self.names.name(gid)
-        if not self.expected:
-            return Admit(Kind.NAMED, name)
         if name is None:
-            return Admit(Kind.UNKNOWN)
-        return Admit(Kind.NAMED if name in self.expected else Kind.STRANGER, name)
+            return _ANYONE if not self.expected else _UNKNOWN
+        verdict = Admit(
+            Kind.NAMED if not self.expected or name in self.expected else Kind.STRANGER, name
+        )
+        if gid is not None and len(self._verdicts) < MAX_PUBLISHERS:
+            self._verdicts[gid] = verdict
+        return verdict
 
     def count(self, name: str | None, *, taken: int = 0, dropped: int = 0) -> None:
         """Add to the counters of publisher ``name`` (``None``: an unknown one)."""
@@ -499,22 +516,26 @@ def drain(sub: SourcedTake, gate: SourceGate, limit: int) -> Drained:
     with gate.lock:
         oversize = sub.oversize
         kept: list[tuple[Admit, bytes | None]] = []
+        refused: dict[Admit, int] = {}
+        named = Kind.NAMED
 
         def keep(gid: bytes | None) -> bool:
             verdict = gate.admit(gid)
-            if verdict.kind is Kind.NAMED:
+            if verdict.kind is named:
                 kept.append((verdict, gid))
                 return True
-            if verdict.kind is Kind.STRANGER:
-                out.stranger += 1
-                if verdict.name is not None:
-                    gate.note_stranger(verdict.name)
-            else:
-                out.unknown += 1
-            gate.count(verdict.name, dropped=1)
+            refused[verdict] = refused.get(verdict, 0) + 1
             return False
 
         taken = sub.take(limit, keep)
+        for verdict, n in refused.items():
+            if verdict.kind is Kind.STRANGER:
+                out.stranger += n
+                if verdict.name is not None:
+                    gate.note_stranger(verdict.name)
+            else:
+                out.unknown += n
+            gate.count(verdict.name, dropped=n)
         out.oversize = sub.oversize - oversize
         # the newest per_publisher messages of each publisher, in arrival order
         newest: dict[bytes | str | None, deque[int]] = {}
@@ -524,8 +545,12 @@ def drain(sub: SourcedTake, gate: SourceGate, limit: int) -> Drained:
         passed = sorted(i for indices in newest.values() for i in indices)
         out.flood = len(kept) - len(passed)
         passing = set(passed)
+        tally: dict[str | None, list[int]] = {}
         for index, (verdict, _) in enumerate(kept):
-            gate.count(verdict.name, taken=index in passing, dropped=index not in passing)
+            pair = tally.setdefault(verdict.name, [0, 0])
+            pair[0 if index in passing else 1] += 1
+        for name, (passed_n, flooded_n) in tally.items():
+            gate.count(name, taken=passed_n, dropped=flooded_n)
         out.messages = [(taken[i][0], kept[i][0].name) for i in passed]
     return out
 
