@@ -11,11 +11,13 @@ is a bounded loop on a condition.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import os
 import threading
 import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
+from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
 
@@ -28,7 +30,6 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from ros_harness import DomainLease
 from surveillance_msgs_py import sources
 from surveillance_msgs_py.sources import (
     Drained,
@@ -204,15 +205,36 @@ def test_a_drain_takes_at_most_its_limit() -> None:
 
 
 @pytest.fixture
-def context() -> Iterator[Context]:
-    """A context of its own, on a domain this test alone holds."""
-    with DomainLease() as lease:
-        ctx = Context()
-        rclpy.init(context=ctx, domain_id=lease.domain_id)
+def domain_id() -> Iterator[int]:
+    """A ``ROS_DOMAIN_ID`` this test alone holds: the flock files of ``scripts/ros_env.sh``
+    (``test/ros_harness.py`` is not imported: this package's tests need no simulator)."""
+    default = Path(os.environ.get("TMPDIR", "/tmp")) / "surveillance-ros-domains"
+    folder = Path(os.environ.get("SURVEILLANCE_DOMAIN_LOCK_DIR", default))
+    folder.mkdir(parents=True, exist_ok=True)
+    for domain in range(1, 102):
+        fd = os.open(folder / f"{domain}.lock", os.O_CREAT | os.O_WRONLY, 0o666)
         try:
-            yield ctx
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            os.close(fd)
+            continue
+        try:
+            yield domain
         finally:
-            rclpy.try_shutdown(context=ctx)
+            os.close(fd)
+        return
+    pytest.fail("every ROS_DOMAIN_ID in 1..101 is held by another run")
+
+
+@pytest.fixture
+def context(domain_id: int) -> Iterator[Context]:
+    """A context of its own, on the test's domain."""
+    ctx = Context()
+    rclpy.init(context=ctx, domain_id=domain_id)
+    try:
+        yield ctx
+    finally:
+        rclpy.try_shutdown(context=ctx)
 
 
 DEEP = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
