@@ -30,7 +30,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message, serialize_message
 
-from surveillance_msgs_py import sources
+from surveillance_msgs_py import rcl_take, sources
 from surveillance_msgs_py.sources import (
     Drained,
     Kind,
@@ -265,7 +265,7 @@ class World:
     def publisher(self, name: str, namespace: str | None = None) -> Any:
         return self.node(name, namespace).create_publisher(PointStamped, "/pose", DEEP)
 
-    def raw_take(self, max_size: int = sources.MAX_MESSAGE) -> SourcedTake:
+    def raw_take(self, max_size: int = rcl_take.MAX_MESSAGE) -> SourcedTake:
         sub = self.sub_node.create_subscription(
             PointStamped, "/pose", lambda _: None, DEEP, raw=True, callback_group=never_executed()
         )
@@ -326,7 +326,7 @@ def test_two_publishers_the_gate_admits_the_expected_and_names_the_stranger(
     sourced = sourced_subscription(
         world.sub_node, PointStamped, "/pose", DEEP, gate=gate, callback=drains.append, limit=2000
     )
-    assert sourced is not None, sources.library_problem()
+    assert sourced is not None, rcl_take.library_problem()
     executor = SingleThreadedExecutor(context=world.context)
     executor.add_node(world.sub_node)
     world.matched(sim, forger)
@@ -422,11 +422,11 @@ def make_unavailable_by_loader(monkeypatch: pytest.MonkeyPatch) -> None:
     def missing(name: str) -> ctypes.CDLL:
         raise OSError(f"{name}: cannot open shared object file")
 
-    monkeypatch.setattr(sources, "_open_library", missing)
+    monkeypatch.setattr(rcl_take, "_open_library", missing)
 
 
 def make_unavailable_by_rmw(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(sources, "get_rmw_implementation_identifier", lambda: "rmw_other")
+    monkeypatch.setattr(rcl_take, "get_rmw_implementation_identifier", lambda: "rmw_other")
 
 
 @pytest.mark.parametrize("cause", [make_unavailable_by_loader, make_unavailable_by_rmw])
@@ -436,7 +436,7 @@ def test_without_the_library_nothing_is_taken_and_the_caller_falls_back(
     cause: Callable[[pytest.MonkeyPatch], None],
 ) -> None:
     cause(monkeypatch)
-    sources._forget_library()
+    rcl_take._forget_library()
     try:
         take = world.raw_take()
         assert not take.available
@@ -451,7 +451,7 @@ def test_without_the_library_nothing_is_taken_and_the_caller_falls_back(
         take.close()
     finally:
         monkeypatch.undo()
-        sources._forget_library()
+        rcl_take._forget_library()
     assert sources.library() is not None
 
 
