@@ -21,7 +21,14 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid
 
-from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly, truth_during
+from ros_harness import (
+    PROBE_NAME,
+    NodeProcess,
+    TopicProbe,
+    run_report,
+    stop_cleanly,
+    truth_during,
+)
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_grid_cells
 from surveillance_msgs_py.grid import GridGeometry
@@ -130,6 +137,7 @@ def test_a_wall_clock_drone_with_odometry_is_driven_and_streamed_setpoints(
             "-p", f"altitude:={ALTITUDE}",
             "-p", "setpoint_rate_hz:=20",
             "-p", "detection_timeout:=0.4",
+            "-p", f"sources:=['{PROBE_NAME}']",  # the drone speaks on the probe's node
         ],
     )  # fmt: skip
     probe.wait_for(

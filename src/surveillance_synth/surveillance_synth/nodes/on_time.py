@@ -16,11 +16,13 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from surveillance_msgs_py import topics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError
 from surveillance_msgs_py.param_table import Param
+from surveillance_msgs_py.rcl_take import library_problem
 from surveillance_msgs_py.robot import (
     DETECTION_TYPES,
     POSE_TYPES,
@@ -30,6 +32,7 @@ from surveillance_msgs_py.robot import (
     seconds_stamp,
     stamp_seconds,
 )
+from surveillance_msgs_py.sources import Drained, SourceGate, sourced_subscription
 from surveillance_synth.nodes.decision_topics import DecisionTopics
 from surveillance_synth.runtime.live_status import STALE_POSE_ACTIONS
 from surveillance_synth.runtime.status import Level
@@ -160,6 +163,8 @@ PARAMS = (
 TICK_SECONDS = 0.02
 #: Seconds between two log lines of refused input.
 WARN_EVERY = 2.0
+#: Messages one drain of an input takes at most (more than its queue holds).
+DRAIN_LIMIT = 256
 
 
 class OnTimeInputs:
@@ -180,9 +185,12 @@ class OnTimeInputs:
         # a robot's streams are often best effort (MAVROS, sensor drivers): hear both
         self.heard = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT)
         pose_type = POSE_TYPES[str(values["pose_type"])]
-        node.create_subscription(pose_type, topics.AGENT_POSE, self._on_pose, self.heard)
-        node.create_subscription(
-            self.detection_type, topics.DETECTION, self._on_detection, self.heard
+        self.sources = [str(n) for n in values["sources"] if str(n)]
+        inputs = (topics.AGENT_POSE, topics.DETECTION)
+        self.gate = SourceGate(node, inputs, self.sources)
+        self._subscribe(pose_type, topics.AGENT_POSE, self._on_pose, self.gate, "pose")
+        self._subscribe(
+            self.detection_type, topics.DETECTION, self._on_detection, self.gate, "detection"
         )
         node.create_timer(TICK_SECONDS, self._on_tick)
         node.create_timer(1.0, self._report_waiting)
@@ -206,12 +214,54 @@ class OnTimeInputs:
         return self.node.get_clock().now().nanoseconds * 1e-9
 
     def listen_to_peers(self, peers: list[str]) -> None:
-        """Hear each peer's detections (``/<peer>/surveillance/detection``) as evidence."""
+        """Hear each peer's detections (``/<peer>/surveillance/detection``) as evidence.
+
+        Only from that peer's sources: the executor's ``sources``, a relative name
+        resolved in the peer's namespace.
+        """
         self.timed.listen_to_peers(len(peers))
         for i, name in enumerate(peers):
-            topic = f"/{name.strip('/')}/{topics.DETECTION}"
+            base = "/" + name.strip("/")
+            topic = f"{base}/{topics.DETECTION}"
+            expected = [n if n.startswith("/") else f"{base}/{n}" for n in self.sources]
+            gate = SourceGate(self.node, [topic], expected)
             callback = functools.partial(self._on_peer_detection, i)
-            self.node.create_subscription(self.detection_type, topic, callback, self.heard)
+            self._subscribe(self.detection_type, topic, callback, gate, "peer_detection")
+
+    def _subscribe(
+        self, msg_type: type, topic: str, on_message: Any, gate: SourceGate, what: str
+    ) -> None:
+        """Subscribe so that only the gate's sources are heard (their messages by gid).
+
+        Where messages cannot be taken with their publisher's gid (another rmw or ROS
+        distribution: :func:`~surveillance_msgs_py.rcl_take.library_problem`), every
+        message is heard and strangers are only named (the status says so).
+        """
+        sub = sourced_subscription(
+            self.node,
+            msg_type,
+            topic,
+            self.heard,
+            gate=gate,
+            callback=functools.partial(self._drained, msg_type, on_message, what),
+            limit=DRAIN_LIMIT,
+        )
+        if sub is None:
+            self.timed.ungated(f"{topic}: {library_problem()}")
+            self.node.create_subscription(msg_type, topic, on_message, self.heard)
+
+    def _drained(self, msg_type: type, on_message: Any, what: str, drained: Drained) -> None:
+        """A drain's admitted messages, deserialized and taken in; the dropped counted."""
+        self.timed.dropped(
+            what, drained.stranger, drained.unknown, drained.flood + drained.oversize
+        )
+        for data, _ in drained.messages:
+            try:
+                msg = deserialize_message(data, msg_type)
+            except Exception as exc:  # bytes that are no such message
+                self.timed.refuse(f"malformed_{what}", f"malformed {what}: {exc}")
+                continue
+            on_message(msg)
 
     def _read(self, msg: Any, what: str) -> Position | None:
         try:

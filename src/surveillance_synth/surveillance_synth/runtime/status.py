@@ -81,6 +81,8 @@ class Fault(StrEnum):
     POSE_SILENT = "pose_silent"
     #: a peer's sighting the drone's own evidence rules out (not taken in)
     PEER_CONFLICT = "peer_conflict"
+    #: detections dropped unread (a flood, a publisher not yet known): the step tells nothing
+    DETECTIONS_DROPPED = "detections_dropped"
 
 
 #: Faults that show an assumption of the game broke (the status's ``assumption_breaks``).

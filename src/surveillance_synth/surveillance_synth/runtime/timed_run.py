@@ -41,7 +41,18 @@ from surveillance_synth.runtime.timed_steps import (
 log = logging.getLogger(__name__)
 
 #: Counts that are no input error: what a robot in flight does too.
-INFO = NOT_ERRORS | {"pose_over_obstacle", "pose_outside_area", "detection_outside_region"}
+INFO = NOT_ERRORS | {
+    "pose_over_obstacle",
+    "pose_outside_area",
+    "detection_outside_region",
+    # a pose superseded by a newer one, or one of a publisher the graph names a moment
+    # later, loses nothing (the next comes within the pose period); a peer's sighting
+    # only narrows the belief
+    "unknown_publisher_pose",
+    "flood_pose",
+    "unknown_publisher_peer_detection",
+    "flood_peer_detection",
+}
 #: Seconds "not seen" waits beyond the detector's measured latency.
 TICK = 0.02
 #: Seconds a refusal is said in the status after it happened.
@@ -209,6 +220,26 @@ class TimedRun:
         self.refusing = why
         self._refused_at = time.monotonic() if now is None else now
         self.warn(why)
+
+    def dropped(self, what: str, stranger: int, unknown: int, flood: int) -> None:
+        """Messages of input ``what`` dropped before they were read: counted.
+
+        A stranger's are no evidence. A detection of a publisher not yet known, or one
+        of a flood, may have been the detector's: the step it falls in tells nothing.
+        """
+        if stranger:
+            self.counts[f"stranger_{what}"] += stranger
+        if unknown:
+            self.counts[f"unknown_publisher_{what}"] += unknown
+        if flood:
+            self.counts[f"flood_{what}"] += flood
+        if (unknown or flood) and what == "detection":
+            self.steps.taint(Fault.DETECTIONS_DROPPED.value)
+
+    def ungated(self, why: str) -> None:
+        """Messages cannot be told apart by publisher here: strangers are only named."""
+        self.counts["inputs_not_gated"] += 1
+        self.warn(f"inputs not gated by publisher ({why}): strangers are named, not dropped")
 
     def _in_frame(self, frame: str, what: str) -> bool:
         expected = self.run.geometry.frame if self.run.geometry is not None else ""

@@ -358,6 +358,10 @@ class TimedSteps:
             self.distrusted = not self.detector.frames
         self._tainted = Fault.DETECTION_OFF_CLOCK.value
 
+    def taint(self, why: str) -> None:
+        """Evidence of this window (or the next) was lost: it tells nothing (fault ``why``)."""
+        self._tainted = why
+
     def _late(self, stamp: float, location: int, *, proven: bool) -> None:
         """A detection of a time no open window holds: while moving, or too late.
 
@@ -393,7 +397,8 @@ class TimedSteps:
         if self.detector.frames:
             if now >= self.arrived + self.detector.silent_after:
                 # no frame since the arrival: the detector said nothing of this step
-                return [self._decide(now, None, self.arrived, why=Fault.DETECTOR_SILENT.value)]
+                why = self._tainted or Fault.DETECTOR_SILENT.value
+                return [self._decide(now, None, self.arrived, why=why)]
             return []
         if now >= self.arrived + self.timeout:
             if self._tally is not None:
