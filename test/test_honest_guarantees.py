@@ -10,6 +10,8 @@ the wiring: parameters, message types, the live status, the setpoint stream.
 
 from __future__ import annotations
 
+import subprocess
+import sys
 from collections.abc import Callable
 from pathlib import Path
 
@@ -248,4 +250,60 @@ def test_a_pose_stream_cut_for_five_seconds_withdraws_the_guarantee(
         assert not in_cut, in_cut
     else:
         assert in_cut and not late_cut, (in_cut, late_cut)
+    assert_sound(claims)
+
+
+FORGER = Path(__file__).with_name("forger.py")
+
+
+@pytest.mark.parametrize(
+    ("kind", "cells", "rate"),
+    [
+        ("detection", "0", 10),
+        ("detection", "0,1", 1000),
+        ("pose", "0", 20),
+        ("detection", "12", 1000),
+    ],
+    ids=["detections_10Hz", "in_view_flood_1kHz", "poses", "junk_flood_1kHz"],
+)
+def test_a_stranger_on_the_inputs_is_dropped_unread_and_named(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    paper_stay: tuple[Path, Path],
+    node_env: dict[str, str],
+    tmp_path: Path,
+    *,
+    kind: str,
+    cells: str,
+    rate: int,
+) -> None:
+    """A node not in ``sources`` publishes forged detections (10 Hz, a 1 kHz flood in
+    view, junk on an obstacle at 1 kHz) or poses, stamped with the run's clock: every one
+    is dropped before it is read, counted and named; the drone's own loop goes on, and
+    nothing wrong is claimed."""
+    claims = Claims.heard_by(probe)
+    sim, exe = start(launch, paper_stay)
+    probe.wait_for(lambda: len(claims.statuses) >= 3, 120.0, what="3 decisions", watch=[sim, exe])
+    before = len(claims.statuses)
+    out = tmp_path / "forger.out"
+    with out.open("w") as stdout:
+        forger = subprocess.Popen(
+            [sys.executable, str(FORGER), kind, cells, str(rate), "15"],
+            stdout=stdout,
+            stderr=subprocess.STDOUT,
+            env=node_env,
+        )
+    try:
+        probe.wait_for(lambda: forger.poll() is not None, 90.0, what="the forger", watch=[sim, exe])
+    finally:
+        if forger.poll() is None:
+            forger.kill()
+        forger.wait(10)
+    assert forger.returncode == 0, out.read_text()[-2000:]
+    sent = int(out.read_text().split()[-1])
+    during = len(claims.statuses) - before
+    last = run_until(probe, claims, len(claims.statuses) + 2, [exe, sim])
+    assert during >= 5, during  # the drone's own loop went on through it
+    assert int(last[f"input:stranger_{kind}"]) >= sent // 2, (sent, last)
+    assert "/forger" in last["foreign_sources"].split(), last["foreign_sources"]
     assert_sound(claims)

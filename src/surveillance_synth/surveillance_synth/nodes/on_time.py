@@ -188,6 +188,9 @@ class OnTimeInputs:
         self.sources = [str(n) for n in values["sources"] if str(n)]
         inputs = (topics.AGENT_POSE, topics.DETECTION)
         self.gate = SourceGate(node, inputs, self.sources)
+        self.peer_gates: list[SourceGate] = []
+        # named: who publishes there now, and every stranger whose messages were dropped
+        timed.strangers = self.strangers
         self._subscribe(pose_type, topics.AGENT_POSE, self._on_pose, self.gate, "pose")
         self._subscribe(
             self.detection_type, topics.DETECTION, self._on_detection, self.gate, "detection"
@@ -225,8 +228,14 @@ class OnTimeInputs:
             topic = f"{base}/{topics.DETECTION}"
             expected = [n if n.startswith("/") else f"{base}/{n}" for n in self.sources]
             gate = SourceGate(self.node, [topic], expected)
+            self.peer_gates.append(gate)
             callback = functools.partial(self._on_peer_detection, i)
             self._subscribe(self.detection_type, topic, callback, gate, "peer_detection")
+
+    def strangers(self) -> list[str]:
+        """The strangers on the inputs: publishing now (the graph's), or dropped so far."""
+        dropped = {n for gate in (self.gate, *self.peer_gates) for n in gate.strangers()}
+        return sorted(set(self.watch.others()) | dropped)
 
     def _subscribe(
         self, msg_type: type, topic: str, on_message: Any, gate: SourceGate, what: str
