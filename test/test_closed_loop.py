@@ -25,7 +25,7 @@ from closed_loop import (
 from geometry_msgs.msg import PointStamped, PoseStamped
 from rclpy.duration import Duration
 
-from ros_harness import NodeProcess, TopicProbe, stop_cleanly
+from ros_harness import PROBE_NAME, NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import detection_msg, pose_msg
 from surveillance_msgs_py.grid import GridGeometry
@@ -250,6 +250,13 @@ def test_hostile_input_is_survived_and_counted(
             pose_pub.publish(msg)
         for msg in (frame, stale_det):
             det_pub.publish(msg)
+        # (read before the flood: of a burst of one publisher the newest are read)
+        probe.wait_for(
+            lambda: any(int(v.get("input:malformed_detection", "0")) for v in obs.executor_log),
+            30.0,
+            what="the malformed detection counted",
+            watch=procs,
+        )
         for i in range(300):  # a flood of detections for steps long gone
             det_pub.publish(detection_msg(geometry, 1 + i % 15, 7))
         # a second publisher of waypoints: refused while it is there (only the executor
@@ -274,13 +281,24 @@ def test_hostile_input_is_survived_and_counted(
     # steps a second, and the probe may lag behind the simulator
     steps = 600
     obs = run_closed_loop(
-        launch, probe, s.world_path, s.path, steps, during=attack, policy="evasive", seed=2
+        launch,
+        probe,
+        s.world_path,
+        s.path,
+        steps,
+        during=attack,
+        policy="evasive",
+        seed=2,
+        # the probe is a source here: what it sends is read (a stranger's is not)
+        executor_args=["-p", f"sources:=['sim_node', '{PROBE_NAME}']"],
     )
     final = obs.executor[steps]
     assert int(final["input:malformed_pose"]) >= 2
     assert int(final["input:malformed_detection"]) >= 1
-    # the burst: stale pairs, and exact repeats dropped before they are deserialized
+    # the burst: stale pairs, exact repeats dropped before they are deserialized, and the
+    # older messages of the burst (of one publisher the newest are read)
     repeats = int(final.get("input:dropped_repeated_detection", "0"))
+    repeats += int(final.get("info:flood_detection", "0"))
     assert int(final["input:stale_step"]) + repeats >= 50
     sim_final = obs.sim[steps]
     assert int(sim_final["foreign_waypoints"]) >= 1 and sim_final["illegal_waypoints"] == "0"
@@ -398,7 +416,11 @@ def test_a_flood_of_ignored_messages_does_not_stall_the_run(
     assert obs.sim[k]["missed_waypoints"] == "0", obs.sim[k]
     final = obs.executor[k]
     what = "pose" if kind == "stale" else "detection"
-    assert int(final.get(f"input:dropped_repeated_{what}", 0)) > 1000, final  # counted
+    # a stranger's flood is dropped by its publisher's gid, unread (without gids: exact
+    # repeats are dropped before they are deserialized); counted either way
+    dropped = int(final.get(f"input:stranger_{what}", 0))
+    dropped += int(final.get(f"input:dropped_repeated_{what}", 0))
+    assert dropped > 1000, final
 
 
 def test_identical_seeds_give_identical_runs(

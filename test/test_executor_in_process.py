@@ -205,7 +205,8 @@ def test_a_map_that_is_not_the_games_is_an_error_on_diagnostics_and_the_console(
     ros: InProcess, paper: tuple[Path, Path], capfd: pytest.CaptureFixture[str]
 ) -> None:
 
-    node = ros.start(ExecutorNode, strategy=str(paper[1]))
+    # the probe publishes the evidence: it is the source
+    node = ros.start(ExecutorNode, strategy=str(paper[1]), sources=["in_process_probe"])
     diagnostics = ros.subscribe("/diagnostics", DiagnosticArray, 10)
     latched = ros.publisher(topics.MAP, OccupancyGrid, qos.LATCHED)
     latched.publish(map_msg(GridGeometry(5, 5), []))  # the paper's map has obstacles

@@ -83,11 +83,18 @@ def test_a_reset_early_in_a_run_starts_a_new_run(
     assert heard and all(v["exact_in_abstract"] == "True" for v in heard)
 
 
+def refused(v: dict[str, str]) -> bool:
+    """Whether an executor status counts a stranger's messages dropped unread (by their
+    publisher's gid) or, where gids are not to be had, its new run refused."""
+    return int(v.get("input:stranger_pose", "0")) + int(v.get("input:refused_new_run", "0")) > 0
+
+
 def test_a_second_simulator_is_named_and_not_followed(
     launch: Callable[..., NodeProcess], probe: TopicProbe, solved: dict[str, Synthesized]
 ) -> None:
     """A second sim_node on the same world (another node name) used to start a "new run"
-    in the executor, which then followed the impostor."""
+    in the executor, which then followed the impostor: now its messages are dropped
+    before they are read (or, without gids, its new run is refused), and it is named."""
     s = solved["p5"]
     steps = 1200  # 30 s at 40 Hz: the impostor is up and refused long before the end
     impostor: list[NodeProcess] = []
@@ -103,12 +110,10 @@ def test_a_second_simulator_is_named_and_not_followed(
         )
         probe.wait_for(
             lambda: any(
-                "/impostor" in v.get("foreign_sources", "")
-                and int(v.get("input:refused_new_run", "0")) >= 1
-                for v in obs.executor_log
+                "/impostor" in v.get("foreign_sources", "") and refused(v) for v in obs.executor_log
             ),
             30.0,
-            what="the executor to name the impostor and refuse its new run",
+            what="the executor to name the impostor and drop its messages",
             watch=[*procs, *impostor],
         )
 
@@ -117,7 +122,7 @@ def test_a_second_simulator_is_named_and_not_followed(
         launch, probe, s.world_path, s.path, steps, during=second_sim, mode="rate", rate_hz=40
     )
     final = obs.executor[steps]
-    assert int(final.get("input:refused_new_run", "0")) >= 1, final
+    assert refused(final), final
     # the genuine run went on to its end, followed: its waypoints came for its steps
     # (the hijacked run had 1 093 stale ones in 1 100; at 40 Hz a busy machine makes a
     # waypoint late now and then)

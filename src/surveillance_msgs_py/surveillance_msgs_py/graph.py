@@ -29,6 +29,8 @@ class PublisherWatch:
         self.node = node
         self.topics = [node.resolve_topic_name(t) for t in topics]
         names = [str(n) for n in expected if str(n)]
+        #: the expected nodes as given (relative names resolve in the node's namespace)
+        self.expected_names = names
         self.expected = {node.resolve_topic_name(n).rstrip("/") for n in names}
         self._looked = -1.0
         self._others: list[str] = []

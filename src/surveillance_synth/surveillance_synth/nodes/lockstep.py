@@ -23,6 +23,8 @@ from surveillance_msgs_py.burst import burst
 from surveillance_msgs_py.convert import detection_cell, pose_cell
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError
+from surveillance_msgs_py.rcl_take import library_problem
+from surveillance_msgs_py.sources import Drained, SourceGate, sourced_subscription
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.model import bitset
 from surveillance_synth.nodes.decision_topics import DecisionTopics
@@ -57,13 +59,38 @@ class LockstepInputs:
     ) -> None:
         self.node, self.run, self.out, self.watch = node, run, out, watch
         self._recent: dict[bytes, None] = {}
-        # raw: a message is deserialized only when it is not a repeat of one just seen
-        self.sub_pose = node.create_subscription(
-            PoseStamped, topics.AGENT_POSE, self._on_pose, qos.INPUT, raw=True
-        )
-        self.sub_detection = node.create_subscription(
-            PointStamped, topics.DETECTION, self._on_detection, qos.INPUT, raw=True
-        )
+        # raw: a message is deserialized only when it is not a repeat of one just seen,
+        # and (where messages come with their publisher's gid) only from the sources
+        sources = [n for n in watch.expected_names if n]
+        self.gate = SourceGate(node, (topics.AGENT_POSE, topics.DETECTION), sources)
+        self.gated = True
+        self.sub_pose: Subscription | None = None
+        self.sub_detection: Subscription | None = None
+        for msg_type, topic, pose in (
+            (PoseStamped, topics.AGENT_POSE, True),
+            (PointStamped, topics.DETECTION, False),
+        ):
+            sourced = sourced_subscription(
+                node,
+                msg_type,
+                topic,
+                qos.INPUT,
+                gate=self.gate,
+                callback=functools.partial(self._drained, msg_type, pose=pose),
+                limit=DRAIN_BATCH,
+            )
+            if sourced is None:
+                self.gated = False
+                callback = self._on_pose if pose else self._on_detection
+                sub = node.create_subscription(msg_type, topic, callback, qos.INPUT, raw=True)
+                if pose:
+                    self.sub_pose = sub
+                else:
+                    self.sub_detection = sub
+        if not self.gated:
+            node.get_logger().warning(
+                f"inputs not gated by publisher ({library_problem()}): strangers are named only"
+            )
         # runs only while a waypoint is held (a timer always on woke the node 200 times
         # a second: a lockstep run's largest cost after publishing)
         self.hold_timer = node.create_timer(HOLD_POLL, self._release_held)
@@ -108,9 +135,11 @@ class LockstepInputs:
         self.node.get_logger().warning(self.run.refused(what, exc))
 
     def _on_pose(self, data: bytes) -> None:
+        assert self.sub_pose is not None
         self._take(self.sub_pose, data, PoseStamped, pose=True)
 
     def _on_detection(self, data: bytes) -> None:
+        assert self.sub_detection is not None
         self._take(self.sub_detection, data, PointStamped, pose=False)
 
     def _take(self, sub: Subscription, first: bytes, msg_type: type, *, pose: bool) -> None:
@@ -130,6 +159,21 @@ class LockstepInputs:
             else:
                 self._fresh(data, msg_type, pose=pose)
         self.run.counts[f"dropped_repeated_{what}"] += dropped
+
+    def _drained(self, msg_type: type, drained: Drained, *, pose: bool) -> None:
+        """A drain of the gate's admitted messages: :meth:`_take`'s, without the burst."""
+        what = "pose" if pose else "detection"
+        counts = self.run.counts
+        counts[f"stranger_{what}"] += drained.stranger
+        counts[f"unknown_publisher_{what}"] += drained.unknown
+        counts[f"flood_{what}"] += drained.flood + drained.oversize
+        dropped = 0
+        for data, _ in drained.messages:
+            if data in self._recent and passed(data, self.run.pairing.last_step):
+                dropped += 1
+            else:
+                self._fresh(data, msg_type, pose=pose)
+        counts[f"dropped_repeated_{what}"] += dropped
 
     def _fresh(self, data: bytes, msg_type: type, *, pose: bool) -> None:
         what = "pose" if pose else "detection"
@@ -154,9 +198,8 @@ class LockstepInputs:
             # up since the last look is seen before it is followed
             fresh = step == 0 and bool(self.run.pairing.last_step)
             guarded = bool(watch.others(fresh=fresh)) or (bool(watch.expected) and watch.unnamed)
-            outputs = self.run.evidence(
-                step, cell, pose=pose, guarded=guarded, strangers=watch.others()
-            )
+            strangers = sorted(set(watch.others()) | set(self.gate.strangers()))
+            outputs = self.run.evidence(step, cell, pose=pose, guarded=guarded, strangers=strangers)
         except MessageError as exc:
             self._refuse(what, exc)
             return

@@ -55,7 +55,17 @@ from surveillance_synth.solve.strategy import Strategy
 #: Counts that are no input errors: what a healthy run does too (the simulator repeats
 #: step 0 until it is answered, and a repeat within AGAIN_PERIOD is not answered again;
 #: a pose may come before the latched map).
-INFO = NOT_ERRORS | {"dropped_repeated_answer", "before_map", *PEER_INFO}
+INFO = NOT_ERRORS | {
+    "dropped_repeated_answer",
+    "before_map",
+    *PEER_INFO,
+    # a message of a publisher the graph names a moment later, or one of a burst of a
+    # publisher's (the newest are taken): the simulator repeats a step until answered
+    "unknown_publisher_pose",
+    "unknown_publisher_detection",
+    "flood_pose",
+    "flood_detection",
+}
 #: Evidence of steps waiting for their pair, at most.
 PENDING_LIMIT = 16
 #: Seconds between two repeated answers to a repeated step 0 (a flood of them is not
