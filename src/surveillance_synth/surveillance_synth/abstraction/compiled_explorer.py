@@ -27,6 +27,7 @@ from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.kernels import constants
 from surveillance_synth.model import packed
 from surveillance_synth.model.arrays import Ints
+from surveillance_synth.model.cells import CellCount
 from surveillance_synth.model.game import SurveillanceGame
 
 
@@ -82,6 +83,8 @@ class CompiledExplorer:
             else packed.ByteUnion(partition.blocks, wl).table
         )
         self._fixed += (np.asarray(allowance, dtype=np.int64), gamma_tab)
+        counter = CellCount(game)  # p_K counts distinct cells (CONTRACT §3)
+        self._fixed += (not counter.identity, counter.fold_table())
         self._max_deg = int(np.diff(m_ptr).max())
         self.c = np.zeros(6, dtype=np.int64)
         cap = 1 << 12

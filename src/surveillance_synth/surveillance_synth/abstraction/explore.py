@@ -35,6 +35,7 @@ from surveillance_synth.kernels import constants
 from surveillance_synth.model import packed
 from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.belief import UNSEEN
+from surveillance_synth.model.cells import CellCount
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.packed import KeySet, RowSet
 
@@ -122,6 +123,7 @@ class _FrontierExplorer:
             explorer_tables(game, partition)
         )
         self.m_ptr, self.m_idx = agent_moves_csr(game)
+        self.cells = CellCount(game)  # p_K counts distinct cells (CONTRACT §3)
         self.m_deg = np.diff(self.m_ptr)
         self.beliefs = RowSet(packed.width(len(partition)))
         self.targets = KeySet()
@@ -180,7 +182,7 @@ class _FrontierExplorer:
         self.t_parts.append((src[rows], dst, t))
 
     def _unknown(self, b: Ints, a: Ints) -> Ints:
-        """|γ(A) \\ vis(a)| of the target states ``(a, A)``, belief numbers ``b``."""
+        """The cells of γ(A) \\ vis(a) of the target states ``(a, A)``, belief numbers ``b``."""
         nt = self.nt
         out = np.zeros(b.size, dtype=np.int64)
         at = b < nt
@@ -188,7 +190,7 @@ class _FrontierExplorer:
         if not at.all():
             rows = self.beliefs.rows[b[~at] - nt]
             gamma = rows if self.gamma is None else self.gamma(rows)
-            out[~at] = packed.count(gamma & self.hid[a[~at]])
+            out[~at] = self.cells.count_rows(gamma & self.hid[a[~at]])
         return out
 
     def _expand_agents(self, lo: int, hi: int) -> None:

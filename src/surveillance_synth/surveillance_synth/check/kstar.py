@@ -1,14 +1,15 @@
 """The least K: the smallest uncertainty bound a strategy can guarantee (Sections II-C, V).
 
-``p_K`` holds at a belief state when at most K target locations in the belief are out
-of sight; the larger K, the weaker the predicate, so for a specification form in which
-K appears only in ``p{K}`` atoms (``G p{K}``, ``GF p{K} & GF goal``, ...) realizability
-is monotone in K. :func:`least_k` finds the least K by bisection over ``1 .. |L_t|``
+``p_K`` holds at a belief state when at most K cells of the belief (distinct
+``target.cells``, CONTRACT §3) are out of sight; the larger K, the weaker the
+predicate, so for a specification form in which K appears only in ``p{K}`` atoms
+(``G p{K}``, ``GF p{K} & GF goal``, ...) realizability is monotone in K.
+:func:`least_k` finds the least K by bisection over ``1 ..`` the number of cells
 with the refinement loop, and proves the answer both ways: a strategy at K, checked by
 :func:`~surveillance_synth.check.verify.verify_strategy`, and the target's winning strategy (a
 concrete counterexample) at K-1, checked by
-:func:`~surveillance_synth.check.verify.verify_counterexample`; with no K up to |L_t| the
-answer is None, proved by the counterexample at |L_t|.
+:func:`~surveillance_synth.check.verify.verify_counterexample`; with no K up to the
+number of cells the answer is None, proved by the counterexample there.
 
 An answer always comes back: when a check runs out of time or states, the bisection
 stops and what it settled is kept, ``k_lower`` (one more than the largest K with a
@@ -35,6 +36,14 @@ log = logging.getLogger(__name__)
 
 #: The placeholder of K in a specification form.
 PLACEHOLDER = "{K}"
+
+
+def n_cells(game: SurveillanceGame) -> int:
+    """The largest K worth trying: the distinct cells of ``target.cells`` (CONTRACT §3).
+
+    ``p_K`` counts cells, so with ``K`` = that number it holds everywhere.
+    """
+    return len(set(game.target_cells)) if game.target_cells is not None else game.n_target
 
 
 def spec_at(form: str, k: int) -> Spec:
@@ -89,7 +98,9 @@ class LeastK:
     k_star: int | None
     checks: list[Check] = field(default_factory=list)
     at: Check | None = None  # the strategy at K* (at k_upper after a limit)
-    below: Check | None = None  # the counterexample at K*-1 (or at |L_t| when no K works)
+    below: Check | None = (
+        None  # the counterexample at K*-1 (or at the number of cells when none works)
+    )
     k_lower: int = 1
     k_upper: int | None = None
     limit: str | None = None
@@ -163,9 +174,10 @@ def least_k(
             log.info("K=%d: %s (%.2f s)", k, verdict, done[k].seconds)
         return done[k]
 
-    lo, hi = bracket or (1, game.n_target)
-    if not 1 <= lo <= hi <= game.n_target:
-        raise InputError(f"--bracket: expected 1 <= LO <= HI <= {game.n_target}, got {lo} {hi}")
+    most = n_cells(game)
+    lo, hi = bracket or (1, most)
+    if not 1 <= lo <= hi <= most:
+        raise InputError(f"--bracket: expected 1 <= LO <= HI <= {most}, got {lo} {hi}")
     limit: str | None = None
     try:
         if bracket is not None:

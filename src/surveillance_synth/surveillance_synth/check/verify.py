@@ -62,13 +62,16 @@ class _Checker:
         strategy: Strategy,
         spec: Spec,
         place: Callable[[int], str] = str,
+        target_place: Callable[[int], str] | None = None,
     ) -> None:
         self.game = game
         self.place = place
+        self.target_place = target_place or place
         self.strategy = strategy
         self.spec = spec
         self.visible = [_set(v) for v in game.visible]
         self.moves = [frozenset(m) for m in game.target_moves]
+        self.cell = list(game.target_cells or range(game.n_target))
         self.target_labels = {k: _set(v) for k, v in game.target_labels.items()}
         blocks = [frozenset(b) for b in strategy.partition.to_lists()]
         self.covers: list[frozenset[int]] = []
@@ -79,8 +82,8 @@ class _Checker:
                 self.covers.append(frozenset().union(*(blocks[q] for q in value)))
 
     def holds(self, atom: Atom, a: int, belief: frozenset[int]) -> bool:
-        if atom.k is not None:
-            return len(belief - self.visible[a]) <= atom.k
+        if atom.k is not None:  # distinct cells out of sight (CONTRACT §3)
+            return len({self.cell[t] for t in belief - self.visible[a]}) <= atom.k
         assert atom.label is not None
         return (a in self.game.agent_labels[atom.label]) != atom.negated
 
@@ -151,7 +154,7 @@ class _Product:
                 False,
                 "belief",
                 f"node {n} believes {sorted(ck.covers[n])} but the "
-                f"target may be at {_places(ck.place, belief - ck.covers[n])}",
+                f"target may be at {_places(ck.target_place, belief - ck.covers[n])}",
                 self.play_to(state),
             )
         for atom in ck.spec.safety:
@@ -160,7 +163,7 @@ class _Product:
                     False,
                     "safety",
                     f"G {atom} violated at node {n} (agent {ck.place(a)}, belief "
-                    f"{_places(ck.place, belief)})",
+                    f"{_places(ck.target_place, belief)})",
                     self.play_to(state),
                 )
         return None
@@ -223,16 +226,22 @@ class _Product:
 
 
 def verify_strategy(
-    game: SurveillanceGame, strategy: Strategy, spec: Spec, place: Callable[[int], str] = str
+    game: SurveillanceGame,
+    strategy: Strategy,
+    spec: Spec,
+    place: Callable[[int], str] = str,
+    target_place: Callable[[int], str] | None = None,
 ) -> Verdict:
     """Check ``strategy`` against every target behaviour in G_belief of ``game``.
 
     In steps: the initial node, then the product explored with the belief, safety,
     observation and move checks on every state, then the Büchi check on its cycles.
-    ``place`` names a location in messages (a world's: its row, column and metres).
+    ``place`` names a location in messages (a world's: its row, column and metres),
+    ``target_place`` a target location (default ``place``; a world's names its cell and
+    how many times the detector missed there).
     """
     spec.check_labels(game)
-    ck = _Checker(game, strategy, spec, place)
+    ck = _Checker(game, strategy, spec, place, target_place)
     n0 = strategy.initial
     if strategy.agents[n0] != game.agent_initial or strategy.beliefs[n0] != (
         "at",
@@ -322,6 +331,7 @@ def verify_counterexample(
     spec: Spec,
     cex: ConcreteCounterexample,
     place: Callable[[int], str] = str,
+    target_place: Callable[[int], str] | None = None,
 ) -> Verdict:
     """Check that a counterexample is a target win in G_belief (Section II-B).
 
@@ -336,10 +346,12 @@ def verify_counterexample(
     moves = [frozenset(m) for m in game.target_moves]
     labels = {k: _set(v) for k, v in game.target_labels.items()}
     beliefs = [_set(b) for b in cex.beliefs]
+    cell = list(game.target_cells or range(game.n_target))
+    where = target_place or place
 
     def holds(atom: Atom, a: int, belief: frozenset[int]) -> bool:
-        if atom.k is not None:
-            return len(belief - visible[a]) <= atom.k
+        if atom.k is not None:  # distinct cells out of sight (CONTRACT §3)
+            return len({cell[t] for t in belief - visible[a]}) <= atom.k
         assert atom.label is not None
         return (a in game.agent_labels[atom.label]) != atom.negated
 
@@ -377,8 +389,8 @@ def verify_counterexample(
                     False,
                     "belief",
                     f"node {k} -> {m}: expected agent {place(a2)} with belief "
-                    f"{_places(place, after)}, got {place(cex.agents[m])} "
-                    f"{_places(place, beliefs[m])}",
+                    f"{_places(where, after)}, got {place(cex.agents[m])} "
+                    f"{_places(where, beliefs[m])}",
                 )
             edges[k].append(m)
     states: dict[int, State] = {k: (cex.agents[k], beliefs[k]) for k in edges}

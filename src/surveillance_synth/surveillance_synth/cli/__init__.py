@@ -10,6 +10,8 @@
   made a ``surveillance-world/1`` file (:mod:`.import_map`)
 - ``regions WORLD [--count N] [--kstar] [-o WORLD]``: regions of a map, each region's
   least K and the team's composed bound (:mod:`.regions`)
+- ``detector-budget --miss-rate Q --steps N --risk E [WORLD]``: the consecutive misses
+  to plan for, and the K* they cost on a world (:mod:`.detector_budget`)
 
 GAME is a ``surveillance-game/1`` file or a ``surveillance-world/1`` grid-world file;
 for a world, ``--partition`` may also name one of the world's partitions. With
@@ -30,7 +32,15 @@ from collections.abc import Sequence
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth import __version__
-from surveillance_synth.cli import export, import_map, kstar, regions, solve, verify
+from surveillance_synth.cli import (
+    detector_budget,
+    export,
+    import_map,
+    kstar,
+    regions,
+    solve,
+    verify,
+)
 from surveillance_synth.cli.files import FILES_DEST
 from surveillance_synth.cli.program import OneLineParser, Program, run, say
 from surveillance_synth.formats.files import limits
@@ -38,6 +48,7 @@ from surveillance_synth.formats.files import limits
 VERBS = {"solve": solve, "verify": verify, "kstar": kstar, "export": export}
 VERBS["import-map"] = import_map
 VERBS["regions"] = regions
+VERBS["detector-budget"] = detector_budget
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -65,7 +76,8 @@ def _run_verb(args: argparse.Namespace) -> int:
     if args.verb is None:
         say(
             PROGRAM.prog,
-            "error: a verb is expected: solve, verify, kstar, export, import-map or regions "
+            "error: a verb is expected: solve, verify, kstar, export, import-map, regions or "
+            "detector-budget "
             "(--help says more)",
         )
         return exit_status.BAD_INPUT

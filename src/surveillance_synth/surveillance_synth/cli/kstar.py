@@ -74,7 +74,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Find and prove K*."""
-    from surveillance_synth.check.kstar import least_k, spec_at
+    from surveillance_synth.check.kstar import least_k, n_cells, spec_at
     from surveillance_synth.cli.options import map_options
     from surveillance_synth.formats.inputs import load_any, load_partition
 
@@ -101,7 +101,7 @@ def run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(out))
     else:
-        _print_answer(args.spec_form, game.n_target, answer)
+        _print_answer(args.spec_form, n_cells(game), answer)
     if answer.limit is not None and answer.k_star is None:
         say("surveillance_synth", answer.limit)
         return exit_status.LIMIT

@@ -54,6 +54,7 @@ def run(args: argparse.Namespace) -> int:
 
     game, world = load_any(args.game, map_options(args))
     place = world.place if world is not None else str  # row, col and metres of a world
+    where = world.place_target if world is not None else _target_place(game)
     spec = parse_spec(args.spec)
     spec.check_labels(game)
     data = load_json(args.strategy, "strategy or counterexample file", StrategyError)
@@ -66,7 +67,7 @@ def run(args: argparse.Namespace) -> int:
             cex = ConcreteCounterexample.from_json(data, game)
         except InputError as exc:
             raise InputError(f"{args.strategy}: {exc}") from None
-        verdict = verify_counterexample(game, spec, cex, place)
+        verdict = verify_counterexample(game, spec, cex, place, where)
     else:
         try:
             strategy = strategy_from_json(data)
@@ -74,21 +75,30 @@ def run(args: argparse.Namespace) -> int:
             raise InputError(f"{args.strategy}: {exc}") from None
         if not strategy.game.same_as(game):
             raise InputError(f"{args.strategy}: game: the embedded game is not {args.game}")
-        verdict = verify_strategy(game, strategy, spec, place)
+        verdict = verify_strategy(game, strategy, spec, place, where)
     if args.json:
         print(json.dumps(verdict.to_json()))
     else:
         status = "OK" if verdict.ok else f"FAILED ({verdict.kind})"
         print(f"{status}: {verdict.message}; {verdict.states} product states")
         for step in verdict.play[-10:]:
-            print("  " + ", ".join(_shown(k, v, place) for k, v in step.items()))
+            print("  " + ", ".join(_shown(k, v, place, where) for k, v in step.items()))
     return exit_status.OK if verdict.ok else exit_status.FAILED
 
 
-def _shown(key: str, value: Any, place: Callable[[int], str]) -> str:
-    """One field of a play's step, its locations named by ``place``."""
+def _target_place(game: Any) -> Callable[[int], str]:
+    """Target locations of a game file: an index, and its cell and misses with ``target.cells``."""
+    from surveillance_synth.model.misses import describe_target
+
+    if game.target_cells is None:
+        return str
+    return lambda t: f"{t} ({describe_target(game, t)})"
+
+
+def _shown(key: str, value: Any, place: Callable[[int], str], where: Callable[[int], str]) -> str:
+    """One field of a play's step, agent locations named by ``place``, the target's by ``where``."""
     if key == "agent" and isinstance(value, int):
         return f"agent {place(value)}"
     if key == "belief" and isinstance(value, list):
-        return "belief [" + ", ".join(place(v) for v in value) + "]"
+        return "belief [" + ", ".join(where(v) for v in value) + "]"
     return f"{key} {value}"

@@ -23,6 +23,7 @@ import yaml
 from surveillance_synth.formats.errors import shown
 from surveillance_synth.formats.files.strict_yaml import character_offsets, compose_yaml
 from surveillance_synth.formats.world import MAX_COORDINATE, Side, WorldError
+from surveillance_synth.model.misses import MAX_MISSES
 
 NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_]*\Z")
 PREDICATE = re.compile(r"p_?[0-9]+\Z")
@@ -274,7 +275,7 @@ def sensor_range_field(
     if node is None:
         return None
     sensor = src.mapping(node, "sensor")
-    check_keys(src, sensor, {"range"}, "sensor")
+    check_keys(src, sensor, {"range", "misses"}, "sensor")
     range_node = field_node(sensor, "range")
     reach = src.scalar(range_node) if range_node is not None else None
     if reach is None:
@@ -287,3 +288,24 @@ def sensor_range_field(
     if not in_cells > 0:
         raise src.fail(range_node, f"sensor.range: {shown(reach)} {unit} is too small")
     return in_cells
+
+
+def sensor_misses_field(src: YamlSource, node: yaml.Node | None) -> int:
+    """``sensor: {misses}``: how many consecutive detections the detector may miss.
+
+    An integer from 0 (the default: it never misses) to
+    :data:`~surveillance_synth.model.misses.MAX_MISSES`; the game then has ``m + 1``
+    copies of each target location (CONTRACT §1's ``target.cells``).
+    """
+    if node is None:
+        return 0
+    sensor = src.mapping(node, "sensor")
+    misses_node = field_node(sensor, "misses")
+    if misses_node is None:
+        return 0
+    value = src.scalar(misses_node)
+    if not isinstance(value, int) or isinstance(value, bool) or not 0 <= value <= MAX_MISSES:
+        raise src.fail(
+            misses_node, f"sensor.misses: expected an integer 0 to {MAX_MISSES}, got {shown(value)}"
+        )
+    return value

@@ -34,7 +34,8 @@ world needs in map coordinates, metres in the map frame::
     name: lab                          # optional; the map file's name by default
     agent:  {start: [1.5, 2.5], speed: 1, may_stay: false}   # speed: cells per step
     target: {start: [8.0, 3.0], speed: 1, may_stay: true}
-    sensor: {range: 6.0}               # metres; null or absent: unlimited
+    sensor: {range: 6.0, misses: 0}    # metres; null or absent: unlimited; misses:
+                                       # consecutive detections the detector may miss
     labels:                            # the agent's labels (GF goal, ...)
       goal: [[9.5, 9.5]]               # a point: the cell containing it
     target_labels:
@@ -74,6 +75,7 @@ from surveillance_synth.formats.fields import (
     is_coordinates,
     is_label_name,
     optional_text,
+    sensor_misses_field,
     sensor_range_field,
     side_moves,
 )
@@ -308,12 +310,13 @@ def _overlay_world(
     reach = sensor_range_field(
         src, field_node(ov.top, "sensor"), math.hypot(grid.rows, grid.cols), "metres", cell
     )
+    misses = sensor_misses_field(src, field_node(ov.top, "sensor"))
     forbidden = _forbidden(ov, grid, free, sides[1])
     obstacles = frozenset(c for c in range(grid.rows * grid.cols) if c not in free)
     name = optional_text(src, ov.top, "name", Path(map_path).stem)
     agent = replace(sides[0], labels=_labels(ov, grid, "labels", free))
     target = replace(sides[1], labels=_labels(ov, grid, "target_labels", free))
-    board = Board(grid.rows, grid.cols, obstacles, reach)
+    board = Board(grid.rows, grid.cols, obstacles, reach, misses)
     work = board.sight_work()
     if work > max_sight_work():
         raise MapError(

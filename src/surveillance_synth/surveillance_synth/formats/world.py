@@ -71,6 +71,19 @@ class World:
         y = self.origin[1] + (grid.rows - 1 - row + 0.5) * size
         return f"{location} (row {row}, col {col}; {x:g}, {y:g} m)"
 
+    def place_target(self, location: int) -> str:
+        """A target location as a user reads it: :meth:`place` of its cell, and its misses.
+
+        With a detector that misses (``sensor.misses``), location ``j * n + i`` is shown
+        as free cell ``i`` ``(missed j)``; every location of a perfect detector's game
+        is shown as :meth:`place` shows it.
+        """
+        n = len(self.grid.free)
+        if self.team is not None or not 0 <= location < n * (self.grid.sensor_misses + 1):
+            return self.place(location)
+        j, i = divmod(location, n)
+        return self.place(i) if j == 0 else f"{self.place(i)} (missed {j})"
+
 
 class CellKind(NamedTuple):
     """What a legend character says of its cells: labels of each side, and no-entry."""
@@ -110,6 +123,7 @@ class Board:
     cols: int
     obstacles: Set[int]
     sensor_range: float | None = None
+    sensor_misses: int = 0
 
     def sight_work(self) -> float:
         """About how many cell visits line of sight costs on this grid (:func:`sight_work`)."""
@@ -161,17 +175,21 @@ def build_world(
         target_may_stay=target.may_stay,
         target_forbidden=frozenset(target_forbidden),
         sensor_range=board.sensor_range,
+        sensor_misses=board.sensor_misses,
         agent_labels={k: frozenset(v) for k, v in agent.labels.items()},
         target_labels={k: frozenset(v) for k, v in target.labels.items()},
         name=name,
     )
     index = {c: i for i, c in enumerate(grid.free)}
+    n, copies = len(index), grid.sensor_misses + 1  # a block holds its cells' every copy
+
+    def locations(block: Set[int]) -> int:
+        return bitset.from_iter(j * n + index[c] for c in block for j in range(copies))
+
     return World(
         grid=grid,
         partitions={
-            pname: Partition(
-                [bitset.from_iter(index[c] for c in block) for block in blocks], len(index)
-            )
+            pname: Partition([locations(block) for block in blocks], n * copies)
             for pname, blocks in (partitions or {}).items()
         },
         spec=spec,

@@ -123,7 +123,7 @@ def _partition_text(grid: GridWorld, name: str, partition: Partition) -> str:
     block_of = {}
     for b, bits in enumerate(blocks):
         for i in bitset.members(bits):
-            block_of[free[i]] = BLOCK_CHARS[b]
+            block_of[free[i % len(free)]] = BLOCK_CHARS[b]  # a cell's copies share a block
     return _grid_text(grid, block_of.__getitem__)
 
 
@@ -164,6 +164,8 @@ def dump_world(world: World) -> str:
         doc["team"] = _team_doc(grid, world.team)
     doc["target"] = sides["target"]
     doc["sensor"] = {"range": grid.sensor_range}
+    if grid.sensor_misses:
+        doc["sensor"]["misses"] = grid.sensor_misses
     if world.cell_size is not None or world.origin != (0.0, 0.0):
         doc["geometry"] = {
             "cell_size": world.cell_size if world.cell_size is not None else 1.0,

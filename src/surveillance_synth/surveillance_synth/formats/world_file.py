@@ -15,7 +15,8 @@
       D: {target: [den]}
     agent:  {speed: 1, may_stay: false}          # cells per step (4-connected path)
     target: {speed: 1, may_stay: false}
-    sensor: {range: null}                        # cells, Euclidean; null: unlimited
+    sensor: {range: null, misses: 0}             # cells, Euclidean; null: unlimited;
+                                                 # misses: consecutive missed detections
     geometry: {cell_size: 0.5, origin: [-3.0, -2.5]}  # optional: metres a cell and the
                                                  #   map-frame corner of the lower-left cell
     partitions:                                  # optional, one letter per free cell
@@ -58,6 +59,7 @@ from surveillance_synth.formats.fields import (
     is_label_name,
     is_number,
     optional_text,
+    sensor_misses_field,
     sensor_range_field,
     side_moves,
     text_field,
@@ -396,7 +398,8 @@ def parse_world(text: str, path: str = "<world>") -> World:
     target = _side(src, top, grid, "target", "T")
     diagonal = math.hypot(grid.rows, grid.cols)
     reach = sensor_range_field(src, field_node(top, "sensor"), diagonal, "a number of cells")
-    board = Board(grid.rows, grid.cols, grid.obstacles, reach)
+    misses = sensor_misses_field(src, field_node(top, "sensor"))
+    board = Board(grid.rows, grid.cols, grid.obstacles, reach, misses)
     if target.start in grid.forbidden:
         raise src.fail(None, "target: the target starts on a cell it may not enter")
     _check_sight(src, grid.node, board)

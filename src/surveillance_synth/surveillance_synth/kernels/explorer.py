@@ -224,6 +224,8 @@ def explore(  # noqa: PLR0917
     m_idx: Index,
     allowance: Index,
     gamma_tab: npt.NDArray[np.uint64],
+    folded: bool,
+    fold_tab: npt.NDArray[np.uint64],
     c: Index,
     tkeys: Index,
     tslots: Index,
@@ -244,6 +246,11 @@ def explore(  # noqa: PLR0917
 ) -> int:
     """Expand target states from ``c[DONE]`` on, until done, ``stop``, or full.
 
+    ``folded``: the game has ``target.cells`` and p_K counts distinct cells (CONTRACT
+    §3): the hidden locations are mapped by ``fold_tab`` (byte tables,
+    :class:`~surveillance_synth.model.cells.CellCount`) onto one location per cell
+    before counting.
+
     Long by design: a compiled kernel (exempt from the length rule), kept in one
     function so that its helpers inline and the whole expansion stays in compiled code.
     """
@@ -255,6 +262,7 @@ def explore(  # noqa: PLR0917
     post = np.zeros(wl, dtype=np.uint64)
     hidden = np.zeros(wl, dtype=np.uint64)
     cells = np.zeros(wl, dtype=np.uint64)
+    firsts = np.zeros(wl, dtype=np.uint64)
     blocks = np.zeros(wb, dtype=np.uint64)
     while c[DONE] < c[N_TARGET]:
         if c[DONE] >= stop:
@@ -288,8 +296,15 @@ def explore(  # noqa: PLR0917
                     cells[:] = brows[b - nt]
                 else:
                     union_by_bytes(brows[b - nt], gamma_tab, cells)
-                for w in range(wl):
-                    unknown += popcount(cells[w] & hid[a, w])
+                if folded:  # distinct cells: each location onto its cell's first one
+                    for w in range(wl):
+                        cells[w] &= hid[a, w]
+                    union_by_bytes(cells, fold_tab, firsts)
+                    for w in range(wl):
+                        unknown += popcount(firsts[w])
+                else:
+                    for w in range(wl):
+                        unknown += popcount(cells[w] & hid[a, w])
             if unknown > allowance[a]:
                 t_ptr[u] = c[N_T_EDGE]
                 t_ptr[u + 1] = c[N_T_EDGE]

@@ -13,6 +13,7 @@ from __future__ import annotations
 from collections.abc import Iterator
 
 from surveillance_synth.model import bitset
+from surveillance_synth.model.cells import CellCount
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Atom
 
@@ -33,6 +34,9 @@ class BeliefModel:
         self.post_mask = game.post_masks()
         self.visible = game.visible
         self.hidden = tuple(game.all_targets & ~v for v in game.visible)
+        counter = CellCount(game)
+        #: the cell count of ``target.cells`` (CONTRACT §3); None: one cell per location
+        self.cells: CellCount | None = None if counter.identity else counter
 
     def post(self, belief: int) -> int:
         """succ_t(B): every location the target can move to from a location in ``B``."""
@@ -64,8 +68,10 @@ class BeliefModel:
         return 1 << seen if p >> seen & self.visible[a] >> seen & 1 else 0
 
     def unknown(self, a: int, belief: int) -> int:
-        """|{t ∈ B : not vis(a, t)}|, the quantity p_K bounds."""
-        return (belief & self.hidden[a]).bit_count()
+        """|{cells[t] : t ∈ B, not vis(a, t)}|, the quantity p_K bounds (CONTRACT §3)."""
+        if self.cells is None:
+            return (belief & self.hidden[a]).bit_count()
+        return self.cells.count(belief & self.hidden[a])
 
     def holds(self, atom: Atom, a: int, belief: int) -> bool:
         """``(a, B) ⊨ atom`` for a guarantee atom (p_K or an agent label)."""

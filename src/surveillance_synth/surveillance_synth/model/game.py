@@ -126,7 +126,10 @@ class SurveillanceGame:
         CONTRACT §1: such a game names each location by its row-major cell number, the
         same for agent and target. Raises :class:`GameError` for any other game.
         """
-        if self.agent_names is None or self.agent_names != self.target_names:
+        target = self.target_names
+        if target is not None and self.target_cells is not None:
+            target = target[: self.n_agent]  # a world whose detector misses: its copy 0
+        if self.agent_names is None or self.agent_names != target:
             raise GameError("names: a grid game names agent and target locations alike")
         try:
             cells = tuple(int(n) for n in self.agent_names)
@@ -134,7 +137,31 @@ class SurveillanceGame:
             raise GameError("names: a grid game names each location by its cell number") from None
         if len(set(cells)) != len(cells) or min(cells, default=0) < 0:
             raise GameError("names: cell numbers must be distinct and non-negative")
+        if self.target_cells is not None and self.target_cells[: self.n_agent] != cells:
+            raise GameError("target.cells: a grid game's cells must be its names' cell numbers")
         return cells
+
+    def target_grid_cells(self) -> tuple[int, ...]:
+        """The map cell of every target location: ``target.cells``, else :meth:`grid_cells`.
+
+        CONTRACT §1: a world whose detector misses has several locations per cell.
+        """
+        if self.target_cells is not None:
+            return self.target_cells
+        return self.grid_cells()
+
+    def location_of_cell(self, cell: int) -> int | None:
+        """The first target location standing for map cell ``cell`` (its zero-miss copy).
+
+        ``cell`` is a ``target.cells`` value (without them, a location itself); None
+        when no location stands for it.
+        """
+        if self.target_cells is None:
+            return cell if 0 <= cell < self.n_target else None
+        try:
+            return self.target_cells.index(cell)
+        except ValueError:
+            return None
 
 
 def distances_to(moves: Sequence[Sequence[int]], goal: Iterable[int]) -> list[float]:

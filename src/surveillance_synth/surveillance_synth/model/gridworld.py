@@ -7,7 +7,9 @@ place, so that T is total). The sensor sees a cell when the closed segment
 between the two cell centres touches no obstacle cell (a closed unit square, so a
 segment through an obstacle's corner is blocked), and, with a range, when the centres
 are at most that far apart (Euclidean). The game lists only free cells, and names each
-location by its cell number (CONTRACT §1).
+location by its cell number (CONTRACT §1). A detector that may miss up to
+``sensor_misses`` times in a row makes ``m + 1`` copies of each target location
+(:mod:`surveillance_synth.model.misses`; ``target.cells`` are then the cell numbers).
 """
 
 from __future__ import annotations
@@ -22,6 +24,7 @@ import numpy.typing as npt
 
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame, check_label_names
+from surveillance_synth.model.misses import with_misses
 
 
 @dataclass(frozen=True)
@@ -39,6 +42,7 @@ class GridWorld:
     target_may_stay: bool = False
     target_forbidden: frozenset[int] = frozenset()
     sensor_range: float | None = None
+    sensor_misses: int = 0
     agent_labels: dict[str, frozenset[int]] = field(default_factory=dict)
     target_labels: dict[str, frozenset[int]] = field(default_factory=dict)
     name: str = "grid"
@@ -144,7 +148,16 @@ class GridWorld:
         return tuple(out)
 
     def to_game(self) -> SurveillanceGame:
-        """The ``surveillance-game/1`` game of this world (free cells only)."""
+        """The ``surveillance-game/1`` game of this world (free cells only).
+
+        With ``sensor_misses`` m > 0, target location ``j * n + i`` is free cell ``i``
+        after ``j`` misses (:func:`~surveillance_synth.model.misses.with_misses`).
+        """
+        game = self.perfect_game()
+        return with_misses(game, self.sensor_misses, self.free)
+
+    def perfect_game(self) -> SurveillanceGame:
+        """The game of this world with a detector that never misses (Section II-A)."""
         free = self.free
         index = {c: i for i, c in enumerate(free)}
         agent_moves = tuple(

@@ -18,7 +18,7 @@ plain ``surveillance-game/1`` game of Section II-A:
 Every real play of the map projects to a play of the region game (a target outside ``R``
 is at ``out``; a sighting outside ``R`` is "unseen" there), so a strategy winning the
 region game wins on the map for the region's specification. ``p_K`` in the region game
-counts ``out`` as one unseen location. The composition of the regions' ``G p_K_r`` is
+counts ``out`` as one unseen cell. The composition of the regions' ``G p_K_r`` is
 :func:`team_bound` (docs/teams-and-regions.md, "Regions"). Proposing regions is a graph
 partition of the free cells with short boundaries: METIS (``pymetis``), with connected
 parts.
@@ -35,6 +35,7 @@ from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame, check_label_names
 from surveillance_synth.model.gridworld import GridWorld
+from surveillance_synth.model.misses import with_misses
 from surveillance_synth.model.team import Drone
 
 log = logging.getLogger(__name__)
@@ -49,7 +50,9 @@ class RegionGame:
 
     ``area[a]`` is the map cell of agent location ``a``; ``cells[t]`` the map cell of
     target location ``t`` for the region's cells, and ``outside`` the location ``out``
-    (None when the region is the whole map).
+    (None when the region is the whole map). A world whose detector misses
+    (:mod:`.misses`) has ``m + 1`` copies of these: ``cells`` and ``outside`` are copy 0's,
+    location ``j * n + i`` is location ``i`` after ``j`` misses (``n`` locations a copy).
     """
 
     name: str
@@ -173,6 +176,11 @@ def region_game(
         target_names=tuple(str(c) for c in cells) + ((OUTSIDE,) if outside is not None else ()),
     )
     check_label_names(game)
+    # a detector that misses: each location (``out`` too) once per count of misses;
+    # ``out`` stands for no map cell: its ``target.cells`` is the map's cell count
+    if grid.sensor_misses:
+        stands = [*cells, *([grid.rows * grid.cols] if outside is not None else [])]
+        game = with_misses(game, grid.sensor_misses, stands)
     return RegionGame(name, game, tuple(area), tuple(cells), outside)
 
 

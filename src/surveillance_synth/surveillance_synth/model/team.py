@@ -149,6 +149,7 @@ def team_game(grid: GridWorld, team: Team) -> SurveillanceGame:
         target_labels=single.target_labels,
         agent_names=tuple("+".join(str(c) for c in j) for j in joints),
         target_names=single.target_names,
+        target_cells=single.target_cells,
     )
     check_label_names(game)
     return game

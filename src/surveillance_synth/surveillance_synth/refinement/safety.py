@@ -52,14 +52,15 @@ def widen(model: BeliefModel, a: int, region: int, belief: int, k: int) -> int:
     """The largest ``post``-closure step of ``belief`` inside ``region`` that keeps p_k at ``a``.
 
     Algorithm 2 confines the leaf to its concrete belief ``B``; any ``S ⊇ B`` with at
-    most ``k`` cells out of sight from ``a`` serves as well. Growing ``B`` by the
+    most ``k`` cells out of sight from ``a`` (distinct ``target.cells``, CONTRACT §3)
+    serves as well. Growing ``B`` by the
     target's moves (while p_k still holds) leaves room for the next steps of the
     play, so the refinement does not have to be repeated one step further each round.
     """
     s = belief
     while True:
         grown = (model.post(s) | s) & region
-        if grown == s or (grown & model.hidden[a]).bit_count() > k:
+        if grown == s or model.unknown(a, grown) > k:
             return s
         s = grown
 

@@ -62,6 +62,8 @@ class RegionLayout:
         agent, target = game.agent_names, game.target_names
         if agent is None or target is None:
             raise GameError("names: a region game names its locations by their map cells")
+        if game.target_cells is not None:  # a detector that misses: copy 0 is the map's
+            target = target[: len(set(game.target_cells))]
         try:
             area = tuple(int(n) for n in agent)
             outside = target.index(OUTSIDE) if OUTSIDE in target else None

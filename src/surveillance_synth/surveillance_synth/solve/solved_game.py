@@ -22,6 +22,7 @@ from surveillance_synth.abstraction.partition import code_value, is_at
 from surveillance_synth.model import bitset, packed
 from surveillance_synth.model.arrays import Index, Ints, Mask
 from surveillance_synth.model.belief import observation_key
+from surveillance_synth.model.cells import CellCount
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.packed import Words
 from surveillance_synth.model.spec import Atom, Spec
@@ -109,7 +110,9 @@ def encode(
 
 
 def _hidden_counts(abstract: AbstractGame, spec: Spec, gamma: Words, step: StopCheck) -> Ints:
-    """Per target state ``(a, A)``, how many locations of γ(A) ``a`` cannot see (for p_K).
+    """Per target state ``(a, A)``, how many cells of γ(A) ``a`` cannot see (for p_K).
+
+    Cells are ``target.cells`` (CONTRACT §3): distinct ones counted.
 
     Zero everywhere when the spec has no ``p_K`` atom; counted in chunks, ``step``
     called after each.
@@ -120,11 +123,12 @@ def _hidden_counts(abstract: AbstractGame, spec: Spec, gamma: Words, step: StopC
     if not any(atom.k is not None for atom in (*spec.safety, *spec.buchi)):
         return unknown
     hid = packed.pack([game.all_targets & ~v for v in game.visible], packed.width(game.n_target))
+    cells = CellCount(game)  # p_K counts distinct cells (CONTRACT §3)
     agent_of, belief_of = abstract.t_agent, abstract.t_belief
     chunk = 1 << 18
     for lo in range(0, nt, chunk):
         hi = min(nt, lo + chunk)
-        unknown[lo:hi] = packed.count(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
+        unknown[lo:hi] = cells.count_rows(gamma[belief_of[lo:hi]] & hid[agent_of[lo:hi]])
         step()
     return unknown
 

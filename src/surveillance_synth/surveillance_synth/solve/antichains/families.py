@@ -166,14 +166,22 @@ class BeliefFamilies:
         return tuple(() for _ in range(self.game.n_agent))
 
     def within(self, k: int, a: int, belief: int) -> tuple[int, ...]:
-        """The maximal subsets of ``belief`` with at most ``k`` locations hidden from ``a``."""
+        """The maximal subsets of ``belief`` with at most ``k`` cells hidden from ``a``.
+
+        Cells are ``target.cells`` (CONTRACT §3): a maximal subset keeps every hidden
+        location of the ``k`` cells it keeps.
+        """
         seen, hidden = belief & self.visible[a], belief & ~self.visible[a]
-        n = hidden.bit_count()
+        counter = self.model.cells
+        n = hidden.bit_count() if counter is None else counter.count(hidden)
         if n <= k:
             return (belief,)
         if comb(n, k) > MAX_ELEMENTS:
-            raise Unsuited(f"p{k} meets a belief of {n} hidden locations in C({n}, {k}) ways")
-        cells = [1 << t for t in range(hidden.bit_length()) if hidden >> t & 1]
+            raise Unsuited(f"p{k} meets a belief of {n} hidden cells in C({n}, {k}) ways")
+        if counter is None:
+            cells = [1 << t for t in range(hidden.bit_length()) if hidden >> t & 1]
+        else:
+            cells = list(counter.cells_of(hidden).values())
         return tuple(seen | sum(c) for c in combinations(cells, k)) if k else (seen,)
 
     def holding(self, atom: Atom, f: Family) -> Family:
