@@ -325,3 +325,34 @@ def test_cell_count_layouts_agree() -> None:
         assert general.count(s) == len({shuffled.cell_of(t) for t in range(24) if s >> t & 1})
         low = s & ((1 << 8) - 1)
         assert plain.count(low) == low.bit_count()
+
+
+def test_detector_budget_prints_the_least_m_and_refuses_bad_options() -> None:
+    done = run_cli("detector-budget", "--miss-rate", "0.1", "--steps", "1000", "--risk", "0.01")
+    assert done.returncode == 0, done.stderr
+    assert done.stdout.startswith("misses m = 4:")  # 1000 * 0.1**5 is 0.01 exactly
+    done = run_cli(
+        "detector-budget", "--miss-rate", "0.5", "--steps", "4", "--risk", "0.3", "--json"
+    )
+    assert json.loads(done.stdout)["misses"] == 3  # 4 / 16 <= 0.3 < 4 / 8
+    for option, args in (
+        ("--miss-rate", ["--miss-rate", "1", "--steps", "5", "--risk", "0.1"]),
+        ("--steps", ["--miss-rate", "0.2", "--steps", "0", "--risk", "0.1"]),
+        ("--risk", ["--miss-rate", "0.2", "--steps", "5", "--risk", "0"]),
+    ):
+        done = run_cli("detector-budget", *args)
+        assert done.returncode == 2 and option in done.stderr, done.stderr
+        assert len(done.stderr.strip().splitlines()) == 1 and "Traceback" not in done.stderr
+
+
+def test_detector_budget_gives_k_star_at_m_and_at_zero(tmp_path: Path) -> None:
+    world = tmp_path / "w.yaml"
+    world.write_text(dump_world(dataclasses.replace(load_world(WORLDS / "paper5x5.yaml"))))
+    args = ("--miss-rate", "0.5", "--steps", "1", "--risk", "0.3", str(world), "--json")
+    done = run_cli("detector-budget", *args)
+    assert done.returncode == 0, done.stderr
+    out = json.loads(done.stdout)
+    assert out["misses"] == 1
+    by_m = {e["misses"]: e["k_star"] for e in out["k_star"]}
+    g = load_world(world).grid
+    assert by_m == {0: Oracle(g, 0).k_star(), 1: Oracle(with_misses(g, 1), 1).k_star()}
