@@ -3,6 +3,7 @@ accepted and refused, the status, the end at ``duration``, and the fault counts.
 
 from __future__ import annotations
 
+import itertools
 import math
 from pathlib import Path
 
@@ -23,7 +24,7 @@ CELLS = load_world(WORLDS / "paper5x5.yaml").to_game().grid_cells()
 
 
 def mode(
-    drones: list[Drone], *, duration: float = 0.0, team: bool = False
+    drones: list[Drone], *, duration: float = 0.0, team: bool = False, target_speed: float = 0.25
 ) -> tuple[ContinuousMode, World, GridGeometry]:
     """The continuous mode of the paper's 5x5 world, ticking ``1 / RATE_HZ`` s."""
     w = load_world(WORLDS / "paper5x5.yaml")
@@ -51,6 +52,7 @@ def mode(
         locate=locate,
         neighbours=[[location[n] for n in w.grid.neighbours(c)] for c in cells],
         cell_size=1.0,
+        target_speed_mps=target_speed,
         pose_rate_hz=RATE_HZ,
         seed=1,
         starts=[d.start for d in drones],
@@ -84,7 +86,8 @@ def test_a_tick_gives_every_drones_pose_the_truth_and_the_status_twice_a_second(
 
 
 def test_the_run_ends_at_its_duration_with_a_last_status_and_a_reset_starts_it_again() -> None:
-    m, _, _ = mode([Drone("", 0)], duration=1.0)
+    m, _, g = mode([Drone("", 0)], duration=1.0)
+    assert m.setpoint(*g.centre(CELLS[0]), 2.0, CELLS[0]) == ""  # the executor is there
     ticks = []
     while (tick := m.tick()) is not None:
         ticks.append(tick)
@@ -152,3 +155,97 @@ def test_the_fault_line_names_each_kind_that_happened_with_its_count(
     counts: dict[str, int], line: str
 ) -> None:
     assert fault_line(counts) == line
+
+
+#: What may come before the executor's first setpoint; none of it starts the run.
+BEFORE = ("tick", "foreign", "malformed", "illegal", "other drone")
+
+
+def event(m: ContinuousMode, g: GridGeometry, what: str, drone: int = 0) -> None:
+    """One event of an ordering: a tick, or a setpoint of some kind for ``drone``."""
+    if what == "tick":
+        assert m.tick() is not None
+    elif what == "foreign":
+        assert m.foreign(drone, ["/forger"]).endswith("(/forger)")
+    elif what == "malformed":
+        assert m.malformed("header.frame_id: expected 'map'", drone)
+    elif what == "illegal":
+        assert m.setpoint(*g.centre(CELLS[-1]), 2.0, CELLS[-1], drone)
+    elif what == "other drone":
+        assert m.setpoint(*g.centre(CELLS[1]), 2.0, CELLS[1], 1) == ""
+    else:
+        assert what == "own"
+        assert m.setpoint(*g.centre(CELLS[1]), 2.0, CELLS[1], drone) == ""
+
+
+@pytest.mark.parametrize("order", list(itertools.permutations(BEFORE)))
+def test_the_target_waits_for_every_executor_whatever_comes_first(order: tuple[str, ...]) -> None:
+    """Until each drone's executor has had a setpoint taken the clock and the poses go on,
+    the target stays at its initial cell, the status says so and ``duration`` has not
+    begun; a stranger's, a malformed or a fenced-off setpoint starts nothing."""
+    fence = frozenset(CELLS[:3])
+    m, _, g = mode(
+        [Drone("a", 0, fence), Drone("b", 0, fence)], duration=1.0, team=True, target_speed=50.0
+    )
+    initial = CELLS[m.run.game.target_initial]
+    for what in order:
+        event(m, g, what)
+        assert m.waiting and m.status().waiting
+    for _ in range(int(RATE_HZ)):  # a second more: still nobody
+        tick = m.tick()
+        assert tick is not None and tick.ended is None and tick.poses
+        assert tick.truth.cell == initial
+        assert tick.status is None or tick.status.values([], [])["waiting_for_executor"]
+    began = m.run.time
+    event(m, g, "own")  # drone a's executor, drone b's came in the order
+    assert not m.waiting and m.started_at == began
+    cells = set()
+    while (tick := m.tick()) is not None:
+        cells.add(tick.truth.cell)
+        last = tick
+    assert len(cells) > 1  # it moves now (50 m/s)
+    assert last.ended is not None and math.isclose(last.time - began, 1.0, abs_tol=0.03)
+    assert not last.ended.status.waiting
+
+
+def test_a_setpoint_before_the_first_tick_starts_the_run_at_time_zero() -> None:
+    m, _, g = mode([Drone("", 0)], duration=0.5, target_speed=50.0)
+    event(m, g, "own")
+    assert m.started_at == 0.0
+    ticks = []
+    while (tick := m.tick()) is not None:
+        ticks.append(tick)
+    assert len(ticks) == int(0.5 * RATE_HZ)
+    assert ticks[-1].ended is not None and ticks[-1].ended.why == (
+        "finished after 0.5 simulated seconds"
+    )
+
+
+def test_a_reset_waits_for_the_executor_again() -> None:
+    m, _, g = mode([Drone("", 0)], target_speed=50.0)
+    event(m, g, "own")
+    for _ in range(10):
+        m.tick()
+    m.reset()
+    assert m.waiting
+    initial = CELLS[m.run.game.target_initial]
+    for _ in range(10):
+        tick = m.tick()
+        assert tick is not None and tick.truth.cell == initial
+
+
+def test_every_detector_frame_is_a_frame_and_the_seen_ones_are_the_sightings() -> None:
+    m, _, _ = mode([Drone("a", 0), Drone("b", 5)], team=True)
+    frames, sightings = [], []
+    for _ in range(int(RATE_HZ)):
+        tick = m.tick()
+        assert tick is not None
+        frames.extend(tick.frames)
+        sightings.extend(tick.sightings)
+    # 10 Hz, 0.05 s latency: the frames of 0.0 .. 0.9 s are out within the second
+    assert [(f.drone, round(f.stamp, 3)) for f in frames] == [
+        (i, k / 10) for k in range(10) for i in (0, 1)
+    ]
+    assert [(s.drone, s.stamp, (s.x, s.y)) for s in sightings] == [
+        (f.drone, f.stamp, f.seen) for f in frames if f.seen is not None
+    ]

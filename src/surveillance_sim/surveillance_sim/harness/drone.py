@@ -2,11 +2,17 @@
 
 It publishes ``nav_msgs/Odometry`` at ``pose_rate_hz`` stamped with the wall clock, flies
 at ``speed`` m/s straight to the latest goal heard on ``surveillance/agent/waypoint``
-(a flight controller holding its setpoint), and has a detector that publishes a
-``PointStamped`` of a target standing at one cell, ``detection_z`` metres up, at
-``detection_rate_hz`` while the game's ``vis`` holds from the cell the drone is in, and
-nothing otherwise. No step stamp anywhere. It records when goals came and when it
-arrived, for the benchmark's latency figures.
+(a flight controller holding its setpoint), and has a detector that sees a target
+standing at one cell (:meth:`Drone.place_target` moves it), ``detection_z`` metres up,
+at ``detection_rate_hz`` while the game's ``vis`` holds from the cell the drone is in.
+A frame publishes as ``detection_type`` says (:mod:`surveillance_sim.nodes.detector`:
+``point`` and ``pose`` only when seen, ``pose_array`` every frame, empty when nothing
+is seen). The detector misses as the simulators' does
+(:class:`~surveillance_sim.simulator.detector.MissingDetector`: ``miss_probability`` a
+frame; a blind episode of ``miss_episode_seconds`` with ``miss_episode_probability``
+each time the target changes cell; :meth:`Drone.blind` starts one now), seeded by
+``seed``. No step stamp anywhere. It records when goals came and when it arrived, for
+the benchmark's latency figures.
 """
 
 from __future__ import annotations
@@ -15,13 +21,15 @@ import math
 import time
 from dataclasses import dataclass
 
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.robot import seconds_stamp
+from surveillance_sim.nodes.detector import DETECTION_TYPES, detection
+from surveillance_sim.simulator.detector import MissingDetector, MissModel, agent_cells, sighted
 from surveillance_synth.formats.world_file import World
 
 
@@ -36,6 +44,13 @@ class Flight:
     altitude: float = 2.0
     #: an arrival is recorded this close to a new goal (the executor's arrive_radius)
     arrive_radius: float = 0.25
+    #: what a detector frame publishes: 'point', 'pose' or 'pose_array'
+    detection_type: str = "point"
+    miss_probability: float = 0.0
+    miss_episode_probability: float = 0.0
+    miss_episode_seconds: float = 0.0
+    #: the seed of the detector's misses
+    seed: int = 0
 
 
 class Drone:
@@ -45,22 +60,41 @@ class Drone:
         self.flight = flight or Flight()
         self.world = world
         self.game = world.to_game()
-        self.cells = self.game.grid_cells()
+        self.cells = agent_cells(self.game)
+        self.target_cells = self.game.target_grid_cells()
+        self.sighted = sighted(self.game.target_cells, self.game.n_target)
         self.geometry = GridGeometry(world.grid.rows, world.grid.cols, world.cell_size or 1.0)
         self.position = self.geometry.centre(world.grid.agent_start)
         self.target = self.game.target_initial
+        f = self.flight
+        self.misses = MissingDetector(
+            MissModel(f.miss_probability, f.miss_episode_probability, f.miss_episode_seconds),
+            f.seed,
+        )
         self.odometry = node.create_publisher(Odometry, topics.AGENT_POSE, qos.STEP)
-        self.detector = node.create_publisher(PointStamped, topics.DETECTION, qos.STEP)
+        self.detector = node.create_publisher(
+            DETECTION_TYPES[f.detection_type], topics.DETECTION, qos.STEP
+        )
         #: ``(time.monotonic(), goal)`` of every goal heard (the setpoint stream)
         self.goals: list[tuple[float, PoseStamped]] = []
         #: ``time.monotonic()`` of each arrival within ``arrive_radius`` of a new goal
         self.arrivals: list[float] = []
         #: ``time.monotonic()`` of each sighting published
         self.sightings: list[float] = []
+        #: ``time.monotonic()`` of each frame the target was in sight and not reported
+        self.misses_at: list[float] = []
         self._target_goal: tuple[float, float] | None = None
         node.create_subscription(PoseStamped, topics.WAYPOINT, self._on_goal, qos.STEP)
         node.create_timer(1.0 / self.flight.pose_rate_hz, self._fly)
         node.create_timer(1.0 / self.flight.detection_rate_hz, self._detect)
+
+    def place_target(self, location: int) -> None:
+        """The target stands at game location ``location`` from now on."""
+        self.target = location
+
+    def blind(self, seconds: float) -> None:
+        """A blind episode from now, ``seconds`` long (the target in sight is not seen)."""
+        self.misses.blind_until = max(self.misses.blind_until, time.monotonic() + seconds)
 
     def _on_goal(self, msg: PoseStamped) -> None:
         self.goals.append((time.monotonic(), msg))
@@ -95,13 +129,22 @@ class Drone:
         return self.cells.index(cell) if cell in self.cells else None
 
     def _detect(self) -> None:
-        here = self.here()
-        if here is None or not self.game.vis(here, self.target):
-            return  # a detector that sees nothing says nothing
-        msg = PointStamped()
-        msg.header.frame_id = self.geometry.frame
-        msg.header.stamp = seconds_stamp(time.time())
-        msg.point.x, msg.point.y = self.geometry.centre(self.cells[self.target])
-        msg.point.z = self.flight.detection_z
+        here, t, game = self.here(), self.target, self.game
+        now = time.monotonic()
+        visible = here is not None and game.vis(here, t)
+        in_sight = here is not None and game.vis(here, self.sighted[t])
+        seen = self.misses.frame(now, self.target_cells[t], in_sight, visible)
+        if in_sight and not seen:
+            self.misses_at.append(now)
+        where = None
+        if seen:
+            x, y = self.geometry.centre(self.target_cells[t])
+            where = (x, y, self.flight.detection_z)
+        msg = detection(
+            self.flight.detection_type, self.geometry.frame, seconds_stamp(time.time()), where
+        )
+        if msg is None:
+            return  # a point or pose detector that sees nothing says nothing
         self.detector.publish(msg)
-        self.sightings.append(time.monotonic())
+        if seen:
+            self.sightings.append(now)

@@ -4,12 +4,14 @@ The simulation and its rules are :class:`~surveillance_sim.simulator.continuous_
 (ROS-free, tested in process); this module only translates. Every tick the host node
 runs ``1 / pose_rate_hz`` simulated seconds and publishes what the tick produced
 (:class:`Outlets`), stamped with simulated time: ``/clock``, the drone's pose, the
-detector's sightings (only when it sees the target, ``latency`` after the sample,
-stamped with the sample's time), the target's truth and its marker; the status twice a
-second (:func:`status_message`). The latest setpoint on ``surveillance/agent/waypoint``
-is where the drone flies (and holds); only the followed executor's are taken
-(:func:`take_setpoint`). The wall runs at ``real_time_factor`` times simulated time
-(0: as fast as the timer goes). At ``duration`` the run ends.
+detector's frames (``latency`` after the sample, stamped with the sample's time, as
+``detection_type`` says: :mod:`~surveillance_sim.nodes.detector`), the target's truth
+and its marker; the status twice a second (:func:`status_message`). The latest
+setpoint on ``surveillance/agent/waypoint`` is where the drone flies (and holds); only
+the followed executor's are taken (:func:`take_setpoint`). The target waits at its
+initial cell until every drone's executor has had a setpoint taken. The wall runs at
+``real_time_factor`` times simulated time (0: as fast as the timer goes). At
+``duration`` simulated seconds after the start the run ends.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PointStamped, PoseStamped
+from geometry_msgs.msg import PoseStamped
 from rclpy.publisher import Publisher
 from rosgraph_msgs.msg import Clock
 
@@ -28,8 +30,10 @@ from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.robot import plane_position, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
+from surveillance_sim.nodes import detector
 from surveillance_sim.simulator.continuous import ContinuousRun, Flight, RunPolicy, Sensor
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status, Tick
+from surveillance_sim.simulator.detector import agent_cells
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.gridworld import GridWorld
 
@@ -49,10 +53,12 @@ PARAMS = (
     Param("detection_rate_hz", 10.0, "continuous: detector samples a second.", 0.1, 1000.0),
     Param("detection_latency", 0.05, "continuous: seconds from sample to message.", 0.0, 60.0),
     Param("detection_noise", 0.0, "continuous: detection position noise (sigma, m).", 0.0, 100.0),
+    detector.TYPE_PARAM,
     Param(
         "duration",
         0.0,
-        "continuous: end the run after this many simulated seconds (the node exits); 0: never.",
+        "continuous: end the run this many simulated seconds after it started (its "
+        "executors' first setpoints; the node exits); 0: never.",
         0.0,
         1e9,
     ),
@@ -72,8 +78,9 @@ def from_params(
 
     ``policy``: the target policy's name and the policy; ``drones``: one a drone.
     """
-    cells = game.grid_cells()
+    cells = agent_cells(game)
     location = {c: i for i, c in enumerate(cells)}
+    target_place = [location[c] for c in game.target_grid_cells()]
 
     def locate(x: float, y: float) -> int | None:
         try:
@@ -98,6 +105,8 @@ def from_params(
         pose_rate_hz=float(values["pose_rate_hz"]),
         seed=int(values["seed"]),
         starts=[d.start for d in drones],
+        target_place=target_place,
+        misses=detector.time_model(values),
     )
     return ContinuousMode(
         run,
@@ -109,6 +118,11 @@ def from_params(
     )
 
 
+def detection_type(values: Mapping[str, Any]) -> type:
+    """The message type of the continuous detector's frames (``detection_type``)."""
+    return detector.DETECTION_TYPES[str(values["detection_type"])]
+
+
 def wall_period(values: Mapping[str, Any]) -> float:
     """Wall seconds between two ticks: a tick's simulated time over ``real_time_factor``."""
     rtf = float(values["real_time_factor"])
@@ -117,13 +131,18 @@ def wall_period(values: Mapping[str, Any]) -> float:
 
 @dataclass(frozen=True)
 class Outlets:
-    """Where a tick's messages go: ``/clock``, the truth, each drone's pose and detection."""
+    """Where a tick's messages go: ``/clock``, the truth, each drone's pose and detection.
+
+    ``detection_type``: what a detector frame publishes (the detections' publishers
+    must be of its type, :data:`~surveillance_sim.nodes.detector.DETECTION_TYPES`).
+    """
 
     frame: str
     clock: Publisher
     truth: Publisher
     poses: Sequence[Publisher]
     detections: Sequence[Publisher]
+    detection_type: str = "point"
 
     def publish(self, tick: Tick) -> None:
         """The tick's ``/clock``, poses, sightings and truth, in that order."""
@@ -138,12 +157,11 @@ class Outlets:
                 math.cos(p.yaw / 2),
             )
             self.poses[p.drone].publish(pose)
-        for s in tick.sightings:
-            point = PointStamped()
-            point.header.frame_id = self.frame
-            point.header.stamp = seconds_stamp(s.stamp)
-            point.point.x, point.point.y, point.point.z = s.x, s.y, 1.0
-            self.detections[s.drone].publish(point)
+        for f in tick.frames:
+            seen = None if f.seen is None else (*f.seen, 1.0)
+            msg = detector.detection(self.detection_type, self.frame, seconds_stamp(f.stamp), seen)
+            if msg is not None:
+                self.detections[f.drone].publish(msg)
         truth = PoseStamped()
         truth.header.frame_id = self.frame
         truth.header.stamp = seconds_stamp(tick.time)
@@ -179,14 +197,20 @@ def carry_tick(
 
 
 def take_setpoint(
-    mode: ContinuousMode, msg: PoseStamped, geometry: GridGeometry, *, foreign: bool, drone: int = 0
+    mode: ContinuousMode,
+    msg: PoseStamped,
+    geometry: GridGeometry,
+    *,
+    foreign: Sequence[str],
+    drone: int = 0,
 ) -> str:
-    """A setpoint message for ``drone`` (``foreign``: a stranger publishes there); the refusal.
+    """A setpoint message for ``drone`` (``foreign``: the strangers publishing there).
 
-    '' when taken: in the grid's frame, on the map, in the drone's area.
+    Returns the refusal, naming the strangers; '' when taken: in the grid's frame, on
+    the map, in the drone's area, and nobody but the executor publishing.
     """
     if foreign:
-        return mode.foreign(drone)
+        return mode.foreign(drone, foreign)
     try:
         frame, x, y = plane_position(msg)
         if frame != geometry.frame:

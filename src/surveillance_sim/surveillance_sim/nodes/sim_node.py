@@ -42,17 +42,19 @@ from surveillance_msgs_py.param_table import FRAME_ID, Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.robot import restamp, seconds_stamp
 from surveillance_msgs_py.status import WARN, to_status
-from surveillance_sim.nodes import continuous_mode
+from surveillance_sim.nodes import continuous_mode, detector
 from surveillance_sim.nodes.console import Console
 from surveillance_sim.nodes.ending import LINGER, RunEnd, run_simulator
 from surveillance_sim.simulator.continuous import OneDrone
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
+from surveillance_sim.simulator.detector import MissingDetector, agent_cells
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulator.simulated_game import (
     POLICIES,
     Simulation,
     StepRecord,
     make_policy,
+    target_coords,
 )
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.inputs import load_counterexample
@@ -115,7 +117,7 @@ PARAMS = (
 
 
 #: Every parameter of the node, in the order ``--help`` lists them.
-TABLE = (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS)
+TABLE = (*world_params(WORLD_HELP), *PARAMS, *detector.PARAMS, *continuous_mode.PARAMS)
 
 SUMMARY = """\
 The headless simulator: a world, a target that moves by a policy, and the agent's
@@ -137,7 +139,9 @@ class SimNode(Node):
             raise InputError("world: the simulator needs a world file (parameter 'world')")
         self.game = world.to_game()
         self.grid = grid = world.grid
-        self.cells = self.game.grid_cells()
+        self.cells = agent_cells(self.game)
+        # the target's locations may be (cell, misses so far): each stands for its cell
+        self.target_cells = self.game.target_grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
         self.geometry = world_geometry(world, frame_param(self))
         coords = [divmod(c, grid.cols) for c in self.cells]
@@ -146,10 +150,11 @@ class SimNode(Node):
         if cex_path:
             tree = load_counterexample(cex_path, self.game)
         self.policy_name = str(values["policy"])
+        seed = int(values["seed"])
         policy = make_policy(
             self.policy_name,
             self.game,
-            int(values["seed"]),
+            seed,
             coords,
             goal_label=str(values["goal_label"]),
             goal=(
@@ -158,12 +163,16 @@ class SimNode(Node):
                 else ()
             ),
             counterexample=tree,
+            target_coords=target_coords(self.game, grid.cols),
         )
         mode = str(values["mode"])
         self.rate_hz = float(values["rate_hz"])
         self.timeout = float(values["waypoint_timeout"])
         self.executor_name = str(values["executor"])
-        self.simulation = Simulation(self.game, policy)
+        per_second = self.rate_hz if mode == "rate" else 1.0
+        self.simulation = Simulation(
+            self.game, policy, MissingDetector(detector.step_model(values, per_second), seed)
+        )
         self.stepper: Stepper[int, StepRecord] = Stepper(
             self.simulation,
             mode="rate" if mode == "rate" else "lockstep",
@@ -187,7 +196,12 @@ class SimNode(Node):
                 drones=[Drone("", self.game.agent_initial)],
             )
             self.outlets = continuous_mode.Outlets(
-                self.geometry.frame, self.pub_clock, self.pub_truth, [self.pub_pose], [self.pub_det]
+                self.geometry.frame,
+                self.pub_clock,
+                self.pub_truth,
+                [self.pub_pose],
+                [self.pub_det],
+                str(values["detection_type"]),
             )
             self.create_timer(continuous_mode.wall_period(values), self._on_tick)
         else:
@@ -205,7 +219,13 @@ class SimNode(Node):
         # simulated time: /clock is each step's stamp, so use_sim_time nodes and tools agree
         self.pub_clock = qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK)
         self.pub_pose = qos.quiet_publisher(self, PoseStamped, topics.AGENT_POSE, qos.STEP)
-        self.pub_det = qos.quiet_publisher(self, PointStamped, topics.DETECTION, qos.STEP)
+        # lockstep and rate: a PointStamped per step; continuous: detection_type's frames
+        det_type = (
+            continuous_mode.detection_type(values)
+            if values["mode"] == "continuous"
+            else PointStamped
+        )
+        self.pub_det = qos.quiet_publisher(self, det_type, topics.DETECTION, qos.STEP)
         self.pub_truth = qos.quiet_publisher(self, PoseStamped, topics.TARGET_TRUTH, qos.STEP)
         self.pub_status = qos.quiet_publisher(self, DiagnosticStatus, topics.SIM_STATUS, qos.STEP)
         self.markers = (
@@ -226,29 +246,35 @@ class SimNode(Node):
         )
 
     def _goal_locations(self, cells: list[int]) -> list[int]:
+        """The target locations of ``cells`` (in a game with misses, every copy)."""
         bad = [c for c in cells if c not in self.location]
         if bad:
             raise InputError(f"goal_cells: cell {bad[0]} is not a free cell of the world")
-        return [self.location[c] for c in cells]
+        wanted = set(cells)
+        return [t for t, c in enumerate(self.target_cells) if c in wanted]
 
     # -- publishing ---------------------------------------------------------------
     def _publish_step(self, message: str = "") -> None:
         r = self.stepper.record
         g = self.geometry
-        cell = self.cells
+        cell, target_cell = self.cells, self.target_cells
         # simulated time: step k is k seconds in lockstep, k / rate_hz at a rate
         rate = self.stepper.mode == "rate"
         self.pub_clock.publish(
             Clock(clock=seconds_stamp(r.step / self.rate_hz) if rate else step_stamp(r.step))
         )
         self.pub_pose.publish(pose_msg(g, cell[r.agent], r.step))
-        self.pub_truth.publish(pose_msg(g, cell[r.target], r.step))
+        self.pub_truth.publish(pose_msg(g, target_cell[r.target], r.step))
         if self.markers is not None:
-            step, target = r.step, cell[r.target]
+            step, target = r.step, target_cell[r.target]
             self.markers.offer(lambda: [truth_markers(g, step, target)])
-        seen = None if r.seen is None else cell[r.seen]
+        seen = None if r.seen is None else target_cell[r.seen]
         self.pub_det.publish(detection_msg(g, r.step, seen))
         self._publish_status(message)
+
+    def _detector_counts(self) -> dict[str, int]:
+        det = self.simulation.detector
+        return {} if det is None else det.counts()
 
     def _publish_status(self, message: str = "") -> None:
         st = self.stepper
@@ -258,8 +284,9 @@ class SimNode(Node):
         values: dict[str, Any] = {
             "step": r.step,
             "agent": self.cells[r.agent],
-            "target": self.cells[r.target],
-            "seen": "" if r.seen is None else self.cells[r.seen],
+            "target": self.target_cells[r.target],
+            "target_misses": self.game.misses_of(r.target),
+            "seen": "" if r.seen is None else self.target_cells[r.seen],
             "mode": st.mode,
             "policy": self.policy_name,
             "illegal_waypoints": counters["illegal"],
@@ -271,6 +298,7 @@ class SimNode(Node):
             "other_publishers": " ".join(rivals),
             "resets": counters["resets"],
             "replay_deviations": getattr(self.simulation.policy, "deviations", 0),
+            **self._detector_counts(),
             "done": st.done,
         }
         level = WARN if message or foreign or rivals else 0
@@ -364,7 +392,7 @@ class SimNode(Node):
     def _on_waypoint(self, msg: PoseStamped) -> None:
         if self.continuous is not None:
             refused = continuous_mode.take_setpoint(
-                self.continuous, msg, self.geometry, foreign=bool(self.foreign())
+                self.continuous, msg, self.geometry, foreign=self.foreign()
             )
             if refused:
                 self.get_logger().warning(refused, throttle_duration_sec=2.0)

@@ -44,7 +44,7 @@ from surveillance_msgs_py.grid import MessageError, step_stamp
 from surveillance_msgs_py.param_table import FRAME_ID, Param
 from surveillance_msgs_py.params import declare_params, frame_param
 from surveillance_msgs_py.status import WARN, to_status
-from surveillance_sim.nodes import continuous_mode
+from surveillance_sim.nodes import continuous_mode, detector
 from surveillance_sim.nodes.console import Console
 from surveillance_sim.nodes.ending import LINGER, RunEnd, run_simulator
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
@@ -91,7 +91,7 @@ PARAMS = (
 
 
 #: Every parameter of the node, in the order ``--help`` lists them.
-TABLE = (*world_params(WORLD_HELP), *PARAMS, *continuous_mode.PARAMS)
+TABLE = (*world_params(WORLD_HELP), *PARAMS, *detector.PARAMS, *continuous_mode.PARAMS)
 
 SUMMARY = """\
 The headless simulator of a team: one drone a region, each in its own namespace, and
@@ -122,15 +122,27 @@ class TeamSimNode(Node):
         moves = [area_moves(rg.game, lay) for lay, rg in zip(layouts, games, strict=True)]
         starts = [lay.area[rg.game.agent_initial] for lay, rg in zip(layouts, games, strict=True)]
         self.policy_name = str(values["policy"])
-        self.sim = team_simulation(grid, starts, moves, self.policy_name, int(values["seed"]))
+        self.sim = team_simulation(
+            grid,
+            starts,
+            moves,
+            self.policy_name,
+            int(values["seed"]),
+            # the world's own game: its target's locations may have misses
+            game=world.to_game() if world.team is None else None,
+            misses=detector.step_model(values),
+        )
         self.game, self.free = self.sim.game, grid.free
+        self.target_cells = self.game.target_grid_cells()
         self.location = {c: i for i, c in enumerate(self.free)}
         self.wait_subscribers = int(values["wait_subscribers"])
         self.stepper: Stepper[Joint, TeamRecord] = Stepper(
             self.sim, max_steps=int(values["max_steps"]), ready=self._ready
         )
         self.team = TeamWaypoints(self.stepper, self.sim)
-        self._create_io()
+        self._create_io(
+            continuous_mode.detection_type(values) if mode == "continuous" else PointStamped
+        )
         self.console = Console(self.get_logger(), f"<drone>/{topics.WAYPOINT}")
         self.end = RunEnd(self, float(values["linger"]), self.diagnostics)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
@@ -140,7 +152,13 @@ class TeamSimNode(Node):
                 Drone(n, self.location[s], frozenset(lay.area))
                 for n, s, lay in zip(names, starts, layouts, strict=True)
             ]
-            target = TeamTarget(self.game, self.policy_name, int(values["seed"]), self.sim.coords)
+            target = TeamTarget(
+                self.game,
+                self.policy_name,
+                int(values["seed"]),
+                self.sim.coords,
+                self.sim.target_coords,
+            )
             self.continuous = continuous_mode.from_params(
                 values,
                 self.game,
@@ -150,7 +168,12 @@ class TeamSimNode(Node):
                 drones=drones,
             )
             self.outlets = continuous_mode.Outlets(
-                self.geometry.frame, self.pub_clock, self.pub_truth, self.pub_pose, self.pub_det
+                self.geometry.frame,
+                self.pub_clock,
+                self.pub_truth,
+                self.pub_pose,
+                self.pub_det,
+                str(values["detection_type"]),
             )
             self.create_timer(continuous_mode.wall_period(values), self._on_tick)
         else:
@@ -161,8 +184,8 @@ class TeamSimNode(Node):
             f"policy {self.policy_name}"
         )
 
-    def _create_io(self) -> None:
-        """The team's topics and each drone's, in its namespace."""
+    def _create_io(self, det_type: type) -> None:
+        """The team's topics and each drone's, in its namespace (detections of ``det_type``)."""
         self.pub_map = qos.quiet_publisher(self, OccupancyGrid, topics.MAP, qos.LATCHED)
         self.pub_clock = qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK)
         self.pub_truth = qos.quiet_publisher(self, PoseStamped, topics.TARGET_TRUTH, qos.STEP)
@@ -175,7 +198,7 @@ class TeamSimNode(Node):
                 qos.quiet_publisher(self, PoseStamped, f"{base}/{topics.AGENT_POSE}", qos.STEP)
             )
             self.pub_det.append(
-                qos.quiet_publisher(self, PointStamped, f"{base}/{topics.DETECTION}", qos.STEP)
+                qos.quiet_publisher(self, det_type, f"{base}/{topics.DETECTION}", qos.STEP)
             )
             topic = f"{base}/{topics.WAYPOINT}"
             self.create_subscription(
@@ -196,16 +219,18 @@ class TeamSimNode(Node):
         self.pub_clock.publish(Clock(clock=step_stamp(r.step)))
         for i, (drone, seen) in enumerate(zip(r.drones, r.seen, strict=True)):
             self.pub_pose[i].publish(pose_msg(g, free[drone], r.step))
-            self.pub_det[i].publish(detection_msg(g, r.step, None if seen is None else free[seen]))
-        self.pub_truth.publish(pose_msg(g, free[r.target], r.step))
+            where = None if seen is None else self.target_cells[seen]
+            self.pub_det[i].publish(detection_msg(g, r.step, where))
+        self.pub_truth.publish(pose_msg(g, self.target_cells[r.target], r.step))
         self._publish_status(message)
 
     def _publish_status(self, message: str = "") -> None:
         st, team, r = self.stepper, self.team, self.stepper.record
         values: dict[str, Any] = {
             "step": r.step,
-            "target": self.free[r.target],
-            "seen": "" if r.team_seen is None else self.free[r.team_seen],
+            "target": self.target_cells[r.target],
+            "target_misses": self.game.misses_of(r.target),
+            "seen": "" if r.team_seen is None else self.target_cells[r.team_seen],
             "drones": " ".join(self.names),
             "stale_waypoints": st.counters["stale"],
             "done": st.done,
@@ -216,6 +241,8 @@ class TeamSimNode(Node):
             values[f"missed_waypoints:{name}"] = team.missed[i]
             values[f"repeated_waypoints:{name}"] = team.repeated[i]
             values[f"foreign_waypoints:{name}"] = team.foreign[i]
+            for key, n in self.sim.detectors[i].counts().items():
+                values[f"{key}:{name}"] = n
         status = to_status(self.get_name(), values, level=WARN if message else 0, message=message)
         self.pub_status.publish(status)
         self.diagnostics.update(status)
@@ -263,7 +290,7 @@ class TeamSimNode(Node):
 
     def _on_waypoint(self, drone: int, msg: PoseStamped) -> None:
         if self.continuous is not None:
-            foreign = bool(self.watch[drone].others())
+            foreign = self.watch[drone].others()
             refused = continuous_mode.take_setpoint(
                 self.continuous, msg, self.geometry, foreign=foreign, drone=drone
             )

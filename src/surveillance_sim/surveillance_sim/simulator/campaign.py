@@ -30,7 +30,9 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
+from surveillance_sim.simulator.detector import agent_cells
 from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
+from surveillance_sim.simulator.simulated_game import target_coords as target_coords_of
 from surveillance_synth.cli.files import Files, Read
 from surveillance_synth.cli.program import Program, say
 from surveillance_synth.cli.program import run as run_program
@@ -79,14 +81,26 @@ class Tally:
 
 
 def greedy_agent(game: SurveillanceGame) -> Callable[[int, int, int | None], int]:
-    """The baseline that chases the sighting or the nearest hidden cell of the belief."""
+    """The baseline that chases the sighting or the nearest hidden cell of the belief.
+
+    Target locations are turned into the agent locations of their cells (a game with
+    misses has several target locations a cell).
+    """
     model = BeliefModel(game)
     cache: dict[int, list[float]] = {}
+    if game.target_cells is None:
+        place: list[int] | None = None
+    else:
+        index = {c: i for i, c in enumerate(agent_cells(game))}
+        place = [index[c] for c in game.target_cells]
 
     def distances(targets: int) -> list[float]:
         d = cache.get(targets)
         if d is None:
-            d = distances_to(game.agent_moves, bitset.members(targets))
+            members = list(bitset.members(targets))
+            if place is not None:
+                members = sorted({place[t] for t in members})
+            d = distances_to(game.agent_moves, members)
             if len(cache) < 4096:
                 cache[targets] = d
         return d
@@ -110,8 +124,14 @@ def run_campaign(
     coords: Sequence[tuple[int, int]],
     goal: Sequence[int] = (),
     counterexample: Any = None,
+    target_coords: Sequence[tuple[int, int]] | None = None,
 ) -> Tally:
-    """``runs`` seeded runs of ``steps`` steps of ``agent`` against ``policy``."""
+    """``runs`` seeded runs of ``steps`` steps of ``agent`` against ``policy``.
+
+    ``coords``/``target_coords``: (row, col) of each agent/target location
+    (:func:`~surveillance_sim.simulator.simulated_game.make_policy`); ``goal``: target
+    locations.
+    """
     game = strategy.game
     spec: Spec = parse_spec(strategy.spec)
     model = BeliefModel(game)
@@ -124,7 +144,13 @@ def run_campaign(
     started = time.perf_counter()
     for r in range(runs):
         target_policy = make_policy(
-            policy, game, seed + r, coords, goal=goal, counterexample=counterexample
+            policy,
+            game,
+            seed + r,
+            coords,
+            goal=goal,
+            counterexample=counterexample,
+            target_coords=target_coords,
         )
         sim = Simulation(game, target_policy)
         rng = random.Random(f"agent-{seed + r}")
@@ -212,15 +238,16 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.strategy}: game: the embedded game is not {args.world}'s")
     policies = args.policy or [p for p in POLICIES if p != "replay" or args.counterexample]
     cex = load_counterexample(args.counterexample, game) if args.counterexample else None
-    cells = game.grid_cells()
+    cells = agent_cells(game)
     index = {c: i for i, c in enumerate(cells)}
+    target_cells = game.target_grid_cells()
     cols = world.grid.cols
     wanted = args.goal_cells if args.goal_cells is not None else [(0, 0)]
-    goal = []
+    goal: list[int] = []
     for row, col in wanted:
         cell = row * cols + col
         if cell in index and 0 <= col < cols:
-            goal.append(index[cell])
+            goal.extend(t for t, c in enumerate(target_cells) if c == cell)
         elif args.goal_cells is not None:
             raise InputError(f"--goal-cells: {row},{col} is not a free cell of {args.world}")
     if not goal and "goal" in policies:
@@ -229,6 +256,7 @@ def run(args: argparse.Namespace) -> int:
         policies.remove("goal")
         say("simulate", "goal policy skipped: the top-left cell is not free (--goal-cells ROW,COL)")
     coords = [divmod(c, world.grid.cols) for c in cells]
+    target_coords = target_coords_of(game, world.grid.cols)
     agents = ("strategy",) if args.no_baselines else AGENTS
     results = {
         policy: {
@@ -242,6 +270,7 @@ def run(args: argparse.Namespace) -> int:
                 coords=coords,
                 goal=goal,
                 counterexample=cex,
+                target_coords=target_coords,
             )
             for agent in agents
         }

@@ -8,16 +8,23 @@
 - **The target** moves between cell centres at ``target_speed_mps`` m/s along 4-connected
   paths of free cells. At each cell centre its policy (the simulator's, Section II-A's
   moves: random, evasive, goal, replay) picks its next location among the game's
-  ``target.moves``; staying takes the time of one cell.
+  ``target.moves``; staying takes the time of one cell. In a game with misses
+  (``target.cells``) a location is a cell and the misses so far: the target walks to
+  the location's cell, and on the way it is at the cells it crosses with the misses of
+  the location it goes to. While the run ``waiting`` (for its executor), the target
+  stays at its initial cell; it makes its first move once released.
 - **A team** (``starts``: one start a drone) flies several drones at once, each to its
   own goal, each with its own detector, against one target whose policy sees them all
   (:class:`~surveillance_sim.simulator.team_simulation.TeamTarget`).
 - **The detector** samples at ``detection_rate_hz``: it sees the target when the game's
   ``vis`` holds between the cell the drone is in at that instant (not the cell it was
   sent to) and the target's cell, that is, line of sight and range at the grid's
-  resolution; a sighting is published ``latency`` seconds later, stamped with the
-  instant it was made, at the target's position plus Gaussian noise of ``noise`` m
-  (seeded). Nothing is published when it sees nothing.
+  resolution; a location with misses in sight is not seen (the game's miss), and each
+  drone's :class:`~surveillance_sim.simulator.detector.MissingDetector` misses on top
+  (``misses``, seeded). A sighting is published ``latency`` seconds later, stamped with
+  the instant it was made, at the target's position plus Gaussian noise of ``noise`` m
+  (seeded). Every frame is queued the same way (:attr:`Sample.frames`: a detector that
+  says its silences too); a sighting is a frame that saw the target.
 
 Times are simulated seconds from the start; the node runs them at its real-time factor.
 """
@@ -31,6 +38,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from surveillance_sim.simulator.detector import MissingDetector, MissModel, sighted
 from surveillance_sim.simulator.simulated_game import TargetPolicy
 from surveillance_synth.model.game import SurveillanceGame
 
@@ -59,12 +67,14 @@ class Sample:
     """What the run produced in one :meth:`ContinuousRun.advance`: poses, sightings, truth.
 
     ``poses``: ``(drone, time, x, y, yaw)``; ``sightings``: ``(drone, stamp, x, y)`` due
-    now (made ``latency`` earlier); ``truth``: ``(time, target location, x, y)`` at the
-    end. ``drone`` is the drone's index (0 for a run of one).
+    now (made ``latency`` earlier); ``frames``: every detector frame due now, ``(drone,
+    stamp, (x, y) or None)``; ``truth``: ``(time, target location, x, y)`` at the end.
+    ``drone`` is the drone's index (0 for a run of one).
     """
 
     poses: list[tuple[int, float, float, float, float]] = field(default_factory=list)
     sightings: list[tuple[int, float, float, float]] = field(default_factory=list)
+    frames: list[tuple[int, float, Point | None]] = field(default_factory=list)
     truth: tuple[float, int, float, float] = (0.0, 0, 0.0, 0.0)
 
 
@@ -137,7 +147,9 @@ class ContinuousRun:
     ``centre`` gives a location's cell centre, ``locate`` the location whose cell holds
     a point (None: none), ``neighbours`` each location's 4-connected free neighbours.
     ``policy``: the target's (a one-drone policy as :class:`OneDrone`); ``starts``: each
-    drone's start (empty: one drone at the game's initial location).
+    drone's start (empty: one drone at the game's initial location). Locations are the
+    agent's; ``target_place`` gives each target location's (the location of its cell;
+    None: the same, a game without misses). ``misses``: each drone's detector's own.
     """
 
     def __init__(
@@ -155,9 +167,20 @@ class ContinuousRun:
         pose_rate_hz: float = 50.0,
         seed: int = 0,
         starts: Sequence[int] = (),
+        target_place: Sequence[int] | None = None,
+        misses: MissModel | None = None,
     ) -> None:
         self.game, self.policy = game, policy
+        self.place = tuple(range(game.n_target)) if target_place is None else tuple(target_place)
+        self.sighted = sighted(game.target_cells, game.n_target)
+        #: the target location of (agent location of a cell, misses so far)
+        self._location = {(p, game.misses_of(t)): t for t, p in enumerate(self.place)}
+        #: while True the target stays where it is (a run waiting for its executor)
+        self.waiting = False
         self.starts = tuple(starts) or (game.agent_initial,)
+        self.detectors = [
+            MissingDetector(misses or MissModel(), f"{seed}-{i}") for i in range(len(self.starts))
+        ]
         self.centre, self.locate, self.neighbours = centre, locate, neighbours
         self.cell_size = cell_size
         self.target_speed_mps = target_speed_mps
@@ -173,13 +196,16 @@ class ContinuousRun:
         self.time = 0.0
         self.drones = [Airframe(self.centre(s), goal=self.centre(s), at=s) for s in self.starts]
         self.target_at = self.game.target_initial
-        self.target = self.centre(self.target_at)
+        self.target = self.centre(self.place[self.target_at])
         self._path: deque[int] = deque()  # cells the target still walks through
         self._wait = 0.0  # seconds the target still stays
+        self._chosen = False  # whether the target has chosen its first move
+        self._going = self.target_at  # the location the target walks to
         self._next_pose = 0.0
         self._next_sample = 0.0
-        self._queued: deque[tuple[float, int, float, float, float]] = deque()
-        self._choose()
+        self._queued: deque[tuple[float, int, float, Point | None]] = deque()
+        for d in self.detectors:
+            d.reset()
 
     @property
     def drone(self) -> Point:
@@ -198,13 +224,17 @@ class ContinuousRun:
     def advance(self, dt: float) -> Sample:
         """Run ``dt`` simulated seconds; what was sampled and published meanwhile."""
         out = Sample()
+        if not self._chosen and not self.waiting:
+            self._chosen = True
+            self._choose()
         end = self.time + dt
         while self.time < end - 1e-12:
             # integrate up to the next event (pose or sample), at most one pose period
             nxt = min(end, self._next_pose, self._next_sample, self.time + self.pose_period)
             if nxt > self.time:
                 self._fly(nxt - self.time)
-                self._walk(nxt - self.time)
+                if self._chosen:
+                    self._walk(nxt - self.time)
                 self.time = nxt
             if self.time >= self._next_pose - 1e-12:
                 for i, d in enumerate(self.drones):
@@ -214,8 +244,10 @@ class ContinuousRun:
                 self._sense()
                 self._next_sample += 1.0 / self.sensor.rate_hz
             while self._queued and self._queued[0][0] <= self.time + 1e-12:
-                _, drone, stamp, x, y = self._queued.popleft()
-                out.sightings.append((drone, stamp, x, y))
+                _, drone, stamp, seen = self._queued.popleft()
+                out.frames.append((drone, stamp, seen))
+                if seen is not None:
+                    out.sightings.append((drone, stamp, *seen))
         out.truth = (self.time, self.target_at, *self.target)
         return out
 
@@ -234,10 +266,13 @@ class ContinuousRun:
         nxt = self.policy.choose(self.target_at, [d.at for d in self.drones])
         if nxt not in self.game.target_moves[self.target_at]:
             raise RuntimeError(f"target policy made an illegal move {self.target_at} -> {nxt}")
-        if nxt == self.target_at:
+        self._going = nxt
+        here, there = self.place[self.target_at], self.place[nxt]
+        if here == there:
             self._wait = self.cell_size / self.target_speed_mps
+            self.target_at = nxt  # the same cell, the misses the move says
         else:
-            self._path = deque(self._route(self.target_at, nxt))
+            self._path = deque(self._route(here, there))
 
     def _route(self, start: int, goal: int) -> list[int]:
         """A shortest 4-connected path of free cells from ``start`` to ``goal`` (goal included)."""
@@ -277,19 +312,30 @@ class ContinuousRun:
                 left -= dist
                 self._path.popleft()
                 if not self._path:
-                    self.target_at = self.locate(cx, cy) or self.target_at
+                    self.target_at = self._going
                     self._choose()
+                    continue
             here = self.locate(*self.target)
             if here is not None:
-                self.target_at = here
+                misses = self.game.misses_of(self._going)
+                self.target_at = self._location.get((here, misses), self.target_at)
 
     # -- the detector ---------------------------------------------------------------
     def _sense(self) -> None:
+        game, t = self.game, self.target_at
+        cell = self.place[t]
         for i, d in enumerate(self.drones):
-            if not self.game.vis(d.at, self.target_at):
-                continue
-            noise = self.sensor.noise
-            x, y = self.target
-            if noise > 0:
-                x, y = x + self.rng.gauss(0, noise), y + self.rng.gauss(0, noise)
-            self._queued.append((self.time + self.sensor.latency, i, self.time, x, y))
+            visible = game.vis(d.at, t)
+            in_sight = game.vis(d.at, self.sighted[t])
+            seen: Point | None = None
+            if self.detectors[i].frame(self.time, cell, in_sight, visible):
+                noise = self.sensor.noise
+                x, y = self.target
+                if noise > 0:
+                    x, y = x + self.rng.gauss(0, noise), y + self.rng.gauss(0, noise)
+                seen = (x, y)
+            self._queued.append((self.time + self.sensor.latency, i, self.time, seen))
+
+    def release(self) -> None:
+        """The executor is there: the target may move from now on."""
+        self.waiting = False

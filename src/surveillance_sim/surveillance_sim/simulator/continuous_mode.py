@@ -2,12 +2,19 @@
 
 :class:`ContinuousMode` runs a :class:`~.continuous.ContinuousRun` one tick
 (``1 / pose_rate_hz`` simulated seconds) at a time and returns what the tick produced,
-a :class:`Tick`: every drone's poses, the detector's sightings now due (made ``latency``
-earlier), the target's truth, the status when one is due (twice a simulated second)
-and, once ``duration`` simulated seconds have passed, why the run ended (:class:`Ended`,
-with the last status, ``done``). A setpoint from a node other than the drone's executor
-is refused, one outside the drone's area (a region drone's geofence) too, and each is
-counted; the latest accepted one is where the drone flies. The nodes
+a :class:`Tick`: every drone's poses, the detector's frames and sightings now due (made
+``latency`` earlier), the target's truth, the status when one is due (twice a simulated
+second) and, once ``duration`` simulated seconds have passed since the start, why the
+run ended (:class:`Ended`, with the last status, ``done``).
+
+The run starts when its executors are there, as the step modes wait for step 0's
+acknowledgement: until every drone has had a setpoint accepted the clock runs and the
+drones' poses go out (an executor needs them to decide), but the target stays at its
+initial cell and the status says ``waiting_for_executor``; ``duration`` counts from the
+start. A setpoint from a node other than the drone's executor is refused (the status
+and the refusal name the publishers), one outside the drone's area (a region drone's
+geofence) too, and each is counted; neither starts the run. The latest accepted
+setpoint is where the drone flies. The nodes
 (:mod:`surveillance_sim.nodes.continuous_mode`) only turn messages into these calls and
 these records into messages.
 
@@ -66,6 +73,18 @@ class Sighting:
 
 
 @dataclass(frozen=True)
+class Frame:
+    """Drone ``drone``'s detector frame taken at ``stamp`` (published now): what it saw.
+
+    ``seen``: the target's (noisy) position, None when the frame saw nothing.
+    """
+
+    drone: int
+    stamp: float
+    seen: tuple[float, float] | None
+
+
+@dataclass(frozen=True)
 class Truth:
     """Where the target is at ``time``: its map cell and its position."""
 
@@ -77,7 +96,7 @@ class Truth:
 
 @dataclass(frozen=True)
 class DroneStatus:
-    """One drone in the status: its map cell, position and setpoint counts."""
+    """One drone in the status: its map cell, position, setpoint and detector counts."""
 
     name: str
     cell: int
@@ -85,13 +104,16 @@ class DroneStatus:
     y: float
     counts: dict[str, int]
     fenced: bool
+    detector: dict[str, int] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
 class Status:
     """The simulator's status at ``time`` (:meth:`values` gives its keys).
 
-    ``message``: the latest refusal since the last status ('' when none).
+    ``message``: the latest refusal since the last status ('' when none);
+    ``waiting``: no executor has started the run yet; ``target_misses``: the misses
+    the target's location records (0 without ``target.cells``).
     """
 
     time: float
@@ -104,6 +126,8 @@ class Status:
     done: bool
     drones: tuple[DroneStatus, ...]
     message: str = ""
+    waiting: bool = False
+    target_misses: int = 0
 
     def values(self, foreign: Sequence[str], rivals: Sequence[str]) -> dict[str, Any]:
         """The status's key-values; ``foreign``/``rivals``: the graph's strangers (names)."""
@@ -113,8 +137,10 @@ class Status:
             "target": self.target,
             "target_x": f"{self.target_xy[0]:.3f}",
             "target_y": f"{self.target_xy[1]:.3f}",
+            "target_misses": self.target_misses,
             "seen": "" if self.seen is None else self.seen,
             "policy": self.policy,
+            "waiting_for_executor": self.waiting,
             "sightings": self.sightings,
             "foreign_publishers": " ".join(foreign),
             "other_publishers": " ".join(rivals),
@@ -133,6 +159,8 @@ class Status:
             out[f"foreign_waypoints{on}"] = d.counts["foreign"]
             if d.fenced:
                 out[f"illegal_waypoints{on}"] = d.counts["illegal"]
+            for key, n in d.detector.items():
+                out[f"{key}{on}"] = n
         return out
 
     def warns(self, foreign: Sequence[str], rivals: Sequence[str]) -> bool:
@@ -162,6 +190,7 @@ class Tick:
     truth: Truth
     status: Status | None = None
     ended: Ended | None = None
+    frames: tuple[Frame, ...] = ()
 
 
 @dataclass
@@ -171,6 +200,8 @@ class _Counted:
     drone: Drone
     counts: dict[str, int] = field(default_factory=lambda: dict.fromkeys(COUNTS, 0))
     altitude: float = 0.0
+    #: whether a setpoint of this drone's executor was accepted since the (re)start
+    heard: bool = False
 
 
 class ContinuousMode:
@@ -203,6 +234,14 @@ class ContinuousMode:
         self.done = False
         self.warning = ""
         self._status_at = -math.inf
+        #: simulated time the run started (its executors were there); None: waiting
+        self.started_at: float | None = None
+        run.waiting = True
+
+    @property
+    def waiting(self) -> bool:
+        """Whether the run still waits for its executors' first setpoints."""
+        return self.started_at is None
 
     def tick(self) -> Tick | None:
         """Run one tick; what it produced (None once the run has ended)."""
@@ -214,25 +253,34 @@ class ContinuousMode:
             Pose(i, t, x, y, self.drones[i].altitude, yaw) for i, t, x, y, yaw in sample.poses
         )
         sightings = tuple(Sighting(*s) for s in sample.sightings)
+        frames = tuple(Frame(*f) for f in sample.frames)
         if sightings:
             self.sightings += len(sightings)
             self.seen = run.target_at
         when, target, tx, ty = sample.truth
-        truth = Truth(when, self.cells[target], tx, ty)
+        truth = Truth(when, self.cells[run.place[target]], tx, ty)
         status = None
         if run.time - self._status_at >= 1.0 / STATUS_RATE_HZ:
             self._status_at = run.time
             status = self.status()
         ended = None
-        if self.duration and run.time >= self.duration:
+        began = self.started_at
+        if self.duration and began is not None and run.time - began >= self.duration - 1e-9:
             self.done = True
-            ended = Ended(f"finished after {run.time:.1f} simulated seconds", self.status())
-        return Tick(run.time, poses, sightings, truth, status, ended)
+            since = f" (the executors came at {began:.1f} s)" if began else ""
+            ended = Ended(
+                f"finished after {run.time - began:.1f} simulated seconds{since}", self.status()
+            )
+        return Tick(run.time, poses, sightings, truth, status, ended, frames)
 
-    def foreign(self, drone: int = 0) -> str:
-        """A setpoint from a node other than ``drone``'s executor: refused; the refusal."""
+    def foreign(self, drone: int = 0, publishers: Sequence[str] = ()) -> str:
+        """A setpoint while a node other than ``drone``'s executor publishes: refused.
+
+        ``publishers``: the strangers, named in the refusal. Returns the refusal.
+        """
+        who = f" ({', '.join(publishers)})" if publishers else ""
         return self._refuse(
-            drone, "foreign", "setpoint refused: a publisher other than the executor"
+            drone, "foreign", f"setpoint refused: a publisher other than the executor{who}"
         )
 
     def malformed(self, why: str, drone: int = 0) -> str:
@@ -253,6 +301,10 @@ class ContinuousMode:
         counted.counts["goals"] += 1
         counted.altitude = z if math.isfinite(z) else 0.0
         self.run.set_goal(x, y, drone)
+        counted.heard = True
+        if self.started_at is None and all(c.heard for c in self.drones):
+            self.started_at = self.run.time  # every executor is there: the target goes
+            self.run.release()
         return ""
 
     def _refuse(self, drone: int, kind: str, why: str) -> str:
@@ -268,6 +320,10 @@ class ContinuousMode:
         self.run.reset()
         self.done = False
         self._status_at = -math.inf
+        self.started_at = None
+        self.run.waiting = True
+        for c in self.drones:
+            c.heard = False
 
     def status(self) -> Status:
         """The status now; the refusal it reports is not reported again."""
@@ -279,20 +335,23 @@ class ContinuousMode:
                 *flying.position,
                 dict(c.counts),
                 c.drone.area is not None,
+                det.counts(),
             )
-            for c, flying in zip(self.drones, run.drones, strict=True)
+            for c, flying, det in zip(self.drones, run.drones, run.detectors, strict=True)
         )
         out = Status(
             run.time,
-            cells[run.target_at],
+            cells[run.place[run.target_at]],
             run.target,
-            None if self.seen is None else cells[self.seen],
+            None if self.seen is None else cells[run.place[self.seen]],
             self.policy,
             self.sightings,
             self.resets,
             self.done,
             drones,
             self.warning,
+            self.waiting,
+            run.game.misses_of(run.target_at),
         )
         self.warning = ""
         return out

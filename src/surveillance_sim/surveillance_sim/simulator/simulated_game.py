@@ -6,8 +6,16 @@ target.moves[t]`` chosen by its policy, the agent at ``a`` senses ``t'`` iff
 ``vis(a, t')``, and then the agent's waypoint ``a' ∈ agent.moves[a]`` is applied. Step 0
 is the initial state ``(agent.initial, target.initial)``. Locations are the game's.
 
+A game whose detector may miss (``target.cells``: several target locations stand for
+one map cell, the cell after 0, 1, ..., m consecutive misses) is run over its target
+locations: the target's cell is the location's, and a target in sight at a location
+with misses is not in ``visible``: a miss. The policies choose among such locations as
+among any, so the game's moves bound the misses in a row. An optional
+:class:`~surveillance_sim.simulator.detector.MissingDetector` misses on top of that.
+
 Target policies are seeded (:func:`make_policy`): ``random`` (uniform over the moves),
-``evasive`` (out of the agent's sight first, then as far from it as it can get),
+``evasive`` (out of the agent's sight first, using a miss only when every move is in
+sight, then as far from it as it can get),
 ``goal`` (to a target label and away again, so that ``GF label`` holds) and
 ``replay`` (a synthesized counterexample, made concrete).
 """
@@ -21,6 +29,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
+from surveillance_sim.simulator.detector import MissingDetector, sighted
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame, distances_to
@@ -65,19 +74,34 @@ class RandomWalk:
 
 
 class Evasive(RandomWalk):
-    """Hide if possible, then maximise the distance between cell centres; ties at random."""
+    """Hide if possible, then maximise the distance between cell centres; ties at random.
 
-    def __init__(self, game: SurveillanceGame, seed: int, coords: Sequence[tuple[int, int]]):
+    ``coords``: each agent location's (row, col); ``target_coords``: each target
+    location's (default ``coords``: a game whose locations are the same cells). In a
+    game with misses, a move to a location with misses hides the target in plain sight;
+    the policy spends one only when every move without is seen (the miss hurts most
+    there: the agent looks right at it), so it keeps the game's budget for then.
+    """
+
+    def __init__(
+        self,
+        game: SurveillanceGame,
+        seed: int,
+        coords: Sequence[tuple[int, int]],
+        target_coords: Sequence[tuple[int, int]] | None = None,
+    ):
         super().__init__(game, seed)
         self.coords = coords
+        self.target_coords = coords if target_coords is None else target_coords
 
     def choose(self, target: int, agent: int) -> int:
-        """The move that is hidden from ``agent`` and farthest from it."""
+        """The move that is hidden from ``agent`` (without a miss if it can) and farthest."""
         ar, ac = self.coords[agent]
+        game = self.game
 
-        def key(t: int) -> tuple[bool, float]:
-            r, c = self.coords[t]
-            return (self.game.vis(agent, t), -math.hypot(r - ar, c - ac))
+        def key(t: int) -> tuple[bool, bool, float]:
+            r, c = self.target_coords[t]
+            return (game.vis(agent, t), game.misses_of(t) > 0, -math.hypot(r - ar, c - ac))
 
         moves = self.game.target_moves[target]
         best = min(key(t) for t in moves)
@@ -129,10 +153,11 @@ class Replay(RandomWalk):
         seed: int,
         tree: ConcreteCounterexample,
         coords: Sequence[tuple[int, int]],
+        target_coords: Sequence[tuple[int, int]] | None = None,
     ) -> None:
         super().__init__(game, seed)
         self.tree = tree
-        self.fallback = Evasive(game, seed, coords)
+        self.fallback = Evasive(game, seed, coords, target_coords)
         self.good = self._realizable_pairs()
         self.node: int | None = tree.initial
         self.deviations = 0
@@ -216,16 +241,18 @@ def make_policy(
     goal_label: str = "",
     goal: Sequence[int] = (),
     counterexample: ConcreteCounterexample | None = None,
+    target_coords: Sequence[tuple[int, int]] | None = None,
 ) -> TargetPolicy:
     """The target policy ``name`` (one of :data:`POLICIES`).
 
-    The ``goal`` policy heads for the target label ``goal_label`` or, without one, the
-    locations ``goal``.
+    ``coords``: each agent location's (row, col); ``target_coords``: each target
+    location's (None: ``coords``, a game without misses). The ``goal`` policy heads for
+    the target label ``goal_label`` or, without one, the target locations ``goal``.
     """
     if name == "random":
         return RandomWalk(game, seed)
     if name == "evasive":
-        return Evasive(game, seed, coords)
+        return Evasive(game, seed, coords, target_coords)
     if name == "goal":
         if goal_label:
             if goal_label not in game.target_labels:
@@ -240,7 +267,7 @@ def make_policy(
     if name == "replay":
         if counterexample is None:
             raise InputError("counterexample: the replay policy needs a counterexample file")
-        return Replay(game, seed, counterexample, coords)
+        return Replay(game, seed, counterexample, coords, target_coords)
     raise InputError(f"policy: expected one of {', '.join(POLICIES)}, got '{name}'")
 
 
@@ -254,31 +281,50 @@ class StepRecord:
     seen: int | None
 
 
+def target_coords(game: SurveillanceGame, cols: int) -> list[tuple[int, int]]:
+    """Each target location's (row, col) on a map of ``cols`` columns (its cell's)."""
+    return [divmod(c, cols) for c in game.target_grid_cells()]
+
+
 @dataclass
 class Simulation:
-    """A run of the surveillance game with a target policy (Section II-A, concretely)."""
+    """A run of the surveillance game with a target policy (Section II-A, concretely).
+
+    ``detector``: misses of its own on top of the game's (None: it reports every
+    target in ``visible``); a frame is a step, from step 1.
+    """
 
     game: SurveillanceGame
     policy: TargetPolicy
+    detector: MissingDetector | None = None
     step: int = 0
     agent: int = field(init=False)
     target: int = field(init=False)
     illegal: int = 0
 
     def __post_init__(self) -> None:
+        self.sighted = sighted(self.game.target_cells, self.game.n_target)
         self.reset()
 
     def reset(self) -> StepRecord:
         """Back to the initial state; returns step 0 (the target is known there)."""
         self.policy.reset()
+        if self.detector is not None:
+            self.detector.reset()
+            self.detector.start(self.game.cell_of(self.game.target_initial))
         self.step = 0
         self.agent = self.game.agent_initial
         self.target = self.game.target_initial
         return StepRecord(0, self.agent, self.target, self.target)
 
     def sense(self) -> int | None:
-        """The target's location if the agent sees it (vis), else ``None``."""
-        return self.target if self.game.vis(self.agent, self.target) else None
+        """The target's location if the agent sees it (vis, and the detector), else ``None``."""
+        game, agent, target = self.game, self.agent, self.target
+        visible = game.vis(agent, target)
+        if self.detector is not None:
+            in_sight = game.vis(agent, self.sighted[target])
+            visible = self.detector.frame(self.step, game.cell_of(target), in_sight, visible)
+        return target if visible else None
 
     def advance(self) -> StepRecord:
         """Step ``k+1``: the target moves and the agent senses from where it is."""

@@ -19,6 +19,7 @@ import random
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from surveillance_sim.simulator.detector import MissingDetector, MissModel, sighted
 from surveillance_sim.simulator.lockstep import Outcome, Stepper
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.model.game import SurveillanceGame
@@ -48,18 +49,26 @@ class TeamRecord:
 class TeamTarget:
     """The target's policy against a team: ``random``, or ``evasive`` from every drone.
 
-    Evasive: out of every drone's sight first, then as far (between cell centres) from
-    the nearest drone as it can get; ties at random. ``coords``: each location's
-    ``(row, col)``. Seeded; also the continuous team run's policy.
+    Evasive: out of every drone's sight first (in a game with misses, by a miss only
+    when every move without one is seen), then as far (between cell centres) from the
+    nearest drone as it can get; ties at random. ``coords``: each agent location's
+    ``(row, col)``; ``target_coords``: each target location's (None: ``coords``).
+    Seeded; also the continuous team run's policy.
     """
 
     def __init__(
-        self, game: SurveillanceGame, policy: str, seed: int, coords: Sequence[tuple[int, int]]
+        self,
+        game: SurveillanceGame,
+        policy: str,
+        seed: int,
+        coords: Sequence[tuple[int, int]],
+        target_coords: Sequence[tuple[int, int]] | None = None,
     ) -> None:
         if policy not in TEAM_POLICIES:
             known = ", ".join(TEAM_POLICIES)
             raise InputError(f"policy: expected one of {known} for a team, got {policy!r}")
         self.game, self.policy, self.seed, self.coords = game, policy, seed, coords
+        self.target_coords = coords if target_coords is None else target_coords
         self.reset()
 
     def reset(self) -> None:
@@ -73,12 +82,12 @@ class TeamTarget:
             return self.rng.choice(moves)
         visible = self.game.visible
         sight = functools.reduce(operator.or_, (visible[d] for d in drones), 0)
-        coords = self.coords
+        coords, game = self.coords, self.game
 
-        def key(t: int) -> tuple[bool, float]:
-            r, c = coords[t]
+        def key(t: int) -> tuple[bool, bool, float]:
+            r, c = self.target_coords[t]
             near = min(math.hypot(r - coords[d][0], c - coords[d][1]) for d in drones)
-            return (bool(sight >> t & 1), -near)
+            return (bool(sight >> t & 1), game.misses_of(t) > 0, -near)
 
         best = min(key(t) for t in moves)
         return self.rng.choice([t for t in moves if key(t) == best])
@@ -97,13 +106,19 @@ class TeamSimulation:
     policy: str = "random"
     seed: int = 0
     coords: Sequence[tuple[int, int]] = ()
+    target_coords: Sequence[tuple[int, int]] | None = None
+    #: each drone's detector (empty: they report every target in ``visible``)
+    detectors: Sequence[MissingDetector] = ()
     step: int = 0
     drones: list[int] = field(init=False)
     target: int = field(init=False)
     illegal: list[int] = field(init=False)
 
     def __post_init__(self) -> None:
-        self.target_policy = TeamTarget(self.game, self.policy, self.seed, self.coords)
+        self.target_policy = TeamTarget(
+            self.game, self.policy, self.seed, self.coords, self.target_coords
+        )
+        self.sighted = sighted(self.game.target_cells, self.game.n_target)
         if len(self.moves) != len(self.starts):
             raise InputError("team: one move table a drone expected")
         self.illegal = [0] * len(self.starts)
@@ -112,14 +127,23 @@ class TeamSimulation:
     def reset(self) -> TeamRecord:
         """Back to the initial state; step 0 (the target is known there)."""
         self.target_policy.reset()
+        for d in self.detectors:
+            d.reset()
+            d.start(self.game.cell_of(self.game.target_initial))
         self.step = 0
         self.drones = list(self.starts)
         self.target = self.game.target_initial
         return TeamRecord(0, tuple(self.drones), self.target, self._sense())
 
     def _sense(self) -> tuple[int | None, ...]:
-        t = self.target
-        return tuple(t if self.game.vis(d, t) else None for d in self.drones)
+        t, game = self.target, self.game
+        seen = [game.vis(d, t) for d in self.drones]
+        if self.step > 0:  # step 0: the target is known; frames from step 1
+            cell, first = game.cell_of(t), self.sighted[t]
+            for i, det in enumerate(self.detectors):
+                d = self.drones[i]
+                seen[i] = det.frame(self.step, cell, game.vis(d, first), seen[i])
+        return tuple(t if s else None for s in seen)
 
     def advance(self) -> TeamRecord:
         """Step ``k+1``: the target moves; every drone senses from where it is."""
@@ -157,24 +181,38 @@ def team_simulation(
     moves: Sequence[Mapping[int, Sequence[int]]],
     policy: str = "random",
     seed: int = 0,
+    *,
+    game: SurveillanceGame | None = None,
+    misses: MissModel | None = None,
 ) -> TeamSimulation:
     """The team's simulation on ``grid``: drones at the cells ``starts``, each by its moves.
 
     Each drone's table of cells: :func:`~surveillance_synth.model.team.drone_moves` on
-    the whole map, or a region drone's moves inside its area (a geofence).
+    the whole map, or a region drone's moves inside its area (a geofence). ``game``:
+    the whole map's game (default ``grid.to_game()``; its agent locations must be the
+    grid's free cells; its target's may have misses); ``misses``: each drone's
+    detector's (None: no detectors).
     """
     free = grid.free
     index = {c: i for i, c in enumerate(free)}
     tables = tuple(
         tuple(tuple(index[c] for c in table.get(cell, (cell,))) for cell in free) for table in moves
     )
+    whole = grid.to_game() if game is None else game
+    detectors = (
+        ()
+        if misses is None
+        else tuple(MissingDetector(misses, f"{seed}-{i}") for i in range(len(starts)))
+    )
     return TeamSimulation(
-        grid.to_game(),
+        whole,
         tuple(index[c] for c in starts),
         tables,
         policy,
         seed,
         [divmod(c, grid.cols) for c in free],
+        [divmod(c, grid.cols) for c in whole.target_grid_cells()],
+        detectors,
     )
 
 
