@@ -348,7 +348,8 @@ DOCUMENTED_KEYS = {
     "sim_node": {
         "step", "agent", "target", "seen", "illegal_waypoints", "missed_waypoints",
         "stale_waypoints", "malformed_waypoints", "foreign_publishers", "other_publishers",
-        "resets", "replay_deviations", "done",
+        "resets", "replay_deviations", "done", "target_misses", "missed_frames",
+        "longest_miss_run", "miss_episodes",
     },
     "executor_node": {
         "step", "node", "agent", "waypoint", "exact_size", "exact_unknown", "abstract_size",

@@ -200,6 +200,7 @@ class ContinuousRun:
         self._path: deque[int] = deque()  # cells the target still walks through
         self._wait = 0.0  # seconds the target still stays
         self._chosen = False  # whether the target has chosen its first move
+        self._release_at = 0.0  # when it may (a run that never waited: at once)
         self._going = self.target_at  # the location the target walks to
         self._next_pose = 0.0
         self._next_sample = 0.0
@@ -224,11 +225,12 @@ class ContinuousRun:
     def advance(self, dt: float) -> Sample:
         """Run ``dt`` simulated seconds; what was sampled and published meanwhile."""
         out = Sample()
-        if not self._chosen and not self.waiting:
-            self._chosen = True
-            self._choose()
         end = self.time + dt
-        while self.time < end - 1e-12:
+        while self.time < end - 1e-12 or (not self._chosen and self._may_go()):
+            if not self._chosen and self._may_go():
+                self._chosen = True
+                self._choose()
+                continue
             # integrate up to the next event (pose or sample), at most one pose period
             nxt = min(end, self._next_pose, self._next_sample, self.time + self.pose_period)
             if nxt > self.time:
@@ -336,6 +338,16 @@ class ContinuousRun:
                 seen = (x, y)
             self._queued.append((self.time + self.sensor.latency, i, self.time, seen))
 
+    def _may_go(self) -> bool:
+        """Whether the target may make its first move now (released, its instant come)."""
+        return not self.waiting and self.time >= self._release_at - 1e-12
+
     def release(self) -> None:
-        """The executor is there: the target may move from now on."""
-        self.waiting = False
+        """The executor is there: the target makes its first move at the next sample.
+
+        So the target's walk keeps the phase against the detector it has in a run that
+        never waited (whose target goes at time 0, a sample).
+        """
+        if self.waiting:
+            self.waiting = False
+            self._release_at = self._next_sample

@@ -112,8 +112,9 @@ class Status:
     """The simulator's status at ``time`` (:meth:`values` gives its keys).
 
     ``message``: the latest refusal since the last status ('' when none);
-    ``waiting``: no executor has started the run yet; ``target_misses``: the misses
-    the target's location records (0 without ``target.cells``).
+    ``waiting``: no executor has started the run yet; ``started_at``: the simulated
+    time it started (None: waiting); ``target_misses``: the misses the target's
+    location records (0 without ``target.cells``).
     """
 
     time: float
@@ -128,6 +129,7 @@ class Status:
     message: str = ""
     waiting: bool = False
     target_misses: int = 0
+    started_at: float | None = None
 
     def values(self, foreign: Sequence[str], rivals: Sequence[str]) -> dict[str, Any]:
         """The status's key-values; ``foreign``/``rivals``: the graph's strangers (names)."""
@@ -141,6 +143,7 @@ class Status:
             "seen": "" if self.seen is None else self.seen,
             "policy": self.policy,
             "waiting_for_executor": self.waiting,
+            "started_at": "" if self.started_at is None else f"{self.started_at:.3f}",
             "sightings": self.sightings,
             "foreign_publishers": " ".join(foreign),
             "other_publishers": " ".join(rivals),
@@ -352,6 +355,7 @@ class ContinuousMode:
             self.warning,
             self.waiting,
             run.game.misses_of(run.target_at),
+            self.started_at,
         )
         self.warning = ""
         return out
