@@ -19,7 +19,6 @@ from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone
 from surveillance_sim.simulator.detector import (
     MissingDetector,
     MissModel,
-    agent_cells,
     episode_frames,
 )
 from surveillance_sim.simulator.simulated_game import (
@@ -41,7 +40,7 @@ COLS = WORLD.grid.cols
 def with_misses(game: SurveillanceGame, m: int) -> SurveillanceGame:
     """``game`` whose detector may miss the target ``m`` times in a row (module docstring)."""
     n = game.n_target
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     moves = tuple(
         tuple(t for t in game.target_moves[i])
         + (tuple(n * (j + 1) + t for t in game.target_moves[i]) if j < m else ())
@@ -69,7 +68,7 @@ def with_misses(game: SurveillanceGame, m: int) -> SurveillanceGame:
 
 def chase(game: SurveillanceGame, agent: int, target_cell: int) -> int:
     """The agent's move nearest the target's cell (a pursuer that keeps looking)."""
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     tr, tc = divmod(target_cell, COLS)
 
     def far(a: int) -> tuple[float, int]:
@@ -81,7 +80,7 @@ def chase(game: SurveillanceGame, agent: int, target_cell: int) -> int:
 
 def pursued(game: SurveillanceGame, seed: int, steps: int) -> tuple[Simulation, int]:
     """The evasive target of ``game`` chased for ``steps``; the steps missed in sight."""
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     coords = [divmod(c, COLS) for c in cells]
     policy = make_policy("evasive", game, seed, coords, target_coords=target_coords(game, COLS))
     sim = Simulation(game, policy, MissingDetector(MissModel(), seed))
@@ -118,7 +117,7 @@ def test_without_misses_the_evasive_target_in_sight_is_always_seen() -> None:
 
 def test_the_evasive_target_spends_a_miss_only_when_every_other_move_is_seen() -> None:
     game = with_misses(BASE, 1)
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     coords = [divmod(c, COLS) for c in cells]
     policy = make_policy("evasive", game, 3, coords, target_coords=target_coords(game, COLS))
     for agent in range(game.n_agent):
@@ -204,7 +203,7 @@ def test_a_team_against_a_target_with_misses_speaks_of_cells() -> None:
 
 def continuous(game: SurveillanceGame, policy: str = "evasive") -> ContinuousMode:
     """The continuous mode of ``game`` on the paper's 5x5 world, a fast target."""
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     location = {c: i for i, c in enumerate(cells)}
     g = GridGeometry(WORLD.grid.rows, COLS, 1.0)
 
@@ -237,8 +236,8 @@ def test_a_continuous_target_with_misses_is_missed_in_sight_and_its_truth_is_a_c
     game = with_misses(BASE, 1)
     m = continuous(game)
     g = GridGeometry(WORLD.grid.rows, COLS, 1.0)
-    x, y = g.centre(agent_cells(game)[12])  # the middle: much in sight
-    assert m.setpoint(x, y, 2.0, agent_cells(game)[12]) == ""
+    x, y = g.centre(game.grid_cells()[12])  # the middle: much in sight
+    assert m.setpoint(x, y, 2.0, game.grid_cells()[12]) == ""
     frames = 0
     for _ in range(50 * 60):
         tick = m.tick()

@@ -29,7 +29,7 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_msgs_py.robot import seconds_stamp
 from surveillance_sim.nodes.detector import DETECTION_TYPES, detection
-from surveillance_sim.simulator.detector import MissingDetector, MissModel, agent_cells, sighted
+from surveillance_sim.simulator.detector import MissingDetector, MissModel, sighted
 from surveillance_synth.formats.world_file import World
 
 
@@ -60,7 +60,7 @@ class Drone:
         self.flight = flight or Flight()
         self.world = world
         self.game = world.to_game()
-        self.cells = agent_cells(self.game)
+        self.cells = self.game.grid_cells()
         self.target_cells = self.game.target_grid_cells()
         self.sighted = sighted(self.game.target_cells, self.game.n_target)
         self.geometry = GridGeometry(world.grid.rows, world.grid.cols, world.cell_size or 1.0)

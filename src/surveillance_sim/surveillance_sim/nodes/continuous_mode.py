@@ -33,7 +33,6 @@ from surveillance_msgs_py.status import WARN, to_status
 from surveillance_sim.nodes import detector
 from surveillance_sim.simulator.continuous import ContinuousRun, Flight, RunPolicy, Sensor
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status, Tick
-from surveillance_sim.simulator.detector import agent_cells
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.gridworld import GridWorld
 
@@ -78,7 +77,7 @@ def from_params(
 
     ``policy``: the target policy's name and the policy; ``drones``: one a drone.
     """
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     location = {c: i for i, c in enumerate(cells)}
     target_place = [location[c] for c in game.target_grid_cells()]
 

@@ -47,7 +47,7 @@ from surveillance_sim.nodes.console import Console
 from surveillance_sim.nodes.ending import LINGER, RunEnd, run_simulator
 from surveillance_sim.simulator.continuous import OneDrone
 from surveillance_sim.simulator.continuous_mode import ContinuousMode, Drone, Status
-from surveillance_sim.simulator.detector import MissingDetector, agent_cells
+from surveillance_sim.simulator.detector import MissingDetector
 from surveillance_sim.simulator.lockstep import MODES, Outcome, Stepper, subscribers_waiting
 from surveillance_sim.simulator.simulated_game import (
     POLICIES,
@@ -139,7 +139,7 @@ class SimNode(Node):
             raise InputError("world: the simulator needs a world file (parameter 'world')")
         self.game = world.to_game()
         self.grid = grid = world.grid
-        self.cells = agent_cells(self.game)
+        self.cells = self.game.grid_cells()
         # the target's locations may be (cell, misses so far): each stands for its cell
         self.target_cells = self.game.target_grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}

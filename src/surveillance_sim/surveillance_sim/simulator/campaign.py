@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import exit_status
-from surveillance_sim.simulator.detector import agent_cells
 from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
 from surveillance_sim.simulator.simulated_game import target_coords as target_coords_of
 from surveillance_synth.cli.files import Files, Read
@@ -91,7 +90,7 @@ def greedy_agent(game: SurveillanceGame) -> Callable[[int, int, int | None], int
     if game.target_cells is None:
         place: list[int] | None = None
     else:
-        index = {c: i for i, c in enumerate(agent_cells(game))}
+        index = {c: i for i, c in enumerate(game.grid_cells())}
         place = [index[c] for c in game.target_cells]
 
     def distances(targets: int) -> list[float]:
@@ -238,7 +237,7 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"{args.strategy}: game: the embedded game is not {args.world}'s")
     policies = args.policy or [p for p in POLICIES if p != "replay" or args.counterexample]
     cex = load_counterexample(args.counterexample, game) if args.counterexample else None
-    cells = agent_cells(game)
+    cells = game.grid_cells()
     index = {c: i for i, c in enumerate(cells)}
     target_cells = game.target_grid_cells()
     cols = world.grid.cols

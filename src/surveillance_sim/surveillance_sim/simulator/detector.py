@@ -22,9 +22,6 @@ import math
 import random
 from dataclasses import dataclass
 
-from surveillance_synth.formats.errors import GameError
-from surveillance_synth.model.game import SurveillanceGame
-
 
 @dataclass(frozen=True)
 class MissModel:
@@ -128,21 +125,3 @@ def sighted(game_cells: tuple[int, ...] | None, n: int) -> tuple[int, ...]:
     for t, c in enumerate(game_cells):
         first.setdefault(c, t)
     return tuple(first[c] for c in game_cells)
-
-
-def agent_cells(game: SurveillanceGame) -> tuple[int, ...]:
-    """The grid cell of every agent location of a grid world's game.
-
-    :meth:`~surveillance_synth.model.game.SurveillanceGame.grid_cells` wants the agent's
-    and the target's names alike; a game with misses names several target locations
-    by one cell, so its agent's cells are read from the agent's names alone.
-    """
-    if game.target_cells is None:
-        return game.grid_cells()
-    try:
-        cells = tuple(int(n) for n in game.agent_names or ())
-    except ValueError:
-        raise GameError("names: a grid game names each location by its cell number") from None
-    if len(cells) != game.n_agent:
-        raise GameError("names: a grid game names each agent location by its cell number")
-    return cells

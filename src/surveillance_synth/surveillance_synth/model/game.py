@@ -120,10 +120,6 @@ class SurveillanceGame:
             out["names"] = {"agent": list(self.agent_names), "target": list(self.target_names)}
         return out
 
-    def target_grid_cells(self) -> tuple[int, ...]:
-        """The grid cell of every target location: ``target.cells``, else :meth:`grid_cells`."""
-        return self.target_cells if self.target_cells is not None else self.grid_cells()
-
     def grid_cells(self) -> tuple[int, ...]:
         """The grid cell of every location, for a game exported from a grid world.
 
