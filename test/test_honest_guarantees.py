@@ -307,3 +307,67 @@ def test_a_stranger_on_the_inputs_is_dropped_unread_and_named(
     assert int(last[f"input:stranger_{kind}"]) >= sent // 2, (sent, last)
     assert "/forger" in last["foreign_sources"].split(), last["foreign_sources"]
     assert_sound(claims)
+
+
+@pytest.fixture(scope="module")
+def misses_stay(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    """The paper's world with a staying target and a detector that may miss the target
+    twice in a row (``sensor.misses: 2``), and a strategy for its K* (``G p15``)."""
+    folder = tmp_path_factory.mktemp("misses_stay")
+    world = folder / "paper5x5_misses.yaml"
+    world.write_text(
+        (WORLDS / "paper5x5.yaml")
+        .read_text()
+        .replace("target: {speed: 1, may_stay: false}", "target: {speed: 1, may_stay: true}")
+        .replace("sensor: {range: null}", "sensor: {range: null, misses: 2}")
+    )
+    return world, synthesize_to(world, "G p15", None, folder / "s.json").path
+
+
+MISSES = (
+    "-p", "miss_episode_probability:=0.3", "-p", "miss_episode_seconds:=0.5",
+)  # fmt: skip
+
+
+@pytest.mark.parametrize("policy", ["random", "evasive"])
+def test_a_detector_that_misses_within_the_worlds_budget_keeps_the_guarantee_honest(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    misses_stay: tuple[Path, Path],
+    policy: str,
+) -> None:
+    """Blind for 0.5 s with probability 0.3 each time the target changes cell: at most
+    two "not seen" windows (0.3 s each) in a row are wrong, which the world's misses
+    allow. The executor's belief over (cell, misses) keeps the truth; the grids are per
+    cell; nothing is claimed wrong."""
+    claims = Claims.heard_by(probe)
+    world, strategy = misses_stay
+    sim, exe = start(launch, (world, strategy), remap=(*MISSES, "-p", f"policy:={policy}"))
+    last = run_until(probe, claims, 40, [exe, sim])
+    assert_sound(claims)
+    assert int(last["fault:detection_outside_belief"]) == 0, last
+    assert any(v["guarantee"] == "True" for v in claims.decisions()[1:])
+
+
+def test_misses_beyond_the_worlds_budget_are_found_at_a_sighting_and_counted(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, paper_stay: tuple[Path, Path]
+) -> None:
+    """A world whose detector never misses, flown with a detector blind for 3 s now and
+    then: a sighting the belief cannot explain shows the assumption broke; it is counted
+    (``detection_outside_belief``, ``assumption_breaks``) and the belief restarts there."""
+    claims = Claims.heard_by(probe)
+    blind = ("-p", "miss_episode_probability:=0.5", "-p", "miss_episode_seconds:=3.0")
+    sim, exe = start(launch, paper_stay, remap=(*blind, "-p", "policy:=random"), seed=3)
+    probe.wait_for(
+        lambda: (
+            bool(claims.statuses)
+            and int(claims.decisions()[-1]["fault:detection_outside_belief"]) >= 1
+        ),
+        240.0,
+        what="a sighting outside the belief",
+        watch=[sim, exe],
+    )
+    last = run_until(probe, claims, len(claims.statuses) + 1, [exe, sim])
+    assert int(last["assumption_breaks"]) >= 1, last
+    broke = next(v for v in claims.decisions() if int(v["fault:detection_outside_belief"]))
+    assert broke["guarantee"] == "False" and broke["exact_size"] == "1", broke

@@ -94,6 +94,16 @@ def misses_per_location(game: SurveillanceGame) -> tuple[int, ...]:
     return tuple(out)
 
 
+def same_cell_masks(game: SurveillanceGame) -> tuple[int, ...]:
+    """Per target location, the bitset of the locations standing for its cell."""
+    if game.target_cells is None:
+        return tuple(1 << t for t in range(game.n_target))
+    masks: dict[int, int] = {}
+    for t, c in enumerate(game.target_cells):
+        masks[c] = masks.get(c, 0) | 1 << t
+    return tuple(masks[c] for c in game.target_cells)
+
+
 def misses_allowed(game: SurveillanceGame) -> int:
     """The most misses in a row the game allows its detector (``sensor.misses``)."""
     return max(misses_per_location(game), default=0)
@@ -133,6 +143,8 @@ class Executor:
         self._last_at: dict[int, int] = {}
         #: the missed detections each target location records (``sensor.misses``)
         self.misses = misses_per_location(self.game)
+        #: per target location, every location of its cell (its misses' copies)
+        self.same_cell = same_cell_masks(self.game)
         #: the longest run of misses a sighting has shown so far
         self.longest_misses = 0
 

@@ -35,7 +35,7 @@ from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import OUTSIDE
 from surveillance_synth.runtime.decision import Decision
-from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.runtime.execution import Executor, misses_allowed
 from surveillance_synth.runtime.status import Fault
 from surveillance_synth.solve.strategy import Strategy
 
@@ -115,13 +115,15 @@ def narrow(executor: Executor, layout: RegionLayout, sight: Set[int], seen: int 
     """
     if seen is not None:
         where = layout.location(seen)
-        mask = executor.game.all_targets if where is None else 1 << where
+        # the target at that cell: at any count of this drone's misses
+        mask = executor.game.all_targets if where is None else executor.same_cell[where]
     else:
         mask = executor.game.all_targets
-        for cell in sight:
-            index = layout.cell_index.get(cell)
-            if index is not None:
-                mask &= ~(1 << index)
+        if misses_allowed(executor.game) == 0:  # a detector that may miss: silence is no proof
+            for cell in sight:
+                index = layout.cell_index.get(cell)
+                if index is not None:
+                    mask &= ~executor.same_cell[index]
     return narrow_to(executor, mask)
 
 
@@ -299,7 +301,7 @@ class PeerSightings:
         since, at = self.window
         ex, pre = self.executor, self.pre_mask
         forward, backward = stamp < at, stamp > since  # an instant after it, before it
-        reach = 1 << where
+        reach = ex.same_cell[where]  # at any count of this drone's misses
         for _ in range(self.target_steps(max(at - stamp, stamp - since, 0.0))):
             wider = reach | (ex.model.post(reach) if forward else 0)
             for t in bitset.members(reach) if backward else ():

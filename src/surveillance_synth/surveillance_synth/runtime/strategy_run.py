@@ -129,6 +129,8 @@ class StrategyRun:
         # region's (its drone's area; the region's cells, and 'out', which has no cell)
         self.layout = map_layout(game)
         self.cells = self.layout.cells
+        #: the map cell of every target location, its misses' copies too (None: 'out')
+        self.location_cells = location_cells(game, self.layout)
         self.agent_cells = self.layout.area
         self.location = self.layout.cell_index
         self.agent_location = {c: i for i, c in enumerate(self.agent_cells)}
@@ -195,9 +197,13 @@ class StrategyRun:
         return why
 
     def cells_of(self, locations: int) -> list[int]:
-        """The map cells of a set of target locations (a region's 'out' has none)."""
-        cells = self.cells
-        return [cells[t] for t in bitset.members(locations) if t < len(cells)]
+        """The map cells of a set of target locations, sorted (a region's 'out' has none).
+
+        A world whose detector misses has several locations a cell (one for each count
+        of misses so far): each cell is drawn once.
+        """
+        table = self.location_cells
+        return sorted({c for t in bitset.members(locations) if (c := table[t]) is not None})
 
     def input_counts(self) -> dict[str, int]:
         """Every input count of the run so far (the node's, the pairing's, the peers')."""
@@ -384,9 +390,9 @@ class StrategyRun:
             node=d.node,
             agent=cells[d.agent],
             waypoint=cells[d.waypoint],
-            exact_size=d.exact.bit_count(),
+            exact_size=len(self.cells_of(d.exact)),
             exact_unknown=ex.unknown(d),
-            abstract_size=None if d.abstract is None else d.abstract.bit_count(),
+            abstract_size=None if d.abstract is None else len(self.cells_of(d.abstract)),
             exact_in_abstract=d.exact_in_abstract,
             threshold=ex.threshold,
             guarantee=not why_not,
@@ -488,6 +494,21 @@ class StrategyRun:
         _, refused = split_counts(self.input_counts(), INFO)
         counts.update({f"input:{k}": n for k, n in refused.items() if n})
         return counts
+
+
+def location_cells(game: SurveillanceGame, layout: RegionLayout) -> tuple[int | None, ...]:
+    """The map cell of every target location of a strategy's game (None: a region's 'out').
+
+    A location's cell is its ``target.cells`` entry's zero-miss location's (CONTRACT §1:
+    one location per cell and count of misses; the layout names the zero-miss ones).
+    """
+    cells = layout.cells
+    if game.target_cells is None:
+        return tuple(cells) + (None,) * (game.n_target - len(cells))
+    first: dict[int, int] = {}
+    for t, c in enumerate(game.target_cells):
+        first.setdefault(c, t)
+    return tuple(cells[z] if (z := first[c]) < len(cells) else None for c in game.target_cells)
 
 
 def no_guarantee(d: Decision, sighting: bool) -> str:

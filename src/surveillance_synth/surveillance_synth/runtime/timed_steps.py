@@ -200,9 +200,10 @@ def time_needs(game: SurveillanceGame) -> str:
     stay (``target.may_stay: true``): a strategy for a target that moves every step
     guarantees nothing against one that waits.
     """
-    moves = game.target_moves
+    moves, cell = game.target_moves, game.cell_of
     entered = {game.target_initial}.union(*moves)  # where the target can be
-    stuck = sorted(t for t in entered if t not in moves[t])
+    # (a world whose detector misses stays in its cell by a move to another count)
+    stuck = sorted(t for t in entered if all(cell(m) != cell(t) for m in moves[t]))
     if stuck:
         return (
             f"the game's target must move every step (location {stuck[0]} has no stay): "
