@@ -1,6 +1,6 @@
-"""m = 0 costs nothing: the abstract game's build over singletons (the hot loop that now
-counts cells) on case 2 and case 1, best of 3, compiled and frontier builders.
+"""m = 0 costs nothing: the abstract game's build over singletons, the loop that counts cells.
 
+Case 2 (``G p30``) and case 1 (``G p6``), best of 3, compiled and frontier builders.
 Run it on two trees alternately for a ratio (bench/detector.md):
 ``PYTHONPATH=<tree>/src/surveillance_synth:<tree>/src/surveillance_msgs_py
 .venv/bin/python scripts/bench_cell_count.py``.
@@ -15,21 +15,19 @@ from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.solve.solved_game import safety_allowance
 
-W = (
-    str(Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds")
-    + "/"
-)
+WORLDS = Path(__file__).resolve().parents[1] / "src/surveillance_synth/surveillance_synth/worlds"
+
 for name, spec in (("case2.yaml", "G p30"), ("case1.yaml", "G p6")):
-    g = load_world(W + name).to_game()
-    part = Partition.singletons(g.n_target)
-    al = safety_allowance(g, parse_spec(spec))
-    build_abstract_game(g, part, compiled=True, allowance=al, limit=2_000_000)  # numba warm-up
+    game = load_world(WORLDS / name).to_game()
+    part = Partition.singletons(game.n_target)
+    allowance = safety_allowance(game, parse_spec(spec))
+    build_abstract_game(game, part, compiled=True, allowance=allowance)  # numba warm-up
     best = {}
     for compiled in (True, False):
-        ts = []
+        times = []
         for _ in range(3):
-            t = time.perf_counter()
-            a = build_abstract_game(g, part, compiled=compiled, allowance=al)
-            ts.append(time.perf_counter() - t)
-        best[compiled] = (round(min(ts), 3), a.n_target_states)
+            start = time.perf_counter()
+            built = build_abstract_game(game, part, compiled=compiled, allowance=allowance)
+            times.append(time.perf_counter() - start)
+        best[compiled] = (round(min(times), 3), built.n_target_states)
     print(name, spec, "compiled", best[True], "frontier", best[False])
