@@ -30,7 +30,7 @@ from surveillance_msgs_py.robot import stamp_seconds
 from surveillance_msgs_py.status import from_status
 from surveillance_synth.formats.world_file import load_world
 
-FORGER = Path(__file__).with_name("setpoint_forger.py")
+FORGER = Path(__file__).with_name("forger.py")
 
 
 def sim_values(statuses: list[DiagnosticStatus]) -> list[dict[str, str]]:
@@ -161,7 +161,7 @@ def test_a_forger_flooding_setpoints_is_refused_and_named_and_the_drone_flies_on
     out, err = tmp_path / "forger.out", tmp_path / "forger.err"
     with out.open("w") as stdout, err.open("w") as stderr:
         forger = subprocess.Popen(
-            [sys.executable, str(FORGER), f"/{topics.WAYPOINT}", "600", "1000"],
+            [sys.executable, str(FORGER), "setpoint", "0", "1000", "600"],
             stdout=stdout,
             stderr=stderr,
             env=node_env,
