@@ -64,7 +64,7 @@ def run(
     def fresh() -> Executor:
         e = Executor(strategy)
         if not recover:
-            e.recovery_states, e.resolve_seconds = 0, 0.0
+            e.way_back.states, e.way_back.seconds = 0, 0.0
         return e
 
     ex = fresh()

@@ -172,7 +172,7 @@ def _lose_three_steps(policy: str, seed: int, *, recover: bool) -> tuple[int | N
     sim = Simulation(GAME, make_policy(policy, GAME, seed, COORDS))
     ex = Executor(p5)
     if not recover:  # what the executor did before: wait for a node to cover the belief
-        ex.recovery_states, ex.resolve_seconds = 0, 0.0
+        ex.way_back.states, ex.way_back.seconds = 0, 0.0
     r = sim.reset()
     d = ex.observe(0, r.agent, r.seen)
     assert d is not None
@@ -343,7 +343,7 @@ def test_pre_empted_forged_evidence_breaks_no_guarantee_the_executor_claims(
     assert p5 is not None
     sim = Simulation(GAME, make_policy("evasive", GAME, seed, COORDS))
     ex = Executor(p5)
-    ex.resolve_seconds = 0.0
+    ex.way_back.seconds = 0.0
     pairing = StepPairing(ex)
     r = sim.reset()
     pairing.pose(0, r.agent)

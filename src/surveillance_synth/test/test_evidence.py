@@ -48,7 +48,7 @@ class Run:
 def executor() -> Executor:
     """An executor for the tests of pairing: recovery by search only (no synthesis)."""
     ex = Executor(strategy())
-    ex.resolve_seconds = 0.0
+    ex.way_back.seconds = 0.0
     return ex
 
 

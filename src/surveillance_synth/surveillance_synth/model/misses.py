@@ -21,8 +21,10 @@ With ``m = 0`` the game is returned unchanged.
 from __future__ import annotations
 
 import logging
+from collections import Counter
 from collections.abc import Sequence
 
+from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 
 log = logging.getLogger(__name__)
@@ -81,6 +83,43 @@ def misses_of_game(game: SurveillanceGame) -> int:
     return game.n_target // distinct - 1 if distinct else 0
 
 
+def misses_per_location(game: SurveillanceGame) -> tuple[int, ...]:
+    """The missed detections in a row each target location records (0 without ``cells``).
+
+    A world whose detector may miss (``sensor: {misses: m}``) has, for each cell, one
+    location per count of misses so far, in increasing order (CONTRACT §1).
+    """
+    if game.target_cells is None:
+        return (0,) * game.n_target
+    seen: Counter[int] = Counter()
+    out = []
+    for cell in game.target_cells:
+        out.append(seen[cell])
+        seen[cell] += 1
+    return tuple(out)
+
+
+def same_cell_masks(game: SurveillanceGame) -> tuple[int, ...]:
+    """Per target location, the bitset of the locations standing for its cell."""
+    if game.target_cells is None:
+        return tuple(1 << t for t in range(game.n_target))
+    masks: dict[int, int] = {}
+    for t, c in enumerate(game.target_cells):
+        masks[c] = masks.get(c, 0) | 1 << t
+    return tuple(masks[c] for c in game.target_cells)
+
+
+def least_misses_before(
+    belief: int, seen: int, post_mask: Sequence[int], misses: Sequence[int]
+) -> int:
+    """The fewest misses in a row a sighting at ``seen`` after ``belief`` needs.
+
+    The least count of the locations of ``belief`` whose moves (``post_mask``) reach
+    ``seen``: the run of misses the evidence shows (0 when none explains it).
+    """
+    return min((misses[t] for t in bitset.members(belief) if post_mask[t] >> seen & 1), default=0)
+
+
 def describe_target(game: SurveillanceGame, t: int, name: str | None = None) -> str:
     """Target location ``t`` as a user reads it: ``cell 12`` or ``cell 12 (missed 1)``.
 
@@ -91,4 +130,12 @@ def describe_target(game: SurveillanceGame, t: int, name: str | None = None) -> 
     return shown if j == 0 else f"{shown} (missed {j})"
 
 
-__all__ = ["MAX_MISSES", "describe_target", "misses_of_game", "with_misses"]
+__all__ = [
+    "MAX_MISSES",
+    "describe_target",
+    "least_misses_before",
+    "misses_of_game",
+    "misses_per_location",
+    "same_cell_masks",
+    "with_misses",
+]

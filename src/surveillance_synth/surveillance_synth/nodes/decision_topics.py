@@ -23,8 +23,8 @@ from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.markers import MarkerStream, layout_markers, step_markers
 from surveillance_msgs_py.robot import restamp
 from surveillance_msgs_py.status import to_status
+from surveillance_synth.runtime.decision import Output
 from surveillance_synth.runtime.status import Level
-from surveillance_synth.runtime.strategy_run import Output
 
 #: The partition and label markers go out with the first markers and every this many
 #: arrays after (they do not change, and on a large map they are the markers' whole cost).

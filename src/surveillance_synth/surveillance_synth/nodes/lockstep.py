@@ -28,7 +28,8 @@ from surveillance_msgs_py.sources import Drained, SourceGate, sourced_subscripti
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.model import bitset
 from surveillance_synth.nodes.decision_topics import DecisionTopics
-from surveillance_synth.runtime.strategy_run import Output, StrategyRun
+from surveillance_synth.runtime.decision import Output
+from surveillance_synth.runtime.strategy_run import StrategyRun
 
 #: Messages taken from a subscription's queue in one callback.
 DRAIN_BATCH = 4096

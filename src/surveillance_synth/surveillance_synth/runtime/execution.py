@@ -41,7 +41,12 @@ from collections.abc import Sequence
 
 from surveillance_synth.model import bitset
 from surveillance_synth.model.belief import UNSEEN, BeliefModel, observation_key
-from surveillance_synth.model.game import SurveillanceGame, distances_to
+from surveillance_synth.model.game import distances_to
+from surveillance_synth.model.misses import (
+    least_misses_before,
+    misses_per_location,
+    same_cell_masks,
+)
 from surveillance_synth.model.spec import Atom, Spec, parse_spec
 from surveillance_synth.runtime.decision import Decision, ExecutorState
 from surveillance_synth.runtime.status import Fault, RecoveryKind
@@ -50,8 +55,11 @@ from surveillance_synth.runtime.way_back import (
     RESOLVE_SECONDS,
     Prepared,
     WayBack,
+    last_in_view,
+    resync_node,
     search_move,
     synthesize_from,
+    toward,
 )
 from surveillance_synth.solve.strategy import Strategy
 
@@ -76,37 +84,6 @@ __all__ = [
     "Executor",
     "ExecutorState",
 ]
-
-
-def misses_per_location(game: SurveillanceGame) -> tuple[int, ...]:
-    """The missed detections in a row each target location records (0 without ``cells``).
-
-    A world whose detector may miss (``sensor: {misses: m}``) has, for each cell, one
-    location per count of misses so far, in increasing order (CONTRACT §1).
-    """
-    if game.target_cells is None:
-        return (0,) * game.n_target
-    seen: Counter[int] = Counter()
-    out = []
-    for cell in game.target_cells:
-        out.append(seen[cell])
-        seen[cell] += 1
-    return tuple(out)
-
-
-def same_cell_masks(game: SurveillanceGame) -> tuple[int, ...]:
-    """Per target location, the bitset of the locations standing for its cell."""
-    if game.target_cells is None:
-        return tuple(1 << t for t in range(game.n_target))
-    masks: dict[int, int] = {}
-    for t, c in enumerate(game.target_cells):
-        masks[c] = masks.get(c, 0) | 1 << t
-    return tuple(masks[c] for c in game.target_cells)
-
-
-def misses_allowed(game: SurveillanceGame) -> int:
-    """The most misses in a row the game allows its detector (``sensor.misses``)."""
-    return max(misses_per_location(game), default=0)
 
 
 class Executor:
@@ -147,24 +124,6 @@ class Executor:
         self.same_cell = same_cell_masks(self.game)
         #: the longest run of misses a sighting has shown so far
         self.longest_misses = 0
-
-    @property
-    def recovery_states(self) -> int:
-        """Belief states one search for a plan back may explore (0: no plans)."""
-        return self.way_back.states
-
-    @recovery_states.setter
-    def recovery_states(self, states: int) -> None:
-        self.way_back.states = states
-
-    @property
-    def resolve_seconds(self) -> float:
-        """Seconds one synthesis from a belief state may take (0: none)."""
-        return self.way_back.seconds
-
-    @resolve_seconds.setter
-    def resolve_seconds(self, seconds: float) -> None:
-        self.way_back.seconds = seconds
 
     def state(self) -> ExecutorState:
         """Where the executor is (node, beliefs, the strategy it runs), for :meth:`restore`."""
@@ -281,18 +240,21 @@ class Executor:
         else:
             self._update_belief(agent, seen, faults, others)
         if self.node is not None:
-            nxt = self.strategy.next[self.node].get(
-                observation_key(UNSEEN if seen is None else seen)
-            )
-            if nxt is None:
-                faults.append("no_strategy_entry")
-            elif self.exact & ~self.gamma[nxt]:
-                faults.append("belief_escaped")
-                nxt = None
-            self.node = nxt
+            self.node = self._next_node(seen, faults)
         decision = self._decide(step, agent, faults, seen)
         self._count(faults)
         return decision
+
+    def _next_node(self, seen: int | None, faults: list[str]) -> int | None:
+        """The strategy's next node on the observation, if its γ holds the exact belief."""
+        assert self.node is not None
+        nxt = self.strategy.next[self.node].get(observation_key(UNSEEN if seen is None else seen))
+        if nxt is None:
+            faults.append("no_strategy_entry")
+        elif self.exact & ~self.gamma[nxt]:
+            faults.append("belief_escaped")
+            nxt = None
+        return nxt
 
     def repair(self, reach: int, fault: str) -> None:
         """Evidence between decisions showed the belief wrong: add ``reach``, count ``fault``.
@@ -339,11 +301,7 @@ class Executor:
 
     def _misses_before(self, seen: int) -> None:
         """A sighting at ``seen``: the fewest misses in a row any explanation of it needs."""
-        post = self.model.post_mask
-        least = min(
-            (self.misses[t] for t in bitset.members(self.exact) if post[t] >> seen & 1),
-            default=0,
-        )
+        least = least_misses_before(self.exact, seen, self.model.post_mask, self.misses)
         self.longest_misses = max(self.longest_misses, least)
 
     def _decide(self, step: int, agent: int, faults: list[str], seen: int | None) -> Decision:
@@ -405,17 +363,8 @@ class Executor:
         return self.resync(agent, exact) is not None
 
     def _last_seen(self) -> list[int]:
-        """The decision count when each target location was last in view (-1: never).
-
-        Kept as the last decision from each agent location and spread over their views
-        only when a search asks (a lost agent): a loop over the view at every step cost
-        the running executor half its decision time.
-        """
-        seen = [-1] * self.game.n_target
-        for a, when in sorted(self._last_at.items(), key=lambda item: item[1]):
-            for t in bitset.members(self.model.visible[a]):
-                seen[t] = when
-        return seen
+        """The decision count when each target location was last in view (-1: never)."""
+        return last_in_view(self.game.n_target, self.model.visible, self._last_at)
 
     # -- the way back computed elsewhere (a thread) ----------------------------------
     def prepare(self, after: int, belief: int, *, synthesis: bool = False) -> Prepared:
@@ -493,7 +442,7 @@ class Executor:
         ``spec`` is the executor's own by default. The game gets one more target location,
         the start, seen from nowhere, whose moves are ``exact``: from ``(agent, {start})``
         the target's first move makes the belief ``exact`` again, with the agent to move,
-        as now. True when a strategy was found (within :attr:`resolve_seconds`); the
+        as now. True when a strategy was found (within ``way_back.seconds``); the
         executor is then at its node after that first move.
         """
         strategy = self.way_back.strategy_from(self.spec if spec is None else spec, agent, exact)
@@ -529,12 +478,7 @@ class Executor:
         agent heads (by a shortest path of its moves) for the locations the strategy
         uses, and waits among them.
         """
-        moves = self.game.agent_moves[agent]
-        dist = self._distance_to_strategy
-        best = min(dist[m] for m in moves)
-        if dist[agent] <= best and agent in moves:
-            return agent
-        return next(m for m in moves if dist[m] == best)
+        return toward(self.game.agent_moves[agent], self._distance_to_strategy, agent)
 
     @functools.cached_property
     def _distance_to_strategy(self) -> list[float]:
@@ -551,12 +495,4 @@ class Executor:
         self, strategy: Strategy, gamma: Sequence[int], agent: int, exact: int
     ) -> int | None:
         """:meth:`resync` in ``strategy`` with its ``gamma`` (a job's snapshot of them)."""
-        moves = set(self.game.agent_moves[agent])
-        best: tuple[int, int] | None = None
-        for n, a in enumerate(strategy.agents):
-            g = gamma[n]
-            if a in moves and exact & ~g == 0:
-                key = (g.bit_count(), n)
-                if best is None or key < best:
-                    best = key
-        return None if best is None else best[1]
+        return resync_node(strategy, gamma, self.game.agent_moves[agent], exact)

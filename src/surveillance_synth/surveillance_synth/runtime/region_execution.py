@@ -33,9 +33,10 @@ from typing import Any
 from surveillance_synth.formats.errors import GameError
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.misses import misses_of_game
 from surveillance_synth.model.region import OUTSIDE
 from surveillance_synth.runtime.decision import Decision
-from surveillance_synth.runtime.execution import Executor, misses_allowed
+from surveillance_synth.runtime.execution import Executor
 from surveillance_synth.runtime.status import Fault
 from surveillance_synth.solve.strategy import Strategy
 
@@ -99,6 +100,21 @@ def map_layout(game: SurveillanceGame) -> RegionLayout:
     return RegionLayout(cells, cells, None)
 
 
+def location_cells(game: SurveillanceGame, layout: RegionLayout) -> tuple[int | None, ...]:
+    """The map cell of every target location of a strategy's game (None: a region's 'out').
+
+    A location's cell is its ``target.cells`` entry's zero-miss location's (CONTRACT §1:
+    one location per cell and count of misses; the layout names the zero-miss ones).
+    """
+    cells = layout.cells
+    if game.target_cells is None:
+        return tuple(cells) + (None,) * (game.n_target - len(cells))
+    first: dict[int, int] = {}
+    for t, c in enumerate(game.target_cells):
+        first.setdefault(c, t)
+    return tuple(cells[z] if (z := first[c]) < len(cells) else None for c in game.target_cells)
+
+
 def area_moves(game: SurveillanceGame, layout: RegionLayout) -> dict[int, tuple[int, ...]]:
     """A region drone's moves inside its area as map cells (its geofence)."""
     area = layout.area
@@ -119,7 +135,7 @@ def narrow(executor: Executor, layout: RegionLayout, sight: Set[int], seen: int 
         mask = executor.game.all_targets if where is None else executor.same_cell[where]
     else:
         mask = executor.game.all_targets
-        if misses_allowed(executor.game) == 0:  # a detector that may miss: silence is no proof
+        if misses_of_game(executor.game) == 0:  # a detector that may miss: silence is no proof
             for cell in sight:
                 index = layout.cell_index.get(cell)
                 if index is not None:

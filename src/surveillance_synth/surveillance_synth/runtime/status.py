@@ -144,6 +144,10 @@ class TimedFigures:
     #: a live status: when it was said, on the executor's clock (None: a decision's)
     said_at: float | None = None
 
+    def sizes(self) -> str:
+        """The belief sizes the game assumes and time allows, for the markers."""
+        return f"belief {self.belief_assumed} (game) / {self.belief_allowed} (time)"
+
     def values(self) -> dict[str, object]:
         """The key-values, as the status carries them (seconds to the millisecond)."""
         margin = "" if self.time_margin_s is None else f"{self.time_margin_s:.3f}"

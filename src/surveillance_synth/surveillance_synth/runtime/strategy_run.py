@@ -30,7 +30,7 @@ from surveillance_synth.formats.world import World
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import margin_of
-from surveillance_synth.runtime.decision import Decision
+from surveillance_synth.runtime.decision import Decision, Output
 from surveillance_synth.runtime.evidence import NOT_ERRORS, StepPairing
 from surveillance_synth.runtime.execution import Executor
 from surveillance_synth.runtime.region_execution import (
@@ -38,6 +38,7 @@ from surveillance_synth.runtime.region_execution import (
     PeerEvidence,
     PeerSightings,
     RegionLayout,
+    location_cells,
     map_layout,
 )
 from surveillance_synth.runtime.status import (
@@ -88,36 +89,14 @@ class RunConfig:
     recovery_wait: float = 0.3
 
 
-@dataclass(frozen=True)
-class Output:
-    """What one decision publishes: the status, the beliefs' cells, the markers' data.
-
-    ``waypoint`` is the map cell to send the agent to now (None: held for the way-back
-    jobs, :meth:`StrategyRun.release_held`, or sent by the caller on time); ``released``
-    an earlier held waypoint to send first (its cell and step); ``seen`` the cell the
-    target was seen in at this step (for the markers).
-    """
-
-    decision: Decision
-    status: Status
-    waypoint: int | None
-    released: tuple[int, int] | None
-    agent_cell: int
-    waypoint_cell: int
-    exact_cells: list[int]
-    abstract_cells: list[int]
-    seen: int | None
-    marker_text: str = ""
-
-
 class StrategyRun:
     """A strategy run on evidence: belief, pairing, peers, way back, status (module doc)."""
 
     def __init__(self, strategy: Strategy, config: RunConfig, world: World | None) -> None:
         self.config = config
         self.executor = ex = Executor(strategy)
-        ex.recovery_states = config.recovery_states
-        ex.resolve_seconds = config.recovery_seconds
+        ex.way_back.states = config.recovery_states
+        ex.way_back.seconds = config.recovery_seconds
         # a lost executor searches while its way back is computed in a thread: evidence
         # handling never waits for it
         ex.deferred = True
@@ -354,7 +333,7 @@ class StrategyRun:
             self.cells_of(d.exact),
             [] if d.abstract is None else self.cells_of(d.abstract),
             seen,
-            _sizes(timed),
+            "" if timed is None else timed.sizes(),
         )
         self.last = d
         self._ask_way_back()
@@ -384,7 +363,7 @@ class StrategyRun:
             more_info, more_refused = split_counts(*counts)
             info, refused = {**info, **more_info}, {**refused, **more_refused}
         level, message = self._level(d, holds, refusing, strangers)
-        why_not = no_guarantee(d, ex.sighting)
+        why_not = d.no_guarantee(sighting=ex.sighting)
         return Status(
             step=d.step,
             node=d.node,
@@ -496,36 +475,6 @@ class StrategyRun:
         return counts
 
 
-def location_cells(game: SurveillanceGame, layout: RegionLayout) -> tuple[int | None, ...]:
-    """The map cell of every target location of a strategy's game (None: a region's 'out').
-
-    A location's cell is its ``target.cells`` entry's zero-miss location's (CONTRACT §1:
-    one location per cell and count of misses; the layout names the zero-miss ones).
-    """
-    cells = layout.cells
-    if game.target_cells is None:
-        return tuple(cells) + (None,) * (game.n_target - len(cells))
-    first: dict[int, int] = {}
-    for t, c in enumerate(game.target_cells):
-        first.setdefault(c, t)
-    return tuple(cells[z] if (z := first[c]) < len(cells) else None for c in game.target_cells)
-
-
-def no_guarantee(d: Decision, sighting: bool) -> str:
-    """Why decision ``d`` claims no guarantee ('' when it does; Section III).
-
-    The guarantee holds on a strategy node (whose γ covers the exact belief) reached from
-    evidence without a fault, while the strategy run is the specification's.
-    """
-    if d.faults:
-        return "fault:" + ",".join(dict.fromkeys(d.faults))
-    if d.node is None:
-        return "lost"
-    if sighting:
-        return "finding the target"
-    return ""
-
-
 def _world_game(world: World, layout: RegionLayout) -> SurveillanceGame:
     """The game a world makes for a strategy: its map's, or the region's of the layout."""
     if layout.outside is None:
@@ -534,10 +483,3 @@ def _world_game(world: World, layout: RegionLayout) -> SurveillanceGame:
     region = world.regions[name]
     margin = margin_of(world.grid, region, set(layout.area))
     return region_games(world, {name: region}, margin)[0].game
-
-
-def _sizes(timed: TimedFigures | None) -> str:
-    """On time: the belief sizes the game assumes and time allows, for the markers."""
-    if timed is None:
-        return ""
-    return f"belief {timed.belief_assumed} (game) / {timed.belief_allowed} (time)"

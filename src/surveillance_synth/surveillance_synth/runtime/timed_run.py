@@ -23,10 +23,11 @@ from dataclasses import dataclass
 from surveillance_msgs_py.grid import MessageError
 from surveillance_msgs_py.robot import heading
 from surveillance_synth.formats.errors import InputError
+from surveillance_synth.runtime.decision import Output
 from surveillance_synth.runtime.live_status import PoseStream, live_status
 from surveillance_synth.runtime.region_execution import PeerSightings
-from surveillance_synth.runtime.status import Fault, Status, TimedFigures, Waiting, split_counts
-from surveillance_synth.runtime.strategy_run import Output, StrategyRun
+from surveillance_synth.runtime.status import Fault, Status, Waiting, split_counts
+from surveillance_synth.runtime.strategy_run import StrategyRun
 from surveillance_synth.runtime.timed_steps import (
     NOT_ERRORS,
     CellTracker,
@@ -459,7 +460,7 @@ class TimedRun:
                 decide_s=latency,
                 evidence_s=latency,
                 strangers=self.strangers(),
-                timed=_figures(timed),
+                timed=timed.figures(),
                 refusing=self.refusing_now(),
                 counts=(self.counts + self.steps.counts, INFO),
             )
@@ -491,17 +492,3 @@ class TimedRun:
         info, refused = split_counts(self.counts + self.steps.counts, INFO)
         message = "; ".join(m for m in (f"waiting for {waiting}", self.refusing_now()) if m)
         return Waiting(waiting, self.poses, self.detections, info, refused, message)
-
-
-def _figures(timed: TimedDecision) -> TimedFigures:
-    d = timed.decision
-    return TimedFigures(
-        observed_since=timed.since,
-        observed_at=timed.at,
-        step_seconds=timed.seconds,
-        time_margin_s=None if math.isinf(timed.margin) else timed.margin,
-        target_steps=timed.target_steps,
-        belief_assumed=timed.assumed,
-        belief_allowed=timed.allowed,
-        flying="strategy" if d.node is not None else (d.recovery or "hold"),
-    )

@@ -57,9 +57,10 @@ from collections.abc import Callable
 from dataclasses import dataclass
 
 from surveillance_synth.model.game import SurveillanceGame
+from surveillance_synth.model.misses import misses_of_game
 from surveillance_synth.runtime.decision import Decision
-from surveillance_synth.runtime.execution import Executor, misses_allowed
-from surveillance_synth.runtime.status import Fault
+from surveillance_synth.runtime.execution import Executor
+from surveillance_synth.runtime.status import Fault, TimedFigures
 
 log = logging.getLogger(__name__)
 
@@ -94,7 +95,7 @@ def confirmation_needs(confirm: int, game: SurveillanceGame) -> str:
     (its first frames came late in this one): one miss, which the world's
     ``sensor.misses`` must allow.
     """
-    allowed = misses_allowed(game)
+    allowed = misses_of_game(game)
     if confirm > 1 and allowed < 1:
         return (
             f"confirm_frames: {confirm} frames a sighting may leave one unconfirmed for a "
@@ -190,6 +191,20 @@ class TimedDecision:
     assumed: int
     allowed: int
     margin: float
+
+    def figures(self) -> TimedFigures:
+        """The status's figures of this decision (:class:`TimedFigures`)."""
+        d = self.decision
+        return TimedFigures(
+            observed_since=self.since,
+            observed_at=self.at,
+            step_seconds=self.seconds,
+            time_margin_s=None if math.isinf(self.margin) else self.margin,
+            target_steps=self.target_steps,
+            belief_assumed=self.assumed,
+            belief_allowed=self.allowed,
+            flying="strategy" if d.node is not None else (d.recovery or "hold"),
+        )
 
 
 def time_needs(game: SurveillanceGame) -> str:

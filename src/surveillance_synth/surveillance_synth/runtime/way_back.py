@@ -23,7 +23,7 @@ import dataclasses
 import logging
 import threading
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 
 from surveillance_synth.model import bitset
@@ -347,3 +347,47 @@ class WayBack:
                 self._no_strategy.clear()
             self._no_strategy.add(key)
         return found
+
+
+def resync_node(
+    strategy: Strategy, gamma: Sequence[int], moves: Iterable[int], exact: int
+) -> int | None:
+    """A node of ``strategy`` at one of ``moves`` whose γ (``gamma``) holds ``exact``.
+
+    Among them the one with the smallest γ, then the smallest index (deterministic).
+    Any node of a winning strategy wins from every belief its γ covers (Section III).
+    """
+    reachable = set(moves)
+    best: tuple[int, int] | None = None
+    for n, a in enumerate(strategy.agents):
+        g = gamma[n]
+        if a in reachable and exact & ~g == 0:
+            key = (g.bit_count(), n)
+            if best is None or key < best:
+                best = key
+    return None if best is None else best[1]
+
+
+def last_in_view(n_target: int, visible: Sequence[int], last_at: Mapping[int, int]) -> list[int]:
+    """The decision count when each target location was last in view (-1: never).
+
+    ``last_at``: the last decision from each agent location. Spread over the views only
+    when a search asks (a lost agent): a loop over the view at every step cost the
+    running executor half its decision time.
+    """
+    seen = [-1] * n_target
+    for a, when in sorted(last_at.items(), key=lambda item: item[1]):
+        for t in bitset.members(visible[a]):
+            seen[t] = when
+    return seen
+
+
+def toward(moves: Sequence[int], dist: Sequence[float], agent: int) -> int:
+    """A move from ``agent`` among ``moves`` down ``dist`` (fewest moves to a goal).
+
+    Staying where it is when the agent is as close as any move gets (and may stay).
+    """
+    best = min(dist[m] for m in moves)
+    if dist[agent] <= best and agent in moves:
+        return agent
+    return next(m for m in moves if dist[m] == best)
