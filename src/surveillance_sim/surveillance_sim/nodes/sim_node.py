@@ -144,27 +144,9 @@ class SimNode(Node):
         self.target_cells = self.game.target_grid_cells()
         self.location = {c: i for i, c in enumerate(self.cells)}
         self.geometry = world_geometry(world, frame_param(self))
-        coords = [divmod(c, grid.cols) for c in self.cells]
-        tree = None
-        cex_path = values["counterexample"]
-        if cex_path:
-            tree = load_counterexample(cex_path, self.game)
         self.policy_name = str(values["policy"])
         seed = int(values["seed"])
-        policy = make_policy(
-            self.policy_name,
-            self.game,
-            seed,
-            coords,
-            goal_label=str(values["goal_label"]),
-            goal=(
-                self._goal_locations([int(c) for c in values["goal_cells"]])
-                if self.policy_name == "goal"
-                else ()
-            ),
-            counterexample=tree,
-            target_coords=target_coords(self.game, grid.cols),
-        )
+        policy = self._policy(values, seed)
         mode = str(values["mode"])
         self.rate_hz = float(values["rate_hz"])
         self.timeout = float(values["waypoint_timeout"])
@@ -243,6 +225,25 @@ class SimNode(Node):
         # another simulator (or anyone) publishing this one's per-step topics: named
         self.rival_watch = PublisherWatch(
             self, [topics.AGENT_POSE, topics.DETECTION, topics.TARGET_TRUTH], [self.get_name()]
+        )
+
+    def _policy(self, values: dict[str, Any], seed: int) -> Any:
+        """The target's policy of the parameters (a counterexample's file read here)."""
+        cex_path = values["counterexample"]
+        tree = load_counterexample(cex_path, self.game) if cex_path else None
+        return make_policy(
+            self.policy_name,
+            self.game,
+            seed,
+            [divmod(c, self.grid.cols) for c in self.cells],
+            goal_label=str(values["goal_label"]),
+            goal=(
+                self._goal_locations([int(c) for c in values["goal_cells"]])
+                if self.policy_name == "goal"
+                else ()
+            ),
+            counterexample=tree,
+            target_coords=target_coords(self.game, self.grid.cols),
         )
 
     def _goal_locations(self, cells: list[int]) -> list[int]:

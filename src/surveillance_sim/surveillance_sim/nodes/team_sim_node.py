@@ -99,6 +99,14 @@ one target over the whole map. A step ends when every drone's waypoint is in (or
 waypoint_timeout); mode:=continuous flies the drones in continuous time and space."""
 
 
+def drone_names(values: dict[str, Any], regions: list[str]) -> list[str]:
+    """The drones' namespaces (parameter ``drones``; by default ``drone_<region>``)."""
+    names = [str(n) for n in values["drones"] if str(n)] or [f"drone_{r}" for r in regions]
+    if len(names) != len(regions) or not all(NAMESPACE.fullmatch(n) for n in names):
+        raise InputError(f"drones: expected {len(regions)} namespaces (one a region), got {names}")
+    return names
+
+
 class TeamSimNode(Node):
     """The team's simulator: drones in their namespaces, one target, one truth."""
 
@@ -110,12 +118,7 @@ class TeamSimNode(Node):
         if world is None or not world.regions:
             raise InputError("world: the team simulator needs a world with regions")
         games = region_games(world, world.regions, int(values["margin"]))
-        names = [str(n) for n in values["drones"] if str(n)] or [f"drone_{rg.name}" for rg in games]
-        if len(names) != len(games) or not all(NAMESPACE.fullmatch(n) for n in names):
-            raise InputError(
-                f"drones: expected {len(games)} namespaces (one a region), got {names}"
-            )
-        self.names = names
+        self.names = names = drone_names(values, [rg.name for rg in games])
         self.grid = grid = world.grid
         self.geometry = world_geometry(world, frame_param(self))
         layouts = [RegionLayout.of(rg.game) for rg in games]

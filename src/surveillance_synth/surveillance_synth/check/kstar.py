@@ -193,6 +193,13 @@ def least_k(
     except RoundLimitError as exc:
         limit = str(exc)
         log.info("stopped by a limit: %s; K* is in [%d, %s]", limit, lo, hi)
+    answer = _answer(game, form, done, limit)
+    answer.seconds = time.perf_counter() - started
+    return answer
+
+
+def _answer(game: SurveillanceGame, form: str, done: dict[int, Check], limit: str | None) -> LeastK:
+    """The bracket the checks ``done`` settle, its two ends proved (Section V)."""
     upper = min((k for k, c in done.items() if c.result.realizable), default=None)
     lower = 1 + max((k for k, c in done.items() if not c.result.realizable), default=0)
     closed = upper is not None and lower == upper
@@ -209,7 +216,6 @@ def least_k(
     for c, prove in ((answer.at, _prove_strategy), (answer.below, _prove_counterexample)):
         if c is not None:
             c.verdict = prove(game, spec_at(form, c.k), c.result)
-    answer.seconds = time.perf_counter() - started
     return answer
 
 

@@ -395,15 +395,32 @@ def verify_counterexample(
             edges[k].append(m)
     states: dict[int, State] = {k: (cex.agents[k], beliefs[k]) for k in edges}
     graph = {states[k]: [states[m] for m in edges[k]] for k in edges}
+    won = _agent_cycle(graph, spec, holds, labels)
+    if won:
+        return Verdict(False, "cycle", won)
+    return Verdict(True, message="counterexample is a target win", states=len(cex))
+
+
+def _agent_cycle(
+    graph: dict[State, list[State]],
+    spec: Spec,
+    holds: Callable[[Atom, int, frozenset[int]], bool],
+    labels: dict[str, frozenset[int]],
+) -> str:
+    """A cycle of a counterexample's graph the agent wins, in words ('' when none).
+
+    The agent wins a cycle that meets every Büchi guarantee, or one that misses an
+    assumption (Section II-C, the GR(1) reading).
+    """
     inner = [s for s in graph if graph[s]]
     for comp in _components(graph, inner):
         if len(comp) == 1 and comp[0] not in graph[comp[0]]:
             continue
         if all(any(holds(atom, s[0], s[1]) for s in comp) for atom in spec.buchi):
-            return Verdict(False, "cycle", "a cycle of the counterexample meets every guarantee")
+            return "a cycle of the counterexample meets every guarantee"
         for name in spec.assumptions:
             quiet = [s for s in comp if not s[1] & labels[name]]
             for sub in _components(graph, quiet):
                 if len(sub) > 1 or sub[0] in graph[sub[0]]:
-                    return Verdict(False, "cycle", f"a cycle of the counterexample misses {name}")
-    return Verdict(True, message="counterexample is a target win", states=len(cex))
+                    return f"a cycle of the counterexample misses {name}"
+    return ""
