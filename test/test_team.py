@@ -8,6 +8,7 @@ exact belief, and the executor claims its ``G pK`` on every decision.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -15,12 +16,20 @@ from typing import Any
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticStatus
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PointStamped, PoseStamped
 from nav_msgs.msg import OccupancyGrid
 
-from ros_harness import NodeProcess, TopicProbe, run_report, stop_cleanly, truth_during
+from ros_harness import (
+    PROBE_NAME,
+    NodeProcess,
+    TopicProbe,
+    run_report,
+    stop_cleanly,
+    truth_during,
+)
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_cells, belief_grid_cells, pose_cell
+from surveillance_msgs_py.robot import seconds_stamp
 from surveillance_msgs_py.status import from_status
 from surveillance_sim.harness.observer import RecorderWatch
 from surveillance_sim.harness.team import on_time_params, start_team, team_nodes
@@ -343,3 +352,89 @@ def check_on_time(
         out = int(v["exact_size"]) > len(cells)
         assert here & cells or (out and here - region), (since, at, v, here, sorted(cells))
     assert checked >= DECISIONS // 2
+
+
+def test_a_lying_peer_that_contradicts_a_drone_is_a_conflict_and_claims_nothing(
+    launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
+) -> None:
+    """A peer named in one drone's sources lies: when that drone knows the target is at
+    one cell (its first decision: the target at its initial cell, in the drone's region),
+    a sighting at the far end of the halls comes on another drone's detection topic. The
+    drone's own evidence rules it out: ``peer_conflict``, the lie not taken in (then or
+    later), no guarantee claimed for that decision, and the truth stays in the belief."""
+    world_path, regions = solved_regions(tmp_path)
+    strategies = {name: Path(r["strategy"]["file"]) for name, r in regions.items()}
+    status, beliefs = drone_reports(probe, strategies)
+    truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
+    sim_params, executor_params = on_time_params()
+    nodes = team_nodes(
+        world_path,
+        strategies,
+        sim_params=[*sim_params, "policy:=random", "seed:=4"],
+        executor_params=executor_params,
+    )
+    world = load_world(world_path)
+    g = world_geometry(world, "map")
+    start = world.grid.target_start
+    a = next(r for r in strategies if start in world.regions[r])  # the lied-to drone
+    b = next(r for r in strategies if r != a)  # the peer whose topic carries the lie
+    region = world.regions[a]
+    far = max(world.grid.free, key=lambda c: min(_distance(c, r, g.cols) for r in region))
+    lie = probe.publisher(f"/drone_{b}/{topics.DETECTION}", PointStamped, qos.STEP)
+    told: list[float] = []
+
+    def lie_on(msg: DiagnosticStatus) -> None:
+        v = from_status(msg)
+        if v["exact_size"] == "1" and len(told) < 3:
+            forged = PointStamped()
+            forged.header.frame_id = g.frame
+            forged.header.stamp = seconds_stamp(float(v["observed_at"]))
+            forged.point.x, forged.point.y = g.centre(far)
+            lie.publish(forged)
+            told.append(float(v["observed_at"]))
+
+    probe.node.create_subscription(
+        DiagnosticStatus, f"/drone_{a}/{topics.EXECUTOR_STATUS}", lie_on, qos.STEP
+    )
+    # drone a names the test's probe among its sources: a lying peer
+    trusting = ("-p", f"sources:=['/team_sim_node', '/{PROBE_NAME}']")
+    nodes = [
+        dataclasses.replace(n, ros_args=(*n.ros_args, *trusting))
+        if f"__ns:=/drone_{a}" in n.ros_args
+        else n
+        for n in nodes
+    ]
+    procs = start_team(nodes, launch)
+    probe.wait_for(
+        lambda: bool(status[a]) and int(from_status(status[a][-1])["fault:peer_conflict"]) >= 1,
+        240,
+        what="drone a's peer_conflict",
+        watch=procs,
+    )
+    probe.wait_for(
+        lambda: len(status[a]) >= DECISIONS, 240, what="drone a's decisions", watch=procs
+    )
+    for proc in procs:
+        stop_cleanly(proc)
+    during = truth_during(truth, g)
+    checked = 0
+    decided = list(zip(status[a], beliefs[a], strict=False))
+    for msg, belief in decided[1:]:
+        v = from_status(msg)
+        if "peer_conflict" in v["no_guarantee"]:
+            assert v["guarantee"] == "False", v
+        here = during(float(v["observed_since"]), float(v["observed_at"]))
+        if here is None or v["guarantee"] != "True":
+            continue
+        checked += 1
+        cells = belief_grid_cells(belief)
+        out = int(v["exact_size"]) > len(cells)
+        assert here & cells or (out and here - region), (v["step"], here, sorted(cells))
+    assert told and checked >= 5
+    assert any("peer_conflict" in from_status(m)["no_guarantee"] for m in status[a])
+
+
+def _distance(c: int, d: int, cols: int) -> int:
+    """Grid (Manhattan) distance of two cells."""
+    (r0, c0), (r1, c1) = divmod(c, cols), divmod(d, cols)
+    return abs(r0 - r1) + abs(c0 - c1)

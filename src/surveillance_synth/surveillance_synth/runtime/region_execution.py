@@ -304,15 +304,16 @@ class PeerSightings:
             return
         self.latest[peer] = (stamp, where)
         if self.window is not None:
-            self._narrow(stamp, where)
+            self._narrow(peer, stamp, where)
 
     def decided(self, since: float, at: float) -> None:
         """The executor decided a step whose observation is of an instant in ``[since, at]``."""
         self.window = (since, at)
-        for stamp, where in self.latest.values():
-            self._narrow(stamp, where)
+        for peer, (stamp, where) in list(self.latest.items()):
+            self._narrow(peer, stamp, where)
 
-    def _narrow(self, stamp: float, where: int) -> None:
+    def _narrow(self, peer: int, stamp: float, where: int) -> None:
+        """Narrow by peer ``peer``'s sighting; one that contradicts is dropped for good."""
         assert self.window is not None
         since, at = self.window
         ex, pre = self.executor, self.pre_mask
@@ -330,6 +331,7 @@ class PeerSightings:
         if answer == "contradicting":
             peer_conflict(ex)
             self.conflicts += 1
+            del self.latest[peer]  # not to narrow again later, when time has widened it
 
 
 def peer_conflict(executor: Executor) -> None:

@@ -184,6 +184,11 @@ class StrategyRun:
         table = self.location_cells
         return sorted({c for t in bitset.members(locations) if (c := table[t]) is not None})
 
+    def size(self, locations: int) -> int:
+        """How many cells a set of target locations holds (a region's 'out' is one)."""
+        cells = self.executor.model.cells
+        return locations.bit_count() if cells is None else cells.count(locations)
+
     def input_counts(self) -> dict[str, int]:
         """Every input count of the run so far (the node's, the pairing's, the peers')."""
         counts = self.counts + self.pairing.counts
@@ -369,9 +374,9 @@ class StrategyRun:
             node=d.node,
             agent=cells[d.agent],
             waypoint=cells[d.waypoint],
-            exact_size=len(self.cells_of(d.exact)),
+            exact_size=self.size(d.exact),
             exact_unknown=ex.unknown(d),
-            abstract_size=None if d.abstract is None else len(self.cells_of(d.abstract)),
+            abstract_size=None if d.abstract is None else self.size(d.abstract),
             exact_in_abstract=d.exact_in_abstract,
             threshold=ex.threshold,
             guarantee=not why_not,
