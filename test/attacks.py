@@ -25,7 +25,7 @@ from rosgraph_msgs.msg import Clock
 from ros_harness import TopicProbe, truth_during
 from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.convert import belief_grid_cells
-from surveillance_msgs_py.grid import GridGeometry
+from surveillance_msgs_py.grid import GridGeometry, stamp_step
 from surveillance_msgs_py.robot import seconds_stamp, stamp_seconds
 from surveillance_msgs_py.status import from_status
 
@@ -165,14 +165,18 @@ def unsound_claims(claims: Claims, g: GridGeometry) -> tuple[list[str], int]:
     """Statuses that claim the guarantee with the truth outside the belief, and how many
     claims could be checked (the truth heard spans their window).
 
-    A decision's status and belief are paired in order (with a size check); a live status
-    claims the guarantee for the belief of the decision it repeats (its step).
+    A decision's status and belief are paired by step (the belief's ``map_load_time``,
+    with a size check); a live status claims the guarantee for the belief of the decision
+    it repeats (its step).
     """
     during = truth_during(claims.truth, g)
     decided: dict[str, tuple[dict[str, str], frozenset[int]]] = {}
-    for status, belief in zip(claims.statuses, claims.beliefs, strict=False):
+    drawn = {str(stamp_step(b.info.map_load_time)): belief_grid_cells(b) for b in claims.beliefs}
+    for status in claims.statuses:
         v = from_status(status)
-        cells = belief_grid_cells(belief)
+        cells = drawn.get(v["step"])
+        if cells is None:
+            continue  # its belief not heard (yet): nothing to check it against
         assert len(cells) == int(v["exact_size"]), (v["step"], len(cells), v["exact_size"])
         decided[v["step"]] = (v, cells)
     claimed = [(v["step"], "decision") for v, _ in decided.values() if v["guarantee"] == "True"]

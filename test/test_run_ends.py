@@ -80,6 +80,13 @@ def step_zero_echo(
     return poses
 
 
+def pose_echo(node: Node, pose_topic: str, waypoint_topic: str) -> None:
+    """An executor that sends each pose back as its setpoint: the continuous run starts
+    (its target waits for an executor's first setpoint) and the drone stays."""
+    pub = node.create_publisher(PoseStamped, waypoint_topic, qos.STEP)
+    node.create_subscription(PoseStamped, pose_topic, pub.publish, qos.STEP)
+
+
 def test_sim_node_in_continuous_mode_exits_0_at_its_duration_after_its_last_status(
     launch: Callable[..., NodeProcess], probe: TopicProbe
 ) -> None:
@@ -87,7 +94,9 @@ def test_sim_node_in_continuous_mode_exits_0_at_its_duration_after_its_last_stat
     the probe, a subscriber, has the last status (done); the console says it finished and
     that nothing was refused."""
     status = probe.subscribe(topics.SIM_STATUS, DiagnosticStatus, qos.STEP)
+    pose_echo(probe.node, topics.AGENT_POSE, topics.WAYPOINT)
     args = ["-p", f"world:={WORLDS / 'paper5x5.yaml'}", "-p", "mode:=continuous"]
+    args += ["-p", f"executor:={PROBE_NAME}"]
     sim = launch("surveillance_sim", "sim_node", ros_args=[*args, "-p", "duration:=10"])
     probe.wait_for(lambda: bool(status), 60.0, what="the first status", watch=[sim])
     text = ended(probe, sim)
@@ -95,7 +104,8 @@ def test_sim_node_in_continuous_mode_exits_0_at_its_duration_after_its_last_stat
         lambda: from_status(status[-1])["done"] == "True", 10.0, what="the last status (done)"
     )
     last = from_status(status[-1])
-    assert float(last["time"]) == pytest.approx(10.0, abs=0.03)
+    # (the run starts at the executor's first setpoint: duration counts from there)
+    assert float(last["time"]) == pytest.approx(float(last["started_at"]) + 10.0, abs=0.03)
     assert "finished after 10.0 simulated seconds" in text
     assert said_faults(text) == "faults: none"
 
@@ -104,6 +114,10 @@ def test_team_sim_node_in_continuous_mode_exits_0_at_its_duration(
     launch: Callable[..., NodeProcess], probe: TopicProbe, tmp_path: Path
 ) -> None:
     world = regions_world(tmp_path)
+    for drone in ("drone_a", "drone_b"):
+        node = Node("executor_node", namespace=f"/{drone}", context=probe.context)
+        probe.executor.add_node(node)
+        pose_echo(node, f"/{drone}/{topics.AGENT_POSE}", f"/{drone}/{topics.WAYPOINT}")
     sim = launch(
         "surveillance_sim",
         "team_sim_node",

@@ -84,6 +84,8 @@ def _grid(geometry: GridGeometry, values: np.ndarray, step: int) -> OccupancyGri
     msg = OccupancyGrid()
     msg.header.frame_id = geometry.frame
     msg.header.stamp = step_stamp(step)
+    # the step again, where a restamp (on time: the node's clock) leaves it
+    msg.info.map_load_time = step_stamp(step)
     msg.info.resolution = float(geometry.cell_size)
     msg.info.width = geometry.cols
     msg.info.height = geometry.rows

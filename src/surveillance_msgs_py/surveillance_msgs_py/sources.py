@@ -53,6 +53,8 @@ from surveillance_msgs_py.rcl_take import GID_SIZE, MAX_MESSAGE, SourcedTake, li
 
 #: Messages of one publisher passed in one drain (the newest ones).
 PER_PUBLISHER = 8
+#: Messages of publishers not yet named kept aside in one drain (:attr:`Drained.pending`).
+MAX_PENDING = 64
 #: Seconds between two graph looks for an unknown gid.
 REFRESH_PERIOD = 0.02
 #: Gids kept by :class:`PublisherNames`, publishers counted by :class:`SourceGate`.
@@ -156,6 +158,9 @@ class Drained:
     """One drain: the admitted messages, oldest first, and what was dropped, by kind."""
 
     messages: list[tuple[bytes, str | None]] = field(default_factory=list)
+    #: messages of publishers the graph does not name yet, with their gids (at most
+    #: :data:`MAX_PENDING` a drain): the caller may admit them again in a moment
+    pending: list[tuple[bytes, bytes | None]] = field(default_factory=list)
     stranger: int = 0
     unknown: int = 0
     flood: int = 0
@@ -252,15 +257,25 @@ def drain(sub: SourcedTake, gate: SourceGate, limit: int) -> Drained:
         refused: dict[Admit, int] = {}
         named = Kind.NAMED
 
+        order: list[bool] = []  # per message taken: named (True) or pending (False)
+        pending = [0]
+
         def keep(gid: bytes | None) -> bool:
             verdict = gate.admit(gid)
             if verdict.kind is named:
                 kept.append((verdict, gid))
+                order.append(True)
+                return True
+            if verdict.kind is Kind.UNKNOWN and gid is not None and pending[0] < MAX_PENDING:
+                order.append(False)  # its publisher may be named in a moment: kept aside
+                pending[0] += 1
                 return True
             refused[verdict] = refused.get(verdict, 0) + 1
             return False
 
-        taken = sub.take(limit, keep)
+        taken_all = sub.take(limit, keep)
+        taken = [t for t, is_named in zip(taken_all, order, strict=True) if is_named]
+        out.pending = [t for t, is_named in zip(taken_all, order, strict=True) if not is_named]
         for verdict, n in refused.items():
             if verdict.kind is Kind.STRANGER:
                 out.stranger += n

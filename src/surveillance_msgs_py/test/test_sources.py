@@ -180,13 +180,15 @@ def test_one_publisher_passes_at_most_its_newest_few_per_drain() -> None:
     take = FakeTake(queue)
     got = drain(take, gate, 100)  # type: ignore[arg-type]
     assert got.messages == [(b"b0", "/sim2")] + [(b"a%d" % i, "/sim") for i in (7, 8, 9)]
-    assert (got.flood, got.stranger, got.unknown, got.oversize) == (7, 1, 1, 0)
-    assert take.copied == 11  # the stranger's and the unknown's bytes were not copied
+    assert (got.flood, got.stranger, got.unknown, got.oversize) == (7, 1, 0, 0)
+    # a publisher the graph does not name yet: kept aside, to be admitted again
+    assert got.pending == [(b"u0", GID_C[:8] + b"?" * 8)]
+    assert take.copied == 12  # the stranger's bytes were not copied
     counts = gate.counts()
     assert (counts["/sim"].taken, counts["/sim"].dropped) == (3, 7)
     assert (counts["/sim2"].taken, counts["/forger"].dropped) == (1, 1)
     assert gate.strangers() == ["/forger"]
-    assert gate.unknown == 1
+    assert gate.unknown == 0
     # the bound is per drain: the next drain passes the publisher again
     take.queue = [(b"a10", GID_A)]
     assert drain(take, gate, 100).messages == [(b"a10", "/sim")]  # type: ignore[arg-type]
@@ -378,7 +380,11 @@ def test_a_stranger_flood_neither_delays_nor_reaches_the_genuine_message(
     thread = threading.Thread(target=flood, daemon=True)
     thread.start()
     try:
-        step = lambda: drains.append(drain(take, gate, 2000))  # noqa: E731
+
+        def step() -> None:
+            drains.append(drain(take, gate, 2000))
+            time.sleep(0.0005)  # the flooding thread gets its turns (the GIL, the rmw's lock)
+
         until(lambda: sum(d.stranger for d in drains) >= 50, step, "the flood")
         sim.publish(point(7.0))  # delivered within the process before publish returns
         first = drain(take, gate, 2000)

@@ -166,7 +166,9 @@ class LockstepInputs:
         what = "pose" if pose else "detection"
         counts = self.run.counts
         counts[f"stranger_{what}"] += drained.stranger
-        counts[f"unknown_publisher_{what}"] += drained.unknown
+        # (a step's message is sent again until answered: one of a publisher the graph
+        # does not name yet is not kept aside here)
+        counts[f"unknown_publisher_{what}"] += drained.unknown + len(drained.pending)
         counts[f"flood_{what}"] += drained.flood + drained.oversize
         dropped = 0
         for data, _ in drained.messages:

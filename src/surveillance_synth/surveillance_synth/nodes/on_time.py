@@ -11,6 +11,7 @@ decision with its goal on ``surveillance/agent/waypoint`` at ``altitude``, strea
 from __future__ import annotations
 
 import functools
+import time
 from typing import Any
 
 from geometry_msgs.msg import PoseStamped
@@ -32,7 +33,7 @@ from surveillance_msgs_py.robot import (
     seconds_stamp,
     stamp_seconds,
 )
-from surveillance_msgs_py.sources import Drained, SourceGate, sourced_subscription
+from surveillance_msgs_py.sources import Drained, Kind, SourceGate, sourced_subscription
 from surveillance_synth.nodes.decision_topics import DecisionTopics
 from surveillance_synth.runtime.live_status import STALE_POSE_ACTIONS
 from surveillance_synth.runtime.status import Level
@@ -165,6 +166,8 @@ TICK_SECONDS = 0.02
 WARN_EVERY = 2.0
 #: Messages one drain of an input takes at most (more than its queue holds).
 DRAIN_LIMIT = 256
+#: Seconds a message of a publisher the graph does not name yet waits to be admitted.
+PENDING_SECONDS = 0.5
 
 
 class OnTimeInputs:
@@ -189,6 +192,8 @@ class OnTimeInputs:
         inputs = (topics.AGENT_POSE, topics.DETECTION)
         self.gate = SourceGate(node, inputs, self.sources)
         self.peer_gates: list[SourceGate] = []
+        #: per input, messages of publishers not named yet: (since, bytes, gid)
+        self.pending: dict[str, list[tuple[float, bytes, bytes | None]]] = {}
         # named: who publishes there now, and every stranger whose messages were dropped
         timed.strangers = self.strangers
         self._subscribe(pose_type, topics.AGENT_POSE, self._on_pose, self.gate, "pose")
@@ -252,19 +257,38 @@ class OnTimeInputs:
             topic,
             self.heard,
             gate=gate,
-            callback=functools.partial(self._drained, msg_type, on_message, what),
+            callback=functools.partial(self._drained, msg_type, on_message, what, gate),
             limit=DRAIN_LIMIT,
         )
         if sub is None:
             self.timed.ungated(f"{topic}: {library_problem()}")
             self.node.create_subscription(msg_type, topic, on_message, self.heard)
 
-    def _drained(self, msg_type: type, on_message: Any, what: str, drained: Drained) -> None:
-        """A drain's admitted messages, deserialized and taken in; the dropped counted."""
+    def _drained(
+        self, msg_type: type, on_message: Any, what: str, gate: SourceGate, drained: Drained
+    ) -> None:
+        """A drain's admitted messages, deserialized and taken in; the dropped counted.
+
+        A message of a publisher the graph does not name yet is kept aside for at most
+        :data:`PENDING_SECONDS` and admitted again (discovery names a node a moment
+        after its first messages may come), before the drain's own.
+        """
         self.timed.dropped(
             what, drained.stranger, drained.unknown, drained.flood + drained.oversize
         )
-        for data, _ in drained.messages:
+        now = time.monotonic()
+        waiting, self.pending[what] = self.pending.get(what, []), []
+        taken = []
+        for since, data, gid in waiting + [(now, d, g) for d, g in drained.pending]:
+            kind = gate.admit(gid).kind
+            if kind is Kind.NAMED:
+                taken.append(data)
+            elif kind is Kind.UNKNOWN and now - since < PENDING_SECONDS:
+                self.pending[what].append((since, data, gid))
+            else:
+                stranger = kind is Kind.STRANGER
+                self.timed.dropped(what, int(stranger), int(not stranger), 0)
+        for data in [*taken, *(d for d, _ in drained.messages)]:
             try:
                 msg = deserialize_message(data, msg_type)
             except Exception as exc:  # bytes that are no such message

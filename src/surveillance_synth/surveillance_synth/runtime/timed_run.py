@@ -53,6 +53,8 @@ INFO = NOT_ERRORS | {
     "flood_pose",
     "unknown_publisher_peer_detection",
     "flood_peer_detection",
+    # said at once and waited for from then on: a busy machine's too
+    "detector_latency_above_timeout",
 }
 #: Seconds "not seen" waits beyond the detector's measured latency.
 TICK = 0.02
