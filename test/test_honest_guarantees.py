@@ -371,3 +371,42 @@ def test_misses_beyond_the_worlds_budget_are_found_at_a_sighting_and_counted(
     assert int(last["assumption_breaks"]) >= 1, last
     broke = next(v for v in claims.decisions() if int(v["fault:detection_outside_belief"]))
     assert broke["guarantee"] == "False" and broke["exact_size"] == "1", broke
+
+
+def test_a_strangers_setpoints_make_the_executor_say_so(
+    launch: Callable[..., NodeProcess],
+    probe: TopicProbe,
+    paper_stay: tuple[Path, Path],
+    node_env: dict[str, str],
+    tmp_path: Path,
+) -> None:
+    """A node publishing setpoints on the executor's own waypoint topic: the executor
+    names it on /diagnostics and its console (an error: the robot may follow it), counts
+    it, and its own loop goes on (its goals streamed: the simulator takes none while a
+    stranger publishes there, and takes them again after)."""
+    claims = Claims.heard_by(probe)
+    sim, exe = start(launch, paper_stay, executor=("-p", "setpoint_rate_hz:=5.0"))
+    probe.wait_for(lambda: len(claims.statuses) >= 3, 120.0, what="3 decisions", watch=[sim, exe])
+    before = len(claims.statuses)
+    out = tmp_path / "forger.out"
+    with out.open("w") as stdout:
+        forger = subprocess.Popen(
+            [sys.executable, str(FORGER), "setpoint", "0", "50", "8"],
+            stdout=stdout,
+            stderr=subprocess.STDOUT,
+            env=node_env,
+        )
+    try:
+        probe.wait_for(lambda: forger.poll() is not None, 90.0, what="the forger", watch=[sim, exe])
+    finally:
+        if forger.poll() is None:
+            forger.kill()
+        forger.wait(10)
+    assert forger.returncode == 0, out.read_text()[-2000:]
+    probe.wait_for(
+        lambda: len(claims.statuses) >= before + 3, 120.0, what="3 decisions more", watch=[sim, exe]
+    )
+    stop_cleanly(exe)
+    stop_cleanly(sim)
+    assert "another node publishes on /surveillance/agent/waypoint: /forger" in exe.output()
+    assert int(claims.decisions()[-1]["input:waypoint_rival_seconds"]) >= 1

@@ -216,3 +216,41 @@ def test_the_live_margin_goes_negative_once_the_time_assumption_lapses() -> None
     assert live is not None and not live.guarantee and live.timed is not None
     assert live.timed.time_margin_s is not None and live.timed.time_margin_s < 0
     assert "time assumption lapsed" in live.no_guarantee
+
+
+@functools.cache
+def missing_paper() -> tuple[World, Strategy]:
+    """The paper's world with a staying target and a detector that may miss once in a
+    row, and a strategy for its K* (12, bench/detector.md)."""
+    world = load_world(WORLDS / "paper5x5.yaml")
+    world.grid = dataclasses.replace(world.grid, target_may_stay=True, sensor_misses=1)
+    result = synthesize(world.to_game(), parse_spec("G p12"))
+    assert result.strategy is not None
+    return world, result.strategy
+
+
+def test_a_sighting_counts_only_once_confirmed_and_an_unconfirmed_one_is_a_miss() -> None:
+    """``confirm_frames:=2`` on a world whose detector may miss: one detection in a step
+    is no sighting (the step decides "not seen", a miss the world allows, and the belief
+    keeps the cell's missed copy); two of one cell are."""
+    world, strategy = missing_paper()
+    run = StrategyRun(strategy, RunConfig(recovery_seconds=0.0), world)
+    run.place(world_geometry(world, "map"), "paper5x5.yaml")
+    config = TimedConfig(
+        target_max_speed=SPEED, detection_timeout=0.3, detector=Detector(confirm=2)
+    )
+    timed_run = TimedRun(run, config)
+    start(timed_run)
+    t0 = arrive(timed_run, 1.0)
+    cell = in_view(timed_run, inside=True)
+    ex = run.executor
+    assert timed_run.detection(t0 + 0.05, at(timed_run, cell), t0 + 0.02) == []  # one frame
+    s = status(timed_run.tick(t0 + 0.31))  # unconfirmed: "not seen"
+    assert s.guarantee and s.timed is not None and s.timed.observed_at == pytest.approx(t0 + 0.31)
+    assert cell in run.cells_of(ex.exact)  # the target may be there, missed once
+    assert not ex.exact >> run.location[cell] & 1  # (not its copy without a miss)
+    t1 = arrive(timed_run, t0 + 1.0)
+    seen = in_view(timed_run, inside=True)
+    assert timed_run.detection(t1 + 0.05, at(timed_run, seen), t1 + 0.02) == []
+    s = status(timed_run.detection(t1 + 0.15, at(timed_run, seen), t1 + 0.12))  # confirmed
+    assert s.exact_size == 1 and run.cells_of(ex.exact) == [seen]

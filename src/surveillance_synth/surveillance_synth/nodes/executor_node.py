@@ -178,6 +178,9 @@ class ExecutorNode(Node):
         if peers:
             inputs.listen_to_peers(peers)
         self.inputs = inputs
+        # a stranger's setpoints on the executor's own output: the drone may follow them
+        self.rivals_watch = PublisherWatch(self, [topics.WAYPOINT], [self.get_name()])
+        self.create_timer(1.0, self._watch_rivals)
         self.get_logger().info(
             f"strategy {path}: {len(strategy)} nodes, spec {run.executor.spec.text}"
         )
@@ -195,6 +198,21 @@ class ExecutorNode(Node):
             self.out.diagnose(values, Level.ERROR, f"{why}: map ignored")  # logged there too
             return
         self.get_logger().info(f"map {geometry.rows}x{geometry.cols}, cell {geometry.cell_size} m")
+
+    def _watch_rivals(self) -> None:
+        """Once a second, on ``/diagnostics`` and the console: who else publishes waypoints.
+
+        A stranger's setpoints on the executor's own output may be followed by the
+        robot; only DDS security keeps it off the topic. Counted in seconds seen.
+        """
+        rivals = self.rivals_watch.others()
+        if rivals:
+            self.run.counts["waypoint_rival_seconds"] += 1
+            message = (
+                f"another node publishes on {self.rivals_watch.topics[0]}: {' '.join(rivals)} "
+                "(the robot may follow its setpoints)"
+            )
+            self.out.diagnose({"waypoint_rivals": " ".join(rivals)}, Level.ERROR, message)
 
     def fault_counts(self) -> dict[str, int]:
         """Faults and refused input so far (kind: number), said at exit."""
