@@ -13,6 +13,7 @@ decision's exact belief at the instants its observation is of.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, field
 from typing import Any
@@ -32,10 +33,11 @@ from surveillance_msgs_py.status import from_status
 #: Where the simulator's detector and pose go when a proxy stands between.
 RAW_DETECTION = "raw/detection"
 RAW_POSE = "raw/pose"
-#: The frame detector's period (simulated seconds), and how long after a period it
-#: sends the frame (the simulator's detector speaks 0.05 s after its sample).
+#: The simulator's detector's period (its samples are at multiples of it, simulated
+#: seconds), and how long after a sample its frame goes out (the simulator's detection
+#: comes 0.05 s after its sample; the rest is room for a busy test process).
 FRAME_PERIOD = 0.1
-FRAME_LAG = 0.2
+FRAME_LAG = 0.5
 
 
 @dataclass
@@ -58,10 +60,13 @@ class DetectorProxy:
     sent: int = 0
     #: the simulated time of the first message sent (None: none yet)
     first_sent: float | None = None
+    #: frames made with the target in them
+    sightings: int = 0
     _queue: deque[tuple[float, Any]] = field(default_factory=deque)
     #: the simulator's recent sightings (frames are made of them)
     _seen: deque[PointStamped] = field(default_factory=lambda: deque(maxlen=16))
-    _next_frame: float | None = None
+    #: the index of the next sample to send a frame of (None: none yet)
+    _next_frame: int | None = None
 
     def __post_init__(self) -> None:
         kind = PoseArray if self.fault.frames else PointStamped
@@ -90,22 +95,24 @@ class DetectorProxy:
                 self.first_sent = now
 
     def _frames(self, now: float) -> None:
-        """A frame each period, stamped at its start: the target where the simulator's
-        detector saw it in the period (nothing: an empty frame), sent :data:`FRAME_LAG`
-        after the period's end (plus the fault's delay)."""
+        """A frame at each of the simulator's detector samples (every :data:`FRAME_PERIOD`
+        from 0), stamped with it: the target where that sample saw it, or nothing (an
+        empty frame). Sent :data:`FRAME_LAG` after the sample (plus the fault's delay),
+        once the simulator's own detection of it has surely come."""
         if self._next_frame is None:
-            self._next_frame = now
-        while self._next_frame + FRAME_PERIOD + FRAME_LAG <= now:
-            since = self._next_frame
-            self._next_frame += FRAME_PERIOD
+            self._next_frame = math.ceil(now / FRAME_PERIOD)
+        while self._next_frame * FRAME_PERIOD + FRAME_LAG <= now:
+            at = self._next_frame * FRAME_PERIOD
+            self._next_frame += 1
             frame = PoseArray()
             frame.header.frame_id = "map"
-            frame.header.stamp = seconds_stamp(since)
+            frame.header.stamp = seconds_stamp(at)
             for seen in self._seen:
-                if since < stamp_seconds(seen.header.stamp) <= since + FRAME_PERIOD:
+                if abs(stamp_seconds(seen.header.stamp) - at) < FRAME_PERIOD / 4:
                     pose = Pose()
                     pose.position.x, pose.position.y = seen.point.x, seen.point.y
                     frame.poses.append(pose)
+                    self.sightings += 1
                     break
             self._queue.append((now + self.fault.delay, frame))
 

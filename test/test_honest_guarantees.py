@@ -158,16 +158,22 @@ def test_detections_held_back_twelve_seconds_claim_nothing_wrong(
 def test_a_frame_detector_slower_than_the_timeout_is_waited_for(
     launch: Callable[..., NodeProcess], probe: TopicProbe, paper_stay: tuple[Path, Path]
 ) -> None:
-    """0.6 s of latency against detection_timeout 0.3 s: a frame detector's "not seen" is
-    an empty frame, however late, so nothing wrong is claimed; the target is seen."""
+    """0.6 s of latency (and the frame's own 0.5 s) against detection_timeout 0.3 s: a
+    frame detector's "not seen" is an empty frame, however late, so nothing wrong is
+    claimed; the target is seen."""
     claims = Claims.heard_by(probe)
     proxy = DetectorProxy(probe, DetectorFault(delay=0.6, frames=True))
     sim, exe = start(
         launch,
         paper_stay,
-        remap=("-r", f"{topics.DETECTION}:={RAW_DETECTION}"),
-        executor=("-p", "detection_type:=pose_array", "-p", "detector_timeout:=3.0"),
-    )
+        # (a random target: it is seen now and then, which an evasive one may avoid)
+        remap=("-r", f"{topics.DETECTION}:={RAW_DETECTION}", "-p", "policy:=random"),
+        # (its frames come about 1.1 s after their instant: within the clock's allowance)
+        executor=(
+            "-p", "detection_type:=pose_array", "-p", "detector_timeout:=3.0",
+            "-p", "max_clock_offset:=3.0",
+        ),
+    )  # fmt: skip
     run_until(probe, claims, 30, [exe, sim])
     assert proxy.first_sent is not None
     # (before the first frames came, the detector was rightly silent)
@@ -175,7 +181,7 @@ def test_a_frame_detector_slower_than_the_timeout_is_waited_for(
     assert len(after) >= 20
     assert not [v["step"] for v in after if "detector_silent" in v["no_guarantee"]]
     assert_sound(claims)
-    assert any(int(v["exact_size"]) == 1 for v in after)
+    assert proxy.sightings and any(int(v["exact_size"]) == 1 for v in after)
 
 
 def test_a_frame_detector_that_dies_is_silent_and_the_belief_keeps_the_truth(
