@@ -59,6 +59,18 @@ def _cli(env: dict[str, str], *args: str | Path) -> subprocess.CompletedProcess[
     )
 
 
+def hearing(probe: TopicProbe, watch: RecorderWatch, procs: list[NodeProcess]) -> None:
+    """Before the simulator starts: the recorder hears the executor, and so does the probe's
+    markers subscription (the layout's markers go out with the first decision's)."""
+    wait_hearing(watch, probe, ["recorder_node"], procs)
+    probe.wait_for(
+        lambda: probe.hears_publishers([topics.MARKERS]),
+        30.0,
+        what="the probe to hear the executor's markers",
+        watch=procs,
+    )
+
+
 def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
     launch: Callable[..., NodeProcess],
     probe: TopicProbe,
@@ -104,7 +116,7 @@ def test_your_own_map_from_the_map_file_to_a_recorded_run_and_its_report(
         seed=5,
         wait_subscribers=2,  # the probe's observer and the recorder
         wait_nodes=["recorder_node"],
-        before_sim=lambda procs: wait_hearing(watch, probe, ["recorder_node"], [recorder, *procs]),
+        before_sim=lambda procs: hearing(probe, watch, [recorder, *procs]),
     )
     heard = {
         topic: least_recorded(m.header.stamp.sec for m in heard_on)
