@@ -262,6 +262,32 @@ def test_a_pose_stream_cut_for_five_seconds_withdraws_the_guarantee(
 FORGER = Path(__file__).with_name("forger.py")
 
 
+def run_forger(
+    probe: TopicProbe,
+    node_env: dict[str, str],
+    tmp_path: Path,
+    argv: list[str],
+    watch: list[NodeProcess],
+) -> int:
+    """Run ``test/forger.py argv`` to its end beside the run; the messages it sent."""
+    out = tmp_path / "forger.out"
+    with out.open("w") as stdout:
+        forger = subprocess.Popen(
+            [sys.executable, str(FORGER), *argv],
+            stdout=stdout,
+            stderr=subprocess.STDOUT,
+            env=node_env,
+        )
+    try:
+        probe.wait_for(lambda: forger.poll() is not None, 90.0, what="the forger", watch=watch)
+    finally:
+        if forger.poll() is None:
+            forger.kill()
+        forger.wait(10)
+    assert forger.returncode == 0, out.read_text()[-2000:]
+    return int(out.read_text().split()[-1])
+
+
 @pytest.mark.parametrize(
     ("kind", "cells", "rate"),
     [
@@ -291,22 +317,7 @@ def test_a_stranger_on_the_inputs_is_dropped_unread_and_named(
     sim, exe = start(launch, paper_stay)
     probe.wait_for(lambda: len(claims.statuses) >= 3, 120.0, what="3 decisions", watch=[sim, exe])
     before = len(claims.statuses)
-    out = tmp_path / "forger.out"
-    with out.open("w") as stdout:
-        forger = subprocess.Popen(
-            [sys.executable, str(FORGER), kind, cells, str(rate), "15"],
-            stdout=stdout,
-            stderr=subprocess.STDOUT,
-            env=node_env,
-        )
-    try:
-        probe.wait_for(lambda: forger.poll() is not None, 90.0, what="the forger", watch=[sim, exe])
-    finally:
-        if forger.poll() is None:
-            forger.kill()
-        forger.wait(10)
-    assert forger.returncode == 0, out.read_text()[-2000:]
-    sent = int(out.read_text().split()[-1])
+    sent = run_forger(probe, node_env, tmp_path, [kind, cells, str(rate), "15"], [sim, exe])
     during = len(claims.statuses) - before
     last = run_until(probe, claims, len(claims.statuses) + 2, [exe, sim])
     assert during >= 5, during  # the drone's own loop went on through it
@@ -394,21 +405,7 @@ def test_a_strangers_setpoints_make_the_executor_say_so(
     sim, exe = start(launch, paper_stay, executor=("-p", "setpoint_rate_hz:=5.0"))
     probe.wait_for(lambda: len(claims.statuses) >= 3, 120.0, what="3 decisions", watch=[sim, exe])
     before = len(claims.statuses)
-    out = tmp_path / "forger.out"
-    with out.open("w") as stdout:
-        forger = subprocess.Popen(
-            [sys.executable, str(FORGER), "setpoint", "0", "50", "8"],
-            stdout=stdout,
-            stderr=subprocess.STDOUT,
-            env=node_env,
-        )
-    try:
-        probe.wait_for(lambda: forger.poll() is not None, 90.0, what="the forger", watch=[sim, exe])
-    finally:
-        if forger.poll() is None:
-            forger.kill()
-        forger.wait(10)
-    assert forger.returncode == 0, out.read_text()[-2000:]
+    run_forger(probe, node_env, tmp_path, ["setpoint", "0", "50", "8"], [sim, exe])
     probe.wait_for(
         lambda: len(claims.statuses) >= before + 3, 120.0, what="3 decisions more", watch=[sim, exe]
     )
