@@ -16,8 +16,9 @@ they are doubled) or every so many states
 
 The rooms: :mod:`~surveillance_synth.kernels.constants` (thresholds and the explorer's
 protocol, importing nothing), :mod:`~surveillance_synth.kernels.attractor` (the solver's
-loops) and :mod:`~surveillance_synth.kernels.explorer` (the explorer's), both imported
-only by :func:`load`.
+loops), :mod:`~surveillance_synth.kernels.explorer` (the explorer's) and
+:mod:`~surveillance_synth.kernels.antichains` (the antichain engine's subset tests and
+``pre∀``), all imported only by :func:`load`.
 """
 
 from __future__ import annotations
@@ -35,6 +36,7 @@ _failed = False
 KERNELS = {
     "attractor": ("predecessors", "cpre", "attractor", "attractor_strategy", "first_among"),
     "explorer": ("explore", "rehash_keys", "rehash_rows"),
+    "antichains": ("keep_maximal", "covered_rows", "pre_all_rows", "row_sizes"),
 }
 
 
@@ -44,11 +46,12 @@ def load() -> dict[str, Callable[..., Any]] | None:
     if _loaded is None and not _failed:
         try:
             from surveillance_synth.kernels import (  # noqa: PLC0415 (numba, on demand)
+                antichains,
                 attractor,
                 explorer,
             )
 
-            rooms = {"attractor": attractor, "explorer": explorer}
+            rooms = {"attractor": attractor, "explorer": explorer, "antichains": antichains}
             _loaded = {n: getattr(rooms[r], n) for r, names in KERNELS.items() for n in names}
         except ImportError:
             _failed = True

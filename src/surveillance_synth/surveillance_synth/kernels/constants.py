@@ -18,3 +18,7 @@ MIN_STATES = 100_000
 N_TARGET, N_AGENT, N_BELIEF, N_T_EDGE, N_A_EDGE, DONE = range(6)
 #: Return codes of the builder kernel.
 FINISHED, STOPPED, FULL = 0, 1, 2
+
+#: Slots of the antichain kernel ``keep_maximal``'s state: sets kept, of them larger than
+#: the current size, the current size, the work counted.
+KEPT, LARGER, SIZE, WORK = range(4)

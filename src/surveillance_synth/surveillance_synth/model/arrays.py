@@ -2,7 +2,8 @@
 
 ``Mask`` is a set as one boolean per node or state, ``Ints`` an array of int64 numbers
 (ranks, counts, CSR pointers, state keys), ``Index`` node or state numbers that are
-int32 where the explorer numbers states compactly and int64 elsewhere.
+int32 where the explorer numbers states compactly and int64 elsewhere, ``Words`` sets
+as rows of 64-bit words (the antichain engine's beliefs, compiled).
 """
 
 from __future__ import annotations
@@ -15,3 +16,4 @@ import numpy.typing as npt
 Mask = npt.NDArray[np.bool_]
 Ints = npt.NDArray[np.int64]
 Index = npt.NDArray[np.integer[Any]]
+Words = npt.NDArray[np.uint64]

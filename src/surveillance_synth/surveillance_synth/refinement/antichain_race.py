@@ -6,11 +6,14 @@ For a spec with a ``GF pK`` guarantee the refinement loop
 suffices (the paper's examples), antichains where ``GF pK`` drives the partition towards
 singletons. Neither is known in advance, so both run, taking turns by work, as the exact
 race does (:mod:`.exact_race`): refinement first, alone for :data:`HEAD_START` units of
-its work (a round's belief states, D's nodes); then, before each round, the antichains
-catch up until they have done as much work as refinement beyond the head start, in
-time (their work, bytes of beliefs handled, is :data:`ANTICHAIN_RATE` times as fast).
-The first to answer answers. A user waits about twice as long as the faster path at
-most (turns are as long as a round), the quick answers stay refinement's, and since
+its work (a round's belief states, D's nodes); then, before each round and at the
+builders' progress checks inside one (:attr:`.exact_race.ExactRace.during`: a round's
+states count as they are built, the exact game's at :data:`~.exact_race.EXACT_RATE` a
+unit), the antichains catch up until they have done as much work as refinement beyond
+the head start, in time (their work, bytes of beliefs handled, is
+:data:`ANTICHAIN_RATE` times as fast). The first to answer answers. A user waits about
+twice as long as the faster path at most (a long round no longer delays the
+antichains), the quick answers stay refinement's, and since
 turns are counted in work, not seconds, the same input takes the same path and gives
 the same strategy file on any machine, however loaded.
 
@@ -43,9 +46,12 @@ log = logging.getLogger(__name__)
 #: most small maps with the paper's coarse partitions.
 HEAD_START = 250_000
 #: Units of the antichains' work (bytes of beliefs handled) per unit of refinement work:
-#: the ratio of their speeds (measured on the bench's maps of 57 to 765 cells: 3.4M to
-#: 7.2M bytes a second against 210 000 to 500 000 refinement units).
-ANTICHAIN_RATE = 20.0
+#: about the ratio of their speeds. Pure Python did 3.4M to 7.2M bytes a second on the
+#: bench's maps of 57 to 765 cells against 210 000 to 500 000 refinement units (20); the
+#: compiled loops (:mod:`~surveillance_synth.solve.antichains.rows`) do 2x as much on the
+#: 10x10 maps and 14x on a random 15x15 one (23M-380M bytes a second): 80, the same with
+#: or without numba, so the path taken does not depend on the machine.
+ANTICHAIN_RATE = 80.0
 
 
 class _Cancelled(Exception):  # noqa: N818 (a control-flow signal, not an error)

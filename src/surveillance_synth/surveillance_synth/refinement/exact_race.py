@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 
 from surveillance_synth import kernels
 from surveillance_synth.abstraction.abstract_game import AbstractGame, GameTooLargeError
@@ -70,6 +71,21 @@ class ExactRace:
         self.path = "refinement"
         self._meter, self._timer = meter, timer
         self._explorer: CompiledExplorer | None = None
+        #: told the refinement work so far at the builders' progress checks, a round's
+        #: states counted as they are built, the exact game's as :data:`EXACT_RATE` a
+        #: unit (the antichains' turns inside a round: :mod:`.antichain_race`)
+        self.during: Callable[[int], None] | None = None
+
+    def _progress(self, rate: int) -> Callable[[int], None]:
+        """The builders' progress check: the budget's, then :attr:`during`."""
+        check, work = self._meter.check, self.work
+
+        def progress(states: int) -> None:
+            check(states)
+            if self.during is not None:
+                self.during(work + states // rate)
+
+        return progress
 
     def count_propagated(self, d_nodes: int) -> None:
         """Count the refinement work of propagating ``d_nodes`` nodes of D."""
@@ -85,7 +101,7 @@ class ExactRace:
         abstract = self._earned(q)
         if abstract is None:
             built = build_abstract_game(
-                self.game, q, progress=self._meter.check, allowance=self.allowance
+                self.game, q, progress=self._progress(1), allowance=self.allowance
             )
             abstract = self._outgrown(q, built)
         if abstract.partition == self.finest:
@@ -126,14 +142,14 @@ class ExactRace:
                         self.game,
                         self.finest,
                         limit=limit,
-                        progress=self._meter.check,
+                        progress=self._progress(EXACT_RATE),
                         allowance=self.allowance,
                     )
                 except GameTooLargeError:
                     return None
             if self._explorer is None:
                 self._explorer = CompiledExplorer(self.game, self.finest, self.allowance)
-            found = self._explorer.run(limit, progress=self._meter.check)
+            found = self._explorer.run(limit, progress=self._progress(EXACT_RATE))
             if found is None:
                 log.info("the exact game has more than %d belief states", limit)
             return found

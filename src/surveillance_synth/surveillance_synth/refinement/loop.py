@@ -205,6 +205,7 @@ def synthesize(
     allowance = safety_allowance(game, spec)  # past a G guarantee nothing is explored
     race = ExactRace(game, exact_budget, max_states, meter, timer, allowance=allowance)
     rival = AntichainRace(game, spec, meter, timer, enabled=antichains and partition is None)
+    race.during = _turns_within(rival, timer, meter)
     rounds: list[Round] = []
 
     def answer(realizable: bool, **proof: Any) -> Result:  # proof: strategy or counterexample
@@ -247,10 +248,34 @@ def synthesize(
             cex_stats["split"] = how
             log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
             q = q_next
+    except AntichainsAnswered as done:
+        return done.result
     except BudgetSpent as exc:
         raise stopped(str(exc)) from None
     finally:
         rival.cancel()
+
+
+class AntichainsAnswered(Exception):  # noqa: N818 (a control-flow signal, not an error)
+    """The antichains answered in a turn inside a round: the round is dropped."""
+
+    def __init__(self, result: Result) -> None:
+        super().__init__("the antichains answered")
+        self.result = result
+
+
+def _turns_within(rival: AntichainRace, timer: PhaseTimer, meter: Budget) -> Callable[[int], None]:
+    """The antichains' turns at the builders' progress checks, inside long rounds.
+
+    Told the refinement work so far (:attr:`.exact_race.ExactRace.during`); raises
+    :class:`AntichainsAnswered` with their answer once they have one with its proof.
+    """
+
+    def during(work: int) -> None:
+        if rival.running and (found := _rival_turn(rival, work, timer, meter)) is not None:
+            raise AntichainsAnswered(found)
+
+    return during
 
 
 def _rival_turn(rival: AntichainRace, work: int, timer: PhaseTimer, meter: Budget) -> Result | None:

@@ -59,8 +59,12 @@ class PhaseTimer:
         self.add(name, time.perf_counter() - start - inner, counted_as)
 
     def count(self, name: Phase, seconds: float) -> None:
-        """Count ``seconds`` in the total's ``name`` only: work outside the rounds."""
+        """Count ``seconds`` in the total's ``name`` only: work beside the rounds.
+
+        Not in the phase under way either (the antichains' turn inside a round's build).
+        """
         self.total[name.value] += seconds
+        self._inner[-1] += seconds
 
     def add(self, name: Phase, seconds: float, counted_as: Phase | None = None) -> None:
         """Count ``seconds`` of phase ``name`` (not in the phase under way, if any)."""

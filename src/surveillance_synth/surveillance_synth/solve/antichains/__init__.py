@@ -9,6 +9,8 @@ each agent location, downward closed and kept as its antichain, the maximal beli
 - :mod:`~surveillance_synth.solve.antichains.fixpoint`: the GR(1) fixpoint on families;
 - :mod:`~surveillance_synth.solve.antichains.proofs`: the agent's strategy read off the
   fixpoint's layers, the target's counterexample off its iterations.
+- :mod:`~surveillance_synth.solve.antichains.rows`: the quadratic loops (subset tests,
+  ``pre∀``) on rows of words through numba kernels, with the pure-Python loops' results.
 
 A spec whose ``p_K`` atoms meet large beliefs in too many ways (``G p10`` over a belief
 of fifty hidden locations has C(50, 10) maximal subsets) is not for this engine:
@@ -52,6 +54,8 @@ def solve_by_antichains(
     check: Callable[[], None],
     seconds: float | None = None,
     progress: Callable[[int], None] | None = None,
+    *,
+    compiled: bool | None = None,
 ) -> tuple[Solution, Strategy | ConcreteCounterexample | None]:
     """Decide ``spec`` on the belief-set game by antichains, with its proof.
 
@@ -60,9 +64,12 @@ def solve_by_antichains(
     Raises :class:`Unsuited` when a family grows past :data:`~.families.MAX_ELEMENTS` maximal
     beliefs or the solve takes more than ``seconds`` (the caller then solves the
     explicit game), and whatever ``check`` raises. ``progress`` is told the engine's
-    work now and then (:attr:`~.families.BeliefFamilies.work`).
+    work now and then (:attr:`~.families.BeliefFamilies.work`). ``compiled``: the
+    compiled loops (None: when numba is installed; the answer is the same either way).
     """
-    solver = AntichainSolver(game, spec, within_seconds(check, seconds), progress)
+    solver = AntichainSolver(
+        game, spec, within_seconds(check, seconds), progress, compiled=compiled
+    )
     solution = solver.solve()
     if solution.realizable:
         return solution, strategy_from(solution, solver)

@@ -23,14 +23,17 @@ of one ``pre∀`` per ``M``: :meth:`BeliefFamilies.pre_at`.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Collection, Iterable, Sequence
 from itertools import combinations
 from math import comb
 
+from surveillance_synth import kernels
 from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.belief import BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Atom
+from surveillance_synth.solve.antichains import rows as compiled_rows
+from surveillance_synth.solve.antichains.rows import CompiledBeliefs, order
 
 #: Maximal beliefs (bitsets), largest first.
 Beliefs = tuple[int, ...]
@@ -41,8 +44,7 @@ Family = tuple[Beliefs, ...]
 MAX_ELEMENTS = 200_000
 
 
-def _order(b: int) -> tuple[int, int]:
-    return -b.bit_count(), b
+_order = order
 
 
 def maximal(beliefs: Iterable[int], ops: BeliefFamilies | None = None) -> tuple[int, ...]:
@@ -100,13 +102,19 @@ def element_count(f: Family) -> int:
 
 
 class BeliefFamilies:
-    """The operations on downward-closed families for one game (module docstring)."""
+    """The operations on downward-closed families for one game (module docstring).
+
+    With ``compiled`` (None: when numba is installed) the quadratic loops run on rows of
+    words (:mod:`~surveillance_synth.solve.antichains.rows`), with the same results.
+    """
 
     def __init__(
         self,
         game: SurveillanceGame,
         check: Callable[[], None],
         progress: Callable[[int], None] | None = None,
+        *,
+        compiled: bool | None = None,
     ) -> None:
         self.game = game
         self.model = BeliefModel(game)
@@ -120,6 +128,14 @@ class BeliefFamilies:
         self.full = game.all_targets
         self.visible = game.visible
         self.predecessors = self._predecessors()
+        loaded = kernels.load() if compiled is not False else None
+        if compiled and loaded is None:
+            raise ImportError("the compiled antichain loops need numba")
+        self.fast = (
+            None
+            if loaded is None
+            else CompiledBeliefs(loaded, game.n_target, self.full, self.predecessors)
+        )
         #: agent locations whose moves reach each location (whose CPre it affects)
         self.movers: list[set[int]] = [set() for _ in range(game.n_agent)]
         for a, moves in enumerate(game.agent_moves):
@@ -189,7 +205,7 @@ class BeliefFamilies:
         if atom.k is not None:
             k = atom.k
             return tuple(
-                maximal((s for m in x for s in self.within(k, a, m)), self) for a, x in enumerate(f)
+                self.maximal(s for m in x for s in self.within(k, a, m)) for a, x in enumerate(f)
             )
         assert atom.label is not None
         inside = self.game.agent_labels[atom.label]
@@ -198,7 +214,7 @@ class BeliefFamilies:
     def avoiding(self, label: str, f: Family) -> Family:
         """The beliefs of ``f`` that do not meet target label ``label`` (an assumption fails)."""
         outside = self.full & ~self.game.target_labels[label]
-        return tuple(maximal((m & outside for m in x), self) for x in f)
+        return tuple(self.maximal(m & outside for m in x) for x in f)
 
     def moved_into(self, z: Family, a: int) -> tuple[set[int], int]:
         """The beliefs of ``z`` over ``a``'s moves, and their union.
@@ -220,3 +236,60 @@ class BeliefFamilies:
         out = {self.pre_all((m & ~v) | (told & v)) for m in w}
         self.work += len(out) * self.width  # a table row per byte
         return out
+
+    def maximal_pre(self, a: int, w: Collection[int], told: int) -> tuple[int, ...]:
+        """``maximal(pre_at(a, w, told))``, counted as the two are."""
+        if self.fast is None or len(w) < compiled_rows.SMALL // 4:
+            return self.maximal(self.pre_at(a, w, told))
+        rows = self.fast.pre_all(w, self.visible[a], told)
+        _, _, distinct = self.fast.sorted_unique(rows)
+        self.work += distinct * self.width
+        return self.fast.maximal(rows, (self._add_work, self.check))
+
+    def _add_work(self, work: int) -> None:
+        self.work += work
+
+    def maximal(self, beliefs: Iterable[int], counted: bool = True) -> tuple[int, ...]:
+        """:func:`maximal`, its comparisons counted as work unless not ``counted``."""
+        if self.fast is not None:
+            beliefs = list(beliefs)
+            if len(beliefs) >= compiled_rows.SMALL // 4:
+                rows = self.fast.rows(beliefs)
+                return self.fast.maximal(rows, (self._add_work, self.check) if counted else None)
+        return maximal(beliefs, self if counted else None)
+
+    def covers(self, family: tuple[int, ...], belief: int) -> bool:
+        """:func:`covers`."""
+        if self.fast is None or len(family) < compiled_rows.SMALL // 4:
+            return covers(family, belief)
+        return self.fast.covers(family, belief)
+
+    def uncovered(
+        self, family: tuple[int, ...], beliefs: Sequence[int], *, keep: bool = True
+    ) -> list[int]:
+        """The ``beliefs`` outside the downward closure of ``family`` (in their order).
+
+        ``keep``: ``family`` is in use for a while (its rows are kept for reuse).
+        """
+        if self.fast is None or len(family) * len(beliefs) < compiled_rows.SMALL or not beliefs:
+            return [b for b in beliefs if not covers(family, b)]
+        return self.fast.uncovered(family, beliefs, keep=keep)
+
+    def merge(self, kept: tuple[int, ...], beliefs: Iterable[int]) -> tuple[int, ...]:
+        """:func:`merge`."""
+        new = self.uncovered(kept, self.maximal(beliefs, counted=False))
+        if not new:
+            return kept
+        old = self.uncovered(tuple(new), kept, keep=False)
+        return tuple(sorted((*old, *new), key=_order))
+
+    def union(self, f: Family, g: Family) -> Family:
+        """:func:`union`."""
+        return tuple(
+            self.merge(x, y) if len(x) >= len(y) else self.merge(y, x)
+            for x, y in zip(f, g, strict=True)
+        )
+
+    def meet(self, f: Family, g: Family) -> Family:
+        """:func:`meet`."""
+        return tuple(self.maximal(m & n for m in x for n in y) for x, y in zip(f, g, strict=True))

@@ -21,12 +21,7 @@ from surveillance_synth.solve.antichains.families import (
     BeliefFamilies,
     Beliefs,
     Family,
-    covers,
     element_count,
-    maximal,
-    meet,
-    merge,
-    union,
 )
 from surveillance_synth.solve.solved_game import safety_allowance
 
@@ -63,7 +58,10 @@ class Solution:
 
 
 class AntichainSolver:
-    """GR(1) (Section V) on downward-closed families of beliefs (module docstring)."""
+    """GR(1) (Section V) on downward-closed families of beliefs (module docstring).
+
+    ``compiled``: :class:`~.families.BeliefFamilies`' (None: when numba is installed).
+    """
 
     def __init__(
         self,
@@ -71,9 +69,11 @@ class AntichainSolver:
         spec: Spec,
         check: Callable[[], None],
         progress: Callable[[int], None] | None = None,
+        *,
+        compiled: bool | None = None,
     ) -> None:
         self.game, self.spec = game, spec
-        self.ops = BeliefFamilies(game, check, progress)
+        self.ops = BeliefFamilies(game, check, progress, compiled=compiled)
         self.guarantees: list[Atom | None] = list(spec.buchi) or [None]
         allowance = safety_allowance(game, spec)
         self.allowance = None if allowance is None else [int(x) for x in allowance]
@@ -84,7 +84,7 @@ class AntichainSolver:
             return beliefs
         k = self.allowance[a]
         within = self.ops.within
-        return () if k < 0 else maximal((s for m in beliefs for s in within(k, a, m)), self.ops)
+        return () if k < 0 else self.ops.maximal(s for m in beliefs for s in within(k, a, m))
 
     def cpre(self, z: Family, changed: Iterable[int] | None = None, old: Family = ()) -> Family:
         """The safe controllable predecessor of ``z``.
@@ -102,7 +102,7 @@ class AntichainSolver:
         for a in redo:
             ops.check()
             w, told = ops.moved_into(z, a)
-            out[a] = self.safe_at(a, maximal(ops.pre_at(a, w, told), ops))
+            out[a] = self.safe_at(a, ops.maximal_pre(a, w, told))
         return self._checked(out)
 
     def _checked(self, f: list[Beliefs]) -> Family:
@@ -128,7 +128,7 @@ class AntichainSolver:
                 steps = self._least(goal)
                 goals.append(goal)
                 layers.append(steps)
-                common = steps[-1].y if common is None else meet(common, steps[-1].y, self.ops)
+                common = steps[-1].y if common is None else self.ops.meet(common, steps[-1].y)
             assert common is not None
             levels.append((z, [steps[-1].y for steps in layers]))
             log.info(
@@ -140,7 +140,7 @@ class AntichainSolver:
                 break
             z = common
         t0 = 1 << self.game.target_initial
-        realizable = covers(z[self.game.agent_initial], t0)
+        realizable = self.ops.covers(z[self.game.agent_initial], t0)
         return Solution(z, goals, layers, realizable, levels)
 
     def _least(self, goal: Family) -> list[Layer]:
@@ -153,21 +153,23 @@ class AntichainSolver:
             xs = tuple(self._greatest(start, label) for label in self.spec.assumptions) or (start,)
             nxt = xs[0]
             for x in xs[1:]:
-                nxt = union(nxt, x)
+                nxt = self.ops.union(nxt, x)
             steps.append(Layer(nxt, xs, cy))
             if nxt == y:
                 return steps
             changed = {a for a in range(self.game.n_agent) if nxt[a] != y[a]}
             y = nxt
             cy, grown = growing.update(y, changed)
-            start = tuple(merge(x, grown[a]) if a in grown else x for a, x in enumerate(start))
+            start = tuple(
+                self.ops.merge(x, grown[a]) if a in grown else x for a, x in enumerate(start)
+            )
 
     def _greatest(self, start: Family, label: str) -> Family:
         """``νX. start ∨ (¬a ∧ CPre X)``: stay where assumption ``label`` fails, or start."""
         x = self.ops.top()
         cx = self.cpre(x)
         while True:
-            nxt = union(start, self.ops.avoiding(label, cx))
+            nxt = self.ops.union(start, self.ops.avoiding(label, cx))
             if nxt == x:
                 return x
             changed = {a for a in range(self.game.n_agent) if nxt[a] != x[a]}
@@ -179,7 +181,9 @@ class GrowingPredecessor:
     """``CPre`` of a family that only gains beliefs (a least fixpoint's ``Y``).
 
     Kept up to date: at a location only the beliefs new among its moves' are taken
-    back, unless the locations it can be told about grew (then all are).
+    back, unless the locations it can be told about grew (then all are). A location's
+    beliefs as of the last update and their union are kept, so the new ones are found
+    once per changed location, not once per location moving into it.
     """
 
     def __init__(self, solver: AntichainSolver) -> None:
@@ -188,24 +192,42 @@ class GrowingPredecessor:
         self.told = [0] * n
         self.done: list[set[int]] = [set() for _ in range(n)]
         self.out: list[tuple[int, ...]] = [()] * n
+        self.seen: list[set[int]] = [set() for _ in range(n)]  # z's beliefs at the last update
+        self.union = [0] * n  # their union
+
+    def _new(self, z: Family, changed: Iterable[int]) -> dict[int, set[int]]:
+        """Per location of ``changed``, the beliefs of ``z`` there new since the last update."""
+        new: dict[int, set[int]] = {}
+        for b in changed:
+            now = set(z[b])
+            new[b] = now - self.seen[b]
+            self.seen[b] = now
+            for m in new[b]:  # the closure grew: the union of its maximal beliefs did too
+                self.union[b] |= m
+        return new
 
     def update(self, z: Family, changed: Iterable[int]) -> tuple[Family, dict[int, Beliefs]]:
         """``CPre(z)`` for ``z`` grown at ``changed``; and where it grew, by which beliefs."""
         solver, ops = self.solver, self.solver.ops
         grown: dict[int, Beliefs] = {}
         base: Beliefs
-        for a in set().union(*(ops.movers[b] for b in changed)):
+        new = self._new(z, changed)
+        for a in set().union(*(ops.movers[b] for b in new)):
             ops.check()
-            w, told = ops.moved_into(z, a)
+            moves = solver.game.agent_moves[a]
+            told = 0
+            for b in moves:
+                told |= self.union[b]
             if told != self.told[a]:
+                w = {m for b in moves for m in z[b]}
                 self.told[a], self.done[a], base = told, set(), ()
             else:
-                w -= self.done[a]
+                w = set().union(*(new[b] for b in moves if b in new)) - self.done[a]
                 base = self.out[a]
             self.done[a] |= w
-            taken = solver.safe_at(a, maximal(ops.pre_at(a, w, told), ops))
-            fresh = [b for b in taken if not covers(base, b)]
+            taken = solver.safe_at(a, ops.maximal_pre(a, w, told))
+            fresh = ops.uncovered(base, taken)
             if fresh:
-                self.out[a] = merge(base, fresh)
+                self.out[a] = ops.merge(base, fresh)
                 grown[a] = tuple(fresh)
         return solver._checked(self.out), grown

@@ -19,7 +19,7 @@ from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.belief import UNSEEN, observation_key
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.solve.antichains.families import Family, covers
+from surveillance_synth.solve.antichains.families import Family
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
 from surveillance_synth.solve.strategy import Strategy
 
@@ -70,7 +70,7 @@ def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
         into, j_next = _aim(solution, solver, a, belief, j)
         row = nxt[index[key]]
         for obs, after in model.observations(a, belief):
-            move = next(b for b in game.agent_moves[a] if covers(into[b], after))
+            move = next(b for b in game.agent_moves[a] if solver.ops.covers(into[b], after))
             if obs == UNSEEN:
                 raised = next(m for m in into[move] if not after & ~m)
                 row[observation_key(obs)] = node((move, raised, False, j_next))
@@ -99,6 +99,7 @@ def _aim(
 
     And the guarantee it pursues next.
     """
+    covers = solver.ops.covers
     if covers(solution.goals[j][a], belief):
         return solution.z, (j + 1) % len(solver.guarantees)
     layers = solution.layers[j]
@@ -137,6 +138,7 @@ def counterexample_from(
     if solver.spec.assumptions:
         raise ValueError("counterexample_from reads specs without assumptions")
     game, model, levels = solver.game, solver.ops.model, solution.levels
+    covers = solver.ops.covers
     cex = ConcreteCounterexample(target_initial=game.target_initial)
     index: dict[tuple[int, int], int] = {}
     todo: deque[tuple[int, int]] = deque()

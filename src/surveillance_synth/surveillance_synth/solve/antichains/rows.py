@@ -1,0 +1,153 @@
+"""The antichain engine's hot loops on compiled rows of words (Sections II-B, V).
+
+The engine keeps beliefs as Python integers (bitsets); its quadratic loops, the subset
+tests of :func:`~surveillance_synth.solve.antichains.families.maximal` and
+:func:`~surveillance_synth.solve.antichains.families.covers` and the byte-table lookups
+of ``pre∀``, run here on rows of 64-bit words through the numba kernels of
+:mod:`surveillance_synth.kernels.antichains`. Every operation gives exactly what the
+pure-Python one gives (same sets in the same order, the same work counted and the
+caller's check at the same points), so the same input takes the same path and gives the
+same strategy file with or without numba; small inputs, where a kernel call costs more
+than the loop, stay in Python.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable, Sequence
+from typing import Any
+
+import numpy as np
+
+from surveillance_synth.kernels.constants import KEPT, LARGER, WORK
+from surveillance_synth.model.arrays import Ints, Words
+
+#: Subset tests below which a loop stays in Python (a kernel call and the conversion of
+#: its rows cost about as much as this many tests of Python integers).
+SMALL = 64
+#: Rows of families kept for reuse, in all (by identity: a family is an immutable tuple;
+#: 2M rows of six words are 96 MB).
+CACHE = 1 << 21
+#: :func:`~.families.maximal` calls its check every this many sets.
+CHECK_EVERY = 1024
+
+
+#: How a kernel's work is counted: the work to add, and the caller's check.
+Counted = tuple[Callable[[int], None], Callable[[], None]]
+
+
+def order(b: int) -> tuple[int, int]:
+    """The engine's order of beliefs: largest first, then by value."""
+    return -b.bit_count(), b
+
+
+class CompiledBeliefs:
+    """Beliefs of ``n_target`` locations as rows, and the kernels on them.
+
+    ``full`` is every location, ``table`` the byte table of ``pre∀``
+    (:meth:`~.families.BeliefFamilies.pre_all`).
+    """
+
+    def __init__(
+        self,
+        kernels: dict[str, Callable[..., Any]],
+        n_target: int,
+        full: int,
+        table: list[list[int]],
+    ) -> None:
+        self.words = (n_target + 63) // 64
+        self.nbytes = 8 * self.words
+        self.width = (n_target + 7) // 8
+        self._keep = kernels["keep_maximal"]
+        self._covered = kernels["covered_rows"]
+        self._pre_all = kernels["pre_all_rows"]
+        self._sizes = kernels["row_sizes"]
+        self.full = self.rows([full])[0]
+        empty = np.zeros((0, 256, self.words), dtype=np.uint64)
+        self.table = np.stack([self.rows(row) for row in table]) if table else empty
+        self._cache: dict[int, tuple[tuple[int, ...], Words]] = {}
+        self._cached_rows = 0
+
+    def rows(self, beliefs: Sequence[int]) -> Words:
+        """``beliefs`` as rows of words (a writable array)."""
+        nb = self.nbytes
+        data = bytearray(b"".join([b.to_bytes(nb, "little") for b in beliefs]))
+        return np.frombuffer(data, dtype="<u8").reshape(len(beliefs), self.words)
+
+    def ints(self, rows: Words) -> list[int]:
+        """Rows back as integers."""
+        data, nb = rows.tobytes(), self.nbytes
+        return [int.from_bytes(data[i : i + nb], "little") for i in range(0, len(data), nb)]
+
+    def cached(self, family: tuple[int, ...]) -> Words:
+        """The rows of ``family``, converted once while it is in use.
+
+        Kept by identity (the cache holds the tuple, so its id is not reused), up to
+        :data:`CACHE` rows in all.
+        """
+        hit = self._cache.get(id(family))
+        if hit is not None and hit[0] is family:
+            return hit[1]
+        if self._cached_rows + len(family) > CACHE:
+            self._cache.clear()
+            self._cached_rows = 0
+        rows = self.rows(family)
+        self._cache[id(family)] = (family, rows)
+        self._cached_rows += len(family)
+        return rows
+
+    def sorted_unique(self, rows: Words) -> tuple[Words, Ints, int]:
+        """The distinct rows in :func:`order` (empty last), their sizes, how many are distinct.
+
+        Value order is the integers': the highest word decides first.
+        """
+        sizes = self._sizes(rows)
+        keys = [rows[:, w] for w in range(self.words)]
+        perm = np.lexsort((*keys, -sizes))
+        rows, sizes = rows[perm], sizes[perm]
+        if len(rows) > 1:
+            distinct = np.ones(len(rows), dtype=np.bool_)
+            distinct[1:] = np.any(rows[1:] != rows[:-1], axis=1)
+            rows, sizes = rows[distinct], sizes[distinct]
+        return rows, sizes, len(rows)
+
+    def maximal(self, rows: Words, counted: Counted | None) -> tuple[int, ...]:
+        """The maximal non-empty sets among ``rows`` (as :func:`~.families.maximal`).
+
+        ``counted``: a function adding work and the check, called as the Python loop
+        calls them (work first, then the check, every :data:`CHECK_EVERY` sets).
+        """
+        rows, sizes, _ = self.sorted_unique(rows)
+        n = len(rows) - int(len(rows) > 0 and sizes[-1] == 0)  # the empty set is not kept
+        kept = np.empty(n, dtype=np.int64)
+        state = np.array([0, 0, -1, 0], dtype=np.int64)
+        if counted is None:
+            self._keep(rows, sizes, kept, state, 0, n, self.width)
+        else:
+            add, check = counted
+            for start in range(0, n, CHECK_EVERY):
+                first = (1 + int(state[LARGER])) * self.width  # the work before the check
+                add(first)
+                check()
+                state[WORK] = 0
+                self._keep(rows, sizes, kept, state, start, min(n, start + CHECK_EVERY), self.width)
+                add(int(state[WORK]) - first)
+        return tuple(self.ints(rows[kept[: state[KEPT]]]))
+
+    def uncovered(
+        self, family: tuple[int, ...], beliefs: Sequence[int], *, keep: bool = True
+    ) -> list[int]:
+        """The beliefs not in the downward closure of ``family`` (its rows kept if ``keep``)."""
+        rows = self.cached(family) if keep else self.rows(family)
+        mask = self._covered(rows, self.rows(beliefs)).tolist()
+        return [b for b, c in zip(beliefs, mask, strict=True) if not c]
+
+    def covers(self, family: tuple[int, ...], belief: int) -> bool:
+        """Whether ``belief`` is in the downward closure of ``family``."""
+        return bool(self._covered(self.cached(family), self.rows([belief]))[0])
+
+    def pre_all(self, insides: Iterable[int], visible: int, told: int) -> Words:
+        """``pre∀((m \\ visible) ∪ (told ∩ visible))`` for each ``m`` of ``insides`` (rows)."""
+        w = self.rows(list(insides))
+        v, t = self.rows([visible])[0], self.rows([told])[0]
+        out: Words = self._pre_all((w & ~v) | (t & v), self.table, self.full)
+        return out
