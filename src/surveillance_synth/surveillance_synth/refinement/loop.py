@@ -248,7 +248,7 @@ def synthesize(
             cex_stats["split"] = how
             log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
             q = q_next
-    except AntichainsAnswered as done:
+    except _AntichainsAnswered as done:
         return done.result
     except BudgetSpent as exc:
         raise stopped(str(exc)) from None
@@ -256,7 +256,7 @@ def synthesize(
         rival.cancel()
 
 
-class AntichainsAnswered(Exception):  # noqa: N818 (a control-flow signal, not an error)
+class _AntichainsAnswered(Exception):  # noqa: N818 (a control-flow signal, not an error)
     """The antichains answered in a turn inside a round: the round is dropped."""
 
     def __init__(self, result: Result) -> None:
@@ -268,12 +268,12 @@ def _turns_within(rival: AntichainRace, timer: PhaseTimer, meter: Budget) -> Cal
     """The antichains' turns at the builders' progress checks, inside long rounds.
 
     Told the refinement work so far (:attr:`.exact_race.ExactRace.during`); raises
-    :class:`AntichainsAnswered` with their answer once they have one with its proof.
+    :class:`_AntichainsAnswered` with their answer once they have one with its proof.
     """
 
     def during(work: int) -> None:
         if rival.running and (found := _rival_turn(rival, work, timer, meter)) is not None:
-            raise AntichainsAnswered(found)
+            raise _AntichainsAnswered(found)
 
     return during
 
