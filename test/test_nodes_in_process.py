@@ -106,6 +106,32 @@ def test_synthesis_of_an_unrealizable_spec_writes_the_counterexample(
     assert json.loads(out.read_text())["spec"] == "G p2"
 
 
+def test_synthesis_on_a_dask_cluster_writes_the_strategy_verified_here(
+    ros: InProcess, tmp_path: Path
+) -> None:
+    """``scheduler``: the synthesis is a task on a cluster started with Dask's commands."""
+    from dask_testlib import dask_cluster
+
+    here, there = tmp_path / "here.json", tmp_path / "there.json"
+    game = str(WORLDS / "paper5x5.yaml")
+    local = ros.start(SynthesisNode, game=game, spec="G p5", strategy_out=str(here), linger=0.0)
+    assert local.run() == synthesis_node.EXIT_REALIZABLE  # type: ignore[attr-defined]
+    with dask_cluster(tmp_path / "dask", workers=1) as cluster:
+        node = ros.start(
+            SynthesisNode,
+            game=game,
+            spec="G p5",
+            strategy_out=str(there),
+            scheduler=cluster.address,
+            linger=0.0,
+        )
+        assert node.run() == synthesis_node.EXIT_REALIZABLE  # type: ignore[attr-defined]
+    assert load_strategy(there).to_json() == load_strategy(here).to_json()
+    bad = ros.start(SynthesisNode, game=game, spec="G p5", scheduler="nowhere", linger=0.0)
+    with pytest.raises(InputError, match=r"^scheduler: 'nowhere'"):
+        bad.run()  # type: ignore[attr-defined]
+
+
 @pytest.mark.parametrize(
     "case",
     [

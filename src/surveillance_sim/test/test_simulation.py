@@ -257,6 +257,36 @@ def test_simulate_runs_the_strategy_and_the_baselines_on_the_same_seeds(
     assert capsys.readouterr().err.count("\n") == 1
 
 
+def test_simulate_on_a_cluster_gives_the_same_tallies(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Every (policy, agent) campaign a task: on a local cluster and on one started with
+    ``dask scheduler`` / ``dask worker``, the seeded tallies are the ones run here."""
+    from dask_testlib import dask_cluster
+
+    from surveillance_sim.simulator.campaign import main
+
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    path = tmp_path / "p5.json"
+    p5.write(path)
+    args = [str(WORLDS / "paper5x5.yaml"), str(path), "--runs", "4", "--steps", "60", "--json"]
+
+    def tallies(*how: str) -> dict[str, Any]:
+        assert main([*args, *how]) == 0
+        results: dict[str, Any] = json.loads(capsys.readouterr().out)["results"]
+        for by in results.values():
+            for t in by.values():
+                t.pop("steps_per_second")
+        return results
+
+    here = tallies()
+    assert len(here) >= 3 and all(len(by) == 3 for by in here.values())
+    assert tallies("--jobs", "2") == here
+    with dask_cluster(tmp_path / "dask", workers=2) as cluster:
+        assert tallies("--scheduler", cluster.address) == here
+
+
 def other_world(tmp_path: Path) -> Path:
     """The paper's world with its wall moved left: as many cells, another game."""
     text = (WORLDS / "paper5x5.yaml").read_text().split("partitions:")[0]

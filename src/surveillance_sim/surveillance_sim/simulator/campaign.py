@@ -13,7 +13,8 @@ baselines a user would otherwise write, on the same seeds:
 Per policy and agent the table gives the largest exact unknown ``|B \\ vis(a)|`` over
 all runs, for each ``G pK`` of the strategy's spec the runs in which it broke, and for
 each ``GF`` atom the visits per run and the longest gap between two visits. ``--json``
-prints the same as one object, and the steps per second.
+prints the same as one object, and the steps per second. With ``--jobs N`` or
+``--scheduler ADDRESS`` every (policy, agent) campaign is a task on a Dask cluster.
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ from surveillance_msgs_py import exit_status
 from surveillance_sim.simulator.simulated_game import POLICIES, Simulation, make_policy
 from surveillance_sim.simulator.simulated_game import target_coords as target_coords_of
 from surveillance_synth.cli.files import Files, Read
+from surveillance_synth.cli.options import add_cluster_options, check_positive
 from surveillance_synth.cli.program import Program, say
 from surveillance_synth.cli.program import run as run_program
 from surveillance_synth.formats.errors import InputError, one_line
@@ -191,6 +193,34 @@ def run_campaign(
     return tally
 
 
+def run_campaigns(
+    strategy: Strategy,
+    campaigns: list[tuple[str, str]],
+    options: dict[str, Any],
+    jobs: int,
+    scheduler: str | None,
+) -> list[Tally]:
+    """Each (policy, agent) campaign's tally (:func:`run_campaign` with ``options``).
+
+    In this process with one job and no ``scheduler``; else each campaign is a task on a
+    Dask cluster (:mod:`surveillance_synth.check.cluster`: a local one of ``jobs``
+    processes, or the one at ``scheduler``). The runs are seeded: the same tallies.
+    """
+    if jobs <= 1 and not scheduler:
+        return [run_campaign(strategy, p, a, **options) for p, a in campaigns]
+    from surveillance_synth.check.cluster import connected, results  # noqa: PLC0415
+
+    tallies: list[Tally | None] = [None] * len(campaigns)
+    with connected(min(jobs, len(campaigns)), scheduler) as cluster:
+        futures = {
+            cluster.submit(run_campaign, strategy, p, a, **options): i
+            for i, (p, a) in enumerate(campaigns)
+        }
+        for future, tally in results(cluster, futures):
+            tallies[futures[future]] = tally
+    return [t for t in tallies if t is not None]
+
+
 def _grid_cell(text: str) -> tuple[int, int]:
     """``ROW,COL`` of a map cell (argparse type)."""
     try:
@@ -221,6 +251,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     )
     parser.add_argument("--no-baselines", action="store_true", help="the strategy alone")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+    add_cluster_options(parser, "campaigns (policy and agent) run at once (default 1: here)")
     parser.add_argument(
         "-v", "--verbose", action="count", default=0, help="log the policies' notes (-vv more)"
     )
@@ -230,6 +261,7 @@ def run(args: argparse.Namespace) -> int:
     """Run the campaign and print its table (or JSON)."""
     if not (0 < args.runs <= 100_000 and 0 < args.steps <= 10_000_000):
         raise InputError("--runs and --steps: expected positive numbers")
+    check_positive(args, "jobs")
     world = load_world(args.world)
     game = world.to_game()
     strategy = load_strategy(args.strategy)
@@ -257,24 +289,20 @@ def run(args: argparse.Namespace) -> int:
     coords = [divmod(c, world.grid.cols) for c in cells]
     target_coords = target_coords_of(game, world.grid.cols)
     agents = ("strategy",) if args.no_baselines else AGENTS
-    results = {
-        policy: {
-            agent: run_campaign(
-                strategy,
-                policy,
-                agent,
-                runs=args.runs,
-                steps=args.steps,
-                seed=args.seed,
-                coords=coords,
-                goal=goal,
-                counterexample=cex,
-                target_coords=target_coords,
-            )
-            for agent in agents
-        }
-        for policy in policies
+    campaigns = [(policy, agent) for policy in policies for agent in agents]
+    options = {
+        "runs": args.runs,
+        "steps": args.steps,
+        "seed": args.seed,
+        "coords": coords,
+        "goal": goal,
+        "counterexample": cex,
+        "target_coords": target_coords,
     }
+    tallies = run_campaigns(strategy, campaigns, options, args.jobs or 1, args.scheduler)
+    results: dict[str, dict[str, Tally]] = {policy: {} for policy in policies}
+    for (policy, agent), tally in zip(campaigns, tallies, strict=True):
+        results[policy][agent] = tally
     if args.json:
         out = {
             "spec": strategy.spec,

@@ -3,8 +3,9 @@
 For every region of a world (:mod:`surveillance_synth.model.region`), the region's game
 with its drone, and :func:`~surveillance_synth.check.kstar.least_k` on it: the least
 ``K_r`` for which the drone meets ``G p_K_r`` there, both ways proved by ``verify``'s
-code (or, after a limit, the bracket settled). The regions are solved in separate
-processes. If every region has a proved upper bound ``K_r``, the team of one drone per
+code (or, after a limit, the bracket settled). The regions are tasks on a Dask
+cluster (:mod:`surveillance_synth.check.cluster`), each answer proved again where it
+is used. If every region has a proved upper bound ``K_r``, the team of one drone per
 region keeps its uncertainty within :func:`~surveillance_synth.model.region.team_bound`
 of them (docs/teams-and-regions.md, "Regions").
 """
@@ -15,17 +16,20 @@ import json
 import logging
 import os
 from collections.abc import Mapping, Set
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
+from surveillance_synth.check.cluster import Cluster, connected, results
 from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.formats.files.writing import write_atomic
 from surveillance_synth.formats.world import World
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.region import RegionGame, central_cell, region_game, team_bound
 from surveillance_synth.model.team import Drone
+
+if TYPE_CHECKING:
+    from surveillance_synth.check.kstar import LeastK
 
 log = logging.getLogger(__name__)
 
@@ -92,18 +96,39 @@ def region_games(
     ]
 
 
-def solve_region(task: RegionTask) -> dict[str, Any]:
-    """The least K of one region's game, proved, as a JSON object (run in a worker)."""
+def region_answer(task: RegionTask) -> LeastK:
+    """The least K of one region's game, proved where it ran (a worker's task)."""
     from surveillance_synth.check.kstar import least_k  # noqa: PLC0415 (the solver)
 
-    region = task.region
-    answer = least_k(
-        region.game,
+    return least_k(
+        task.region.game,
         task.form,
         time_limit=task.time_limit,
         max_states=task.max_states,
         max_memory=task.max_memory,
     )
+
+
+def region_task(task: RegionTask) -> LeastK:
+    """:func:`region_answer` as a worker's task: its memory bound from the task's start."""
+    from surveillance_synth.refinement.budget import reset_peak_memory  # noqa: PLC0415
+
+    reset_peak_memory()
+    return region_answer(task)
+
+
+def region_result(task: RegionTask, answer: LeastK, *, prove: bool = True) -> dict[str, Any]:
+    """A region's answer as a JSON object, its proofs written to the proof folder.
+
+    With ``prove`` (an answer from a worker), the strategy and counterexample are
+    checked again here by ``verify``'s code on this process's game before they are
+    written or composed (:func:`~surveillance_synth.check.parallel_kstar.prove_again`).
+    """
+    from surveillance_synth.check.parallel_kstar import prove_again  # noqa: PLC0415
+
+    region = task.region
+    if prove:
+        prove_again(region.game, answer)
     out = answer.to_json()
     out.pop("checks")
     out["region"] = region.name
@@ -113,6 +138,11 @@ def solve_region(task: RegionTask) -> dict[str, Any]:
     if task.proof_dir is not None:
         _write_proofs(task, answer, out)
     return out
+
+
+def solve_region(task: RegionTask) -> dict[str, Any]:
+    """The least K of one region's game, proved, as a JSON object (in this process)."""
+    return region_result(task, region_answer(task), prove=False)
 
 
 def _write_proofs(task: RegionTask, answer: Any, out: dict[str, Any]) -> None:
@@ -133,12 +163,39 @@ def _write_proofs(task: RegionTask, answer: Any, out: dict[str, Any]) -> None:
         out["counterexample"]["file"] = str(path)
 
 
-def solve_regions(tasks: list[RegionTask], jobs: int) -> list[dict[str, Any]]:
-    """Every region's answer (:func:`solve_region`), ``jobs`` processes at a time."""
-    if jobs <= 1 or len(tasks) <= 1:
+def solve_regions(
+    tasks: list[RegionTask],
+    jobs: int,
+    *,
+    scheduler: str | None = None,
+    cluster: Cluster | None = None,
+) -> list[dict[str, Any]]:
+    """Every region's answer (:func:`region_result`), in the order of ``tasks``.
+
+    Each region's game is a task on a Dask cluster (:mod:`surveillance_synth.check.cluster`):
+    ``cluster`` if given (one client for many calls), else the one at ``scheduler``, else
+    a local cluster of ``jobs`` processes. Each answer is proved again here and its proof
+    files written as it arrives, so a scheduler lost mid-run
+    (:class:`~surveillance_synth.check.cluster.ClusterError`) leaves the proofs already in.
+    With no cluster or scheduler and one job or one region, in this process.
+    """
+    if cluster is not None:
+        return _solved_on(cluster, tasks)
+    if not scheduler and (jobs <= 1 or len(tasks) <= 1):
         return [solve_region(t) for t in tasks]
-    with ProcessPoolExecutor(max_workers=min(jobs, len(tasks))) as pool:
-        return list(pool.map(solve_region, tasks))
+    with connected(min(jobs, len(tasks)), scheduler) as on:
+        return _solved_on(on, tasks)
+
+
+def _solved_on(cluster: Cluster, tasks: list[RegionTask]) -> list[dict[str, Any]]:
+    """The regions' answers from tasks on ``cluster``, each proved here as it arrives."""
+    futures = {cluster.submit(region_task, task): i for i, task in enumerate(tasks)}
+    answers: list[dict[str, Any] | None] = [None] * len(tasks)
+    for n, (future, answer) in enumerate(results(cluster, futures), 1):
+        i = futures[future]
+        answers[i] = region_result(tasks[i], answer)
+        log.info("region %s: proved answer in (%d of %d)", tasks[i].region.name, n, len(tasks))
+    return [a for a in answers if a is not None]
 
 
 def composes(form: str) -> bool:

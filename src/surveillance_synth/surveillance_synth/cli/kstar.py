@@ -1,6 +1,8 @@
 """``surveillance_synth kstar GAME``: the least K of a spec form, proved both ways.
 
-Bisection over K with the refinement loop (:mod:`surveillance_synth.check.kstar`); the
+Bisection over K with the refinement loop (:mod:`surveillance_synth.check.kstar`), or,
+with ``--jobs J`` or ``--scheduler ADDRESS``, J values of K checked at once as tasks on a
+Dask cluster (:mod:`surveillance_synth.check.parallel_kstar`, the same answer); the
 strategy at K* and the counterexample at K*-1 are checked by ``verify``'s code. Exit 0
 when proved, 1 if a proof failed its check, 3 for a limit (time or states): then the
 answer is the bracket settled so far, ``k_lower`` and ``k_upper``, with their proofs
@@ -18,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.files import Files, Read, Written
 from surveillance_synth.cli.options import (
+    add_cluster_options,
     add_map_options,
     add_memory_option,
     check_positive,
@@ -68,6 +71,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         help="start from this bracket (a limited run's k_lower and k_upper); both ends are "
         "checked again",
     )
+    add_cluster_options(verb, "values of K checked at once (default 1: bisection here)")
     add_memory_option(verb)
     add_map_options(verb)
 
@@ -81,21 +85,30 @@ def run(args: argparse.Namespace) -> int:
     started = time.perf_counter()  # the solve's clock (imports excluded, as before)
 
     spec_at(args.spec_form, 1)
-    check_positive(args, "time_limit", "max_states")
+    check_positive(args, "time_limit", "max_states", "jobs")
     memory = max_memory(args)
     game, world = load_any(args.game, map_options(args))
     spec_at(args.spec_form, 1).check_labels(game)
     partition = load_partition(args.partition, game, world) if args.partition else None
-    answer = least_k(
-        game,
-        args.spec_form,
-        time_limit=args.time_limit,
-        max_states=args.max_states,
-        max_memory=memory,
-        started=started,
-        partition=partition,
-        bracket=None if args.bracket is None else (args.bracket[0], args.bracket[1]),
-    )
+    options: dict[str, Any] = {
+        "time_limit": args.time_limit,
+        "max_states": args.max_states,
+        "max_memory": memory,
+        "started": started,
+        "partition": partition,
+        "bracket": None if args.bracket is None else (args.bracket[0], args.bracket[1]),
+    }
+    jobs = args.jobs or 1
+    if args.scheduler or jobs > 1:
+        from surveillance_synth.check.cluster import connected
+        from surveillance_synth.check.parallel_kstar import least_k_on
+
+        with connected(jobs, args.scheduler) as cluster:
+            if not args.scheduler:
+                options["max_memory"] = memory // jobs  # the checks share this machine
+            answer = least_k_on(cluster, game, args.spec_form, **options)
+    else:
+        answer = least_k(game, args.spec_form, **options)
     out = answer.to_json()
     _write_proofs(args, answer, out)
     if args.json:

@@ -65,6 +65,17 @@ def add_memory_option(verb: argparse.ArgumentParser) -> None:
     )
 
 
+def add_cluster_options(verb: argparse.ArgumentParser, jobs: str) -> None:
+    """``--jobs N`` (worker processes of the local cluster) and ``--scheduler ADDRESS``."""
+    verb.add_argument("--jobs", type=int, help=jobs)
+    verb.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="run the tasks on the Dask cluster of this scheduler (tcp://HOST:PORT, started "
+        "with 'dask scheduler' and 'dask worker'; default: a local cluster of --jobs processes)",
+    )
+
+
 def max_memory(args: argparse.Namespace) -> int:
     """The ``--max-memory`` bound in bytes (checked positive), or the default share."""
     from surveillance_synth.refinement.budget import default_max_memory

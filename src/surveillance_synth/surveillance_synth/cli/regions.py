@@ -4,7 +4,8 @@
   (METIS, :func:`~surveillance_synth.model.region.propose_regions`); without them the
   world's own ``regions`` are used. ``-o FILE`` writes the world with its regions.
 - ``--kstar`` solves every region's game (:mod:`surveillance_synth.check.composition`)
-  in ``--jobs`` processes, each proved by ``verify``'s code, and prints the team's
+  as tasks on a Dask cluster (a local one of ``--jobs`` processes, or the one of
+  ``--scheduler ADDRESS``), each proved by ``verify``'s code, and prints the team's
   composed bound. ``--proof-dir`` keeps each region's game, strategy and counterexample
   (:data:`PROOF_NAMES`; the rule for what may be replaced there is :mod:`.files`').
 
@@ -25,6 +26,7 @@ from typing import Any
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.files import Files, Kind, Read, Written
 from surveillance_synth.cli.options import (
+    add_cluster_options,
     add_map_options,
     add_memory_option,
     check_positive,
@@ -60,7 +62,6 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
     verb.add_argument(
         "--margin", type=int, default=0, help="cells a drone may fly beyond its region"
     )
-    verb.add_argument("--jobs", type=int, help="regions solved at once (default: the CPUs)")
     verb.add_argument("--time-limit", type=float, help="seconds for each region")
     verb.add_argument("--max-states", type=int, help="belief states of any one region's game")
     verb.add_argument(
@@ -70,6 +71,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         "their names that this command did not write there is refused)",
     )
     verb.add_argument("--json", action="store_true", help="print one JSON object")
+    add_cluster_options(verb, "regions solved at once (default: the CPUs)")
     add_memory_option(verb)
     add_map_options(verb)
 
@@ -133,13 +135,15 @@ def run(args: argparse.Namespace) -> int:
     status = exit_status.OK
     if args.kstar:
         jobs = args.jobs or default_jobs()
-        share = memory // max(1, min(jobs, len(games)))
+        # the regions solved at once on this machine share its bound; on a cluster,
+        # every region's task has the whole bound on its worker
+        share = memory if args.scheduler else memory // max(1, min(jobs, len(games)))
         tasks = [
             RegionTask(rg, args.spec_form, args.time_limit, args.max_states, share, args.proof_dir)
             for rg in games
         ]
         t0 = time.perf_counter()
-        answers = solve_regions(tasks, jobs)
+        answers = solve_regions(tasks, jobs, scheduler=args.scheduler)
         out["regions"] = [{**row, **a} for row, a in zip(out["regions"], answers, strict=True)]
         out.update(composed(args.spec_form, answers))
         out["seconds"] = round(time.perf_counter() - t0, 3)

@@ -39,6 +39,7 @@ from surveillance_msgs_py.node_main import (
 from surveillance_msgs_py.param_table import Param, help_text
 from surveillance_msgs_py.params import declare_params
 from surveillance_msgs_py.status import ERROR, OK, WARN, to_status
+from surveillance_synth.check.cluster import synthesize_on
 from surveillance_synth.check.composition import named_region_game
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.files.writing import write_atomic
@@ -95,6 +96,12 @@ TABLE = (
         "0: three quarters of this machine's RAM.",
         0.0,
         1e9,
+    ),
+    Param(
+        "scheduler",
+        "",
+        "A Dask scheduler's address (tcp://HOST:PORT): synthesize as a task on its cluster, "
+        "the answer verified here; empty: in this process.",
     ),
     Param(
         "linger",
@@ -157,10 +164,13 @@ class SynthesisNode(Node):
         cegar_log.addHandler(handler)
         cegar_log.setLevel(logging.INFO)
         start = time.perf_counter()
+        limits: dict[str, Any] = {"max_rounds": rounds, "time_limit": limit, "max_memory": memory}
+        scheduler = str(self.param("scheduler"))
         try:
-            result = synthesize(
-                game, spec, partition, max_rounds=rounds, time_limit=limit, max_memory=memory
-            )
+            if scheduler:
+                result = synthesize_on(scheduler, game, spec, partition, **limits)
+            else:
+                result = synthesize(game, spec, partition, **limits)
         except RoundLimitError as exc:
             self.get_logger().error(str(exc))
             self._summary(

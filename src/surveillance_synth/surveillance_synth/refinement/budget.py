@@ -36,6 +36,20 @@ def peak_memory() -> int:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
 
 
+def reset_peak_memory() -> None:
+    """Start the process's peak resident memory afresh at what it holds now.
+
+    A worker process runs one task after another: each task's ``--max-memory`` bound is
+    on the peak reached while it runs, not on an earlier task's (Linux: ``clear_refs``;
+    elsewhere the peak stays the process's).
+    """
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")
+    except OSError:
+        pass
+
+
 class BudgetSpent(LimitReached):
     """The run's time or state budget is used up."""
 
