@@ -4,6 +4,9 @@
     .venv/bin/python scripts/bench_cluster.py --world /work/maps/depot1.yaml \\
         --counts 2,3,4 --time-limit 60 --max-memory 3000 --sizes 4,8,16
 
+0. With ``--baseline TREE`` (a checkout of the revision before, its source run from
+   there): ``regions WORLD --count N --kstar --jobs 2`` of that tree (its process pool)
+   and of this one (the default local cluster), back to back, the order alternating.
 1. ``regions WORLD --count N --kstar --json --scheduler ADDRESS`` on a cluster this script
    starts (``dask scheduler`` and ``dask worker`` on 127.0.0.1, one thread a worker) with
    one worker and with two, the two runs of each N back to back (the order alternating);
@@ -44,6 +47,8 @@ from surveillance_synth.formats.inputs import load_world_or_map
 from surveillance_synth.model.region import propose_regions
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the workers as README starts them: Dask's profiler off
+WORKER_ENV = {**os.environ, "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
 BIN = Path(sys.executable).parent
 CLI = BIN / "surveillance-synth"
 
@@ -69,7 +74,7 @@ def cluster(workers: int, folder: Path) -> Iterator[str]:
                     [str(BIN / "dask"), "worker", address, "--nthreads", "1", "--no-nanny",
                      "--host", "127.0.0.1", "--no-dashboard", "--memory-limit", "0",
                      "--local-directory", str(folder)],
-                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=WORKER_ENV,
                 )
             )  # fmt: skip
         with Client(address, timeout=120, set_as_default=False) as client:
@@ -106,6 +111,47 @@ def bound_text(answer: dict[str, Any]) -> str:
         k = r["k_star"] if r["k_star"] is not None else f"[{r['k_lower']}, {r['k_upper']}]"
         ks.append(f"{r['region']}: {k}")
     return f"{'; '.join(ks)} -> {answer['team_bound']}"
+
+
+def local_run(args: argparse.Namespace, count: int, tree: Path | None) -> dict[str, Any]:
+    """``regions --count N --kstar --jobs 2`` here (``tree`` None) or of another tree's source."""
+    env = dict(os.environ)
+    if tree is not None:
+        src = tree / "src"
+        env["PYTHONPATH"] = f"{src / 'surveillance_synth'}:{src / 'surveillance_msgs_py'}"
+    command = [
+        sys.executable, "-m", "surveillance_synth", "regions", str(args.world), "--count",
+        str(count), "--kstar", "--json", "--jobs", "2", "--time-limit", str(args.time_limit),
+        "--max-memory", str(args.max_memory),
+    ]  # fmt: skip
+    t0 = time.perf_counter()
+    done = subprocess.run(command, capture_output=True, text=True, check=False, env=env)
+    wall = time.perf_counter() - t0
+    if done.returncode not in (0, 3):
+        raise SystemExit(f"regions failed ({done.returncode}): {done.stderr.strip()}")
+    answer: dict[str, Any] = json.loads(done.stdout)
+    answer["wall"] = wall
+    return answer
+
+
+def baseline_table(args: argparse.Namespace) -> list[str]:
+    """Part 0: the default (a local cluster of --jobs 2) against the baseline's processes."""
+    rows = [
+        "| regions | each region's K -> team bound | baseline s | local cluster s | ratio "
+        "| same answer |",
+        "|---|---|---|---|---|---|",
+    ]
+    for i, count in enumerate(args.counts):
+        order = [args.baseline, None] if i % 2 == 0 else [None, args.baseline]
+        got = {str(tree): local_run(args, count, tree) for tree in order}
+        old, new = got[str(args.baseline)], got["None"]
+        same = bound_text(old) == bound_text(new)
+        rows.append(
+            f"| {count} | {bound_text(new)} | {old['wall']:.1f} | {new['wall']:.1f} | "
+            f"{old['wall'] / new['wall']:.2f}x | {'yes' if same else 'NO'} |"
+        )
+        print(rows[-1], flush=True)
+    return rows
 
 
 def workers_table(args: argparse.Namespace, folder: Path) -> list[str]:
@@ -190,12 +236,20 @@ def main() -> int:
     parser.add_argument("--time-limit", type=float, default=60.0)
     parser.add_argument("--max-memory", type=float, default=3000.0)
     parser.add_argument("--skip-workers", action="store_true", help="only the overhead part")
+    parser.add_argument(
+        "--baseline", type=Path, help="a tree of the revision before (its source is run)"
+    )
+    parser.add_argument("--only-baseline", action="store_true", help="only that comparison")
     args = parser.parse_args()
     args.counts = [int(c) for c in args.counts.split(",")]
     args.sizes = [int(c) for c in args.sizes.split(",")]
     print(f"{platform.machine()}, Python {platform.python_version()}, {os.cpu_count()} CPUs")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
+        if args.baseline is not None:
+            print("\n".join(baseline_table(args)), flush=True)
+            if args.only_baseline:
+                return 0
         if not args.skip_workers:
             print("\n".join(workers_table(args, folder)), flush=True)
         print("\n".join(overhead_table(args, folder)), flush=True)

@@ -115,6 +115,8 @@ ROSDEP_KEYS = {
     "numba": "python3-numba",
     "rosbags": "python3-rosbags-pip",
     "pymetis": "python3-pymetis-pip",
+    "dask": "python3-dask-pip",
+    "distributed": "python3-distributed-pip",
     "mcap": "mcap-ros2-support",
     "mcap_ros2": "mcap-ros2-support",
     "pytest": "python3-pytest",
@@ -159,7 +161,7 @@ def test_package_xml_lists_every_dependency_the_code_imports_by_its_rosdep_key(
     manifest = ET.parse(source / "package.xml").getroot()
     run = {e.text for e in manifest if e.tag in ("exec_depend", "depend")}
     test = run | {e.text for e in manifest if e.tag == "test_depend"}
-    ours = {*PACKAGES, "test", "synth_testlib"}
+    ours = {*PACKAGES, "test", "synth_testlib", "dask_testlib"}
     for folder, listed in ((source / package, run), (source / "test", test)):
         for module in sorted(_imports(folder) - set(sys.stdlib_module_names) - {"__future__"}):
             if module in ours:

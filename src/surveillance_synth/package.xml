@@ -20,6 +20,10 @@
   <!-- pymetis (regions: METIS's graph partition) comes from PyPI; rosdep's key for a pip
        package, as for rosbags -->
   <exec_depend>python3-pymetis-pip</exec_depend>
+  <!-- Dask distributed (regions, kstar's checks, simulate's campaigns as tasks on a
+       cluster) from PyPI, pinned in requirements.txt: the pip keys, as for pymetis -->
+  <exec_depend>python3-dask-pip</exec_depend>
+  <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pil</exec_depend>
 

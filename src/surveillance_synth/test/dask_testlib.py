@@ -39,6 +39,7 @@ class DaskCluster:
         self.env = {
             **os.environ,
             "PYTHONPATH": f"{package}{os.pathsep}{os.environ.get('PYTHONPATH', '')}",
+            "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False",  # as README starts them
         }
         address_file = folder / "scheduler.json"
         self.scheduler = self._start(

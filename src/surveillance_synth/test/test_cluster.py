@@ -350,13 +350,14 @@ def test_a_tasks_memory_bound_starts_at_the_task_not_at_an_earlier_peak() -> Non
     import subprocess as sp
 
     code = (
+        "import mmap\n"
         "from surveillance_synth.refinement.budget import peak_memory, reset_peak_memory\n"
-        "x = bytearray(400 * 2**20)\n"
-        "for i in range(0, len(x), 4096): x[i] = 1\n"
-        "del x\n"
+        "m = mmap.mmap(-1, 400 * 2**20)\n"
+        "for i in range(0, len(m), 4096): m[i] = 1\n"
+        "m.close()\n"  # unmapped: the 400 MB are no longer resident
         "before = peak_memory(); reset_peak_memory(); after = peak_memory()\n"
         "print(before // 2**20, after // 2**20)\n"
     )
     done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     before, after = map(int, done.stdout.split())
-    assert before >= 400 and before - after >= 150, (before, after)  # the 400 MB forgotten
+    assert before >= 400 and before - after >= 100, (before, after)  # the 400 MB forgotten

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import multiprocessing
 from collections.abc import Callable, Iterable, Iterator
 from concurrent.futures import CancelledError
 from contextlib import contextmanager
@@ -136,7 +137,7 @@ def connected(
 
     ``option`` names the address in the one-line errors (an option or a parameter).
     """
-    from distributed import Client, LocalCluster  # noqa: PLC0415 (heavy: imported when used)
+    from distributed import Client  # noqa: PLC0415 (heavy: imported when used)
 
     quiet_dask()  # after the import: distributed sets its loggers' levels when imported
 
@@ -156,21 +157,44 @@ def connected(
         finally:
             _close(client)
         return
-    local = LocalCluster(  # type: ignore[no-untyped-call]
-        n_workers=max(1, jobs),
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        memory_limit=0,
-        silence_logs=logging.CRITICAL,
-    )
+    local = _local_cluster(jobs)
     client = Client(local, set_as_default=False)  # type: ignore[no-untyped-call]
     try:
         yield Cluster(client, "the local cluster")
     finally:
         _close(client)
         local.close(timeout=CONNECT_TIMEOUT)
+
+
+def _local_cluster(jobs: int) -> Any:
+    """A local cluster of ``jobs`` one-thread worker processes on 127.0.0.1.
+
+    Its workers are forked where the system can (as the process pool before it did), with
+    the solver imported first: they start in a fraction of a second instead of importing
+    everything again (about 2 s a worker, more on a loaded machine).
+    """
+    import dask  # noqa: PLC0415
+    from distributed import LocalCluster  # noqa: PLC0415
+
+    import surveillance_synth.check.parallel_kstar  # noqa: F401, PLC0415 (inherited by the fork)
+
+    method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
+    # Dask's statistical profiler samples the running task's stack every 10 ms: off,
+    # the tasks are long solves that need the interpreter to themselves
+    settings = {
+        "distributed.worker.multiprocessing-method": method,
+        "distributed.worker.profile.enabled": False,
+    }
+    with dask.config.set(settings):
+        return LocalCluster(  # type: ignore[no-untyped-call]
+            n_workers=max(1, jobs),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            memory_limit=0,
+            silence_logs=logging.CRITICAL,
+        )
 
 
 def _close(client: Any) -> None:
