@@ -50,7 +50,6 @@ ROOT = Path(__file__).resolve().parents[1]
 #: the workers as README starts them: Dask's profiler off
 WORKER_ENV = {**os.environ, "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED": "False"}
 BIN = Path(sys.executable).parent
-CLI = BIN / "surveillance-synth"
 
 
 @contextlib.contextmanager
@@ -87,42 +86,14 @@ def cluster(workers: int, folder: Path) -> Iterator[str]:
         address_file.unlink(missing_ok=True)
 
 
-def regions_run(args: argparse.Namespace, count: int, address: str) -> dict[str, Any]:
-    """One ``regions --kstar`` run on the cluster at ``address``: its answer and wall s."""
-    command = [
-        str(CLI), "regions", str(args.world), "--count", str(count), "--kstar", "--json",
-        "--time-limit", str(args.time_limit), "--max-memory", str(args.max_memory),
-        "--scheduler", address,
-    ]  # fmt: skip
-    t0 = time.perf_counter()
-    done = subprocess.run(command, capture_output=True, text=True, check=False)
-    wall = time.perf_counter() - t0
-    if done.returncode not in (0, 3):
-        raise SystemExit(f"regions failed ({done.returncode}): {done.stderr.strip()}")
-    answer: dict[str, Any] = json.loads(done.stdout)
-    answer["wall"] = wall
-    return answer
-
-
-def bound_text(answer: dict[str, Any]) -> str:
-    """Each region's K (or bracket) and the team's bound."""
-    ks = []
-    for r in answer["regions"]:
-        k = r["k_star"] if r["k_star"] is not None else f"[{r['k_lower']}, {r['k_upper']}]"
-        ks.append(f"{r['region']}: {k}")
-    return f"{'; '.join(ks)} -> {answer['team_bound']}"
-
-
-def local_run(args: argparse.Namespace, count: int, tree: Path | None) -> dict[str, Any]:
-    """``regions --count N --kstar --jobs 2`` here (``tree`` None) or of another tree's source."""
-    env = dict(os.environ)
-    if tree is not None:
-        src = tree / "src"
-        env["PYTHONPATH"] = f"{src / 'surveillance_synth'}:{src / 'surveillance_msgs_py'}"
+def timed_regions(
+    args: argparse.Namespace, count: int, how: list[str], env: dict[str, str] | None = None
+) -> dict[str, Any]:
+    """One ``regions WORLD --count N --kstar --json`` run with ``how``: answer and wall s."""
     command = [
         sys.executable, "-m", "surveillance_synth", "regions", str(args.world), "--count",
-        str(count), "--kstar", "--json", "--jobs", "2", "--time-limit", str(args.time_limit),
-        "--max-memory", str(args.max_memory),
+        str(count), "--kstar", "--json", "--time-limit", str(args.time_limit),
+        "--max-memory", str(args.max_memory), *how,
     ]  # fmt: skip
     t0 = time.perf_counter()
     done = subprocess.run(command, capture_output=True, text=True, check=False, env=env)
@@ -134,45 +105,64 @@ def local_run(args: argparse.Namespace, count: int, tree: Path | None) -> dict[s
     return answer
 
 
-def baseline_table(args: argparse.Namespace) -> list[str]:
-    """Part 0: the default (a local cluster of --jobs 2) against the baseline's processes."""
+def regions_run(args: argparse.Namespace, count: int, address: str) -> dict[str, Any]:
+    """One ``regions --kstar`` run on the cluster at ``address``."""
+    return timed_regions(args, count, ["--scheduler", address])
+
+
+def local_run(args: argparse.Namespace, count: int, tree: Path | None) -> dict[str, Any]:
+    """``regions --count N --kstar --jobs 2`` here (``tree`` None) or of another tree's source."""
+    env = dict(os.environ)
+    if tree is not None:
+        src = tree / "src"
+        env["PYTHONPATH"] = f"{src / 'surveillance_synth'}:{src / 'surveillance_msgs_py'}"
+    return timed_regions(args, count, ["--jobs", "2"], env)
+
+
+def bound_text(answer: dict[str, Any]) -> str:
+    """Each region's K (or bracket) and the team's bound."""
+    ks = []
+    for r in answer["regions"]:
+        k = r["k_star"] if r["k_star"] is not None else f"[{r['k_lower']}, {r['k_upper']}]"
+        ks.append(f"{r['region']}: {k}")
+    return f"{'; '.join(ks)} -> {answer['team_bound']}"
+
+
+def pair_row(count: int, first: dict[str, Any], second: dict[str, Any]) -> str:
+    """A table row of two runs of the same cut: their answers, wall s and ratio."""
+    same = bound_text(first) == bound_text(second)
+    return (
+        f"| {count} | {bound_text(second)} | {first['wall']:.1f} | {second['wall']:.1f} | "
+        f"{first['wall'] / second['wall']:.2f}x | {'yes' if same else 'NO'} |"
+    )
+
+
+def paired_table(
+    args: argparse.Namespace, names: tuple[str, str], run: Any, runners: tuple[Any, Any]
+) -> list[str]:
+    """Each cut run both ways back to back (the order alternating), a row each."""
     rows = [
-        "| regions | each region's K -> team bound | baseline s | local cluster s | ratio "
+        f"| regions | each region's K -> team bound | {names[0]} s | {names[1]} s | ratio "
         "| same answer |",
         "|---|---|---|---|---|---|",
     ]
     for i, count in enumerate(args.counts):
-        order = [args.baseline, None] if i % 2 == 0 else [None, args.baseline]
-        got = {str(tree): local_run(args, count, tree) for tree in order}
-        old, new = got[str(args.baseline)], got["None"]
-        same = bound_text(old) == bound_text(new)
-        rows.append(
-            f"| {count} | {bound_text(new)} | {old['wall']:.1f} | {new['wall']:.1f} | "
-            f"{old['wall'] / new['wall']:.2f}x | {'yes' if same else 'NO'} |"
-        )
+        order = (0, 1) if i % 2 == 0 else (1, 0)
+        got = {j: run(args, count, runners[j]) for j in order}
+        rows.append(pair_row(count, got[0], got[1]))
         print(rows[-1], flush=True)
     return rows
 
 
+def baseline_table(args: argparse.Namespace) -> list[str]:
+    """Part 0: the default (a local cluster of --jobs 2) against the baseline's processes."""
+    return paired_table(args, ("baseline", "local cluster"), local_run, (args.baseline, None))
+
+
 def workers_table(args: argparse.Namespace, folder: Path) -> list[str]:
     """Part 1: the depot regions on one worker and on two."""
-    rows = [
-        "| regions | each region's K -> team bound | 1 worker s | 2 workers s | ratio "
-        "| same answer |",
-        "|---|---|---|---|---|---|",
-    ]
     with cluster(1, folder) as one, cluster(2, folder) as two:
-        for i, count in enumerate(args.counts):
-            order = [(1, one), (2, two)] if i % 2 == 0 else [(2, two), (1, one)]
-            got = {n: regions_run(args, count, address) for n, address in order}
-            same = bound_text(got[1]) == bound_text(got[2])
-            ratio = got[1]["wall"] / got[2]["wall"]
-            rows.append(
-                f"| {count} | {bound_text(got[1])} | {got[1]['wall']:.1f} | "
-                f"{got[2]['wall']:.1f} | {ratio:.2f}x | {'yes' if same else 'NO'} |"
-            )
-            print(rows[-1], flush=True)
-    return rows
+        return paired_table(args, ("1 worker", "2 workers"), regions_run, (one, two))
 
 
 def overhead_table(args: argparse.Namespace, folder: Path) -> list[str]:
