@@ -121,8 +121,11 @@ def _kstar(world: Path, time_limit: float, tree: Path | None) -> tuple[str, str,
 
 def _regions(
     world: Path, count: int, time_limit: float, tree: Path | None
-) -> tuple[str, str, str, float] | None:
-    """``regions --count N --kstar``: each region's K, the bound, proofs, wall seconds.
+) -> tuple[str, str, str, float, str] | None:
+    """``regions --count N --kstar``: each region's K, the bound, proofs, wall seconds, cut.
+
+    The cut is the search's chosen one (how it was made, spare drones, candidates solved),
+    or "METIS" for a revision without the search.
 
     None when the command refuses the count (more regions than the map makes).
     """
@@ -147,7 +150,15 @@ def _regions(
     bound = answer["team_bound"] if answer["team_bound"] is not None else "none"
     proved = all(r["proved"] for r in answer["regions"])
     proofs = f"{'proved' if proved else 'NOT proved'}{'' if status == 0 else ', limit'}"
-    return "; ".join(ks), str(bound), proofs, wall
+    cut = "METIS"
+    if "search" in answer:
+        found = answer["search"]
+        solved = sum(1 for c in found["candidates"] if c["status"] == "solved")
+        cut = (
+            f"{found['chosen']} (found with {found['chosen_with_drones']} drones, "
+            f"{found['spare_drones']} spare; {solved} of {len(found['candidates'])} cuts solved)"
+        )
+    return "; ".join(ks), str(bound), proofs, wall, cut
 
 
 def map_rows(
@@ -160,7 +171,8 @@ def map_rows(
         k0, _, wall0 = _kstar(world, time_limit, base)
         previous = f"{k0} | {wall0:.1f} | {_ratio(wall0, wall)}"
     rows = [
-        f"| {label} | 1 (whole map) | {k} | {k} | {wall:.1f} | {proofs} | {previous or '| |'} |"
+        f"| {label} | 1 (whole map) | the whole map | {k} | {k} | {wall:.1f} | {proofs} "
+        f"| {previous or '| |'} |"
     ]
     for count in counts:
         ours = _regions(world, count, time_limit, None)
@@ -172,11 +184,13 @@ def map_rows(
                 previous += _ratio(old[3], ours[3])
         if ours is None:
             rows.append(
-                f"| {label} | {count} | refused: fewer connected regions | | | | {previous} |"
+                f"| {label} | {count} | refused: fewer connected regions | | | | | {previous} |"
             )
             continue
-        ks, bound, proofs, wall = ours
-        rows.append(f"| {label} | {count} | {ks} | {bound} | {wall:.1f} | {proofs} | {previous} |")
+        ks, bound, proofs, wall, cut = ours
+        rows.append(
+            f"| {label} | {count} | {cut} | {ks} | {bound} | {wall:.1f} | {proofs} | {previous} |"
+        )
     return rows
 
 
@@ -239,14 +253,17 @@ def _tables(tmp: Path, args: argparse.Namespace, counts: list[int], base: Path |
         "",
         f"`kstar` of `G p{{K}}` on the whole map, and `regions --count N --kstar` (each "
         f"region's least K proved, regions in parallel processes): {args.time_limit:g} s "
-        "for all of kstar's checks, and as much for each region. The team's bound is "
+        "for all of kstar's checks, and as much for each region. Ours searches among "
+        'cuts (docs/teams-and-regions.md, "Searching among cuts"; its default 6 '
+        "candidates for each number of drones from 2 to N) and names the chosen cut; "
+        "the baseline takes METIS's one cut. The team's bound is "
         "the regions' K summed minus N - 1 (docs/teams-and-regions.md); s is wall "
         'time with the processes\' start; "previous" is the same command of the '
         "baseline revision (its bound and wall time; ratio: its time over ours).",
         "",
-        "| map | drones | each region's K | team bound | s | proofs "
+        "| map | drones | cut | each region's K | team bound | s | proofs "
         "| previous bound | previous s | ratio |",
-        "|---|---|---|---|---|---|---|---|---|",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     flat, overlay = write_example(tmp)
     maps = [("flat 0.5 m", flat, overlay, 0.5), ("flat 1 m", flat, overlay, 1.0)]

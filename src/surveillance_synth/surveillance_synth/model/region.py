@@ -219,7 +219,7 @@ def propose_regions(grid: GridWorld, count: int, seed: int = 0) -> dict[str, fro
     connected and there may be more regions than asked. Named ``a``, ``b``, ... in the
     order of their smallest cell.
     """
-    import pymetis  # noqa: PLC0415 (only a proposal needs it)
+    from surveillance_synth.model.cuts import Geometry, metis_parts  # noqa: PLC0415
 
     free = grid.free
     if not 0 <= seed < 2**31:
@@ -228,21 +228,7 @@ def propose_regions(grid: GridWorld, count: int, seed: int = 0) -> dict[str, fro
         raise InputError(
             f"--count: expected 1 to {min(len(free), len(LETTERS))} regions, got {count}"
         )
-    index = {c: i for i, c in enumerate(free)}
-    adjacency = [[index[n] for n in grid.neighbours(c)] for c in free]
-    pieces = _components(adjacency, range(len(free)))
-    parts = [0] * len(free)
-    if count > 1:
-        options = pymetis.Options(seed=seed, contig=1 if len(pieces) == 1 else 0)
-        # k-way partitioning: METIS keeps parts contiguous only there, not in bisection
-        answer = pymetis.part_graph(count, adjacency=adjacency, options=options, recursive=False)
-        parts = list(answer.vertex_part)
-    groups: dict[int, list[int]] = {}
-    for v, p in enumerate(parts):
-        groups.setdefault(int(p), []).append(v)
-    regions = [
-        piece for group in groups.values() for piece in _components(adjacency, group) if piece
-    ]
+    regions = metis_parts(Geometry(grid), range(len(free)), count, seed)
     if len(regions) > len(LETTERS):
         raise InputError(f"regions: {len(regions)} connected regions, at most {len(LETTERS)}")
     regions.sort(key=min)
@@ -258,24 +244,3 @@ def propose_regions(grid: GridWorld, count: int, seed: int = 0) -> dict[str, fro
 
 #: Region names a world file can hold (one character a region).
 LETTERS = "abcdefghijklmnopqrstuvwxyzABCDEFGHIJKLMNOPQRSTUVWXYZ0123456789"
-
-
-def _components(adjacency: list[list[int]], members: range | list[int]) -> list[list[int]]:
-    """The connected pieces of the subgraph on ``members``."""
-    inside = set(members)
-    seen: set[int] = set()
-    out = []
-    for v in members:
-        if v in seen:
-            continue
-        piece, queue = [v], deque([v])
-        seen.add(v)
-        while queue:
-            u = queue.popleft()
-            for w in adjacency[u]:
-                if w in inside and w not in seen:
-                    seen.add(w)
-                    piece.append(w)
-                    queue.append(w)
-        out.append(sorted(piece))
-    return out
