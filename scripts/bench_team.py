@@ -1,7 +1,8 @@
 """Benchmark of teams and regions (issue 20; not a test): one drone against 2-4 drones.
 
     .venv/bin/python scripts/bench_team.py [--time-limit 60] [--map MAP.yaml --overlay O.yaml]
-        [--cells 1.0,0.5] [--counts 2,3,4] [--out bench/team.md]
+        [--cells 1.0,0.5] [--counts 2,3,4] [--out bench/team.md] [--baseline REV]
+        [--max-memory MB]
 
 1. The team worlds (``worlds/team_*.yaml``): their spec for drone d1 alone and for the
    team, through ``export``, ``solve`` and ``verify`` (subprocesses, as a user runs them).
@@ -33,6 +34,8 @@ from example_map import write_example  # beside this script
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
 TEAM_WORLDS = ("team_ring.yaml", "team_pillars.yaml", "team_rooms.yaml")
+#: ``--max-memory MB`` given to every kstar and regions run (the machine is shared)
+MEMORY: list[str] = []
 
 
 def cli(
@@ -112,7 +115,9 @@ def team_rows(tmp: Path, base: Path | None) -> list[str]:
 
 def _kstar(world: Path, time_limit: float, tree: Path | None) -> tuple[str, str, float]:
     """One drone's ``kstar`` on the whole map: K* (or its bracket), proofs, wall seconds."""
-    status, out, wall = cli("kstar", world, "--json", "--time-limit", f"{time_limit:g}", tree=tree)
+    status, out, wall = cli(
+        "kstar", world, "--json", "--time-limit", f"{time_limit:g}", *MEMORY, tree=tree
+    )
     one = json.loads(out)
     k = one["k_star"] if one["k_star"] is not None else f"[{one['k_lower']}, {one['k_upper']}]"
     proofs = f"{'proved' if one['proved'] else 'NOT proved'}{'' if status == 0 else ', limit'}"
@@ -138,6 +143,7 @@ def _regions(
         "--json",
         "--time-limit",
         f"{time_limit:g}",
+        *MEMORY,
         tree=tree,
     )
     if status == 2:
@@ -204,7 +210,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--counts", default="2,3,4", help="numbers of regions, comma-separated")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "team.md")
     parser.add_argument("--baseline", help="revision of the 'previous' columns (a worktree)")
+    parser.add_argument("--max-memory", help="MB for each kstar and regions run (both trees)")
     args = parser.parse_args(argv)
+    if args.max_memory:
+        MEMORY[:] = ["--max-memory", args.max_memory]
     counts = [int(c) for c in args.counts.split(",")]
     lines = [
         "# Teams and regions",

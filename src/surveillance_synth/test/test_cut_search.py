@@ -13,6 +13,7 @@ from surveillance_synth.check.cut_search import Settings, search_cuts
 from surveillance_synth.formats.world_file import World, load_world, parse_world
 from surveillance_synth.model.cuts import (
     Geometry,
+    adjacent,
     candidates,
     components,
     guard_cut,
@@ -20,6 +21,7 @@ from surveillance_synth.model.cuts import (
     merged_cuts,
     metis_cut,
     split_cuts,
+    split_merge_cuts,
 )
 from surveillance_synth.model.region import propose_regions, team_bound
 from synth_testlib import HALL_MAP, run_cli
@@ -84,6 +86,28 @@ def test_merges_and_splits_change_the_count_by_one_and_stay_cuts() -> None:
     for cut in splits:
         assert len(cut.regions) == 3 and is_cut(geo, cut.regions)
         assert len(set(cut.regions) & set(coarse.regions)) == 1
+
+
+def test_a_local_move_splits_the_worst_region_and_merges_the_cheapest_pair() -> None:
+    geo = Geometry(hall().grid)
+    cut = metis_cut(geo, 3, 0, 30, weighted=False)
+    # the worst region: one whose two others share a border (so they can merge)
+    worst = next(
+        i for i in range(3) if adjacent(geo, *(r for k, r in enumerate(cut.regions) if k != i))
+    )
+    ks = [7 if i == worst else 1 + i for i in range(3)]
+    moves = split_merge_cuts(geo, cut, ks, 3, 0)
+    assert moves
+    for move in moves:
+        assert len(move.regions) == 3 and is_cut(geo, move.regions)
+    # the first move splits the worst region: none of its regions holds all of it
+    first = moves[0]
+    assert not any(cut.regions[worst] <= r for r in first.regions)
+    assert f"region {worst} split" in first.how
+    # with fewer regions than drones a move only splits
+    grown = split_merge_cuts(geo, cut, ks, 4, 0)
+    assert grown and all(len(m.regions) == 4 and is_cut(geo, m.regions) for m in grown)
+    assert split_merge_cuts(geo, cut, [1, 1, 1], 3, 0) == []  # nothing to gain below K 1
 
 
 def settings(candidates: int = 2) -> Settings:

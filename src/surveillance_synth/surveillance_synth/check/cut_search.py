@@ -38,6 +38,7 @@ from surveillance_synth.model.cuts import (
     make_cut,
     metis_cut,
     split_cuts,
+    split_merge_cuts,
     unique,
 )
 from surveillance_synth.model.region import LETTERS
@@ -175,9 +176,32 @@ def search_cuts(
         pool = _pool(geo, n, seed, settings.seeds, search)
         for cut in pool[: settings.candidates]:
             search.consider(n, cut, cut_score(geo, cut))
+        _improve(geo, n, seed, search)
         search.by_drones[n] = None if search.best is None else search.best.bound
         log.info("%d drones: best bound %s", n, search.by_drones[n])
     return search
+
+
+def _improve(geo: Geometry, n: int, seed: int, search: Search) -> None:
+    """Local search from the best cut: split its worst region, merge a cheap pair.
+
+    Rounds of :func:`~surveillance_synth.model.cuts.split_merge_cuts` moves from the best
+    cut so far, until a round's moves bring nothing better or twice ``candidates`` moves
+    are spent (for these ``n`` drones).
+    """
+    budget = 2 * search.settings.candidates
+    while budget > 0 and search.best is not None and search.best.bound is not None:
+        best = search.best
+        ks = [a["k_upper"] for a in best.answers]
+        done = {t.cut.key() for t in search.tried}
+        moves = [c for c in split_merge_cuts(geo, best.cut, ks, n, seed) if c.key() not in done]
+        for cut in moves[:budget]:
+            budget -= 1
+            search.consider(n, cut, cut_score(geo, cut))
+            if search.best is not best:
+                break
+        if search.best is best:
+            return
 
 
 def _pool(geo: Geometry, n: int, seed: int, seeds: int, search: Search) -> list[Cut]:

@@ -235,22 +235,72 @@ def merged_cuts(geo: Geometry, finer: Cut, count: int) -> list[Cut]:
     return [make_cut(f"{finer.how}, merged to {count}", regions)]
 
 
+def halves(geo: Geometry, region: frozenset[int], seed: int) -> list[list[frozenset[int]]]:
+    """Ways to split ``region`` in two connected halves (repeats left out).
+
+    METIS plain and view-weighted, each with balances 30 and 400, and two guards.
+    """
+    members = geo.vertices(region)
+    if len(members) < 2:
+        return []
+    ways = [
+        metis_parts(geo, members, 2, seed, ufactor=uf, weighted=wt)
+        for wt in (False, True)
+        for uf in (30, 400)
+    ]
+    ways.append(guard_parts(geo, members, 2))
+    out: list[list[frozenset[int]]] = []
+    for parts in ways:
+        cells = sorted((geo.cells(p) for p in parts), key=min)
+        if len(cells) == 2 and cells not in out:
+            out.append(cells)
+    return out
+
+
 def split_cuts(geo: Geometry, coarser: Cut, seed: int) -> list[Cut]:
-    """Cuts with one region more: each region of ``coarser`` split in two (METIS, guards)."""
+    """Cuts with one region more: each region of ``coarser`` split in two (:func:`halves`)."""
     out = []
     for i, region in enumerate(coarser.regions):
-        members = geo.vertices(region)
-        if len(members) < 2:
-            continue
         rest = [r for k, r in enumerate(coarser.regions) if k != i]
-        for how, parts in (
-            ("metis", metis_parts(geo, members, 2, seed)),
-            ("guards", guard_parts(geo, members, 2)),
-        ):
-            if len(parts) == 2:
-                cells = [geo.cells(p) for p in parts]
-                out.append(make_cut(f"{coarser.how}, region {i} split ({how})", [*rest, *cells]))
+        for j, pair in enumerate(halves(geo, region, seed)):
+            out.append(make_cut(f"{coarser.how}, region {i} split ({j})", [*rest, *pair]))
     return out
+
+
+def split_merge_cuts(
+    geo: Geometry, cut: Cut, ks: Sequence[int], count: int, seed: int
+) -> list[Cut]:
+    """Moves of a local search from a solved cut (``ks[i]``: region i's proved K).
+
+    Split one of the three regions of largest K in two (:func:`halves`); with ``count``
+    regions already, also merge a neighbouring pair of the other regions: the two pairs of
+    least K sum and the pair of fewest cells, so the count stays. Ordered: the worst region
+    first, then its halves, then the pairs.
+    """
+    order = sorted(range(len(cut.regions)), key=lambda i: (-ks[i], i))
+    out = []
+    for i in [i for i in order if ks[i] > 1][:3]:
+        rest = [k for k in range(len(cut.regions)) if k != i]
+        pairs = [
+            (j, k)
+            for j in rest
+            for k in rest
+            if j < k and adjacent(geo, cut.regions[j], cut.regions[k])
+        ]
+        cheap = sorted(pairs, key=lambda p: (ks[p[0]] + ks[p[1]], p))[:2]
+        small = sorted(pairs, key=lambda p: (len(cut.regions[p[0]] | cut.regions[p[1]]), p))
+        chosen = list(dict.fromkeys([*cheap, *small[:1]]))
+        for h, pair in enumerate(halves(geo, cut.regions[i], seed)):
+            if len(cut.regions) < count:
+                kept = [cut.regions[k] for k in rest]
+                out.append(make_cut(f"{cut.how}; region {i} split ({h})", [*kept, *pair]))
+                continue
+            for j, k in chosen:
+                kept = [cut.regions[x] for x in rest if x not in (j, k)]
+                merged = cut.regions[j] | cut.regions[k]
+                how = f"{cut.how}; region {i} split ({h}), {j}+{k} merged"
+                out.append(make_cut(how, [*kept, merged, *pair]))
+    return unique(out)
 
 
 def region_score(geo: Geometry, region: frozenset[int]) -> float:
