@@ -34,8 +34,10 @@ from example_map import write_example  # beside this script
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
 TEAM_WORLDS = ("team_ring.yaml", "team_pillars.yaml", "team_rooms.yaml")
-#: ``--max-memory MB`` given to every kstar and regions run (the machine is shared)
+#: ``--max-memory MB`` of every kstar run, and of every region process of a regions run
+#: (the machine is shared): kstar's and the regions' options, set by ``--max-memory``
 MEMORY: list[str] = []
+REGION_MEMORY: list[str] = []
 
 
 def cli(
@@ -143,7 +145,7 @@ def _regions(
         "--json",
         "--time-limit",
         f"{time_limit:g}",
-        *MEMORY,
+        *REGION_MEMORY,
         tree=tree,
     )
     if status == 2:
@@ -210,10 +212,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--counts", default="2,3,4", help="numbers of regions, comma-separated")
     parser.add_argument("--out", type=Path, default=ROOT / "bench" / "team.md")
     parser.add_argument("--baseline", help="revision of the 'previous' columns (a worktree)")
-    parser.add_argument("--max-memory", help="MB for each kstar and regions run (both trees)")
+    parser.add_argument(
+        "--max-memory", type=int, help="MB for each process: kstar's, each region's (both trees)"
+    )
     args = parser.parse_args(argv)
     if args.max_memory:
-        MEMORY[:] = ["--max-memory", args.max_memory]
+        jobs = len(os.sched_getaffinity(0))  # regions' default --jobs: one process a CPU
+        MEMORY[:] = ["--max-memory", str(args.max_memory)]
+        REGION_MEMORY[:] = ["--max-memory", str(args.max_memory * jobs), "--jobs", str(jobs)]
     counts = [int(c) for c in args.counts.split(",")]
     lines = [
         "# Teams and regions",

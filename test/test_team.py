@@ -139,6 +139,8 @@ def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
         source,
         "--count",
         "3",
+        "--candidates",
+        "0",  # METIS's one cut: three regions, so three drones fly
         "-o",
         world_path,
         "--kstar",

@@ -20,6 +20,7 @@ from surveillance_synth.model.cuts import (
     make_cut,
     merged_cuts,
     metis_cut,
+    recut_cuts,
     split_cuts,
     split_merge_cuts,
 )
@@ -110,6 +111,17 @@ def test_a_local_move_splits_the_worst_region_and_merges_the_cheapest_pair() -> 
     assert split_merge_cuts(geo, cut, [1, 1, 1], 3, 0) == []  # nothing to gain below K 1
 
 
+def test_a_recut_joins_regions_and_cuts_them_again_into_as_many() -> None:
+    geo = Geometry(hall().grid)
+    cut = metis_cut(geo, 4, 0, 30, weighted=False)
+    moves = recut_cuts(geo, cut, [1, 5, 2, 1], 0)
+    assert moves and cut.key() not in {m.key() for m in moves}
+    for move in moves:
+        assert len(move.regions) == 4 and is_cut(geo, move.regions)
+        # the regions outside the joined group are kept as they were
+        assert len(set(move.regions) & set(cut.regions)) >= 1
+
+
 def settings(candidates: int = 2) -> Settings:
     return Settings("G p{K}", 0, 60.0, None, 2 << 30, 1, candidates, seeds=1)
 
@@ -174,11 +186,22 @@ def test_the_verb_writes_the_chosen_cut_with_proofs_verify_accepts(tmp_path: Pat
     assert "chosen: " in text.stdout and "best proved bound by drones: 2: " in text.stdout
 
 
+def test_no_candidates_is_metis_one_cut_of_exactly_n_regions(tmp_path: Path) -> None:
+    world = tmp_path / "hall.yaml"
+    world.write_text(HALL_MAP + TAIL)
+    proc = run_cli("regions", world, "--count", "3", "--kstar", "--candidates", "0", "--json")
+    assert proc.returncode == 0, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert "search" not in answer
+    proposed = propose_regions(hall().grid, 3, 0)
+    assert [r["cells"] for r in answer["regions"]] == [len(r) for r in proposed.values()]
+
+
 @pytest.mark.parametrize(
     ("args", "expected"),
     [
-        (("--candidates", "0"), "--candidates: expected 1 to 1000"),
-        (("--candidates", "100000"), "--candidates: expected 1 to 1000"),
+        (("--candidates", "-1"), "--candidates: expected 0 to 1000"),
+        (("--candidates", "100000"), "--candidates: expected 0 to 1000"),
         (("--search-time", "-1"), "--search-time: expected a positive number"),
         (("--search-time", "nan"), "--search-time: expected a positive number"),
         (("--count", "0"), "--count: expected 1 to"),

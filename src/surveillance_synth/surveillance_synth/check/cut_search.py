@@ -37,6 +37,7 @@ from surveillance_synth.model.cuts import (
     cut_score,
     make_cut,
     metis_cut,
+    recut_cuts,
     split_cuts,
     split_merge_cuts,
     unique,
@@ -183,9 +184,10 @@ def search_cuts(
 
 
 def _improve(geo: Geometry, n: int, seed: int, search: Search) -> None:
-    """Local search from the best cut: split its worst region, merge a cheap pair.
+    """Local search from the best cut: regions joined and cut again, or split and merged.
 
-    Rounds of :func:`~surveillance_synth.model.cuts.split_merge_cuts` moves from the best
+    Rounds of moves (:func:`~surveillance_synth.model.cuts.recut_cuts`, then
+    :func:`~surveillance_synth.model.cuts.split_merge_cuts`) from the best
     cut so far, until a round's moves bring nothing better or twice ``candidates`` moves
     are spent (for these ``n`` drones).
     """
@@ -194,7 +196,8 @@ def _improve(geo: Geometry, n: int, seed: int, search: Search) -> None:
         best = search.best
         ks = [a["k_upper"] for a in best.answers]
         done = {t.cut.key() for t in search.tried}
-        moves = [c for c in split_merge_cuts(geo, best.cut, ks, n, seed) if c.key() not in done]
+        moves = recut_cuts(geo, best.cut, ks, seed) + split_merge_cuts(geo, best.cut, ks, n, seed)
+        moves = [c for c in unique(moves) if c.key() not in done]
         for cut in moves[:budget]:
             budget -= 1
             search.consider(n, cut, cut_score(geo, cut))

@@ -84,7 +84,8 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
         "--candidates",
         type=int,
         default=6,
-        help="with --count N --kstar: cuts solved for each number of drones 2..N (default 6)",
+        help="with --count N --kstar: cuts solved for each number of drones 2..N (default 6; "
+        "0: METIS's one cut of N regions, no search)",
     )
     verb.add_argument(
         "--search-time",
@@ -123,11 +124,11 @@ def run(args: argparse.Namespace) -> int:
     check_positive(args, "time_limit", "max_states", "jobs", "search_time")
     if args.margin < 0:
         raise InputError(f"--margin: expected cells >= 0, got {args.margin}")
-    if not 1 <= args.candidates <= 1000:
-        raise InputError(f"--candidates: expected 1 to 1000 cuts, got {args.candidates}")
+    if not 0 <= args.candidates <= 1000:
+        raise InputError(f"--candidates: expected 0 to 1000 cuts, got {args.candidates}")
     memory = max_memory(args)
     world = load_world_or_map(args.world, map_options(args))
-    if args.kstar and args.count is not None:
+    if args.kstar and args.count is not None and args.candidates > 0:
         return _searched(args, world, memory)
     regions = _regions(args, world)
     world = dataclasses.replace(world, regions=regions, team=_team_in(world.team, regions))

@@ -235,26 +235,61 @@ def merged_cuts(geo: Geometry, finer: Cut, count: int) -> list[Cut]:
     return [make_cut(f"{finer.how}, merged to {count}", regions)]
 
 
-def halves(geo: Geometry, region: frozenset[int], seed: int) -> list[list[frozenset[int]]]:
-    """Ways to split ``region`` in two connected halves (repeats left out).
+def ways(
+    geo: Geometry, members: Sequence[int], count: int, seed: int
+) -> list[list[frozenset[int]]]:
+    """Ways to cut the cells ``members`` into ``count`` connected regions (repeats left out).
 
-    METIS plain and view-weighted, each with balances 30 and 400, and two guards.
+    METIS plain and view-weighted, each with balances 30, 400 and 800, and ``count``
+    guards; a way that makes another number of connected pieces is left out.
     """
-    members = geo.vertices(region)
-    if len(members) < 2:
+    if len(members) < count:
         return []
-    ways = [
-        metis_parts(geo, members, 2, seed, ufactor=uf, weighted=wt)
+    made = [
+        metis_parts(geo, members, count, seed, ufactor=uf, weighted=wt)
         for wt in (False, True)
-        for uf in (30, 400)
+        for uf in (30, 400, 800)
     ]
-    ways.append(guard_parts(geo, members, 2))
+    made.append(guard_parts(geo, members, count))
     out: list[list[frozenset[int]]] = []
-    for parts in ways:
+    for parts in made:
         cells = sorted((geo.cells(p) for p in parts), key=min)
-        if len(cells) == 2 and cells not in out:
+        if len(cells) == count and cells not in out:
             out.append(cells)
     return out
+
+
+def halves(geo: Geometry, region: frozenset[int], seed: int) -> list[list[frozenset[int]]]:
+    """Ways to split ``region`` in two connected halves (:func:`ways`)."""
+    return ways(geo, geo.vertices(region), 2, seed)
+
+
+def recut_cuts(geo: Geometry, cut: Cut, ks: Sequence[int], seed: int) -> list[Cut]:
+    """Moves of a local search that keep the count: regions joined and cut again as many.
+
+    The groups joined: every region but the largest (with three regions or more), then
+    the region of largest K with each of its neighbours; each group cut again every way
+    of :func:`ways`.
+    """
+    n = len(cut.regions)
+    groups = []
+    if n >= 3:
+        largest = max(range(n), key=lambda i: (len(cut.regions[i]), -i))
+        groups.append([i for i in range(n) if i != largest])
+    worst = max(range(n), key=lambda i: (ks[i], -i))
+    groups += [
+        sorted([worst, j])
+        for j in range(n)
+        if j != worst and adjacent(geo, cut.regions[worst], cut.regions[j])
+    ]
+    out = []
+    for group in groups:
+        union = frozenset().union(*(cut.regions[i] for i in group))
+        kept = [r for i, r in enumerate(cut.regions) if i not in group]
+        joined = "+".join(map(str, group))
+        for h, parts in enumerate(ways(geo, geo.vertices(union), len(group), seed)):
+            out.append(make_cut(f"{cut.how}; regions {joined} cut again ({h})", [*kept, *parts]))
+    return unique(c for c in out if c.key() != cut.key())
 
 
 def split_cuts(geo: Geometry, coarser: Cut, seed: int) -> list[Cut]:
