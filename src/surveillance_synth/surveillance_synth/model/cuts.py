@@ -13,7 +13,10 @@ this module only proposes cuts and guesses, cheaply, which are worth solving:
 - guard cuts: a few cells that together see most of the map (greedy cover), each growing
   a region over the cells it sees (:func:`guard_cut`);
 - merges of a finer cut's neighbouring regions (:func:`merged_cuts`) and splits of one
-  region of a coarser cut in two (:func:`split_cuts`).
+  region of a coarser cut in two (:func:`split_cuts`);
+- the moves of a local search from a solved cut: regions joined and cut again into as
+  many (:func:`recut_cuts`), a bad region split and a cheap pair merged
+  (:func:`split_merge_cuts`).
 
 The score of a region (:func:`region_score`) is what its best-placed drone cannot see of
 it from one cell, plus a share of its border (the target's ways in and out): a guess of
