@@ -121,7 +121,15 @@ def test_regions_on_two_workers_give_the_local_bounds_and_proofs(
         assert bounds(answers[name]) == bounds(answers["here"]), name
         assert answers[name]["team_bound"] == answers["here"]["team_bound"], name
         assert proofs[name] == proofs["here"], name
-    assert len(proofs["here"]) == 9  # three regions: game, strategy, counterexample each
+    # the chosen cut's three regions: game, strategy, counterexample each; and the search
+    assert sorted(proofs["here"]) == sorted(
+        [
+            f"region-{r}.{kind}.json"
+            for r in "abc"
+            for kind in ("game", "strategy", "counterexample")
+        ]
+        + ["search.json"]
+    )
 
 
 def kstar_files(world: Path, folder: Path, *how: str) -> tuple[dict[str, Any], dict[str, Any]]:
