@@ -233,3 +233,83 @@ def test_a_region_watched_by_two_drones_and_a_non_ascii_letter_are_refused() -> 
     parse_world(RING + block, "one.yaml")  # the regions themselves are fine
     with pytest.raises(InputError, match=r"expected a block letter \(a-z, A-Z, 0-9\)"):
         parse_world(RING + block.replace("a", "\u00e9", 1), "accent.yaml")
+
+
+SIX = """format: surveillance-world/1
+name: six
+map: |
+  ......
+  ......
+  ......
+  ......
+  .....T
+team:
+  drones:
+    - {name: d1, start: [0, 0]}
+    - {name: d2, start: [0, 1]}
+    - {name: d3, start: [0, 2]}
+    - {name: d4, start: [0, 3]}
+    - {name: d5, start: [0, 4]}
+    - {name: d6, start: [0, 5]}
+  collisions: true
+target: {speed: 1, may_stay: false}
+sensor: {range: null}
+"""
+
+
+def test_a_check_stops_the_team_product_as_it_grows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Issue 30: the joint locations are built under the run's limits (model/team.py)."""
+    monkeypatch.setenv("SURVEILLANCE_MAX_LOCATIONS", "1000000000")
+    world = parse_world(SIX, "six.yaml")
+    assert world.team is not None
+    seen: list[int] = []
+
+    class StopError(Exception):
+        pass
+
+    def check(found: int) -> None:
+        seen.append(found)
+        if len(seen) == 3:
+            raise StopError
+
+    with pytest.raises(StopError):
+        team_game(world.grid, world.team, check)
+    assert len(seen) == 3 and seen == sorted(seen) and seen[0] > 0
+
+
+@pytest.mark.parametrize("verb", [["solve", "--spec", "G p3"], ["kstar"]])
+def test_a_time_limit_stops_a_team_build_naming_the_limit_and_the_phase(
+    verb: list[str], tmp_path: Path
+) -> None:
+    """Six drones with collisions on 30 cells: ~10^8 joint locations, stopped while built."""
+    path = tmp_path / "six.yaml"
+    path.write_text(SIX)
+    proc = run_cli(
+        "--max-locations", "1000000000", *verb[:1], path, *verb[1:],
+        "--time-limit", "1", "--json", "--max-memory", "3000",
+    )  # fmt: skip
+    assert proc.returncode == 3, proc.stderr
+    line = proc.stderr.strip().splitlines()[-1]
+    assert "--time-limit" not in line  # the limit is named by its seconds
+    assert "no answer within 1 s" in line and "loading the game" in line, line
+    assert "phase: the team product" in line, line
+    answer = json.loads(proc.stdout)
+    assert answer["limit"] in line
+    if verb[0] == "kstar":
+        assert (answer["k_star"], answer["k_upper"], answer["checks"]) == (None, None, [])
+    else:
+        assert (answer["realizable"], answer["phase"]) == (None, "the team product")
+
+
+def test_a_memory_bound_stops_a_team_build_in_its_phase(tmp_path: Path) -> None:
+    path = tmp_path / "six.yaml"
+    path.write_text(SIX)
+    common = ("--max-locations", "1000000000", "solve", path, "--spec", "G p3", "--json")
+    first = run_cli(*common, "--time-limit", "1")  # how much a second of the product holds
+    bound = round(json.loads(first.stdout)["peak_memory_mb"]) + 8
+    proc = run_cli(*common, "--max-memory", str(bound), "--time-limit", "300")
+    assert proc.returncode == 3, proc.stderr
+    answer = json.loads(proc.stdout)
+    assert f"outgrew --max-memory {bound} MB" in answer["limit"]
+    assert "loading the game (phase: the team product)" in answer["limit"]
+    assert answer["peak_memory_mb"] >= bound  # rounded to 0.1 MB

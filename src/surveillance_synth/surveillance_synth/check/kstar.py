@@ -26,16 +26,23 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from surveillance_synth.abstraction.partition import Partition
+from surveillance_synth.check.evasive_target import evasive_result, explore
 from surveillance_synth.check.verify import Verdict, verify_counterexample, verify_strategy
 from surveillance_synth.formats.errors import InputError, SpecError
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec, parse_spec
+from surveillance_synth.refinement.budget import Budget
 from surveillance_synth.refinement.loop import Result, RoundLimitError, synthesize
 
 log = logging.getLogger(__name__)
 
 #: The placeholder of K in a specification form.
 PLACEHOLDER = "{K}"
+
+#: Most seconds the evasive target's search may take (a quarter of the limit if less).
+EVASION_SECONDS = 30.0
+#: The share of the time and memory left that the check of the evasive lower end may take.
+PROBE_SHARE = 0.5
 
 
 def n_cells(game: SurveillanceGame) -> int:
@@ -155,18 +162,23 @@ def least_k(
     spec_at(form, 1)  # the form is checked before any work
     done: dict[int, Check] = {}
 
-    def check(k: int) -> Check:
+    def check(k: int, share: float = 1.0) -> Check:  # share: of the time and memory left
         if k not in done:
             t0 = time.perf_counter()
             spec = spec_at(form, k)
             log.info("K=%d: checking %s", k, spec.text)
+            until = (
+                None
+                if time_limit is None
+                else time_limit - (1 - share) * (time_limit - (t0 - started))
+            )  # the check's end: ``share`` of what is left
             result = synthesize(
                 game,
                 spec,
                 partition,
-                time_limit=time_limit,
+                time_limit=until,
                 max_states=max_states,
-                max_memory=max_memory,
+                max_memory=None if max_memory is None else int(max_memory * share),
                 started=started,
             )
             done[k] = Check(k, spec.text, result, time.perf_counter() - t0)
@@ -182,6 +194,9 @@ def least_k(
     try:
         if bracket is not None:
             _check_bracket(check, lo, hi)
+        lo = max(lo, _evasive_lower(game, form, done, time_limit, max_memory, partition=partition))
+        if 1 < lo < hi:
+            lo, hi = _probe(check, lo, hi)
         if not check(hi).result.realizable:
             lo = hi + 1  # no K works
         while lo < hi:  # invariant: realizable at hi; unrealizable below lo
@@ -214,9 +229,66 @@ def _answer(game: SurveillanceGame, form: str, done: dict[int, Check], limit: st
     )
     answer.checks = [done[k] for k in sorted(done)]
     for c, prove in ((answer.at, _prove_strategy), (answer.below, _prove_counterexample)):
-        if c is not None:
+        if c is not None and c.verdict is None:
             c.verdict = prove(game, spec_at(form, c.k), c.result)
     return answer
+
+
+def _evasive_lower(
+    game: SurveillanceGame,
+    form: str,
+    done: dict[int, Check],
+    time_limit: float | None,
+    max_memory: int | None,
+    *,
+    partition: Partition | None = None,
+) -> int:
+    """A proved lower end from the evasive target (:mod:`.evasive_target`), 1 if none.
+
+    Only for a form whose ``p{K}`` is a safety guarantee (a violation wins for the target
+    whatever the rest of the spec asks); the search takes at most a quarter of the time
+    limit (:data:`EVASION_SECONDS` without one). The counterexample at the bound minus
+    one is checked against the exact game before it counts; it is recorded as that K's
+    check.
+    """
+    most = n_cells(game)
+    if not any(atom.k == most + 1 for atom in spec_at(form, most + 1).safety):
+        return 1
+    t0 = time.perf_counter()
+    share = EVASION_SECONDS if time_limit is None else time_limit / 4
+    meter = Budget(min(share, EVASION_SECONDS), max_memory=max_memory)
+    evasion = explore(game, check=meter.check)
+    k = evasion.bound - 1
+    if k < 1 or k in done:
+        return 1
+    spec = spec_at(form, k)
+    result = evasive_result(game, evasion, partition)  # recorded as the checks' partition
+    check = Check(k, spec.text, result, time.perf_counter() - t0)
+    assert result.counterexample is not None
+    check.verdict = verify_counterexample(game, spec, result.counterexample)
+    check.seconds = time.perf_counter() - t0
+    if not check.verdict.ok:  # never a bound without its proof
+        log.warning("evasive target at K=%d: %s", k, check.verdict.message)
+        return 1
+    done[k] = check
+    log.info("K=%d: unrealizable, the evasive target wins (%.2f s)", k, check.seconds)
+    return k + 1
+
+
+def _probe(check: Callable[..., Check], lo: int, hi: int) -> tuple[int, int]:
+    """The evasive lower end checked first, with :data:`PROBE_SHARE` of the time and memory.
+
+    The evasive target is often the best one (K* is the lower end), and a check at K*
+    is one realizable game where the bisection would spend several; a probe stopped by
+    its share leaves the bracket as it was.
+    """
+    try:
+        if check(lo, PROBE_SHARE).result.realizable:
+            return lo, lo
+    except RoundLimitError as exc:
+        log.info("K=%d: the probe of the lower end stopped (%s)", lo, exc)
+        return lo, hi
+    return lo + 1, hi
 
 
 def _check_bracket(check: Callable[[int], Check], lo: int, hi: int) -> None:

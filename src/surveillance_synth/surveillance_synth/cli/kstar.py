@@ -30,6 +30,8 @@ if TYPE_CHECKING:
     from surveillance_synth.check.kstar import Check, LeastK
 
 HELP = "the least K for which a spec form such as 'G p{K}' is realizable"
+#: From this many cells a world stopped by a limit is pointed to ``regions``.
+REGIONS_HINT_CELLS = 100
 FILES = Files(
     reads=(Read("game", "GAME"), Read("partition", "--partition"), Read("overlay", "--overlay")),
     writes=(
@@ -74,16 +76,27 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Find and prove K*."""
-    from surveillance_synth.check.kstar import least_k, n_cells, spec_at
-    from surveillance_synth.cli.options import map_options
+    from surveillance_synth.check.kstar import LeastK, least_k, n_cells, spec_at
+    from surveillance_synth.cli.options import loading_budget, map_options
     from surveillance_synth.formats.inputs import load_any, load_partition
+    from surveillance_synth.refinement.budget import BudgetSpent
 
     started = time.perf_counter()  # the solve's clock (imports excluded, as before)
 
     spec_at(args.spec_form, 1)
     check_positive(args, "time_limit", "max_states")
     memory = max_memory(args)
-    game, world = load_any(args.game, map_options(args))
+    try:
+        game, world = load_any(args.game, map_options(args), loading_budget(args, memory, started))
+    except BudgetSpent as exc:  # nothing settled: the bracket is every K
+        answer = LeastK(args.spec_form, None, limit=str(exc))
+        answer.seconds = time.perf_counter() - started
+        if args.json:
+            print(json.dumps(answer.to_json()))
+        else:
+            _print_answer(args.spec_form, 0, answer)
+        say("surveillance_synth", str(exc))
+        return exit_status.LIMIT
     spec_at(args.spec_form, 1).check_labels(game)
     partition = load_partition(args.partition, game, world) if args.partition else None
     answer = least_k(
@@ -103,9 +116,19 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print_answer(args.spec_form, n_cells(game), answer)
     if answer.limit is not None and answer.k_star is None:
-        say("surveillance_synth", answer.limit)
+        say("surveillance_synth", answer.limit + _regions_hint(args.game, world, n_cells(game)))
         return exit_status.LIMIT
     return exit_status.OK if answer.proved else exit_status.FAILED
+
+
+def _regions_hint(path: Path, world: object, cells: int) -> str:
+    """After a limit on a large world: the way on, one drone a region (``regions``)."""
+    if world is None or cells < REGIONS_HINT_CELLS:
+        return ""
+    return (
+        f"; a world of {cells} cells is split among drones by `regions {path} --count 2 "
+        "--kstar` (each region a smaller game; docs/teams-and-regions.md)"
+    )
 
 
 def _write_proofs(args: argparse.Namespace, answer: LeastK, out: dict[str, Any]) -> None:

@@ -14,6 +14,7 @@ from surveillance_synth.formats.errors import InputError
 
 if TYPE_CHECKING:
     from surveillance_synth.formats.inputs import MapOptions
+    from surveillance_synth.refinement.budget import Budget
 
 
 def add_map_options(verb: argparse.ArgumentParser, *, required: bool = False) -> None:
@@ -71,6 +72,18 @@ def max_memory(args: argparse.Namespace) -> int:
 
     check_positive(args, "max_memory")
     return default_max_memory() if args.max_memory is None else int(args.max_memory * 2**20)
+
+
+def loading_budget(args: argparse.Namespace, memory: int, started: float) -> Budget:
+    """The limits of loading the game: ``--time-limit`` from ``started``, ``memory`` bytes.
+
+    The same clock as the solve that follows, so a load that eats the time limit leaves
+    none (``loading the game (phase: ...)`` names where it stopped).
+    """
+    from surveillance_synth.refinement import budget
+
+    limit = getattr(args, "time_limit", None)
+    return budget.Budget(limit, max_memory=memory, status=budget.Status(started=started))
 
 
 def check_positive(args: argparse.Namespace, *names: str) -> None:

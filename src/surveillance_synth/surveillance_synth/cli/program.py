@@ -34,6 +34,7 @@ from typing import NoReturn
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.files import FILES_DEST, Files, check_files, record_outputs
+from surveillance_synth.errors import LimitReached
 from surveillance_synth.formats.errors import InputError, one_line
 
 
@@ -108,6 +109,9 @@ def run(program: Program, argv: Sequence[str] | None = None) -> int:
     except input_errors as exc:
         say(program.prog, f"error: {exc}")
         return exit_status.BAD_INPUT
+    except LimitReached as exc:  # a limit outside a solver's own answer (loading a game)
+        say(program.prog, str(exc))
+        return exit_status.LIMIT
     except KeyboardInterrupt:
         say(program.prog, "interrupted")
         return exit_status.INTERRUPTED

@@ -11,7 +11,7 @@ import json
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from surveillance_msgs_py import exit_status
 from surveillance_synth.cli.files import Files, Read, Written
@@ -22,6 +22,9 @@ from surveillance_synth.cli.options import (
     max_memory,
 )
 from surveillance_synth.formats.errors import InputError, one_line
+
+if TYPE_CHECKING:
+    from surveillance_synth.refinement.budget import Budget
 
 HELP = "synthesize a strategy or prove there is none"
 FILES = Files(
@@ -61,10 +64,11 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Solve; exit 0 for either answer, 3 when a limit ran out."""
-    from surveillance_synth.cli.options import map_options
+    from surveillance_synth.cli.options import loading_budget, map_options
     from surveillance_synth.cli.progress import progress_display
     from surveillance_synth.formats.inputs import load_any, load_partition
     from surveillance_synth.model.spec import parse_spec
+    from surveillance_synth.refinement.budget import BudgetSpent
     from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
     started = time.perf_counter()  # the solve's clock (imports excluded, as before)
@@ -73,7 +77,11 @@ def run(args: argparse.Namespace) -> int:
     spec = parse_spec(args.spec) if args.spec is not None else None
     check_positive(args, "max_rounds", "max_states", "time_limit")
     memory = max_memory(args)
-    game, world = load_any(args.game, map_options(args))
+    budget = loading_budget(args, memory, started)
+    try:
+        game, world = load_any(args.game, map_options(args), budget)
+    except BudgetSpent as exc:  # the same answer as a limit in the solve
+        return _stopped_loading(args, str(exc), budget)
     if spec is None:
         if world is None or not world.spec:
             raise InputError(f"--spec: required, {args.game} has no spec of its own")
@@ -117,6 +125,27 @@ def run(args: argparse.Namespace) -> int:
         if result.strategy is not None and args.strategy_out:
             print(f"strategy: {len(result.strategy)} nodes -> {one_line(str(args.strategy_out))}")
     return exit_status.OK
+
+
+def _stopped_loading(args: argparse.Namespace, message: str, budget: Budget) -> int:
+    """A limit reached while the game was loaded: the limit's answer, phase ``load``."""
+    from surveillance_synth.refinement.budget import peak_memory
+
+    if args.json:
+        stats = {
+            "spec": args.spec,
+            "realizable": None,
+            "limit": message,
+            "iterations": 0,
+            "partition_size": 0,
+            "seconds": round(budget.status.elapsed, 6),
+            "path": "load",
+            "phase": budget.status.phase,
+            "peak_memory_mb": round(peak_memory() / 2**20, 1),
+        }
+        print(json.dumps(stats))
+    print(f"surveillance_synth: {one_line(message)}", file=sys.stderr)
+    return exit_status.LIMIT
 
 
 def _write_strategy(args: argparse.Namespace, strategy: Any) -> None:

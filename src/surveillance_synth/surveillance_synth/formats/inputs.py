@@ -24,6 +24,7 @@ from surveillance_synth.model.game import SurveillanceGame, load_game, load_json
 from surveillance_synth.solve.strategy import load_strategy
 
 if TYPE_CHECKING:
+    from surveillance_synth.refinement.budget import Budget
     from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 
 __all__ = [
@@ -98,16 +99,26 @@ def _looks_like_map(path: Path) -> bool:
 
 
 def load_any(
-    path: Path, options: MapOptions | None = None
+    path: Path, options: MapOptions | None = None, budget: Budget | None = None
 ) -> tuple[SurveillanceGame, World | None]:
     """A game file, a world file or a map with its overlay; and the world, if one.
 
-    The world gives its partitions and spec.
+    The world gives its partitions and spec. ``budget`` (a run's time and memory limits,
+    its clock started before the load) is checked between the phases of the load and
+    as a team's product grows: a limit raises
+    :class:`~surveillance_synth.refinement.budget.BudgetSpent` naming the phase.
     """
+    if budget is not None:
+        budget.status.path = "load"
+        budget.enter("reading")
     if (options is not None and options.overlay is not None) or is_world_file(path):
         world = load_world_or_map(path, options)
+        check = None
+        if budget is not None:
+            budget.enter("the team product" if world.team is not None else "the game")
+            check = budget.check
         try:
-            return world.to_game(), world
+            return world.to_game(check), world
         except GameError as exc:  # a team world's game: its drones, labels, size
             raise InputError(f"{path}: {exc}") from None
     return load_game(path), None

@@ -12,7 +12,7 @@ parts, the one place either reader builds them.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence, Set
+from collections.abc import Callable, Mapping, Sequence, Set
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -49,10 +49,13 @@ class World:
     team: Team | None = None
     regions: dict[str, frozenset[int]] = field(default_factory=dict)
 
-    def to_game(self) -> SurveillanceGame:
-        """The ``surveillance-game/1`` game of the world: the team game for a team world."""
+    def to_game(self, check: Callable[[int], None] | None = None) -> SurveillanceGame:
+        """The ``surveillance-game/1`` game of the world: the team game for a team world.
+
+        ``check`` bounds the team product's work (:func:`~surveillance_synth.model.team.team_game`).
+        """
         if self.team is not None:
-            return team_game(self.grid, self.team)
+            return team_game(self.grid, self.team, check)
         return self.grid.to_game()
 
     def place(self, location: int) -> str:

@@ -23,13 +23,18 @@ import functools
 import itertools
 import operator
 from collections import deque
-from collections.abc import Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass
 
 from surveillance_synth.formats.errors import GameError
 from surveillance_synth.formats.files.limits import check_locations
 from surveillance_synth.model.game import SurveillanceGame, check_label_names
 from surveillance_synth.model.gridworld import GridWorld
+
+#: A run's limits, checked as the product grows: called with the joint locations so far.
+Check = Callable[[int], None]
+#: Joint moves looked at between two calls of a :data:`Check`.
+CHECK_EVERY = 16384
 
 
 @dataclass(frozen=True)
@@ -78,8 +83,15 @@ def _joint_successors(
     return out or [joint]
 
 
-def joint_locations(grid: GridWorld, team: Team) -> list[tuple[int, ...]]:
-    """The team's joint locations reachable from its start, in increasing order."""
+def joint_locations(
+    grid: GridWorld, team: Team, check: Check | None = None
+) -> list[tuple[int, ...]]:
+    """The team's joint locations reachable from its start, in increasing order.
+
+    ``check(found)`` is called every :data:`CHECK_EVERY` joint moves looked at (a
+    run's time and memory limits, :class:`~surveillance_synth.refinement.budget.Budget`)
+    and stops the product by raising.
+    """
     moves = [drone_moves(grid, d) for d in team.drones]
     start = tuple(d.start for d in team.drones)
     check_locations(
@@ -87,9 +99,15 @@ def joint_locations(grid: GridWorld, team: Team) -> list[tuple[int, ...]]:
     )
     seen = {start}
     queue = deque([start])
+    work = 0  # joint moves looked at since the last check
     while queue:
         joint = queue.popleft()
-        for nxt in _joint_successors(joint, moves, team.collisions):
+        successors = _joint_successors(joint, moves, team.collisions)
+        work += len(successors)
+        if check is not None and work >= CHECK_EVERY:
+            check(len(seen))
+            work = 0
+        for nxt in successors:
             if nxt not in seen:
                 seen.add(nxt)
                 queue.append(nxt)
@@ -104,8 +122,12 @@ def _reach_bound(grid: GridWorld, team: Team) -> int:
     return bound
 
 
-def team_game(grid: GridWorld, team: Team) -> SurveillanceGame:
-    """The centralized team game of ``team`` on ``grid`` (module docstring), a plain game."""
+def team_game(grid: GridWorld, team: Team, check: Check | None = None) -> SurveillanceGame:
+    """The centralized team game of ``team`` on ``grid`` (module docstring), a plain game.
+
+    ``check`` bounds the work as in :func:`joint_locations` (its joint locations, then
+    their moves and sight).
+    """
     if not team.drones:
         raise GameError("team: expected at least one drone")
     starts = [d.start for d in team.drones]
@@ -116,12 +138,12 @@ def team_game(grid: GridWorld, team: Team) -> SurveillanceGame:
         raise GameError("team: two drones share a name")
     single = grid.to_game()
     cell_index = {c: i for i, c in enumerate(grid.free)}
-    joints = joint_locations(grid, team)
+    joints = joint_locations(grid, team, check)
     index = {j: i for i, j in enumerate(joints)}
     moves = [drone_moves(grid, d) for d in team.drones]
     agent_moves = tuple(
         tuple(sorted(index[n] for n in _joint_successors(j, moves, team.collisions)))
-        for j in joints
+        for j in _checked(joints, check)
     )
     visible = tuple(
         functools.reduce(operator.or_, (single.visible[cell_index[c]] for c in joint))
@@ -153,6 +175,14 @@ def team_game(grid: GridWorld, team: Team) -> SurveillanceGame:
     )
     check_label_names(game)
     return game
+
+
+def _checked(joints: list[tuple[int, ...]], check: Check | None) -> Iterator[tuple[int, ...]]:
+    """``joints`` in order, ``check`` called every 64 of them (each many joint moves)."""
+    for n, joint in enumerate(joints):
+        if check is not None and n % 64 == 63:
+            check(len(joints))
+        yield joint
 
 
 def joint_cells(game: SurveillanceGame) -> list[tuple[int, ...]]:

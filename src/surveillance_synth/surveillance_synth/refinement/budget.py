@@ -97,9 +97,12 @@ class Budget:
 
         The exact belief-set game (Section II-B), its antichains (solved on
         downward-closed families) or the abstract game of a round (Section IV), e.g.
-        ``the abstract game of round 2 (phase: solve)``.
+        ``the abstract game of round 2 (phase: solve)``; while the game is loaded,
+        ``loading the game (phase: the team product)``.
         """
         st = self.status
+        if st.path == "load":  # before any game is solved (formats.inputs.load_any)
+            return f"loading the game (phase: {st.phase})"
         game = {"exact": "the exact game", "antichains": "the belief-set game's antichains"}.get(
             st.path, f"the abstract game of round {st.round}"
         )
