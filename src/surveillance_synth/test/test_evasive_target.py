@@ -24,7 +24,7 @@ from surveillance_synth.formats.world_file import load_world
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement.loop import synthesize
-from synth_testlib import random_graph_game, random_grid_game
+from synth_testlib import random_graph_game, random_grid_game, run_cli
 
 WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"
 
@@ -132,3 +132,20 @@ def test_a_budget_stops_the_search_with_the_bound_so_far() -> None:
     if evasion.bound >= 2:
         cex = evasive_counterexample(game, evasion)
         assert verify_counterexample(game, parse_spec(f"G p{evasion.bound - 1}"), cex).ok
+
+
+def test_a_limit_on_a_large_world_names_regions_and_on_a_small_one_not(tmp_path: Path) -> None:
+    rows = ["." * 12] * 11 + ["." * 11 + "T"]
+    world = tmp_path / "open.yaml"
+    world.write_text(
+        "format: surveillance-world/1\nname: open\nmap: |\n"
+        + "".join(f"  {'A' + r[1:] if i == 0 else r}\n" for i, r in enumerate(rows))
+        + "sensor: {range: 2.5}\n"
+    )
+    for path, hinted in ((world, True), (WORLDS / "paper5x5.yaml", False)):
+        proc = run_cli("kstar", path, "--max-states", "5")
+        assert proc.returncode == 3, proc.stderr
+        line = proc.stderr.strip().splitlines()[-1]
+        assert "outgrew --max-states 5" in line
+        assert (f"`regions {path} --count 2 --kstar`" in line) == hinted, line
+        assert ("144 cells" in line) == hinted

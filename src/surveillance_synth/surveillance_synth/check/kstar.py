@@ -11,6 +11,10 @@ concrete counterexample) at K-1, checked by
 :func:`~surveillance_synth.check.verify.verify_counterexample`; with no K up to the
 number of cells the answer is None, proved by the counterexample there.
 
+Before the bisection the lower end comes from the evasive target
+(:mod:`~surveillance_synth.check.evasive_target`: a counterexample found without the whole
+game, checked the same way) and is checked first with half the time and memory left.
+
 An answer always comes back: when a check runs out of time or states, the bisection
 stops and what it settled is kept, ``k_lower`` (one more than the largest K with a
 counterexample, 1 if none) and ``k_upper`` (the smallest K with a strategy), each with
