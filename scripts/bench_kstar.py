@@ -27,6 +27,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from bench_worktree import baseline_tree  # beside this script
+
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
 PAPER = ("paper5x5.yaml", "case1.yaml", "case2.yaml", "team_rooms.yaml")
@@ -109,29 +111,13 @@ def main(argv: list[str] | None = None) -> int:
         limit, memory = MAP_LIMITS.get(Path(path).name, (120, 4000))
         cases.append((Path(path), limit, memory))
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        base = None
-        if args.baseline:
-            base = Path(tmp) / "baseline"
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
-                check=True,
-                capture_output=True,
-            )
-        try:
-            for world, limit, memory in cases:
-                name = f"{world.name} ({limit:g} s, {memory} MB)"
-                rows.append(row(name, "ours", run_kstar(world, limit, memory, None)))
-                if base is not None:
-                    rows.append(row(name, args.baseline, run_kstar(world, limit, memory, base)))
-                print(rows[-1], flush=True)
-        finally:
+    with tempfile.TemporaryDirectory() as tmp, baseline_tree(args.baseline, Path(tmp)) as base:
+        for world, limit, memory in cases:
+            name = f"{world.name} ({limit:g} s, {memory} MB)"
+            rows.append(row(name, "ours", run_kstar(world, limit, memory, None)))
             if base is not None:
-                subprocess.run(
-                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                    check=False,
-                    capture_output=True,
-                )
+                rows.append(row(name, args.baseline, run_kstar(world, limit, memory, base)))
+            print(rows[-1], flush=True)
     lines = [
         "# The least K: the bracket over time",
         "",

@@ -28,7 +28,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from example_map import write_example  # beside this script
+from bench_worktree import baseline_tree  # beside this script
+from example_map import write_example
 
 ROOT = Path(__file__).resolve().parents[1]
 WORLDS = ROOT / "src" / "surveillance_synth" / "surveillance_synth" / "worlds"
@@ -202,28 +203,12 @@ def main(argv: list[str] | None = None) -> int:
         "## One drone against two on the team worlds",
         "",
     ]
-    with tempfile.TemporaryDirectory() as tmp:
-        base = None
-        if args.baseline:
-            base = Path(tmp) / "baseline"
-            subprocess.run(
-                ["git", "-C", str(ROOT), "worktree", "add", "--detach", str(base), args.baseline],
-                check=True,
-                capture_output=True,
-            )
-        try:
-            if base is not None:  # its numba loops compile at its first large game: not measured
-                _, game, _ = cli("export", WORLDS / "team_rooms.yaml")
-                (Path(tmp) / "warm.json").write_text(game)
-                cli("solve", Path(tmp) / "warm.json", "--spec", "G p4", "--json", tree=base)
-            lines += _tables(Path(tmp), args, counts, base)
-        finally:
-            if base is not None:
-                subprocess.run(
-                    ["git", "-C", str(ROOT), "worktree", "remove", "--force", str(base)],
-                    check=False,
-                    capture_output=True,
-                )
+    with tempfile.TemporaryDirectory() as tmp, baseline_tree(args.baseline, Path(tmp)) as base:
+        if base is not None:  # its numba loops compile at its first large game: not measured
+            _, game, _ = cli("export", WORLDS / "team_rooms.yaml")
+            (Path(tmp) / "warm.json").write_text(game)
+            cli("solve", Path(tmp) / "warm.json", "--spec", "G p4", "--json", tree=base)
+        lines += _tables(Path(tmp), args, counts, base)
     text = "\n".join(lines) + "\n"
     args.out.write_text(text)
     sys.stdout.write(text)
