@@ -17,7 +17,11 @@ from test_misses import WORLD_CASES, Oracle, with_misses
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.check import kstar
-from surveillance_synth.check.evasive_target import evasive_counterexample, explore
+from surveillance_synth.check.evasive_target import (
+    evasive_counterexample,
+    evasive_result,
+    explore,
+)
 from surveillance_synth.check.kstar import least_k
 from surveillance_synth.check.verify import Verdict, verify_counterexample
 from surveillance_synth.formats.world_file import load_world
@@ -149,3 +153,18 @@ def test_a_limit_on_a_large_world_names_regions_and_on_a_small_one_not(tmp_path:
         assert "outgrew --max-states 5" in line
         assert (f"`regions {path} --count 2 --kstar`" in line) == hinted, line
         assert ("144 cells" in line) == hinted
+
+
+def test_a_proof_too_large_gives_the_largest_bound_whose_proof_is_small() -> None:
+    game = load_world(WORLDS / "team_rooms.yaml").to_game()
+    evasion = explore(game)
+    whole = len(evasive_counterexample(game, evasion))
+    bound, result = evasive_result(game, evasion, max_nodes=whole - 1)
+    assert result.counterexample is not None
+    assert bound < evasion.bound and len(result.counterexample) <= whole - 1
+    if bound >= 2:
+        spec = parse_spec(f"G p{bound - 1}")
+        assert verify_counterexample(game, spec, result.counterexample).ok
+    same, full = evasive_result(game, evasion)
+    assert same == evasion.bound and full.counterexample is not None
+    assert len(full.counterexample) == whole

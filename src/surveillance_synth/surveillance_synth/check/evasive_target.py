@@ -43,6 +43,8 @@ from surveillance_synth.refinement.loop import Result, Round
 
 log = logging.getLogger(__name__)
 
+#: Most nodes of a counterexample kstar checks (its check holds every belief as a set).
+MAX_PROOF_NODES = 200_000
 #: Bits of a belief handled by one lookup of the chunked ``post`` (:class:`_Post`).
 CHUNK = 8
 
@@ -136,7 +138,7 @@ def explore(
     max_states: int = 2_000_000,
     root: tuple[int, int] | None = None,
 ) -> Evasion:
-    """Explore G_belief under the evasive target while time and states last.
+    """Explore G_belief (Section II-B) under the evasive target while time and states last.
 
     ``check(states)`` is called every so many states and raises to stop the search (a
     :class:`~surveillance_synth.refinement.budget.Budget`'s check); the search also ends
@@ -227,15 +229,20 @@ class _Search:
         return range(before, len(graph))
 
 
-def evasive_counterexample(game: SurveillanceGame, evasion: Evasion) -> ConcreteCounterexample:
-    """The target's strategy that proves K* >= ``evasion.bound``: a win of ``G p_{bound-1}``.
+def evasive_counterexample(
+    game: SurveillanceGame, evasion: Evasion, bound: int | None = None
+) -> ConcreteCounterexample:
+    """The target's strategy proving K* >= ``bound``: it wins ``G p_{bound-1}`` (II-C).
 
-    Nodes are the states of value at least the bound reachable from the initial state
-    through states below it; a state whose count reaches the bound is a violating leaf.
-    Successors are finalized before their state (:meth:`EvasionGraph.values`), so the
-    graph is acyclic, as a safety counterexample must be.
+    ``bound`` is at most ``evasion.bound`` (its default). Nodes are the states of value
+    at least the bound reachable from the initial state through states below it; a
+    state whose count reaches the bound is a violating leaf. Successors are finalized
+    before their state (:meth:`EvasionGraph.values`), so the graph is acyclic, as a
+    safety counterexample must be.
     """
-    graph, bound = evasion.graph, evasion.bound
+    graph = evasion.graph
+    bound = evasion.bound if bound is None else bound
+    assert bound <= evasion.bound
     value = graph.values()
     cex = ConcreteCounterexample(target_initial=game.target_initial)
     node: dict[int, int] = {}
@@ -265,19 +272,46 @@ def evasive_counterexample(game: SurveillanceGame, evasion: Evasion) -> Concrete
 
 
 def evasive_result(
-    game: SurveillanceGame, evasion: Evasion, partition: Partition | None = None
-) -> Result:
-    """The unrealizability of ``G p_{bound-1}`` as a refinement :class:`Result` (path ``evasion``).
+    game: SurveillanceGame,
+    evasion: Evasion,
+    partition: Partition | None = None,
+    max_nodes: int = MAX_PROOF_NODES,
+) -> tuple[int, Result]:
+    """A proved bound and ``G p_{bound-1}``'s unrealizability as a :class:`Result` (II-C).
 
-    One "round": the explored states and edges, ``partition`` (the labels' default when
-    None) as the partition, the counterexample of :func:`evasive_counterexample`.
+    The bound is ``evasion.bound``, or the largest below it whose counterexample
+    (:func:`evasive_counterexample`) has at most ``max_nodes`` nodes (a smaller K's
+    target wins sooner), so that its check stays cheap. One "round" (path ``evasion``):
+    the explored states and edges, ``partition`` (the labels' default when None).
     """
     q = partition if partition is not None else Partition.respecting_labels(game)
     graph = evasion.graph
     edges = sum(len(s) for s in graph.succ if s is not None)
     rnd = Round(q, target_states=len(graph), agent_states=0, edges=edges, realizable=False)
-    cex = evasive_counterexample(game, evasion)
-    return Result(False, q, [rnd], counterexample=cex, path="evasion", peak_memory=peak_memory())
+    bound = evasion.bound
+    cex = evasive_counterexample(game, evasion, bound)
+    if len(cex) > max_nodes:
+        bound, cex = _smaller_proof(game, evasion, max_nodes)
+    result = Result(False, q, [rnd], counterexample=cex, path="evasion", peak_memory=peak_memory())
+    return bound, result
+
+
+def _smaller_proof(
+    game: SurveillanceGame, evasion: Evasion, max_nodes: int
+) -> tuple[int, ConcreteCounterexample]:
+    """The largest bound below ``evasion.bound`` with a counterexample of few nodes.
+
+    At most ``max_nodes``, found by bisection (the target wins a smaller K sooner); with
+    that counterexample (bound 1, no proof kstar uses, when none is small enough).
+    """
+    lo, hi = 1, evasion.bound - 1
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if len(evasive_counterexample(game, evasion, mid)) <= max_nodes:
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo, evasive_counterexample(game, evasion, lo)
 
 
 __all__ = ["Evasion", "EvasionGraph", "evasive_counterexample", "evasive_result", "explore"]

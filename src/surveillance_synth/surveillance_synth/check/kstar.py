@@ -262,11 +262,11 @@ def _evasive_lower(
     share = EVASION_SECONDS if time_limit is None else time_limit / 4
     meter = Budget(min(share, EVASION_SECONDS), max_memory=max_memory)
     evasion = explore(game, check=meter.check)
-    k = evasion.bound - 1
+    bound, result = evasive_result(game, evasion, partition)  # as the checks' partition
+    k = bound - 1
     if k < 1 or k in done:
         return 1
     spec = spec_at(form, k)
-    result = evasive_result(game, evasion, partition)  # recorded as the checks' partition
     check = Check(k, spec.text, result, time.perf_counter() - t0)
     assert result.counterexample is not None
     check.verdict = verify_counterexample(game, spec, result.counterexample)
