@@ -246,3 +246,26 @@ def test_a_refused_parameter_is_one_line_naming_it(
     said = str(caught.value)
     assert needle in said and "\n" not in said, said
     assert isinstance(caught.value, (*PARAMETER_ERRORS, InputError, BagError)), caught.value
+
+
+def test_a_time_limit_stops_the_synthesis_while_its_team_game_is_built(
+    ros: InProcess, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Issue 30: loading is a phase; the node answers 'no answer' naming it (exit 3)."""
+    monkeypatch.setenv("SURVEILLANCE_MAX_LOCATIONS", "1000000000")
+    team = "\n".join(f"    - {{name: d{i}, start: [0, {i}]}}" for i in range(6))
+    world = tmp_path / "six.yaml"
+    world.write_text(
+        "format: surveillance-world/1\nname: six\nmap: |\n"
+        + "  ......\n" * 4
+        + "  .....T\nteam:\n  drones:\n"
+        + team
+        + "\n  collisions: true\ntarget: {speed: 1, may_stay: false}\n"
+    )
+    node = ros.start(SynthesisNode, game=str(world), spec="G p3", time_limit=1.0, linger=0.0)
+    assert node.run() == synthesis_node.EXIT_LIMIT  # type: ignore[attr-defined]
+    summaries = ros.subscribe(topics.SYNTHESIS_SUMMARY, DiagnosticStatus, qos.LATCHED)
+    ros.wait_for(lambda: bool(summaries), what="the latched summary")
+    values = from_status(summaries[0])
+    assert values["answer"] == Outcome.NO_ANSWER
+    assert "no answer within 1 s (loading the game (phase: the team product))" in values["reason"]

@@ -44,7 +44,7 @@ from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.files.writing import write_atomic
 from surveillance_synth.formats.inputs import load_any, load_partition
 from surveillance_synth.model.spec import parse_spec
-from surveillance_synth.refinement.budget import default_max_memory
+from surveillance_synth.refinement.budget import Budget, BudgetSpent, Status, default_max_memory
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
 EXIT_REALIZABLE = exit_status.OK
@@ -137,7 +137,15 @@ class SynthesisNode(Node):
         path = str(self.param("game"))
         if not path:
             raise InputError("game: the synthesis node needs a game or world file")
-        game, world = load_any(Path(path))
+        limit = float(self.param("time_limit")) or None
+        memory_mb = float(self.param("max_memory_mb"))
+        memory = int(memory_mb * 2**20) if memory_mb else default_max_memory()
+        start = time.perf_counter()  # the limits hold from here: loading is a phase too
+        budget = Budget(limit, max_memory=memory, status=Status(started=start))
+        try:
+            game, world = load_any(Path(path), None, budget)
+        except BudgetSpent as exc:
+            return self._no_answer(str(self.param("spec")), exc, start)
         if str(self.param("region")):
             region, margin = str(self.param("region")), int(self.param("margin"))
             game = named_region_game(world, region, margin, path)
@@ -149,30 +157,17 @@ class SynthesisNode(Node):
         part = str(self.param("partition"))
         partition = load_partition(part, game, world) if part else None
         rounds = int(self.param("max_rounds")) or None
-        limit = float(self.param("time_limit")) or None
-        memory_mb = float(self.param("max_memory_mb"))
-        memory = int(memory_mb * 2**20) if memory_mb else default_max_memory()
         handler = _RoundLog(self)
         cegar_log = logging.getLogger("surveillance_synth.refinement")  # the loop, its races
         cegar_log.addHandler(handler)
         cegar_log.setLevel(logging.INFO)
-        start = time.perf_counter()
         try:
             result = synthesize(
-                game, spec, partition, max_rounds=rounds, time_limit=limit, max_memory=memory
-            )
+                game, spec, partition, max_rounds=rounds, time_limit=limit, max_memory=memory,
+                started=start,
+            )  # fmt: skip
         except RoundLimitError as exc:
-            self.get_logger().error(str(exc))
-            self._summary(
-                {
-                    "spec": spec.text,
-                    "answer": Outcome.NO_ANSWER.value,
-                    "reason": str(exc),
-                    "seconds": f"{time.perf_counter() - start:.3f}",
-                },
-                ERROR,
-            )
-            return EXIT_LIMIT
+            return self._no_answer(spec.text, exc, start)
         finally:
             cegar_log.removeHandler(handler)
         values: dict[str, Any] = {
@@ -196,6 +191,13 @@ class SynthesisNode(Node):
         self.get_logger().info(", ".join(f"{k}={v}" for k, v in values.items()))
         self._summary(values, OK if result.realizable else WARN)
         return EXIT_REALIZABLE if result.realizable else EXIT_UNREALIZABLE
+
+    def _no_answer(self, spec: str, exc: Exception, start: float) -> int:
+        """A limit reached, loading or solving: logged, published, exit status 3."""
+        self.get_logger().error(str(exc))
+        values = {"spec": spec, "answer": Outcome.NO_ANSWER.value, "reason": str(exc)}
+        self._summary({**values, "seconds": f"{time.perf_counter() - start:.3f}"}, ERROR)
+        return EXIT_LIMIT
 
     def _summary(self, values: dict[str, Any], level: int) -> None:
         status = to_status(self.get_name(), values, level=level)
