@@ -190,6 +190,9 @@ def least_k(
             log.info("K=%d: %s (%.2f s)", k, verdict, done[k].seconds)
         return done[k]
 
+    def left() -> float | None:  # seconds of the time limit left
+        return None if time_limit is None else time_limit - (time.perf_counter() - started)
+
     most = n_cells(game)
     lo, hi = bracket or (1, most)
     if not 1 <= lo <= hi <= most:
@@ -198,7 +201,7 @@ def least_k(
     try:
         if bracket is not None:
             _check_bracket(check, lo, hi)
-        lo = max(lo, _evasive_lower(game, form, done, time_limit, max_memory, partition=partition))
+        lo = max(lo, _evasive_lower(game, form, done, left(), max_memory, partition=partition))
         if 1 < lo < hi:
             lo, hi = _probe(check, lo, hi)
         if not check(hi).result.realizable:
@@ -242,7 +245,7 @@ def _evasive_lower(
     game: SurveillanceGame,
     form: str,
     done: dict[int, Check],
-    time_limit: float | None,
+    left: float | None,
     max_memory: int | None,
     *,
     partition: Partition | None = None,
@@ -250,17 +253,19 @@ def _evasive_lower(
     """A proved lower end from the evasive target (:mod:`.evasive_target`), 1 if none.
 
     Only for a form whose ``p{K}`` is a safety guarantee (a violation wins for the target
-    whatever the rest of the spec asks); the search takes at most a quarter of the time
-    limit (:data:`EVASION_SECONDS` without one). The counterexample at the bound minus
-    one is checked against the exact game before it counts; it is recorded as that K's
-    check.
+    whatever the rest of the spec asks); the search takes at most a quarter of the
+    ``left`` seconds of the time limit (:data:`EVASION_SECONDS` at most). The
+    counterexample at the bound minus one is checked against the exact game before it
+    counts; it is recorded as that K's check.
     """
     most = n_cells(game)
     if not any(atom.k == most + 1 for atom in spec_at(form, most + 1).safety):
         return 1
+    if left is not None and left <= 0:
+        return 1
     t0 = time.perf_counter()
-    share = EVASION_SECONDS if time_limit is None else time_limit / 4
-    meter = Budget(min(share, EVASION_SECONDS), max_memory=max_memory)
+    share = EVASION_SECONDS if left is None else min(left / 4, EVASION_SECONDS)
+    meter = Budget(share, max_memory=max_memory)
     evasion = explore(game, check=meter.check)
     bound, result = evasive_result(game, evasion, partition)  # as the checks' partition
     k = bound - 1
