@@ -8,12 +8,12 @@ oracle of ``test_misses.py`` (which builds no game of the solver's) or of ``leas
 
 from __future__ import annotations
 
+import importlib
 import json
 import random
 from pathlib import Path
 
 import pytest
-from test_misses import WORLD_CASES, Oracle, with_misses
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.check import kstar
@@ -31,6 +31,9 @@ from surveillance_synth.refinement.loop import synthesize
 from synth_testlib import random_graph_game, random_grid_game, run_cli
 
 WORLDS = Path(__file__).resolve().parents[1] / "surveillance_synth" / "worlds"
+#: The direct oracle of test_misses.py and its worlds (a test module beside this one, not
+#: a dependency of the package: loaded by name).
+MISSES = importlib.import_module("test_misses")
 
 
 def proved_bound(game: SurveillanceGame) -> int:
@@ -49,10 +52,10 @@ def proved_bound(game: SurveillanceGame) -> int:
 
 
 @pytest.mark.parametrize("m", [0, 1])
-@pytest.mark.parametrize("name", sorted(WORLD_CASES))
+@pytest.mark.parametrize("name", sorted(MISSES.WORLD_CASES))
 def test_the_bound_is_proved_and_at_most_the_oracles_k_star(name: str, m: int) -> None:
-    world = with_misses(WORLD_CASES[name], m)
-    expected = Oracle(world, m).k_star()
+    world = MISSES.with_misses(MISSES.WORLD_CASES[name], m)
+    expected = MISSES.Oracle(world, m).k_star()
     bound = proved_bound(world.to_game())
     assert expected is not None and bound <= expected, (name, m, bound, expected)
 
