@@ -171,3 +171,21 @@ def test_a_proof_too_large_gives_the_largest_bound_whose_proof_is_small() -> Non
     same, full = evasive_result(game, evasion)
     assert same == evasion.bound and full.counterexample is not None
     assert len(full.counterexample) == whole
+
+
+def test_kstar_on_a_cluster_starts_from_the_evasive_bound_too() -> None:
+    """``least_k_on`` (kstar's checks as tasks) gets the same proved lower end first: the
+    paper's world is settled by the bound's proof and one round, as ``least_k``."""
+    from surveillance_synth.check.cluster import connected
+    from surveillance_synth.check.kstar import n_cells
+    from surveillance_synth.check.parallel_kstar import least_k_on, spread
+
+    game = load_world(WORLDS / "paper5x5.yaml").to_game()
+    with connected(2) as cluster:
+        out = least_k_on(cluster, game, "G p{K}").to_json()
+    below = out["counterexample"]
+    assert (out["k_star"], below["k"], below["verified"]) == (3, 2, True)
+    # the bound's proof (2), then one round: its probe (3) beside the k-ary split of
+    # [3, top] on two workers and the top; without the bound, rounds from [1, top]
+    top = n_cells(game)
+    assert [c["k"] for c in out["checks"]] == [2, 3, *spread(3, top, 1), top]

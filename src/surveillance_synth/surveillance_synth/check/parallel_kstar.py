@@ -23,6 +23,7 @@ from surveillance_synth.check.kstar import (
     LeastK,
     _answer,
     _check_bracket,
+    _evasive_lower,
     n_cells,
     spec_at,
 )
@@ -111,7 +112,8 @@ def least_k_on(
     """The least K for ``form``, checks run as tasks on ``cluster``, proved here.
 
     The arguments are :func:`~surveillance_synth.check.kstar.least_k`'s (``max_memory``
-    bounds each check's worker process); the answer is the same.
+    bounds each check's worker process); the answer is the same. The evasive target's
+    lower end (:mod:`.evasive_target`, proved) is found in this process before the rounds.
     """
     started = time.perf_counter() if started is None else started
     spec_at(form, 1)
@@ -134,9 +136,15 @@ def least_k_on(
         limit = rounds.check([hi] + ([lo - 1] if lo > 1 else []))
         if limit is None:
             _check_bracket(rounds.done.__getitem__, lo, hi)
+    probe: list[int] = []
+    if limit is None:  # the evasive target's proved lower end, found here (it is cheap)
+        left = None if time_limit is None else time_limit - (time.perf_counter() - started)
+        lo = max(lo, _evasive_lower(game, form, rounds.done, left, max_memory, partition=partition))
+        probe = [lo] if 1 < lo < hi else []  # often K* itself: checked in the first round
     width = cluster.threads
     while limit is None:
         ks = [*spread(lo, hi, width - 1), hi] if hi not in rounds.done else spread(lo, hi, width)
+        ks, probe = [*probe, *ks], []
         if not ks:
             break
         limit = rounds.check(ks)
