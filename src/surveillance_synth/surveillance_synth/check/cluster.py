@@ -176,7 +176,9 @@ def _local_cluster(jobs: int) -> Any:
     import dask  # noqa: PLC0415
     from distributed import LocalCluster  # noqa: PLC0415
 
-    import surveillance_synth.check.parallel_kstar  # noqa: F401, PLC0415 (inherited by the fork)
+    # the solver and its checks (what every task runs), inherited by the fork
+    import surveillance_synth.check.kstar  # noqa: PLC0415
+    import surveillance_synth.check.verify  # noqa: F401, PLC0415
 
     method = "fork" if "fork" in multiprocessing.get_all_start_methods() else "spawn"
     # Dask's statistical profiler samples the running task's stack every 10 ms: off,

@@ -242,18 +242,31 @@ def synthesize(
                 return answer(False, counterexample=concrete_counterexample(analysis.d_graph))
             if max_rounds is not None and len(rounds) > max_rounds:
                 raise stopped(f"no answer after {max_rounds} refinement rounds")
-            meter.enter("refine")
-            with timer.phase(Phase.REFINE):
-                q_next, how = _refine(q, model, analysis)
-            cex_stats["split"] = how
-            log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
-            q = q_next
+            q = _refined(q, model, analysis, cex_stats, meter=meter, timer=timer)
     except _AntichainsAnswered as done:
         return done.result
     except BudgetSpent as exc:
         raise stopped(str(exc)) from None
     finally:
         rival.cancel()
+
+
+def _refined(
+    q: Partition,
+    model: BeliefModel,
+    analysis: Analysis,
+    cex_stats: dict[str, Any],
+    *,
+    meter: Budget,
+    timer: PhaseTimer,
+) -> Partition:
+    """The partition refined by a spurious counterexample's analysis (Section V-B)."""
+    meter.enter("refine")
+    with timer.phase(Phase.REFINE):
+        q_next, how = _refine(q, model, analysis)
+    cex_stats["split"] = how
+    log.info("refined (%s, %s): %d -> %d blocks", analysis.kind, how, len(q), len(q_next))
+    return q_next
 
 
 class _AntichainsAnswered(Exception):  # noqa: N818 (a control-flow signal, not an error)
