@@ -369,3 +369,25 @@ def test_a_tasks_memory_bound_starts_at_the_task_not_at_an_earlier_peak() -> Non
     done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     before, after = map(int, done.stdout.split())
     assert before >= 400 and before - after >= 100, (before, after)  # the 400 MB forgotten
+
+
+def test_a_local_cluster_beside_a_taken_port_8787_warns_of_nothing() -> None:
+    """Dask's HTTP server defaults to port 8787; another cluster on this machine may hold
+    it, and its warning would be a second line of a one-line answer. Ours takes a free
+    loopback port."""
+    import socket
+    import warnings
+
+    from surveillance_synth.check.cluster import connected
+
+    with socket.socket() as held:
+        try:
+            held.bind(("127.0.0.1", 8787))
+            held.listen()
+        except OSError:
+            pass  # already taken by another run here: the same situation
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            with connected(1) as cluster:
+                assert cluster.threads == 1
+    assert not [w for w in caught if "already in use" in str(w.message)], caught

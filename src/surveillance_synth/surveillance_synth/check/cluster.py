@@ -194,6 +194,9 @@ def _local_cluster(jobs: int) -> Any:
             processes=True,
             host="127.0.0.1",
             dashboard_address=None,
+            # the scheduler's HTTP server (health routes) on a free loopback port: its
+            # default, 8787, may be another cluster's here (then a warning on stderr)
+            scheduler_kwargs={"dashboard": False, "dashboard_address": "127.0.0.1:0"},
             memory_limit=0,
             silence_logs=logging.CRITICAL,
         )
