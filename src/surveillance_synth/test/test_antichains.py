@@ -16,7 +16,8 @@ import pytest
 
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
 from surveillance_synth.errors import Unsuited
-from surveillance_synth.model.game import load_game
+from surveillance_synth.model.belief import UNSEEN, BeliefModel
+from surveillance_synth.model.game import SurveillanceGame, load_game
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement import antichain_race
 from surveillance_synth.refinement.budget import Status
@@ -187,3 +188,42 @@ def test_when_the_rounds_answer_first_the_engine_stops() -> None:
     result = synthesize(game, spec)
     assert result.path == "refinement"
     assert threading.active_count() == before
+
+
+def test_gf_p1_won_with_no_singleton_belief_after_the_start() -> None:
+    """``GF p1`` is not "a singleton belief infinitely often" (issue 30, part 5).
+
+    Three hiding places, the target moving among all three, the agent seeing one at a
+    time: the target is never forced into sight and every belief after the start has two
+    places, yet the agent keeps one of them in sight, so ``p1`` holds at every step. A
+    decomposition of ``GF p1`` through singleton beliefs would call it unrealizable; the
+    engines win it, with strategies ``verify`` accepts.
+    """
+    places = (0, 1, 2)
+    game = SurveillanceGame(
+        name="three hiding places",
+        agent_initial=0,
+        target_initial=0,
+        agent_moves=((1, 2), (0, 2), (0, 1)),
+        target_moves=(places, places, places),
+        visible=(0b001, 0b010, 0b100),
+        agent_labels={"goal": frozenset({1})},
+    )
+    model = BeliefModel(game)
+    seen, todo = set(), [(0, 1)]
+    while todo:  # the belief states the target reaches staying out of sight
+        a, belief = todo.pop()
+        if (a, belief) not in seen:
+            seen.add((a, belief))
+            hidden = [after for obs, after in model.observations(a, belief) if obs == UNSEEN]
+            assert hidden, (a, belief)  # the target can always stay out of sight
+            todo += [(a2, hidden[0]) for a2 in game.agent_moves[a]]
+    assert {belief.bit_count() for _, belief in seen - {(0, 1)}} == {2}
+    for text in ("GF p1", "G p1", "GF p1 & GF goal"):
+        spec = parse_spec(text)
+        explicit = synthesize(game, spec, antichains=False)
+        solution, proof = solve_by_antichains(game, spec, lambda: None)
+        assert explicit.realizable and solution.realizable, text
+        for strategy in (explicit.strategy, proof):
+            assert isinstance(strategy, Strategy)
+            assert verify_strategy(game, strategy, spec).ok, text
