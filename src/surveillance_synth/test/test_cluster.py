@@ -360,7 +360,7 @@ def test_a_tasks_memory_bound_starts_at_the_task_not_at_an_earlier_peak() -> Non
     code = (
         "import mmap\n"
         "from surveillance_synth.refinement.budget import peak_memory, reset_peak_memory\n"
-        "m = mmap.mmap(-1, 400 * 2**20)\n"
+        "m = mmap.mmap(-1, 1500 * 2**20)\n"
         "for i in range(0, len(m), 4096): m[i] = 1\n"
         "m.close()\n"  # unmapped: the 400 MB are no longer resident
         "before = peak_memory(); reset_peak_memory(); after = peak_memory()\n"
@@ -368,7 +368,9 @@ def test_a_tasks_memory_bound_starts_at_the_task_not_at_an_earlier_peak() -> Non
     )
     done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     before, after = map(int, done.stdout.split())
-    assert before >= 400 and before - after >= 100, (before, after)  # the 400 MB forgotten
+    # the 1500 MB forgotten; what stays is at most the peak the kernel keeps from before
+    # this process's exec (its parent's, pytest's, a few hundred MB late in a suite)
+    assert before >= 1500 and before - after >= 400, (before, after)
 
 
 def test_a_local_cluster_beside_a_taken_port_8787_warns_of_nothing() -> None:

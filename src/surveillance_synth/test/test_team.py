@@ -305,9 +305,11 @@ def test_a_memory_bound_stops_a_team_build_in_its_phase(tmp_path: Path) -> None:
     path = tmp_path / "six.yaml"
     path.write_text(SIX)
     common = ("--max-locations", "1000000000", "solve", path, "--spec", "G p3", "--json")
-    first = run_cli(*common, "--time-limit", "1")  # how much a second of the product holds
-    bound = round(json.loads(first.stdout)["peak_memory_mb"]) + 8
-    proc = run_cli(*common, "--max-memory", str(bound), "--time-limit", "300")
+    # how much a second of the product holds: the less of two runs (the first may compile
+    # and cache the solver's kernels, a peak the second run does not reach)
+    peaks = [run_cli(*common, "--time-limit", "1") for _ in range(2)]
+    bound = round(min(json.loads(p.stdout)["peak_memory_mb"] for p in peaks)) + 8
+    proc = run_cli(*common, "--max-memory", str(bound), "--time-limit", "200")
     assert proc.returncode == 3, proc.stderr
     answer = json.loads(proc.stdout)
     assert f"outgrew --max-memory {bound} MB" in answer["limit"]
