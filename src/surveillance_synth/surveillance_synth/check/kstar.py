@@ -193,10 +193,7 @@ def least_k(
     def left() -> float | None:  # seconds of the time limit left
         return None if time_limit is None else time_limit - (time.perf_counter() - started)
 
-    most = n_cells(game)
-    lo, hi = bracket or (1, most)
-    if not 1 <= lo <= hi <= most:
-        raise InputError(f"--bracket: expected 1 <= LO <= HI <= {most}, got {lo} {hi}")
+    lo, hi = start_bracket(game, bracket)
     limit: str | None = None
     try:
         if bracket is not None:
@@ -218,6 +215,15 @@ def least_k(
     answer = _answer(game, form, done, limit)
     answer.seconds = time.perf_counter() - started
     return answer
+
+
+def start_bracket(game: SurveillanceGame, bracket: tuple[int, int] | None) -> tuple[int, int]:
+    """Where the search for K starts: ``bracket`` checked, or ``[1, cells]`` (Section V)."""
+    most = n_cells(game)
+    lo, hi = bracket or (1, most)
+    if not 1 <= lo <= hi <= most:
+        raise InputError(f"--bracket: expected 1 <= LO <= HI <= {most}, got {lo} {hi}")
+    return lo, hi
 
 
 def _answer(game: SurveillanceGame, form: str, done: dict[int, Check], limit: str | None) -> LeastK:

@@ -24,11 +24,10 @@ from surveillance_synth.check.kstar import (
     _answer,
     _check_bracket,
     _evasive_lower,
-    n_cells,
     spec_at,
+    start_bracket,
 )
 from surveillance_synth.check.verify import verify_counterexample, verify_strategy
-from surveillance_synth.formats.errors import InputError
 from surveillance_synth.refinement.budget import reset_peak_memory
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 
@@ -117,10 +116,7 @@ def least_k_on(
     """
     started = time.perf_counter() if started is None else started
     spec_at(form, 1)
-    most = n_cells(game)
-    lo, hi = bracket or (1, most)
-    if not 1 <= lo <= hi <= most:
-        raise InputError(f"--bracket: expected 1 <= LO <= HI <= {most}, got {lo} {hi}")
+    lo, hi = start_bracket(game, bracket)
     left = None if time_limit is None else time_limit - (time.perf_counter() - started)
     limits = {
         "deadline": None if left is None else time.time() + left,
