@@ -81,6 +81,9 @@ def start_on_time(
         "-p", f"strategy:={strategy}", "-p", f"world:={world}", "-p", "clock:=time",
         "-p", "use_sim_time:=true", "-p", f"target_max_speed:={target_speed_mps}",
         "-p", "detection_timeout:=0.3",
+        # the default 1 s of wall time at 3x: a busy machine delays the clock's messages
+        # by a third of a second (CI, stop 34); test_honest_guarantees refuses off the clock
+        "-p", "max_clock_offset:=3.0",
     ]  # fmt: skip
     if executor_first is None:
         sim_node = launch("surveillance_sim", "sim_node", ros_args=sim_args)
@@ -214,9 +217,9 @@ def test_a_continuous_run_keeps_the_guarantee_on_time(
     assert len(decisions) >= 30
     for status, _ in decisions[1:]:
         v = from_status(status)
-        assert v["guarantee"] == "True" and v["exact_in_abstract"] == "True", v
         bad = {k: n for k, n in v.items() if k.startswith(("fault:", "input:")) and int(n)}
-        assert not bad, (bad, v["step"])
+        assert not bad, (bad, v["step"], status.message)
+        assert v["guarantee"] == "True" and v["exact_in_abstract"] == "True", (status.message, v)
         broken = [a for a in safety if v[f"holds:{a}"] != "True"]
         assert not broken, (broken, v["step"], v["exact_size"], v["exact_unknown"])
         assert int(v["target_steps"]) == 1 and float(v["time_margin_s"]) > 0, v

@@ -362,15 +362,37 @@ def test_a_tasks_memory_bound_starts_at_the_task_not_at_an_earlier_peak() -> Non
         "from surveillance_synth.refinement.budget import peak_memory, reset_peak_memory\n"
         "m = mmap.mmap(-1, 1500 * 2**20)\n"
         "for i in range(0, len(m), 4096): m[i] = 1\n"
-        "m.close()\n"  # unmapped: the 400 MB are no longer resident
+        "m.close()\n"  # unmapped: the 1500 MB are no longer resident
         "before = peak_memory(); reset_peak_memory(); after = peak_memory()\n"
         "print(before // 2**20, after // 2**20)\n"
     )
     done = sp.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     before, after = map(int, done.stdout.split())
-    # the 1500 MB forgotten; what stays is at most the peak the kernel keeps from before
-    # this process's exec (its parent's, pytest's, a few hundred MB late in a suite)
-    assert before >= 1500 and before - after >= 400, (before, after)
+    assert before >= 1500 and after < 500, (before, after)
+
+
+def test_a_programs_peak_is_its_own_not_its_parents_before_exec() -> None:
+    """``ru_maxrss`` keeps the peak of the process before ``exec`` (a big test runner or
+    node that starts a synthesis); the peak a ``--max-memory`` bound is held to is the
+    program's own."""
+    import subprocess as sp
+
+    child = (
+        "import resource\n"
+        "from surveillance_synth.refinement.budget import peak_memory\n"
+        "print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss // 1024,"
+        " peak_memory() // 2**20, peak_memory(2**40) // 2**20)\n"
+    )
+    parent = (
+        "import mmap, os, sys\n"
+        "m = mmap.mmap(-1, 1500 * 2**20)\n"
+        "for i in range(0, len(m), 4096): m[i] = 1\n"
+        f"os.execv(sys.executable, [sys.executable, '-c', {child!r}])\n"
+    )
+    done = sp.run([sys.executable, "-c", parent], capture_output=True, text=True, check=True)
+    inherited, own, cheap = map(int, done.stdout.split())
+    assert inherited >= 1500 and own < 500, (inherited, own)
+    assert cheap == inherited  # far under its bound, the check reads ru_maxrss only
 
 
 def test_a_local_cluster_beside_a_taken_port_8787_warns_of_nothing() -> None:

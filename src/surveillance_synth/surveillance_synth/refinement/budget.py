@@ -31,9 +31,26 @@ def default_max_memory() -> int:
     return int(MEMORY_SHARE * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
 
 
-def peak_memory() -> int:
-    """The process's peak resident memory so far, in bytes (Linux counts it in KiB)."""
-    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024
+def peak_memory(at_least: int = 0) -> int:
+    """This program's peak resident memory so far, in bytes.
+
+    ``ru_maxrss`` keeps the peak of the process before ``exec`` too: a synthesis started by a
+    big parent (a test runner, a node) would begin at the parent's peak. On Linux the program's
+    own high-water mark is ``VmHWM`` in ``/proc/self/status`` (reset by
+    :func:`reset_peak_memory`); it is read only when ``ru_maxrss`` (never below it) exceeds
+    ``at_least``, so a check far under its bound costs one system call.
+    """
+    rusage = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss * 1024  # Linux counts KiB
+    if rusage <= at_least:
+        return rusage
+    try:
+        with open("/proc/self/status", "rb") as f:
+            for line in f:
+                if line.startswith(b"VmHWM:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    return rusage
 
 
 def reset_peak_memory() -> None:
@@ -99,7 +116,7 @@ class Budget:
         left = self.remaining()
         if left is not None and left <= 0:
             raise BudgetSpent(f"no answer within {self.time_limit:g} s ({self.where()})")
-        peak = peak_memory() if self.max_memory is not None else 0
+        peak = peak_memory(self.max_memory) if self.max_memory is not None else 0
         if self.max_memory is not None and peak > self.max_memory:
             raise BudgetSpent(
                 f"{self.where()} outgrew --max-memory {self.max_memory / 2**20:.0f} MB "
