@@ -32,7 +32,7 @@ def default_max_memory() -> int:
 
 
 def peak_memory(at_least: int = 0) -> int:
-    """This program's peak resident memory so far, in bytes.
+    """The peak resident memory of this program so far, in bytes.
 
     ``ru_maxrss`` keeps the peak of the process before ``exec`` too: a synthesis started by a
     big parent (a test runner, a node) would begin at the parent's peak. On Linux the program's
