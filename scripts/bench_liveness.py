@@ -172,6 +172,7 @@ def main() -> int:
         "--points", choices=("sightings", "singletons"), default="sightings",
         help="the probe's singleton states: after a sighting only, or every one",
     )  # fmt: skip
+    parser.add_argument("--no-probe", action="store_true", help="the engine and its proof only")
     args = parser.parse_args()
     print("| map | spec | antichains | s | proof | s | checked | singleton probe | s |")
     print("|---|---|---|---|---|---|---|---|---|")
@@ -184,10 +185,14 @@ def main() -> int:
                     spec = parse_spec(text)
                     cells = fixpoint_and_proof(game, spec, args.time_limit)
                     t0 = time.perf_counter()
-                    probe = SingletonProbe(
-                        game, spec, args.depth, args.time_limit, args.points == "sightings"
-                    ).run()
+                    probe = None
+                    if not args.no_probe:
+                        probe = SingletonProbe(
+                            game, spec, args.depth, args.time_limit, args.points == "sightings"
+                        ).run()
                     said = {True: "realizable", False: "not proved", None: "no answer"}[probe]
+                    if args.no_probe:
+                        said = "not run"
                     row = [grid.name, f"`{text}`", *cells, said, f"{time.perf_counter() - t0:.2f}"]
                     print("| " + " | ".join(row) + " |", flush=True)
     return 0

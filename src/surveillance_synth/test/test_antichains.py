@@ -9,6 +9,7 @@ stops inside its phase on a time limit.
 
 from __future__ import annotations
 
+import copy
 import random
 import threading
 
@@ -132,7 +133,66 @@ def test_counterexamples_of_liveness_are_verified(seed: int) -> None:
         assert verdict.ok, (seed, spec.text, verdict.message)
 
 
-@pytest.mark.usefixtures("antichains_first")
+def _true_after(game: SurveillanceGame, cex: ConcreteCounterexample, k: int) -> int:
+    """The belief after node ``k``'s observation, from its belief (Section II-B)."""
+    reach = 0
+    for t in range(game.n_target):
+        if cex.beliefs[k] >> t & 1:
+            reach |= sum(1 << u for u in game.target_moves[t])
+    obs = cex.observations[k]
+    return reach & ~game.visible[cex.agents[k]] if obs is None else 1 << obs
+
+
+def test_a_counterexample_commits_the_target_to_a_part_of_the_belief(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """The target of the fixpoint's counterexample commits to a least losing part of each
+    belief: fewer nodes than with the whole beliefs, each node's belief within the true
+    one, the graph a target win; and a part that does not lose is refused."""
+    from surveillance_synth.solve.antichains import proofs
+
+    cut = part = 0
+    for seed in range(60):
+        rng = random.Random(f"liveness-{seed}")
+        game = random_grid_game(rng, sides=(3, 6)) if seed % 2 else random_graph_game(rng)
+        spec = parse_spec(rng.choice(["GF p1", "GF p2", "G p4 & GF p1", "GF p1 & G p3"]))
+        _, proof = solve_by_antichains(game, spec, lambda: None)
+        if not isinstance(proof, ConcreteCounterexample):
+            continue
+        with monkeypatch.context() as whole:  # the whole beliefs, as before the cut
+            whole.setattr(proofs, "_least_outside", lambda index, family, belief: belief)
+            _, uncut = solve_by_antichains(game, spec, lambda: None)
+        assert isinstance(uncut, ConcreteCounterexample)
+        assert verify_counterexample(game, spec, uncut).ok
+        assert len(proof) <= len(uncut), seed
+        cut += len(proof) < len(uncut)
+        for k in range(len(proof)):
+            if not proof.violates[k]:
+                after = _true_after(game, proof, k)
+                for m in proof.next[k].values():
+                    assert proof.beliefs[m] and not proof.beliefs[m] & ~after, (seed, k, m)
+                    part += proof.beliefs[m] != after
+        # a leaf's belief cut to one cell no longer violates G pK (K >= 1): refused
+        leaves = [k for k in range(len(proof)) if proof.violates[k]]
+        if leaves and spec.safety:
+            forged = copy.deepcopy(proof)
+            forged.beliefs[leaves[0]] &= -forged.beliefs[leaves[0]]
+            assert not verify_counterexample(game, spec, forged).ok, seed
+        # nor does the graph refute a spec every play meets
+        assert not verify_counterexample(game, parse_spec(f"G p{game.n_target}"), proof).ok
+    assert cut and part  # the cut was made, and it made graphs smaller
+
+
+def test_an_empty_belief_is_no_counterexample() -> None:
+    game, spec = load_game(PAPER5X5), parse_spec("G p2 & GF p1")
+    _, proof = solve_by_antichains(game, spec, lambda: None)
+    assert isinstance(proof, ConcreteCounterexample)
+    forged = copy.deepcopy(proof)
+    forged.beliefs[forged.next[forged.initial][next(iter(forged.next[forged.initial]))]] = 0
+    verdict = verify_counterexample(game, spec, forged)
+    assert not verdict.ok and verdict.kind == "belief", verdict
+
+
 @pytest.mark.usefixtures("antichains_first")
 def test_an_unsuited_instance_is_solved_by_the_explicit_games(
     monkeypatch: pytest.MonkeyPatch,

@@ -362,10 +362,13 @@ def test_verify_checks_a_counterexample(counterexample_file: Path, tmp_path: Pat
     # the same counterexample does not refute a spec it does not break
     proc = run_cli("verify", PAPER5X5, counterexample_file, "--spec", "G p20")
     assert proc.returncode == 1 and proc.stdout.startswith("FAILED (leaf)"), proc.stdout
-    # a belief that is not the true one is caught
+    # a belief with a cell the true one lacks is caught (a part of the true one is a
+    # commitment of the target's, checked on: verify_counterexample)
     data = json.loads(counterexample_file.read_text())
-    node = next(n for n in data["counterexample"]["nodes"][1:] if len(n["belief"]) > 1)
-    node["belief"] = node["belief"][:-1]
+    nodes = data["counterexample"]["nodes"]
+    cells = sorted({c for n in nodes for c in n["belief"]})
+    node = next(n for n in nodes[1:] if 1 < len(n["belief"]) < len(cells))
+    node["belief"] = sorted({*node["belief"], next(c for c in cells if c not in node["belief"])})
     forged = tmp_path / "forged.json"
     forged.write_text(json.dumps(data["counterexample"]))
     proc = run_cli("verify", PAPER5X5, forged, "--spec", "G p2")

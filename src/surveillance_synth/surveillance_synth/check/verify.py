@@ -335,11 +335,14 @@ def verify_counterexample(
 ) -> Verdict:
     """Check that a counterexample is a target win in G_belief (Section II-B).
 
-    Every node's belief must be the true belief after the recorded play, every target
-    observation possible, every agent move answered, every leaf a safety violation,
-    and no cycle of the graph one the agent wins (all Büchi guarantees met, or some
-    assumption missed). Belief successors and cycles are computed here, independently
-    of the solver that produced the counterexample.
+    Every node's belief must be a nonempty part of the true belief after the recorded
+    play (the target commits to being there: the belief-set game is monotone, so a part
+    loses wherever the whole does: ``pK`` and the labels hold on the whole where they
+    hold on the part), every target observation possible from it, every agent move
+    answered, every leaf a safety violation, and no cycle of the graph one the agent
+    wins (all Büchi guarantees met, or some assumption missed). Belief successors and
+    cycles are computed here, independently of the solver that produced the
+    counterexample.
     """
     spec.check_labels(game)
     visible = [_set(v) for v in game.visible]
@@ -384,11 +387,11 @@ def verify_counterexample(
             )
         edges[k] = []
         for a2, m in nxt.items():
-            if cex.agents[m] != a2 or beliefs[m] != after:
+            if cex.agents[m] != a2 or not beliefs[m] or not beliefs[m] <= after:
                 return Verdict(
                     False,
                     "belief",
-                    f"node {k} -> {m}: expected agent {place(a2)} with belief "
+                    f"node {k} -> {m}: expected agent {place(a2)} with a belief within "
                     f"{_places(where, after)}, got {place(cex.agents[m])} "
                     f"{_places(where, beliefs[m])}",
                 )

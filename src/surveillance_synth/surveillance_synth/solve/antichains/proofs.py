@@ -13,13 +13,16 @@ every agent move, not the whole game.
 from __future__ import annotations
 
 from collections import deque
+from math import comb
 from typing import Any
+
+import numpy as np
 
 from surveillance_synth.abstraction.partition import Partition
 from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.belief import UNSEEN, observation_key
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
-from surveillance_synth.solve.antichains.families import Family
+from surveillance_synth.solve.antichains.families import Beliefs, Family
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
 from surveillance_synth.solve.strategy import Strategy
 
@@ -29,6 +32,8 @@ MAX_COUNTEREXAMPLE_NODES = 200_000
 #: (:attr:`~.families.BeliefFamilies.work`; measured: about 5 000 nodes a second against
 #: 400 000 sets on a 57-cell map).
 COUNTEREXAMPLE_NODE_WORK = 80
+#: Sets of one size tried at once for a node's least belief (:func:`_least_outside`).
+PART_BATCH = 4096
 
 
 def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
@@ -132,13 +137,16 @@ def counterexample_from(
     wins every play, or it ends at a state outside ``Z^0`` (a safety guarantee
     violated). No memory is needed: a node is a belief state. The graph holds what that
     strategy reaches under every agent move, the observation leaving the smallest belief
-    preferred (a sighting keeps the graph small). Raises :class:`Unsuited` past
-    ``limit`` nodes.
+    preferred (a sighting keeps the graph small), and each successor's belief cut down
+    to a smallest part still outside the family it must stay out of, or outside ``Z^0``
+    if it is (a leaf stays a leaf) (:func:`_least_outside`;
+    ``verify_counterexample`` checks a node's belief is within the true one). Raises
+    :class:`Unsuited` past ``limit`` nodes.
     """
     if solver.spec.assumptions:
         raise ValueError("counterexample_from reads specs without assumptions")
     game, model, levels = solver.game, solver.ops.model, solution.levels
-    covers = solver.ops.covers
+    covers = _CellIndex(game.n_target)
     cex = ConcreteCounterexample(target_initial=game.target_initial)
     index: dict[tuple[int, int], int] = {}
     todo: deque[tuple[int, int]] = deque()
@@ -153,6 +161,16 @@ def counterexample_from(
             if not violates:
                 todo.append(key)
         return index[key]
+
+    parts: dict[tuple[int, int], int] = {}  # (the family's id, a belief) -> its least part
+
+    def least(a: int, away: Family, belief: int) -> int:
+        # a leaf stays a leaf (outside Z^0, a play's end); else outside what it must avoid
+        family = levels[0][0][a] if not covers(levels[0][0][a], belief) else away[a]
+        key = (id(family), belief)  # the families live as long as the solution
+        if key not in parts:
+            parts[key] = _least_outside(covers, family, belief)
+        return parts[key]
 
     cex.initial = node(game.agent_initial, 1 << game.target_initial)
     expanded = 0
@@ -173,5 +191,96 @@ def counterexample_from(
         )
         d = index[key]
         cex.observations[d] = None if obs == UNSEEN else obs
-        cex.next[d] = {a2: node(a2, after) for a2 in game.agent_moves[a]}
+        cex.next[d] = {a2: node(a2, least(a2, away, after)) for a2 in game.agent_moves[a]}
     return cex
+
+
+class _CellIndex:
+    """Subset tests of small beliefs against a family, by the family's elements per cell.
+
+    For each cell, the set of the family's elements holding it (an integer of one bit per
+    element): a belief is under some element iff the sets of its cells meet. The
+    counterexample's beliefs are a few cells, so a test is a few ``&`` of integers
+    whatever the family's size; each family is indexed once (numpy), kept by identity
+    (the families live as long as the solution).
+    """
+
+    def __init__(self, n_cells: int) -> None:
+        self.nbytes = max(1, (n_cells + 7) // 8)
+        self._index: dict[int, tuple[Beliefs, int, list[int]]] = {}
+
+    def _cells_of(self, family: Beliefs) -> tuple[int, list[int]]:
+        hit = self._index.get(id(family))
+        if hit is not None and hit[0] is family:
+            return hit[1], hit[2]
+        every = (1 << len(family)) - 1
+        data = b"".join(m.to_bytes(self.nbytes, "little") for m in family)
+        bits = np.unpackbits(
+            np.frombuffer(data, dtype=np.uint8).reshape(len(family), self.nbytes),
+            axis=1, bitorder="little",
+        )  # fmt: skip
+        packed = np.packbits(bits.T, axis=1, bitorder="little")
+        per_cell = [int.from_bytes(row.tobytes(), "little") for row in packed]
+        self._index[id(family)] = (family, every, per_cell)
+        return every, per_cell
+
+    def __call__(self, family: Beliefs, belief: int) -> bool:
+        """Whether ``belief`` is in the downward closure of ``family``."""
+        if not family:
+            return False
+        meet, per_cell = self._cells_of(family)
+        while belief and meet:
+            low = belief & -belief
+            meet &= per_cell[low.bit_length() - 1]
+            belief ^= low
+        return bool(meet)
+
+    def cells_of(self, family: Beliefs) -> tuple[int, list[int]]:
+        """All the family's elements (one bit each), and for each cell those holding it."""
+        return self._cells_of(family)
+
+
+def _least_outside(index: _CellIndex, family: Beliefs, belief: int) -> int:
+    """A smallest part of ``belief`` still outside the downward-closed ``family`` (at a).
+
+    The target commits to being in that part: the agent's true belief holds it, and a
+    part loses wherever the whole does (the belief-set game is monotone, Section II-B),
+    so the nodes are the losing beliefs' least elements, not every belief the agent may
+    hold. Parts of one cell, then two, ... are tried (the first outside, in the order of
+    :func:`itertools.combinations`) while there are at most :data:`PART_BATCH` of a
+    size; then cells are dropped one by one, highest first.
+    """
+    cells = _cells(belief)
+    if not family:
+        return 1 << cells[0]
+    every, per_cell = index.cells_of(family)
+    rows = [per_cell[t] for t in cells]
+    for size in range(1, len(cells)):
+        if comb(len(cells), size) > PART_BATCH:
+            break
+        found = _first_disjoint(rows, size, 0, every)
+        if found is not None:
+            return sum(1 << cells[i] for i in found)
+    else:
+        return belief
+    for t in reversed(cells):
+        smaller = belief & ~(1 << t)
+        if smaller and not index(family, smaller):
+            belief = smaller
+    return belief
+
+
+def _first_disjoint(rows: list[int], size: int, start: int, meet: int) -> list[int] | None:
+    """The first ``size`` indices from ``start`` whose rows and ``meet`` share no bit."""
+    for i in range(start, len(rows) - size + 1):
+        inner = meet & rows[i]
+        if size == 1:
+            if not inner:
+                return [i]
+        elif inner:
+            rest = _first_disjoint(rows, size - 1, i + 1, inner)
+            if rest is not None:
+                return [i, *rest]
+        else:  # already outside with fewer cells: a smaller size found it first
+            return [i, *range(i + 1, i + size)]
+    return None
