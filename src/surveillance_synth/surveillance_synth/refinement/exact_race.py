@@ -26,6 +26,7 @@ from surveillance_synth.model.arrays import Ints
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.refinement.budget import Budget
 from surveillance_synth.refinement.phase_timer import Phase, PhaseTimer
+from surveillance_synth.refinement.propagation import CHECK_EVERY
 
 log = logging.getLogger(__name__)
 
@@ -87,6 +88,24 @@ class ExactRace:
 
         return progress
 
+    def analysing(self) -> Callable[[], None]:
+        """The analysis's check: the budget's, then :attr:`during` told the work so far.
+
+        Called every :data:`~.propagation.CHECK_EVERY` nodes of D expanded (the first at
+        none), a node expanded counted as one propagated: the antichains' turns inside a
+        long analysis. :meth:`count_propagated` counts the round's D when it is done.
+        """
+        check, base, calls = self._meter.check, self.work, 0
+
+        def progress() -> None:
+            nonlocal calls
+            check()
+            calls += 1
+            if self.during is not None and calls > 1:
+                self.during(base + D_NODE_WORK * CHECK_EVERY * (calls - 1))
+
+        return progress
+
     def count_propagated(self, d_nodes: int) -> None:
         """Count the refinement work of propagating ``d_nodes`` nodes of D."""
         self.work += D_NODE_WORK * d_nodes
@@ -134,7 +153,7 @@ class ExactRace:
     def _explore(self, limit: int) -> AbstractGame | None:
         """The exact game if it has at most ``limit`` belief states (explored once)."""
         self._meter.enter("exact", path="exact")
-        t0 = time.perf_counter()
+        t0, beside = time.perf_counter(), self._timer.beside
         try:
             if kernels.load() is None:
                 try:
@@ -154,7 +173,9 @@ class ExactRace:
                 log.info("the exact game has more than %d belief states", limit)
             return found
         finally:
-            self._timer.add(Phase.EXACT, time.perf_counter() - t0)
+            # not the antichains' turns inside it: they are counted as theirs
+            spent = time.perf_counter() - t0 - (self._timer.beside - beside)
+            self._timer.add(Phase.EXACT, spent)
             self._meter.status.path = "refinement"
 
 

@@ -364,7 +364,7 @@ def _analysed_round(
     """Section V: the abstract counterexample propagated, and its figures for the round."""
     meter.enter("analyse")
     with timer.phase(Phase.ANALYSE):
-        analysis = _analyse(solved, model, meter.check)
+        analysis = _analyse(solved, model, race.analysing())
     race.count_propagated(len(analysis.d_graph))
     stats: dict[str, Any] = {"propagated": len(analysis.d_graph), "kind": analysis.kind}
     if not analysis.concretizable:

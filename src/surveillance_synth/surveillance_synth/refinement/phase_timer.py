@@ -41,6 +41,8 @@ class PhaseTimer:
         self.total: dict[str, float] = {p.value: 0.0 for p in PHASES}
         self.round: dict[str, float] = {}
         self._inner = [0.0]  # per phase under way: seconds of the phases timed inside it
+        #: seconds of :meth:`count` so far (work beside the rounds, inside a phase or not)
+        self.beside = 0.0
 
     def new_round(self) -> dict[str, float]:
         """Start a round; its seconds (``build`` and ``exact`` first, then each phase)."""
@@ -65,6 +67,7 @@ class PhaseTimer:
         """
         self.total[name.value] += seconds
         self._inner[-1] += seconds
+        self.beside += seconds
 
     def add(self, name: Phase, seconds: float, counted_as: Phase | None = None) -> None:
         """Count ``seconds`` of phase ``name`` (not in the phase under way, if any)."""

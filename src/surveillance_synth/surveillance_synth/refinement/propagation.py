@@ -19,6 +19,9 @@ from dataclasses import dataclass
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.refinement.abstract_counterexample import AbstractCounterexample, Move
 
+#: Nodes of D expanded between two calls of the caller's check (the first at none).
+CHECK_EVERY = 4096
+
 
 class PropagationGraph:
     """The graph D, built breadth-first and on demand (:meth:`expand`).
@@ -72,7 +75,7 @@ class PropagationGraph:
         """Expand nodes in BFS order until ``until`` are expanded or D is complete."""
         cex, model = self.cex, self.model
         while self.expanded < min(until, len(self.state)):
-            if check is not None and not self.expanded & 4095:
+            if check is not None and not self.expanded % CHECK_EVERY:
                 check()
             k = self.expanded
             self.expanded += 1
