@@ -42,9 +42,12 @@ from surveillance_synth.solve.strategy import Strategy
 log = logging.getLogger(__name__)
 
 #: Refinement work (:attr:`~.exact_race.ExactRace.work`) done alone before the antichains
-#: start: about a second of rounds, in which refinement answers the paper's examples and
-#: most small maps with the paper's coarse partitions.
-HEAD_START = 250_000
+#: start: a tenth of a second of rounds or less, in which refinement answers the paper's
+#: examples with their coarse partitions (a few thousand units) before the antichains
+#: load their kernels (a few tenths of a second). 250 000 (a second of rounds) left the
+#: antichains waiting on maps of 10x10 and 12x12, where they answer `GF p1` in seconds
+#: and refinement does not (bench/synth.md, "Issue 30": 18 of 18 within 5 s at 20 000).
+HEAD_START = 20_000
 #: Units of the antichains' work (bytes of beliefs handled) per unit of refinement work:
 #: about the ratio of their speeds. Pure Python did 3.4M to 7.2M bytes a second on the
 #: bench's maps of 57 to 765 cells against 210 000 to 500 000 refinement units (20); the
