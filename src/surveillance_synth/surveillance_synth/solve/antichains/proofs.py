@@ -94,7 +94,12 @@ def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
 
 
 def _cells(belief: int) -> tuple[int, ...]:
-    return tuple(t for t in range(belief.bit_length()) if belief >> t & 1)
+    cells = []
+    while belief:
+        low = belief & -belief
+        cells.append(low.bit_length() - 1)
+        belief ^= low
+    return tuple(cells)
 
 
 def _aim(
@@ -151,28 +156,43 @@ def counterexample_from(
     index: dict[tuple[int, int], int] = {}
     todo: deque[tuple[int, int]] = deque()
 
-    def node(a: int, belief: int) -> int:
+    def node(a: int, belief: int, violates: bool) -> int:
         key = (a, belief)
         if key not in index:
             if len(index) >= limit:
                 raise Unsuited(f"the target's counterexample outgrew {limit} nodes")
-            violates = not covers(levels[0][0][a], belief)  # outside Z^0: a leaf
             index[key] = cex.add(a, belief, violates=violates)
             if not violates:
                 todo.append(key)
         return index[key]
 
-    parts: dict[tuple[int, int], int] = {}  # (the family's id, a belief) -> its least part
+    known: dict[tuple[int, int, int], int] = {}  # (a, id of what a avoids, belief) -> node
 
-    def least(a: int, away: Family, belief: int) -> int:
-        # a leaf stays a leaf (outside Z^0, a play's end); else outside what it must avoid
-        family = levels[0][0][a] if not covers(levels[0][0][a], belief) else away[a]
-        key = (id(family), belief)  # the families live as long as the solution
-        if key not in parts:
-            parts[key] = _least_outside(covers, family, belief)
-        return parts[key]
+    def successor(a: int, away: Family, belief: int) -> int:
+        # a leaf (outside Z^0: a play's end) stays a leaf; else it stays outside what it
+        # must avoid (and inside Z^0, which is downward closed)
+        key = (a, id(away[a]), belief)  # the families live as long as the solution
+        if key not in known:
+            leaf = not covers(levels[0][0][a], belief)
+            part = _least_outside(covers, levels[0][0][a] if leaf else away[a], belief)
+            known[key] = node(a, part, leaf)
+        return known[key]
 
-    cex.initial = node(game.agent_initial, 1 << game.target_initial)
+    def level(a: int, belief: int) -> tuple[Family, list[Family]]:
+        # the last Z^k holding it: the Z^k only shrink, so a binary search
+        low, high = 0, len(levels) - 1  # covers(levels[low][0][a], belief) holds
+        while low < high:
+            mid = (low + high + 1) // 2
+            if covers(levels[mid][0][a], belief):
+                low = mid
+            else:
+                high = mid - 1
+        return levels[low]
+
+    first = 1 << game.target_initial
+    cex.initial = node(
+        game.agent_initial, first, not covers(levels[0][0][game.agent_initial], first)
+    )
     expanded = 0
     while todo:
         a, belief = key = todo.popleft()
@@ -180,7 +200,7 @@ def counterexample_from(
         expanded += 1
         if expanded % 64 == 0:
             solver.ops.check()
-        z, ys = next((z, ys) for z, ys in reversed(levels) if covers(z[a], belief))
+        z, ys = level(a, belief)
         j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
         atom = solver.guarantees[j]
         away = z if atom is None or model.holds(atom, a, belief) else ys[j]
@@ -191,7 +211,7 @@ def counterexample_from(
         )
         d = index[key]
         cex.observations[d] = None if obs == UNSEEN else obs
-        cex.next[d] = {a2: node(a2, least(a2, away, after)) for a2 in game.agent_moves[a]}
+        cex.next[d] = {a2: successor(a2, away, after) for a2 in game.agent_moves[a]}
     return cex
 
 
