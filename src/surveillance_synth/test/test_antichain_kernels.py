@@ -16,7 +16,7 @@ from surveillance_synth.model.game import load_game
 from surveillance_synth.model.spec import parse_spec
 from surveillance_synth.refinement import antichain_race
 from surveillance_synth.refinement.loop import synthesize
-from surveillance_synth.solve.antichains import rows
+from surveillance_synth.solve.antichains import families, rows
 from surveillance_synth.solve.antichains.families import BeliefFamilies, covers, maximal
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver
 from surveillance_synth.solve.antichains.proofs import counterexample_from, strategy_from
@@ -66,7 +66,7 @@ def test_the_kernels_keep_the_same_sets_in_the_same_order(seed: int) -> None:
         assert fast.work == slow.work and fast_works == slow_works
 
 
-def _solved(game, spec, compiled: bool):  # type: ignore[no-untyped-def]
+def _solved(game, spec, compiled: bool | None):  # type: ignore[no-untyped-def]
     works: list[int] = []
     solver = AntichainSolver(game, spec, lambda: None, works.append, compiled=compiled)
     solution = solver.solve()
@@ -88,6 +88,36 @@ def test_the_compiled_engine_gives_the_same_fixpoint_and_proofs(seed: int) -> No
     slow = _solved(game, spec, compiled=False)
     assert fast[0] == slow[0], (seed, spec.text)
     assert fast[1:] == slow[1:], (seed, spec.text)
+
+
+@pytest.mark.usefixtures("every_input_compiled")
+def test_the_loops_compiled_part_way_give_the_same_fixpoint_and_proofs(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """By default the engine starts in Python and loads the kernels at its first check
+    past COMPILE_AFTER: the same families, proofs and work as the Python loops alone."""
+    switched: list[int] = []
+    compile_now = BeliefFamilies._compile
+
+    def noted(self: BeliefFamilies) -> None:
+        switched.append(self.work)
+        compile_now(self)
+
+    monkeypatch.setattr(BeliefFamilies, "_compile", noted)
+    midway_runs = 0
+    for seed in range(40):
+        rng = random.Random(f"antichain-kernels-{seed}")
+        game = random_grid_game(rng, sides=(3, 6)) if seed % 2 else random_graph_game(rng)
+        spec = parse_spec(random_spec(rng))
+        slow = _solved(game, spec, compiled=False)
+        threshold = max(1, slow[3] // 2)
+        monkeypatch.setattr(families, "COMPILE_AFTER", threshold)
+        switched.clear()
+        midway = _solved(game, spec, compiled=None)
+        assert midway[0] == slow[0] and midway[1:] == slow[1:], (seed, spec.text)
+        assert len(switched) <= 1 and all(threshold <= w <= slow[3] for w in switched)
+        midway_runs += len(switched)
+    assert midway_runs >= 10  # most runs changed loops part way
 
 
 def test_the_race_takes_the_same_path_with_and_without_the_kernels(

@@ -101,6 +101,13 @@ def element_count(f: Family) -> int:
     return sum(len(x) for x in f)
 
 
+#: Work (bytes of beliefs handled) done in Python before the compiled loops are loaded:
+#: loading numba takes 0.4-0.7 s, about 4M bytes of the Python loops' work, more than
+#: the whole of a small game's (the paper's, or a map refinement answers in a tenth of a
+#: second); the work counted is the same either way.
+COMPILE_AFTER = 4_000_000
+
+
 class BeliefFamilies:
     """The operations on downward-closed families for one game (module docstring).
 
@@ -128,14 +135,13 @@ class BeliefFamilies:
         self.full = game.all_targets
         self.visible = game.visible
         self.predecessors = self._predecessors()
-        loaded = kernels.load() if compiled is not False else None
-        if compiled and loaded is None:
-            raise ImportError("the compiled antichain loops need numba")
-        self.fast = (
-            None
-            if loaded is None
-            else CompiledBeliefs(loaded, game.n_target, self.full, self.predecessors)
-        )
+        self.fast: CompiledBeliefs | None = None
+        #: compile at the first check past :data:`COMPILE_AFTER` (None: no more to do)
+        self._compile_at: int | None = None if compiled is False else COMPILE_AFTER
+        if compiled:
+            self._compile()
+            if self.fast is None:
+                raise ImportError("the compiled antichain loops need numba")
         #: agent locations whose moves reach each location (whose CPre it affects)
         self.movers: list[set[int]] = [set() for _ in range(game.n_agent)]
         for a, moves in enumerate(game.agent_moves):
@@ -145,8 +151,17 @@ class BeliefFamilies:
     def check(self) -> None:
         """The caller's ``check``, then its ``progress`` with the work done so far."""
         self._check()
+        if self._compile_at is not None and self.work >= self._compile_at:
+            self._compile()
         if self._progress is not None:
             self._progress(self.work)
+
+    def _compile(self) -> None:
+        """The compiled loops from now on (the same sets in the same order), if numba is here."""
+        self._compile_at = None
+        loaded = kernels.load()
+        if loaded is not None:
+            self.fast = CompiledBeliefs(loaded, self.game.n_target, self.full, self.predecessors)
 
     def _predecessors(self) -> list[list[int]]:
         """Per byte of a belief and its value, the target locations moving into it."""
