@@ -30,6 +30,7 @@ from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec, parse_spec
+from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 from surveillance_synth.solve.antichains import within_seconds
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver
 from surveillance_synth.solve.antichains.proofs import (
@@ -38,6 +39,8 @@ from surveillance_synth.solve.antichains.proofs import (
 )
 
 State = tuple[int, int]
+#: ``--race``'s time limit per side: the bench's goals (bench_synth.GOALS)
+RACE_LIMITS = {10: 5.0, 12: 5.0, 15: 15.0, 20: 60.0}
 
 
 class _LateError(Exception):
@@ -160,6 +163,39 @@ def fixpoint_and_proof(game: SurveillanceGame, spec: Spec, seconds: float) -> li
     return [str(solution.realizable), f"{t1 - t0:.2f}", what, f"{t2 - t1:.2f}", checked]
 
 
+def race_table(args: argparse.Namespace) -> int:
+    """Each instance through the whole race, limited to its side's goal, answers verified.
+
+    The race is refinement, the exact game and the antichains: the bench targets' count.
+    """
+    print("| map | spec | answer | path | s | checked |")
+    print("|---|---|---|---|---|---|")
+    for side in (int(x) for x in args.sides.split(",")):
+        limit = RACE_LIMITS.get(side, args.time_limit)
+        for kind in ("city", "random"):
+            for seed in range(args.seeds):
+                grid = user_map(kind, side, seed)
+                game = grid.to_game()
+                for text in args.specs.split(","):
+                    spec = parse_spec(text)
+                    t0 = time.perf_counter()
+                    try:
+                        r = synthesize(game, spec, time_limit=limit)
+                    except RoundLimitError as exc:
+                        row = [f"no answer ({exc})", "", f"{time.perf_counter() - t0:.2f}", ""]
+                    else:
+                        seconds = time.perf_counter() - t0
+                        if r.strategy is not None:
+                            ok = verify_strategy(game, r.strategy, spec).ok
+                        else:
+                            assert r.counterexample is not None
+                            ok = verify_counterexample(game, spec, r.counterexample).ok
+                        checked = "verify OK" if ok else "verify FAILED"
+                        row = [str(r.realizable), r.path, f"{seconds:.2f}", checked]
+                    print("| " + " | ".join([grid.name, f"`{text}`", *row]) + " |", flush=True)
+    return 0
+
+
 def main() -> int:
     """Print the table (markdown)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
@@ -173,7 +209,13 @@ def main() -> int:
         help="the probe's singleton states: after a sighting only, or every one",
     )  # fmt: skip
     parser.add_argument("--no-probe", action="store_true", help="the engine and its proof only")
+    parser.add_argument(
+        "--race", action="store_true",
+        help="the whole race (synthesize) instead, limited to each side's goal (60 s at 20)",
+    )  # fmt: skip
     args = parser.parse_args()
+    if args.race:
+        return race_table(args)
     print("| map | spec | antichains | s | proof | s | checked | singleton probe | s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for side in (int(x) for x in args.sides.split(",")):
