@@ -120,6 +120,27 @@ def test_the_replayed_counterexample_breaks_p2_within_its_depth() -> None:
     assert max(unknowns) > 2
 
 
+def test_a_counterexample_of_parts_of_beliefs_loads_and_is_replayed(tmp_path: Path) -> None:
+    """The antichains' counterexample commits the target to parts of the agent's beliefs:
+    it loads (its plays are plays of the game), and the replayed target, keeping to those
+    parts, breaks p2 against the executor of G p5 within the tree's depth."""
+    from surveillance_synth.solve.antichains import solve_by_antichains
+
+    solution, proof = solve_by_antichains(GAME, parse_spec("G p2"), lambda: None)
+    assert not solution.realizable and isinstance(proof, ConcreteCounterexample)
+    whole = solve("G p2").counterexample
+    assert whole is not None
+    path = tmp_path / "parts.json"
+    path.write_text(json.dumps(proof.to_json()))
+    tree = load_counterexample(path, GAME)
+    assert len(tree) < len(whole) and sum(map(int.bit_count, tree.beliefs)) < sum(
+        map(int.bit_count, whole.beliefs)
+    )
+    p5 = solve("G p5").strategy
+    assert p5 is not None
+    assert max(replay_against(tree, p5)) > 2
+
+
 def test_illegal_waypoints_are_refused_and_counted() -> None:
     sim = Simulation(GAME, make_policy("random", GAME, 0, COORDS))
     sim.advance()

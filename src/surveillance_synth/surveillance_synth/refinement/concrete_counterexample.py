@@ -171,7 +171,8 @@ class ConcreteCounterexample:
         with as many locations passes it. Here (Section II-B): the root is the initial
         state ``(agent.initial, {target.initial})``; at each inner node the target can make
         its observation from its belief; each move is one of ``agent.moves[agent]``; and
-        it leads to a node at that location whose belief is the one the observation gives.
+        it leads to a node at that location whose belief is the one the observation gives,
+        or a nonempty part of it the target commits to (as ``verify_counterexample``).
         Moves left out are allowed (a play that takes one leaves the counterexample);
         whether the target wins is ``verify``'s to say. One line names the node and field.
         """
@@ -207,11 +208,12 @@ class ConcreteCounterexample:
                         f"{here}.next: {move} is not an agent move from {a} "
                         f"(expected one of {shown(game.agent_moves[a])})"
                     )
-                if self.agents[m] != move or self.beliefs[m] != after:
+                part = self.beliefs[m]
+                if self.agents[m] != move or not part or part & ~after:
                     raise InputError(
                         f"{where}.nodes[{m}]: agent {self.agents[m]} with belief "
-                        f"{_cells(self.beliefs[m])}, but node {d}'s move {move} leads to "
-                        f"agent {move} with belief {_cells(after)}"
+                        f"{_cells(part)}, but node {d}'s move {move} leads to "
+                        f"agent {move} with belief {_cells(after)} (or a part of it)"
                     )
 
     def depth(self) -> int | None:
