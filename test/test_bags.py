@@ -509,14 +509,17 @@ def test_the_report_draws_the_published_beliefs(
     recorded: Recording, tmp_path: Path, node_env: dict[str, str], storage: str
 ) -> None:
     out = tmp_path / "report"
-    truth = storage == "sqlite3"  # one of the two also outlines the unseen target
-    args = [str(recorded.bags[storage]), "--out", str(out), *(["--truth"] if truth else [])]
+    # by default the unseen target's true cell is outlined (the bag has the truth);
+    # one of the two leaves it out
+    truth = storage == "sqlite3"
+    args = [str(recorded.bags[storage]), "--out", str(out), *([] if truth else ["--no-truth"])]
     done = run_report(args, node_env)
     assert done.returncode == 0, done.stderr
     assert done.stderr == ""
     world = recorded.solved.world
     rows, cols = world.grid.rows, world.grid.cols
-    px = 16
+    px = report_frames.auto_cell_px(GridGeometry(rows, cols))
+    assert px * cols >= report_palette.GRID_PX or px == report_palette.MIN_CELL_PX
     frames = sorted((out / "frames").glob("step_*.png"))
     assert [f.name for f in frames] == [f"step_{k:05d}.png" for k in range(STEPS + 1)]
     layout = report_frames.frame_layout(GridGeometry(rows, cols), px, last_step=STEPS, truth=truth)

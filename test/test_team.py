@@ -54,15 +54,6 @@ target: {speed: 1, may_stay: true}
 sensor: {range: 5}
 """
 STEPS = 40
-#: What a drone's namespace holds of a team run.
-TEAM_TOPICS = (
-    topics.AGENT_POSE,
-    topics.DETECTION,
-    topics.WAYPOINT,
-    topics.EXECUTOR_STATUS,
-    topics.BELIEF_EXACT,
-    topics.BELIEF_ABSTRACT,
-)
 
 
 def drone_reports(
@@ -114,12 +105,10 @@ def start_heard(
 
 
 def team_recorder(
-    launch: Callable[..., NodeProcess], bag: Path, regions: Iterable[str], team: list[str]
+    launch: Callable[..., NodeProcess], bag: Path, regions: Iterable[str]
 ) -> NodeProcess:
-    """A recorder of the ``team`` topics and every drone's ``TEAM_TOPICS`` into ``bag``."""
-    recorded = list(team)
-    for name in regions:
-        recorded += [f"drone_{name}/{t}" for t in TEAM_TOPICS]
+    """A recorder of every topic of the team (``topics.team_topics``) into ``bag``."""
+    recorded = topics.team_topics([f"drone_{name}" for name in regions])
     return launch(
         "surveillance_sim",
         "recorder_node",
@@ -128,7 +117,10 @@ def team_recorder(
 
 
 def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
-    """``regions --count 3 --kstar`` on the halls: the world with regions, each answer."""
+    """``regions --count 3 --kstar`` on the halls: the world with regions, each answer.
+
+    The team's composed bound it proved goes into :data:`TEAM_BOUND`.
+    """
     source = tmp_path / "halls.yaml"
     source.write_text(HALLS)
     world_path = tmp_path / "halls-regions.yaml"
@@ -152,7 +144,13 @@ def solved_regions(tmp_path: Path) -> tuple[Path, dict[str, Any]]:
     answer = json.loads(solved.stdout)
     regions = {r["region"]: r for r in answer["regions"]}
     assert len(regions) == 3 and all(r["proved"] for r in regions.values())
+    assert isinstance(answer["team_bound"], int)
+    TEAM_BOUND[world_path] = answer["team_bound"]
     return world_path, regions
+
+
+#: Each solved world's composed bound, as ``regions --kstar`` proved it.
+TEAM_BOUND: dict[Path, int] = {}
 
 
 def test_three_drones_keep_their_region_guarantees_on_the_truth(
@@ -169,9 +167,8 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     sim_status = probe.subscribe(f"/{topics.SIM_STATUS}", DiagnosticStatus, qos.STEP)
 
     bag = tmp_path / "team-bag"
-    team = [topics.MAP, topics.SIM_STATUS, topics.TARGET_TRUTH]
     watch = RecorderWatch(probe.node)
-    recorder = team_recorder(launch, bag, strategies, team)
+    recorder = team_recorder(launch, bag, strategies)
     nodes = team_nodes(
         world_path,
         strategies,
@@ -206,13 +203,21 @@ def test_three_drones_keep_their_region_guarantees_on_the_truth(
     check_on_truth(
         world_path, regions, status=status, beliefs=beliefs, truth=truth, sim_status=sim_status
     )
-    check_report(bag, list(strategies), node_env, tmp_path)
+    check_report(bag, list(strategies), node_env, tmp_path, bound=TEAM_BOUND[world_path])
 
 
 def check_report(
-    bag: Path, regions: list[str], env: dict[str, str], tmp_path: Path, *, on_time: bool = False
+    bag: Path,
+    regions: list[str],
+    env: dict[str, str],
+    tmp_path: Path,
+    *,
+    bound: int,
+    on_time: bool = False,
 ) -> None:
-    """The bag holds every drone, and its report draws and sums up all three."""
+    """The bag holds every drone and the regions; its report draws the drones, and its
+    summary states the team's composed bound (``bound``, as ``regions --kstar`` proved
+    it) and every drone by name, then sums up each."""
     run = load_run(read_bag(bag))
     assert run.continuous == on_time
     assert sorted(run.drones) == [f"drone_{r}" for r in regions]
@@ -227,9 +232,23 @@ def check_report(
     report = run_report([str(bag), "--out", str(out)], env)
     assert report.returncode == 0, report.stderr
     summary = json.loads((out / "summary.json").read_text())
-    assert sorted(summary["drones"]) == [f"drone_{r}" for r in regions]
-    assert all(d["spec_held"] for d in summary["drones"].values())
-    assert summary["spec_held"] is True
+    names = [f"drone_{r}" for r in regions]
+    team = summary["team"]
+    assert team["composed_bound"] == bound
+    assert sorted(team["drones"]) == names == sorted(d["name"] for d in summary["drones"])
+    assert [d["region"] for d in summary["drones"]] == regions
+    assert all(d["spec_held"] and d["guarantee_held"] for d in summary["drones"])
+    assert summary["spec_held"] is True and team["every_guarantee_held"] is True
+    if not on_time:  # the drones' beliefs of one step: their unseen cells within the bound
+        assert team["union_unseen_within_bound"] is True
+    text = (out / "summary.txt").read_text().splitlines()
+    assert text[0] == f"team: 3 drones ({', '.join(names)})"
+    assert text[1].startswith(f"team composed bound: {bound} ")
+    table = text[text.index("") + 1 :]
+    assert [line.split()[0] for line in table[1:4]] == names
+    # the frames outline the regions
+    assert sorted(set(run.regions) - {-1}) == list(range(len(regions)))
+    assert report.stdout.count("composed bound") == 1, report.stdout
     assert len(list((out / "frames").glob("step_*.png"))) == len(run.steps)
 
 
@@ -294,7 +313,7 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
     status, beliefs = drone_reports(probe, strategies)
     truth = probe.subscribe(f"/{topics.TARGET_TRUTH}", PoseStamped, qos.STEP)
     bag = tmp_path / "team-bag"
-    recorder = team_recorder(launch, bag, strategies, [topics.MAP, topics.SIM_STATUS])
+    recorder = team_recorder(launch, bag, strategies)
     sim_params, executor_params = on_time_params()
     nodes = team_nodes(
         world_path,
@@ -320,7 +339,9 @@ def test_three_drones_on_time_keep_their_region_guarantees_on_the_truth(
         check_on_time(world.regions[name], r["k_star"], decisions, truth, g)
         narrowed += int(from_status(status[name][-1]).get("info:peer_narrowed", "0"))
     assert narrowed > 0  # the peers' sightings narrowed beliefs (and contradicted none)
-    check_report(bag, list(strategies), node_env, tmp_path, on_time=True)
+    check_report(
+        bag, list(strategies), node_env, tmp_path, bound=TEAM_BOUND[world_path], on_time=True
+    )
 
 
 def check_on_time(

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import array
 import math
-from collections.abc import Iterable
+from collections.abc import Iterable, Sequence
 
 import numpy as np
 from geometry_msgs.msg import PointStamped, PoseStamped
@@ -161,6 +161,35 @@ def belief_grid_cells(msg: OccupancyGrid, frame: str = FRAME) -> frozenset[int]:
     return frozenset(int(c) for c in np.flatnonzero(values == IN_BELIEF))
 
 
+#: The most regions a regions grid names (a cell holds its region's index, 0 to 99).
+MAX_REGIONS = 100
+
+
+def regions_msg(
+    geometry: GridGeometry, obstacles: Iterable[int], regions: Sequence[Iterable[int]]
+) -> OccupancyGrid:
+    """A team's regions, stamped step 0: each region cell holds its region's index.
+
+    The index is the region's place in ``regions`` (the drones' order); obstacles and
+    cells of no region are -1.
+    """
+    if len(regions) > MAX_REGIONS:
+        raise MessageError(f"regions: at most {MAX_REGIONS}, got {len(regions)}")
+    values = np.full(geometry.rows * geometry.cols, UNKNOWN, dtype=np.int8)
+    for i, cells in enumerate(regions):
+        values[list(cells)] = i
+    values[list(obstacles)] = UNKNOWN
+    return _grid(geometry, values, 0)
+
+
+def regions_from_msg(msg: OccupancyGrid, frame: str = FRAME) -> list[int]:
+    """Per cell, the index of its region in a :func:`regions_msg` grid (-1: none)."""
+    _, values = _cells_of(msg, frame)
+    if not ((values >= UNKNOWN) & (values < MAX_REGIONS)).all():
+        raise MessageError(f"data: a regions grid holds only -1 and 0 to {MAX_REGIONS - 1}")
+    return [int(v) for v in values]
+
+
 __all__ = [
     "MessageError",
     "belief_cells",
@@ -173,4 +202,6 @@ __all__ = [
     "map_msg",
     "pose_cell",
     "pose_msg",
+    "regions_from_msg",
+    "regions_msg",
 ]

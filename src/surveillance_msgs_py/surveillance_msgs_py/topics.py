@@ -27,6 +27,11 @@ BELIEF_EXACT: Final = "surveillance/executor/belief/exact"
 #: ``nav_msgs/OccupancyGrid``: γ of the strategy node's abstract belief after each step.
 BELIEF_ABSTRACT: Final = "surveillance/executor/belief/abstract"
 
+#: ``nav_msgs/OccupancyGrid``, latched: a team's regions (``team_sim_node``'s), each
+#: region cell holding its drone's index in the status's ``drones``
+#: (:func:`surveillance_msgs_py.convert.regions_msg`).
+TEAM_REGIONS: Final = "surveillance/team/regions"
+
 #: ``diagnostic_msgs/DiagnosticStatus``: the simulator's status, once per step.
 SIM_STATUS: Final = "surveillance/sim/status"
 
@@ -73,6 +78,26 @@ ALL_TOPICS: Final = (
     SYNTHESIS_SUMMARY,
 )
 
+#: What a team run (``team_sim_node`` and one executor a drone) publishes: the team's
+#: topics in the root namespace, and each drone's in its own (``<drone>/<topic>``). A
+#: recorder of a team gets :func:`team_topics` (not in ALL_TOPICS: a one-drone run
+#: has no regions).
+TEAM_ROOT_TOPICS: Final = (MAP, TEAM_REGIONS, SIM_STATUS, TARGET_TRUTH)
+DRONE_TOPICS: Final = (
+    AGENT_POSE,
+    DETECTION,
+    WAYPOINT,
+    EXECUTOR_STATUS,
+    BELIEF_EXACT,
+    BELIEF_ABSTRACT,
+)
+
+
+def team_topics(drones: tuple[str, ...] | list[str]) -> list[str]:
+    """Every topic of a team of ``drones`` (their namespaces), for a recorder."""
+    return [*TEAM_ROOT_TOPICS, *(f"{d}/{t}" for d in drones for t in DRONE_TOPICS)]
+
+
 #: The ROS 2 type of each topic of the suite (``package/msg/Name``, as bags spell it).
 TYPES: Final = {
     MAP: "nav_msgs/msg/OccupancyGrid",
@@ -82,6 +107,7 @@ TYPES: Final = {
     WAYPOINT: "geometry_msgs/msg/PoseStamped",
     BELIEF_EXACT: "nav_msgs/msg/OccupancyGrid",
     BELIEF_ABSTRACT: "nav_msgs/msg/OccupancyGrid",
+    TEAM_REGIONS: "nav_msgs/msg/OccupancyGrid",
     SIM_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     EXECUTOR_STATUS: "diagnostic_msgs/msg/DiagnosticStatus",
     EXECUTOR_LIVE: "diagnostic_msgs/msg/DiagnosticStatus",
@@ -92,4 +118,4 @@ TYPES: Final = {
 }
 
 #: The topics published latched (:data:`surveillance_msgs_py.qos.LATCHED`).
-LATCHED_TOPICS: Final = frozenset({MAP, SYNTHESIS_SUMMARY, RECORDER_STATUS})
+LATCHED_TOPICS: Final = frozenset({MAP, TEAM_REGIONS, SYNTHESIS_SUMMARY, RECORDER_STATUS})

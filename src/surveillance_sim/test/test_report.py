@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from PIL import Image
+from report_testlib import at, colours, decision, rgb
 
 from surveillance_msgs_py import topics
 from surveillance_msgs_py.grid import GridGeometry
@@ -30,7 +31,6 @@ from surveillance_sim.report import palette as report_palette
 from surveillance_sim.report import plot as report_plot
 from surveillance_sim.report import run as report_run
 from surveillance_sim.report.summary import longest_gap, summarize
-from surveillance_synth.runtime.status import Fault, RecoveryKind, Status
 from synth_testlib import files_under, one_line_refusal, run_module
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -52,49 +52,6 @@ def small_run() -> report_run.Run:
     }
     run.sim = {0: {"step": "0", "agent": "0"}, 1: {"step": "1", "agent": "1", "done": "True"}}
     return run
-
-
-def decision(
-    step: int, *, agent: int, waypoint: int, exact: int, unknown: int, abstract: int, goal: int = 0
-) -> dict[str, str]:
-    """The executor's status of a decision of ``G p3`` (and ``GF goal`` once visited), as
-    its key-values arrive: the record :class:`Status` writes, each value a string."""
-    status = Status(
-        step=step,
-        node=step,
-        agent=agent,
-        waypoint=waypoint,
-        exact_size=exact,
-        exact_unknown=unknown,
-        abstract_size=abstract,
-        exact_in_abstract=True,
-        threshold=3,
-        guarantee=True,
-        resynced=False,
-        resyncs=0,
-        recovery=RecoveryKind.ON_STRATEGY,
-        resolves=0,
-        recovery_jobs=0,
-        recovery_busy=False,
-        decide_us=10,
-        evidence_us=20,
-        holds={"p3": True, **({"goal": True} if goal else {})},
-        visits={"goal": goal} if goal else {},
-        faults=dict.fromkeys(Fault, 0),
-    )
-    return {k: str(v) for k, v in status.values().items()}
-
-
-def rgb(img: Image.Image) -> np.ndarray:
-    return np.asarray(img.convert("RGB"))
-
-
-def colours(pixels: np.ndarray) -> set[tuple[int, ...]]:
-    return {tuple(int(v) for v in p) for p in pixels.reshape(-1, 3)}
-
-
-def at(pixels: np.ndarray, yx: tuple[int, int]) -> tuple[int, ...]:
-    return tuple(int(v) for v in pixels[yx])
 
 
 def test_a_frame_shades_exactly_the_beliefs_and_marks_agent_waypoint_and_target() -> None:
@@ -388,7 +345,7 @@ def test_write_report_writes_frames_gif_and_plot_that_decode_to_the_run(tmp_path
     files = report.write_report(tmp_path / "bag", tmp_path / "out", cell_px=PX, delay_cs=7)
     loaded = report_run.load_run(read_bag(tmp_path / "bag"))
     assert loaded.waypoint == run.waypoint and loaded.exact == run.exact
-    lay = report_frames.FramePainter(run, PX).layout
+    lay = report_frames.FramePainter(run, PX, truth=True).layout  # the bag has the truth
     assert [f.name for f in files.frames] == ["step_00000.png", "step_00001.png"]
     frames = []
     for step, path in zip(run.steps, files.frames, strict=True):

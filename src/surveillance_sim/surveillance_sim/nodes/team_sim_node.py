@@ -6,7 +6,9 @@ the whole map (:class:`~surveillance_sim.simulator.team_simulation.TeamSimulatio
 Each drone lives in its own namespace (``drones``, default ``drone_<region>``): per
 step the simulator publishes ``/<drone>/surveillance/agent/pose`` and
 ``/<drone>/surveillance/detection`` and hears ``/<drone>/surveillance/agent/waypoint``;
-the target's truth, the status and ``/clock`` are the team's. A step ends when every
+the target's truth, the status, ``/clock`` and the regions (latched
+``surveillance/team/regions``: each region cell holds its drone's index in ``drones``,
+for reports and views) are the team's. A step ends when every
 drone's waypoint is in, or at ``waypoint_timeout`` (the protocol is
 :class:`~surveillance_sim.simulator.team_simulation.TeamWaypoints`, ROS-free). A
 waypoint from a node other than the drone's executor is refused and counted.
@@ -37,7 +39,13 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
 from surveillance_msgs_py import qos, topics
-from surveillance_msgs_py.convert import detection_msg, map_msg, pose_cell, pose_msg
+from surveillance_msgs_py.convert import (
+    detection_msg,
+    map_msg,
+    pose_cell,
+    pose_msg,
+    regions_msg,
+)
 from surveillance_msgs_py.diagnostics import Diagnostics
 from surveillance_msgs_py.graph import PublisherWatch
 from surveillance_msgs_py.grid import MessageError, step_stamp
@@ -149,6 +157,8 @@ class TeamSimNode(Node):
         self.console = Console(self.get_logger(), f"<drone>/{topics.WAYPOINT}")
         self.end = RunEnd(self, float(values["linger"]), self.diagnostics)
         self.pub_map.publish(map_msg(self.geometry, grid.obstacles))
+        cells = [world.regions[rg.name] for rg in games]  # in the drones' order
+        self.pub_regions.publish(regions_msg(self.geometry, grid.obstacles, cells))
         self.continuous: ContinuousMode | None = None
         if mode == "continuous":
             drones = [
@@ -190,6 +200,9 @@ class TeamSimNode(Node):
     def _create_io(self, det_type: type) -> None:
         """The team's topics and each drone's, in its namespace (detections of ``det_type``)."""
         self.pub_map = qos.quiet_publisher(self, OccupancyGrid, topics.MAP, qos.LATCHED)
+        self.pub_regions = qos.quiet_publisher(
+            self, OccupancyGrid, topics.TEAM_REGIONS, qos.LATCHED
+        )
         self.pub_clock = qos.quiet_publisher(self, Clock, topics.CLOCK, qos.CLOCK)
         self.pub_truth = qos.quiet_publisher(self, PoseStamped, topics.TARGET_TRUTH, qos.STEP)
         self.pub_status = qos.quiet_publisher(self, DiagnosticStatus, topics.SIM_STATUS, qos.STEP)

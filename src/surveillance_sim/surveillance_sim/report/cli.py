@@ -42,12 +42,14 @@ from typing import Any
 
 from PIL import Image
 
-from surveillance_msgs_py import exit_status
+from surveillance_msgs_py import exit_status, topics
 from surveillance_sim.recording.bag import Bag, BagError, read_bag
-from surveillance_sim.report.frames import FramePainter, gif_bytes, png_bytes
+from surveillance_sim.report.frames import FramePainter, auto_cell_px, gif_bytes, png_bytes
+from surveillance_sim.report.palette import GRID_PX, MAX_CELL_PX, MIN_CELL_PX
 from surveillance_sim.report.plot import render_plot
 from surveillance_sim.report.run import Run, load_run
 from surveillance_sim.report.summary import summarize
+from surveillance_sim.report.team import drone_row, team_head, team_lines
 from surveillance_synth.cli.files import Files, Kind, Read, Written
 from surveillance_synth.cli.program import Program
 from surveillance_synth.cli.program import run as run_program
@@ -55,6 +57,8 @@ from surveillance_synth.formats.errors import InputError, one_line
 from surveillance_synth.formats.files.writing import write_atomic
 
 EXIT_BAD_INPUT = exit_status.BAD_INPUT
+#: the smallest ``--cell-px``
+MIN_PX = 4
 #: what :func:`write_report` writes in its folder
 REPORT_NAMES = ("frames/step_*.png", "run.gif", "belief.png", "summary.txt", "summary.json")
 FILES = Files(
@@ -84,12 +88,18 @@ def report_summary(bag: Bag, run: Run) -> dict[str, Any]:
         for key in ("spec", "answer", "partition_size", "strategy_nodes"):
             if key in run.synthesis:
                 out[f"synthesis_{key}"] = run.synthesis[key]
+    if run.team:  # a team: the team first, then each drone's own summary
+        rows = [drone_row(name, run, _summary(bag, run, ex, name)) for name, ex in run.team.items()]
+        if run.regions and max(run.regions) >= len(rows):
+            raise BagError(f"{bag.path}: {topics.TEAM_REGIONS}: more regions than drones")
+        out["team"] = team_head(run, rows)
+        out["steps"] = max(run.sim, default=0)
+        out["spec_held"] = all(row["spec_held"] for row in rows)
+        out["drones"] = rows
+        return out
     out["threshold"] = None
     out.update(_summary(bag, run, run.executor, ""))
     out["threshold"] = run.threshold()  # after the statuses are checked
-    if run.team:  # a team: each drone's own summary, and the spec held by all of them
-        out["drones"] = {name: _summary(bag, run, ex, name) for name, ex in run.team.items()}
-        out["spec_held"] = all(d["spec_held"] for d in out["drones"].values())
     return out
 
 
@@ -106,14 +116,22 @@ def write_report(
     bag_path: Path | str,
     out: Path | str,
     *,
-    cell_px: int = 16,
+    cell_px: int | None = None,
     every: int = 1,
     delay_cs: int = 10,
-    truth: bool = False,
+    truth: bool | None = None,
 ) -> ReportFiles:
-    """Read the bag at ``bag_path`` and write its report into the folder ``out``."""
+    """Read the bag at ``bag_path`` and write its report into the folder ``out``.
+
+    ``cell_px`` None: :func:`~surveillance_sim.report.frames.auto_cell_px`; ``truth``
+    None: the target's truth is drawn whenever the bag has it.
+    """
     bag = read_bag(bag_path)
     run = load_run(bag)
+    if cell_px is None:
+        cell_px = auto_cell_px(run.geometry)
+    if truth is None:
+        truth = bool(run.truth or run.target_path)
     summary = report_summary(bag, run)  # first: a bad status is said before any file
     out = Path(out)
     frames_dir = out / "frames"
@@ -132,14 +150,26 @@ def write_report(
     gif = out / "run.gif"
     write_atomic(gif, gif_bytes(gif_frames, delay_cs))
     plot = out / "belief.png"
-    write_atomic(plot, render_plot(run))
+    bound = summary["team"]["composed_bound"] if "team" in summary else None
+    write_atomic(plot, render_plot(run, bound=bound))
     text_path = out / "summary.txt"
-    lines = [f"{key}: {value}" for key, value in summary.items() if key != "messages"]
-    lines += [f"messages {topic}: {n}" for topic, n in summary["messages"].items()]
-    write_atomic(text_path, "\n".join(lines) + "\n")
+    write_atomic(text_path, summary_text(summary))
     json_path = out / "summary.json"
     write_atomic(json_path, json.dumps(summary, indent=2) + "\n")
     return ReportFiles(written, gif, plot, text_path, json_path, summary)
+
+
+def summary_text(summary: dict[str, Any]) -> str:
+    """``summary.txt``: a team's head and table first, a line a figure, the messages.
+
+    The team's part is :func:`team_lines`; then a line a figure of the summary, and one
+    a topic with its count of messages.
+    """
+    lines = team_lines(summary) if "team" in summary else []
+    skip = {"messages", "team", "drones", "spec_held"} if "team" in summary else {"messages"}
+    lines += [f"{key}: {value}" for key, value in summary.items() if key not in skip]
+    lines += [f"messages {topic}: {n}" for topic, n in summary["messages"].items()]
+    return "\n".join(lines) + "\n"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -150,18 +180,33 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         help="folder for the report (default: BAG-report); it may hold earlier reports, "
         "not other files under the report's names",
     )
-    parser.add_argument("--cell-px", type=int, default=16, help="pixels per cell (4 to 64)")
+    parser.add_argument(
+        "--cell-px",
+        type=int,
+        help=f"pixels per cell ({MIN_PX} to {MAX_CELL_PX}; default: a grid some {GRID_PX} "
+        f"pixels wide, cells of {MIN_CELL_PX} pixels at least)",
+    )
     parser.add_argument("--every", type=int, default=1, help="draw every K-th step")
     parser.add_argument("--delay", type=int, default=10, help="GIF frame time, 1/100 s")
     parser.add_argument(
-        "--truth", action="store_true", help="outline the target's true cell when unseen"
+        "--no-truth",
+        action="store_true",
+        help="leave the target's truth out (drawn by default whenever the bag has it: its "
+        "true cell outlined when unseen, on time its path): what the agent knew",
+    )
+    parser.add_argument(
+        "--truth",
+        action="store_true",
+        help="deprecated: the truth is drawn by default; kept so older command lines run",
     )
 
 
 def run(args: argparse.Namespace) -> int:
     """Write the report; exit 0, or 2 with one line for a bag that is not a run."""
-    if not 4 <= args.cell_px <= 64:
-        raise InputError("--cell-px: expected 4 to 64")
+    if args.cell_px is not None and not MIN_PX <= args.cell_px <= MAX_CELL_PX:
+        raise InputError(f"--cell-px: expected {MIN_PX} to {MAX_CELL_PX}")
+    if args.truth and args.no_truth:
+        raise InputError("--truth: not with --no-truth (the truth is drawn by default)")
     if args.every < 1:
         raise InputError("--every: expected a positive number")
     most_cs = 2**16 - 1  # a GIF keeps a frame's time in 16 bits of 1/100 s
@@ -175,18 +220,26 @@ def run(args: argparse.Namespace) -> int:
             cell_px=args.cell_px,
             every=args.every,
             delay_cs=args.delay,
-            truth=args.truth,
+            truth=False if args.no_truth else None,
         )
     except OSError as exc:
         where = exc.filename or out
         raise InputError(f"{where}: cannot write the report: {exc.strerror or exc}") from None
     s = files.summary
+    if "team" in s:
+        team = s["team"]
+        figures = (
+            f"a team of {len(team['drones'])} ({', '.join(team['drones'])}), composed bound "
+            f"{team['composed_bound']}, largest union belief {team['largest_union_belief']}, "
+            f"guarantees {'held' if team['every_guarantee_held'] else 'NOT held'}"
+        )
+    else:
+        figures = f"largest exact belief {s['largest_exact']}, {s['faults']} faults"
     print(
         one_line(
             f"report: {len(files.frames)} frames, {files.gif}, {files.plot}, "
-            f"{files.summary_text}: {s['steps']} steps, largest exact belief "
-            f"{s['largest_exact']}, spec {'held' if s['spec_held'] else 'NOT held'}, "
-            f"{s['faults']} faults"
+            f"{files.summary_text}: {s['steps']} steps, {figures}, "
+            f"spec {'held' if s['spec_held'] else 'NOT held'}"
         )
     )
     return exit_status.OK

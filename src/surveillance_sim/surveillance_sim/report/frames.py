@@ -25,13 +25,17 @@ from surveillance_sim.report.palette import (
     EXACT,
     FONT_PX,
     GRID,
+    GRID_PX,
     INK,
     LINE_PX,
     MARGIN,
+    MAX_CELL_PX,
+    MIN_CELL_PX,
     OBSTACLE,
     PALETTE,
     PNG_LEVEL,
     PREDICATES,
+    REGION,
     SWATCH,
     TARGET,
     WHITE,
@@ -61,13 +65,47 @@ def label_color(run_atoms: Sequence[str], label: str) -> Color:
     return PREDICATES[run_atoms.index(label) % len(PREDICATES)]
 
 
+#: What a frame of a team adds to its legend, and what a run on time adds.
+TEAM_LEGEND = (("region", REGION, "region boundary"),)
+PATH_LEGEND = (("path", AGENT, "flight path since the last frame"),)
+TRUTH_PATH_LEGEND = (("path", TARGET, "target's path (true)"),)
+
+
 def legend_entries(
-    truth: bool, labels: Sequence[tuple[str, Color]] = ()
+    truth: bool,
+    labels: Sequence[tuple[str, Color]] = (),
+    extra: Sequence[tuple[str, Color, str]] = (),
 ) -> list[tuple[str, Color, str]]:
-    """The legend of a frame: :data:`LEGEND`, the labels' cells, ``truth`` if asked."""
+    """The legend of a frame: :data:`LEGEND`, the labels' cells, ``truth``, ``extra``.
+
+    ``truth`` only if asked; ``extra`` is a team's, a run on time's (:func:`run_legend`).
+    """
     entries = [e for e in LEGEND if e[0] != "truth"]
     entries += [("label", color, f"{name} cell (reached)") for name, color in labels]
-    return entries + [e for e in LEGEND if truth and e[0] == "truth"]
+    return entries + [e for e in LEGEND if truth and e[0] == "truth"] + list(extra)
+
+
+def run_legend(run: Run, truth: bool) -> list[tuple[str, Color, str]]:
+    """What ``run`` adds to :data:`LEGEND`: its regions, its flight paths on time."""
+    extra = list(TEAM_LEGEND) if run.regions else []
+    if run.continuous and run.agent_path:
+        extra += PATH_LEGEND
+    if run.continuous and truth and run.target_path:
+        extra += TRUTH_PATH_LEGEND
+    return extra
+
+
+def drone_label(name: str) -> str:
+    """The words beside a team's drone in a frame: ``a`` of ``drone_a``, else its name."""
+    return name.removeprefix("drone_") or name
+
+
+def auto_cell_px(geometry: GridGeometry) -> int:
+    """``report``'s cell size by default: a grid about :data:`GRID_PX` pixels wide.
+
+    Cells of :data:`MIN_CELL_PX` to :data:`MAX_CELL_PX` pixels.
+    """
+    return max(MIN_CELL_PX, min(MAX_CELL_PX, -(-GRID_PX // geometry.cols)))
 
 
 @functools.cache
@@ -175,6 +213,7 @@ def frame_layout(
     last_step: int,
     truth: bool = False,
     labels: Sequence[tuple[str, Color]] = (),
+    extra: Sequence[tuple[str, Color, str]] = (),
 ) -> FrameLayout:
     """The layout of every frame of a run on ``geometry`` that ends at ``last_step``.
 
@@ -184,7 +223,7 @@ def frame_layout(
     labels with their colours, for the legend.
     """
     grid_w, grid_h = geometry.cols * cell_px + 1, geometry.rows * cell_px + 1
-    entries = legend_entries(truth, labels)
+    entries = legend_entries(truth, labels, extra)
     legend_w = SWATCH + 6 + max(text_px(words) for _, _, words in entries)
     legend_h = len(entries) * LINE_PX
     width = MARGIN + grid_w + 3 * MARGIN + legend_w + MARGIN
@@ -235,7 +274,12 @@ class FramePainter:
         atoms, cells_of_label = run.atoms(), run.label_cells()
         labels = [(name, label_color(atoms, name)) for name in cells_of_label]
         self.layout = lay = frame_layout(
-            run.geometry, cell_px, last_step=last, truth=truth, labels=labels
+            run.geometry,
+            cell_px,
+            last_step=last,
+            truth=truth,
+            labels=labels,
+            extra=run_legend(run, truth),
         )
         g = run.geometry
         self._cells = np.full(g.rows * g.cols, _IX[WHITE], dtype=np.uint8)
@@ -245,6 +289,11 @@ class FramePainter:
         self._free = free.reshape(g.rows, g.cols)
         masks = [(self._block_lines(run.blocks()), _IX[BLOCK])]
         masks += [(self._corners(cells_of_label[name]), _IX[color]) for name, color in labels]
+        if run.regions:  # a team's regions: their boundaries, two pixels wide
+            lines = self._block_lines(run.regions)
+            lines[1:] |= lines[:-1].copy()
+            lines[:, 1:] |= lines[:, :-1].copy()
+            masks.append((lines, _IX[REGION]))
         self._overlays = [(np.flatnonzero(mask), color) for mask, color in masks]
         base = self._image(np.full((lay.height, lay.width), _IX[WHITE], dtype=np.uint8))
         draw = ImageDraw.Draw(base)
@@ -261,8 +310,12 @@ class FramePainter:
                 middle = x + SWATCH // 2
                 draw.rectangle((middle, y + 1, x + SWATCH - 2, y + SWATCH - 2), fill=_IX[ABSTRACT])
                 draw.rectangle((middle - 1, y, middle, y + SWATCH - 1), fill=_IX[color])
-            elif kind == "block":  # two cells of different blocks
-                draw.line((x + SWATCH // 2, y, x + SWATCH // 2, y + SWATCH - 1), fill=_IX[color])
+            elif kind in ("block", "region"):  # two cells of different blocks / regions
+                wide = 1 if kind == "block" else 2
+                middle = x + SWATCH // 2
+                draw.rectangle((middle, y, middle + wide - 1, y + SWATCH - 1), fill=_IX[color])
+            elif kind == "path":
+                draw.line((x, y + SWATCH - 2, x + SWATCH - 1, y + 1), fill=_IX[color], width=2)
             elif kind == "label":
                 corner = (x + 1, y + 1)
                 draw.polygon((corner, (x + 8, y + 1), (x + 1, y + 8)), fill=_IX[color])
@@ -345,6 +398,13 @@ class FramePainter:
         for where in run.drones.values() or [run.agent]:  # a team: every drone
             if step in where:
                 _marker(draw, lay.cell_box(where[step]), px, "agent")
+        for name, where in run.drones.items():  # each drone named beside its cell
+            if step in where:
+                y, x = lay.cell_box(where[step])
+                label = drone_label(name)
+                last_col = where[step] % g.cols == g.cols - 1  # then left of it
+                x = x - text_px(label) - 1 if last_col else x + px + 1
+                draw.text((x, y), label, fill=_IX[INK], font=font())
         seen, hidden = run.seen.get(step), run.truth.get(step)
         if seen is not None:
             _marker(draw, lay.cell_box(seen), px, "target")

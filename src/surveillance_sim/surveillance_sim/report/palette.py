@@ -17,6 +17,8 @@ BLOCK = (120, 120, 120)
 THRESHOLD = (220, 40, 40)
 VISIT = (40, 160, 60)
 UNKNOWN = (150, 80, 20)
+#: A team's region boundaries.
+REGION = (200, 30, 160)
 #: The plot's colours for the spec's predicates, in turn.
 PREDICATES = (VISIT, (130, 60, 170), (20, 140, 160), (90, 90, 90))
 
@@ -24,11 +26,16 @@ PREDICATES = (VISIT, (130, 60, 170), (20, 140, 160), (90, 90, 90))
 PALETTE: tuple[Color, ...] = (
     *(WHITE, GRID, OBSTACLE, ABSTRACT, EXACT, AGENT, TARGET, INK, EDGE, BLOCK),
     *PREDICATES,
+    REGION,
 )
 
 #: Size in pixels of the frames' text (Pillow's default font), and its line height.
 FONT_PX = 11
 LINE_PX = 14
+#: ``report --cell-px`` by default: cells this many pixels at least, and as many more
+#: (up to :data:`MAX_CELL_PX`) as a grid :data:`GRID_PX` wide needs, so the smallest
+#: map's frame (the paper's 5x5: 88-pixel cells) is some 600 pixels wide
+MIN_CELL_PX, MAX_CELL_PX, GRID_PX = 16, 96, 440
 #: Blank border around a frame, and the side of a legend swatch.
 MARGIN = 4
 SWATCH = 13

@@ -24,6 +24,7 @@ from surveillance_msgs_py.convert import (
     detection_cell,
     map_from_msg,
     pose_cell,
+    regions_from_msg,
 )
 from surveillance_msgs_py.grid import GridGeometry, MessageError
 from surveillance_sim.recording.bag import Bag, BagError, BagMessage
@@ -58,6 +59,13 @@ class Run:
     #: step; ``exact`` and ``abstract`` are then the union of the drones' region beliefs
     drones: dict[str, dict[int, int]] = field(default_factory=dict)
     team: dict[str, dict[int, dict[str, str]]] = field(default_factory=dict)
+    #: a team's: per drone, the cells its exact belief drew (its region's, no ``out``)
+    #: by its own step, and (on time) the receive time of each of its decisions
+    drone_exact: dict[str, dict[int, int]] = field(default_factory=dict)
+    drone_decided_at: dict[str, dict[int, float]] = field(default_factory=dict)
+    #: a team's regions (``surveillance/team/regions``): per cell the index of its
+    #: drone in ``drones``, -1 for none; empty when the bag has no regions
+    regions: list[int] = field(default_factory=list)
 
     @property
     def continuous(self) -> bool:
@@ -83,10 +91,7 @@ class Run:
 
     def threshold(self) -> int | None:
         """The K of the spec's ``G pK`` the executor reports, if any."""
-        for values in self.executor.values():
-            if values.get("threshold"):
-                return int(values["threshold"])
-        return None
+        return threshold_of(self.executor)
 
     def atoms(self) -> list[str]:
         """The spec's predicates the executor reports on (``holds:ATOM``), in its order."""
@@ -129,6 +134,14 @@ class Run:
         for cell in self.obstacles:
             out[cell] = -1
         return out
+
+
+def threshold_of(executor: dict[int, dict[str, str]]) -> int | None:
+    """The K of the ``G pK`` an executor's statuses report (``threshold``), if any."""
+    for values in executor.values():
+        if values.get("threshold"):
+            return int(values["threshold"])
+    return None
 
 
 def _topic(bag: Bag, name: str) -> str | None:
@@ -214,12 +227,21 @@ def _load_team(bag: Bag, run: Run, names: list[str]) -> str:
     Returns the last topic read (for an error's message).
     """
     run.exact, run.abstract, run.seen, run.waypoint = {}, {}, {}, {}
-    current = ""
     for name in names:
-        current = _load_drone(bag, run, name)
+        _load_drone(bag, run, name)
     first = names[0]
     run.agent, run.executor = run.drones[first], run.team[first]
-    return current
+    return _load_regions(bag, run)
+
+
+def _load_regions(bag: Bag, run: Run) -> str:
+    """A team's regions grid, if the bag has it (the last topic read)."""
+    found = _messages(bag, topics.TEAM_REGIONS)
+    if found:
+        run.regions = regions_from_msg(_decode(bag, found[-1]), run.geometry.frame)
+        if len(run.regions) != run.geometry.rows * run.geometry.cols:
+            raise MessageError("data: the regions grid is not the map's size")
+    return topics.TEAM_REGIONS
 
 
 def _load_drone(bag: Bag, run: Run, name: str) -> str:
@@ -227,15 +249,21 @@ def _load_drone(bag: Bag, run: Run, name: str) -> str:
     g = run.geometry
     cells: dict[int, int] = {}
     statuses: dict[int, dict[str, str]] = {}
+    drawn: dict[int, int] = {}
 
     def status(msg: Any) -> None:
         values = _key_values(msg)
         statuses[int(values["step"])] = values
 
+    def exact(msg: Any) -> None:
+        step, belief = belief_cells(msg, g.frame)
+        drawn[step] = len(belief)
+        _union_into(run.exact, (step, belief))
+
     parts: list[tuple[str, Callable[[Any], None]]] = [
         (topics.AGENT_POSE, lambda m: cells.__setitem__(*pose_cell(g, m))),
         (topics.EXECUTOR_STATUS, status),
-        (topics.BELIEF_EXACT, lambda m: _union_into(run.exact, belief_cells(m, g.frame))),
+        (topics.BELIEF_EXACT, exact),
         (topics.BELIEF_ABSTRACT, lambda m: _union_into(run.abstract, belief_cells(m, g.frame))),
         (topics.DETECTION, lambda m: _seen_into(run.seen, detection_cell(g, m))),
     ]
@@ -244,7 +272,7 @@ def _load_drone(bag: Bag, run: Run, name: str) -> str:
         current = f"/{name}/{topic}"
         for m in bag.on(current) if current in bag.topics else []:
             take(_decode(bag, m))
-    run.drones[name], run.team[name] = cells, statuses
+    run.drones[name], run.team[name], run.drone_exact[name] = cells, statuses, drawn
     return current
 
 
@@ -354,8 +382,9 @@ def _load_team_on_time(bag: Bag, run: Run, names: list[str]) -> Run:
             run.seen[k] = None
         for name in names:
             current = f"{name}/{topics.EXECUTOR_STATUS}"
-            decided = (_key_values(_decode(bag, m)) for m in _messages(bag, current))
-            run.team[name] = {int(v["step"]): v for v in decided}
+            decided = [(m.timestamp, _key_values(_decode(bag, m))) for m in _messages(bag, current)]
+            run.team[name] = {int(v["step"]): v for _, v in decided}
+            run.drone_decided_at[name] = {int(v["step"]): t / 1e9 for t, v in decided}
             key = f"agent:{name}"
             run.drones[name] = {k: int(v[key]) for k, (_, v) in enumerate(sims) if v.get(key)}
             for current, into in (
@@ -375,6 +404,7 @@ def _load_team_on_time(bag: Bag, run: Run, names: list[str]) -> Run:
                 if k < len(times) and math.isfinite(p.x):
                     run.seen[k] = g.cell_at(float(p.x), float(p.y), "point")
         run.agent, run.executor = run.drones[names[0]], run.team[names[0]]
+        current = _load_regions(bag, run)
         return run
     except (MessageError, KeyError, ValueError, AttributeError) as exc:
         raise BagError(f"{bag.path}: {current}: {exc}") from exc
