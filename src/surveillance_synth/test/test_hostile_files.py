@@ -545,13 +545,18 @@ def test_outputs_that_cannot_be_files_are_refused_before_the_work(tmp_path: Path
     dangling.symlink_to(tmp_path / "nowhere" / "x.json")
     cases = {
         tmp_path: "folder",
-        tmp_path / "missing" / "s.json": "does not exist",
+        tmp_path / "a-file" / "s.json": "not a folder",
         dangling: "symbolic link to nothing",
         Path("/dev/null"): "not a regular file",
     }
+    (tmp_path / "a-file").write_text("")
     for out, expected in cases.items():
         proc = run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", out)
         one_line_exit_2(proc, "--strategy-out", expected)
+    # a missing folder on the way is made
+    deep = tmp_path / "missing" / "deeper" / "s.json"
+    assert run_cli("solve", PAPER5X5, "--spec", "G p5", "--strategy-out", deep).returncode == 0
+    assert json.loads(deep.read_text())["format"] == "surveillance-strategy/1"
     assert Path("/dev/null").is_char_device()
     # a link to a file: the file is written, the link stays a link
     real = tmp_path / "real.json"

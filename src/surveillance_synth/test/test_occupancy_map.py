@@ -115,7 +115,9 @@ def test_a_map_becomes_the_world_it_shows_cell_by_cell(tmp_path: Path, fmt: str)
         "pixels": 20 * 12,
         "blocked": sum(r.count("#") + r.count("?") for r in LAB),
         "unreachable": 0,
+        "starts": counts["starts"],
     }
+    assert counts["starts"].endswith("[overlay]") and "[overlay], target" in counts["starts"]
     cols = len(LAB[0])
     assert world.grid.agent_start == 1 * cols + 1
     assert world.grid.target_start == 4 * cols + 8

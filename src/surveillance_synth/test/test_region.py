@@ -258,7 +258,7 @@ def test_the_regions_verb_writes_solves_and_proves(tmp_path: Path) -> None:
         (("--count", "0"), "--count: expected 1 to"),
         (("--max-cells", "0"), "--max-cells: expected a positive integer"),
         (("--count", "2", "--margin", "-1"), "--margin: expected cells >= 0"),
-        (("--count", "2", "--proof-dir", "/nonexistent/x"), "--proof-dir"),
+        (("--count", "2", "--proof-dir", "/dev/null/x"), "--proof-dir: /dev/null is not a folder"),
         (("--count", "2", "--time-limit", "-1"), "--time-limit"),
     ],
 )

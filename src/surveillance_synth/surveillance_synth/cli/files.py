@@ -129,7 +129,8 @@ def check_files(files: Files, args: argparse.Namespace) -> None:
     """Refuse, in one line, any output of ``args`` that would land on something else.
 
     Fills in the outputs' defaults (``beside``) in ``args`` first, so that the program
-    writes exactly what was checked. The rules are the module's.
+    writes exactly what was checked. The rules are the module's. Then makes the outputs'
+    missing folders (:func:`make_folders`).
     """
     _fill_defaults(files, args)
     inputs = _inputs(files, args)
@@ -148,6 +149,7 @@ def check_files(files: Files, args: argparse.Namespace) -> None:
         _check_usable(w, out)
         if w.kind is Kind.FOLDER and out.folder:
             _check_only_ours(w, out)
+    make_folders(files, args)
 
 
 def _fill_defaults(files: Files, args: argparse.Namespace) -> None:
@@ -201,6 +203,7 @@ def _check_usable(w: Written, out: _Place) -> None:
     if not os.path.lexists(given):
         if w.must_exist:
             raise InputError(f"{name}: {given} is not a folder")
+        _check_folder_writable(name, os.path.dirname(out.real), given)  # made when written
         return
     _check_folder_writable(name, out.real, given)
     for pattern in w.names:
@@ -217,11 +220,36 @@ def _parents(pattern: str) -> list[str]:
 
 
 def _check_folder_writable(name: str, folder: str, given: str | None = None) -> None:
+    """``folder`` is a writable folder, or can be made: its nearest existing parent is one.
+
+    Missing folders on the way are made by :func:`make_folders` once every check passed.
+    """
     shown_as = given if given is not None else folder
-    if not os.path.isdir(folder):
-        raise InputError(f"{name}: the folder {shown_as} does not exist")
-    if not os.access(folder, os.W_OK | os.X_OK):
-        raise InputError(f"{name}: the folder {shown_as} is not writable")
+    there = folder
+    while not os.path.lexists(there):
+        there = os.path.dirname(there)
+    if not os.path.isdir(there):
+        raise InputError(f"{name}: {there} is not a folder (on the way to {shown_as})")
+    if not os.access(there, os.W_OK | os.X_OK):
+        raise InputError(f"{name}: the folder {there} is not writable")
+
+
+def make_folders(files: Files, args: argparse.Namespace) -> None:
+    """Make the missing folders of the outputs (:func:`check_files` checked they can be).
+
+    The folders on the way to each output: a file's folder and its parents, a folder
+    output's or a new folder's parents. The program makes an output folder itself when
+    it writes (so a refused input leaves no new folder named by ``--out``).
+    """
+    for w in files.writes:
+        given = getattr(args, w.dest, None)
+        if given is None:
+            continue
+        folder = os.path.dirname(os.path.realpath(os.fspath(given)))
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"{w.name}: cannot make the folder {folder}: {exc.strerror}") from None
 
 
 def _check_file(name: str, out: _Place) -> None:

@@ -53,7 +53,7 @@ FILES = Files(
     reads=(Read("world", "WORLD"), Read("overlay", "--overlay")),
     writes=(
         Written("output", "--output"),
-        Written("proof_dir", "--proof-dir", Kind.FOLDER, PROOF_NAMES, must_exist=True),
+        Written("proof_dir", "--proof-dir", Kind.FOLDER, PROOF_NAMES),
     ),
 )
 
@@ -78,7 +78,7 @@ def add_arguments(verb: argparse.ArgumentParser) -> None:
     verb.add_argument(
         "--proof-dir",
         type=Path,
-        help="write each region's game and proofs here (an existing folder; a file under "
+        help="write each region's game and proofs here (made if missing; a file under "
         "their names that this command did not write there is refused)",
     )
     verb.add_argument(
@@ -130,6 +130,11 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--candidates: expected 0 to 1000 cuts, got {args.candidates}")
     memory = max_memory(args)
     world = load_world_or_map(args.world, map_options(args))
+    if args.proof_dir is not None:  # made (with its parents) once the input is read
+        try:
+            args.proof_dir.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise InputError(f"--proof-dir: cannot make {args.proof_dir}: {exc.strerror}") from None
     if args.kstar and args.count is not None and args.candidates > 0:
         return _searched(args, world, memory)
     regions = _regions(args, world)

@@ -65,7 +65,7 @@ import numpy as np
 import numpy.typing as npt
 import yaml
 
-from surveillance_synth.formats.errors import shown
+from surveillance_synth.formats.errors import InputError, shown
 from surveillance_synth.formats.fields import (
     SIDE_FIELDS,
     YamlSource,
@@ -81,6 +81,7 @@ from surveillance_synth.formats.fields import (
 )
 from surveillance_synth.formats.files.limits import MAX_WORLD_BYTES, max_sight_work
 from surveillance_synth.formats.files.reading import read_text
+from surveillance_synth.formats.map_starts import Starts, given_cell, start_cells, starts_line
 from surveillance_synth.formats.occupancy_map import (
     CellGrid,
     MapError,
@@ -97,13 +98,16 @@ OVERLAY_FORMAT = "surveillance-overlay/1"
 
 
 class _Overlay:
-    """An overlay file's fields, with positions for its errors."""
+    """An overlay file's fields, with positions for its errors (None: no overlay)."""
 
-    def __init__(self, path: Path) -> None:
+    def __init__(self, path: Path | None) -> None:
         self.path = path
-        self.src = YamlSource(
-            read_text(path, "overlay file", MapError, limit=MAX_WORLD_BYTES), str(path)
+        text = (
+            f"format: {OVERLAY_FORMAT}\n"
+            if path is None
+            else read_text(path, "overlay file", MapError, limit=MAX_WORLD_BYTES)
         )
+        self.src = YamlSource(text, "(no overlay)" if path is None else str(path))
         self.top = self.src.mapping(self.src.root, "overlay")
         check_keys(
             self.src,
@@ -195,14 +199,19 @@ def _labels(ov: _Overlay, grid: CellGrid, key: str, free: set[int]) -> dict[str,
     return out
 
 
-def _side(ov: _Overlay, grid: CellGrid, side: str) -> Side:
-    """``agent`` or ``target``: its start (a point of a free cell), speed and may_stay."""
+def _side(ov: _Overlay, grid: CellGrid, side: str, given: int | None = None) -> Side:
+    """``agent`` or ``target``: its start (a point of a free cell), speed and may_stay.
+
+    ``given``: the start cell of an option (``--agent-start``), instead of the overlay's.
+    """
     src = ov.src
     node = field_node(ov.top, side)
     if node is None:
         raise src.fail(src.root, f"{side}: missing field ({{start: [x, y]}})")
     fields = src.mapping(node, side)
     check_keys(src, fields, SIDE_FIELDS, side)
+    if given is not None:
+        return side_moves(src, fields, side, given)
     start_node = field_node(fields, "start")
     if start_node is None:
         raise src.fail(node, f"{side}.start: missing field ([x, y] in metres)")
@@ -303,7 +312,7 @@ def _overlay_world(
     *,
     cell: float,
     map_path: Path | str,
-    overlay_path: Path | str,
+    overlay_path: Path | str | None,
 ) -> World:
     """The world of the map's cells and the overlay's fields (Section II-A's game parts)."""
     src = ov.src
@@ -320,9 +329,9 @@ def _overlay_world(
     work = board.sight_work()
     if work > max_sight_work():
         raise MapError(
-            f"{overlay_path}: line of sight for {len(free)} free cells is about {work:.1e} "
-            f"steps of work, at most {max_sight_work():.1e}: give a smaller sensor.range or "
-            "a larger --cell"
+            f"{overlay_path or map_path}: line of sight for {len(free)} free cells is about "
+            f"{work:.1e} steps of work, at most {max_sight_work():.1e}: give a smaller "
+            "sensor.range or a larger --cell"
         )
     partitions = _partitions(ov, grid, free)
     regions = _regions(ov, grid, free)
@@ -330,7 +339,9 @@ def _overlay_world(
         src,
         ov.top,
         "description",
-        f"Imported from {Path(map_path).name} with {Path(overlay_path).name}, {cell:g} m cells.",
+        f"Imported from {Path(map_path).name} with {Path(overlay_path).name}, {cell:g} m cells."
+        if overlay_path is not None
+        else f"Imported from {Path(map_path).name} without an overlay, {cell:g} m cells.",
     )
     return build_world(
         name,
@@ -349,23 +360,37 @@ def _overlay_world(
 
 def import_map(
     map_path: Path | str,
-    overlay_path: Path | str,
+    overlay_path: Path | str | None,
     cell: float,
     *,
     block_fraction: float = 0.0,
     unknown_free: bool = False,
-) -> tuple[World, dict[str, int]]:
+    starts: Starts | None = None,
+) -> tuple[World, dict[str, Any]]:
     """The grid world of a map_server map and an overlay, and counts of what was dropped.
 
     The counts: ``pixels`` of the map, ``blocked`` cells, and ``unreachable`` free cells
-    outside the agent's component (made obstacles).
+    outside the agent's component (made obstacles); ``starts``, one line saying where
+    the agent and the target start and why. Without an overlay the starts are
+    :mod:`~surveillance_synth.formats.map_starts`'s (``starts``' points, or its
+    defaults); with one, ``starts``' points replace the overlay's.
     """
     occupancy = load_map(map_path)
     grid = down_sample(occupancy, cell, block_fraction=block_fraction, unknown_free=unknown_free)
-    ov = _Overlay(Path(overlay_path))
-    agent = _side(ov, grid, "agent")
-    target = _side(ov, grid, "target")
+    starts = starts or Starts()
+    ov = _Overlay(None if overlay_path is None else Path(overlay_path))
+    if overlay_path is None:
+        agent_cell, target_cell, said = start_cells(grid, starts)
+        agent, target = Side(agent_cell), Side(target_cell)
+    else:
+        agent, target, said = _overlay_sides(ov, grid, starts)
     free = free_component(grid, agent.start)
+    if target.start not in free and starts.target is not None:
+        x, y = starts.target
+        raise InputError(
+            f"--target-start: ({x:g}, {y:g}) cannot be reached from the agent's start "
+            "(another free component)"
+        )
     if target.start not in free:
         raise ov.src.fail(
             field_node(ov.top, "target"),
@@ -375,8 +400,22 @@ def import_map(
         "pixels": occupancy.width * occupancy.height,
         "blocked": int(grid.blocked.sum()),
         "unreachable": int((~grid.blocked).sum()) - len(free),
+        "starts": said,
     }
     world = _overlay_world(
         ov, grid, free, (agent, target), cell=cell, map_path=map_path, overlay_path=overlay_path
     )
     return world, counts
+
+
+def _overlay_sides(ov: _Overlay, grid: CellGrid, starts: Starts) -> tuple[Side, Side, str]:
+    """The overlay's agent and target, their starts replaced by ``starts``' points."""
+    given = {
+        side: None if point is None else given_cell(grid, point, f"--{side}-start")
+        for side, point in (("agent", starts.agent), ("target", starts.target))
+    }
+    agent = _side(ov, grid, "agent", given["agent"])
+    target = _side(ov, grid, "target", given["target"])
+    how = {side: "overlay" if c is None else f"--{side}-start" for side, c in given.items()}
+    said = starts_line(grid, (agent.start, how["agent"]), (target.start, how["target"]))
+    return agent, target, said

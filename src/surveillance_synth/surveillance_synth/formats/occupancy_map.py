@@ -277,7 +277,12 @@ def down_sample(
 
 def free_component(grid: CellGrid, start: int) -> set[int]:
     """The free cells 4-connected to ``start``."""
-    seen = {start}
+    return set(free_steps(grid, start))
+
+
+def free_steps(grid: CellGrid, start: int) -> dict[int, int]:
+    """Each free cell 4-connected to ``start``, with its fewest steps from it (BFS)."""
+    steps = {start: 0}
     queue = deque([start])
     while queue:
         v = queue.popleft()
@@ -285,7 +290,7 @@ def free_component(grid: CellGrid, start: int) -> set[int]:
         for rr, cc in ((r - 1, c), (r + 1, c), (r, c - 1), (r, c + 1)):
             w = rr * grid.cols + cc
             inside = 0 <= rr < grid.rows and 0 <= cc < grid.cols
-            if inside and w not in seen and not grid.blocked[w]:
-                seen.add(w)
+            if inside and w not in steps and not grid.blocked[w]:
+                steps[w] = steps[v] + 1
                 queue.append(w)
-    return seen
+    return steps
