@@ -174,7 +174,9 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         for i in range(args.repeat):
             start = time.perf_counter()
-            files = report.write_report(args.bag, Path(tmp) / f"r{i}")
+            # the sizes bench/report.md was measured at (before the defaults grew with
+            # the map and drew the truth): 16-pixel cells, no truth
+            files = report.write_report(args.bag, Path(tmp) / f"r{i}", cell_px=16, truth=False)
             times.append(time.perf_counter() - start)
     print(
         f"report {Path(report.__file__).resolve()}: import {imported:.2f} s, "
