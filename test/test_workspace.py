@@ -161,7 +161,8 @@ def test_package_xml_lists_every_dependency_the_code_imports_by_its_rosdep_key(
     manifest = ET.parse(source / "package.xml").getroot()
     run = {e.text for e in manifest if e.tag in ("exec_depend", "depend")}
     test = run | {e.text for e in manifest if e.tag == "test_depend"}
-    ours = {*PACKAGES, "test", "synth_testlib", "dask_testlib"}
+    ours = {*PACKAGES, "test", "synth_testlib", "dask_testlib", "report_testlib"}
+    ours.add("test_occupancy_map")  # test_map_starts draws its maps with its helpers
     for folder, listed in ((source / package, run), (source / "test", test)):
         for module in sorted(_imports(folder) - set(sys.stdlib_module_names) - {"__future__"}):
             if module in ours:
