@@ -24,6 +24,7 @@ setup(
             "team_sim_node = surveillance_sim.nodes.team_sim_node:main",
             "recorder_node = surveillance_sim.nodes.recorder_node:main",
             "player_node = surveillance_sim.nodes.player_node:main",
+            "foxglove_view = surveillance_sim.nodes.foxglove_view:main",
             "report = surveillance_sim.report.cli:main",
             "recover_bag = surveillance_sim.recording.recovery:main",
             "simulate = surveillance_sim.simulator.campaign:main",

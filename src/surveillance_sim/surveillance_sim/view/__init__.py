@@ -1,0 +1,1 @@
+"""Views of a run: Foxglove's schemas and its live feed (ROS-free)."""
