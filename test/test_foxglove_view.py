@@ -215,6 +215,7 @@ def test_a_live_run_is_served_and_recorded(launch: Any, probe: TopicProbe, tmp_p
         60,
         before_sim=start_view,
         timeout=240.0,
+        wait_subscribers=2,  # the status's: the view's and the probe's
     )
     view, w = views[0], watcher[0]
     probe.wait_for(
