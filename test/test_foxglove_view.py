@@ -20,7 +20,8 @@ from types import SimpleNamespace
 from typing import Any
 
 import pytest
-from closed_loop import run_closed_loop, synthesize_to
+from bag_readers import read_any
+from closed_loop import run_closed_loop, synthesize_to, wait_hearing
 from foxglove_client import (
     SUBPROTOCOL,
     advertised,
@@ -33,6 +34,7 @@ from mcap.reader import make_reader
 
 from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import topics
+from surveillance_sim.harness.observer import RecorderWatch
 from surveillance_sim.view import foxglove_scene as scene
 
 #: The channels of a one-drone run.
@@ -182,7 +184,19 @@ def test_a_live_run_is_served_and_recorded(launch: Any, probe: TopicProbe, tmp_p
     watcher: list[Watcher] = []
     views: list[NodeProcess] = []
 
+    bag = tmp_path / "run"
+    watch = RecorderWatch(probe.node)
+    recorders: list[NodeProcess] = []
+
     def start_view(procs: list[NodeProcess]) -> None:
+        recorders.append(
+            launch(
+                "surveillance_sim",
+                "recorder_node",
+                ros_args=["-p", f"bag:={bag}", "-p", "foxglove:=true"],
+            )
+        )
+        wait_hearing(watch, probe, ["recorder_node"], [*recorders, *procs])
         view = launch(
             "surveillance_sim",
             "foxglove_view",
@@ -215,7 +229,7 @@ def test_a_live_run_is_served_and_recorded(launch: Any, probe: TopicProbe, tmp_p
         60,
         before_sim=start_view,
         timeout=240.0,
-        wait_subscribers=2,  # the status's: the view's and the probe's
+        wait_subscribers=3,  # the status's: the view's, the recorder's and the probe's
     )
     view, w = views[0], watcher[0]
     probe.wait_for(
@@ -247,16 +261,27 @@ def test_a_live_run_is_served_and_recorded(launch: Any, probe: TopicProbe, tmp_p
     assert faults and int(faults.group(1)) >= 2, out[-3000:]
     assert out.count("further ones are counted, not logged") == 1, out[-3000:]
 
-    with mcap_path.open("rb") as f:  # the recording: the same channels, read independently
+    stop_cleanly(recorders[0])
+    live = {t for t in w.frames}
+    assert recorded_channels(mcap_path) >= live  # the view's file
+    # the bag: its rosbag2 topics as before, and beside them the same Foxglove channels
+    assert recorded_channels(bag / "foxglove.mcap") >= live
+    in_bag = {r.topic for r in read_any(bag)}  # the independent reader of test_bags
+    assert in_bag >= {f"/{t}" for t in topics.ALL_TOPICS} - {f"/{topics.SYNTHESIS_SUMMARY}"}
+
+
+def recorded_channels(path: Path) -> set[str]:
+    """The channels of a Foxglove MCAP file, read with the ``mcap`` library; one grid decoded."""
+    with path.open("rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
         assert summary is not None
         recorded = {c.topic for c in summary.channels.values()}
-        assert recorded >= CHANNELS - {"/regions"}  # a channel is written at its first message
         for schema, _channel, message in reader.iter_messages(topics=["/belief/exact"]):
             assert schema is not None and schema.name == "foxglove.Grid"
             first = protobuf_class(schema.name, schema.data).FromString(message.data)
             assert first.column_count == 5
             break
         else:
-            pytest.fail("no belief in the recording")
+            pytest.fail(f"{path}: no belief recorded")
+    return recorded

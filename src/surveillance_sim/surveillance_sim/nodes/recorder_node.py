@@ -52,6 +52,9 @@ from surveillance_msgs_py.param_table import Param
 from surveillance_msgs_py.params import declare_params
 from surveillance_msgs_py.status import ERROR, OK, to_status
 from surveillance_sim.recording.bag import STORAGES, BagError, BagWriter, make_qos
+from surveillance_sim.view.foxglove_feed import FeedError
+from surveillance_sim.view.foxglove_run import RunScene, recording_scene, world_regions
+from surveillance_synth.formats.errors import InputError
 
 #: Depth of the recorder's subscriptions to other topics (the suite's use ``qos.STEP``).
 DEPTH = qos.STEP.depth
@@ -130,6 +133,8 @@ TABLE = (
     Param(
         "drain_limit", 5.0, "On a signal: take messages for at most this many seconds.", 0.0, 600.0
     ),
+    Param("foxglove", False, "Also draw the run's scene into BAG/foxglove.mcap (Foxglove's)."),
+    Param("foxglove_world", "", "With foxglove: a world file whose regions to outline."),
 )
 
 SUMMARY = """\
@@ -160,12 +165,16 @@ class RecorderNode(Node):
         #: Why recording stopped (a full disk), and the exit status it gives.
         self.failure = ""
         self.exit_status = 0
+        regions = world_regions(str(values["foxglove_world"]))  # refused before the bag is made
         self.writer = BagWriter(bag, str(values["storage"]))
         #: Topics waiting for a publisher to tell their type; topics that cannot be recorded.
         self.pending: set[str] = set()
         self.skipped: dict[str, str] = {}
         self.last_sent = 0
         self.names = [self.resolve_topic_name(n) for n in names]
+        self.scene: RunScene | None = None
+        if values["foxglove"]:
+            self.scene = recording_scene(self.writer.path, self.names, regions)
         suite = {self.resolve_topic_name(t): t for t in topics.TYPES}
         for topic in self.names:
             if topic in suite:
@@ -220,6 +229,9 @@ class RecorderNode(Node):
             self.writer.write(topic, data, received)
         except WRITE_ERRORS as exc:
             self._fail(exc)
+            return
+        if self.scene is not None:
+            self.scene.take_cdr(topic, msgtype, data)
 
     def _fail(self, exc: Exception) -> None:
         """The bag cannot be written (ENOSPC, EIO...): close it with what is on disk, stop."""
@@ -322,6 +334,8 @@ class RecorderNode(Node):
                     f"{writer.path}: not closed whole ({exc}); recover_bag makes a bag of it"
                 )
                 self.exit_status = exit_status.FAILED
+            if self.scene is not None:
+                self.scene.close()
             counts = ", ".join(f"{t}={n}" for t, n in writer.counts.items())
             self.get_logger().info(f"bag {writer.path} closed: {counts or 'no messages'}")
         super().destroy_node()
@@ -336,7 +350,7 @@ def main(args: list[str] | None = None) -> int:
     return run_node(
         RecorderNode,
         args,
-        (BagError,),
+        (BagError, FeedError, InputError),
         finished=lambda n: bool(getattr(n, "failure", "")),
         table=TABLE,
         summary=SUMMARY,

@@ -66,6 +66,9 @@ MAX_METADATA_BYTES = 2 * 2**20
 MAX_QOS_BYTES = 64 * 2**10
 #: Largest storage file :func:`read_bag` reads and :func:`recover_bag` recovers (bytes).
 MAX_STORAGE_BYTES = 4 * 2**30
+#: The Foxglove scene a recorder writes beside the storage file with ``foxglove:=true``
+#: (an MCAP of Foxglove's schemas, not a storage file: ``metadata.yaml`` does not name it).
+SCENE_FILE = "foxglove.mcap"
 #: Where rosbag2 keeps a topic's QoS profiles in an MCAP channel's metadata.
 QOS_KEY = "offered_qos_profiles"
 
@@ -343,7 +346,7 @@ def read_bag(
         raise BagError(f"{p}: not a finished bag: no metadata.yaml ({what}){hint}")
     _check_metadata(p / "metadata.yaml", max_bytes)
     wanted = None if topics is None else set(topics)
-    storage = "mcap" if any(p.glob("*.mcap")) else "sqlite3"
+    storage = "mcap" if any(f.name != SCENE_FILE for f in p.glob("*.mcap")) else "sqlite3"
     try:
         with Reader(p) as reader:
             infos: dict[str, BagTopic] = {}

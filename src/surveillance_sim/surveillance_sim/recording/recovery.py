@@ -34,6 +34,7 @@ from surveillance_msgs_py import exit_status
 from surveillance_sim.recording.bag import (
     MAX_STORAGE_BYTES,
     QOS_KEY,
+    SCENE_FILE,
     Bag,
     BagError,
     BagMessage,
@@ -186,7 +187,9 @@ def recover_bag(src: Path | str, dst: Path | str, *, max_bytes: int = MAX_STORAG
     src, dst = Path(src), Path(dst)
     if not src.is_dir():
         raise BagError(f"{src}: no such bag folder")
-    files = sorted(src.glob("*.mcap")) or sorted(src.glob("*.db3"))
+    files = [f for f in sorted(src.glob("*.mcap")) if f.name != SCENE_FILE] or sorted(
+        src.glob("*.db3")
+    )
     if len(files) != 1:
         raise BagError(f"{src}: expected one .mcap or .db3 storage file, found {len(files)}")
     storage = "mcap" if files[0].suffix == ".mcap" else "sqlite3"

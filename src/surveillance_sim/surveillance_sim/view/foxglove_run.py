@@ -18,6 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from surveillance_msgs_py import topics
+from surveillance_sim.recording.bag import SCENE_FILE, typestore
 from surveillance_sim.view import foxglove_scene as scene
 from surveillance_sim.view.foxglove_feed import FoxgloveFeed, topic_of
 from surveillance_synth.formats.world_file import load_world
@@ -103,9 +104,27 @@ class RunScene:
         try:
             handler(msg)
         except scene.SceneError as exc:
-            self.undrawable += 1
-            if self.undrawable == 1:
-                log.warning("%s: not drawn: %s (further ones are counted, not logged)", topic, exc)
+            self._undrawable(topic, str(exc))
+
+    def take_cdr(self, topic: str, msgtype: str, data: bytes) -> None:
+        """Draw a message of ``topic`` given as the CDR bytes DDS delivered (a recorder's)."""
+        if topic not in self.routes:
+            return
+        try:
+            msg = typestore().deserialize_cdr(bytes(data), msgtype)
+        except Exception as exc:  # rosbags raises several kinds for bytes that do not fit
+            self._undrawable(topic, f"not {msgtype} CDR: {type(exc).__name__}")
+            return
+        self.take(topic, msg)
+
+    def _undrawable(self, topic: str, why: str) -> None:
+        self.undrawable += 1
+        if self.undrawable == 1:
+            log.warning("%s: not drawn: %s (further ones are counted, not logged)", topic, why)
+
+    def close(self) -> None:
+        """Close the feed (its server and MCAP file)."""
+        self.feed.close()
 
     def _pose(self, name: str, msg: Any) -> None:
         self.poses[name] = msg
@@ -143,3 +162,15 @@ def world_regions(path: str) -> dict[str, frozenset[int]]:
     if not path:
         return {}
     return dict(load_world(Path(path)).regions)
+
+
+def recording_scene(
+    bag: Path, names: Iterable[str], regions: Mapping[str, Set[int]] | None = None
+) -> RunScene:
+    """The scene of a bag being recorded: ``bag/foxglove.mcap``, drawn from topics ``names``.
+
+    The drones are those whose pose is among ``names`` (one without a namespace when none).
+    """
+    drones = drones_of(names) or [""]
+    feed = FoxgloveFeed(None, bag / SCENE_FILE, *feed_channels(drones))
+    return RunScene(feed, drones, regions or {})
