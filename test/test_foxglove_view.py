@@ -36,6 +36,9 @@ from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import topics
 from surveillance_sim.harness.observer import RecorderWatch
 from surveillance_sim.view import foxglove_scene as scene
+from surveillance_sim.view.foxglove_run import feed_channels
+
+ROOT = Path(__file__).resolve().parents[1]
 
 #: The channels of a one-drone run.
 CHANNELS = {"/map", "/belief/exact", "/belief/abstract", "/scene", "/regions", "/status"}
@@ -109,6 +112,27 @@ def test_drones_are_named_and_an_unseen_target_is_left_out() -> None:
     assert [e.texts[0].text for e in update.entities] == ["d1", "d2"]
     seen = as_proto(scene.drones_scene({}, pose(2.5, 1.5), 1.0, []))
     assert [e.id for e in seen.entities] == ["target"]
+
+
+def test_the_layout_shows_every_channel_of_a_run() -> None:
+    """docs/foxglove/surveillance.json: a 3D panel on the grids and scenes, status panels."""
+    layout = json.loads((ROOT / "docs/foxglove/surveillance.json").read_text())
+    assert layout["version"] == 1
+    panels: list[dict[str, Any]] = []
+    stack = [layout["content"]]
+    while stack:
+        node = stack.pop()
+        if node["type"] == "panel":
+            panels.append(node)
+        stack += [item["content"] for item in node.get("items", [])]
+    three_d = [p for p in panels if p["panelType"] == "ThreeDee"]
+    assert len(three_d) == 1
+    grids, scenes = feed_channels([""])
+    shown = three_d[0]["config"]["topics"]
+    assert set(grids) | set(scenes) <= set(shown)
+    assert all(shown[g]["colorMode"] == "rgba-fields" for g in grids)
+    paths = {p["config"].get("topicPath", "").split(".")[0] for p in panels}
+    assert "/status" in paths and set(grids) | set(scenes) | {"/status"} == CHANNELS
 
 
 def view_port(view: NodeProcess, probe: TopicProbe) -> int:

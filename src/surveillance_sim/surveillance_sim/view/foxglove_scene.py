@@ -49,6 +49,8 @@ OBSTACLE = (64, 64, 64, 255)
 FREE = (245, 245, 245, 255)
 EXACT = (255, 140, 0, 200)
 ABSTRACT = (140, 190, 230, 150)
+#: Height of a belief's grid above the map (m), by its colour: the exact belief on top.
+BELIEF_Z = {EXACT: 0.02, ABSTRACT: 0.01}
 #: The drones' cubes, in turn, and the target's truth.
 DRONE_COLOURS = ((31, 119, 180), (44, 160, 44), (148, 103, 189), (23, 190, 207), (188, 189, 34))
 TARGET = (214, 39, 40)
@@ -101,8 +103,11 @@ def grid_values(msg: Any) -> tuple[GridFrame, np.ndarray]:
     return where, values.reshape(rows, cols)
 
 
-def _rgba_grid(msg: Any, where: GridFrame, rgba: np.ndarray) -> Grid:
-    """A ``foxglove.Grid`` of ``rows x cols x 4`` uint8 colours, placed as ``msg``'s grid."""
+def _rgba_grid(msg: Any, where: GridFrame, rgba: np.ndarray, z: float = 0.0) -> Grid:
+    """A ``foxglove.Grid`` of ``rows x cols x 4`` uint8 colours, placed as ``msg``'s grid.
+
+    ``z`` lifts it above the map (the beliefs are drawn over it, the exact one on top).
+    """
     fields = [
         PackedElementField(name=name, offset=k, type=PackedElementFieldNumericType.Uint8)
         for k, name in enumerate(("red", "green", "blue", "alpha"))
@@ -111,7 +116,7 @@ def _rgba_grid(msg: Any, where: GridFrame, rgba: np.ndarray) -> Grid:
         timestamp=stamp(msg.header),
         frame_id=where.frame,
         pose=Pose(
-            position=Vector3(x=where.origin[0], y=where.origin[1], z=0.0),
+            position=Vector3(x=where.origin[0], y=where.origin[1], z=z),
             orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
         ),
         column_count=where.cols,
@@ -137,7 +142,7 @@ def belief_grid(msg: Any, colour: tuple[int, int, int, int]) -> Grid:
     where, values = grid_values(msg)
     rgba = np.zeros((*values.shape, 4), dtype=np.uint8)
     rgba[values == 100] = colour
-    return _rgba_grid(msg, where, rgba)
+    return _rgba_grid(msg, where, rgba, BELIEF_Z.get(colour, 0.01))
 
 
 def _rgba(rgb: tuple[int, int, int], alpha: float = 1.0) -> Color:
