@@ -36,7 +36,8 @@ from ros_harness import NodeProcess, TopicProbe, stop_cleanly
 from surveillance_msgs_py import topics
 from surveillance_sim.harness.observer import RecorderWatch
 from surveillance_sim.view import foxglove_scene as scene
-from surveillance_sim.view.foxglove_run import feed_channels
+from surveillance_sim.view.foxglove_feed import FoxgloveFeed
+from surveillance_sim.view.foxglove_run import RunScene, feed_channels
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -133,6 +134,40 @@ def test_the_layout_shows_every_channel_of_a_run() -> None:
     assert all(shown[g]["colorMode"] == "rgba-fields" for g in grids)
     paths = {p["config"].get("topicPath", "").split(".")[0] for p in panels}
     assert "/status" in paths and set(grids) | set(scenes) | {"/status"} == CHANNELS
+
+
+def test_a_team_run_is_drawn_with_its_drones_and_regions(tmp_path: Path) -> None:
+    """RunScene in process: two drones by namespace, regions outlined, into an MCAP file."""
+
+    def pose(x: float, y: float) -> Any:
+        return SimpleNamespace(
+            header=SimpleNamespace(frame_id="map", stamp=SimpleNamespace(sec=1, nanosec=0)),
+            pose=SimpleNamespace(position=SimpleNamespace(x=x, y=y, z=0.0)),
+        )
+
+    drones = ["drone_a", "drone_b"]
+    path = tmp_path / "team.mcap"
+    feed = FoxgloveFeed(None, path, *feed_channels(drones))
+    run = RunScene(feed, drones, {"a": frozenset({0, 1}), "b": frozenset({2, 3, 4, 5})})
+    run.take("/surveillance/map", _grid_msg(2, 3, [0] * 6))
+    run.take("/drone_a/surveillance/agent/pose", pose(1.25, 2.75))
+    run.take("/drone_b/surveillance/agent/pose", pose(2.25, 2.25))
+    run.take("/drone_b/surveillance/executor/belief/exact", _grid_msg(2, 3, [100] * 6))
+    run.take("/drone_b/surveillance/executor/belief/exact", _grid_msg(2, 3, [100] * 5))
+    run.take("/elsewhere", object())  # not one of the run's topics: left alone
+    assert run.undrawable == 1
+    run.close()
+    last: dict[str, Any] = {}
+    with path.open("rb") as f:
+        for schema, channel, message in make_reader(f).iter_messages():
+            assert schema is not None
+            last[channel.topic] = protobuf_class(schema.name, schema.data).FromString(message.data)
+    assert {"/map", "/drone_b/belief/exact", "/scene", "/regions"} <= set(last)
+    names = {e.id: e.texts[0].text for e in last["/scene"].entities}
+    assert names == {"drone:drone_a": "drone_a", "drone:drone_b": "drone_b"}
+    regions = {e.id: len(e.lines[0].points) for e in last["/regions"].entities}
+    # a: two cells side by side, 6 unit edges; b: an L of four cells, 10 (2 points an edge)
+    assert regions == {"region:a": 2 * 6, "region:b": 2 * 10}
 
 
 def view_port(view: NodeProcess, probe: TopicProbe) -> int:
