@@ -297,17 +297,7 @@ def test_a_live_run_is_served_and_recorded(launch: Any, probe: TopicProbe, tmp_p
         what="a frame of each channel",
         watch=[view],
     )
-    assert w.subprotocol == SUBPROTOCOL
-    grid = decode(w.channels["/belief/exact"], w.frames["/belief/exact"][-1][1])
-    assert w.channels["/belief/exact"]["schemaName"] == "foxglove.Grid"
-    assert grid.column_count == 5 and len(grid.data) == 5 * 5 * 4
-    assert any(grid.data[k : k + 4] == bytes(scene.EXACT) for k in range(0, 100, 4))
-    update = decode(w.channels["/scene"], w.frames["/scene"][-1][1])
-    assert w.channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
-    assert "drone:drone" in {e.id for e in update.entities}
-    statuses = [decode(w.channels["/status"], p) for _, p in w.frames["/status"]]
-    executor = [s for s in statuses if s["source"] == "executor"]
-    assert executor and "step" in executor[-1]["values"], statuses[-1]
+    check_frames(w)
 
     hostile_clients(w.port)
     with open_client(w.port) as again:  # still serving
@@ -327,6 +317,21 @@ def test_a_live_run_is_served_and_recorded(launch: Any, probe: TopicProbe, tmp_p
     assert recorded_channels(bag / "foxglove.mcap") >= live
     in_bag = {r.topic for r in read_any(bag)}  # the independent reader of test_bags
     assert in_bag >= {f"/{t}" for t in topics.ALL_TOPICS} - {f"/{topics.SYNTHESIS_SUMMARY}"}
+
+
+def check_frames(w: Watcher) -> None:
+    """A grid, a scene update and a status decoded from what the live server sent."""
+    assert w.subprotocol == SUBPROTOCOL
+    grid = decode(w.channels["/belief/exact"], w.frames["/belief/exact"][-1][1])
+    assert w.channels["/belief/exact"]["schemaName"] == "foxglove.Grid"
+    assert grid.column_count == 5 and len(grid.data) == 5 * 5 * 4
+    assert any(grid.data[k : k + 4] == bytes(scene.EXACT) for k in range(0, 100, 4))
+    update = decode(w.channels["/scene"], w.frames["/scene"][-1][1])
+    assert w.channels["/scene"]["schemaName"] == "foxglove.SceneUpdate"
+    assert "drone:drone" in {e.id for e in update.entities}
+    statuses = [decode(w.channels["/status"], p) for _, p in w.frames["/status"]]
+    executor = [s for s in statuses if s["source"] == "executor"]
+    assert executor and "step" in executor[-1]["values"], statuses[-1]
 
 
 def recorded_channels(path: Path) -> set[str]:

@@ -119,6 +119,7 @@ ROSDEP_KEYS = {
     "distributed": "python3-distributed-pip",
     "mcap": "mcap-ros2-support",
     "mcap_ros2": "mcap-ros2-support",
+    "foxglove": "python3-foxglove-sdk-pip",
     "pytest": "python3-pytest",
     "hypothesis": "python3-hypothesis",
 }

@@ -26,6 +26,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- rosdep has no key for the mcap library itself; mcap-ros2-support (pip) requires it -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- the Foxglove view: foxglove-sdk from pip (rosdep's "-pip" convention) -->
+  <exec_depend>python3-foxglove-sdk-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
