@@ -18,6 +18,10 @@ still queued or on their way (until none of those came for 0.5 s, at most 5 s) a
 closes the bag (index and ``metadata.yaml``) before it exits, so a
 stopped run loses nothing it was sent before the signal.
 
+With ``foxglove:=true`` it also draws the run's scene in Foxglove's schemas from what it
+records (:func:`surveillance_sim.view.foxglove_run.recording_scene`) into
+``BAG/foxglove.mcap``, the channels of the live view ``foxglove_view``.
+
 Four times a second the recorder publishes its status (latched, on
 ``surveillance/recorder/status``): per topic the publishers it has discovered and the
 messages it wrote, so a launcher can start a run only once the recorder hears it all.
@@ -335,7 +339,12 @@ class RecorderNode(Node):
                 )
                 self.exit_status = exit_status.FAILED
             if self.scene is not None:
-                self.scene.close()
+                try:
+                    self.scene.close()
+                except Exception as exc:  # the SDK's own error, or the rename's OSError
+                    self.get_logger().error(
+                        f"{writer.path}: the Foxglove scene not finished: {exc}"
+                    )
             counts = ", ".join(f"{t}={n}" for t, n in writer.counts.items())
             self.get_logger().info(f"bag {writer.path} closed: {counts or 'no messages'}")
         super().destroy_node()
