@@ -36,7 +36,7 @@ from surveillance_sim.recording.bag import BagError
 from surveillance_synth.formats.errors import InputError
 from surveillance_synth.formats.world_dump import dump_world
 from surveillance_synth.formats.world_file import load_world
-from surveillance_synth.nodes import executor_node, synthesis_node
+from surveillance_synth.nodes import executor_node, mavlink_bridge, synthesis_node
 from surveillance_synth.nodes.executor_node import ExecutorNode
 from surveillance_synth.nodes.synthesis_node import Outcome, SynthesisNode
 from surveillance_synth.solve.strategy import load_strategy
@@ -49,7 +49,15 @@ def ros(ros_domain: int) -> Iterator[InProcess]:
 
 
 #: Every node of the suite, each with its parameter table (``TABLE``) and ``main``.
-NODES = [synthesis_node, executor_node, sim_node, team_sim_node, recorder_node, player_node]
+NODES = [
+    synthesis_node,
+    executor_node,
+    sim_node,
+    team_sim_node,
+    recorder_node,
+    player_node,
+    mavlink_bridge,
+]
 
 
 @pytest.mark.parametrize("module", NODES, ids=[m.__name__.rsplit(".", 1)[1] for m in NODES])

@@ -27,6 +27,7 @@ setup(
             "report = surveillance_sim.report.cli:main",
             "recover_bag = surveillance_sim.recording.recovery:main",
             "simulate = surveillance_sim.simulator.campaign:main",
+            "standin_autopilot = surveillance_sim.autopilot.standin:main",
         ],
     },
 )

@@ -26,6 +26,7 @@ setup(
             "surveillance-synth = surveillance_synth.cli:main",
             "executor_node = surveillance_synth.nodes.executor_node:main",
             "synthesis_node = surveillance_synth.nodes.synthesis_node:main",
+            "mavlink_bridge = surveillance_synth.nodes.mavlink_bridge:main",
         ],
     },
 )

@@ -1,0 +1,1 @@
+"""A stand-in MAVLink autopilot for the bridge's tests."""
