@@ -117,6 +117,7 @@ ROSDEP_KEYS = {
     "pymetis": "python3-pymetis-pip",
     "dask": "python3-dask-pip",
     "distributed": "python3-distributed-pip",
+    "pymavlink": "python3-pymavlink-pip",
     "mcap": "mcap-ros2-support",
     "mcap_ros2": "mcap-ros2-support",
     "pytest": "python3-pytest",

@@ -26,6 +26,8 @@
   <exec_depend>python3-rosbags-pip</exec_depend>
   <!-- rosdep has no key for the mcap library itself; mcap-ros2-support (pip) requires it -->
   <exec_depend>mcap-ros2-support</exec_depend>
+  <!-- pymavlink (the MAVLink bridge's stand-in autopilot) from PyPI: the pip key -->
+  <exec_depend>python3-pymavlink-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>

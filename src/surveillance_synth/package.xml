@@ -26,6 +26,8 @@
   <exec_depend>python3-distributed-pip</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-pil</exec_depend>
+  <!-- pymavlink (the MAVLink bridge) from PyPI: the pip key -->
+  <exec_depend>python3-pymavlink-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
