@@ -318,3 +318,26 @@ def test_arm_and_offboard_stream_setpoints_first_then_switch_then_arm(
     before_mode = [t for t in record["setpoint_times"] if t < mode_at]
     assert first < mode_at < arm_at and len(before_mode) >= RATE * 0.8, len(before_mode)
     assert record["armed_ever"] is True and record["mode_changes"][0]["custom_mode"] == 6 << 16
+
+
+def test_a_bad_connection_is_one_line_and_exit_2(
+    launch: Callable[..., NodeProcess], tmp_path: Path
+) -> None:
+    for connection, expected in (
+        ("serial:/dev/ttyS0", "expected udpin:HOST:PORT"),
+        ("udpin:localhost:14540", "numeric IPv4 address"),
+        ("udpin:127.0.0.1:70000", "not in 1..65535"),
+    ):
+        bridge = launch(
+            "surveillance_synth",
+            "mavlink_bridge",
+            ros_args=["-p", f"connection:={connection}"],
+        )
+        assert bridge.popen.wait(timeout=60) == 2
+        text = bridge.output()
+        errors = [line for line in text.splitlines() if "error:" in line]
+        assert len(errors) == 1 and expected in errors[0], text
+        assert "Traceback" not in text
+    standin = launch("surveillance_sim", "standin_autopilot", args=["--start", "1,2"])
+    assert standin.popen.wait(timeout=60) == 2
+    assert "--start: expected N,E,D" in standin.output() and "Traceback" not in standin.output()
