@@ -274,3 +274,14 @@ def test_a_flood_of_positions_is_cut_to_the_rate_and_the_link_stays() -> None:
     assert link.refused["flood_position"] == 5000 - taken
     assert link.receive(position(0, 0, 0), AUTOPILOT, 1.0).pose is not None
     assert link.up
+
+
+def test_a_commands_answer_to_another_is_not_ours() -> None:
+    link, _ = up_link()
+    ours = mavlink.MAVLink_command_ack_message(400, 0, 0, 0, 1, 191)
+    assert link.receive(wire(ours), AUTOPILOT, 0.1).ack == (400, 0)
+    untargeted = mavlink.MAVLink_command_ack_message(400, 4)  # MAVLink 1 style: no target
+    assert link.receive(wire(untargeted), AUTOPILOT, 0.1).ack == (400, 4)
+    to_gcs = mavlink.MAVLink_command_ack_message(400, 0, 0, 0, 255, 190)
+    assert link.receive(wire(to_gcs), AUTOPILOT, 0.1).ack is None
+    assert link.counts["ack_to_another"] == 1

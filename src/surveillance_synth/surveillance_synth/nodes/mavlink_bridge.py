@@ -129,6 +129,8 @@ def link_config(values: dict[str, Any]) -> LinkConfig:
         origin=(float(values["origin_x"]), float(values["origin_y"]), float(values["origin_z"])),
         max_coordinate=float(values["max_coordinate"]),
         position_message=str(values["position_message"]),
+        system_id=int(values["system_id"]),
+        component_id=int(values["component_id"]),
     )
 
 

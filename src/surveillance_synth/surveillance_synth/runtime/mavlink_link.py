@@ -86,6 +86,9 @@ class LinkConfig:
     max_position_rate: float = 250.0
     #: ``local_position_ned`` or ``odometry`` (:data:`POSITION_MESSAGES`)
     position_message: str = "local_position_ned"
+    #: the bridge's own system and component ids (a command's answer must be to them)
+    system_id: int = 1
+    component_id: int = 191
 
 
 @dataclass(frozen=True)
@@ -203,6 +206,12 @@ class Link:
         if kind == "HEARTBEAT":
             return self._heartbeat(msg, address, now)
         if kind == "COMMAND_ACK":
+            if msg.target_system not in (0, config.system_id) or msg.target_component not in (
+                0,
+                config.component_id,
+            ):
+                self.counts["ack_to_another"] += 1  # a ground station's answer
+                return NOTHING
             return Received(ack=(int(msg.command), int(msg.result)))
         if kind == "ATTITUDE":
             if _finite(msg.yaw):
