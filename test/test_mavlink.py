@@ -233,7 +233,7 @@ def test_a_link_cut_for_five_seconds_is_a_fault_and_no_guarantee(
     loop.decisions(10)
     cut_at = time.monotonic()
     os.kill(loop.autopilot.popen.pid, signal.SIGUSR1)  # silent for 5 s
-    before = len(claims.statuses)
+    before, live_before = len(claims.statuses), len(claims.live)
     seen: dict[str, float] = {}
 
     def said_within_the_cut() -> bool:
@@ -244,14 +244,16 @@ def test_a_link_cut_for_five_seconds_is_a_fault_and_no_guarantee(
         return len(seen) == 2
 
     probe.wait_for(said_within_the_cut, 5.0, what="pose_silent and link_lost", watch=loop.procs)
-    during = [from_status(s) for s in claims.live if time.monotonic() - cut_at < 5.0]
-    live_claims = [v for v in map(from_status, claims.live[-3:]) if v["guarantee"] == "True"]
-    assert not live_claims, live_claims
+    # within the cut: from the first live status that says pose_silent on, none claims
+    during = [from_status(s) for s in claims.live[live_before:]]
+    silent = next(i for i, v in enumerate(during) if "pose_silent" in v["no_guarantee"])
+    claiming = [v for v in during[silent:] if v["guarantee"] == "True"]
+    assert not claiming and time.monotonic() - cut_at < 5.0, claiming
     # after the cut: decisions again, the link back
     loop.decisions(before + 8)
     bridge = bridge_diagnostics(loop.diagnostics)
     record = loop.stop()
-    assert record["silences"] and during
+    assert record["silences"]
     after = claims.decisions()[before:]
     assert int(after[-1]["fault:pose_silent"]) >= 1
     # the executor's rules after a silence: a step longer than the time assumption (5 s
