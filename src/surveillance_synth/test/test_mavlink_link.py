@@ -285,3 +285,14 @@ def test_a_commands_answer_to_another_is_not_ours() -> None:
     to_gcs = mavlink.MAVLink_command_ack_message(400, 0, 0, 0, 255, 190)
     assert link.receive(wire(to_gcs), AUTOPILOT, 0.1).ack is None
     assert link.counts["ack_to_another"] == 1
+
+
+def test_a_spoofers_heartbeat_holds_the_pin_only_while_it_beats() -> None:
+    link = Link(LinkConfig(link_timeout=2.0), Said())
+    spoofer = ("127.0.0.1", 9)
+    link.receive(px4_heartbeat(), spoofer, 0.0)  # first, claiming the autopilot's id
+    link.receive(px4_heartbeat(), AUTOPILOT, 0.5)
+    assert link.refused["other_address"] == 1 and not link.up
+    link.receive(px4_heartbeat(), AUTOPILOT, 2.5)  # the spoofer's beat is 2.5 s old
+    assert link.receive(position(0, 0, 0), AUTOPILOT, 2.6).pose is not None
+    assert link.address == AUTOPILOT

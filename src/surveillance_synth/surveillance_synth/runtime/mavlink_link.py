@@ -21,7 +21,9 @@ The link is up while the autopilot's heartbeat and its position are both younger
 ``link_timeout``; positions are forwarded only then (one that comes before the first
 heartbeat is held back). When either goes silent the link is lost: counted
 (``link_lost``, once a loss), an error in :meth:`Link.status`, no pose until both speak
-again, and the address pin is released (a restarted autopilot speaks from a new port).
+again. The address of the autopilot's heartbeat is pinned while that heartbeat speaks:
+silent for ``link_timeout``, the pin is released (a restarted autopilot speaks from a
+new port, and a spoofer's one heartbeat holds nothing for long).
 """
 
 from __future__ import annotations
@@ -199,6 +201,8 @@ class Link:
         if config.target_component and component != config.target_component:
             self.counts["other_component"] += 1  # a camera, a GCS on the vehicle: not ours
             return NOTHING
+        if not self._heard_recently(self.heartbeat_at, now):
+            self.address = None  # a pin whose heartbeat went silent holds nothing
         if self.address is not None and address != self.address:
             why = f"{kind} claiming system {system} from {address} (it speaks from {self.address})"
             self.refuse("other_address", why, now)
@@ -311,7 +315,8 @@ class Link:
             return
         self.lost_since = now
         self.counts["link_lost"] += 1
-        self.address = None  # a restarted autopilot may speak from another port
+        if not self._heard_recently(self.heartbeat_at, now):
+            self.address = None  # a restarted autopilot may speak from another port
         self.say(self.silence(now))
 
     def silence(self, now: float) -> str:
