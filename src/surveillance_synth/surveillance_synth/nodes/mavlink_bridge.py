@@ -170,7 +170,6 @@ class MavlinkBridge(Node):
         self.goal_timeout = float(values["goal_timeout"])
         self.started = time.monotonic()
         self.setpoints = 0
-        self.floods = 0
         heard = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
         self.create_subscription(PoseStamped, topics.WAYPOINT, self._on_goal, heard)
         self.pose_pub = self.create_publisher(PoseStamped, topics.AGENT_POSE, QoSProfile(depth=10))
@@ -206,8 +205,7 @@ class MavlinkBridge(Node):
     # -- MAVLink ----------------------------------------------------------------------
     def _poll(self) -> None:
         messages, more = self.socket.read(DRAIN_LIMIT)
-        if more:
-            self.floods += 1
+        if more:  # read on at the next poll: a flood delays, it does not stop the node
             self.link.refuse(
                 "flood", f"more than {DRAIN_LIMIT} messages in one poll", time.monotonic()
             )
