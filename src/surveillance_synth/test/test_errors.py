@@ -25,6 +25,7 @@ EXPECTED = {
     "StrategyError": (InputError, ValueError),
     "MapError": (InputError, ValueError),
     "WorldError": (InputError, ValueError),
+    "MavlinkConnectionError": (InputError, ValueError),
     "RoundLimitError": (LimitReached, RuntimeError),
     "GameTooLargeError": (LimitReached, RuntimeError),
     "BudgetSpent": (LimitReached, Exception),

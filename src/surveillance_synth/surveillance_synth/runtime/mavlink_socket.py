@@ -18,6 +18,8 @@ from typing import Any
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as mavlink
 
+from surveillance_synth.formats.errors import InputError
+
 #: The connection kinds taken, and whether each listens.
 KINDS = {"udpin": True, "udpout": False, "tcp": False}
 #: Senders a listener keeps a parser for (more share one).
@@ -26,7 +28,7 @@ MAX_SENDERS = 64
 DATAGRAM = 65535
 
 
-class MavlinkConnectionError(ValueError):
+class MavlinkConnectionError(InputError):
     """A connection string the bridge cannot take; the text says what was expected."""
 
 
