@@ -28,6 +28,8 @@
   <exec_depend>mcap-ros2-support</exec_depend>
   <!-- the Foxglove view: foxglove-sdk from pip (rosdep's "-pip" convention) -->
   <exec_depend>python3-foxglove-sdk-pip</exec_depend>
+  <!-- pymavlink (the MAVLink bridge's stand-in autopilot) from PyPI: the pip key -->
+  <exec_depend>python3-pymavlink-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-hypothesis</test_depend>
