@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from collections.abc import Iterator
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
@@ -163,6 +164,33 @@ def fixpoint_and_proof(game: SurveillanceGame, spec: Spec, seconds: float) -> li
     return [str(solution.realizable), f"{t1 - t0:.2f}", what, f"{t2 - t1:.2f}", checked]
 
 
+def instances(args: argparse.Namespace) -> Iterator[tuple[int, str, SurveillanceGame, Spec]]:
+    """The bench's maps and specs: side, map name, game, spec."""
+    for side in (int(x) for x in args.sides.split(",")):
+        for kind in ("city", "random"):
+            for seed in range(args.seeds):
+                grid = user_map(kind, side, seed)
+                game = grid.to_game()
+                for text in args.specs.split(","):
+                    yield side, grid.name, game, parse_spec(text)
+
+
+def race_row(game: SurveillanceGame, spec: Spec, limit: float) -> list[str]:
+    """The race's answer within ``limit`` s: answer, path, seconds, its check."""
+    t0 = time.perf_counter()
+    try:
+        r = synthesize(game, spec, time_limit=limit)
+    except RoundLimitError as exc:
+        return [f"no answer ({exc})", "", f"{time.perf_counter() - t0:.2f}", ""]
+    seconds = time.perf_counter() - t0
+    if r.strategy is not None:
+        ok = verify_strategy(game, r.strategy, spec).ok
+    else:
+        assert r.counterexample is not None
+        ok = verify_counterexample(game, spec, r.counterexample).ok
+    return [str(r.realizable), r.path, f"{seconds:.2f}", "verify OK" if ok else "verify FAILED"]
+
+
 def race_table(args: argparse.Namespace) -> int:
     """Each instance through the whole race, limited to its side's goal, answers verified.
 
@@ -170,29 +198,9 @@ def race_table(args: argparse.Namespace) -> int:
     """
     print("| map | spec | answer | path | s | checked |")
     print("|---|---|---|---|---|---|")
-    for side in (int(x) for x in args.sides.split(",")):
-        limit = RACE_LIMITS.get(side, args.time_limit)
-        for kind in ("city", "random"):
-            for seed in range(args.seeds):
-                grid = user_map(kind, side, seed)
-                game = grid.to_game()
-                for text in args.specs.split(","):
-                    spec = parse_spec(text)
-                    t0 = time.perf_counter()
-                    try:
-                        r = synthesize(game, spec, time_limit=limit)
-                    except RoundLimitError as exc:
-                        row = [f"no answer ({exc})", "", f"{time.perf_counter() - t0:.2f}", ""]
-                    else:
-                        seconds = time.perf_counter() - t0
-                        if r.strategy is not None:
-                            ok = verify_strategy(game, r.strategy, spec).ok
-                        else:
-                            assert r.counterexample is not None
-                            ok = verify_counterexample(game, spec, r.counterexample).ok
-                        checked = "verify OK" if ok else "verify FAILED"
-                        row = [str(r.realizable), r.path, f"{seconds:.2f}", checked]
-                    print("| " + " | ".join([grid.name, f"`{text}`", *row]) + " |", flush=True)
+    for side, name, game, spec in instances(args):
+        row = race_row(game, spec, RACE_LIMITS.get(side, args.time_limit))
+        print("| " + " | ".join([name, f"`{spec.text}`", *row]) + " |", flush=True)
     return 0
 
 
@@ -218,25 +226,17 @@ def main() -> int:
         return race_table(args)
     print("| map | spec | antichains | s | proof | s | checked | singleton probe | s |")
     print("|---|---|---|---|---|---|---|---|---|")
-    for side in (int(x) for x in args.sides.split(",")):
-        for kind in ("city", "random"):
-            for seed in range(args.seeds):
-                grid = user_map(kind, side, seed)
-                game = grid.to_game()
-                for text in args.specs.split(","):
-                    spec = parse_spec(text)
-                    cells = fixpoint_and_proof(game, spec, args.time_limit)
-                    t0 = time.perf_counter()
-                    probe = None
-                    if not args.no_probe:
-                        probe = SingletonProbe(
-                            game, spec, args.depth, args.time_limit, args.points == "sightings"
-                        ).run()
-                    said = {True: "realizable", False: "not proved", None: "no answer"}[probe]
-                    if args.no_probe:
-                        said = "not run"
-                    row = [grid.name, f"`{text}`", *cells, said, f"{time.perf_counter() - t0:.2f}"]
-                    print("| " + " | ".join(row) + " |", flush=True)
+    for _, name, game, spec in instances(args):
+        cells = fixpoint_and_proof(game, spec, args.time_limit)
+        t0 = time.perf_counter()
+        said = "not run"
+        if not args.no_probe:
+            probe = SingletonProbe(
+                game, spec, args.depth, args.time_limit, args.points == "sightings"
+            ).run()
+            said = {True: "realizable", False: "not proved", None: "no answer"}[probe]
+        row = [name, f"`{spec.text}`", *cells, said, f"{time.perf_counter() - t0:.2f}"]
+        print("| " + " | ".join(row) + " |", flush=True)
     return 0
 
 

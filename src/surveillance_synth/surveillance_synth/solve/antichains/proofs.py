@@ -178,17 +178,6 @@ def counterexample_from(
             known[key] = node(a, part, leaf)
         return known[key]
 
-    def level(a: int, belief: int) -> tuple[Family, list[Family]]:
-        # the last Z^k holding it: the Z^k only shrink, so a binary search
-        low, high = 0, len(levels) - 1  # covers(levels[low][0][a], belief) holds
-        while low < high:
-            mid = (low + high + 1) // 2
-            if covers(levels[mid][0][a], belief):
-                low = mid
-            else:
-                high = mid - 1
-        return levels[low]
-
     first = 1 << game.target_initial
     cex.initial = node(
         game.agent_initial, first, not covers(levels[0][0][game.agent_initial], first)
@@ -200,7 +189,7 @@ def counterexample_from(
         expanded += 1
         if expanded % 64 == 0:
             solver.ops.check()
-        z, ys = level(a, belief)
+        z, ys = _level(levels, covers, a, belief)
         j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
         atom = solver.guarantees[j]
         away = z if atom is None or model.holds(atom, a, belief) else ys[j]
@@ -213,6 +202,23 @@ def counterexample_from(
         cex.observations[d] = None if obs == UNSEEN else obs
         cex.next[d] = {a2: successor(a2, away, after) for a2 in game.agent_moves[a]}
     return cex
+
+
+def _level(
+    levels: list[tuple[Family, list[Family]]], covers: _CellIndex, a: int, belief: int
+) -> tuple[Family, list[Family]]:
+    """The last ``(Z^k, Y(Z^k))`` whose ``Z^k`` holds ``(a, belief)`` (it is in ``Z^0``).
+
+    The ``Z^k`` only shrink, so a binary search.
+    """
+    low, high = 0, len(levels) - 1  # covers(levels[low][0][a], belief) holds
+    while low < high:
+        mid = (low + high + 1) // 2
+        if covers(levels[mid][0][a], belief):
+            low = mid
+        else:
+            high = mid - 1
+    return levels[low]
 
 
 class _CellIndex:
