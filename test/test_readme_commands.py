@@ -18,13 +18,12 @@ No block names an overlay: a first look needs none.
 from __future__ import annotations
 
 import os
-import signal
 import socket
 import subprocess
 from pathlib import Path
 
 from markdown_it import MarkdownIt
-from test_tour import tour
+from test_tour import run_session, tour
 
 ROOT = Path(__file__).resolve().parents[1]
 TIMEOUT = 600.0
@@ -78,23 +77,10 @@ def test_the_cluster_block_runs_from_the_example_map_without_an_overlay(tmp_path
         + 'printf "cluster-output=%s\\n" "$T"\n'
     )
     env = dict(os.environ, TMPDIR=str(tmp_path))
-    proc = subprocess.Popen(
-        ["scripts/with_ros_env", "bash", str(script)],
-        cwd=ROOT,
-        env=env,
-        stdin=subprocess.DEVNULL,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        start_new_session=True,
+    status, out, err = run_session(
+        ["scripts/with_ros_env", "bash", str(script)], env, TIMEOUT, "the cluster block"
     )
-    try:
-        out, err = proc.communicate(timeout=TIMEOUT)
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.communicate()
-    assert proc.returncode == 0, out[-3000:] + err[-3000:]
+    assert status == 0, out[-3000:] + err[-3000:]
     said = [line for line in out.splitlines() if line.startswith("cluster-output=")]
     folder = Path(said[-1].split("=", 1)[1])
     assert "starts: agent (1.75, 1.75) [the free cell nearest the map's centre]" in out

@@ -61,8 +61,10 @@ def test_the_tour_walks_from_a_world_to_a_report_in_one_shell() -> None:
     assert len(blocks) == 1 + len(STEPS)
 
 
-def _run(command: list[str], env: dict[str, str]) -> tuple[int, str, str]:
-    """Run the tour's shell in a session of its own; on a timeout stop every process
+def run_session(
+    command: list[str], env: dict[str, str], timeout: float = TIMEOUT, what: str = "the tour"
+) -> tuple[int, str, str]:
+    """Run a shell of the docs in a session of its own; on a timeout stop every process
     it started (its background nodes too) and fail."""
     proc = subprocess.Popen(
         command,
@@ -75,11 +77,11 @@ def _run(command: list[str], env: dict[str, str]) -> tuple[int, str, str]:
         start_new_session=True,
     )
     try:
-        out, err = proc.communicate(timeout=TIMEOUT)
+        out, err = proc.communicate(timeout=timeout)
     except subprocess.TimeoutExpired:
         os.killpg(proc.pid, signal.SIGKILL)
         out, err = proc.communicate()
-        pytest.fail(f"the tour took over {TIMEOUT} s:\n{out[-3000:]}\n{err[-5000:]}")
+        pytest.fail(f"{what} took over {timeout} s:\n{out[-3000:]}\n{err[-5000:]}")
     if proc.returncode != 0:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)  # the nodes a failed tour left running
@@ -97,7 +99,7 @@ def test_the_tour_runs_as_written(tmp_path: Path) -> None:
     script = tmp_path / "tour.sh"
     script.write_text(PROLOGUE + "".join(steps) + EPILOGUE)
     env = dict(os.environ, SURVEILLANCE_RUN_DIR=str(tmp_path / "run"))
-    status, out, err = _run([*shell.split(), "-x", str(script)], env)
+    status, out, err = run_session([*shell.split(), "-x", str(script)], env)
     folder = _output_folder(out, err)
     try:
         assert status == 0, f"the tour failed (exit {status}):\n{out[-3000:]}\n{err[-6000:]}"
