@@ -33,12 +33,13 @@ from surveillance_msgs_py import qos, topics
 from surveillance_msgs_py.grid import GridGeometry
 from surveillance_msgs_py.status import from_status, status_level
 from surveillance_synth.formats.world_file import load_world
-from surveillance_synth.runtime.mavlink_link import POSITION_AND_YAW, yaw_enu_to_ned
+from surveillance_synth.runtime.mavlink_link import POSITION_AND_YAW, SAY_EVERY, yaw_enu_to_ned
 from surveillance_synth.runtime.mavlink_socket import MavlinkSocket
 
 SPEED = 0.2  # the target's top speed, m/s: a game step may take 5 s
 ALTITUDE = 2.0
 RATE = 10.0  # the bridge's setpoint rate
+HOSTILE = ("stranger", "other_address", "malformed")  # what the bridge counts of them
 PAPER = GridGeometry(5, 5, 1.0)
 #: The bridge's pose, the executor's and the simulator's drone's (as its setpoints); the
 #: simulator's own pose stays on its topic, heard by nobody
@@ -180,21 +181,25 @@ def setpoint_rate(times: list[float], window: float = 5.0) -> float:
     return (len(last) - 1) / (last[-1] - last[0])
 
 
-def hostile_messages(port: int) -> int:
+def hostile_messages(port: int, flood: int = 100) -> int:
     """To the bridge's port: a stranger's flood, the autopilot's id from another address
     with a position not finite, and bytes that are no MAVLink (a part of which may parse
-    as a stranger's); how many the stranger sent."""
+    as a stranger's); how many datagrams were sent in all.
+
+    A burst of hundreds of datagrams outgrows the kernel's receive buffer of a bridge a
+    busy machine keeps from reading (CI, stop 35): the test sends a round at a time.
+    """
     stranger = MavlinkSocket(f"udpout:127.0.0.1:{port}", 42, 1)
     beat = mavlink.MAVLink_heartbeat_message(2, mavlink.MAV_AUTOPILOT_PX4, 0, 0, 4, 3)
-    for _ in range(300):
+    for _ in range(flood):
         stranger.send(beat)
     spoofer = MavlinkSocket(f"udpout:127.0.0.1:{port}", 1, 1)
-    for _ in range(20):
+    for _ in range(5):
         spoofer.send(mavlink.MAVLink_local_position_ned_message(0, math.nan, 0, 0, 0, 0, 0))
         spoofer.write(b"\xfd\x09\x00\x00\x00 no MAVLink at all")
     stranger.close()
     spoofer.close()
-    return 300
+    return flood + 10
 
 
 def test_the_closed_loop_over_mavlink_holds_g_p5_on_time(
@@ -292,23 +297,27 @@ def test_arm_and_offboard_stream_setpoints_first_then_switch_then_arm(
         what="the offboard sequence done",
         watch=loop.procs,
     )
-    sent = hostile_messages(loop.port)
-    probe.wait_for(
-        lambda: all(
-            int(bridge_diagnostics(loop.diagnostics)[-1][1].get(f"input:{k}", 0)) >= 1
-            for k in ("stranger", "other_address", "malformed")
-        ),
-        30.0,
-        what="the bridge to count the hostile messages",
-        watch=loop.procs,
-    )
+    sent, started = 0, time.monotonic()
+    deadline = started + 60.0
+
+    def counted() -> bool:
+        values = bridge_diagnostics(loop.diagnostics)[-1][1]
+        return all(int(values.get(f"input:{k}", 0)) >= 1 for k in HOSTILE)
+
+    while not counted():  # a round lost to a full receive buffer is sent again
+        assert time.monotonic() < deadline, "the bridge counted no hostile message of a kind"
+        sent += hostile_messages(loop.port)
+        probe.spin_for(1.0)
     loop.decisions(len(loop.claims.statuses) + 3)  # the loop goes on
     _, values = bridge_diagnostics(loop.diagnostics)[-1]
     # (the kernel may drop a part of a burst of datagrams: not every one is read)
-    assert values["link"] == "up" and 1 <= int(values["input:stranger"]) <= sent + 20, values
+    assert values["link"] == "up" and 1 <= int(values["input:stranger"]) <= sent, values
     record = loop.stop()
     said = [line for line in loop.bridge.output().splitlines() if "from system 42" in line]
-    assert len(said) == 1, said  # one line for the flood, counted in the diagnostics
+    # one line for the flood (and one more each SAY_EVERY s of rounds), counted in the
+    # diagnostics
+    said_at_most = 1 + int((time.monotonic() - started) / SAY_EVERY)
+    assert 1 <= len(said) <= said_at_most, said
     commands = [(c["command"], c["result"]) for c in record["commands"]]
     accepted = mavlink.MAV_RESULT_ACCEPTED
     assert commands == [

@@ -51,8 +51,12 @@ from rclpy.waitable import NumberOfEntities, Waitable
 
 from surveillance_msgs_py.rcl_take import GID_SIZE, MAX_MESSAGE, SourcedTake, library
 
-#: Messages of one publisher passed in one drain (the newest ones).
-PER_PUBLISHER = 8
+#: Messages of one publisher passed in one drain (the newest ones). A drain deserializes at
+#: most this many of one publisher (about 1.5 ms at 20 us each), and it covers two
+#: seconds of a 30 Hz detector whose node a busy machine kept from draining: the
+#: expected detector's older messages dropped would take the guarantee away (CI, stop
+#: 35: a stall of a third of a second dropped three of eleven with 8).
+PER_PUBLISHER = 64
 #: Messages of publishers not yet named kept aside in one drain (:attr:`Drained.pending`).
 MAX_PENDING = 64
 #: Seconds between two graph looks for an unknown gid.
