@@ -27,7 +27,12 @@ class PublisherWatch:
 
     def __init__(self, node: Node, topics: Iterable[str], expected: Iterable[str]) -> None:
         self.node = node
+        topics = list(topics)
+        #: the topics as the node uses them (expanded and remapped: what a message names)
         self.topics = [node.resolve_topic_name(t) for t in topics]
+        # the graph is asked with names expanded only: rclpy remaps what it is asked, and
+        # a remapped name remapped again follows chained rules (-r A:=B -r W:=A) too far
+        self._asked = [node.resolve_topic_name(t, only_expand=True) for t in topics]
         names = [str(n) for n in expected if str(n)]
         #: the expected nodes as given (relative names resolve in the node's namespace)
         self.expected_names = names
@@ -49,7 +54,7 @@ class PublisherWatch:
         if fresh or now - self._looked > PERIOD:
             full: set[str] = set()
             unnamed = False
-            for topic in self.topics:
+            for topic in self._asked:
                 infos = self.node.get_publishers_info_by_topic(topic)
                 # a publisher discovered before its node's name shows no name yet: not
                 # judged, but said (``unnamed``): it may be anyone

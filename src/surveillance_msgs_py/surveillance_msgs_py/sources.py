@@ -90,7 +90,8 @@ class PublisherNames:
         clock: Callable[[], float] = time.monotonic,
     ) -> None:
         self.node = node
-        self.topics = sorted({node.resolve_topic_name(t) for t in topics})
+        # expanded only: rclpy remaps the names it is asked for (once; see graph.py)
+        self.topics = sorted({node.resolve_topic_name(t, only_expand=True) for t in topics})
         self.period = period
         self._clock = clock
         self._names: dict[bytes, str] = {}

@@ -60,7 +60,7 @@ class FakeNode:
         self.graph: dict[str, list[SimpleNamespace]] = {}
         self.looks = 0
 
-    def resolve_topic_name(self, name: str) -> str:
+    def resolve_topic_name(self, name: str, *, only_expand: bool = False) -> str:
         if name.startswith("/"):
             return name
         return f"{self.namespace.rstrip('/')}/{name}"
