@@ -26,6 +26,8 @@ from surveillance_synth.refinement.concrete_counterexample import ConcreteCounte
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 from surveillance_synth.solve.antichains import families, solve_by_antichains
 from surveillance_synth.solve.antichains.families import covers, maximal, merge
+from surveillance_synth.solve.antichains.fixpoint import AntichainSolver
+from surveillance_synth.solve.antichains.proofs import counterexample_from
 from surveillance_synth.solve.strategy import Strategy
 from synth_testlib import PAPER5X5, random_graph_game, random_grid_game, random_spec
 
@@ -131,6 +133,40 @@ def test_counterexamples_of_liveness_are_verified(seed: int) -> None:
         assert isinstance(proof, ConcreteCounterexample)
         verdict = verify_counterexample(game, spec, proof)
         assert verdict.ok, (seed, spec.text, verdict.message)
+
+
+def test_the_fixpoint_stops_once_the_initial_state_is_lost() -> None:
+    """Unrealizable: the iterations of ``νZ`` stop at the first without the initial state.
+
+    They are the first ones of the whole fixpoint's, whose ``Z`` is within the last one
+    kept; the counterexample read off them wins. Seeded games where the whole fixpoint
+    goes on after the initial state is lost (it does on most) show the stop.
+    """
+    stopped = 0
+    for seed in range(40):
+        rng = random.Random(f"stop-{seed}")
+        game = random_grid_game(rng, sides=(3, 6)) if seed % 2 else random_graph_game(rng)
+        spec = parse_spec(rng.choice(["GF p1", "GF p2", "G p4 & GF p1", "GF p1 & GF goal"]))
+        if "goal" in spec.text and "goal" not in game.agent_labels:
+            spec = parse_spec("GF p1")
+        early = AntichainSolver(game, spec, lambda: None).solve()
+        whole = AntichainSolver(game, spec, lambda: None).solve(whole=True)
+        assert early.realizable == whole.realizable, (seed, spec.text)
+        if whole.realizable:
+            assert early.levels == whole.levels and early.z == whole.z
+            continue
+        n = len(early.levels)
+        assert early.levels == whole.levels[:n], (seed, spec.text)
+        a0, t0 = game.agent_initial, 1 << game.target_initial
+        assert all(covers(z[a0], t0) for z, _ in early.levels)
+        assert n == len(whole.levels) or not covers(whole.levels[n][0][a0], t0)
+        assert all(covers(e, m) for w, e in zip(whole.z, early.z, strict=True) for m in w)
+        stopped += n < len(whole.levels)
+        if not spec.assumptions:
+            solver = AntichainSolver(game, spec, lambda: None)
+            cex = counterexample_from(solver.solve(), solver)
+            assert verify_counterexample(game, spec, cex).ok, (seed, spec.text)
+    assert stopped >= 3, stopped
 
 
 def _true_after(game: SurveillanceGame, cex: ConcreteCounterexample, k: int) -> int:

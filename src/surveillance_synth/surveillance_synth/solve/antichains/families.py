@@ -257,9 +257,9 @@ class BeliefFamilies:
         if self.fast is None or len(w) < compiled_rows.SMALL // 4:
             return self.maximal(self.pre_at(a, w, told))
         rows = self.fast.pre_all(w, self.visible[a], told)
-        _, _, distinct = self.fast.sorted_unique(rows)
-        self.work += distinct * self.width
-        return self.fast.maximal(rows, (self._add_work, self.check))
+        unique = self.fast.sorted_unique(rows)
+        self.work += unique[2] * self.width
+        return self.fast.maximal_sorted(unique, (self._add_work, self.check))
 
     def _add_work(self, work: int) -> None:
         self.work += work
@@ -290,18 +290,26 @@ class BeliefFamilies:
             return [b for b in beliefs if not covers(family, b)]
         return self.fast.uncovered(family, beliefs, keep=keep)
 
-    def merge(self, kept: tuple[int, ...], beliefs: Iterable[int]) -> tuple[int, ...]:
-        """:func:`merge`."""
-        new = self.uncovered(kept, self.maximal(beliefs, counted=False))
-        if not new:
+    def merge(
+        self, kept: tuple[int, ...], beliefs: Iterable[int], *, antichain: bool = False
+    ) -> tuple[int, ...]:
+        """:func:`merge` (``antichain``: ``beliefs`` is a tuple of maximal sets already)."""
+        new = beliefs if antichain else self.maximal(beliefs, counted=False)
+        assert isinstance(new, tuple)
+        if self.fast is not None and len(kept) * len(new) >= compiled_rows.SMALL:
+            return self.fast.merge(kept, new)
+        fresh = self.uncovered(kept, new)
+        if not fresh:
             return kept
-        old = self.uncovered(tuple(new), kept, keep=False)
-        return tuple(sorted((*old, *new), key=_order))
+        old = self.uncovered(tuple(fresh), kept, keep=False)
+        return tuple(sorted((*old, *fresh), key=_order))
 
     def union(self, f: Family, g: Family) -> Family:
         """:func:`union`."""
         return tuple(
-            self.merge(x, y) if len(x) >= len(y) else self.merge(y, x)
+            self.merge(x, y, antichain=True)
+            if len(x) >= len(y)
+            else self.merge(y, x, antichain=True)
             for x, y in zip(f, g, strict=True)
         )
 

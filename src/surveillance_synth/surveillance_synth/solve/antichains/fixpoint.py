@@ -44,7 +44,8 @@ class Layer:
 class Solution:
     """The GR(1) fixpoint on families.
 
-    The winning family ``z``; per guarantee its ``goal`` (the guarantee with a move
+    The winning family ``z`` (when not ``realizable``, the first iteration of ``νZ``
+    without the initial state); per guarantee its ``goal`` (the guarantee with a move
     into ``z``) and its least fixpoint's ``layers``; the ``levels`` the target's
     counterexample is read from (:func:`~.proofs.counterexample_from`).
     """
@@ -112,13 +113,17 @@ class AntichainSolver:
             raise Unsuited(f"a family outgrew {most} maximal beliefs")
         return tuple(f)
 
-    def solve(self) -> Solution:
+    def solve(self, *, whole: bool = False) -> Solution:
         """The GR(1) fixpoint (Section V), on families.
 
-        ``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``.
+        ``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``. The iterations
+        of ``νZ`` only shrink, so they stop as soon as one loses the initial state (the
+        spec is unrealizable; :attr:`Solution.z` is then that iteration, not the fixpoint),
+        unless ``whole`` (the whole winning region is wanted).
         """
         z = tuple(self.safe_at(a, x) for a, x in enumerate(self.ops.top()))
         levels: list[tuple[Family, list[Family]]] = []
+        a0, t0 = self.game.agent_initial, 1 << self.game.target_initial
         while True:
             goals, layers = [], []
             common: Family | None = None
@@ -139,8 +144,13 @@ class AntichainSolver:
             if common == z:
                 break
             z = common
-        t0 = 1 << self.game.target_initial
-        realizable = self.ops.covers(z[self.game.agent_initial], t0)
+            if not whole and not self.ops.covers(z[a0], t0):
+                # νZ ⊆ Z: the initial state is lost already. Every state the target's
+                # counterexample reaches has a level at most the initial one's, which
+                # these levels decide (counterexample_from): the rest is not needed.
+                log.info("antichains: the initial state is out of Z after %d", len(levels))
+                break
+        realizable = self.ops.covers(z[a0], t0)
         return Solution(z, goals, layers, realizable, levels)
 
     def _least(self, goal: Family) -> list[Layer]:
@@ -161,7 +171,8 @@ class AntichainSolver:
             y = nxt
             cy, grown = growing.update(y, changed)
             start = tuple(
-                self.ops.merge(x, grown[a]) if a in grown else x for a, x in enumerate(start)
+                self.ops.merge(x, grown[a], antichain=True) if a in grown else x
+                for a, x in enumerate(start)
             )
 
     def _greatest(self, start: Family, label: str) -> Family:
@@ -228,6 +239,6 @@ class GrowingPredecessor:
             taken = solver.safe_at(a, ops.maximal_pre(a, w, told))
             fresh = ops.uncovered(base, taken)
             if fresh:
-                self.out[a] = ops.merge(base, fresh)
+                self.out[a] = ops.merge(base, tuple(fresh), antichain=True)
                 grown[a] = tuple(fresh)
         return solver._checked(self.out), grown

@@ -82,18 +82,41 @@ class CompiledBeliefs:
         """The rows of ``family``, converted once while it is in use.
 
         Kept by identity (the cache holds the tuple, so its id is not reused), up to
-        :data:`CACHE` rows in all.
+        :data:`CACHE` rows in all, the least recently used given up first.
         """
         hit = self._cache.get(id(family))
         if hit is not None and hit[0] is family:
+            self._cache[id(family)] = self._cache.pop(id(family))  # the newest now
             return hit[1]
-        if self._cached_rows + len(family) > CACHE:
-            self._cache.clear()
-            self._cached_rows = 0
         rows = self.rows(family)
-        self._cache[id(family)] = (family, rows)
-        self._cached_rows += len(family)
+        self.remember(family, rows)
         return rows
+
+    def remember(self, family: tuple[int, ...], rows: Words) -> tuple[int, ...]:
+        """``family``, its ``rows`` kept for :meth:`cached` (a tuple made from them)."""
+        if len(rows) > CACHE:
+            return family
+        replaced = self._cache.pop(id(family), None)
+        if replaced is not None:
+            self._cached_rows -= len(replaced[1])
+        while self._cached_rows + len(rows) > CACHE:
+            _, (_, dropped) = self._oldest()
+            self._cached_rows -= len(dropped)
+        self._cache[id(family)] = (family, rows)
+        self._cached_rows += len(rows)
+        return family
+
+    def _oldest(self) -> tuple[int, tuple[tuple[int, ...], Words]]:
+        key = next(iter(self._cache))
+        return key, self._cache.pop(key)
+
+    def rows_of(self, beliefs: Sequence[int]) -> Words:
+        """The rows of ``beliefs``: those kept if it is a family in use, else converted."""
+        if type(beliefs) is tuple:
+            hit = self._cache.get(id(beliefs))
+            if hit is not None and hit[0] is beliefs:
+                return hit[1]
+        return self.rows(beliefs)
 
     def sorted_unique(self, rows: Words) -> tuple[Words, Ints, int]:
         """The distinct rows in :func:`order` (empty last), their sizes, how many are distinct.
@@ -116,7 +139,13 @@ class CompiledBeliefs:
         ``counted``: a function adding work and the check, called as the Python loop
         calls them (work first, then the check, every :data:`CHECK_EVERY` sets).
         """
-        rows, sizes, _ = self.sorted_unique(rows)
+        return self.maximal_sorted(self.sorted_unique(rows), counted)
+
+    def maximal_sorted(
+        self, unique: tuple[Words, Ints, int], counted: Counted | None
+    ) -> tuple[int, ...]:
+        """:meth:`maximal` of rows :meth:`sorted_unique` gave."""
+        rows, sizes, _ = unique
         n = len(rows) - int(len(rows) > 0 and sizes[-1] == 0)  # the empty set is not kept
         kept = np.empty(n, dtype=np.int64)
         state = np.array([0, 0, -1, 0], dtype=np.int64)
@@ -131,15 +160,31 @@ class CompiledBeliefs:
                 state[WORK] = 0
                 self._keep(rows, sizes, kept, state, start, min(n, start + CHECK_EVERY), self.width)
                 add(int(state[WORK]) - first)
-        return tuple(self.ints(rows[kept[: state[KEPT]]]))
+        chosen = rows[kept[: state[KEPT]]]
+        return self.remember(tuple(self.ints(chosen)), chosen)
 
     def uncovered(
         self, family: tuple[int, ...], beliefs: Sequence[int], *, keep: bool = True
     ) -> list[int]:
         """The beliefs not in the downward closure of ``family`` (its rows kept if ``keep``)."""
-        rows = self.cached(family) if keep else self.rows(family)
-        mask = self._covered(rows, self.rows(beliefs)).tolist()
+        rows = self.cached(family) if keep else self.rows_of(family)
+        mask = self._covered(rows, self.rows_of(beliefs)).tolist()
         return [b for b, c in zip(beliefs, mask, strict=True) if not c]
+
+    def merge(self, kept: tuple[int, ...], new: tuple[int, ...]) -> tuple[int, ...]:
+        """The maximal sets of antichains ``kept`` and ``new`` together, in :func:`order`."""
+        kept_rows, new_rows = self.cached(kept), self.rows_of(new)
+        fresh = ~self._covered(kept_rows, new_rows)
+        if not fresh.any():
+            return kept
+        new_rows = new_rows[fresh]
+        old = ~self._covered(new_rows, kept_rows)
+        rows = np.concatenate((kept_rows[old], new_rows))
+        ints = [kept[i] for i in np.flatnonzero(old).tolist()]
+        ints += [new[i] for i in np.flatnonzero(fresh).tolist()]
+        sizes = self._sizes(rows)
+        perm = np.lexsort((*(rows[:, w] for w in range(self.words)), -sizes))
+        return self.remember(tuple([ints[i] for i in perm.tolist()]), rows[perm])
 
     def covers(self, family: tuple[int, ...], belief: int) -> bool:
         """Whether ``belief`` is in the downward closure of ``family``."""
