@@ -26,8 +26,12 @@ from surveillance_synth.refinement.concrete_counterexample import ConcreteCounte
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
 from surveillance_synth.solve.antichains import families, solve_by_antichains
 from surveillance_synth.solve.antichains.families import covers, maximal, merge
-from surveillance_synth.solve.antichains.fixpoint import AntichainSolver
-from surveillance_synth.solve.antichains.proofs import counterexample_from
+from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
+from surveillance_synth.solve.antichains.proofs import (
+    NotWinning,
+    counterexample_from,
+    strategy_from,
+)
 from surveillance_synth.solve.strategy import Strategy
 from synth_testlib import PAPER5X5, random_graph_game, random_grid_game, random_spec
 
@@ -167,6 +171,44 @@ def test_the_fixpoint_stops_once_the_initial_state_is_lost() -> None:
             cex = counterexample_from(solver.solve(), solver)
             assert verify_counterexample(game, spec, cex).ok, (seed, spec.text)
     assert stopped >= 3, stopped
+
+
+def test_an_iteration_a_strategy_stays_in_is_won_before_the_fixpoint() -> None:
+    """Realizable: an iteration of ``νZ`` whose strategy stays in it ends the solve early.
+
+    The strategy read off it (goals moving into it, the ranks of the iteration before)
+    passes ``verify``; where it does not stay, ``strategy_from`` says so (NotWinning)
+    and the iterations go on. Seeded games where that happens before the fixpoint show
+    the early end.
+    """
+    early_ends = refused = 0
+    for seed in range(60):
+        rng = random.Random(f"certify-{seed}")
+        game = random_grid_game(rng, sides=(3, 6)) if seed % 2 else random_graph_game(rng)
+        spec = parse_spec(rng.choice(["GF p1", "GF p2", "G p4 & GF p1", "GF p1 & GF p2"]))
+        solver = AntichainSolver(game, spec, lambda: None)
+        won: list[Strategy] = []
+
+        def certify(
+            candidate: Solution, solver: AntichainSolver = solver, won: list[Strategy] = won
+        ) -> bool:
+            nonlocal refused
+            try:
+                won.append(strategy_from(candidate, solver))
+            except NotWinning:
+                refused += 1
+                return False
+            return True
+
+        early = solver.solve(certify=certify)
+        whole = AntichainSolver(game, spec, lambda: None).solve(whole=True)
+        assert early.realizable == whole.realizable, (seed, spec.text)
+        if won:
+            assert early.realizable and len(early.levels) < len(whole.levels)
+            verdict = verify_strategy(game, won[0], spec)
+            assert verdict.ok, (seed, spec.text, verdict.message)
+            early_ends += 1
+    assert early_ends >= 3 and refused >= 3, (early_ends, refused)
 
 
 def _true_after(game: SurveillanceGame, cex: ConcreteCounterexample, k: int) -> int:

@@ -28,7 +28,11 @@ from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec
 from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
-from surveillance_synth.solve.antichains.proofs import counterexample_from, strategy_from
+from surveillance_synth.solve.antichains.proofs import (
+    NotWinning,
+    counterexample_from,
+    strategy_from,
+)
 from surveillance_synth.solve.strategy import Strategy
 
 __all__ = ["Solution", "solve_by_antichains", "within_seconds"]
@@ -70,9 +74,18 @@ def solve_by_antichains(
     solver = AntichainSolver(
         game, spec, within_seconds(check, seconds), progress, compiled=compiled
     )
-    solution = solver.solve()
+    won: list[Strategy] = []
+
+    def certify(candidate: Solution) -> bool:
+        try:
+            won.append(strategy_from(candidate, solver))
+        except NotWinning:
+            return False
+        return True
+
+    solution = solver.solve(certify=certify)
     if solution.realizable:
-        return solution, strategy_from(solution, solver)
+        return solution, won[0] if won else strategy_from(solution, solver)
     if spec.assumptions:
         return solution, None
     return solution, counterexample_from(solution, solver)

@@ -113,13 +113,18 @@ class AntichainSolver:
             raise Unsuited(f"a family outgrew {most} maximal beliefs")
         return tuple(f)
 
-    def solve(self, *, whole: bool = False) -> Solution:
+    def solve(
+        self, *, whole: bool = False, certify: Callable[[Solution], bool] | None = None
+    ) -> Solution:
         """The GR(1) fixpoint (Section V), on families.
 
         ``νZ. ∧_j μY. ∨_i νX. (g_j ∧ CPre Z) ∨ CPre Y ∨ (¬a_i ∧ CPre X)``. The iterations
         of ``νZ`` only shrink, so they stop as soon as one loses the initial state (the
         spec is unrealizable; :attr:`Solution.z` is then that iteration, not the fixpoint),
-        unless ``whole`` (the whole winning region is wanted).
+        unless ``whole`` (the whole winning region is wanted). ``certify`` is asked of
+        each iteration ``Z^{k+1}`` (with the goals and layers of ``Z^k``) whether it
+        proves the spec realizable already (a strategy that stays in it:
+        :func:`~.proofs.strategy_from`); if it does, that is the solution.
         """
         z = tuple(self.safe_at(a, x) for a, x in enumerate(self.ops.top()))
         levels: list[tuple[Family, list[Family]]] = []
@@ -143,6 +148,11 @@ class AntichainSolver:
             )
             if common == z:
                 break
+            if certify is not None and not whole:
+                candidate = Solution(common, goals, layers, True, levels)
+                if self.ops.covers(common[a0], t0) and certify(candidate):
+                    log.info("antichains: Z after %d iterations is won already", len(levels))
+                    return candidate
             z = common
             if not whole and not self.ops.covers(z[a0], t0):
                 # νZ ⊆ Z: the initial state is lost already. Every state the target's

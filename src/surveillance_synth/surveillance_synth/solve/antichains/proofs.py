@@ -13,8 +13,9 @@ every agent move, not the whole game.
 from __future__ import annotations
 
 from collections import deque
+from collections.abc import Iterable
 from math import comb
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -26,6 +27,8 @@ from surveillance_synth.solve.antichains.families import Beliefs, Family
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver, Solution
 from surveillance_synth.solve.strategy import Strategy
 
+_T = TypeVar("_T")
+
 #: Nodes :func:`counterexample_from` may reach before the engine gives up (:class:`Unsuited`).
 MAX_COUNTEREXAMPLE_NODES = 200_000
 #: A node of the counterexample counts as this many sets handled
@@ -36,6 +39,22 @@ COUNTEREXAMPLE_NODE_WORK = 80
 PART_BATCH = 4096
 
 
+class NotWinning(Exception):  # noqa: N818 (an answer about the families, not an error)
+    """A state the strategy reaches is in none of the families it must be in.
+
+    Never so on the greatest fixpoint; on an iteration of ``νZ`` before it
+    (:meth:`~.fixpoint.AntichainSolver.solve`'s ``certify``) it means that iteration
+    proves nothing yet.
+    """
+
+
+def _first(items: Iterable[_T]) -> _T:
+    """The first of ``items`` (:class:`NotWinning` if there is none)."""
+    for item in items:
+        return item
+    raise NotWinning
+
+
 def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
     """A finite-state controller from the fixpoint's layers (the GR(1) ranks, Section V).
 
@@ -44,6 +63,12 @@ def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
     into ``Y^{r-1}`` when possible, else stay in the first ``X^r_i`` holding ``M`` (where
     assumption ``i`` fails). Each "not seen" belief is raised to a maximal belief of the
     family moved into, so the nodes are the antichains' elements.
+
+    ``solution`` may also be an iteration ``Z^{k+1}`` of ``νZ`` before the fixpoint, with
+    the goals and layers computed from ``Z^k``: the goals then move into ``Z^{k+1}``
+    (``Z^{k+1}`` is within every guarantee's ``Y``, where the ranks are), and if every
+    state reached has such moves the strategy wins (the GR(1) argument with ``Z^{k+1}``
+    for ``νZ``); else :class:`NotWinning`.
     """
     game, model = solver.game, solver.ops.model
     index: dict[tuple[int, int, bool, int], int] = {}
@@ -75,7 +100,7 @@ def strategy_from(solution: Solution, solver: AntichainSolver) -> Strategy:
         into, j_next = _aim(solution, solver, a, belief, j)
         row = nxt[index[key]]
         for obs, after in model.observations(a, belief):
-            move = next(b for b in game.agent_moves[a] if solver.ops.covers(into[b], after))
+            move = _first(b for b in game.agent_moves[a] if solver.ops.covers(into[b], after))
             if obs == UNSEEN:
                 raised = next(m for m in into[move] if not after & ~m)
                 row[observation_key(obs)] = node((move, raised, False, j_next))
@@ -113,10 +138,10 @@ def _aim(
     if covers(solution.goals[j][a], belief):
         return solution.z, (j + 1) % len(solver.guarantees)
     layers = solution.layers[j]
-    r = next(r for r, step in enumerate(layers) if covers(step.y[a], belief))
+    r = _first(r for r, step in enumerate(layers) if covers(step.y[a], belief))
     if covers(layers[r].closer[a], belief):
         return layers[r - 1].y, j
-    return next(x for x in layers[r].xs if covers(x[a], belief)), j
+    return _first(x for x in layers[r].xs if covers(x[a], belief)), j
 
 
 def _smallest_first(observation: tuple[int, int]) -> tuple[int, int]:
