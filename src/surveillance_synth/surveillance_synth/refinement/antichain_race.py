@@ -10,8 +10,8 @@ its work (a round's belief states, D's nodes); then, before each round and at th
 builders' progress checks inside one (:attr:`.exact_race.ExactRace.during`: a round's
 states count as they are built, the exact game's at :data:`~.exact_race.EXACT_RATE` a
 unit), the antichains catch up until they have done as much work as refinement beyond
-the head start, in time (their work, bytes of beliefs handled, is
-:data:`ANTICHAIN_RATE` times as fast). The first to answer answers. A user waits about
+the head start, in time (their work, bytes of beliefs handled and a cost per operation,
+is :data:`ANTICHAIN_RATE` times as fast). The first to answer answers. A user waits about
 twice as long as the faster path at most (a long round no longer delays the
 antichains), the quick answers stay refinement's, and since
 turns are counted in work, not seconds, the same input takes the same path and gives
@@ -48,13 +48,14 @@ log = logging.getLogger(__name__)
 #: antichains waiting on maps of 10x10 and 12x12, where they answer `GF p1` in seconds
 #: and refinement does not (bench/synth.md, "Issue 30": 18 of 18 within 5 s at 20 000).
 HEAD_START = 20_000
-#: Units of the antichains' work (bytes of beliefs handled) per unit of refinement work:
-#: about the ratio of their speeds. Pure Python did 3.4M to 7.2M bytes a second on the
-#: bench's maps of 57 to 765 cells against 210 000 to 500 000 refinement units (20); the
-#: compiled loops (:mod:`~surveillance_synth.solve.antichains.rows`) do 2x as much on the
-#: 10x10 maps and 14x on a random 15x15 one (23M-380M bytes a second): 80, the same with
-#: or without numba, so the path taken does not depend on the machine.
-ANTICHAIN_RATE = 80.0
+#: Units of the antichains' work (:meth:`~surveillance_synth.solve.antichains.families.
+#: BeliefFamilies.done`: bytes of beliefs handled and 10 000 an operation) per unit of
+#: refinement work: about the ratio of their speeds, so that each gets about half the
+#: time. The antichains do about 200M units a second on the bench's maps of sides 10-15
+#: (within 20 %), refinement 130 000 to 700 000 (bench/synth.md, "Issue 30, third
+#: pass"). Bytes alone (the measure before, at 80) ranged from 9M to 170M a second, and
+#: gave the antichains a quarter to a sixth of the time where they were the faster path.
+ANTICHAIN_RATE = 500.0
 
 
 class _Cancelled(Exception):  # noqa: N818 (a control-flow signal, not an error)

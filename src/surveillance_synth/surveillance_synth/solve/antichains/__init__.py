@@ -68,7 +68,7 @@ def solve_by_antichains(
     Raises :class:`Unsuited` when a family grows past :data:`~.families.MAX_ELEMENTS` maximal
     beliefs or the solve takes more than ``seconds`` (the caller then solves the
     explicit game), and whatever ``check`` raises. ``progress`` is told the engine's
-    work now and then (:attr:`~.families.BeliefFamilies.work`). ``compiled``: the
+    work now and then (:meth:`~.families.BeliefFamilies.done`). ``compiled``: the
     compiled loops (None: when numba is installed; the answer is the same either way).
     """
     solver = AntichainSolver(

@@ -101,6 +101,13 @@ def element_count(f: Family) -> int:
     return sum(len(x) for x in f)
 
 
+#: What an operation on families costs beyond the bytes it handles, in bytes (a kernel
+#: call, its rows, Python's bookkeeping: about 50 us, in which the compiled subset tests
+#: handle 10 000 bytes). Measured on the bench's maps (bench/synth.md, "Issue 30, third
+#: pass"): seconds = (bytes + 10 000 x operations) / 200M within 20 %, where bytes alone
+#: ranged from 9M to 170M a second.
+OPERATION_WORK = 10_000
+
 #: Work (bytes of beliefs handled) done in Python before the compiled loops are loaded:
 #: loading numba takes 0.4-0.7 s, about 4M bytes of the Python loops' work, more than
 #: the whole of a small game's (the paper's, or a map refinement answers in a tenth of a
@@ -128,9 +135,11 @@ class BeliefFamilies:
         self._check, self._progress = check, progress
         #: the work done so far, in bytes of beliefs handled: ``pre∀`` evaluations and
         #: subset tests of :func:`maximal`, and ``COUNTEREXAMPLE_NODE_WORK`` sets a
-        #: counterexample node (:mod:`~surveillance_synth.solve.antichains.proofs`;
-        #: measured: their times are about proportional to it)
+        #: counterexample node (:mod:`~surveillance_synth.solve.antichains.proofs`)
         self.work = 0
+        #: operations on families and counterexample nodes so far, each of which costs
+        #: about :data:`OPERATION_WORK` bytes beyond its own (:meth:`done`)
+        self.operations = 0
         self.width = (game.n_target + 7) // 8
         self.full = game.all_targets
         self.visible = game.visible
@@ -154,7 +163,11 @@ class BeliefFamilies:
         if self._compile_at is not None and self.work >= self._compile_at:
             self._compile()
         if self._progress is not None:
-            self._progress(self.work)
+            self._progress(self.done())
+
+    def done(self) -> int:
+        """The work done so far in bytes, each operation's cost counted (the race's measure)."""
+        return self.work + OPERATION_WORK * self.operations
 
     def _compile(self) -> None:
         """The compiled loops from now on (the same sets in the same order), if numba is here."""
@@ -253,9 +266,10 @@ class BeliefFamilies:
         return out
 
     def maximal_pre(self, a: int, w: Collection[int], told: int) -> tuple[int, ...]:
-        """``maximal(pre_at(a, w, told))``, counted as the two are."""
+        """``maximal(pre_at(a, w, told))``, counted as the two are (one operation)."""
+        self.operations += 1
         if self.fast is None or len(w) < compiled_rows.SMALL // 4:
-            return self.maximal(self.pre_at(a, w, told))
+            return self._maximal(self.pre_at(a, w, told), counted=True)
         rows = self.fast.pre_all(w, self.visible[a], told)
         unique = self.fast.sorted_unique(rows)
         self.work += unique[2] * self.width
@@ -266,6 +280,10 @@ class BeliefFamilies:
 
     def maximal(self, beliefs: Iterable[int], counted: bool = True) -> tuple[int, ...]:
         """:func:`maximal`, its comparisons counted as work unless not ``counted``."""
+        self.operations += 1
+        return self._maximal(beliefs, counted)
+
+    def _maximal(self, beliefs: Iterable[int], counted: bool) -> tuple[int, ...]:
         if self.fast is not None:
             beliefs = list(beliefs)
             if len(beliefs) >= compiled_rows.SMALL // 4:
@@ -286,6 +304,10 @@ class BeliefFamilies:
 
         ``keep``: ``family`` is in use for a while (its rows are kept for reuse).
         """
+        self.operations += 1
+        return self._uncovered(family, beliefs, keep)
+
+    def _uncovered(self, family: tuple[int, ...], beliefs: Sequence[int], keep: bool) -> list[int]:
         if self.fast is None or len(family) * len(beliefs) < compiled_rows.SMALL or not beliefs:
             return [b for b in beliefs if not covers(family, b)]
         return self.fast.uncovered(family, beliefs, keep=keep)
@@ -294,14 +316,15 @@ class BeliefFamilies:
         self, kept: tuple[int, ...], beliefs: Iterable[int], *, antichain: bool = False
     ) -> tuple[int, ...]:
         """:func:`merge` (``antichain``: ``beliefs`` is a tuple of maximal sets already)."""
-        new = beliefs if antichain else self.maximal(beliefs, counted=False)
+        self.operations += 1
+        new = beliefs if antichain else self._maximal(beliefs, counted=False)
         assert isinstance(new, tuple)
         if self.fast is not None and len(kept) * len(new) >= compiled_rows.SMALL:
             return self.fast.merge(kept, new)
-        fresh = self.uncovered(kept, new)
+        fresh = self._uncovered(kept, new, True)
         if not fresh:
             return kept
-        old = self.uncovered(tuple(fresh), kept, keep=False)
+        old = self._uncovered(tuple(fresh), kept, False)
         return tuple(sorted((*old, *fresh), key=_order))
 
     def union(self, f: Family, g: Family) -> Family:

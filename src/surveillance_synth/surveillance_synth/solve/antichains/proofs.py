@@ -211,6 +211,7 @@ def counterexample_from(
     while todo:
         a, belief = key = todo.popleft()
         solver.ops.work += COUNTEREXAMPLE_NODE_WORK * solver.ops.width
+        solver.ops.operations += 1  # a node costs about what an operation on families does
         expanded += 1
         if expanded % 64 == 0:
             solver.ops.check()
