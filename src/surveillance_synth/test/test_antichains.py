@@ -238,7 +238,7 @@ def test_a_counterexample_commits_the_target_to_a_part_of_the_belief(
         if not isinstance(proof, ConcreteCounterexample):
             continue
         with monkeypatch.context() as whole:  # the whole beliefs, as before the cut
-            whole.setattr(proofs, "_least_outside", lambda index, family, belief: belief)
+            whole.setattr(proofs, "_least_outside", lambda index, family, belief, prefer: belief)
             _, uncut = solve_by_antichains(game, spec, lambda: None)
         assert isinstance(uncut, ConcreteCounterexample)
         assert verify_counterexample(game, spec, uncut).ok
@@ -259,6 +259,32 @@ def test_a_counterexample_commits_the_target_to_a_part_of_the_belief(
         # nor does the graph refute a spec every play meets
         assert not verify_counterexample(game, parse_spec(f"G p{game.n_target}"), proof).ok
     assert cut and part  # the cut was made, and it made graphs smaller
+
+
+def test_a_counterexample_reuses_its_nodes_where_a_least_part_will_do(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Of the least losing parts, one already in the graph is taken: graphs are no larger
+    in all than with the first part, smaller on some, and each is a target win."""
+    from surveillance_synth.solve.antichains import proofs
+
+    reused = first = 0
+    for seed in range(60):
+        rng = random.Random(f"reuse-{seed}")
+        game = random_grid_game(rng, sides=(4, 7)) if seed % 2 else random_graph_game(rng)
+        spec = parse_spec(rng.choice(["GF p1", "GF p2", "G p5 & GF p1"]))
+        _, proof = solve_by_antichains(game, spec, lambda: None)
+        if not isinstance(proof, ConcreteCounterexample):
+            continue
+        with monkeypatch.context() as plain:  # the first part of the least size
+            plain.setattr(proofs, "_preferred_part", lambda *args: 0)
+            _, plainly = solve_by_antichains(game, spec, lambda: None)
+        assert isinstance(plainly, ConcreteCounterexample)
+        for cex in (proof, plainly):
+            assert verify_counterexample(game, spec, cex).ok, seed
+        reused += len(proof)
+        first += len(plainly)
+    assert 0 < reused < first, (reused, first)
 
 
 def test_an_empty_belief_is_no_counterexample() -> None:

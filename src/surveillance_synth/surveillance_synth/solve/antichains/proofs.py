@@ -13,7 +13,8 @@ every agent move, not the whole game.
 from __future__ import annotations
 
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Callable, Iterable
+from itertools import combinations
 from math import comb
 from typing import Any, TypeVar
 
@@ -199,7 +200,11 @@ def counterexample_from(
         key = (a, id(away[a]), belief)  # the families live as long as the solution
         if key not in known:
             leaf = not covers(levels[0][0][a], belief)
-            part = _least_outside(covers, levels[0][0][a] if leaf else away[a], belief)
+            # a part already in the graph, where one of the least size will do: the graph
+            # closes sooner (city 15x15 #1 GF p1: 12 930 nodes, 67 217 with the first part)
+            part = _least_outside(
+                covers, levels[0][0][a] if leaf else away[a], belief, lambda p: (a, p) in index
+            )
             known[key] = node(a, part, leaf)
         return known[key]
 
@@ -292,15 +297,21 @@ class _CellIndex:
         return self._cells_of(family)
 
 
-def _least_outside(index: _CellIndex, family: Beliefs, belief: int) -> int:
+def _least_outside(
+    index: _CellIndex,
+    family: Beliefs,
+    belief: int,
+    prefer: Callable[[int], bool] | None = None,
+) -> int:
     """A smallest part of ``belief`` still outside the downward-closed ``family`` (at a).
 
     The target commits to being in that part: the agent's true belief holds it, and a
     part loses wherever the whole does (the belief-set game is monotone, Section II-B),
     so the nodes are the losing beliefs' least elements, not every belief the agent may
     hold. Parts of one cell, then two, ... are tried (the first outside, in the order of
-    :func:`itertools.combinations`) while there are at most :data:`PART_BATCH` of a
-    size; then cells are dropped one by one, highest first.
+    :func:`itertools.combinations`, or the first of that size that ``prefer`` takes: a
+    node already in the graph) while there are at most :data:`PART_BATCH` of a size;
+    then cells are dropped one by one, highest first.
     """
     cells = _cells(belief)
     if not family:
@@ -312,7 +323,10 @@ def _least_outside(index: _CellIndex, family: Beliefs, belief: int) -> int:
             break
         found = _first_disjoint(rows, size, 0, every)
         if found is not None:
-            return sum(1 << cells[i] for i in found)
+            first = sum(1 << cells[i] for i in found)
+            if prefer is None or prefer(first):
+                return first
+            return _preferred_part(rows, cells, size, every, prefer) or first
     else:
         return belief
     for t in reversed(cells):
@@ -320,6 +334,23 @@ def _least_outside(index: _CellIndex, family: Beliefs, belief: int) -> int:
         if smaller and not index(family, smaller):
             belief = smaller
     return belief
+
+
+def _preferred_part(
+    rows: list[int], cells: tuple[int, ...], size: int, every: int, prefer: Callable[[int], bool]
+) -> int:
+    """The first part of ``size`` cells outside the family that ``prefer`` takes (0: none)."""
+    for combo in combinations(range(len(cells)), size):
+        meet = every
+        for i in combo:
+            meet &= rows[i]
+            if not meet:
+                break
+        if not meet:
+            part = sum(1 << cells[i] for i in combo)
+            if prefer(part):
+                return part
+    return 0
 
 
 def _first_disjoint(rows: list[int], size: int, start: int, meet: int) -> list[int] | None:
