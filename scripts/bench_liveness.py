@@ -1,15 +1,17 @@
 #!/usr/bin/env python3
 """Where liveness at size loses its time: the antichains' fixpoint, their proof, a probe.
 
-For each map of ``bench_synth.py``'s series and each spec: the antichain engine's
-fixpoint alone (:class:`~surveillance_synth.solve.antichains.fixpoint.AntichainSolver`,
-no race, no refinement), then its proof (the strategy or the target's counterexample,
-checked by ``check/verify.py``), each timed; and a probe of the decomposition of
-``GF pK`` through singleton beliefs (issue 30, part 5): the greatest set of singleton
-belief states from each of which the agent forces, within ``--depth`` steps, a singleton
-state of the set, having met every Büchi atom on the way. The probe is one-sided (it
-only ever proves a spec realizable: a target that is never forced into sight may still
-lose ``GF p1``), so it is measured here, not an engine. Run with
+For each map of ``bench_synth.py``'s series and each spec: the antichain engine alone
+(:func:`~surveillance_synth.solve.antichains.prove`, no race, no refinement), its
+fixpoint with its proof (the strategy or the target's counterexample), then the proof's
+check by ``check/verify.py``, each timed; ``--race`` the whole race at the bench's
+goals; ``--rates`` the engine's seconds against the race's model of them; and a probe
+of the decomposition of ``GF pK`` through singleton beliefs (issue 30, part 5): the
+greatest set of singleton belief states from each of which the agent forces, within
+``--depth`` steps, a singleton state of the set, having met every Büchi atom on the way.
+The probe is one-sided (it only ever proves a spec realizable: a target that is never
+forced into sight may still lose ``GF p1``), so it is measured here, not an engine. Run
+with
 ``PYTHONPATH=src/surveillance_synth scripts/with_ros_env`` (``bench_synth`` needs the
 simulator).
 """
@@ -31,15 +33,14 @@ from surveillance_synth.errors import Unsuited
 from surveillance_synth.model.belief import UNSEEN, BeliefModel
 from surveillance_synth.model.game import SurveillanceGame
 from surveillance_synth.model.spec import Spec, parse_spec
+from surveillance_synth.refinement.concrete_counterexample import ConcreteCounterexample
 from surveillance_synth.refinement.loop import RoundLimitError, synthesize
-from surveillance_synth.solve.antichains import within_seconds
+from surveillance_synth.solve.antichains import prove, within_seconds
 from surveillance_synth.solve.antichains.fixpoint import AntichainSolver
-from surveillance_synth.solve.antichains.proofs import (
-    counterexample_from,
-    strategy_from,
-)
 
 State = tuple[int, int]
+#: The race's model of the antichains' speed: units of work a second (``--rates``).
+MODEL_RATE = 600e6
 #: ``--race``'s time limit per side: the bench's goals (bench_synth.GOALS)
 RACE_LIMITS = {10: 5.0, 12: 5.0, 15: 15.0, 20: 60.0}
 
@@ -139,29 +140,49 @@ class SingletonProbe:
 
 
 def fixpoint_and_proof(game: SurveillanceGame, spec: Spec, seconds: float) -> list[str]:
-    """The antichains' answer and seconds, then their proof's kind, seconds and check."""
+    """The antichains' answer with its proof and their seconds, then the proof's check.
+
+    The engine's own path (:func:`~surveillance_synth.solve.antichains.prove`): an
+    iteration of ``νZ`` whose strategy stays in it ends the solve.
+    """
     t0 = time.perf_counter()
     try:
         solver = AntichainSolver(game, spec, within_seconds(lambda: None, seconds))
-        solution = solver.solve()
+        solution, proof = prove(solver)
     except Unsuited as exc:
         return [f"no answer ({exc})", f"{time.perf_counter() - t0:.2f}", "", "", ""]
     t1 = time.perf_counter()
-    try:  # the counterexample has its own bound (MAX_COUNTEREXAMPLE_NODES)
-        if solution.realizable:
-            strategy = strategy_from(solution, solver)
-            what, ok = f"strategy, {len(strategy)} nodes", verify_strategy(game, strategy, spec).ok
-        else:
-            cex = counterexample_from(solution, solver)
-            what, ok = (
-                f"counterexample, {len(cex)} nodes",
-                verify_counterexample(game, spec, cex).ok,
-            )
-    except Unsuited as exc:
-        what, ok = f"none ({exc})", None
+    if isinstance(proof, ConcreteCounterexample):
+        what, ok = f"counterexample, {len(proof)} nodes", verify_counterexample(game, spec, proof)
+    elif proof is not None:
+        what, ok = f"strategy, {len(proof)} nodes", verify_strategy(game, proof, spec)
+    else:
+        what, ok = "none (assumptions)", None
     t2 = time.perf_counter()
-    checked = "" if ok is None else ("verify OK" if ok else "verify FAILED")
+    checked = "" if ok is None else ("verify OK" if ok.ok else "verify FAILED")
     return [str(solution.realizable), f"{t1 - t0:.2f}", what, f"{t2 - t1:.2f}", checked]
+
+
+def rates_row(game: SurveillanceGame, spec: Spec, seconds: float) -> list[str]:
+    """The engine alone, compiled: seconds, bytes, operations, and the race's model of it.
+
+    The model (:data:`~surveillance_synth.solve.antichains.families.OPERATION_WORK`):
+    seconds = (bytes + 27 000 x operations) / 600M.
+    """
+    t0 = time.perf_counter()
+    solver = AntichainSolver(game, spec, within_seconds(lambda: None, seconds), compiled=True)
+    try:
+        solution, _ = prove(solver)
+        answer = str(solution.realizable)
+    except Unsuited:
+        answer = "no answer"
+    spent = time.perf_counter() - t0
+    ops = solver.ops
+    model = ops.done() / MODEL_RATE
+    return [
+        answer, f"{spent:.2f}", f"{ops.work / 1e6:.1f}M", str(ops.operations),
+        f"{ops.work / spent / 1e6:.0f}M", f"{model:.2f}", f"{model / spent:.2f}",
+    ]  # fmt: skip
 
 
 def instances(args: argparse.Namespace) -> Iterator[tuple[int, str, SurveillanceGame, Spec]]:
@@ -189,6 +210,16 @@ def race_row(game: SurveillanceGame, spec: Spec, limit: float) -> list[str]:
         assert r.counterexample is not None
         ok = verify_counterexample(game, spec, r.counterexample).ok
     return [str(r.realizable), r.path, f"{seconds:.2f}", "verify OK" if ok else "verify FAILED"]
+
+
+def rates_table(args: argparse.Namespace) -> int:
+    """The engine alone on each instance against the race's model of its seconds."""
+    print("| map | spec | answer | s | bytes | operations | bytes/s | model s | model/s |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    for _, name, game, spec in instances(args):
+        row = rates_row(game, spec, args.time_limit)
+        print("| " + " | ".join([name, f"`{spec.text}`", *row]) + " |", flush=True)
+    return 0
 
 
 def race_table(args: argparse.Namespace) -> int:
@@ -221,9 +252,15 @@ def main() -> int:
         "--race", action="store_true",
         help="the whole race (synthesize) instead, limited to each side's goal (60 s at 20)",
     )  # fmt: skip
+    parser.add_argument(
+        "--rates", action="store_true",
+        help="the engine alone, compiled: its seconds against the race's model of them",
+    )  # fmt: skip
     args = parser.parse_args()
     if args.race:
         return race_table(args)
+    if args.rates:
+        return rates_table(args)
     print("| map | spec | antichains | s | proof | s | checked | singleton probe | s |")
     print("|---|---|---|---|---|---|---|---|---|")
     for _, name, game, spec in instances(args):

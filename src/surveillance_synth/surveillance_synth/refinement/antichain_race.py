@@ -49,13 +49,13 @@ log = logging.getLogger(__name__)
 #: and refinement does not (bench/synth.md, "Issue 30": 18 of 18 within 5 s at 20 000).
 HEAD_START = 20_000
 #: Units of the antichains' work (:meth:`~surveillance_synth.solve.antichains.families.
-#: BeliefFamilies.done`: bytes of beliefs handled and 10 000 an operation) per unit of
+#: BeliefFamilies.done`: bytes of beliefs handled and 27 000 an operation) per unit of
 #: refinement work: about the ratio of their speeds, so that each gets about half the
-#: time. The antichains do about 200M units a second on the bench's maps of sides 10-15
-#: (within 20 %), refinement 130 000 to 700 000 (bench/synth.md, "Issue 30, third
-#: pass"). Bytes alone (the measure before, at 80) ranged from 9M to 170M a second, and
-#: gave the antichains a quarter to a sixth of the time where they were the faster path.
-ANTICHAIN_RATE = 500.0
+#: time. The antichains do about 600M units a second on the bench's maps of sides 10-15,
+#: refinement 250 000 to 950 000 (bench/synth.md, "Issue 30, third pass"). Bytes alone
+#: (the measure before, at 80 to a unit) went from 12M to 643M a second and gave the
+#: antichains a quarter to a tenth of the time where they were the faster path.
+ANTICHAIN_RATE = 1200.0
 
 
 class _Cancelled(Exception):  # noqa: N818 (a control-flow signal, not an error)

@@ -35,7 +35,7 @@ from surveillance_synth.solve.antichains.proofs import (
 )
 from surveillance_synth.solve.strategy import Strategy
 
-__all__ = ["Solution", "solve_by_antichains", "within_seconds"]
+__all__ = ["Solution", "prove", "solve_by_antichains", "within_seconds"]
 
 
 def within_seconds(check: Callable[[], None], seconds: float | None) -> Callable[[], None]:
@@ -74,6 +74,15 @@ def solve_by_antichains(
     solver = AntichainSolver(
         game, spec, within_seconds(check, seconds), progress, compiled=compiled
     )
+    return prove(solver)
+
+
+def prove(solver: AntichainSolver) -> tuple[Solution, Strategy | ConcreteCounterexample | None]:
+    """``solver``'s fixpoint (Section V) and its proof, as :func:`solve_by_antichains`.
+
+    Each iteration of ``νZ`` is asked for a strategy that stays in it, which ends the
+    solve early where one does (:meth:`AntichainSolver.solve`'s ``certify``).
+    """
     won: list[Strategy] = []
 
     def certify(candidate: Solution) -> bool:
@@ -86,6 +95,6 @@ def solve_by_antichains(
     solution = solver.solve(certify=certify)
     if solution.realizable:
         return solution, won[0] if won else strategy_from(solution, solver)
-    if spec.assumptions:
+    if solver.spec.assumptions:
         return solution, None
     return solution, counterexample_from(solution, solver)

@@ -102,11 +102,13 @@ def element_count(f: Family) -> int:
 
 
 #: What an operation on families costs beyond the bytes it handles, in bytes (a kernel
-#: call, its rows, Python's bookkeeping: about 50 us, in which the compiled subset tests
-#: handle 10 000 bytes). Measured on the bench's maps (bench/synth.md, "Issue 30, third
-#: pass"): seconds = (bytes + 10 000 x operations) / 200M within 20 %, where bytes alone
-#: ranged from 9M to 170M a second.
-OPERATION_WORK = 10_000
+#: call, its rows, Python's bookkeeping: about 45 us, in which the compiled subset tests
+#: handle 27 000 bytes). Measured alone on the bench's maps of sides 10-15 on a quiet
+#: machine (bench/synth.md, "Issue 30, third pass", ``bench_liveness.py --rates``):
+#: seconds = (bytes + 27 000 x operations) / 600M within 0.77-1.45x on all 31 answered,
+#: where bytes alone went from 12M to 643M a second (1.9G on random 15x15 #0, whose
+#: subset tests stop at their first word: 3.3x there).
+OPERATION_WORK = 27_000
 
 #: Work (bytes of beliefs handled) done in Python before the compiled loops are loaded:
 #: loading numba takes 0.4-0.7 s, about 4M bytes of the Python loops' work, more than

@@ -40,12 +40,13 @@ COUNTEREXAMPLE_NODE_WORK = 80
 PART_BATCH = 4096
 
 
-class NotWinning(Exception):  # noqa: N818 (an answer about the families, not an error)
+class NotWinning(Unsuited):
     """A state the strategy reaches is in none of the families it must be in.
 
     Never so on the greatest fixpoint; on an iteration of ``νZ`` before it
     (:meth:`~.fixpoint.AntichainSolver.solve`'s ``certify``) it means that iteration
-    proves nothing yet.
+    proves nothing yet. Were it raised on the fixpoint, the race would go on without the
+    antichains (an :class:`Unsuited`), not take a strategy that may lose.
     """
 
 
