@@ -177,7 +177,7 @@ def counterexample_from(
     """
     if solver.spec.assumptions:
         raise ValueError("counterexample_from reads specs without assumptions")
-    game, model, levels = solver.game, solver.ops.model, solution.levels
+    game, levels = solver.game, solution.levels
     covers = _CellIndex(game.n_target)
     cex = ConcreteCounterexample(target_initial=game.target_initial)
     index: dict[tuple[int, int], int] = {}
@@ -221,19 +221,36 @@ def counterexample_from(
         expanded += 1
         if expanded % 64 == 0:
             solver.ops.check()
-        z, ys = _level(levels, covers, a, belief)
-        j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
-        atom = solver.guarantees[j]
-        away = z if atom is None or model.holds(atom, a, belief) else ys[j]
-        obs, after = next(
-            (o, b)
-            for o, b in sorted(model.observations(a, belief), key=_smallest_first)
-            if not any(covers(away[a2], b) for a2 in game.agent_moves[a])
-        )
+        away, obs, after = _target_move(solver, levels, covers, a, belief)
         d = index[key]
         cex.observations[d] = None if obs == UNSEEN else obs
         cex.next[d] = {a2: successor(a2, away, after) for a2 in game.agent_moves[a]}
     return cex
+
+
+def _target_move(
+    solver: AntichainSolver,
+    levels: list[tuple[Family, list[Family]]],
+    covers: _CellIndex,
+    a: int,
+    belief: int,
+) -> tuple[Family, int, int]:
+    """What the target does at ``(a, belief)`` (:func:`counterexample_from`).
+
+    The family every agent move must then stay out of (``Z^k`` where guarantee ``j``'s
+    atom holds, else ``Y_j(Z^k)``), and the observation made with the belief it leaves.
+    """
+    game, model = solver.game, solver.ops.model
+    z, ys = _level(levels, covers, a, belief)
+    j = next(i for i, y in enumerate(ys) if not covers(y[a], belief))
+    atom = solver.guarantees[j]
+    away = z if atom is None or model.holds(atom, a, belief) else ys[j]
+    obs, after = next(
+        (o, b)
+        for o, b in sorted(model.observations(a, belief), key=_smallest_first)
+        if not any(covers(away[a2], b) for a2 in game.agent_moves[a])
+    )
+    return away, obs, after
 
 
 def _level(
