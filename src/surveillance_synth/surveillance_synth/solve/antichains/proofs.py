@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections import deque
 from collections.abc import Callable, Iterable
-from itertools import combinations
+from itertools import combinations, dropwhile
 from math import comb
 from typing import Any, TypeVar
 
@@ -344,7 +344,7 @@ def _least_outside(
             first = sum(1 << cells[i] for i in found)
             if prefer is None or prefer(first):
                 return first
-            return _preferred_part(rows, cells, size, every, prefer) or first
+            return _preferred_part(rows, cells, found, every, prefer) or first
     else:
         return belief
     for t in reversed(cells):
@@ -355,10 +355,20 @@ def _least_outside(
 
 
 def _preferred_part(
-    rows: list[int], cells: tuple[int, ...], size: int, every: int, prefer: Callable[[int], bool]
+    rows: list[int],
+    cells: tuple[int, ...],
+    found: list[int],
+    every: int,
+    prefer: Callable[[int], bool],
 ) -> int:
-    """The first part of ``size`` cells outside the family that ``prefer`` takes (0: none)."""
-    for combo in combinations(range(len(cells)), size):
+    """The first part outside the family after ``found`` that ``prefer`` takes (0: none).
+
+    Parts of ``found``'s size, in the order of :func:`itertools.combinations`: those
+    before ``found`` are inside the family, and ``found`` itself was refused.
+    """
+    after = dropwhile(lambda c: list(c) != found, combinations(range(len(cells)), len(found)))
+    next(after)  # found
+    for combo in after:
         meet = every
         for i in combo:
             meet &= rows[i]

@@ -84,13 +84,18 @@ class CompiledBeliefs:
         Kept by identity (the cache holds the tuple, so its id is not reused), up to
         :data:`CACHE` rows in all, the least recently used given up first.
         """
-        hit = self._cache.get(id(family))
-        if hit is not None and hit[0] is family:
+        kept = self._kept(family)
+        if kept is not None:
             self._cache[id(family)] = self._cache.pop(id(family))  # the newest now
-            return hit[1]
+            return kept
         rows = self.rows(family)
         self.remember(family, rows)
         return rows
+
+    def _kept(self, beliefs: Sequence[int]) -> Words | None:
+        """The rows kept for ``beliefs`` if it is a family in the cache."""
+        hit = self._cache.get(id(beliefs))
+        return hit[1] if hit is not None and hit[0] is beliefs else None
 
     def remember(self, family: tuple[int, ...], rows: Words) -> tuple[int, ...]:
         """``family``, its ``rows`` kept for :meth:`cached` (a tuple made from them)."""
@@ -100,38 +105,34 @@ class CompiledBeliefs:
         if replaced is not None:
             self._cached_rows -= len(replaced[1])
         while self._cached_rows + len(rows) > CACHE:
-            _, (_, dropped) = self._oldest()
+            _, dropped = self._cache.pop(next(iter(self._cache)))  # the least recently used
             self._cached_rows -= len(dropped)
         self._cache[id(family)] = (family, rows)
         self._cached_rows += len(rows)
         return family
 
-    def _oldest(self) -> tuple[int, tuple[tuple[int, ...], Words]]:
-        key = next(iter(self._cache))
-        return key, self._cache.pop(key)
-
     def rows_of(self, beliefs: Sequence[int]) -> Words:
         """The rows of ``beliefs``: those kept if it is a family in use, else converted."""
-        if type(beliefs) is tuple:
-            hit = self._cache.get(id(beliefs))
-            if hit is not None and hit[0] is beliefs:
-                return hit[1]
-        return self.rows(beliefs)
+        kept = self._kept(beliefs)
+        return kept if kept is not None else self.rows(beliefs)
 
     def sorted_unique(self, rows: Words) -> tuple[Words, Ints, int]:
         """The distinct rows in :func:`order` (empty last), their sizes, how many are distinct.
 
         Value order is the integers': the highest word decides first.
         """
-        sizes = self._sizes(rows)
-        keys = [rows[:, w] for w in range(self.words)]
-        perm = np.lexsort((*keys, -sizes))
+        perm, sizes = self._ordered(rows)
         rows, sizes = rows[perm], sizes[perm]
         if len(rows) > 1:
             distinct = np.ones(len(rows), dtype=np.bool_)
             distinct[1:] = np.any(rows[1:] != rows[:-1], axis=1)
             rows, sizes = rows[distinct], sizes[distinct]
         return rows, sizes, len(rows)
+
+    def _ordered(self, rows: Words) -> tuple[Ints, Ints]:
+        """The permutation putting ``rows`` in :func:`order`, and their sizes (unpermuted)."""
+        sizes = self._sizes(rows)
+        return np.lexsort((*(rows[:, w] for w in range(self.words)), -sizes)), sizes
 
     def maximal(self, rows: Words, counted: Counted | None) -> tuple[int, ...]:
         """The maximal non-empty sets among ``rows`` (as :func:`~.families.maximal`).
@@ -182,8 +183,7 @@ class CompiledBeliefs:
         rows = np.concatenate((kept_rows[old], new_rows))
         ints = [kept[i] for i in np.flatnonzero(old).tolist()]
         ints += [new[i] for i in np.flatnonzero(fresh).tolist()]
-        sizes = self._sizes(rows)
-        perm = np.lexsort((*(rows[:, w] for w in range(self.words)), -sizes))
+        perm, _ = self._ordered(rows)
         return self.remember(tuple([ints[i] for i in perm.tolist()]), rows[perm])
 
     def covers(self, family: tuple[int, ...], belief: int) -> bool:
