@@ -409,6 +409,14 @@ def test_a_strangers_setpoints_make_the_executor_say_so(
     probe.wait_for(
         lambda: len(claims.statuses) >= before + 3, 120.0, what="3 decisions more", watch=[sim, exe]
     )
+    # a decision after the rival watch's tick counts it (on a busy machine the three
+    # decisions may all come before it: CI, stop 36)
+    probe.wait_for(
+        lambda: "input:waypoint_rival_seconds" in claims.decisions()[-1],
+        60.0,
+        what="a decision counting the rival",
+        watch=[sim, exe],
+    )
     stop_cleanly(exe)
     stop_cleanly(sim)
     assert "another node publishes on /surveillance/agent/waypoint: /forger" in exe.output()

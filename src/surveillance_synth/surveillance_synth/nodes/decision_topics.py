@@ -26,8 +26,9 @@ from surveillance_msgs_py.status import to_status
 from surveillance_synth.runtime.decision import Output
 from surveillance_synth.runtime.status import Level
 
-#: The partition and label markers go out with the first markers and every this many
-#: arrays after (they do not change, and on a large map they are the markers' whole cost).
+#: The partition and label markers go out with the first markers, every this many arrays
+#: after and when a subscription is matched (they do not change, and on a large map they
+#: are the markers' whole cost).
 LAYOUT_EVERY = 50
 
 
@@ -57,6 +58,7 @@ class DecisionTopics:
         self.diagnostics = Diagnostics(node)
         self.blocks, self.labels = blocks, labels
         self._layout_in = 0  # marker arrays until the layout goes out again
+        self._readers = 0  # the markers' subscriptions matched when it last went out
 
     def send_waypoint(self, g: GridGeometry, cell: int, step: int) -> None:
         """Lockstep: the waypoint of ``step``."""
@@ -114,8 +116,11 @@ class DecisionTopics:
                 text=out.marker_text,
             )
         ]
-        if self._layout_in == 0:
-            self._layout_in = LAYOUT_EVERY
+        # and at once for a viewer that joined since (RViz, Foxglove, a recorder): a
+        # subscription matched after the first arrays would wait LAYOUT_EVERY for it
+        readers = self.markers.publisher.get_subscription_count()
+        if self._layout_in == 0 or readers > self._readers:
+            self._layout_in, self._readers = LAYOUT_EVERY, readers
             arrays.append(layout_markers(g, step, blocks=self.blocks, labels=self.labels))
         self._layout_in -= 1
         if stamp is not None:
