@@ -941,5 +941,10 @@ def test_a_full_disk_stops_the_recorder_with_one_line_and_status_1(
         )
         assert fixed.returncode == 0, fixed.stderr
         bag = tmp_path / "full-recovered"
+    # every message the recorder said it had flushed before the disk filled is in it; how
+    # many that is depends on the storage and on the bursts of a lockstep run (21 flushed,
+    # then 172 messages between two flushes, on a quiet machine)
+    flushed = int(status["flushed"])
+    assert flushed > 0, status
     grouped = by_topic(read_any(bag))
-    assert sum(len(v) for v in grouped.values()) > 100
+    assert sum(len(v) for v in grouped.values()) >= flushed, (status, bag)
