@@ -64,11 +64,6 @@ def test_the_kernels_keep_the_same_sets_in_the_same_order(seed: int) -> None:
         a, told = rng.randrange(fast.game.n_agent), rng.getrandbits(n) & fast.full
         assert fast.maximal_pre(a, set(sets), told) == slow.maximal_pre(a, set(sets), told)
         assert fast.work == slow.work and fast_works == slow_works
-        # a union of families (a belief in both) taken from their rows: the same sets
-        among = [kept, maximal([*queries, *kept[:1]])]
-        union = set(among[0]) | set(among[1])
-        assert fast.maximal_pre(a, union, told, among) == slow.maximal_pre(a, union, told)
-        assert fast.work == slow.work
 
 
 def _solved(game, spec, compiled: bool | None):  # type: ignore[no-untyped-def]

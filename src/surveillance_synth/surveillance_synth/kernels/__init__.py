@@ -36,7 +36,13 @@ _failed = False
 KERNELS = {
     "attractor": ("predecessors", "cpre", "attractor", "attractor_strategy", "first_among"),
     "explorer": ("explore", "rehash_keys", "rehash_rows"),
-    "antichains": ("keep_maximal", "covered_rows", "pre_all_rows", "row_sizes"),
+    "antichains": (
+        "keep_maximal",
+        "covered_rows",
+        "pre_all_rows",
+        "row_sizes",
+        "merged",
+    ),
 }
 
 

@@ -102,3 +102,74 @@ def row_sizes(rows: Words) -> Ints:
             n += popcount(rows[i, w])
         out[i] = n
     return out
+
+
+@jit
+def _size(rows: Words, i: int) -> int:
+    """The number of locations in row ``i``."""
+    n = 0
+    for w in range(rows.shape[1]):
+        n += popcount(rows[i, w])
+    return n
+
+
+@jit
+def _before(rows: Words, i: int, other: Words, j: int) -> bool:
+    """Whether row ``i`` of ``rows`` comes before row ``j`` of ``other`` in the engine's order.
+
+    Larger first, then the lower value (the highest word decides first).
+    """
+    size, other_size = _size(rows, i), _size(other, j)
+    if size != other_size:
+        return size > other_size
+    for w in range(rows.shape[1] - 1, -1, -1):
+        if rows[i, w] != other[j, w]:
+            return rows[i, w] < other[j, w]
+    return False
+
+
+@jit
+def merged(kept: Words, new: Words) -> tuple[Ints, Words]:
+    """The maximal sets of antichains ``kept`` (in the engine's order) and ``new`` together.
+
+    Per set of the result, in the engine's order, where it comes from: ``i`` for row ``i``
+    of ``kept``, ``-1 - j`` for row ``j`` of ``new``; and the result's rows. Nothing (no
+    index) when every row of ``new`` is inside one of ``kept``.
+    """
+    nk, nn = kept.shape[0], new.shape[0]
+    fresh = np.empty(nn, dtype=np.int64)
+    nf = 0
+    for j in range(nn):
+        covered = False
+        for i in range(nk):
+            if _inside(new, j, kept, i):
+                covered = True
+                break
+        if not covered:
+            fresh[nf] = j
+            nf += 1
+    for a in range(1, nf):  # the new sets into order, by insertion (they are few)
+        x, b = fresh[a], a - 1
+        while b >= 0 and _before(new, x, new, fresh[b]):
+            fresh[b + 1] = fresh[b]
+            b -= 1
+        fresh[b + 1] = x
+    source = np.empty(nk + nf if nf else 0, dtype=np.int64)
+    rows = np.empty((source.shape[0], kept.shape[1]), dtype=np.uint64)
+    n, f = 0, 0
+    for i in range(nk if nf else 0):
+        while f < nf and _before(new, fresh[f], kept, i):
+            source[n], rows[n] = -1 - fresh[f], new[fresh[f]]
+            n, f = n + 1, f + 1
+        gone = False
+        for q in range(nf):
+            if _inside(kept, i, new, fresh[q]):
+                gone = True
+                break
+        if not gone:
+            source[n], rows[n] = i, kept[i]
+            n += 1
+    for q in range(f, nf):
+        source[n], rows[n] = -1 - fresh[q], new[fresh[q]]
+        n += 1
+    return source[:n], rows[:n]

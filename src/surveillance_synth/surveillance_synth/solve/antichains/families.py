@@ -267,17 +267,12 @@ class BeliefFamilies:
         self.work += len(out) * self.width  # a table row per byte
         return out
 
-    def maximal_pre(
-        self, a: int, w: Collection[int], told: int, among: Sequence[tuple[int, ...]] = ()
-    ) -> tuple[int, ...]:
-        """``maximal(pre_at(a, w, told))``, counted as the two are (one operation).
-
-        ``among``: families whose union ``w`` is (their rows are taken as kept).
-        """
+    def maximal_pre(self, a: int, w: Collection[int], told: int) -> tuple[int, ...]:
+        """``maximal(pre_at(a, w, told))``, counted as the two are (one operation)."""
         self.operations += 1
         if self.fast is None or len(w) < compiled_rows.SMALL // 4:
             return self._maximal(self.pre_at(a, w, told), counted=True)
-        rows = self.fast.pre_all(w, self.visible[a], told, among)
+        rows = self.fast.pre_all(w, self.visible[a], told)
         unique = self.fast.sorted_unique(rows)
         self.work += unique[2] * self.width
         return self.fast.maximal_sorted(unique, (self._add_work, self.check))

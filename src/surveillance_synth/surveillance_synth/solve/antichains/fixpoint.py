@@ -103,8 +103,7 @@ class AntichainSolver:
         for a in redo:
             ops.check()
             w, told = ops.moved_into(z, a)
-            among = [z[b] for b in self.game.agent_moves[a]]
-            out[a] = self.safe_at(a, ops.maximal_pre(a, w, told, among))
+            out[a] = self.safe_at(a, ops.maximal_pre(a, w, told))
         return self._checked(out)
 
     def _checked(self, f: list[Beliefs]) -> Family:
@@ -240,16 +239,14 @@ class GrowingPredecessor:
             told = 0
             for b in moves:
                 told |= self.union[b]
-            among: list[Beliefs] = []
             if told != self.told[a]:
                 w = {m for b in moves for m in z[b]}
-                among = [z[b] for b in moves]
                 self.told[a], self.done[a], base = told, set(), ()
             else:
                 w = set().union(*(new[b] for b in moves if b in new)) - self.done[a]
                 base = self.out[a]
             self.done[a] |= w
-            taken = solver.safe_at(a, ops.maximal_pre(a, w, told, among))
+            taken = solver.safe_at(a, ops.maximal_pre(a, w, told))
             fresh = ops.uncovered(base, taken)
             if fresh:
                 self.out[a] = ops.merge(base, tuple(fresh), antichain=True)

@@ -13,7 +13,6 @@ than the loop, stay in Python.
 
 from __future__ import annotations
 
-from bisect import bisect_left
 from collections.abc import Callable, Iterable, Sequence
 from typing import Any
 
@@ -62,6 +61,7 @@ class CompiledBeliefs:
         self._covered = kernels["covered_rows"]
         self._pre_all = kernels["pre_all_rows"]
         self._sizes = kernels["row_sizes"]
+        self._merged = kernels["merged"]
         self.full = self.rows([full])[0]
         empty = np.zeros((0, 256, self.words), dtype=np.uint64)
         self.table = np.stack([self.rows(row) for row in table]) if table else empty
@@ -176,46 +176,22 @@ class CompiledBeliefs:
     def merge(self, kept: tuple[int, ...], new: tuple[int, ...]) -> tuple[int, ...]:
         """The maximal sets of antichains ``kept`` and ``new`` together, in :func:`order`.
 
-        ``kept`` is in :func:`order` (as every family is): its sets left uncovered keep
-        their places and the few new ones are put in by bisection, not a sort of all.
+        ``kept`` is in :func:`order` (as every family is): one kernel call finds the new
+        sets left uncovered and the kept ones they cover, and puts the rest in order.
         """
-        kept_rows, new_rows = self.cached(kept), self.rows_of(new)
-        fresh = ~self._covered(kept_rows, new_rows)
-        if not fresh.any():
+        source, rows = self._merged(self.cached(kept), self.rows_of(new))
+        if not len(source):
             return kept
-        picked = np.flatnonzero(fresh).tolist()
-        new_rows = new_rows[fresh]
-        old = ~self._covered(new_rows, kept_rows)
-        base: Sequence[int] = kept
-        if not old.all():
-            left = np.flatnonzero(old)
-            base, kept_rows = [kept[i] for i in left.tolist()], kept_rows[left]
-        ranked = sorted(range(len(picked)), key=lambda i: order(new[picked[i]]))
-        adding = [new[picked[i]] for i in ranked]
-        at = [bisect_left(base, order(b), key=order) for b in adding]
-        ints: list[int] = []
-        start = 0
-        for i, b in zip(at, adding, strict=True):
-            ints.extend(base[start:i])
-            ints.append(b)
-            start = i
-        ints.extend(base[start:])
-        rows = np.insert(kept_rows, at, new_rows[ranked], axis=0)
-        return self.remember(tuple(ints), rows)
+        ints = tuple([kept[i] if i >= 0 else new[-1 - i] for i in source.tolist()])
+        return self.remember(ints, rows)
 
     def covers(self, family: tuple[int, ...], belief: int) -> bool:
         """Whether ``belief`` is in the downward closure of ``family``."""
         return bool(self._covered(self.cached(family), self.rows([belief]))[0])
 
-    def pre_all(
-        self, insides: Iterable[int], visible: int, told: int, among: Sequence[Sequence[int]] = ()
-    ) -> Words:
-        """``pre∀((m \\ visible) ∪ (told ∩ visible))`` for each ``m`` of ``insides`` (rows).
-
-        ``among``: families whose union ``insides`` is; their rows, kept or converted, are
-        taken instead (a set met twice gives the same row twice).
-        """
-        w = np.concatenate([self.rows_of(f) for f in among]) if among else self.rows(list(insides))
+    def pre_all(self, insides: Iterable[int], visible: int, told: int) -> Words:
+        """``pre∀((m \\ visible) ∪ (told ∩ visible))`` for each ``m`` of ``insides`` (rows)."""
+        w = self.rows(list(insides))
         v, t = self.rows([visible])[0], self.rows([told])[0]
         out: Words = self._pre_all((w & ~v) | (t & v), self.table, self.full)
         return out
