@@ -36,9 +36,12 @@ log = logging.getLogger(__name__)
 #: and gives the same strategy file; 4 because the exact path's answer is certain and its
 #: cost predictable, refinement's neither.
 EXACT_RATE = 4
-#: Units of refinement work per node of D propagated (Python, about ten times slower
-#: per node than building a state).
-D_NODE_WORK = 10
+#: Units of refinement work per node of D propagated: about the ratio of the seconds a
+#: node takes to those of a state built (rounds build about 1M states a second; the
+#: analyses of random 12x12 maps expand 41 000 nodes of D a second, 62 000-75 000 counted
+#: once propagated). 10, the guess before, made those analyses' work count as a third
+#: of their time, and the antichains racing them got a quarter of the time, not half.
+D_NODE_WORK = 25
 #: The race explores the exact game up to this many belief states (about 2.5 GB) unless
 #: ``max_states`` says otherwise.
 EXACT_CAP = 16_000_000
