@@ -51,10 +51,12 @@ HEAD_START = 20_000
 #: Units of the antichains' work (:meth:`~surveillance_synth.solve.antichains.families.
 #: BeliefFamilies.done`: bytes of beliefs handled and 27 000 an operation) per unit of
 #: refinement work: about the ratio of their speeds, so that each gets about half the
-#: time. The antichains do about 600M units a second on the bench's maps of sides 10-15,
-#: refinement 250 000 to 950 000 (bench/synth.md, "Issue 30, third pass"). Bytes alone
-#: (the measure before, at 80 to a unit) went from 12M to 643M a second and gave the
-#: antichains a quarter to a tenth of the time where they were the faster path.
+#: time. The antichains do about 900M units a second on the bench's maps of sides 10-15
+#: (600M before their merges were one kernel call), refinement 750 000 to 1.1M on the
+#: long races (bench/synth.md, "Issue 30, fourth pass"): the antichains get 50-60% of
+#: the time. Bytes alone (the measure before, at 80 to a unit) went from 12M to 643M a
+#: second and gave the antichains a quarter to a tenth of the time where they were the
+#: faster path.
 ANTICHAIN_RATE = 1200.0
 
 

@@ -107,7 +107,8 @@ def element_count(f: Family) -> int:
 #: machine (bench/synth.md, "Issue 30, third pass", ``bench_liveness.py --rates``):
 #: seconds = (bytes + 27 000 x operations) / 600M within 0.77-1.45x on all 31 answered,
 #: where bytes alone went from 12M to 643M a second (1.9G on random 15x15 #0, whose
-#: subset tests stop at their first word: 3.3x there).
+#: subset tests stop at their first word: 3.3x there). Since merges are one kernel call
+#: that model gives 0.89-2.07x the seconds measured ("Issue 30, fourth pass").
 OPERATION_WORK = 27_000
 
 #: Work (bytes of beliefs handled) done in Python before the compiled loops are loaded:
