@@ -20,6 +20,7 @@ from surveillance_synth.model.belief import BeliefModel, observation_key
 from surveillance_synth.model.region import (
     RegionGame,
     area_of,
+    central_cell,
     propose_regions,
     region_game,
     team_bound,
@@ -99,6 +100,38 @@ def test_metis_proposes_connected_regions_that_cover_the_map() -> None:
         assert max(sizes) <= 1.2 * len(cells) / count + 1
         for region in regions.values():
             assert _connected(grid, region) == set(region)
+
+
+@pytest.mark.parametrize("name", ["case1", "case2", "paper5x5"])
+def test_the_central_cell_is_the_least_eccentric_of_all(name: str) -> None:
+    """The bounded searches give the cell a search from every cell gives (ties: smallest)."""
+    grid = load_world(WORLDS / f"{name}.yaml").grid
+    rng = random.Random(name)
+    pieces = [set(grid.free)] + [
+        set(r) for n in (2, 3, 5) for r in propose_regions(grid, n).values()
+    ]
+    pieces += [set(rng.sample(grid.free, k)) for k in (1, 2, 7, len(grid.free) // 2)]  # torn too
+    for region in pieces:
+        best = None
+        for cell in sorted(region):
+            dist = _steps(grid, cell, region)
+            far = max(dist.values()) if len(dist) == len(region) else len(grid.free) + 1
+            best = (far, cell) if best is None or far < best[0] else best
+        assert best is not None
+        assert central_cell(grid, region) == best[1]
+
+
+def _steps(grid: object, start: int, region: set[int]) -> dict[int, int]:
+    dist, frontier = {start: 0}, [start]
+    while frontier:
+        nxt = []
+        for v in frontier:
+            for w in grid.neighbours(v):  # type: ignore[attr-defined]
+                if w in region and w not in dist:
+                    dist[w] = dist[v] + 1
+                    nxt.append(w)
+        frontier = nxt
+    return dist
 
 
 def _connected(grid: object, region: frozenset[int]) -> set[int]:

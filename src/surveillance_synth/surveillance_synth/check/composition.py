@@ -87,11 +87,19 @@ def named_region_game(world: World | None, name: str, margin: int, where: str) -
 
 
 def region_games(
-    world: World, regions: Mapping[str, Set[int]], margin: int = 0
+    world: World,
+    regions: Mapping[str, Set[int]],
+    margin: int = 0,
+    sight: tuple[int, ...] | None = None,
 ) -> list[RegionGame]:
-    """The game of every region with its drone (:func:`region_drone`)."""
+    """The game of every region with its drone (:func:`region_drone`).
+
+    ``sight``: the map's visibility when the caller has it (else computed once here).
+    """
+    if sight is None and regions:
+        sight = world.grid.visibility()
     return [
-        region_game(world.grid, name, cells, region_drone(world, name, cells), margin)
+        region_game(world.grid, name, cells, region_drone(world, name, cells), margin, sight)
         for name, cells in regions.items()
     ]
 

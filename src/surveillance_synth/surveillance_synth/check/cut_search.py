@@ -113,6 +113,8 @@ class Search:
     best: Tried | None = None
     by_drones: dict[int, int | None] = field(default_factory=dict)
     t0: float = field(default_factory=time.perf_counter)
+    #: the map's visibility (:meth:`~..model.gridworld.GridWorld.visibility`), once for all
+    sight: tuple[int, ...] | None = None
 
     def out_of_time(self) -> bool:
         """Whether the search's own time is spent (no new candidate is started then)."""
@@ -125,7 +127,10 @@ class Search:
         if todo:
             named = {LETTERS[i]: r for i, r in enumerate(cut.regions)}
             games = region_games(
-                self.world, {k: v for k, v in named.items() if v in todo}, self.settings.margin
+                self.world,
+                {k: v for k, v in named.items() if v in todo},
+                self.settings.margin,
+                self.sight,
             )
             s = self.settings
             share = s.max_memory if s.remote else s.max_memory // max(1, min(s.jobs, len(games)))
@@ -187,7 +192,7 @@ def search_cuts(
     (:func:`~surveillance_synth.check.composition.solve_regions`).
     """
     geo = Geometry(world.grid)
-    search = Search(world, settings, staging, cluster)
+    search = Search(world, settings, staging, cluster, sight=geo.views)
     first = 1 if count == 1 else 2
     for n in range(first, count + 1):
         pool = _pool(geo, n, seed, settings.seeds, search)

@@ -190,7 +190,7 @@ def _searched(args: argparse.Namespace, world: Any, memory: int) -> int:
             answers = [{**search.solved[r], "region": k} for k, r in regions.items()]
     world = dataclasses.replace(world, regions=regions)
     _write_world(args, world)
-    out = _rows(world, regions, _games(args, world, regions))
+    out = _rows(world, regions, _games(args, world, regions, search.sight))
     out["regions"] = [{**row, **a} for row, a in zip(out["regions"], answers, strict=True)]
     out.update(composed(args.spec_form, answers))
     out["seconds"] = round(time.perf_counter() - t0, 3)
@@ -215,12 +215,17 @@ def _search_json(count: int, search: Any) -> dict[str, Any]:
     }
 
 
-def _games(args: argparse.Namespace, world: Any, regions: dict[str, frozenset[int]]) -> list[Any]:
+def _games(
+    args: argparse.Namespace,
+    world: Any,
+    regions: dict[str, frozenset[int]],
+    sight: tuple[int, ...] | None = None,
+) -> list[Any]:
     """Every region's game (a region the drone cannot start in: one line)."""
     from surveillance_synth.check.composition import region_games
 
     try:
-        return region_games(world, regions, args.margin)
+        return region_games(world, regions, args.margin, sight)
     except GameError as exc:
         raise InputError(f"{args.world}: {exc}") from None
 

@@ -67,9 +67,14 @@ class Geometry:
         self.adjacency = [[self.index[n] for n in grid.neighbours(c)] for c in self.free]
 
     @functools.cached_property
+    def views(self) -> tuple[int, ...]:
+        """Per free cell, the free cells it sees, as a bitset of indices (when first asked)."""
+        return self.grid.visibility()
+
+    @functools.cached_property
     def sees(self) -> list[frozenset[int]]:
         """Per free cell, the free cells it sees (indices), computed when first asked."""
-        return [frozenset(bitset.members(s)) for s in self.grid.visibility()]
+        return [frozenset(bitset.members(s)) for s in self.views]
 
     def cells(self, vertices: Iterable[int]) -> frozenset[int]:
         """The map cells of free-cell indices."""
@@ -146,8 +151,8 @@ def metis_parts(
 
 def _similarity(geo: Geometry, v: int, w: int) -> int:
     """An edge's weight: 1 + 100 x the Jaccard overlap of its two cells' views."""
-    a, b = geo.sees[v], geo.sees[w]
-    return 1 + (100 * len(a & b)) // max(1, len(a | b))
+    a, b = geo.views[v], geo.views[w]
+    return 1 + (100 * (a & b).bit_count()) // max(1, (a | b).bit_count())
 
 
 def metis_cut(geo: Geometry, count: int, seed: int, ufactor: int, weighted: bool) -> Cut:
@@ -348,7 +353,8 @@ def region_score(geo: Geometry, region: frozenset[int]) -> float:
     length (free neighbour pairs with one cell outside). Only orders candidates.
     """
     members = set(geo.vertices(region))
-    seen = max(len(geo.sees[v] & members) for v in members)
+    inside = bitset.from_iter(members)
+    seen = max((geo.views[v] & inside).bit_count() for v in members)
     border = sum(1 for v in members for w in geo.adjacency[v] if w not in members)
     return len(members) - seen + border / 4
 

@@ -31,6 +31,8 @@ from collections import deque
 from collections.abc import Iterable, Mapping, Set
 from dataclasses import dataclass
 
+import numpy as np
+
 from surveillance_synth.formats.errors import GameError, InputError
 from surveillance_synth.model import bitset
 from surveillance_synth.model.game import SurveillanceGame, check_label_names
@@ -39,6 +41,10 @@ from surveillance_synth.model.misses import with_misses
 from surveillance_synth.model.team import Drone
 
 log = logging.getLogger(__name__)
+
+#: Area cells whose rows of sight are unpacked at once (at most this many x the map's
+#: free cells bytes).
+VISIBLE_BLOCK = 1024
 
 #: The name of the target location standing for every cell outside the region.
 OUTSIDE = "out"
@@ -99,21 +105,48 @@ def margin_of(grid: GridWorld, region: Set[int], area: Set[int]) -> int:
 
 
 def central_cell(grid: GridWorld, region: Set[int]) -> int:
-    """The region's cell with the least eccentricity inside it (the smallest such cell)."""
+    """The region's cell with the least eccentricity inside it (the smallest such cell).
+
+    Breadth-first searches from a few cells only: each bounds every cell's eccentricity
+    (``max(e - d, d) <= ecc <= e + d`` for a cell ``d`` steps from one of eccentricity
+    ``e``), and the next search starts at the cell whose lower bound is least, until
+    no cell's lower bound can beat the best found. A region not connected inside
+    itself gives every cell the same (its smallest cell).
+    """
+    cells = sorted(region)
+    dist = steps_from(grid, cells[:1], within=region)
+    if len(dist) != len(cells):
+        return cells[0]
+    lower = dict.fromkeys(cells, 0)
     best: tuple[int, int] | None = None
-    for cell in sorted(region):
-        dist = steps_from(grid, [cell], within=region)
-        far = max(dist.values()) if len(dist) == len(region) else len(grid.free) + 1
-        if best is None or far < best[0]:
-            best = (far, cell)
-    assert best is not None
-    return best[1]
+    v = cells[0]
+    while True:
+        e = max(dist.values())
+        if best is None or (e, v) < best:
+            best = (e, v)
+        for w, d in dist.items():
+            lower[w] = max(lower[w], e - d, d)
+        lower[v] = len(grid.free) + 1  # done: never searched from again
+        left = min((lower[c], c) for c in cells)
+        if left >= best:
+            return best[1]
+        v = left[1]
+        dist = steps_from(grid, [v], within=region)
 
 
-def region_game(
-    grid: GridWorld, name: str, region: Set[int], drone: Drone, margin: int = 0
+def region_game(  # noqa: PLR0917 (the region, its drone and the map's sight)
+    grid: GridWorld,
+    name: str,
+    region: Set[int],
+    drone: Drone,
+    margin: int = 0,
+    sight: tuple[int, ...] | None = None,
 ) -> RegionGame:
-    """The game of one region and its drone (module docstring)."""
+    """The game of one region and its drone (module docstring).
+
+    ``sight``: the map's :meth:`~.gridworld.GridWorld.visibility`, when the caller has it
+    (one computation for all its regions).
+    """
     free = set(grid.free)
     if not region or not set(region) <= free:
         raise GameError(f"region {name}: expected a non-empty set of free cells")
@@ -150,7 +183,7 @@ def region_game(
         or (area_index[a],)
         for a in area
     )
-    visible = _visible(grid, area, index)
+    visible = _visible(grid, area, index, sight)
     target_labels = {}
     for label, where in grid.target_labels.items():
         bits = bitset.from_iter(index[c] for c in where if c in index)
@@ -184,17 +217,28 @@ def region_game(
     return RegionGame(name, game, tuple(area), tuple(cells), outside)
 
 
-def _visible(grid: GridWorld, area: list[int], index: Mapping[int, int]) -> tuple[int, ...]:
-    """Per area cell, the region's cells it sees, as bitsets over region locations."""
-    sight = grid.visibility()
+def _visible(
+    grid: GridWorld, area: list[int], index: Mapping[int, int], sight: tuple[int, ...] | None
+) -> tuple[int, ...]:
+    """Per area cell, the region's cells it sees, as bitsets over region locations.
+
+    ``sight``: :meth:`~.gridworld.GridWorld.visibility` (computed here when None). The
+    bits of each area cell's row are picked in the region's order, a block of rows at
+    a time (NumPy's bit unpacking, not a loop over bits).
+    """
+    sight = grid.visibility() if sight is None else sight
     free = grid.free
     row = {c: i for i, c in enumerate(free)}
-    out = []
-    for a in area:
-        seen = sight[row[a]]
-        out.append(
-            bitset.from_iter(index[free[t]] for t in bitset.members(seen) if free[t] in index)
-        )
+    columns = np.array([row[c] for c in sorted(index, key=index.__getitem__)], dtype=np.int64)
+    nbytes = (len(free) + 7) // 8
+    out: list[int] = []
+    for start in range(0, len(area), VISIBLE_BLOCK):
+        block = area[start : start + VISIBLE_BLOCK]
+        data = b"".join(sight[row[a]].to_bytes(nbytes, "little") for a in block)
+        rows = np.frombuffer(data, dtype=np.uint8).reshape(len(block), nbytes)
+        bits = np.unpackbits(rows, axis=1, bitorder="little")[:, columns]
+        packed = np.packbits(bits, axis=1, bitorder="little")
+        out += [int.from_bytes(r.tobytes(), "little") for r in packed]
     return tuple(out)
 
 
