@@ -159,23 +159,7 @@ def region_game(  # noqa: PLR0917 (the region, its drone and the map's sight)
     cells = sorted(region)
     index = {c: i for i, c in enumerate(cells)}
     outside = len(cells) if free - set(region) else None
-    target_moves: list[tuple[int, ...]] = []
-    entries: set[int] = set()
-    for cell in grid.free:
-        reach = [
-            c
-            for c in grid.reachable(cell, grid.target_speed, grid.target_may_stay)
-            if c not in grid.target_forbidden
-        ] or [cell]
-        inside = sorted(index[c] for c in reach if c in index)
-        if cell not in index:
-            entries.update(inside)
-        elif outside is not None and any(c not in index for c in reach):
-            target_moves.append((*inside, outside))
-        else:
-            target_moves.append(tuple(inside))
-    if outside is not None:
-        target_moves.append((*sorted(entries), outside))
+    target_moves = _target_moves(grid, index, outside)
     blocked = free - set(area)
     area_index = {c: i for i, c in enumerate(area)}
     agent_moves = tuple(
@@ -198,7 +182,7 @@ def region_game(  # noqa: PLR0917 (the region, its drone and the map's sight)
         agent_initial=area_index[drone.start],
         target_initial=index[t0] if t0 in index else len(cells),
         agent_moves=agent_moves,
-        target_moves=tuple(target_moves),
+        target_moves=target_moves,
         visible=visible,
         agent_labels={
             k: frozenset(area_index[c] for c in v if c in area_index)
@@ -215,6 +199,34 @@ def region_game(  # noqa: PLR0917 (the region, its drone and the map's sight)
         stands = [*cells, *([grid.rows * grid.cols] if outside is not None else [])]
         game = with_misses(game, grid.sensor_misses, stands)
     return RegionGame(name, game, tuple(area), tuple(cells), outside)
+
+
+def _target_moves(
+    grid: GridWorld, index: Mapping[int, int], outside: int | None
+) -> tuple[tuple[int, ...], ...]:
+    """Per region location (and ``out`` last, when there is one), where the target may move.
+
+    A region cell's moves are its moves into the region, with ``out`` when one leaves
+    it; ``out``'s are the region cells a cell outside reaches, and ``out`` itself.
+    """
+    target_moves: list[tuple[int, ...]] = []
+    entries: set[int] = set()
+    for cell in grid.free:
+        reach = [
+            c
+            for c in grid.reachable(cell, grid.target_speed, grid.target_may_stay)
+            if c not in grid.target_forbidden
+        ] or [cell]
+        inside = sorted(index[c] for c in reach if c in index)
+        if cell not in index:
+            entries.update(inside)
+        elif outside is not None and any(c not in index for c in reach):
+            target_moves.append((*inside, outside))
+        else:
+            target_moves.append(tuple(inside))
+    if outside is not None:
+        target_moves.append((*sorted(entries), outside))
+    return tuple(target_moves)
 
 
 def _visible(
