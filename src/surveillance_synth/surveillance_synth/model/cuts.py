@@ -71,11 +71,6 @@ class Geometry:
         """Per free cell, the free cells it sees, as a bitset of indices (when first asked)."""
         return self.grid.visibility()
 
-    @functools.cached_property
-    def sees(self) -> list[frozenset[int]]:
-        """Per free cell, the free cells it sees (indices), computed when first asked."""
-        return [frozenset(bitset.members(s)) for s in self.views]
-
     def cells(self, vertices: Iterable[int]) -> frozenset[int]:
         """The map cells of free-cell indices."""
         return frozenset(self.free[v] for v in vertices)
@@ -164,12 +159,12 @@ def metis_cut(geo: Geometry, count: int, seed: int, ufactor: int, weighted: bool
 
 def guards(geo: Geometry, members: Sequence[int], count: int) -> list[int]:
     """``count`` cells of ``members`` that greedily see most of them (smallest on ties)."""
-    left = set(members)
+    views, left = geo.views, bitset.from_iter(members)
     chosen: list[int] = []
     for _ in range(count):
-        best = max(members, key=lambda v: (len(geo.sees[v] & left), -v))
+        best = max(members, key=lambda v: ((views[v] & left).bit_count(), -v))
         chosen.append(best)
-        left -= geo.sees[best]
+        left &= ~views[best]
     return chosen
 
 
@@ -191,7 +186,11 @@ def guard_parts(geo: Geometry, members: Sequence[int], count: int) -> list[list[
             v = queue.popleft()
             o = owner[v]
             for w in geo.adjacency[v]:
-                if w in inside and w not in owner and (not only_seen or w in geo.sees[chosen[o]]):
+                if (
+                    w in inside
+                    and w not in owner
+                    and (not only_seen or geo.views[chosen[o]] >> w & 1)
+                ):
                     owner[w] = o
                     queue.append(w)
     groups: dict[int, list[int]] = {}
