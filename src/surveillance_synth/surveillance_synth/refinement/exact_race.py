@@ -36,11 +36,13 @@ log = logging.getLogger(__name__)
 #: and gives the same strategy file; 4 because the exact path's answer is certain and its
 #: cost predictable, refinement's neither.
 EXACT_RATE = 4
-#: Units of refinement work per node of D propagated: about the ratio of the seconds a
-#: node takes to those of a state built (rounds build about 1M states a second; the
-#: analyses of random 12x12 maps expand 41 000 nodes of D a second, 62 000-75 000 counted
-#: once propagated). 10, the guess before, made those analyses' work count as a third
-#: of their time, and the antichains racing them got a quarter of the time, not half.
+#: Units of refinement work per node of D: about the ratio of the seconds a node takes
+#: as it is expanded (the analysis's progress checks count those) to those of a state
+#: built. Rounds build about 1M states a second; the analyses of random 12x12 maps expand
+#: 41 000 nodes of D a second (62 000-75 000 a second counted once propagated, so a
+#: finished analysis counts 1.5-1.9M units a second). At 10, the guess before, those
+#: analyses counted about 0.4 of their time, and the antichains racing one got 39% of the
+#: race (2.4 s of 6.2 s), not half.
 D_NODE_WORK = 25
 #: The race explores the exact game up to this many belief states (about 2.5 GB) unless
 #: ``max_states`` says otherwise.
