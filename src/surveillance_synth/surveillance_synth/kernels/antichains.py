@@ -93,24 +93,21 @@ def pre_all_rows(inside: Words, table: Words, full: Words) -> Words:
 
 
 @jit
-def row_sizes(rows: Words) -> Ints:
-    """The number of locations in each row (SWAR popcount, word by word)."""
-    out = np.zeros(rows.shape[0], dtype=np.int64)
-    for i in range(rows.shape[0]):
-        n = 0
-        for w in range(rows.shape[1]):
-            n += popcount(rows[i, w])
-        out[i] = n
-    return out
-
-
-@jit
 def _size(rows: Words, i: int) -> int:
     """The number of locations in row ``i``."""
     n = 0
     for w in range(rows.shape[1]):
         n += popcount(rows[i, w])
     return n
+
+
+@jit
+def row_sizes(rows: Words) -> Ints:
+    """The number of locations in each row (SWAR popcount, word by word)."""
+    out = np.zeros(rows.shape[0], dtype=np.int64)
+    for i in range(rows.shape[0]):
+        out[i] = _size(rows, i)
+    return out
 
 
 @jit
@@ -148,16 +145,18 @@ def merged(kept: Words, new: Words) -> tuple[Ints, Words]:
         if not covered:
             fresh[nf] = j
             nf += 1
+    if nf == 0:
+        return np.empty(0, dtype=np.int64), np.empty((0, kept.shape[1]), dtype=np.uint64)
     for a in range(1, nf):  # the new sets into order, by insertion (they are few)
         x, b = fresh[a], a - 1
         while b >= 0 and _before(new, x, new, fresh[b]):
             fresh[b + 1] = fresh[b]
             b -= 1
         fresh[b + 1] = x
-    source = np.empty(nk + nf if nf else 0, dtype=np.int64)
+    source = np.empty(nk + nf, dtype=np.int64)
     rows = np.empty((source.shape[0], kept.shape[1]), dtype=np.uint64)
     n, f = 0, 0
-    for i in range(nk if nf else 0):
+    for i in range(nk):
         while f < nf and _before(new, fresh[f], kept, i):
             source[n], rows[n] = -1 - fresh[f], new[fresh[f]]
             n, f = n + 1, f + 1
